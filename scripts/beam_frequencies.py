@@ -5,7 +5,7 @@ Usage: python scripts/beam_frequencies.py OUT.png [--segments 2 3 5 10 20 40 80]
 Writes a two-panel PNG: (a) ω_n [rad/s] against N with the Euler–Bernoulli values as
 dashed lines; (b) |ω_n/ω_n,EB − 1| against N, log-log, with a slope −2 guide. Prints the
 table (the same as ``slfm beam-frequencies``) and, with --open-loop, the beam-vs-lumped
-open-loop comparison of :func:`slfm_mujoco.beam.open_loop_beam_vs_lumped`.
+open-loop comparison of :func:`slfm_mujoco.sim.open_loop.open_loop_beam_vs_lumped`.
 """
 
 from __future__ import annotations
@@ -14,9 +14,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from slfm_mujoco.beam import BeamParams, frequency_table, open_loop_beam_vs_lumped
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.figures import beam_frequency_figure, save_figure
+from slfm_mujoco.outputs.figures import beam_frequency_figure, save_figure
+from slfm_mujoco.plant.beam import BeamParams, frequency_table
+from slfm_mujoco.sim.open_loop import open_loop_beam_vs_lumped
 
 
 def main(argv: list[str] | None = None) -> int:

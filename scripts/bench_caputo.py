@@ -19,8 +19,8 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from slfm_mujoco.caputo import CaputoStepper  # noqa: E402
-from slfm_mujoco.exact import relaxation  # noqa: E402
+from slfm_mujoco.fractional.caputo import CaputoStepper  # noqa: E402
+from slfm_mujoco.fractional.exact import relaxation  # noqa: E402
 
 DT = 1e-3
 

@@ -10,9 +10,9 @@ in the same control-period chunks with a constant torque. Run side by side in on
 import argparse
 import time
 
-from slfm_mujoco.closed_loop import simulate
-from slfm_mujoco.plants import make_plant
-from slfm_mujoco.scenario import load_scenario
+from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.sim.plants import make_plant
+from slfm_mujoco.sim.scenario import load_scenario
 
 
 def bare_loop(scenario) -> float:

@@ -12,11 +12,11 @@ table1-tuned-PLANT   ``table1-tuned``, proposed, on mujoco, fractional, integer;
 table2-printed-P     ``slfm compare`` of ``table2`` on mujoco and fractional; Figs. 4-14
 table2-tuned-P       ``slfm compare`` of ``table2-tuned`` on mujoco and fractional
 closed-loop          the three table1-tuned runs overlaid, with their differences
-open-loop            :func:`~slfm_mujoco.open_loop.open_loop_traces` on mujoco, integer,
+open-loop            :func:`~slfm_mujoco.sim.open_loop.open_loop_traces` on mujoco, integer,
                      fractional and the 10-segment beam, overlaid, with their differences
 beam                 beam frequencies against N (figure, errors, orders) and table1-tuned
                      in closed loop on the 10-segment beam
-video                :func:`~slfm_mujoco.render.render_video` of the table1-tuned MuJoCo
+video                :func:`~slfm_mujoco.outputs.render.render_video` of the table1-tuned MuJoCo
                      run, and one frame as PNG
 ===================  =====================================================================
 
@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.trace import METRICS_FILE, Trace, atomic_path, write_json
+from slfm_mujoco.sim.trace import METRICS_FILE, Trace, atomic_path, write_json
 
 REPORT_FILE = "report.md"
 SUMMARY_FILE = "reproduce.json"
@@ -67,7 +67,7 @@ DEFLECTION_CLAIM = 0.045
 # -- stages (run in workers: module-level functions of plain arguments) ----------------------
 
 def _scenario(name: str, overrides: dict[str, Any]):
-    from slfm_mujoco.scenario import load_scenario
+    from slfm_mujoco.sim.scenario import load_scenario
 
     return load_scenario(name, overrides)
 
@@ -84,8 +84,8 @@ def _rel(path: Path, out: Path) -> str:
 
 def stage_table1_printed(out: Path, overrides: dict[str, Any]) -> dict:
     """Table 1 as printed on the fractional plant, and its figures."""
-    from slfm_mujoco.closed_loop import simulate
-    from slfm_mujoco.figures import plot_run
+    from slfm_mujoco.outputs.figures import plot_run
+    from slfm_mujoco.sim.closed_loop import simulate
 
     scenario = _scenario("table1", overrides)
     run_dir = out / "table1-printed" / "fractional"
@@ -97,8 +97,8 @@ def stage_table1_printed(out: Path, overrides: dict[str, Any]) -> dict:
 
 def stage_table1_tuned(out: Path, overrides: dict[str, Any], plant: str) -> dict:
     """``table1-tuned``, proposed, on one plant, and its figures."""
-    from slfm_mujoco.closed_loop import simulate
-    from slfm_mujoco.figures import plot_run
+    from slfm_mujoco.outputs.figures import plot_run
+    from slfm_mujoco.sim.closed_loop import simulate
 
     scenario = _scenario("table1-tuned", overrides)
     run_dir = out / "table1-tuned" / plant
@@ -110,8 +110,8 @@ def stage_table1_tuned(out: Path, overrides: dict[str, Any], plant: str) -> dict
 def stage_compare(out: Path, overrides: dict[str, Any], scenario_name: str, plant: str,
                   folder: str) -> dict:
     """What ``slfm compare --scenario NAME --plant PLANT --out DIR`` writes, and the figures."""
-    from slfm_mujoco.commands.compare import compare, write_compare
-    from slfm_mujoco.figures import plot_run
+    from slfm_mujoco.outputs.figures import plot_run
+    from slfm_mujoco.sim.compare import compare, write_compare
 
     scenario = _scenario(scenario_name, overrides)
     run_dir = out / folder / plant
@@ -126,7 +126,7 @@ def stage_compare(out: Path, overrides: dict[str, Any], scenario_name: str, plan
 
 def _overlay(traces: dict[str, Trace], fig_dir: Path, title: str) -> tuple[list[Path], dict]:
     """plants.png and plants_differences.{json,md}, as figures.plot_run names them."""
-    from slfm_mujoco.figures import (
+    from slfm_mujoco.outputs.figures import (
         difference_table,
         format_difference_table,
         plant_overlay_figure,
@@ -160,7 +160,7 @@ def stage_closed_loop(out: Path, overrides: dict[str, Any]) -> dict:
 
 def stage_open_loop(out: Path, overrides: dict[str, Any]) -> dict:
     """The multisine torque into MuJoCo, the integer and fractional models and the beam."""
-    from slfm_mujoco.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
+    from slfm_mujoco.sim.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
 
     scenario = _scenario("table1-tuned", overrides)
     traces = open_loop_traces(scenario, OPEN_LOOP_PLANTS, segments=BEAM_SEGMENTS)
@@ -181,9 +181,9 @@ BEAM_FREQUENCY_SEGMENTS = (2, 5, 10, 20, 40)
 
 def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
     """Beam frequencies against N, and table1-tuned in closed loop on the N = 10 beam."""
-    from slfm_mujoco.beam import BeamParams, frequency_table
-    from slfm_mujoco.closed_loop import simulate
-    from slfm_mujoco.figures import beam_frequency_figure, save_figure
+    from slfm_mujoco.outputs.figures import beam_frequency_figure, save_figure
+    from slfm_mujoco.plant.beam import BeamParams, frequency_table
+    from slfm_mujoco.sim.closed_loop import simulate
 
     table = frequency_table(BeamParams.from_plant(), BEAM_FREQUENCY_SEGMENTS, 3)
     figure = save_figure(beam_frequency_figure(table), out / "beam" / "frequencies.png")
@@ -197,7 +197,7 @@ def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
     """Video of the table1-tuned MuJoCo run (default size) and one frame as PNG."""
     from matplotlib.image import imsave
 
-    from slfm_mujoco.render import render_frames, render_video
+    from slfm_mujoco.outputs.render import render_frames, render_video
 
     trace = Trace.load(out / "table1-tuned" / "mujoco")
     stats = render_video(trace, out / VIDEO_FILE)
@@ -318,7 +318,7 @@ def _claims_rows(label: str, m: dict) -> list[str]:
 def write_report(out: Path, results: dict[str, dict], total: float, overrides: dict,
                  quick: bool) -> Path:
     """``OUT/report.md`` from the stage summaries."""
-    from slfm_mujoco.figures import format_difference_table
+    from slfm_mujoco.outputs.figures import format_difference_table
 
     def get(name: str) -> dict:
         return results.get(name) or {"ok": False, "error": "not run"}

@@ -9,7 +9,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from slfm_mujoco.beam import (
+from slfm_mujoco.cli import main
+from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.outputs.figures import beam_frequency_figure
+from slfm_mujoco.plant.beam import (
     CONTROL_PERIOD,
     TIMESTEP_SAFETY,
     BeamParams,
@@ -19,13 +22,10 @@ from slfm_mujoco.beam import (
     frequency_table,
     hinge_positions,
     natural_frequencies,
-    open_loop_beam_vs_lumped,
     stable_timestep,
 )
-from slfm_mujoco.cli import main
-from slfm_mujoco.errors import ParameterError, SlfmError
-from slfm_mujoco.figures import beam_frequency_figure
-from slfm_mujoco.params import PlantParams
+from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.sim.open_loop import open_loop_beam_vs_lumped
 
 BEAM = BeamParams.from_plant()  # Table 1: ρA = 3 J_l/L³, EI = K_s L/3
 X0 = np.array([0.2, 0.1, 0.15, 0.05])  # Table 1 initial state

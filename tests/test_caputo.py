@@ -21,9 +21,9 @@ import math
 import numpy as np
 import pytest
 
-from slfm_mujoco import exact
-from slfm_mujoco.caputo import METHODS, CaputoResult, CaputoStepper, caputo_solve
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.fractional import exact
+from slfm_mujoco.fractional.caputo import METHODS, CaputoResult, CaputoStepper, caputo_solve
 
 # (q, λ) -> step sizes in the asymptotic range (λ h^q small enough)
 RELAXATION_STEPS = {

@@ -6,17 +6,17 @@ import numpy as np
 import pytest
 
 from slfm_mujoco.cli import main
-from slfm_mujoco.closed_loop import make_controller, simulate
-from slfm_mujoco.controllers import CONTROLLERS
-from slfm_mujoco.controllers.rbf import rbf_vector
-from slfm_mujoco.exact import caputo_sine_series
-from slfm_mujoco.scenario import load_scenario
-from slfm_mujoco.stability import (
+from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control.rbf import rbf_vector
+from slfm_mujoco.control.stability import (
     closed_loop_jacobian,
     matignon_margin,
     predict_stable,
     unstable_roots_mixed,
 )
+from slfm_mujoco.fractional.exact import caputo_sine_series
+from slfm_mujoco.sim.closed_loop import make_controller, simulate
+from slfm_mujoco.sim.scenario import load_scenario
 
 SHORT = {"simulation.t_end": 0.3}
 
@@ -43,7 +43,7 @@ def test_proposed_algebra_by_hand(form):
     lam = [0.5, 0.2, 0.1, 0.1]
     w = [0.1, 0.2, 0.3, 0.4]
     state = np.concatenate([np.ravel(phi), r, lam, np.repeat(w, 5)])
-    u, deriv, sig = ctrl._evaluate(t, np.array(x), state)
+    u, deriv, sig = ctrl.evaluate(t, np.array(x), state)
 
     q, beta, c = g.q, g.beta, g.c
     yd = math.sin(t) + math.sin(2 * t)
@@ -131,7 +131,7 @@ def _linear_test_scenario(beta):
                                          ([30.0, 30.0, 30.0], False)])
 def test_linear_stability_prediction_matches_simulation(beta, stable):
     s = _linear_test_scenario(beta)
-    assert predict_stable(s, "integer") is stable
+    assert predict_stable(s.task("integer"), s.controllers["proposed"]) is stable
     result = simulate(s, "integer", "proposed")
     x = result.trace.x
     if stable:
@@ -144,7 +144,8 @@ def test_linear_stability_prediction_matches_simulation(beta, stable):
 
 def test_matignon_margin_of_printed_table1_is_negative():
     s = load_scenario("table1")
-    assert matignon_margin(closed_loop_jacobian(s, form="printed"), 0.9) < 0
+    jac = closed_loop_jacobian(s.task("fractional"), s.controllers["proposed"], form="printed")
+    assert matignon_margin(jac, 0.9) < 0
 
 
 @pytest.mark.parametrize("argv,fragment", [
@@ -205,7 +206,7 @@ def test_argument_principle_agrees_with_matignon_for_a_common_order(scenario, ov
     of det(s^q I − J) in the right half-plane, so both criteria count the same modes."""
     s = load_scenario(scenario, overrides)
     q = 0.9
-    jac = closed_loop_jacobian(s, q=q)
+    jac = closed_loop_jacobian(s.task("fractional"), s.controllers["proposed"], q=q)
     eig = np.linalg.eigvals(jac)
     in_sector = int(np.sum(np.abs(np.angle(eig)) < q * np.pi / 2))
     if expected is not None:

@@ -5,8 +5,8 @@ import pytest
 import scipy.integrate
 import scipy.special
 
-from slfm_mujoco import exact
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.fractional import exact
 
 Z = np.linspace(0.0, 8.0, 41)
 

@@ -7,10 +7,10 @@ import pytest
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
-from slfm_mujoco import figures as F
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.trace import Trace
+from slfm_mujoco.outputs import figures as F
+from slfm_mujoco.sim.trace import Trace
 
 
 def synthetic_trace(n=200, duration=2.0, controller="proposed", plant="mujoco", phase=0.0,
@@ -268,7 +268,7 @@ def test_plant_overlay_without_common_span_still_draws():
 def test_beam_frequency_figure_structure():
     from types import SimpleNamespace
 
-    from slfm_mujoco.figures import beam_frequency_figure
+    from slfm_mujoco.outputs.figures import beam_frequency_figure
 
     n = (5, 10, 20)
     exact = np.array([18.5, 116.0])

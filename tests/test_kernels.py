@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from slfm_mujoco import kernels
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.fractional import kernels
 
 QS = [0.1, 0.5, 0.9, 1.0]
 

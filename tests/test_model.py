@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.model import build_model, model_path
-from slfm_mujoco.params import PlantParams
-from slfm_mujoco.plant import MujocoPlant
+from slfm_mujoco.plant.model import build_model, model_path
+from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+from slfm_mujoco.plant.params import PlantParams
 
 
 def _mass_matrix(model, data):

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.params import PlantParams
+from slfm_mujoco.plant.params import PlantParams
 
 
 @pytest.mark.parametrize("field", ["j_eq", "j_l", "k_s", "link_length"])

@@ -6,11 +6,11 @@ import pytest
 from scipy.integrate import cumulative_simpson, solve_ivp
 
 from slfm_mujoco.cli import main
-from slfm_mujoco.coordinates import joint_to_paper, paper_to_joint
-from slfm_mujoco.params import PlantParams
-from slfm_mujoco.plant import MujocoPlant
-from slfm_mujoco.reduced import exact_response, integer_model, state_matrices, zoh_matrices
-from slfm_mujoco.validate import linearize, multisine_torque, run_validation, simulate_open_loop
+from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
+from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.reduced import exact_response, integer_model, state_matrices, zoh_matrices
+from slfm_mujoco.sim.validate import linearize, multisine_torque, run_validation, simulate_open_loop
 
 X0 = np.array([0.2, 0.1, 0.15, 0.05])  # Table 1 initial state
 

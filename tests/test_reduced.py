@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from slfm_mujoco.caputo import caputo_solve
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.exact import mittag_leffler
-from slfm_mujoco.params import PlantParams
-from slfm_mujoco.reduced import fractional_model, integer_model
+from slfm_mujoco.fractional.caputo import caputo_solve
+from slfm_mujoco.fractional.exact import mittag_leffler
+from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.reduced import fractional_model, integer_model
 
 X0 = np.array([0.2, 0.1, 0.15, 0.05])
 

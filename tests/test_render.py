@@ -4,10 +4,10 @@ import imageio.v2 as imageio
 import numpy as np
 import pytest
 
-from slfm_mujoco import render as R
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.trace import Trace
+from slfm_mujoco.outputs import render as R
+from slfm_mujoco.sim.trace import Trace
 
 W, H = 160, 120  # small frames keep the software renderer fast
 
@@ -85,7 +85,7 @@ def test_buffer_grows_for_large_frames(trace):
 
 
 def test_beam_trace_renders_if_available():
-    pytest.importorskip("slfm_mujoco.beam")
+    pytest.importorskip("slfm_mujoco.plant.beam")
     beam = synthetic_trace(plant="beam", nq=4, segments=3)
     frame = R.render_frames(beam, [0.5], width=W, height=H)[0]
     assert frame.shape == (H, W, 3) and frame.std() > 10.0
@@ -177,6 +177,6 @@ def test_no_working_gl_backend_is_one_line_error(monkeypatch, trace):
 
 def test_unusable_user_gl_choice_is_named(monkeypatch):
     monkeypatch.setattr(R, "_chosen_backend", None)
-    monkeypatch.setattr(R, "_USER_GL", "wgl")
+    monkeypatch.setenv("MUJOCO_GL", "wgl")
     with pytest.raises(SlfmError, match="MUJOCO_GL='wgl' cannot render offscreen here"):
         R.create_gl_context(W, H)

@@ -9,9 +9,9 @@ import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
 from slfm_mujoco.reproduce import REPORT_FILE, SUMMARY_FILE, VIDEO_FILE, reproduce
-from slfm_mujoco.scenario import load_scenario
+from slfm_mujoco.sim.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
+from slfm_mujoco.sim.scenario import load_scenario
 
 SHORT = {"simulation.t_end": 0.3}
 """Overrides that make every run of a test a fraction of a second."""

@@ -2,9 +2,9 @@
 
 import pytest
 
-from slfm_mujoco.closed_loop import simulate
-from slfm_mujoco.commands.compare import compare
-from slfm_mujoco.scenario import load_scenario
+from slfm_mujoco.cli.compare import compare
+from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
 

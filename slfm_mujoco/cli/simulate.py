@@ -1,0 +1,74 @@
+"""``slfm simulate``: one closed-loop run; writes ``trace.npz`` and ``metrics.json``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from slfm_mujoco.cli.common import parse_assignments, print_json
+from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control.proposed import FORMS
+from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.sim.plants import PLANTS
+from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.sim.trace import METRICS_FILE, write_json
+
+DEFAULT_SCENARIO = "table1-tuned"
+
+
+def _fmt(value: float | None) -> str:
+    return "— (the run ended before 2 s)" if value is None else f"{value:.4f} rad"
+
+
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by ``simulate`` and ``compare``."""
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO,
+                   help=f"built-in name or PATH.toml (default {DEFAULT_SCENARIO})")
+    p.add_argument("--plant", choices=sorted(PLANTS), default="mujoco",
+                   help="mujoco (default), fractional, integer or beam")
+    p.add_argument("--segments", type=int, default=None,
+                   help="beam segments N for --plant beam (default 10)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. proposed.c=[10,40,40,40] or plant.k_s=5")
+    p.add_argument("--out", default=None, metavar="DIR", help="run directory to write")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_subcommand(sub: argparse._SubParsersAction) -> None:
+    """Register ``simulate``."""
+    p = sub.add_parser("simulate", help="run one controller on one plant", description=__doc__)
+    add_run_options(p)
+    p.add_argument("--controller", choices=sorted(CONTROLLERS), default="proposed")
+    p.add_argument("--form", choices=FORMS, default=None,
+                   help="proposed controller: corrected (default) or printed (as in the paper)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Exit 0 once the run is written, whatever its status; 2 for bad input.
+
+    A detected divergence or barrier breach is a result, reported in metrics.json.
+    """
+    scenario = load_scenario(args.scenario, parse_assignments(args.set))
+    options = {"form": args.form} if args.controller == "proposed" else {}
+    result = simulate(scenario, args.plant, args.controller, segments=args.segments,
+                      progress=not args.quiet, **options)
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{args.plant}-" \
+        f"{args.controller}"
+    result.trace.save(out)
+    write_json(out / METRICS_FILE, result.metrics)
+    if args.json:
+        print_json(result.metrics)
+    else:
+        m = result.metrics
+        print(f"{args.controller} on {args.plant}, scenario {scenario.name}: {m['status']} "
+              f"({m['message']})")
+        if m["rmse"] is not None:
+            print(f"  rmse {m['rmse']:.5f} rad, max |S1| {m['max_abs_error']:.4f} rad, "
+                  f"after 2 s {_fmt(m['max_abs_error_after_2s'])}")
+            print(f"  max |x3| after 2 s {_fmt(m['max_abs_tip_deflection_after_2s'])}, "
+                  f"peak |u| {m['peak_torque']:.3f} N·m, constraints "
+                  f"{'satisfied' if m['constraints_satisfied'] else 'NOT satisfied'}")
+        print(f"  wrote {out}/")
+    return 0

@@ -1,1 +1,0 @@
-"""One module per ``slfm`` subcommand; see :mod:`slfm_mujoco.cli`."""

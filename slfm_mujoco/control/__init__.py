@@ -1,0 +1,15 @@
+"""Controllers behind one interface, and the registry that feeds the CLI and the tests."""
+
+from slfm_mujoco.control.base import Controller
+from slfm_mujoco.control.dsc import DscController
+from slfm_mujoco.control.proposed import ProposedController
+from slfm_mujoco.control.smc import SmcController
+
+CONTROLLERS: dict[str, type[Controller]] = {
+    "proposed": ProposedController,
+    "dsc": DscController,
+    "smc": SmcController,
+}
+"""Controller classes by name (``--controller``)."""
+
+__all__ = ["CONTROLLERS", "Controller", "DscController", "ProposedController", "SmcController"]

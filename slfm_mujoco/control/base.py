@@ -1,0 +1,106 @@
+"""The controller interface.
+
+A controller is built from a :class:`Task` (what it knows of the plant, what it must track,
+its clock) and its gain table, reset to the initial time and measured state, and then
+called once per control period: :meth:`Controller.update` returns the torque u(t_n) [N·m]
+from the measured state x(t_n) and advances the controller's own states to t_{n+1}. The
+signals of the last update (tracking errors, adaptive weights, ...) are in
+:attr:`Controller.signals` for logging; each is an array of fixed shape.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from slfm_mujoco.control.reference import Constraints, Reference
+from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.plant.params import PlantParams
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """What a controller is given: its plant model, the target, and its clock."""
+
+    plant: PlantParams
+    """The plant parameters the controller's model uses."""
+    reference: Reference
+    constraints: Constraints
+    control_period: float
+    """Update period [s]."""
+    t_end: float
+    """Run length [s] (sizes the fractional memory)."""
+    method: str = "fast"
+    """Fractional stepping of the controller's own states: ``fast`` or ``full``."""
+    plant_order: float = 1.0
+    """Caputo order of the plant the controller runs on (1 for MuJoCo); a gain table may
+    ask for it with ``q = "plant"``."""
+
+    @property
+    def n_control(self) -> int:
+        """Number of control updates in the run."""
+        return int(math.floor(self.t_end / self.control_period + 1e-9))
+
+
+class Controller(abc.ABC):
+    """Base class: ``reset(t0, x0)``, ``update(t, x) -> u``, ``signals``, ``barrier()``."""
+
+    name: ClassVar[str]
+    gains_type: ClassVar[type]
+
+    def __init__(self, task: Task, table: dict[str, Any] | None = None,
+                 **options: Any) -> None:
+        self.task = task
+        table = dict(table or {})
+        if table.get("q") == "plant":
+            table["q"] = task.plant_order
+        self.gains = parse_gains(self.gains_type, self.name, table, options)
+        self.signals: dict[str, np.ndarray] = {}
+
+    @abc.abstractmethod
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """Initialize the controller's states at time t0 [s] for the measured state x0."""
+
+    @abc.abstractmethod
+    def update(self, t: float, x: np.ndarray) -> float:
+        """Torque u(t) [N·m] for the measured x(t); advance internal states one period."""
+
+    def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(k_b, v) of the last update for barrier monitoring, or None without a barrier."""
+        return None
+
+
+def parse_gains(cls: type, section: str, table: dict[str, Any], options: dict[str, Any]) -> Any:
+    """Build the gains dataclass ``cls`` from a scenario table plus keyword options."""
+    merged = {**table, **{k: v for k, v in options.items() if v is not None}}
+    known = {f.name for f in dataclasses.fields(cls)}
+    for key in merged:
+        if key not in known:
+            raise ParameterError(f"unknown key {section}.{key}; known: {', '.join(sorted(known))}")
+    try:
+        return cls(**merged)
+    except TypeError as exc:
+        raise ParameterError(f"bad [{section}] table: {exc}") from None
+
+
+def positive_vector(name: str, values: Any, n: int) -> tuple[float, ...]:
+    """Validate n finite values > 0 (a scalar is broadcast); one-line error otherwise."""
+    arr = np.atleast_1d(np.asarray(values, dtype=float)) if _numeric(values) else None
+    if arr is None or arr.ndim != 1 or arr.size not in (1, n):
+        raise ParameterError(f"{name} must be {n} numbers > 0, got {values!r}")
+    arr = np.broadcast_to(arr, (n,))
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ParameterError(f"{name} must be {n} numbers > 0, got {arr.tolist()}")
+    return tuple(float(a) for a in arr)
+
+
+def _numeric(values: Any) -> bool:
+    try:
+        np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True

@@ -1,0 +1,83 @@
+"""Dynamic surface control (DSC) baseline.
+
+Textbook DSC of Swaroop, Hedrick, Yip and Gerdes, "Dynamic surface control for a class of
+nonlinear systems", IEEE TAC 45(10), 2000: backstepping in which each virtual control
+z_i passes a first-order filter τ_j ẋ_{j,d} + x_{j,d} = z_{j−1} instead of being
+differentiated. It is given the same plant knowledge as the corrected proposed design
+(gains b = (1, −K_s/J_l, 1, −ω3) and the drift f4 of eq. 8), and no adaptation or barrier,
+so the comparison isolates what the BLF, the RBF networks and the fractional filters add::
+
+    S_1 = x1 − y_d,  z_1 = (−c1 S_1 + ẏ_d)/b_1
+    S_i = x_i − x_{i,d},  z_i = (−c_i S_i + ẋ_{i,d} − f̂_i)/b_i,  ẋ_{i,d} = (z_{i−1} − x_{i,d})/τ_i
+    u = z_4
+
+Filters start at x_{j,d}(0) = z_{j−1}(0), the usual choice (zero initial filter error).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from slfm_mujoco.control.base import Controller, positive_vector
+from slfm_mujoco.fractional.caputo import CaputoStepper
+
+
+@dataclasses.dataclass(frozen=True)
+class DscGains:
+    """Gains of the DSC baseline."""
+
+    c: tuple[float, float, float, float] = (150.0, 15.0, 20.0, 40.0)
+    """c_i > 0 [1/s] (Table 2 values for DSC)."""
+    filter_tau: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    """τ_2..τ_4, filter time constants [s]."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "c", positive_vector("dsc.c", self.c, 4))
+        object.__setattr__(self, "filter_tau",
+                           positive_vector("dsc.filter_tau", self.filter_tau, 3))
+
+
+class DscController(Controller):
+    """DSC with first-order filters; integer order."""
+
+    name = "dsc"
+    gains_type = DscGains
+
+    def __init__(self, task, table=None, **options) -> None:
+        super().__init__(task, table, **options)
+        p = task.plant
+        self.b = np.array([1.0, -p.link_gain, 1.0, -p.omega3])
+        self.c = np.asarray(self.gains.c)
+        self.tau = np.asarray(self.gains.filter_tau)
+
+    def _evaluate(self, t: float, x: np.ndarray, x_d_tail: np.ndarray):
+        p, ref = self.task.plant, self.task.reference
+        x_d = np.concatenate(([float(ref.value(t))], x_d_tail))
+        z = np.empty(4)
+        S = x - x_d
+        dx_d = np.zeros(4)
+        dx_d[0] = float(ref.value(t, 1))
+        drift = np.array([0.0, 0.0, 0.0, p.f4(x)])
+        for i in range(4):
+            if i > 0:
+                dx_d[i] = (z[i - 1] - x_d[i]) / self.tau[i - 1]
+            z[i] = (-self.c[i] * S[i] + dx_d[i] - drift[i]) / self.b[i]
+        return z, dx_d[1:], {"S": S, "x_d": x_d, "z": z}
+
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """Filters start at x_{j,d}(0) = z_{j−1}(0), found level by level."""
+        x0 = np.asarray(x0, dtype=float)
+        tail = np.zeros(3)
+        for j in range(3):
+            z, _, _ = self._evaluate(t0, x0, tail)
+            tail[j] = z[j]
+        self.stepper = CaputoStepper(None, t0, tail, 1.0, self.task.control_period, method="full")
+        self.signals = {}
+
+    def update(self, t: float, x: np.ndarray) -> float:
+        """U = z_4; the filters advance one control period."""
+        z, d_tail, self.signals = self._evaluate(t, x, self.stepper.y)
+        self.stepper.advance(d_tail)
+        return float(z[3])

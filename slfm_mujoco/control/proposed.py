@@ -1,0 +1,233 @@
+"""The paper's controller, in two forms (Section 3, eqs. 17-42).
+
+Fractional-order command-filtered adaptive RBF backstepping with barrier Lyapunov functions.
+
+Notation as in the paper (EQUATIONS.md §3); i = 1..4 is the backstepping step:
+
+==============  =========================  ==============================================
+symbol          name                       meaning
+==============  =========================  ==============================================
+x_{i,d}         ``x_d[i]``                 command (x_{1,d} = y_d; x_{j,d} = φ_{j,1})
+S_i             ``S[i]``                   tracking error x_i − x_{i,d} (eq. 18)
+r_i             ``r[i]``                   compensating signal
+v_i             ``v[i]``                   compensated error S_i − r_i
+k_bi            ``kb[i]``                  barrier bound, |v_i| < k_bi
+z_i             ``z[i]``                   virtual control, input of filter i+1
+Λ_i, Ŵ_i        ``Lambda[i]``, ``W[i]``    adaptive robust gain and RBF weights (ι,)
+b_i             ``b[i]``                   gain of x_{i+1} (of u for i = 4) in D^q x_i
+f̂_i             ``known_drift``            the part of D^q x_i that the design cancels
+==============  =========================  ==============================================
+
+Both forms use one algorithm, for i = 1..4 with S_0 = r_0 = 0 (see DESIGN.md):
+
+    z_i = (1/b_i) [−c_i S_i − ρ_i S_{i−1}/b_{i−1} − S_i/(2(k_bi² − v_i²))
+                   − Λ_i tanh(v_i/ϖ) − Ŵ_iᵀ Φ + D^q x_{i,d} − f̂_i]        (u = z_4)
+    D^q r_i = −c_i r_i − ρ_i r_{i−1}/b_{i−1} − r_i/(2(k_bi² − v_i²))
+              + b_i r_{i+1} + b_i (x_{i+1,d} − z_i)                       (last two: i < 4)
+    D^q Λ_i = γ_i v_i/(k_bi² − v_i²) tanh(v_i/ϖ) − τ_i Λ_i
+    D^q Ŵ_i = Γ_i v_i/(k_bi² − v_i²) Φ − σ_i Ŵ_i
+
+- ``printed``: b = (1, 1, 1, +ω3) and f̂ = 0, eqs. 23-42 exactly as the paper has them.
+- ``corrected``: b = (1, −K_s/J_l, 1, −ω3) and f̂_4 = ω1(x2 − x4) − ω4 x3, the gains and
+  drift of the physical plant (eq. 8); the RBF networks and Λ_i are left the disturbances
+  and any model error.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from slfm_mujoco.checks import check_finite, check_positive
+from slfm_mujoco.control.base import Controller, positive_vector
+from slfm_mujoco.control.rbf import rbf_vector
+from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.fractional.caputo import CaputoStepper
+
+FORMS = ("corrected", "printed")
+FILTER_INITS = ("z", "state")
+
+
+@dataclasses.dataclass(frozen=True)
+class ProposedGains:
+    """Gains of the proposed controller (Table 1 names)."""
+
+    c: tuple[float, float, float, float] = (400.0, 15.0, 20.0, 30.0)
+    """c_i > 0, error feedback [1/s^q]."""
+    xi: float = 0.8
+    """ξ, command-filter damping (eq. 17)."""
+    beta: tuple[float, float, float] = (30.0, 30.0, 6.0)
+    """β_1..β_3, command-filter bandwidths [1/s^q] for x_{2,d}, x_{3,d}, x_{4,d}."""
+    sigma: tuple[float, float, float, float] = (0.1, 0.1, 0.1, 0.1)
+    """σ_i, leakage of Ŵ_i."""
+    Gamma: tuple[float, float, float, float] = (30.2, 30.2, 30.2, 30.2)  # noqa: N815
+    """Γ_i, adaptation gain of Ŵ_i."""
+    gamma: tuple[float, float, float, float] = (0.1, 0.1, 0.1, 0.1)
+    """γ_i, adaptation gain of Λ_i."""
+    tau: tuple[float, float, float, float] = (0.03, 0.03, 0.03, 0.03)
+    """τ_i, leakage of Λ_i."""
+    eta: float = 1.5
+    """η, RBF width (φ = exp(−‖X − μ‖²/η²))."""
+    centers: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    """Node j has all 8 input components equal to centers[j]."""
+    Lambda0: tuple[float, float, float, float] = (0.5, 0.2, 0.1, 0.1)  # noqa: N815
+    """Λ_i(0)."""
+    W0: tuple[float, float, float, float] = (0.1, 0.2, 0.3, 0.4)  # noqa: N815
+    """Ŵ_i(0) = W0[i]·1."""
+    varpi: float = 0.1
+    """ϖ inside tanh(v_i/ϖ); not given by the paper (DESIGN.md)."""
+    q: float = 0.9
+    """Order of the controller's fractional states and of D^q y_d; ``"plant"`` in a
+    scenario means the order of the plant it runs on (1 for MuJoCo)."""
+    form: str = "corrected"
+    """``corrected`` or ``printed``."""
+    filter_init: str = "z"
+    """Command-filter start: ``z`` (φ_{j,1}(0) = z_{j−1}(0), eq. 17) or ``state``
+    (φ_{j,1}(0) = x_j(0))."""
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "c", positive_vector("proposed.c", self.c, 4))
+        set_(self, "beta", positive_vector("proposed.beta", self.beta, 3))
+        for name in ("sigma", "Gamma", "gamma", "tau"):
+            set_(self, name, positive_vector(f"proposed.{name}", getattr(self, name), 4))
+        for name in ("xi", "eta", "varpi"):
+            set_(self, name, check_positive(f"proposed.{name}", getattr(self, name)))
+        set_(self, "Lambda0", tuple(check_finite("proposed.Lambda0", v) for v in self.Lambda0))
+        set_(self, "W0", tuple(check_finite("proposed.W0", v) for v in self.W0))
+        set_(self, "centers", tuple(check_finite("proposed.centers", v) for v in self.centers))
+        if len(self.Lambda0) != 4 or len(self.W0) != 4 or len(self.centers) < 1:
+            raise ParameterError("proposed.Lambda0 and proposed.W0 need 4 values, "
+                                 "proposed.centers at least 1")
+        if not 0 < self.q <= 1:
+            raise ParameterError(f"proposed.q must be in (0, 1], got {self.q:g}")
+        if self.form not in FORMS:
+            raise ParameterError(f"proposed.form must be one of {', '.join(FORMS)}, "
+                                 f"got {self.form!r}")
+        if self.filter_init not in FILTER_INITS:
+            raise ParameterError(f"proposed.filter_init must be one of "
+                                 f"{', '.join(FILTER_INITS)}, got {self.filter_init!r}")
+
+
+# Layout of the packed fractional state vector.
+_PHI = slice(0, 6)      # (φ_{j,1}, φ_{j,2}) for j = 2, 3, 4
+_R = slice(6, 10)       # r_1..r_4
+_LAM = slice(10, 14)    # Λ_1..Λ_4
+
+
+class ProposedController(Controller):
+    """The proposed design; see the module docstring for the equations."""
+
+    name = "proposed"
+    gains_type = ProposedGains
+
+    def __init__(self, task, table=None, **options) -> None:
+        super().__init__(task, table, **options)
+        g, p = self.gains, task.plant
+        self.n_nodes = len(g.centers)
+        self.centers = np.repeat(np.asarray(g.centers)[:, None], 8, axis=1)  # (ι, 8)
+        if g.form == "corrected":
+            self.b = np.array([1.0, -p.link_gain, 1.0, -p.omega3])
+            self._drift = (0.0, 0.0, 0.0, 1.0)  # cancel f4 only
+        else:
+            self.b = np.array([1.0, 1.0, 1.0, p.omega3])
+            self._drift = (0.0, 0.0, 0.0, 0.0)
+        self.c = np.asarray(g.c)
+        self.beta = np.asarray(g.beta)
+        self._gamma, self._tau = np.asarray(g.gamma), np.asarray(g.tau)
+        self._Gamma, self._sigma = np.asarray(g.Gamma)[:, None], np.asarray(g.sigma)[:, None]
+        self._kc_mean = np.asarray(task.constraints.mean)
+        self._kc_amp = np.asarray(task.constraints.amplitude)
+        self.n_states = 14 + 4 * self.n_nodes
+        self.stepper: CaputoStepper | None = None
+
+    def known_drift(self, x: np.ndarray) -> np.ndarray:
+        """f̂_i(x) [(4,)]: f4 = ω1(x2 − x4) − ω4 x3 in the corrected form, zero when printed."""
+        return np.array([0.0, 0.0, 0.0, self._drift[3] * self.task.plant.f4(x)])
+
+    def evaluate(self, t: float, x: np.ndarray, state: np.ndarray):
+        """Torque u, D^q of the packed state, and the signals at (t, x, state).
+
+        Pure: it reads the gains and the reference only, so linear stability can
+        differentiate the closed loop through it.
+        """
+        g = self.gains
+        phi = state[_PHI].reshape(3, 2)
+        r = state[_R]
+        lam = state[_LAM]
+        w = state[14:].reshape(4, self.n_nodes)
+        y_d, dq_yd = self._reference(t)
+        x_d = np.concatenate(([y_d], phi[:, 0]))
+        dq_xd = np.concatenate(([dq_yd], self.beta * phi[:, 1]))
+        S = x - x_d
+        v = S - r
+        kc = self._kc_mean + self._kc_amp * math.sin(self.task.constraints.frequency * t)
+        kb = kc - np.abs(x_d + r)
+        barrier = kb**2 - v**2
+        features = rbf_vector(np.concatenate((x, v)), self.centers, g.eta)  # (ι,)
+        tanh = np.tanh(v / g.varpi)
+        rho = barrier[1:] / barrier[:-1]  # ρ_2..ρ_4
+        coupling_s = np.concatenate(([0.0], rho * S[:-1] / self.b[:-1]))
+        coupling_r = np.concatenate(([0.0], rho * r[:-1] / self.b[:-1]))
+        z = (-self.c * S - coupling_s - S / (2 * barrier) - lam * tanh - w @ features
+             + dq_xd - self.known_drift(x)) / self.b
+        d_r = -self.c * r - coupling_r - r / (2 * barrier)
+        d_r[:3] += self.b[:3] * (r[1:] + x_d[1:] - z[:3])
+        d_phi = np.empty((3, 2))
+        d_phi[:, 0] = self.beta * phi[:, 1]
+        d_phi[:, 1] = -2 * g.xi * self.beta * phi[:, 1] - self.beta * (phi[:, 0] - z[:3])
+        weight = v / barrier
+        d_lam = self._gamma * weight * tanh - self._tau * lam
+        d_w = self._Gamma * weight[:, None] * features - self._sigma * w
+        deriv = np.concatenate((d_phi.ravel(), d_r, d_lam, d_w.ravel()))
+        signals = {"S": S, "v": v, "r": r.copy(), "kb": kb, "Lambda": lam.copy(),
+                   "W_norm": np.sqrt(np.einsum("ij,ij->i", w, w)), "x_d": x_d, "z": z}
+        return z[3], deriv, signals
+
+    def _reference(self, t: float) -> tuple[float, float]:
+        """(y_d, D^q y_d) at t, from the table made at reset when t is on the control grid."""
+        k = int(round((t - self._t0) / self.task.control_period))
+        if 0 <= k < self._ref.shape[1] and abs(self._grid[k] - t) <= 1e-9:
+            return self._ref[0, k], self._ref[1, k]
+        ref = self.task.reference
+        return float(ref.value(t)), float(ref.caputo(t, self.gains.q))
+
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """Start at Λ(0), Ŵ(0) of the gains, r(0) = 0, filters per ``filter_init``.
+
+        ``z``: φ_{j,1}(0) = z_{j−1}(0) (eq. 17). z_{j−1} depends on x_{j−1,d}, so the
+        values are found by one sweep per filter, each fixing the next level of the chain
+        (the RBF input v makes this a fixed point; four sweeps suffice in practice).
+        ``state``: φ_{j,1}(0) = x_j(0), so S_j(0) = 0 for j ≥ 2.
+        """
+        g, task, ref = self.gains, self.task, self.task.reference
+        self._t0 = t0
+        self._grid = t0 + task.control_period * np.arange(task.n_control + 2)
+        self._ref = np.stack([ref.value(self._grid), ref.caputo(self._grid, g.q)])
+        state = np.zeros(self.n_states)
+        state[_LAM] = g.Lambda0
+        state[14:] = np.repeat(np.asarray(g.W0), self.n_nodes)
+        x0 = np.asarray(x0, dtype=float)
+        if g.filter_init == "state":
+            state[0:6:2] = x0[1:]
+        else:
+            for _ in range(4):
+                _, _, signals = self.evaluate(t0, x0, state)
+                state[0:6:2] = signals["z"][:3]
+        self.stepper = CaputoStepper(None, t0, state, g.q, task.control_period,
+                                     method=task.method,
+                                     t_end=t0 + task.t_end + 2 * task.control_period)
+        self.signals = {}
+
+    def update(self, t: float, x: np.ndarray) -> float:
+        """u(t) (eq. 41) from x(t); advance filters, r, Λ, Ŵ by one control period."""
+        u, deriv, self.signals = self.evaluate(t, x, self.stepper.y)
+        self.stepper.advance(deriv)
+        return float(u)
+
+    def barrier(self) -> tuple[np.ndarray, np.ndarray]:
+        """(k_b, v) of the last update."""
+        return self.signals["kb"], self.signals["v"]
+

@@ -1,0 +1,121 @@
+"""The MJCF model: find it, and compile it with any plant parameter overridden.
+
+``models/slfm.xml`` holds the Table 1 values as data; :func:`build_spec` edits a
+``mujoco.MjSpec`` of it so that a user can change K_s (or any field of
+:class:`~slfm_mujoco.plant.params.PlantParams`) without touching XML.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+
+from slfm_mujoco.checks import check_positive
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.params import PlantParams
+
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+"""Integrator names accepted by :func:`build_model` (lower case)."""
+
+DEFAULT_TIMESTEP = 1e-4
+"""Default physics step [s]; see models/README.md for the choice."""
+
+DEFAULT_INTEGRATOR = "rk4"
+
+
+def model_path(name: str = "scene.xml") -> Path:
+    """Return the path of a packaged model file, or raise if it cannot be found.
+
+    Looks in ``slfm_mujoco/models`` (installed wheel) and then in the source tree's
+    top-level ``models/`` (editable install or checkout).
+    """
+    package = Path(__file__).resolve().parent.parent
+    for folder in (package / "models", package.parent / "models"):
+        candidate = folder / name
+        if candidate.is_file():
+            return candidate
+    searched = f"{package / 'models'} or {package.parent / 'models'}"
+    raise SlfmError(f"model file {name!r} not found in {searched}")
+
+
+def load_spec(path: str | Path | None = None) -> mujoco.MjSpec:
+    """Parse an MJCF file into an MjSpec, with a one-line error for a missing or bad file."""
+    path = Path(path) if path is not None else model_path()
+    if not path.is_file():
+        raise SlfmError(f"model path {str(path)!r} does not exist or is not a file")
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except Exception as exc:  # MuJoCo raises ValueError with a multi-line message
+        first = " ".join(str(exc).split()) or type(exc).__name__
+        raise SlfmError(f"cannot parse MJCF {str(path)!r}: {first}") from None
+
+
+def apply_params(spec: mujoco.MjSpec, params: PlantParams) -> mujoco.MjSpec:
+    """Write the plant parameters into a spec of the lumped model (in place, returned).
+
+    The link is a uniform rod of length L: mass 3 J_l/L², centre of mass at L/2, inertia
+    about its centre J_l/4, so that its inertia about the hub axis is exactly J_l.
+    """
+    hub_joint, link_joint = spec.joint("hub"), spec.joint("link")
+    hub, link, tip = spec.body("hub"), spec.body("link"), spec.site("tip")
+    if None in (hub_joint, link_joint, hub, link, tip):
+        raise SlfmError(
+            "MJCF model must name joints 'hub' and 'link', bodies 'hub' and 'link', site 'tip'"
+        )
+    hub_joint.damping = [params.b_eq, 0.0, 0.0]
+    link_joint.stiffness = [params.k_s, 0.0, 0.0]
+    link_joint.damping = [0.0, 0.0, 0.0]
+    hub.inertia = [params.j_eq / 2, params.j_eq / 2, params.j_eq]
+    length = params.link_length
+    izz_centre = params.j_l / 4.0
+    link.mass = 3.0 * params.j_l / length**2
+    link.ipos = [length / 2, 0.0, 0.0]
+    link.inertia = [izz_centre / 100.0, izz_centre, izz_centre]
+    tip.pos = [length, 0.0, 0.0]
+    for name, half, pos in (("link_bar", length / 2, length / 2), ("tip_mass", None, length)):
+        geom = spec.geom(name)
+        if geom is None:
+            continue
+        if half is not None:
+            geom.size = [half, geom.size[1], geom.size[2]]
+        geom.pos = [pos, 0.0, 0.0]
+    return spec
+
+
+def build_spec(
+    params: PlantParams | None = None,
+    timestep: float = DEFAULT_TIMESTEP,
+    integrator: str = DEFAULT_INTEGRATOR,
+    path: str | Path | None = None,
+) -> mujoco.MjSpec:
+    """Return the scene's MjSpec with parameters, time step [s] and integrator applied."""
+    params = params if params is not None else PlantParams()
+    timestep = check_positive("timestep", timestep)
+    key = str(integrator).lower()
+    if key not in INTEGRATORS:
+        raise SlfmError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    spec = apply_params(load_spec(path), params)
+    spec.option.timestep = timestep
+    spec.option.integrator = INTEGRATORS[key]
+    return spec
+
+
+def build_model(
+    params: PlantParams | None = None,
+    timestep: float = DEFAULT_TIMESTEP,
+    integrator: str = DEFAULT_INTEGRATOR,
+    path: str | Path | None = None,
+) -> mujoco.MjModel:
+    """Compile the scene with parameters, time step [s] and integrator applied."""
+    spec = build_spec(params, timestep, integrator, path)
+    try:
+        return spec.compile()
+    except Exception as exc:
+        first = " ".join(str(exc).split()) or type(exc).__name__
+        raise SlfmError(f"cannot compile MJCF: {first}") from None

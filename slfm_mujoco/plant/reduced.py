@@ -1,0 +1,124 @@
+"""Reduced analytical models of the SLFM in the paper's coordinates x (eqs. 8-9).
+
+Integer order (eq. 8, exact consequence of Lagrange's equations, eq. 6)::
+
+    ẋ1 = x2
+    ẋ2 = −(K_s/J_l) x3                       (= (ω2 − ω4) x3)
+    ẋ3 = x4
+    ẋ4 = ω1 (x2 − x4) − ω4 x3 − ω3 u
+
+Fractional order (eq. 9 with the physically correct right-hand side), Caputo order q::
+
+    D^q x = A x + B u + d(t)
+
+Eq. 9 as printed writes the x2 row as x3 + f2(x3) with f2 = (ω2 − ω4 − 1) x3, which sums
+to the same −(K_s/J_l) x3, but writes +ω3 u in the x4 row: the printed sign of u
+contradicts eq. 6 and is not used here (see slfm_mujoco/DESIGN.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy.linalg import expm
+
+from slfm_mujoco.checks import check_positive
+from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.plant.params import PlantParams
+
+Disturbance = Callable[[float], np.ndarray]
+"""d(t) -> (d1, d2, d3, d4), added to D^q x (eq. 9)."""
+
+
+def state_matrices(params: PlantParams) -> tuple[np.ndarray, np.ndarray]:
+    """Return (A (4, 4), B (4,)) of ẋ = A x + B u in paper coordinates (eq. 8)."""
+    p = params
+    a = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, p.omega2 - p.omega4, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            p.drift_row,
+        ]
+    )
+    b = np.array([0.0, 0.0, 0.0, -p.omega3])
+    return a, b
+
+
+def table1_disturbance(t: float) -> np.ndarray:
+    """Table 1 disturbances (0.05 sin πt, 0.03 cos πt, 0.02 sin t, 0.01 cos t)."""
+    return np.array(
+        [0.05 * np.sin(np.pi * t), 0.03 * np.cos(np.pi * t), 0.02 * np.sin(t), 0.01 * np.cos(t)]
+    )
+
+
+class ReducedModel:
+    """D^q x = A x + B u + d(t): integer order for q = 1, Caputo order q otherwise.
+
+    Args:
+        params: Plant parameters.
+        q: Order of the Caputo derivative, 0 < q <= 1 (1 gives eq. 8).
+        disturbance: Optional d(t) [(4,)], added to the right-hand side (eq. 9).
+    """
+
+    def __init__(
+        self, params: PlantParams | None = None, q: float = 1.0,
+        disturbance: Disturbance | None = None,
+    ) -> None:
+        self.params = params if params is not None else PlantParams()
+        q = check_positive("q", q)
+        if q > 1.0:
+            raise ParameterError(f"q must be in (0, 1], got {q:g}")
+        self.q = q
+        self.disturbance = disturbance
+        self.a, self.b = state_matrices(self.params)
+
+    def dynamics(self, t: float, x: np.ndarray, u: float) -> np.ndarray:
+        """Right-hand side f(t, x, u) of D^q x = f [(4,)], usable by ``solve_ivp`` for q = 1."""
+        dx = self.a @ x + self.b * u
+        if self.disturbance is not None:
+            dx = dx + self.disturbance(t)
+        return dx
+
+
+def integer_model(params: PlantParams | None = None,
+                  disturbance: Disturbance | None = None) -> ReducedModel:
+    """The integer-order reduced model (eq. 8)."""
+    return ReducedModel(params, 1.0, disturbance)
+
+
+def fractional_model(params: PlantParams | None = None, q: float = 0.9,
+                     disturbance: Disturbance | None = None) -> ReducedModel:
+    """The fractional-order reduced model (eq. 9, corrected), default q = 0.9 (Table 1)."""
+    return ReducedModel(params, q, disturbance)
+
+
+def van_loan(a: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(e^{A dt}, ∫_0^dt e^{A s} ds), both from one exponential of [[A, I], [0, 0]] dt."""
+    n = a.shape[0]
+    aug = np.zeros((2 * n, 2 * n))
+    aug[:n, :n], aug[:n, n:] = a, np.eye(n)
+    e = expm(aug * check_positive("dt", dt))
+    return e[:n, :n], e[:n, n:]
+
+
+def zoh_matrices(params: PlantParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretization with torque held over each step: x⁺ = Φ x + Γ u.
+
+    Φ = e^{A dt}, Γ = ∫_0^dt e^{A s} ds B (:func:`van_loan`).
+    """
+    a, b = state_matrices(params)
+    phi, integral = van_loan(a, dt)
+    return phi, integral @ b
+
+
+def exact_response(params: PlantParams, x0: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+    """Exact states (4, n+1) at t_k = k dt under torques u[k] held on [t_k, t_{k+1})."""
+    phi, gamma = zoh_matrices(params, dt)
+    u = np.asarray(u, dtype=float)
+    x = np.empty((4, u.size + 1))
+    x[:, 0] = x0
+    for k, uk in enumerate(u):
+        x[:, k + 1] = phi @ x[:, k] + gamma * uk
+    return x

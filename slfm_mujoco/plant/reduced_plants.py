@@ -1,0 +1,122 @@
+"""The reduced models as plants of the closed loop, stepped like MuJoCo.
+
+Every plant offers the interface of :class:`~slfm_mujoco.plant.mujoco_plant.MujocoPlant`:
+``timestep``, ``time``, ``reset(x0)``, ``set_torque(u)``,
+``set_disturbance(d)``, ``step(n)``, ``x``, ``qpos``, ``warnings()``.
+
+Disturbances d(t) = (d1, d2, d3, d4) of eq. 9 are held over each control period. The
+reduced plants add all four to D^q x. On the MuJoCo plants only d2 and d4 have a physical
+meaning (accelerations, applied as joint forces M q̈_d); d1 and d3 would add velocity to a
+kinematic identity (ẋ1 = x2, ẋ3 = x4), so MuJoCo does not apply them (DESIGN.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slfm_mujoco.checks import check_positive
+from slfm_mujoco.fractional.caputo import CaputoStepper
+from slfm_mujoco.plant.coordinates import paper_to_joint
+from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.reduced import state_matrices, van_loan
+
+
+class IntegerPlant:
+    """The integer-order reduced model (eq. 8), stepped exactly.
+
+    x⁺ = e^{A h} x + Γ (B u + d), Γ = ∫_0^h e^{As} ds: exact for the torque and the
+    disturbance held as they were set (the closed loop sets both once per control period).
+    """
+
+    def __init__(self, params: PlantParams, timestep: float) -> None:
+        self.params = params
+        self._dt = check_positive("timestep", timestep)
+        a, self._b = state_matrices(params)
+        self._phi, self._gamma = van_loan(a, self._dt)
+        self._d = np.zeros(4)
+        self.reset()
+
+    timestep = property(lambda self: self._dt, doc="Step [s].")
+    time = property(lambda self: self._t, doc="Time [s].")
+    x = property(lambda self: self._x.copy(), doc="State (x1, x2, x3, x4), a copy.")
+    qpos = property(lambda self: paper_to_joint(self._x)[:2], doc="(θ, α) [rad].")
+
+    def reset(self, x0: np.ndarray | None = None, time: float = 0.0) -> None:
+        """Reset to x0 (zeros by default) at ``time``."""
+        self._x = np.zeros(4) if x0 is None else np.array(x0, dtype=float)
+        self._t = time
+        self._u = 0.0
+
+    def set_torque(self, u: float) -> None:
+        """Hold u [N·m]."""
+        self._u = float(u)
+
+    def set_disturbance(self, d: np.ndarray) -> None:
+        """Hold d = (d1, d2, d3, d4) added to ẋ."""
+        self._d = np.asarray(d, dtype=float)
+
+    def step(self, n: int = 1) -> None:
+        """Advance n steps."""
+        forcing = self._gamma @ (self._b * self._u + self._d)
+        for _ in range(n):
+            self._x = self._phi @ self._x + forcing
+        self._t += n * self._dt
+
+    def warnings(self) -> int:
+        """No solver warnings exist here."""
+        return 0
+
+
+class FractionalPlant:
+    """The fractional-order reduced model D^q x = A x + B u + d (eq. 9, corrected).
+
+    Stepped by the fractional core's PECE method
+    (:class:`~slfm_mujoco.fractional.caputo.CaputoStepper`) at the physics step, with u and
+    d held between updates.
+    """
+
+    def __init__(self, params: PlantParams, q: float, timestep: float, t_end: float,
+                 method: str = "fast") -> None:
+        self.params = params
+        self.q = q
+        self._dt = check_positive("timestep", timestep)
+        self._a, self._b = state_matrices(params)
+        self._t_end = t_end
+        self._method = method
+        self._forcing = np.zeros(4)
+        self.reset()
+
+    timestep = property(lambda self: self._dt, doc="Step [s].")
+    time = property(lambda self: self._stepper.t, doc="Time [s].")
+    x = property(lambda self: self._stepper.y, doc="State (x1, x2, x3, x4), a copy.")
+    qpos = property(lambda self: paper_to_joint(self._stepper.y)[:2], doc="(θ, α) [rad].")
+
+    def _rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        return self._a @ x + self._forcing
+
+    def reset(self, x0: np.ndarray | None = None, time: float = 0.0) -> None:
+        """Reset to x0 (zeros by default) at ``time``; the memory starts there."""
+        x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
+        self._u, self._d = 0.0, np.zeros(4)
+        self._forcing = np.zeros(4)
+        self._stepper = CaputoStepper(self._rhs, time, x0, self.q, self._dt, method=self._method,
+                                      t_end=time + self._t_end + 2 * self._dt)
+
+    def set_torque(self, u: float) -> None:
+        """Hold u [N·m]."""
+        self._u = float(u)
+        self._forcing = self._b * self._u + self._d
+
+    def set_disturbance(self, d: np.ndarray) -> None:
+        """Hold d = (d1, d2, d3, d4) added to D^q x."""
+        self._d = np.asarray(d, dtype=float)
+        self._forcing = self._b * self._u + self._d
+
+    def step(self, n: int = 1) -> None:
+        """Advance n steps."""
+        for _ in range(n):
+            self._stepper.step()
+
+    def warnings(self) -> int:
+        """No solver warnings exist here."""
+        return 0

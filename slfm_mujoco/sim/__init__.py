@@ -1,0 +1,1 @@
+"""Runs: scenarios, the plant registry, the one closed loop, metrics, the trace, comparisons."""

@@ -1,0 +1,155 @@
+"""The closed loop: a controller computes the torque each control period, a plant steps.
+
+Two clocks (STYLE.md): the physics step ``simulation.dt`` and the control period, an
+integer multiple; the torque is held between updates. Each update is monitored: a
+non-finite signal, or a state or torque beyond :data:`DIVERGENCE_LIMIT`, stops the run as
+``diverged``; |v_i| ≥ k_bi or k_bi ≤ 0 stops it as ``barrier_breach``. The trace is kept
+up to that point and holds only finite numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.reduced import table1_disturbance
+from slfm_mujoco.sim.metrics import compute_metrics
+from slfm_mujoco.sim.plants import make_plant
+from slfm_mujoco.sim.progress import Progress
+from slfm_mujoco.sim.scenario import Scenario
+from slfm_mujoco.sim.trace import Trace
+
+DIVERGENCE_LIMIT = 1e6
+"""|x_i| [rad, rad/s] or |u| [N·m] above this counts as diverged (long before overflow)."""
+
+
+@dataclasses.dataclass
+class RunResult:
+    """A finished run: its trace and its metrics (``metrics["status"]`` tells how it ended)."""
+
+    trace: Trace
+    metrics: dict
+
+
+def make_controller(name: str, scenario: Scenario, plant: str = "mujoco", **options):
+    """Build the controller ``name`` (``proposed``, ``dsc``, ``smc``) for ``scenario``."""
+    if name not in CONTROLLERS:
+        raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    return CONTROLLERS[name](scenario.task(plant), scenario.controllers.get(name), **options)
+
+
+def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **fields) -> dict:
+    """The trace metadata every run shares (scenario, plant, its step), plus ``fields``."""
+    return {
+        "scenario": scenario.name,
+        "plant": plant,
+        "params": dataclasses.asdict(scenario.plant),
+        "segments": segments if plant == "beam" else None,
+        "dt": body.timestep,
+        "plant_time": body.time,
+        "warnings": body.warnings(),
+        "scenario_tables": scenario.raw,
+        **fields,
+    }
+
+
+def _problem(x: np.ndarray, u: float, packed: np.ndarray, signals: dict,
+             controller) -> tuple[str, str] | None:
+    """(status, message) if this update must stop the run, else None.
+
+    ``packed`` is every signal of ``signals`` in one vector.
+    """
+    # One scalar carries every NaN or inf forward, so the happy path costs a few sums.
+    total = float(x.sum()) + float(u) + float(packed.sum())
+    if not math.isfinite(total):
+        for name, value in (("x", x), ("u", np.asarray(u)), *signals.items()):
+            if not np.all(np.isfinite(value)):
+                label = name if name in ("x", "u") else f"controller signal {name}"
+                return "diverged", f"non-finite {label}"
+    peak_x = float(np.max(np.abs(x)))
+    if peak_x > DIVERGENCE_LIMIT:
+        return "diverged", f"|x{int(np.argmax(np.abs(x))) + 1}| exceeded {DIVERGENCE_LIMIT:g}"
+    if abs(u) > DIVERGENCE_LIMIT:
+        return "diverged", f"|u| exceeded {DIVERGENCE_LIMIT:g}"
+    barrier = controller.barrier()
+    if barrier is not None:
+        kb, v = barrier
+        bad = (kb <= 0) | (np.abs(v) >= kb)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            return "barrier_breach", (f"|v{i + 1}| = {abs(v[i]):.4g} reached k_b{i + 1} = "
+                                      f"{kb[i]:.4g}")
+    return None
+
+
+def simulate(
+    scenario: Scenario,
+    plant: str = "mujoco",
+    controller: str = "proposed",
+    segments: int | None = None,
+    progress: bool = False,
+    **controller_options,
+) -> RunResult:
+    """Run ``controller`` on ``plant`` for ``scenario``; return trace and metrics."""
+    sim = scenario.simulation
+    ctrl = make_controller(controller, scenario, plant, **controller_options)
+    body = make_plant(plant, scenario, segments)
+    x0 = np.asarray(scenario.x0, dtype=float)
+    n = sim.n_control
+    tc = sim.control_period
+    substeps = int(round(tc / body.timestep))  # the beam may step finer than simulation.dt
+    start = time.perf_counter()
+    body.reset(x0)
+    ctrl.reset(0.0, x0)
+    t_arr = np.empty(n)
+    x_arr = np.empty((4, n))
+    u_arr = np.empty(n)
+    q_arr = np.empty((body.qpos.size, n))
+    layout: dict[str, slice] = {}
+    packed_arr = np.empty((0, n))
+    status, message, k_end = "ok", "", n
+    # Overflow and NaN are caught by the monitor, which names them; numpy need not warn.
+    with Progress(n, f"simulate {controller} on {plant}", enabled=progress) as bar, \
+            np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for k in range(n):
+            t = k * tc
+            x = body.x
+            u = ctrl.update(t, x)
+            signals = ctrl.signals
+            if not layout and signals:
+                sizes = np.cumsum([0] + [np.size(v) for v in signals.values()])
+                layout = {name: slice(a, b) for name, a, b in zip(signals, sizes[:-1], sizes[1:],
+                                                                  strict=True)}
+                packed_arr = np.empty((sizes[-1], n))
+            packed = np.concatenate(tuple(signals.values())) if signals else np.zeros(0)
+            problem = _problem(x, u, packed, signals, ctrl)
+            if problem is not None and problem[0] == "diverged":
+                status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k
+                break
+            t_arr[k], x_arr[:, k], u_arr[k], q_arr[:, k] = t, x, u, body.qpos
+            packed_arr[:, k] = packed
+            if problem is not None:
+                status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k + 1
+                break
+            body.set_torque(u)
+            if scenario.disturbance:
+                body.set_disturbance(table1_disturbance(t))
+            body.step(substeps)
+            bar.update(k + 1)
+    wall = time.perf_counter() - start
+    sl = slice(0, k_end)
+    kc = scenario.constraints.kc_series(t_arr[sl])
+    meta = run_meta(scenario, plant, body, segments, controller=controller,
+                    form=getattr(ctrl.gains, "form", None), q=scenario.q, status=status,
+                    message=message or f"completed {n} control steps", steps=k_end,
+                    control_period=tc, wall_time_s=wall)
+    trace = Trace(t=t_arr[sl], x=x_arr[:, sl], y_d=scenario.reference.value(t_arr[sl]),
+                  u=u_arr[sl], kc=kc, qpos=q_arr[:, sl],
+                  internals={name: packed_arr[rows, sl] for name, rows in layout.items()},
+                  meta=meta)
+    return RunResult(trace, compute_metrics(trace))

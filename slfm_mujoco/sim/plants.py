@@ -1,0 +1,64 @@
+"""The plant registry: each ``--plant`` kind built from a scenario.
+
+Every plant offers the interface of :class:`~slfm_mujoco.plant.mujoco_plant.MujocoPlant`:
+``timestep``, ``time``, ``reset(x0)``, ``set_torque(u)``, ``set_disturbance(d)``,
+``step(n)``, ``x``, ``qpos``, ``warnings()``.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.beam import BeamPlant, check_segments, default_timestep
+from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+from slfm_mujoco.plant.reduced_plants import FractionalPlant, IntegerPlant
+from slfm_mujoco.sim.scenario import Scenario
+
+
+def _mujoco(scenario: Scenario) -> MujocoPlant:
+    sim = scenario.simulation
+    return MujocoPlant(scenario.plant, timestep=sim.dt, integrator=sim.integrator)
+
+
+def _integer(scenario: Scenario) -> IntegerPlant:
+    return IntegerPlant(scenario.plant, scenario.simulation.dt)
+
+
+def _fractional(scenario: Scenario) -> FractionalPlant:
+    sim = scenario.simulation
+    return FractionalPlant(scenario.plant, scenario.q, sim.dt, sim.t_end, sim.method)
+
+
+def _beam(scenario: Scenario, segments: int | None = None) -> BeamPlant:
+    # The scenario's dt unless it is above the beam's default stable step for N (BEAM.md);
+    # then that step, with a warning naming it.
+    sim = scenario.simulation
+    n = check_segments(10 if segments is None else segments)
+    stable = default_timestep(n, plant_params=scenario.plant, integrator=sim.integrator)
+    dt = sim.dt
+    if dt > stable:
+        warnings.warn(f"simulation.dt = {dt:g} s is above the stable step of the {n}-segment "
+                      f"beam ({stable:g} s, BEAM.md); using {stable:g} s", stacklevel=2)
+        dt = stable
+    substeps = sim.control_period / dt
+    if abs(substeps - round(substeps)) > 1e-9 * substeps:
+        raise SlfmError(f"beam step {dt:g} s does not divide the control period "
+                        f"{sim.control_period:g} s")
+    return BeamPlant(scenario.plant, segments=n, timestep=dt, integrator=sim.integrator)
+
+
+PLANTS = {"mujoco": _mujoco, "fractional": _fractional, "integer": _integer, "beam": _beam}
+"""Plant factories by name (``--plant``): ``factory(scenario) -> plant``; the beam's also
+takes ``segments``."""
+
+
+def make_plant(kind: str, scenario: Scenario, segments: int | None = None):
+    """Build the plant ``kind`` for ``scenario``."""
+    if kind not in PLANTS:
+        raise SlfmError(f"unknown plant {kind!r}; choose from {', '.join(PLANTS)}")
+    if kind == "beam":
+        return _beam(scenario, segments)
+    if segments is not None:
+        raise SlfmError(f"segments applies to the beam plant only, not to {kind!r}")
+    return PLANTS[kind](scenario)
