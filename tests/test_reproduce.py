@@ -104,6 +104,7 @@ def test_reproduce_bad_out_exits_2(tmp_path, capsys):
 
 
 def test_reproduce_bad_override_is_one_line(tmp_path):
-    with pytest.raises(SlfmError, match="unknown scenario key"):
+    with pytest.raises(SlfmError,
+                       match=r"^unknown key simulation.nope; known in \[simulation\]: t_end, "):
         reproduce(tmp_path / "x", overrides={"simulation.nope": 1}, progress=False)
     assert not (Path(tmp_path / "x") / REPORT_FILE).exists()

@@ -21,6 +21,9 @@ from slfm_mujoco.control.reference import Constraints, Reference
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.plant.params import PlantParams
 
+PLANT_ORDER_WORD = "plant"
+"""``q = "plant"`` in a gain table: the Caputo order of the plant the controller runs on."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Task:
@@ -56,7 +59,7 @@ class Controller(abc.ABC):
                  **options: Any) -> None:
         self.task = task
         table = dict(table or {})
-        if table.get("q") == "plant":
+        if table.get("q") == PLANT_ORDER_WORD:
             table["q"] = task.plant_order
         self.gains = parse_gains(self.gains_type, self.name, table, options)
         self.signals: dict[str, np.ndarray] = {}

@@ -21,8 +21,19 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
-from slfm_mujoco.checks import check_nonnegative, check_positive
-from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.schema import Field, check_table
+
+PLANT_FIELDS: dict[str, Field] = {
+    "b_eq": Field(float, 0.6153, range=(0.0, 1e4), doc="B_eq, hub damping [N·m·s/rad]"),
+    "j_eq": Field(float, 0.0156, range=(1e-8, 1e3), doc="J_eq, hub inertia [kg·m²]"),
+    "j_l": Field(float, 0.0312, range=(1e-8, 1e3), doc="J_l, link inertia [kg·m²]"),
+    "k_s": Field(float, 7.7886, range=(1e-6, 1e6), doc="K_s, link stiffness [N·m/rad]"),
+    "link_length": Field(float, 0.5, range=(1e-3, 100.0), doc="L, link length [m]"),
+}
+"""The checks of :class:`PlantParams`. The ranges are sanity bounds, each several orders of
+magnitude around a laboratory link (Table 1: J ~ 0.02 kg·m², K_s ~ 8 N·m/rad, L ~ 0.5 m),
+so that no value overflows the model (1e308) or makes it singular (1e-300). Inside them a
+run that diverges is a result, not an input error."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,20 +52,13 @@ class PlantParams:
     """L, link length [m]; only sets where the tip is drawn (not in Table 1)."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "b_eq", check_nonnegative("b_eq", self.b_eq))
-        for name in ("j_eq", "j_l", "k_s", "link_length"):
-            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        for name, field in PLANT_FIELDS.items():
+            object.__setattr__(self, name, field.check(name, getattr(self, name)))
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> PlantParams:
         """Build from a mapping, rejecting unknown names with the list of known ones."""
-        known = [f.name for f in dataclasses.fields(cls)]
-        for key in values:
-            if key not in known:
-                raise ParameterError(
-                    f"unknown plant parameter {key!r}; allowed: {', '.join(known)}"
-                )
-        return cls(**dict(values))
+        return cls(**check_table("", values, PLANT_FIELDS, fill_defaults=False))
 
     def replace(self, **changes: Any) -> PlantParams:
         """Return a copy with some fields changed (validated again)."""

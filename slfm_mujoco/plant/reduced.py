@@ -18,6 +18,7 @@ contradicts eq. 6 and is not used here (see slfm_mujoco/DESIGN.md).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -27,7 +28,7 @@ from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.plant.params import PlantParams
 
-Disturbance = Callable[[float], np.ndarray]
+DisturbanceFn = Callable[[float], np.ndarray]
 """d(t) -> (d1, d2, d3, d4), added to D^q x (eq. 9)."""
 
 
@@ -46,11 +47,32 @@ def state_matrices(params: PlantParams) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
+@dataclasses.dataclass(frozen=True)
+class Disturbance:
+    """d_i(t) = a_i sin(ω_i t + φ_i), i = 1..4, added to D^q x_i (eq. 9); Table 1 by default.
+
+    Table 1: d = (0.05 sin πt, 0.03 cos πt, 0.02 sin t, 0.01 cos t).
+    """
+
+    amplitudes: tuple[float, float, float, float] = (0.05, 0.03, 0.02, 0.01)
+    """a_i [rad/s^q for d1, d3; rad/s^(1+q) for d2, d4]."""
+    frequencies: tuple[float, float, float, float] = (np.pi, np.pi, 1.0, 1.0)
+    """ω_i [rad/s]."""
+    phases: tuple[float, float, float, float] = (0.0, np.pi / 2, 0.0, np.pi / 2)
+    """φ_i [rad]."""
+
+    def value(self, t: float) -> np.ndarray:
+        """d(t), (4,)."""
+        return np.asarray(self.amplitudes) * np.sin(np.asarray(self.frequencies) * t
+                                                    + np.asarray(self.phases))
+
+
+TABLE1_DISTURBANCE = Disturbance()
+
+
 def table1_disturbance(t: float) -> np.ndarray:
     """Table 1 disturbances (0.05 sin πt, 0.03 cos πt, 0.02 sin t, 0.01 cos t)."""
-    return np.array(
-        [0.05 * np.sin(np.pi * t), 0.03 * np.cos(np.pi * t), 0.02 * np.sin(t), 0.01 * np.cos(t)]
-    )
+    return TABLE1_DISTURBANCE.value(t)
 
 
 class ReducedModel:
@@ -64,7 +86,7 @@ class ReducedModel:
 
     def __init__(
         self, params: PlantParams | None = None, q: float = 1.0,
-        disturbance: Disturbance | None = None,
+        disturbance: DisturbanceFn | None = None,
     ) -> None:
         self.params = params if params is not None else PlantParams()
         q = check_positive("q", q)
@@ -83,13 +105,13 @@ class ReducedModel:
 
 
 def integer_model(params: PlantParams | None = None,
-                  disturbance: Disturbance | None = None) -> ReducedModel:
+                  disturbance: DisturbanceFn | None = None) -> ReducedModel:
     """The integer-order reduced model (eq. 8)."""
     return ReducedModel(params, 1.0, disturbance)
 
 
 def fractional_model(params: PlantParams | None = None, q: float = 0.9,
-                     disturbance: Disturbance | None = None) -> ReducedModel:
+                     disturbance: DisturbanceFn | None = None) -> ReducedModel:
     """The fractional-order reduced model (eq. 9, corrected), default q = 0.9 (Table 1)."""
     return ReducedModel(params, q, disturbance)
 

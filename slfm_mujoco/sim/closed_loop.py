@@ -17,7 +17,6 @@ import numpy as np
 
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.plant.reduced import table1_disturbance
 from slfm_mujoco.sim.metrics import compute_metrics
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.progress import Progress
@@ -138,7 +137,7 @@ def simulate(
                 break
             body.set_torque(u)
             if scenario.disturbance:
-                body.set_disturbance(table1_disturbance(t))
+                body.set_disturbance(scenario.d(t))
             body.step(substeps)
             bar.update(k + 1)
     wall = time.perf_counter() - start

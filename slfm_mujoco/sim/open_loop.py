@@ -23,7 +23,7 @@ from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.beam import BeamParams, BeamPlant
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
-from slfm_mujoco.plant.reduced import exact_response, table1_disturbance
+from slfm_mujoco.plant.reduced import exact_response
 from slfm_mujoco.sim.closed_loop import run_meta
 from slfm_mujoco.sim.plants import PLANTS, make_plant
 from slfm_mujoco.sim.scenario import Scenario
@@ -83,7 +83,7 @@ def open_loop_trace(scenario: Scenario, plant: str, u: np.ndarray, segments: int
         x[:, k], q[:, k] = xk, body.qpos
         body.set_torque(float(u[k]))
         if apply_d:
-            body.set_disturbance(table1_disturbance(t[k]))
+            body.set_disturbance(scenario.d(t[k]))
         body.step(substeps)
     wall = time.perf_counter() - start
     sl = slice(0, k_end)
