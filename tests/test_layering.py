@@ -1,6 +1,6 @@
 """The architecture as a test: each subpackage imports only the layers below it.
 
-Layers, bottom up: ``errors``/``checks`` < ``fractional`` < ``plant`` < ``control`` < ``sim``
+Layers, bottom up: ``errors``/``checks``/``schema`` < ``fractional`` < ``plant`` < ``control`` < ``sim``
 < ``outputs`` < ``reproduce`` < ``cli``. Every import statement of every module is read
 with ``ast`` (those inside functions too), so a lazy import cannot hide a wrong direction.
 """
@@ -30,6 +30,8 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
                 "slfm_mujoco.plant.reduced_plants", "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
     "reproduce.py": ("slfm_mujoco.cli",),
     "errors.py": ("slfm_mujoco.",),
+    "schema.py": ("slfm_mujoco.fractional", "slfm_mujoco.plant", "slfm_mujoco.control",
+                  "slfm_mujoco.sim", "slfm_mujoco.outputs", "slfm_mujoco.cli", "mujoco"),
     "checks.py": ("slfm_mujoco.plant", "slfm_mujoco.control", "slfm_mujoco.sim",
                   "slfm_mujoco.outputs", "slfm_mujoco.cli", "mujoco"),
 }

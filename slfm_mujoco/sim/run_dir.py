@@ -1,0 +1,224 @@
+"""A run directory written as one unit: the one writer of ``simulate``, ``compare``, ``reproduce``.
+
+``with RunDirectory(out) as stage:`` takes a lock beside ``out``, creates an empty
+staging directory beside it, and yields its path; the caller writes the run there
+(:func:`save_run`, :func:`save_compare`, figures). On a clean exit the staging directory
+replaces ``out`` in one step, so a reader sees the old run or the new one, never a mix:
+
+1. The lock ``.NAME.lock`` (``flock``) is taken first; a second writer of the same
+   ``out`` is refused at once with a one-line error (it would otherwise finish with one
+   run's trace and the other's metrics). Staging directories that a killed writer left
+   (``.NAME.*.part``) are removed under the lock.
+2. The new run is written in ``.NAME.PID.XXXX.part`` beside ``out`` (the same file system,
+   so renames are atomic).
+3. Commit: with SIGINT and SIGTERM held back, ``renameat2(RENAME_EXCHANGE)`` swaps the two
+   directories atomically (Linux); elsewhere, ``out`` is renamed aside and the staging
+   directory renamed into place (a reader may then see no ``out`` for an instant, never
+   a mix). The old run is deleted.
+4. On any exception, SIGINT or SIGTERM included, the staging directory is deleted and
+   ``out`` is left as it was.
+
+A directory is replaced only if it is a run directory (it holds :data:`MARKER`, or
+``trace.npz``/``compare.json``/``report.md`` from before the marker) or is empty: ``--out
+~`` must not delete a home directory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import errno
+import fcntl
+import os
+import shutil
+import signal
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.sim.trace import METRICS_FILE, TRACE_FILE, write_json
+
+MARKER = ".slfm-run"
+"""File that marks a directory as written by :class:`RunDirectory`."""
+
+RUN_FILES = (MARKER, TRACE_FILE, "compare.json", "report.md")
+"""Any of these in a directory makes it a run directory (replaceable)."""
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def check_out(out: str | Path) -> Path:
+    """``out`` as a Path, or a one-line error if it cannot be a run directory."""
+    if not isinstance(out, str | Path) or not str(out).strip():
+        raise SlfmError(f"--out must be a directory path, got {str(out)!r}")
+    path = Path(out).expanduser()
+    if path.name in ("", ".", ".."):
+        path = path.resolve()
+    if path.parent == path:
+        raise SlfmError(f"--out {str(out)!r} is a file system root; name a directory")
+    if path.exists() and not path.is_dir():
+        raise SlfmError(f"--out {str(out)!r} exists and is not a directory")
+    if path.is_dir() and not is_replaceable(path):
+        raise SlfmError(f"--out {str(out)!r} is a directory that holds something other than "
+                        f"a run (no {MARKER}); choose a new directory or empty it")
+    return path
+
+
+def is_replaceable(path: Path) -> bool:
+    """Whether the directory ``path`` is empty or a run directory."""
+    try:
+        return any((path / name).exists() for name in RUN_FILES) or not any(path.iterdir())
+    except OSError:
+        return False
+
+
+class RunDirectory:
+    """Context manager: yields a staging directory, which replaces ``out`` on success."""
+
+    def __init__(self, out: str | Path) -> None:
+        self.out = check_out(out)
+        self.stage: Path | None = None
+        self._lock_fd: int | None = None
+        self._lock_path = self.out.parent / f".{self.out.name}.lock"
+
+    def final(self, path: str | Path) -> Path:
+        """Where ``path`` inside the staging directory will be once committed."""
+        return self.out / Path(path).relative_to(self.stage)
+
+    def __enter__(self) -> Path:
+        try:
+            self.out.parent.mkdir(parents=True, exist_ok=True)
+            self._lock()
+            for stale in self.out.parent.glob(f".{self.out.name}.*.part"):
+                shutil.rmtree(stale, ignore_errors=True)
+            self.stage = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.{os.getpid()}.",
+                                               suffix=".part", dir=self.out.parent))
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self.stage, 0o777 & ~umask)  # mkdtemp makes 0700; runs are ordinary
+            (self.stage / MARKER).write_text("written by slfm as one unit (sim/run_dir.py)\n")
+        except OSError as exc:
+            self._cleanup()
+            raise SlfmError(f"cannot write --out {str(self.out)!r}: "
+                            f"{exc.strerror or exc}") from None
+        except BaseException:
+            self._cleanup()
+            raise
+        return self.stage
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        with _signals_held():
+            try:
+                if exc_type is None:
+                    self._commit()
+            finally:
+                self._cleanup()
+
+    def _lock(self) -> None:
+        while True:
+            fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise SlfmError(f"another slfm run is writing --out {str(self.out)!r} (lock "
+                                f"{self._lock_path.name}); wait for it or choose another "
+                                f"--out") from None
+            # The holder before us may have unlinked the file it locked: lock the live one.
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self._lock_path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._lock_fd = fd
+                return
+            os.close(fd)
+
+    def _commit(self) -> None:
+        if not self.out.exists():
+            try:
+                os.rename(self.stage, self.out)
+                return
+            except OSError as exc:
+                if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
+                    raise SlfmError(f"cannot write --out {str(self.out)!r}: "
+                                    f"{exc.strerror}") from None
+        if not (self.out.is_dir() and is_replaceable(self.out)):
+            raise SlfmError(f"--out {str(self.out)!r} changed while the run was written; "
+                            f"the run was not saved")
+        try:
+            if not _exchange(self.stage, self.out):
+                aside = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.{os.getpid()}.",
+                                              suffix=".part", dir=self.out.parent))
+                os.rename(self.out, aside / "old")
+                os.rename(self.stage, self.out)
+                self.stage = aside
+        except OSError as exc:
+            raise SlfmError(f"cannot write --out {str(self.out)!r}: {exc.strerror}") from None
+        # self.stage now holds the old run; _cleanup deletes it.
+
+    def _cleanup(self) -> None:
+        if self.stage is not None:
+            shutil.rmtree(self.stage, ignore_errors=True)
+            self.stage = None
+        if self._lock_fd is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self._lock_path)
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two directories atomically (Linux renameat2); False where unsupported."""
+    libc_name = ctypes.util.find_library("c")
+    libc = ctypes.CDLL(libc_name, use_errno=True) if libc_name else None
+    fn = getattr(libc, "renameat2", None)
+    if fn is None:
+        return False
+    rc = fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    if rc == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err))
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back (delivered after the block): commit and cleanup run whole."""
+    signals = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    except (AttributeError, OSError, ValueError):  # not on this platform or thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def save_run(run_dir: str | Path, result) -> dict:
+    """Write a :class:`~slfm_mujoco.sim.closed_loop.RunResult` as ``trace.npz`` and
+    ``metrics.json`` in ``run_dir`` (a staging directory, or a folder inside one).
+
+    Returns:
+        The metrics written.
+    """
+    run_dir = Path(run_dir)
+    result.trace.save(run_dir)
+    write_json(run_dir / METRICS_FILE, result.metrics)
+    return result.metrics
+
+
+def write_run(out: str | Path, result) -> dict:
+    """:func:`save_run` into ``out`` as one unit (:class:`RunDirectory`); the metrics."""
+    with RunDirectory(out) as stage:
+        return save_run(stage, result)
+
+
+__all__ = ["MARKER", "RunDirectory", "check_out", "save_run", "write_run"]
