@@ -42,7 +42,8 @@ from typing import Any
 import numpy as np
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim.trace import METRICS_FILE, Trace, atomic_path, write_json
+from slfm_mujoco.sim.run_dir import RunDirectory, check_out, save_run
+from slfm_mujoco.sim.trace import Trace, atomic_path, write_json
 
 REPORT_FILE = "report.md"
 SUMMARY_FILE = "reproduce.json"
@@ -72,12 +73,6 @@ def _scenario(name: str, overrides: dict[str, Any]):
     return load_scenario(name, overrides)
 
 
-def _save_run(result, run_dir: Path) -> dict:
-    result.trace.save(run_dir)
-    write_json(run_dir / METRICS_FILE, result.metrics)
-    return result.metrics
-
-
 def _rel(path: Path, out: Path) -> str:
     return path.relative_to(out).as_posix()
 
@@ -89,7 +84,7 @@ def stage_table1_printed(out: Path, overrides: dict[str, Any]) -> dict:
 
     scenario = _scenario("table1", overrides)
     run_dir = out / "table1-printed" / "fractional"
-    metrics = _save_run(simulate(scenario, "fractional", "proposed", form="printed"), run_dir)
+    metrics = save_run(simulate(scenario, "fractional", "proposed", form="printed"), run_dir)
     figs = plot_run(run_dir)
     return {"metrics": {"fractional": metrics}, "figures": [_rel(p, out) for p in figs],
             "diagnosis": printed_diagnosis(scenario)}
@@ -102,7 +97,7 @@ def stage_table1_tuned(out: Path, overrides: dict[str, Any], plant: str) -> dict
 
     scenario = _scenario("table1-tuned", overrides)
     run_dir = out / "table1-tuned" / plant
-    metrics = _save_run(simulate(scenario, plant, "proposed"), run_dir)
+    metrics = save_run(simulate(scenario, plant, "proposed"), run_dir)
     figs = plot_run(run_dir)
     return {"metrics": {plant: metrics}, "figures": [_rel(p, out) for p in figs]}
 
@@ -188,7 +183,7 @@ def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
     table = frequency_table(BeamParams.from_plant(), BEAM_FREQUENCY_SEGMENTS, 3)
     figure = save_figure(beam_frequency_figure(table), out / "beam" / "frequencies.png")
     scenario = _scenario("table1-tuned", overrides)
-    metrics = _save_run(simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS),
+    metrics = save_run(simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS),
                         out / "beam" / "closed-loop")
     return {"figures": [_rel(figure, out)], **table.as_dict(), "metrics": metrics}
 
@@ -478,17 +473,6 @@ def write_report(out: Path, results: dict[str, dict], total: float, overrides: d
 
 # -- driver ---------------------------------------------------------------------------------
 
-def check_writable(out: Path) -> None:
-    """Create ``out`` and write a file in it, or raise a one-line SlfmError."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".slfm-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise SlfmError(f"cannot write to --out {str(out)!r}: {exc.strerror or exc}") from None
-
-
 def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -498,7 +482,8 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
     """Run every stage into ``out`` and write ``out/report.md``; return the summary.
 
     Args:
-        out: Output directory (created).
+        out: Output directory, written as one unit (:class:`RunDirectory`): it holds the
+            previous run until this one is complete.
         quick: Shorten every run (:data:`QUICK_OVERRIDES`), for tests.
         overrides: Extra dotted-key scenario overrides applied to every scenario.
         jobs: Worker processes (1: run in this process, in order).
@@ -507,14 +492,21 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
     Returns:
         ``{"stages": {name: summary}, "wall_time_s": total, "report": path}``.
     """
-    out = Path(out)
-    check_writable(out)
+    out = check_out(out)
     if jobs < 1:
         raise SlfmError(f"jobs must be >= 1, got {jobs}")
     settings = {**(QUICK_OVERRIDES if quick else {}), **(overrides or {})}
     # Fail here, in one line, on a bad override rather than in every stage.
     for name in ("table1", "table1-tuned", "table2", "table2-tuned"):
         _scenario(name, settings)
+    with RunDirectory(out) as stage:
+        summary = _run_stages(stage, settings, quick, jobs, progress)
+    return {**summary, "report": out / REPORT_FILE}
+
+
+def _run_stages(out: Path, settings: dict[str, Any], quick: bool, jobs: int,
+                progress: bool) -> dict:
+    """Run every stage into ``out`` (a staging directory); write the report and summary."""
     todo = stages()
     results: dict[str, dict] = {}
     began = time.perf_counter()
@@ -553,7 +545,7 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
                     finished(running.pop(fut), fut.result())
     total = time.perf_counter() - began
     ordered = {s.name: results[s.name] for s in todo}
-    report = write_report(out, ordered, total, settings, quick)
+    write_report(out, ordered, total, settings, quick)
     summary = {"stages": {k: {kk: vv for kk, vv in v.items() if kk != "traceback"}
                           for k, v in ordered.items()},
                "wall_time_s": total, "quick": quick, "overrides": settings,
@@ -562,7 +554,7 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
     for name, r in ordered.items():
         if not r["ok"]:
             log(f"stage {name} failed:\n{r['traceback']}")
-    return {**summary, "report": report}
+    return summary
 
 
 def _jsonable(value: Any) -> Any:
@@ -573,5 +565,5 @@ def _jsonable(value: Any) -> Any:
     raise TypeError(f"not JSON: {type(value).__name__}")
 
 
-__all__ = ["REPORT_FILE", "Stage", "check_writable", "printed_diagnosis", "reproduce",
+__all__ = ["REPORT_FILE", "Stage", "printed_diagnosis", "reproduce",
            "stages", "write_report"]

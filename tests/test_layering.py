@@ -1,7 +1,7 @@
 """The architecture as a test: each subpackage imports only the layers below it.
 
-Layers, bottom up: ``errors``/``checks``/``schema`` < ``fractional`` < ``plant`` < ``control`` < ``sim``
-< ``outputs`` < ``reproduce`` < ``cli``. Every import statement of every module is read
+Layers, bottom up: ``errors``/``checks``/``schema`` < ``fractional`` < ``plant`` < ``control``
+< ``sim`` < ``outputs`` < ``reproduce`` < ``cli``. Every import statement of every module is read
 with ``ast`` (those inside functions too), so a lazy import cannot hide a wrong direction.
 """
 

@@ -1,14 +1,21 @@
 """The ``slfm`` command line.
 
 Each subcommand lives beside the code it drives and exposes ``add_subcommand(subparsers)``,
-which registers its parser and sets ``func(args) -> int``. A user mistake raises
-:class:`~slfm_mujoco.errors.SlfmError`; :func:`main` prints it on one line and exits 2.
+which registers its parser and sets ``func(args) -> int``. :func:`main` maps every outcome
+to one line on stderr and an exit code: a user mistake
+(:class:`~slfm_mujoco.errors.SlfmError`) exits 2; a failed check 1; an unexpected internal
+error 1, with its type and a request to report it; SIGINT 130 and SIGTERM 143 (128 + the
+signal), after the run directory being written is cleaned up
+(:class:`~slfm_mujoco.sim.run_dir.RunDirectory`). argparse's own usage errors stay as
+argparse prints them (exit 2).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
 import warnings
 from collections.abc import Sequence
@@ -42,22 +49,74 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that ``finally`` and ``with`` blocks run."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; return the exit code (0 ok, 1 check failed, 2 bad input)."""
+    """Run the CLI; return the exit code (0 ok, 1 check failed or internal error, 2 bad input,
+    130 SIGINT, 143 SIGTERM).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
-    warnings.formatwarning = lambda message, *_, **__: f"slfm {args.command}: warning: {message}\n"
+    name = f"slfm {args.command}"
+    warnings.formatwarning = lambda message, *_, **__: f"{name}: warning: {message}\n"
     try:
-        return int(args.func(args))
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (an embedding program): leave SIGTERM alone
+        previous = None
+    try:
+        code = int(args.func(args))
+        sys.stdout.flush()
+        return code
     except SlfmError as exc:
-        print(f"slfm {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(f"{name}: error: {_one_line(exc)}", 2)
     except KeyboardInterrupt:
-        print(f"slfm {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return _fail(f"{name}: interrupted", 130)
+    except Terminated:
+        return _fail(f"{name}: terminated", 143)
     except BrokenPipeError:  # e.g. `slfm simulate | head`: the reader left; not an error
-        sys.stderr.close()
+        _drop_stdout()
         return 0
+    except OSError as exc:  # e.g. stdout on a full disk (>/dev/full)
+        _drop_stdout()
+        return _fail(f"{name}: error: {exc.strerror or _one_line(exc)}", 2)
+    except MemoryError:
+        return _fail(f"{name}: error: out of memory (shorten simulation.t_end or raise "
+                     f"simulation.dt)", 2)
+    except Exception as exc:  # noqa: BLE001 - the one place that turns a bug into one line
+        return _fail(f"{name}: internal error: {type(exc).__name__}: {_one_line(exc)} "
+                     f"(a bug; please report it with the command line)", 1)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _fail(line: str, code: int) -> int:
+    """Print ``line`` on stderr (where stderr still works); return ``code``."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except OSError:
+        pass
+    return code
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's last flush does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from pathlib import Path
 from slfm_mujoco.cli.common import parse_assignments, print_json
 from slfm_mujoco.cli.simulate import add_run_options
 from slfm_mujoco.sim.compare import compare, write_compare
+from slfm_mujoco.sim.run_dir import RunDirectory, check_out
 from slfm_mujoco.sim.scenario import load_scenario
 
 
@@ -22,9 +23,11 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """0 once every run is written, whatever the statuses; 2 for bad input."""
     scenario = load_scenario(args.scenario, parse_assignments(args.set))
-    out = Path(args.out) if args.out else Path("runs") / f"compare-{scenario.name}-{args.plant}"
+    out = check_out(args.out if args.out is not None else
+                    Path("runs") / f"compare-{scenario.name}-{args.plant}")
     results = compare(scenario, args.plant, args.segments, not args.quiet)
-    metrics, table = write_compare(out, scenario, args.plant, results)
+    with RunDirectory(out) as stage:
+        metrics, table = write_compare(stage, scenario, args.plant, results)
     if args.json:
         print_json({"controllers": metrics, "paper": scenario.paper})
     else:

@@ -10,8 +10,8 @@ from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.proposed import FORMS
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.plants import PLANTS
+from slfm_mujoco.sim.run_dir import check_out, write_run
 from slfm_mujoco.sim.scenario import load_scenario
-from slfm_mujoco.sim.trace import METRICS_FILE, write_json
 
 DEFAULT_SCENARIO = "table1-tuned"
 
@@ -51,13 +51,12 @@ def run(args: argparse.Namespace) -> int:
     A detected divergence or barrier breach is a result, reported in metrics.json.
     """
     scenario = load_scenario(args.scenario, parse_assignments(args.set))
+    out = check_out(args.out if args.out is not None else
+                    Path("runs") / f"{scenario.name}-{args.plant}-{args.controller}")
     options = {"form": args.form} if args.controller == "proposed" else {}
     result = simulate(scenario, args.plant, args.controller, segments=args.segments,
                       progress=not args.quiet, **options)
-    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{args.plant}-" \
-        f"{args.controller}"
-    result.trace.save(out)
-    write_json(out / METRICS_FILE, result.metrics)
+    write_run(out, result)
     if args.json:
         print_json(result.metrics)
     else:

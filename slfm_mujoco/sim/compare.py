@@ -6,7 +6,8 @@ from pathlib import Path
 
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.trace import METRICS_FILE, atomic_path, write_json
+from slfm_mujoco.sim.run_dir import save_run
+from slfm_mujoco.sim.trace import atomic_path, write_json
 
 COMPARE_FILE = "compare.json"
 TABLE_FILE = "table2.md"
@@ -37,11 +38,12 @@ def table_markdown(metrics: dict[str, dict], paper: dict) -> str:
 
 
 def write_compare(out: Path, scenario, plant: str, results: dict) -> tuple[dict, str]:
-    """Write OUT/NAME/{trace.npz,metrics.json}, compare.json and table2.md; (metrics, table)."""
-    metrics = {name: r.metrics for name, r in results.items()}
-    for name, r in results.items():
-        r.trace.save(out / name)
-        write_json(out / name / METRICS_FILE, r.metrics)
+    """Write OUT/NAME/{trace.npz,metrics.json}, compare.json and table2.md; (metrics, table).
+
+    ``out`` is a staging directory of :class:`~slfm_mujoco.sim.run_dir.RunDirectory` (or a
+    folder inside one).
+    """
+    metrics = {name: save_run(out / name, r) for name, r in results.items()}
     write_json(out / COMPARE_FILE, {"controllers": metrics, "paper": scenario.paper,
                                     "scenario": scenario.name, "plant": plant})
     table = table_markdown(metrics, scenario.paper)

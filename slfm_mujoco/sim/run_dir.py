@@ -32,13 +32,11 @@ import errno
 import fcntl
 import os
 import shutil
-import signal
 import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim.trace import METRICS_FILE, TRACE_FILE, write_json
+from slfm_mujoco.sim.trace import METRICS_FILE, TRACE_FILE, signals_held, write_json
 
 MARKER = ".slfm-run"
 """File that marks a directory as written by :class:`RunDirectory`."""
@@ -110,7 +108,7 @@ class RunDirectory:
         return self.stage
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        with _signals_held():
+        with signals_held():
             try:
                 if exc_type is None:
                     self._commit()
@@ -187,24 +185,10 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(err, os.strerror(err))
 
 
-@contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back (delivered after the block): commit and cleanup run whole."""
-    signals = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
-    except (AttributeError, OSError, ValueError):  # not on this platform or thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
 def save_run(run_dir: str | Path, result) -> dict:
-    """Write a :class:`~slfm_mujoco.sim.closed_loop.RunResult` as ``trace.npz`` and
-    ``metrics.json`` in ``run_dir`` (a staging directory, or a folder inside one).
+    """Write a RunResult's ``trace.npz`` and ``metrics.json`` in ``run_dir``.
+
+    ``run_dir`` is a staging directory of :class:`RunDirectory` or a folder inside one.
 
     Returns:
         The metrics written.

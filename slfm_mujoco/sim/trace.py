@@ -12,10 +12,14 @@ Files are written to a temporary name and renamed when complete.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
+import signal
 import tempfile
+import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -72,8 +76,7 @@ class Trace:
         arrays["meta"] = np.array(json.dumps(self.meta))
         path = Path(run_dir) / TRACE_FILE
         with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
+            write_npz(tmp, arrays)
         return path
 
     @classmethod
@@ -92,6 +95,20 @@ class Trace:
         return cls(**fields, internals=internals, meta=meta)
 
 
+ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+"""Time stamp of every member of ``trace.npz``: the same run gives the same bytes."""
+
+
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez_compressed`` with fixed member time stamps (:data:`ZIP_TIME`)."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zf.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+
+
 def write_json(path: str | Path, obj: Any) -> Path:
     """Write ``obj`` as JSON atomically (no NaN allowed)."""
     path = Path(path)
@@ -103,27 +120,59 @@ def write_json(path: str | Path, obj: Any) -> Path:
 class atomic_path:  # noqa: N801 - used as a context manager, like open()
     """Context manager yielding a temporary file name next to ``path``; renamed on success.
 
-    On an exception the temporary file is removed and ``path`` is left untouched.
+    On an exception the temporary file is removed and ``path`` is left untouched; an
+    ``OSError`` (full disk, ``path`` a directory, no permission) becomes a one-line
+    :class:`SlfmError`. SIGINT and SIGTERM are held back while the file is written
+    (:func:`signals_held`), so an interrupt never lands inside a zip writer.
     """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        self._held = signals_held()
 
     def __enter__(self) -> str:
+        if self.path.is_dir():
+            raise SlfmError(f"cannot write {str(self.path)!r}: it is a directory")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part",
                                             dir=self.path.parent)
         except OSError as exc:
-            raise SlfmError(f"cannot write {str(self.path)!r}: {exc.strerror}") from None
+            raise SlfmError(f"cannot write {str(self.path)!r}: {exc.strerror or exc}") from None
         os.close(fd)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(self.tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
+        self._held.__enter__()
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            os.replace(self.tmp, self.path)
-        elif os.path.exists(self.tmp):
-            os.remove(self.tmp)
+        try:
+            if exc_type is None:
+                try:
+                    os.replace(self.tmp, self.path)
+                except OSError as err:
+                    raise SlfmError(f"cannot write {str(self.path)!r}: "
+                                    f"{err.strerror or err}") from None
+            elif issubclass(exc_type, OSError):
+                raise SlfmError(f"cannot write {str(self.path)!r}: "
+                                f"{exc.strerror or exc}") from None
+        finally:
+            if os.path.exists(self.tmp):
+                os.remove(self.tmp)
+            self._held.__exit__(None, None, None)
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back for the block; they are delivered when it ends."""
+    signals = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    except (AttributeError, OSError, ValueError):  # not on this platform
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
