@@ -62,8 +62,9 @@ def _one_line(exc: BaseException) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; return the exit code (0 ok, 1 check failed or internal error, 2 bad input,
-    130 SIGINT, 143 SIGTERM).
+    """Run the CLI; return the exit code.
+
+    0 ok, 1 a check failed or an internal error, 2 bad input, 130 SIGINT, 143 SIGTERM.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
