@@ -84,7 +84,7 @@ def stage_table1_printed(out: Path, overrides: dict[str, Any]) -> dict:
 
     scenario = _scenario("table1", overrides)
     run_dir = out / "table1-printed" / "fractional"
-    metrics = save_run(simulate(scenario, "fractional", "proposed", form="printed"), run_dir)
+    metrics = save_run(run_dir, simulate(scenario, "fractional", "proposed", form="printed"))
     figs = plot_run(run_dir)
     return {"metrics": {"fractional": metrics}, "figures": [_rel(p, out) for p in figs],
             "diagnosis": printed_diagnosis(scenario)}
@@ -97,7 +97,7 @@ def stage_table1_tuned(out: Path, overrides: dict[str, Any], plant: str) -> dict
 
     scenario = _scenario("table1-tuned", overrides)
     run_dir = out / "table1-tuned" / plant
-    metrics = save_run(simulate(scenario, plant, "proposed"), run_dir)
+    metrics = save_run(run_dir, simulate(scenario, plant, "proposed"))
     figs = plot_run(run_dir)
     return {"metrics": {plant: metrics}, "figures": [_rel(p, out) for p in figs]}
 
@@ -183,8 +183,8 @@ def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
     table = frequency_table(BeamParams.from_plant(), BEAM_FREQUENCY_SEGMENTS, 3)
     figure = save_figure(beam_frequency_figure(table), out / "beam" / "frequencies.png")
     scenario = _scenario("table1-tuned", overrides)
-    metrics = save_run(simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS),
-                        out / "beam" / "closed-loop")
+    metrics = save_run(out / "beam" / "closed-loop",
+                       simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS))
     return {"figures": [_rel(figure, out)], **table.as_dict(), "metrics": metrics}
 
 
