@@ -49,6 +49,7 @@ def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **field
         "scenario": scenario.name,
         "plant": plant,
         "params": dataclasses.asdict(scenario.plant),
+        "model_params": dataclasses.asdict(scenario.model),
         "segments": segments if plant == "beam" else None,
         "dt": body.timestep,
         "plant_time": body.time,

@@ -5,6 +5,12 @@ parameters, reference, initial state, constraints k_ci(t), time steps, and one t
 gains per controller. Built-in scenarios live in ``slfm_mujoco/scenarios/NAME.toml``;
 ``load_scenario`` also takes a path. Overrides use dotted keys, ``proposed.c=[1,2,3,4]``
 or ``plant.k_s=5``; an unknown key is an error that lists the known ones.
+
+The truth and the model are apart: ``[plant]`` is the physics, ``[model]`` the parameters
+the controllers believe. ``[model]`` starts as a copy of the file's own ``[plant]`` (after
+``extends``, before any override), and a ``[model]`` table in the file changes single
+entries of that copy. So ``plant.k_s=5`` changes the physics only, ``model.k_s=5`` the
+controllers' knowledge only, and a study that varies ``plant.*`` keeps a nominal model.
 """
 
 from __future__ import annotations
@@ -75,6 +81,7 @@ class Scenario:
     name: str
     description: str
     plant: PlantParams
+    """The physics: parameters of the simulated plant."""
     q: float
     """Order of the fractional reduced plant, 0 < q <= 1."""
     disturbance: bool
@@ -88,6 +95,8 @@ class Scenario:
     """The merged TOML tables, for the record."""
     paper: dict[str, Any] = dataclasses.field(default_factory=dict)
     """What the paper reports for this scenario (``[paper]`` table), for comparison only."""
+    model: PlantParams | None = None
+    """The controllers' plant parameters (``[model]``); None means the same as ``plant``."""
 
     def __post_init__(self) -> None:
         if not 0 < self.q <= 1:
@@ -102,21 +111,27 @@ class Scenario:
                     f"initial.x0[{i}] = {xi:g} is outside its constraint |x{i}(0)| < k_c{i}(0) "
                     f"= {k:g}"
                 )
-
+        if self.model is None:
+            object.__setattr__(self, "model", self.plant)
 
     def plant_order(self, plant: str) -> float:
         """Caputo order of a plant kind: q for ``fractional``, 1 for every other plant."""
         return self.q if plant == "fractional" else 1.0
 
     def task(self, plant: str = "mujoco") -> Task:
-        """What a controller running on ``plant`` is given (its model, target and clock)."""
+        """What a controller running on ``plant`` is given (its model, target and clock).
+
+        ``Task.plant`` is the scenario's ``model``, not the physics ``plant``.
+        """
         sim = self.simulation
-        return Task(plant=self.plant, reference=self.reference, constraints=self.constraints,
+        return Task(plant=self.model, reference=self.reference, constraints=self.constraints,
                     control_period=sim.control_period, t_end=sim.t_end, method=sim.method,
                     plant_order=self.plant_order(plant))
 
 
-_SECTIONS = ("plant", "reference", "initial", "constraints", "simulation")
+_SECTIONS = ("plant", "model", "reference", "initial", "constraints", "simulation")
+_PLANT_ONLY = ("q", "disturbance")
+"""``[plant]`` keys that describe the simulated plant only, not the controllers' model."""
 _TOP = ("name", "description", "paper")
 
 
@@ -167,9 +182,16 @@ def _apply_override(data: dict[str, Any], key: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
+def _with_model(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with ``[model]`` = the file's ``[plant]`` (less q, disturbance) + ``[model]``."""
+    plant = {k: v for k, v in data.get("plant", {}).items() if k not in _PLANT_ONLY}
+    data["model"] = {**copy.deepcopy(plant), **data.get("model", {})}
+    return data
+
+
 def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     """Read a built-in scenario by name or a TOML file, apply dotted-key overrides, validate."""
-    data = _read_toml(name_or_path)
+    data = _with_model(_read_toml(name_or_path))
     for key, value in (overrides or {}).items():
         _apply_override(data, key, value)
     return scenario_from_dict(data)
@@ -185,6 +207,7 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         q = plant_table.pop("q", 1.0)
         disturbance = bool(plant_table.pop("disturbance", False))
         plant = PlantParams.from_mapping(plant_table)
+        model = PlantParams.from_mapping(data["model"]) if "model" in data else plant
         ref = Reference(tuple(data["reference"]["amplitudes"]),
                         tuple(data["reference"]["frequencies"]))
         x0 = tuple(float(v) for v in data["initial"]["x0"])
@@ -209,4 +232,5 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         controllers=controllers,
         raw=copy.deepcopy(data),
         paper=dict(data.get("paper", {})),
+        model=model,
     )
