@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
+from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.params import PlantParams
-from slfm_mujoco.sim.closed_loop import make_controller
+from slfm_mujoco.sim.closed_loop import make_controller, simulate
+from slfm_mujoco.sim.open_loop import open_loop_trace
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
 
@@ -46,3 +49,23 @@ def test_model_rejects_plant_only_and_unknown_keys():
         load_scenario("table1-tuned", {"model.q": 0.8})
     with pytest.raises(SlfmError, match="k_z"):
         load_scenario("table1-tuned", {"model.k_z": 1.0})
+
+
+SHORT = {"simulation.t_end": 0.5}
+
+
+@pytest.mark.parametrize("plant", ["mujoco", "fractional"])
+def test_replaying_the_closed_loop_torque_reproduces_its_states(plant):
+    # One loop: open loop is the closed loop with a controller that replays a signal, so
+    # feeding back the torques of a closed-loop run gives the same states bit for bit.
+    s = load_scenario("table1-tuned", SHORT)
+    closed = simulate(s, plant, "proposed")
+    opened = open_loop_trace(s, plant, closed.trace.u, disturbance=True)
+    assert opened.meta["status"] == "ok"
+    np.testing.assert_array_equal(opened.x, closed.trace.x)
+    np.testing.assert_array_equal(opened.qpos, closed.trace.qpos)
+
+
+def test_replay_controller_rejects_a_bad_signal():
+    with pytest.raises(SlfmError, match="finite 1-D"):
+        ReplayController(np.array([0.0, np.nan]))

@@ -3,6 +3,7 @@
 from slfm_mujoco.control.base import Controller
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.proposed import ProposedController
+from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.control.smc import SmcController
 
 CONTROLLERS: dict[str, type[Controller]] = {
@@ -10,6 +11,8 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "dsc": DscController,
     "smc": SmcController,
 }
-"""Controller classes by name (``--controller``)."""
+"""Controller classes by name (``--controller``); :class:`ReplayController` (open loop) is
+not one of them, it needs a torque signal."""
 
-__all__ = ["CONTROLLERS", "Controller", "DscController", "ProposedController", "SmcController"]
+__all__ = ["CONTROLLERS", "Controller", "DscController", "ProposedController", "ReplayController",
+           "SmcController"]

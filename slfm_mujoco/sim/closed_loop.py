@@ -1,8 +1,11 @@
-"""The closed loop: a controller computes the torque each control period, a plant steps.
+"""The one loop: a controller computes the torque each control period, a plant steps.
 
-Two clocks (STYLE.md): the physics step ``simulation.dt`` and the control period, an
-integer multiple; the torque is held between updates. Each update is monitored: a
-non-finite signal, or a state or torque beyond :data:`DIVERGENCE_LIMIT`, stops the run as
+Closed-loop runs (:func:`simulate`), open-loop runs and ``slfm validate`` (through
+:class:`~slfm_mujoco.control.replay.ReplayController`) all go through :func:`run_loop`.
+
+Two clocks (STYLE.md): the physics step of the plant and the control period, an integer
+multiple; the torque is held between updates. Each update is monitored: a non-finite
+signal, or a state or torque beyond :data:`DIVERGENCE_LIMIT`, stops the run as
 ``diverged``; |v_i| ≥ k_bi or k_bi ≤ 0 stops it as ``barrier_breach``. The trace is kept
 up to that point and holds only finite numbers.
 """
@@ -14,18 +17,21 @@ import math
 import time
 
 import numpy as np
+from tqdm import tqdm
 
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.reduced import table1_disturbance
 from slfm_mujoco.sim.metrics import compute_metrics
 from slfm_mujoco.sim.plants import make_plant
-from slfm_mujoco.sim.progress import Progress
 from slfm_mujoco.sim.scenario import Scenario
 from slfm_mujoco.sim.trace import Trace
 
 DIVERGENCE_LIMIT = 1e6
 """|x_i| [rad, rad/s] or |u| [N·m] above this counts as diverged (long before overflow)."""
+
+PROGRESS_EVERY = 1000
+"""Control updates between two progress-bar updates."""
 
 
 @dataclasses.dataclass
@@ -34,6 +40,35 @@ class RunResult:
 
     trace: Trace
     metrics: dict
+
+
+@dataclasses.dataclass
+class LoopRecord:
+    """What :func:`run_loop` recorded, ``steps`` samples (the run may stop early).
+
+    Attributes:
+        t: Update times [s], (steps,).
+        x: State at each update, paper coordinates, (4, steps).
+        u: Torque applied after each update [N·m], (steps,).
+        qpos: Plant joint positions at each update, (nq, steps).
+        internals: Controller signals by name, each (k, steps).
+        x_end: State after the last physics step taken, (4,).
+        status: ``ok``, ``diverged`` or ``barrier_breach``.
+        message: What stopped the run, with its time, or the count of updates.
+        steps: Number of recorded updates.
+        wall: Wall time of the loop [s].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    qpos: np.ndarray
+    internals: dict[str, np.ndarray]
+    x_end: np.ndarray
+    status: str
+    message: str
+    steps: int
+    wall: float
 
 
 def make_controller(name: str, scenario: Scenario, plant: str = "mujoco", **options):
@@ -88,37 +123,40 @@ def _problem(x: np.ndarray, u: float, packed: np.ndarray, signals: dict,
     return None
 
 
-def simulate(
-    scenario: Scenario,
-    plant: str = "mujoco",
-    controller: str = "proposed",
-    segments: int | None = None,
-    progress: bool = False,
-    **controller_options,
-) -> RunResult:
-    """Run ``controller`` on ``plant`` for ``scenario``; return trace and metrics."""
-    sim = scenario.simulation
-    ctrl = make_controller(controller, scenario, plant, **controller_options)
-    body = make_plant(plant, scenario, segments)
-    x0 = np.asarray(scenario.x0, dtype=float)
-    n = sim.n_control
-    tc = sim.control_period
-    substeps = int(round(tc / body.timestep))  # the beam may step finer than simulation.dt
+def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
+             disturbance: np.ndarray | None = None, progress: str | None = None) -> LoopRecord:
+    """Reset ``body`` and ``ctrl`` at x0, then n updates: measure, control, monitor, step.
+
+    Args:
+        body: A plant of :mod:`slfm_mujoco.sim.plants`.
+        ctrl: A controller (``reset``, ``update``, ``signals``, ``barrier``).
+        x0: Initial state, paper coordinates, (4,).
+        n: Number of control updates.
+        control_period: T_c [s], an integer multiple of ``body.timestep``.
+        disturbance: d(t_k) of eq. 9 for every update, (4, n), held over each period; None
+            for none.
+        progress: Label of a progress bar on stderr (shown after a second), or None.
+
+    Returns:
+        The :class:`LoopRecord`.
+    """
+    substeps = int(round(control_period / body.timestep))  # the beam may step finer
     start = time.perf_counter()
     body.reset(x0)
     ctrl.reset(0.0, x0)
-    t_arr = np.empty(n)
+    t_arr = control_period * np.arange(n)
     x_arr = np.empty((4, n))
     u_arr = np.empty(n)
     q_arr = np.empty((body.qpos.size, n))
     layout: dict[str, slice] = {}
     packed_arr = np.empty((0, n))
-    status, message, k_end = "ok", "", n
+    status, message, k_end = "ok", f"completed {n} control steps", n
+    bar = tqdm(total=n, desc=progress, disable=progress is None, delay=1.0, unit="update",
+               mininterval=0.5, leave=False)
     # Overflow and NaN are caught by the monitor, which names them; numpy need not warn.
-    with Progress(n, f"simulate {controller} on {plant}", enabled=progress) as bar, \
-            np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+    with bar, np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for k in range(n):
-            t = k * tc
+            t = t_arr[k]
             x = body.x
             u = ctrl.update(t, x)
             signals = ctrl.signals
@@ -132,25 +170,52 @@ def simulate(
             if problem is not None and problem[0] == "diverged":
                 status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k
                 break
-            t_arr[k], x_arr[:, k], u_arr[k], q_arr[:, k] = t, x, u, body.qpos
+            x_arr[:, k], u_arr[k], q_arr[:, k] = x, u, body.qpos
             packed_arr[:, k] = packed
             if problem is not None:
                 status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k + 1
                 break
             body.set_torque(u)
-            if scenario.disturbance:
-                body.set_disturbance(table1_disturbance(t))
+            if disturbance is not None:
+                body.set_disturbance(disturbance[:, k])
             body.step(substeps)
-            bar.update(k + 1)
-    wall = time.perf_counter() - start
+            if (k + 1) % PROGRESS_EVERY == 0:
+                bar.update(PROGRESS_EVERY)
     sl = slice(0, k_end)
-    kc = scenario.constraints.kc_series(t_arr[sl])
+    return LoopRecord(t=t_arr[sl], x=x_arr[:, sl], u=u_arr[sl], qpos=q_arr[:, sl],
+                      internals={name: packed_arr[rows, sl] for name, rows in layout.items()},
+                      x_end=body.x, status=status, message=message, steps=k_end,
+                      wall=time.perf_counter() - start)
+
+
+def scenario_disturbance(scenario: Scenario, n: int) -> np.ndarray | None:
+    """d(t_k) of Table 1 at the n control updates, (4, n), or None without disturbance."""
+    if not scenario.disturbance:
+        return None
+    return table1_disturbance(scenario.simulation.control_period * np.arange(n))
+
+
+def simulate(
+    scenario: Scenario,
+    plant: str = "mujoco",
+    controller: str = "proposed",
+    segments: int | None = None,
+    progress: bool = False,
+    **controller_options,
+) -> RunResult:
+    """Run ``controller`` on ``plant`` for ``scenario``; return trace and metrics."""
+    sim = scenario.simulation
+    ctrl = make_controller(controller, scenario, plant, **controller_options)
+    body = make_plant(plant, scenario, segments)
+    n = sim.n_control
+    rec = run_loop(body, ctrl, np.asarray(scenario.x0, dtype=float), n, sim.control_period,
+                   scenario_disturbance(scenario, n),
+                   f"simulate {controller} on {plant}" if progress else None)
     meta = run_meta(scenario, plant, body, segments, controller=controller,
-                    form=getattr(ctrl.gains, "form", None), q=scenario.q, status=status,
-                    message=message or f"completed {n} control steps", steps=k_end,
-                    control_period=tc, wall_time_s=wall)
-    trace = Trace(t=t_arr[sl], x=x_arr[:, sl], y_d=scenario.reference.value(t_arr[sl]),
-                  u=u_arr[sl], kc=kc, qpos=q_arr[:, sl],
-                  internals={name: packed_arr[rows, sl] for name, rows in layout.items()},
-                  meta=meta)
+                    form=getattr(ctrl.gains, "form", None), q=scenario.q, status=rec.status,
+                    message=rec.message, steps=rec.steps, control_period=sim.control_period,
+                    wall_time_s=rec.wall)
+    trace = Trace(t=rec.t, x=rec.x, y_d=scenario.reference.value(rec.t), u=rec.u,
+                  kc=scenario.constraints.kc_series(rec.t), qpos=rec.qpos,
+                  internals=rec.internals, meta=meta)
     return RunResult(trace, compute_metrics(trace))

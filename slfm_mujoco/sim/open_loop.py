@@ -13,18 +13,18 @@ internals, ``y_d`` zero, ``k_c`` from the scenario), so figures and videos take 
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
+from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.beam import BeamParams, BeamPlant
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
-from slfm_mujoco.plant.reduced import exact_response, table1_disturbance
-from slfm_mujoco.sim.closed_loop import run_meta
+from slfm_mujoco.plant.reduced import exact_response
+from slfm_mujoco.sim.closed_loop import run_loop, run_meta, scenario_disturbance
 from slfm_mujoco.sim.plants import PLANTS, make_plant
 from slfm_mujoco.sim.scenario import Scenario
 from slfm_mujoco.sim.trace import Trace
@@ -63,37 +63,18 @@ def open_loop_trace(scenario: Scenario, plant: str, u: np.ndarray, segments: int
     """
     sim = scenario.simulation
     body = make_plant(plant, scenario, segments if plant == "beam" else None)
-    # The beam may step finer than sim.dt; keep the control period, whatever the step.
-    substeps = int(round(sim.control_period / body.timestep))
-    x0 = np.asarray(scenario.x0, dtype=float)
-    n = int(u.size)
-    tc = sim.control_period
-    t = np.arange(n) * tc
-    x = np.empty((4, n))
-    q = np.empty((body.qpos.size, n))
+    u = np.asarray(u, dtype=float)
     apply_d = disturbance and scenario.disturbance
-    start = time.perf_counter()
-    body.reset(x0)
-    status, message, k_end = "ok", f"completed {n} control steps", n
-    for k in range(n):
-        xk = body.x
-        if not np.all(np.isfinite(xk)):
-            status, message, k_end = "diverged", f"non-finite x at t = {t[k]:.4f} s", k
-            break
-        x[:, k], q[:, k] = xk, body.qpos
-        body.set_torque(float(u[k]))
-        if apply_d:
-            body.set_disturbance(table1_disturbance(t[k]))
-        body.step(substeps)
-    wall = time.perf_counter() - start
-    sl = slice(0, k_end)
-    kc = scenario.constraints.kc_series(t[sl])
+    n = int(u.size)
+    rec = run_loop(body, ReplayController(u), np.asarray(scenario.x0, dtype=float), n,
+                   sim.control_period, scenario_disturbance(scenario, n) if apply_d else None)
     meta = run_meta(scenario, plant, body, segments, controller=CONTROLLER_NAME, form=None,
-                    q=scenario.plant_order(plant), status=status, message=message,
-                    steps=k_end, control_period=tc, wall_time_s=wall,
+                    q=scenario.plant_order(plant), status=rec.status, message=rec.message,
+                    steps=rec.steps, control_period=sim.control_period, wall_time_s=rec.wall,
                     disturbance=bool(apply_d))
-    return Trace(t=t[sl], x=x[:, sl], y_d=np.zeros(k_end), u=np.asarray(u, float)[sl], kc=kc,
-                 qpos=q[:, sl], internals={}, meta=meta)
+    return Trace(t=rec.t, x=rec.x, y_d=np.zeros(rec.steps), u=rec.u,
+                 kc=scenario.constraints.kc_series(rec.t), qpos=rec.qpos, internals={},
+                 meta=meta)
 
 
 def open_loop_traces(
@@ -151,7 +132,8 @@ def open_loop_beam_vs_lumped(
     """The same torque into the beam, the lumped MuJoCo plant and the reduced model.
 
     The torque is :func:`slfm_mujoco.sim.validate.multisine_torque` held over each physics
-    step of the beam's default step, which all three use.
+    step of the beam's default step, which all three use; the two MuJoCo plants run through
+    the one loop (:func:`~slfm_mujoco.sim.validate.simulate_open_loop`).
 
     Returns:
         A dict with ``timestep`` [s], ``duration`` [s], ``segments``, and for each pair

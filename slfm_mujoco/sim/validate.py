@@ -18,10 +18,12 @@ import mujoco
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
+from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.plant.coordinates import JOINT_TO_PAPER, PAPER_TO_JOINT
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import exact_response, state_matrices
+from slfm_mujoco.sim.closed_loop import run_loop
 
 TRAJECTORY_TOL = 1e-9
 """Max allowed |MuJoCo − exact| in θ, α and y [rad] (issue 2)."""
@@ -36,16 +38,15 @@ def multisine_torque(t: np.ndarray) -> np.ndarray:
             + 0.2 * (t >= 1.0))
 
 
-def simulate_open_loop(plant: MujocoPlant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Paper-coordinate states (4, n+1) of the MuJoCo plant under torques u[k] held per step."""
-    plant.reset(x0)
-    xs = np.empty((4, u.size + 1))
-    xs[:, 0] = plant.x
-    for k, uk in enumerate(u):
-        plant.set_torque(uk)
-        plant.step()
-        xs[:, k + 1] = plant.x
-    return xs
+def simulate_open_loop(plant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Paper-coordinate states (4, n+1) of a plant under torques u[k] held per physics step.
+
+    Runs :func:`~slfm_mujoco.sim.closed_loop.run_loop` with a
+    :class:`~slfm_mujoco.control.replay.ReplayController` at a control period of one step.
+    """
+    rec = run_loop(plant, ReplayController(u), np.asarray(x0, dtype=float), int(u.size),
+                   plant.timestep)
+    return np.hstack([rec.x, rec.x_end[:, None]])
 
 
 def linearize(plant: MujocoPlant, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,42 @@
+"""A controller that replays a given torque signal: open-loop runs through the one loop."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slfm_mujoco.control.base import Controller
+from slfm_mujoco.errors import SlfmError
+
+
+class ReplayController(Controller):
+    """u(t_k) = ``u[k]`` at the k-th update, whatever the measured state.
+
+    Open-loop runs (:mod:`slfm_mujoco.sim.open_loop`) and ``slfm validate`` drive their
+    plants with it through :func:`slfm_mujoco.sim.closed_loop.run_loop`, so the reset,
+    torque, disturbance, step and monitoring are written once.
+
+    Args:
+        u: Torque of each update [N·m], (n,), finite.
+    """
+
+    name = "open-loop"
+    gains_type = type(None)
+
+    def __init__(self, u: np.ndarray) -> None:
+        self.u = np.asarray(u, dtype=float)
+        if self.u.ndim != 1 or not np.all(np.isfinite(self.u)):
+            raise SlfmError(f"replayed torque must be a finite 1-D signal, got shape "
+                            f"{self.u.shape}")
+        self.gains = None
+        self.signals: dict[str, np.ndarray] = {}
+        self._k = 0
+
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """Start the signal again from u[0]."""
+        self._k = 0
+
+    def update(self, t: float, x: np.ndarray) -> float:
+        """The next sample of the signal."""
+        u = self.u[self._k]
+        self._k += 1
+        return float(u)
