@@ -21,7 +21,6 @@ from tqdm import tqdm
 
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.plant.reduced import table1_disturbance
 from slfm_mujoco.sim.metrics import compute_metrics
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import Scenario
@@ -192,7 +191,7 @@ def scenario_disturbance(scenario: Scenario, n: int) -> np.ndarray | None:
     """d(t_k) of Table 1 at the n control updates, (4, n), or None without disturbance."""
     if not scenario.disturbance:
         return None
-    return table1_disturbance(scenario.simulation.control_period * np.arange(n))
+    return scenario.d(scenario.simulation.control_period * np.arange(n))
 
 
 def simulate(
