@@ -75,7 +75,7 @@ def test_every_layer_imports_only_below_it():
 
 def test_every_module_lives_in_a_layer():
     top = {p.name for p in PACKAGE.glob("*.py")}
-    assert top <= {"__init__.py", "errors.py", "checks.py", "reproduce.py"}
+    assert top <= {"__init__.py", "errors.py", "checks.py", "schema.py", "reproduce.py"}
 
 
 @pytest.mark.parametrize("layer,statement", [

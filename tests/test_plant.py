@@ -115,4 +115,4 @@ def test_validate_cli_exit_codes(capsys):
     assert main(["validate", "--duration", "0.5", "--integrator", "euler"]) == 1
     assert main(["validate", "--set", "j_l=0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["slfm validate: error: j_l must be > 0, got 0"]
+    assert err == ["slfm validate: error: j_l must be a number in [1e-08, 1000], got 0.0"]

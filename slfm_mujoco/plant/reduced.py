@@ -61,10 +61,13 @@ class Disturbance:
     phases: tuple[float, float, float, float] = (0.0, np.pi / 2, 0.0, np.pi / 2)
     """φ_i [rad]."""
 
-    def value(self, t: float) -> np.ndarray:
-        """d(t), (4,)."""
-        return np.asarray(self.amplitudes) * np.sin(np.asarray(self.frequencies) * t
-                                                    + np.asarray(self.phases))
+    def value(self, t: float | np.ndarray) -> np.ndarray:
+        """d(t): (4,) at one time t [s], (4, n) at n times."""
+        t = np.asarray(t, dtype=float)
+        col = (slice(None),) + (None,) * t.ndim
+        a, w, phi = (np.asarray(v, dtype=float)[col]
+                     for v in (self.amplitudes, self.frequencies, self.phases))
+        return a * np.sin(w * t + phi)
 
 
 TABLE1_DISTURBANCE = Disturbance()

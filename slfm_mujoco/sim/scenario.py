@@ -15,6 +15,12 @@ values are in :attr:`Scenario.tables`.
 relative to the file that names it); tables merge key by key. Overrides use dotted keys,
 ``proposed.c=[1,2,3,4]`` or ``plant.k_s=5``, and are checked like the file.
 
+The truth and the model are apart: ``[plant]`` is the physics, ``[model]`` the parameters
+the controllers believe. ``[model]`` starts as a copy of the file's own ``[plant]`` (after
+``extends``, before any override), and a ``[model]`` table in the file changes single
+entries of that copy. So ``plant.k_s=5`` changes the physics only, ``model.k_s=5`` the
+controllers' knowledge only, and a study that varies ``plant.*`` keeps a nominal model.
+
 Checks across tables: the initial state and the reference stay inside the constraints
 (|x_i(0)| < k_ci(0); |y_d(t)| < k_c1(t) and |ẏ_d(t)| < k_c2(t) on the run, since tracking
 needs x1 ≈ y_d and x2 ≈ ẏ_d), the reference is below the controller's Nyquist frequency,
@@ -169,6 +175,7 @@ class Scenario:
     name: str
     description: str
     plant: PlantParams
+    """The physics: parameters of the simulated plant."""
     q: float
     """Order of the fractional reduced plant, 0 < q <= 1."""
     disturbance: bool
@@ -184,6 +191,8 @@ class Scenario:
     """The merged TOML tables, for the record."""
     paper: dict[str, Any] = dataclasses.field(default_factory=dict)
     """What the paper reports for this scenario (``[paper]`` table), for comparison only."""
+    model: PlantParams | None = None
+    """The controllers' plant parameters (``[model]``); None means the same as ``plant``."""
     disturbance_model: Disturbance = dataclasses.field(default_factory=Disturbance)
     """d(t) of the ``[disturbance]`` table (Table 1's sines by default)."""
     tables: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
@@ -200,26 +209,33 @@ class Scenario:
                     f"initial.x0[{i - 1}] = {fmt(xi)} is outside its constraint |x{i}(0)| < "
                     f"k_c{i}(0) = {k:g}"
                 )
+        if self.model is None:
+            object.__setattr__(self, "model", self.plant)
         _check_reference(self.reference, self.constraints, self.simulation)
 
     def plant_order(self, plant: str) -> float:
         """Caputo order of a plant kind: q for ``fractional``, 1 for every other plant."""
         return self.q if plant == "fractional" else 1.0
 
-    def d(self, t: float) -> np.ndarray:
-        """Disturbance (d1, d2, d3, d4) of eq. 9 at time t (acts if ``disturbance``)."""
+    def d(self, t: float | np.ndarray) -> np.ndarray:
+        """Disturbance (d1, d2, d3, d4) of eq. 9 at time(s) t [s] (acts if ``disturbance``)."""
         return self.disturbance_model.value(t)
 
     def task(self, plant: str = "mujoco") -> Task:
-        """What a controller running on ``plant`` is given (its model, target and clock)."""
+        """What a controller running on ``plant`` is given (its model, target and clock).
+
+        ``Task.plant`` is the scenario's ``model``, not the physics ``plant``.
+        """
         sim = self.simulation
-        return Task(plant=self.plant, reference=self.reference, constraints=self.constraints,
+        return Task(plant=self.model, reference=self.reference, constraints=self.constraints,
                     control_period=sim.control_period, t_end=sim.t_end, method=sim.method,
                     plant_order=self.plant_order(plant))
 
 
 REFERENCE_SAMPLES = 200_000
 """Most samples of y_d(t) checked against k_c(t)."""
+_PLANT_ONLY = ("q", "disturbance")
+"""``[plant]`` keys that describe the simulated plant only, not the controllers' model."""
 
 
 def _check_reference(ref: Reference, constraints: Constraints, sim: Simulation) -> None:
@@ -267,6 +283,7 @@ TABLES: dict[str, TableFields] = {
                            doc="amplitude of k_ci(t), below the mean"),
         "frequency": Field(float, 1.0, range=(0.0, 1e4), doc="frequency of k_ci(t) [rad/s]"),
     },
+    "model": PLANT_FIELDS,
     "simulation": SIMULATION_FIELDS,
     "disturbance": {
         "amplitudes": Field(float, Disturbance().amplitudes, shape=4, range=(-1e3, 1e3),
@@ -391,10 +408,21 @@ def _apply_override(data: dict[str, Any], key: str, value: Any) -> None:
     node[field] = value
 
 
+def _with_model(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with ``[model]`` = the file's ``[plant]`` (less q, disturbance) + ``[model]``."""
+    plant = data.get("plant", {})
+    model = data.get("model", {})
+    if not isinstance(plant, dict) or not isinstance(model, dict):
+        return data  # the table check names the culprit
+    own = {k: v for k, v in plant.items() if k not in _PLANT_ONLY}
+    data["model"] = {**copy.deepcopy(own), **model}
+    return data
+
+
 def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
                   ) -> Scenario:
     """Read a built-in scenario by name or a TOML file, apply dotted-key overrides, validate."""
-    data = _read_toml(_locate(name_or_path, None))
+    data = _with_model(_read_toml(_locate(name_or_path, None)))
     for key, value in (overrides or {}).items():
         if not isinstance(key, str) or not key:
             raise ParameterError(f"override keys must be dotted names, got {fmt(key)}")
@@ -405,6 +433,9 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
 def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     """Validate merged TOML tables into a :class:`Scenario`."""
     tables: dict[str, dict[str, Any]] = {}
+    data = dict(data)
+    if "model" not in data:
+        data = _with_model(copy.deepcopy(data))
     for key, value in data.items():
         if key in TOP_KEYS and key != "extends":
             TOP_KEYS[key].check(key, value)
@@ -444,6 +475,7 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         controllers=controllers,
         raw=copy.deepcopy(dict(data)),
         paper=tables["paper"],
+        model=PlantParams(**tables["model"]),
         disturbance_model=Disturbance(**tables["disturbance"]),
         tables=tables,
     )
