@@ -189,3 +189,27 @@ def test_concurrent_writer_refused_then_one_run(tmp_path):
         proc.communicate(timeout=30)
     assert _run_of(out) in (1.0, 2.0) and _leftovers(tmp_path) == []
     assert os.listdir(tmp_path) == ["run"]
+
+
+def test_two_simulate_runs_byte_identical(tmp_path):
+    """Wall time lives in metrics.json, so the same run gives the same trace.npz bytes."""
+    from slfm_mujoco.cli import main
+
+    for name in ("a", "b"):
+        assert main(["simulate", "--plant", "integer", "--quiet", "--set",
+                     "simulation.t_end=0.05", "--out", str(tmp_path / name)]) == 0
+    a, b = (tmp_path / n / TRACE_FILE for n in ("a", "b"))
+    assert a.read_bytes() == b.read_bytes()
+    assert "wall_time_s" not in Trace.load(tmp_path / "a").meta
+    assert json.loads((tmp_path / "a" / METRICS_FILE).read_text())["wall_time_s"] > 0
+
+
+def test_metrics_of_empty_run_are_json():
+    """A run stopped before its first sample is still a result that JSON can hold."""
+    from slfm_mujoco.sim.metrics import compute_metrics
+
+    empty = Trace(t=np.zeros(0), x=np.zeros((4, 0)), y_d=np.zeros(0), u=np.zeros(0),
+                  kc=np.ones((4, 0)), qpos=np.zeros((2, 0)), meta={"status": "diverged"})
+    m = compute_metrics(empty)
+    json.dumps(m, allow_nan=False)
+    assert m["constraint_ratio"] is None and m["constraints_satisfied"] is False

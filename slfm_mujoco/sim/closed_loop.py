@@ -212,9 +212,8 @@ def simulate(
                    f"simulate {controller} on {plant}" if progress else None)
     meta = run_meta(scenario, plant, body, segments, controller=controller,
                     form=getattr(ctrl.gains, "form", None), q=scenario.q, status=rec.status,
-                    message=rec.message, steps=rec.steps, control_period=sim.control_period,
-                    wall_time_s=rec.wall)
+                    message=rec.message, steps=rec.steps, control_period=sim.control_period)
     trace = Trace(t=rec.t, x=rec.x, y_d=scenario.reference.value(rec.t), u=rec.u,
                   kc=scenario.constraints.kc_series(rec.t), qpos=rec.qpos,
                   internals=rec.internals, meta=meta)
-    return RunResult(trace, compute_metrics(trace))
+    return RunResult(trace, compute_metrics(trace, wall_time_s=rec.wall))

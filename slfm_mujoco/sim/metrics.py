@@ -14,17 +14,21 @@ def _max_or_none(values: np.ndarray) -> float | None:
     return float(np.max(values)) if values.size else None
 
 
-def compute_metrics(trace: Trace) -> dict:
-    """The metrics.json keys of issue 4 (``status``, ``message`` and timings come from meta).
+def compute_metrics(trace: Trace, wall_time_s: float | None = None) -> dict:
+    """The metrics.json keys of issue 4 (``status``, ``message`` and steps come from meta).
+
+    ``wall_time_s`` (the loop's wall time) is recorded here and not in the trace, so that two
+    runs of one scenario give byte-identical ``trace.npz``.
 
     ``rmse`` and ``max_abs_error`` are of S1 = y − y_d over every sample; the
     ``*_after_2s`` ones over t ≥ 2 s (None if the run stopped before). ``constraint_ratio``
     is max_t |x_i|/k_ci(t) for i = 1..4; ``constraints_satisfied`` means every ratio is
-    below 1 and the run finished.
+    below 1 and the run finished; both are None and False for a run stopped before its
+    first sample.
     """
     e = trace.error
     late = trace.t >= SETTLE_TIME - 1e-12
-    ratio = np.max(np.abs(trace.x) / trace.kc, axis=1) if len(trace) else np.full(4, np.inf)
+    ratio = np.max(np.abs(trace.x) / trace.kc, axis=1) if len(trace) else None
     meta = trace.meta
     status = meta.get("status", "ok")
     return {
@@ -36,11 +40,12 @@ def compute_metrics(trace: Trace) -> dict:
         "max_abs_error_after_2s": _max_or_none(np.abs(e[late])),
         "max_abs_tip_deflection": _max_or_none(np.abs(trace.x[2])),
         "max_abs_tip_deflection_after_2s": _max_or_none(np.abs(trace.x[2][late])),
-        "constraints_satisfied": bool(status == "ok" and np.all(ratio < 1.0)),
-        "constraint_ratio": [float(r) for r in ratio],
+        "constraints_satisfied": bool(status == "ok" and ratio is not None
+                                      and np.all(ratio < 1.0)),
+        "constraint_ratio": None if ratio is None else [float(r) for r in ratio],
         "peak_torque": _max_or_none(np.abs(trace.u)),
         "steps": int(meta.get("steps", len(trace))),
         "dt": meta.get("dt"),
         "control_period": meta.get("control_period"),
-        "wall_time_s": meta.get("wall_time_s"),
+        "wall_time_s": wall_time_s,
     }

@@ -70,7 +70,7 @@ def open_loop_trace(scenario: Scenario, plant: str, u: np.ndarray, segments: int
                    sim.control_period, scenario_disturbance(scenario, n) if apply_d else None)
     meta = run_meta(scenario, plant, body, segments, controller=CONTROLLER_NAME, form=None,
                     q=scenario.plant_order(plant), status=rec.status, message=rec.message,
-                    steps=rec.steps, control_period=sim.control_period, wall_time_s=rec.wall,
+                    steps=rec.steps, control_period=sim.control_period,
                     disturbance=bool(apply_d))
     return Trace(t=rec.t, x=rec.x, y_d=np.zeros(rec.steps), u=rec.u,
                  kc=scenario.constraints.kc_series(rec.t), qpos=rec.qpos, internals={},
