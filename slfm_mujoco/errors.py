@@ -7,3 +7,11 @@ class SlfmError(ValueError):
 
 class ParameterError(SlfmError):
     """A parameter outside its allowed range."""
+
+
+class Divergence(SlfmError):
+    """A signal of a running computation became non-finite (NaN or inf).
+
+    Not bad input: inside :func:`slfm_mujoco.sim.closed_loop.run_loop` it ends the run with
+    status ``diverged``, a result written like any other; elsewhere it is one line.
+    """

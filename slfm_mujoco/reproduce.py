@@ -493,8 +493,10 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
         ``{"stages": {name: summary}, "wall_time_s": total, "report": path}``.
     """
     out = check_out(out)
-    if jobs < 1:
-        raise SlfmError(f"jobs must be >= 1, got {jobs}")
+    most = len(stages())  # more workers than stages would never run
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or not 1 <= jobs <= most:
+        raise SlfmError(f"jobs must be an integer in [1, {most}] (one per stage at most), "
+                        f"got {jobs!r}")
     settings = {**(QUICK_OVERRIDES if quick else {}), **(overrides or {})}
     # Fail here, in one line, on a bad override rather than in every stage.
     for name in ("table1", "table1-tuned", "table2", "table2-tuned"):

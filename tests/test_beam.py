@@ -236,9 +236,9 @@ def test_bad_beam_parameters(kwargs, message):
     assert str(err.value) == message
 
 
-@pytest.mark.parametrize("segments", [0, -3, 2.5, True, "10"])
+@pytest.mark.parametrize("segments", [0, -3, 2.5, True, "10", 65, 100_000])
 def test_bad_segment_count(segments):
-    with pytest.raises(ParameterError, match=r"^segments must be an integer >= 1, got "):
+    with pytest.raises(ParameterError, match=r"^segments must be an integer in \[1, 64\], got "):
         BeamPlant(segments=segments)
 
 
@@ -272,7 +272,7 @@ def test_cli_beam_frequencies(capsys):
     table = json.loads(capsys.readouterr().out)
     assert table["segments"] == [5, 10] and table["default_timestep"] == [1e-4, 1e-4]
     assert abs(table["errors"][1][0]) < 5e-3
-    for argv, message in ((["--segments", "0"], "segments must be an integer >= 1, got 0"),
+    for argv, message in ((["--segments", "0"], "segments must be an integer in [1, 64], got 0"),
                           (["--modes", "5"], "modes must be an integer in 1..4, got 5"),
                           (["--set", "k_s=-1"],
                            "k_s must be a number in [1e-06, 1e+06], got -1.0")):

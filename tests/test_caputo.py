@@ -21,7 +21,7 @@ import math
 import numpy as np
 import pytest
 
-from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.errors import Divergence, SlfmError
 from slfm_mujoco.fractional import exact
 from slfm_mujoco.fractional.caputo import METHODS, CaputoResult, CaputoStepper, caputo_solve
 
@@ -189,7 +189,7 @@ def test_solve_result():
 
 
 def _raises(call, message):
-    with pytest.raises(ParameterError) as info:
+    with pytest.raises(SlfmError) as info:
         call()
     assert message in str(info.value), str(info.value)
     assert "\n" not in str(info.value)
@@ -237,3 +237,12 @@ def test_fast_refuses_to_step_past_t_end():
     for _ in range(3):
         st.advance([0.0])
     _raises(lambda: st.advance([0.0]), "t_end = 0.3 reached")
+
+
+def test_non_finite_derivative_is_a_divergence_not_bad_input():
+    """A run whose derivative blows up has diverged (a result); its inputs were fine."""
+    stepper = CaputoStepper(None, 0.0, [1.0], 0.5, 0.1, method="full", t_end=1.0)
+    with pytest.raises(Divergence, match="non-finite derivative f_n at t = 0"):
+        stepper.advance([np.inf])
+    with pytest.raises(Divergence):
+        caputo_solve(lambda t, y: y * np.inf, (0, 1), [1.0], 0.5, 0.1)

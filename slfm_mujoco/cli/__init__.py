@@ -66,7 +66,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     0 ok, 1 a check failed or an internal error, 2 bad input, 130 SIGINT, 143 SIGTERM.
     """
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except (ImportError, RuntimeError, OSError) as exc:  # e.g. MUJOCO_GL=bogus
+        return _fail(f"slfm: error: cannot load the simulator in this environment: "
+                     f"{_one_line(exc)}", 2)
     args = parser.parse_args(argv)
     name = f"slfm {args.command}"
     warnings.formatwarning = lambda message, *_, **__: f"{name}: warning: {message}\n"

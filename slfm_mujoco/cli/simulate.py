@@ -8,6 +8,7 @@ from pathlib import Path
 from slfm_mujoco.cli.common import parse_assignments, print_json
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.proposed import FORMS
+from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.plants import PLANTS
 from slfm_mujoco.sim.run_dir import check_out, write_run
@@ -50,6 +51,9 @@ def run(args: argparse.Namespace) -> int:
 
     A detected divergence or barrier breach is a result, reported in metrics.json.
     """
+    if args.form is not None and args.controller != "proposed":
+        raise SlfmError(f"--form applies to --controller proposed only, not to "
+                        f"{args.controller!r}")
     scenario = load_scenario(args.scenario, parse_assignments(args.set))
     out = check_out(args.out if args.out is not None else
                     Path("runs") / f"{scenario.name}-{args.plant}-{args.controller}")

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from slfm_mujoco.checks import check_finite, check_positive
-from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.errors import Divergence, ParameterError
 from slfm_mujoco.fractional import kernels
 
 Rhs = Callable[[float, np.ndarray], Any]
@@ -323,7 +323,7 @@ class CaputoStepper:
         if f.shape != self._y0.shape:
             raise ParameterError(f"f_n must have shape {self._y0.shape}, got {f.shape}")
         if not math.isfinite(f.sum()):
-            raise ParameterError(f"f_n must be finite, got a non-finite value at t = {self.t:g}")
+            raise Divergence(f"non-finite derivative f_n at t = {self.t:g}")
         self._check_horizon()
         y = self._mem.push(f, f, True)
         self._y = y
@@ -345,7 +345,7 @@ class CaputoStepper:
         if f.shape != self._y0.shape:
             raise ParameterError(f"fun must return shape {self._y0.shape}, got {f.shape}")
         if not math.isfinite(f.sum()):  # one reduction; nan/inf anywhere propagates
-            raise ParameterError(f"fun returned a non-finite value at t = {t:g}")
+            raise Divergence(f"fun returned a non-finite value at t = {t:g}")
         return f
 
 

@@ -292,13 +292,18 @@ class ArmRenderer:
         self.close()
 
 
+MIN_FPS = 1.0
+"""Slowest frame rate [1/s]: slower, a real-time video of a 20 s run is a slide show of a
+handful of frames (and a GIF's frame duration, 1000/fps ms, passes a minute at 0.016)."""
+
+
 def frame_times(trace: Trace, fps: float, start: float | None = None,
                 end: float | None = None) -> np.ndarray:
     """Times [s] of the video frames: start, start + 1/fps, ... up to end (real time)."""
     if len(trace) < 2:
         raise SlfmError(f"trace has {len(trace)} sample(s); need at least 2 to render")
-    if not (isinstance(fps, int | float) and math.isfinite(fps) and 0 < fps <= 240):
-        raise SlfmError(f"fps must be in (0, 240], got {fps!r}")
+    if not (isinstance(fps, int | float) and math.isfinite(fps) and MIN_FPS <= fps <= 240):
+        raise SlfmError(f"fps must be in [{MIN_FPS:g}, 240], got {fps!r}")
     t0, t1 = float(trace.t[0]), float(trace.t[-1])
     start = t0 if start is None else float(start)
     end = t1 if end is None else float(end)

@@ -132,12 +132,19 @@ class BeamParams:
         return p.replace(j_l=self.j_l, k_s=self.k_s, link_length=self.length)
 
 
+MAX_SEGMENTS = 64
+"""Most beam segments N. The cost grows steeply with N: the modal analysis of
+:func:`frequency_table` took about 1 s at N = 40 and 70 s at N = 100 on one core, and the
+stable time step falls as 1/N² (:func:`default_timestep`: 2.5e-5 s at N = 40, 2.5e-6 s at
+N = 100); the convergence study stops at N = 40."""
+
+
 def check_segments(segments: object) -> int:
-    """Return ``segments`` as an int, or raise a one-line error unless it is an integer ≥ 1."""
-    if isinstance(segments, bool) or not isinstance(segments, (int, np.integer)):
-        raise ParameterError(f"segments must be an integer >= 1, got {segments!r}")
-    if segments < 1:
-        raise ParameterError(f"segments must be an integer >= 1, got {segments}")
+    """``segments`` as an int, or a one-line error unless 1 ≤ segments ≤ MAX_SEGMENTS."""
+    if isinstance(segments, bool) or not isinstance(segments, (int, np.integer)) \
+            or not 1 <= segments <= MAX_SEGMENTS:
+        raise ParameterError(f"segments must be an integer in [1, {MAX_SEGMENTS}], got "
+                             f"{segments!r}")
     return int(segments)
 
 

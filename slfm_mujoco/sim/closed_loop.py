@@ -20,7 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 from slfm_mujoco.control import CONTROLLERS
-from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.errors import Divergence, SlfmError
 from slfm_mujoco.sim.metrics import compute_metrics
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import Scenario
@@ -157,7 +157,11 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
         for k in range(n):
             t = t_arr[k]
             x = body.x
-            u = ctrl.update(t, x)
+            try:
+                u = ctrl.update(t, x)
+            except Divergence as exc:  # a stepper met a non-finite signal: a result
+                status, message, k_end = "diverged", f"{exc} (controller)", k
+                break
             signals = ctrl.signals
             if not layout and signals:
                 sizes = np.cumsum([0] + [np.size(v) for v in signals.values()])
@@ -177,7 +181,11 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             body.set_torque(u)
             if disturbance is not None:
                 body.set_disturbance(disturbance[:, k])
-            body.step(substeps)
+            try:
+                body.step(substeps)
+            except Divergence as exc:
+                status, message, k_end = "diverged", f"{exc} (plant)", k + 1
+                break
             if (k + 1) % PROGRESS_EVERY == 0:
                 bar.update(PROGRESS_EVERY)
     sl = slice(0, k_end)

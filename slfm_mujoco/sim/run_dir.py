@@ -59,6 +59,12 @@ def check_out(out: str | Path) -> Path:
         raise SlfmError(f"--out {str(out)!r} is a file system root; name a directory")
     if path.exists() and not path.is_dir():
         raise SlfmError(f"--out {str(out)!r} exists and is not a directory")
+    ancestor = path.parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir() or not os.access(ancestor, os.W_OK | os.X_OK):
+        raise SlfmError(f"cannot write to --out {str(out)!r}: {str(ancestor)!r} is "
+                        f"{'not a directory' if not ancestor.is_dir() else 'not writable'}")
     if path.is_dir() and not is_replaceable(path):
         raise SlfmError(f"--out {str(out)!r} is a directory that holds something other than "
                         f"a run (no {MARKER}); choose a new directory or empty it")
@@ -100,7 +106,7 @@ class RunDirectory:
             (self.stage / MARKER).write_text("written by slfm as one unit (sim/run_dir.py)\n")
         except OSError as exc:
             self._cleanup()
-            raise SlfmError(f"cannot write --out {str(self.out)!r}: "
+            raise SlfmError(f"cannot write to --out {str(self.out)!r}: "
                             f"{exc.strerror or exc}") from None
         except BaseException:
             self._cleanup()
@@ -142,7 +148,7 @@ class RunDirectory:
                 return
             except OSError as exc:
                 if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
-                    raise SlfmError(f"cannot write --out {str(self.out)!r}: "
+                    raise SlfmError(f"cannot write to --out {str(self.out)!r}: "
                                     f"{exc.strerror}") from None
         if not (self.out.is_dir() and is_replaceable(self.out)):
             raise SlfmError(f"--out {str(self.out)!r} changed while the run was written; "
@@ -155,7 +161,7 @@ class RunDirectory:
                 os.rename(self.stage, self.out)
                 self.stage = aside
         except OSError as exc:
-            raise SlfmError(f"cannot write --out {str(self.out)!r}: {exc.strerror}") from None
+            raise SlfmError(f"cannot write to --out {str(self.out)!r}: {exc.strerror}") from None
         # self.stage now holds the old run; _cleanup deletes it.
 
     def _cleanup(self) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import math
 import os
 import signal
 import tempfile
@@ -66,14 +67,64 @@ class Trace:
     def __len__(self) -> int:
         return int(self.t.size)
 
-    def save(self, run_dir: str | Path) -> Path:
-        """Write ``run_dir/trace.npz`` atomically; return its path."""
+    def check(self, where: str = "trace") -> Trace:
+        """Raise a one-line SlfmError unless the trace is whole; return it.
+
+        Whole: ``t`` 1-D, finite and strictly increasing (n samples, n may be 0 for a run
+        stopped at once); ``x`` and ``kc`` (4, n), ``y_d`` and ``u`` (n,), ``qpos`` (k, n),
+        every internal signal (n,) or (k, n); every array real and finite; ``kc`` > 0;
+        ``meta`` a JSON object whose known keys have their types (:data:`META_TYPES`).
+        """
+        if not isinstance(self.meta, dict):
+            raise SlfmError(f"{where}: meta must be a JSON object, got {type(self.meta).__name__}")
+        for key, types in META_TYPES.items():
+            value = self.meta.get(key)
+            if value is not None and (not isinstance(value, types) or isinstance(value, bool)
+                                      and bool not in types):
+                raise SlfmError(f"{where}: meta[{key!r}] must be "
+                                f"{' or '.join(t.__name__ for t in types)}, got {value!r}")
+        for key in ("params", "model_params"):
+            for name, value in (self.meta.get(key) or {}).items():
+                if isinstance(value, bool) or not isinstance(value, int | float) \
+                        or not math.isfinite(value):
+                    raise SlfmError(f"{where}: meta[{key!r}][{name!r}] must be a finite "
+                                    f"number, got {value!r}")
         arrays = {name: getattr(self, name) for name in ("t", "x", "y_d", "u", "kc", "qpos")}
         arrays.update({f"ctrl/{k}": v for k, v in self.internals.items()})
         for name, value in arrays.items():
+            if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiu":
+                kind = getattr(value, "dtype", type(value))
+                raise SlfmError(f"{where}: signal {name!r} must be real numbers, got {kind}")
             if not np.all(np.isfinite(value)):
-                raise SlfmError(f"trace signal {name!r} has non-finite values; refusing to save")
-        arrays["meta"] = np.array(json.dumps(self.meta))
+                raise SlfmError(f"{where}: signal {name!r} has non-finite values")
+        t = self.t
+        if t.ndim != 1:
+            raise SlfmError(f"{where}: t must be one-dimensional, got shape {t.shape}")
+        n = t.size
+        if n > 1 and not np.all(np.diff(t) > 0):
+            raise SlfmError(f"{where}: t must be strictly increasing")
+        expected = {"x": (4, n), "kc": (4, n), "y_d": (n,), "u": (n,)}
+        for name, shape in expected.items():
+            if arrays[name].shape != shape:
+                raise SlfmError(f"{where}: {name} must have shape {shape} for {n} samples, "
+                                f"got {arrays[name].shape}")
+        for name, value in arrays.items():
+            if name in ("qpos",) or name.startswith("ctrl/"):
+                ok = value.ndim == 2 and value.shape[1] == n and value.shape[0] >= 1 or (
+                    name != "qpos" and value.shape == (n,))
+                if not ok:
+                    raise SlfmError(f"{where}: {name} must have shape (k, {n}), got "
+                                    f"{value.shape}")
+        if np.any(self.kc <= 0):
+            raise SlfmError(f"{where}: the constraint bounds kc must be positive")
+        return self
+
+    def save(self, run_dir: str | Path) -> Path:
+        """Write ``run_dir/trace.npz`` atomically (after :meth:`check`); return its path."""
+        self.check()
+        arrays = {name: getattr(self, name) for name in ("t", "x", "y_d", "u", "kc", "qpos")}
+        arrays.update({f"ctrl/{k}": v for k, v in self.internals.items()})
+        arrays["meta"] = np.array(json.dumps(self.meta, allow_nan=False))
         path = Path(run_dir) / TRACE_FILE
         with atomic_path(path) as tmp:
             write_npz(tmp, arrays)
@@ -81,18 +132,41 @@ class Trace:
 
     @classmethod
     def load(cls, run_dir: str | Path) -> Trace:
-        """Read ``run_dir/trace.npz`` (one-line error if missing or unreadable)."""
+        """Read and :meth:`check` ``run_dir/trace.npz`` (one-line error if it is not whole)."""
         path = Path(run_dir) / TRACE_FILE
         if not path.is_file():
             raise SlfmError(f"no {TRACE_FILE} in run directory {str(run_dir)!r}")
         try:
             with np.load(path, allow_pickle=False) as data:
-                fields = {k: data[k] for k in ("t", "x", "y_d", "u", "kc", "qpos")}
+                missing = [k for k in (*SIGNALS, "meta") if k not in data.files]
+                if missing:
+                    raise SlfmError(f"{path} is not a trace: no {', '.join(missing)}")
+                fields = {k: data[k] for k in SIGNALS}
                 internals = {k[5:]: data[k] for k in data.files if k.startswith("ctrl/")}
-                meta = json.loads(str(data["meta"]))
-        except (OSError, KeyError, ValueError) as exc:
-            raise SlfmError(f"cannot read {path}: {exc}") from None
-        return cls(**fields, internals=internals, meta=meta)
+                meta_raw = data["meta"]
+                if meta_raw.shape != () or meta_raw.dtype.kind != "U":
+                    raise SlfmError(f"{path}: meta must be one JSON string")
+                meta = json.loads(str(meta_raw))
+        except SlfmError:
+            raise
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile,
+                zipfile.LargeZipFile) as exc:
+            reason = " ".join(str(exc).split()) or type(exc).__name__
+            raise SlfmError(f"cannot read {path} (truncated or not a trace): {reason}") \
+                from None
+        return cls(**fields, internals=internals, meta=meta).check(str(path))
+
+
+SIGNALS = ("t", "x", "y_d", "u", "kc", "qpos")
+"""The arrays every trace holds."""
+
+META_TYPES: dict[str, tuple[type, ...]] = {
+    "scenario": (str,), "plant": (str,), "controller": (str,), "status": (str,),
+    "message": (str,), "form": (str,), "params": (dict,), "model_params": (dict,),
+    "segments": (int,), "dt": (int, float), "control_period": (int, float),
+    "q": (int, float), "steps": (int,),
+}
+"""Types of the metadata keys that readers use (None is allowed for each)."""
 
 
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)

@@ -17,12 +17,13 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.replay import ReplayController
+from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.plant.coordinates import JOINT_TO_PAPER, PAPER_TO_JOINT
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import exact_response, state_matrices
+from slfm_mujoco.schema import Field
 from slfm_mujoco.sim.closed_loop import run_loop
 
 TRAJECTORY_TOL = 1e-9
@@ -30,6 +31,14 @@ TRAJECTORY_TOL = 1e-9
 
 LINEARIZATION_TOL = 1e-6
 """Max allowed relative difference of A, B entries and eigenvalues (issue 2)."""
+
+MIN_STEPS = 100
+"""Fewest physics steps a validation compares (fewer could not show an error growing)."""
+MAX_STEPS = 2_000_000
+"""Most physics steps (the exact solution holds 4 floats per step, twice)."""
+DURATION = Field(float, 5.0, range=(0.0, 3600.0), bounds="(]", doc="run length [s]")
+TIMESTEP = Field(float, None, range=(0.0, 0.01), bounds="(]",
+                 doc="physics step [s]; the plant's modes (up to ~30 rad/s) need dt << 0.03 s")
 
 
 def multisine_torque(t: np.ndarray) -> np.ndarray:
@@ -127,12 +136,17 @@ def run_validation(
     ``model`` replaces the packaged MJCF (it is compared with the model of ``params``).
     """
     params = params if params is not None else PlantParams()
-    duration = check_positive("duration", duration)
+    duration = DURATION.check("duration", duration)
+    if timestep is not None:
+        timestep = TIMESTEP.check("timestep", timestep)
     kwargs = {k: v for k, v in (("timestep", timestep), ("integrator", integrator))
               if v is not None}
     plant = MujocoPlant(params, model=model, **kwargs)
     dt = plant.timestep
     n = int(round(duration / dt))
+    if not MIN_STEPS <= n <= MAX_STEPS:
+        raise ParameterError(f"duration / timestep = {duration:g} s / {dt:g} s = {n} physics "
+                             f"steps; a validation compares {MIN_STEPS} to {MAX_STEPS} steps")
     u = multisine_torque(np.arange(n) * dt)
     x0 = np.asarray(x0, dtype=float)
     sim = simulate_open_loop(plant, x0, u)

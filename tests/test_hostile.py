@@ -1,0 +1,564 @@
+"""Hostile-input harness (issue 10): every subcommand, hundreds of careless or hostile inputs.
+
+Each case runs ``slfm`` through :func:`slfm_mujoco.cli.main` in this process (as the
+console script does) and must end one of two ways:
+
+- **error**: exit 2 and exactly one line on stderr, ``slfm CMD: error: ...`` (argparse's
+  own usage errors, exit 2 with its usage text, also count here), and the target of
+  ``--out`` not created;
+- **result**: exit 0 (or 1 for a failed check of ``validate``) with what the command
+  promises written (a run's ``trace.npz`` and ``metrics.json``, with its status).
+
+Never a traceback, never an "internal error", never a hang (each case has
+:data:`CASE_SECONDS`), never a ``.part`` file or lock left behind, and a case marked
+*nonsense* (wrong types, non-finite numbers, unknown names, options that do not apply)
+must be an error: accepting it silently is a failure. ``python tests/test_hostile.py``
+runs every case and prints the counts (``python tests/test_hostile.py render``: the cases
+whose name holds "render"); the default test run takes every third case, ``-m slow`` all.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from slfm_mujoco.cli import main
+
+CASE_SECONDS = 60
+"""A case that runs longer is a hang."""
+
+SHORT = ["--set", "simulation.t_end=0.02", "--quiet"]
+"""Keeps every accepted simulate/compare run to 20 control steps."""
+
+
+@dataclass
+class Case:
+    """One command line; ``nonsense``: it must be refused (exit 2)."""
+
+    name: str
+    argv: list[str]
+    nonsense: bool = True
+    files: dict[str, bytes | str] = field(default_factory=dict)
+    """Files to create in the case's directory first (relative path → content)."""
+    env: dict[str, str] = field(default_factory=dict)
+    out: str | None = "out"
+    """The case's output path (relative), checked to be absent after an error."""
+
+
+# -- values -----------------------------------------------------------------------------
+
+WRONG_TYPE = ['"abc"', '"0.5"', "true", "false", "[1, 2]", "{a = 1}", '""']
+NON_FINITE = ["nan", "inf", "-inf"]
+EXTREME = ["1e308", "-1e308", "1e-300", "0", "-1", "1e30"]
+
+SCALAR_KEYS = [
+    "plant.j_eq", "plant.b_eq", "plant.j_l", "plant.k_s", "plant.link_length", "plant.k_t",
+    "plant.q", "model.k_s", "model.j_l",
+    "simulation.t_end", "simulation.dt", "simulation.control_period",
+    "simulation.memory_budget_gib", "simulation.step_budget", "constraints.frequency",
+    "proposed.q", "proposed.varpi",
+]
+VECTOR_KEYS = {"initial.x0": 4, "constraints.mean": 4, "constraints.amplitude": 4,
+               "disturbance.amplitudes": 4, "disturbance.frequencies": 4,
+               "proposed.c": 4, "reference.amplitudes": 2, "reference.frequencies": 2}
+
+
+def _set_cases() -> list[Case]:
+    cases = []
+    for key in SCALAR_KEYS:
+        for v in WRONG_TYPE + NON_FINITE:
+            cases.append(Case(f"simulate {key}={v}", ["simulate", "--plant", "integer", *SHORT,
+                                                      "--set", f"{key}={v}", "--out", "out"]))
+        for v in EXTREME:
+            cases.append(Case(f"simulate {key}={v}", ["simulate", "--plant", "integer", *SHORT,
+                                                      "--set", f"{key}={v}", "--out", "out"],
+                              nonsense=False))
+    for key, n in VECTOR_KEYS.items():
+        bad = [f"[{', '.join(['1'] * (n - 1))}]", f"[{', '.join(['1'] * (n + 1))}]",
+               f'[{", ".join(["1"] * (n - 1))}, "a"]', f'[{", ".join(["1"] * (n - 1))}, true]',
+               f"[{', '.join(['1'] * (n - 1))}, nan]", "[]", '"abc"', "[[1, 2]]"]
+        for v in bad:
+            cases.append(Case(f"simulate {key}={v}", ["simulate", "--plant", "integer", *SHORT,
+                                                      "--set", f"{key}={v}", "--out", "out"]))
+        for v in ("1e308", "-1e308", "1e-300"):
+            vec = f"[{', '.join([v] * n)}]"
+            cases.append(Case(f"simulate {key}={vec}",
+                              ["simulate", "--plant", "integer", *SHORT, "--set", f"{key}={vec}",
+                               "--out", "out"], nonsense=False))
+    for key in ("simulaton.t_end", "plant.ks", "proposd.c", "nope", "plant", "plant.k_s.x",
+                ".k_s", "plant.", "name.x", "paper"):
+        cases.append(Case(f"simulate unknown {key}", ["simulate", "--plant", "integer", *SHORT,
+                                                      "--set", f"{key}=1", "--out", "out"]))
+    for raw in ("k_s", "=1", "plant.k_s", "plant.k_s==1"):
+        cases.append(Case(f"simulate --set {raw}", ["simulate", "--plant", "integer", *SHORT,
+                                                    "--set", raw, "--out", "out"]))
+    for key, v in (("plant.disturbance", '"false"'), ("plant.disturbance", "no"),
+                   ("plant.disturbance", "2"), ("plant.disturbance", "1"),
+                   ("simulation.integrator", "bogus"), ("simulation.method", "slow"),
+                   ("reference.amplitudes", "[5, 5]"), ("reference.frequencies", "[1e4, 1]"),
+                   ("proposed.form", "bogus"), ("simulation.control_period", "0.00015"),
+                   ("simulation.t_end", "0.0001"), ("simulation.t_end", "5e4"),
+                   ("simulation.dt", "1e-12"), ("simulation.control_period", "1e308"),
+                   ("simulation.memory_budget_gib", "1e-9")):
+        cases.append(Case(f"simulate {key}={v}", ["simulate", "--plant", "integer", *SHORT,
+                                                  "--set", f"{key}={v}", "--out", "out"]))
+    # Runs that fail are results (a diverged status in metrics.json), or refused in one line.
+    for key, v in (("proposed.c", "[1e308, 1e308, 1e308, 1e308]"), ("proposed.Lambda0", "1e300"),
+                   ("proposed.W0", "1e300"), ("plant.k_s", "1e300"), ("plant.j_l", "1e-300"),
+                   ("plant.b_eq", "1e300")):
+        for plant in ("integer", "fractional"):
+            cases.append(Case(f"simulate {plant} {key}={v}",
+                              ["simulate", "--plant", plant, *SHORT, "--set", f"{key}={v}",
+                               "--out", "out"], nonsense=False))
+    return cases
+
+
+def _option_cases() -> list[Case]:
+    sim = ["simulate", "--plant", "integer", *SHORT]
+    cases = [
+        Case("simulate --out ''", [*sim, "--out", ""], out=None),
+        Case("simulate --out /", [*sim, "--out", "/"], out=None),
+        Case("simulate --out file", [*sim, "--out", "f.txt"], files={"f.txt": "mine"}, out=None),
+        Case("simulate --out foreign dir", [*sim, "--out", "d"], files={"d/notes.txt": "x"},
+             out=None),
+        Case("simulate --segments without beam", [*sim, "--segments", "5", "--out", "out"]),
+        Case("simulate --form with smc", [*sim, "--controller", "smc", "--form", "printed",
+                                          "--out", "out"]),
+        Case("simulate --form with dsc", [*sim, "--controller", "dsc", "--form", "corrected",
+                                          "--out", "out"]),
+        Case("simulate beam --segments 0", ["simulate", "--plant", "beam", *SHORT,
+                                            "--segments", "0", "--out", "out"]),
+        Case("simulate beam --segments -3", ["simulate", "--plant", "beam", *SHORT,
+                                             "--segments", "-3", "--out", "out"]),
+        Case("simulate beam --segments 100000", ["simulate", "--plant", "beam", *SHORT,
+                                                 "--segments", "100000", "--out", "out"]),
+        Case("simulate beam --segments x", ["simulate", "--plant", "beam", "--segments", "x"]),
+        Case("simulate --plant nope", ["simulate", "--plant", "nope"]),
+        Case("simulate --controller nope", ["simulate", "--controller", "nope"]),
+        Case("simulate --scenario nope", [*sim, "--scenario", "nope", "--out", "out"]),
+        Case("simulate --scenario missing.toml", [*sim, "--scenario", "missing.toml",
+                                                  "--out", "out"]),
+        Case("simulate --scenario dir.toml", [*sim, "--scenario", "dir.toml", "--out", "out"],
+             files={"dir.toml/x": ""}),
+        Case("simulate ok integer", [*sim, "--out", "out"], nonsense=False),
+        Case("simulate ok smc", [*sim, "--controller", "smc", "--out", "out"], nonsense=False),
+        Case("simulate ok dsc json", [*sim, "--controller", "dsc", "--json", "--out", "out"],
+             nonsense=False),
+        Case("simulate ok fractional", ["simulate", "--plant", "fractional", *SHORT,
+                                        "--out", "out"], nonsense=False),
+        Case("simulate ok mujoco", ["simulate", *SHORT, "--out", "out"], nonsense=False),
+        Case("simulate ok beam", ["simulate", "--plant", "beam", "--segments", "3", *SHORT,
+                                  "--out", "out"], nonsense=False),
+        Case("compare --segments without beam", ["compare", "--plant", "integer", *SHORT,
+                                                 "--segments", "4", "--out", "out"]),
+        Case("compare --out ''", ["compare", "--plant", "integer", *SHORT, "--out", ""],
+             out=None),
+        Case("compare bad set", ["compare", "--plant", "integer", *SHORT, "--set",
+                                 "dsc.c=abc", "--out", "out"]),
+        Case("compare unknown table", ["compare", "--plant", "integer", *SHORT, "--set",
+                                       "smcc.k=1", "--out", "out"]),
+        Case("compare ok", ["compare", "--plant", "integer", *SHORT, "--out", "out"],
+             nonsense=False),
+        Case("reproduce --out ''", ["reproduce", "--out", "", "--quick"], out=None),
+        Case("reproduce --jobs 0", ["reproduce", "--out", "out", "--jobs", "0"]),
+        Case("reproduce --jobs -2", ["reproduce", "--out", "out", "--jobs", "-2"]),
+        Case("reproduce --jobs 10000", ["reproduce", "--out", "out", "--jobs", "10000"]),
+        Case("reproduce bad set", ["reproduce", "--out", "out", "--set", "plant.k_s=abc"]),
+        Case("reproduce unknown set", ["reproduce", "--out", "out", "--set", "simulaton.dt=1"]),
+        Case("reproduce nan set", ["reproduce", "--out", "out", "--set", "simulation.t_end=nan"]),
+        Case("reproduce huge set", ["reproduce", "--out", "out", "--set",
+                                    "simulation.t_end=1e308"]),
+        Case("reproduce --out file", ["reproduce", "--out", "f.txt"], files={"f.txt": "x"},
+             out=None),
+        Case("no command", [], out=None),
+        Case("bogus command", ["bogus"], out=None),
+    ]
+    for value in ("1e9", "1e-10", "0", "-1", "nan", "inf", "abc", "1e308"):
+        cases.append(Case(f"validate --duration {value}", ["validate", "--duration", value],
+                          out=None))
+    for value in ("10", "1e-12", "0", "-1", "nan", "inf", "abc", "1e308"):
+        cases.append(Case(f"validate --timestep {value}", ["validate", "--timestep", value,
+                                                          "--duration", "0.1"], out=None))
+    for item in ("k_s=abc", "nope=1", "k_s=1e308", "j_l=1e-300", "k_s=nan", "k_s=-1",
+                 "k_s=[1,2]", "q=0.5", "k_s", "link_length=1e308", "b_eq=1e308"):
+        cases.append(Case(f"validate --set {item}", ["validate", "--duration", "0.1", "--set",
+                                                     item], out=None))
+    cases += [
+        Case("validate --model missing", ["validate", "--model", "missing.xml"], out=None),
+        Case("validate --model garbage", ["validate", "--model", "g.xml"],
+             files={"g.xml": "<mujoco><worldbody><body>"}, out=None),
+        Case("validate --model binary", ["validate", "--model", "b.xml"],
+             files={"b.xml": b"\x00\xff\xfe" * 50}, out=None),
+        Case("validate --model dir", ["validate", "--model", "d"], files={"d/x": ""}, out=None),
+        Case("validate --integrator bogus", ["validate", "--integrator", "bogus"], out=None),
+        Case("validate ok", ["validate", "--duration", "0.2"], nonsense=False, out=None),
+    ]
+    for seg in ("0", "-1", "65", "100000", "x", "1.5"):
+        cases.append(Case(f"beam-frequencies --segments {seg}",
+                          ["beam-frequencies", "--segments", seg], out=None))
+    cases.append(Case("beam-frequencies --segments 1", ["beam-frequencies", "--segments", "1"],
+                      nonsense=False, out=None))
+    for modes in ("0", "5", "-1", "100", "x"):
+        cases.append(Case(f"beam-frequencies --modes {modes}",
+                          ["beam-frequencies", "--segments", "5", "--modes", modes], out=None))
+    for item in ("link_length=1e308", "link_length=1e-300", "k_s=abc", "nope=1", "k_s=nan",
+                 "j_l=0", "k_s=-5", "j_l=1e308", "b_eq=1e308"):
+        cases.append(Case(f"beam-frequencies --set {item}",
+                          ["beam-frequencies", "--segments", "5", "--set", item], out=None))
+    cases += [Case("beam-frequencies --match bogus", ["beam-frequencies", "--match", "x"],
+                   out=None),
+              Case("beam-frequencies ok", ["beam-frequencies", "--segments", "3", "5"],
+                   nonsense=False, out=None)]
+    return cases
+
+
+# -- scenario files ---------------------------------------------------------------------
+
+_BASE = 'extends = "table1-tuned"\n[simulation]\nt_end = 0.02\n'
+
+
+def _scenario_cases() -> list[Case]:
+    files = {
+        "self": 'extends = "self.toml"\n',
+        "cycle": 'extends = "cycle_b.toml"\n',
+        "extends-int": "extends = 42\n",
+        "extends-list": 'extends = ["table1"]\n',
+        "extends-empty": 'extends = ""\n',
+        "extends-missing": 'extends = "nowhere.toml"\n',
+        "extends-unknown": 'extends = "tabel1"\n',
+        "typo-table": _BASE + "[simulaton]\nt_end = 1\n",
+        "typo-proposed": _BASE + "[proposd]\nc = [1, 1, 1, 1]\n",
+        "typo-key": _BASE + "[plant]\nks = 3\n",
+        "x0-string": _BASE + '[initial]\nx0 = "abc"\n',
+        "t_end-string": 'extends = "table1-tuned"\n[simulation]\nt_end = "0.5"\n',
+        "x0-str-entry": _BASE + '[initial]\nx0 = [0, "a", 0, 0]\n',
+        "x0-bool-entry": _BASE + "[initial]\nx0 = [0, true, 0, 0]\n",
+        "x0-short": _BASE + "[initial]\nx0 = [0, 0, 0]\n",
+        "x0-outside": _BASE + "[initial]\nx0 = [100, 0, 0, 0]\n",
+        "dist-string": _BASE + '[plant]\ndisturbance = "false"\n',
+        "dist-no": _BASE + '[plant]\ndisturbance = "no"\n',
+        "dist-int": _BASE + "[plant]\ndisturbance = 2\n",
+        "ref-outside": _BASE + "[reference]\namplitudes = [5, 5]\n",
+        "ref-nyquist": _BASE + "[reference]\nfrequencies = [4000, 1]\n",
+        "t_end-huge": 'extends = "table1-tuned"\n[simulation]\nt_end = 1e308\n',
+        "t_end-5e4": 'extends = "table1-tuned"\n[simulation]\nt_end = 5e4\n',
+        "dt-tiny": _BASE + "[simulation]\ndt = 1e-12\n",
+        "period-huge": _BASE + "[simulation]\ncontrol_period = 1e308\n",
+        "plant-huge": _BASE + "[plant]\nk_s = 1e308\n",
+        "plant-tiny": _BASE + "[plant]\nj_l = 1e-300\n",
+        "plant-table-scalar": _BASE.replace("[simulation]\nt_end = 0.02\n", "plant = 3\n"
+                                            "[simulation]\nt_end = 0.02\n"),
+        "syntax": "[plant\nk_s = 1\n",
+        "binary": b"\x00\x01\x02\xff",
+        "empty": "",
+        "top-unknown": _BASE.replace("extends", "colour = 3\nextends"),
+        "name-int": _BASE.replace("extends", "name = 5\nextends"),
+        "q-string": _BASE + '[plant]\nq = "half"\n',
+        "q-above": _BASE + "[plant]\nq = 1.0000001\n",
+        "proposed-q-word": _BASE + '[proposed]\nq = "plants"\n',
+        "proposed-c-len": _BASE + "[proposed]\nc = [1, 2]\n",
+        "integrator": _BASE + '[simulation]\nintegrator = "euler2"\n',
+        "period-not-multiple": _BASE + "[simulation]\ncontrol_period = 0.00015\n",
+        "constraint-amp-over-mean": _BASE + "[constraints]\namplitude = [5, 5, 5, 5]\n",
+        "disturbance-table-len": _BASE + "[disturbance]\namplitudes = [1, 1]\n",
+        "nested-extra": _BASE + "[simulation.extra]\na = 1\n",
+    }
+    cases = []
+    for name, text in files.items():
+        extra = {"cycle_b.toml": 'extends = "cycle.toml"\n'} if name == "cycle" else {}
+        cases.append(Case(f"scenario {name}", ["simulate", "--plant", "integer", "--quiet",
+                                               "--scenario", f"{name}.toml", "--out", "out"],
+                          files={f"{name}.toml": text, **extra}))
+        if name in ("typo-table", "dist-string", "ref-outside", "cycle", "syntax"):
+            cases.append(Case(f"compare scenario {name}",
+                              ["compare", "--plant", "integer", "--quiet", "--scenario",
+                               f"{name}.toml", "--out", "out"],
+                              files={f"{name}.toml": text, **extra}))
+    cases += [
+        Case("scenario relative extends", ["simulate", "--plant", "integer", "--quiet",
+                                           "--scenario", "sub/child.toml", "--out", "out"],
+             files={"sub/child.toml": 'extends = "parent.toml"\n',
+                    "sub/parent.toml": _BASE}, nonsense=False),
+        Case("scenario ok", ["simulate", "--plant", "integer", "--quiet", "--scenario",
+                             "ok.toml", "--out", "out"], files={"ok.toml": _BASE},
+             nonsense=False),
+    ]
+    return cases
+
+
+# -- saved runs -------------------------------------------------------------------------
+
+def _npz(**arrays) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def _good_arrays(n: int = 40) -> dict:
+    t = np.arange(n) * 1e-3
+    meta = {"scenario": "table1-tuned", "plant": "integer", "controller": "proposed",
+            "status": "ok", "control_period": 1e-3}
+    return {"t": t, "x": np.zeros((4, n)), "y_d": np.zeros(n), "u": np.zeros(n),
+            "kc": np.ones((4, n)), "qpos": np.zeros((2, n)), "meta": np.array(json.dumps(meta))}
+
+
+def _trace_files() -> dict[str, bytes]:
+    good = _good_arrays()
+    bad: dict[str, dict] = {
+        "no-t": {k: v for k, v in good.items() if k != "t"},
+        "no-meta": {k: v for k, v in good.items() if k != "meta"},
+        "t-2d": {**good, "t": good["t"][None, :]},
+        "x-3-rows": {**good, "x": np.zeros((3, 40))},
+        "x-short": {**good, "x": np.zeros((4, 39))},
+        "u-long": {**good, "u": np.zeros(41)},
+        "kc-wrong": {**good, "kc": np.ones(40)},
+        "qpos-1d": {**good, "qpos": np.zeros(40)},
+        "x-nan": {**good, "x": np.full((4, 40), np.nan)},
+        "u-inf": {**good, "u": np.full(40, np.inf)},
+        "t-reversed": {**good, "t": good["t"][::-1].copy()},
+        "t-repeated": {**good, "t": np.zeros(40)},
+        "t-nan": {**good, "t": np.full(40, np.nan)},
+        "empty-run": {k: (v[..., :0] if k != "meta" else v) for k, v in good.items()},
+        "meta-list": {**good, "meta": np.array("[1, 2]")},
+        "meta-number": {**good, "meta": np.array("3")},
+        "meta-badjson": {**good, "meta": np.array("{not json")},
+        "meta-array": {**good, "meta": np.zeros(3)},
+        "t-strings": {**good, "t": np.array(["a"] * 40)},
+        "x-complex": {**good, "x": np.zeros((4, 40), complex)},
+        "internals-wrong": {**good, "ctrl/S": np.zeros((4, 7))},
+        "internals-nan": {**good, "ctrl/S": np.full((4, 40), np.nan)},
+        "meta-plant-wrong": {**good, "meta": np.array(json.dumps({"plant": 5, "params": 3}))},
+        "meta-params-bad": {**good, "meta": np.array(json.dumps(
+            {"plant": "mujoco", "params": {"k_s": "abc"}}))},
+    }
+    files = {name: _npz(**arrays) for name, arrays in bad.items()}
+    whole = _npz(**good)
+    files["truncated"] = whole[: len(whole) // 2]
+    files["empty-file"] = b""
+    files["garbage"] = b"PK\x03\x04" + b"\x00" * 100
+    files["text"] = b"hello"
+    return files
+
+
+def _saved_run_cases() -> list[Case]:
+    cases = []
+    for name, content in _trace_files().items():
+        files = {f"run/{name}/trace.npz": content}
+        cases.append(Case(f"plot {name}", ["plot", f"run/{name}", "--out", "out"], files=files))
+        cases.append(Case(f"render {name}", ["render", f"run/{name}", "--out", "out.mp4"],
+                          files=files, out="out.mp4"))
+    cases += [
+        Case("plot missing dir", ["plot", "nowhere", "--out", "out"]),
+        Case("plot empty dir", ["plot", "e", "--out", "out"], files={"e/.keep": ""}),
+        Case("plot trace is dir", ["plot", "r", "--out", "out"], files={"r/trace.npz/x": ""}),
+        Case("plot --dpi 0", ["plot", "r", "--dpi", "0"], files={"r/.keep": ""}, out=None),
+        Case("plot --dpi 10000", ["plot", "r", "--dpi", "10000"], files={"r/.keep": ""},
+             out=None),
+        Case("render missing dir", ["render", "nowhere", "--out", "o.mp4"], out="o.mp4"),
+    ]
+    good = {"run/g/trace.npz": _npz(**_good_arrays())}
+    for opt, value in (("--fps", "0"), ("--fps", "0.001"), ("--fps", "-1"), ("--fps", "nan"),
+                       ("--fps", "1e9"), ("--width", "0"), ("--width", "-5"),
+                       ("--width", "100000"), ("--height", "0"), ("--height", "100000"),
+                       ("--quality", "-1"), ("--quality", "11"), ("--quality", "nan"),
+                       ("--start", "nan"), ("--end", "-1"), ("--start", "1e308"),
+                       ("--camera", "bogus"), ("--samples", "-1"), ("--samples", "100000")):
+        cases.append(Case(f"render {opt} {value}", ["render", "run/g", "--out", "o.mp4", opt,
+                                                    value], files=good, out="o.mp4"))
+    cases += [
+        Case("render --out .txt", ["render", "run/g", "--out", "o.txt"], files=good,
+             out="o.txt"),
+        Case("render --out ''", ["render", "run/g", "--out", ""], files=good, out=None),
+        Case("render --out dir", ["render", "run/g", "--out", "d.mp4"],
+             files={**good, "d.mp4/x": ""}, out=None),
+        Case("render start > end", ["render", "run/g", "--out", "o.mp4", "--start", "0.03",
+                                    "--end", "0.01"], files=good, out="o.mp4"),
+        Case("render MUJOCO_GL=bogus", ["render", "run/g", "--out", "o.mp4"], files=good,
+             env={"MUJOCO_GL": "bogus"}, out="o.mp4"),
+        Case("plot ok", ["plot", "run/g", "--out", "out"], files=good, nonsense=False),
+    ]
+    return cases
+
+
+def all_cases() -> list[Case]:
+    """Every case of the harness."""
+    return _set_cases() + _option_cases() + _scenario_cases() + _saved_run_cases()
+
+
+# -- running ----------------------------------------------------------------------------
+
+class _Hang(BaseException):
+    pass
+
+
+def _on_alarm(signum, frame):
+    raise _Hang
+
+
+@dataclass
+class Outcome:
+    """What one case did: ``kind`` is error, result, traceback, hang, silent or broken."""
+
+    case: Case
+    kind: str
+    code: int | None
+    stderr: str
+    detail: str = ""
+
+
+def _leftovers(root: Path) -> list[str]:
+    return [str(p.relative_to(root)) for p in root.rglob("*")
+            if p.name.endswith((".part", ".lock"))]
+
+
+def run_case(case: Case, root: Path) -> Outcome:
+    """Run one case in the empty directory ``root``; classify what happened."""
+    for rel, content in case.files.items():
+        path = root / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if rel.endswith("/x") or rel.endswith("/.keep"):
+            path.write_text("")
+        elif isinstance(content, bytes):
+            path.write_bytes(content)
+        else:
+            path.write_text(content)
+    if case.env:
+        return _run_in_subprocess(case, root)
+    stdout, stderr = io.StringIO(), io.StringIO()
+    old_env = {k: os.environ.get(k) for k in case.env}
+    os.environ.update(case.env)
+    cwd = os.getcwd()
+    os.chdir(root)
+    previous = signal.signal(signal.SIGALRM, _on_alarm)
+    signal.alarm(CASE_SECONDS)
+    code: int | None
+    try:
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            try:
+                code = main(case.argv)
+            except SystemExit as exc:  # argparse
+                code = exc.code if isinstance(exc.code, int) else 2
+        kind = ""
+    except _Hang:
+        code, kind = None, "hang"
+    except BaseException as exc:  # noqa: BLE001 - any escape from main() is a finding
+        code, kind = None, "traceback"
+        stderr.write(f"{type(exc).__name__}: {exc}")
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+        os.chdir(cwd)
+        for k, v in old_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    err = stderr.getvalue()
+    if kind:
+        return Outcome(case, kind, code, err)
+    return _classify(case, root, code, err)
+
+
+def _run_in_subprocess(case: Case, root: Path) -> Outcome:
+    """Run a case that sets environment variables in a fresh ``slfm`` process."""
+    code = "import sys; from slfm_mujoco.cli import main; sys.exit(main(sys.argv[1:]))"
+    try:
+        proc = subprocess.run([sys.executable, "-c", code, *case.argv], cwd=root,
+                              env={**os.environ, **case.env}, capture_output=True, text=True,
+                              timeout=CASE_SECONDS)
+    except subprocess.TimeoutExpired:
+        return Outcome(case, "hang", None, "")
+    return _classify(case, root, proc.returncode, proc.stderr)
+
+
+def _classify(case: Case, root: Path, code: int | None, err: str) -> Outcome:
+    """error, result, traceback, silent or broken, from the exit code, stderr and files."""
+    lines = err.strip().splitlines()
+    if "Traceback" in err or "internal error" in err:
+        return Outcome(case, "traceback", code, err)
+    left = _leftovers(root)
+    if left:
+        return Outcome(case, "broken", code, err, f"left behind: {left}")
+    argparse_error = code == 2 and err.startswith("usage:")
+    if code == 2:
+        one_line = argparse_error or (len(lines) == 1 and ": error: " in lines[0])
+        if not one_line:
+            return Outcome(case, "broken", code, err, "exit 2 without one error line")
+        if case.out and (root / case.out).exists():
+            return Outcome(case, "broken", code, err, "error, yet --out was written")
+        return Outcome(case, "error", code, err)
+    if code in (0, 1):
+        if case.nonsense:
+            return Outcome(case, "silent", code, err, "nonsense accepted")
+        if case.argv and case.argv[0] == "simulate":
+            metrics = json.loads((root / case.out / "metrics.json").read_text())
+            if not (root / case.out / "trace.npz").is_file() or "status" not in metrics:
+                return Outcome(case, "broken", code, err, "result without its files")
+        return Outcome(case, "result", code, err)
+    return Outcome(case, "broken", code, err, f"exit {code}")
+
+
+def run_all(cases: list[Case]) -> list[Outcome]:
+    """Run ``cases``, each in a fresh temporary directory."""
+    outcomes = []
+    for case in cases:
+        with tempfile.TemporaryDirectory() as tmp:
+            outcomes.append(run_case(case, Path(tmp)))
+    return outcomes
+
+
+def summary(outcomes: list[Outcome]) -> str:
+    """The counts line of the closing note."""
+    counts = {k: sum(o.kind == k for o in outcomes) for k in
+              ("error", "result", "traceback", "hang", "silent", "broken")}
+    subcommands = sorted({o.case.argv[0] for o in outcomes if o.case.argv})
+    return (f"{len(outcomes)} cases over {', '.join(subcommands)}: {counts['error']} one-line "
+            f"errors, {counts['result']} results (statuses), {counts['traceback']} tracebacks, "
+            f"{counts['hang']} hangs, {counts['silent']} silent acceptances, "
+            f"{counts['broken']} other failures")
+
+
+def test_harness_has_300_cases_over_every_subcommand():
+    from slfm_mujoco.cli import build_parser
+
+    cases = all_cases()
+    assert len(cases) >= 300
+    sub = build_parser()._subparsers._group_actions[0].choices  # noqa: SLF001
+    assert set(sub) <= {c.argv[0] for c in cases if c.argv}
+
+
+def _check(outcomes: list[Outcome]) -> None:
+    bad = [f"{o.kind}: {o.case.name}: {o.detail} {o.stderr.strip()[-300:]}" for o in outcomes
+           if o.kind not in ("error", "result")]
+    assert not bad, summary(outcomes) + "\n" + "\n".join(bad)
+
+
+def test_every_third_case_is_an_error_line_or_a_result():
+    """The default run: a third of the cases (about 20 s for all of them is -m slow)."""
+    _check(run_all(all_cases()[::3]))
+
+
+@pytest.mark.slow
+def test_every_case_is_an_error_line_or_a_result():
+    _check(run_all(all_cases()))
+
+
+if __name__ == "__main__":
+    pattern = sys.argv[1] if len(sys.argv) > 1 else ""
+    found = run_all([c for c in all_cases() if pattern in c.name])
+    for o in found:
+        if o.kind not in ("error", "result"):
+            print(f"{o.kind}: {o.case.name}: {o.detail} {o.stderr.strip()[-300:]}")
+    print(summary(found))
+    sys.exit(0 if all(o.kind in ("error", "result") for o in found) else 1)
