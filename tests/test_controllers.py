@@ -186,7 +186,7 @@ def test_beam_plant_bad_segments_and_step_warning(capsys, tmp_path):
     assert main(["simulate", "--plant", "beam", "--segments", "0", "--quiet",
                  "--out", str(tmp_path / "a")]) == 2
     assert capsys.readouterr().err.strip() == (
-        "slfm simulate: error: segments must be an integer >= 1, got 0")
+        "slfm simulate: error: segments must be an integer in [1, 64], got 0")
     s = load_scenario("table1-tuned", {"simulation.t_end": 0.002})
     with pytest.warns(UserWarning, match="above the stable step of the 40-segment beam"):
         result = simulate(s, "beam", "proposed", segments=40)

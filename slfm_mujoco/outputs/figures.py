@@ -436,9 +436,9 @@ RUN_FIGURES: dict[str, tuple[Callable[[Trace], Figure], tuple[str, ...]]] = {
 
 def run_figures(trace: Trace) -> dict[str, Figure]:
     """Every figure of :data:`RUN_FIGURES` that the trace has the signals for."""
-    if len(trace) < 2:
-        raise SlfmError(f"the run has {len(trace)} sample(s) (status "
-                        f"{trace.meta.get('status', '?')}); a figure needs at least 2")
+    if len(trace) == 0:
+        raise SlfmError(f"the run has no samples (status {trace.meta.get('status', '?')}: "
+                        f"{trace.meta.get('message', '')}); there is nothing to draw")
     return {stem: fn(trace) for stem, (fn, needs) in RUN_FIGURES.items()
             if all(k in trace.internals for k in needs)}
 

@@ -122,6 +122,10 @@ class RunDirectory:
                 self._cleanup()
 
     def _lock(self) -> None:
+        with signals_held():  # an interrupt between flock and the assignment would leak it
+            self._take_lock()
+
+    def _take_lock(self) -> None:
         while True:
             fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
@@ -165,6 +169,10 @@ class RunDirectory:
         # self.stage now holds the old run; _cleanup deletes it.
 
     def _cleanup(self) -> None:
+        with signals_held():
+            self._remove_stage_and_unlock()
+
+    def _remove_stage_and_unlock(self) -> None:
         if self.stage is not None:
             shutil.rmtree(self.stage, ignore_errors=True)
             self.stage = None
