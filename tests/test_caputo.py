@@ -23,7 +23,13 @@ import pytest
 
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional import exact
-from slfm_mujoco.fractional.caputo import METHODS, CaputoResult, CaputoStepper, caputo_solve
+from slfm_mujoco.fractional.caputo import (
+    METHODS,
+    CaputoResult,
+    CaputoStepper,
+    MixedStepper,
+    caputo_solve,
+)
 
 # (q, λ) -> step sizes in the asymptotic range (λ h^q small enough)
 RELAXATION_STEPS = {
@@ -237,3 +243,24 @@ def test_fast_refuses_to_step_past_t_end():
     for _ in range(3):
         st.advance([0.0])
     _raises(lambda: st.advance([0.0]), "t_end = 0.3 reached")
+
+
+def test_mixed_stepper_relaxes_each_component_with_its_own_order():
+    """D^{α_k} y_k = −λ y_k with α = (1, 0.6, 1, 0.85): y_k = E_{α_k}(−λ t^{α_k})."""
+    orders, lam, h = np.array([1.0, 0.6, 1.0, 0.85]), 2.0, 1e-3
+    st = MixedStepper(0.0, np.ones(4), orders, h, method="fast", t_end=5.0)
+    assert len(st.groups) == 3
+    for _ in range(4000):
+        y = st.advance(-lam * st.y)
+    exact_y = [float(exact.relaxation(4.0, q, lam)) for q in orders]
+    assert y == pytest.approx(exact_y, rel=1e-4)
+    assert y[1] > y[3] > y[0]  # the slow Mittag-Leffler tails: lower order decays slower
+
+
+def test_mixed_stepper_of_one_order_is_the_caputo_stepper():
+    fun = _oscillator(0.7)
+    mixed = MixedStepper(0.0, [1.0, 0.0, -0.5], 0.7, 1e-3, method="fast", t_end=2.0)
+    plain = CaputoStepper(None, 0.0, [1.0, 0.0, -0.5], 0.7, 1e-3, method="fast", t_end=2.0)
+    for _ in range(1000):
+        np.testing.assert_array_equal(mixed.advance(fun(0.0, mixed.y)),
+                                      plain.advance(fun(0.0, plain.y)))

@@ -1,5 +1,6 @@
 """Controllers: algebra by hand, registry-generic behaviour, determinism, failure detection."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,10 +11,12 @@ from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.control.stability import (
     closed_loop_jacobian,
+    closed_loop_orders,
     matignon_margin,
     predict_stable,
     unstable_roots_mixed,
 )
+from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.exact import caputo_sine_series
 from slfm_mujoco.sim.closed_loop import make_controller, simulate
 from slfm_mujoco.sim.scenario import load_scenario
@@ -115,9 +118,10 @@ def test_printed_form_failure_is_detected_and_reported():
         assert np.all(np.isfinite(value))
 
 
-def _linear_test_scenario(beta):
+def _linear_test_scenario(beta, **orders):
     """Zero reference offset, small initial state, constraints far away: the linear regime."""
     return load_scenario("table1", {
+        **{f"proposed.{k}": v for k, v in orders.items()},
         "proposed.c": [5.0, 15.0, 20.0, 30.0], "proposed.beta": beta, "proposed.q": 1.0,
         "proposed.filter_init": "state", "plant.disturbance": False,
         "initial.x0": [1e-3, 0.0, 0.0, 0.0], "reference.amplitudes": [0.0],
@@ -140,6 +144,29 @@ def test_linear_stability_prediction_matches_simulation(beta, stable):
     else:
         grew = result.metrics["status"] != "ok" or np.abs(x[0, -300:]).max() > 10 * 1e-3
         assert grew
+
+
+@pytest.mark.parametrize("q_filter,stable", [(0.5, True), (1.0, False)])
+def test_mixed_order_stability_prediction_matches_simulation(q_filter, stable):
+    """Integer plant and chain, D^0.7 adaptation: with β = 45 the filters' order decides.
+
+    The argument principle (orders 1 for plant, r, φ_{j,1}; q_filter for φ_{j,2}; 0.7 for
+    Λ, Ŵ) predicts stability for q_filter = 0.5 and two unstable roots for q_filter = 1.
+    """
+    s = _linear_test_scenario([45.0, 45.0, 45.0], q_chain=1.0, q_filter=q_filter,
+                              q_adapt=0.7)
+    s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, t_end=2.0))
+    task, table = s.task("integer"), s.controllers["proposed"]
+    orders = closed_loop_orders(task, table)
+    assert sorted(set(orders.tolist())) == sorted({1.0, q_filter, 0.7})
+    assert predict_stable(task, table) is stable
+    result = simulate(s, "integer", "proposed")
+    x = result.trace.x
+    if stable:
+        assert result.metrics["status"] == "ok"
+        assert np.abs(x[0, -300:]).max() < 0.1 * 1e-3
+    else:
+        assert result.metrics["status"] != "ok" or np.abs(x[0, -300:]).max() > 10 * 1e-3
 
 
 def test_matignon_margin_of_printed_table1_is_negative():
@@ -216,11 +243,21 @@ def test_argument_principle_agrees_with_matignon_for_a_common_order(scenario, ov
     assert unstable_roots_mixed(jac, np.full(jac.shape[0], q)) == in_sector
 
 
-@pytest.mark.parametrize("plant", ["mujoco", "fractional"])
-def test_tuned_design_meets_the_papers_claims(plant):
+@pytest.mark.parametrize("scenario,plant", [
+    ("table1-tuned", "mujoco"), ("table1-tuned", "fractional"), ("table1-fo", "mujoco"),
+    pytest.param("table1-fo", "fractional", marks=pytest.mark.slow),
+])
+def test_tuned_design_meets_the_papers_claims(scenario, plant):
     """Section 5 / abstract: tracking error < 0.02 rad after the transient, tip deflection
-    < 0.045 rad, every |x_i| < k_ci(t); Table 2's RMSE 0.041944 as an upper bound."""
-    m = simulate(load_scenario("table1-tuned"), plant, "proposed").metrics
+    < 0.045 rad, every |x_i| < k_ci(t); Table 2's RMSE 0.041944 as an upper bound.
+
+    ``table1-fo`` is the fractional design for an integer plant (q_filter = 0.9,
+    q_adapt = 0.8 over the plant-order chain, DESIGN.md §6)."""
+    s = load_scenario(scenario)
+    if scenario == "table1-fo":
+        g = make_controller("proposed", s, plant).gains
+        assert max(g.q_filter, g.q_adapt) < 1
+    m = simulate(s, plant, "proposed").metrics
     assert m["status"] == "ok"
     assert m["constraints_satisfied"]
     assert max(m["constraint_ratio"]) < 1.0
@@ -238,3 +275,19 @@ def test_printed_run_from_the_cli_is_a_result_not_an_error(tmp_path, capsys):
     assert code == 0
     assert metrics["status"] in ("diverged", "barrier_breach")
     assert json.loads((tmp_path / "printed" / "metrics.json").read_text()) == metrics
+
+
+@pytest.mark.parametrize("key,value", [("q_filter", 0.0), ("q_adapt", 1.5), ("q_chain", "one")])
+def test_bad_order_is_a_one_line_error(key, value):
+    s = load_scenario("table1-fo")
+    with pytest.raises(ParameterError, match=rf"proposed\.{key} must be in \(0, 1\]"):
+        make_controller("proposed", s, "mujoco", **{key: value})
+
+
+def test_orders_default_to_q_and_plant_means_the_plants_order():
+    s = load_scenario("table1-fo")
+    g = make_controller("proposed", s, "mujoco").gains
+    assert (g.q_chain, g.q_filter, g.q_adapt) == (1.0, 0.9, 0.8)
+    assert make_controller("proposed", s, "fractional").gains.q_chain == s.q
+    g = make_controller("proposed", load_scenario("table1"), "mujoco").gains
+    assert g.q_chain == g.q_filter == g.q_adapt == g.q == 0.9

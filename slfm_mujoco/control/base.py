@@ -38,7 +38,7 @@ class Task:
     """Fractional stepping of the controller's own states: ``fast`` or ``full``."""
     plant_order: float = 1.0
     """Caputo order of the plant the controller runs on (1 for MuJoCo); a gain table may
-    ask for it with ``q = "plant"``."""
+    ask for it with ``"plant"`` as the value of an order (``q = "plant"``)."""
 
     @property
     def n_control(self) -> int:
@@ -55,9 +55,9 @@ class Controller(abc.ABC):
     def __init__(self, task: Task, table: dict[str, Any] | None = None,
                  **options: Any) -> None:
         self.task = task
-        table = dict(table or {})
-        if table.get("q") == "plant":
-            table["q"] = task.plant_order
+        # An order given as "plant" is the Caputo order of the plant the controller runs on.
+        table = {k: task.plant_order if isinstance(v, str) and v == "plant" else v
+                 for k, v in (table or {}).items()}
         self.gains = parse_gains(self.gains_type, self.name, table, options)
         self.signals: dict[str, np.ndarray] = {}
 

@@ -27,6 +27,12 @@ Both forms use one algorithm, for i = 1..4 with S_0 = r_0 = 0 (see DESIGN.md):
     D^q Λ_i = γ_i v_i/(k_bi² − v_i²) tanh(v_i/ϖ) − τ_i Λ_i
     D^q Ŵ_i = Γ_i v_i/(k_bi² − v_i²) Φ − σ_i Ŵ_i
 
+The orders (DESIGN.md §6): D^q above is D^{q_chain} for r_i, for φ_{j,1} and in the
+feedforward D^q x_{i,d}; the filters' second states φ_{j,2} are of order ``q_filter`` and
+Λ_i, Ŵ_i of order ``q_adapt``. The paper's form is all three equal to ``q``. On an
+integer-order plant the consistent design is q_chain = 1 (exact integer backstepping,
+ẋ_{j,d} = β φ_{j,2} exactly) with fractional q_filter and q_adapt.
+
 - ``printed``: b = (1, 1, 1, +ω3) and f̂ = 0, eqs. 23-42 exactly as the paper has them.
 - ``corrected``: b = (1, −K_s/J_l, 1, −ω3) and f̂_4 = ω1(x2 − x4) − ω4 x3, the gains and
   drift of the physical plant (eq. 8); the RBF networks and Λ_i are left the disturbances
@@ -44,10 +50,12 @@ from slfm_mujoco.checks import check_finite, check_positive
 from slfm_mujoco.control.base import Controller, positive_vector
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.fractional.caputo import CaputoStepper
+from slfm_mujoco.fractional.caputo import MixedStepper
 
 FORMS = ("corrected", "printed")
 FILTER_INITS = ("z", "state")
+ORDERS = ("q", "q_chain", "q_filter", "q_adapt")
+"""The order parameters; every one but ``q`` defaults to ``q``."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,8 +87,16 @@ class ProposedGains:
     varpi: float = 0.1
     """ϖ inside tanh(v_i/ϖ); not given by the paper (DESIGN.md)."""
     q: float = 0.9
-    """Order of the controller's fractional states and of D^q y_d; ``"plant"`` in a
-    scenario means the order of the plant it runs on (1 for MuJoCo)."""
+    """Common order (the paper's form): the default of ``q_chain``, ``q_filter`` and
+    ``q_adapt``. ``"plant"`` in a scenario, here or for any of the three, means the order
+    of the plant it runs on (1 for MuJoCo)."""
+    q_chain: float | None = None
+    """Order of the backstepping chain: of r_i, of φ_{j,1} and of the derivative of y_d in
+    the feedforward. Consistent when equal to the plant's order (DESIGN.md §6)."""
+    q_filter: float | None = None
+    """Order of the command filters' second states φ_{j,2}; a design freedom."""
+    q_adapt: float | None = None
+    """Order of the adaptation laws of Λ_i and Ŵ_i; a design freedom."""
     form: str = "corrected"
     """``corrected`` or ``printed``."""
     filter_init: str = "z"
@@ -101,8 +117,16 @@ class ProposedGains:
         if len(self.Lambda0) != 4 or len(self.W0) != 4 or len(self.centers) < 1:
             raise ParameterError("proposed.Lambda0 and proposed.W0 need 4 values, "
                                  "proposed.centers at least 1")
-        if not 0 < self.q <= 1:
-            raise ParameterError(f"proposed.q must be in (0, 1], got {self.q:g}")
+        for name in ORDERS:
+            value = getattr(self, name)
+            if name != "q" and value is None:
+                set_(self, name, self.q)
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float) \
+                    or not 0 < value <= 1:
+                raise ParameterError(f"proposed.{name} must be in (0, 1] or \"plant\", "
+                                     f"got {value!r}")
+            set_(self, name, float(value))
         if self.form not in FORMS:
             raise ParameterError(f"proposed.form must be one of {', '.join(FORMS)}, "
                                  f"got {self.form!r}")
@@ -113,6 +137,7 @@ class ProposedGains:
 
 # Layout of the packed fractional state vector.
 _PHI = slice(0, 6)      # (φ_{j,1}, φ_{j,2}) for j = 2, 3, 4
+_PHI1, _PHI2 = slice(0, 6, 2), slice(1, 6, 2)
 _R = slice(6, 10)       # r_1..r_4
 _LAM = slice(10, 14)    # Λ_1..Λ_4
 
@@ -141,7 +166,19 @@ class ProposedController(Controller):
         self._kc_mean = np.asarray(task.constraints.mean)
         self._kc_amp = np.asarray(task.constraints.amplitude)
         self.n_states = 14 + 4 * self.n_nodes
-        self.stepper: CaputoStepper | None = None
+        self.stepper: MixedStepper | None = None
+
+    def state_orders(self) -> np.ndarray:
+        """Caputo order of each packed state [(n_states,)].
+
+        φ_{j,1} and r_i of ``q_chain``, φ_{j,2} of ``q_filter``, Λ_i and Ŵ_i of ``q_adapt``.
+        """
+        g = self.gains
+        orders = np.full(self.n_states, g.q_adapt)
+        orders[_PHI1] = g.q_chain
+        orders[_PHI2] = g.q_filter
+        orders[_R] = g.q_chain
+        return orders
 
     def known_drift(self, x: np.ndarray) -> np.ndarray:
         """f̂_i(x) [(4,)]: f4 = ω1(x2 − x4) − ω4 x3 in the corrected form, zero when printed."""
@@ -192,7 +229,7 @@ class ProposedController(Controller):
         if 0 <= k < self._ref.shape[1] and abs(self._grid[k] - t) <= 1e-9:
             return self._ref[0, k], self._ref[1, k]
         ref = self.task.reference
-        return float(ref.value(t)), float(ref.caputo(t, self.gains.q))
+        return float(ref.value(t)), float(ref.caputo(t, self.gains.q_chain))
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Start at Λ(0), Ŵ(0) of the gains, r(0) = 0, filters per ``filter_init``.
@@ -205,7 +242,7 @@ class ProposedController(Controller):
         g, task, ref = self.gains, self.task, self.task.reference
         self._t0 = t0
         self._grid = t0 + task.control_period * np.arange(task.n_control + 2)
-        self._ref = np.stack([ref.value(self._grid), ref.caputo(self._grid, g.q)])
+        self._ref = np.stack([ref.value(self._grid), ref.caputo(self._grid, g.q_chain)])
         state = np.zeros(self.n_states)
         state[_LAM] = g.Lambda0
         state[14:] = np.repeat(np.asarray(g.W0), self.n_nodes)
@@ -216,9 +253,9 @@ class ProposedController(Controller):
             for _ in range(4):
                 _, _, signals = self.evaluate(t0, x0, state)
                 state[0:6:2] = signals["z"][:3]
-        self.stepper = CaputoStepper(None, t0, state, g.q, task.control_period,
-                                     method=task.method,
-                                     t_end=t0 + task.t_end + 2 * task.control_period)
+        self.stepper = MixedStepper(t0, state, self.state_orders(), task.control_period,
+                                    method=task.method,
+                                    t_end=t0 + task.t_end + 2 * task.control_period)
         self.signals = {}
 
     def update(self, t: float, x: np.ndarray) -> float:

@@ -6,7 +6,8 @@ k_bi = k_ci(0)) by central differences of its right-hand side. Its stability is 
 
 - **Matignon** (1996) for a commensurate order q: D^q X = J X is asymptotically stable iff
   every eigenvalue satisfies |arg λ| > qπ/2.
-- **Mixed orders** (integer plant with a fractional controller): D^{α_i} X_i = (J X)_i is
+- **Mixed orders** (integer plant with a fractional controller, or the controller's own
+  orders q_chain, q_filter, q_adapt apart; :func:`closed_loop_orders`): D^{α_i} X_i = (J X)_i is
   stable iff Δ(s) = det(diag(s^{α_i}) − J) has no zero with Re s ≥ 0 on the principal
   sheet (Deng, Li, Guo 2007, "Stability analysis of linear fractional differential system
   with multiple time delays", Nonlinear Dyn. 48). The zeros are counted by the argument
@@ -77,11 +78,23 @@ def unstable_roots_mixed(jac: np.ndarray, orders: np.ndarray, w_max: float = 1e6
     return int(round((change + np.pi * orders.sum()) / (2 * np.pi)))
 
 
+def closed_loop_orders(task: Task, table: dict | None = None, **options) -> np.ndarray:
+    """Caputo order of each state of [x; ξ] [(4 + n_ξ,)].
+
+    The plant's order for x, then the controller's (:meth:`ProposedController.state_orders`:
+    q_chain, q_filter, q_adapt).
+    """
+    ctrl = ProposedController(_quiet(task), table, **options)
+    return np.concatenate((np.full(4, task.plant_order), ctrl.state_orders()))
+
+
 def predict_stable(task: Task, table: dict | None = None, **options) -> bool:
-    """Linear prediction for the proposed controller on a plant of order task.plant_order."""
+    """Linear prediction for the proposed controller on a plant of order task.plant_order.
+
+    Matignon when every state has one order, the argument principle otherwise.
+    """
     jac = closed_loop_jacobian(task, table, **options)
-    q_c = ProposedController(_quiet(task), table, **options).gains.q
-    if task.plant_order == q_c:
-        return matignon_margin(jac, q_c) > 0
-    orders = np.concatenate((np.full(4, task.plant_order), np.full(jac.shape[0] - 4, q_c)))
+    orders = closed_loop_orders(task, table, **options)
+    if np.all(orders == orders[0]):
+        return matignon_margin(jac, float(orders[0])) > 0
     return unstable_roots_mixed(jac, orders) == 0

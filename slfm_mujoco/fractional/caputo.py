@@ -349,6 +349,44 @@ class CaputoStepper:
         return f
 
 
+class MixedStepper:
+    """Explicit stepper for a state vector whose components have different Caputo orders.
+
+    D^{α_k} y_k = f_k, k = 1..n. With explicit steps (:meth:`advance`), f_n is given, so the
+    components only meet through f: the states of one order are stepped by one
+    :class:`CaputoStepper` of that order, and a vector of equal orders is exactly one
+    :class:`CaputoStepper`.
+
+    Attributes:
+        orders: α_k, shape (n_states,), each in (0, 1].
+        groups: ``(indices, stepper)`` per distinct order, in order of first appearance.
+    """
+
+    def __init__(self, t0: float, y0: Any, orders: Any, dt: float, **options: Any) -> None:
+        """Set up one :class:`CaputoStepper` per distinct order; ``options`` go to each."""
+        y0 = np.atleast_1d(np.array(y0, dtype=float))
+        self.orders = np.broadcast_to(np.asarray(orders, dtype=float), y0.shape).copy()
+        self.groups: list[tuple[np.ndarray, CaputoStepper]] = []
+        for q in dict.fromkeys(self.orders.tolist()):
+            idx = np.flatnonzero(self.orders == q)
+            self.groups.append((idx, CaputoStepper(None, t0, y0[idx], q, dt, **options)))
+        self._y = y0.copy()
+
+    @property
+    def y(self) -> np.ndarray:
+        """Current state, shape (n_states,) (a copy)."""
+        return self._y.copy()
+
+    def advance(self, f_n: Any) -> np.ndarray:
+        """One explicit step of every group with f_n (n_states,); returns y_(n+1) (a copy)."""
+        f = np.asarray(f_n, dtype=float)
+        if f.shape != self._y.shape:
+            raise ParameterError(f"f_n must have shape {self._y.shape}, got {f.shape}")
+        for idx, stepper in self.groups:
+            self._y[idx] = stepper.advance(f[idx])
+        return self._y.copy()
+
+
 @dataclasses.dataclass(frozen=True)
 class CaputoResult:
     """Solution of :func:`caputo_solve` on the grid t_j = t0 + j dt."""
