@@ -24,6 +24,7 @@ SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.plot",
     "slfm_mujoco.cli.render",
     "slfm_mujoco.cli.reproduce",
+    "slfm_mujoco.cli.tune",
 )
 """Modules that each add one subcommand, in the order ``slfm --help`` lists them."""
 

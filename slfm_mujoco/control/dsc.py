@@ -20,7 +20,7 @@ import dataclasses
 
 import numpy as np
 
-from slfm_mujoco.control.base import Controller, positive_vector
+from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
 from slfm_mujoco.fractional.caputo import CaputoStepper
 
 
@@ -44,6 +44,12 @@ class DscController(Controller):
 
     name = "dsc"
     gains_type = DscGains
+    search_space = (  # the proposed design's ranges, τ_j = 1/β_{j−1}
+        SearchDim("c[1]", 3.0, 60.0, log=True),
+        *(SearchDim(f"c[{i}]", 10.0, 300.0, log=True) for i in (2, 3, 4)),
+        SearchDim("filter_tau[1]", 1 / 200, 1 / 10, log=True),
+        *(SearchDim(f"filter_tau[{i}]", 1 / 800, 1 / 50, log=True) for i in (2, 3)),
+    )
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)

@@ -47,7 +47,7 @@ import math
 import numpy as np
 
 from slfm_mujoco.checks import check_finite, check_positive
-from slfm_mujoco.control.base import Controller, positive_vector
+from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.caputo import MixedStepper
@@ -147,6 +147,16 @@ class ProposedController(Controller):
 
     name = "proposed"
     gains_type = ProposedGains
+    # Error gains and filter bandwidths over the ranges of DESIGN.md §4, and the two orders
+    # that are a design freedom on any plant (§6); the chain's order is the plant's.
+    search_space = (
+        SearchDim("c[1]", 3.0, 60.0, log=True),
+        *(SearchDim(f"c[{i}]", 10.0, 300.0, log=True) for i in (2, 3, 4)),
+        SearchDim("beta[1]", 10.0, 200.0, log=True),
+        *(SearchDim(f"beta[{i}]", 50.0, 800.0, log=True) for i in (2, 3)),
+        SearchDim("q_filter", 0.75, 1.0),  # lower needs a finer control step (§6)
+        SearchDim("q_adapt", 0.5, 1.0),
+    )
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)

@@ -19,7 +19,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import Controller
+from slfm_mujoco.control.base import Controller, SearchDim
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +43,11 @@ class SmcController(Controller):
 
     name = "smc"
     gains_type = SmcGains
+    search_space = (  # around the tuned λ = 20, k = 2·10⁴, φ = 200 (DESIGN.md §5)
+        SearchDim("pole", 5.0, 60.0, log=True),
+        SearchDim("k", 1e3, 1e5, log=True),
+        SearchDim("boundary", 10.0, 2000.0, log=True),
+    )
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Nothing to initialize."""

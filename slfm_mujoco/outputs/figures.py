@@ -18,11 +18,13 @@ Fig. 13        :func:`compare_tracking_figure`  y of each controller against y_d
 Fig. 14        :func:`compare_error_figure`     S1 of each controller
 (ours)         :func:`plant_overlay_figure`     y, α, u of several plants and Δ to one
 (ours)         :func:`difference_table`         max and RMS of those Δ
+(ours)         :func:`search_figure`            ``slfm tune``: objective by trial, importances
 =============  ===============================  ========================================
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -405,6 +407,54 @@ def plant_overlay_figure(traces: Mapping[str, Trace], reference: str | None = No
     fig.suptitle(title or f"Model vs physics: the same input on each plant "
                           f"(reference {ref_name})")
     return fig
+
+
+def search_figure(report: Mapping) -> Figure:
+    """Objective against trial, and the parameter importances, of ``slfm tune``.
+
+    From a ``search.json`` report: feasible trials as dots with the running best,
+    infeasible ones as crosses at the top.
+    """
+    history = report["history"]
+    fig = _figure(FIGSIZE_TWO)
+    ax_obj, ax_imp = fig.subplots(2, 1, height_ratios=(3, 2))
+    n = np.array([h["number"] for h in history])
+    ok = np.array([bool(h["feasible"]) for h in history])
+    value = np.array([np.nan if h["objective"] is None else h["objective"] for h in history])
+    if ok.any():
+        ax_obj.semilogy(n[ok], value[ok], "o", ms=4, color="C0", label="feasible trial")
+        best = np.array([np.nan if b is None else b for b in report["running_best"]])
+        ax_obj.semilogy(n, best, "-", color="k", lw=1.2, label="best so far")
+        top = np.nanmax(value[ok]) * 1.5
+    else:
+        top = 1.0
+    if (~ok).any():
+        ax_obj.plot(n[~ok], np.full((~ok).sum(), top), "x", color=BAND_COLOR,
+                    label="infeasible (breach, saturation or unfinished)")
+    ax_obj.set_title(f"slfm tune {report['controller']} on {report['plant']}, "
+                     f"{report['scenario']}: {report['trials']} trials, seed {report['seed']}")
+    _finish(ax_obj, "RMSE of S1 [rad]", xlabel=False)
+    ax_obj.set_xlabel("trial")
+    imp = report.get("importances")
+    if imp:
+        names = list(imp)
+        ax_imp.barh(names, [imp[k] for k in names], color="C0")
+        ax_imp.invert_yaxis()
+        ax_imp.set_xlabel("importance (PED-ANOVA)")
+    else:
+        ax_imp.text(0.5, 0.5, "importances: too few trials", ha="center", va="center",
+                    transform=ax_imp.transAxes)
+        ax_imp.set_axis_off()
+    return fig
+
+
+def save_search_figure(report_path: str | Path, path: str | Path) -> Path:
+    """Read ``search.json`` and write :func:`search_figure` to ``path``."""
+    try:
+        report = json.loads(Path(report_path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SlfmError(f"cannot read search report {str(report_path)!r}: {exc}") from None
+    return save_figure(search_figure(report), path)
 
 
 # -- files ---------------------------------------------------------------------------------

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -132,7 +134,9 @@ class Scenario:
 _SECTIONS = ("plant", "model", "reference", "initial", "constraints", "simulation")
 _PLANT_ONLY = ("q", "disturbance")
 """``[plant]`` keys that describe the simulated plant only, not the controllers' model."""
-_TOP = ("name", "description", "paper")
+_TOP = ("name", "description", "paper", "tuning")
+"""Top-level keys that are not simulated: ``[paper]`` (what the paper reports) and
+``[tuning]`` (how ``slfm tune`` found the gains of a tuned file), both for the record."""
 
 
 def _read_toml(name_or_path: str | Path) -> dict[str, Any]:
@@ -234,3 +238,44 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         paper=dict(data.get("paper", {})),
         model=model,
     )
+
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.match(key) else json.dumps(key)
+
+
+def _toml_value(value: Any, where: str) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        if not math.isfinite(value):
+            raise SlfmError(f"cannot write {where} = {value!r} to TOML (not finite)")
+        return repr(value)  # round-trips exactly
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v, where) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v, f'{where}.{k}')}"
+                                for k, v in value.items()) + " }"
+    raise SlfmError(f"cannot write {where} of type {type(value).__name__} to TOML")
+
+
+def scenario_toml(data: dict[str, Any], header: str = "") -> str:
+    """Merged scenario tables as a self-contained TOML document (no ``extends``).
+
+    Top-level values first, then one ``[table]`` per dict; deeper dicts are inline tables.
+    ``load_scenario`` of the text gives the scenario of ``data`` exactly (floats by repr).
+    """
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    lines += [f"{_toml_key(k)} = {_toml_value(v, k)}" for k, v in data.items()
+              if not isinstance(v, dict)]
+    for name, table in data.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{_toml_key(name)}]"]
+            lines += [f"{_toml_key(k)} = {_toml_value(v, f'{name}.{k}')}"
+                      for k, v in table.items()]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,74 @@
+"""``slfm tune``: gain tuning with Optuna; writes a tuned scenario file and a search report."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from slfm_mujoco.cli.common import parse_assignments
+from slfm_mujoco.control.base import SearchDim
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs.figures import save_search_figure
+from slfm_mujoco.sim.plants import PLANTS
+from slfm_mujoco.sim.tune import SEARCH_FILE, TuneSpec, tune, write_tuning
+
+
+def add_subcommand(sub: argparse._SubParsersAction) -> None:
+    """Register ``tune``."""
+    p = sub.add_parser("tune", help="tune a controller's gains (Optuna TPE, seeded)",
+                       description=__doc__)
+    p.add_argument("--controller", required=True, help="proposed, dsc, smc, ...")
+    p.add_argument("--scenario", required=True, help="built-in name or PATH.toml")
+    p.add_argument("--trials", required=True, type=int, help="number of trials (the budget)")
+    p.add_argument("--seed", type=int, default=0, help="TPE sampler seed (default 0)")
+    p.add_argument("--plant", choices=sorted(PLANTS), default="mujoco")
+    p.add_argument("--param", action="append", metavar="NAME=LOW:HIGH[:log]",
+                   help="search this gain (e.g. c[1]=5:50:log); if given, only these")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field before tuning")
+    p.add_argument("--u-max", type=float, default=None,
+                   help="torque limit [N·m]: a trial whose peak |u| exceeds it is infeasible")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def parse_param(item: str) -> SearchDim:
+    """``NAME=LOW:HIGH[:log]`` → :class:`SearchDim`."""
+    name, sep, rest = item.partition("=")
+    parts = rest.split(":")
+    if not sep or not name.strip() or len(parts) not in (2, 3) or (
+            len(parts) == 3 and parts[2] != "log"):
+        raise SlfmError(f"--param expects NAME=LOW:HIGH or NAME=LOW:HIGH:log, got {item!r}")
+    try:
+        low, high = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise SlfmError(f"--param {name.strip()}: LOW and HIGH must be numbers, "
+                        f"got {rest!r}") from None
+    return SearchDim(name.strip(), low, high, log=len(parts) == 3)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Exit 0 when the search is written (1 if no trial was feasible); 2 for bad input."""
+    space = tuple(parse_param(p) for p in args.param) if args.param else None
+    spec = TuneSpec(controller=args.controller, scenario=args.scenario, trials=args.trials,
+                    seed=args.seed, plant=args.plant, overrides=parse_assignments(args.set),
+                    space=space, u_max=args.u_max)
+    result = tune(spec, progress=not args.quiet)
+    out = Path(args.out)
+    paths = write_tuning(result, out)
+    paths["figure"] = save_search_figure(out / SEARCH_FILE, out / "search.png")
+    feasible = sum(r["feasible"] for r in result.trials)
+    print(f"tune {spec.controller} on {spec.plant}, scenario {spec.scenario}: "
+          f"{feasible}/{spec.trials} trials feasible")
+    if result.best is None:
+        print(f"  no feasible trial; wrote {paths['search']}")
+        return 1
+    best = result.best
+    params = ", ".join(f"{k} = {v:.4g}" for k, v in best["params"].items())
+    print(f"  best trial {best['number']}: rmse {best['objective']:.6g} rad ({params})")
+    if result.importances:
+        top = sorted(result.importances.items(), key=lambda kv: -kv[1])[:3]
+        print("  importances: " + ", ".join(f"{k} {v:.2f}" for k, v in top))
+    print(f"  wrote {paths['scenario']}, {paths['search']}, {paths['figure']}")
+    return 0

@@ -1,0 +1,263 @@
+"""Gain tuning with Optuna: one objective, one budget, the same for every controller.
+
+A study samples the controller's :attr:`~slfm_mujoco.control.base.Controller.search_space`
+(or the dimensions given) with Optuna's TPE sampler, seeded, one trial at a time, so a
+fixed seed gives the same trials. Each trial is one closed-loop run of the scenario on one
+plant; its objective is the RMSE of S1 = y − y_d [rad]. A trial is *infeasible* when the
+run did not finish (divergence, barrier breach), when any |x_i| reached k_ci(t), or when
+the peak torque exceeds ``u_max`` [N·m]; Optuna's TPE is told so through its
+``Trial.set_constraint`` (Optuna ≥ 5.0), and the best trial is the feasible one of least RMSE.
+
+:func:`tune` returns a :class:`TuneResult`; :func:`write_tuning` writes, atomically,
+
+- ``scenario.toml``: the scenario (all of its tables, no ``extends``) with the best gains
+  and a ``[tuning]`` table recording the search and its objective, which
+  ``slfm simulate --scenario DIR/scenario.toml`` reproduces exactly;
+- ``search.json``: every trial (number, parameters, objective, feasibility, status), the
+  best trial, and the parameter importances (Optuna's PED-ANOVA, None if it cannot tell).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+from tqdm import tqdm
+
+from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control.base import SearchDim
+from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.sim.closed_loop import make_controller, simulate
+from slfm_mujoco.sim.scenario import Scenario, load_scenario, scenario_from_dict, scenario_toml
+from slfm_mujoco.sim.trace import atomic_path, write_json
+
+SCENARIO_FILE = "scenario.toml"
+SEARCH_FILE = "search.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneSpec:
+    """What to tune, where, and with what budget."""
+
+    controller: str
+    scenario: str
+    """Built-in scenario name or path to a .toml file."""
+    trials: int
+    """Number of trials (the budget), >= 1."""
+    seed: int = 0
+    """Seed of the TPE sampler."""
+    plant: str = "mujoco"
+    overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Dotted-key scenario overrides (``--set``), applied before the trial's gains."""
+    space: tuple[SearchDim, ...] | None = None
+    """The dimensions searched; None for the controller's own ``search_space``."""
+    u_max: float | None = None
+    """Torque limit [N·m]: a trial whose peak |u| exceeds it is infeasible; None for none."""
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise SlfmError(f"unknown controller {self.controller!r}; choose from "
+                            f"{', '.join(CONTROLLERS)}")
+        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
+            raise ParameterError(f"trials must be an integer >= 1, got {self.trials!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.u_max is not None and not (math.isfinite(self.u_max) and self.u_max > 0):
+            raise ParameterError(f"u_max must be a number > 0, got {self.u_max!r}")
+
+
+@dataclasses.dataclass
+class TuneResult:
+    """The finished search."""
+
+    spec: TuneSpec
+    space: tuple[SearchDim, ...]
+    trials: list[dict[str, Any]]
+    """Per trial: ``number``, ``params``, ``objective``, ``feasible``, ``status``,
+    ``message``, ``peak_torque``."""
+    best: dict[str, Any] | None
+    """The best feasible trial (as in ``trials``) with its ``gains`` table; None if none."""
+    importances: dict[str, float] | None
+    scenario_tables: dict[str, Any]
+    """The scenario's merged tables with the best gains, as written to scenario.toml."""
+
+
+def resolve_space(controller: str, space: tuple[SearchDim, ...] | None) -> tuple[SearchDim, ...]:
+    """The dimensions to search, each checked against the controller's gains."""
+    cls = CONTROLLERS[controller]
+    dims = cls.search_space if space is None else tuple(space)
+    if not dims:
+        raise ParameterError(f"the search space of {controller} is empty")
+    defaults = cls.gains_type()
+    fields = {f.name for f in dataclasses.fields(cls.gains_type)}
+    seen = set()
+    for dim in dims:
+        name, index = dim.field
+        if name not in fields:
+            raise ParameterError(f"unknown gain {dim.name!r} of controller {controller} in the "
+                                 f"search space; gains: {', '.join(sorted(fields))}")
+        value = getattr(defaults, name)
+        if index is None and isinstance(value, tuple):
+            raise ParameterError(f"gain {controller}.{name} is a vector: tune its entries "
+                                 f"{name}[1] .. {name}[{len(value)}]")
+        if index is not None and (not isinstance(value, tuple) or index >= len(value)):
+            size = len(value) if isinstance(value, tuple) else "no"
+            raise ParameterError(f"{dim.name}: {controller}.{name} has {size} entries")
+        probe = value[index] if index is not None else value
+        if isinstance(probe, bool) or not isinstance(probe, int | float | type(None)):
+            raise ParameterError(f"gain {controller}.{name} is not a number and cannot be tuned")
+        if dim.name in seen:
+            raise ParameterError(f"{dim.name} appears twice in the search space")
+        seen.add(dim.name)
+    return dims
+
+
+def gains_table(scenario: Scenario, plant: str, controller: str,
+                dims: tuple[SearchDim, ...], values: dict[str, float]) -> dict[str, Any]:
+    """The fields of the controller's gain table that ``values`` set (whole vectors)."""
+    gains = make_controller(controller, scenario, plant).gains
+    table: dict[str, Any] = {}
+    for dim in dims:
+        name, index = dim.field
+        if index is None:
+            table[name] = float(values[dim.name])
+        else:
+            vec = table.setdefault(name, [float(v) for v in getattr(gains, name)])
+            vec[index] = float(values[dim.name])
+    return table
+
+
+def with_gains(scenario: Scenario, controller: str, table: dict[str, Any]) -> dict[str, Any]:
+    """The scenario's merged tables with ``table`` merged into the controller's."""
+    data = dict(scenario.raw)
+    data[controller] = {**dict(data.get(controller, {})), **table}
+    return data
+
+
+def evaluate(scenario: Scenario, plant: str, controller: str,
+             u_max: float | None = None) -> tuple[float, bool, dict]:
+    """(objective, feasible, metrics) of one run; the objective is the RMSE [rad]."""
+    m = simulate(scenario, plant, controller).metrics
+    feasible = bool(m["status"] == "ok" and m["constraints_satisfied"]
+                    and (u_max is None or m["peak_torque"] <= u_max))
+    rmse = m["rmse"]
+    objective = float(rmse) if rmse is not None and math.isfinite(rmse) else math.inf
+    return objective, feasible, m
+
+
+def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
+    """Run the search of ``spec``; see the module docstring."""
+    dims = resolve_space(spec.controller, spec.space)
+    base = load_scenario(spec.scenario, spec.overrides)
+    make_controller(spec.controller, base, spec.plant)  # a bad gain table fails here, once
+    records: list[dict[str, Any]] = []
+
+    def objective(trial: optuna.Trial) -> float:
+        values = {d.name: trial.suggest_float(d.name, d.low, d.high, log=d.log) for d in dims}
+        table = gains_table(base, spec.plant, spec.controller, dims, values)
+        try:
+            scenario = scenario_from_dict(with_gains(base, spec.controller, table))
+            value, feasible, m = evaluate(scenario, spec.plant, spec.controller, spec.u_max)
+        except SlfmError as exc:  # e.g. a gain combination its controller refuses
+            value, feasible, m = math.inf, False, {"status": "rejected", "message": str(exc),
+                                                   "peak_torque": None}
+        trial.set_constraint("infeasible", 0.0 if feasible else 1.0)
+        records.append({"number": trial.number, "params": values, "objective": value,
+                        "feasible": feasible, "status": m["status"], "message": m["message"],
+                        "peak_torque": m["peak_torque"], "gains": table})
+        bar.update(1)
+        # TPE models finite values only; an infeasible trial is also marked by the constraint.
+        return value if math.isfinite(value) else 1e3
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(direction="minimize",
+                                sampler=optuna.samplers.TPESampler(seed=spec.seed))
+    bar = tqdm(total=spec.trials, desc=f"tune {spec.controller}", disable=not progress,
+               unit="trial", leave=False)
+    with bar, warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        study.optimize(objective, n_trials=spec.trials, n_jobs=1, catch=())
+    feasible = [r for r in records if r["feasible"]]
+    best = min(feasible, key=lambda r: (r["objective"], r["number"])) if feasible else None
+    tables = with_gains(base, spec.controller, best["gains"]) if best else dict(base.raw)
+    if best is not None:
+        tables["name"] = f"tuned-{spec.controller}-{base.name}"
+        tables["description"] = (f"{base.description}; {spec.controller} gains tuned by "
+                                 f"slfm tune ({spec.trials} trials, seed {spec.seed})")
+        tables["tuning"] = {"controller": spec.controller, "plant": spec.plant,
+                            "base": str(spec.scenario), "trials": spec.trials,
+                            "seed": spec.seed, "best_trial": best["number"],
+                            "objective": best["objective"], "objective_name": "rmse",
+                            **({"u_max": spec.u_max} if spec.u_max is not None else {})}
+    return TuneResult(spec=spec, space=dims, trials=records, best=best,
+                      importances=_importances(study, dims), scenario_tables=tables)
+
+
+def _importances(study: optuna.Study, dims: tuple[SearchDim, ...]) -> dict[str, float] | None:
+    """PED-ANOVA importances of the parameters (Optuna, no extra dependency).
+
+    How much each parameter's distribution in the best 10 % of trials differs from all
+    trials; None with fewer than 10 finished trials.
+    """
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    if len(done) < 10 or len({t.value for t in done}) < 2:
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = optuna.importance.get_param_importances(
+                study, evaluator=optuna.importance.PedAnovaImportanceEvaluator())
+    except (RuntimeError, ValueError, ZeroDivisionError):
+        return None
+    return {d.name: float(result.get(d.name, 0.0)) for d in dims}
+
+
+def search_report(result: TuneResult) -> dict[str, Any]:
+    """The content of ``search.json``."""
+    spec = result.spec
+    best = result.best
+    return {
+        "controller": spec.controller, "scenario": str(spec.scenario), "plant": spec.plant,
+        "trials": spec.trials, "seed": spec.seed, "overrides": spec.overrides,
+        "u_max": spec.u_max, "objective": "rmse",
+        "space": [dataclasses.asdict(d) for d in result.space],
+        "best": best,
+        "feasible_trials": int(sum(r["feasible"] for r in result.trials)),
+        "importances": result.importances,
+        "history": [{k: v for k, v in r.items() if k != "gains"}
+                    | {"objective": r["objective"] if math.isfinite(r["objective"]) else None}
+                    for r in result.trials],
+        "running_best": _running_best(result.trials),
+    }
+
+
+def _running_best(trials: list[dict[str, Any]]) -> list[float | None]:
+    out, best = [], np.inf
+    for r in trials:
+        if r["feasible"]:
+            best = min(best, r["objective"])
+        out.append(None if not np.isfinite(best) else float(best))
+    return out
+
+
+def write_tuning(result: TuneResult, out: str | Path) -> dict[str, Path]:
+    """Write ``scenario.toml`` (if a feasible trial exists) and ``search.json`` under out."""
+    out = Path(out)
+    paths = {"search": write_json(out / SEARCH_FILE, search_report(result))}
+    if result.best is not None:
+        spec = result.spec
+        header = (f"Written by slfm tune: {spec.controller} on {spec.plant}, scenario "
+                  f"{spec.scenario}, {spec.trials} trials, seed {spec.seed}.\n"
+                  f"Reproduce: slfm simulate --scenario {out / SCENARIO_FILE} --plant "
+                  f"{spec.plant} --controller {spec.controller}")
+        text = scenario_toml(result.scenario_tables, header)
+        path = out / SCENARIO_FILE
+        with atomic_path(path) as tmp:
+            Path(tmp).write_text(text)
+        paths["scenario"] = path
+    return paths

@@ -1,0 +1,107 @@
+"""slfm tune: reproducibility of a tuned file, determinism, infeasibility, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from slfm_mujoco.cli import main
+from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control.base import SearchDim
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.sim.scenario import load_scenario, scenario_toml
+from slfm_mujoco.sim.tune import SCENARIO_FILE, SEARCH_FILE, TuneSpec, resolve_space, tune
+
+SHORT = {"simulation.t_end": 0.3}
+# Around the tuned gains (DESIGN.md §4), so that some trials are feasible on a short run.
+SPACE = (SearchDim("c[1]", 10.0, 20.0), SearchDim("c[2]", 40.0, 80.0, log=True),
+         SearchDim("q_adapt", 0.6, 1.0))
+
+
+def _spec(seed=1, trials=3, **kw):
+    return TuneSpec(controller="proposed", scenario="table1-fo", trials=trials, seed=seed,
+                    plant="integer", overrides=SHORT, space=SPACE, **kw)
+
+
+def test_tuned_scenario_file_reproduces_its_recorded_objective(tmp_path):
+    main(["tune", "--controller", "proposed", "--scenario", "table1-fo", "--plant", "integer",
+          "--trials", "3", "--seed", "1", "--set", "simulation.t_end=0.3", "--param",
+          "c[1]=10:20", "--param", "c[2]=40:80:log", "--quiet", "--out", str(tmp_path)])
+    path = tmp_path / SCENARIO_FILE
+    scenario = load_scenario(path)
+    recorded = scenario.raw["tuning"]["objective"]
+    report = json.loads((tmp_path / SEARCH_FILE).read_text())
+    assert report["best"]["objective"] == recorded
+    assert scenario.controllers["proposed"]["c"][0] == report["best"]["params"]["c[1]"]
+    m = simulate(scenario, "integer", "proposed").metrics
+    assert m["status"] == "ok" and m["constraints_satisfied"]
+    assert abs(m["rmse"] - recorded) <= 1e-9
+    assert (tmp_path / "search.png").stat().st_size > 0
+
+
+def test_tuner_with_a_fixed_seed_is_deterministic():
+    a, b, c = tune(_spec(seed=7)), tune(_spec(seed=7)), tune(_spec(seed=8))
+    strip = [[(r["params"], r["objective"], r["feasible"]) for r in res.trials]
+             for res in (a, b, c)]
+    assert strip[0] == strip[1]
+    assert strip[0] != strip[2]
+
+
+def test_best_is_the_least_feasible_rmse_and_a_torque_limit_makes_trials_infeasible():
+    res = tune(_spec(trials=4))
+    feasible = [r["objective"] for r in res.trials if r["feasible"]]
+    assert feasible and res.best["objective"] == min(feasible)
+    capped = tune(_spec(trials=2, u_max=1e-3))  # every run needs more than 1 mN·m
+    assert capped.best is None
+    assert all(not r["feasible"] and r["peak_torque"] > 1e-3 for r in capped.trials)
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_every_controller_declares_a_valid_search_space(name):
+    dims = resolve_space(name, None)
+    assert dims and all(d.low < d.high for d in dims)
+
+
+def test_scenario_toml_round_trips(tmp_path):
+    s = load_scenario("table1-fo", {"plant.k_s": 5.5, "proposed.c": [1.5, 2.0, 3.0, 4.25]})
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_toml(s.raw, "a header\nof two lines"))
+    other = load_scenario(path)
+    for field in ("plant", "model", "q", "disturbance", "reference", "x0", "constraints",
+                  "simulation", "controllers"):
+        assert getattr(other, field) == getattr(s, field), field
+    assert other.model.k_s != other.plant.k_s == 5.5
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--controller", "pid"], "unknown controller 'pid'"),
+    (["--param", "gain_x=1:2"], "unknown gain 'gain_x' of controller proposed"),
+    (["--param", "c[5]=1:2"], "c[5]: proposed.c has 4 entries"),
+    (["--param", "c[1]=5:5"], "low must be < high"),
+    (["--param", "c[1]=-1:5:log"], "log search of c[1] needs low > 0"),
+    (["--param", "c[1]=5"], "--param expects NAME=LOW:HIGH"),
+    (["--trials", "0"], "trials must be an integer >= 1"),
+    (["--set", "proposed.nope=1"], "unknown key proposed.nope"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
+    base = {"--controller": "proposed", "--trials": "2"}
+    args = dict(base)
+    extra = []
+    for i in range(0, len(argv), 2):
+        if argv[i] in base:
+            args[argv[i]] = argv[i + 1]
+        else:
+            extra += argv[i:i + 2]
+    cli = ["tune", "--scenario", "table1-fo", "--quiet", "--out", str(tmp_path / "t")]
+    cli += [x for kv in args.items() for x in kv] + extra
+    assert main(cli) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err
+    assert not (tmp_path / "t").exists()
+
+
+def test_search_dim_refuses_non_finite_bounds():
+    with pytest.raises(SlfmError, match="must be finite"):
+        SearchDim("k", 0.0, float("inf"))
