@@ -314,12 +314,19 @@ def register_table(name: str, fields: TableFields) -> None:
 def controller_fields(name: str) -> TableFields:
     """The fields of controller ``name``'s table, from its gains dataclass.
 
-    ``q`` may also be ``"plant"``: the order of the plant the controller runs on.
+    An order (``q`` or ``q_*``) may also be ``"plant"``: the order of the plant the
+    controller runs on.
     """
     fields = fields_from_dataclass(CONTROLLERS[name].gains_type)
-    if "q" in fields:
-        fields["q"] = dataclasses.replace(fields["q"], words=(PLANT_ORDER_WORD,))
+    for key in fields:
+        if _is_order(key):
+            fields[key] = dataclasses.replace(fields[key], words=(PLANT_ORDER_WORD,))
     return fields
+
+
+def _is_order(key: str) -> bool:
+    """Whether a gain is a fractional order (``q``, ``q_chain``, ...)."""
+    return key == "q" or key.startswith("q_")
 
 
 def table_fields(name: str) -> TableFields:
@@ -457,9 +464,8 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
             controllers[name] = check_table(name, data[name], controller_fields(name),
                                             fill_defaults=False)
             # The gains dataclass checks its ranges now, not when the run starts.
-            resolved = {**controllers[name]}
-            if resolved.get("q") == PLANT_ORDER_WORD:
-                resolved["q"] = 1.0
+            resolved = {k: 1.0 if _is_order(k) and v == PLANT_ORDER_WORD else v
+                        for k, v in controllers[name].items()}
             parse_gains(CONTROLLERS[name].gains_type, name, resolved, {})
     plant_values = {k: v for k, v in tables["plant"].items() if k in PLANT_FIELDS}
     return Scenario(
