@@ -19,6 +19,7 @@ from slfm_mujoco.errors import SlfmError
 SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.simulate",
     "slfm_mujoco.cli.compare",
+    "slfm_mujoco.cli.montecarlo",
     "slfm_mujoco.cli.validate",
     "slfm_mujoco.cli.frequencies",
     "slfm_mujoco.cli.plot",

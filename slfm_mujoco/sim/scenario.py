@@ -132,7 +132,7 @@ class Scenario:
 _SECTIONS = ("plant", "model", "reference", "initial", "constraints", "simulation")
 _PLANT_ONLY = ("q", "disturbance")
 """``[plant]`` keys that describe the simulated plant only, not the controllers' model."""
-_TOP = ("name", "description", "paper")
+_TOP = ("name", "description", "paper", "montecarlo")
 
 
 def _read_toml(name_or_path: str | Path) -> dict[str, Any]:

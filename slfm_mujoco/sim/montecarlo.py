@@ -1,0 +1,476 @@
+"""Monte Carlo studies: one scenario over a spread of parameters, on local workers or Dask.
+
+A :class:`Study` names the scenario, the controller and plant, the number of samples, a
+seed, the varied keys (:class:`Vary`, a distribution per dotted scenario key) and an
+optional full-factorial grid of one or two keys (:class:`GridAxis`). Sample i draws its
+values from ``numpy.random.default_rng(seed_i)``, seed_i from
+``numpy.random.SeedSequence(seed).spawn(n)[i]``: a sample's values depend on the seed and
+its index alone, never on how the samples are split into shards or where a shard runs, so
+1 or N workers and local processes or a Dask cluster give the same ``samples.csv``.
+
+Distributions (``--vary KEY=DIST``):
+
+==========================  ==========================================================
+``uniform(a, b)``           a ≤ draw < b
+``normal(mean, sd)``        sd ≥ 0
+``lognormal(mu, sigma)``    exp(N(mu, sigma)), numpy's parameters (median e^mu)
+==========================  ==========================================================
+
+A plain DIST is relative: the value is the scenario's nominal value × the draw (``plant.k_s
+= normal(1, 0.1)`` is K_s ± 10 %); ``abs:DIST`` gives the value itself. A list-valued key
+(``proposed.c``) is scaled element by element by one relative draw. ``--grid KEY=a:b:n``
+takes n absolute values from a to b (inclusive); with a grid, ``samples`` runs are made at
+every grid point.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import dataclasses
+import io
+import math
+import os
+import re
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+import numpy as np
+
+from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.sim.plants import PLANTS
+from slfm_mujoco.sim.scenario import load_scenario
+
+DISTRIBUTIONS = {"uniform": ("a", "b"), "normal": ("mean", "sd"), "lognormal": ("mu", "sigma")}
+"""Distribution name → names of its two parameters."""
+
+Z95 = 1.959963984540054
+"""Standard normal quantile for a two-sided 95 % interval."""
+
+METRIC_COLUMNS = ("status", "t_end", "rmse", "max_abs_error", "max_abs_error_after_2s",
+                  "max_abs_tip_deflection_after_2s", "peak_torque", "constraints_satisfied",
+                  "constraint_ratio_1", "constraint_ratio_2", "constraint_ratio_3",
+                  "constraint_ratio_4")
+"""Metrics of each sample in ``samples.csv`` (no wall times: the file is reproducible)."""
+
+_DIST = re.compile(r"^\s*(abs:)?\s*([a-z]+)\s*\(\s*([^,()]+?)\s*,\s*([^,()]+?)\s*\)\s*$")
+
+
+@dataclasses.dataclass(frozen=True)
+class Vary:
+    """One varied key: ``value = nominal × draw`` (relative) or ``value = draw`` (absolute)."""
+
+    key: str
+    distribution: str
+    p1: float
+    p2: float
+    relative: bool = True
+
+    def __post_init__(self) -> None:
+        if self.distribution not in DISTRIBUTIONS:
+            raise ParameterError(f"--vary {self.key}: unknown distribution "
+                                 f"{self.distribution!r}; choose from {', '.join(DISTRIBUTIONS)}")
+        names = DISTRIBUTIONS[self.distribution]
+        for name, v in zip(names, (self.p1, self.p2), strict=True):
+            if not math.isfinite(v):
+                raise ParameterError(f"--vary {self.key}: {name} must be finite, got {v!r}")
+        if self.distribution == "uniform" and not self.p1 < self.p2:
+            raise ParameterError(f"--vary {self.key}: uniform(a, b) needs a < b, got "
+                                 f"a = {self.p1:g}, b = {self.p2:g}")
+        if self.distribution != "uniform" and self.p2 < 0:
+            raise ParameterError(f"--vary {self.key}: {names[1]} must be >= 0, got {self.p2:g}")
+
+    @classmethod
+    def parse(cls, text: str) -> Vary:
+        """``KEY=DIST`` (see the module docstring)."""
+        key, sep, dist = text.partition("=")
+        key = key.strip()
+        match = _DIST.match(dist)
+        if not sep or not key or match is None:
+            raise ParameterError(f"--vary expects KEY=DIST with DIST like normal(1, 0.1) or "
+                                 f"abs:uniform(5, 10), got {text!r}")
+        absolute, name, a, b = match.groups()
+        try:
+            p1, p2 = float(a), float(b)
+        except ValueError:
+            raise ParameterError(f"--vary {key}: parameters must be numbers, got {dist!r}") \
+                from None
+        return cls(key, name, p1, p2, relative=absolute is None)
+
+    def draw(self, rng: np.random.Generator) -> float:
+        """One draw of the distribution."""
+        if self.distribution == "uniform":
+            return float(rng.uniform(self.p1, self.p2))
+        if self.distribution == "normal":
+            return float(rng.normal(self.p1, self.p2))
+        return float(rng.lognormal(self.p1, self.p2))
+
+    def describe(self) -> str:
+        """The DIST text, normalized."""
+        return f"{'' if self.relative else 'abs:'}{self.distribution}({self.p1:g}, {self.p2:g})"
+
+
+@dataclasses.dataclass(frozen=True)
+class GridAxis:
+    """``KEY=a:b:n``: n ≥ 1 absolute values from a to b inclusive."""
+
+    key: str
+    start: float
+    stop: float
+    n: int
+
+    @classmethod
+    def parse(cls, text: str) -> GridAxis:
+        """``KEY=a:b:n``."""
+        key, sep, rng = text.partition("=")
+        parts = rng.split(":")
+        try:
+            if not sep or not key.strip() or len(parts) != 3:
+                raise ValueError
+            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+        except ValueError:
+            raise ParameterError(f"--grid expects KEY=a:b:n, e.g. plant.k_s=5:10:6, "
+                                 f"got {text!r}") from None
+        if n < 1 or not (math.isfinite(a) and math.isfinite(b)):
+            raise ParameterError(f"--grid {key.strip()}: needs finite a, b and n >= 1, "
+                                 f"got {rng!r}")
+        return cls(key.strip(), a, b, n)
+
+    @property
+    def values(self) -> np.ndarray:
+        """The n grid values."""
+        return np.linspace(self.start, self.stop, self.n)
+
+
+@dataclasses.dataclass(frozen=True)
+class Study:
+    """A Monte Carlo study: what runs, how often, and what varies."""
+
+    scenario: str
+    """Built-in scenario name or path."""
+    samples: int
+    """Runs per grid point (the study's size without a grid)."""
+    seed: int = 0
+    vary: tuple[Vary, ...] = ()
+    grid: tuple[GridAxis, ...] = ()
+    overrides: tuple[tuple[str, Any], ...] = ()
+    """``--set`` pairs applied to every sample before its varied values."""
+    controller: str = "proposed"
+    plant: str = "mujoco"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) \
+                or self.samples <= 0:
+            raise ParameterError(f"samples must be an integer >= 1, got {self.samples!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.controller not in CONTROLLERS:
+            raise ParameterError(f"unknown controller {self.controller!r}; choose from "
+                                 f"{', '.join(CONTROLLERS)}")
+        if self.plant not in PLANTS:
+            raise ParameterError(f"unknown plant {self.plant!r}; choose from {', '.join(PLANTS)}")
+        if len(self.grid) > 2:
+            raise ParameterError(f"--grid takes one or two keys, got {len(self.grid)}")
+        keys = [v.key for v in self.vary] + [g.key for g in self.grid]
+        if len(set(keys)) != len(keys):
+            raise ParameterError(f"each key may be varied once, got {', '.join(keys)}")
+
+    @property
+    def size(self) -> int:
+        """Total number of runs: samples × grid points."""
+        return self.samples * math.prod(g.n for g in self.grid)
+
+    @property
+    def keys(self) -> list[str]:
+        """Varied keys, grid keys last."""
+        return [v.key for v in self.vary] + [g.key for g in self.grid]
+
+
+def nominal_values(study: Study) -> dict[str, Any]:
+    """The scenario's value of every varied key (after ``--set``); one-line error if unknown.
+
+    Also checks that the scenario, every override and the study's keys are valid, so a bad
+    study fails before any run.
+    """
+    scenario = load_scenario(study.scenario, dict(study.overrides))
+    out = {}
+    for key in study.keys:
+        node: Any = scenario.raw
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                raise ParameterError(f"unknown scenario key {key!r} in --vary/--grid")
+            node = node[part]
+        if isinstance(node, bool) or not (isinstance(node, int | float) or (
+                isinstance(node, list) and node and all(isinstance(v, int | float)
+                                                        for v in node))):
+            raise ParameterError(f"{key!r} is {node!r}: only numbers and lists of numbers "
+                                 f"can be varied")
+        out[key] = node
+    for vary in study.vary:
+        if isinstance(out[vary.key], list) and not vary.relative:
+            raise ParameterError(f"--vary {vary.key}: a list-valued key takes a relative DIST")
+    return out
+
+
+def sample_seeds(study: Study) -> np.ndarray:
+    """seed_i of every sample, (size,), from ``SeedSequence(seed).spawn(size)``."""
+    children = np.random.SeedSequence(study.seed).spawn(study.size)
+    return np.array([c.generate_state(1, dtype=np.uint64)[0] for c in children],
+                    dtype=np.uint64)
+
+
+def sample_values(study: Study, nominal: dict[str, Any], index: int,
+                  seed: int) -> dict[str, Any]:
+    """The varied values of sample ``index`` (drawn from ``default_rng(seed)``)."""
+    rng = np.random.default_rng(int(seed))
+    values: dict[str, Any] = {}
+    for vary in study.vary:
+        draw = vary.draw(rng)
+        base = nominal[vary.key]
+        if not vary.relative:
+            values[vary.key] = draw
+        elif isinstance(base, list):
+            values[vary.key] = [float(b) * draw for b in base]
+        else:
+            values[vary.key] = float(base) * draw
+    point = index // study.samples
+    for axis in reversed(study.grid):  # the last axis varies fastest
+        point, i = divmod(point, axis.n)
+        values[axis.key] = float(axis.values[i])
+    return values
+
+
+def run_sample(study: Study, values: dict[str, Any]) -> dict[str, Any]:
+    """Metrics of one sample; an invalid drawn scenario is recorded as status ``invalid``."""
+    from slfm_mujoco.sim.closed_loop import simulate
+
+    try:
+        scenario = load_scenario(study.scenario, {**dict(study.overrides), **values})
+    except SlfmError as exc:  # e.g. a normal draw gave k_s < 0: a result of the study
+        return {"status": "invalid", "message": str(exc)}
+    return simulate(scenario, study.plant, study.controller).metrics
+
+
+def _row(index: int, seed: int, values: dict[str, Any], metrics: dict) -> dict[str, Any]:
+    row: dict[str, Any] = {"sample": index, "seed": int(seed)}
+    for key, value in values.items():
+        if isinstance(value, list):
+            row.update({f"{key}[{j}]": v for j, v in enumerate(value)})
+        else:
+            row[key] = value
+    ratios = metrics.get("constraint_ratio") or [None] * 4
+    for name in METRIC_COLUMNS:
+        if name.startswith("constraint_ratio_"):
+            row[name] = ratios[int(name[-1]) - 1]
+        else:
+            row[name] = metrics.get(name)
+    row["message"] = metrics.get("message", "")
+    return row
+
+
+def run_shard(study: Study, indices: Sequence[int]) -> list[dict[str, Any]]:
+    """Rows of the samples ``indices``; what a worker process or a Dask task runs."""
+    nominal = nominal_values(study)
+    seeds = sample_seeds(study)
+    rows = []
+    for i in indices:
+        values = sample_values(study, nominal, i, seeds[i])
+        rows.append(_row(i, seeds[i], values, run_sample(study, values)))
+    return rows
+
+
+def shards(size: int, workers: int) -> list[range]:
+    """Contiguous shards, about four per worker (for balance and a live progress bar)."""
+    count = min(size, 4 * max(workers, 1))
+    edges = np.linspace(0, size, count + 1).round().astype(int)
+    return [range(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def _local(study: Study, parts: list[range], workers: int) -> Iterator[list[dict]]:
+    if workers == 1:
+        for part in parts:
+            yield run_shard(study, part)
+        return
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(run_shard, study, part) for part in parts]
+        for future in concurrent.futures.as_completed(futures):
+            yield future.result()
+
+
+DASK_TIMEOUT = 3.0
+"""Seconds to wait for a Dask scheduler before giving up [s]."""
+
+
+def connect_dask(address: str):
+    """A ``distributed.Client`` of the scheduler at ``address``; one-line error if unreachable."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise SlfmError("--dask needs dask.distributed: pip install 'slfm-mujoco[dask]'") \
+            from None
+    try:
+        return Client(address, timeout=DASK_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise SlfmError(f"cannot reach a Dask scheduler at {address!r} within "
+                        f"{DASK_TIMEOUT:g} s ({reason})") from None
+
+
+def _dask(study: Study, parts: list[range], client) -> Iterator[list[dict]]:
+    from distributed import as_completed
+
+    futures = [client.submit(run_shard, study, part, pure=False) for part in parts]
+    for future in as_completed(futures):
+        yield future.result()
+
+
+def default_workers() -> int:
+    """The machine's cores available to this process."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+@dataclasses.dataclass
+class StudyResult:
+    """Rows ordered by sample index, the summary, and the wall time [s]."""
+
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+    wall: float
+
+
+def run_study(study: Study, workers: int | None = None, dask: Any = None,
+              progress: Callable[[int], None] | None = None) -> StudyResult:
+    """Run every sample of ``study``; ``progress(n)`` is called as n more samples finish.
+
+    Args:
+        study: What to run.
+        workers: Local worker processes (default :func:`default_workers`); ignored with
+            ``dask``.
+        dask: Address of a running ``dask.distributed`` scheduler, e.g.
+            ``tcp://127.0.0.1:8786``, or a ``distributed.Client`` (left open).
+        progress: Callback per finished shard.
+    """
+    workers = default_workers() if workers is None else workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
+    nominal_values(study)  # fail on a bad key before any process starts
+    client = connect_dask(dask) if isinstance(dask, str) else dask
+    start = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    try:
+        if client is None:
+            source = _local(study, shards(study.size, workers), workers)
+        else:
+            source = _dask(study, shards(study.size, 2 * len(client.nthreads()) or 8), client)
+        for part_rows in source:
+            rows += part_rows
+            if progress is not None:
+                progress(len(part_rows))
+    finally:
+        if isinstance(dask, str):
+            client.close()
+    rows.sort(key=lambda r: r["sample"])
+    wall = time.perf_counter() - start
+    return StudyResult(rows, summarize(study, rows, wall), wall)
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (Wilson 1927), z = 1.96 for 95 %."""
+    if n <= 0:
+        raise ParameterError(f"n must be >= 1, got {n}")
+    p = successes / n
+    denom = 1.0 + z * z / n
+    center = (p + z * z / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, center - half), min(1.0, center + half)
+
+
+def _quantiles(values: list[float]) -> dict[str, float] | None:
+    if not values:
+        return None
+    q = np.quantile(np.asarray(values, dtype=float), [0.05, 0.5, 0.95])
+    return {"q05": float(q[0]), "q50": float(q[1]), "q95": float(q[2])}
+
+
+def summarize(study: Study, rows: list[dict[str, Any]], wall: float) -> dict[str, Any]:
+    """summary.json: P(all constraints held) with its Wilson 95 % interval, quantiles, worst.
+
+    RMSE and peak-torque quantiles are over the samples that ran to the end (status ok);
+    the worst sample is a stopped one if any (the earliest stop), else the largest RMSE.
+    """
+    n = len(rows)
+    held = sum(1 for r in rows if r["constraints_satisfied"])
+    lo, hi = wilson_interval(held, n)
+    finished = [r for r in rows if r["status"] == "ok"]
+    stopped = [r for r in rows if r["status"] != "ok"]
+    if stopped:
+        worst = min(stopped, key=lambda r: (r["t_end"] or 0.0, r["sample"]))
+    else:
+        worst = max(finished, key=lambda r: (r["rmse"], -r["sample"]))
+    statuses: dict[str, int] = {}
+    for r in rows:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    return {
+        "scenario": study.scenario,
+        "controller": study.controller,
+        "plant": study.plant,
+        "samples": n,
+        "seed": study.seed,
+        "vary": {v.key: v.describe() for v in study.vary},
+        "grid": {g.key: f"{g.start:g}:{g.stop:g}:{g.n}" for g in study.grid},
+        "set": {k: v for k, v in study.overrides},
+        "statuses": statuses,
+        "p_constraints_held": held / n,
+        "p_constraints_held_wilson95": [lo, hi],
+        "rmse": _quantiles([r["rmse"] for r in finished]),
+        "peak_torque": _quantiles([r["peak_torque"] for r in finished]),
+        "worst_sample": worst,
+        "wall_time_s": wall,
+        "samples_per_s": n / wall if wall > 0 else None,
+    }
+
+
+def rows_to_csv(rows: list[dict[str, Any]]) -> str:
+    """The rows as CSV text, floats written with 17 significant digits (exact round trip)."""
+    columns: list[str] = []
+    for r in rows:
+        columns += [c for c in r if c not in columns]
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for r in rows:
+        writer.writerow(["" if r.get(c) is None else
+                         (repr(float(r[c])) if isinstance(r[c], float) else r[c])
+                         for c in columns])
+    return buf.getvalue()
+
+
+def study_from_table(scenario: str, table: dict[str, Any]) -> dict[str, Any]:
+    """Keyword arguments of :class:`Study` from a scenario's ``[montecarlo]`` table.
+
+    Keys: ``samples``, ``seed``, ``controller``, ``plant``, ``vary`` (a table KEY = "DIST")
+    and ``grid`` (a table KEY = "a:b:n").
+    """
+    known = {"samples", "seed", "controller", "plant", "vary", "grid"}
+    for key in table:
+        if key not in known:
+            raise ParameterError(f"unknown key montecarlo.{key}; known: {', '.join(sorted(known))}")
+    out: dict[str, Any] = {k: table[k] for k in ("samples", "seed", "controller", "plant")
+                           if k in table}
+    out["vary"] = tuple(Vary.parse(f"{k}={v}") for k, v in _flat(table.get("vary", {})))
+    out["grid"] = tuple(GridAxis.parse(f"{k}={v}") for k, v in _flat(table.get("grid", {})))
+    return out
+
+
+def _flat(table: dict[str, Any], prefix: str = "") -> Iterator[tuple[str, Any]]:
+    """Dotted keys of a nested TOML table (``[montecarlo.vary] plant.k_s = "..."``)."""
+    for key, value in table.items():
+        if isinstance(value, dict):
+            yield from _flat(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
