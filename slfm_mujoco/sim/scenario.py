@@ -294,12 +294,14 @@ TABLES: dict[str, TableFields] = {
                         doc="phi_i [rad]"),
     },
     "paper": {},
+    "montecarlo": {},
 }
 """Every table a scenario may hold → its fields; controller tables are added from
 :data:`~slfm_mujoco.control.CONTROLLERS` (:func:`controller_fields`). ``[paper]`` is free
-(what the paper reports, for comparison only)."""
+(what the paper reports, for comparison only); ``[montecarlo]`` is checked by
+:func:`slfm_mujoco.sim.montecarlo.study_from_table` when a study reads it."""
 
-FREE_TABLES = ("paper",)
+FREE_TABLES = ("paper", "montecarlo")
 TOP_KEYS: dict[str, Field] = {"name": Field(str, "custom"), "description": Field(str, ""),
                               "extends": Field(str, None)}
 
