@@ -21,6 +21,9 @@ from slfm_mujoco.control.reference import Constraints, Reference
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.plant.params import PlantParams
 
+PLANT_ORDER_WORD = "plant"
+"""``q = "plant"`` in a gain table: the Caputo order of the plant the controller runs on."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Task:
@@ -95,7 +98,7 @@ class Controller(abc.ABC):
                  **options: Any) -> None:
         self.task = task
         # An order given as "plant" is the Caputo order of the plant the controller runs on.
-        table = {k: task.plant_order if isinstance(v, str) and v == "plant" else v
+        table = {k: task.plant_order if v == PLANT_ORDER_WORD else v
                  for k, v in (table or {}).items()}
         self.gains = parse_gains(self.gains_type, self.name, table, options)
         self.signals: dict[str, np.ndarray] = {}
