@@ -11,8 +11,16 @@ from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.sim.montecarlo import run_study
 from slfm_mujoco.sim.scenario import load_scenario, scenario_toml
-from slfm_mujoco.sim.tune import SCENARIO_FILE, SEARCH_FILE, TuneSpec, resolve_space, tune
+from slfm_mujoco.sim.tune import (
+    SCENARIO_FILE,
+    SEARCH_FILE,
+    TuneSpec,
+    resolve_space,
+    robust_study,
+    tune,
+)
 
 SHORT = {"simulation.t_end": 0.3}
 # Around the tuned gains (DESIGN.md §4), so that some trials are feasible on a short run.
@@ -105,3 +113,13 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
 def test_search_dim_refuses_non_finite_bounds():
     with pytest.raises(SlfmError, match="must be finite"):
         SearchDim("k", 0.0, float("inf"))
+
+
+def test_robust_objective_is_the_worst_rmse_of_its_monte_carlo_set():
+    res = tune(_spec(trials=2, robust=2, robust_seed=5))
+    best = res.best
+    assert best is not None
+    rows = run_study(robust_study(res.spec, best["gains"])).rows
+    assert len(rows) == 2 and len({r["rmse"] for r in rows}) == 2  # the plants differ
+    assert best["objective"] == max(r["rmse"] for r in rows)
+    assert res.scenario_tables["tuning"]["robust"]["samples"] == 2

@@ -9,8 +9,9 @@ from slfm_mujoco.cli.common import parse_assignments
 from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.figures import save_search_figure
+from slfm_mujoco.sim.montecarlo import Vary
 from slfm_mujoco.sim.plants import PLANTS
-from slfm_mujoco.sim.tune import SEARCH_FILE, TuneSpec, tune, write_tuning
+from slfm_mujoco.sim.tune import ROBUST_STATS, SEARCH_FILE, TuneSpec, tune, write_tuning
 
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
@@ -28,6 +29,14 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
                    help="override a scenario field before tuning")
     p.add_argument("--u-max", type=float, default=None,
                    help="torque limit [N·m]: a trial whose peak |u| exceeds it is infeasible")
+    p.add_argument("--robust", type=int, default=0, metavar="SAMPLES",
+                   help="objective over a Monte Carlo set of SAMPLES runs per trial")
+    p.add_argument("--vary", action="append", metavar="KEY=DIST",
+                   help="what the robust set varies (default plant.k_s, plant.j_l, "
+                        "plant.b_eq = uniform(0.9, 1.1)); as for slfm montecarlo")
+    p.add_argument("--robust-seed", type=int, default=1)
+    p.add_argument("--robust-stat", choices=ROBUST_STATS, default="worst")
+    p.add_argument("--workers", type=int, default=1, help="processes for the robust set")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -53,7 +62,11 @@ def run(args: argparse.Namespace) -> int:
     space = tuple(parse_param(p) for p in args.param) if args.param else None
     spec = TuneSpec(controller=args.controller, scenario=args.scenario, trials=args.trials,
                     seed=args.seed, plant=args.plant, overrides=parse_assignments(args.set),
-                    space=space, u_max=args.u_max)
+                    space=space, u_max=args.u_max, robust=args.robust,
+                    robust_seed=args.robust_seed, robust_stat=args.robust_stat,
+                    workers=args.workers,
+                    **({"robust_vary": tuple(Vary.parse(v) for v in args.vary)}
+                       if args.vary else {}))
     result = tune(spec, progress=not args.quiet)
     out = Path(args.out)
     paths = write_tuning(result, out)

@@ -33,11 +33,16 @@ from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.sim.closed_loop import make_controller, simulate
+from slfm_mujoco.sim.montecarlo import Study, Vary, run_study
 from slfm_mujoco.sim.scenario import Scenario, load_scenario, scenario_from_dict, scenario_toml
 from slfm_mujoco.sim.trace import atomic_path, write_json
 
 SCENARIO_FILE = "scenario.toml"
 SEARCH_FILE = "search.json"
+ROBUST_VARY = tuple(Vary(f"plant.{k}", "uniform", 0.9, 1.1) for k in ("k_s", "j_l", "b_eq"))
+"""The default robust set: ±10 % on K_s, J_l, B_eq, uniform, the physics only (the
+controllers keep the nominal ``[model]``)."""
+ROBUST_STATS = ("worst", "mean")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,8 +63,23 @@ class TuneSpec:
     """The dimensions searched; None for the controller's own ``search_space``."""
     u_max: float | None = None
     """Torque limit [N·m]: a trial whose peak |u| exceeds it is infeasible; None for none."""
+    robust: int = 0
+    """Monte Carlo samples per trial (``--robust``); 0 for the nominal scenario alone."""
+    robust_vary: tuple[Vary, ...] = ROBUST_VARY
+    """What the robust set varies (``--vary``)."""
+    robust_seed: int = 1
+    """Seed of the robust set; a held-out check should use another."""
+    robust_stat: str = "worst"
+    """``worst`` (largest RMSE) or ``mean`` over the robust set."""
+    workers: int = 1
+    """Local worker processes for the robust set."""
 
     def __post_init__(self) -> None:
+        if isinstance(self.robust, bool) or not isinstance(self.robust, int) or self.robust < 0:
+            raise ParameterError(f"robust must be an integer >= 0 (samples), got {self.robust!r}")
+        if self.robust_stat not in ROBUST_STATS:
+            raise ParameterError(f"robust_stat must be one of {', '.join(ROBUST_STATS)}, got "
+                                 f"{self.robust_stat!r}")
         if self.controller not in CONTROLLERS:
             raise SlfmError(f"unknown controller {self.controller!r}; choose from "
                             f"{', '.join(CONTROLLERS)}")
@@ -150,6 +170,34 @@ def evaluate(scenario: Scenario, plant: str, controller: str,
     return objective, feasible, m
 
 
+def robust_study(spec: TuneSpec, table: dict[str, Any], samples: int | None = None,
+                 seed: int | None = None) -> Study:
+    """The Monte Carlo set of ``spec`` for the gains ``table`` (another seed: held out)."""
+    gains = tuple((f"{spec.controller}.{k}", v) for k, v in table.items())
+    return Study(scenario=spec.scenario, samples=samples or spec.robust,
+                 seed=spec.robust_seed if seed is None else seed, vary=spec.robust_vary,
+                 overrides=(*spec.overrides.items(), *gains), controller=spec.controller,
+                 plant=spec.plant)
+
+
+def evaluate_robust(spec: TuneSpec, table: dict[str, Any]) -> tuple[float, bool, dict]:
+    """(objective, feasible, metrics) over the robust set: the worst or mean RMSE.
+
+    Feasible only if every sample is; ``metrics`` names the worst (or first infeasible)
+    sample and the largest peak torque.
+    """
+    rows = run_study(robust_study(spec, table), workers=spec.workers).rows
+    ok = [r["status"] == "ok" and r["constraints_satisfied"] and (
+        spec.u_max is None or r["peak_torque"] <= spec.u_max) for r in rows]
+    rmse = [r["rmse"] if r["rmse"] is not None else math.inf for r in rows]
+    value = max(rmse) if spec.robust_stat == "worst" else float(np.mean(rmse))
+    worst = rows[int(np.argmax(np.where(ok, rmse, np.inf)))] if all(ok) else \
+        rows[ok.index(False)]
+    return float(value), bool(all(ok)), {
+        "status": worst["status"], "message": f"worst of {len(rows)}: {worst['message']}",
+        "peak_torque": max((r["peak_torque"] or 0.0) for r in rows)}
+
+
 def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
     """Run the search of ``spec``; see the module docstring."""
     dims = resolve_space(spec.controller, spec.space)
@@ -161,8 +209,11 @@ def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
         values = {d.name: trial.suggest_float(d.name, d.low, d.high, log=d.log) for d in dims}
         table = gains_table(base, spec.plant, spec.controller, dims, values)
         try:
-            scenario = scenario_from_dict(with_gains(base, spec.controller, table))
-            value, feasible, m = evaluate(scenario, spec.plant, spec.controller, spec.u_max)
+            if spec.robust:
+                value, feasible, m = evaluate_robust(spec, table)
+            else:
+                scenario = scenario_from_dict(with_gains(base, spec.controller, table))
+                value, feasible, m = evaluate(scenario, spec.plant, spec.controller, spec.u_max)
         except SlfmError as exc:  # e.g. a gain combination its controller refuses
             value, feasible, m = math.inf, False, {"status": "rejected", "message": str(exc),
                                                    "peak_torque": None}
@@ -192,8 +243,16 @@ def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
         tables["tuning"] = {"controller": spec.controller, "plant": spec.plant,
                             "base": str(spec.scenario), "trials": spec.trials,
                             "seed": spec.seed, "best_trial": best["number"],
-                            "objective": best["objective"], "objective_name": "rmse",
-                            **({"u_max": spec.u_max} if spec.u_max is not None else {})}
+                            "objective": best["objective"],
+                            "objective_name": f"{spec.robust_stat} rmse over {spec.robust} "
+                                              f"samples (seed {spec.robust_seed})"
+                                              if spec.robust else "rmse",
+                            **({"u_max": spec.u_max} if spec.u_max is not None else {}),
+                            **({"robust": {"samples": spec.robust, "seed": spec.robust_seed,
+                                           "stat": spec.robust_stat,
+                                           "vary": {v.key: v.describe()
+                                                    for v in spec.robust_vary}}}
+                               if spec.robust else {})}
     return TuneResult(spec=spec, space=dims, trials=records, best=best,
                       importances=_importances(study, dims), scenario_tables=tables)
 
