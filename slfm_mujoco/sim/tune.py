@@ -3,7 +3,8 @@
 A study samples the controller's :attr:`~slfm_mujoco.control.base.Controller.search_space`
 (or the dimensions given) with Optuna's TPE sampler, seeded, one trial at a time, so a
 fixed seed gives the same trials. Each trial is one closed-loop run of the scenario on one
-plant; its objective is the RMSE of S1 = y − y_d [rad]. A trial is *infeasible* when the
+plant; its objective is the RMSE of S1 = y − y_d [rad]. Trial 0 is the scenario's own gains
+(``start_from_scenario``), the same warm start for every controller. A trial is *infeasible* when the
 run did not finish (divergence, barrier breach), when any |x_i| reached k_ci(t), or when
 the peak torque exceeds ``u_max`` [N·m]; Optuna's TPE is told so through its
 ``Trial.set_constraint`` (Optuna ≥ 5.0), and the best trial is the feasible one of least RMSE.
@@ -73,6 +74,9 @@ class TuneSpec:
     """``worst`` (largest RMSE) or ``mean`` over the robust set."""
     workers: int = 1
     """Local worker processes for the robust set."""
+    start_from_scenario: bool = True
+    """Trial 0 is the scenario's own gains (clipped into the bounds), so the tuned gains are
+    never worse than the file's; the same start for every controller."""
 
     def __post_init__(self) -> None:
         if isinstance(self.robust, bool) or not isinstance(self.robust, int) or self.robust < 0:
@@ -170,6 +174,19 @@ def evaluate(scenario: Scenario, plant: str, controller: str,
     return objective, feasible, m
 
 
+def start_values(scenario: Scenario, plant: str, controller: str,
+                 dims: tuple[SearchDim, ...]) -> dict[str, float]:
+    """The scenario's own gains at each dimension, clipped into its bounds (trial 0)."""
+    gains = make_controller(controller, scenario, plant).gains
+    out = {}
+    for dim in dims:
+        name, index = dim.field
+        value = getattr(gains, name)
+        value = float(value[index] if index is not None else value)
+        out[dim.name] = min(max(value, dim.low), dim.high)
+    return out
+
+
 def robust_study(spec: TuneSpec, table: dict[str, Any], samples: int | None = None,
                  seed: int | None = None) -> Study:
     """The Monte Carlo set of ``spec`` for the gains ``table`` (another seed: held out)."""
@@ -230,6 +247,8 @@ def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
                                 sampler=optuna.samplers.TPESampler(seed=spec.seed))
     bar = tqdm(total=spec.trials, desc=f"tune {spec.controller}", disable=not progress,
                unit="trial", leave=False)
+    if spec.start_from_scenario:
+        study.enqueue_trial(start_values(base, spec.plant, spec.controller, dims))
     with bar, warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         study.optimize(objective, n_trials=spec.trials, n_jobs=1, catch=())
