@@ -216,6 +216,41 @@ def _option_cases() -> list[Case]:
                  "j_l=0", "k_s=-5", "j_l=1e308", "b_eq=1e308"):
         cases.append(Case(f"beam-frequencies --set {item}",
                           ["beam-frequencies", "--segments", "5", "--set", item], out=None))
+    mc = ["montecarlo", "--samples", "2", "--workers", "1", "--quiet", "--set",
+          "simulation.t_end=0.02", "--plant", "integer"]
+    for args in (["--samples", "0"], ["--samples", "-1"], ["--samples", "10000000000"],
+                 ["--samples", "x"], ["--seed", "-1"], ["--seed", "1e3"],
+                 ["--workers", "0"], ["--workers", "100000"],
+                 ["--vary", "plant.kk=normal(1,0.1)"], ["--vary", "plant.k_s=gauss(1,0.1)"],
+                 ["--vary", "plant.k_s=normal(1,-0.1)"], ["--vary", "plant.k_s=uniform(2,1)"],
+                 ["--vary", "plant.k_s=normal(nan,0.1)"], ["--vary", "plant.k_s=normal(1e308,1)"],
+                 ["--vary", "plant.k_s"], ["--vary", "=normal(1,1)"], ["--vary", "plant.k_s=("],
+                 ["--grid", "plant.k_s=1:2"], ["--grid", "plant.k_s=1:2:0"],
+                 ["--grid", "plant.k_s=1:2:1000000000"], ["--grid", "plant.k_s=a:b:3"],
+                 ["--grid", "plant.k_s=nan:1:3"], ["--grid", "simulaton.dt=1:2:2"],
+                 ["--grid", "plant.k_s=1:2:2", "--grid", "plant.j_l=0.03:0.04:2", "--grid",
+                  "plant.b_eq=1:2:2"],
+                 ["--set", "plant.k_s=abc"], ["--set", "nope.x=1"],
+                 ["--scenario", "nope"], ["--dask", "tcp://127.0.0.1:9"],
+                 ["--dask", "not an address"]):
+        cases.append(Case(f"montecarlo {' '.join(args)}", [*mc, *args, "--out", "out"]))
+    cases += [Case("montecarlo --out ''", [*mc, "--out", ""], out=None),
+              Case("montecarlo --out file", [*mc, "--out", "f"], files={"f": "x"}, out=None),
+              Case("montecarlo ok", [*mc, "--vary", "plant.k_s=normal(1,0.05)", "--out", "out"],
+                   nonsense=False)]
+    tune = ["tune", "--controller", "smc", "--scenario", "table1-tuned", "--plant", "integer",
+            "--trials", "2", "--quiet", "--set", "simulation.t_end=0.02"]
+    for args in (["--trials", "0"], ["--trials", "-3"], ["--trials", "10000000000"],
+                 ["--controller", "nope"], ["--scenario", "nope"], ["--param", "k=1"],
+                 ["--param", "nope=1:2"], ["--param", "k=2:1"], ["--param", "k=a:b"],
+                 ["--param", "k=nan:1"], ["--param", "k=-1:1:log"], ["--param", "k=1:2:lin"],
+                 ["--u-max", "0"], ["--u-max", "-1"], ["--u-max", "nan"],
+                 ["--robust", "-1"], ["--robust", "100000000"], ["--robust-stat", "x"],
+                 ["--workers", "0"], ["--set", "smc.k=abc"], ["--set", "smcc.k=1"],
+                 ["--vary", "plant.k_s=gauss(1,1)"], ["--seed", "-5"]):
+        cases.append(Case(f"tune {' '.join(args)}", [*tune, *args, "--out", "out"]))
+    cases += [Case("tune --out ''", [*tune, "--out", ""], out=None),
+              Case("tune ok", [*tune, "--out", "out"], nonsense=False)]
     cases += [Case("beam-frequencies --match bogus", ["beam-frequencies", "--match", "x"],
                    out=None),
               Case("beam-frequencies ok", ["beam-frequencies", "--segments", "3", "5"],

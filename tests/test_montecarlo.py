@@ -136,9 +136,11 @@ def test_montecarlo_table_in_a_scenario_file(tmp_path):
     (["--vary", "plant.k_s=gauss(1,0.1)"], "unknown distribution 'gauss'"),
     (["--vary", "plant.k_s=normal(1,-0.1)"], "sd must be >= 0"),
     (["--vary", "plant.k_s=uniform(2,1)"], "needs a < b"),
-    (["--samples", "0"], "samples must be an integer >= 1"),
+    (["--samples", "0"], "samples must be an integer in [1, 100000], got 0"),
     (["--grid", "plant.k_s=1:2"], "--grid expects KEY=a:b:n"),
-    (["--workers", "0"], "workers must be an integer >= 1"),
+    (["--workers", "0"], "workers must be an integer in [1, "),
+    (["--workers", "100000"], "workers must be an integer in [1, "),
+    (["--samples", "2", "--grid", "plant.k_s=1:2:100000"], "runs, over the most"),
     (["--dask", "tcp://127.0.0.1:9"], "cannot reach a Dask scheduler"),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path, capsys, args, message):

@@ -90,7 +90,7 @@ def test_scenario_toml_round_trips(tmp_path):
     (["--param", "c[1]=5:5"], "low must be < high"),
     (["--param", "c[1]=-1:5:log"], "log search of c[1] needs low > 0"),
     (["--param", "c[1]=5"], "--param expects NAME=LOW:HIGH"),
-    (["--trials", "0"], "trials must be an integer >= 1"),
+    (["--trials", "0"], "trials must be an integer in [1, 100000], got 0"),
     (["--set", "proposed.nope=1"], "unknown key proposed.nope"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):

@@ -28,6 +28,7 @@ from slfm_mujoco.sim.montecarlo import (
     study_from_table,
 )
 from slfm_mujoco.sim.plants import PLANTS
+from slfm_mujoco.sim.run_dir import RunDirectory, check_out
 from slfm_mujoco.sim.scenario import load_scenario
 from slfm_mujoco.sim.trace import atomic_path, write_json
 
@@ -88,20 +89,8 @@ def _figure_keys(rows: list[dict], keys: list[str]) -> list[str]:
     return [k if k in rows[0] else f"{k}[0]" for k in keys]
 
 
-def run(args: argparse.Namespace) -> int:
-    """0 once the study is written; 2 for bad input (before anything runs)."""
-    study = build_study(args)
-    out = Path(args.out) if args.out else Path("runs") / \
-        f"montecarlo-{Path(study.scenario).stem}-{study.controller}"
-    nominal_values(study)  # bad keys and values fail here, before a bar or a process
-    client = connect_dask(args.dask) if args.dask else None
-    try:
-        with tqdm(total=study.size, desc=f"montecarlo {study.controller}", unit="sample",
-                  disable=args.quiet, smoothing=0.1) as bar:
-            result = run_study(study, workers=args.workers, dask=client, progress=bar.update)
-    finally:
-        if client is not None:
-            client.close()
+def _write_study(out: Path, study: Study, result) -> None:
+    """samples.csv, summary.json and the figures, into ``out`` (a staging directory)."""
     with atomic_path(out / "samples.csv") as tmp:
         Path(tmp).write_text(rows_to_csv(result.rows))
     write_json(out / "summary.json", result.summary)
@@ -115,6 +104,24 @@ def run(args: argparse.Namespace) -> int:
                                                     (study.grid[0].key, study.grid[1].key))
     for name, fig in figures.items():
         save_figure(fig, out / "figures" / f"{name}.png")
+
+
+def run(args: argparse.Namespace) -> int:
+    """0 once the study is written; 2 for bad input (before anything runs)."""
+    study = build_study(args)
+    out = check_out(args.out if args.out is not None else Path("runs") /
+                    f"montecarlo-{Path(study.scenario).stem}-{study.controller}")
+    nominal_values(study)  # bad keys and values fail here, before a bar or a process
+    client = connect_dask(args.dask) if args.dask else None
+    try:
+        with tqdm(total=study.size, desc=f"montecarlo {study.controller}", unit="sample",
+                  disable=args.quiet, smoothing=0.1) as bar:
+            result = run_study(study, workers=args.workers, dask=client, progress=bar.update)
+    finally:
+        if client is not None:
+            client.close()
+    with RunDirectory(out) as stage:
+        _write_study(stage, study, result)
     s = result.summary
     if args.json:
         print_json(s)

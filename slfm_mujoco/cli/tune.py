@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from slfm_mujoco.cli.common import parse_assignments
 from slfm_mujoco.control.base import SearchDim
@@ -11,6 +10,7 @@ from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.figures import save_search_figure
 from slfm_mujoco.sim.montecarlo import Vary
 from slfm_mujoco.sim.plants import PLANTS
+from slfm_mujoco.sim.run_dir import RunDirectory, check_out
 from slfm_mujoco.sim.tune import ROBUST_STATS, SEARCH_FILE, TuneSpec, tune, write_tuning
 
 
@@ -67,10 +67,12 @@ def run(args: argparse.Namespace) -> int:
                     workers=args.workers,
                     **({"robust_vary": tuple(Vary.parse(v) for v in args.vary)}
                        if args.vary else {}))
+    out = check_out(args.out)
     result = tune(spec, progress=not args.quiet)
-    out = Path(args.out)
-    paths = write_tuning(result, out)
-    paths["figure"] = save_search_figure(out / SEARCH_FILE, out / "search.png")
+    with RunDirectory(out) as stage:
+        paths = write_tuning(result, stage, final=out)
+        paths["figure"] = save_search_figure(stage / SEARCH_FILE, stage / "search.png")
+        paths = {k: out / p.relative_to(stage) for k, p in paths.items()}
     feasible = sum(r["feasible"] for r in result.trials)
     print(f"tune {spec.controller} on {spec.plant}, scenario {spec.scenario}: "
           f"{feasible}/{spec.trials} trials feasible")

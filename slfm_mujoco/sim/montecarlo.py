@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from slfm_mujoco.checks import MAX_RUNS, check_count, check_workers
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.sim.plants import PLANTS
@@ -58,6 +59,14 @@ METRIC_COLUMNS = ("status", "t_end", "rmse", "max_abs_error", "max_abs_error_aft
 _DIST = re.compile(r"^\s*(abs:)?\s*([a-z]+)\s*\(\s*([^,()]+?)\s*,\s*([^,()]+?)\s*\)\s*$")
 
 
+PARAMETER_LIMIT = 1e6
+"""Largest |parameter| of a uniform or normal distribution: every plant value is below 1e6
+in its own unit (:data:`~slfm_mujoco.plant.params.PLANT_FIELDS`), so larger draws are out
+of range anyway, and ~1e308 would overflow to inf once multiplied by the nominal."""
+LOGNORMAL_LIMIT = 20.0
+"""Largest |mu| and sigma of a lognormal (e^20 ≈ 5e8; the draws stay finite)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class Vary:
     """One varied key: ``value = nominal × draw`` (relative) or ``value = draw`` (absolute)."""
@@ -73,9 +82,11 @@ class Vary:
             raise ParameterError(f"--vary {self.key}: unknown distribution "
                                  f"{self.distribution!r}; choose from {', '.join(DISTRIBUTIONS)}")
         names = DISTRIBUTIONS[self.distribution]
+        limit = LOGNORMAL_LIMIT if self.distribution == "lognormal" else PARAMETER_LIMIT
         for name, v in zip(names, (self.p1, self.p2), strict=True):
-            if not math.isfinite(v):
-                raise ParameterError(f"--vary {self.key}: {name} must be finite, got {v!r}")
+            if not (math.isfinite(v) and abs(v) <= limit):
+                raise ParameterError(f"--vary {self.key}: {name} must be a number in "
+                                     f"[-{limit:g}, {limit:g}], got {v!r}")
         if self.distribution == "uniform" and not self.p1 < self.p2:
             raise ParameterError(f"--vary {self.key}: uniform(a, b) needs a < b, got "
                                  f"a = {self.p1:g}, b = {self.p2:g}")
@@ -133,9 +144,9 @@ class GridAxis:
         except ValueError:
             raise ParameterError(f"--grid expects KEY=a:b:n, e.g. plant.k_s=5:10:6, "
                                  f"got {text!r}") from None
-        if n < 1 or not (math.isfinite(a) and math.isfinite(b)):
-            raise ParameterError(f"--grid {key.strip()}: needs finite a, b and n >= 1, "
-                                 f"got {rng!r}")
+        if not 1 <= n <= MAX_RUNS or not (math.isfinite(a) and math.isfinite(b)):
+            raise ParameterError(f"--grid {key.strip()}: needs finite a, b and n in "
+                                 f"[1, {MAX_RUNS}], got {rng!r}")
         return cls(key.strip(), a, b, n)
 
     @property
@@ -161,9 +172,7 @@ class Study:
     plant: str = "mujoco"
 
     def __post_init__(self) -> None:
-        if isinstance(self.samples, bool) or not isinstance(self.samples, int) \
-                or self.samples <= 0:
-            raise ParameterError(f"samples must be an integer >= 1, got {self.samples!r}")
+        check_count("samples", self.samples)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
         if self.controller not in CONTROLLERS:
@@ -173,6 +182,9 @@ class Study:
             raise ParameterError(f"unknown plant {self.plant!r}; choose from {', '.join(PLANTS)}")
         if len(self.grid) > 2:
             raise ParameterError(f"--grid takes one or two keys, got {len(self.grid)}")
+        if self.size > MAX_RUNS:
+            raise ParameterError(f"the study has samples x grid points = {self.size} runs, "
+                                 f"over the most one command may ask for ({MAX_RUNS})")
         keys = [v.key for v in self.vary] + [g.key for g in self.grid]
         if len(set(keys)) != len(keys):
             raise ParameterError(f"each key may be varied once, got {', '.join(keys)}")
@@ -356,8 +368,7 @@ def run_study(study: Study, workers: int | None = None, dask: Any = None,
         progress: Callback per finished shard.
     """
     workers = default_workers() if workers is None else workers
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
+    workers = check_workers("workers", workers)
     nominal_values(study)  # fail on a bad key before any process starts
     client = connect_dask(dask) if isinstance(dask, str) else dask
     start = time.perf_counter()

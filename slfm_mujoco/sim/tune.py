@@ -4,10 +4,11 @@ A study samples the controller's :attr:`~slfm_mujoco.control.base.Controller.sea
 (or the dimensions given) with Optuna's TPE sampler, seeded, one trial at a time, so a
 fixed seed gives the same trials. Each trial is one closed-loop run of the scenario on one
 plant; its objective is the RMSE of S1 = y − y_d [rad]. Trial 0 is the scenario's own gains
-(``start_from_scenario``), the same warm start for every controller. A trial is *infeasible* when the
-run did not finish (divergence, barrier breach), when any |x_i| reached k_ci(t), or when
-the peak torque exceeds ``u_max`` [N·m]; Optuna's TPE is told so through its
-``Trial.set_constraint`` (Optuna ≥ 5.0), and the best trial is the feasible one of least RMSE.
+(``start_from_scenario``), the same warm start for every controller. A trial is
+*infeasible* when the run did not finish (divergence, barrier breach), when any |x_i|
+reached k_ci(t), or when the peak torque exceeds ``u_max`` [N·m]; Optuna's TPE is told so
+through its ``Trial.set_constraint`` (Optuna ≥ 5.0), and the best trial is the feasible one
+of least RMSE.
 
 :func:`tune` returns a :class:`TuneResult`; :func:`write_tuning` writes, atomically,
 
@@ -30,6 +31,7 @@ import numpy as np
 import optuna
 from tqdm import tqdm
 
+from slfm_mujoco.checks import check_count, check_workers
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
@@ -79,16 +81,15 @@ class TuneSpec:
     never worse than the file's; the same start for every controller."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.robust, bool) or not isinstance(self.robust, int) or self.robust < 0:
-            raise ParameterError(f"robust must be an integer >= 0 (samples), got {self.robust!r}")
+        check_count("robust", self.robust, 0)
+        check_workers("workers", self.workers)
         if self.robust_stat not in ROBUST_STATS:
             raise ParameterError(f"robust_stat must be one of {', '.join(ROBUST_STATS)}, got "
                                  f"{self.robust_stat!r}")
         if self.controller not in CONTROLLERS:
             raise SlfmError(f"unknown controller {self.controller!r}; choose from "
                             f"{', '.join(CONTROLLERS)}")
-        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
-            raise ParameterError(f"trials must be an integer >= 1, got {self.trials!r}")
+        check_count("trials", self.trials)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
         if self.u_max is not None and not (math.isfinite(self.u_max) and self.u_max > 0):
@@ -323,15 +324,21 @@ def _running_best(trials: list[dict[str, Any]]) -> list[float | None]:
     return out
 
 
-def write_tuning(result: TuneResult, out: str | Path) -> dict[str, Path]:
-    """Write ``scenario.toml`` (if a feasible trial exists) and ``search.json`` under out."""
+def write_tuning(result: TuneResult, out: str | Path, final: str | Path | None = None
+                 ) -> dict[str, Path]:
+    """Write ``scenario.toml`` (if a feasible trial exists) and ``search.json`` under out.
+
+    ``final``: where ``out`` will be once committed, when ``out`` is the staging directory
+    of a :class:`~slfm_mujoco.sim.run_dir.RunDirectory` (the scenario's header names it).
+    """
     out = Path(out)
+    shown = Path(final) if final is not None else out
     paths = {"search": write_json(out / SEARCH_FILE, search_report(result))}
     if result.best is not None:
         spec = result.spec
         header = (f"Written by slfm tune: {spec.controller} on {spec.plant}, scenario "
                   f"{spec.scenario}, {spec.trials} trials, seed {spec.seed}.\n"
-                  f"Reproduce: slfm simulate --scenario {out / SCENARIO_FILE} --plant "
+                  f"Reproduce: slfm simulate --scenario {shown / SCENARIO_FILE} --plant "
                   f"{spec.plant} --controller {spec.controller}")
         text = scenario_toml(result.scenario_tables, header)
         path = out / SCENARIO_FILE
