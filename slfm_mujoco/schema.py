@@ -19,6 +19,27 @@ Rules, the same everywhere:
 Fields of a frozen dataclass (a controller's gains) are derived from its type hints by
 :func:`fields_from_dataclass`; the dataclass's ``__post_init__`` keeps its own range
 checks.
+
+Adding a scenario table (e.g. ``[rig]``) takes one call, in the module that owns the table,
+at import time::
+
+    from slfm_mujoco.schema import Field
+    from slfm_mujoco.sim.scenario import register_table
+
+    register_table("rig", {
+        "latency": Field(float, 0.0, range=(0.0, 0.1), doc="sensor latency [s]"),
+        "encoder_counts": Field(int, 4096, range=(1, 2**24), doc="counts per revolution"),
+        "gains": Field(float, (1.0, 1.0), shape=2, broadcast=True, doc="..."),
+    })
+
+or, from a frozen dataclass, ``register_table("rig", fields_from_dataclass(RigParams))``.
+From then on ``[rig]`` in a file and ``--set rig.latency=0.002`` are checked like every
+other table (types, lengths, ranges, unknown keys with "did you mean"), and the run reads
+the checked values, defaults filled, from ``scenario.tables["rig"]``. Give every field a
+range with a physical or resource meaning and a ``doc`` with its unit. The module must be
+imported before a scenario holding ``[rig]`` is loaded (import it where the table is used,
+e.g. in the plant factory or the subcommand); until then ``[rig]`` is refused as unknown,
+with the known tables listed.
 """
 
 from __future__ import annotations

@@ -98,13 +98,25 @@ def test_registry_controller_runs_and_is_deterministic(name):
     assert a.trace.x.shape == (4, s.simulation.n_control)
 
 
+@pytest.fixture(scope="module")
+def rmse_doing_nothing():
+    """RMSE of S1 over the first second with u = 0 on MuJoCo (table2-tuned)."""
+    from slfm_mujoco.sim.open_loop import open_loop_trace
+
+    s = load_scenario("table2-tuned", {"simulation.t_end": 1.0})
+    tr = open_loop_trace(s, "mujoco", np.zeros(s.simulation.n_control))
+    return float(np.sqrt(np.mean((tr.x[0] - s.reference.value(tr.t)) ** 2)))
+
+
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
-def test_registry_controller_on_mujoco_tracks_better_than_doing_nothing(name):
+def test_registry_controller_on_mujoco_tracks_better_than_doing_nothing(name,
+                                                                         rmse_doing_nothing):
     s = load_scenario("table2-tuned", {"simulation.t_end": 1.0})
     m = simulate(s, "mujoco", name).metrics
     assert m["status"] == "ok"
-    # The reference moves by ~1.3 rad within the second; a controller must follow it.
-    assert m["rmse"] < 0.1
+    # The reference moves by ~1.3 rad within the second; a controller must follow it, an
+    # order of magnitude closer than the arm left alone (the bound is derived, not copied).
+    assert m["rmse"] < 0.1 * rmse_doing_nothing
 
 
 def test_printed_form_failure_is_detected_and_reported():

@@ -15,7 +15,8 @@ def test_interval_weights_first_interval_and_q1(q):
     left, right = kernels.interval_weights(q, 5)
     assert left[0] == pytest.approx(q) and right[0] == pytest.approx(1.0)
     if q == 1.0:
-        np.testing.assert_allclose(left, 1.0) and np.testing.assert_allclose(right, 1.0)
+        np.testing.assert_allclose(left, 1.0)
+        np.testing.assert_allclose(right, 1.0)
 
 
 @pytest.mark.parametrize("q", QS)

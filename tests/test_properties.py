@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -27,7 +26,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from slfm_mujoco.cli.common import parse_assignments
-from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.errors import SlfmError, signals_are_held
 from slfm_mujoco.sim import run_dir, trace
 from slfm_mujoco.sim.scenario import (
     TABLES,
@@ -235,8 +234,7 @@ class _Interrupter:
             return self if frame.f_code.co_filename in WATCHED else None
         if event == "line" and not self.fired:
             self.count += 1
-            if self.count >= self.k and signal.SIGINT not in signal.pthread_sigmask(
-                    signal.SIG_BLOCK, []):
+            if self.count >= self.k and not signals_are_held():
                 self.fired = True
                 raise KeyboardInterrupt
         return self

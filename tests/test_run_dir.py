@@ -213,3 +213,39 @@ def test_metrics_of_empty_run_are_json():
     m = compute_metrics(empty)
     json.dumps(m, allow_nan=False)
     assert m["constraint_ratio"] is None and m["constraints_satisfied"] is False
+
+
+@pytest.mark.slow
+def test_simulate_interrupted_20_times_leaves_one_complete_run(tmp_path):
+    """Issue 10 acceptance: two ``slfm simulate`` runs into one --out, the second interrupted
+    (SIGINT or SIGTERM) at a random moment, 20 times: the directory always holds one whole
+    run, either the first (t_end 0.2 s) or the second (t_end 0.3 s)."""
+    rng = np.random.default_rng(10)
+    out = tmp_path / "run"
+    base = [sys.executable, "-c",
+            "import sys; from slfm_mujoco.cli import entry; sys.argv[0] = 'slfm'; "
+            "sys.exit(entry())", "simulate", "--plant", "integer", "--quiet", "--out", str(out)]
+    first = subprocess.run([*base, "--set", "simulation.t_end=0.2"], capture_output=True,
+                           text=True, timeout=120)
+    assert first.returncode == 0, first.stderr
+    codes = []
+    for k in range(20):
+        proc = subprocess.Popen([*base, "--set", "simulation.t_end=0.3"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # From 0.3 s on: the interpreter's own start (before slfm is imported, ~0.1 s) is
+        # the one moment where Python itself prints a KeyboardInterrupt traceback.
+        time.sleep(float(rng.uniform(0.3, 4.0)))
+        proc.send_signal(signal.SIGINT if k % 2 else signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+        codes.append(proc.returncode)
+        # -15: SIGTERM before main() installed its handler (interpreter start): no file
+        assert proc.returncode in (0, 130, 143, -signal.SIGTERM), err
+        assert "Traceback" not in err and err.count("\n") <= 1, err
+        trace = Trace.load(out)
+        metrics = json.loads((out / METRICS_FILE).read_text())
+        assert metrics["steps"] == len(trace) and metrics["t_end"] == pytest.approx(trace.t[-1])
+        assert len(trace) in (400, 600)  # 0.2 s or 0.3 s at T_c = 0.5 ms
+        assert _leftovers(tmp_path) == []
+    print("exit codes of the 20 interrupted runs:",
+          {c: codes.count(c) for c in sorted(set(codes))})
+    assert {130, 143} & set(codes), f"no run was interrupted: {codes}"

@@ -180,6 +180,12 @@ def test_a_registered_table_is_checked_and_kept(monkeypatch):
                                                                         "table1")
     with pytest.raises(ValueError, match="already declared"):
         register_table("plant", {})
+    register_table("extra", {"gain": Field(float, 2.0, range=(0, 10)),
+                             "on": Field(bool, False)})  # imported twice: a no-op
+    with pytest.raises(ValueError, match="already declared"):
+        register_table("extra", {"gain": Field(float, 1.0)})
+    with pytest.raises(ValueError, match="every value a schema.Field"):
+        register_table("other", {"gain": 1.0})
 
 
 def test_check_table_rejects_non_tables_and_fills_defaults():

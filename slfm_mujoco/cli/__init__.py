@@ -21,7 +21,7 @@ import warnings
 from collections.abc import Sequence
 
 from slfm_mujoco import __version__
-from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.errors import SlfmError, signals_held
 
 SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.simulate",
@@ -67,20 +67,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit code.
 
     0 ok, 1 a check failed or an internal error, 2 bad input, 130 SIGINT, 143 SIGTERM.
+    SIGTERM is handled from the first line here; before it (the interpreter starting) the
+    process dies of the signal with nothing written.
     """
-    try:
-        parser = build_parser()
-    except (ImportError, RuntimeError, OSError) as exc:  # e.g. MUJOCO_GL=bogus
-        return _fail(f"slfm: error: cannot load the simulator in this environment: "
-                     f"{_one_line(exc)}", 2)
-    args = parser.parse_args(argv)
-    name = f"slfm {args.command}"
-    warnings.formatwarning = lambda message, *_, **__: f"{name}: warning: {message}\n"
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not the main thread (an embedding program): leave SIGTERM alone
         previous = None
+    name = "slfm"
     try:
+        try:
+            # An interrupt inside an extension module's init can surface as ImportError:
+            # hold it back until the imports are done, then it is a plain KeyboardInterrupt.
+            with signals_held():
+                parser = build_parser()
+        except (ImportError, RuntimeError, OSError) as exc:  # e.g. MUJOCO_GL=bogus
+            return _fail(f"slfm: error: cannot load the simulator in this environment: "
+                         f"{_one_line(exc)}", 2)
+        args = parser.parse_args(argv)
+        name = f"slfm {args.command}"
+        warnings.formatwarning = lambda message, *_, **__: f"{name}: warning: {message}\n"
         code = int(args.func(args))
         sys.stdout.flush()
         return code
@@ -107,6 +113,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def entry() -> int:
+    """The ``slfm`` console script: :func:`main`, then SIGINT and SIGTERM ignored.
+
+    They stay ignored while the interpreter shuts down (joining library threads), so that a
+    late interrupt cannot turn a finished command into a traceback or change its exit code.
+    """
+    code = main()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return code
+
+
 def _fail(line: str, code: int) -> int:
     """Print ``line`` on stderr (where stderr still works); return ``code``."""
     try:
@@ -127,4 +145,4 @@ def _drop_stdout() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(entry())

@@ -33,7 +33,6 @@ class IntegerPlant:
         self._dt = check_positive("timestep", timestep)
         a, self._b = state_matrices(params)
         self._phi, self._gamma = van_loan(a, self._dt)
-        self._d = np.zeros(4)
         self.reset()
 
     timestep = property(lambda self: self._dt, doc="Step [s].")
@@ -42,10 +41,11 @@ class IntegerPlant:
     qpos = property(lambda self: paper_to_joint(self._x)[:2], doc="(θ, α) [rad].")
 
     def reset(self, x0: np.ndarray | None = None, time: float = 0.0) -> None:
-        """Reset to x0 (zeros by default) at ``time``."""
+        """Reset to x0 (zeros by default) at ``time``, with no torque and no disturbance."""
         self._x = np.zeros(4) if x0 is None else np.array(x0, dtype=float)
         self._t = time
         self._u = 0.0
+        self._d = np.zeros(4)
 
     def set_torque(self, u: float) -> None:
         """Hold u [N·m]."""

@@ -35,8 +35,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim.trace import METRICS_FILE, TRACE_FILE, signals_held, write_json
+from slfm_mujoco.errors import SlfmError, signals_held
+from slfm_mujoco.sim.trace import METRICS_FILE, TRACE_FILE, write_json
 
 MARKER = ".slfm-run"
 """File that marks a directory as written by :class:`RunDirectory`."""

@@ -311,7 +311,17 @@ TOP_KEYS: dict[str, Field] = {"name": Field(str, "custom"), "description": Field
 
 
 def register_table(name: str, fields: TableFields) -> None:
-    """Declare the table ``[name]`` (for a module that adds its own, e.g. ``[rig]``)."""
+    """Declare the table ``[name]`` (for a module that adds its own, e.g. ``[rig]``).
+
+    How-to: :mod:`slfm_mujoco.schema`. Declaring the same fields again (a module imported
+    twice) is a no-op; other fields under a taken name are a programming error.
+    """
+    if not name.isidentifier() or not all(isinstance(f, Field) and k.isidentifier()
+                                          for k, f in fields.items()):
+        raise ValueError(f"register_table({name!r}, ...): names must be identifiers and "
+                         f"every value a schema.Field")
+    if TABLES.get(name) == dict(fields):
+        return
     if name in TABLES or name in CONTROLLERS or name in TOP_KEYS:
         raise ValueError(f"scenario table {name!r} is already declared")
     TABLES[name] = dict(fields)

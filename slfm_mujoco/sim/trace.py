@@ -12,21 +12,18 @@ Files are written to a temporary name and renamed when complete.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import math
 import os
-import signal
 import tempfile
 import zipfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.errors import SlfmError, signals_held
 
 TRACE_FILE = "trace.npz"
 METRICS_FILE = "metrics.json"
@@ -235,18 +232,3 @@ class atomic_path:  # noqa: N801 - used as a context manager, like open()
             if os.path.exists(self.tmp):
                 os.remove(self.tmp)
             self._held.__exit__(None, None, None)
-
-
-@contextlib.contextmanager
-def signals_held() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back for the block; they are delivered when it ends."""
-    signals = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
-    except (AttributeError, OSError, ValueError):  # not on this platform
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
