@@ -2,6 +2,7 @@
 
 from slfm_mujoco.control.base import Controller
 from slfm_mujoco.control.dsc import DscController
+from slfm_mujoco.control.lqr import LqrController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.smc import SmcController
 
@@ -9,7 +10,9 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "proposed": ProposedController,
     "dsc": DscController,
     "smc": SmcController,
+    "lqr": LqrController,
 }
 """Controller classes by name (``--controller``)."""
 
-__all__ = ["CONTROLLERS", "Controller", "DscController", "ProposedController", "SmcController"]
+__all__ = ["CONTROLLERS", "Controller", "DscController", "LqrController", "ProposedController",
+           "SmcController"]

@@ -47,7 +47,7 @@ class Task:
 
 
 class Controller(abc.ABC):
-    """Base class: ``reset(t0, x0)``, ``update(t, x) -> u``, ``signals``, ``barrier()``."""
+    """Base class: ``reset``, ``update -> u``, ``applied``, ``signals``, ``barrier()``."""
 
     name: ClassVar[str]
     gains_type: ClassVar[type]
@@ -68,6 +68,13 @@ class Controller(abc.ABC):
     @abc.abstractmethod
     def update(self, t: float, x: np.ndarray) -> float:
         """Torque u(t) [N·m] for the measured x(t); advance internal states one period."""
+
+    def applied(self, u_applied: float) -> None:  # noqa: B027 - an optional hook
+        """Hear the torque u_applied [N·m] the actuator applies after the last update.
+
+        Called by the loop after actuation, before the next update; it differs from the
+        returned u by saturation, back-EMF error and delay. Default: ignored.
+        """
 
     def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(k_b, v) of the last update for barrier monitoring, or None without a barrier."""

@@ -48,8 +48,16 @@ from scipy.optimize import brentq
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
-from slfm_mujoco.plant.model import DEFAULT_INTEGRATOR, INTEGRATORS, apply_params, load_spec
+from slfm_mujoco.plant.model import (
+    DEFAULT_INTEGRATOR,
+    INTEGRATORS,
+    apply_params,
+    apply_rig,
+    hub_torque_address,
+    load_spec,
+)
 from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.rig import RigParams
 
 BETA_L = (1.875104068711961, 4.694091132974175, 7.854757438237613, 10.99554073487547)
 """β_n L of a clamped-free Euler–Bernoulli beam, roots of cos βL cosh βL = −1 (n = 1..4)."""
@@ -165,6 +173,7 @@ def build_beam_spec(
     integrator: str = DEFAULT_INTEGRATOR,
     clamp_hub: bool = False,
     path: str | Path | None = None,
+    rig: RigParams | None = None,
 ) -> mujoco.MjSpec:
     """The lumped scene's MjSpec with its link body replaced by an N-segment beam.
 
@@ -176,6 +185,10 @@ def build_beam_spec(
         integrator: One of :data:`slfm_mujoco.plant.model.INTEGRATORS`.
         clamp_hub: Remove the joint ``hub`` and the actuator ``motor`` (cantilever).
         path: Scene file to start from (default ``models/scene.xml``).
+        rig: Actuator and sensors of the hub (:func:`~slfm_mujoco.plant.model.apply_rig`)
+            and the link's damping ratio ζ_l: each hinge gets the stiffness-proportional
+            damping (2ζ_l/ω_1)·EI/ℓ, ω_1 the beam's first clamped-free frequency, so mode n
+            has the damping ratio ζ_l ω_n/ω_1 (BEAM.md, "Structural damping").
 
     Bodies: ``hub`` ⊃ ``root`` (rigid, welded, length ℓ/2) ⊃ ``seg_1`` ⊃ … ⊃ ``seg_N``;
     body ``seg_i`` has its origin and hinge ``seg_i`` at (i − ½) ℓ, length ℓ (ℓ/2 for
@@ -193,12 +206,16 @@ def build_beam_spec(
     spec.option.timestep = timestep
     spec.option.integrator = INTEGRATORS[key]
     spec.delete(spec.body("link"))
+    rig = rig if rig is not None else RigParams()
     if clamp_hub:
         spec.delete(spec.actuator("motor"))
         spec.delete(spec.joint("hub"))
+    else:
+        apply_rig(spec, rig, plant_params)
     visual = spec.find_default("visual")
     ell = beam.length / n
     stiffness = beam.ei / ell
+    damping = 2.0 * rig.link_damping / beam.clamped_frequency(1) * stiffness
 
     def add_piece(parent: mujoco.MjsBody, name: str, pos: float, length: float,
                   joint: bool) -> mujoco.MjsBody:
@@ -211,7 +228,7 @@ def build_beam_spec(
         body.explicitinertial = True
         if joint:
             body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0.0, 0.0, 1.0],
-                           stiffness=[stiffness, 0.0, 0.0], damping=[0.0, 0.0, 0.0])
+                           stiffness=[stiffness, 0.0, 0.0], damping=[damping, 0.0, 0.0])
         body.add_geom(visual, name=f"{name}_bar", type=mujoco.mjtGeom.mjGEOM_BOX,
                       size=[length / 2, 0.008, 0.012], pos=[length / 2, 0.0, 0.0],
                       material="link")
@@ -235,6 +252,7 @@ def build_beam_model(
     integrator: str = DEFAULT_INTEGRATOR,
     clamp_hub: bool = False,
     path: str | Path | None = None,
+    rig: RigParams | None = None,
 ) -> mujoco.MjModel:
     """Compile :func:`build_beam_spec`, refusing a time step above the stable limit.
 
@@ -246,6 +264,7 @@ def build_beam_model(
         integrator: One of :data:`slfm_mujoco.plant.model.INTEGRATORS`.
         clamp_hub: Cantilever (no hub joint, no motor).
         path: Scene file to start from.
+        rig: Actuator, sensors and link damping (ideal by default).
 
     Raises:
         ParameterError: ``timestep`` above :func:`stable_timestep` for this N and integrator.
@@ -256,8 +275,9 @@ def build_beam_model(
     key = str(integrator).lower()
     if timestep is not None:
         timestep = check_positive("timestep", timestep)
+    rig = rig if rig is not None else RigParams()
     limit = _stable_limit(beam, plant_params, n, key, bool(clamp_hub),
-                          None if path is None else str(path))
+                          None if path is None else str(path), rig)
     if timestep is None:
         timestep = default_timestep_for_limit(limit)
     if timestep > limit:
@@ -265,7 +285,7 @@ def build_beam_model(
             f"timestep {timestep:g} s is above the stable limit {limit:.3g} s of the "
             f"{n}-segment beam with {key}; use timestep <= {limit:.3g} s"
         )
-    return _compile(build_beam_spec(beam, plant_params, n, timestep, key, clamp_hub, path))
+    return _compile(build_beam_spec(beam, plant_params, n, timestep, key, clamp_hub, path, rig))
 
 
 def stable_timestep(model: mujoco.MjModel, tol: float = 1e-6, rel: float = 2e-3) -> float:
@@ -337,19 +357,20 @@ def default_timestep(
     beam: BeamParams | None = None,
     plant_params: PlantParams | None = None,
     integrator: str = DEFAULT_INTEGRATOR,
+    rig: RigParams | None = None,
 ) -> float:
     """The default physics step [s] of the N-segment beam (divides the 1 ms control period)."""
     plant_params = plant_params if plant_params is not None else PlantParams()
     beam = beam if beam is not None else BeamParams.from_plant(plant_params)
     limit = _stable_limit(beam, plant_params, check_segments(segments), str(integrator).lower(),
-                          False, None)
+                          False, None, rig if rig is not None else RigParams())
     return default_timestep_for_limit(limit)
 
 
 @functools.lru_cache(maxsize=64)
 def _stable_limit(beam: BeamParams, plant_params: PlantParams, segments: int, integrator: str,
-                  clamp_hub: bool, path: str | None) -> float:
-    spec = build_beam_spec(beam, plant_params, segments, 1e-4, integrator, clamp_hub, path)
+                  clamp_hub: bool, path: str | None, rig: RigParams) -> float:
+    spec = build_beam_spec(beam, plant_params, segments, 1e-4, integrator, clamp_hub, path, rig)
     return stable_timestep(_compile(spec))
 
 
@@ -376,6 +397,7 @@ class BeamPlant:
             above the stable limit is refused with the limit named.
         integrator: One of :data:`slfm_mujoco.plant.model.INTEGRATORS`.
         beam: Beam parameters overriding the calibration from ``params``.
+        rig: Actuator, sensors and link damping (ideal by default).
 
     The paper coordinates x are computed from qpos, qvel by the planar chain's closed-form
     kinematics (see the module docstring), so they are current after ``step`` (MuJoCo's
@@ -389,12 +411,13 @@ class BeamPlant:
         timestep: float | None = None,
         integrator: str = DEFAULT_INTEGRATOR,
         beam: BeamParams | None = None,
+        rig: RigParams | None = None,
     ) -> None:
         self.params = params if params is not None else PlantParams()
         self.beam = beam if beam is not None else BeamParams.from_plant(self.params)
         self.segments = check_segments(segments)
         self.model = build_beam_model(self.beam, self.params, self.segments, timestep,
-                                      integrator)
+                                      integrator, rig=rig)
         self.data = mujoco.MjData(self.model)
         m, n = self.model, self.segments
         names = ["hub"] + [f"seg_{i}" for i in range(1, n + 1)]
@@ -404,6 +427,7 @@ class BeamPlant:
         if min(ids + [self._motor, self._tip]) < 0:
             raise SlfmError("beam model must have joints 'hub', 'seg_1'.., actuator 'motor', "
                             "site 'tip'")
+        self._torque_sensor = hub_torque_address(m)
         qadr, dadr = m.jnt_qposadr[ids], m.jnt_dofadr[ids]
         self._hub_q, self._seg_q = int(qadr[0]), np.asarray(qadr[1:])
         self._hub_v, self._seg_v = int(dadr[0]), np.asarray(dadr[1:])
@@ -482,8 +506,13 @@ class BeamPlant:
         return math.copysign(s, x3)
 
     def set_torque(self, u: float) -> None:
-        """Set the motor torque u [N·m] on the hub, held over the following steps."""
+        """Set the actuator's control u, held: torque [N·m] (voltage [V] for a ``dc_motor``)."""
         self.data.ctrl[self._motor] = u
+
+    def applied_torque(self) -> float:
+        """The torque the actuator applies now [N·m] (as ``MujocoPlant.applied_torque``)."""
+        mujoco.mj_forward(self.model, self.data)
+        return float(self.data.sensordata[self._torque_sensor])
 
     def set_disturbance(self, d: np.ndarray) -> None:
         """Apply the eq. 9 disturbances d = (d1, d2, d3, d4): d2 and d4 only.

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import mujoco
@@ -14,6 +15,13 @@ import mujoco
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.rig import RigParams
+
+SENSORS = {"theta": ("jointpos", "hub"), "theta_dot": ("jointvel", "hub"),
+           "alpha": ("jointpos", "link"), "alpha_dot": ("jointvel", "link"),
+           "hub_torque": ("actuatorfrc", "motor")}
+"""MuJoCo ``<sensor>`` elements added by :func:`apply_rig`: name → (type, object); those
+of the joint ``link`` only where it exists (not on the beam)."""
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -88,19 +96,69 @@ def apply_params(spec: mujoco.MjSpec, params: PlantParams) -> mujoco.MjSpec:
     return spec
 
 
+def link_damping(params: PlantParams, zeta: float) -> float:
+    """B_l = 2 ζ √(K_s J_l) [N·m·s/rad], the link hinge damping of damping ratio ζ.
+
+    ζ is that of the clamped-hub mode J_l α̈ + B_l α̇ + K_s α = 0.
+    """
+    return 2.0 * zeta * math.sqrt(params.k_s * params.j_l)
+
+
+def apply_rig(spec: mujoco.MjSpec, rig: RigParams, params: PlantParams) -> mujoco.MjSpec:
+    """Write the rig's actuator, link damping and sensors into a spec (in place, returned).
+
+    - ``ideal``: the motor as in the file, τ = u, unlimited.
+    - ``torque``: the motor with ``ctrlrange`` and ``forcerange`` ±τ_max.
+    - ``dc_motor``: a general actuator, control V [V] clamped to ±V_max, gain C1 and
+      affine bias −C2·(actuator velocity), so MuJoCo applies τ = C1 V − C2 θ̇ itself,
+      back-EMF included. The joint ``hub`` keeps ``damping`` = B_eq: B_eq is the
+      mechanical viscous friction only (Quanser's B_eq = 0.015 N·m·s/rad is, SRV02
+      manual), the electrical damping C2 comes from the actuator; nothing is counted twice.
+    - the joint ``link`` (lumped model only) gets :func:`link_damping` of ζ_l.
+    - :data:`SENSORS`.
+    """
+    motor = spec.actuator("motor")
+    if motor is None or spec.joint("hub") is None:
+        raise SlfmError("MJCF model must name a joint 'hub' and an actuator 'motor'")
+    if rig.actuator == "torque":
+        limit = [-rig.torque_limit, rig.torque_limit]
+        motor.ctrllimited = motor.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        motor.ctrlrange, motor.forcerange = limit, limit
+    elif rig.actuator == "dc_motor":
+        motor.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        motor.gainprm[0] = rig.motor_gain
+        motor.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        motor.biasprm[:3] = [0.0, 0.0, -rig.back_emf]
+        motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        motor.ctrlrange = [-rig.voltage_limit, rig.voltage_limit]
+    link = spec.joint("link")
+    if link is not None:
+        link.damping = [link_damping(params, rig.link_damping), 0.0, 0.0]
+    for name, (kind, target) in SENSORS.items():
+        if target == "link" and link is None:
+            continue
+        objtype = mujoco.mjtObj.mjOBJ_ACTUATOR if kind == "actuatorfrc" else \
+            mujoco.mjtObj.mjOBJ_JOINT
+        spec.add_sensor(name=name, type=getattr(mujoco.mjtSensor, f"mjSENS_{kind.upper()}"),
+                        objtype=objtype, objname=target)
+    return spec
+
+
 def build_spec(
     params: PlantParams | None = None,
     timestep: float = DEFAULT_TIMESTEP,
     integrator: str = DEFAULT_INTEGRATOR,
     path: str | Path | None = None,
+    rig: RigParams | None = None,
 ) -> mujoco.MjSpec:
-    """Return the scene's MjSpec with parameters, time step [s] and integrator applied."""
+    """The scene's MjSpec with parameters, rig (ideal default), step [s], integrator applied."""
     params = params if params is not None else PlantParams()
     timestep = check_positive("timestep", timestep)
     key = str(integrator).lower()
     if key not in INTEGRATORS:
         raise SlfmError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
-    spec = apply_params(load_spec(path), params)
+    spec = apply_rig(apply_params(load_spec(path), params),
+                     rig if rig is not None else RigParams(), params)
     spec.option.timestep = timestep
     spec.option.integrator = INTEGRATORS[key]
     return spec
@@ -111,11 +169,20 @@ def build_model(
     timestep: float = DEFAULT_TIMESTEP,
     integrator: str = DEFAULT_INTEGRATOR,
     path: str | Path | None = None,
+    rig: RigParams | None = None,
 ) -> mujoco.MjModel:
-    """Compile the scene with parameters, time step [s] and integrator applied."""
-    spec = build_spec(params, timestep, integrator, path)
+    """Compile the scene with parameters, rig, time step [s] and integrator applied."""
+    spec = build_spec(params, timestep, integrator, path, rig)
     try:
         return spec.compile()
     except Exception as exc:
         first = " ".join(str(exc).split()) or type(exc).__name__
         raise SlfmError(f"cannot compile MJCF: {first}") from None
+
+
+def hub_torque_address(model: mujoco.MjModel) -> int:
+    """Address in ``sensordata`` of the ``hub_torque`` sensor (raise if it is missing)."""
+    sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "hub_torque")
+    if sensor < 0:
+        raise SlfmError("model must have the actuatorfrc sensor 'hub_torque' (model.apply_rig)")
+    return int(model.sensor_adr[sensor])

@@ -7,8 +7,14 @@ import numpy as np
 
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.coordinates import paper_to_joint
-from slfm_mujoco.plant.model import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build_model
+from slfm_mujoco.plant.model import (
+    DEFAULT_INTEGRATOR,
+    DEFAULT_TIMESTEP,
+    build_model,
+    hub_torque_address,
+)
 from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.rig import RigParams
 
 
 class MujocoPlant:
@@ -16,7 +22,7 @@ class MujocoPlant:
 
     Every plant of the package (this one, the reduced models' wrappers, the beam) offers
     the same interface to the closed loop: ``timestep``, ``time``, ``reset(x0)``,
-    ``set_torque(u)``, ``set_disturbance(d)``, ``step(n)``, ``x``,
+    ``set_torque(u)``, ``applied_torque()``, ``set_disturbance(d)``, ``step(n)``, ``x``,
     ``qpos`` and ``warnings()``.
 
     Args:
@@ -24,6 +30,8 @@ class MujocoPlant:
         timestep: Physics step in [s].
         integrator: One of :data:`slfm_mujoco.plant.model.INTEGRATORS`.
         model: A compiled model to use instead of building one from ``params``.
+        rig: Actuator and link damping (:func:`slfm_mujoco.plant.model.apply_rig`; ideal
+            by default).
 
     Ids of the joints, actuator and tip site are resolved once here.
     """
@@ -34,9 +42,11 @@ class MujocoPlant:
         timestep: float = DEFAULT_TIMESTEP,
         integrator: str = DEFAULT_INTEGRATOR,
         model: mujoco.MjModel | None = None,
+        rig: RigParams | None = None,
     ) -> None:
         self.params = params if params is not None else PlantParams()
-        self.model = model if model is not None else build_model(self.params, timestep, integrator)
+        self.model = model if model is not None else build_model(self.params, timestep, integrator,
+                                                                 rig=rig)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._qpos = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
@@ -47,6 +57,7 @@ class MujocoPlant:
         self._tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tip")
         if min(self._qpos + self._dof + [self._motor, self._tip]) < 0:
             raise SlfmError("model must have joints 'hub', 'link', actuator 'motor', site 'tip'")
+        self._torque_sensor = hub_torque_address(m)
         self._mass: np.ndarray | None = None
         self.reset()
 
@@ -73,8 +84,18 @@ class MujocoPlant:
         mujoco.mj_forward(self.model, self.data)
 
     def set_torque(self, u: float) -> None:
-        """Set the motor torque u [N·m], held over the following steps."""
+        """Set the actuator's control u, held: torque [N·m] (voltage [V] for a ``dc_motor``)."""
         self.data.ctrl[self._motor] = u
+
+    def applied_torque(self) -> float:
+        """The torque the actuator applies now [N·m], after MuJoCo's limits and back-EMF.
+
+        Runs ``mj_forward`` (the state after ``mj_step`` has stale derived quantities) and
+        reads the ``actuatorfrc`` sensor ``hub_torque`` (equal to ``qfrc_actuator`` of the
+        hub for gear 1).
+        """
+        mujoco.mj_forward(self.model, self.data)
+        return float(self.data.sensordata[self._torque_sensor])
 
     def set_acceleration_disturbance(self, d2: float, d4: float) -> None:
         """Add d2 to ẋ2 = θ̈ + α̈ and d4 to ẋ4 = α̈ [rad/s²] (eq. 9), as joint forces M·q̈_d."""
@@ -132,4 +153,5 @@ class MujocoPlant:
     def warnings(self) -> int:
         """Total count of MuJoCo warnings raised so far."""
         return int(sum(w.number for w in self.data.warning))
+
 

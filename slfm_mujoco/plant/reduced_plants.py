@@ -1,7 +1,7 @@
 """The reduced models as plants of the closed loop, stepped like MuJoCo.
 
 Every plant offers the interface of :class:`~slfm_mujoco.plant.mujoco_plant.MujocoPlant`:
-``timestep``, ``time``, ``reset(x0)``, ``set_torque(u)``,
+``timestep``, ``time``, ``reset(x0)``, ``set_torque(u)``, ``applied_torque()``,
 ``set_disturbance(d)``, ``step(n)``, ``x``, ``qpos``, ``warnings()``.
 
 Disturbances d(t) = (d1, d2, d3, d4) of eq. 9 are held over each control period. The
@@ -50,6 +50,10 @@ class IntegerPlant:
     def set_torque(self, u: float) -> None:
         """Hold u [N·m]."""
         self._u = float(u)
+
+    def applied_torque(self) -> float:
+        """The held torque [N·m] (an ideal actuator: any torque, as commanded)."""
+        return self._u
 
     def set_disturbance(self, d: np.ndarray) -> None:
         """Hold d = (d1, d2, d3, d4) added to ẋ."""
@@ -106,6 +110,10 @@ class FractionalPlant:
         """Hold u [N·m]."""
         self._u = float(u)
         self._forcing = self._b * self._u + self._d
+
+    def applied_torque(self) -> float:
+        """The held torque [N·m] (an ideal actuator: any torque, as commanded)."""
+        return self._u
 
     def set_disturbance(self, d: np.ndarray) -> None:
         """Hold d = (d1, d2, d3, d4) added to D^q x."""

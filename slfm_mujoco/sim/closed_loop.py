@@ -1,7 +1,11 @@
 """The closed loop: a controller computes the torque each control period, a plant steps.
 
 Two clocks (STYLE.md): the physics step ``simulation.dt`` and the control period, an
-integer multiple; the torque is held between updates. Each update is monitored: a
+integer multiple; the torque is held between updates. Between controller and physics sits
+the scenario's rig (``[rig]``, :mod:`slfm_mujoco.plant.rig`): the controller sees only the
+sensors' sampled measurements, its torque reaches the actuator through the delay line, and
+the torque MuJoCo applies is handed back to it (``Controller.applied``) and traced beside
+the commanded one. Each update is monitored: a
 non-finite signal, or a state or torque beyond :data:`DIVERGENCE_LIMIT`, stops the run as
 ``diverged``; |v_i| ≥ k_bi or k_bi ≤ 0 stops it as ``barrier_breach``. The trace is kept
 up to that point and holds only finite numbers.
@@ -17,7 +21,9 @@ import numpy as np
 
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.reduced import table1_disturbance
+from slfm_mujoco.plant.sensors import Delay, Sensors
 from slfm_mujoco.sim.metrics import compute_metrics
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.progress import Progress
@@ -97,19 +103,24 @@ def simulate(
 ) -> RunResult:
     """Run ``controller`` on ``plant`` for ``scenario``; return trace and metrics."""
     sim = scenario.simulation
+    rig = scenario.rig
     ctrl = make_controller(controller, scenario, plant, **controller_options)
     body = make_plant(plant, scenario, segments)
     x0 = np.asarray(scenario.x0, dtype=float)
     n = sim.n_control
     tc = sim.control_period
-    substeps = int(round(tc / body.timestep))  # the beam may step finer than simulation.dt
+    ts = rig.sample_period(body.timestep, tc)  # the beam may step finer than simulation.dt
+    samples, substeps = int(round(tc / ts)), int(round(ts / body.timestep))
+    sensors, delay = Sensors(rig, ts), Delay(rig.delay)
     start = time.perf_counter()
     body.reset(x0)
-    ctrl.reset(0.0, x0)
+    x_m = body.x if rig.exact_sensors else joint_to_paper(sensors.reset(paper_to_joint(body.x)))
+    ctrl.reset(0.0, x_m)
     t_arr = np.empty(n)
     x_arr = np.empty((4, n))
     u_arr = np.empty(n)
     q_arr = np.empty((body.qpos.size, n))
+    rig_arr = {"x_measured": np.empty((4, n)), "u_applied": np.empty(n), "control": np.empty(n)}
     layout: dict[str, slice] = {}
     packed_arr = np.empty((0, n))
     status, message, k_end = "ok", "", n
@@ -119,7 +130,10 @@ def simulate(
         for k in range(n):
             t = k * tc
             x = body.x
-            u = ctrl.update(t, x)
+            u = ctrl.update(t, x_m)
+            command = delay.push(rig.control(u, x_m[1] - x_m[3]))
+            body.set_torque(command)
+            u_applied = body.applied_torque()
             signals = ctrl.signals
             if not layout and signals:
                 sizes = np.cumsum([0] + [np.size(v) for v in signals.values()])
@@ -132,14 +146,22 @@ def simulate(
                 status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k
                 break
             t_arr[k], x_arr[:, k], u_arr[k], q_arr[:, k] = t, x, u, body.qpos
+            rig_arr["x_measured"][:, k] = x_m
+            rig_arr["u_applied"][k], rig_arr["control"][k] = u_applied, command
             packed_arr[:, k] = packed
             if problem is not None:
                 status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k + 1
                 break
-            body.set_torque(u)
+            ctrl.applied(u_applied)
             if scenario.disturbance:
                 body.set_disturbance(table1_disturbance(t))
-            body.step(substeps)
+            for j in range(samples):
+                if j:  # the command of this update, one sample late with a delay
+                    body.set_torque(delay.push(rig.control(u, x_m[1] - x_m[3])))
+                body.step(substeps)
+                if not rig.exact_sensors:
+                    eta_m = sensors.sample(paper_to_joint(body.x))
+            x_m = body.x if rig.exact_sensors else joint_to_paper(eta_m)
             bar.update(k + 1)
     wall = time.perf_counter() - start
     sl = slice(0, k_end)
@@ -147,9 +169,10 @@ def simulate(
     meta = run_meta(scenario, plant, body, segments, controller=controller,
                     form=getattr(ctrl.gains, "form", None), q=scenario.q, status=status,
                     message=message or f"completed {n} control steps", steps=k_end,
-                    control_period=tc, wall_time_s=wall)
+                    control_period=tc, wall_time_s=wall, rig=dataclasses.asdict(rig),
+                    control_limit=None if rig.actuator == "ideal" else rig.control_limit)
     trace = Trace(t=t_arr[sl], x=x_arr[:, sl], y_d=scenario.reference.value(t_arr[sl]),
                   u=u_arr[sl], kc=kc, qpos=q_arr[:, sl],
                   internals={name: packed_arr[rows, sl] for name, rows in layout.items()},
-                  meta=meta)
+                  rig={name: value[..., sl] for name, value in rig_arr.items()}, meta=meta)
     return RunResult(trace, compute_metrics(trace))

@@ -18,7 +18,8 @@ from slfm_mujoco.sim.scenario import Scenario
 
 def _mujoco(scenario: Scenario) -> MujocoPlant:
     sim = scenario.simulation
-    return MujocoPlant(scenario.plant, timestep=sim.dt, integrator=sim.integrator)
+    return MujocoPlant(scenario.plant, timestep=sim.dt, integrator=sim.integrator,
+                       rig=scenario.rig)
 
 
 def _integer(scenario: Scenario) -> IntegerPlant:
@@ -33,9 +34,13 @@ def _fractional(scenario: Scenario) -> FractionalPlant:
 def _beam(scenario: Scenario, segments: int | None = None) -> BeamPlant:
     # The scenario's dt unless it is above the beam's default stable step for N (BEAM.md);
     # then that step, with a warning naming it.
-    sim = scenario.simulation
+    # A damped beam (rig.link_damping > 0) is integrated by implicitfast: its stiffness-
+    # proportional hinge damping makes the high modes stiff, which MuJoCo's implicit
+    # integrators treat implicitly (BEAM.md, "Structural damping").
+    sim, rig = scenario.simulation, scenario.rig
+    integrator = "implicitfast" if rig.link_damping > 0 else sim.integrator
     n = check_segments(10 if segments is None else segments)
-    stable = default_timestep(n, plant_params=scenario.plant, integrator=sim.integrator)
+    stable = default_timestep(n, plant_params=scenario.plant, integrator=integrator, rig=rig)
     dt = sim.dt
     if dt > stable:
         warnings.warn(f"simulation.dt = {dt:g} s is above the stable step of the {n}-segment "
@@ -45,7 +50,7 @@ def _beam(scenario: Scenario, segments: int | None = None) -> BeamPlant:
     if abs(substeps - round(substeps)) > 1e-9 * substeps:
         raise SlfmError(f"beam step {dt:g} s does not divide the control period "
                         f"{sim.control_period:g} s")
-    return BeamPlant(scenario.plant, segments=n, timestep=dt, integrator=sim.integrator)
+    return BeamPlant(scenario.plant, segments=n, timestep=dt, integrator=integrator, rig=rig)
 
 
 PLANTS = {"mujoco": _mujoco, "fractional": _fractional, "integer": _integer, "beam": _beam}
@@ -57,6 +62,11 @@ def make_plant(kind: str, scenario: Scenario, segments: int | None = None):
     """Build the plant ``kind`` for ``scenario``."""
     if kind not in PLANTS:
         raise SlfmError(f"unknown plant {kind!r}; choose from {', '.join(PLANTS)}")
+    rig = scenario.rig
+    if kind not in ("mujoco", "beam") and (rig.actuator != "ideal" or rig.link_damping):
+        raise SlfmError(f"rig.actuator = {rig.actuator!r} and rig.link_damping = "
+                        f"{rig.link_damping:g} need a MuJoCo plant (mujoco or beam), not "
+                        f"{kind!r}; the reduced plants have only the ideal actuator and B_l = 0")
     if kind == "beam":
         return _beam(scenario, segments)
     if segments is not None:

@@ -21,6 +21,7 @@ from slfm_mujoco.control.base import Task
 from slfm_mujoco.control.reference import Constraints, Reference
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.rig import RigParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -88,6 +89,9 @@ class Scenario:
     """The merged TOML tables, for the record."""
     paper: dict[str, Any] = dataclasses.field(default_factory=dict)
     """What the paper reports for this scenario (``[paper]`` table), for comparison only."""
+    rig: RigParams = dataclasses.field(default_factory=RigParams)
+    """Actuator, sensors and link damping between controller and physics (``[rig]``;
+    the ideal rig by default)."""
 
     def __post_init__(self) -> None:
         if not 0 < self.q <= 1:
@@ -102,6 +106,7 @@ class Scenario:
                     f"initial.x0[{i}] = {xi:g} is outside its constraint |x{i}(0)| < k_c{i}(0) "
                     f"= {k:g}"
                 )
+        self.rig.sample_period(self.simulation.dt, self.simulation.control_period)
 
 
     def plant_order(self, plant: str) -> float:
@@ -116,7 +121,7 @@ class Scenario:
                     plant_order=self.plant_order(plant))
 
 
-_SECTIONS = ("plant", "reference", "initial", "constraints", "simulation")
+_SECTIONS = ("plant", "reference", "initial", "constraints", "simulation", "rig")
 _TOP = ("name", "description", "paper")
 
 
@@ -160,8 +165,9 @@ def _apply_override(data: dict[str, Any], key: str, value: Any) -> None:
             raise SlfmError(f"unknown scenario key {key!r}: no table {table!r}; "
                             f"tables: {', '.join(known)}")
         node = node[part]
-    # Controller tables are validated by their controller, which knows every gain name.
-    if parts[-1] not in node and (len(parts) != 2 or parts[0] in _SECTIONS):
+    # Controller tables are validated by their controller, which knows every gain name,
+    # and [rig] by RigParams.
+    if parts[-1] not in node and (len(parts) != 2 or parts[0] in _SECTIONS[:-1]):
         raise SlfmError(f"unknown scenario key {key!r}; known in this table: "
                         f"{', '.join(sorted(node))}")
     node[parts[-1]] = value
@@ -171,6 +177,8 @@ def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = N
     """Read a built-in scenario by name or a TOML file, apply dotted-key overrides, validate."""
     data = _read_toml(name_or_path)
     for key, value in (overrides or {}).items():
+        if key.startswith("rig."):
+            data.setdefault("rig", {})
         _apply_override(data, key, value)
     return scenario_from_dict(data)
 
@@ -191,6 +199,7 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         constraints = Constraints(**{k: tuple(v) if isinstance(v, list) else v
                                      for k, v in data["constraints"].items()})
         simulation = Simulation(**data["simulation"])
+        rig = RigParams.from_mapping(data.get("rig", {}))
     except KeyError as exc:
         raise SlfmError(f"scenario is missing {exc.args[0]!r}") from None
     except TypeError as exc:
@@ -209,4 +218,5 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
         controllers=controllers,
         raw=copy.deepcopy(data),
         paper=dict(data.get("paper", {})),
+        rig=rig,
     )

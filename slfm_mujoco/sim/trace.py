@@ -3,8 +3,8 @@
 Everything downstream (metrics, figures, videos, reports) reads a :class:`Trace`; nothing
 reaches back into the simulator. A run directory holds:
 
-- ``trace.npz``: the arrays below, the controller's internal signals under ``ctrl/NAME``
-  and the JSON metadata under ``meta``;
+- ``trace.npz``: the arrays below, the controller's internal signals under ``ctrl/NAME``,
+  the rig's signals under ``rig/NAME`` and the JSON metadata under ``meta``;
 - ``metrics.json``: the metrics of :mod:`slfm_mujoco.sim.metrics`.
 
 Files are written to a temporary name and renamed when complete.
@@ -35,13 +35,17 @@ class Trace:
         t: Time [s], (n,).
         x: Plant state in paper coordinates (x1, x2, x3, x4) [rad, rad/s], (4, n).
         y_d: Reference tip angle [rad], (n,).
-        u: Motor torque applied from t[k] to t[k+1] [N·m], (n,).
+        u: Torque commanded by the controller at t[k], held to t[k+1] [N·m], (n,).
         kc: Constraint bounds k_ci(t) on |x_i| [rad, rad/s], (4, n).
         qpos: MuJoCo joint positions to replay the motion (nq, n); for reduced plants
             (θ, α).
         internals: Controller signals, each (k, n): for the proposed design ``S``, ``v``,
             ``r``, ``kb``, ``Lambda`` (each (4, n)), ``W_norm`` (4, n) and ``x_d`` (4, n,
             row 0 is y_d); other controllers store what they have.
+        rig: Rig signals, closed-loop runs: ``x_measured`` (4, n) the state the controller
+            saw (true state in ``x``), ``u_applied`` (n,) the torque the actuator applied
+            at t[k] [N·m] (MuJoCo's, after limits and back-EMF), ``control`` (n,) the
+            actuator's input at t[k] (torque [N·m], or voltage [V] for a ``dc_motor``).
         meta: JSON-serializable run description (scenario, plant, controller, status, ...).
     """
 
@@ -52,6 +56,7 @@ class Trace:
     kc: np.ndarray
     qpos: np.ndarray
     internals: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    rig: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     meta: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
@@ -66,6 +71,7 @@ class Trace:
         """Write ``run_dir/trace.npz`` atomically; return its path."""
         arrays = {name: getattr(self, name) for name in ("t", "x", "y_d", "u", "kc", "qpos")}
         arrays.update({f"ctrl/{k}": v for k, v in self.internals.items()})
+        arrays.update({f"rig/{k}": v for k, v in self.rig.items()})
         for name, value in arrays.items():
             if not np.all(np.isfinite(value)):
                 raise SlfmError(f"trace signal {name!r} has non-finite values; refusing to save")
@@ -86,10 +92,11 @@ class Trace:
             with np.load(path, allow_pickle=False) as data:
                 fields = {k: data[k] for k in ("t", "x", "y_d", "u", "kc", "qpos")}
                 internals = {k[5:]: data[k] for k in data.files if k.startswith("ctrl/")}
+                rig = {k[4:]: data[k] for k in data.files if k.startswith("rig/")}
                 meta = json.loads(str(data["meta"]))
         except (OSError, KeyError, ValueError) as exc:
             raise SlfmError(f"cannot read {path}: {exc}") from None
-        return cls(**fields, internals=internals, meta=meta)
+        return cls(**fields, internals=internals, rig=rig, meta=meta)
 
 
 def write_json(path: str | Path, obj: Any) -> Path:

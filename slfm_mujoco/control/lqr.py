@@ -1,0 +1,85 @@
+"""Linear-quadratic regulator (LQR) baseline with flatness feedforward.
+
+The controller Quanser's own Rotary Flexible Link labs use: full-state feedback from the
+linear model, on the state the rig estimates. Here, in the paper's coordinates (eq. 8),
+
+    ẋ = A x + B u,  B = (0, 0, 0, −ω3)        (``plant.reduced.state_matrices``)
+
+is discretized exactly with the torque held over the control period T (zero-order hold,
+``zoh_matrices``), and K minimizes Σ_k (e_kᵀ Q e_k + R ũ_k²) for the discrete model:
+K = (R + Γᵀ P Γ)⁻¹ Γᵀ P Φ with P from ``scipy.linalg.solve_discrete_are``.
+
+The tip angle y = x1 is a flat output of the chain, so the reference y_d fixes the whole
+state and torque it needs (g2 = K_s/J_l):
+
+    x_ref = (y_d, ẏ_d, −ÿ_d/g2, −y⃛_d/g2),   u_ff = (f4(x_ref) + y⁗_d/g2)/ω3,
+    u = u_ff − K (x − x_ref).
+
+Q = diag(``state_weights``) and R = ``torque_weight`` follow Bryson's rule, 1/(largest
+acceptable value)²: by default 0.02 rad of tracking error, 1 rad/s, 0.045 rad of tip
+deflection, 5 rad/s, and 5 N·m of torque (the goals and the torque limit of ``table1-rig``).
+Memoryless: the applied torque of ``applied`` is not needed (no integrator to wind up).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from slfm_mujoco.checks import check_positive
+from slfm_mujoco.control.base import Controller, positive_vector
+from slfm_mujoco.plant.reduced import zoh_matrices
+
+
+@dataclasses.dataclass(frozen=True)
+class LqrGains:
+    """Weights of the LQR baseline."""
+
+    state_weights: tuple[float, float, float, float] = (2500.0, 1.0, 494.0, 0.04)
+    """diag Q on (x1 − y_d, x2 − ẏ_d, x3 − x3_ref, x4 − x4_ref) [1/rad², s²/rad², ...]."""
+    torque_weight: float = 0.04
+    """R on the feedback torque [1/(N·m)²]."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "state_weights",
+                           positive_vector("lqr.state_weights", self.state_weights, 4))
+        object.__setattr__(self, "torque_weight",
+                           check_positive("lqr.torque_weight", self.torque_weight))
+
+
+class LqrController(Controller):
+    """Discrete LQR at the control period about the flat reference trajectory."""
+
+    name = "lqr"
+    gains_type = LqrGains
+
+    def __init__(self, task, table=None, **options) -> None:
+        super().__init__(task, table, **options)
+        phi, gamma = zoh_matrices(task.plant, task.control_period)
+        gamma = gamma[:, None]  # (4, 1)
+        q = np.diag(self.gains.state_weights)
+        r = np.array([[self.gains.torque_weight]])
+        p = solve_discrete_are(phi, gamma, q, r)
+        self.K = np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)[0]  # (4,)
+        """State-feedback gain (4,) [N·m per unit of each state]."""
+
+    def reference_state(self, t: float) -> tuple[np.ndarray, float]:
+        """(x_ref (4,), u_ff [N·m]) of the reference at t (module docstring)."""
+        p, ref = self.task.plant, self.task.reference
+        y = [float(ref.value(t, k)) for k in range(5)]
+        g2 = p.link_gain
+        x_ref = np.array([y[0], y[1], -y[2] / g2, -y[3] / g2])
+        return x_ref, (p.f4(x_ref) + y[4] / g2) / p.omega3
+
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """Nothing to initialize."""
+        self.signals = {}
+
+    def update(self, t: float, x: np.ndarray) -> float:
+        """U = u_ff − K (x − x_ref)."""
+        x_ref, u_ff = self.reference_state(t)
+        error = np.asarray(x, dtype=float) - x_ref
+        self.signals = {"S": np.array([error[0]]), "x_ref": x_ref}
+        return float(u_ff - self.K @ error)

@@ -1,0 +1,162 @@
+"""The rig between the controller and the physics: actuator, sensors, clocks, link damping.
+
+A scenario's ``[rig]`` table is parsed into :class:`RigParams`; its defaults are the ideal
+rig of the paper (any torque, exact states, no delay, no link damping), so a scenario
+without ``[rig]`` runs exactly as before. Sources of the SRV02 / Rotary Flexible Link
+numbers quoted in the docstrings: ``slfm_mujoco/DESIGN.md`` §6 and ``models/README.md``.
+
+==============  =====================  ===============================================
+symbol          field                  meaning [unit]
+==============  =====================  ===============================================
+τ_max           ``torque_limit``       ±limit of the ``torque`` actuator [N·m]
+V_max           ``voltage_limit``      ±limit of the ``dc_motor`` command [V]
+C1              ``motor_gain``         η_g K_g η_m k_t/R_m, torque per volt [N·m/V]
+C2              ``back_emf``           η_g K_g² η_m k_t k_m/R_m, back-EMF damping [N·m·s/rad]
+f_s             ``sample_rate``        sensor sample rate [Hz]; 0: the control rate
+d               ``delay``              computation delay [samples], 0 or 1
+n_enc           ``encoder_counts``     hub encoder counts per revolution; 0: exact θ
+Δα              ``gauge_resolution``   strain-gauge quantum [rad]; 0: exact α
+σ_α             ``gauge_noise``        sd of the gauge's Gaussian noise [rad]
+–               ``velocity``           ``exact`` or ``hpf`` (high-pass filter estimate)
+ω_c, ζ_f        ``filter_omega/zeta``  the filter ω_c² s/(s² + 2ζ_f ω_c s + ω_c²) [rad/s, –]
+–               ``seed``               seed of the noise generator
+ζ_l             ``link_damping``       damping ratio of the link's first mode [–]
+==============  =====================  ===============================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from slfm_mujoco.checks import check_nonnegative, check_positive
+from slfm_mujoco.errors import ParameterError
+
+ACTUATORS = ("ideal", "torque", "dc_motor")
+"""``ideal``: torque u with no limit; ``torque``: a MuJoCo motor limited to ±τ_max;
+``dc_motor``: voltage V limited to ±V_max, torque C1·V − C2·θ̇ applied by MuJoCo."""
+
+VELOCITY_SENSORS = ("exact", "hpf")
+"""How θ̇ and α̇ reach the controller: the true rates, or the Quanser high-pass filter."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RigParams:
+    """The ``[rig]`` table (defaults: the ideal rig). Validated on construction."""
+
+    actuator: str = "ideal"
+    """One of :data:`ACTUATORS`."""
+    torque_limit: float = 5.0
+    """τ_max [N·m] of the ``torque`` actuator (unused otherwise)."""
+    voltage_limit: float = 10.0
+    """V_max [V] of the ``dc_motor`` (the Q8-USB DAC's ±10 V)."""
+    motor_gain: float = 0.128
+    """C1 [N·m/V] of the ``dc_motor`` (SRV02, high gear: 0.9·70·0.69·7.68e-3/2.6)."""
+    back_emf: float = 0.069
+    """C2 [N·m·s/rad] of the ``dc_motor`` (SRV02, high gear: C1·K_g k_m)."""
+    sample_rate: float = 0.0
+    """f_s [Hz]: sensors sample (and the command may change) every 1/f_s; 0 means the
+    control rate. The physics step must divide 1/f_s, and 1/f_s the control period."""
+    delay: int = 0
+    """Computation delay in samples: 1 applies each command one sample late."""
+    encoder_counts: int = 0
+    """Hub encoder counts per revolution (4096 for the SRV02 in quadrature); 0: exact θ."""
+    gauge_resolution: float = 0.0
+    """Quantum of the strain-gauge reading [rad] (0.0606 rad/V × 20 V/2¹⁶ = 1.85e-5)."""
+    gauge_noise: float = 0.0
+    """Standard deviation of the gauge's Gaussian noise [rad], added before quantization."""
+    velocity: str = "exact"
+    """One of :data:`VELOCITY_SENSORS`."""
+    filter_omega: float = 2.0 * math.pi * 50.0
+    """ω_c of the velocity filter [rad/s] (Quanser: 2π·50)."""
+    filter_zeta: float = 0.9
+    """ζ_f of the velocity filter [–] (Quanser: 0.9)."""
+    seed: int = 0
+    """Seed of the ``numpy.random.Generator`` of the sensor noise."""
+    link_damping: float = 0.0
+    """ζ_l of the link's first (clamped-hub) mode [–]; the measured SRV02 link has 0.034."""
+
+    def __post_init__(self) -> None:
+        if self.actuator not in ACTUATORS:
+            raise ParameterError(f"rig.actuator must be one of {', '.join(ACTUATORS)}, "
+                                 f"got {self.actuator!r}")
+        if self.velocity not in VELOCITY_SENSORS:
+            raise ParameterError(f"rig.velocity must be one of {', '.join(VELOCITY_SENSORS)}, "
+                                 f"got {self.velocity!r}")
+        set_ = object.__setattr__
+        for name in ("torque_limit", "voltage_limit", "motor_gain", "filter_omega",
+                     "filter_zeta"):
+            set_(self, name, check_positive(f"rig.{name}", getattr(self, name)))
+        for name in ("back_emf", "sample_rate", "gauge_resolution", "gauge_noise",
+                     "link_damping"):
+            set_(self, name, check_nonnegative(f"rig.{name}", getattr(self, name)))
+        for name, low, high in (("delay", 0, 1), ("encoder_counts", 0, 2**31 - 1),
+                                ("seed", 0, 2**63 - 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise ParameterError(f"rig.{name} must be an integer in [{low}, {high}], "
+                                     f"got {value!r}")
+        if self.link_damping >= 1.0:
+            raise ParameterError(f"rig.link_damping must be in [0, 1) (an underdamped mode), "
+                                 f"got {self.link_damping:g}")
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> RigParams:
+        """Build from a ``[rig]`` table, rejecting unknown keys with the list of known ones."""
+        known = [f.name for f in dataclasses.fields(cls)]
+        for key in values:
+            if key not in known:
+                raise ParameterError(f"unknown rig key {key!r}; allowed: {', '.join(known)}")
+        return cls(**dict(values))
+
+    @property
+    def exact_sensors(self) -> bool:
+        """True when the controller reads the true state (no quantization, noise, filter)."""
+        return (self.encoder_counts == 0 and self.gauge_resolution == 0.0
+                and self.gauge_noise == 0.0 and self.velocity == "exact")
+
+    @property
+    def control_limit(self) -> float:
+        """Bound of the actuator's input: τ_max [N·m], V_max [V], or inf (``ideal``)."""
+        return {"torque": self.torque_limit, "dc_motor": self.voltage_limit}.get(
+            self.actuator, math.inf)
+
+    def control(self, u: float, theta_dot: float) -> float:
+        """The actuator input that asks for the torque u [N·m] at the measured hub rate θ̇_m.
+
+        u itself, except for the ``dc_motor``: V = (u + C2 θ̇_m)/C1 [V], the voltage whose
+        torque C1 V − C2 θ̇ is u when θ̇_m is right. MuJoCo clamps it to ``ctrlrange``.
+        """
+        if self.actuator == "dc_motor":
+            return (u + self.back_emf * theta_dot) / self.motor_gain
+        return u
+
+    @property
+    def encoder_step(self) -> float:
+        """Angle of one encoder count 2π/n_enc [rad] (0 for an exact θ)."""
+        return 2.0 * math.pi / self.encoder_counts if self.encoder_counts else 0.0
+
+    def sample_period(self, dt: float, control_period: float) -> float:
+        """1/f_s [s] (the control period when f_s = 0), checked against the two clocks.
+
+        Raises:
+            ParameterError: 1/f_s is not an integer multiple of the physics step ``dt``,
+                or the control period is not an integer multiple of 1/f_s.
+        """
+        check_positive("simulation.dt", dt)
+        if self.sample_rate == 0.0:
+            return control_period
+        period = 1.0 / self.sample_rate
+        per_step = period / dt
+        if round(per_step) < 1 or abs(per_step - round(per_step)) > 1e-9 * per_step:
+            raise ParameterError(
+                f"rig.sample_rate ({self.sample_rate:g} Hz) must divide the physics rate "
+                f"1/simulation.dt ({1.0 / dt:g} Hz) into an integer ratio")
+        per_control = control_period / period
+        if round(per_control) < 1 or abs(per_control - round(per_control)) > 1e-9 * per_control:
+            raise ParameterError(
+                f"simulation.control_period ({control_period:g} s) must be an integer multiple "
+                f"of the rig's sample period 1/rig.sample_rate ({period:g} s)")
+        return period

@@ -1,0 +1,137 @@
+"""What the controller measures: quantized, noisy, sampled joint readings and filtered rates.
+
+Pure numpy; every state is an array whose leading axes are a batch (a single run has
+none), so B runs can share one object. The rig (``slfm_mujoco/DESIGN.md`` §6):
+
+- θ: hub encoder, n_enc counts per revolution → θ_m = Δθ · round(θ/Δθ), Δθ = 2π/n_enc;
+- α: strain gauge read by an ADC → α_m = Δα · round((α + σ_α ε)/Δα), ε ~ N(0, 1) from a
+  seeded ``numpy.random.Generator`` (noise before quantization, as Modelica's
+  ``SampleWithADeffects``);
+- θ̇, α̇: not measured; either the true rates (``exact``) or the Quanser high-pass filter
+  H(s) = ω_c² s/(s² + 2ζ_f ω_c s + ω_c²) of θ_m and α_m, discretized by Tustin's rule at
+  the sample period;
+- every reading is taken at the sample instants and held until the next one;
+- :class:`Delay` holds a command back by whole samples (the computation delay).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slfm_mujoco.checks import check_positive
+from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.plant.rig import RigParams
+
+
+def quantize(value: np.ndarray, step: float) -> np.ndarray:
+    """``step``·round(value/step) (``value`` itself for step 0) [same unit as value]."""
+    value = np.asarray(value, dtype=float)
+    return value if step == 0.0 else step * np.round(value / step)
+
+
+def tustin_highpass(omega: float, zeta: float, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a), each (3,), a[0] = 1: H(s) = ω² s/(s² + 2ζωs + ω²) under s = (2/T)(z−1)/(z+1).
+
+    With K = 2/T, H(z) = ω² K (z² − 1) / (D0 z² + D1 z + D2), D0 = K² + 2ζωK + ω²,
+    D1 = 2(ω² − K²), D2 = K² − 2ζωK + ω² [ω rad/s, T s].
+    """
+    omega, zeta = check_positive("filter_omega", omega), check_positive("filter_zeta", zeta)
+    k = 2.0 / check_positive("sample period", period)
+    d0 = k * k + 2.0 * zeta * omega * k + omega * omega
+    b = np.array([omega**2 * k, 0.0, -omega**2 * k]) / d0
+    a = np.array([d0, 2.0 * (omega**2 - k * k), k * k - 2.0 * zeta * omega * k + omega**2]) / d0
+    return b, a
+
+
+class VelocityFilter:
+    """The discrete high-pass filter of :func:`tustin_highpass`, one per input channel.
+
+    Direct form II transposed; the state ``s`` has shape (..., channels, 2).
+    """
+
+    def __init__(self, omega: float, zeta: float, period: float) -> None:
+        self.b, self.a = tustin_highpass(omega, zeta, period)
+        self.s = np.zeros(2)
+
+    def reset(self, y0: np.ndarray) -> None:
+        """Rest at the constant input y0 (..., channels): zero output, s1 = −b0 y0, s2 = b2 y0."""
+        y0 = np.asarray(y0, dtype=float)
+        self.s = np.stack([-self.b[0] * y0, self.b[2] * y0], axis=-1)
+
+    def step(self, y: np.ndarray) -> np.ndarray:
+        """Filter one sample y (..., channels); return the rate estimate [unit of y per s]."""
+        b, a, s = self.b, self.a, self.s
+        out = b[0] * y + s[..., 0]
+        self.s = np.stack([b[1] * y - a[1] * out + s[..., 1], b[2] * y - a[2] * out], axis=-1)
+        return out
+
+
+class Sensors:
+    """Sampled measurement of the joint state η = (θ, α, θ̇, α̇) (..., 4) for the controller.
+
+    Args:
+        rig: Resolutions, noise, velocity sensor and seed.
+        period: Sample period [s] (the filter's discretization step).
+    """
+
+    def __init__(self, rig: RigParams, period: float) -> None:
+        self.rig = rig
+        self.period = check_positive("sample period", period)
+        self.filter = (VelocityFilter(rig.filter_omega, rig.filter_zeta, period)
+                       if rig.velocity == "hpf" else None)
+        self.rng = np.random.default_rng(rig.seed)
+
+    def _positions(self, eta: np.ndarray) -> np.ndarray:
+        """(θ_m, α_m) (..., 2) of the true η: encoder and gauge readings."""
+        rig = self.rig
+        alpha = eta[..., 1]
+        if rig.gauge_noise > 0.0:
+            alpha = alpha + rig.gauge_noise * self.rng.standard_normal(np.shape(alpha))
+        return np.stack([quantize(eta[..., 0], rig.encoder_step),
+                         quantize(alpha, rig.gauge_resolution)], axis=-1)
+
+    def reset(self, eta: np.ndarray) -> np.ndarray:
+        """Restart the noise and the filter at the true η; return the first measurement.
+
+        The filter starts at rest on the first readings (a rig switched on at rest), so
+        its first rate estimates are 0 whatever the true initial rates.
+        """
+        self.rng = np.random.default_rng(self.rig.seed)
+        eta = np.asarray(eta, dtype=float)
+        positions = self._positions(eta)
+        if self.filter is None:
+            return np.concatenate([positions, eta[..., 2:]], axis=-1)
+        self.filter.reset(positions)
+        return np.concatenate([positions, np.zeros_like(positions)], axis=-1)
+
+    def sample(self, eta: np.ndarray) -> np.ndarray:
+        """The measured η at a sample instant from the true η (..., 4)."""
+        eta = np.asarray(eta, dtype=float)
+        positions = self._positions(eta)
+        rates = eta[..., 2:] if self.filter is None else self.filter.step(positions)
+        return np.concatenate([positions, rates], axis=-1)
+
+
+class Delay:
+    """A first-in first-out line of ``samples`` slots, filled with ``initial`` at the start.
+
+    What goes in comes out that many pushes later (0: at once).
+    """
+
+    def __init__(self, samples: int, initial: np.ndarray | float = 0.0) -> None:
+        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
+            raise ParameterError(f"delay must be an integer >= 0 samples, got {samples!r}")
+        self.samples = samples
+        self.reset(initial)
+
+    def reset(self, initial: np.ndarray | float = 0.0) -> None:
+        """Fill every slot with ``initial``."""
+        self._line = [np.asarray(initial, dtype=float)] * self.samples
+
+    def push(self, value: np.ndarray | float) -> np.ndarray:
+        """Insert ``value``; return the value that leaves the line now."""
+        value = np.asarray(value, dtype=float)
+        if not self.samples:
+            return value
+        self._line.append(value)
+        return self._line.pop(0)

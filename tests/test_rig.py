@@ -1,0 +1,237 @@
+"""The rig: actuator limits and back-EMF in MuJoCo, sensors, delay, seeds, link damping."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from slfm_mujoco.cli import main
+from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.plant.beam import BeamPlant, build_beam_model, stable_timestep
+from slfm_mujoco.plant.model import build_model, link_damping
+from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.rig import RigParams
+from slfm_mujoco.plant.sensors import Delay, Sensors, VelocityFilter, quantize
+from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.sim.scenario import load_scenario
+
+SENSED = {"rig.encoder_counts": 4096, "rig.gauge_resolution": 1.85e-5,
+          "rig.gauge_noise": 5.5e-5, "rig.velocity": "hpf"}
+
+
+def _hub_force(plant: MujocoPlant) -> float:
+    """qfrc_actuator of the hub after a forward pass (independent of the torque sensor)."""
+    mujoco.mj_forward(plant.model, plant.data)
+    return float(plant.data.qfrc_actuator[plant._dof[0]])
+
+
+@pytest.mark.parametrize("u", [-40.0, -5.0, 3.0, 5.0, 12.5])
+def test_torque_actuator_applies_at_most_its_limit(u):
+    plant = MujocoPlant(rig=RigParams(actuator="torque", torque_limit=5.0))
+    plant.set_torque(u)
+    assert plant.applied_torque() == pytest.approx(float(np.clip(u, -5.0, 5.0)), abs=1e-12)
+    assert _hub_force(plant) == pytest.approx(float(np.clip(u, -5.0, 5.0)), abs=1e-12)
+
+
+def test_closed_loop_applied_torque_never_exceeds_the_limit_but_the_command_does():
+    s = load_scenario("table1-tuned", {"simulation.t_end": 0.3, "rig.actuator": "torque",
+                                       "rig.torque_limit": 5.0})
+    r = simulate(s, "mujoco", "dsc")
+    applied, commanded = r.trace.rig["u_applied"], r.trace.u
+    assert np.max(np.abs(commanded)) > 5.0  # the limit is active, so the test can fail
+    assert np.max(np.abs(applied)) <= 5.0 + 1e-12
+    assert r.metrics["peak_applied_torque"] <= 5.0 + 1e-12
+    assert 0.0 < r.metrics["saturation_fraction"] < 1.0
+
+
+@pytest.mark.parametrize("volts,speed", [(6.0, 0.0), (-4.0, 0.0), (6.0, 5.0), (2.0, -12.0),
+                                         (25.0, 3.0)])
+def test_dc_motor_torque_is_c1_v_minus_c2_speed(volts, speed):
+    rig = RigParams(actuator="dc_motor", voltage_limit=10.0, motor_gain=0.128, back_emf=0.069)
+    plant = MujocoPlant(PlantParams(b_eq=0.015, j_eq=2.28e-3, j_l=3.8e-3, k_s=1.3), rig=rig)
+    plant.reset(np.array([0.0, speed, 0.0, 0.0]))  # θ̇ = x2 − x4 = speed
+    plant.set_torque(volts)
+    expected = 0.128 * min(volts, 10.0) - 0.069 * speed  # the DAC clamps to ±10 V
+    assert plant.applied_torque() == pytest.approx(expected, abs=1e-12)
+    assert _hub_force(plant) == pytest.approx(expected, abs=1e-12)
+
+
+def test_dc_motor_stall_torque_at_10_volts_is_the_srv02_figure():
+    rig = RigParams(actuator="dc_motor")
+    assert rig.motor_gain * rig.voltage_limit == pytest.approx(1.28, abs=0.01)
+    # C1 and C2 from the SRV02 data (η_g K_g η_m k_t / R_m and C1 K_g k_m).
+    c1 = 0.9 * 70 * 0.69 * 7.68e-3 / 2.6
+    assert rig.motor_gain == pytest.approx(c1, rel=0.01)
+    assert rig.back_emf == pytest.approx(c1 * 70 * 7.68e-3, rel=0.01)
+
+
+def test_encoder_readings_are_integer_multiples_of_one_count():
+    rig = RigParams(encoder_counts=4096)
+    step = 2 * math.pi / 4096
+    theta = np.random.default_rng(3).uniform(-7.0, 7.0, 1000)
+    eta = np.stack([theta, np.zeros_like(theta), np.zeros_like(theta), np.zeros_like(theta)], -1)
+    measured = Sensors(rig, 1e-3).sample(eta)[:, 0]
+    counts = measured / step
+    np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-9)
+    assert np.max(np.abs(measured - theta)) <= step / 2 + 1e-15
+
+
+def test_encoder_readings_in_a_closed_loop_trace_are_whole_counts():
+    s = load_scenario("table1-tuned", {"simulation.t_end": 0.05, "rig.encoder_counts": 4096})
+    x_m = simulate(s, "mujoco", "smc").trace.rig["x_measured"]
+    theta_m = x_m[0] - x_m[2]  # x1 − x3 = θ (α is exact here)
+    counts = theta_m / (2 * math.pi / 4096)
+    np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("resolution", [0.0, 1.85e-5])
+def test_gauge_noise_at_rest_has_the_set_standard_deviation(resolution):
+    sd = 5.5e-5
+    sensors = Sensors(RigParams(gauge_noise=sd, gauge_resolution=resolution, seed=7), 1e-3)
+    readings = np.array([sensors.sample(np.zeros(4))[1] for _ in range(10_000)])
+    assert np.std(readings) == pytest.approx(sd, rel=0.10)
+    if resolution:
+        np.testing.assert_allclose(readings / resolution, np.round(readings / resolution),
+                                   atol=1e-9)
+
+
+@pytest.mark.parametrize("hz", [2.0, 10.0, 25.0])
+def test_velocity_filter_gain_and_phase_match_its_transfer_function(hz):
+    period, wc, zeta = 1e-3, 2 * math.pi * 50, 0.9
+    filt = VelocityFilter(wc, zeta, period)
+    w = 2 * math.pi * hz
+    t = np.arange(int(3.0 / period)) * period
+    u = np.sin(w * t)
+    filt.reset(np.zeros(1))
+    y = np.array([filt.step(np.array([v]))[0] for v in u])
+    keep = t >= 1.0  # transients of the poles at -ζω_c decay in a few ms
+    basis = np.stack([np.sin(w * t[keep]), np.cos(w * t[keep])], axis=1)
+    a, b = np.linalg.lstsq(basis, y[keep], rcond=None)[0]
+    measured = complex(a, b)  # y = Re(H e^{jωt}) with H = a + j b for a unit sine
+    s = 1j * w
+    exact = wc**2 * s / (s**2 + 2 * zeta * wc * s + wc**2)
+    assert abs(measured) == pytest.approx(abs(exact), rel=0.01)
+    assert np.angle(measured) == pytest.approx(np.angle(exact), rel=0.01)
+
+
+def test_velocity_filter_estimates_a_ramp_rate_and_starts_at_rest():
+    filt = VelocityFilter(2 * math.pi * 50, 0.9, 1e-3)
+    filt.reset(np.array([0.3]))
+    assert filt.step(np.array([0.3]))[0] == pytest.approx(0.0, abs=1e-15)
+    out = [filt.step(np.array([0.3 + 2.0 * k * 1e-3]))[0] for k in range(1, 200)]
+    assert out[-1] == pytest.approx(2.0, rel=1e-6)
+
+
+def test_quantize_rounds_to_the_nearest_step_and_zero_step_is_exact():
+    assert quantize(np.array([0.26, -0.26]), 0.5).tolist() == [0.5, -0.5]
+    x = np.array([0.1234567])
+    assert quantize(x, 0.0) is not None and quantize(x, 0.0)[0] == x[0]
+
+
+def test_delay_line():
+    line = Delay(1, 0.0)
+    assert [float(line.push(v)) for v in (1.0, 2.0, 3.0)] == [0.0, 1.0, 2.0]
+    assert float(Delay(0).push(4.0)) == 4.0
+
+
+def test_one_sample_delay_shifts_the_applied_torque_by_one_period():
+    s = load_scenario("table1-tuned", {"simulation.t_end": 0.2, "rig.actuator": "torque",
+                                       "rig.torque_limit": 1e3, "rig.delay": 1})
+    r = simulate(s, "mujoco", "smc")
+    applied, commanded = r.trace.rig["u_applied"], r.trace.u
+    assert applied[0] == 0.0
+    np.testing.assert_array_equal(applied[1:], commanded[:-1])
+    assert np.max(np.abs(np.diff(commanded))) > 0  # a moving command, so a shift shows
+
+
+def test_ideal_rig_passes_the_true_state_and_torque_through():
+    s = load_scenario("table1-tuned", {"simulation.t_end": 0.1})
+    r = simulate(s, "mujoco", "proposed")
+    np.testing.assert_array_equal(r.trace.rig["x_measured"], r.trace.x)
+    np.testing.assert_array_equal(r.trace.rig["u_applied"], r.trace.u)
+    assert r.metrics["saturation_fraction"] == 0.0
+
+
+def test_same_seed_same_trace_other_seed_different():
+    base = {"simulation.t_end": 0.1, **SENSED}
+    a = simulate(load_scenario("table1-tuned", {**base, "rig.seed": 1}), "mujoco", "dsc").trace
+    b = simulate(load_scenario("table1-tuned", {**base, "rig.seed": 1}), "mujoco", "dsc").trace
+    c = simulate(load_scenario("table1-tuned", {**base, "rig.seed": 2}), "mujoco", "dsc").trace
+    for field in ("x", "u"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    np.testing.assert_array_equal(a.rig["x_measured"], b.rig["x_measured"])
+    assert not np.array_equal(a.rig["x_measured"], c.rig["x_measured"])
+    assert not np.array_equal(a.u, c.u)
+
+
+def _damping_ratio(t: np.ndarray, y: np.ndarray) -> float:
+    """ζ from the logarithmic decrement of the successive positive peaks of y."""
+    peaks = [k for k in range(1, y.size - 1) if y[k - 1] < y[k] >= y[k + 1] and y[k] > 0]
+    amp = y[peaks]
+    delta = np.log(amp[0] / amp[-1]) / (len(amp) - 1)
+    return delta / math.sqrt(4 * math.pi**2 + delta**2)
+
+
+def test_damped_lumped_link_free_decay_gives_the_set_damping_ratio():
+    zeta = 0.034
+    params = PlantParams(j_eq=1e9)  # the hub cannot move: the clamped-hub mode
+    model = build_model(params, rig=RigParams(link_damping=zeta))
+    assert model.dof_damping[1] == pytest.approx(link_damping(params, zeta))
+    plant = MujocoPlant(params, model=model)
+    plant.reset(np.array([0.1, 0.0, 0.1, 0.0]))
+    n, every = 30_000, 5  # 3 s
+    alpha = np.empty(n // every)
+    for k in range(alpha.size):
+        plant.step(every)
+        alpha[k] = plant.joint_state[1]
+    t = np.arange(1, alpha.size + 1) * every * plant.timestep
+    assert _damping_ratio(t, alpha) == pytest.approx(zeta, rel=0.02)
+
+
+def test_damped_beam_is_stable_at_its_step_and_decays_with_the_set_ratio():
+    zeta, params = 0.034, PlantParams(j_eq=1e9)
+    rig = RigParams(link_damping=zeta)
+    # Explicit RK4 cannot take the stiff high-mode damping at the undamped beam's step ...
+    rk4 = build_beam_model(plant_params=params, segments=10, timestep=1e-5, rig=rig)
+    assert stable_timestep(rk4) < 1e-4
+    # ... implicitfast can: the chosen default step is inside its stable limit.
+    plant = BeamPlant(params, segments=10, integrator="implicitfast", rig=rig)
+    assert stable_timestep(plant.model) >= plant.timestep
+    plant.reset(np.array([0.05, 0.0, 0.05, 0.0]))
+    every = int(round(1e-3 / plant.timestep))
+    x3 = np.empty(3000)
+    for k in range(x3.size):
+        plant.step(every)
+        x3[k] = plant.x[2]
+    assert np.all(np.isfinite(x3)) and np.max(np.abs(x3[1000:])) < 0.05
+    t = np.arange(1, x3.size + 1) * 1e-3
+    late = t > 0.3  # the higher, more damped modes have died out
+    assert _damping_ratio(t[late], x3[late]) == pytest.approx(zeta, rel=0.02)
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    (["--set", "rig.torque_limit=-5"], "rig.torque_limit must be > 0"),
+    (["--set", "rig.gauge_noise=-1e-5"], "rig.gauge_noise must be >= 0"),
+    (["--set", "rig.sample_rate=3000"], "must divide the physics rate"),
+    (["--set", "rig.sample_rate=400"], "integer multiple of the rig's sample period"),
+    (["--set", "rig.actuator=servo"], "rig.actuator must be one of ideal, torque, dc_motor"),
+    (["--set", "rig.velocity=tach"], "rig.velocity must be one of exact, hpf"),
+    (["--set", "rig.bogus=1"], "unknown rig key 'bogus'"),
+    (["--set", "rig.delay=2"], "rig.delay must be an integer in [0, 1]"),
+    (["--plant", "integer", "--set", "rig.actuator=torque"], "need a MuJoCo plant"),
+])
+def test_bad_rig_input_exits_2_with_one_line(argv, fragment, capsys, tmp_path):
+    code = main(["simulate", "--quiet", "--out", str(tmp_path / "run"), *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and fragment in err[0]
+    assert not (tmp_path / "run").exists()
+
+
+def test_rig_params_reject_what_the_table_cannot_mean():
+    with pytest.raises(ParameterError, match="link_damping must be in"):
+        RigParams(link_damping=1.5)
+    with pytest.raises(ParameterError, match="encoder_counts must be an integer"):
+        RigParams(encoder_counts=4096.5)
