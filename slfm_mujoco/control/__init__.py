@@ -4,6 +4,7 @@ from slfm_mujoco.control.base import Controller
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.lqr import LqrController
 from slfm_mujoco.control.proposed import ProposedController
+from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.control.smc import SmcController
 
 CONTROLLERS: dict[str, type[Controller]] = {
@@ -12,7 +13,8 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "smc": SmcController,
     "lqr": LqrController,
 }
-"""Controller classes by name (``--controller``)."""
+"""Controller classes by name (``--controller``); :class:`ReplayController` (open loop) is
+not one of them, it needs a torque signal."""
 
 __all__ = ["CONTROLLERS", "Controller", "DscController", "LqrController", "ProposedController",
-           "SmcController"]
+           "ReplayController", "SmcController"]
