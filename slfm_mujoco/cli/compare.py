@@ -1,4 +1,4 @@
-"""``slfm compare``: the three controllers on one plant, beside the paper's Table 2."""
+"""``slfm compare``: every registered controller on one plant, beside the paper's Table 2."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from slfm_mujoco.sim.scenario import load_scenario
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``compare``."""
-    p = sub.add_parser("compare", help="run proposed, DSC and SMC; table beside the paper's",
+    p = sub.add_parser("compare", help="run proposed, DSC, SMC and LQR; table beside the paper's",
                        description=__doc__)
     add_run_options(p)
     p.set_defaults(func=run, scenario="table2-tuned")

@@ -69,11 +69,14 @@ class Controller(abc.ABC):
     def update(self, t: float, x: np.ndarray) -> float:
         """Torque u(t) [N·m] for the measured x(t); advance internal states one period."""
 
-    def applied(self, u_applied: float) -> None:  # noqa: B027 - an optional hook
-        """Hear the torque u_applied [N·m] the actuator applies after the last update.
+    def applied(self, u_applied: float, u_asked: float) -> None:  # noqa: B027 - optional
+        """Hear what the actuator does with a command, after each update (default: ignored).
 
-        Called by the loop after actuation, before the next update; it differs from the
-        returned u by saturation, back-EMF error and delay. Default: ignored.
+        Args:
+            u_applied: Torque the actuator applies now [N·m] (after limits, back-EMF).
+            u_asked: The torque the command now applied asked for [N·m]: the last update's
+                u, or with a computation delay the one before. u_applied − u_asked is the
+                actuator's error alone (saturation, back-EMF misestimate), not the delay.
         """
 
     def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:

@@ -11,6 +11,11 @@ so the comparison isolates what the BLF, the RBF networks and the fractional fil
     S_i = x_i − x_{i,d},  z_i = (−c_i S_i + ẋ_{i,d} − f̂_i)/b_i,  ẋ_{i,d} = (z_{i−1} − x_{i,d})/τ_i
     u = z_4
 
+On a rig whose actuator saturates, DSC gets the proposed design's saturation compensation
+(Farrell et al., IEEE TAC 54(6), 2009), the only one of its compensating signals it lacks:
+S_4 is replaced by S_4 − r_4 in z_4, ṙ_4 = −c_4 r_4 + b_4 (u_a − u), with u_a − u of the
+previous update as reported through :meth:`applied` (0 on an ideal rig, where r_4 stays 0).
+
 Filters start at x_{j,d}(0) = z_{j−1}(0), the usual choice (zero initial filter error).
 """
 
@@ -52,11 +57,12 @@ class DscController(Controller):
         self.c = np.asarray(self.gains.c)
         self.tau = np.asarray(self.gains.filter_tau)
 
-    def _evaluate(self, t: float, x: np.ndarray, x_d_tail: np.ndarray):
+    def _evaluate(self, t: float, x: np.ndarray, x_d_tail: np.ndarray, r4: float = 0.0):
         p, ref = self.task.plant, self.task.reference
         x_d = np.concatenate(([float(ref.value(t))], x_d_tail))
         z = np.empty(4)
         S = x - x_d
+        S[3] -= r4
         dx_d = np.zeros(4)
         dx_d[0] = float(ref.value(t, 1))
         drift = np.array([0.0, 0.0, 0.0, p.f4(x)])
@@ -69,15 +75,23 @@ class DscController(Controller):
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Filters start at x_{j,d}(0) = z_{j−1}(0), found level by level."""
         x0 = np.asarray(x0, dtype=float)
-        tail = np.zeros(3)
+        state = np.zeros(4)  # (x_{2,d}, x_{3,d}, x_{4,d}, r_4)
         for j in range(3):
-            z, _, _ = self._evaluate(t0, x0, tail)
-            tail[j] = z[j]
-        self.stepper = CaputoStepper(None, t0, tail, 1.0, self.task.control_period, method="full")
+            z, _, _ = self._evaluate(t0, x0, state[:3])
+            state[j] = z[j]
+        self.stepper = CaputoStepper(None, t0, state, 1.0, self.task.control_period, method="full")
         self.signals = {}
+        self._du = 0.0
 
     def update(self, t: float, x: np.ndarray) -> float:
-        """U = z_4; the filters advance one control period."""
-        z, d_tail, self.signals = self._evaluate(t, x, self.stepper.y)
-        self.stepper.advance(d_tail)
+        """U = z_4; the filters and r_4 advance one control period."""
+        r4 = self.stepper.y[3]
+        z, d_tail, self.signals = self._evaluate(t, x, self.stepper.y[:3], r4)
+        self.signals["r4"] = np.array([r4])
+        self.stepper.advance(np.append(d_tail, -self.c[3] * r4 + self.b[3] * self._du))
+        self._du = 0.0
         return float(z[3])
+
+    def applied(self, u_applied: float, u_asked: float) -> None:
+        """Keep u_a − u_asked for r_4's next step (module docstring)."""
+        self._du = float(u_applied) - float(u_asked)

@@ -164,7 +164,7 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
     rig = rig if rig is not None else RigParams()
     ts = rig.sample_period(body.timestep, control_period)
     samples, substeps = int(round(control_period / ts)), int(round(ts / body.timestep))
-    sensors, delay = Sensors(rig, ts), Delay(rig.delay)
+    sensors, delay = Sensors(rig, ts), Delay(rig.delay, np.zeros(2))
     exact = rig.exact_sensors
     start = time.perf_counter()
     body.reset(x0)
@@ -198,8 +198,9 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             if problem is not None and problem[0] == "diverged":
                 status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k
                 break
-            # The actuator input asks for u at the measured hub rate θ̇_m = x2 − x4.
-            command = float(delay.push(rig.control(u, x_m[1] - x_m[3])))
+            # The actuator input asks for u at the measured hub rate θ̇_m = x2 − x4; the
+            # delay line carries it with the torque it asks for (u_asked, for ``applied``).
+            command, u_asked = delay.push((rig.control(u, x_m[1] - x_m[3]), u))
             body.set_torque(command)
             u_applied = body.applied_torque()
             x_arr[:, k], u_arr[k], q_arr[:, k] = x, u, body.qpos
@@ -209,12 +210,12 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             if problem is not None:
                 status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k + 1
                 break
-            ctrl.applied(u_applied)
+            ctrl.applied(u_applied, u_asked)
             if disturbance is not None:
                 body.set_disturbance(disturbance[:, k])
             for j in range(samples):
                 if j:  # later samples of this period: the command of this update, delayed
-                    body.set_torque(float(delay.push(rig.control(u, x_m[1] - x_m[3]))))
+                    body.set_torque(delay.push((rig.control(u, x_m[1] - x_m[3]), u))[0])
                 body.step(substeps)
                 if not exact:
                     eta_m = sensors.sample(paper_to_joint(body.x))

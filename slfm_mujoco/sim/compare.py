@@ -24,13 +24,18 @@ def _fmt(value: float | None) -> str:
 
 
 def table_markdown(metrics: dict[str, dict], paper: dict) -> str:
-    """Markdown table of RMSE and max |S1| per controller beside the paper's values."""
+    """Markdown table per controller: RMSE and max |S1| beside the paper's, then the late
+    errors (t ≥ 2 s), the applied torque's peak and the fraction of updates in saturation."""
     lines = ["| controller | RMSE of S1 [rad] | paper RMSE | max abs S1 [rad] | paper max "
-             "| constraints | status |", "|---|---|---|---|---|---|---|"]
+             "| max abs S1, t ≥ 2 s | max abs x3, t ≥ 2 s | peak applied u [N·m] "
+             "| saturated | constraints | status |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in metrics.items():
         ref = paper.get(name, {})
         lines.append(f"| {name} | {_fmt(m['rmse'])} | {_fmt(ref.get('rmse'))} | "
                      f"{_fmt(m['max_abs_error'])} | {_fmt(ref.get('max_abs_error'))} | "
+                     f"{_fmt(m['max_abs_error_after_2s'])} | "
+                     f"{_fmt(m['max_abs_tip_deflection_after_2s'])} | "
+                     f"{_fmt(m['peak_applied_torque'])} | {_fmt(m['saturation_fraction'])} | "
                      f"{'satisfied' if m['constraints_satisfied'] else 'violated'} | "
                      f"{m['status']} |")
     return "\n".join(lines) + "\n"
