@@ -151,7 +151,7 @@ def test_matignon_margin_of_printed_table1_is_negative():
 @pytest.mark.parametrize("argv,fragment", [
     (["--scenario", "nope"], "unknown scenario 'nope'"),
     (["--set", "proposed.bogus=1"], "unknown key proposed.bogus"),
-    (["--set", "plant.bogus=1"], "unknown scenario key 'plant.bogus'"),
+    (["--set", "plant.bogus=1"], "unknown key plant.bogus; known in [plant]"),
     (["--set", "proposed.c=[1,2,-3,4]"], "proposed.c must be 4 numbers > 0"),
     (["--set", "initial.x0=[3.0,0,0,0]"], "outside its constraint"),
     (["--set", "simulation.control_period=1.5e-4"], "integer multiple of simulation.dt"),

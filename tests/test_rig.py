@@ -176,7 +176,7 @@ def _damping_ratio(t: np.ndarray, y: np.ndarray) -> float:
 
 def test_damped_lumped_link_free_decay_gives_the_set_damping_ratio():
     zeta = 0.034
-    params = PlantParams(j_eq=1e9)  # the hub cannot move: the clamped-hub mode
+    params = PlantParams(j_eq=1e3)  # J_eq/J_l = 3e4: the clamped-hub mode to 2e-5
     model = build_model(params, rig=RigParams(link_damping=zeta))
     assert model.dof_damping[1] == pytest.approx(link_damping(params, zeta))
     plant = MujocoPlant(params, model=model)
@@ -191,7 +191,7 @@ def test_damped_lumped_link_free_decay_gives_the_set_damping_ratio():
 
 
 def test_damped_beam_is_stable_at_its_step_and_decays_with_the_set_ratio():
-    zeta, params = 0.034, PlantParams(j_eq=1e9)
+    zeta, params = 0.034, PlantParams(j_eq=1e3)
     rig = RigParams(link_damping=zeta)
     # Explicit RK4 cannot take the stiff high-mode damping at the undamped beam's step ...
     rk4 = build_beam_model(plant_params=params, segments=10, timestep=1e-5, rig=rig)
@@ -212,14 +212,14 @@ def test_damped_beam_is_stable_at_its_step_and_decays_with_the_set_ratio():
 
 
 @pytest.mark.parametrize("argv,fragment", [
-    (["--set", "rig.torque_limit=-5"], "rig.torque_limit must be > 0"),
-    (["--set", "rig.gauge_noise=-1e-5"], "rig.gauge_noise must be >= 0"),
+    (["--set", "rig.torque_limit=-5"], "rig.torque_limit must be a number in (0, 1e+06], got -5.0"),
+    (["--set", "rig.gauge_noise=-1e-5"], "rig.gauge_noise must be a number in [0, 1], got -1e-05"),
     (["--set", "rig.sample_rate=3000"], "must divide the physics rate"),
     (["--set", "rig.sample_rate=400"], "integer multiple of the rig's sample period"),
-    (["--set", "rig.actuator=servo"], "rig.actuator must be one of ideal, torque, dc_motor"),
-    (["--set", "rig.velocity=tach"], "rig.velocity must be one of exact, hpf"),
-    (["--set", "rig.bogus=1"], "unknown rig key 'bogus'"),
-    (["--set", "rig.delay=2"], "rig.delay must be an integer in [0, 1]"),
+    (["--set", "rig.actuator=servo"], "rig.actuator must be one of 'ideal', 'torque', 'dc_motor', got 'servo'"),
+    (["--set", "rig.velocity=tach"], "rig.velocity must be one of 'exact', 'hpf', got 'tach'"),
+    (["--set", "rig.bogus=1"], "unknown key rig.bogus"),
+    (["--set", "rig.delay=2"], "rig.delay must be an integer in [0, 1], got 2"),
     (["--plant", "integer", "--set", "rig.actuator=torque"], "need a MuJoCo plant"),
 ])
 def test_bad_rig_input_exits_2_with_one_line(argv, fragment, capsys, tmp_path):
@@ -231,7 +231,7 @@ def test_bad_rig_input_exits_2_with_one_line(argv, fragment, capsys, tmp_path):
 
 
 def test_rig_params_reject_what_the_table_cannot_mean():
-    with pytest.raises(ParameterError, match="link_damping must be in"):
-        RigParams(link_damping=1.5)
+    with pytest.raises(ParameterError, match=r"link_damping must be a number in \[0, 1\)"):
+        RigParams(link_damping=1.0)
     with pytest.raises(ParameterError, match="encoder_counts must be an integer"):
         RigParams(encoder_counts=4096.5)

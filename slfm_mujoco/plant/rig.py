@@ -31,8 +31,9 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from slfm_mujoco.checks import check_nonnegative, check_positive
+from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.schema import Field, check_table
 
 ACTUATORS = ("ideal", "torque", "dc_motor")
 """``ideal``: torque u with no limit; ``torque``: a MuJoCo motor limited to ±τ_max;
@@ -40,6 +41,36 @@ ACTUATORS = ("ideal", "torque", "dc_motor")
 
 VELOCITY_SENSORS = ("exact", "hpf")
 """How θ̇ and α̇ reach the controller: the true rates, or the Quanser high-pass filter."""
+
+RIG_FIELDS: dict[str, Field] = {
+    "actuator": Field(str, "ideal", choices=ACTUATORS, doc="actuator model"),
+    "torque_limit": Field(float, 5.0, range=(0.0, 1e6), bounds="(]",
+                          doc="τ_max of the torque actuator [N·m]"),
+    "voltage_limit": Field(float, 10.0, range=(0.0, 1e4), bounds="(]",
+                           doc="V_max of the dc_motor [V]"),
+    "motor_gain": Field(float, 0.128, range=(0.0, 1e4), bounds="(]",
+                        doc="C1, dc_motor torque per volt [N·m/V]"),
+    "back_emf": Field(float, 0.069, range=(0.0, 1e4), doc="C2, back-EMF damping [N·m·s/rad]"),
+    "sample_rate": Field(float, 0.0, range=(0.0, 1e7),
+                         doc="sensor sample rate [Hz]; 0: the control rate"),
+    "delay": Field(int, 0, range=(0, 1), doc="computation delay [samples]"),
+    "encoder_counts": Field(int, 0, range=(0, 2**31 - 1),
+                            doc="hub encoder counts per revolution; 0: exact θ"),
+    "gauge_resolution": Field(float, 0.0, range=(0.0, 1.0),
+                              doc="strain-gauge quantum [rad]; 0: exact α"),
+    "gauge_noise": Field(float, 0.0, range=(0.0, 1.0),
+                         doc="sd of the gauge's Gaussian noise [rad]"),
+    "velocity": Field(str, "exact", choices=VELOCITY_SENSORS, doc="rate sensor"),
+    "filter_omega": Field(float, 2.0 * math.pi * 50.0, range=(0.0, 1e7), bounds="(]",
+                          doc="ω_c of the velocity filter [rad/s]"),
+    "filter_zeta": Field(float, 0.9, range=(0.0, 100.0), bounds="(]",
+                         doc="ζ_f of the velocity filter"),
+    "seed": Field(int, 0, range=(0, 2**63 - 1), doc="seed of the sensor noise"),
+    "link_damping": Field(float, 0.0, range=(0.0, 1.0), bounds="[)",
+                          doc="ζ_l, damping ratio of the link's first mode"),
+}
+"""The ``[rig]`` table's declaration (:mod:`slfm_mujoco.schema`); the ranges are what the
+models can mean (ζ_l < 1: an underdamped mode; one sample of delay at most)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,37 +110,13 @@ class RigParams:
     """ζ_l of the link's first (clamped-hub) mode [–]; the measured SRV02 link has 0.034."""
 
     def __post_init__(self) -> None:
-        if self.actuator not in ACTUATORS:
-            raise ParameterError(f"rig.actuator must be one of {', '.join(ACTUATORS)}, "
-                                 f"got {self.actuator!r}")
-        if self.velocity not in VELOCITY_SENSORS:
-            raise ParameterError(f"rig.velocity must be one of {', '.join(VELOCITY_SENSORS)}, "
-                                 f"got {self.velocity!r}")
-        set_ = object.__setattr__
-        for name in ("torque_limit", "voltage_limit", "motor_gain", "filter_omega",
-                     "filter_zeta"):
-            set_(self, name, check_positive(f"rig.{name}", getattr(self, name)))
-        for name in ("back_emf", "sample_rate", "gauge_resolution", "gauge_noise",
-                     "link_damping"):
-            set_(self, name, check_nonnegative(f"rig.{name}", getattr(self, name)))
-        for name, low, high in (("delay", 0, 1), ("encoder_counts", 0, 2**31 - 1),
-                                ("seed", 0, 2**63 - 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-                raise ParameterError(f"rig.{name} must be an integer in [{low}, {high}], "
-                                     f"got {value!r}")
-        if self.link_damping >= 1.0:
-            raise ParameterError(f"rig.link_damping must be in [0, 1) (an underdamped mode), "
-                                 f"got {self.link_damping:g}")
+        for name, field in RIG_FIELDS.items():
+            object.__setattr__(self, name, field.check(f"rig.{name}", getattr(self, name)))
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> RigParams:
         """Build from a ``[rig]`` table, rejecting unknown keys with the list of known ones."""
-        known = [f.name for f in dataclasses.fields(cls)]
-        for key in values:
-            if key not in known:
-                raise ParameterError(f"unknown rig key {key!r}; allowed: {', '.join(known)}")
-        return cls(**dict(values))
+        return cls(**check_table("rig", values, RIG_FIELDS, fill_defaults=False))
 
     @property
     def exact_sensors(self) -> bool:

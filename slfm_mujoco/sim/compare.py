@@ -24,11 +24,13 @@ def _fmt(value: float | None) -> str:
 
 
 def table_markdown(metrics: dict[str, dict], paper: dict) -> str:
-    """Markdown table per controller: RMSE and max |S1| beside the paper's, then the late
-    errors (t ≥ 2 s), the applied torque's peak and the fraction of updates in saturation."""
+    """Markdown table per controller: errors, late errors, applied torque, saturation.
+
+    RMSE and max |S1| stand beside the paper's values; the late ones are over t ≥ 2 s.
+    """
     lines = ["| controller | RMSE of S1 [rad] | paper RMSE | max abs S1 [rad] | paper max "
              "| max abs S1, t ≥ 2 s | max abs x3, t ≥ 2 s | peak applied u [N·m] "
-             "| saturated | constraints | status |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| saturated | constraints | status |", "|---" * 11 + "|"]
     for name, m in metrics.items():
         ref = paper.get(name, {})
         lines.append(f"| {name} | {_fmt(m['rmse'])} | {_fmt(ref.get('rmse'))} | "
