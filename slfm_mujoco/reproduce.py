@@ -18,6 +18,9 @@ beam                 beam frequencies against N (figure, errors, orders) and tab
                      in closed loop on the 10-segment beam
 video                :func:`~slfm_mujoco.outputs.render.render_video` of the table1-tuned MuJoCo
                      run, and one frame as PNG
+rig-table1           ``slfm compare`` of ``table1-rig`` on mujoco (every controller on the
+                     rig: torque limit, sensors, delay, link damping), with the rig figures
+rig-quanser          every controller on ``quanser-rig`` (SRV02 DC motor at ±10 V, 500 Hz)
 ===================  =====================================================================
 
 Then ``OUT/report.md`` shows it all beside the paper's numbers. Nothing downstream of a
@@ -210,6 +213,21 @@ def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
             "fps": stats.fps, "render_fps": stats.frames_per_second, "backend": stats.backend}
 
 
+def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
+    """Every registered controller on ``quanser-rig``, each with its figures."""
+    from slfm_mujoco.control import CONTROLLERS
+    from slfm_mujoco.outputs.figures import plot_run
+    from slfm_mujoco.sim.closed_loop import simulate
+
+    scenario = _scenario("quanser-rig", overrides)
+    base = out / "rig-quanser"
+    metrics = {name: _save_run(simulate(scenario, "mujoco", name), base / name)
+               for name in CONTROLLERS}
+    figs = plot_run(base)
+    return {"metrics": metrics, "figures": [_rel(p, out) for p in figs],
+            "voltage_limit": scenario.rig.voltage_limit}
+
+
 @dataclasses.dataclass(frozen=True)
 class Stage:
     """One unit of work: ``fn(out, overrides, *args) -> summary``, after ``after`` are done."""
@@ -229,8 +247,11 @@ def stages() -> list[Stage]:
                   ("table2-tuned", p, "table2-tuned")) for p in COMPARE_PLANTS]
     out += [Stage(f"table1-tuned-{p}", f"Table 1 tuned on {p}", stage_table1_tuned, (p,))
             for p in CLOSED_LOOP_PLANTS if p != "mujoco"]
+    out.append(Stage("rig-table1", "every controller on the table1-rig rig", stage_compare,
+                     ("table1-rig", "mujoco", "rig-table1")))
     out.append(Stage("video", "video of the Table 1 tuned mujoco run", stage_video,
                      after=("table1-tuned-mujoco",)))
+    out.append(Stage("rig-quanser", "every controller on the Quanser rig", stage_rig_quanser))
     out.append(Stage("open-loop", "open loop on mujoco, integer, fractional, beam",
                      stage_open_loop))
     out += [Stage(f"table2-printed-{p}", f"Table 2 printed on {p}", stage_compare,
@@ -313,6 +334,46 @@ def _claims_rows(label: str, m: dict) -> list[str]:
         f"{', '.join(_f(r, 3) for r in ratio) or '—'} {'✅' if all_in else '❌'} | "
         f"{_f(worst, 3)} |"
     ]
+
+
+def _rig_rows(label: str, metrics: dict[str, dict]) -> list[str]:
+    rows = []
+    for ctrl, m in metrics.items():
+        rows.append(f"| {label}, {ctrl} | {m['status']} | {_f(m['rmse'])} | "
+                    f"{_f(m['max_abs_error_after_2s'])} | "
+                    f"{_f(m['max_abs_tip_deflection_after_2s'])} | "
+                    f"{'held' if m['constraints_satisfied'] else 'violated'} | "
+                    f"{_f(m['saturation_fraction'], 3)} | {_f(m['peak_applied_torque'], 3)} | "
+                    f"{_f(m['rms_applied_torque'], 3)} | {_f(m['total_variation_u'], 4)} |")
+    return rows
+
+
+def _rig_section(t1: dict, quanser: dict, ideal: dict) -> list[str]:
+    """Report section: the controllers on table1-rig and quanser-rig beside the ideal rig."""
+    lines = ["### The rig: saturation, sensors, delay, link damping", "",
+             "`table1-rig`: Table 1's plant with a 5 N·m torque limit, the SRV02 encoder "
+             "(4096 counts), a noisy 16-bit strain gauge, velocities from Quanser's "
+             "high-pass filter, 1 kHz with one sample of delay, link damping ζ = 0.034. "
+             "`quanser-rig`: the Quanser SRV02 + Rotary Flexible Link, its DC motor at ±10 V "
+             "(torque C1·V − C2·θ̇ applied by MuJoCo), 500 Hz. The controllers see only "
+             "the measurements; errors and constraints are of the true state "
+             "(DESIGN.md, \"The rig\"). TV(u) is the total variation of the commanded "
+             "torque per second (chatter).", "",
+             "| run | status | RMSE [rad] | max \\|S1\\| after 2 s (< 0.02) | "
+             "max \\|x3\\| after 2 s (< 0.045) | constraints | saturated | "
+             "peak applied u [N·m] | RMS applied u [N·m] | TV(u) [N·m/s] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    if ideal.get("ok"):
+        lines += _rig_rows("table1-tuned, ideal rig", ideal["metrics"])
+    for label, r in (("table1-rig", t1), ("quanser-rig", quanser)):
+        if r.get("ok"):
+            lines += _rig_rows(label, r["metrics"])
+        else:
+            lines.append(f"| {label} | stage failed: {_cell(r.get('error'))} |||||||||")
+    lines.append("")
+    for label, r in (("table1-rig on mujoco", t1), ("quanser-rig", quanser)):
+        lines += _figure_block(r.get("figures", []), f"figures, {label}")
+    return lines
 
 
 def write_report(out: Path, results: dict[str, dict], total: float, overrides: dict,
@@ -451,6 +512,9 @@ def write_report(out: Path, results: dict[str, dict], total: float, overrides: d
                   "model excite the beam's higher modes (spillover, BEAM.md §8).", ""]
     else:
         lines += [f"stage failed: {b.get('error')}", ""]
+
+    # 4c. the rig
+    lines += _rig_section(get("rig-table1"), get("rig-quanser"), get("table1-tuned-mujoco"))
 
     # 5. video
     lines += ["## 5. Video", ""]

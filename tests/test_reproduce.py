@@ -77,13 +77,16 @@ def test_reproduce_quick_writes_report(quick_run):
     pngs = {p.relative_to(out).as_posix() for p in out.rglob("*.png")}
     assert pngs and pngs <= set(links), f"figures missing from the report: {pngs - set(links)}"
     for expected in ("table1-tuned/figures/plants.png", "open-loop/figures/plants.png",
-                     "table2-tuned/mujoco/figures/fig14_compare_error.png", "arm_frame.png"):
+                     "table2-tuned/mujoco/figures/fig14_compare_error.png", "arm_frame.png",
+                     "rig-table1/mujoco/figures/lqr/rig_torque.png",
+                     "rig-quanser/figures/proposed/rig_states.png"):
         assert expected in links
     # Both Table 2s, beside the paper's, on both plants.
     assert report.count("| controller | RMSE of S1 [rad] | paper RMSE") == 4
     assert "0.04194" in report and "barrier_breach" in report
     assert f"]({VIDEO_FILE})" in report and (out / VIDEO_FILE).stat().st_size > 0
     assert "−K_s/J_l" in report and "z1(0) ≈ -" in report
+    assert "| quanser-rig, lqr |" in report and "| table1-rig, proposed |" in report
     summary = json.loads((out / SUMMARY_FILE).read_text())
     assert all(s["ok"] for s in summary["stages"].values())
     assert not list(out.rglob("*.part")), "a temporary file was left behind"

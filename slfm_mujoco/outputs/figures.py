@@ -38,8 +38,8 @@ STATE_UNITS = ("rad", "rad/s", "rad", "rad/s")
 
 STATE_MEANING = ("tip angle y = θ + α", "tip rate θ̇ + α̇", "tip deflection α", "deflection rate α̇")
 
-COLORS = {"proposed": "C0", "dsc": "C1", "smc": "C2", "mujoco": "k", "fractional": "C3",
-          "integer": "C0", "beam": "C2", "reference": "0.35"}
+COLORS = {"proposed": "C0", "dsc": "C1", "smc": "C2", "lqr": "C4", "mujoco": "k",
+          "fractional": "C3", "integer": "C0", "beam": "C2", "reference": "0.35"}
 """Colours by controller or plant name, so a name looks the same in every figure."""
 
 BAND_COLOR = "tab:red"
@@ -420,6 +420,47 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     return path
 
 
+# -- the rig: what the controller saw and what the actuator did -------------------------------
+
+def has_rig(trace: Trace) -> bool:
+    """True when the rig changed something: measured ≠ true state or applied ≠ commanded."""
+    rig = trace.rig
+    if "x_measured" not in rig or "u_applied" not in rig:
+        return False
+    return bool(np.any(rig["x_measured"] != trace.x) or np.any(rig["u_applied"] != trace.u))
+
+
+def rig_state_figure(trace: Trace) -> Figure:
+    """x1..x4 as measured (what the controller saw) over the true state, inside ±k_ci."""
+    fig, axes = _grid4(f"Measured vs true state — {_title(trace)}")
+    measured = trace.rig["x_measured"]
+    for i, ax in enumerate(axes):
+        _band(ax, trace.t, trace.kc[i], f"±k_c{i + 1}")
+        ax.plot(trace.t, measured[i], color="C1", linewidth=0.7, label="measured")
+        ax.plot(trace.t, trace.x[i], color="k", linewidth=1.0, label="true")
+        _finish(ax, f"x{i + 1} [{STATE_UNITS[i]}]", xlabel=i >= 2, legend=i == 0)
+    return fig
+
+
+def rig_torque_figure(trace: Trace) -> Figure:
+    """Commanded torque u and the torque the actuator applied (after limits, delay)."""
+    fig = _figure(FIGSIZE_ONE)
+    ax = fig.subplots()
+    ax.step(trace.t, trace.u, where="post", color="C0", linewidth=0.7, label="commanded u")
+    ax.step(trace.t, trace.rig["u_applied"], where="post", color="C3", linewidth=1.0,
+            label="applied")
+    limit = trace.meta.get("control_limit")
+    rig = trace.meta.get("rig", {})
+    if limit is not None and rig.get("actuator") == "torque":
+        for sign in (1, -1):
+            ax.axhline(sign * limit, color="0.4", linestyle=":", linewidth=0.8)
+    # Twice the applied range: a commanded spike far beyond the limit does not flatten it.
+    _limit_to(ax, [2.0 * trace.rig["u_applied"]])
+    _finish(ax, "torque [N·m]")
+    ax.set_title(f"Commanded vs applied torque — {_title(trace)}")
+    return fig
+
+
 RUN_FIGURES: dict[str, tuple[Callable[[Trace], Figure], tuple[str, ...]]] = {
     "fig04_tracking": (tracking_figure, ()),
     "fig05_x2": (lambda tr: state_figure(tr, 2), ()),
@@ -435,12 +476,18 @@ RUN_FIGURES: dict[str, tuple[Callable[[Trace], Figure], tuple[str, ...]]] = {
 
 
 def run_figures(trace: Trace) -> dict[str, Figure]:
-    """Every figure of :data:`RUN_FIGURES` that the trace has the signals for."""
-    return {stem: fn(trace) for stem, (fn, needs) in RUN_FIGURES.items()
+    """Every figure of :data:`RUN_FIGURES` that the trace has the signals for.
+
+    With :func:`has_rig`, also the rig's two: ``rig_states`` and ``rig_torque``.
+    """
+    figs = {stem: fn(trace) for stem, (fn, needs) in RUN_FIGURES.items()
             if all(k in trace.internals for k in needs)}
+    if has_rig(trace):
+        figs.update(rig_states=rig_state_figure(trace), rig_torque=rig_torque_figure(trace))
+    return figs
 
 
-RUN_ORDER = ("proposed", "dsc", "smc", "mujoco", "integer", "fractional", "beam")
+RUN_ORDER = ("proposed", "dsc", "smc", "lqr", "mujoco", "integer", "fractional", "beam")
 """Order in which runs of a directory are drawn (others follow, by name)."""
 
 
@@ -519,7 +566,8 @@ def _write_all(figs: Mapping[str, Figure], out: Path, dpi: int) -> list[Path]:
 __all__ = [
     "RUN_FIGURES", "RUN_ORDER", "adaptive_gain_figure", "common_time", "compare_error_figure",
     "compare_tracking_figure", "compensated_error_figure", "compensation_figure",
-    "control_figure", "difference_table", "differences", "format_difference_table",
+    "control_figure", "difference_table", "differences", "format_difference_table", "has_rig",
+    "rig_state_figure", "rig_torque_figure",
     "plant_overlay_figure", "plot_run", "resample", "run_figures", "save_figure",
     "state_figure", "tracking_figure", "weight_norm_figure",
 ]
