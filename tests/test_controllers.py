@@ -238,3 +238,44 @@ def test_printed_run_from_the_cli_is_a_result_not_an_error(tmp_path, capsys):
     assert code == 0
     assert metrics["status"] in ("diverged", "barrier_breach")
     assert json.loads((tmp_path / "printed" / "metrics.json").read_text()) == metrics
+
+
+def test_lqr_reference_is_a_trajectory_of_the_model():
+    """ẋ_ref = A x_ref + B u_ff (flatness of y = x1), by central differences of x_ref(t)."""
+    from slfm_mujoco.plant.reduced import state_matrices
+
+    s = load_scenario("table2-tuned")
+    ctrl = make_controller("lqr", s)
+    a, b = state_matrices(s.model)
+    h = 1e-5
+    for t in (0.0, 0.37, 1.9, 4.2):
+        x_ref, u_ff = ctrl.reference_state(t)
+        rate = (ctrl.reference_state(t + h)[0] - ctrl.reference_state(t - h)[0]) / (2 * h)
+        np.testing.assert_allclose(rate, a @ x_ref + b * u_ff, rtol=1e-6, atol=1e-6)
+
+
+def test_lqr_gain_stabilizes_and_minimizes_the_discrete_cost():
+    """K beats every nearby gain on Σ eᵀQe + R u² of the held (ZOH) model from a few e0."""
+    from slfm_mujoco.plant.reduced import zoh_matrices
+
+    s = load_scenario("table1-tuned")
+    ctrl = make_controller("lqr", s)
+    phi, gamma = zoh_matrices(s.model, s.simulation.control_period)
+    q, r = np.diag(ctrl.gains.state_weights), ctrl.gains.torque_weight
+
+    def cost(k: np.ndarray, e0: np.ndarray) -> float:
+        e, total = e0.copy(), 0.0
+        for _ in range(20_000):
+            u = -k @ e
+            total += e @ q @ e + r * u * u
+            e = phi @ e + gamma * u
+        return total
+
+    closed = phi - np.outer(gamma, ctrl.K)
+    assert np.max(np.abs(np.linalg.eigvals(closed))) < 1.0
+    rng = np.random.default_rng(0)
+    for e0 in (np.array([0.1, 0.0, 0.0, 0.0]), np.array([0.0, 0.5, 0.05, 1.0])):
+        best = cost(ctrl.K, e0)
+        for _ in range(6):
+            other = ctrl.K * (1 + 0.05 * rng.standard_normal(4))
+            assert best < cost(other, e0)

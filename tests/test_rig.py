@@ -14,7 +14,10 @@ from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import Delay, Sensors, VelocityFilter, quantize
-from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.control.dsc import DscController
+from slfm_mujoco.control.smc import SmcController
+from slfm_mujoco.sim.closed_loop import run_loop, simulate
+from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
 
 SENSED = {"rig.encoder_counts": 4096, "rig.gauge_resolution": 1.85e-5,
@@ -216,7 +219,8 @@ def test_damped_beam_is_stable_at_its_step_and_decays_with_the_set_ratio():
     (["--set", "rig.gauge_noise=-1e-5"], "rig.gauge_noise must be a number in [0, 1], got -1e-05"),
     (["--set", "rig.sample_rate=3000"], "must divide the physics rate"),
     (["--set", "rig.sample_rate=400"], "integer multiple of the rig's sample period"),
-    (["--set", "rig.actuator=servo"], "rig.actuator must be one of 'ideal', 'torque', 'dc_motor', got 'servo'"),
+    (["--set", "rig.actuator=servo"],
+     "rig.actuator must be one of 'ideal', 'torque', 'dc_motor', got 'servo'"),
     (["--set", "rig.velocity=tach"], "rig.velocity must be one of 'exact', 'hpf', got 'tach'"),
     (["--set", "rig.bogus=1"], "unknown key rig.bogus"),
     (["--set", "rig.delay=2"], "rig.delay must be an integer in [0, 1], got 2"),
@@ -235,3 +239,68 @@ def test_rig_params_reject_what_the_table_cannot_mean():
         RigParams(link_damping=1.0)
     with pytest.raises(ParameterError, match="encoder_counts must be an integer"):
         RigParams(encoder_counts=4096.5)
+
+
+class _Recorder(SmcController):
+    """SMC that records what the loop tells it through ``applied``."""
+
+    def reset(self, t0, x0):
+        super().reset(t0, x0)
+        self.heard = []
+
+    def applied(self, u_applied, u_asked):
+        self.heard.append((u_applied, u_asked))
+
+
+def test_loop_reports_the_applied_torque_and_the_delayed_request():
+    s = load_scenario("table1-tuned", {"simulation.t_end": 0.2, "rig.actuator": "torque",
+                                       "rig.torque_limit": 2.0, "rig.delay": 1})
+    ctrl = _Recorder(s.task(), s.controllers["smc"])
+    body = make_plant("mujoco", s)
+    rec = run_loop(body, ctrl, np.asarray(s.x0), s.simulation.n_control,
+                   s.simulation.control_period, rig=s.rig)
+    applied, asked = np.array(ctrl.heard).T
+    np.testing.assert_array_equal(asked[1:], rec.u[:-1])  # one sample late
+    assert asked[0] == 0.0
+    np.testing.assert_allclose(applied, np.clip(asked, -2.0, 2.0), atol=1e-12)
+    assert np.any(np.abs(asked) > 2.0)  # the limit acts, so the clip is tested
+
+
+def test_dsc_compensating_signal_integrates_the_saturation_error():
+    """r4 solves ṙ4 = −c4 r4 + b4 (u_a − u_asked) (Farrell et al. 2009), its input held.
+
+    The error reported after update k drives the step of update k + 1. The controller's
+    explicit step is second order, the reference here the exact hold solution; they agree
+    to a few per cent of r4's range.
+    """
+    s = load_scenario("table1-tuned", {"simulation.t_end": 0.3, "rig.actuator": "torque",
+                                       "rig.torque_limit": 5.0})
+    r = simulate(s, "mujoco", "dsc")
+    tr, tc = r.trace, s.simulation.control_period
+    dsc = DscController(s.task(), s.controllers["dsc"])
+    c4, b4 = dsc.c[3], dsc.b[3]
+    du = np.concatenate(([0.0], (tr.rig["u_applied"] - tr.u)[:-1]))
+    exact = np.zeros_like(du)
+    decay = math.exp(-c4 * tc)
+    for k in range(du.size - 1):
+        exact[k + 1] = decay * exact[k] + (1 - decay) / c4 * b4 * du[k]
+    r4 = tr.internals["r4"][0]
+    assert np.max(np.abs(r4)) > 0.1  # the limit acts
+    assert np.max(np.abs(r4 - exact)) < 0.05 * np.max(np.abs(r4))
+
+
+def test_compensation_is_idle_on_an_ideal_rig():
+    s = load_scenario("table1-tuned", {"simulation.t_end": 0.1})
+    assert not np.any(simulate(s, "mujoco", "dsc").trace.internals["r4"])
+
+
+def test_quanser_rig_keeps_the_voltage_and_torque_within_the_motor():
+    s = load_scenario("quanser-rig", {"simulation.t_end": 0.5})
+    r = simulate(s, "mujoco", "lqr")
+    rig, tr = s.rig, r.trace
+    theta_dot = tr.x[1] - tr.x[3]
+    volts = np.clip(tr.rig["control"], -rig.voltage_limit, rig.voltage_limit)
+    # MuJoCo's applied torque is C1·clip(V) − C2·θ̇ at each update, nothing more.
+    np.testing.assert_allclose(tr.rig["u_applied"],
+                               rig.motor_gain * volts - rig.back_emf * theta_dot, atol=1e-9)
+    assert np.max(np.abs(tr.rig["control"])) > rig.voltage_limit  # the DAC clamp acts
