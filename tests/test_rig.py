@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from slfm_mujoco.cli import main
+from slfm_mujoco.control.dsc import DscController
+from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.plant.beam import BeamPlant, build_beam_model, stable_timestep
 from slfm_mujoco.plant.model import build_model, link_damping
@@ -14,8 +16,6 @@ from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import Delay, Sensors, VelocityFilter, quantize
-from slfm_mujoco.control.dsc import DscController
-from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.sim.closed_loop import run_loop, simulate
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
