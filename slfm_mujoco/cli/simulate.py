@@ -70,5 +70,13 @@ def run(args: argparse.Namespace) -> int:
             print(f"  max |x3| after 2 s {_fmt(m['max_abs_tip_deflection_after_2s'])}, "
                   f"peak |u| {m['peak_torque']:.3f} N·m, constraints "
                   f"{'satisfied' if m['constraints_satisfied'] else 'NOT satisfied'}")
+            rig = scenario.rig
+            if rig.actuator != "ideal":
+                unit = "V" if rig.actuator == "dc_motor" else "N·m"
+                print(f"  rig: saturated {100 * m['saturation_fraction']:.2f} % of updates, "
+                      f"input peak {m['peak_actuator_input']:.3f} {unit} (limit "
+                      f"±{rig.control_limit:g}), applied torque peak "
+                      f"{m['peak_applied_torque']:.3f} / RMS {m['rms_applied_torque']:.3f} N·m, "
+                      f"TV(u) {m['total_variation_u']:.4g} N·m/s")
         print(f"  wrote {out}/")
     return 0

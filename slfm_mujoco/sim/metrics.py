@@ -24,7 +24,9 @@ def compute_metrics(trace: Trace) -> dict:
     fraction of updates whose actuator input is beyond its limit (``meta["control_limit"]``;
     0 for the ideal actuator); ``rms_applied_torque`` and ``peak_applied_torque`` [N·m]
     of the applied torque (the commanded one without rig signals); ``total_variation_u``,
-    Σ|u_{k+1} − u_k| of the commanded torque per second of run [N·m/s], the chatter.
+    Σ|u_{k+1} − u_k| of the commanded torque per second of run [N·m/s], the chatter;
+    ``peak_actuator_input``, max |input| the actuator takes after its clamp (torque [N·m],
+    or voltage [V] for a ``dc_motor``).
     """
     e = trace.error
     late = trace.t >= SETTLE_TIME - 1e-12
@@ -51,6 +53,8 @@ def compute_metrics(trace: Trace) -> dict:
         "peak_applied_torque": _max_or_none(np.abs(applied)),
         "rms_applied_torque": float(np.sqrt(np.mean(applied**2))) if len(trace) else None,
         "saturation_fraction": float(np.mean(saturated)) if len(trace) else None,
+        "peak_actuator_input": _max_or_none(np.minimum(np.abs(control), limit)
+                                            if limit is not None else np.abs(control)),
         "total_variation_u": (float(np.sum(np.abs(np.diff(trace.u)))) / duration
                               if duration > 0 else None),
         "steps": int(meta.get("steps", len(trace))),
