@@ -12,9 +12,10 @@ so the comparison isolates what the BLF, the RBF networks and the fractional fil
     u = z_4
 
 On a rig whose actuator saturates, DSC gets the proposed design's saturation compensation
-(Farrell et al., IEEE TAC 54(6), 2009), the only one of its compensating signals it lacks:
-S_4 is replaced by S_4 − r_4 in z_4, ṙ_4 = −c_4 r_4 + b_4 (u_a − u), with u_a − u of the
-previous update as reported through :meth:`applied` (0 on an ideal rig, where r_4 stays 0).
+(Farrell et al., IEEE TAC 54(6), 2009), one compensating signal on its last surface:
+S_4 is replaced by S_4 − r_4 in z_4, ṙ_4 = −c_4 r_4 + b_4 (u_a − u_asked), with the error
+reported through :meth:`applied` after the previous update (0 on an ideal rig, where r_4
+stays 0).
 
 Filters start at x_{j,d}(0) = z_{j−1}(0), the usual choice (zero initial filter error).
 """

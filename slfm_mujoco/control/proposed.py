@@ -24,18 +24,19 @@ Both forms use one algorithm, for i = 1..4 with S_0 = r_0 = 0 (see DESIGN.md):
                    − Λ_i tanh(v_i/ϖ) − Ŵ_iᵀ Φ + D^q x_{i,d} − f̂_i]        (u = z_4)
     D^q r_i = −c_i r_i − ρ_i r_{i−1}/b_{i−1} − r_i/(2(k_bi² − v_i²))
               + b_i r_{i+1} + b_i (x_{i+1,d} − z_i)                       (last two: i < 4)
-              + b_4 (u_a − u)                                            (i = 4 only)
+              + b_4 (u_a − u_asked)                                      (i = 4 only)
     D^q Λ_i = γ_i v_i/(k_bi² − v_i²) tanh(v_i/ϖ) − τ_i Λ_i
     D^q Ŵ_i = Γ_i v_i/(k_bi² − v_i²) Φ − σ_i Ŵ_i
 
 The last term is the saturation compensation of command-filtered backstepping (Farrell,
-Polycarpou, Sharma and Dong, "Command filtered backstepping", IEEE TAC 54(6), 2009, §IV):
+Polycarpou, Sharma and Dong, "Command filtered backstepping", IEEE TAC 54(6), 2009):
 the actuator is the last "filter", its output the applied torque u_a instead of z_4 = u.
 D^q S_4 = f_4 + b_4 u_a − D^q x_{4,d} = (the ideal loop) + b_4 (u_a − u), and r_4 takes
 that term exactly as r_i, i < 4, takes b_i (x_{i+1,d} − z_i), so v_4 = S_4 − r_4 (the
 barrier's variable and the adaptation's input) does not see the saturation and the
-adaptation does not wind up on it. u_a − u is the one of the previous update (the loop
-reports u_a through :meth:`applied` after the update); 0 on an ideal rig.
+adaptation does not wind up on it. The loop reports u_a and the torque u_asked of the
+command being applied through :meth:`applied` after an update, so u_a − u_asked (the
+actuator's error, not the delay) enters r_4's next step; 0 on an ideal rig.
 
 - ``printed``: b = (1, 1, 1, +ω3) and f̂ = 0, eqs. 23-42 exactly as the paper has them.
 - ``corrected``: b = (1, −K_s/J_l, 1, −ω3) and f̂_4 = ω1(x2 − x4) − ω4 x3, the gains and
@@ -160,7 +161,7 @@ class ProposedController(Controller):
     def evaluate(self, t: float, x: np.ndarray, state: np.ndarray, du: float = 0.0):
         """Torque u, D^q of the packed state, and the signals at (t, x, state).
 
-        ``du`` = u_a − u [N·m], the saturation error the compensating signal r_4 absorbs.
+        ``du`` = u_a − u_asked [N·m], the actuator's error that r_4 absorbs.
 
         Pure: it reads the gains and the reference only, so linear stability can
         differentiate the closed loop through it.
