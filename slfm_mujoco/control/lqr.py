@@ -29,7 +29,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import Controller, positive_vector
+from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
 from slfm_mujoco.plant.reduced import zoh_matrices
 
 
@@ -54,6 +54,11 @@ class LqrController(Controller):
 
     name = "lqr"
     gains_type = LqrGains
+    search_space = (  # two decades around Bryson's weights (module docstring)
+        SearchDim("state_weights[1]", 25.0, 2.5e5, log=True),
+        SearchDim("state_weights[3]", 5.0, 5e4, log=True),
+        SearchDim("torque_weight", 4e-4, 4.0, log=True),
+    )
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)

@@ -3,7 +3,7 @@
 A scenario's ``[rig]`` table is parsed into :class:`RigParams`; its defaults are the ideal
 rig of the paper (any torque, exact states, no delay, no link damping), so a scenario
 without ``[rig]`` runs exactly as before. Sources of the SRV02 / Rotary Flexible Link
-numbers quoted in the docstrings: ``slfm_mujoco/DESIGN.md`` §6 and ``models/README.md``.
+numbers quoted in the docstrings: ``slfm_mujoco/DESIGN.md`` §7 and ``models/README.md``.
 
 ==============  =====================  ===============================================
 symbol          field                  meaning [unit]

@@ -1,7 +1,7 @@
 """What the controller measures: quantized, noisy, sampled joint readings and filtered rates.
 
 Pure numpy; every state is an array whose leading axes are a batch (a single run has
-none), so B runs can share one object. The rig (``slfm_mujoco/DESIGN.md`` §6):
+none), so B runs can share one object. The rig (``slfm_mujoco/DESIGN.md`` §7):
 
 - θ: hub encoder, n_enc counts per revolution → θ_m = Δθ · round(θ/Δθ), Δθ = 2π/n_enc;
 - α: strain gauge read by an ADC → α_m = Δα · round((α + σ_α ε)/Δα), ε ~ N(0, 1) from a

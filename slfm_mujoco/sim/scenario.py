@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -300,12 +302,16 @@ TABLES: dict[str, TableFields] = {
     },
     "rig": RIG_FIELDS,
     "paper": {},
+    "montecarlo": {},
+    "tuning": {},
 }
 """Every table a scenario may hold → its fields; controller tables are added from
 :data:`~slfm_mujoco.control.CONTROLLERS` (:func:`controller_fields`). ``[paper]`` is free
-(what the paper reports, for comparison only)."""
+(what the paper reports, for comparison only); ``[montecarlo]`` is checked by
+:func:`slfm_mujoco.sim.montecarlo.study_from_table` when a study reads it; ``[tuning]`` is
+how ``slfm tune`` found a tuned file's gains (:mod:`slfm_mujoco.sim.tune`), for the record."""
 
-FREE_TABLES = ("paper",)
+FREE_TABLES = ("paper", "montecarlo", "tuning")
 TOP_KEYS: dict[str, Field] = {"name": Field(str, "custom"), "description": Field(str, ""),
                               "extends": Field(str, None)}
 
@@ -320,12 +326,19 @@ def register_table(name: str, fields: TableFields) -> None:
 def controller_fields(name: str) -> TableFields:
     """The fields of controller ``name``'s table, from its gains dataclass.
 
-    ``q`` may also be ``"plant"``: the order of the plant the controller runs on.
+    An order (``q`` or ``q_*``) may also be ``"plant"``: the order of the plant the
+    controller runs on.
     """
     fields = fields_from_dataclass(CONTROLLERS[name].gains_type)
-    if "q" in fields:
-        fields["q"] = dataclasses.replace(fields["q"], words=(PLANT_ORDER_WORD,))
+    for key in fields:
+        if _is_order(key):
+            fields[key] = dataclasses.replace(fields[key], words=(PLANT_ORDER_WORD,))
     return fields
+
+
+def _is_order(key: str) -> bool:
+    """Whether a gain is a fractional order (``q``, ``q_chain``, ...)."""
+    return key == "q" or key.startswith("q_")
 
 
 def table_fields(name: str) -> TableFields:
@@ -463,9 +476,8 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
             controllers[name] = check_table(name, data[name], controller_fields(name),
                                             fill_defaults=False)
             # The gains dataclass checks its ranges now, not when the run starts.
-            resolved = {**controllers[name]}
-            if resolved.get("q") == PLANT_ORDER_WORD:
-                resolved["q"] = 1.0
+            resolved = {k: 1.0 if _is_order(k) and v == PLANT_ORDER_WORD else v
+                        for k, v in controllers[name].items()}
             parse_gains(CONTROLLERS[name].gains_type, name, resolved, {})
     plant_values = {k: v for k, v in tables["plant"].items() if k in PLANT_FIELDS}
     return Scenario(
@@ -486,3 +498,44 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         tables=tables,
         rig=RigParams(**tables["rig"]),
     )
+
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.match(key) else json.dumps(key)
+
+
+def _toml_value(value: Any, where: str) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        if not math.isfinite(value):
+            raise SlfmError(f"cannot write {where} = {value!r} to TOML (not finite)")
+        return repr(value)  # round-trips exactly
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v, where) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v, f'{where}.{k}')}"
+                                for k, v in value.items()) + " }"
+    raise SlfmError(f"cannot write {where} of type {type(value).__name__} to TOML")
+
+
+def scenario_toml(data: dict[str, Any], header: str = "") -> str:
+    """Merged scenario tables as a self-contained TOML document (no ``extends``).
+
+    Top-level values first, then one ``[table]`` per dict; deeper dicts are inline tables.
+    ``load_scenario`` of the text gives the scenario of ``data`` exactly (floats by repr).
+    """
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    lines += [f"{_toml_key(k)} = {_toml_value(v, k)}" for k, v in data.items()
+              if not isinstance(v, dict)]
+    for name, table in data.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{_toml_key(name)}]"]
+            lines += [f"{_toml_key(k)} = {_toml_value(v, f'{name}.{k}')}"
+                      for k, v in table.items()]
+    return "\n".join(lines) + "\n"
