@@ -1,8 +1,8 @@
 """The architecture as a test: each subpackage imports only the layers below it.
 
 Layers, bottom up: ``errors``/``checks`` < ``fractional`` < ``plant`` < ``control`` < ``sim``
-< ``outputs`` < ``reproduce`` < ``cli``. Every import statement of every module is read
-with ``ast`` (those inside functions too), so a lazy import cannot hide a wrong direction.
+< ``outputs`` < ``interop`` < ``reproduce`` < ``cli``. Every import statement of every module is
+read with ``ast`` (those inside functions too), so a lazy import cannot hide a wrong direction.
 """
 
 from __future__ import annotations
@@ -16,22 +16,28 @@ PACKAGE = Path(__file__).resolve().parent.parent / "slfm_mujoco"
 
 FORBIDDEN: dict[str, tuple[str, ...]] = {
     "fractional": ("mujoco", "slfm_mujoco.plant", "slfm_mujoco.control", "slfm_mujoco.sim",
-                   "slfm_mujoco.outputs", "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
+                   "slfm_mujoco.outputs", "slfm_mujoco.interop", "slfm_mujoco.reproduce",
+                   "slfm_mujoco.cli"),
     "plant": ("slfm_mujoco.control", "slfm_mujoco.sim", "slfm_mujoco.outputs",
-              "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
+              "slfm_mujoco.interop", "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
     "control": ("mujoco", "slfm_mujoco.plant.mujoco_plant", "slfm_mujoco.plant.beam",
                 "slfm_mujoco.plant.model", "slfm_mujoco.sim", "slfm_mujoco.outputs",
-                "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
-    "sim": ("slfm_mujoco.outputs", "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
+                "slfm_mujoco.interop", "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
+    "sim": ("slfm_mujoco.outputs", "slfm_mujoco.interop", "slfm_mujoco.reproduce",
+            "slfm_mujoco.cli"),
     # Outputs read saved traces: no controller, no loop. The MJCF builders are scene
     # geometry for the renderer, so plant.params, plant.model and plant.beam are allowed.
     "outputs": ("slfm_mujoco.control", "slfm_mujoco.sim.closed_loop", "slfm_mujoco.sim.plants",
                 "slfm_mujoco.sim.compare", "slfm_mujoco.plant.mujoco_plant",
-                "slfm_mujoco.plant.reduced_plants", "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
+                "slfm_mujoco.plant.reduced_plants", "slfm_mujoco.interop",
+                "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
+    # Bridges to python-control and Gymnasium may drive the plant (an environment steps
+    # it), so they sit above outputs; only reproduce and cli may use them.
+    "interop": ("slfm_mujoco.reproduce", "slfm_mujoco.cli"),
     "reproduce.py": ("slfm_mujoco.cli",),
     "errors.py": ("slfm_mujoco.",),
     "checks.py": ("slfm_mujoco.plant", "slfm_mujoco.control", "slfm_mujoco.sim",
-                  "slfm_mujoco.outputs", "slfm_mujoco.cli", "mujoco"),
+                  "slfm_mujoco.outputs", "slfm_mujoco.interop", "slfm_mujoco.cli", "mujoco"),
 }
 """Subpackage (or top-level module) → module prefixes it must not import."""
 
@@ -81,6 +87,9 @@ def test_every_module_lives_in_a_layer():
     ("control", "from slfm_mujoco.sim.scenario import Scenario\n"),
     ("outputs", "def f():\n    from slfm_mujoco.sim.closed_loop import simulate\n"),
     ("plant", "from slfm_mujoco import cli\n"),
+    ("sim", "from slfm_mujoco.interop.gym_env import SlfmEnv\n"),
+    ("outputs", "import slfm_mujoco.interop.linear\n"),
+    ("interop", "from slfm_mujoco.reproduce import reproduce\n"),
 ])
 def test_a_forbidden_import_is_caught(tmp_path, layer, statement):
     (tmp_path / layer).mkdir()

@@ -23,6 +23,7 @@ SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.frequencies",
     "slfm_mujoco.cli.plot",
     "slfm_mujoco.cli.render",
+    "slfm_mujoco.cli.linearize",
     "slfm_mujoco.cli.reproduce",
 )
 """Modules that each add one subcommand, in the order ``slfm --help`` lists them."""

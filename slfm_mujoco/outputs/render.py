@@ -80,19 +80,16 @@ def create_gl_context(width: int, height: int):
                     + "); install EGL (libegl1) or OSMesa (libosmesa6), or set MUJOCO_GL")
 
 
-def model_for_trace(trace: Trace) -> mujoco.MjModel:
-    """Rebuild the MuJoCo model the trace's qpos belongs to, from ``trace.meta``.
+def plant_model(plant: str, params: PlantParams, segments: int | None = None) -> mujoco.MjModel:
+    """The MuJoCo model that draws a plant of kind ``plant`` with parameters ``params``.
 
     The lumped model for plants ``mujoco``, ``integer`` and ``fractional`` (whose qpos is
-    (θ, α)); :func:`slfm_mujoco.plant.beam.build_beam_spec` with ``meta["segments"]``
-    (default 10) for ``beam``, calibrated from the lumped parameters as
+    (θ, α)); :func:`slfm_mujoco.plant.beam.build_beam_spec` with ``segments`` (default 10)
+    for ``beam``, calibrated from the lumped parameters as
     :class:`~slfm_mujoco.plant.beam.BeamPlant` does by default.
     """
     from slfm_mujoco.plant.model import build_model
 
-    meta = trace.meta
-    params = PlantParams.from_mapping(meta.get("params") or {})
-    plant = meta.get("plant", "mujoco")
     if plant == "beam":
         try:
             beam = importlib.import_module("slfm_mujoco.plant.beam")
@@ -100,17 +97,26 @@ def model_for_trace(trace: Trace) -> mujoco.MjModel:
             raise SlfmError("trace is of plant 'beam' but slfm_mujoco.plant.beam is not available "
                             "in this installation") from None
         # The spec, not build_beam_model: drawing needs no stable time step.
-        spec = beam.build_beam_spec(plant_params=params, segments=int(meta.get("segments") or 10))
+        spec = beam.build_beam_spec(plant_params=params, segments=int(segments or 10))
         try:
-            model = spec.compile()
+            return spec.compile()
         except Exception as exc:
             raise SlfmError(f"cannot compile the beam model: {' '.join(str(exc).split())}") \
                 from None
-    elif plant in ("mujoco", "integer", "fractional"):
-        model = build_model(params)
-    else:
-        raise SlfmError(f"cannot render plant {plant!r}; known: mujoco, integer, fractional, "
-                        "beam")
+    if plant in ("mujoco", "integer", "fractional"):
+        return build_model(params)
+    raise SlfmError(f"cannot render plant {plant!r}; known: mujoco, integer, fractional, beam")
+
+
+def model_for_trace(trace: Trace) -> mujoco.MjModel:
+    """Rebuild the MuJoCo model the trace's qpos belongs to, from ``trace.meta``.
+
+    :func:`plant_model` of ``meta["plant"]``, ``meta["params"]`` and ``meta["segments"]``.
+    """
+    meta = trace.meta
+    plant = meta.get("plant", "mujoco")
+    model = plant_model(plant, PlantParams.from_mapping(meta.get("params") or {}),
+                        meta.get("segments"))
     if trace.qpos.ndim != 2 or trace.qpos.shape[0] != model.nq:
         raise SlfmError(f"trace qpos has shape {trace.qpos.shape}, but the {plant} model has "
                         f"nq = {model.nq}")

@@ -1,0 +1,220 @@
+"""The SLFM as a Gymnasium environment: ``gymnasium.make("slfm_mujoco/SLFM-v0", ...)``.
+
+Needs the optional extra ``gym`` (``pip install -e ".[gym]"``). Importing this module
+registers the id (Gymnasium ≥ 1.0 has no plugin entry points), so either
+``import slfm_mujoco.interop.gym_env`` first or name the module in the id:
+``gymnasium.make("slfm_mujoco.interop.gym_env:slfm_mujoco/SLFM-v0")``.
+
+One step is one control period T_c of the scenario, with the same operations in the same
+order as :func:`slfm_mujoco.sim.closed_loop.run_loop`: the torque u = a τ_max is held over
+T_c/dt physics steps, and the scenario's disturbance d(t_k) is applied over the period. So
+a policy that returns a registered controller's torque reproduces ``slfm simulate`` of that
+controller (``tests/test_interop.py``).
+
+=============  ==================================================================
+observation    (x1, x2, x3, x4) measured [rad, rad/s, rad, rad/s], y_d [rad], ẏ_d
+               [rad/s], at t_k; the measurement is the state plus Gaussian noise of
+               standard deviations ``measurement_noise``, drawn from the generator that
+               ``reset(seed=...)`` seeds (no noise by default: the measured state is x);
+               clipped to the box ±(2 max_t k_ci + 10 σ_i), ±Σ|a_k|, ±Σ|a_k| ω_k
+action         a ∈ [−1, 1], the torque u = a τ_max [N·m] (``torque_limit`` τ_max); an
+               action outside is clipped
+reward         −T_c [((y − y_d)/e₀)² + ρ a²] at t_{k+1}, e₀ = ``error_scale`` (default
+               0.02 rad, the paper's tracking claim), ρ = ``torque_weight`` (default
+               0.01); the return approximates −∫ of the same integrand [s]
+terminated     a constraint breach |x_i(t_{k+1})| ≥ k_ci(t_{k+1}) (Table 1's k_c), or a
+               non-finite state
+truncated      t_{k+1} reaches the scenario's t_end (n_control steps)
+render         ``render_mode="rgb_array"``: a frame of the video renderer
+               (:class:`~slfm_mujoco.outputs.render.ArmRenderer`), the link bent by α,
+               the reference ghost at y_d
+=============  ==================================================================
+
+The ``rig`` argument holds entries of the scenario's ``[rig]`` table (as ``--set rig.K=V``);
+a scenario version without that table refuses them with its one-line error.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from slfm_mujoco.checks import check_nonnegative, check_positive
+from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.plant.reduced import table1_disturbance
+from slfm_mujoco.sim.plants import make_plant
+from slfm_mujoco.sim.scenario import load_scenario
+
+ENV_ID = "slfm_mujoco/SLFM-v0"
+DEFAULT_TORQUE_LIMIT = 5.0
+"""τ_max [N·m]: the continuous torque the Quanser SRV02 rig delivers (its ±10 V drive)."""
+OBSERVATION_NAMES = ("x1", "x2", "x3", "x4", "y_d", "y_d_dot")
+OBSERVATION_MARGIN = 2.0
+"""The observation box of x_i is ± this times max_t k_ci (plus the noise's NOISE_SIGMAS σ_i):
+a state inside the constraints, and the breaching state of a terminating step, fit in it."""
+NOISE_SIGMAS = 10.0
+
+
+class SlfmEnv(gymnasium.Env):
+    """Tracking the scenario's reference with the flexible link (module docstring).
+
+    Args:
+        scenario: Built-in scenario name or TOML path.
+        plant: ``mujoco``, ``integer``, ``fractional`` or ``beam``.
+        rig: Entries of the scenario's ``[rig]`` table.
+        overrides: Other dotted scenario keys, as ``slfm simulate --set``.
+        segments: Beam segments (``plant="beam"`` only).
+        torque_limit: τ_max [N·m], the torque of action 1.
+        measurement_noise: Standard deviations (4,) of the noise on x [rad, rad/s, ...].
+        error_scale: e₀ [rad] of the reward.
+        torque_weight: ρ of the reward.
+        render_mode: None or ``rgb_array``.
+        width: Frame width [px].
+        height: Frame height [px].
+        camera: Renderer camera (``top``, ``perspective``, ``top+perspective``, ...).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, scenario: str = "table1-tuned", plant: str = "mujoco",
+                 rig: Mapping[str, Any] | None = None,
+                 overrides: Mapping[str, Any] | None = None, segments: int | None = None,
+                 torque_limit: float = DEFAULT_TORQUE_LIMIT,
+                 measurement_noise: Sequence[float] | float = 0.0, error_scale: float = 0.02,
+                 torque_weight: float = 0.01, render_mode: str | None = None,
+                 width: int = 320, height: int = 240, camera: str = "top",
+                 **unknown: Any) -> None:
+        if unknown:
+            known = [k for k in inspect.signature(SlfmEnv.__init__).parameters
+                     if k not in ("self", "unknown")]
+            raise ParameterError(f"unknown environment option {sorted(unknown)[0]!r}; known: "
+                                 f"{', '.join(known)}")
+        settings = {**{f"rig.{k}": v for k, v in (rig or {}).items()}, **(overrides or {})}
+        self.scenario = load_scenario(scenario, settings)
+        self.plant_kind = plant
+        self.body = make_plant(plant, self.scenario, segments)
+        sim = self.scenario.simulation
+        self.control_period = sim.control_period
+        self.substeps = int(round(sim.control_period / self.body.timestep))
+        self.n_steps = sim.n_control
+        self.torque_limit = check_positive("torque_limit", torque_limit)
+        noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (4,)).copy() \
+            if np.ndim(measurement_noise) in (0, 1) and np.size(measurement_noise) in (1, 4) \
+            else None
+        if noise is None or not np.all(np.isfinite(noise)) or np.any(noise < 0):
+            raise ParameterError(f"measurement_noise must be 1 or 4 numbers >= 0, got "
+                                 f"{measurement_noise!r}")
+        self.measurement_noise = noise
+        self.error_scale = check_positive("error_scale", error_scale)
+        self.torque_weight = check_nonnegative("torque_weight", torque_weight)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ParameterError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self._frame = (int(width), int(height), str(camera))
+        self._segments = segments
+        self._renderer = None
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        cons, ref = self.scenario.constraints, self.scenario.reference
+        high = np.concatenate((OBSERVATION_MARGIN * (np.asarray(cons.mean)
+                                                     + np.abs(cons.amplitude))
+                               + NOISE_SIGMAS * self.measurement_noise,
+                               [ref.bound, sum(abs(a) * w for a, w in
+                                               zip(ref.amplitudes, ref.frequencies,
+                                                   strict=True))]))
+        self.observation_space = spaces.Box(-high, high, dtype=np.float64)
+        self._k = 0
+        self._x = np.asarray(self.scenario.x0, dtype=float)
+
+    @property
+    def time(self) -> float:
+        """t_k [s] of the current observation."""
+        return self._k * self.control_period
+
+    @property
+    def state(self) -> np.ndarray:
+        """The plant's true state x(t_k) (4,), paper coordinates."""
+        return self._x.copy()
+
+    def _observation(self) -> np.ndarray:
+        ref, t = self.scenario.reference, self.time
+        x_m = self._x
+        if np.any(self.measurement_noise > 0):
+            x_m = x_m + self.measurement_noise * self.np_random.standard_normal(4)
+        obs = np.concatenate((x_m, [float(ref.value(t)), float(ref.value(t, 1))]))
+        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+
+    def _info(self, u: float = 0.0) -> dict[str, Any]:
+        return {"t": self.time, "x": self.state, "u": u,
+                "k_c": self.scenario.constraints.kc(self.time)}
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Back to the scenario's x0 at t = 0; ``seed`` seeds the measurement noise."""
+        super().reset(seed=seed)
+        if options:
+            raise ParameterError(f"reset takes no options, got {sorted(options)}")
+        self._k = 0
+        self.body.reset(np.asarray(self.scenario.x0, dtype=float))
+        self._x = self.body.x
+        return self._observation(), self._info()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Hold u = clip(a, −1, 1) τ_max over one control period."""
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (1,) or not math.isfinite(a[0]):
+            raise ParameterError(f"action must be one finite number, got {action!r}")
+        a_c = float(np.clip(a[0], -1.0, 1.0))
+        u = a_c * self.torque_limit
+        t = self.time
+        self.body.set_torque(u)
+        if self.scenario.disturbance:
+            self.body.set_disturbance(table1_disturbance(t))
+        with np.errstate(over="ignore", invalid="ignore"):
+            self.body.step(self.substeps)
+        self._k += 1
+        self._x = self.body.x
+        t1 = self.time
+        finite = bool(np.all(np.isfinite(self._x)))
+        error = (self._x[0] - float(self.scenario.reference.value(t1))) / self.error_scale \
+            if finite else 0.0
+        reward = -self.control_period * (error**2 + self.torque_weight * a_c**2)
+        breach = finite and bool(np.any(np.abs(self._x) >= self.scenario.constraints.kc(t1)))
+        terminated = breach or not finite
+        truncated = not terminated and self._k >= self.n_steps
+        if not finite:
+            self._x = np.zeros(4)  # observations stay finite; the episode is over
+        return self._observation(), float(reward), terminated, truncated, self._info(u)
+
+    def render(self) -> np.ndarray | None:
+        """An RGB frame (height, width, 3) uint8 with ``render_mode="rgb_array"``."""
+        if self.render_mode is None:
+            return None
+        from slfm_mujoco.outputs.render import ArmRenderer, plant_model
+
+        if self._renderer is None:
+            width, height, camera = self._frame
+            model = plant_model(self.plant_kind, self.scenario.plant, self._segments)
+            self._renderer = ArmRenderer(model, width, height, camera)
+        y_d = float(self.scenario.reference.value(self.time))
+        qpos = np.asarray(self.body.qpos, dtype=float)
+        text = [("time", f"{self.time:6.2f} s"), ("reference y_d", f"{y_d:+.3f} rad"),
+                ("tip angle y", f"{self._x[0]:+.3f} rad"),
+                ("hub angle theta", f"{self._x[0] - self._x[2]:+.3f} rad")]
+        return self._renderer.render(qpos, reference_angle=y_d, text=text,
+                                     footer=f"{self.scenario.name} | {self.plant_kind}")
+
+    def close(self) -> None:
+        """Free the renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(id=ENV_ID, entry_point="slfm_mujoco.interop.gym_env:SlfmEnv")

@@ -1,0 +1,192 @@
+"""The linearized plant and a linear state-feedback loop as python-control ``StateSpace``.
+
+Needs the optional extra ``control`` (``pip install -e ".[control]"``). Notation as in
+eq. 8 (:func:`slfm_mujoco.plant.reduced.state_matrices`)::
+
+    ẋ = A x + B u,   y = C x = x1 (tip angle θ + α),   C = (1, 0, 0, 0)
+
+A and B are the linearization of the MuJoCo plant as well (``slfm validate`` checks that
+MuJoCo's finite-difference linearization equals them to ~1e-15); the fractional plant
+(Caputo order q < 1) has no rational transfer function and is not exported.
+
+A linear state feedback about a constant reference r (the flat reference of a set point,
+x_ref = (r, 0, 0, 0), needs no feedforward: the set point is an equilibrium at u = 0)::
+
+    u = −K (x − x_ref)
+    loop, broken at the plant input:   L(s) = K (sI − A)⁻¹ B       (``loop_system``)
+    closed loop r → y:   ẋ = (A − B K) x + B K₁ r,   y = C x       (``closed_loop_system``)
+
+:func:`lqr_gain` gives the continuous LQR gain for Q = diag(``state_weights``) and R =
+``torque_weight``, by default Bryson's rule, 1/(largest acceptable value)²: 0.02 rad of
+tracking error (the paper's claim), 1 rad/s, 0.045 rad of tip deflection (the paper's
+claim), 5 rad/s, and 5 N·m of torque.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from slfm_mujoco.checks import check_positive
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.reduced import state_matrices
+
+C_TIP = np.array([[1.0, 0.0, 0.0, 0.0]])
+"""Output row of the tip angle y = x1 (1, 4)."""
+STATE_NAMES = ["x1", "x2", "x3", "x4"]
+LQR_STATE_WEIGHTS = (1 / 0.02**2, 1.0, 1 / 0.045**2, 1 / 5.0**2)
+"""Default diag Q (Bryson's rule, module docstring) [1/rad², s²/rad², 1/rad², s²/rad²]."""
+LQR_TORQUE_WEIGHT = 1 / 5.0**2
+"""Default R [1/(N·m)²]."""
+
+
+def _control():
+    try:
+        import control
+    except ImportError:
+        raise SlfmError("python-control is not installed; install the extra: "
+                        "pip install -e \".[control]\"") from None
+    return control
+
+
+def plant_system(params: PlantParams | None = None):
+    """The plant u [N·m] → y [rad] as ``control.StateSpace`` (A, B of eq. 8, C = C_TIP)."""
+    a, b = state_matrices(params if params is not None else PlantParams())
+    return _control().ss(a, b[:, None], C_TIP, 0.0, states=STATE_NAMES, inputs=["u"],
+                         outputs=["y"], name="slfm")
+
+
+def lqr_gain(params: PlantParams | None = None,
+             state_weights: Sequence[float] = LQR_STATE_WEIGHTS,
+             torque_weight: float = LQR_TORQUE_WEIGHT) -> np.ndarray:
+    """Continuous LQR gain K (4,) minimizing ∫ (eᵀ Q e + R u²) dt for ẋ = A x + B u."""
+    weights = np.asarray(state_weights, dtype=float)
+    if weights.shape != (4,) or not np.all(np.isfinite(weights)) or np.any(weights <= 0):
+        raise SlfmError(f"state_weights must be 4 numbers > 0, got {list(state_weights)!r}")
+    r = check_positive("torque_weight", torque_weight)
+    a, b = state_matrices(params if params is not None else PlantParams())
+    k, _, _ = _control().lqr(a, b[:, None], np.diag(weights), r)
+    return np.asarray(k, dtype=float)[0]
+
+
+def _gain(k: Sequence[float]) -> np.ndarray:
+    k = np.asarray(k, dtype=float)
+    if k.shape != (4,) or not np.all(np.isfinite(k)):
+        raise SlfmError(f"state-feedback gain K must be 4 finite numbers, got {k.tolist()}")
+    return k
+
+
+def loop_system(params: PlantParams | None, k: Sequence[float]):
+    """L(s) = K (sI − A)⁻¹ B, the loop of u = −K x broken at the plant input (SISO)."""
+    a, b = state_matrices(params if params is not None else PlantParams())
+    return _control().ss(a, b[:, None], _gain(k)[None, :], 0.0, states=STATE_NAMES,
+                         inputs=["u"], outputs=["Kx"], name="loop")
+
+
+def closed_loop_system(params: PlantParams | None, k: Sequence[float]):
+    """Set point r [rad] → y [rad] under u = −K (x − (r, 0, 0, 0)): (A − BK, B K₁, C_TIP)."""
+    a, b = state_matrices(params if params is not None else PlantParams())
+    k = _gain(k)
+    return _control().ss(a - np.outer(b, k), (b * k[0])[:, None], C_TIP, 0.0,
+                         states=STATE_NAMES, inputs=["r"], outputs=["y"], name="closed loop")
+
+
+def _finite(value: float) -> float | None:
+    """A JSON-safe number: None for inf or NaN."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _complex_list(values: np.ndarray) -> list[list[float]]:
+    return [[float(v.real), float(v.imag)] for v in sorted(np.asarray(values, dtype=complex),
+                                                            key=lambda v: (v.real, v.imag))]
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearSummary:
+    """What ``slfm linearize`` reports: the plant, and with a gain the loop and closed loop.
+
+    Complex numbers are [real, imag] pairs, sorted; an infinite value is None (JSON null).
+    """
+
+    poles: list[list[float]]
+    """Plant poles [1/s]: the eigenvalues of A."""
+    zeros: list[list[float]]
+    """Finite transmission zeros of u → y [1/s] (none: relative degree 4)."""
+    dc_gain: float | None
+    """u → y at s = 0 [rad/(N·m)]; None (infinite): the hub is a free rotor (a pole at 0)."""
+    gain: list[float] | None = None
+    """K of the loop (4,)."""
+    gain_margin: float | None = None
+    """Gain margin of L (ratio; None: infinite, the phase never reaches −180°)."""
+    phase_margin_deg: float | None = None
+    """Phase margin of L [deg]."""
+    gain_crossover: float | None = None
+    """Frequency where |L| = 1 [rad/s]."""
+    phase_crossover: float | None = None
+    """Frequency where ∠L = −180° [rad/s] (None: none)."""
+    closed_loop_poles: list[list[float]] | None = None
+    """Eigenvalues of A − BK [1/s]."""
+    closed_loop_dc_gain: float | None = None
+    """r → y at s = 0 (1 for any stabilizing K: the set point is an equilibrium)."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict."""
+        return dataclasses.asdict(self)
+
+
+def linear_summary(params: PlantParams | None = None,
+                   k: Sequence[float] | None = None) -> LinearSummary:
+    """Poles, zeros and DC gain of the plant; with K, margins and the closed loop too."""
+    ct = _control()
+    plant = plant_system(params)
+    fields: dict[str, Any] = {
+        "poles": _complex_list(ct.poles(plant)),
+        "zeros": _complex_list(ct.zeros(plant)),
+        "dc_gain": _finite(np.real(ct.dcgain(plant))),
+    }
+    if k is not None:
+        k = _gain(k)
+        gm, pm, _, w_pc, w_gc, _ = ct.stability_margins(loop_system(params, k))
+        closed = closed_loop_system(params, k)
+        fields.update(gain=k.tolist(), gain_margin=_finite(gm), phase_margin_deg=_finite(pm),
+                      gain_crossover=_finite(w_gc), phase_crossover=_finite(w_pc),
+                      closed_loop_poles=_complex_list(ct.poles(closed)),
+                      closed_loop_dc_gain=_finite(np.real(ct.dcgain(closed))))
+    return LinearSummary(**fields)
+
+
+def bode_figure(params: PlantParams | None = None, k: Sequence[float] | None = None,
+                omega: np.ndarray | None = None):
+    """Bode plot (magnitude [dB], phase [deg]) of the plant u → y and, with K, of L(s)."""
+    from matplotlib.figure import Figure
+
+    ct = _control()
+    omega = np.logspace(-1, 4, 800) if omega is None else np.asarray(omega, dtype=float)
+    systems = [("plant u → y", plant_system(params))]
+    if k is not None:
+        systems.append(("loop L = K (sI − A)⁻¹ B", loop_system(params, k)))
+    fig = Figure(figsize=(7.0, 5.5))
+    ax_mag, ax_phase = fig.subplots(2, 1, sharex=True)
+    for label, sys in systems:
+        response = ct.frequency_response(sys, omega)
+        mag, phase = np.abs(response.complex).ravel(), np.unwrap(np.angle(response.complex)
+                                                                   .ravel())
+        ax_mag.semilogx(omega, 20 * np.log10(mag), label=label)
+        ax_phase.semilogx(omega, np.degrees(phase), label=label)
+    ax_mag.axhline(0.0, color="grey", linewidth=0.8)
+    ax_phase.axhline(-180.0, color="grey", linewidth=0.8)
+    ax_mag.set_ylabel("magnitude [dB]")
+    ax_phase.set_ylabel("phase [deg]")
+    ax_phase.set_xlabel("frequency ω [rad/s]")
+    ax_mag.set_title("Linearized SLFM (eq. 8), tip angle y = x1")
+    for ax in (ax_mag, ax_phase):
+        ax.grid(True, which="both", alpha=0.3)
+    ax_mag.legend()
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,228 @@
+"""python-control and Gymnasium bridges, against hand computations and the closed loop."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from slfm_mujoco.cli import main
+from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.reduced import state_matrices
+
+control = pytest.importorskip("control")
+gymnasium = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from slfm_mujoco.interop import gym_env as G  # noqa: E402
+from slfm_mujoco.interop import linear as L  # noqa: E402
+from slfm_mujoco.sim.closed_loop import make_controller, simulate  # noqa: E402
+
+PARAMS = PlantParams()
+A, B = state_matrices(PARAMS)
+C = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+# -- python-control -----------------------------------------------------------------------
+
+def test_exported_plant_is_A_B_C_and_its_poles_are_the_eigenvalues_of_A():
+    sys = L.plant_system(PARAMS)
+    np.testing.assert_array_equal(sys.A, A)
+    np.testing.assert_array_equal(sys.B[:, 0], B)
+    np.testing.assert_array_equal(sys.C[0], C)
+    poles = np.sort_complex(control.poles(sys))
+    np.testing.assert_allclose(poles, np.sort_complex(np.linalg.eigvals(A)), rtol=0, atol=1e-12)
+
+
+def test_frequency_response_point_is_C_inverse_of_jw_minus_A_times_B():
+    sys = L.plant_system(PARAMS)
+    for w in (0.7, 18.4, 300.0):
+        hand = C @ np.linalg.solve(1j * w * np.eye(4) - A, B)
+        got = complex(np.squeeze(sys(1j * w)))
+        assert abs(got - hand) <= 1e-12 * abs(hand)
+
+
+def test_plant_dc_gain_is_infinite_and_closed_loop_dc_gain_is_one():
+    # One pole at 0 (the hub turns freely): u → y has no finite static gain.
+    assert np.min(np.abs(np.linalg.eigvals(A))) < 1e-12
+    assert L.linear_summary(PARAMS).dc_gain is None
+    # Closed loop r → y: −C (A − BK)⁻¹ B K₁ by hand, and 1 because the set point (r, 0, 0, 0)
+    # is an equilibrium at u = 0 (row 2: x3 = 0; row 4: u = 0; so K₁ (x1 − r) = 0).
+    k = L.lqr_gain(PARAMS)
+    closed = L.closed_loop_system(PARAMS, k)
+    a_cl = A - np.outer(B, k)
+    hand = -C @ np.linalg.solve(a_cl, B * k[0])
+    assert float(np.real(control.dcgain(closed))) == pytest.approx(hand, rel=1e-12)
+    assert hand == pytest.approx(1.0, abs=1e-12)
+
+
+def test_lqr_gain_solves_the_riccati_equation_and_stabilizes():
+    k = L.lqr_gain(PARAMS)
+    q = np.diag(L.LQR_STATE_WEIGHTS)
+    r = L.LQR_TORQUE_WEIGHT
+    p = control.care(A, B[:, None], q, r)[0]
+    np.testing.assert_allclose(k, (B @ p) / r, rtol=1e-10)
+    assert np.all(np.linalg.eigvals(A - np.outer(B, k)).real < 0)
+
+
+def test_lqr_margins_match_a_direct_frequency_sweep():
+    k = L.lqr_gain(PARAMS)
+    summary = L.linear_summary(PARAMS, k)
+    w = np.logspace(-2, 5, 200_001)
+    rhs = np.broadcast_to(B, (w.size, 4))[..., None]
+    loop = np.linalg.solve(1j * w[:, None, None] * np.eye(4) - A, rhs)[..., 0] @ k  # L(jω)
+    mag, phase = np.abs(loop), np.degrees(np.unwrap(np.angle(loop)))
+    crossing = np.flatnonzero(np.diff(np.sign(mag - 1.0)))
+    assert crossing.size == 1  # one gain crossover
+    i = crossing[0]
+    assert summary.gain_crossover == pytest.approx(w[i], rel=1e-4)
+    assert summary.phase_margin_deg == pytest.approx(180.0 + phase[i], abs=1e-2)
+    # The phase stays above −180° at every frequency: an infinite gain margin.
+    assert phase.min() > -180.0 and summary.gain_margin is None
+    # LQR's return-difference inequality |1 + L(jω)| ≥ 1 (Kalman 1964): PM ≥ 60°.
+    assert np.min(np.abs(1.0 + loop)) >= 1.0 - 1e-9 and summary.phase_margin_deg >= 60.0
+
+
+def test_cli_linearize_prints_and_writes_a_bode_plot(tmp_path, capsys):
+    bode = tmp_path / "bode.png"
+    assert main(["linearize", "--bode", str(bode)]) == 0
+    text = capsys.readouterr().out
+    assert "poles:" in text and "zeros: none" in text and "DC gain: inf" in text
+    assert "phase margin: " in text and "closed-loop DC gain r -> y: 1" in text
+    assert bode.stat().st_size > 0
+    assert main(["linearize", "--loop", "none", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["poles"]) == 4 and out["dc_gain"] is None and out["gain"] is None
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--scenario", "nope"], "unknown scenario 'nope'"),
+    (["--set", "plant.k_s=-1"], "k_s"),
+    (["--bode", "x.txt"], "figure path must end in"),
+])
+def test_cli_linearize_bad_input_exits_2(tmp_path, capsys, args, message):
+    args = [a.replace("x.txt", str(tmp_path / "x.txt")) for a in args]
+    assert main(["linearize", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("slfm linearize: error: ") and message in err and err.count("\n") == 1
+
+
+def test_bad_gains_are_one_line_errors():
+    with pytest.raises(SlfmError, match=r"^state-feedback gain K must be 4 finite numbers"):
+        L.loop_system(PARAMS, [1.0, 2.0])
+    with pytest.raises(SlfmError, match=r"^state_weights must be 4 numbers > 0"):
+        L.lqr_gain(PARAMS, state_weights=(1, 1, 1, -1))
+
+
+# -- Gymnasium ----------------------------------------------------------------------------
+
+SHORT = {"simulation.t_end": 0.2}
+
+
+def test_env_passes_gymnasiums_checker():
+    env = gymnasium.make(G.ENV_ID, overrides=SHORT, render_mode="rgb_array", width=64,
+                         height=48)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 5
+    env.close()
+
+
+def test_a_thousand_random_steps_raise_no_warning():
+    env = gymnasium.make(G.ENV_ID, overrides=SHORT)
+    env.action_space.seed(3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env.reset(seed=3)
+        ends = 0
+        for _ in range(1000):
+            obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            assert env.observation_space.contains(obs) and np.isfinite(reward) and reward <= 0
+            if terminated or truncated:
+                ends += 1
+                env.reset()
+    assert ends >= 2  # 400 steps per episode at most
+
+
+def test_same_seed_same_noisy_episode_and_another_seed_differs():
+    def episode(seed):
+        env = G.SlfmEnv(overrides={"simulation.t_end": 0.02}, measurement_noise=1e-3)
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for k in range(env.n_steps):
+            obs, *_ = env.step([np.sin(k)])
+            out.append(obs)
+        return np.array(out)
+
+    first = episode(7)
+    np.testing.assert_array_equal(first, episode(7))
+    assert np.abs(first - episode(8)).max() > 1e-5
+
+
+def test_termination_on_a_constraint_breach_and_truncation_at_t_end():
+    env = G.SlfmEnv(overrides=SHORT, torque_limit=50.0)
+    env.reset(seed=0)
+    for _ in range(env.n_steps):
+        _, _, terminated, truncated, info = env.step([1.0])
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    assert np.any(np.abs(info["x"]) >= info["k_c"])
+    env.reset(seed=0)
+    steps = 0
+    truncated = False
+    while not truncated:
+        _, _, terminated, truncated, _ = env.step([0.0])
+        assert not terminated
+        steps += 1
+    assert steps == env.n_steps and env.time == pytest.approx(0.2)
+
+
+def test_reward_is_the_documented_tracking_and_torque_cost():
+    env = G.SlfmEnv(overrides=SHORT, error_scale=0.05, torque_weight=0.3)
+    env.reset(seed=0)
+    obs, reward, *_ = env.step([0.5])
+    e = (obs[0] - obs[4]) / 0.05
+    assert reward == pytest.approx(-env.control_period * (e**2 + 0.3 * 0.25), rel=1e-12)
+
+
+@pytest.mark.parametrize("plant", ["mujoco", "fractional"])
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_controller_policy_through_the_env_reproduces_simulate(plant, name):
+    env = G.SlfmEnv("table1-tuned", plant, overrides=SHORT, torque_limit=1000.0)
+    reference = simulate(env.scenario, plant, name).trace
+    ctrl = make_controller(name, env.scenario, plant)
+    obs, _ = env.reset(seed=0)
+    ctrl.reset(0.0, obs[:4])
+    xs, us = [obs[:4]], []
+    for _ in range(env.n_steps - 1):
+        u = ctrl.update(env.time, obs[:4])
+        obs, _, terminated, truncated, info = env.step([u / env.torque_limit])
+        assert not terminated
+        xs.append(obs[:4])
+        us.append(info["u"])
+    assert reference.meta["status"] == "ok" and len(reference.t) == len(xs)
+    np.testing.assert_allclose(np.array(xs).T, reference.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(us, reference.u[:-1], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"colour": "red"}, "unknown environment option 'colour'; known: scenario, plant"),
+    ({"torque_limit": 0}, "torque_limit must be > 0"),
+    ({"measurement_noise": [1, 2]}, "measurement_noise must be 1 or 4 numbers >= 0"),
+    ({"render_mode": "human"}, "render_mode must be None or 'rgb_array'"),
+    ({"plant": "rubber"}, "unknown plant 'rubber'"),
+    ({"rig": {"colour": 1}}, "rig.colour"),
+])
+def test_bad_environment_options_are_one_line_errors(options, message):
+    # gymnasium.make would wrap render_mode="human" before the environment could refuse it.
+    make = G.SlfmEnv if "render_mode" in options else lambda **o: gymnasium.make(G.ENV_ID, **o)
+    with pytest.raises(SlfmError) as info:
+        make(**options)
+    assert message in str(info.value) and "\n" not in str(info.value)
