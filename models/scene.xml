@@ -21,8 +21,9 @@
           contype="0" conaffinity="0"/>
     <!-- Looking straight down on the plane of motion. -->
     <camera name="top" pos="0 0 1.6" xyaxes="1 0 0 0 1 0" fovy="60"/>
-    <!-- Oblique view from the front-right. -->
-    <camera name="perspective" pos="1.1 -1.1 0.9" xyaxes="0.707 0.707 0 -0.35 0.35 0.87"
+    <!-- Oblique (3/4) view from the front-right, aimed at the hub, far enough back that the
+         whole disc the 0.5 m link sweeps fits a half-width (portrait) view. -->
+    <camera name="perspective" pos="1.6 -1.6 1.3" xyaxes="0.707 0.707 0 -0.35 0.35 0.87"
             fovy="45"/>
   </worldbody>
 </mujoco>

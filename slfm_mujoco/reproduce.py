@@ -18,6 +18,10 @@ beam                 beam frequencies against N (figure, errors, orders) and tab
                      in closed loop on the 10-segment beam
 video                :func:`~slfm_mujoco.outputs.render.render_video` of the table1-tuned MuJoCo
                      run, and one frame as PNG
+video-plants         model vs physics: the table1-tuned runs of mujoco, fractional and integer
+                     in one scene, with the strip chart (``plants.mp4``)
+video-controllers    proposed, DSC and SMC on table2-tuned MuJoCo in one scene, with the
+                     strip chart (``controllers.mp4``)
 ===================  =====================================================================
 
 Then ``OUT/report.md`` shows it all beside the paper's numbers. Nothing downstream of a
@@ -50,6 +54,18 @@ VIDEO_FILE = "arm.mp4"
 FRAME_FILE = "arm_frame.png"
 FRAME_TIME = 0.5
 """Fraction of the video run's span at which the README frame is taken."""
+COMPARISON_VIDEOS = {
+    "plants": ("table1-tuned", ("mujoco", "fractional", "integer"),
+               "model vs physics: table1-tuned, proposed, on each plant"),
+    "controllers": ("table2-tuned/mujoco", ("proposed", "dsc", "smc"),
+                    "controllers: table2-tuned on MuJoCo"),
+}
+"""Comparison video name → (folder under OUT, its run folders = legend labels, title)."""
+COMPARISON_OPTIONS = {"width": 480, "height": 360, "fps": 15.0, "samples": 0, "panel": True}
+"""Size and speed of the comparison videos: small, no anti-aliasing, so that both fit in
+the job's time budget with a software OpenGL (``scripts/bench_render.py``)."""
+COMPARISON_SECONDS = 5.0
+"""Span of the comparison videos [s] from t = 0: the transient and two periods of y_d."""
 
 QUICK_OVERRIDES = {"simulation.t_end": 2.0}
 """What ``--quick`` sets on every scenario."""
@@ -210,6 +226,30 @@ def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
             "fps": stats.fps, "render_fps": stats.frames_per_second, "backend": stats.backend}
 
 
+def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> dict:
+    """One video of several saved runs in one scene (:data:`COMPARISON_VIDEOS`), and a frame."""
+    from matplotlib.image import imsave
+
+    from slfm_mujoco.outputs.render import common_span, render_frames, render_video
+
+    folder, runs, title = COMPARISON_VIDEOS[name]
+    traces = [Trace.load(out / folder / run) for run in runs]
+    start, end = common_span(traces)
+    end = min(end, start + COMPARISON_SECONDS)
+    video, frame_file = f"{name}.mp4", f"{name}_frame.png"
+    stats = render_video(traces, out / video, start=start, end=end, labels=list(runs),
+                         **COMPARISON_OPTIONS)
+    when = start + FRAME_TIME * (end - start)
+    options = {k: v for k, v in COMPARISON_OPTIONS.items() if k != "fps"}
+    frame = render_frames(traces, [when], labels=list(runs), **options)[0]
+    with atomic_path(out / frame_file) as tmp:
+        imsave(tmp, frame, format="png")
+    return {"video": video, "frame": frame_file, "frame_time": when, "title": title,
+            "runs": list(runs), "frames": stats.frames, "width": stats.width,
+            "height": stats.height, "fps": stats.fps, "render_fps": stats.frames_per_second,
+            "backend": stats.backend, "start": stats.start, "end": stats.end}
+
+
 @dataclasses.dataclass(frozen=True)
 class Stage:
     """One unit of work: ``fn(out, overrides, *args) -> summary``, after ``after`` are done."""
@@ -231,6 +271,10 @@ def stages() -> list[Stage]:
             for p in CLOSED_LOOP_PLANTS if p != "mujoco"]
     out.append(Stage("video", "video of the Table 1 tuned mujoco run", stage_video,
                      after=("table1-tuned-mujoco",)))
+    out.append(Stage("video-controllers", "comparison video of the controllers",
+                     stage_comparison_video, ("controllers",), after=("table2-tuned-mujoco",)))
+    out.append(Stage("video-plants", "comparison video of the plants", stage_comparison_video,
+                     ("plants",), after=tuple(f"table1-tuned-{p}" for p in CLOSED_LOOP_PLANTS)))
     out.append(Stage("open-loop", "open loop on mujoco, integer, fractional, beam",
                      stage_open_loop))
     out += [Stage(f"table2-printed-{p}", f"Table 2 printed on {p}", stage_compare,
@@ -462,6 +506,17 @@ def write_report(out: Path, results: dict[str, dict], total: float, overrides: d
                   f"t = {v['frame_time']:.2f} s:", "", f"![frame]({v['frame']})", ""]
     else:
         lines += [f"stage failed: {v.get('error')}", ""]
+    for name in COMPARISON_VIDEOS:
+        c = get(f"video-{name}")
+        if c.get("ok"):
+            lines += [f"[{c['video']}]({c['video']}): {c['title']} ({', '.join(c['runs'])}), "
+                      f"one arm per run with the strip chart of y, y_d and u, "
+                      f"[{c['start']:g}, {c['end']:g}] s, {c['frames']} frames, "
+                      f"{c['width']}×{c['height']} at {c['fps']:g} fps (rendered at "
+                      f"{c['render_fps']:.1f} frames/s). Frame at t = {c['frame_time']:.2f} s:",
+                      "", f"![{name}]({c['frame']})", ""]
+        else:
+            lines += [f"video-{name} failed: {c.get('error')}", ""]
 
     # 6. times
     lines += ["## 6. Wall time of each stage", "", "| stage | wall time [s] | result |",

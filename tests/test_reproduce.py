@@ -4,12 +4,20 @@ import json
 import re
 from pathlib import Path
 
+import imageio.v2 as imageio
 import numpy as np
 import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.reproduce import REPORT_FILE, SUMMARY_FILE, VIDEO_FILE, reproduce
+from slfm_mujoco.reproduce import (
+    COMPARISON_OPTIONS,
+    COMPARISON_VIDEOS,
+    REPORT_FILE,
+    SUMMARY_FILE,
+    VIDEO_FILE,
+    reproduce,
+)
 from slfm_mujoco.sim.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
 from slfm_mujoco.sim.scenario import load_scenario
 
@@ -86,6 +94,19 @@ def test_reproduce_quick_writes_report(quick_run):
     assert "−K_s/J_l" in report and "z1(0) ≈ -" in report
     summary = json.loads((out / SUMMARY_FILE).read_text())
     assert all(s["ok"] for s in summary["stages"].values())
+    # The comparison videos: one arm per run, every frame of the runs' common span.
+    for name, (_, runs, _) in COMPARISON_VIDEOS.items():
+        stage = summary["stages"][f"video-{name}"]
+        assert f"]({name}.mp4)" in report and f"{name}_frame.png" in links
+        span = SHORT["simulation.t_end"] - 5e-4  # the last control update of the runs
+        fps = COMPARISON_OPTIONS["fps"]
+        expected = int(span * fps) + 1
+        assert stage["runs"] == list(runs) and stage["end"] == pytest.approx((expected - 1) / fps)
+        reader = imageio.get_reader(out / f"{name}.mp4")
+        try:
+            assert reader.count_frames() == stage["frames"] == expected
+        finally:
+            reader.close()
     assert not list(out.rglob("*.part")), "a temporary file was left behind"
 
 

@@ -415,22 +415,35 @@ class ArmRenderer:
                                "reference y_d\ntip path" if len(self.arms) == 1
                                else "reference y_d", self._con)
         if legend:
-            self._legend(legend)
+            self._legend(legend, text)
 
-    def _legend(self, lines: Sequence[str]) -> None:
-        """Lines in the top-right corner, each in its arm's colour, on a dark box."""
+    def _text_width(self, line: str) -> int:
+        return sum(int(self._con.charWidth[ord(c)]) for c in line if ord(c) < 127)
+
+    def _legend(self, lines: Sequence[str], text: Sequence[tuple[str, str]] = ()) -> None:
+        """Lines in the top-right corner, each in its arm's colour, on a dark box.
+
+        Where the box would cover the top-left ``text`` block (a narrow frame), it goes
+        under that block instead.
+        """
         con, pad = self._con, 4
         step = int(round(1.25 * con.charHeight))
-        wide = max(sum(int(con.charWidth[ord(c)]) for c in line if ord(c) < 127)
-                   for line in lines)
-        box = mujoco.MjrRect(max(0, self.width - wide - 2 * pad),
-                             max(0, self.height - step * len(lines) - 2 * pad),
+        wide = max(self._text_width(line) for line in lines)
+        top = 0  # rows from the top edge [px]
+        if text:
+            # mjr_overlay: label and value columns, a few character widths of margin.
+            text_wide = (max(self._text_width(k) for k, _ in text)
+                         + max(self._text_width(v) for _, v in text) + 6 * con.charWidth[ord("0")])
+            if text_wide + wide + 2 * pad > self.width:
+                top = int(round(1.35 * con.charHeight * len(text))) + 2 * pad
+        left = max(0, self.width - wide - 2 * pad) if top == 0 else 0
+        box = mujoco.MjrRect(left, max(0, self.height - top - step * len(lines) - 2 * pad),
                              min(self.width, wide + 2 * pad),
                              min(self.height, step * len(lines) + 2 * pad))
         mujoco.mjr_rectangle(box, 0.0, 0.0, 0.0, 0.6)
         mujoco.mjr_rectangle(self._viewport, 0.0, 0.0, 0.0, 0.0)  # mjr_text: whole frame
         for k, (line, arm) in enumerate(zip(lines, self.arms, strict=False)):
-            y = self.height - pad - (k + 1) * step + 0.25 * step
+            y = self.height - top - pad - (k + 1) * step + 0.25 * step
             mujoco.mjr_text(mujoco.mjtFont.mjFONT_NORMAL, line, con,
                             (box.left + pad) / self.width, y / self.height,
                             *(float(c) for c in arm.rgba[:3]))
@@ -612,12 +625,12 @@ def iter_frames(traces: Trace | Sequence[Trace], times: np.ndarray, renderer: Ar
                      ("hub angle theta", f"{qpos[0][0]:+.3f} rad"),
                      ("error y - y_d", f"{y[0] - y_d:+.4f} rad")]
         else:
-            text.append(("legend", "y, e = y - y_d [rad]"))
             legend = [f"{label}: y {yk:+.3f}  e {yk - y_d:+.4f}"
                       for label, yk in zip(labels, y, strict=True)]
         frame = renderer.render(qpos if len(traces) > 1 else qpos[0], reference_angle=y_d,
                                 trail=trails if len(traces) > 1 else trails[0], text=text,
-                                footer=footer, legend=legend)
+                                footer=footer if len(traces) == 1
+                                else f"{footer} | y, e = y - y_d [rad]", legend=legend)
         yield frame if panel is None else np.concatenate([frame, panel.frame(when)], axis=0)
 
 
