@@ -7,7 +7,8 @@ registers the id (Gymnasium ≥ 1.0 has no plugin entry points), so either
 
 One step is one control period T_c of the scenario, with the same operations in the same
 order as :func:`slfm_mujoco.sim.closed_loop.run_loop`: the torque u = a τ_max is held over
-T_c/dt physics steps, and the scenario's disturbance d(t_k) is applied over the period. So
+T_c/dt physics steps, and the scenario's disturbance d(t_k) (``scenario_disturbance``) is
+applied over the period. So
 a policy that returns a registered controller's torque reproduces ``slfm simulate`` of that
 controller (``tests/test_interop.py``).
 
@@ -24,7 +25,8 @@ reward         −T_c [((y − y_d)/e₀)² + ρ a²] at t_{k+1}, e₀ = ``error
                0.01); the return approximates −∫ of the same integrand [s]
 terminated     a constraint breach |x_i(t_{k+1})| ≥ k_ci(t_{k+1}) (Table 1's k_c), or a
                non-finite state
-truncated      t_{k+1} reaches the scenario's t_end (n_control steps)
+truncated      t_{k+1} reaches the scenario's t_end (n_control steps); a step after that,
+               or after a non-finite state, is refused until ``reset()``
 render         ``render_mode="rgb_array"``: a frame of the video renderer
                (:class:`~slfm_mujoco.outputs.render.ArmRenderer`), the link bent by α,
                the reference ghost at y_d
@@ -46,8 +48,8 @@ import numpy as np
 from gymnasium import spaces
 
 from slfm_mujoco.checks import check_nonnegative, check_positive
-from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.plant.reduced import table1_disturbance
+from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.sim.closed_loop import scenario_disturbance
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
 
@@ -103,6 +105,7 @@ class SlfmEnv(gymnasium.Env):
         self.control_period = sim.control_period
         self.substeps = int(round(sim.control_period / self.body.timestep))
         self.n_steps = sim.n_control
+        self._disturbance = scenario_disturbance(self.scenario, self.n_steps)
         self.torque_limit = check_positive("torque_limit", torque_limit)
         noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (4,)).copy() \
             if np.ndim(measurement_noise) in (0, 1) and np.size(measurement_noise) in (1, 4) \
@@ -129,6 +132,7 @@ class SlfmEnv(gymnasium.Env):
                                                    strict=True))]))
         self.observation_space = spaces.Box(-high, high, dtype=np.float64)
         self._k = 0
+        self._diverged = False
         self._x = np.asarray(self.scenario.x0, dtype=float)
 
     @property
@@ -160,6 +164,7 @@ class SlfmEnv(gymnasium.Env):
         if options:
             raise ParameterError(f"reset takes no options, got {sorted(options)}")
         self._k = 0
+        self._diverged = False
         self.body.reset(np.asarray(self.scenario.x0, dtype=float))
         self._x = self.body.x
         return self._observation(), self._info()
@@ -169,12 +174,14 @@ class SlfmEnv(gymnasium.Env):
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (1,) or not math.isfinite(a[0]):
             raise ParameterError(f"action must be one finite number, got {action!r}")
+        if self._k >= self.n_steps or self._diverged:
+            raise SlfmError(f"the episode has ended (t = {self.time:g} s, t_end = "
+                            f"{self.scenario.simulation.t_end:g} s); call reset()")
         a_c = float(np.clip(a[0], -1.0, 1.0))
         u = a_c * self.torque_limit
-        t = self.time
         self.body.set_torque(u)
-        if self.scenario.disturbance:
-            self.body.set_disturbance(table1_disturbance(t))
+        if self._disturbance is not None:
+            self.body.set_disturbance(self._disturbance[:, self._k])
         with np.errstate(over="ignore", invalid="ignore"):
             self.body.step(self.substeps)
         self._k += 1
@@ -188,6 +195,7 @@ class SlfmEnv(gymnasium.Env):
         terminated = breach or not finite
         truncated = not terminated and self._k >= self.n_steps
         if not finite:
+            self._diverged = True
             self._x = np.zeros(4)  # observations stay finite; the episode is over
         return self._observation(), float(reward), terminated, truncated, self._info(u)
 
