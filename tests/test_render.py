@@ -421,3 +421,13 @@ def test_cli_comparison_of_different_references_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("slfm render: error: runs track different references")
     assert err.count("\n") == 1 and not (tmp_path / "c.mp4").exists()
+
+
+def test_comparison_of_a_lumped_and_a_beam_run_draws_both():
+    pytest.importorskip("slfm_mujoco.plant.beam")
+    lumped = synthetic_trace()
+    beam = synthetic_trace(plant="beam", nq=4, segments=3)
+    beam.meta["controller"] = "dsc"
+    frames = R.render_frames([lumped, beam], [0.5], width=W, height=H)
+    assert frames.shape == (1, H, W, 3) and frames[0].std() > 10.0
+    assert R.default_labels([lumped, beam]) == ["proposed mujoco", "dsc beam 3"]

@@ -525,7 +525,8 @@ def default_labels(traces: Sequence[Trace]) -> list[str]:
     """Legend labels: the values of the :data:`LABEL_KEYS` that differ between the runs."""
     keys = [k for k in LABEL_KEYS
             if len({repr(tr.meta.get(k)) for tr in traces}) > 1]
-    labels = [" ".join(str(tr.meta.get(k)) for k in keys) for tr in traces]
+    labels = [" ".join(str(tr.meta[k]) for k in keys if tr.meta.get(k) is not None)
+              for tr in traces]
     if not keys or len(set(labels)) < len(labels):
         return [f"run {k + 1}" for k in range(len(traces))]
     return labels
