@@ -262,15 +262,21 @@ class Stage:
 
 
 def stages() -> list[Stage]:
-    """Every stage, longest first so that two workers finish together."""
+    """Every stage in priority order: a free worker takes the first one whose inputs exist.
+
+    Longest first so that two workers finish together; the arm video (the longest stage
+    with a software OpenGL) right after the run it shows.
+    """
     out = [Stage("table1-tuned-mujoco", "Table 1 tuned on mujoco", stage_table1_tuned,
-                 ("mujoco",))]
+                 ("mujoco",)),
+           Stage("table2-tuned-mujoco", "Table 2 tuned on mujoco", stage_compare,
+                 ("table2-tuned", "mujoco", "table2-tuned")),
+           Stage("video", "video of the Table 1 tuned mujoco run", stage_video,
+                 after=("table1-tuned-mujoco",))]
     out += [Stage(f"table2-tuned-{p}", f"Table 2 tuned on {p}", stage_compare,
-                  ("table2-tuned", p, "table2-tuned")) for p in COMPARE_PLANTS]
+                  ("table2-tuned", p, "table2-tuned")) for p in COMPARE_PLANTS if p != "mujoco"]
     out += [Stage(f"table1-tuned-{p}", f"Table 1 tuned on {p}", stage_table1_tuned, (p,))
             for p in CLOSED_LOOP_PLANTS if p != "mujoco"]
-    out.append(Stage("video", "video of the Table 1 tuned mujoco run", stage_video,
-                     after=("table1-tuned-mujoco",)))
     out.append(Stage("video-controllers", "comparison video of the controllers",
                      stage_comparison_video, ("controllers",), after=("table2-tuned-mujoco",)))
     out.append(Stage("video-plants", "comparison video of the plants", stage_comparison_video,
@@ -600,7 +606,9 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
             waiting = list(todo)
             running: dict[Future, Stage] = {}
             while waiting or running:
-                for stage in [s for s in waiting if ready(s)]:
+                # One stage per free worker, in priority order: a queued stage would hold its
+                # place even when a more urgent one becomes ready.
+                for stage in [s for s in waiting if ready(s)][:max(0, jobs - len(running))]:
                     waiting.remove(stage)
                     running[pool.submit(_run_stage, stage, out, settings)] = stage
                 done, _ = wait(running, return_when=FIRST_COMPLETED)

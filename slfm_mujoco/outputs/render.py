@@ -43,8 +43,11 @@ SHADOW_SIZE = 1024
 """Shadow map size [px]; MuJoCo's 4096 costs ~5x the frame time with a software OpenGL."""
 TRAIL_POINTS = 30
 """Points in the tip trail."""
-GHOST_LIFT = 0.03
-"""Height of the reference ghost above the link [m], so the two do not z-fight."""
+GHOST_DROP = 0.03
+"""Depth of the reference ghost below the links [m]: drawn under them, and wider, it shows
+as a green rim where an arm tracks y_d and apart where it does not, and never hides an arm."""
+GHOST_HALF_WIDTH = 0.016
+"""Half-width of the ghost bar [m], wider than the drawn link (:data:`LINK_RADIUS`)."""
 
 _chosen_backend: str | None = None
 
@@ -472,11 +475,11 @@ class ArmRenderer:
         c, s = math.cos(angle), math.sin(angle)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).reshape(-1)
         rgba = np.array(REFERENCE_RGBA, dtype=np.float32)
-        lift = GHOST_LIFT + self.arms[-1].lift
+        lift = -GHOST_DROP
         bar = self._new_geom()
         if bar is not None:
             mujoco.mjv_initGeom(bar, mujoco.mjtGeom.mjGEOM_BOX,
-                                np.array([r / 2, 0.012, 0.004]),
+                                np.array([r / 2, GHOST_HALF_WIDTH, 0.004]),
                                 np.array([c * r / 2, s * r / 2, lift]), rot, rgba)
         ball = self._new_geom()
         if ball is not None:
