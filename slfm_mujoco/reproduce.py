@@ -21,6 +21,10 @@ video                :func:`~slfm_mujoco.outputs.render.render_video` of the tab
 rig-table1           ``slfm compare`` of ``table1-rig`` on mujoco (every controller on the
                      rig: torque limit, sensors, delay, link damping), with the rig figures
 rig-quanser          every controller on ``quanser-rig`` (SRV02 DC motor at ±10 V, 500 Hz)
+video-plants         model vs physics: the table1-tuned runs of mujoco, fractional and integer
+                     in one scene, with the strip chart (``plants.mp4``)
+video-controllers    proposed, DSC and SMC on table2-tuned MuJoCo in one scene, with the
+                     strip chart (``controllers.mp4``)
 ===================  =====================================================================
 
 Then ``OUT/report.md`` shows it all beside the paper's numbers. Nothing downstream of a
@@ -53,6 +57,18 @@ VIDEO_FILE = "arm.mp4"
 FRAME_FILE = "arm_frame.png"
 FRAME_TIME = 0.5
 """Fraction of the video run's span at which the README frame is taken."""
+COMPARISON_VIDEOS = {
+    "plants": ("table1-tuned", ("mujoco", "fractional", "integer"),
+               "model vs physics: table1-tuned, proposed, on each plant"),
+    "controllers": ("table2-tuned/mujoco", ("proposed", "dsc", "smc"),
+                    "controllers: table2-tuned on MuJoCo"),
+}
+"""Comparison video name → (folder under OUT, its run folders = legend labels, title)."""
+COMPARISON_OPTIONS = {"width": 480, "height": 360, "fps": 15.0, "samples": 0, "panel": True}
+"""Size and speed of the comparison videos: small, no anti-aliasing, so that both fit in
+the job's time budget with a software OpenGL (``scripts/bench_render.py``)."""
+COMPARISON_SECONDS = 5.0
+"""Span of the comparison videos [s] from t = 0: the transient and two periods of y_d."""
 
 QUICK_OVERRIDES = {"simulation.t_end": 2.0}
 """What ``--quick`` sets on every scenario."""
@@ -228,6 +244,30 @@ def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
             "voltage_limit": scenario.rig.voltage_limit}
 
 
+def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> dict:
+    """One video of several saved runs in one scene (:data:`COMPARISON_VIDEOS`), and a frame."""
+    from matplotlib.image import imsave
+
+    from slfm_mujoco.outputs.render import common_span, render_frames, render_video
+
+    folder, runs, title = COMPARISON_VIDEOS[name]
+    traces = [Trace.load(out / folder / run) for run in runs]
+    start, end = common_span(traces)
+    end = min(end, start + COMPARISON_SECONDS)
+    video, frame_file = f"{name}.mp4", f"{name}_frame.png"
+    stats = render_video(traces, out / video, start=start, end=end, labels=list(runs),
+                         **COMPARISON_OPTIONS)
+    when = start + FRAME_TIME * (end - start)
+    options = {k: v for k, v in COMPARISON_OPTIONS.items() if k != "fps"}
+    frame = render_frames(traces, [when], labels=list(runs), **options)[0]
+    with atomic_path(out / frame_file) as tmp:
+        imsave(tmp, frame, format="png")
+    return {"video": video, "frame": frame_file, "frame_time": when, "title": title,
+            "runs": list(runs), "frames": stats.frames, "width": stats.width,
+            "height": stats.height, "fps": stats.fps, "render_fps": stats.frames_per_second,
+            "backend": stats.backend, "start": stats.start, "end": stats.end}
+
+
 @dataclasses.dataclass(frozen=True)
 class Stage:
     """One unit of work: ``fn(out, overrides, *args) -> summary``, after ``after`` are done."""
@@ -240,18 +280,28 @@ class Stage:
 
 
 def stages() -> list[Stage]:
-    """Every stage, longest first so that two workers finish together."""
+    """Every stage in priority order: a free worker takes the first one whose inputs exist.
+
+    Longest first so that two workers finish together; the arm video (the longest stage
+    with a software OpenGL) right after the run it shows.
+    """
     out = [Stage("table1-tuned-mujoco", "Table 1 tuned on mujoco", stage_table1_tuned,
-                 ("mujoco",))]
+                 ("mujoco",)),
+           Stage("table2-tuned-mujoco", "Table 2 tuned on mujoco", stage_compare,
+                 ("table2-tuned", "mujoco", "table2-tuned")),
+           Stage("video", "video of the Table 1 tuned mujoco run", stage_video,
+                 after=("table1-tuned-mujoco",))]
     out += [Stage(f"table2-tuned-{p}", f"Table 2 tuned on {p}", stage_compare,
-                  ("table2-tuned", p, "table2-tuned")) for p in COMPARE_PLANTS]
+                  ("table2-tuned", p, "table2-tuned")) for p in COMPARE_PLANTS if p != "mujoco"]
     out += [Stage(f"table1-tuned-{p}", f"Table 1 tuned on {p}", stage_table1_tuned, (p,))
             for p in CLOSED_LOOP_PLANTS if p != "mujoco"]
     out.append(Stage("rig-table1", "every controller on the table1-rig rig", stage_compare,
                      ("table1-rig", "mujoco", "rig-table1")))
-    out.append(Stage("video", "video of the Table 1 tuned mujoco run", stage_video,
-                     after=("table1-tuned-mujoco",)))
     out.append(Stage("rig-quanser", "every controller on the Quanser rig", stage_rig_quanser))
+    out.append(Stage("video-controllers", "comparison video of the controllers",
+                     stage_comparison_video, ("controllers",), after=("table2-tuned-mujoco",)))
+    out.append(Stage("video-plants", "comparison video of the plants", stage_comparison_video,
+                     ("plants",), after=tuple(f"table1-tuned-{p}" for p in CLOSED_LOOP_PLANTS)))
     out.append(Stage("open-loop", "open loop on mujoco, integer, fractional, beam",
                      stage_open_loop))
     out += [Stage(f"table2-printed-{p}", f"Table 2 printed on {p}", stage_compare,
@@ -526,6 +576,17 @@ def write_report(out: Path, results: dict[str, dict], total: float, overrides: d
                   f"t = {v['frame_time']:.2f} s:", "", f"![frame]({v['frame']})", ""]
     else:
         lines += [f"stage failed: {v.get('error')}", ""]
+    for name in COMPARISON_VIDEOS:
+        c = get(f"video-{name}")
+        if c.get("ok"):
+            lines += [f"[{c['video']}]({c['video']}): {c['title']} ({', '.join(c['runs'])}), "
+                      f"one arm per run with the strip chart of y, y_d and u, "
+                      f"[{c['start']:g}, {c['end']:g}] s, {c['frames']} frames, "
+                      f"{c['width']}×{c['height']} at {c['fps']:g} fps (rendered at "
+                      f"{c['render_fps']:.1f} frames/s). Frame at t = {c['frame_time']:.2f} s:",
+                      "", f"![{name}]({c['frame']})", ""]
+        else:
+            lines += [f"video-{name} failed: {c.get('error')}", ""]
 
     # 6. times
     lines += ["## 6. Wall time of each stage", "", "| stage | wall time [s] | result |",
@@ -609,7 +670,9 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
             waiting = list(todo)
             running: dict[Future, Stage] = {}
             while waiting or running:
-                for stage in [s for s in waiting if ready(s)]:
+                # One stage per free worker, in priority order: a queued stage would hold its
+                # place even when a more urgent one becomes ready.
+                for stage in [s for s in waiting if ready(s)][:max(0, jobs - len(running))]:
                     waiting.remove(stage)
                     running[pool.submit(_run_stage, stage, out, settings)] = stage
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
