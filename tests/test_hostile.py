@@ -251,6 +251,14 @@ def _option_cases() -> list[Case]:
         cases.append(Case(f"tune {' '.join(args)}", [*tune, *args, "--out", "out"]))
     cases += [Case("tune --out ''", [*tune, "--out", ""], out=None),
               Case("tune ok", [*tune, "--out", "out"], nonsense=False)]
+    for args in (["--set", "plant.k_s=abc"], ["--set", "plant.k_s=1e308"], ["--set", "nope=1"],
+                 ["--scenario", "nope"], ["--loop", "bogus"], ["--bode", ""],
+                 ["--bode", "b.xyz"], ["--bode", "d"]):
+        cases.append(Case(f"linearize {' '.join(args)}", ["linearize", *args],
+                          files={"d/x": ""}, out=None))
+    cases += [Case("linearize ok", ["linearize", "--loop", "none"], nonsense=False, out=None),
+              Case("linearize ok bode", ["linearize", "--bode", "b.png"], nonsense=False,
+                   out=None)]
     cases += [Case("beam-frequencies --match bogus", ["beam-frequencies", "--match", "x"],
                    out=None),
               Case("beam-frequencies ok", ["beam-frequencies", "--segments", "3", "5"],

@@ -2,6 +2,7 @@
 
 from slfm_mujoco.control.base import Controller
 from slfm_mujoco.control.dsc import DscController
+from slfm_mujoco.control.lqr import LqrController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.control.smc import SmcController
@@ -10,9 +11,10 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "proposed": ProposedController,
     "dsc": DscController,
     "smc": SmcController,
+    "lqr": LqrController,
 }
 """Controller classes by name (``--controller``); :class:`ReplayController` (open loop) is
 not one of them, it needs a torque signal."""
 
-__all__ = ["CONTROLLERS", "Controller", "DscController", "ProposedController", "ReplayController",
-           "SmcController"]
+__all__ = ["CONTROLLERS", "Controller", "DscController", "LqrController", "ProposedController",
+           "ReplayController", "SmcController"]

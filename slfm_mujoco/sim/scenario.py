@@ -48,6 +48,7 @@ from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.model import INTEGRATORS
 from slfm_mujoco.plant.params import PLANT_FIELDS, PlantParams
 from slfm_mujoco.plant.reduced import Disturbance
+from slfm_mujoco.plant.rig import RIG_FIELDS, RigParams
 from slfm_mujoco.schema import (
     REQUIRED,
     Field,
@@ -200,6 +201,9 @@ class Scenario:
     tables: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
     """Checked values of every declared table, defaults filled (for tables that other
     modules register with :func:`register_table`)."""
+    rig: RigParams = dataclasses.field(default_factory=RigParams)
+    """Actuator, sensors and link damping between controller and physics (``[rig]``;
+    the ideal rig by default)."""
 
     def __post_init__(self) -> None:
         if len(self.x0) != 4:
@@ -214,6 +218,7 @@ class Scenario:
         if self.model is None:
             object.__setattr__(self, "model", self.plant)
         _check_reference(self.reference, self.constraints, self.simulation)
+        self.rig.sample_period(self.simulation.dt, self.simulation.control_period)
 
     def plant_order(self, plant: str) -> float:
         """Caputo order of a plant kind: q for ``fractional``, 1 for every other plant."""
@@ -295,6 +300,7 @@ TABLES: dict[str, TableFields] = {
         "phases": Field(float, Disturbance().phases, shape=4, range=(-1e3, 1e3),
                         doc="phi_i [rad]"),
     },
+    "rig": RIG_FIELDS,
     "paper": {},
     "montecarlo": {},
     "tuning": {},
@@ -500,6 +506,7 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         model=PlantParams(**tables["model"]),
         disturbance_model=Disturbance(**tables["disturbance"]),
         tables=tables,
+        rig=RigParams(**tables["rig"]),
     )
 
 

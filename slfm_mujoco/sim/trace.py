@@ -3,8 +3,8 @@
 Everything downstream (metrics, figures, videos, reports) reads a :class:`Trace`; nothing
 reaches back into the simulator. A run directory holds:
 
-- ``trace.npz``: the arrays below, the controller's internal signals under ``ctrl/NAME``
-  and the JSON metadata under ``meta``;
+- ``trace.npz``: the arrays below, the controller's internal signals under ``ctrl/NAME``,
+  the rig's signals under ``rig/NAME`` and the JSON metadata under ``meta``;
 - ``metrics.json``: the metrics of :mod:`slfm_mujoco.sim.metrics`.
 
 Files are written to a temporary name and renamed when complete.
@@ -37,13 +37,17 @@ class Trace:
         t: Time [s], (n,).
         x: Plant state in paper coordinates (x1, x2, x3, x4) [rad, rad/s], (4, n).
         y_d: Reference tip angle [rad], (n,).
-        u: Motor torque applied from t[k] to t[k+1] [N·m], (n,).
+        u: Torque commanded by the controller at t[k], held to t[k+1] [N·m], (n,).
         kc: Constraint bounds k_ci(t) on |x_i| [rad, rad/s], (4, n).
         qpos: MuJoCo joint positions to replay the motion (nq, n); for reduced plants
             (θ, α).
         internals: Controller signals, each (k, n): for the proposed design ``S``, ``v``,
             ``r``, ``kb``, ``Lambda`` (each (4, n)), ``W_norm`` (4, n) and ``x_d`` (4, n,
             row 0 is y_d); other controllers store what they have.
+        rig: Rig signals, closed-loop runs: ``x_measured`` (4, n) the state the controller
+            saw (true state in ``x``), ``u_applied`` (n,) the torque the actuator applied
+            at t[k] [N·m] (MuJoCo's, after limits and back-EMF), ``control`` (n,) the
+            actuator's input at t[k] (torque [N·m], or voltage [V] for a ``dc_motor``).
         meta: JSON-serializable run description (scenario, plant, controller, status, ...).
     """
 
@@ -54,6 +58,7 @@ class Trace:
     kc: np.ndarray
     qpos: np.ndarray
     internals: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    rig: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     meta: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
@@ -69,7 +74,7 @@ class Trace:
 
         Whole: ``t`` 1-D, finite and strictly increasing (n samples, n may be 0 for a run
         stopped at once); ``x`` and ``kc`` (4, n), ``y_d`` and ``u`` (n,), ``qpos`` (k, n),
-        every internal signal (n,) or (k, n); every array real and finite; ``kc`` > 0;
+        every internal and rig signal (n,) or (k, n); every array real and finite; ``kc`` > 0;
         ``meta`` a JSON object whose known keys have their types (:data:`META_TYPES`).
         """
         if not isinstance(self.meta, dict):
@@ -88,6 +93,7 @@ class Trace:
                                     f"number, got {value!r}")
         arrays = {name: getattr(self, name) for name in ("t", "x", "y_d", "u", "kc", "qpos")}
         arrays.update({f"ctrl/{k}": v for k, v in self.internals.items()})
+        arrays.update({f"rig/{k}": v for k, v in self.rig.items()})
         for name, value in arrays.items():
             if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiu":
                 kind = getattr(value, "dtype", type(value))
@@ -106,7 +112,7 @@ class Trace:
                 raise SlfmError(f"{where}: {name} must have shape {shape} for {n} samples, "
                                 f"got {arrays[name].shape}")
         for name, value in arrays.items():
-            if name in ("qpos",) or name.startswith("ctrl/"):
+            if name in ("qpos",) or name.startswith(("ctrl/", "rig/")):
                 ok = value.ndim == 2 and value.shape[1] == n and value.shape[0] >= 1 or (
                     name != "qpos" and value.shape == (n,))
                 if not ok:
@@ -121,6 +127,7 @@ class Trace:
         self.check()
         arrays = {name: getattr(self, name) for name in ("t", "x", "y_d", "u", "kc", "qpos")}
         arrays.update({f"ctrl/{k}": v for k, v in self.internals.items()})
+        arrays.update({f"rig/{k}": v for k, v in self.rig.items()})
         arrays["meta"] = np.array(json.dumps(self.meta, allow_nan=False))
         path = Path(run_dir) / TRACE_FILE
         with atomic_path(path) as tmp:
@@ -140,6 +147,7 @@ class Trace:
                     raise SlfmError(f"{path} is not a trace: no {', '.join(missing)}")
                 fields = {k: data[k] for k in SIGNALS}
                 internals = {k[5:]: data[k] for k in data.files if k.startswith("ctrl/")}
+                rig = {k[4:]: data[k] for k in data.files if k.startswith("rig/")}
                 meta_raw = data["meta"]
                 if meta_raw.shape != () or meta_raw.dtype.kind != "U":
                     raise SlfmError(f"{path}: meta must be one JSON string")
@@ -151,7 +159,7 @@ class Trace:
             reason = " ".join(str(exc).split()) or type(exc).__name__
             raise SlfmError(f"cannot read {path} (truncated or not a trace): {reason}") \
                 from None
-        return cls(**fields, internals=internals, meta=meta).check(str(path))
+        return cls(**fields, internals=internals, rig=rig, meta=meta).check(str(path))
 
 
 SIGNALS = ("t", "x", "y_d", "u", "kc", "qpos")
