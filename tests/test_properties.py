@@ -230,8 +230,9 @@ class _Interrupter:
         self.k, self.count, self.fired = k, 0, False
 
     def __call__(self, frame, event, arg):
-        if event == "call":
-            return self if frame.f_code.co_filename in WATCHED else None
+        if event == "call":  # (Python drops what __del__ raises: not an interruption point)
+            return self if frame.f_code.co_filename in WATCHED and \
+                frame.f_code.co_name != "__del__" else None
         if event == "line" and not self.fired:
             self.count += 1
             if self.count >= self.k and not signals_are_held():

@@ -23,6 +23,9 @@ class _StateFeedback:
     def barrier(self) -> None:
         return None
 
+    def applied(self, u_applied: float, u_asked: float) -> None:
+        pass
+
     def reset(self, t0: float, x0: np.ndarray) -> None:
         pass
 

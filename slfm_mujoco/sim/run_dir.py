@@ -94,16 +94,9 @@ class RunDirectory:
 
     def __enter__(self) -> Path:
         try:
-            self.out.parent.mkdir(parents=True, exist_ok=True)
-            self._lock()
-            for stale in self.out.parent.glob(f".{self.out.name}.*.part"):
-                shutil.rmtree(stale, ignore_errors=True)
-            self.stage = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.{os.getpid()}.",
-                                               suffix=".part", dir=self.out.parent))
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self.stage, 0o777 & ~umask)  # mkdtemp makes 0700; runs are ordinary
-            (self.stage / MARKER).write_text("written by slfm as one unit (sim/run_dir.py)\n")
+            with signals_held():
+                self._open()
+            return self.stage
         except OSError as exc:
             self._cleanup()
             raise SlfmError(f"cannot write to --out {str(self.out)!r}: "
@@ -111,7 +104,26 @@ class RunDirectory:
         except BaseException:
             self._cleanup()
             raise
-        return self.stage
+
+    def _open(self) -> None:
+        """Lock, remove stale staging directories, create the (marked) staging directory."""
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        self._lock()
+        for stale in self.out.parent.glob(f".{self.out.name}.*.part"):
+            shutil.rmtree(stale, ignore_errors=True)
+        self.stage = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.{os.getpid()}.",
+                                           suffix=".part", dir=self.out.parent))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(self.stage, 0o777 & ~umask)  # mkdtemp makes 0700; runs are ordinary
+        (self.stage / MARKER).write_text("written by slfm as one unit (sim/run_dir.py)\n")
+
+    def __del__(self) -> None:
+        # Last resort: an interrupt at the very entry of __exit__ skips it; the lock and the
+        # staging directory then go with this object.
+        if getattr(self, "_lock_fd", None) is not None or getattr(self, "stage", None):
+            with contextlib.suppress(Exception):
+                self._remove_stage_and_unlock()
 
     def __exit__(self, exc_type, exc, tb) -> None:
         with signals_held():
@@ -122,10 +134,6 @@ class RunDirectory:
                 self._cleanup()
 
     def _lock(self) -> None:
-        with signals_held():  # an interrupt between flock and the assignment would leak it
-            self._take_lock()
-
-    def _take_lock(self) -> None:
         while True:
             fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT, 0o644)
             try:

@@ -210,20 +210,27 @@ class atomic_path:  # noqa: N801 - used as a context manager, like open()
         self._held = signals_held()
 
     def __enter__(self) -> str:
-        if self.path.is_dir():
-            raise SlfmError(f"cannot write {str(self.path)!r}: it is a directory")
+        self._held.__enter__()
+        self.tmp = None
         try:
+            if self.path.is_dir():
+                raise SlfmError(f"cannot write {str(self.path)!r}: it is a directory")
             self.path.parent.mkdir(parents=True, exist_ok=True)
             fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part",
                                             dir=self.path.parent)
-        except OSError as exc:
-            raise SlfmError(f"cannot write {str(self.path)!r}: {exc.strerror or exc}") from None
-        os.close(fd)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self.tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
-        self._held.__enter__()
-        return self.tmp
+            os.close(fd)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self.tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary
+            return self.tmp
+        except BaseException as exc:
+            if self.tmp is not None and os.path.exists(self.tmp):
+                os.remove(self.tmp)
+            self._held.__exit__(None, None, None)
+            if isinstance(exc, OSError):
+                raise SlfmError(f"cannot write {str(self.path)!r}: "
+                                f"{exc.strerror or exc}") from None
+            raise
 
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
