@@ -20,21 +20,20 @@ video                :func:`~slfm_mujoco.outputs.render.render_video` of the tab
                      run, and one frame as PNG
 ===================  =====================================================================
 
-Then ``OUT/report.md`` shows it all beside the paper's numbers. Nothing downstream of a
+Then ``OUT/report.md`` (:mod:`slfm_mujoco.outputs.report`) shows it all beside the paper's
+numbers, a one-screen summary first. Nothing downstream of a
 run re-simulates: figures, tables and the video read the saved traces.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import datetime
 import json
 import multiprocessing
-import os
 import sys
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
@@ -42,9 +41,10 @@ from typing import Any
 import numpy as np
 
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs.report import REPORT_FILE, write_report
+from slfm_mujoco.sim.provenance import command_line, provenance, record_command
 from slfm_mujoco.sim.trace import METRICS_FILE, Trace, atomic_path, write_json
 
-REPORT_FILE = "report.md"
 SUMMARY_FILE = "reproduce.json"
 VIDEO_FILE = "arm.mp4"
 FRAME_FILE = "arm_frame.png"
@@ -57,11 +57,6 @@ QUICK_OVERRIDES = {"simulation.t_end": 2.0}
 CLOSED_LOOP_PLANTS = ("mujoco", "fractional", "integer")
 COMPARE_PLANTS = ("mujoco", "fractional")
 BEAM_SEGMENTS = 10
-
-TRACKING_CLAIM = 0.02
-"""Paper: |y − y_d| < 0.02 rad (abstract, Section 5) [rad]."""
-DEFLECTION_CLAIM = 0.045
-"""Paper: |α| = |x3| < 0.045 rad [rad]."""
 
 
 # -- stages (run in workers: module-level functions of plain arguments) ----------------------
@@ -125,27 +120,9 @@ def stage_compare(out: Path, overrides: dict[str, Any], scenario_name: str, plan
 
 
 def _overlay(traces: dict[str, Trace], fig_dir: Path, title: str) -> tuple[list[Path], dict]:
-    """plants.png and plants_differences.{json,md}, as figures.plot_run names them."""
-    from slfm_mujoco.outputs.figures import (
-        difference_table,
-        format_difference_table,
-        plant_overlay_figure,
-        save_figure,
-    )
+    from slfm_mujoco.outputs.figures import write_plant_comparison
 
-    written = [save_figure(plant_overlay_figure(traces, "mujoco", title=title),
-                           fig_dir / "plants.png")]
-    try:
-        table = difference_table(traces, "mujoco")
-    except SlfmError as exc:  # e.g. a run that stopped at once: no common span
-        return written, {"error": str(exc)}
-    written.append(write_json(fig_dir / "plants_differences.json",
-                              {"reference": "mujoco", "differences": table}))
-    md = fig_dir / "plants_differences.md"
-    with atomic_path(md) as tmp:
-        Path(tmp).write_text(format_difference_table(table, "mujoco") + "\n")
-    written.append(md)
-    return written, table
+    return write_plant_comparison(traces, fig_dir, title=title)
 
 
 def stage_closed_loop(out: Path, overrides: dict[str, Any]) -> dict:
@@ -243,8 +220,12 @@ def stages() -> list[Stage]:
     return out
 
 
-def _run_stage(stage: Stage, out: Path, overrides: dict[str, Any]) -> dict:
-    """Run one stage; never raises (the failure is the summary), so the others go on."""
+def _run_stage(stage: Stage, out: Path, overrides: dict[str, Any], command: str) -> dict:
+    """Run one stage; never raises (the failure is the summary), so the others go on.
+
+    ``command`` is the command line of the parent process, for the runs' provenance.
+    """
+    record_command(command)
     began = time.perf_counter()
     try:
         summary = stage.fn(out, overrides, *stage.args)
@@ -268,214 +249,6 @@ def printed_diagnosis(scenario) -> dict:
             "kc2_0": float(scenario.constraints.kc(0.0)[1])}
 
 
-# -- the report -----------------------------------------------------------------------------
-
-def _f(value: Any, digits: int = 4) -> str:
-    if value is None:
-        return "—"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    return f"{value:.{digits}g}"
-
-
-def _cell(text: Any) -> str:
-    """Text for a Markdown table cell (a bare | would end the cell)."""
-    return str(text).replace("|", "\\|")
-
-
-def _check(value: float | None, bound: float) -> str:
-    if value is None:
-        return ""
-    return "✅" if value < bound else "❌"
-
-
-def _figure_block(paths: list[str], heading: str | None = None) -> list[str]:
-    pngs = [p for p in paths if p.endswith(".png")]
-    if not pngs:
-        return []
-    lines = [f"#### {heading or 'figures'} ({len(pngs)})", ""]
-    for p in pngs:
-        lines += [f"![{Path(p).stem}]({p})", f"`{p}`", ""]
-    return lines
-
-
-def _claims_rows(label: str, m: dict) -> list[str]:
-    ratio = m.get("constraint_ratio") or []
-    worst = max(ratio) if ratio else None
-    all_in = m.get("constraints_satisfied")
-    return [
-        f"| {label} | {m['status']} | {_f(m.get('max_abs_error_after_2s'))} "
-        f"{_check(m.get('max_abs_error_after_2s'), TRACKING_CLAIM)} | "
-        f"{_f(m.get('max_abs_error'))} | "
-        f"{_f(m.get('max_abs_tip_deflection_after_2s'))} "
-        f"{_check(m.get('max_abs_tip_deflection_after_2s'), DEFLECTION_CLAIM)} | "
-        f"{_f(m.get('max_abs_tip_deflection'))} | "
-        f"{', '.join(_f(r, 3) for r in ratio) or '—'} {'✅' if all_in else '❌'} | "
-        f"{_f(worst, 3)} |"
-    ]
-
-
-def write_report(out: Path, results: dict[str, dict], total: float, overrides: dict,
-                 quick: bool) -> Path:
-    """``OUT/report.md`` from the stage summaries."""
-    from slfm_mujoco.outputs.figures import format_difference_table
-
-    def get(name: str) -> dict:
-        return results.get(name) or {"ok": False, "error": "not run"}
-
-    lines = ["# Reproduction of Liu, Lai, Dian (Sensors 2026) on MuJoCo", ""]
-    note = " (--quick: shortened runs, not comparable with the paper)" if quick else ""
-    lines += [f"Written by `slfm reproduce` on {datetime.date.today().isoformat()}{note}"
-              f"; total wall time **{total:.1f} s** on {os.cpu_count()} CPU(s).", ""]
-    if overrides:
-        lines += ["Overrides on every scenario: " + ", ".join(f"`{k}={v}`"
-                                                               for k, v in overrides.items()), ""]
-    failed = [n for n, r in results.items() if not r.get("ok")]
-    if failed:
-        lines += ["**Stages that failed:** " + "; ".join(f"`{n}`: {results[n]['error']}"
-                                                       for n in failed), ""]
-
-    # 1. printed
-    lines += ["## 1. The printed design (Table 1 and Table 2 as printed)", ""]
-    t1p = get("table1-printed")
-    lines += ["| run | status | where and why it stopped |", "|---|---|---|"]
-    if t1p.get("ok"):
-        m = t1p["metrics"]["fractional"]
-        lines.append(f"| table1, printed, fractional plant | {m['status']} | "
-                     f"{_cell(m['message'])} |")
-    for plant in COMPARE_PLANTS:
-        r = get(f"table2-printed-{plant}")
-        if r.get("ok"):
-            for ctrl, m in r["metrics"].items():
-                lines.append(f"| table2, {ctrl}, {plant} plant | {m['status']} | "
-                             f"{_cell(m['message'])} |")
-    lines.append("")
-    d1 = t1p.get("diagnosis")
-    d2 = get("table2-printed-mujoco").get("diagnosis")
-    if d1:
-        lines += [
-            "**Why.** Eq. 9 writes the deflection dynamics with a gain of +1 on x3, which hides "
-            f"−K_s/J_l = −{d1['k_s_over_j_l']:.1f} s⁻² and flips the sign of the control u that "
-            "the backstepping solves for. Independently of that, the first virtual control is "
-            f"z1 ≈ −c1·S1: with c1 = {d1['c1']:g} and S1(0) = x1(0) − y_d(0) = {d1['S1_0']:g} rad "
-            f"the initial command is z1(0) ≈ {d1['z1_0']:g} rad/s, far outside "
-            f"k_c2(0) = {d1['kc2_0']:g} rad/s, so the barrier k_b2 = k_c2 − |x_d2 + r2| is "
-            "negative and |v2| ≥ k_b2 at t = 0: the printed design is stopped before its first "
-            "torque acts" + (f" (Table 2's c1 = {d2['c1']:g} gives z1(0) ≈ {d2['z1_0']:g} rad/s)"
-                             if d2 else "") + ". The tuned scenarios use the corrected design "
-            "(DESIGN.md) and c1 = 15.", ""]
-    lines += _figure_block(t1p.get("figures", []), "figures of the table1 printed run")
-
-    # 2. table 1 tuned: claims
-    lines += ["## 2. Table 1 tuned: the paper's claims beside what we measured", "",
-              f"Paper: tracking error < {TRACKING_CLAIM} rad, tip deflection < "
-              f"{DEFLECTION_CLAIM} rad, all |x_i| < k_ci. We measure after the first 2 s "
-              "(transient) and over the whole run; the constraint ratio is max_t |x_i|/k_ci(t).",
-              "",
-              "| run | status | max \\|S1\\| after 2 s [rad] (< 0.02) | max \\|S1\\| [rad] | "
-              "max \\|x3\\| after 2 s [rad] (< 0.045) | max \\|x3\\| [rad] | "
-              "max \\|x_i\\|/k_ci, i = 1..4 (< 1) | worst |", "|---|---|---|---|---|---|---|---|"]
-    if t1p.get("ok"):
-        lines += _claims_rows("table1 printed, fractional", t1p["metrics"]["fractional"])
-    for plant in CLOSED_LOOP_PLANTS:
-        r = get(f"table1-tuned-{plant}")
-        if r.get("ok"):
-            lines += _claims_rows(f"table1-tuned, {plant}", r["metrics"][plant])
-        else:
-            lines.append(f"| table1-tuned, {plant} | stage failed: {_cell(r.get('error'))} |||||||")
-    lines.append("")
-    for plant in CLOSED_LOOP_PLANTS:
-        lines += _figure_block(get(f"table1-tuned-{plant}").get("figures", []),
-                               f"Figs. 4-12, table1-tuned on {plant}")
-
-    # 3. table 2
-    lines += ["## 3. Table 2: our comparison beside the paper's", "",
-              "RMSE and max of S1 = y − y_d over the whole run; the paper's values are its "
-              "Table 2 (the same for both of our scenarios).", ""]
-    for folder, label in (("table2-printed", "printed gains (`table2`)"),
-                          ("table2-tuned", "tuned gains, corrected design (`table2-tuned`)")):
-        for plant in COMPARE_PLANTS:
-            r = get(f"{folder}-{plant}")
-            lines += [f"### {label}, {plant} plant", ""]
-            if r.get("ok"):
-                lines += [r["table"], *_figure_block(r["figures"], f"figures, {folder} on "
-                                                                   f"{plant}")]
-            else:
-                lines += [f"stage failed: {r.get('error')}", ""]
-
-    # 4. model vs physics
-    lines += ["## 4. Model vs physics", "",
-              "Differences to the MuJoCo plant (Δ = plant − mujoco) of the tip angle y, the "
-              "deflection α and the torque u: max |Δ| and RMS over the common time span.", ""]
-    lines += ["In the closed loop each plant's controller sees that plant's states, and "
-              "Table 1's disturbance d(t) acts: the reduced models add all of d1..d4, MuJoCo "
-              "only d2 and d4 (plants.py), which is the whole integer − mujoco difference "
-              "(without d(t) the two agree to round-off, as in the open loop).", ""]
-    for name, label in (("closed-loop", "Closed loop: table1-tuned, proposed controller on "
-                         "each plant"),
-                        ("open-loop", f"Open loop: the same multisine torque (validate.py), "
-                         f"held per control period, into each plant from x0, no disturbance; "
-                         f"beam with N = {BEAM_SEGMENTS} segments")):
-        r = get(name)
-        lines += [f"### {label}", ""]
-        if not r.get("ok"):
-            lines += [f"stage failed: {r.get('error')}", ""]
-            continue
-        table = r["differences"]
-        if "error" in table:
-            lines += [f"no difference table: {table['error']}", ""]
-        else:
-            lines += [format_difference_table(table, "mujoco"), ""]
-        for p in r["figures"]:
-            lines += [f"![{name}]({p})", ""]
-
-    # 4b. beam
-    lines += ["### The N-segment beam", ""]
-    b = get("beam")
-    if b.get("ok"):
-        lines += ["Clamped-hub natural frequencies against Euler–Bernoulli (BEAM.md): relative "
-                  "error and observed order of convergence between successive N.", "",
-                  "| N | error mode 1 | error mode 2 | error mode 3 | order (1, 2, 3) |",
-                  "|---|---|---|---|---|"]
-        for i, n in enumerate(b["segments"]):
-            errs = " | ".join("—" if e is None else f"{e:+.2e}" for e in b["errors"][i])
-            orders = ("—" if i == 0 else
-                      ", ".join("—" if o is None else f"{o:.2f}" for o in b["orders"][i - 1]))
-            lines.append(f"| {n} | {errs} | {orders} |")
-        m = b["metrics"]
-        lines += ["", *[f"![beam]({p})" for p in b["figures"]], "",
-                  f"Closed loop, table1-tuned on the N = {BEAM_SEGMENTS} beam: **{m['status']}** "
-                  f"({m['message']}); constraint ratio "
-                  f"{', '.join(f'{r:.3g}' for r in m['constraint_ratio'])}, peak torque "
-                  f"{m['peak_torque']:.1f} N·m. The inner loops designed on the one-mode "
-                  "model excite the beam's higher modes (spillover, BEAM.md §8).", ""]
-    else:
-        lines += [f"stage failed: {b.get('error')}", ""]
-
-    # 5. video
-    lines += ["## 5. Video", ""]
-    v = get("video")
-    if v.get("ok"):
-        lines += [f"[{v['video']}]({v['video']}): table1-tuned on MuJoCo, {v['frames']} frames, "
-                  f"{v['width']}×{v['height']} at {v['fps']:g} fps (rendered at "
-                  f"{v['render_fps']:.1f} frames/s with {v['backend']}). Frame at "
-                  f"t = {v['frame_time']:.2f} s:", "", f"![frame]({v['frame']})", ""]
-    else:
-        lines += [f"stage failed: {v.get('error')}", ""]
-
-    # 6. times
-    lines += ["## 6. Wall time of each stage", "", "| stage | wall time [s] | result |",
-              "|---|---|---|"]
-    for name, r in results.items():
-        lines.append(f"| {name} | {r.get('wall_time_s', 0.0):.1f} | "
-                     f"{'ok' if r.get('ok') else r.get('error')} |")
-    lines += [f"| **total** (2 workers in parallel) | **{total:.1f}** | |", ""]
-    path = out / REPORT_FILE
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text("\n".join(lines))
-    return path
-
-
 # -- driver ---------------------------------------------------------------------------------
 
 def check_writable(out: Path) -> None:
@@ -493,6 +266,82 @@ def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+class _InlineExecutor:
+    """The executor of ``jobs = 1``: ``submit`` runs the call at once, in this process."""
+
+    def __enter__(self) -> _InlineExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def submit(self, fn: Callable[..., dict], *args: Any) -> Future:
+        future: Future = Future()
+        future.set_result(fn(*args))  # _run_stage never raises
+        return future
+
+
+def _executor(jobs: int):
+    if jobs == 1:
+        return _InlineExecutor()
+    # "spawn", not fork: pymittagleffler's thread pool (and MuJoCo's GL state) do not
+    # survive a fork, and a forked worker can hang on an inherited lock.
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+
+
+def run_stages(todo: Iterable[Stage], out: Path, settings: dict[str, Any], jobs: int,
+               log: Callable[[str], None]) -> dict[str, dict]:
+    """Run every stage once its ``after`` stages are done, on ``jobs`` workers.
+
+    One scheduling path for any ``jobs``: with 1 the executor runs each stage inline.
+
+    Returns:
+        Stage name → summary, in the order the stages finished.
+    """
+    waiting = list(todo)
+    n = len(waiting)
+    results: dict[str, dict] = {}
+    running: dict[Future, Stage] = {}
+    began = time.perf_counter()
+    command = command_line()
+    with _executor(jobs) as pool:
+        while waiting or running:
+            for stage in [s for s in waiting if all(a in results for a in s.after)]:
+                waiting.remove(stage)
+                log(f"[start] {stage.title}")
+                running[pool.submit(_run_stage, stage, out, settings, command)] = stage
+            if not running:
+                raise SlfmError("stages wait on stages that never run: "
+                                + ", ".join(s.name for s in waiting))
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                stage = running.pop(future)
+                summary = results[stage.name] = future.result()
+                state = "done" if summary["ok"] else f"FAILED ({summary['error']})"
+                log(f"[{len(results)}/{n}] {stage.title}: {state} in "
+                    f"{summary['wall_time_s']:.1f} s (elapsed {time.perf_counter() - began:.1f} s)")
+    return results
+
+
+def _settings(quick: bool, overrides: dict[str, Any] | None) -> dict[str, Any]:
+    """The overrides of every scenario, checked here in one line rather than in every stage."""
+    settings = {**(QUICK_OVERRIDES if quick else {}), **(overrides or {})}
+    for name in ("table1", "table1-tuned", "table2", "table2-tuned"):
+        _scenario(name, settings)
+    return settings
+
+
+def write_summary(out: Path, results: dict[str, dict], total: float, quick: bool,
+                  settings: dict[str, Any], record: dict[str, Any]) -> dict:
+    """``OUT/reproduce.json``: every stage's summary (without tracebacks) and the provenance."""
+    summary = {"stages": {k: {kk: vv for kk, vv in v.items() if kk != "traceback"}
+                          for k, v in results.items()},
+               "wall_time_s": total, "quick": quick, "overrides": settings,
+               "report": REPORT_FILE, "provenance": record}
+    write_json(out / SUMMARY_FILE, json.loads(json.dumps(summary, default=_jsonable)))
+    return summary
+
+
 def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | None = None,
               jobs: int = 2, progress: bool = True) -> dict:
     """Run every stage into ``out`` and write ``out/report.md``; return the summary.
@@ -501,65 +350,28 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
         out: Output directory (created).
         quick: Shorten every run (:data:`QUICK_OVERRIDES`), for tests.
         overrides: Extra dotted-key scenario overrides applied to every scenario.
-        jobs: Worker processes (1: run in this process, in order).
+        jobs: Worker processes (1: every stage in this process, through the same scheduler).
         progress: One line on stderr as each stage starts and ends.
 
     Returns:
-        ``{"stages": {name: summary}, "wall_time_s": total, "report": path}``.
+        ``{"stages": {name: summary}, "wall_time_s": total, "report": path, ...}``.
     """
     out = Path(out)
     check_writable(out)
     if jobs < 1:
         raise SlfmError(f"jobs must be >= 1, got {jobs}")
-    settings = {**(QUICK_OVERRIDES if quick else {}), **(overrides or {})}
-    # Fail here, in one line, on a bad override rather than in every stage.
-    for name in ("table1", "table1-tuned", "table2", "table2-tuned"):
-        _scenario(name, settings)
-    todo = stages()
-    results: dict[str, dict] = {}
-    began = time.perf_counter()
+    settings = _settings(quick, overrides)
     log = _log if progress else (lambda message: None)
-    n = len(todo)
-
-    def finished(stage: Stage, summary: dict) -> None:
-        results[stage.name] = summary
-        state = "done" if summary["ok"] else f"FAILED ({summary['error']})"
-        log(f"[{len(results)}/{n}] {stage.title}: {state} in {summary['wall_time_s']:.1f} s "
-            f"(elapsed {time.perf_counter() - began:.1f} s)")
-
-    def ready(stage: Stage) -> bool:
-        return all(a in results for a in stage.after)
-
-    if jobs == 1:
-        pending = list(todo)
-        while pending:
-            stage = next(s for s in pending if ready(s))
-            pending.remove(stage)
-            log(f"[start] {stage.title}")
-            finished(stage, _run_stage(stage, out, settings))
-    else:
-        # "spawn", not fork: pymittagleffler's thread pool (and MuJoCo's GL state) do not
-        # survive a fork, and a forked worker can hang on an inherited lock.
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-            waiting = list(todo)
-            running: dict[Future, Stage] = {}
-            while waiting or running:
-                for stage in [s for s in waiting if ready(s)]:
-                    waiting.remove(stage)
-                    running[pool.submit(_run_stage, stage, out, settings)] = stage
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    finished(running.pop(fut), fut.result())
+    todo = stages()
+    began = time.perf_counter()
+    finished = run_stages(todo, out, settings, jobs, log)
     total = time.perf_counter() - began
-    ordered = {s.name: results[s.name] for s in todo}
-    report = write_report(out, ordered, total, settings, quick)
-    summary = {"stages": {k: {kk: vv for kk, vv in v.items() if kk != "traceback"}
-                          for k, v in ordered.items()},
-               "wall_time_s": total, "quick": quick, "overrides": settings,
-               "report": REPORT_FILE}
-    write_json(out / SUMMARY_FILE, json.loads(json.dumps(summary, default=_jsonable)))
-    for name, r in ordered.items():
+    results = {s.name: finished[s.name] for s in todo}
+    record = provenance()
+    summary = write_summary(out, results, total, quick, settings, record)
+    report = write_report(out, results, total, settings, quick, record, jobs=jobs,
+                          beam_segments=BEAM_SEGMENTS)
+    for name, r in results.items():
         if not r["ok"]:
             log(f"stage {name} failed:\n{r['traceback']}")
     return {**summary, "report": report}
@@ -574,4 +386,4 @@ def _jsonable(value: Any) -> Any:
 
 
 __all__ = ["REPORT_FILE", "Stage", "check_writable", "printed_diagnosis", "reproduce",
-           "stages", "write_report"]
+           "run_stages", "stages", "write_summary"]

@@ -274,7 +274,7 @@ def test_cli_beam_frequencies(capsys):
     assert abs(table["errors"][1][0]) < 5e-3
     for argv, message in ((["--segments", "0"], "segments must be an integer >= 1, got 0"),
                           (["--modes", "5"], "modes must be an integer in 1..4, got 5"),
-                          (["--set", "k_s=-1"], "k_s must be > 0, got -1")):
+                          (["--set", "plant.k_s=-1"], "k_s must be > 0, got -1")):
         assert main(["beam-frequencies", *argv]) == 2
         err = capsys.readouterr().err
         assert err == f"slfm beam-frequencies: error: {message}\n"

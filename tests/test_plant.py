@@ -113,6 +113,9 @@ def test_integer_model_solve_ivp_matches_matrix_exponential(u0):
 def test_validate_cli_exit_codes(capsys):
     assert main(["validate", "--duration", "0.5"]) == 0
     assert main(["validate", "--duration", "0.5", "--integrator", "euler"]) == 1
-    assert main(["validate", "--set", "j_l=0"]) == 2
+    assert main(["validate", "--set", "plant.j_l=0"]) == 2
+    assert main(["validate", "--set", "j_l=0"]) == 2  # the bare key is refused with the spelling
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["slfm validate: error: j_l must be > 0, got 0"]
+    assert err == ["slfm validate: error: j_l must be > 0, got 0",
+                   "slfm validate: error: --set takes plant.KEY=VALUE here (e.g. plant.k_s=5), "
+                   "got 'j_l'"]

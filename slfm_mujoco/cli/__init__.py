@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from slfm_mujoco import __version__
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.sim.provenance import record_command
 
 SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.simulate",
@@ -24,6 +25,7 @@ SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.plot",
     "slfm_mujoco.cli.render",
     "slfm_mujoco.cli.reproduce",
+    "slfm_mujoco.cli.scenarios",
 )
 """Modules that each add one subcommand, in the order ``slfm --help`` lists them."""
 
@@ -46,6 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit code (0 ok, 1 check failed, 2 bad input)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    record_command(["slfm", *(sys.argv[1:] if argv is None else argv)])
     warnings.formatwarning = lambda message, *_, **__: f"slfm {args.command}: warning: {message}\n"
     try:
         return int(args.func(args))

@@ -29,6 +29,21 @@ def parse_assignments(items: Sequence[str] | None) -> dict[str, Any]:
     return out
 
 
+def plant_assignments(items: Sequence[str] | None) -> dict[str, Any]:
+    """``--set plant.KEY=VALUE`` of the plant-only commands, as ``{KEY: value}``.
+
+    The keys are those of ``slfm simulate --set`` (``plant.k_s=5``), so one spelling works
+    everywhere; a key without the ``plant.`` prefix is refused with the spelling to use.
+    """
+    out = {}
+    for key, value in parse_assignments(items).items():
+        table, dot, name = key.partition(".")
+        if table != "plant" or not dot or not name:
+            raise SlfmError(f"--set takes plant.KEY=VALUE here (e.g. plant.k_s=5), got {key!r}")
+        out[name] = value
+    return out
+
+
 def print_json(obj: Any) -> None:
     """Print ``obj`` as indented JSON with a trailing newline."""
     print(json.dumps(obj, indent=2, sort_keys=False, allow_nan=False))

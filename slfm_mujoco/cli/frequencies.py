@@ -1,11 +1,11 @@
-"""``slfm beam-frequencies``: clamped N-segment beam against Euler–Bernoulli (issue 6)."""
+"""slfm beam-frequencies: the clamped N-segment beam against Euler–Bernoulli."""
 
 from __future__ import annotations
 
 import argparse
 import math
 
-from slfm_mujoco.cli.common import parse_assignments, print_json
+from slfm_mujoco.cli.common import plant_assignments, print_json
 from slfm_mujoco.plant.beam import CALIBRATIONS, BeamParams, default_timestep, frequency_table
 from slfm_mujoco.plant.params import PlantParams
 
@@ -17,9 +17,9 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--segments", type=int, nargs="+", default=[5, 10, 20, 40], metavar="N",
                    help="segment counts (default 5 10 20 40)")
     p.add_argument("--modes", type=int, default=3, help="modes to list, 1..4 (default 3)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a lumped parameter the beam is calibrated from "
-                   "(j_l, k_s, link_length)")
+    p.add_argument("--set", action="append", metavar="plant.KEY=VALUE",
+                   help="override a lumped parameter the beam is calibrated from, as in "
+                   "simulate: plant.j_l, plant.k_s, plant.link_length (repeatable)")
     p.add_argument("--match", choices=CALIBRATIONS, default="static",
                    help="calibration to the lumped model (default static)")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
@@ -28,7 +28,7 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the table; 0 always (bad input raises SlfmError, exit 2)."""
-    params = PlantParams.from_mapping(parse_assignments(args.set))
+    params = PlantParams.from_mapping(plant_assignments(args.set))
     beam = BeamParams.from_plant(params, match=args.match)
     table = frequency_table(beam, tuple(args.segments), args.modes)
     steps = {n: default_timestep(n, beam, params) for n in table.segments}

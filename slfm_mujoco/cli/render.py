@@ -1,4 +1,4 @@
-"""``slfm render``: an offscreen video (H.264 MP4 or GIF) of a saved run, in real time."""
+"""slfm render: an offscreen video (H.264 MP4 or GIF) of a saved run, in real time."""
 
 from __future__ import annotations
 

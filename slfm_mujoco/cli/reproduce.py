@@ -1,19 +1,23 @@
-"""``slfm reproduce``: every run, figure, table and the video; ``OUT/report.md`` with it all."""
+"""slfm reproduce: every run, figure, table and the video, and OUT/report.md with it all."""
 
 from __future__ import annotations
 
 import argparse
+
+from slfm_mujoco.cli.simulate import add_settle_option, overrides
 
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``reproduce``."""
     p = sub.add_parser("reproduce", help="run everything and write OUT/report.md",
                        description=__doc__)
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output directory (report.md, reproduce.json, one folder per stage)")
     p.add_argument("--quick", action="store_true",
                    help="shorten every run (simulation.t_end = 2 s), for tests")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a field of every scenario, e.g. simulation.t_end=1")
+    add_settle_option(p)
     p.add_argument("--jobs", type=int, default=2,
                    help="worker processes for independent stages (default 2; 1: in order)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -22,10 +26,9 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """0 if every stage completed (a printed run that stops is a result), 1 if one failed."""
-    from slfm_mujoco.cli.common import parse_assignments
     from slfm_mujoco.reproduce import reproduce
 
-    summary = reproduce(args.out, quick=args.quick, overrides=parse_assignments(args.set),
+    summary = reproduce(args.out, quick=args.quick, overrides=overrides(args),
                         jobs=args.jobs, progress=not args.quiet)
     failed = [n for n, s in summary["stages"].items() if not s["ok"]]
     print(f"wrote {summary['report']} in {summary['wall_time_s']:.1f} s"

@@ -1,4 +1,4 @@
-"""``slfm simulate``: one closed-loop run; writes ``trace.npz`` and ``metrics.json``."""
+"""slfm simulate: one closed-loop run; writes trace.npz and metrics.json."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import argparse
 from pathlib import Path
 
 from slfm_mujoco.cli.common import parse_assignments, print_json
-from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control import controllers
 from slfm_mujoco.control.proposed import FORMS
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.plants import PLANTS
+from slfm_mujoco.sim.plants import plants
 from slfm_mujoco.sim.scenario import load_scenario
 from slfm_mujoco.sim.trace import METRICS_FILE, write_json
 
@@ -17,31 +17,53 @@ DEFAULT_SCENARIO = "table1-tuned"
 
 
 def _fmt(value: float | None) -> str:
-    return "— (the run ended before 2 s)" if value is None else f"{value:.4f} rad"
+    return "— (the run ended before the settling time)" if value is None else f"{value:.4f} rad"
 
 
-def add_run_options(p: argparse.ArgumentParser) -> None:
+def add_run_options(p: argparse.ArgumentParser, default_scenario: str = DEFAULT_SCENARIO) -> None:
     """Options shared by ``simulate`` and ``compare``."""
-    p.add_argument("--scenario", default=DEFAULT_SCENARIO,
-                   help=f"built-in name or PATH.toml (default {DEFAULT_SCENARIO})")
-    p.add_argument("--plant", choices=sorted(PLANTS), default="mujoco",
-                   help="mujoco (default), fractional, integer or beam")
+    p.add_argument("--scenario", default=default_scenario,
+                   help=f"built-in name (see slfm scenarios) or PATH.toml "
+                   f"(default {default_scenario})")
+    p.add_argument("--plant", default="mujoco", metavar="PLANT",
+                   help=f"plant: {', '.join(plants())} (default mujoco)")
     p.add_argument("--segments", type=int, default=None,
                    help="beam segments N for --plant beam (default 10)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. proposed.c=[10,40,40,40] or plant.k_s=5")
-    p.add_argument("--out", default=None, metavar="DIR", help="run directory to write")
+                   help="override a scenario field, e.g. plant.k_s=5 or proposed.c=[10,40,40,40] "
+                   "(repeatable)")
+    add_settle_option(p)
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_settle_option(p: argparse.ArgumentParser) -> None:
+    """``--settle SECONDS``: the same as ``--set simulation.settle=SECONDS``."""
+    p.add_argument("--settle", type=float, default=None, metavar="SECONDS",
+                   help="start of the settled window of the 'after settling' metrics (default "
+                   "2 s, or half the run for runs of 4 s or less; refused if it leaves no "
+                   "samples)")
+
+
+def overrides(args: argparse.Namespace) -> dict:
+    """The scenario overrides of ``--set`` and ``--settle``."""
+    out = parse_assignments(args.set)
+    if getattr(args, "settle", None) is not None:
+        out["simulation.settle"] = args.settle
+    return out
 
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``simulate``."""
     p = sub.add_parser("simulate", help="run one controller on one plant", description=__doc__)
     add_run_options(p)
-    p.add_argument("--controller", choices=sorted(CONTROLLERS), default="proposed")
+    p.add_argument("--controller", default="proposed", metavar="NAME",
+                   help=f"controller: {', '.join(controllers())} (default proposed; more with "
+                   "slfm_mujoco.register_controller or an entry point)")
     p.add_argument("--form", choices=FORMS, default=None,
                    help="proposed controller: corrected (default) or printed (as in the paper)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="run directory to write (default runs/SCENARIO-PLANT-CONTROLLER)")
     p.set_defaults(func=run)
 
 
@@ -50,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
 
     A detected divergence or barrier breach is a result, reported in metrics.json.
     """
-    scenario = load_scenario(args.scenario, parse_assignments(args.set))
+    scenario = load_scenario(args.scenario, overrides(args))
     options = {"form": args.form} if args.controller == "proposed" else {}
     result = simulate(scenario, args.plant, args.controller, segments=args.segments,
                       progress=not args.quiet, **options)
@@ -62,12 +84,14 @@ def run(args: argparse.Namespace) -> int:
         print_json(result.metrics)
     else:
         m = result.metrics
+        after = f"after {m['settle_time']:g} s"
         print(f"{args.controller} on {args.plant}, scenario {scenario.name}: {m['status']} "
               f"({m['message']})")
         if m["rmse"] is not None:
             print(f"  rmse {m['rmse']:.5f} rad, max |S1| {m['max_abs_error']:.4f} rad, "
-                  f"after 2 s {_fmt(m['max_abs_error_after_2s'])}")
-            print(f"  max |x3| after 2 s {_fmt(m['max_abs_tip_deflection_after_2s'])}, "
+                  f"{after} {_fmt(m['max_abs_error_after_settle'])}")
+            print(f"  max |x3| {m['max_abs_tip_deflection']:.4f} rad, {after} "
+                  f"{_fmt(m['max_abs_tip_deflection_after_settle'])}, "
                   f"peak |u| {m['peak_torque']:.3f} N·m, constraints "
                   f"{'satisfied' if m['constraints_satisfied'] else 'NOT satisfied'}")
         print(f"  wrote {out}/")

@@ -1,10 +1,10 @@
-"""``slfm validate``: MuJoCo against the exact integer-order model (issue 2)."""
+"""slfm validate: the MuJoCo plant against the exact solution of the integer-order model."""
 
 from __future__ import annotations
 
 import argparse
 
-from slfm_mujoco.cli.common import parse_assignments, print_json
+from slfm_mujoco.cli.common import plant_assignments, print_json
 from slfm_mujoco.plant.model import INTEGRATORS, build_model
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.sim.validate import LINEARIZATION_TOL, TRAJECTORY_TOL, run_validation
@@ -14,11 +14,14 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``validate``."""
     p = sub.add_parser("validate", help="check the MuJoCo plant against the exact model",
                        description=__doc__)
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a plant parameter (b_eq, j_eq, j_l, k_s, link_length)")
+    p.add_argument("--set", action="append", metavar="plant.KEY=VALUE",
+                   help="override a plant parameter, as in simulate: plant.b_eq, plant.j_eq, "
+                   "plant.j_l, plant.k_s, plant.link_length (repeatable)")
     p.add_argument("--duration", type=float, default=5.0, help="run length [s] (default 5)")
-    p.add_argument("--timestep", type=float, default=None, help="physics step [s]")
-    p.add_argument("--integrator", choices=sorted(INTEGRATORS), default=None)
+    p.add_argument("--timestep", type=float, default=None,
+                   help="physics step [s] (default the model's, 1e-4)")
+    p.add_argument("--integrator", choices=sorted(INTEGRATORS), default=None,
+                   help="MuJoCo integrator (default the model's, rk4)")
     p.add_argument("--model", default=None, metavar="PATH", help="MJCF file to check instead")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)
@@ -26,7 +29,7 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the checks; 0 if within tolerance, 1 if not."""
-    params = PlantParams.from_mapping(parse_assignments(args.set))
+    params = PlantParams.from_mapping(plant_assignments(args.set))
     model = None
     if args.model is not None:
         model = build_model(params, path=args.model, **_step_options(args))

@@ -1,15 +1,73 @@
-"""Controllers behind one interface, and the registry that feeds the CLI and the tests."""
+"""Controllers behind one interface, and the registry that feeds the CLI and the tests.
 
-from slfm_mujoco.control.base import Controller
+Third-party controllers join the registry with :func:`register_controller`, or without any
+code at all through the entry-point group ``slfm_mujoco.controllers`` of their package::
+
+    [project.entry-points."slfm_mujoco.controllers"]
+    pd = "my_package.pd:PdController"
+
+Entry points are loaded the first time :func:`controllers` is called (by the CLI when it
+builds its parser, by ``simulate`` when it looks a name up), not when this module is imported.
+"""
+
+from __future__ import annotations
+
+import warnings
+from importlib.metadata import entry_points
+
+from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.smc import SmcController
+from slfm_mujoco.errors import SlfmError
+
+ENTRY_POINT_GROUP = "slfm_mujoco.controllers"
 
 CONTROLLERS: dict[str, type[Controller]] = {
     "proposed": ProposedController,
     "dsc": DscController,
     "smc": SmcController,
 }
-"""Controller classes by name (``--controller``)."""
+"""Controller classes by name (``--controller``); :func:`controllers` adds the entry points."""
 
-__all__ = ["CONTROLLERS", "Controller", "DscController", "ProposedController", "SmcController"]
+_loaded_entry_points = False
+
+
+def register_controller(name: str, cls: type[Controller] | None = None):
+    """Add a :class:`Controller` subclass to the registry under ``name``.
+
+    Usable as ``register_controller("pd", PdController)`` or as a class decorator
+    ``@register_controller("pd")``. The class's ``name`` is set to ``name``; its gain table
+    in a scenario is ``[name]`` (optional: ``--set name.key=value`` creates it).
+    """
+    def add(klass: type[Controller]) -> type[Controller]:
+        if not (isinstance(klass, type) and issubclass(klass, Controller)):
+            raise SlfmError(f"controller {name!r} must be a subclass of "
+                            f"slfm_mujoco.Controller, got {klass!r}")
+        if not name.isidentifier():
+            raise SlfmError(f"controller name must be an identifier, got {name!r}")
+        klass.name = name
+        CONTROLLERS[name] = klass
+        return klass
+
+    return add if cls is None else add(cls)
+
+
+def controllers() -> dict[str, type[Controller]]:
+    """Every registered controller, the ``slfm_mujoco.controllers`` entry points included."""
+    global _loaded_entry_points
+    if not _loaded_entry_points:
+        _loaded_entry_points = True
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            if ep.name in CONTROLLERS:
+                continue
+            try:
+                register_controller(ep.name, ep.load())
+            except Exception as exc:  # a broken plug-in must not take the CLI down
+                warnings.warn(f"controller entry point {ep.name!r} ({ep.value}) not loaded: "
+                              f"{exc}", stacklevel=2)
+    return CONTROLLERS
+
+
+__all__ = ["CONTROLLERS", "ENTRY_POINT_GROUP", "Controller", "DscController",
+           "ProposedController", "SmcController", "Task", "controllers", "register_controller"]

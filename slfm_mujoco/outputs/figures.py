@@ -16,13 +16,20 @@ Fig. 11        :func:`compensated_error_figure` v_i with ±k_bi (internals ``v``
 Fig. 12        :func:`control_figure`           u
 Fig. 13        :func:`compare_tracking_figure`  y of each controller against y_d
 Fig. 14        :func:`compare_error_figure`     S1 of each controller
+(ours)         :func:`transient_figure`         y, S1, x3, u over the first 0.3 s
+(ours)         :func:`stopped_figure`           x1..x4, u of a stopped run, and why
 (ours)         :func:`plant_overlay_figure`     y, α, u of several plants and Δ to one
 (ours)         :func:`difference_table`         max and RMS of those Δ
 =============  ===============================  ========================================
+
+A run the monitor stopped (``diverged``, ``barrier_breach``) gets one figure,
+:func:`stopped_figure`, instead of Figs. 4-12: a run stopped at t = 0 has one sample, and
+nine empty plots say less than one that names the reason.
 """
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -56,7 +63,14 @@ def _figure(size: tuple[float, float]) -> Figure:
     return Figure(figsize=size, layout="constrained")
 
 
+def _titled(what: str, trace: Trace) -> str:
+    """A two-line title, what the figure shows over which run, so neither is cut off."""
+    run = _title(trace)
+    return f"{what}\n{run}" if run else what
+
+
 def _title(trace: Trace) -> str:
+    """The run a figure shows: controller · plant · scenario (and a stop status)."""
     m = trace.meta
     parts = [str(m[k]) for k in ("controller", "plant", "scenario") if m.get(k)]
     text = " · ".join(parts)
@@ -111,7 +125,7 @@ def tracking_figure(trace: Trace) -> Figure:
     top.plot(trace.t, trace.y_d, color=COLORS["reference"], linestyle="--", label="y_d")
     top.plot(trace.t, trace.x[0], color="C0", label="y = x1")
     _finish(top, "tip angle [rad]", xlabel=False)
-    top.set_title(f"Tracking and constraint k_c1 (Fig. 4) — {_title(trace)}")
+    top.set_title(_titled("Tracking and constraint k_c1 (Fig. 4)", trace))
     bottom.plot(trace.t, trace.error, color="C3", label="S1 = y − y_d")
     bottom.axhline(0.0, color="0.5", linewidth=0.6)
     _finish(bottom, "S1 [rad]")
@@ -129,7 +143,7 @@ def state_figure(trace: Trace, index: int) -> Figure:
     ax.plot(trace.t, trace.x[i], color="C0", label=f"x{index}")
     _finish(ax, f"x{index}: {STATE_MEANING[i]} [{STATE_UNITS[i]}]")
     paper = {2: " (Fig. 5)", 3: " (Fig. 6)", 4: " (Fig. 7)"}.get(index, "")
-    ax.set_title(f"x{index} and constraint k_c{index}{paper} — {_title(trace)}")
+    ax.set_title(_titled(f"x{index} and constraint k_c{index}{paper}", trace))
     return fig
 
 
@@ -141,7 +155,7 @@ def weight_norm_figure(trace: Trace, indices: Sequence[int] = (2, 4)) -> Figure:
     for k, (ax, i) in enumerate(zip(axes, indices, strict=True)):
         ax.plot(trace.t, w[i - 1], color=f"C{i - 1}", label=f"‖Ŵ{i}‖")
         _finish(ax, f"‖Ŵ{i}‖ [-]", xlabel=k == len(indices) - 1)
-    axes[0].set_title(f"RBF weight norms (Fig. 8) — {_title(trace)}")
+    axes[0].set_title(_titled("RBF weight norms (Fig. 8)", trace))
     return fig
 
 
@@ -149,7 +163,7 @@ def _four_signals(trace: Trace, key: str, symbol: str, title: str,
                   units: Sequence[str]) -> Figure:
     """A 2×2 grid of the internal signal ``key`` (4, n), panel i labelled symbol_i [units_i]."""
     values = _internal(trace, key, rows=4)
-    fig, axes = _grid4(f"{title} — {_title(trace)}")
+    fig, axes = _grid4(_titled(title, trace))
     for i, ax in enumerate(axes):
         ax.plot(trace.t, values[i], color=f"C{i}", label=f"{symbol}{i + 1}")
         _finish(ax, f"{symbol}{i + 1} [{units[i]}]", xlabel=i >= 2)
@@ -170,8 +184,7 @@ def compensated_error_figure(trace: Trace) -> Figure:
     """Fig. 11: compensated errors v_i = S_i − r_i inside their barriers ±k_bi."""
     v = _internal(trace, "v", rows=4)
     kb = _internal(trace, "kb", rows=4)
-    fig, axes = _grid4(f"Compensated errors v_i and barriers k_bi (Fig. 11) — "
-                              f"{_title(trace)}")
+    fig, axes = _grid4(_titled("Compensated errors v_i and barriers k_bi (Fig. 11)", trace))
     for i, ax in enumerate(axes):
         _band(ax, trace.t, kb[i], f"±k_b{i + 1}")
         ax.plot(trace.t, v[i], color=f"C{i}", label=f"v{i + 1}")
@@ -185,7 +198,54 @@ def control_figure(trace: Trace) -> Figure:
     ax = fig.subplots()
     ax.step(trace.t, trace.u, where="post", color="C0", linewidth=1.0, label="u")
     _finish(ax, "u [N·m]")
-    ax.set_title(f"Control input (Fig. 12) — {_title(trace)}")
+    ax.set_title(_titled("Control input (Fig. 12)", trace))
+    return fig
+
+
+ZOOM_SPAN = 0.3
+"""Length of the transient zoom [s]: the initial torque spike and deflection peak of the
+tuned runs lie in the first 0.2 s, invisible at the 20 s scale of Figs. 4-12."""
+
+
+def transient_figure(trace: Trace, span: float = ZOOM_SPAN) -> Figure:
+    """The first ``span`` seconds: y and y_d, S1, the deflection x3 inside ±k_c3, and u."""
+    keep = trace.t <= trace.t[0] + span + 1e-12 if len(trace) else slice(None)
+    t = trace.t[keep]
+    fig = _figure((7.0, 7.2))
+    axes = fig.subplots(4, 1, sharex=True)
+    axes[0].plot(t, trace.y_d[keep], color=COLORS["reference"], linestyle="--", label="y_d")
+    axes[0].plot(t, trace.x[0][keep], color="C0", label="y = x1")
+    _finish(axes[0], "tip angle [rad]", xlabel=False)
+    axes[1].plot(t, trace.error[keep], color="C3", label="S1 = y − y_d")
+    axes[1].axhline(0.0, color="0.5", linewidth=0.6)
+    _finish(axes[1], "S1 [rad]", xlabel=False)
+    _band(axes[2], t, trace.kc[2][keep], "±k_c3")
+    axes[2].plot(t, trace.x[2][keep], color="C0", label="x3 = α")
+    _finish(axes[2], "deflection x3 [rad]", xlabel=False)
+    axes[3].step(t, trace.u[keep], where="post", color="C0", linewidth=1.0, label="u")
+    _finish(axes[3], "u [N·m]")
+    axes[0].set_title(_titled(f"The first {span:g} s (zoom of Figs. 4, 6, 12)", trace))
+    return fig
+
+
+def stopped_figure(trace: Trace) -> Figure:
+    """A run the monitor stopped: x1..x4 inside ±k_ci and u up to the stop, and the reason."""
+    fig = _figure((10.0, 7.0))
+    axes = fig.subplots(3, 2, sharex=True)
+    style = {"marker": "o", "markersize": 3} if len(trace) < 20 else {}
+    for i, ax in enumerate(axes.flat[:4]):
+        _band(ax, trace.t, trace.kc[i], f"±k_c{i + 1}")
+        ax.plot(trace.t, trace.x[i], color="C0", label=f"x{i + 1}", **style)
+        _finish(ax, f"x{i + 1} [{STATE_UNITS[i]}]", xlabel=False)
+    ax_u, ax_note = axes[2]
+    ax_u.plot(trace.t, trace.u, color="C0", label="u", **style)
+    _finish(ax_u, "u [N·m]")
+    reason = f"{trace.meta.get('status', 'stopped')}: {trace.meta.get('message', '')}"
+    ax_note.axis("off")
+    ax_note.text(0.0, 0.9, "\n".join(textwrap.wrap(reason, 48)), transform=ax_note.transAxes,
+                 va="top", ha="left")
+    ax_note.set_xlabel("t [s]")
+    fig.suptitle(_titled("The run was stopped by the monitor", trace))
     return fig
 
 
@@ -205,6 +265,22 @@ def _run_label(name: str, trace: Trace) -> str:
 
 def _healthy(trace: Trace) -> bool:
     return trace.meta.get("status", "ok") == "ok"
+
+
+def _common_setting(traces: Mapping[str, Trace]) -> str:
+    """"scenario S on plant P" for what the traces share (empty if they share neither)."""
+    def shared(key: str) -> str | None:
+        values = {str(tr.meta.get(key)) for tr in traces.values() if tr.meta.get(key)}
+        return values.pop() if len(values) == 1 else None
+
+    scenario, plant = shared("scenario"), shared("plant")
+    parts = ([f"scenario {scenario}"] if scenario else []) + ([f"{plant} plant"] if plant else [])
+    return ", ".join(parts)
+
+
+def _set_title(what: str, traces: Mapping[str, Trace]) -> str:
+    setting = _common_setting(traces)
+    return f"{what}\n{setting}" if setting else what
 
 
 def _limit_to(ax: Axes, values: Sequence[np.ndarray]) -> None:
@@ -237,7 +313,7 @@ def compare_tracking_figure(traces: Mapping[str, Trace]) -> Figure:
     if healthy and len(healthy) < len(traces):
         _limit_to(ax, [*healthy, longest.y_d])
     _finish(ax, "tip angle y [rad]")
-    ax.set_title("Tip angle tracking, controllers compared (Fig. 13)")
+    ax.set_title(_set_title("Tip angle tracking, controllers compared (Fig. 13)", traces))
     return fig
 
 
@@ -255,7 +331,7 @@ def compare_error_figure(traces: Mapping[str, Trace]) -> Figure:
         _limit_to(ax, healthy)
     ax.axhline(0.0, color="0.5", linewidth=0.6)
     _finish(ax, "S1 = y − y_d [rad]")
-    ax.set_title("Tracking error, controllers compared (Fig. 14)")
+    ax.set_title(_set_title("Tracking error, controllers compared (Fig. 14)", traces))
     return fig
 
 
@@ -407,6 +483,97 @@ def plant_overlay_figure(traces: Mapping[str, Trace], reference: str | None = No
     return fig
 
 
+DIFFERENCES_STEM = "plants_differences"
+"""``plants_differences.{json,md}``: the :func:`difference_table` beside ``plants.png``."""
+
+
+def write_plant_comparison(traces: Mapping[str, Trace], out: str | Path,
+                           title: str | None = None, dpi: int = 120
+                           ) -> tuple[list[Path], dict]:
+    """``out/plants.png`` and, when the runs share a time span, the difference table.
+
+    Returns:
+        (paths written, the :func:`difference_table` or ``{"error": why there is none}``).
+    """
+    out = Path(out)
+    ref = _pick_reference(traces, None)
+    written = [save_figure(plant_overlay_figure(traces, ref, title=title), out / "plants.png",
+                           dpi=dpi)]
+    try:
+        table = difference_table(traces, ref)
+    except SlfmError as exc:  # e.g. a run that stopped at once: no common span
+        return written, {"error": str(exc)}
+    written.append(write_json(out / f"{DIFFERENCES_STEM}.json",
+                              {"reference": ref, "differences": table}))
+    md = out / f"{DIFFERENCES_STEM}.md"
+    with atomic_path(md) as tmp:
+        Path(tmp).write_text(format_difference_table(table, ref) + "\n")
+    written.append(md)
+    return written, table
+
+
+# -- several runs of anything: a legend from what differs ----------------------------------
+
+VOLATILE_META = ("message", "status", "steps", "wall_time_s", "plant_time", "warnings",
+                 "provenance", "params")
+"""Metadata keys that describe how a run went, not what it was (left out of the labels);
+``params`` repeats ``scenario_tables.plant``."""
+
+
+def _flatten(meta: Mapping, prefix: str = "") -> dict[str, str]:
+    out: dict[str, str] = {}
+    for key, value in meta.items():
+        if not prefix and key in VOLATILE_META:
+            continue
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, f"{name}."))
+        else:
+            out[name] = str(value)
+    return out
+
+
+def run_labels(traces: Mapping[str, Trace]) -> dict[str, str]:
+    """Name → legend label built from the metadata that differs between the runs.
+
+    ``scenario_tables.proposed.c`` is shown as ``proposed.c``; runs that differ in nothing
+    recorded keep their names.
+    """
+    flat = {name: _flatten(tr.meta) for name, tr in traces.items()}
+    keys = sorted(set().union(*flat.values()))
+    differing = [k for k in keys if len({f.get(k) for f in flat.values()}) > 1]
+    labels = {}
+    for name, f in flat.items():
+        parts = [f"{k.removeprefix('scenario_tables.')}={f.get(k, '—')}" for k in differing]
+        labels[name] = ", ".join(parts) if parts else name
+    if len(set(labels.values())) < len(labels):  # e.g. the same run twice
+        labels = {name: f"{name}: {label}" for name, label in labels.items()}
+    return labels
+
+
+def plot_overlay(run_dirs: Sequence[str | Path], out_dir: str | Path, dpi: int = 120
+                 ) -> list[Path]:
+    """Overlay any set of saved runs: Figs. 13-14 and y, α, u with Δ to the first run.
+
+    The legend of each run is what differs in its metadata from the others
+    (:func:`run_labels`), so two runs of one controller with different gains are told apart.
+    """
+    if len(run_dirs) < 2:
+        raise SlfmError("an overlay needs at least two run directories")
+    loaded = {}
+    for k, run_dir in enumerate(run_dirs):
+        loaded[f"{k + 1}:{Path(run_dir).name}"] = Trace.load(run_dir)
+    labels = run_labels(loaded)
+    traces = {labels[name]: tr for name, tr in loaded.items()}
+    first = next(iter(traces))
+    out = Path(out_dir)
+    figs = {"overlay_tracking": compare_tracking_figure(traces),
+            "overlay_error": compare_error_figure(traces),
+            "overlay_signals": plant_overlay_figure(
+                traces, first, title=f"{len(traces)} runs overlaid; Δ to the first")}
+    return _write_all(figs, out, dpi)
+
+
 # -- files ---------------------------------------------------------------------------------
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
@@ -434,10 +601,23 @@ RUN_FIGURES: dict[str, tuple[Callable[[Trace], Figure], tuple[str, ...]]] = {
 """Figures of one run: file stem → (function, controller signals it needs)."""
 
 
+STOPPED_STEM = "stopped"
+TRANSIENT_STEM = "transient"
+
+
 def run_figures(trace: Trace) -> dict[str, Figure]:
-    """Every figure of :data:`RUN_FIGURES` that the trace has the signals for."""
-    return {stem: fn(trace) for stem, (fn, needs) in RUN_FIGURES.items()
+    """The figures of one run.
+
+    A completed run: every figure of :data:`RUN_FIGURES` that the trace has the signals
+    for, and the :func:`transient_figure`; a run the monitor stopped: the
+    :func:`stopped_figure` alone.
+    """
+    if not _healthy(trace):
+        return {STOPPED_STEM: stopped_figure(trace)}
+    figs = {stem: fn(trace) for stem, (fn, needs) in RUN_FIGURES.items()
             if all(k in trace.internals for k in needs)}
+    figs[TRANSIENT_STEM] = transient_figure(trace)
+    return figs
 
 
 RUN_ORDER = ("proposed", "dsc", "smc", "mujoco", "integer", "fractional", "beam")
@@ -460,8 +640,9 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, dpi: int = 
     - A run (``RUN_DIR/trace.npz``): Figs. 4-12, those its controller has signals for.
     - A directory of runs (``RUN_DIR/NAME/trace.npz``, e.g. from ``slfm compare``): each
       run's figures under ``OUT/NAME/``, and, across the runs, Figs. 13-14 if they differ
-      in controller, and the model-vs-physics overlay (``plants.png``) with its difference
-      table (``plants_differences.json``, ``.md``) if they differ in plant.
+      in controller (and one of them completed), and the model-vs-physics overlay
+      (``plants.png``) with its difference table (``plants_differences.json``, ``.md``) if
+      they differ in plant.
 
     Args:
         run_dir: The run directory.
@@ -485,7 +666,7 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, dpi: int = 
     if len(children) > 1:
         controllers = {tr.meta.get("controller") for tr in children.values()}
         plants = {tr.meta.get("plant") for tr in children.values()}
-        if len(controllers) > 1:
+        if len(controllers) > 1 and any(_healthy(tr) for tr in children.values()):
             written += _write_all({"fig13_compare_tracking": compare_tracking_figure(children),
                                    "fig14_compare_error": compare_error_figure(children)},
                                   out, dpi)
@@ -494,18 +675,7 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, dpi: int = 
             by_plant = {str(tr.meta.get("plant") or name): tr for name, tr in children.items()}
             if len(by_plant) < len(children):
                 by_plant = children
-            written += _write_all({"plants": plant_overlay_figure(by_plant)}, out, dpi)
-            try:
-                table = difference_table(by_plant)
-            except SlfmError:  # no common time span; the figure says so
-                return written
-            ref = _pick_reference(by_plant, None)
-            written.append(write_json(out / "plants_differences.json",
-                                      {"reference": ref, "differences": table}))
-            md = out / "plants_differences.md"
-            with atomic_path(md) as tmp:
-                Path(tmp).write_text(format_difference_table(table, ref) + "\n")
-            written.append(md)
+            written += write_plant_comparison(by_plant, out, dpi=dpi)[0]
     return written
 
 
@@ -517,16 +687,18 @@ def _write_all(figs: Mapping[str, Figure], out: Path, dpi: int) -> list[Path]:
 
 
 __all__ = [
-    "RUN_FIGURES", "RUN_ORDER", "adaptive_gain_figure", "common_time", "compare_error_figure",
-    "compare_tracking_figure", "compensated_error_figure", "compensation_figure",
-    "control_figure", "difference_table", "differences", "format_difference_table",
-    "plant_overlay_figure", "plot_run", "resample", "run_figures", "save_figure",
-    "state_figure", "tracking_figure", "weight_norm_figure",
+    "RUN_FIGURES", "RUN_ORDER", "adaptive_gain_figure", "beam_frequency_figure",
+    "common_time", "compare_error_figure", "compare_tracking_figure",
+    "compensated_error_figure", "compensation_figure", "control_figure", "difference_table",
+    "differences", "format_difference_table", "plant_overlay_figure", "plot_overlay",
+    "plot_run", "resample", "run_figures", "run_labels", "save_figure", "state_figure",
+    "stopped_figure", "tracking_figure", "transient_figure", "weight_norm_figure",
+    "write_plant_comparison",
 ]
 
 
 def beam_frequency_figure(table) -> Figure:
-    """Natural frequencies of the clamped N-segment beam against N (issue 6).
+    """Natural frequencies of the clamped N-segment beam against N.
 
     Args:
         table: A :class:`slfm_mujoco.plant.beam.FrequencyTable`.

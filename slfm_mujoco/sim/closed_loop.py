@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control import Controller, controllers
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.reduced import table1_disturbance
 from slfm_mujoco.sim.metrics import compute_metrics
@@ -36,11 +36,22 @@ class RunResult:
     metrics: dict
 
 
-def make_controller(name: str, scenario: Scenario, plant: str = "mujoco", **options):
-    """Build the controller ``name`` (``proposed``, ``dsc``, ``smc``) for ``scenario``."""
-    if name not in CONTROLLERS:
-        raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
-    return CONTROLLERS[name](scenario.task(plant), scenario.controllers.get(name), **options)
+def make_controller(name: str | Controller, scenario: Scenario, plant: str = "mujoco",
+                    **options) -> Controller:
+    """The registered controller ``name`` built for ``scenario`` on ``plant``.
+
+    ``name`` may also be a :class:`Controller` instance (built by the caller, e.g. from
+    ``scenario.task(plant)``), which is used as it is.
+    """
+    if isinstance(name, Controller):
+        if options:
+            raise SlfmError(f"options {', '.join(options)} apply to a controller name, not to "
+                            "an instance")
+        return name
+    registry = controllers()
+    if name not in registry:
+        raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(registry)}")
+    return registry[name](scenario.task(plant), scenario.controllers.get(name), **options)
 
 
 def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **fields) -> dict:
@@ -90,14 +101,15 @@ def _problem(x: np.ndarray, u: float, packed: np.ndarray, signals: dict,
 def simulate(
     scenario: Scenario,
     plant: str = "mujoco",
-    controller: str = "proposed",
+    controller: str | Controller = "proposed",
     segments: int | None = None,
     progress: bool = False,
     **controller_options,
 ) -> RunResult:
-    """Run ``controller`` on ``plant`` for ``scenario``; return trace and metrics."""
+    """Run ``controller`` (a registered name or an instance) on ``plant``; trace and metrics."""
     sim = scenario.simulation
     ctrl = make_controller(controller, scenario, plant, **controller_options)
+    controller = ctrl.name
     body = make_plant(plant, scenario, segments)
     x0 = np.asarray(scenario.x0, dtype=float)
     n = sim.n_control
@@ -145,11 +157,12 @@ def simulate(
     sl = slice(0, k_end)
     kc = scenario.constraints.kc_series(t_arr[sl])
     meta = run_meta(scenario, plant, body, segments, controller=controller,
-                    form=getattr(ctrl.gains, "form", None), q=scenario.q, status=status,
+                    form=getattr(getattr(ctrl, "gains", None), "form", None), q=scenario.q,
+                    status=status,
                     message=message or f"completed {n} control steps", steps=k_end,
                     control_period=tc, wall_time_s=wall)
     trace = Trace(t=t_arr[sl], x=x_arr[:, sl], y_d=scenario.reference.value(t_arr[sl]),
                   u=u_arr[sl], kc=kc, qpos=q_arr[:, sl],
                   internals={name: packed_arr[rows, sl] for name, rows in layout.items()},
                   meta=meta)
-    return RunResult(trace, compute_metrics(trace))
+    return RunResult(trace, compute_metrics(trace, sim.settle_time))

@@ -4,40 +4,68 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control import controllers
+from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.trace import METRICS_FILE, atomic_path, write_json
 
 COMPARE_FILE = "compare.json"
-TABLE_FILE = "table2.md"
 
 
-def compare(scenario, plant: str, segments: int | None, progress: bool) -> dict:
-    """Run every registered controller on ``plant``; return {name: RunResult}."""
-    results = {name: simulate(scenario, plant, name, segments=segments, progress=progress)
-               for name in CONTROLLERS}
-    return results
+def compare(scenario, plant: str, segments: int | None = None, progress: bool = False,
+            names: list[str] | None = None) -> dict:
+    """Run the controllers ``names`` (default: every registered one) on ``plant``.
+
+    Returns:
+        {name: RunResult}.
+    """
+    registry = controllers()
+    names = list(registry) if not names else names
+    unknown = [n for n in names if n not in registry]
+    if unknown:
+        raise SlfmError(f"unknown controller {unknown[0]!r}; choose from {', '.join(registry)}")
+    return {name: simulate(scenario, plant, name, segments=segments, progress=progress)
+            for name in names}
 
 
-def _fmt(value: float | None) -> str:
-    return "—" if value is None else f"{value:.5f}"
+def _fmt(value: float | None, digits: int = 5) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
 
 
 def table_markdown(metrics: dict[str, dict], paper: dict) -> str:
-    """Markdown table of RMSE and max |S1| per controller beside the paper's values."""
+    """Markdown table per controller, one row each.
+
+    Columns: RMSE and max |S1| beside the paper's, max |S1| after the settling time, peak
+    |x3| and peak |u|, constraints and status.
+    """
+    settle = {m.get("settle_time") for m in metrics.values()} - {None}
+    after = f"after {settle.pop():g} s" if len(settle) == 1 else "after settling"
     lines = ["| controller | RMSE of S1 [rad] | paper RMSE | max abs S1 [rad] | paper max "
-             "| constraints | status |", "|---|---|---|---|---|---|---|"]
+             f"| max abs S1 {after} [rad] | peak abs x3 [rad] | peak abs u [N·m] "
+             "| constraints | status |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in metrics.items():
         ref = paper.get(name, {})
         lines.append(f"| {name} | {_fmt(m['rmse'])} | {_fmt(ref.get('rmse'))} | "
                      f"{_fmt(m['max_abs_error'])} | {_fmt(ref.get('max_abs_error'))} | "
+                     f"{_fmt(m.get('max_abs_error_after_settle'))} | "
+                     f"{_fmt(m.get('max_abs_tip_deflection'), 4)} | "
+                     f"{_fmt(m.get('peak_torque'), 2)} | "
                      f"{'satisfied' if m['constraints_satisfied'] else 'violated'} | "
                      f"{m['status']} |")
     return "\n".join(lines) + "\n"
 
 
+def table_file(scenario_name: str) -> str:
+    """Name of the comparison table of a scenario, ``compare-NAME.md``."""
+    return f"compare-{scenario_name}.md"
+
+
 def write_compare(out: Path, scenario, plant: str, results: dict) -> tuple[dict, str]:
-    """Write OUT/NAME/{trace.npz,metrics.json}, compare.json and table2.md; (metrics, table)."""
+    """Write OUT/NAME/{trace.npz,metrics.json}, compare.json and compare-SCENARIO.md.
+
+    Returns:
+        (metrics by controller, the Markdown table).
+    """
     metrics = {name: r.metrics for name, r in results.items()}
     for name, r in results.items():
         r.trace.save(out / name)
@@ -45,6 +73,6 @@ def write_compare(out: Path, scenario, plant: str, results: dict) -> tuple[dict,
     write_json(out / COMPARE_FILE, {"controllers": metrics, "paper": scenario.paper,
                                     "scenario": scenario.name, "plant": plant})
     table = table_markdown(metrics, scenario.paper)
-    with atomic_path(out / TABLE_FILE) as tmp:
+    with atomic_path(out / table_file(scenario.name)) as tmp:
         Path(tmp).write_text(table)
     return metrics, table

@@ -4,38 +4,69 @@ from __future__ import annotations
 
 import numpy as np
 
+from slfm_mujoco.sim.provenance import provenance
 from slfm_mujoco.sim.trace import Trace
 
 SETTLE_TIME = 2.0
-"""Start of the window of the ``*_after_2s`` metrics [s]."""
+"""Default start of the settled window of the ``*_after_settle`` metrics [s]
+(``simulation.settle``, ``--settle``)."""
+
+TRACKING_BOUND = 10.0
+"""A completed run with |x_i(t)| > TRACKING_BOUND · k_ci(t) for some i and t is
+``tracking_diverged``: the state left ten times its constraint, far beyond anything a
+working controller does (a controller without a barrier is not stopped by the monitor, so
+this is how its divergence shows)."""
+
+STATUSES = ("ok", "diverged", "barrier_breach", "tracking_diverged")
+"""``ok``: completed; ``diverged``: stopped on a non-finite value or a state or torque above
+the loop's divergence limit; ``barrier_breach``: stopped on |v_i| ≥ k_bi; ``tracking_diverged``:
+completed, but a state went beyond :data:`TRACKING_BOUND` times its constraint."""
 
 
 def _max_or_none(values: np.ndarray) -> float | None:
     return float(np.max(values)) if values.size else None
 
 
-def compute_metrics(trace: Trace) -> dict:
-    """The metrics.json keys of issue 4 (``status``, ``message`` and timings come from meta).
+def _tracking_divergence(trace: Trace) -> str | None:
+    """Why the run counts as ``tracking_diverged``, or None."""
+    if not len(trace):
+        return None
+    excess = np.abs(trace.x) / (TRACKING_BOUND * trace.kc)
+    if not np.any(excess > 1.0):
+        return None
+    i, k = np.unravel_index(int(np.argmax(excess > 1.0)), excess.shape)
+    return (f"|x{i + 1}| = {abs(trace.x[i, k]):.4g} exceeded {TRACKING_BOUND:g}·k_c{i + 1} = "
+            f"{TRACKING_BOUND * trace.kc[i, k]:.4g} at t = {trace.t[k]:.4f} s")
+
+
+def compute_metrics(trace: Trace, settle: float = SETTLE_TIME) -> dict:
+    """The metrics.json keys (``status``, ``message`` and timings come from meta).
 
     ``rmse`` and ``max_abs_error`` are of S1 = y − y_d over every sample; the
-    ``*_after_2s`` ones over t ≥ 2 s (None if the run stopped before). ``constraint_ratio``
-    is max_t |x_i|/k_ci(t) for i = 1..4; ``constraints_satisfied`` means every ratio is
-    below 1 and the run finished.
+    ``*_after_settle`` ones over t ≥ ``settle`` [s] (None if the run stopped before), the
+    window recorded as ``settle_time``. ``constraint_ratio`` is max_t |x_i|/k_ci(t) for
+    i = 1..4; ``constraints_satisfied`` means every ratio is below 1 and the run finished.
+    ``peak_torque`` is max |u| [N·m], ``max_abs_tip_deflection`` max |x3| [rad].
+    ``status`` is one of :data:`STATUSES`.
     """
     e = trace.error
-    late = trace.t >= SETTLE_TIME - 1e-12
+    late = trace.t >= settle - 1e-12
     ratio = np.max(np.abs(trace.x) / trace.kc, axis=1) if len(trace) else np.full(4, np.inf)
     meta = trace.meta
-    status = meta.get("status", "ok")
+    status, message = meta.get("status", "ok"), meta.get("message", "")
+    why = _tracking_divergence(trace) if status == "ok" else None
+    if why is not None:
+        status, message = "tracking_diverged", why
     return {
         "status": status,
-        "message": meta.get("message", ""),
+        "message": message,
         "t_end": float(trace.t[-1]) if len(trace) else 0.0,
+        "settle_time": float(settle),
         "rmse": float(np.sqrt(np.mean(e**2))) if len(trace) else None,
         "max_abs_error": _max_or_none(np.abs(e)),
-        "max_abs_error_after_2s": _max_or_none(np.abs(e[late])),
+        "max_abs_error_after_settle": _max_or_none(np.abs(e[late])),
         "max_abs_tip_deflection": _max_or_none(np.abs(trace.x[2])),
-        "max_abs_tip_deflection_after_2s": _max_or_none(np.abs(trace.x[2][late])),
+        "max_abs_tip_deflection_after_settle": _max_or_none(np.abs(trace.x[2][late])),
         "constraints_satisfied": bool(status == "ok" and np.all(ratio < 1.0)),
         "constraint_ratio": [float(r) for r in ratio],
         "peak_torque": _max_or_none(np.abs(trace.u)),
@@ -43,4 +74,5 @@ def compute_metrics(trace: Trace) -> dict:
         "dt": meta.get("dt"),
         "control_period": meta.get("control_period"),
         "wall_time_s": meta.get("wall_time_s"),
+        "provenance": provenance(meta.get("scenario_tables")),
     }

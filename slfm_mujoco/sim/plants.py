@@ -8,6 +8,9 @@ Every plant offers the interface of :class:`~slfm_mujoco.plant.mujoco_plant.Mujo
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
+from importlib.metadata import entry_points
+from typing import Any
 
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.beam import BeamPlant, check_segments, default_timestep
@@ -48,17 +51,46 @@ def _beam(scenario: Scenario, segments: int | None = None) -> BeamPlant:
     return BeamPlant(scenario.plant, segments=n, timestep=dt, integrator=sim.integrator)
 
 
-PLANTS = {"mujoco": _mujoco, "fractional": _fractional, "integer": _integer, "beam": _beam}
+PLANTS: dict[str, Callable[..., Any]] = {"mujoco": _mujoco, "fractional": _fractional,
+                                          "integer": _integer, "beam": _beam}
 """Plant factories by name (``--plant``): ``factory(scenario) -> plant``; the beam's also
-takes ``segments``."""
+takes ``segments``. :func:`plants` adds the ``slfm_mujoco.plants`` entry points."""
+
+ENTRY_POINT_GROUP = "slfm_mujoco.plants"
+
+_loaded_entry_points = False
+
+
+def register_plant(name: str, factory: Callable[[Scenario], Any]) -> None:
+    """Add a plant kind: ``factory(scenario)`` returns an object with the interface above."""
+    if not callable(factory):
+        raise SlfmError(f"plant {name!r}: the factory must be callable, got {factory!r}")
+    PLANTS[name] = factory
+
+
+def plants() -> dict[str, Callable[..., Any]]:
+    """Every plant kind, the ``slfm_mujoco.plants`` entry points included (loaded once)."""
+    global _loaded_entry_points
+    if not _loaded_entry_points:
+        _loaded_entry_points = True
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            if ep.name in PLANTS:
+                continue
+            try:
+                register_plant(ep.name, ep.load())
+            except Exception as exc:  # a broken plug-in must not take the CLI down
+                warnings.warn(f"plant entry point {ep.name!r} ({ep.value}) not loaded: {exc}",
+                              stacklevel=2)
+    return PLANTS
 
 
 def make_plant(kind: str, scenario: Scenario, segments: int | None = None):
     """Build the plant ``kind`` for ``scenario``."""
-    if kind not in PLANTS:
-        raise SlfmError(f"unknown plant {kind!r}; choose from {', '.join(PLANTS)}")
+    registry = plants()
+    if kind not in registry:
+        raise SlfmError(f"unknown plant {kind!r}; choose from {', '.join(registry)}")
     if kind == "beam":
         return _beam(scenario, segments)
     if segments is not None:
         raise SlfmError(f"segments applies to the beam plant only, not to {kind!r}")
-    return PLANTS[kind](scenario)
+    return registry[kind](scenario)

@@ -2,7 +2,7 @@
 
 A scenario names everything a run needs except the plant kind and the controller: plant
 parameters, reference, initial state, constraints k_ci(t), time steps, and one table of
-gains per controller. Built-in scenarios live in ``slfm_mujoco/scenarios/NAME.toml``;
+gains per controller. Built-in scenarios live in ``slfm_mujoco/sim/scenarios/NAME.toml``;
 ``load_scenario`` also takes a path. Overrides use dotted keys, ``proposed.c=[1,2,3,4]``
 or ``plant.k_s=5``; an unknown key is an error that lists the known ones.
 """
@@ -17,10 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from slfm_mujoco.checks import check_finite, check_positive
+from slfm_mujoco.control import controllers
 from slfm_mujoco.control.base import Task
 from slfm_mujoco.control.reference import Constraints, Reference
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.sim.metrics import SETTLE_TIME
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -44,6 +46,9 @@ class Simulation:
     """MuJoCo integrator."""
     method: str = "fast"
     """Fractional stepping: ``fast`` (compressed memory) or ``full``."""
+    settle: float | None = None
+    """Start of the settled window of the ``*_after_settle`` metrics [s]; None: 2 s, or
+    half the run when the run is 4 s or shorter (so the window always holds samples)."""
 
     def __post_init__(self) -> None:
         for name in ("t_end", "dt", "control_period"):
@@ -56,6 +61,20 @@ class Simulation:
             )
         if self.method not in ("fast", "full"):
             raise ParameterError(f"simulation.method must be 'fast' or 'full', got {self.method!r}")
+        if self.settle is not None:
+            last = (self.n_control - 1) * self.control_period
+            check_finite("simulation.settle", self.settle)
+            if not 0 <= self.settle <= last:
+                raise ParameterError(f"simulation.settle (--settle) must be in [0, {last:g}] s "
+                                     f"to leave samples in a {self.t_end:g} s run, got "
+                                     f"{self.settle:g}")
+
+    @property
+    def settle_time(self) -> float:
+        """The settled window's start [s]: ``settle``, or its default."""
+        if self.settle is not None:
+            return float(self.settle)
+        return SETTLE_TIME if self.t_end > 2 * SETTLE_TIME else 0.5 * self.t_end
 
     @property
     def substeps(self) -> int:
@@ -134,6 +153,8 @@ def _read_toml(name_or_path: str | Path) -> dict[str, Any]:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SlfmError(f"cannot parse scenario {str(path)!r}: {exc}") from None
+    # A file without a name is called after itself, not after the scenario it extends.
+    data.setdefault("name", path.stem)
     base = data.pop("extends", None)
     if base is not None:
         merged = _read_toml(base)
@@ -152,6 +173,13 @@ def _merge(into: dict[str, Any], new: dict[str, Any]) -> None:
 
 def _apply_override(data: dict[str, Any], key: str, value: Any) -> None:
     parts = key.split(".")
+    if len(parts) == 2 and parts[0] not in data and parts[0] in controllers():
+        data[parts[0]] = {}  # a registered controller's table may be left out of the file
+    if parts[:1] == ["simulation"] and isinstance(data.get("simulation"), dict):
+        # Every field of Simulation may be set, even one the file leaves at its default.
+        for field in dataclasses.fields(Simulation):
+            if len(parts) == 2 and parts[1] == field.name:
+                data["simulation"].setdefault(field.name, field.default)
     node = data
     for depth, part in enumerate(parts[:-1]):
         if part not in node or not isinstance(node[part], dict):
