@@ -18,6 +18,7 @@ from importlib.metadata import entry_points
 from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.proposed import ProposedController
+from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.errors import SlfmError
 
@@ -28,7 +29,8 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "dsc": DscController,
     "smc": SmcController,
 }
-"""Controller classes by name (``--controller``); :func:`controllers` adds the entry points."""
+"""Controller classes by name (``--controller``); :func:`controllers` adds the entry points.
+:class:`ReplayController` (open loop) is not one of them, it needs a torque signal."""
 
 _loaded_entry_points = False
 
@@ -70,4 +72,5 @@ def controllers() -> dict[str, type[Controller]]:
 
 
 __all__ = ["CONTROLLERS", "ENTRY_POINT_GROUP", "Controller", "DscController",
-           "ProposedController", "SmcController", "Task", "controllers", "register_controller"]
+           "ProposedController", "ReplayController", "SmcController", "Task", "controllers",
+           "register_controller"]
