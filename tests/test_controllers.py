@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from slfm_mujoco.cli import main
-from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control import CONTROLLERS, ReplayController
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.control.stability import (
     closed_loop_jacobian,
@@ -19,6 +19,18 @@ from slfm_mujoco.sim.closed_loop import make_controller, simulate
 from slfm_mujoco.sim.scenario import load_scenario
 
 SHORT = {"simulation.t_end": 0.3}
+
+GENERIC = [*sorted(CONTROLLERS), "pd"]
+"""The built-in controllers and the user controller of tests/example_pd.py (``pd_plugin``)."""
+
+
+@pytest.fixture
+def registered(request):
+    """Register the plug-in when the test's ``name`` is ``pd``; return the name."""
+    name = request.param
+    if name == "pd":
+        request.getfixturevalue("pd_plugin")
+    return name
 
 
 def test_rbf_node_by_hand():
@@ -81,8 +93,9 @@ def test_proposed_algebra_by_hand(form):
     assert deriv[1] == pytest.approx(d_phi21, rel=1e-12)
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
-def test_registry_controller_runs_and_is_deterministic(name):
+@pytest.mark.parametrize("registered", GENERIC, indirect=True)
+def test_registry_controller_runs_and_is_deterministic(registered):
+    name = registered
     s = load_scenario("table1-tuned", SHORT)
     a = simulate(s, "integer", name)
     b = simulate(s, "integer", name)
@@ -95,12 +108,23 @@ def test_registry_controller_runs_and_is_deterministic(name):
     assert a.trace.x.shape == (4, s.simulation.n_control)
 
 
+@pytest.mark.parametrize("registered", GENERIC, indirect=True)
+def test_registry_controller_on_mujoco_tracks_better_than_doing_nothing(registered):
+    s = load_scenario("table2-tuned", {"simulation.t_end": 1.0})
+    m = simulate(s, "mujoco", registered).metrics
+    idle = simulate(s, "mujoco", ReplayController(np.zeros(s.simulation.n_control))).metrics
+    assert m["status"] == "ok", m["message"]
+    # u = 0 leaves y near x0 while y_d swings by ~1.3 rad: every controller must beat it by
+    # a factor of three (the PD on the hub keeps the deflection's transient, ~0.15 rad).
+    assert m["rmse"] < idle["rmse"] / 3
+
+
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
-def test_registry_controller_on_mujoco_tracks_better_than_doing_nothing(name):
+def test_builtin_controller_on_mujoco_tracks_within_a_tenth(name):
     s = load_scenario("table2-tuned", {"simulation.t_end": 1.0})
     m = simulate(s, "mujoco", name).metrics
     assert m["status"] == "ok"
-    # The reference moves by ~1.3 rad within the second; a controller must follow it.
+    # The reference moves by ~1.3 rad within the second; the model-based designs follow it.
     assert m["rmse"] < 0.1
 
 
@@ -175,8 +199,8 @@ def test_simulate_cli_writes_trace_and_metrics(tmp_path, capsys):
     on_disk = json.loads((out / "metrics.json").read_text())
     assert printed["status"] == on_disk["status"] == "ok"
     assert set(on_disk) >= {"status", "message", "t_end", "rmse", "max_abs_error",
-                            "max_abs_error_after_2s", "max_abs_tip_deflection",
-                            "max_abs_tip_deflection_after_2s", "constraints_satisfied",
+                            "max_abs_error_after_settle", "max_abs_tip_deflection",
+                            "max_abs_tip_deflection_after_settle", "constraints_satisfied",
                             "constraint_ratio", "peak_torque", "steps", "dt",
                             "control_period", "wall_time_s"}
     assert (out / "trace.npz").is_file()
@@ -225,8 +249,8 @@ def test_tuned_design_meets_the_papers_claims(plant):
     assert m["constraints_satisfied"]
     assert max(m["constraint_ratio"]) < 1.0
     assert m["rmse"] <= 0.041944
-    assert m["max_abs_error_after_2s"] <= 0.02
-    assert m["max_abs_tip_deflection_after_2s"] <= 0.045
+    assert m["max_abs_error_after_settle"] <= 0.02
+    assert m["max_abs_tip_deflection_after_settle"] <= 0.045
 
 
 def test_printed_run_from_the_cli_is_a_result_not_an_error(tmp_path, capsys):

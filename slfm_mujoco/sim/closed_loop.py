@@ -224,9 +224,9 @@ def simulate(
                    scenario_disturbance(scenario, n),
                    f"simulate {controller} on {plant}" if progress else None)
     meta = run_meta(scenario, plant, body, segments, controller=controller,
-                    form=getattr(getattr(ctrl, "gains", None), "form", None), q=scenario.q, status=rec.status,
-                    message=rec.message, steps=rec.steps, control_period=sim.control_period,
-                    wall_time_s=rec.wall)
+                    form=getattr(getattr(ctrl, "gains", None), "form", None), q=scenario.q,
+                    status=rec.status, message=rec.message, steps=rec.steps,
+                    control_period=sim.control_period, wall_time_s=rec.wall)
     trace = Trace(t=rec.t, x=rec.x, y_d=scenario.reference.value(rec.t), u=rec.u,
                   kc=scenario.constraints.kc_series(rec.t), qpos=rec.qpos,
                   internals=rec.internals, meta=meta)

@@ -59,6 +59,7 @@ def resolved_tables(scenario: Scenario) -> dict[str, Any]:
         "name": scenario.name,
         "description": scenario.description,
         "plant": plant,
+        "model": _init_fields(scenario.model),
         "reference": _init_fields(scenario.reference),
         "initial": {"x0": list(scenario.x0)},
         "constraints": _init_fields(scenario.constraints),
