@@ -37,8 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulation and fractional-order adaptive control of a single-link "
         "flexible manipulator on MuJoCo.",
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
+                        help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                help="slfm COMMAND --help for its options")
     for name in SUBCOMMAND_MODULES:
         importlib.import_module(name).add_subcommand(sub)
     return parser

@@ -17,7 +17,8 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("scenario", help="print a scenario with every default resolved",
                        description="slfm scenario show NAME: the scenario as TOML with every "
                        "default resolved; save it, edit it and run it with --scenario FILE.toml.")
-    actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    actions = p.add_subparsers(dest="action", required=True, metavar="ACTION",
+                               help="show: print the scenario")
     show = actions.add_parser("show", help="print the fully resolved TOML",
                               description="Print the scenario as TOML, every default resolved.")
     show.add_argument("scenario", metavar="NAME", help="built-in name or PATH.toml")

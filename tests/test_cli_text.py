@@ -1,0 +1,51 @@
+"""Help text a user reads: plain text, no notes meant for the developers, defaults stated."""
+
+import argparse
+import re
+
+import pytest
+
+from slfm_mujoco.cli import build_parser
+
+INTERNAL = re.compile(r"`|\(issue|issue \d|EQUATIONS\.md|STYLE\.md|TODO|FIXME|:func:|:class:")
+"""Markup (RST backticks, roles) and internal references that a help text must not show."""
+
+
+def _subparsers(parser: argparse.ArgumentParser, prefix: str = "slfm"):
+    yield prefix, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _subparsers(sub, f"{prefix} {name}")
+
+
+COMMANDS = dict(_subparsers(build_parser()))
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_help_has_no_markup_or_internal_notes(command):
+    text = COMMANDS[command].format_help()
+    assert not INTERNAL.findall(text), f"{command} --help: {INTERNAL.findall(text)}"
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_help_states_every_default(command):
+    for action in COMMANDS[command]._actions:
+        if action.help in (None, argparse.SUPPRESS) or action.default in (None, False, []):
+            continue
+        if isinstance(action, argparse._HelpAction | argparse._VersionAction
+                      | argparse._SubParsersAction):
+            continue
+        assert "default" in action.help, f"{command} {action.option_strings}: no default"
+
+
+def test_compare_help_names_the_scenario_it_runs():
+    parser = COMMANDS["slfm compare"]
+    assert parser.get_default("scenario") == "table2-tuned"
+    assert "default table2-tuned" in " ".join(parser.format_help().split())
+
+
+def test_every_option_has_help():
+    for command, parser in COMMANDS.items():
+        for action in parser._actions:
+            assert action.help, f"{command} {action.option_strings or action.dest}: no help"
