@@ -308,7 +308,6 @@ def run_stages(todo: Iterable[Stage], out: Path, settings: dict[str, Any], jobs:
         while waiting or running:
             for stage in [s for s in waiting if all(a in results for a in s.after)]:
                 waiting.remove(stage)
-                log(f"[start] {stage.title}")
                 running[pool.submit(_run_stage, stage, out, settings, command)] = stage
             if not running:
                 raise SlfmError("stages wait on stages that never run: "
@@ -351,7 +350,7 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
         quick: Shorten every run (:data:`QUICK_OVERRIDES`), for tests.
         overrides: Extra dotted-key scenario overrides applied to every scenario.
         jobs: Worker processes (1: every stage in this process, through the same scheduler).
-        progress: One line on stderr as each stage starts and ends.
+        progress: One line on stderr as each stage ends.
 
     Returns:
         ``{"stages": {name: summary}, "wall_time_s": total, "report": path, ...}``.

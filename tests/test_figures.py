@@ -126,7 +126,7 @@ def test_missing_controller_signal_is_one_line_error():
     with pytest.raises(SlfmError, match=r"no controller signal 'Lambda' \(has: S\)"):
         F.adaptive_gain_figure(dsc)
     assert set(F.run_figures(dsc)) == {"fig04_tracking", "fig05_x2", "fig06_x3", "fig07_x4",
-                                       "fig12_u"}
+                                       "fig12_u", "transient"}
 
 
 def test_compare_figures_one_line_per_controller():

@@ -7,11 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import slfm_mujoco
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs.report import GALLERY_FILE
 from slfm_mujoco.reproduce import REPORT_FILE, SUMMARY_FILE, VIDEO_FILE, reproduce
 from slfm_mujoco.sim.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
 from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.sim.trace import METRICS_FILE
 
 SHORT = {"simulation.t_end": 0.3}
 """Overrides that make every run of a test a fraction of a second."""
@@ -68,17 +71,31 @@ def quick_run(tmp_path_factory):
     return out, code
 
 
+def _links(markdown: str) -> list[str]:
+    """Targets of the Markdown links and images of ``markdown``."""
+    return re.findall(r"\]\(([^)]+)\)", markdown)
+
+
 def test_reproduce_quick_writes_report(quick_run):
     out, code = quick_run
     assert code == 0
     report = (out / REPORT_FILE).read_text()
-    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
-    assert all((out / link).is_file() for link in links), "a report link points nowhere"
+    assert all((out / link).is_file() for link in _links(report)), "a link points nowhere"
+    # Every figure is inline, in a gallery the report links, or linked from the stopped runs.
+    reachable = set(_links(report))
+    for gallery in [link for link in _links(report) if link.endswith(GALLERY_FILE)]:
+        folder = Path(gallery).parent
+        text = (out / gallery).read_text()
+        assert all((out / folder / link).is_file() for link in _links(text))
+        reachable |= {(folder / link).as_posix() for link in _links(text)}
     pngs = {p.relative_to(out).as_posix() for p in out.rglob("*.png")}
-    assert pngs and pngs <= set(links), f"figures missing from the report: {pngs - set(links)}"
+    assert pngs and pngs <= reachable, f"figures the report does not reach: {pngs - reachable}"
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    assert len(images) <= 15, "the per-run figures belong in the galleries"
     for expected in ("table1-tuned/figures/plants.png", "open-loop/figures/plants.png",
-                     "table2-tuned/mujoco/figures/fig14_compare_error.png", "arm_frame.png"):
-        assert expected in links
+                     "table2-tuned/mujoco/figures/fig14_compare_error.png", "arm_frame.png",
+                     "table1-tuned/mujoco/figures/transient.png"):
+        assert expected in images
     # Both Table 2s, beside the paper's, on both plants.
     assert report.count("| controller | RMSE of S1 [rad] | paper RMSE") == 4
     assert "0.04194" in report and "barrier_breach" in report
@@ -87,6 +104,55 @@ def test_reproduce_quick_writes_report(quick_run):
     summary = json.loads((out / SUMMARY_FILE).read_text())
     assert all(s["ok"] for s in summary["stages"].values())
     assert not list(out.rglob("*.part")), "a temporary file was left behind"
+
+
+def test_reproduce_report_leads_with_the_summary(quick_run):
+    out, _ = quick_run
+    first_screen = (out / REPORT_FILE).read_text().splitlines()[:40]
+    assert "## Summary" in first_screen
+    assert any(line.startswith("| tracking error < 0.02 rad |") for line in first_screen)
+    assert any(line.startswith("| mujoco | proposed | ok |") for line in first_screen)
+    assert any("peak \\|u\\| [N·m]" in line for line in first_screen)
+    assert any(line.startswith("The details follow") for line in first_screen)
+
+
+def test_reproduce_report_lists_every_stopped_run_once(quick_run):
+    out, _ = quick_run
+    report = (out / REPORT_FILE).read_text()
+    stopped = {}
+    for path in out.rglob(METRICS_FILE):
+        m = json.loads(path.read_text())
+        if m["status"] != "ok":
+            stopped[path.parent.relative_to(out).as_posix()] = m
+    assert stopped, "the printed designs stop"
+    lines = report.splitlines()
+    start = lines.index("| run | status | where and why | figure |") + 2
+    rows = lines[start:lines.index("", start)]
+    assert len(rows) == len(stopped)
+    for m in stopped.values():
+        reason = m["message"].replace("|", "\\|")
+        assert any(reason in row and f"| {m['status']} |" in row for row in rows), reason
+    assert len(re.findall(r"!\[stopped\]", report)) <= 1, "stopped runs are linked, not inlined"
+
+
+def test_reproduce_report_has_no_internal_references(quick_run):
+    out, _ = quick_run
+    texts = [(out / REPORT_FILE).read_text(), *(p.read_text() for p in out.rglob(GALLERY_FILE))]
+    for text in texts:
+        assert not re.findall(r"issue \d|\(issue|EQUATIONS\.md|STYLE\.md|TODO", text)
+
+
+def test_reproduce_records_provenance(quick_run):
+    out, _ = quick_run
+    m = json.loads((out / "table1-tuned/mujoco" / METRICS_FILE).read_text())
+    prov = m["provenance"]
+    import mujoco
+
+    assert prov["mujoco"] == mujoco.__version__ and prov["numpy"] == np.__version__
+    assert prov["slfm_mujoco"] == slfm_mujoco.__version__
+    assert prov["command"].startswith("slfm reproduce --out ")
+    assert "--quick" in prov["command"] and "seeds" in prov
+    assert "| mujoco | " + mujoco.__version__ in (out / REPORT_FILE).read_text()
 
 
 def test_reproduce_quick_records_printed_failure(quick_run):

@@ -597,27 +597,24 @@ RUN_FIGURES: dict[str, tuple[Callable[[Trace], Figure], tuple[str, ...]]] = {
     "fig10_r": (compensation_figure, ("r",)),
     "fig11_v": (compensated_error_figure, ("v", "kb")),
     "fig12_u": (control_figure, ()),
+    "transient": (transient_figure, ()),
 }
-"""Figures of one run: file stem → (function, controller signals it needs)."""
+"""Figures of a completed run: file stem → (function, controller signals it needs)."""
 
 
 STOPPED_STEM = "stopped"
-TRANSIENT_STEM = "transient"
 
 
 def run_figures(trace: Trace) -> dict[str, Figure]:
     """The figures of one run.
 
     A completed run: every figure of :data:`RUN_FIGURES` that the trace has the signals
-    for, and the :func:`transient_figure`; a run the monitor stopped: the
-    :func:`stopped_figure` alone.
+    for; a run the monitor stopped: the :func:`stopped_figure` alone.
     """
     if not _healthy(trace):
         return {STOPPED_STEM: stopped_figure(trace)}
-    figs = {stem: fn(trace) for stem, (fn, needs) in RUN_FIGURES.items()
+    return {stem: fn(trace) for stem, (fn, needs) in RUN_FIGURES.items()
             if all(k in trace.internals for k in needs)}
-    figs[TRANSIENT_STEM] = transient_figure(trace)
-    return figs
 
 
 RUN_ORDER = ("proposed", "dsc", "smc", "mujoco", "integer", "fractional", "beam")

@@ -12,7 +12,7 @@ Layout:
    deflection and peak torque;
 2. the details, section by section, with a few figures inline and each run's full set of
    figures in a gallery file (``figures/gallery.md`` beside them) that the report links;
-3. every run the monitor stopped, once, with its reason and its one figure;
+3. every run that did not end ``ok``, once, with its reason and its one figure;
 4. wall times and the provenance of the whole report.
 """
 
@@ -235,13 +235,14 @@ def _stopped_runs(results: Results) -> list[tuple[str, dict, list[str]]]:
             metrics = {"closed loop": metrics}
         for run, m in metrics.items():
             if isinstance(m, dict) and m.get("status", "ok") != "ok":
-                figs = [p for p in r.get("figures", []) if f"/{run}/" in p]
+                figs = [p for p in r.get("figures", []) if f"/{run}/" in p
+                        and Path(p).stem in ("stopped", "fig04_tracking")]
                 found.append((f"{name}, {run}", m, figs))
     return found
 
 
 def _printed_section(results: Results, out: Path) -> list[str]:
-    lines = ["## 1. The printed design, and every run that was stopped", ""]
+    lines = ["## 1. The printed design, and every run that did not end ok", ""]
     t1p = _get(results, "table1-printed")
     d1 = t1p.get("diagnosis")
     d2 = next((_get(results, f"table2-printed-{p}").get("diagnosis")
@@ -259,8 +260,11 @@ def _printed_section(results: Results, out: Path) -> list[str]:
             + (f" (Table 2's c1 = {d2['c1']:g} gives z1(0) ≈ {d2['z1_0']:g} rad/s)" if d2 else "")
             + ". The tuned scenarios use the corrected design (DESIGN.md) and c1 = 15.", ""]
     stopped = _stopped_runs(results)
-    lines += ["Every run the monitor stopped, with its reason (one figure each: the states and "
-              "the torque up to the stop):", "", "| run | status | where and why | figure |",
+    lines += ["Every run that did not end `ok`, once, with its reason: the monitor stopped it "
+              "(`diverged`, `barrier_breach`; its figure shows the states and the torque up to "
+              "the stop), or it completed with a state beyond ten times its constraint "
+              "(`tracking_diverged`, a controller without a barrier; its figure is Fig. 4).",
+              "", "| run | status | where and why | figure |",
               "|---|---|---|---|"]
     for label, m, figs in stopped:
         link = ", ".join(f"[{Path(p).stem}]({p})" for p in figs) or "—"
@@ -438,8 +442,8 @@ def write_report(out: Path, results: Results, total: float, overrides: Mapping, 
     out = Path(out)
     lines = [*_header(results, total, overrides, quick, provenance),
              *summary_lines(results),
-             "The details follow: §1 the printed design and every stopped run, §2 Table 1 "
-             "tuned, §3 Table 2, §4 model vs physics, §5 the video, §6 wall times, "
+             "The details follow: §1 the printed design and every run that did not end ok, "
+             "§2 Table 1 tuned, §3 Table 2, §4 model vs physics, §5 the video, §6 wall times, "
              "§7 provenance.", "",
              *_printed_section(results, out), *_tuned_section(results, out),
              *_table2_section(results, out), *_model_section(results, out, beam_segments),
