@@ -2,6 +2,7 @@
 
 import argparse
 import re
+from pathlib import Path
 
 import pytest
 
@@ -49,3 +50,12 @@ def test_every_option_has_help():
     for command, parser in COMMANDS.items():
         for action in parser._actions:
             assert action.help, f"{command} {action.option_strings or action.dest}: no help"
+
+
+def test_docs_do_not_point_outside_the_repository():
+    root = Path(__file__).resolve().parents[1]
+    docs = [root / "README.md", root / "models" / "README.md",
+            *(root / "slfm_mujoco").rglob("*.md"), *(root / "slfm_mujoco").rglob("*.py")]
+    for path in docs:
+        found = re.findall(r"EQUATIONS\.md|STYLE\.md|shared/paper|shared/notes", path.read_text())
+        assert not found, f"{path.relative_to(root)} cites {found}"

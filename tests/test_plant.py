@@ -119,3 +119,18 @@ def test_validate_cli_exit_codes(capsys):
     assert err == ["slfm validate: error: j_l must be > 0, got 0",
                    "slfm validate: error: --set takes plant.KEY=VALUE here (e.g. plant.k_s=5), "
                    "got 'j_l'"]
+
+
+def test_mujoco_warning_leaves_no_log_file(tmp_path, monkeypatch, caplog):
+    """An unstable step is logged (slfm_mujoco.mujoco), not appended to ./MUJOCO_LOG.TXT."""
+    import logging
+
+    from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+
+    monkeypatch.chdir(tmp_path)
+    plant = MujocoPlant()
+    plant.data.qvel[:] = 1e300
+    with caplog.at_level(logging.WARNING, logger="slfm_mujoco.mujoco"):
+        plant.step(2)
+    assert plant.warnings() >= 1 and "unstable" in caplog.text
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

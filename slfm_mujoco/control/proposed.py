@@ -2,7 +2,8 @@
 
 Fractional-order command-filtered adaptive RBF backstepping with barrier Lyapunov functions.
 
-Notation as in the paper (EQUATIONS.md §3); i = 1..4 is the backstepping step:
+Notation as in the paper (its Section 3; DESIGN.md §2 derives both forms); i = 1..4 is the
+backstepping step:
 
 ==============  =========================  ==============================================
 symbol          name                       meaning

@@ -48,7 +48,13 @@ from scipy.optimize import brentq
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
-from slfm_mujoco.plant.model import DEFAULT_INTEGRATOR, INTEGRATORS, apply_params, load_spec
+from slfm_mujoco.plant.model import (
+    DEFAULT_INTEGRATOR,
+    INTEGRATORS,
+    apply_params,
+    load_spec,
+    route_mujoco_warnings,
+)
 from slfm_mujoco.plant.params import PlantParams
 
 BETA_L = (1.875104068711961, 4.694091132974175, 7.854757438237613, 10.99554073487547)
@@ -250,6 +256,7 @@ def build_beam_model(
     Raises:
         ParameterError: ``timestep`` above :func:`stable_timestep` for this N and integrator.
     """
+    route_mujoco_warnings()
     plant_params = plant_params if plant_params is not None else PlantParams()
     beam = beam if beam is not None else BeamParams.from_plant(plant_params)
     n = check_segments(segments)

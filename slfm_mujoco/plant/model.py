@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import mujoco
@@ -27,6 +28,22 @@ DEFAULT_TIMESTEP = 1e-4
 """Default physics step [s]; see models/README.md for the choice."""
 
 DEFAULT_INTEGRATOR = "rk4"
+
+MUJOCO_LOG = logging.getLogger("slfm_mujoco.mujoco")
+"""Where MuJoCo's warnings go (silent unless the application configures logging)."""
+MUJOCO_LOG.addHandler(logging.NullHandler())
+
+
+def route_mujoco_warnings() -> None:
+    """Send MuJoCo's warnings to :data:`MUJOCO_LOG` instead of ``./MUJOCO_LOG.TXT``.
+
+    MuJoCo's default handler appends every warning to ``MUJOCO_LOG.TXT`` in the current
+    directory. The package's model builders and
+    :class:`~slfm_mujoco.plant.mujoco_plant.MujocoPlant` call this, so a run leaves no such
+    file; the count of warnings stays in ``MjData.warning`` (``plant.warnings()``) and the
+    loop's monitor reports a divergence.
+    """
+    mujoco.set_mju_user_warning(MUJOCO_LOG.warning)
 
 
 def model_path(name: str = "scene.xml") -> Path:
@@ -113,6 +130,7 @@ def build_model(
     path: str | Path | None = None,
 ) -> mujoco.MjModel:
     """Compile the scene with parameters, time step [s] and integrator applied."""
+    route_mujoco_warnings()
     spec = build_spec(params, timestep, integrator, path)
     try:
         return spec.compile()

@@ -7,7 +7,12 @@ import numpy as np
 
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.coordinates import paper_to_joint
-from slfm_mujoco.plant.model import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build_model
+from slfm_mujoco.plant.model import (
+    DEFAULT_INTEGRATOR,
+    DEFAULT_TIMESTEP,
+    build_model,
+    route_mujoco_warnings,
+)
 from slfm_mujoco.plant.params import PlantParams
 
 
@@ -36,6 +41,7 @@ class MujocoPlant:
         model: mujoco.MjModel | None = None,
     ) -> None:
         self.params = params if params is not None else PlantParams()
+        route_mujoco_warnings()
         self.model = model if model is not None else build_model(self.params, timestep, integrator)
         self.data = mujoco.MjData(self.model)
         m = self.model

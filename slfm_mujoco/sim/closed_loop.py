@@ -3,7 +3,7 @@
 Closed-loop runs (:func:`simulate`), open-loop runs and ``slfm validate`` (through
 :class:`~slfm_mujoco.control.replay.ReplayController`) all go through :func:`run_loop`.
 
-Two clocks (STYLE.md): the physics step of the plant and the control period, an integer
+Two clocks: the physics step of the plant and the control period, an integer
 multiple; the torque is held between updates. Each update is monitored: a non-finite
 signal, or a state or torque beyond :data:`DIVERGENCE_LIMIT`, stops the run as
 ``diverged``; |v_i| ≥ k_bi or k_bi ≤ 0 stops it as ``barrier_breach``. The trace is kept
