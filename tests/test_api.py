@@ -15,7 +15,7 @@ from slfm_mujoco.control import controllers
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.compare import compare, table_file, write_compare
 from slfm_mujoco.sim.scenario import builtin_scenarios
-from slfm_mujoco.sim.scenario_toml import dumps, resolved_tables
+from slfm_mujoco.sim.scenario_toml import resolved_toml
 
 SHORT = {"simulation.t_end": 0.3}
 
@@ -90,7 +90,7 @@ def test_scenario_show_round_trips(name, tmp_path, capsys):
         task = original.task("mujoco")
         assert (cls(task, reloaded.controllers.get(ctrl)).gains
                 == cls(task, original.controllers.get(ctrl)).gains), ctrl
-    assert dumps(resolved_tables(reloaded)) == text
+    assert resolved_toml(reloaded) == text
 
 
 def test_scenario_show_applies_set(capsys):

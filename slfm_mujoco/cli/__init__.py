@@ -20,12 +20,14 @@ from slfm_mujoco.sim.provenance import record_command
 SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.simulate",
     "slfm_mujoco.cli.compare",
+    "slfm_mujoco.cli.montecarlo",
     "slfm_mujoco.cli.validate",
     "slfm_mujoco.cli.frequencies",
     "slfm_mujoco.cli.plot",
     "slfm_mujoco.cli.render",
     "slfm_mujoco.cli.reproduce",
     "slfm_mujoco.cli.scenarios",
+    "slfm_mujoco.cli.tune",
 )
 """Modules that each add one subcommand, in the order ``slfm --help`` lists them."""
 

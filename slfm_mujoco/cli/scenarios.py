@@ -6,7 +6,7 @@ import argparse
 
 from slfm_mujoco.cli.simulate import overrides
 from slfm_mujoco.sim.scenario import builtin_scenarios, load_scenario
-from slfm_mujoco.sim.scenario_toml import dumps, resolved_tables
+from slfm_mujoco.sim.scenario_toml import resolved_toml
 
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
@@ -38,5 +38,5 @@ def run_list(args: argparse.Namespace) -> int:
 
 def run_show(args: argparse.Namespace) -> int:
     """Print the resolved TOML."""
-    print(dumps(resolved_tables(load_scenario(args.scenario, overrides(args)))), end="")
+    print(resolved_toml(load_scenario(args.scenario, overrides(args))), end="")
     return 0
