@@ -110,3 +110,32 @@ def test_scenario_file_without_name_is_named_after_itself(tmp_path):
     path.write_text('extends = "table1-tuned"\n[plant]\nk_s = 6.0\n')
     s = load_scenario(path)
     assert s.name == "my-study" and s.plant.k_s == 6.0
+
+
+def test_entry_points_register_controllers_and_plants(monkeypatch):
+    """A package's entry points join the registries; a broken one warns, the rest load."""
+    from importlib.metadata import EntryPoint
+
+    import slfm_mujoco.control as control
+    import slfm_mujoco.sim.plants as plants
+
+    groups = {
+        control.ENTRY_POINT_GROUP: [
+            EntryPoint("pd", "example_pd:PdController", control.ENTRY_POINT_GROUP),
+            EntryPoint("broken", "example_pd:Nope", control.ENTRY_POINT_GROUP)],
+        plants.ENTRY_POINT_GROUP: [
+            EntryPoint("integer2", "slfm_mujoco.sim.plants:_integer", plants.ENTRY_POINT_GROUP)],
+    }
+    for module in (control, plants):
+        monkeypatch.setattr(module, "entry_points", lambda group: groups[group])
+        monkeypatch.setattr(module, "_loaded_entry_points", False)
+    monkeypatch.setattr(control, "CONTROLLERS", dict(control.CONTROLLERS))
+    monkeypatch.setattr(plants, "PLANTS", dict(plants.PLANTS))
+    with pytest.warns(UserWarning, match="controller entry point 'broken'"):
+        registry = control.controllers()
+    assert registry["pd"].__name__ == "PdController" and "broken" not in registry
+    assert "integer2" in plants.plants()
+    s = load_scenario("table1-tuned", SHORT)
+    a = simulate(s, "integer2", "pd").trace
+    b = simulate(s, "integer", "pd").trace
+    np.testing.assert_array_equal(a.x, b.x)

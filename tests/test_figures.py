@@ -282,3 +282,39 @@ def test_beam_frequency_figure_structure():
     labels = [line.get_label() for line in ax_e.get_lines()]
     assert labels == ["mode 1", "mode 2", "slope −2"]
     np.testing.assert_allclose(ax_e.get_lines()[0].get_ydata(), errors[:, 0])
+
+
+def test_plot_overlays_two_runs_of_one_controller_labelled_by_the_gain(tmp_path, capsys):
+    for name, c1 in (("a", 15.0), ("b", 30.0)):
+        tr = synthetic_trace(phase=c1)
+        tr.meta["scenario_tables"] = {"proposed": {"c": [c1, 60.0]}, "plant": {"k_s": 7.8}}
+        tr.save(tmp_path / name)
+    out = tmp_path / "overlay"
+    assert main(["plot", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out),
+                 "--dpi", "30"]) == 0
+    assert "wrote 3 file(s)" in capsys.readouterr().out
+    loaded = {n: Trace.load(tmp_path / n) for n in ("a", "b")}
+    assert F.run_labels(loaded) == {"a": "proposed.c=[15.0, 60.0]",
+                                    "b": "proposed.c=[30.0, 60.0]"}
+    fig = F.compare_error_figure({F.run_labels(loaded)[n]: tr for n, tr in loaded.items()})
+    labels = line_labels(fig.axes[0])
+    assert [label.split(" (")[0] for label in labels] == ["proposed.c=[15.0, 60.0]",
+                                                          "proposed.c=[30.0, 60.0]"]
+    assert main(["plot", str(tmp_path / "a"), str(tmp_path / "a")]) == 0  # same run twice
+
+
+def test_stopped_run_gets_one_figure_that_names_the_reason():
+    tr = synthetic_trace(n=3, duration=0.002)
+    tr.meta.update(status="barrier_breach", message="|v2| = 80.61 reached k_b2 at t = 0 s")
+    figs = F.run_figures(tr)
+    assert list(figs) == ["stopped"]
+    texts = " ".join(t.get_text() for ax in figs["stopped"].axes for t in ax.texts)
+    assert "barrier_breach: |v2| = 80.61" in texts
+
+
+def test_transient_figure_shows_the_first_0_3_s(trace):
+    fig = F.transient_figure(synthetic_trace(n=2001, duration=20.0))
+    t_max = max(line.get_xdata().max() for line in fig.axes[0].get_lines())
+    assert 0.29 <= t_max <= 0.3 + 1e-9
+    assert [ax.get_ylabel() for ax in fig.axes] == ["tip angle [rad]", "S1 [rad]",
+                                                    "deflection x3 [rad]", "u [N·m]"]
