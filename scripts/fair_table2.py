@@ -68,8 +68,8 @@ def main() -> None:
                "gains": res.best["gains"]}
         for plant in ("mujoco", "fractional"):
             m = simulate(tuned, plant, name).metrics
-            row[plant] = {k: m[k] for k in ("status", "rmse", "max_abs_error_after_2s",
-                                            "max_abs_tip_deflection_after_2s", "peak_torque",
+            row[plant] = {k: m[k] for k in ("status", "rmse", "max_abs_error_after_settle",
+                                            "max_abs_tip_deflection_after_settle", "peak_torque",
                                             "constraints_satisfied")}
         study = Study(scenario=str(path), samples=args.heldout, seed=args.heldout_seed,
                       vary=HELDOUT_VARY, controller=name, plant="mujoco")

@@ -66,3 +66,13 @@ def test_cli_settle(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("slfm simulate: error: simulation.settle (--settle) must be in")
     assert err.count("\n") == 1
+
+
+def test_metric_consumers_read_keys_that_exist():
+    """samples.csv and the study figures name metrics that compute_metrics writes."""
+    from slfm_mujoco.outputs.study import HISTOGRAM_METRICS
+    from slfm_mujoco.sim.montecarlo import METRIC_COLUMNS
+
+    keys = set(compute_metrics(ramp_trace()))
+    assert {c for c in METRIC_COLUMNS if not c.startswith("constraint_ratio_")} <= keys
+    assert {k for k, _ in HISTOGRAM_METRICS} <= keys

@@ -174,3 +174,32 @@ def test_reproduce_bad_override_is_one_line(tmp_path):
                        match=r"^unknown key simulation.nope; known in \[simulation\]: t_end, "):
         reproduce(tmp_path / "x", overrides={"simulation.nope": 1}, progress=False)
     assert not (Path(tmp_path / "x") / REPORT_FILE).exists()
+
+
+def _write_stage(out, overrides, name):
+    """A stage for the scheduler tests: writes OUT/NAME, returns what it found before."""
+    found = sorted(p.name for p in Path(out).iterdir())
+    (Path(out) / name).write_text(str(overrides))
+    if name == "boom":
+        raise RuntimeError("this stage fails")
+    return {"found": found}
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_one_scheduler_for_any_jobs(tmp_path, jobs):
+    from slfm_mujoco.reproduce import Stage, run_stages
+
+    todo = [Stage("a", "a", _write_stage, ("a",)),
+            Stage("b", "b", _write_stage, ("b",), after=("a",)),
+            Stage("boom", "boom", _write_stage, ("boom",)),
+            Stage("c", "c", _write_stage, ("c",), after=("b", "boom"))]
+    lines = []
+    results = run_stages(todo, tmp_path, {"k": 1}, jobs, lines.append)
+    assert set(results) == {"a", "b", "boom", "c"} and len(lines) == 4
+    assert "a" in results["b"]["found"] and {"a", "b", "boom"} <= set(results["c"]["found"])
+    assert not results["boom"]["ok"] and results["boom"]["error"] == "RuntimeError: this " \
+        "stage fails"
+    assert all(results[n]["ok"] for n in "abc")
+    with pytest.raises(SlfmError, match="stages wait on stages that never run: x"):
+        run_stages([Stage("x", "x", _write_stage, ("x",), after=("nope",))], tmp_path, {},
+                   jobs, lines.append)

@@ -3,7 +3,7 @@
 ==============================  ===========================================================
 function                        shows
 ==============================  ===========================================================
-:func:`histogram_figure`        RMSE, peak torque and max |S1| after 2 s over the samples
+:func:`histogram_figure`        RMSE, peak torque and max |S1| after settling over the samples
 :func:`metric_vs_key_figure`    RMSE against each varied key, held/broken constraints marked
 :func:`success_map_figure`      P(all constraints held) over a two-key grid
 ==============================  ===========================================================
@@ -18,7 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 HISTOGRAM_METRICS = (("rmse", "RMSE of S1 [rad]"), ("peak_torque", "peak |u| [N·m]"),
-                     ("max_abs_error_after_2s", "max |S1| after 2 s [rad]"))
+                     ("max_abs_error_after_settle", "max |S1| after settling [rad]"))
 
 
 def _column(rows: Sequence[dict[str, Any]], key: str) -> np.ndarray:
