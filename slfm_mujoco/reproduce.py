@@ -18,6 +18,9 @@ beam                 beam frequencies against N (figure, errors, orders) and tab
                      in closed loop on the 10-segment beam
 video                :func:`~slfm_mujoco.outputs.render.render_video` of the table1-tuned MuJoCo
                      run, and one frame as PNG
+rig-table1           ``slfm compare`` of ``table1-rig`` on mujoco (every controller on the
+                     rig: torque limit, sensors, delay, link damping), with the rig figures
+rig-quanser          every controller on ``quanser-rig`` (SRV02 DC motor at ±10 V, 500 Hz)
 ===================  =====================================================================
 
 Then ``OUT/report.md`` (:mod:`slfm_mujoco.outputs.report`) shows it all beside the paper's
@@ -187,6 +190,21 @@ def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
             "fps": stats.fps, "render_fps": stats.frames_per_second, "backend": stats.backend}
 
 
+def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
+    """Every registered controller on ``quanser-rig``, each with its figures."""
+    from slfm_mujoco.control import CONTROLLERS
+    from slfm_mujoco.outputs.figures import plot_run
+    from slfm_mujoco.sim.closed_loop import simulate
+
+    scenario = _scenario("quanser-rig", overrides)
+    base = out / "rig-quanser"
+    metrics = {name: _save_run(simulate(scenario, "mujoco", name), base / name)
+               for name in CONTROLLERS}
+    figs = plot_run(base)
+    return {"metrics": metrics, "figures": [_rel(p, out) for p in figs],
+            "voltage_limit": scenario.rig.voltage_limit}
+
+
 @dataclasses.dataclass(frozen=True)
 class Stage:
     """One unit of work: ``fn(out, overrides, *args) -> summary``, after ``after`` are done."""
@@ -206,8 +224,11 @@ def stages() -> list[Stage]:
                   ("table2-tuned", p, "table2-tuned")) for p in COMPARE_PLANTS]
     out += [Stage(f"table1-tuned-{p}", f"Table 1 tuned on {p}", stage_table1_tuned, (p,))
             for p in CLOSED_LOOP_PLANTS if p != "mujoco"]
+    out.append(Stage("rig-table1", "every controller on the table1-rig rig", stage_compare,
+                     ("table1-rig", "mujoco", "rig-table1")))
     out.append(Stage("video", "video of the Table 1 tuned mujoco run", stage_video,
                      after=("table1-tuned-mujoco",)))
+    out.append(Stage("rig-quanser", "every controller on the Quanser rig", stage_rig_quanser))
     out.append(Stage("open-loop", "open loop on mujoco, integer, fractional, beam",
                      stage_open_loop))
     out += [Stage(f"table2-printed-{p}", f"Table 2 printed on {p}", stage_compare,

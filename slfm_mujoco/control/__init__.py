@@ -17,6 +17,7 @@ from importlib.metadata import entry_points
 
 from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.control.dsc import DscController
+from slfm_mujoco.control.lqr import LqrController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.control.smc import SmcController
@@ -28,6 +29,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "proposed": ProposedController,
     "dsc": DscController,
     "smc": SmcController,
+    "lqr": LqrController,
 }
 """Controller classes by name (``--controller``); :func:`controllers` adds the entry points.
 :class:`ReplayController` (open loop) is not one of them, it needs a torque signal."""
@@ -71,6 +73,6 @@ def controllers() -> dict[str, type[Controller]]:
     return CONTROLLERS
 
 
-__all__ = ["CONTROLLERS", "ENTRY_POINT_GROUP", "Controller", "DscController",
+__all__ = ["CONTROLLERS", "ENTRY_POINT_GROUP", "Controller", "DscController", "LqrController",
            "ProposedController", "ReplayController", "SmcController", "Task", "controllers",
            "register_controller"]

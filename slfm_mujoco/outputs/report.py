@@ -3,7 +3,8 @@
 The writer reads the stage summaries that :func:`slfm_mujoco.reproduce.reproduce` returns
 (JSON-like dicts keyed by stage name) and the figures the stages saved; it runs nothing.
 Stage names it reads: ``table1-printed``, ``table1-tuned-PLANT``, ``table2-printed-PLANT``,
-``table2-tuned-PLANT``, ``closed-loop``, ``open-loop``, ``beam``, ``video``.
+``table2-tuned-PLANT``, ``closed-loop``, ``open-loop``, ``beam``, ``rig-table1``,
+``rig-quanser``, ``video``.
 
 Layout:
 
@@ -387,6 +388,48 @@ def _model_section(results: Results, out: Path, beam_segments: int) -> list[str]
     return lines
 
 
+def _rig_rows(label: str, metrics: Mapping[str, dict]) -> list[str]:
+    return [f"| {label}, {ctrl} | {m['status']} | {_f(m['rmse'])} | "
+            f"{_f(m.get('max_abs_error_after_settle'))} | "
+            f"{_f(m.get('max_abs_tip_deflection_after_settle'))} | "
+            f"{'held' if m['constraints_satisfied'] else 'violated'} | "
+            f"{_f(m['saturation_fraction'], 3)} | {_f(m['peak_applied_torque'], 3)} | "
+            f"{_f(m['rms_applied_torque'], 3)} | {_f(m['total_variation_u'], 4)} |"
+            for ctrl, m in metrics.items()]
+
+
+def _rig_section(results: Results, out: Path) -> list[str]:
+    """The controllers on ``table1-rig`` and ``quanser-rig`` beside the ideal rig."""
+    t1, quanser = _get(results, "rig-table1"), _get(results, "rig-quanser")
+    ideal = _get(results, "table1-tuned-mujoco")
+    after = _after(next(iter(ideal["metrics"].values()))) if ideal.get("ok") else "after 2 s"
+    lines = ["### The rig: saturation, sensors, delay, link damping", "",
+             "`table1-rig`: Table 1's plant with a 5 N·m torque limit, the SRV02 encoder "
+             "(4096 counts), a noisy 16-bit strain gauge, velocities from Quanser's "
+             "high-pass filter, 1 kHz with one sample of delay, link damping ζ = 0.034. "
+             "`quanser-rig`: the Quanser SRV02 + Rotary Flexible Link, its DC motor at ±10 V "
+             "(torque C1·V − C2·θ̇ applied by MuJoCo), 500 Hz. The controllers see only "
+             "the measurements; errors and constraints are of the true state "
+             "(DESIGN.md, \"The rig\"). TV(u) is the total variation of the commanded "
+             "torque per second (chatter).", "",
+             f"| run | status | RMSE [rad] | max \\|S1\\| {after} (< {TRACKING_CLAIM}) | "
+             f"max \\|x3\\| {after} (< {DEFLECTION_CLAIM}) | constraints | saturated | "
+             "peak applied u [N·m] | RMS applied u [N·m] | TV(u) [N·m/s] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    if ideal.get("ok"):
+        lines += _rig_rows("table1-tuned, ideal rig", ideal["metrics"])
+    for label, r in (("table1-rig", t1), ("quanser-rig", quanser)):
+        if r.get("ok"):
+            lines += _rig_rows(label, r["metrics"])
+        else:
+            lines.append(f"| {label} | stage failed: {_cell(r.get('error'))} |||||||||")
+    lines.append("")
+    for label, r in (("table1-rig on mujoco", t1), ("quanser-rig", quanser)):
+        lines += _gallery_link(out, [p for p in r.get("figures", []) if "/stopped" not in p],
+                               f"figures, {label}")
+    return lines
+
+
 def _video_section(results: Results) -> list[str]:
     lines = ["## 5. Video", ""]
     v = _get(results, "video")
@@ -447,6 +490,7 @@ def write_report(out: Path, results: Results, total: float, overrides: Mapping, 
              "§7 provenance.", "",
              *_printed_section(results, out), *_tuned_section(results, out),
              *_table2_section(results, out), *_model_section(results, out, beam_segments),
+             *_rig_section(results, out),
              *_video_section(results), *_times_section(results, total, jobs),
              *_provenance_section(provenance, overrides)]
     path = out / REPORT_FILE

@@ -45,9 +45,15 @@ def compute_metrics(trace: Trace, settle: float = SETTLE_TIME) -> dict:
     ``rmse`` and ``max_abs_error`` are of S1 = y − y_d over every sample; the
     ``*_after_settle`` ones over t ≥ ``settle`` [s] (None if the run stopped before), the
     window recorded as ``settle_time``. ``constraint_ratio`` is max_t |x_i|/k_ci(t) for
-    i = 1..4; ``constraints_satisfied`` means every ratio is below 1 and the run finished.
-    ``peak_torque`` is max |u| [N·m], ``max_abs_tip_deflection`` max |x3| [rad].
-    ``status`` is one of :data:`STATUSES`.
+    i = 1..4 of the true state; ``constraints_satisfied`` means every ratio is below 1 and
+    the run finished. ``peak_torque`` is max |u| [N·m] of the commanded torque,
+    ``max_abs_tip_deflection`` max |x3| [rad]. ``status`` is one of :data:`STATUSES`. Rig
+    metrics: ``saturation_fraction``, the fraction of updates whose actuator input is beyond
+    its limit (``meta["control_limit"]``; 0 for the ideal actuator); ``rms_applied_torque``
+    and ``peak_applied_torque`` [N·m] of the applied torque (the commanded one without rig
+    signals); ``total_variation_u``, Σ|u_{k+1} − u_k| of the commanded torque per second of
+    run [N·m/s], the chatter; ``peak_actuator_input``, max |input| the actuator takes after
+    its clamp (torque [N·m], or voltage [V] for a ``dc_motor``).
     """
     e = trace.error
     late = trace.t >= settle - 1e-12
@@ -57,6 +63,11 @@ def compute_metrics(trace: Trace, settle: float = SETTLE_TIME) -> dict:
     why = _tracking_divergence(trace) if status == "ok" else None
     if why is not None:
         status, message = "tracking_diverged", why
+    applied = trace.rig.get("u_applied", trace.u)
+    limit = meta.get("control_limit")
+    control = trace.rig.get("control", trace.u)
+    saturated = np.abs(control) > limit if limit is not None else np.zeros(len(trace), bool)
+    duration = float(trace.t[-1] - trace.t[0]) if len(trace) > 1 else 0.0
     return {
         "status": status,
         "message": message,
@@ -70,6 +81,13 @@ def compute_metrics(trace: Trace, settle: float = SETTLE_TIME) -> dict:
         "constraints_satisfied": bool(status == "ok" and np.all(ratio < 1.0)),
         "constraint_ratio": [float(r) for r in ratio],
         "peak_torque": _max_or_none(np.abs(trace.u)),
+        "peak_applied_torque": _max_or_none(np.abs(applied)),
+        "rms_applied_torque": float(np.sqrt(np.mean(applied**2))) if len(trace) else None,
+        "saturation_fraction": float(np.mean(saturated)) if len(trace) else None,
+        "peak_actuator_input": _max_or_none(np.minimum(np.abs(control), limit)
+                                            if limit is not None else np.abs(control)),
+        "total_variation_u": (float(np.sum(np.abs(np.diff(trace.u)))) / duration
+                              if duration > 0 else None),
         "steps": int(meta.get("steps", len(trace))),
         "dt": meta.get("dt"),
         "control_period": meta.get("control_period"),
