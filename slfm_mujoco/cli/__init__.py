@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.frequencies",
     "slfm_mujoco.cli.plot",
     "slfm_mujoco.cli.render",
+    "slfm_mujoco.cli.linearize",
     "slfm_mujoco.cli.reproduce",
     "slfm_mujoco.cli.scenarios",
     "slfm_mujoco.cli.tune",

@@ -4,7 +4,7 @@ The writer reads the stage summaries that :func:`slfm_mujoco.reproduce.reproduce
 (JSON-like dicts keyed by stage name) and the figures the stages saved; it runs nothing.
 Stage names it reads: ``table1-printed``, ``table1-tuned-PLANT``, ``table2-printed-PLANT``,
 ``table2-tuned-PLANT``, ``closed-loop``, ``open-loop``, ``beam``, ``rig-table1``,
-``rig-quanser``, ``video``.
+``rig-quanser``, ``video``, ``video-NAME``.
 
 Layout:
 
@@ -431,14 +431,28 @@ def _rig_section(results: Results, out: Path) -> list[str]:
 
 
 def _video_section(results: Results) -> list[str]:
-    lines = ["## 5. Video", ""]
+    """The arm video and the comparison videos (``video-NAME``), one frame each inline."""
+    lines = ["## 5. Videos", ""]
     v = _get(results, "video")
-    if not v.get("ok"):
-        return [*lines, f"stage failed: {v.get('error')}", ""]
-    return [*lines, f"[{v['video']}]({v['video']}): table1-tuned on MuJoCo, {v['frames']} "
-            f"frames, {v['width']}×{v['height']} at {v['fps']:g} fps (rendered at "
-            f"{v['render_fps']:.1f} frames/s with {v['backend']}). Frame at "
-            f"t = {v['frame_time']:.2f} s:", "", _image(v["frame"]), ""]
+    if v.get("ok"):
+        lines += [f"[{v['video']}]({v['video']}): table1-tuned on MuJoCo, {v['frames']} "
+                  f"frames, {v['width']}×{v['height']} at {v['fps']:g} fps (rendered at "
+                  f"{v['render_fps']:.1f} frames/s with {v['backend']}). Frame at "
+                  f"t = {v['frame_time']:.2f} s:", "", _image(v["frame"]), ""]
+    else:
+        lines += [f"video failed: {v.get('error')}", ""]
+    for name in [n for n in results if n.startswith("video-")]:
+        c = results[name]
+        if not c.get("ok"):
+            lines += [f"{name} failed: {c.get('error')}", ""]
+            continue
+        lines += [f"[{c['video']}]({c['video']}): {c['title']} ({', '.join(c['runs'])}), "
+                  f"one arm per run with the strip chart of y, y_d and u, "
+                  f"[{c['start']:g}, {c['end']:g}] s, {c['frames']} frames, "
+                  f"{c['width']}×{c['height']} at {c['fps']:g} fps (rendered at "
+                  f"{c['render_fps']:.1f} frames/s). Frame at t = {c['frame_time']:.2f} s:",
+                  "", _image(c["frame"]), ""]
+    return lines
 
 
 def _times_section(results: Results, total: float, jobs: int) -> list[str]:
@@ -486,8 +500,8 @@ def write_report(out: Path, results: Results, total: float, overrides: Mapping, 
     lines = [*_header(results, total, overrides, quick, provenance),
              *summary_lines(results),
              "The details follow: §1 the printed design and every run that did not end ok, "
-             "§2 Table 1 tuned, §3 Table 2, §4 model vs physics, §5 the video, §6 wall times, "
-             "§7 provenance.", "",
+             "§2 Table 1 tuned, §3 Table 2, §4 model vs physics and the rig, §5 the videos, "
+             "§6 wall times, §7 provenance.", "",
              *_printed_section(results, out), *_tuned_section(results, out),
              *_table2_section(results, out), *_model_section(results, out, beam_segments),
              *_rig_section(results, out),
