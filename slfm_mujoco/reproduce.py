@@ -357,14 +357,14 @@ def _rig_section(t1: dict, quanser: dict, ideal: dict) -> list[str]:
              "`quanser-rig`: the Quanser SRV02 + Rotary Flexible Link, its DC motor at ±10 V "
              "(torque C1·V − C2·θ̇ applied by MuJoCo), 500 Hz. The controllers see only "
              "the measurements; errors and constraints are of the true state "
-             "(DESIGN.md, \"The rig\"). TV(u) is the total variation of the commanded "
+             "(DESIGN.md §7). TV(u) is the total variation of the commanded "
              "torque per second (chatter).", "",
              "| run | status | RMSE [rad] | max \\|S1\\| after 2 s (< 0.02) | "
              "max \\|x3\\| after 2 s (< 0.045) | constraints | saturated | "
              "peak applied u [N·m] | RMS applied u [N·m] | TV(u) [N·m/s] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
-    if ideal.get("ok"):
-        lines += _rig_rows("table1-tuned, ideal rig", ideal["metrics"])
+    if ideal.get("ok"):  # that stage runs the proposed design on mujoco
+        lines += _rig_rows("table1-tuned, ideal rig", {"proposed": ideal["metrics"]["mujoco"]})
     for label, r in (("table1-rig", t1), ("quanser-rig", quanser)):
         if r.get("ok"):
             lines += _rig_rows(label, r["metrics"])
