@@ -304,3 +304,16 @@ def test_quanser_rig_keeps_the_voltage_and_torque_within_the_motor():
     np.testing.assert_allclose(tr.rig["u_applied"],
                                rig.motor_gain * volts - rig.back_emf * theta_dot, atol=1e-9)
     assert np.max(np.abs(tr.rig["control"])) > rig.voltage_limit  # the DAC clamp acts
+
+
+def test_mujoco_sensors_read_the_joint_state_the_rig_samples():
+    """The <sensor> elements apply_rig adds measure what the loop's sensors sample."""
+    plant = MujocoPlant(rig=RigParams(actuator="torque"))
+    plant.reset(np.array([0.3, -0.2, 0.05, 0.4]))
+    plant.set_torque(2.0)
+    plant.step(37)
+    mujoco.mj_forward(plant.model, plant.data)
+    read = [float(plant.data.sensor(name).data[0])
+            for name in ("theta", "alpha", "theta_dot", "alpha_dot")]
+    np.testing.assert_allclose(read, plant.joint_state, rtol=0, atol=1e-12)
+    assert float(plant.data.sensor("hub_torque").data[0]) == pytest.approx(2.0, abs=1e-12)
