@@ -28,12 +28,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
-from typing import Any
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.schema import Field, check_table
+from slfm_mujoco.schema import Field
 
 ACTUATORS = ("ideal", "torque", "dc_motor")
 """``ideal``: torque u with no limit; ``torque``: a MuJoCo motor limited to ±τ_max;
@@ -112,11 +110,6 @@ class RigParams:
     def __post_init__(self) -> None:
         for name, field in RIG_FIELDS.items():
             object.__setattr__(self, name, field.check(f"rig.{name}", getattr(self, name)))
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, Any]) -> RigParams:
-        """Build from a ``[rig]`` table, rejecting unknown keys with the list of known ones."""
-        return cls(**check_table("rig", values, RIG_FIELDS, fill_defaults=False))
 
     @property
     def exact_sensors(self) -> bool:
