@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from slfm_mujoco import __version__
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.sim.provenance import record_command
 
 SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.simulate",
@@ -26,6 +27,7 @@ SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.render",
     "slfm_mujoco.cli.linearize",
     "slfm_mujoco.cli.reproduce",
+    "slfm_mujoco.cli.scenarios",
     "slfm_mujoco.cli.tune",
 )
 """Modules that each add one subcommand, in the order ``slfm --help`` lists them."""
@@ -38,8 +40,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulation and fractional-order adaptive control of a single-link "
         "flexible manipulator on MuJoCo.",
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
+                        help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                help="slfm COMMAND --help for its options")
     for name in SUBCOMMAND_MODULES:
         importlib.import_module(name).add_subcommand(sub)
     return parser
@@ -49,6 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit code (0 ok, 1 check failed, 2 bad input)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    record_command(["slfm", *(sys.argv[1:] if argv is None else argv)])
     warnings.formatwarning = lambda message, *_, **__: f"slfm {args.command}: warning: {message}\n"
     try:
         return int(args.func(args))

@@ -1,4 +1,4 @@
-"""``slfm tune``: gain tuning with Optuna; writes a tuned scenario file and a search report."""
+"""slfm tune: gain tuning with Optuna; writes a tuned scenario file and a search report."""
 
 from __future__ import annotations
 
@@ -22,7 +22,8 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", required=True, help="built-in name or PATH.toml")
     p.add_argument("--trials", required=True, type=int, help="number of trials (the budget)")
     p.add_argument("--seed", type=int, default=0, help="TPE sampler seed (default 0)")
-    p.add_argument("--plant", choices=sorted(PLANTS), default="mujoco")
+    p.add_argument("--plant", choices=sorted(PLANTS), default="mujoco",
+                   help="plant to tune on (default mujoco)")
     p.add_argument("--param", action="append", metavar="NAME=LOW:HIGH[:log]",
                    help="search this gain (e.g. c[1]=5:50:log); if given, only these")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -34,10 +35,14 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vary", action="append", metavar="KEY=DIST",
                    help="what the robust set varies (default plant.k_s, plant.j_l, "
                         "plant.b_eq = uniform(0.9, 1.1)); as for slfm montecarlo")
-    p.add_argument("--robust-seed", type=int, default=1)
-    p.add_argument("--robust-stat", choices=ROBUST_STATS, default="worst")
-    p.add_argument("--workers", type=int, default=1, help="processes for the robust set")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--robust-seed", type=int, default=1,
+                   help="seed of the robust set's samples (default 1)")
+    p.add_argument("--robust-stat", choices=ROBUST_STATS, default="worst",
+                   help="objective over the robust set (default worst)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes for the robust set (default 1)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="directory to write (scenario.toml, search.json, search.png)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

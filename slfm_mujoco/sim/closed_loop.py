@@ -3,7 +3,7 @@
 Closed-loop runs (:func:`simulate`), open-loop runs and ``slfm validate`` (through
 :class:`~slfm_mujoco.control.replay.ReplayController`) all go through :func:`run_loop`.
 
-Two clocks (STYLE.md): the physics step of the plant and the control period, an integer
+Two clocks: the physics step of the plant and the control period, an integer
 multiple; the torque is held between updates. Between controller and physics sits the
 scenario's rig (``[rig]``, :mod:`slfm_mujoco.plant.rig`): the controller sees only the
 sensors' sampled measurements (:mod:`slfm_mujoco.plant.sensors`), its torque reaches the
@@ -23,7 +23,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control import Controller, controllers
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.rig import RigParams
@@ -82,11 +82,22 @@ class LoopRecord:
     rig: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
 
-def make_controller(name: str, scenario: Scenario, plant: str = "mujoco", **options):
-    """Build the controller ``name`` (``proposed``, ``dsc``, ``smc``) for ``scenario``."""
-    if name not in CONTROLLERS:
-        raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
-    return CONTROLLERS[name](scenario.task(plant), scenario.controllers.get(name), **options)
+def make_controller(name: str | Controller, scenario: Scenario, plant: str = "mujoco",
+                    **options) -> Controller:
+    """The registered controller ``name`` built for ``scenario`` on ``plant``.
+
+    ``name`` may also be a :class:`Controller` instance (built by the caller, e.g. from
+    ``scenario.task(plant)``), which is used as it is.
+    """
+    if isinstance(name, Controller):
+        if options:
+            raise SlfmError(f"options {', '.join(options)} apply to a controller name, not to "
+                            "an instance")
+        return name
+    registry = controllers()
+    if name not in registry:
+        raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(registry)}")
+    return registry[name](scenario.task(plant), scenario.controllers.get(name), **options)
 
 
 def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **fields) -> dict:
@@ -239,26 +250,28 @@ def scenario_disturbance(scenario: Scenario, n: int) -> np.ndarray | None:
 def simulate(
     scenario: Scenario,
     plant: str = "mujoco",
-    controller: str = "proposed",
+    controller: str | Controller = "proposed",
     segments: int | None = None,
     progress: bool = False,
     **controller_options,
 ) -> RunResult:
-    """Run ``controller`` on ``plant`` for ``scenario``; return trace and metrics."""
+    """Run ``controller`` (a registered name or an instance) on ``plant``; trace and metrics."""
     sim = scenario.simulation
     ctrl = make_controller(controller, scenario, plant, **controller_options)
+    controller = ctrl.name
     body = make_plant(plant, scenario, segments)
     n = sim.n_control
     rec = run_loop(body, ctrl, np.asarray(scenario.x0, dtype=float), n, sim.control_period,
                    scenario_disturbance(scenario, n),
                    f"simulate {controller} on {plant}" if progress else None, scenario.rig)
     meta = run_meta(scenario, plant, body, segments, controller=controller,
-                    form=getattr(ctrl.gains, "form", None), q=scenario.q, status=rec.status,
-                    message=rec.message, steps=rec.steps, control_period=sim.control_period,
-                    wall_time_s=rec.wall, rig=dataclasses.asdict(scenario.rig),
+                    form=getattr(getattr(ctrl, "gains", None), "form", None), q=scenario.q,
+                    status=rec.status, message=rec.message, steps=rec.steps,
+                    control_period=sim.control_period, wall_time_s=rec.wall,
+                    rig=dataclasses.asdict(scenario.rig),
                     control_limit=None if scenario.rig.actuator == "ideal"
                     else scenario.rig.control_limit)
     trace = Trace(t=rec.t, x=rec.x, y_d=scenario.reference.value(rec.t), u=rec.u,
                   kc=scenario.constraints.kc_series(rec.t), qpos=rec.qpos,
                   internals=rec.internals, rig=rec.rig, meta=meta)
-    return RunResult(trace, compute_metrics(trace))
+    return RunResult(trace, compute_metrics(trace, sim.settle_time))

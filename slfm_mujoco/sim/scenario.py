@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control import CONTROLLERS, controllers
 from slfm_mujoco.control.base import PLANT_ORDER_WORD, Task, parse_gains
 from slfm_mujoco.control.reference import Constraints, Reference
 from slfm_mujoco.errors import ParameterError, SlfmError
@@ -58,6 +58,7 @@ from slfm_mujoco.schema import (
     unknown_key,
     unknown_name,
 )
+from slfm_mujoco.sim.metrics import SETTLE_TIME
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -89,9 +90,14 @@ class Simulation:
     """Largest memory the run's arrays may need [GiB]; a longer run is refused."""
     step_budget: int = 100_000_000
     """Largest number of physics steps (t_end/dt) of a run; a longer run is refused."""
+    settle: float | None = None
+    """Start of the settled window of the ``*_after_settle`` metrics [s]; None: 2 s, or
+    half the run when the run is 4 s or shorter (so the window always holds samples)."""
 
     def __post_init__(self) -> None:
         for name, field in SIMULATION_FIELDS.items():
+            if getattr(self, name) is None and field.default is None:
+                continue  # optional (settle)
             object.__setattr__(self, name, field.check(f"simulation.{name}",
                                                        getattr(self, name)))
         ratio = self.control_period / self.dt
@@ -105,6 +111,18 @@ class Simulation:
                                  f"control period ({fmt(self.control_period)} s)")
         check_budget(self.t_end, self.dt, self.control_period, self.method,
                      self.memory_budget_gib, self.step_budget)
+        last = (self.n_control - 1) * self.control_period
+        if self.settle is not None and not 0 <= self.settle <= last:
+            raise ParameterError(f"simulation.settle (--settle) must be in [0, {last:g}] s "
+                                 f"to leave samples in a {fmt(self.t_end)} s run, got "
+                                 f"{fmt(self.settle)}")
+
+    @property
+    def settle_time(self) -> float:
+        """The settled window's start [s]: ``settle``, or its default."""
+        if self.settle is not None:
+            return float(self.settle)
+        return SETTLE_TIME if self.t_end > 2 * SETTLE_TIME else 0.5 * self.t_end
 
     @property
     def substeps(self) -> int:
@@ -166,6 +184,8 @@ SIMULATION_FIELDS: dict[str, Field] = {
                                doc="largest memory of a run's arrays [GiB]"),
     "step_budget": Field(int, 100_000_000, range=(1, 1e15),
                          doc="largest number of physics steps of a run"),
+    "settle": Field(float, None, range=(0.0, math.inf),
+                    doc="start of the settled window of the after-settling metrics [s]"),
 }
 """``[simulation]``. dt ≤ 0.1 s and control_period ≤ 1 s: the link's first mode is about
 27 rad/s (Table 1), so slower clocks cannot resolve the plant they control."""
@@ -387,6 +407,8 @@ def _read_toml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
             from None
     except OSError as exc:
         raise SlfmError(f"cannot read scenario {str(path)!r}: {exc.strerror}") from None
+    # A file without a name is called after itself, not after the scenario it extends.
+    data.setdefault("name", path.stem)
     if "extends" not in data:
         return data
     base = _read_toml(_locate(data.pop("extends"), path.parent), (*chain, real))
@@ -441,6 +463,7 @@ def _with_model(data: dict[str, Any]) -> dict[str, Any]:
 def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
                   ) -> Scenario:
     """Read a built-in scenario by name or a TOML file, apply dotted-key overrides, validate."""
+    controllers()  # the entry-point controllers' tables are known from here on
     data = _with_model(_read_toml(_locate(name_or_path, None)))
     for key, value in (overrides or {}).items():
         if not isinstance(key, str) or not key:
