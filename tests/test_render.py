@@ -1,5 +1,7 @@
 """Offscreen videos by structure: frame shape, not blank, motion, file frame count and size."""
 
+import os
+
 import imageio.v2 as imageio
 import numpy as np
 import pytest
@@ -431,3 +433,17 @@ def test_comparison_of_a_lumped_and_a_beam_run_draws_both():
     frames = R.render_frames([lumped, beam], [0.5], width=W, height=H)
     assert frames.shape == (1, H, W, 3) and frames[0].std() > 10.0
     assert R.default_labels([lumped, beam]) == ["proposed mujoco", "dsc beam 3"]
+
+
+def test_a_failed_backend_leaves_pyopengl_platform_as_it_was(monkeypatch):
+    def failing(name):
+        os.environ["PYOPENGL_PLATFORM"] = name.rsplit(".", 1)[-1]  # as mujoco.egl does
+        raise ImportError(f"no {name}")
+
+    monkeypatch.setattr(R, "_chosen_backend", None)
+    monkeypatch.setattr(R, "_backend_order", lambda: ("egl", "osmesa"))
+    monkeypatch.setattr(R.importlib, "import_module", failing)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    with pytest.raises(SlfmError, match=r"egl: no mujoco.egl; osmesa: no mujoco.osmesa"):
+        R.create_gl_context(W, H)
+    assert "PYOPENGL_PLATFORM" not in os.environ

@@ -4,9 +4,11 @@ Reads only a :class:`~slfm_mujoco.sim.trace.Trace`: the model is rebuilt from it
 (plant and parameters) and posed from its ``qpos``; nothing is simulated again. Frames are
 sampled at the video's frame rate (qpos interpolated in time) so playback is real time.
 
-The OpenGL backend is chosen when the first frame is drawn, and the environment is never
-changed: if the user set ``MUJOCO_GL`` to ``egl``, ``osmesa`` or ``glfw`` only that one is
-tried; otherwise ``egl``, then ``osmesa``, then ``glfw``.
+The OpenGL backend is chosen when the first frame is drawn, and ``MUJOCO_GL`` is never set:
+if the user set it to ``egl``, ``osmesa`` or ``glfw`` only that one is tried; otherwise
+``egl`` (headless, no display needed), then ``osmesa``, then ``glfw``. ``mujoco.egl`` and
+``mujoco.osmesa`` set ``PYOPENGL_PLATFORM`` when they load; a backend that fails has it
+restored, so that the next one can load.
 """
 
 from __future__ import annotations
@@ -69,6 +71,7 @@ def create_gl_context(width: int, height: int):
     global _chosen_backend
     errors = []
     for name in _backend_order():
+        platform = os.environ.get("PYOPENGL_PLATFORM")
         try:
             module = importlib.import_module(f"mujoco.{name}")
             ctx = module.GLContext(width, height)
@@ -76,6 +79,8 @@ def create_gl_context(width: int, height: int):
         except Exception as exc:  # each backend fails in its own way (ImportError, RuntimeError)
             first = " ".join(str(exc).split())[:120] or type(exc).__name__
             errors.append(f"{name}: {first}")
+            if platform is None:
+                os.environ.pop("PYOPENGL_PLATFORM", None)
             continue
         _chosen_backend = name
         return name, ctx
