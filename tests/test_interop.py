@@ -218,7 +218,7 @@ def test_controller_policy_through_the_env_reproduces_simulate(plant, name):
     ({"measurement_noise": [1, 2]}, "measurement_noise must be 1 or 4 numbers >= 0"),
     ({"render_mode": "human"}, "render_mode must be None or 'rgb_array'"),
     ({"plant": "rubber"}, "unknown plant 'rubber'"),
-    ({"rig": {"colour": 1}}, "unknown scenario table 'rig'"),  # until [rig] exists
+    ({"rig": {"colour": 1}}, "unknown key rig.colour; known in [rig]"),
     ({"overrides": {"plant.kk": 1}}, "unknown key plant.kk"),
 ])
 def test_bad_environment_options_are_one_line_errors(options, message):

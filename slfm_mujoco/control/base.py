@@ -85,7 +85,7 @@ class SearchDim:
 
 
 class Controller(abc.ABC):
-    """Base class: ``reset(t0, x0)``, ``update(t, x) -> u``, ``signals``, ``barrier()``.
+    """Base class: ``reset``, ``update -> u``, ``applied``, ``signals``, ``barrier()``.
 
     ``search_space`` is what ``slfm tune`` searches by default (:class:`SearchDim`).
     """
@@ -110,6 +110,16 @@ class Controller(abc.ABC):
     @abc.abstractmethod
     def update(self, t: float, x: np.ndarray) -> float:
         """Torque u(t) [N·m] for the measured x(t); advance internal states one period."""
+
+    def applied(self, u_applied: float, u_asked: float) -> None:  # noqa: B027 - optional
+        """Hear what the actuator does with a command, after each update (default: ignored).
+
+        Args:
+            u_applied: Torque the actuator applies now [N·m] (after limits, back-EMF).
+            u_asked: The torque the command now applied asked for [N·m]: the last update's
+                u, or with a computation delay the one before. u_applied − u_asked is the
+                actuator's error alone (saturation, back-EMF misestimate), not the delay.
+        """
 
     def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(k_b, v) of the last update for barrier monitoring, or None without a barrier."""
