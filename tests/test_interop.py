@@ -192,24 +192,58 @@ def test_reward_is_the_documented_tracking_and_torque_cost():
     assert reward == pytest.approx(-env.control_period * (e**2 + 0.3 * 0.25), rel=1e-12)
 
 
+def policy_episode(env, ctrl):
+    """Run ``ctrl`` as the policy (action = its torque / τ_max) for the whole episode."""
+    obs, info = env.reset(seed=0)
+    ctrl.reset(0.0, obs[:4])
+    xs, us = [info["x"]], []
+    for _ in range(env.n_steps - 1):
+        u = ctrl.update(env.time, obs[:4])
+        obs, _, terminated, truncated, info = env.step([u / env.torque_limit])
+        ctrl.applied(info["u_applied"], info["u_asked"])
+        assert not terminated
+        xs.append(info["x"])
+        us.append(u)
+    return np.array(xs).T, np.array(us)
+
+
 @pytest.mark.parametrize("plant", ["mujoco", "fractional"])
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_controller_policy_through_the_env_reproduces_simulate(plant, name):
     env = G.SlfmEnv("table1-tuned", plant, overrides=SHORT, torque_limit=1000.0)
     reference = simulate(env.scenario, plant, name).trace
-    ctrl = make_controller(name, env.scenario, plant)
-    obs, _ = env.reset(seed=0)
-    ctrl.reset(0.0, obs[:4])
-    xs, us = [obs[:4]], []
-    for _ in range(env.n_steps - 1):
-        u = ctrl.update(env.time, obs[:4])
-        obs, _, terminated, truncated, info = env.step([u / env.torque_limit])
-        assert not terminated
-        xs.append(obs[:4])
-        us.append(info["u"])
-    assert reference.meta["status"] == "ok" and len(reference.t) == len(xs)
-    np.testing.assert_allclose(np.array(xs).T, reference.x, rtol=0, atol=1e-9)
+    xs, us = policy_episode(env, make_controller(name, env.scenario, plant))
+    assert reference.meta["status"] == "ok" and reference.x.shape == xs.shape
+    np.testing.assert_allclose(xs, reference.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(us, reference.u[:-1], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_controller_policy_on_a_rig_reproduces_simulate(name):
+    # table1-rig without its gauge noise (whose seed the environment's seed replaces): the
+    # 5 N·m actuator, encoder, gauge quantum, HPF rates, 1-sample delay and link damping.
+    env = G.SlfmEnv("table1-rig", rig={"gauge_noise": 0.0}, overrides=SHORT,
+                    torque_limit=1000.0)  # the actuator clamps at 5 N·m, not the policy
+    assert env.rig.actuator == "torque" and env.rig.delay == 1 and not env.rig.exact_sensors
+    reference = simulate(env.scenario, "mujoco", name).trace
+    assert reference.meta["status"] == "ok"
+    xs, us = policy_episode(env, make_controller(name, env.scenario, "mujoco"))
+    np.testing.assert_allclose(xs, reference.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(us, reference.u[:-1], rtol=0, atol=1e-9)
+
+
+def test_rig_noise_follows_the_reset_seed():
+    env = G.SlfmEnv("table1-rig", overrides={"simulation.t_end": 0.01})
+    assert env.torque_limit == env.rig.torque_limit == 5.0
+
+    def episode(seed):
+        obs = [env.reset(seed=seed)[0]]
+        obs += [env.step([0.1])[0] for _ in range(env.n_steps)]
+        return np.array(obs)
+
+    first = episode(1)
+    np.testing.assert_array_equal(first, episode(1))
+    assert np.abs(first[:, 2] - episode(2)[:, 2]).max() > 0  # the gauge's noise on x3
 
 
 @pytest.mark.parametrize("options, message", [

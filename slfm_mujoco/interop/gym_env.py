@@ -6,17 +6,18 @@ registers the id (Gymnasium ≥ 1.0 has no plugin entry points), so either
 ``gymnasium.make("slfm_mujoco.interop.gym_env:slfm_mujoco/SLFM-v0")``.
 
 One step is one control period T_c of the scenario, with the same operations in the same
-order as :func:`slfm_mujoco.sim.closed_loop.run_loop`: the torque u = a τ_max is held over
-T_c/dt physics steps, and the scenario's disturbance d(t_k) (``scenario_disturbance``) is
-applied over the period. So
+order as :func:`slfm_mujoco.sim.closed_loop.run_loop`: the torque u = a τ_max goes through
+the scenario's rig (``[rig]``: actuator input, computation delay), is held over the period's
+physics steps, the rig's sensors sample the joints, and the scenario's disturbance d(t_k)
+(``scenario_disturbance``) acts over the period. So
 a policy that returns a registered controller's torque reproduces ``slfm simulate`` of that
 controller (``tests/test_interop.py``).
 
 =============  ==================================================================
 observation    (x1, x2, x3, x4) measured [rad, rad/s, rad, rad/s], y_d [rad], ẏ_d
-               [rad/s], at t_k; the measurement is the state plus Gaussian noise of
-               standard deviations ``measurement_noise``, drawn from the generator that
-               ``reset(seed=...)`` seeds (no noise by default: the measured state is x);
+               [rad/s], at t_k; the measurement is what the rig's sensors read (the true
+               state with the ideal rig), plus Gaussian noise of standard deviations
+               ``measurement_noise`` (none by default); ``reset(seed=...)`` seeds both;
                clipped to the box ±(2 max_t k_ci + 10 σ_i), ±Σ|a_k|, ±Σ|a_k| ω_k
 action         a ∈ [−1, 1], the torque u = a τ_max [N·m] (``torque_limit`` τ_max); an
                action outside is clipped
@@ -32,12 +33,15 @@ render         ``render_mode="rgb_array"``: a frame of the video renderer
                the reference ghost at y_d
 =============  ==================================================================
 
-The ``rig`` argument holds entries of the scenario's ``[rig]`` table (as ``--set rig.K=V``);
-a scenario version without that table refuses them with its one-line error.
+The ``rig`` argument holds entries of the scenario's ``[rig]`` table (as ``--set rig.K=V``),
+for example ``rig={"actuator": "torque", "torque_limit": 5.0, "gauge_noise": 1e-4}``.
+``info`` holds the true state ``x``, ``x_measured``, the torque ``u`` asked, ``u_applied``
+(after the actuator's limit) and ``u_asked`` (what the applied command asked for).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 from collections.abc import Mapping, Sequence
@@ -49,13 +53,15 @@ from gymnasium import spaces
 
 from slfm_mujoco.checks import check_nonnegative, check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
+from slfm_mujoco.plant.sensors import Delay, Sensors
 from slfm_mujoco.sim.closed_loop import scenario_disturbance
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
 
 ENV_ID = "slfm_mujoco/SLFM-v0"
 DEFAULT_TORQUE_LIMIT = 5.0
-"""τ_max [N·m]: the continuous torque the Quanser SRV02 rig delivers (its ±10 V drive)."""
+"""τ_max [N·m] with the ideal actuator (the ``torque`` actuator's default τ_max)."""
 OBSERVATION_NAMES = ("x1", "x2", "x3", "x4", "y_d", "y_d_dot")
 OBSERVATION_MARGIN = 2.0
 """The observation box of x_i is ± this times max_t k_ci (plus the noise's NOISE_SIGMAS σ_i):
@@ -72,7 +78,9 @@ class SlfmEnv(gymnasium.Env):
         rig: Entries of the scenario's ``[rig]`` table.
         overrides: Other dotted scenario keys, as ``slfm simulate --set``.
         segments: Beam segments (``plant="beam"`` only).
-        torque_limit: τ_max [N·m], the torque of action 1.
+        torque_limit: τ_max [N·m], the torque of action 1; default: the rig's (``torque``:
+            its τ_max; ``dc_motor``: its stall torque C1 V_max), else
+            :data:`DEFAULT_TORQUE_LIMIT`.
         measurement_noise: Standard deviations (4,) of the noise on x [rad, rad/s, ...].
         error_scale: e₀ [rad] of the reward.
         torque_weight: ρ of the reward.
@@ -87,7 +95,7 @@ class SlfmEnv(gymnasium.Env):
     def __init__(self, scenario: str = "table1-tuned", plant: str = "mujoco",
                  rig: Mapping[str, Any] | None = None,
                  overrides: Mapping[str, Any] | None = None, segments: int | None = None,
-                 torque_limit: float = DEFAULT_TORQUE_LIMIT,
+                 torque_limit: float | None = None,
                  measurement_noise: Sequence[float] | float = 0.0, error_scale: float = 0.02,
                  torque_weight: float = 0.01, render_mode: str | None = None,
                  width: int = 320, height: int = 240, camera: str = "top",
@@ -103,9 +111,17 @@ class SlfmEnv(gymnasium.Env):
         self.body = make_plant(plant, self.scenario, segments)
         sim = self.scenario.simulation
         self.control_period = sim.control_period
-        self.substeps = int(round(sim.control_period / self.body.timestep))
+        self.rig = self.scenario.rig
+        ts = self.rig.sample_period(self.body.timestep, sim.control_period)
+        self.samples = int(round(sim.control_period / ts))
+        self.substeps = int(round(ts / self.body.timestep))
+        self._sample_period = ts
         self.n_steps = sim.n_control
         self._disturbance = scenario_disturbance(self.scenario, self.n_steps)
+        if torque_limit is None:
+            torque_limit = {"torque": self.rig.torque_limit,
+                            "dc_motor": self.rig.motor_gain * self.rig.voltage_limit}.get(
+                                self.rig.actuator, DEFAULT_TORQUE_LIMIT)
         self.torque_limit = check_positive("torque_limit", torque_limit)
         noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (4,)).copy() \
             if np.ndim(measurement_noise) in (0, 1) and np.size(measurement_noise) in (1, 4) \
@@ -134,6 +150,9 @@ class SlfmEnv(gymnasium.Env):
         self._k = 0
         self._diverged = False
         self._x = np.asarray(self.scenario.x0, dtype=float)
+        self._x_m = self._x.copy()
+        self._sensors = Sensors(self.rig, ts)
+        self._delay = Delay(self.rig.delay, np.zeros(2))
 
     @property
     def time(self) -> float:
@@ -147,19 +166,26 @@ class SlfmEnv(gymnasium.Env):
 
     def _observation(self) -> np.ndarray:
         ref, t = self.scenario.reference, self.time
-        x_m = self._x
+        x_m = self._x_m
         if np.any(self.measurement_noise > 0):
             x_m = x_m + self.measurement_noise * self.np_random.standard_normal(4)
         obs = np.concatenate((x_m, [float(ref.value(t)), float(ref.value(t, 1))]))
         return np.clip(obs, self.observation_space.low, self.observation_space.high)
 
-    def _info(self, u: float = 0.0) -> dict[str, Any]:
-        return {"t": self.time, "x": self.state, "u": u,
+    def _info(self, u: float = 0.0, u_applied: float = 0.0,
+              u_asked: float = 0.0) -> dict[str, Any]:
+        return {"t": self.time, "x": self.state, "x_measured": self._x_m.copy(), "u": u,
+                "u_applied": u_applied, "u_asked": u_asked,
                 "k_c": self.scenario.constraints.kc(self.time)}
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Back to the scenario's x0 at t = 0; ``seed`` seeds the measurement noise."""
+        """Back to the scenario's x0 at t = 0; ``seed`` seeds every noise of the episode.
+
+        The rig's sensors draw from a generator seeded by the next draw of ``np_random``
+        (the environment's seed replaces ``rig.seed``), the measurement noise from
+        ``np_random`` itself.
+        """
         super().reset(seed=seed)
         if options:
             raise ParameterError(f"reset takes no options, got {sorted(options)}")
@@ -167,6 +193,11 @@ class SlfmEnv(gymnasium.Env):
         self._diverged = False
         self.body.reset(np.asarray(self.scenario.x0, dtype=float))
         self._x = self.body.x
+        rig = dataclasses.replace(self.rig, seed=int(self.np_random.integers(2**62)))
+        self._sensors = Sensors(rig, self._sample_period)
+        self._delay.reset(np.zeros(2))
+        self._x_m = (self._x if self.rig.exact_sensors
+                     else joint_to_paper(self._sensors.reset(paper_to_joint(self._x))))
         return self._observation(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -179,13 +210,25 @@ class SlfmEnv(gymnasium.Env):
                             f"{self.scenario.simulation.t_end:g} s); call reset()")
         a_c = float(np.clip(a[0], -1.0, 1.0))
         u = a_c * self.torque_limit
-        self.body.set_torque(u)
+        # As run_loop: the actuator input asks for u at the measured hub rate; the delay
+        # line carries it with the torque it asks for.
+        rig, x_m, exact = self.rig, self._x_m, self.rig.exact_sensors
+        command, u_asked = self._delay.push((rig.control(u, x_m[1] - x_m[3]), u))
+        self.body.set_torque(command)
+        u_applied = float(self.body.applied_torque())
         if self._disturbance is not None:
             self.body.set_disturbance(self._disturbance[:, self._k])
         with np.errstate(over="ignore", invalid="ignore"):
-            self.body.step(self.substeps)
+            for j in range(self.samples):
+                if j:
+                    self.body.set_torque(self._delay.push((rig.control(u, x_m[1] - x_m[3]),
+                                                           u))[0])
+                self.body.step(self.substeps)
+                if not exact:
+                    eta_m = self._sensors.sample(paper_to_joint(self.body.x))
         self._k += 1
         self._x = self.body.x
+        self._x_m = self._x if exact else joint_to_paper(eta_m)
         t1 = self.time
         finite = bool(np.all(np.isfinite(self._x)))
         error = (self._x[0] - float(self.scenario.reference.value(t1))) / self.error_scale \
@@ -197,7 +240,9 @@ class SlfmEnv(gymnasium.Env):
         if not finite:
             self._diverged = True
             self._x = np.zeros(4)  # observations stay finite; the episode is over
-        return self._observation(), float(reward), terminated, truncated, self._info(u)
+            self._x_m = np.zeros(4)
+        return (self._observation(), float(reward), terminated, truncated,
+                self._info(u, u_applied, float(u_asked)))
 
     def render(self) -> np.ndarray | None:
         """An RGB frame (height, width, 3) uint8 with ``render_mode="rgb_array"``."""
