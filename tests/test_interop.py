@@ -261,3 +261,15 @@ def test_bad_environment_options_are_one_line_errors(options, message):
     with pytest.raises(SlfmError) as info:
         make(**options)
     assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_cli_lqr_loop_uses_the_scenarios_lqr_weights_and_model(capsys):
+    assert main(["linearize", "--json", "--set", "lqr.torque_weight=0.4",
+                 "--set", "model.k_s=7.0"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    expected = L.lqr_gain(PARAMS.replace(k_s=7.0), L.LQR_STATE_WEIGHTS, 0.4)
+    np.testing.assert_allclose(out["gain"], expected, rtol=1e-12)
+    # The plant is still the physics' [plant]: its poles are those of A.
+    poles = [complex(re, im) for re, im in out["poles"]]
+    np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(A)),
+                               atol=1e-12)

@@ -1,9 +1,10 @@
 """``slfm linearize``: the scenario's linearized plant (eq. 8) in python-control.
 
-Prints the poles, zeros and DC gain of u → tip angle y; with ``--loop lqr`` also the LQR
-state feedback (Bryson weights, ``slfm_mujoco.interop.linear``), its loop's gain and phase
-margins (broken at the plant input) and the closed loop's poles and DC gain. Needs the
-extra ``control``.
+Prints the poles, zeros and DC gain of u → tip angle y; with ``--loop lqr`` also the
+continuous-time LQR state feedback with the scenario's ``[lqr]`` weights, designed on its
+``[model]``
+(``slfm_mujoco.interop.linear``), its loop's gain and phase margins (broken at the plant
+input) and the closed loop's poles and DC gain. Needs the extra ``control``.
 """
 
 from __future__ import annotations
@@ -42,11 +43,16 @@ def run(args: argparse.Namespace) -> int:
     """Print the summary (and write the Bode plot); 0 always, bad input exits 2."""
     from slfm_mujoco.interop.linear import bode_figure, linear_summary, lqr_gain
     from slfm_mujoco.outputs.figures import save_figure
+    from slfm_mujoco.sim.closed_loop import make_controller
     from slfm_mujoco.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, parse_assignments(args.set))
     params = scenario.plant
-    k = lqr_gain(params) if args.loop == "lqr" else None
+    k = None
+    if args.loop == "lqr":
+        gains = make_controller("lqr", scenario).gains  # the [lqr] table, validated
+        # Designed on the controllers' [model], analysed on the physics' [plant].
+        k = lqr_gain(scenario.model, gains.state_weights, gains.torque_weight)
     summary = linear_summary(params, k)
     if args.bode is not None:
         save_figure(bode_figure(params, k), args.bode)

@@ -16,10 +16,11 @@ x_ref = (r, 0, 0, 0), needs no feedforward: the set point is an equilibrium at u
     loop, broken at the plant input:   L(s) = K (sI − A)⁻¹ B       (``loop_system``)
     closed loop r → y:   ẋ = (A − B K) x + B K₁ r,   y = C x       (``closed_loop_system``)
 
-:func:`lqr_gain` gives the continuous LQR gain for Q = diag(``state_weights``) and R =
-``torque_weight``, by default Bryson's rule, 1/(largest acceptable value)²: 0.02 rad of
-tracking error (the paper's claim), 1 rad/s, 0.045 rad of tip deflection (the paper's
-claim), 5 rad/s, and 5 N·m of torque.
+:func:`lqr_gain` gives the continuous-time LQR gain for Q = diag(``state_weights``) and
+R = ``torque_weight``, by default those of :class:`~slfm_mujoco.control.lqr.LqrGains`
+(Bryson's rule). The registered ``lqr`` controller is its discrete-time counterpart at the
+control period (the same weights; at T_c = 0.5 ms the gains differ by about 3 %); the
+analysis here is in continuous time, where the margins have their textbook meaning.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
+from slfm_mujoco.control.lqr import LqrGains
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import state_matrices
@@ -39,9 +41,9 @@ from slfm_mujoco.plant.reduced import state_matrices
 C_TIP = np.array([[1.0, 0.0, 0.0, 0.0]])
 """Output row of the tip angle y = x1 (1, 4)."""
 STATE_NAMES = ["x1", "x2", "x3", "x4"]
-LQR_STATE_WEIGHTS = (1 / 0.02**2, 1.0, 1 / 0.045**2, 1 / 5.0**2)
-"""Default diag Q (Bryson's rule, module docstring) [1/rad², s²/rad², 1/rad², s²/rad²]."""
-LQR_TORQUE_WEIGHT = 1 / 5.0**2
+LQR_STATE_WEIGHTS = LqrGains().state_weights
+"""Default diag Q, the ``lqr`` controller's [1/rad², s²/rad², 1/rad², s²/rad²]."""
+LQR_TORQUE_WEIGHT = LqrGains().torque_weight
 """Default R [1/(N·m)²]."""
 
 
