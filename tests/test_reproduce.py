@@ -118,7 +118,7 @@ def test_reproduce_quick_writes_report(quick_run):
     # The comparison videos: one arm per run, every frame of the runs' common span.
     for name, (_, runs, _) in COMPARISON_VIDEOS.items():
         stage = summary["stages"][f"video-{name}"]
-        assert f"]({name}.mp4)" in report and f"{name}_frame.png" in _links(report)
+        assert f"]({name}.mp4)" in report and f"{name}_frame.png" in images
         span = SHORT["simulation.t_end"] - 5e-4  # the last control update of the runs
         fps = COMPARISON_OPTIONS["fps"]
         expected = int(span * fps) + 1
