@@ -1,4 +1,4 @@
-"""``slfm render``: an offscreen video (H.264 MP4 or GIF) of saved runs, in real time.
+"""slfm render: an offscreen video (H.264 MP4 or GIF) of saved runs, in real time.
 
 One run directory: that run. Several: one arm per run in one scene, a colour and a legend
 each, over the time span all of them cover (they must track the same reference).
