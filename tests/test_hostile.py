@@ -398,7 +398,9 @@ def _saved_run_cases() -> list[Case]:
     cases = []
     for name, content in _trace_files().items():
         files = {f"run/{name}/trace.npz": content}
-        cases.append(Case(f"plot {name}", ["plot", f"run/{name}", "--out", "out"], files=files))
+        # A run stopped before its first sample is a result: plot draws the stopped figure.
+        cases.append(Case(f"plot {name}", ["plot", f"run/{name}", "--out", "out"], files=files,
+                          nonsense=name != "empty-run"))
         cases.append(Case(f"render {name}", ["render", f"run/{name}", "--out", "out.mp4"],
                           files=files, out="out.mp4"))
     cases += [
