@@ -259,6 +259,14 @@ def _option_cases() -> list[Case]:
     cases += [Case("linearize ok", ["linearize", "--loop", "none"], nonsense=False, out=None),
               Case("linearize ok bode", ["linearize", "--bode", "b.png"], nonsense=False,
                    out=None)]
+    for args in (["show", "nope"], ["show", "missing.toml"], ["show", "table1", "--set",
+                 "plant.k_s=abc"], ["show", "table1", "--set", "simulaton.dt=1"],
+                 ["show", "table1", "--set", "plant.k_s=nan"], ["bogus"], []):
+        cases.append(Case(f"scenario {' '.join(args)}", ["scenario", *args], out=None))
+    cases += [Case("scenario show ok", ["scenario", "show", "table1-tuned"], nonsense=False,
+                   out=None),
+              Case("scenarios ok", ["scenarios"], nonsense=False, out=None),
+              Case("scenarios extra", ["scenarios", "x"], out=None)]
     cases += [Case("beam-frequencies --match bogus", ["beam-frequencies", "--match", "x"],
                    out=None),
               Case("beam-frequencies ok", ["beam-frequencies", "--segments", "3", "5"],

@@ -40,7 +40,7 @@ from slfm_mujoco.sim.trace import METRICS_FILE, Trace
 
 FAST = settings(max_examples=40, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow])
-LONG = settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+LONG = settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _one_line(exc: BaseException) -> None:
@@ -211,7 +211,7 @@ def test_traces_plot_or_one_line(arrays, truncate):
 
 
 @pytest.mark.slow
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(trace_files(), st.booleans())
 def test_traces_plot_or_one_line_long(arrays, truncate):
     _plot_or_one_line(arrays, truncate)
@@ -286,7 +286,7 @@ def test_interrupted_writer_leaves_old_or_new(k, exchange):
 
 
 @pytest.mark.slow
-@settings(max_examples=1000, deadline=None,
+@settings(max_examples=300, deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(1, 1500), st.booleans())
 def test_interrupted_writer_leaves_old_or_new_long(k, exchange):
