@@ -312,7 +312,8 @@ def connect_dask(address: str):
             from None
     try:
         return Client(address, timeout=DASK_TIMEOUT)
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+    except Exception as exc:  # noqa: BLE001 - whatever answers there, it is no scheduler
+        # (e.g. a non-Dask server whose reply decodes as an exabyte-long frame: MemoryError)
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise SlfmError(f"cannot reach a Dask scheduler at {address!r} within "
                         f"{DASK_TIMEOUT:g} s ({reason})") from None
