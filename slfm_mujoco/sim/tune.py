@@ -4,8 +4,8 @@ A study samples the controller's :attr:`~slfm_mujoco.control.base.Controller.sea
 (or the dimensions given) with Optuna's TPE sampler, seeded, one trial at a time, so a
 fixed seed gives the same trials. Each trial is one closed-loop run of the scenario on one
 plant; its objective is the RMSE of S1 = y − y_d [rad]. Trial 0 is the scenario's own gains
-(``start_from_scenario``), the same warm start for every controller. A trial is *infeasible* when the
-run did not finish (divergence, barrier breach), when any |x_i| reached k_ci(t), or when
+(``start_from_scenario``), the same warm start for every controller. A trial is
+*infeasible* when the run did not finish (divergence, barrier breach), when any |x_i| reached k_ci(t), or when
 the peak torque exceeds ``u_max`` [N·m]; Optuna's TPE is told so through its
 ``Trial.set_constraint`` (Optuna ≥ 5.0), and the best trial is the feasible one of least RMSE.
 
