@@ -133,7 +133,8 @@ def main() -> None:
             + f"{r['mujoco']['peak_torque']:.1f} |")
     for name, p in pairs.items():
         diff = p["mean_rmse_minus_proposed"]
-        lines.append(f"\n{name} − proposed, held-out RMSE: mean {diff:+.5f} rad [{p['ci95'][0]:+.5f}, {p['ci95'][1]:+.5f}], Wilcoxon p = "
+        lines.append(f"\n{name} − proposed, held-out RMSE: mean {diff:+.5f} rad "
+                     f"[{p['ci95'][0]:+.5f}, {p['ci95'][1]:+.5f}], Wilcoxon p = "
                      f"{p['wilcoxon_p']:.3g}, proposed better in {p['proposed_better_in']}/"
                      f"{p['n']}")
     (out / "table2.md").write_text("\n".join(lines) + "\n")

@@ -5,9 +5,12 @@ A study samples the controller's :attr:`~slfm_mujoco.control.base.Controller.sea
 fixed seed gives the same trials. Each trial is one closed-loop run of the scenario on one
 plant; its objective is the RMSE of S1 = y − y_d [rad]. Trial 0 is the scenario's own gains
 (``start_from_scenario``), the same warm start for every controller. A trial is
-*infeasible* when the run did not finish (divergence, barrier breach), when any |x_i| reached k_ci(t), or when
-the peak torque exceeds ``u_max`` [N·m]; Optuna's TPE is told so through its
-``Trial.set_constraint`` (Optuna ≥ 5.0), and the best trial is the feasible one of least RMSE.
+*infeasible* when the run did not finish (divergence, barrier breach), when any |x_i|
+reached k_ci(t), or when the peak torque exceeds ``u_max`` [N·m]; Optuna's TPE is told so
+through ``Trial.set_constraint`` (Optuna ≥ 5.0), and the best trial is the feasible one of
+least RMSE. With ``robust`` > 0 the objective is the worst (or mean) RMSE over a Monte
+Carlo set run by :func:`slfm_mujoco.sim.montecarlo.run_study`, feasible only if every
+sample is.
 
 :func:`tune` returns a :class:`TuneResult`; :func:`write_tuning` writes, atomically,
 
