@@ -51,18 +51,21 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--mc-seed", type=int, default=77)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--swept", default="q_filter,q_adapt",
+                    help="the orders set to q (the others keep table1-fo's values)")
     args = ap.parse_args()
+    swept = args.swept.split(",")
     if ":" in args.orders:
         a, b, h = (float(v) for v in args.orders.split(":"))
         orders = [round(v, 10) for v in np.arange(a, b + h / 2, h)]
     else:
         orders = [float(v) for v in args.orders.split(",")]
     out = Path(args.out)
-    report = {"orders": orders, "trials": args.trials, "samples": args.samples,
+    report = {"orders": orders, "swept": swept, "trials": args.trials, "samples": args.samples,
               "tuning_seed": args.seed, "mc_seed": args.mc_seed,
               "vary": {v.key: v.describe() for v in VARY}, "by_order": {}}
     for q in orders:
-        overrides = {"proposed.q_filter": q, "proposed.q_adapt": q}
+        overrides = {f"proposed.{name}": q for name in swept}
         spec = TuneSpec(controller="proposed", scenario="table1-fo", trials=args.trials,
                         seed=args.seed, plant="mujoco", overrides=overrides, space=SPACE)
         res = tune(spec)
@@ -80,7 +83,7 @@ def main() -> None:
         report["by_order"][tag] = entry
         print(tag, entry, flush=True)
         write_json(out / "sweep.json", report)
-    lines = [f"Order sweep: table1-fo, q_filter = q_adapt = q, {args.trials} TPE trials per "
+    lines = [f"Order sweep: table1-fo, {' = '.join(swept)} = q, {args.trials} TPE trials per "
              f"order, {args.samples} Monte Carlo samples (K_s, J_l, B_eq ±20 %, seed "
              f"{args.mc_seed}) per order and plant.", "",
              "| q | nominal RMSE | MuJoCo P(held) [95 %] | MuJoCo RMSE q05/q50/q95 | "
@@ -124,7 +127,7 @@ def main() -> None:
     ax_p.legend(fontsize="small")
     ax_p.grid(True, alpha=0.3)
     ax_r.set_ylabel("RMSE [rad]")
-    ax_r.set_xlabel("q = q_filter = q_adapt")
+    ax_r.set_xlabel(" = ".join(["q", *swept]))
     ax_r.legend(fontsize="small")
     ax_r.grid(True, alpha=0.3)
     fig.savefig(out / "sweep.png", dpi=120)
