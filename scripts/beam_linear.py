@@ -22,6 +22,7 @@ import dataclasses
 
 import mujoco
 import numpy as np
+import scipy.linalg
 
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.reference import Reference
@@ -59,6 +60,16 @@ def beam_linear(plant: BeamPlant, eps: float = 1e-6):
     b = np.zeros(n)
     b[nq:] = (accel(np.zeros(n), eps) - accel(np.zeros(n), -eps)) / (2 * eps)
     return a, b, c
+
+
+def transmission_zeros(a: np.ndarray, b: np.ndarray, c_row: np.ndarray) -> np.ndarray:
+    """Finite zeros of c_row (sI − A)⁻¹ b: generalized eigenvalues of [[A, b], [c, 0]]."""
+    n = a.shape[0]
+    m = np.block([[a, b[:, None]], [c_row[None, :], np.zeros((1, 1))]])
+    e = np.zeros_like(m)
+    e[:n, :n] = np.eye(n)
+    z = scipy.linalg.eigvals(m, e)
+    return np.sort_complex(z[np.isfinite(z)])
 
 
 def controller_linear(ctrl: ProposedController, eps: float = 1e-7):
@@ -137,6 +148,12 @@ def main() -> None:
         "c=(5,20,20,20) beta=(20,60,60)": {"c": (5.0, 20.0, 20.0, 20.0),
                                             "beta": (20.0, 60.0, 60.0)},
     }
+    s = load_scenario(args.scenario)
+    a, b, c = beam_linear(BeamPlant(s.plant, segments=args.segments))
+    z = transmission_zeros(a, b, c[0])
+    print(f"u -> tip angle x1 of the {args.segments}-segment beam: zeros in Re s > 0 "
+          f"{np.round(np.sort(z[z.real > 1e-6].real)[:4], 1).tolist()} rad/s (the lumped "
+          f"model has none)", flush=True)
     for zeta in (0.0, args.zeta):
         report(args.scenario, args.segments, zeta, sets)
 
