@@ -25,7 +25,7 @@ from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.montecarlo import Study, Vary, rows_to_csv, run_study, wilson_interval
 from slfm_mujoco.sim.scenario import load_scenario
 from slfm_mujoco.sim.trace import write_json
-from slfm_mujoco.sim.tune import SCENARIO_FILE, TuneSpec, tune, write_tuning
+from slfm_mujoco.sim.tune import SCENARIO_FILE, SEARCH_FILE, TuneSpec, tune, write_tuning
 
 HELDOUT_VARY = tuple(Vary(f"plant.{k}", "uniform", 0.9, 1.1) for k in ("k_s", "j_l", "b_eq"))
 
@@ -46,6 +46,8 @@ def main() -> None:
     ap.add_argument("--heldout", type=int, default=30)
     ap.add_argument("--heldout-seed", type=int, default=2026)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--reuse", action="store_true",
+                    help="keep a controller's tuning and held-out rows already in DIR")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override for every run (e.g. simulation.t_end=1 to try)")
     args = ap.parse_args()
@@ -54,29 +56,41 @@ def main() -> None:
     results: dict[str, dict] = {}
     heldout_rows: dict[str, list[dict]] = {}
     for name in names:
-        spec = TuneSpec(controller=name, scenario=args.scenario, trials=args.trials,
-                        seed=args.seed, plant="mujoco", overrides=parse_assignments(args.set))
-        res = tune(spec, progress=True)
-        write_tuning(res, out / name)
-        if res.best is None:
-            results[name] = {"feasible_trials": 0}
-            print(f"{name}: no feasible trial", flush=True)
-            continue
         path = out / name / SCENARIO_FILE
+        if args.reuse and (out / name / SEARCH_FILE).is_file():
+            search = json.loads((out / name / SEARCH_FILE).read_text())
+            if search["best"] is None:
+                results[name] = {"feasible_trials": 0}
+                continue
+            best, feasible = search["best"], search["feasible_trials"]
+        else:
+            spec = TuneSpec(controller=name, scenario=args.scenario, trials=args.trials,
+                            seed=args.seed, plant="mujoco",
+                            overrides=parse_assignments(args.set))
+            res = tune(spec, progress=True)
+            write_tuning(res, out / name)
+            if res.best is None:
+                results[name] = {"feasible_trials": 0}
+                print(f"{name}: no feasible trial", flush=True)
+                continue
+            best, feasible = res.best, sum(r["feasible"] for r in res.trials)
         tuned = load_scenario(path)
-        row = {"feasible_trials": sum(r["feasible"] for r in res.trials),
-               "gains": res.best["gains"]}
+        row = {"feasible_trials": feasible, "gains": best["gains"]}
         for plant in ("mujoco", "fractional"):
             m = simulate(tuned, plant, name).metrics
             row[plant] = {k: m[k] for k in ("status", "rmse", "max_abs_error_after_2s",
                                             "max_abs_tip_deflection_after_2s", "peak_torque",
                                             "constraints_satisfied")}
-        study = Study(scenario=str(path), samples=args.heldout, seed=args.heldout_seed,
-                      vary=HELDOUT_VARY, controller=name, plant="mujoco")
-        rows = run_study(study, workers=args.workers).rows
+        csv_path = out / "heldout" / f"{name}.csv"
+        if args.reuse and csv_path.is_file():
+            rows = read_rows(csv_path)
+        else:
+            study = Study(scenario=str(path), samples=args.heldout, seed=args.heldout_seed,
+                          vary=HELDOUT_VARY, controller=name, plant="mujoco")
+            rows = run_study(study, workers=args.workers).rows
+            csv_path.parent.mkdir(parents=True, exist_ok=True)
+            csv_path.write_text(rows_to_csv(rows))
         heldout_rows[name] = rows
-        (out / "heldout").mkdir(parents=True, exist_ok=True)
-        (out / "heldout" / f"{name}.csv").write_text(rows_to_csv(rows))
         held = sum(bool(r["constraints_satisfied"]) for r in rows)
         rmse = np.array([r["rmse"] if r["status"] == "ok" else np.nan for r in rows])
         finished = rmse[np.isfinite(rmse)]
@@ -96,11 +110,13 @@ def main() -> None:
         for name, rows in heldout_rows.items():
             if name == "proposed":
                 continue
-            other = np.array([r["rmse"] for r in rows], dtype=float)
-            both = np.isfinite(base) & np.isfinite(other) & np.array(
+            # Sample i is the same plant for every controller (seed and index alone).
+            k = min(len(rows), base.size)
+            other = np.array([r["rmse"] for r in rows[:k]], dtype=float)
+            both = np.isfinite(base[:k]) & np.isfinite(other) & np.array(
                 [a["status"] == "ok" and b["status"] == "ok"
-                 for a, b in zip(heldout_rows["proposed"], rows, strict=True)])
-            diff = other[both] - base[both]
+                 for a, b in zip(heldout_rows["proposed"][:k], rows[:k], strict=True)])
+            diff = other[both] - base[:k][both]
             if diff.size >= 2:
                 mean, ci = mean_ci(diff, np.random.default_rng(1))
                 p = float(stats.wilcoxon(diff).pvalue) if np.any(diff != 0) else 1.0
