@@ -13,6 +13,7 @@ DIR/heldout/<controller>.csv, DIR/table2.json and DIR/table2.md.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 from pathlib import Path
 
@@ -28,6 +29,17 @@ from slfm_mujoco.sim.trace import write_json
 from slfm_mujoco.sim.tune import SCENARIO_FILE, SEARCH_FILE, TuneSpec, tune, write_tuning
 
 HELDOUT_VARY = tuple(Vary(f"plant.{k}", "uniform", 0.9, 1.1) for k in ("k_s", "j_l", "b_eq"))
+
+
+def read_rows(path: Path) -> list[dict]:
+    """Rows of a held-out samples.csv (status, rmse, constraints_satisfied, peak_torque)."""
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        r["rmse"] = float(r["rmse"]) if r["rmse"] else None
+        r["peak_torque"] = float(r["peak_torque"]) if r["peak_torque"] else None
+        r["constraints_satisfied"] = r["constraints_satisfied"] == "True"
+    return rows
 
 
 def mean_ci(values: np.ndarray, rng: np.random.Generator, n_boot: int = 4000):
