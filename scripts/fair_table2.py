@@ -90,8 +90,8 @@ def main() -> None:
         row = {"feasible_trials": feasible, "gains": best["gains"]}
         for plant in ("mujoco", "fractional"):
             m = simulate(tuned, plant, name).metrics
-            row[plant] = {k: m[k] for k in ("status", "rmse", "max_abs_error_after_2s",
-                                            "max_abs_tip_deflection_after_2s", "peak_torque",
+            row[plant] = {k: m[k] for k in ("status", "rmse", "max_abs_error_after_settle",
+                                            "max_abs_tip_deflection_after_settle", "peak_torque",
                                             "constraints_satisfied")}
         csv_path = out / "heldout" / f"{name}.csv"
         if args.reuse and csv_path.is_file():

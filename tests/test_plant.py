@@ -113,6 +113,24 @@ def test_integer_model_solve_ivp_matches_matrix_exponential(u0):
 def test_validate_cli_exit_codes(capsys):
     assert main(["validate", "--duration", "0.5"]) == 0
     assert main(["validate", "--duration", "0.5", "--integrator", "euler"]) == 1
-    assert main(["validate", "--set", "j_l=0"]) == 2
+    assert main(["validate", "--set", "plant.j_l=0"]) == 2
+    assert main(["validate", "--set", "j_l=0"]) == 2  # the bare key is refused with the spelling
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["slfm validate: error: j_l must be a number in [1e-08, 1000], got 0.0"]
+    assert err == ["slfm validate: error: j_l must be a number in [1e-08, 1000], got 0.0",
+                   "slfm validate: error: --set takes plant.KEY=VALUE here (e.g. plant.k_s=5), "
+                   "got 'j_l'"]
+
+
+def test_mujoco_warning_leaves_no_log_file(tmp_path, monkeypatch, caplog):
+    """An unstable step is logged (slfm_mujoco.mujoco), not appended to ./MUJOCO_LOG.TXT."""
+    import logging
+
+    from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+
+    monkeypatch.chdir(tmp_path)
+    plant = MujocoPlant()
+    plant.data.qvel[:] = 1e300
+    with caplog.at_level(logging.WARNING, logger="slfm_mujoco.mujoco"):
+        plant.step(2)
+    assert plant.warnings() >= 1 and "unstable" in caplog.text
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -55,6 +55,7 @@ from slfm_mujoco.plant.model import (
     apply_rig,
     hub_torque_address,
     load_spec,
+    route_mujoco_warnings,
 )
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
@@ -269,6 +270,7 @@ def build_beam_model(
     Raises:
         ParameterError: ``timestep`` above :func:`stable_timestep` for this N and integrator.
     """
+    route_mujoco_warnings()
     plant_params = plant_params if plant_params is not None else PlantParams()
     beam = beam if beam is not None else BeamParams.from_plant(plant_params)
     n = check_segments(segments)

@@ -12,6 +12,7 @@ from slfm_mujoco.plant.model import (
     DEFAULT_TIMESTEP,
     build_model,
     hub_torque_address,
+    route_mujoco_warnings,
 )
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
@@ -45,6 +46,7 @@ class MujocoPlant:
         rig: RigParams | None = None,
     ) -> None:
         self.params = params if params is not None else PlantParams()
+        route_mujoco_warnings()
         self.model = model if model is not None else build_model(self.params, timestep, integrator,
                                                                  rig=rig)
         self.data = mujoco.MjData(self.model)
