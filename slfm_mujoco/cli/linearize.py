@@ -1,10 +1,9 @@
-"""``slfm linearize``: the scenario's linearized plant (eq. 8) in python-control.
+"""slfm linearize: the scenario's linearized plant (eq. 8) in python-control.
 
-Prints the poles, zeros and DC gain of u → tip angle y; with ``--loop lqr`` also the
-continuous-time LQR state feedback with the scenario's ``[lqr]`` weights, designed on its
-``[model]``
-(``slfm_mujoco.interop.linear``), its loop's gain and phase margins (broken at the plant
-input) and the closed loop's poles and DC gain. Needs the extra ``control``.
+Prints the poles, zeros and DC gain of u → tip angle y; with --loop lqr also the
+continuous-time LQR state feedback with the scenario's [lqr] weights, designed on its
+[model] (slfm_mujoco.interop.linear), its loop's gain and phase margins (broken at the plant
+input) and the closed loop's poles and DC gain. Needs the extra control.
 """
 
 from __future__ import annotations
