@@ -8,7 +8,7 @@ import pytest
 from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.params import PlantParams
-from slfm_mujoco.sim.closed_loop import make_controller, simulate
+from slfm_mujoco.sim.closed_loop import make_controller, simulate, simulate_batch
 from slfm_mujoco.sim.open_loop import open_loop_trace
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
@@ -69,3 +69,58 @@ def test_replaying_the_closed_loop_torque_reproduces_its_states(plant):
 def test_replay_controller_rejects_a_bad_signal():
     with pytest.raises(SlfmError, match="finite 1-D"):
         ReplayController(np.array([0.0, np.nan]))
+
+
+# Five parameter sets: physics, the controllers' model, gains and the initial state differ.
+FIVE = [{"plant.k_s": 7.7886 * (1 + 0.1 * i), "plant.j_l": 0.0312 * (1 - 0.05 * i),
+         "model.b_eq": 0.6153 * (1 + 0.03 * i), "dsc.c": [15.0, 60.0, 60.0, 60.0 + 5 * i],
+         "proposed.c": [15.0 + i, 60.0, 60.0, 60.0], "smc.pole": 20.0 + i,
+         "initial.x0": [0.2, 0.1, 0.15 - 0.01 * i, 0.05]} for i in range(5)]
+TRACE_ARRAYS = ("t", "x", "y_d", "u", "kc", "qpos")
+
+
+@pytest.mark.parametrize("controller, plant", [("proposed", "mujoco"), ("dsc", "mujoco"),
+                                               ("smc", "mujoco"), ("proposed", "integer")])
+def test_a_batch_of_five_equals_five_single_runs(controller, plant):
+    # The batch steps MuJoCo with mujoco.rollout over five models, a single run with
+    # mj_step on one: each sample must follow its own trajectory, untouched by the others.
+    scenarios = [load_scenario("table1-tuned", {**SHORT, **o}) for o in FIVE]
+    batch = simulate_batch(scenarios, plant, controller, nthread=2)
+    for scenario, got in zip(scenarios, batch, strict=True):
+        alone = simulate(scenario, plant, controller)
+        assert got.metrics["status"] == alone.metrics["status"]
+        assert got.metrics["message"] == alone.metrics["message"]
+        for name in TRACE_ARRAYS:
+            np.testing.assert_allclose(getattr(got.trace, name), getattr(alone.trace, name),
+                                       rtol=0, atol=1e-12, err_msg=name)
+        assert got.trace.internals.keys() == alone.trace.internals.keys()
+        for name, value in alone.trace.internals.items():
+            np.testing.assert_allclose(got.trace.internals[name], value, rtol=0, atol=1e-12,
+                                       err_msg=name)
+    # the samples really differ (the proposed design breaches a barrier on the last one)
+    assert np.ptp([r.metrics["rmse"] for r in batch[:4]]) > 1e-5
+    assert sum(r.metrics["status"] == "ok" for r in batch) >= 4
+
+
+def test_a_diverging_sample_stops_alone():
+    # dsc c4 = 1e5 at a 0.5 ms period: c4 h = 50, the discrete loop is unstable.
+    changes = [{}, {"dsc.c": [15.0, 60.0, 60.0, 1e5]}, {"plant.k_s": 7.0}]
+    scenarios = [load_scenario("table1-tuned", {**SHORT, **c}) for c in changes]
+    batch = simulate_batch(scenarios, "mujoco", "dsc")
+    bad = batch[1]
+    assert bad.metrics["status"] == "diverged"
+    assert "|u| exceeded" in bad.metrics["message"] and "t = " in bad.metrics["message"]
+    assert 0 < len(bad.trace) < 10 and np.all(np.isfinite(bad.trace.x))
+    assert bad.metrics["t_end"] == bad.trace.t[-1]
+    for i in (0, 2):
+        assert batch[i].metrics["status"] == "ok"
+        assert len(batch[i].trace) == scenarios[i].simulation.n_control
+        alone = simulate(scenarios[i], "mujoco", "dsc")
+        np.testing.assert_allclose(batch[i].trace.x, alone.trace.x, rtol=0, atol=1e-12)
+
+
+def test_scenarios_that_cannot_share_a_batch_are_refused():
+    a = load_scenario("table1-tuned", SHORT)
+    b = load_scenario("table1-tuned", {**SHORT, "simulation.control_period": 1e-3})
+    with pytest.raises(SlfmError, match="one batch"):
+        simulate_batch([a, b], "mujoco", "proposed")

@@ -6,19 +6,29 @@ called once per control period: :meth:`Controller.update` returns the torque u(t
 from the measured state x(t_n) and advances the controller's own states to t_{n+1}. The
 signals of the last update (tracking errors, adaptive weights, ...) are in
 :attr:`Controller.signals` for logging; each is an array of fixed shape.
+
+Batches: :meth:`Controller.stack` merges B controllers of one class into one whose
+per-sample parameters (the attributes named in ``batched``) carry a leading batch axis
+(B, ...); it then takes states (B, 4), returns torques (B,) and signals (B, k), all by
+array operations. The closed loop only ever runs stacked controllers (a single run is a
+batch of one); an unstacked controller takes (4,) and is what stability analysis and the
+unit tests differentiate and probe. Samples that must share something (the order q, the
+clock, the form) are grouped by :meth:`Controller.batch_key`.
 """
 
 from __future__ import annotations
 
 import abc
+import copy
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
 
 from slfm_mujoco.control.reference import Constraints, Reference
-from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.params import PlantParams
 
 
@@ -51,6 +61,11 @@ class Controller(abc.ABC):
 
     name: ClassVar[str]
     gains_type: ClassVar[type]
+    batched: ClassVar[tuple[str, ...]] = ()
+    """Attributes holding per-sample parameters, stacked along a new first axis by
+    :meth:`stack` (a scalar becomes (B, 1), so that it broadcasts against (B, k))."""
+    tasks: tuple[Task, ...] | None = None
+    """The samples' tasks of a stacked controller; None for a single one."""
 
     def __init__(self, task: Task, table: dict[str, Any] | None = None,
                  **options: Any) -> None:
@@ -72,6 +87,37 @@ class Controller(abc.ABC):
     def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(k_b, v) of the last update for barrier monitoring, or None without a barrier."""
         return None
+
+    def batch_key(self) -> tuple:
+        """What samples in one batch must share (default: the clock and the run length)."""
+        return (self.task.control_period, self.task.n_control, self.task.method)
+
+    @classmethod
+    def stack(cls, controllers: Sequence[Controller]) -> Controller:
+        """One controller running the B given ones side by side (see the module docstring).
+
+        Raises:
+            SlfmError: The controllers are not all of this class with one batch key.
+        """
+        first = controllers[0]
+        key = first.batch_key()
+        for c in controllers:
+            if type(c) is not cls or c.batch_key() != key:
+                raise SlfmError(f"cannot batch {type(c).__name__} {c.batch_key()} with "
+                                f"{cls.__name__} {key}")
+        out = copy.copy(first)
+        for name in cls.batched:
+            values = [np.asarray(getattr(c, name), dtype=float) for c in controllers]
+            stacked = np.stack(values)
+            setattr(out, name, stacked[:, None] if values[0].ndim == 0 else stacked)
+        out.tasks = tuple(c.task for c in controllers)
+        out.signals = {}
+        return out
+
+    @property
+    def batch(self) -> int | None:
+        """B of a stacked controller, None for a single one."""
+        return None if self.tasks is None else len(self.tasks)
 
 
 def parse_gains(cls: type, section: str, table: dict[str, Any], options: dict[str, Any]) -> Any:

@@ -40,10 +40,11 @@ class DscGains:
 
 
 class DscController(Controller):
-    """DSC with first-order filters; integer order."""
+    """DSC with first-order filters; integer order. Shapes as for the proposed design."""
 
     name = "dsc"
     gains_type = DscGains
+    batched = ("b", "c", "tau", "_omega1", "_omega4")
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)
@@ -51,33 +52,51 @@ class DscController(Controller):
         self.b = np.array([1.0, -p.link_gain, 1.0, -p.omega3])
         self.c = np.asarray(self.gains.c)
         self.tau = np.asarray(self.gains.filter_tau)
+        self._omega1, self._omega4 = p.omega1, p.omega4
 
     def _evaluate(self, t: float, x: np.ndarray, x_d_tail: np.ndarray):
-        p, ref = self.task.plant, self.task.reference
-        x_d = np.concatenate(([float(ref.value(t))], x_d_tail))
-        z = np.empty(4)
+        y_d, dy_d = self._reference(t)
+        x_d = np.concatenate((y_d[..., None], x_d_tail), axis=-1)
         S = x - x_d
-        dx_d = np.zeros(4)
-        dx_d[0] = float(ref.value(t, 1))
-        drift = np.array([0.0, 0.0, 0.0, p.f4(x)])
+        z = np.empty(S.shape)
+        dx_d = np.empty(S.shape)
+        dx_d[..., 0] = dy_d
+        drift = (self._omega1 * (x[..., 1:2] - x[..., 3:4]) - self._omega4 * x[..., 2:3])[..., 0]
         for i in range(4):
             if i > 0:
-                dx_d[i] = (z[i - 1] - x_d[i]) / self.tau[i - 1]
-            z[i] = (-self.c[i] * S[i] + dx_d[i] - drift[i]) / self.b[i]
-        return z, dx_d[1:], {"S": S, "x_d": x_d, "z": z}
+                dx_d[..., i] = (z[..., i - 1] - x_d[..., i]) / self.tau[..., i - 1]
+            z[..., i] = (-self.c[..., i] * S[..., i] + dx_d[..., i]
+                         - (drift if i == 3 else 0.0)) / self.b[..., i]
+        return z, dx_d[..., 1:], {"S": S, "x_d": x_d, "z": z}
+
+    def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(y_d, ẏ_d) at t, (...,) each (a batch axis when stacked)."""
+        pairs = [(task.reference.value(t), task.reference.value(t, 1))
+                 for task in (self.tasks or (self.task,))]
+        if self.tasks is None:
+            return np.asarray(pairs[0][0]), np.asarray(pairs[0][1])
+        y, dy = zip(*pairs, strict=True)
+        return np.array(y, dtype=float), np.array(dy, dtype=float)
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Filters start at x_{j,d}(0) = z_{j−1}(0), found level by level."""
         x0 = np.asarray(x0, dtype=float)
-        tail = np.zeros(3)
+        tail = np.zeros(x0.shape[:-1] + (3,))
         for j in range(3):
             z, _, _ = self._evaluate(t0, x0, tail)
-            tail[j] = z[j]
-        self.stepper = CaputoStepper(None, t0, tail, 1.0, self.task.control_period, method="full")
+            tail[..., j] = z[..., j]
+        self._shape = tail.shape
+        self.stepper = CaputoStepper(None, t0, tail.ravel(), 1.0, self.task.control_period,
+                                     method="full")
         self.signals = {}
 
-    def update(self, t: float, x: np.ndarray) -> float:
-        """U = z_4; the filters advance one control period."""
-        z, d_tail, self.signals = self._evaluate(t, x, self.stepper.y)
-        self.stepper.advance(d_tail)
-        return float(z[3])
+    def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
+        """U = z_4; the filters advance one control period (NaN u for a non-finite one)."""
+        z, d_tail, self.signals = self._evaluate(t, x, self.stepper.y.reshape(self._shape))
+        u = z[..., 3]
+        bad = ~np.isfinite(d_tail).all(axis=-1)
+        if bad.any():
+            d_tail = np.where(bad[..., None], 0.0, d_tail)
+            u = np.where(bad, np.nan, u)
+        self.stepper.advance(d_tail.ravel())
+        return u if self.tasks is not None else float(u)

@@ -36,7 +36,6 @@ Both forms use one algorithm, for i = 1..4 with S_0 = r_0 = 0 (see DESIGN.md):
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -118,10 +117,18 @@ _LAM = slice(10, 14)    # Λ_1..Λ_4
 
 
 class ProposedController(Controller):
-    """The proposed design; see the module docstring for the equations."""
+    """The proposed design; see the module docstring for the equations.
+
+    Shapes: a single controller takes x (4,) and a packed state (n_states,); a stacked
+    one (:meth:`~slfm_mujoco.control.base.Controller.stack`) takes (B, 4) and
+    (B, n_states), every per-sample gain and model parameter then being (B, ...).
+    """
 
     name = "proposed"
     gains_type = ProposedGains
+    batched = ("b", "c", "beta", "_gamma", "_tau", "_Gamma", "_sigma", "_xi", "_eta",
+               "_varpi", "_omega1", "_omega4", "centers", "_kc_mean", "_kc_amp", "_kc_freq",
+               "_lambda0", "_w0")
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)
@@ -130,69 +137,93 @@ class ProposedController(Controller):
         self.centers = np.repeat(np.asarray(g.centers)[:, None], 8, axis=1)  # (ι, 8)
         if g.form == "corrected":
             self.b = np.array([1.0, -p.link_gain, 1.0, -p.omega3])
-            self._drift = (0.0, 0.0, 0.0, 1.0)  # cancel f4 only
+            self._drift = 1.0  # cancel f4 only
         else:
             self.b = np.array([1.0, 1.0, 1.0, p.omega3])
-            self._drift = (0.0, 0.0, 0.0, 0.0)
+            self._drift = 0.0
         self.c = np.asarray(g.c)
         self.beta = np.asarray(g.beta)
         self._gamma, self._tau = np.asarray(g.gamma), np.asarray(g.tau)
         self._Gamma, self._sigma = np.asarray(g.Gamma)[:, None], np.asarray(g.sigma)[:, None]
+        self._xi, self._eta, self._varpi = g.xi, g.eta, g.varpi
+        self._omega1, self._omega4 = p.omega1, p.omega4
         self._kc_mean = np.asarray(task.constraints.mean)
         self._kc_amp = np.asarray(task.constraints.amplitude)
+        self._kc_freq = task.constraints.frequency
+        self._lambda0, self._w0 = np.asarray(g.Lambda0), np.asarray(g.W0)
         self.n_states = 14 + 4 * self.n_nodes
         self.stepper: CaputoStepper | None = None
 
+    def batch_key(self) -> tuple:
+        """Order, form, filter start, network size and clock are shared by a batch."""
+        g = self.gains
+        return (*super().batch_key(), self.task.t_end, g.q, g.form, g.filter_init,
+                self.n_nodes)
+
     def known_drift(self, x: np.ndarray) -> np.ndarray:
-        """f̂_i(x) [(4,)]: f4 = ω1(x2 − x4) − ω4 x3 in the corrected form, zero when printed."""
-        return np.array([0.0, 0.0, 0.0, self._drift[3] * self.task.plant.f4(x)])
+        """f̂_i(x) [(..., 4)]: f4 = ω1(x2 − x4) − ω4 x3 in the corrected form, else zero."""
+        out = np.zeros(x.shape)
+        f4 = self._omega1 * (x[..., 1:2] - x[..., 3:4]) - self._omega4 * x[..., 2:3]
+        out[..., 3:4] = self._drift * f4
+        return out
 
     def evaluate(self, t: float, x: np.ndarray, state: np.ndarray):
         """Torque u, D^q of the packed state, and the signals at (t, x, state).
 
         Pure: it reads the gains and the reference only, so linear stability can
-        differentiate the closed loop through it.
+        differentiate the closed loop through it. Shapes: x (..., 4), state
+        (..., n_states); u (...,), D^q state (..., n_states), signals (..., 4).
         """
-        g = self.gains
-        phi = state[_PHI].reshape(3, 2)
-        r = state[_R]
-        lam = state[_LAM]
-        w = state[14:].reshape(4, self.n_nodes)
+        lead = state.shape[:-1]
+        phi = state[..., _PHI].reshape(lead + (3, 2))
+        r = state[..., _R]
+        lam = state[..., _LAM]
+        w = state[..., 14:].reshape(lead + (4, self.n_nodes))
         y_d, dq_yd = self._reference(t)
-        x_d = np.concatenate(([y_d], phi[:, 0]))
-        dq_xd = np.concatenate(([dq_yd], self.beta * phi[:, 1]))
+        x_d = np.concatenate((y_d[..., None], phi[..., 0]), axis=-1)
+        dq_xd = np.concatenate((dq_yd[..., None], self.beta * phi[..., 1]), axis=-1)
         S = x - x_d
         v = S - r
-        kc = self._kc_mean + self._kc_amp * math.sin(self.task.constraints.frequency * t)
+        kc = self._kc_mean + self._kc_amp * np.sin(self._kc_freq * t)
         kb = kc - np.abs(x_d + r)
         barrier = kb**2 - v**2
-        features = rbf_vector(np.concatenate((x, v)), self.centers, g.eta)  # (ι,)
-        tanh = np.tanh(v / g.varpi)
-        rho = barrier[1:] / barrier[:-1]  # ρ_2..ρ_4
-        coupling_s = np.concatenate(([0.0], rho * S[:-1] / self.b[:-1]))
-        coupling_r = np.concatenate(([0.0], rho * r[:-1] / self.b[:-1]))
-        z = (-self.c * S - coupling_s - S / (2 * barrier) - lam * tanh - w @ features
+        features = rbf_vector(np.concatenate((x, v), axis=-1), self.centers, self._eta)
+        tanh = np.tanh(v / self._varpi)
+        rho = barrier[..., 1:] / barrier[..., :-1]  # ρ_2..ρ_4
+        coupling_s = np.zeros(S.shape)
+        coupling_s[..., 1:] = rho * S[..., :-1] / self.b[..., :-1]
+        coupling_r = np.zeros(S.shape)
+        coupling_r[..., 1:] = rho * r[..., :-1] / self.b[..., :-1]
+        network = np.einsum("...ij,...j->...i", w, features)
+        z = (-self.c * S - coupling_s - S / (2 * barrier) - lam * tanh - network
              + dq_xd - self.known_drift(x)) / self.b
         d_r = -self.c * r - coupling_r - r / (2 * barrier)
-        d_r[:3] += self.b[:3] * (r[1:] + x_d[1:] - z[:3])
-        d_phi = np.empty((3, 2))
-        d_phi[:, 0] = self.beta * phi[:, 1]
-        d_phi[:, 1] = -2 * g.xi * self.beta * phi[:, 1] - self.beta * (phi[:, 0] - z[:3])
+        d_r[..., :3] += self.b[..., :3] * (r[..., 1:] + x_d[..., 1:] - z[..., :3])
+        d_phi = np.empty(lead + (3, 2))
+        d_phi[..., 0] = self.beta * phi[..., 1]
+        d_phi[..., 1] = (-2 * self._xi * self.beta * phi[..., 1]
+                         - self.beta * (phi[..., 0] - z[..., :3]))
         weight = v / barrier
         d_lam = self._gamma * weight * tanh - self._tau * lam
-        d_w = self._Gamma * weight[:, None] * features - self._sigma * w
-        deriv = np.concatenate((d_phi.ravel(), d_r, d_lam, d_w.ravel()))
+        d_w = self._Gamma * weight[..., None] * features[..., None, :] - self._sigma * w
+        deriv = np.concatenate((d_phi.reshape(lead + (6,)), d_r, d_lam,
+                                d_w.reshape(lead + (4 * self.n_nodes,))), axis=-1)
         signals = {"S": S, "v": v, "r": r.copy(), "kb": kb, "Lambda": lam.copy(),
-                   "W_norm": np.sqrt(np.einsum("ij,ij->i", w, w)), "x_d": x_d, "z": z}
-        return z[3], deriv, signals
+                   "W_norm": np.sqrt(np.einsum("...ij,...ij->...i", w, w)), "x_d": x_d, "z": z}
+        return z[..., 3], deriv, signals
 
-    def _reference(self, t: float) -> tuple[float, float]:
-        """(y_d, D^q y_d) at t, from the table made at reset when t is on the control grid."""
+    def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(y_d, D^q y_d) at t, (...,) each: from the tables made at reset on the grid."""
         k = int(round((t - self._t0) / self.task.control_period))
-        if 0 <= k < self._ref.shape[1] and abs(self._grid[k] - t) <= 1e-9:
-            return self._ref[0, k], self._ref[1, k]
-        ref = self.task.reference
-        return float(ref.value(t)), float(ref.caputo(t, self.gains.q))
+        if 0 <= k < self._grid.size and abs(self._grid[k] - t) <= 1e-9:
+            return self._ref[..., 0, k], self._ref[..., 1, k]
+        return self._reference_table(np.asarray(t, dtype=float))
+
+    def _reference_table(self, t: np.ndarray) -> np.ndarray:
+        """(y_d, D^q y_d) at the times t, (..., 2) + t.shape (a batch axis when stacked)."""
+        rows = [np.stack([task.reference.value(t), task.reference.caputo(t, self.gains.q)])
+                for task in (self.tasks or (self.task,))]
+        return np.stack(rows) if self.tasks is not None else rows[0]
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Start at Λ(0), Ŵ(0) of the gains, r(0) = 0, filters per ``filter_init``.
@@ -202,32 +233,40 @@ class ProposedController(Controller):
         (the RBF input v makes this a fixed point; four sweeps suffice in practice).
         ``state``: φ_{j,1}(0) = x_j(0), so S_j(0) = 0 for j ≥ 2.
         """
-        g, task, ref = self.gains, self.task, self.task.reference
+        g, task = self.gains, self.task
         self._t0 = t0
         self._grid = t0 + task.control_period * np.arange(task.n_control + 2)
-        self._ref = np.stack([ref.value(self._grid), ref.caputo(self._grid, g.q)])
-        state = np.zeros(self.n_states)
-        state[_LAM] = g.Lambda0
-        state[14:] = np.repeat(np.asarray(g.W0), self.n_nodes)
+        self._ref = self._reference_table(self._grid)
         x0 = np.asarray(x0, dtype=float)
+        state = np.zeros(x0.shape[:-1] + (self.n_states,))
+        state[..., _LAM] = self._lambda0
+        state[..., 14:] = np.repeat(self._w0, self.n_nodes, axis=-1)
         if g.filter_init == "state":
-            state[0:6:2] = x0[1:]
+            state[..., 0:6:2] = x0[..., 1:]
         else:
             for _ in range(4):
                 _, _, signals = self.evaluate(t0, x0, state)
-                state[0:6:2] = signals["z"][:3]
-        self.stepper = CaputoStepper(None, t0, state, g.q, task.control_period,
+                state[..., 0:6:2] = signals["z"][..., :3]
+        self._shape = state.shape
+        self.stepper = CaputoStepper(None, t0, state.ravel(), g.q, task.control_period,
                                      method=task.method,
                                      t_end=t0 + task.t_end + 2 * task.control_period)
         self.signals = {}
 
-    def update(self, t: float, x: np.ndarray) -> float:
-        """u(t) (eq. 41) from x(t); advance filters, r, Λ, Ŵ by one control period."""
-        u, deriv, self.signals = self.evaluate(t, x, self.stepper.y)
-        self.stepper.advance(deriv)
-        return float(u)
+    def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
+        """u(t) (eq. 41) from x(t); advance filters, r, Λ, Ŵ by one control period.
+
+        A sample whose state derivative is not finite gets u = NaN (the loop's monitor
+        stops it) and a zero derivative, so that the others go on.
+        """
+        u, deriv, self.signals = self.evaluate(t, x, self.stepper.y.reshape(self._shape))
+        bad = ~np.isfinite(deriv).all(axis=-1)
+        if bad.any():
+            deriv = np.where(bad[..., None], 0.0, deriv)
+            u = np.where(bad, np.nan, u)
+        self.stepper.advance(deriv.ravel())
+        return u if self.tasks is not None else float(u)
 
     def barrier(self) -> tuple[np.ndarray, np.ndarray]:
         """(k_b, v) of the last update."""
         return self.signals["kb"], self.signals["v"]
-

@@ -16,7 +16,7 @@ class ReplayController(Controller):
     torque, disturbance, step and monitoring are written once.
 
     Args:
-        u: Torque of each update [N·m], (n,), finite.
+        u: Torque of each update [N·m], (n,), finite; (B, n) when stacked.
     """
 
     name = "open-loop"
@@ -31,12 +31,26 @@ class ReplayController(Controller):
         self.signals: dict[str, np.ndarray] = {}
         self._k = 0
 
+    def batch_key(self) -> tuple:
+        """Replayed signals of one batch have one length."""
+        return (self.u.shape[-1],)
+
+    @classmethod
+    def stack(cls, controllers) -> ReplayController:
+        """The B signals side by side, u (B, n)."""
+        if len({c.batch_key() for c in controllers}) != 1:
+            raise SlfmError("replayed signals of one batch must have one length")
+        out = cls(controllers[0].u)
+        out.u = np.stack([c.u for c in controllers])
+        out.tasks = tuple(None for _ in controllers)
+        return out
+
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Start the signal again from u[0]."""
         self._k = 0
 
-    def update(self, t: float, x: np.ndarray) -> float:
-        """The next sample of the signal."""
-        u = self.u[self._k]
+    def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
+        """The next sample of the signal ((B,) when stacked)."""
+        u = self.u[..., self._k]
         self._k += 1
-        return float(u)
+        return u.copy() if self.tasks is not None else float(u)

@@ -39,24 +39,36 @@ class SmcGains:
 
 
 class SmcController(Controller):
-    """Tracking SMC with a boundary layer; memoryless."""
+    """Tracking SMC with a boundary layer; memoryless. Shapes as for the proposed design."""
 
     name = "smc"
     gains_type = SmcGains
+    batched = ("_g2", "_omega1", "_omega3", "_omega4", "_pole", "_k", "_boundary")
+
+    def __init__(self, task, table=None, **options) -> None:
+        super().__init__(task, table, **options)
+        p, g = task.plant, self.gains
+        self._g2, self._omega1, self._omega3, self._omega4 = (p.link_gain, p.omega1, p.omega3,
+                                                              p.omega4)
+        self._pole, self._k, self._boundary = g.pole, g.k, g.boundary
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Nothing to initialize."""
         self.signals = {}
 
-    def update(self, t: float, x: np.ndarray) -> float:
+    def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
         """U from the sliding variable s(t)."""
-        p, ref, g = self.task.plant, self.task.reference, self.gains
-        g2, lam = p.link_gain, g.pole
-        yd = [float(ref.value(t, k)) for k in range(5)]
-        e = np.array([x[0] - yd[0], x[1] - yd[1], -g2 * x[2] - yd[2], -g2 * x[3] - yd[3]])
-        c = np.array([lam**3, 3 * lam**2, 3 * lam, 1.0])
-        s = float(c @ e)
-        u = (yd[4] + g2 * p.f4(x) - c[:3] @ e[1:] - g.k * np.clip(s / g.boundary, -1.0, 1.0)) / (
-            g2 * p.omega3)
-        self.signals = {"S": np.array([e[0]]), "s": np.array([s])}
-        return float(u)
+        rows = [[task.reference.value(t, k) for k in range(5)]
+                for task in (self.tasks or (self.task,))]
+        yd = np.array(rows if self.tasks is not None else rows[0], dtype=float)  # (..., 5)
+        x = np.asarray(x, dtype=float)
+        g2, lam = self._g2, self._pole  # scalars, or (B, 1) when stacked
+        e = np.concatenate((x[..., 0:2] - yd[..., 0:2], -g2 * x[..., 2:4] - yd[..., 2:4]),
+                           axis=-1)
+        e0, e1, e2, e3 = (e[..., i : i + 1] for i in range(4))
+        s = lam**3 * e0 + 3 * lam**2 * e1 + 3 * lam * e2 + e3
+        f4 = self._omega1 * (x[..., 1:2] - x[..., 3:4]) - self._omega4 * x[..., 2:3]
+        u = (yd[..., 4:5] + g2 * f4 - (lam**3 * e1 + 3 * lam**2 * e2 + 3 * lam * e3)
+             - self._k * np.clip(s / self._boundary, -1.0, 1.0)) / (g2 * self._omega3)
+        self.signals = {"S": e0, "s": s}
+        return u[..., 0] if self.tasks is not None else float(u[0])

@@ -30,6 +30,10 @@ predictor below in place of their product rectangle):
   Adams–Bashforth method (AB2) started by forward Euler. The last-interval rectangle has a
   local quadrature error O(h^(1+q)) and the history O(h²), so the order is min(2, 1+q)
   for D^q y ∈ C² (checked in the tests, not taken from a paper).
+
+At q = 1 both methods keep the history as one running sum (``_RunningMemory``): the same
+rule, O(1) per step, and exactly the rounding of each state alone when many are stepped
+side by side.
 """
 
 from __future__ import annotations
@@ -172,6 +176,33 @@ class _SoeMemory:
         return out
 
 
+class _RunningMemory:
+    """q = 1: the product-trapezoid history is a running sum, O(1) per step.
+
+    At q = 1 the kernel is 1 and every weight is h/2, so y0 + S_n = y0 + Σ_(j<n) h/2
+    (f_j + f_(j+1)) + h/2 f_n is kept as one running sum: the numbers of ``"full"`` up to
+    the order of the additions, for either method. Elementwise, so a state vector holding
+    B samples side by side rounds each sample exactly as it would alone.
+    """
+
+    def __init__(self, h: float, y0: np.ndarray) -> None:
+        self.h, self.y0, self.n_states = h, y0, y0.size
+        self.c0 = h / 2.0
+        self.n_modes = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self._acc = self.y0.copy()  # y0 + the closed intervals
+        self._last: np.ndarray | None = None
+
+    def push(self, f_left: np.ndarray, f_right: np.ndarray, explicit: bool) -> np.ndarray:
+        if self._last is not None:
+            self._acc = self._acc + self.c0 * (self._last + f_right)
+        self._last = f_left
+        out = self._acc + self.c0 * f_left
+        return out + self.c0 * f_left if explicit else out
+
+
 METHODS = {"full": _FullMemory, "fast": _SoeMemory}
 """Memory variants by name: ``"full"`` (reference, O(n) per step), ``"fast"`` (SOE)."""
 
@@ -259,7 +290,10 @@ class CaputoStepper:
             for name, v in (("n_exact", n_exact), ("block", block)):
                 if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
                     raise ParameterError(f"{name} must be an integer >= 1, got {v!r}")
-            self._mem: Any = _SoeMemory(
+        if self.q == 1.0:
+            self._mem: Any = _RunningMemory(self.dt, y0)
+        elif method == "fast":
+            self._mem = _SoeMemory(
                 self.q, self.dt, y0, int(n_exact), int(block), self._n_max, tol
             )
         else:

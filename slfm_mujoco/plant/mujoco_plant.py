@@ -83,7 +83,9 @@ class MujocoPlant:
             mass = np.zeros((self.model.nv, self.model.nv))
             mujoco.mj_fullM(self.model, self.data, mass)
             self._mass = mass[np.ix_(self._dof, self._dof)]
-        self.data.qfrc_applied[self._dof] = self._mass @ np.array([d2 - d4, d4])
+        # Columns times components, not a matrix product: MujocoBatch does the same for B
+        # samples, and one rounding keeps a sample in a batch on its single-run trajectory.
+        self.data.qfrc_applied[self._dof] = self._mass[:, 0] * (d2 - d4) + self._mass[:, 1] * d4
 
     def set_disturbance(self, d: np.ndarray) -> None:
         """Apply the eq. 9 disturbances d = (d1, d2, d3, d4): only d2 and d4 (accelerations).

@@ -3,24 +3,28 @@
 Closed-loop runs (:func:`simulate`), open-loop runs and ``slfm validate`` (through
 :class:`~slfm_mujoco.control.replay.ReplayController`) all go through :func:`run_loop`.
 
-Two clocks (STYLE.md): the physics step of the plant and the control period, an integer
-multiple; the torque is held between updates. Each update is monitored: a non-finite
-signal, or a state or torque beyond :data:`DIVERGENCE_LIMIT`, stops the run as
-``diverged``; |v_i| ≥ k_bi or k_bi ≤ 0 stops it as ``barrier_breach``. The trace is kept
-up to that point and holds only finite numbers.
+The loop is batched: B samples (one plant and one controller each, stacked into a batch
+plant and a stacked controller) advance together by array operations; a single run is a
+batch of one (:func:`simulate` calls :func:`simulate_batch`). Two clocks (STYLE.md): the
+physics step of the plant and the control period, an integer multiple; the torque is held
+between updates. Each update is monitored per sample: a non-finite signal, or a state or
+torque beyond :data:`DIVERGENCE_LIMIT`, stops that sample as ``diverged``; |v_i| ≥ k_bi or
+k_bi ≤ 0 as ``barrier_breach``. Its trace is kept up to that point and holds only finite
+numbers; the other samples go on.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
+from collections.abc import Sequence
 
 import numpy as np
 from tqdm import tqdm
 
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
 from slfm_mujoco.plant.reduced import table1_disturbance
 from slfm_mujoco.sim.metrics import compute_metrics
 from slfm_mujoco.sim.plants import make_plant
@@ -44,7 +48,7 @@ class RunResult:
 
 @dataclasses.dataclass
 class LoopRecord:
-    """What :func:`run_loop` recorded, ``steps`` samples (the run may stop early).
+    """What :func:`run_loop` recorded for one sample, ``steps`` updates (it may stop early).
 
     Attributes:
         t: Update times [s], (steps,).
@@ -56,7 +60,7 @@ class LoopRecord:
         status: ``ok``, ``diverged`` or ``barrier_breach``.
         message: What stopped the run, with its time, or the count of updates.
         steps: Number of recorded updates.
-        wall: Wall time of the loop [s].
+        wall: Wall time of the loop [s] (of the whole batch it ran in).
     """
 
     t: np.ndarray
@@ -69,6 +73,41 @@ class LoopRecord:
     message: str
     steps: int
     wall: float
+
+
+@dataclasses.dataclass
+class BatchRecord:
+    """What :func:`run_loop` recorded for B samples; sample b holds ``steps[b]`` updates.
+
+    Attributes:
+        t: Update times [s], (n,).
+        x: (B, 4, n); u: (B, n); qpos: (B, nq, n) (empty (B, 0, n) if not recorded);
+        internals: each (B, k, n) (none if not recorded); x_end: (B, 4).
+        status, message: per sample. steps: (B,). wall: loop wall time [s].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    qpos: np.ndarray
+    internals: dict[str, np.ndarray]
+    x_end: np.ndarray
+    status: list[str]
+    message: list[str]
+    steps: np.ndarray
+    wall: float
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    def sample(self, b: int) -> LoopRecord:
+        """Sample b's record, cut at its last recorded update."""
+        sl = slice(0, int(self.steps[b]))
+        return LoopRecord(t=self.t[sl], x=self.x[b, :, sl], u=self.u[b, sl],
+                          qpos=self.qpos[b, :, sl],
+                          internals={k: v[b, :, sl] for k, v in self.internals.items()},
+                          x_end=self.x_end[b], status=self.status[b], message=self.message[b],
+                          steps=int(self.steps[b]), wall=self.wall)
 
 
 def make_controller(name: str, scenario: Scenario, plant: str = "mujoco", **options):
@@ -94,63 +133,78 @@ def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **field
     }
 
 
-def _problem(x: np.ndarray, u: float, packed: np.ndarray, signals: dict,
-             controller) -> tuple[str, str] | None:
-    """(status, message) if this update must stop the run, else None.
+def _problems(x: np.ndarray, u: np.ndarray, packed: np.ndarray, signals: dict, ctrl,
+              active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(diverged, breached), (B,) each, of the active samples at this update.
 
-    ``packed`` is every signal of ``signals`` in one vector.
+    ``packed`` is every signal of ``signals`` in one (B, k) array. A non-finite value or a
+    state or torque beyond :data:`DIVERGENCE_LIMIT` is a divergence; |v_i| ≥ k_bi or
+    k_bi ≤ 0 a barrier breach.
     """
-    # One scalar carries every NaN or inf forward, so the happy path costs a few sums.
-    total = float(x.sum()) + float(u) + float(packed.sum())
-    if not math.isfinite(total):
-        for name, value in (("x", x), ("u", np.asarray(u)), *signals.items()):
-            if not np.all(np.isfinite(value)):
-                label = name if name in ("x", "u") else f"controller signal {name}"
-                return "diverged", f"non-finite {label}"
-    peak_x = float(np.max(np.abs(x)))
-    if peak_x > DIVERGENCE_LIMIT:
-        return "diverged", f"|x{int(np.argmax(np.abs(x))) + 1}| exceeded {DIVERGENCE_LIMIT:g}"
-    if abs(u) > DIVERGENCE_LIMIT:
-        return "diverged", f"|u| exceeded {DIVERGENCE_LIMIT:g}"
-    barrier = controller.barrier()
+    finite = np.isfinite(x).all(axis=1) & np.isfinite(u) & np.isfinite(packed).all(axis=1)
+    big = (np.abs(x).max(axis=1) > DIVERGENCE_LIMIT) | (np.abs(u) > DIVERGENCE_LIMIT)
+    diverged = active & (~finite | big)
+    breached = np.zeros_like(active)
+    barrier = ctrl.barrier()
     if barrier is not None:
         kb, v = barrier
-        bad = (kb <= 0) | (np.abs(v) >= kb)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            return "barrier_breach", (f"|v{i + 1}| = {abs(v[i]):.4g} reached k_b{i + 1} = "
-                                      f"{kb[i]:.4g}")
-    return None
+        breached = active & ~diverged & ((kb <= 0) | (np.abs(v) >= kb)).any(axis=1)
+    return diverged, breached
+
+
+def _why(b: int, x: np.ndarray, u: np.ndarray, signals: dict, ctrl, diverged: bool) -> str:
+    """The message of sample b's stop (only computed for a sample that stops)."""
+    if diverged:
+        for name, value in (("x", x[b]), ("u", u[b]), *((k, v[b]) for k, v in signals.items())):
+            if not np.all(np.isfinite(value)):
+                return f"non-finite {name if name in ('x', 'u') else 'controller signal ' + name}"
+        if np.max(np.abs(x[b])) > DIVERGENCE_LIMIT:
+            return f"|x{int(np.argmax(np.abs(x[b]))) + 1}| exceeded {DIVERGENCE_LIMIT:g}"
+        return f"|u| exceeded {DIVERGENCE_LIMIT:g}"
+    kb, v = (a[b] for a in ctrl.barrier())
+    i = int(np.flatnonzero((kb <= 0) | (np.abs(v) >= kb))[0])
+    return f"|v{i + 1}| = {abs(v[i]):.4g} reached k_b{i + 1} = {kb[i]:.4g}"
 
 
 def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
-             disturbance: np.ndarray | None = None, progress: str | None = None) -> LoopRecord:
+             disturbance: np.ndarray | None = None, progress: str | None = None,
+             record: bool = True) -> BatchRecord:
     """Reset ``body`` and ``ctrl`` at x0, then n updates: measure, control, monitor, step.
 
+    B samples advance together; a sample the monitor stops is recorded up to its stop and
+    then held at zero torque (its later values are not recorded) while the others go on.
+
     Args:
-        body: A plant of :mod:`slfm_mujoco.sim.plants`.
-        ctrl: A controller (``reset``, ``update``, ``signals``, ``barrier``).
-        x0: Initial state, paper coordinates, (4,).
+        body: A batch plant of :mod:`slfm_mujoco.plant.batch`.
+        ctrl: A stacked controller (:meth:`~slfm_mujoco.control.base.Controller.stack`).
+        x0: Initial states, paper coordinates, (B, 4).
         n: Number of control updates.
         control_period: T_c [s], an integer multiple of ``body.timestep``.
-        disturbance: d(t_k) of eq. 9 for every update, (4, n), held over each period; None
-            for none.
+        disturbance: d(t_k) of eq. 9 for every update, (4, n), held over each period, the
+            same for every sample; None for none.
         progress: Label of a progress bar on stderr (shown after a second), or None.
+        record: Keep qpos and the controller's signals (x and u are always kept: the
+            metrics need them).
 
     Returns:
-        The :class:`LoopRecord`.
+        The :class:`BatchRecord`.
     """
     substeps = int(round(control_period / body.timestep))  # the beam may step finer
     start = time.perf_counter()
+    x0 = np.asarray(x0, dtype=float)
+    B = x0.shape[0]
     body.reset(x0)
     ctrl.reset(0.0, x0)
     t_arr = control_period * np.arange(n)
-    x_arr = np.empty((4, n))
-    u_arr = np.empty(n)
-    q_arr = np.empty((body.qpos.size, n))
+    x_arr = np.empty((B, 4, n))
+    u_arr = np.empty((B, n))
+    q_arr = np.empty((B, body.qpos.shape[1] if record else 0, n))
     layout: dict[str, slice] = {}
-    packed_arr = np.empty((0, n))
-    status, message, k_end = "ok", f"completed {n} control steps", n
+    packed_arr = np.empty((B, 0, n))
+    status, message = ["ok"] * B, [f"completed {n} control steps"] * B
+    steps = np.full(B, n)
+    x_end = np.empty((B, 4))
+    active = np.ones(B, dtype=bool)
     bar = tqdm(total=n, desc=progress, disable=progress is None, delay=1.0, unit="update",
                mininterval=0.5, leave=False)
     # Overflow and NaN are caught by the monitor, which names them; numpy need not warn.
@@ -160,32 +214,50 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             x = body.x
             u = ctrl.update(t, x)
             signals = ctrl.signals
-            if not layout and signals:
-                sizes = np.cumsum([0] + [np.size(v) for v in signals.values()])
+            packed = np.concatenate(tuple(signals.values()), axis=1) if signals \
+                else np.zeros((B, 0))
+            if record and not layout and signals:
+                sizes = np.cumsum([0] + [v.shape[1] for v in signals.values()])
                 layout = {name: slice(a, b) for name, a, b in zip(signals, sizes[:-1], sizes[1:],
                                                                   strict=True)}
-                packed_arr = np.empty((sizes[-1], n))
-            packed = np.concatenate(tuple(signals.values())) if signals else np.zeros(0)
-            problem = _problem(x, u, packed, signals, ctrl)
-            if problem is not None and problem[0] == "diverged":
-                status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k
-                break
-            x_arr[:, k], u_arr[k], q_arr[:, k] = x, u, body.qpos
-            packed_arr[:, k] = packed
-            if problem is not None:
-                status, message, k_end = problem[0], f"{problem[1]} at t = {t:.4f} s", k + 1
-                break
+                packed_arr = np.empty((B, sizes[-1], n))
+            diverged, breached = _problems(x, u, packed, signals, ctrl, active)
+            x_arr[:, :, k], u_arr[:, k] = x, u
+            if record:
+                q_arr[:, :, k] = body.qpos
+                packed_arr[:, :, k] = packed
+            stopped = diverged | breached
+            if stopped.any():
+                for b in np.flatnonzero(stopped):
+                    status[b] = "diverged" if diverged[b] else "barrier_breach"
+                    why = _why(b, x, u, signals, ctrl, bool(diverged[b]))
+                    message[b] = f"{why} at t = {t:.4f} s"
+                    steps[b] = k if diverged[b] else k + 1
+                    x_end[b] = x[b]
+                active &= ~stopped
+                if not active.any():
+                    break
+                u = np.where(active, u, 0.0)
             body.set_torque(u)
             if disturbance is not None:
                 body.set_disturbance(disturbance[:, k])
             body.step(substeps)
             if (k + 1) % PROGRESS_EVERY == 0:
                 bar.update(PROGRESS_EVERY)
-    sl = slice(0, k_end)
-    return LoopRecord(t=t_arr[sl], x=x_arr[:, sl], u=u_arr[sl], qpos=q_arr[:, sl],
-                      internals={name: packed_arr[rows, sl] for name, rows in layout.items()},
-                      x_end=body.x, status=status, message=message, steps=k_end,
-                      wall=time.perf_counter() - start)
+    if active.any():
+        x_end[active] = body.x[active]
+    return BatchRecord(t=t_arr, x=x_arr, u=u_arr, qpos=q_arr,
+                       internals={name: packed_arr[:, rows] for name, rows in layout.items()},
+                       x_end=x_end, status=status, message=message, steps=steps,
+                       wall=time.perf_counter() - start)
+
+
+def run_one(body, ctrl, x0: np.ndarray, n: int, control_period: float,
+            disturbance: np.ndarray | None = None, progress: str | None = None) -> LoopRecord:
+    """:func:`run_loop` for one plant and one (unstacked) controller: a batch of one."""
+    rec = run_loop(PlantStack([body]), type(ctrl).stack([ctrl]), np.asarray(x0)[None], n,
+                   control_period, disturbance, progress)
+    return rec.sample(0)
 
 
 def scenario_disturbance(scenario: Scenario, n: int) -> np.ndarray | None:
@@ -204,18 +276,71 @@ def simulate(
     **controller_options,
 ) -> RunResult:
     """Run ``controller`` on ``plant`` for ``scenario``; return trace and metrics."""
+    return simulate_batch([scenario], plant, controller, segments, progress,
+                          **controller_options)[0]
+
+
+def batch_key(scenario: Scenario, plant: str, controller: str) -> tuple:
+    """What scenarios of one batch share: clock, plant step, disturbance, controller form."""
     sim = scenario.simulation
-    ctrl = make_controller(controller, scenario, plant, **controller_options)
-    body = make_plant(plant, scenario, segments)
+    ctrl = make_controller(controller, scenario, plant)
+    return (sim.dt, sim.integrator, sim.method, sim.t_end, scenario.disturbance, scenario.q,
+            ctrl.batch_key())
+
+
+def simulate_batch(
+    scenarios: Sequence[Scenario],
+    plant: str = "mujoco",
+    controller: str = "proposed",
+    segments: int | None = None,
+    progress: bool = False,
+    record: bool = True,
+    nthread: int = 1,
+    **controller_options,
+) -> list[RunResult]:
+    """Run ``controller`` on ``plant`` for B scenarios side by side (one :func:`run_loop`).
+
+    The scenarios must share a :func:`batch_key` (they may differ in any plant, model,
+    gain, reference or initial value). Sample b's trace and metrics are those that
+    :func:`simulate` gives for ``scenarios[b]`` alone.
+
+    Args:
+        scenarios: The B scenarios.
+        plant: A plant of :data:`~slfm_mujoco.sim.plants.PLANTS`.
+        controller: A controller of :data:`~slfm_mujoco.control.CONTROLLERS`.
+        segments: Beam segments (beam only).
+        progress: Show a progress bar of the updates.
+        record: Keep qpos and the controller signals in the traces (off for studies that
+            need the metrics only).
+        nthread: Threads stepping a MuJoCo batch of more than one sample.
+        **controller_options: Single gains, as for :func:`make_controller`.
+    """
+    first = scenarios[0]
+    sim = first.simulation
+    keys = {batch_key(s, plant, controller) for s in scenarios} if len(scenarios) > 1 else ()
+    if len(keys) > 1:
+        raise SlfmError("scenarios of one batch must share clock, step, disturbance and "
+                        "controller structure (sim.closed_loop.batch_key)")
+    ctrls = [make_controller(controller, s, plant, **controller_options) for s in scenarios]
+    plants = [make_plant(plant, s, segments) for s in scenarios]
+    body = MujocoBatch(plants, nthread) if plant == "mujoco" and len(plants) > 1 \
+        else PlantStack(plants)
     n = sim.n_control
-    rec = run_loop(body, ctrl, np.asarray(scenario.x0, dtype=float), n, sim.control_period,
-                   scenario_disturbance(scenario, n),
-                   f"simulate {controller} on {plant}" if progress else None)
-    meta = run_meta(scenario, plant, body, segments, controller=controller,
-                    form=getattr(ctrl.gains, "form", None), q=scenario.q, status=rec.status,
-                    message=rec.message, steps=rec.steps, control_period=sim.control_period,
-                    wall_time_s=rec.wall)
-    trace = Trace(t=rec.t, x=rec.x, y_d=scenario.reference.value(rec.t), u=rec.u,
-                  kc=scenario.constraints.kc_series(rec.t), qpos=rec.qpos,
-                  internals=rec.internals, meta=meta)
-    return RunResult(trace, compute_metrics(trace))
+    rec = run_loop(body, CONTROLLERS[controller].stack(ctrls),
+                   np.array([s.x0 for s in scenarios], dtype=float), n, sim.control_period,
+                   scenario_disturbance(first, n),
+                   f"simulate {controller} on {plant}" if progress else None, record)
+    out = []
+    for b, (scenario, ctrl) in enumerate(zip(scenarios, ctrls, strict=True)):
+        r = rec.sample(b)
+        meta = run_meta(scenario, plant, body, segments, controller=controller,
+                        form=getattr(ctrl.gains, "form", None), q=scenario.q, status=r.status,
+                        message=r.message, steps=r.steps, control_period=sim.control_period,
+                        wall_time_s=r.wall, batch=len(scenarios))
+        if plant == "mujoco" and len(plants) > 1:
+            meta["plant_time"] = float(sim.control_period * r.steps)
+        trace = Trace(t=r.t, x=r.x, y_d=scenario.reference.value(r.t), u=r.u,
+                      kc=scenario.constraints.kc_series(r.t), qpos=r.qpos,
+                      internals=r.internals, meta=meta)
+        out.append(RunResult(trace, compute_metrics(trace)))
+    return out

@@ -24,7 +24,7 @@ from slfm_mujoco.plant.beam import BeamParams, BeamPlant
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import exact_response
-from slfm_mujoco.sim.closed_loop import run_loop, run_meta, scenario_disturbance
+from slfm_mujoco.sim.closed_loop import run_meta, run_one, scenario_disturbance
 from slfm_mujoco.sim.plants import PLANTS, make_plant
 from slfm_mujoco.sim.scenario import Scenario
 from slfm_mujoco.sim.trace import Trace
@@ -66,7 +66,7 @@ def open_loop_trace(scenario: Scenario, plant: str, u: np.ndarray, segments: int
     u = np.asarray(u, dtype=float)
     apply_d = disturbance and scenario.disturbance
     n = int(u.size)
-    rec = run_loop(body, ReplayController(u), np.asarray(scenario.x0, dtype=float), n,
+    rec = run_one(body, ReplayController(u), np.asarray(scenario.x0, dtype=float), n,
                    sim.control_period, scenario_disturbance(scenario, n) if apply_d else None)
     meta = run_meta(scenario, plant, body, segments, controller=CONTROLLER_NAME, form=None,
                     q=scenario.plant_order(plant), status=rec.status, message=rec.message,

@@ -23,7 +23,7 @@ from slfm_mujoco.plant.coordinates import JOINT_TO_PAPER, PAPER_TO_JOINT
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import exact_response, state_matrices
-from slfm_mujoco.sim.closed_loop import run_loop
+from slfm_mujoco.sim.closed_loop import run_one
 
 TRAJECTORY_TOL = 1e-9
 """Max allowed |MuJoCo − exact| in θ, α and y [rad] (issue 2)."""
@@ -41,11 +41,11 @@ def multisine_torque(t: np.ndarray) -> np.ndarray:
 def simulate_open_loop(plant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Paper-coordinate states (4, n+1) of a plant under torques u[k] held per physics step.
 
-    Runs :func:`~slfm_mujoco.sim.closed_loop.run_loop` with a
+    Runs :func:`~slfm_mujoco.sim.closed_loop.run_one` with a
     :class:`~slfm_mujoco.control.replay.ReplayController` at a control period of one step.
     """
-    rec = run_loop(plant, ReplayController(u), np.asarray(x0, dtype=float), int(u.size),
-                   plant.timestep)
+    rec = run_one(plant, ReplayController(u), np.asarray(x0, dtype=float), int(u.size),
+                  plant.timestep)
     return np.hstack([rec.x, rec.x_end[:, None]])
 
 
