@@ -24,7 +24,7 @@ QUICK = (("simulation.t_end", 0.2),)
 
 
 def quick_study(**changes) -> Study:
-    fields = dict(scenario="table1-tuned", samples=3, seed=7, overrides=QUICK,
+    fields = dict(scenario="table1-tuned", samples=3, seed=7, overrides=QUICK, block=2,
                   vary=(Vary.parse("plant.k_s=normal(1,0.1)"),
                         Vary.parse("proposed.c=uniform(0.8,1.2)")),
                   grid=(GridAxis.parse("plant.b_eq=0.5:0.7:2"),))
@@ -68,7 +68,10 @@ def test_grid_is_full_factorial_and_seeds_do_not_depend_on_shards():
     points = {(v["plant.b_eq"], v["plant.j_eq"])
               for v in (sample_values(study, nominal, i, seeds[i]) for i in range(12))}
     assert len(points) == 6
-    assert sorted(i for part in shards(12, 3) for i in part) == list(range(12))
+    for block in (1, 5):
+        parts = shards(12, 3, block)
+        assert sorted(i for part in parts for i in part) == list(range(12))
+        assert all(part.start % block == 0 for part in parts)
     assert len(set(seeds.tolist())) == 12
 
 
@@ -78,6 +81,7 @@ def one_worker_csv():
 
 
 def test_one_and_two_workers_give_identical_samples(one_worker_csv):
+    assert len(shards(quick_study().size, 2, quick_study().block)) == 3
     assert rows_to_csv(run_study(quick_study(), workers=2).rows) == one_worker_csv
     lines = one_worker_csv.splitlines()
     assert len(lines) == 1 + 6 and lines[0].startswith("sample,seed,plant.k_s,proposed.c[0]")

@@ -6,7 +6,10 @@ optional full-factorial grid of one or two keys (:class:`GridAxis`). Sample i dr
 values from ``numpy.random.default_rng(seed_i)``, seed_i from
 ``numpy.random.SeedSequence(seed).spawn(n)[i]``: a sample's values depend on the seed and
 its index alone, never on how the samples are split into shards or where a shard runs, so
-1 or N workers and local processes or a Dask cluster give the same ``samples.csv``.
+1 or N workers and local processes or a Dask cluster give the same ``samples.csv``. The
+samples run in batches (:func:`~slfm_mujoco.sim.closed_loop.simulate_batch`) of at most
+``Study.block`` consecutive indices; shards are made of whole blocks, so a sample is batched
+with the same others for any sharding.
 
 Distributions (``--vary KEY=DIST``):
 
@@ -159,6 +162,9 @@ class Study:
     """``--set`` pairs applied to every sample before its varied values."""
     controller: str = "proposed"
     plant: str = "mujoco"
+    block: int = 32
+    """Samples run as one batch at most: consecutive indices, the same blocks whatever the
+    sharding, so that a sample is always batched with the same others."""
 
     def __post_init__(self) -> None:
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) \
@@ -166,6 +172,8 @@ class Study:
             raise ParameterError(f"samples must be an integer >= 1, got {self.samples!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if isinstance(self.block, bool) or not isinstance(self.block, int) or self.block < 1:
+            raise ParameterError(f"block must be an integer >= 1, got {self.block!r}")
         if self.controller not in CONTROLLERS:
             raise ParameterError(f"unknown controller {self.controller!r}; choose from "
                                  f"{', '.join(CONTROLLERS)}")
@@ -242,15 +250,34 @@ def sample_values(study: Study, nominal: dict[str, Any], index: int,
     return values
 
 
-def run_sample(study: Study, values: dict[str, Any]) -> dict[str, Any]:
-    """Metrics of one sample; an invalid drawn scenario is recorded as status ``invalid``."""
-    from slfm_mujoco.sim.closed_loop import simulate
+def sample_scenario(study: Study, values: dict[str, Any]):
+    """The scenario of one sample, or the one-line reason it is invalid (a result).
 
+    E.g. a normal draw gave K_s < 0: the sample is recorded with status ``invalid``.
+    """
     try:
-        scenario = load_scenario(study.scenario, {**dict(study.overrides), **values})
-    except SlfmError as exc:  # e.g. a normal draw gave k_s < 0: a result of the study
-        return {"status": "invalid", "message": str(exc)}
-    return simulate(scenario, study.plant, study.controller).metrics
+        return load_scenario(study.scenario, {**dict(study.overrides), **values})
+    except SlfmError as exc:
+        return str(exc)
+
+
+def run_samples(study: Study, scenarios: Sequence) -> list[dict[str, Any]]:
+    """Metrics of the samples' scenarios, in order, run in batches of equal batch key."""
+    from slfm_mujoco.sim.closed_loop import batch_key, simulate_batch
+
+    metrics: list[dict[str, Any] | None] = [None] * len(scenarios)
+    groups: dict[tuple, list[int]] = {}
+    for j, scenario in enumerate(scenarios):
+        if isinstance(scenario, str):
+            metrics[j] = {"status": "invalid", "message": scenario}
+        else:
+            groups.setdefault(batch_key(scenario, study.plant, study.controller), []).append(j)
+    for members in groups.values():
+        results = simulate_batch([scenarios[j] for j in members], study.plant,
+                                 study.controller, record=False)
+        for j, result in zip(members, results, strict=True):
+            metrics[j] = result.metrics
+    return metrics
 
 
 def _row(index: int, seed: int, values: dict[str, Any], metrics: dict) -> dict[str, Any]:
@@ -274,17 +301,23 @@ def run_shard(study: Study, indices: Sequence[int]) -> list[dict[str, Any]]:
     """Rows of the samples ``indices``; what a worker process or a Dask task runs."""
     nominal = nominal_values(study)
     seeds = sample_seeds(study)
+    indices = list(indices)
+    values = [sample_values(study, nominal, i, seeds[i]) for i in indices]
     rows = []
-    for i in indices:
-        values = sample_values(study, nominal, i, seeds[i])
-        rows.append(_row(i, seeds[i], values, run_sample(study, values)))
+    for a in range(0, len(indices), study.block):
+        block = slice(a, a + study.block)
+        metrics = run_samples(study, [sample_scenario(study, v) for v in values[block]])
+        rows += [_row(i, seeds[i], v, m) for i, v, m in
+                 zip(indices[block], values[block], metrics, strict=True)]
     return rows
 
 
-def shards(size: int, workers: int) -> list[range]:
-    """Contiguous shards, about four per worker (for balance and a live progress bar)."""
-    count = min(size, 4 * max(workers, 1))
-    edges = np.linspace(0, size, count + 1).round().astype(int)
+def shards(size: int, workers: int, block: int = 1) -> list[range]:
+    """Contiguous shards of whole blocks, about four per worker where the study is large
+    enough (for balance and a live progress bar)."""
+    blocks = math.ceil(size / block)
+    count = min(blocks, 4 * max(workers, 1))
+    edges = np.minimum(block * np.linspace(0, blocks, count + 1).round().astype(int), size)
     return [range(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
@@ -364,9 +397,10 @@ def run_study(study: Study, workers: int | None = None, dask: Any = None,
     rows: list[dict[str, Any]] = []
     try:
         if client is None:
-            source = _local(study, shards(study.size, workers), workers)
+            source = _local(study, shards(study.size, workers, study.block), workers)
         else:
-            source = _dask(study, shards(study.size, 2 * len(client.nthreads()) or 8), client)
+            source = _dask(study, shards(study.size, len(client.nthreads()) or 2, study.block),
+                           client)
         for part_rows in source:
             rows += part_rows
             if progress is not None:
