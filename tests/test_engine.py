@@ -79,12 +79,16 @@ FIVE = [{"plant.k_s": 7.7886 * (1 + 0.1 * i), "plant.j_l": 0.0312 * (1 - 0.05 * 
 TRACE_ARRAYS = ("t", "x", "y_d", "u", "kc", "qpos")
 
 
-@pytest.mark.parametrize("controller, plant", [("proposed", "mujoco"), ("dsc", "mujoco"),
-                                               ("smc", "mujoco"), ("proposed", "integer")])
-def test_a_batch_of_five_equals_five_single_runs(controller, plant):
+@pytest.mark.parametrize("scenario, controller, plant", [
+    ("table1-tuned", "proposed", "mujoco"), ("table1-tuned", "dsc", "mujoco"),
+    ("table1-tuned", "smc", "mujoco"), ("table1-fo", "proposed", "mujoco"),
+    ("table1-tuned", "proposed", "integer"), ("table1-tuned", "proposed", "fractional")])
+def test_a_batch_of_five_equals_five_single_runs(scenario, controller, plant):
     # The batch steps MuJoCo with mujoco.rollout over five models, a single run with
     # mj_step on one: each sample must follow its own trajectory, untouched by the others.
-    scenarios = [load_scenario("table1-tuned", {**SHORT, **o}) for o in FIVE]
+    # table1-fo mixes orders 1, 0.9 and 0.8 (three Caputo memories); the fractional plant
+    # has its own memory per sample.
+    scenarios = [load_scenario(scenario, {**SHORT, **o}) for o in FIVE]
     batch = simulate_batch(scenarios, plant, controller, nthread=2)
     for scenario, got in zip(scenarios, batch, strict=True):
         alone = simulate(scenario, plant, controller)

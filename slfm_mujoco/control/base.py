@@ -31,6 +31,9 @@ from slfm_mujoco.control.reference import Constraints, Reference
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.params import PlantParams
 
+PLANT_ORDER_WORD = "plant"
+"""``q = "plant"`` in a gain table: the Caputo order of the plant the controller runs on."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Task:
@@ -48,7 +51,7 @@ class Task:
     """Fractional stepping of the controller's own states: ``fast`` or ``full``."""
     plant_order: float = 1.0
     """Caputo order of the plant the controller runs on (1 for MuJoCo); a gain table may
-    ask for it with ``q = "plant"``."""
+    ask for it with ``"plant"`` as the value of an order (``q = "plant"``)."""
 
     @property
     def n_control(self) -> int:
@@ -70,9 +73,9 @@ class Controller(abc.ABC):
     def __init__(self, task: Task, table: dict[str, Any] | None = None,
                  **options: Any) -> None:
         self.task = task
-        table = dict(table or {})
-        if table.get("q") == "plant":
-            table["q"] = task.plant_order
+        # An order given as "plant" is the Caputo order of the plant the controller runs on.
+        table = {k: task.plant_order if v == PLANT_ORDER_WORD else v
+                 for k, v in (table or {}).items()}
         self.gains = parse_gains(self.gains_type, self.name, table, options)
         self.signals: dict[str, np.ndarray] = {}
 

@@ -52,6 +52,16 @@ from slfm_mujoco.fractional import kernels
 Rhs = Callable[[float, np.ndarray], Any]
 
 
+def _weighted_rows(weights: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Σ_i weights[i] rows[i] (n_states,), summed in the order of i for every state.
+
+    Not a BLAS product: its blocking depends on the number of columns, so B samples stepped
+    side by side would round differently from one alone. ``einsum`` keeps each column's
+    sum the same whatever the width (tests/test_engine.py, batch against single runs).
+    """
+    return np.einsum("i,ij->j", weights, rows)
+
+
 class _FullMemory:
     """All past values; S_n by two dot products with the exact interval weights.
 
@@ -93,9 +103,9 @@ class _FullMemory:
         self._r[n] = f_right
         self._m = n + 1
         k = self._cap
-        out = self._left_desc[k - n :] @ self._f[: n + 1] + self.y0
+        out = _weighted_rows(self._left_desc[k - n :], self._f[: n + 1]) + self.y0
         if n:
-            out += self._right_desc[k - n : k] @ self._r[1 : n + 1]
+            out += _weighted_rows(self._right_desc[k - n : k], self._r[1 : n + 1])
         if explicit:
             out += self.c0 * f_left
         return out
@@ -163,12 +173,13 @@ class _SoeMemory:
         self._win_f[r - 1] = f_left
         self._win_r[r - 1] = f_right
         table = self._table_explicit if explicit else self._table_pece
-        out = table[r - 1] @ self._mem
+        out = _weighted_rows(table[r - 1], self._mem)
         if r == self._cap:
             nb, ne = self.block, self.n_exact
             hist = self._hist
             hist *= self._decay_block
-            hist += self._g @ np.vstack([self._win_f[:nb], self._win_r[1 : nb + 1]])
+            hist += np.einsum("ik,kj->ij", self._g,
+                              np.vstack([self._win_f[:nb], self._win_r[1 : nb + 1]]))
             self._win_f[:ne] = self._win_f[nb:].copy()
             self._win_r[:ne] = self._win_r[nb:].copy()
             r = ne
@@ -381,6 +392,44 @@ class CaputoStepper:
         if not math.isfinite(f.sum()):  # one reduction; nan/inf anywhere propagates
             raise ParameterError(f"fun returned a non-finite value at t = {t:g}")
         return f
+
+
+class MixedStepper:
+    """Explicit stepper for a state vector whose components have different Caputo orders.
+
+    D^{α_k} y_k = f_k, k = 1..n. With explicit steps (:meth:`advance`), f_n is given, so the
+    components only meet through f: the states of one order are stepped by one
+    :class:`CaputoStepper` of that order, and a vector of equal orders is exactly one
+    :class:`CaputoStepper`.
+
+    Attributes:
+        orders: α_k, shape (n_states,), each in (0, 1].
+        groups: ``(indices, stepper)`` per distinct order, in order of first appearance.
+    """
+
+    def __init__(self, t0: float, y0: Any, orders: Any, dt: float, **options: Any) -> None:
+        """Set up one :class:`CaputoStepper` per distinct order; ``options`` go to each."""
+        y0 = np.atleast_1d(np.array(y0, dtype=float))
+        self.orders = np.broadcast_to(np.asarray(orders, dtype=float), y0.shape).copy()
+        self.groups: list[tuple[np.ndarray, CaputoStepper]] = []
+        for q in dict.fromkeys(self.orders.tolist()):
+            idx = np.flatnonzero(self.orders == q)
+            self.groups.append((idx, CaputoStepper(None, t0, y0[idx], q, dt, **options)))
+        self._y = y0.copy()
+
+    @property
+    def y(self) -> np.ndarray:
+        """Current state, shape (n_states,) (a copy)."""
+        return self._y.copy()
+
+    def advance(self, f_n: Any) -> np.ndarray:
+        """One explicit step of every group with f_n (n_states,); returns y_(n+1) (a copy)."""
+        f = np.asarray(f_n, dtype=float)
+        if f.shape != self._y.shape:
+            raise ParameterError(f"f_n must have shape {self._y.shape}, got {f.shape}")
+        for idx, stepper in self.groups:
+            self._y[idx] = stepper.advance(f[idx])
+        return self._y.copy()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -313,8 +313,7 @@ def run_shard(study: Study, indices: Sequence[int]) -> list[dict[str, Any]]:
 
 
 def shards(size: int, workers: int, block: int = 1) -> list[range]:
-    """Contiguous shards of whole blocks, about four per worker where the study is large
-    enough (for balance and a live progress bar)."""
+    """Contiguous shards of whole blocks, about four per worker (balance, a live bar)."""
     blocks = math.ceil(size / block)
     count = min(blocks, 4 * max(workers, 1))
     edges = np.minimum(block * np.linspace(0, blocks, count + 1).round().astype(int), size)
