@@ -7,6 +7,7 @@ import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.montecarlo import (
     GridAxis,
     Study,
@@ -19,6 +20,7 @@ from slfm_mujoco.sim.montecarlo import (
     shards,
     wilson_interval,
 )
+from slfm_mujoco.sim.scenario import load_scenario
 
 QUICK = (("simulation.t_end", 0.2),)
 
@@ -76,8 +78,24 @@ def test_grid_is_full_factorial_and_seeds_do_not_depend_on_shards():
 
 
 @pytest.fixture(scope="module")
-def one_worker_csv():
-    return rows_to_csv(run_study(quick_study(), workers=1).rows)
+def one_worker():
+    return run_study(quick_study(), workers=1)
+
+
+@pytest.fixture(scope="module")
+def one_worker_csv(one_worker):
+    return rows_to_csv(one_worker.rows)
+
+
+def test_each_row_is_the_single_run_of_its_sample(one_worker):
+    # Samples run in batches of two; each row must be what `simulate` gives alone.
+    study = quick_study()
+    for row in one_worker.rows[::2]:
+        values = {"plant.k_s": row["plant.k_s"], "plant.b_eq": row["plant.b_eq"],
+                  "proposed.c": [row[f"proposed.c[{j}]"] for j in range(4)]}
+        alone = simulate(load_scenario(study.scenario, {**dict(study.overrides), **values}))
+        for name in ("status", "rmse", "peak_torque", "max_abs_error", "t_end"):
+            assert row[name] == alone.metrics[name], name
 
 
 def test_one_and_two_workers_give_identical_samples(one_worker_csv):

@@ -81,14 +81,15 @@ def test_numbers_keep_their_meaning():
 
 
 def test_budget_refusal_names_the_need_and_the_fix():
-    message = _error({"simulation.t_end": 5e4})
+    fine = {"simulation.dt": 1e-4}  # 5e4 s at 1e-4 s: 5e8 physics steps, over the budget
+    message = _error({**fine, "simulation.t_end": 5e4})
     need = run_memory_bytes(5e4, 1e-4, 5e-4, "fast") / 2**30
     assert f"needs about {need:.3g} GiB" in message
     assert "--set simulation.memory_budget_gib=" in message
     raised = float(message.rsplit("=", 1)[1].rstrip(")"))
     assert raised > need
     # ... and raising it as told is enough for the memory check (the step budget is next).
-    assert "step_budget" in _error({"simulation.t_end": 5e4,
+    assert "step_budget" in _error({**fine, "simulation.t_end": 5e4,
                                     "simulation.memory_budget_gib": raised})
     assert "physics steps" in _error({"simulation.dt": 1e-12, "simulation.control_period": 1e-4,
                                       "simulation.t_end": 1.0})

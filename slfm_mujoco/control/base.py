@@ -22,7 +22,7 @@ import abc
 import copy
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -116,6 +116,28 @@ class Controller(abc.ABC):
         out.tasks = tuple(c.task for c in controllers)
         out.signals = {}
         return out
+
+    def _tabulate(self, t0: float, fn: Callable[[Task, np.ndarray], list]) -> None:
+        """Tabulate ``fn(task, t)`` (k rows) on the control grid from t0 for every sample.
+
+        The table is (k, n) for a single controller, (B, k, n) when stacked; see
+        :meth:`_lookup`. Used for the reference signals, computed once per run.
+        """
+        task = self.task
+        self._t0 = t0
+        self._grid = t0 + task.control_period * np.arange(task.n_control + 2)
+        self._fn = fn
+        rows = [np.stack(fn(tk, self._grid)) for tk in (self.tasks or (task,))]
+        self._table = np.stack(rows) if self.tasks is not None else rows[0]
+
+    def _lookup(self, t: float) -> np.ndarray:
+        """The tabulated rows at t, (..., k): from the table on the grid, else computed."""
+        k = int(round((t - self._t0) / self.task.control_period))
+        if 0 <= k < self._grid.size and abs(self._grid[k] - t) <= 1e-9:
+            return self._table[..., k]
+        t = np.asarray(t, dtype=float)
+        rows = [np.stack(self._fn(tk, t)) for tk in (self.tasks or (self.task,))]
+        return np.stack(rows) if self.tasks is not None else rows[0]
 
     @property
     def batch(self) -> int | None:

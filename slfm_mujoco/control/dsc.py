@@ -71,15 +71,12 @@ class DscController(Controller):
 
     def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(y_d, ẏ_d) at t, (...,) each (a batch axis when stacked)."""
-        pairs = [(task.reference.value(t), task.reference.value(t, 1))
-                 for task in (self.tasks or (self.task,))]
-        if self.tasks is None:
-            return np.asarray(pairs[0][0]), np.asarray(pairs[0][1])
-        y, dy = zip(*pairs, strict=True)
-        return np.array(y, dtype=float), np.array(dy, dtype=float)
+        table = self._lookup(t)
+        return table[..., 0], table[..., 1]
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Filters start at x_{j,d}(0) = z_{j−1}(0), found level by level."""
+        self._tabulate(t0, lambda task, t: [task.reference.value(t), task.reference.value(t, 1)])
         x0 = np.asarray(x0, dtype=float)
         tail = np.zeros(x0.shape[:-1] + (3,))
         for j in range(3):

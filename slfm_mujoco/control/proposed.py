@@ -250,17 +250,9 @@ class ProposedController(Controller):
         return z[..., 3], deriv, signals
 
     def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(y_d, D^q y_d) at t, (...,) each: from the tables made at reset on the grid."""
-        k = int(round((t - self._t0) / self.task.control_period))
-        if 0 <= k < self._grid.size and abs(self._grid[k] - t) <= 1e-9:
-            return self._ref[..., 0, k], self._ref[..., 1, k]
-        return self._reference_table(np.asarray(t, dtype=float))
-
-    def _reference_table(self, t: np.ndarray) -> np.ndarray:
-        """(y_d, D^q y_d) at the times t, (..., 2) + t.shape (a batch axis when stacked)."""
-        rows = [np.stack([task.reference.value(t), task.reference.caputo(t, self.gains.q_chain)])
-                for task in (self.tasks or (self.task,))]
-        return np.stack(rows) if self.tasks is not None else rows[0]
+        """(y_d, D^q y_d) at t, (...,) each: from the table made at reset on the grid."""
+        table = self._lookup(t)
+        return table[..., 0], table[..., 1]
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Start at Λ(0), Ŵ(0) of the gains, r(0) = 0, filters per ``filter_init``.
@@ -271,9 +263,8 @@ class ProposedController(Controller):
         ``state``: φ_{j,1}(0) = x_j(0), so S_j(0) = 0 for j ≥ 2.
         """
         g, task = self.gains, self.task
-        self._t0 = t0
-        self._grid = t0 + task.control_period * np.arange(task.n_control + 2)
-        self._ref = self._reference_table(self._grid)
+        self._tabulate(t0, lambda tk, t: [tk.reference.value(t),
+                                          tk.reference.caputo(t, g.q_chain)])
         x0 = np.asarray(x0, dtype=float)
         state = np.zeros(x0.shape[:-1] + (self.n_states,))
         state[..., _LAM] = self._lambda0

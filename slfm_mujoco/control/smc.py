@@ -53,14 +53,13 @@ class SmcController(Controller):
         self._pole, self._k, self._boundary = g.pole, g.k, g.boundary
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
-        """Nothing to initialize."""
+        """Tabulate y_d and its first four derivatives on the control grid."""
+        self._tabulate(t0, lambda task, t: [task.reference.value(t, k) for k in range(5)])
         self.signals = {}
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
         """U from the sliding variable s(t)."""
-        rows = [[task.reference.value(t, k) for k in range(5)]
-                for task in (self.tasks or (self.task,))]
-        yd = np.array(rows if self.tasks is not None else rows[0], dtype=float)  # (..., 5)
+        yd = self._lookup(t)  # (..., 5)
         x = np.asarray(x, dtype=float)
         g2, lam = self._g2, self._pole  # scalars, or (B, 1) when stacked
         e = np.concatenate((x[..., 0:2] - yd[..., 0:2], -g2 * x[..., 2:4] - yd[..., 2:4]),

@@ -70,7 +70,8 @@ class MujocoBatch:
 
     Args:
         plants: One :class:`MujocoPlant` per sample (their models; same structure and step).
-        nthread: Threads of the rollout pool (0: the calling thread).
+        nthread: Threads of the rollout pool; 0 or 1: the calling thread (a pool of one
+            thread only adds the hand-over).
     """
 
     def __init__(self, plants: Sequence[MujocoPlant], nthread: int = 2) -> None:
@@ -81,7 +82,7 @@ class MujocoBatch:
         if len({m.opt.timestep for m in self.models}) != 1:
             raise ValueError("the models of a batch must share one physics step")
         m = first.model
-        self._pool = rollout.Rollout(nthread=nthread)
+        self._pool = rollout.Rollout(nthread=nthread if nthread > 1 else 0)
         self._datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
         self._nstate = mujoco.mj_stateSize(m, _STATE)
         self._state = np.zeros((self.batch, self._nstate))
