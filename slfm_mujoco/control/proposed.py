@@ -46,7 +46,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_finite, check_positive
-from slfm_mujoco.control.base import Controller, positive_vector
+from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.caputo import MixedStepper
@@ -154,6 +154,16 @@ class ProposedController(Controller):
     batched = ("b", "c", "beta", "_gamma", "_tau", "_Gamma", "_sigma", "_xi", "_eta",
                "_varpi", "_omega1", "_omega4", "centers", "_kc_mean", "_kc_amp", "_kc_freq",
                "_lambda0", "_w0")
+    # Error gains and filter bandwidths over the ranges of DESIGN.md §4, and the two orders
+    # that are a design freedom on any plant (§6); the chain's order is the plant's.
+    search_space = (
+        SearchDim("c[1]", 3.0, 60.0, log=True),
+        *(SearchDim(f"c[{i}]", 10.0, 300.0, log=True) for i in (2, 3, 4)),
+        SearchDim("beta[1]", 10.0, 200.0, log=True),
+        *(SearchDim(f"beta[{i}]", 50.0, 800.0, log=True) for i in (2, 3)),
+        SearchDim("q_filter", 0.75, 1.0),  # lower needs a finer control step (§6)
+        SearchDim("q_adapt", 0.5, 1.0),
+    )
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)

@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -295,13 +297,15 @@ TABLES: dict[str, TableFields] = {
     },
     "paper": {},
     "montecarlo": {},
+    "tuning": {},
 }
 """Every table a scenario may hold → its fields; controller tables are added from
 :data:`~slfm_mujoco.control.CONTROLLERS` (:func:`controller_fields`). ``[paper]`` is free
 (what the paper reports, for comparison only); ``[montecarlo]`` is checked by
-:func:`slfm_mujoco.sim.montecarlo.study_from_table` when a study reads it."""
+:func:`slfm_mujoco.sim.montecarlo.study_from_table` when a study reads it; ``[tuning]`` is
+how ``slfm tune`` found a tuned file's gains (:mod:`slfm_mujoco.sim.tune`), for the record."""
 
-FREE_TABLES = ("paper", "montecarlo")
+FREE_TABLES = ("paper", "montecarlo", "tuning")
 TOP_KEYS: dict[str, Field] = {"name": Field(str, "custom"), "description": Field(str, ""),
                               "extends": Field(str, None)}
 
@@ -487,3 +491,44 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         disturbance_model=Disturbance(**tables["disturbance"]),
         tables=tables,
     )
+
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.match(key) else json.dumps(key)
+
+
+def _toml_value(value: Any, where: str) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        if not math.isfinite(value):
+            raise SlfmError(f"cannot write {where} = {value!r} to TOML (not finite)")
+        return repr(value)  # round-trips exactly
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v, where) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v, f'{where}.{k}')}"
+                                for k, v in value.items()) + " }"
+    raise SlfmError(f"cannot write {where} of type {type(value).__name__} to TOML")
+
+
+def scenario_toml(data: dict[str, Any], header: str = "") -> str:
+    """Merged scenario tables as a self-contained TOML document (no ``extends``).
+
+    Top-level values first, then one ``[table]`` per dict; deeper dicts are inline tables.
+    ``load_scenario`` of the text gives the scenario of ``data`` exactly (floats by repr).
+    """
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    lines += [f"{_toml_key(k)} = {_toml_value(v, k)}" for k, v in data.items()
+              if not isinstance(v, dict)]
+    for name, table in data.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{_toml_key(name)}]"]
+            lines += [f"{_toml_key(k)} = {_toml_value(v, f'{name}.{k}')}"
+                      for k, v in table.items()]
+    return "\n".join(lines) + "\n"
