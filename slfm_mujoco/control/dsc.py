@@ -11,6 +11,12 @@ so the comparison isolates what the BLF, the RBF networks and the fractional fil
     S_i = x_i − x_{i,d},  z_i = (−c_i S_i + ẋ_{i,d} − f̂_i)/b_i,  ẋ_{i,d} = (z_{i−1} − x_{i,d})/τ_i
     u = z_4
 
+On a rig whose actuator saturates, DSC gets the proposed design's saturation compensation
+(Farrell et al., IEEE TAC 54(6), 2009), one compensating signal on its last surface:
+S_4 is replaced by S_4 − r_4 in z_4, ṙ_4 = −c_4 r_4 + b_4 (u_a − u_asked), with the error
+reported through :meth:`applied` after the previous update (0 on an ideal rig, where r_4
+stays 0).
+
 Filters start at x_{j,d}(0) = z_{j−1}(0), the usual choice (zero initial filter error).
 """
 
@@ -60,10 +66,11 @@ class DscController(Controller):
         self.tau = np.asarray(self.gains.filter_tau)
         self._omega1, self._omega4 = p.omega1, p.omega4
 
-    def _evaluate(self, t: float, x: np.ndarray, x_d_tail: np.ndarray):
+    def _evaluate(self, t: float, x: np.ndarray, x_d_tail: np.ndarray, r4=0.0):
         y_d, dy_d = self._reference(t)
         x_d = np.concatenate((y_d[..., None], x_d_tail), axis=-1)
         S = x - x_d
+        S[..., 3] -= r4
         z = np.empty(S.shape)
         dx_d = np.empty(S.shape)
         dx_d[..., 0] = dy_d
@@ -84,22 +91,33 @@ class DscController(Controller):
         """Filters start at x_{j,d}(0) = z_{j−1}(0), found level by level."""
         self._tabulate(t0, lambda task, t: [task.reference.value(t), task.reference.value(t, 1)])
         x0 = np.asarray(x0, dtype=float)
-        tail = np.zeros(x0.shape[:-1] + (3,))
+        state = np.zeros(x0.shape[:-1] + (4,))  # (x_{2,d}, x_{3,d}, x_{4,d}, r_4)
         for j in range(3):
-            z, _, _ = self._evaluate(t0, x0, tail)
-            tail[..., j] = z[..., j]
-        self._shape = tail.shape
-        self.stepper = CaputoStepper(None, t0, tail.ravel(), 1.0, self.task.control_period,
+            z, _, _ = self._evaluate(t0, x0, state[..., :3])
+            state[..., j] = z[..., j]
+        self._shape = state.shape
+        self.stepper = CaputoStepper(None, t0, state.ravel(), 1.0, self.task.control_period,
                                      method="full")
         self.signals = {}
+        self._du = 0.0
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
-        """U = z_4; the filters advance one control period (NaN u for a non-finite one)."""
-        z, d_tail, self.signals = self._evaluate(t, x, self.stepper.y.reshape(self._shape))
+        """U = z_4; the filters and r_4 advance one control period (NaN u if not finite)."""
+        y = self.stepper.y.reshape(self._shape)
+        r4 = y[..., 3]
+        z, d_tail, self.signals = self._evaluate(t, x, y[..., :3], r4)
+        self.signals["r4"] = r4[..., None]
+        deriv = np.concatenate(
+            (d_tail, (-self.c[..., 3] * r4 + self.b[..., 3] * self._du)[..., None]), axis=-1)
+        self._du = 0.0
         u = z[..., 3]
-        bad = ~np.isfinite(d_tail).all(axis=-1)
+        bad = ~np.isfinite(deriv).all(axis=-1)
         if bad.any():
-            d_tail = np.where(bad[..., None], 0.0, d_tail)
+            deriv = np.where(bad[..., None], 0.0, deriv)
             u = np.where(bad, np.nan, u)
-        self.stepper.advance(d_tail.ravel())
+        self.stepper.advance(deriv.ravel())
         return u if self.tasks is not None else float(u)
+
+    def applied(self, u_applied, u_asked) -> None:
+        """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""
+        self._du = np.asarray(u_applied, dtype=float) - np.asarray(u_asked, dtype=float)

@@ -24,8 +24,19 @@ Both forms use one algorithm, for i = 1..4 with S_0 = r_0 = 0 (see DESIGN.md):
                    − Λ_i tanh(v_i/ϖ) − Ŵ_iᵀ Φ + D^q x_{i,d} − f̂_i]        (u = z_4)
     D^q r_i = −c_i r_i − ρ_i r_{i−1}/b_{i−1} − r_i/(2(k_bi² − v_i²))
               + b_i r_{i+1} + b_i (x_{i+1,d} − z_i)                       (last two: i < 4)
+              + b_4 (u_a − u_asked)                                      (i = 4 only)
     D^q Λ_i = γ_i v_i/(k_bi² − v_i²) tanh(v_i/ϖ) − τ_i Λ_i
     D^q Ŵ_i = Γ_i v_i/(k_bi² − v_i²) Φ − σ_i Ŵ_i
+
+The last term is the saturation compensation of command-filtered backstepping (Farrell,
+Polycarpou, Sharma and Dong, "Command filtered backstepping", IEEE TAC 54(6), 2009):
+the actuator is the last "filter", its output the applied torque u_a instead of z_4 = u.
+D^q S_4 = f_4 + b_4 u_a − D^q x_{4,d} = (the ideal loop) + b_4 (u_a − u), and r_4 takes
+that term exactly as r_i, i < 4, takes b_i (x_{i+1,d} − z_i), so v_4 = S_4 − r_4 (the
+barrier's variable and the adaptation's input) does not see the saturation and the
+adaptation does not wind up on it. The loop reports u_a and the torque u_asked of the
+command being applied through :meth:`applied` after an update, so u_a − u_asked (the
+actuator's error, not the delay) enters r_4's next step; 0 on an ideal rig.
 
 The orders (DESIGN.md §6): D^q above is D^{q_chain} for r_i, for φ_{j,1} and in the
 feedforward D^q x_{i,d}; the filters' second states φ_{j,2} are of order ``q_filter`` and
@@ -214,8 +225,10 @@ class ProposedController(Controller):
         out[..., 3:4] = self._drift * f4
         return out
 
-    def evaluate(self, t: float, x: np.ndarray, state: np.ndarray):
+    def evaluate(self, t: float, x: np.ndarray, state: np.ndarray, du: float = 0.0):
         """Torque u, D^q of the packed state, and the signals at (t, x, state).
+
+        ``du`` = u_a − u_asked [N·m], the actuator's error that r_4 absorbs.
 
         Pure: it reads the gains and the reference only, so linear stability can
         differentiate the closed loop through it. Shapes: x (..., 4), state
@@ -246,6 +259,7 @@ class ProposedController(Controller):
              + dq_xd - self.known_drift(x)) / self.b
         d_r = -self.c * r - coupling_r - r / (2 * barrier)
         d_r[..., :3] += self.b[..., :3] * (r[..., 1:] + x_d[..., 1:] - z[..., :3])
+        d_r[..., 3] += self.b[..., 3] * du
         d_phi = np.empty(lead + (3, 2))
         d_phi[..., 0] = self.beta * phi[..., 1]
         d_phi[..., 1] = (-2 * self._xi * self.beta * phi[..., 1]
@@ -291,6 +305,7 @@ class ProposedController(Controller):
                                     task.control_period, method=task.method,
                                     t_end=t0 + task.t_end + 2 * task.control_period)
         self.signals = {}
+        self._du = 0.0
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
         """u(t) (eq. 41) from x(t); advance filters, r, Λ, Ŵ by one control period.
@@ -298,13 +313,19 @@ class ProposedController(Controller):
         A sample whose state derivative is not finite gets u = NaN (the loop's monitor
         stops it) and a zero derivative, so that the others go on.
         """
-        u, deriv, self.signals = self.evaluate(t, x, self.stepper.y.reshape(self._shape))
+        u, deriv, self.signals = self.evaluate(t, x, self.stepper.y.reshape(self._shape),
+                                               self._du)
+        self._du = 0.0
         bad = ~np.isfinite(deriv).all(axis=-1)
         if bad.any():
             deriv = np.where(bad[..., None], 0.0, deriv)
             u = np.where(bad, np.nan, u)
         self.stepper.advance(deriv.ravel())
         return u if self.tasks is not None else float(u)
+
+    def applied(self, u_applied, u_asked) -> None:
+        """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""
+        self._du = np.asarray(u_applied, dtype=float) - np.asarray(u_asked, dtype=float)
 
     def barrier(self) -> tuple[np.ndarray, np.ndarray]:
         """(k_b, v) of the last update."""

@@ -55,6 +55,10 @@ class PlantStack:
         for p in self.plants:
             p.set_disturbance(d)
 
+    def applied_torque(self) -> np.ndarray:
+        """The torque each actuator applies now [N·m], (B,)."""
+        return np.array([p.applied_torque() for p in self.plants])
+
     def step(self, n: int = 1) -> None:
         """Advance every sample n physics steps."""
         for p in self.plants:
@@ -78,6 +82,8 @@ class MujocoBatch:
         self.plants = list(plants)
         self.batch = len(self.plants)
         first = self.plants[0]
+        if any(p.rig.actuator != "ideal" for p in self.plants):
+            raise ValueError("MujocoBatch steps ideal actuators only (PlantStack the others)")
         self.models = [p.model for p in self.plants]
         if len({m.opt.timestep for m in self.models}) != 1:
             raise ValueError("the models of a batch must share one physics step")
@@ -121,6 +127,10 @@ class MujocoBatch:
     def set_torque(self, u: np.ndarray) -> None:
         """Hold u[b] [N·m] on sample b."""
         self._control[:, self._motor] = u
+
+    def applied_torque(self) -> np.ndarray:
+        """The torque applied now [N·m], (B,): the held torque (ideal actuators only)."""
+        return self._control[:, self._motor].copy()
 
     def set_disturbance(self, d: np.ndarray) -> None:
         """d2, d4 of eq. 9 as joint forces M_b (d2 − d4, d4) on every sample (as MujocoPlant)."""

@@ -11,6 +11,13 @@ between updates. Each update is monitored per sample: a non-finite signal, or a 
 torque beyond :data:`DIVERGENCE_LIMIT`, stops that sample as ``diverged``; |v_i| ≥ k_bi or
 k_bi ≤ 0 as ``barrier_breach``. Its trace is kept up to that point and holds only finite
 numbers; the other samples go on.
+
+Between controller and physics sits the scenario's rig (``[rig]``,
+:mod:`slfm_mujoco.plant.rig`): the controller sees only the sensors' sampled measurements
+(:mod:`slfm_mujoco.plant.sensors`; one sensor set per sample, so that each sample's noise
+is that of its single run), its torque reaches the actuator through the delay line, and the
+torque MuJoCo applies is handed back to it (``Controller.applied``) and recorded beside the
+commanded one.
 """
 
 from __future__ import annotations
@@ -25,6 +32,9 @@ from tqdm import tqdm
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
+from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
+from slfm_mujoco.plant.rig import RigParams
+from slfm_mujoco.plant.sensors import Delay, Sensors
 from slfm_mujoco.sim.metrics import compute_metrics
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import Scenario
@@ -51,8 +61,8 @@ class LoopRecord:
 
     Attributes:
         t: Update times [s], (steps,).
-        x: State at each update, paper coordinates, (4, steps).
-        u: Torque applied after each update [N·m], (steps,).
+        x: True state at each update, paper coordinates, (4, steps).
+        u: Torque commanded at each update [N·m], (steps,).
         qpos: Plant joint positions at each update, (nq, steps).
         internals: Controller signals by name, each (k, steps).
         x_end: State after the last physics step taken, (4,).
@@ -60,6 +70,10 @@ class LoopRecord:
         message: What stopped the run, with its time, or the count of updates.
         steps: Number of recorded updates.
         wall: Wall time of the loop [s] (of the whole batch it ran in).
+        rig: ``x_measured`` (4, steps), the state the controller saw; ``control`` (steps,),
+            the actuator input set at the update (torque [N·m], voltage [V] for a
+            ``dc_motor``; the delayed command with a delay); ``u_applied`` (steps,), the
+            torque the actuator then applies [N·m] (MuJoCo's, after limits and back-EMF).
     """
 
     t: np.ndarray
@@ -72,6 +86,7 @@ class LoopRecord:
     message: str
     steps: int
     wall: float
+    rig: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
@@ -83,6 +98,7 @@ class BatchRecord:
         x: (B, 4, n); u: (B, n); qpos: (B, nq, n) (empty (B, 0, n) if not recorded);
         internals: each (B, k, n) (none if not recorded); x_end: (B, 4).
         status, message: per sample. steps: (B,). wall: loop wall time [s].
+        rig: as :class:`LoopRecord`'s, (B, 4, n) and (B, n).
     """
 
     t: np.ndarray
@@ -95,6 +111,7 @@ class BatchRecord:
     message: list[str]
     steps: np.ndarray
     wall: float
+    rig: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.status)
@@ -106,7 +123,8 @@ class BatchRecord:
                           qpos=self.qpos[b, :, sl],
                           internals={k: v[b, :, sl] for k, v in self.internals.items()},
                           x_end=self.x_end[b], status=self.status[b], message=self.message[b],
-                          steps=int(self.steps[b]), wall=self.wall)
+                          steps=int(self.steps[b]), wall=self.wall,
+                          rig={k: v[b, ..., sl] for k, v in self.rig.items()})
 
 
 def make_controller(name: str, scenario: Scenario, plant: str = "mujoco", **options):
@@ -167,7 +185,7 @@ def _why(b: int, x: np.ndarray, u: np.ndarray, signals: dict, ctrl, diverged: bo
 
 def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
              disturbance: np.ndarray | None = None, progress: str | None = None,
-             record: bool = True) -> BatchRecord:
+             record: bool = True, rig: RigParams | None = None) -> BatchRecord:
     """Reset ``body`` and ``ctrl`` at x0, then n updates: measure, control, monitor, step.
 
     B samples advance together; a sample the monitor stops is recorded up to its stop and
@@ -178,26 +196,50 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
         ctrl: A stacked controller (:meth:`~slfm_mujoco.control.base.Controller.stack`).
         x0: Initial states, paper coordinates, (B, 4).
         n: Number of control updates.
-        control_period: T_c [s], an integer multiple of ``body.timestep``.
+        control_period: T_c [s], an integer multiple of the rig's sample period, itself an
+            integer multiple of ``body.timestep``.
         disturbance: d(t_k) of eq. 9 for every update, (4, n), held over each period, the
             same for every sample; None for none.
         progress: Label of a progress bar on stderr (shown after a second), or None.
-        record: Keep qpos and the controller's signals (x and u are always kept: the
-            metrics need them).
+        record: Keep qpos and the controller's signals (x, u and the rig's signals are
+            always kept: the metrics need them).
+        rig: Sensors, delay and actuator input between controller and plant, the same for
+            every sample (the ideal rig by default: exact state, no delay, the torque as
+            the actuator input).
+
+    Each sample period T_s of the rig: the actuator input of the command leaving the delay
+    line is set, the plant steps T_s, and the sensors sample the true joint state (held
+    until the next sample). The controller runs every T_c = m T_s on the latest sample.
 
     Returns:
         The :class:`BatchRecord`.
     """
-    substeps = int(round(control_period / body.timestep))  # the beam may step finer
+    rig = rig if rig is not None else RigParams()
+    ts = rig.sample_period(body.timestep, control_period)
+    samples, substeps = int(round(control_period / ts)), int(round(ts / body.timestep))
+    exact = rig.exact_sensors
     start = time.perf_counter()
     x0 = np.asarray(x0, dtype=float)
     B = x0.shape[0]
+    sensors = [Sensors(rig, ts) for _ in range(B)] if not exact else []
+    delay = Delay(rig.delay, np.zeros((2, B)))
     body.reset(x0)
-    ctrl.reset(0.0, x0)
+
+    def measure(first: bool) -> np.ndarray:
+        x = body.x
+        if exact:
+            return x
+        return np.stack([joint_to_paper((s.reset if first else s.sample)(paper_to_joint(xb)))
+                         for s, xb in zip(sensors, x, strict=True)])
+
+    x_m = measure(True)
+    ctrl.reset(0.0, x_m)
     t_arr = control_period * np.arange(n)
     x_arr = np.empty((B, 4, n))
     u_arr = np.empty((B, n))
     q_arr = np.empty((B, body.qpos.shape[1] if record else 0, n))
+    rig_arr = {"x_measured": np.empty((B, 4, n)), "control": np.empty((B, n)),
+               "u_applied": np.empty((B, n))}
     layout: dict[str, slice] = {}
     packed_arr = np.empty((B, 0, n))
     status, message = ["ok"] * B, [f"completed {n} control steps"] * B
@@ -211,7 +253,7 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
         for k in range(n):
             t = t_arr[k]
             x = body.x
-            u = ctrl.update(t, x)
+            u = ctrl.update(t, x_m)
             signals = ctrl.signals
             packed = np.concatenate(tuple(signals.values()), axis=1) if signals \
                 else np.zeros((B, 0))
@@ -221,7 +263,17 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
                                                                   strict=True)}
                 packed_arr = np.empty((B, sizes[-1], n))
             diverged, breached = _problems(x, u, packed, signals, ctrl, active)
+            # Stopped samples, and those diverging now, get zero torque from here on.
+            u_go = np.where(active & ~diverged, u, 0.0)
+            # The actuator input asks for u at the measured hub rate θ̇_m = x2 − x4; the
+            # delay line carries it with the torque it asks for (u_asked, for ``applied``).
+            rate = x_m[:, 1] - x_m[:, 3]
+            command, u_asked = delay.push(np.stack((rig.control(u_go, rate), u_go)))
+            body.set_torque(command)
+            u_applied = body.applied_torque()
             x_arr[:, :, k], u_arr[:, k] = x, u
+            rig_arr["x_measured"][:, :, k] = x_m
+            rig_arr["control"][:, k], rig_arr["u_applied"][:, k] = command, u_applied
             if record:
                 q_arr[:, :, k] = body.qpos
                 packed_arr[:, :, k] = packed
@@ -236,11 +288,18 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
                 active &= ~stopped
                 if not active.any():
                     break
-                u = np.where(active, u, 0.0)
-            body.set_torque(u)
+                u_go = np.where(active, u_go, 0.0)
+            ctrl.applied(u_applied, u_asked)
             if disturbance is not None:
                 body.set_disturbance(disturbance[:, k])
-            body.step(substeps)
+            for j in range(samples):
+                if j:  # later samples of this period: the command of this update, delayed
+                    body.set_torque(delay.push(np.stack((rig.control(u_go, rate), u_go)))[0])
+                body.step(substeps)
+                if not exact:
+                    x_m = measure(False)
+            if exact:
+                x_m = body.x
             if (k + 1) % PROGRESS_EVERY == 0:
                 bar.update(PROGRESS_EVERY)
     if active.any():
@@ -248,14 +307,15 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
     return BatchRecord(t=t_arr, x=x_arr, u=u_arr, qpos=q_arr,
                        internals={name: packed_arr[:, rows] for name, rows in layout.items()},
                        x_end=x_end, status=status, message=message, steps=steps,
-                       wall=time.perf_counter() - start)
+                       wall=time.perf_counter() - start, rig=rig_arr)
 
 
 def run_one(body, ctrl, x0: np.ndarray, n: int, control_period: float,
-            disturbance: np.ndarray | None = None, progress: str | None = None) -> LoopRecord:
+            disturbance: np.ndarray | None = None, progress: str | None = None,
+            rig: RigParams | None = None) -> LoopRecord:
     """:func:`run_loop` for one plant and one (unstacked) controller: a batch of one."""
     rec = run_loop(PlantStack([body]), type(ctrl).stack([ctrl]), np.asarray(x0)[None], n,
-                   control_period, disturbance, progress)
+                   control_period, disturbance, progress, rig=rig)
     return rec.sample(0)
 
 
@@ -284,7 +344,7 @@ def batch_key(scenario: Scenario, plant: str, controller: str) -> tuple:
     sim = scenario.simulation
     ctrl = make_controller(controller, scenario, plant)
     return (sim.dt, sim.integrator, sim.method, sim.t_end, scenario.disturbance, scenario.q,
-            ctrl.batch_key())
+            scenario.rig, ctrl.batch_key())
 
 
 def simulate_batch(
@@ -322,24 +382,29 @@ def simulate_batch(
                         "controller structure (sim.closed_loop.batch_key)")
     ctrls = [make_controller(controller, s, plant, **controller_options) for s in scenarios]
     plants = [make_plant(plant, s, segments) for s in scenarios]
-    body = MujocoBatch(plants, nthread) if plant == "mujoco" and len(plants) > 1 \
-        else PlantStack(plants)
+    # rollout's state carries no actuator sensor: a limited actuator runs sample by sample
+    batched = plant == "mujoco" and len(plants) > 1 and first.rig.actuator == "ideal"
+    body = MujocoBatch(plants, nthread) if batched else PlantStack(plants)
     n = sim.n_control
     rec = run_loop(body, CONTROLLERS[controller].stack(ctrls),
                    np.array([s.x0 for s in scenarios], dtype=float), n, sim.control_period,
                    scenario_disturbance(first, n),
-                   f"simulate {controller} on {plant}" if progress else None, record)
+                   f"simulate {controller} on {plant}" if progress else None, record,
+                   first.rig)
     out = []
     for b, (scenario, ctrl) in enumerate(zip(scenarios, ctrls, strict=True)):
         r = rec.sample(b)
         meta = run_meta(scenario, plant, body, segments, controller=controller,
                         form=getattr(ctrl.gains, "form", None), q=scenario.q, status=r.status,
                         message=r.message, steps=r.steps, control_period=sim.control_period,
-                        wall_time_s=r.wall, batch=len(scenarios))
-        if plant == "mujoco" and len(plants) > 1:
+                        wall_time_s=r.wall, batch=len(scenarios),
+                        rig=dataclasses.asdict(scenario.rig),
+                        control_limit=None if scenario.rig.actuator == "ideal"
+                        else scenario.rig.control_limit)
+        if batched:
             meta["plant_time"] = float(sim.control_period * r.steps)
         trace = Trace(t=r.t, x=r.x, y_d=scenario.reference.value(r.t), u=r.u,
                       kc=scenario.constraints.kc_series(r.t), qpos=r.qpos,
-                      internals=r.internals, meta=meta)
+                      internals=r.internals, rig=r.rig, meta=meta)
         out.append(RunResult(trace, compute_metrics(trace)))
     return out
