@@ -81,13 +81,15 @@ TRACE_ARRAYS = ("t", "x", "y_d", "u", "kc", "qpos")
 
 @pytest.mark.parametrize("scenario, controller, plant", [
     ("table1-tuned", "proposed", "mujoco"), ("table1-tuned", "dsc", "mujoco"),
-    ("table1-tuned", "smc", "mujoco"), ("table1-fo", "proposed", "mujoco"),
+    ("table1-tuned", "smc", "mujoco"), ("table1-tuned", "lqr", "mujoco"),
+    ("table1-fo", "proposed", "mujoco"), ("table1-rig", "dsc", "mujoco"),
     ("table1-tuned", "proposed", "integer"), ("table1-tuned", "proposed", "fractional")])
 def test_a_batch_of_five_equals_five_single_runs(scenario, controller, plant):
     # The batch steps MuJoCo with mujoco.rollout over five models, a single run with
     # mj_step on one: each sample must follow its own trajectory, untouched by the others.
     # table1-fo mixes orders 1, 0.9 and 0.8 (three Caputo memories); the fractional plant
-    # has its own memory per sample.
+    # has its own memory per sample. table1-rig (torque limit, encoder, noisy gauge, filter,
+    # delay) runs sample by sample with one sensor set, and noise stream, per sample.
     scenarios = [load_scenario(scenario, {**SHORT, **o}) for o in FIVE]
     batch = simulate_batch(scenarios, plant, controller, nthread=2)
     for scenario, got in zip(scenarios, batch, strict=True):
