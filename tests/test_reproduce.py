@@ -8,8 +8,10 @@ import imageio.v2 as imageio
 import numpy as np
 import pytest
 
+import slfm_mujoco
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs.report import GALLERY_FILE
 from slfm_mujoco.reproduce import (
     COMPARISON_OPTIONS,
     COMPARISON_VIDEOS,
@@ -20,6 +22,7 @@ from slfm_mujoco.reproduce import (
 )
 from slfm_mujoco.sim.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
 from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.sim.trace import METRICS_FILE
 
 SHORT = {"simulation.t_end": 0.3}
 """Overrides that make every run of a test a fraction of a second."""
@@ -76,19 +79,34 @@ def quick_run(tmp_path_factory):
     return out, code
 
 
+def _links(markdown: str) -> list[str]:
+    """Targets of the Markdown links and images of ``markdown``."""
+    return re.findall(r"\]\(([^)]+)\)", markdown)
+
+
 def test_reproduce_quick_writes_report(quick_run):
     out, code = quick_run
     assert code == 0
     report = (out / REPORT_FILE).read_text()
-    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
-    assert all((out / link).is_file() for link in links), "a report link points nowhere"
+    assert all((out / link).is_file() for link in _links(report)), "a link points nowhere"
+    # Every figure is inline, in a gallery the report links, or linked from the stopped runs.
+    reachable = set(_links(report))
+    for gallery in [link for link in _links(report) if link.endswith(GALLERY_FILE)]:
+        folder = Path(gallery).parent
+        text = (out / gallery).read_text()
+        assert all((out / folder / link).is_file() for link in _links(text))
+        reachable |= {(folder / link).as_posix() for link in _links(text)}
     pngs = {p.relative_to(out).as_posix() for p in out.rglob("*.png")}
-    assert pngs and pngs <= set(links), f"figures missing from the report: {pngs - set(links)}"
+    assert pngs and pngs <= reachable, f"figures the report does not reach: {pngs - reachable}"
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    assert len(images) <= 15, "the per-run figures belong in the galleries"
     for expected in ("table1-tuned/figures/plants.png", "open-loop/figures/plants.png",
                      "table2-tuned/mujoco/figures/fig14_compare_error.png", "arm_frame.png",
-                     "rig-table1/mujoco/figures/lqr/rig_torque.png",
+                     "table1-tuned/mujoco/figures/transient.png"):
+        assert expected in images
+    for expected in ("rig-table1/mujoco/figures/lqr/rig_torque.png",
                      "rig-quanser/figures/proposed/rig_states.png"):
-        assert expected in links
+        assert expected in reachable
     # Both Table 2s, beside the paper's, on both plants.
     assert report.count("| controller | RMSE of S1 [rad] | paper RMSE") == 4
     assert "0.04194" in report and "barrier_breach" in report
@@ -100,7 +118,7 @@ def test_reproduce_quick_writes_report(quick_run):
     # The comparison videos: one arm per run, every frame of the runs' common span.
     for name, (_, runs, _) in COMPARISON_VIDEOS.items():
         stage = summary["stages"][f"video-{name}"]
-        assert f"]({name}.mp4)" in report and f"{name}_frame.png" in links
+        assert f"]({name}.mp4)" in report and f"{name}_frame.png" in images
         span = SHORT["simulation.t_end"] - 5e-4  # the last control update of the runs
         fps = COMPARISON_OPTIONS["fps"]
         expected = int(span * fps) + 1
@@ -111,6 +129,55 @@ def test_reproduce_quick_writes_report(quick_run):
         finally:
             reader.close()
     assert not list(out.rglob("*.part")), "a temporary file was left behind"
+
+
+def test_reproduce_report_leads_with_the_summary(quick_run):
+    out, _ = quick_run
+    first_screen = (out / REPORT_FILE).read_text().splitlines()[:40]
+    assert "## Summary" in first_screen
+    assert any(line.startswith("| tracking error < 0.02 rad |") for line in first_screen)
+    assert any(line.startswith("| mujoco | proposed | ok |") for line in first_screen)
+    assert any("peak \\|u\\| [N·m]" in line for line in first_screen)
+    assert any(line.startswith("The details follow") for line in first_screen)
+
+
+def test_reproduce_report_lists_every_stopped_run_once(quick_run):
+    out, _ = quick_run
+    report = (out / REPORT_FILE).read_text()
+    stopped = {}
+    for path in out.rglob(METRICS_FILE):
+        m = json.loads(path.read_text())
+        if m["status"] != "ok":
+            stopped[path.parent.relative_to(out).as_posix()] = m
+    assert stopped, "the printed designs stop"
+    lines = report.splitlines()
+    start = lines.index("| run | status | where and why | figure |") + 2
+    rows = lines[start:lines.index("", start)]
+    assert len(rows) == len(stopped)
+    for m in stopped.values():
+        reason = m["message"].replace("|", "\\|")
+        assert any(reason in row and f"| {m['status']} |" in row for row in rows), reason
+    assert len(re.findall(r"!\[stopped\]", report)) <= 1, "stopped runs are linked, not inlined"
+
+
+def test_reproduce_report_has_no_internal_references(quick_run):
+    out, _ = quick_run
+    texts = [(out / REPORT_FILE).read_text(), *(p.read_text() for p in out.rglob(GALLERY_FILE))]
+    for text in texts:
+        assert not re.findall(r"issue \d|\(issue|EQUATIONS\.md|STYLE\.md|TODO", text)
+
+
+def test_reproduce_records_provenance(quick_run):
+    out, _ = quick_run
+    m = json.loads((out / "table1-tuned/mujoco" / METRICS_FILE).read_text())
+    prov = m["provenance"]
+    import mujoco
+
+    assert prov["mujoco"] == mujoco.__version__ and prov["numpy"] == np.__version__
+    assert prov["slfm_mujoco"] == slfm_mujoco.__version__
+    assert prov["command"].startswith("slfm reproduce --out ")
+    assert "--quick" in prov["command"] and "seeds" in prov
+    assert "| mujoco | " + mujoco.__version__ in (out / REPORT_FILE).read_text()
 
 
 def test_reproduce_quick_records_printed_failure(quick_run):
@@ -132,3 +199,32 @@ def test_reproduce_bad_override_is_one_line(tmp_path):
                        match=r"^unknown key simulation.nope; known in \[simulation\]: t_end, "):
         reproduce(tmp_path / "x", overrides={"simulation.nope": 1}, progress=False)
     assert not (Path(tmp_path / "x") / REPORT_FILE).exists()
+
+
+def _write_stage(out, overrides, name):
+    """A stage for the scheduler tests: writes OUT/NAME, returns what it found before."""
+    found = sorted(p.name for p in Path(out).iterdir())
+    (Path(out) / name).write_text(str(overrides))
+    if name == "boom":
+        raise RuntimeError("this stage fails")
+    return {"found": found}
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_one_scheduler_for_any_jobs(tmp_path, jobs):
+    from slfm_mujoco.reproduce import Stage, run_stages
+
+    todo = [Stage("a", "a", _write_stage, ("a",)),
+            Stage("b", "b", _write_stage, ("b",), after=("a",)),
+            Stage("boom", "boom", _write_stage, ("boom",)),
+            Stage("c", "c", _write_stage, ("c",), after=("b", "boom"))]
+    lines = []
+    results = run_stages(todo, tmp_path, {"k": 1}, jobs, lines.append)
+    assert set(results) == {"a", "b", "boom", "c"} and len(lines) == 4
+    assert "a" in results["b"]["found"] and {"a", "b", "boom"} <= set(results["c"]["found"])
+    assert not results["boom"]["ok"] and results["boom"]["error"] == "RuntimeError: this " \
+        "stage fails"
+    assert all(results[n]["ok"] for n in "abc")
+    with pytest.raises(SlfmError, match="stages wait on stages that never run: x"):
+        run_stages([Stage("x", "x", _write_stage, ("x",), after=("nope",))], tmp_path, {},
+                   jobs, lines.append)

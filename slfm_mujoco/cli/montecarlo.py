@@ -1,8 +1,8 @@
-"""``slfm montecarlo``: one scenario over a spread of parameters; samples.csv, summary.json.
+"""slfm montecarlo: one scenario over a spread of parameters; samples.csv, summary.json.
 
-Distributions, seeds and sharding: :mod:`slfm_mujoco.sim.montecarlo`. Defaults come from
-the scenario's ``[montecarlo]`` table, if it has one; flags override them (a ``--vary`` or
-``--grid`` replaces the table's entry for the same key).
+Distributions, seeds and sharding are those of slfm_mujoco.sim.montecarlo. Defaults come
+from the scenario's [montecarlo] table, if it has one; flags override them (a --vary or
+--grid replaces the table's entry for the same key).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Closed-loop runs (:func:`simulate`), open-loop runs and ``slfm validate`` (throu
 
 The loop is batched: B samples (one plant and one controller each, stacked into a batch
 plant and a stacked controller) advance together by array operations; a single run is a
-batch of one (:func:`simulate` calls :func:`simulate_batch`). Two clocks (STYLE.md): the
+batch of one (:func:`simulate` calls :func:`simulate_batch`). Two clocks: the
 physics step of the plant and the control period, an integer multiple; the torque is held
 between updates. Each update is monitored per sample: a non-finite signal, or a state or
 torque beyond :data:`DIVERGENCE_LIMIT`, stops that sample as ``diverged``; |v_i| ≥ k_bi or
@@ -29,7 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 from tqdm import tqdm
 
-from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control import Controller, controllers
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
@@ -127,11 +127,22 @@ class BatchRecord:
                           rig={k: v[b, ..., sl] for k, v in self.rig.items()})
 
 
-def make_controller(name: str, scenario: Scenario, plant: str = "mujoco", **options):
-    """Build the controller ``name`` (``proposed``, ``dsc``, ``smc``) for ``scenario``."""
-    if name not in CONTROLLERS:
-        raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
-    return CONTROLLERS[name](scenario.task(plant), scenario.controllers.get(name), **options)
+def make_controller(name: str | Controller, scenario: Scenario, plant: str = "mujoco",
+                    **options) -> Controller:
+    """The registered controller ``name`` built for ``scenario`` on ``plant``.
+
+    ``name`` may also be a :class:`Controller` instance (built by the caller, e.g. from
+    ``scenario.task(plant)``), which is used as it is.
+    """
+    if isinstance(name, Controller):
+        if options:
+            raise SlfmError(f"options {', '.join(options)} apply to a controller name, not to "
+                            "an instance")
+        return name
+    registry = controllers()
+    if name not in registry:
+        raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(registry)}")
+    return registry[name](scenario.task(plant), scenario.controllers.get(name), **options)
 
 
 def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **fields) -> dict:
@@ -329,12 +340,12 @@ def scenario_disturbance(scenario: Scenario, n: int) -> np.ndarray | None:
 def simulate(
     scenario: Scenario,
     plant: str = "mujoco",
-    controller: str = "proposed",
+    controller: str | Controller = "proposed",
     segments: int | None = None,
     progress: bool = False,
     **controller_options,
 ) -> RunResult:
-    """Run ``controller`` on ``plant`` for ``scenario``; return trace and metrics."""
+    """Run ``controller`` (a registered name or an instance) on ``plant``; trace and metrics."""
     return simulate_batch([scenario], plant, controller, segments, progress,
                           **controller_options)[0]
 
@@ -350,7 +361,7 @@ def batch_key(scenario: Scenario, plant: str, controller: str) -> tuple:
 def simulate_batch(
     scenarios: Sequence[Scenario],
     plant: str = "mujoco",
-    controller: str = "proposed",
+    controller: str | Controller = "proposed",
     segments: int | None = None,
     progress: bool = False,
     record: bool = True,
@@ -366,7 +377,7 @@ def simulate_batch(
     Args:
         scenarios: The B scenarios.
         plant: A plant of :data:`~slfm_mujoco.sim.plants.PLANTS`.
-        controller: A controller of :data:`~slfm_mujoco.control.CONTROLLERS`.
+        controller: A registered controller name, or an instance (a batch of one only).
         segments: Beam segments (beam only).
         progress: Show a progress bar of the updates.
         record: Keep qpos and the controller signals in the traces (off for studies that
@@ -380,13 +391,16 @@ def simulate_batch(
     if len(keys) > 1:
         raise SlfmError("scenarios of one batch must share clock, step, disturbance and "
                         "controller structure (sim.closed_loop.batch_key)")
+    if isinstance(controller, Controller) and len(scenarios) > 1:
+        raise SlfmError("a controller instance runs a batch of one; give a registered name")
     ctrls = [make_controller(controller, s, plant, **controller_options) for s in scenarios]
+    controller = ctrls[0].name
     plants = [make_plant(plant, s, segments) for s in scenarios]
     # rollout's state carries no actuator sensor: a limited actuator runs sample by sample
     batched = plant == "mujoco" and len(plants) > 1 and first.rig.actuator == "ideal"
     body = MujocoBatch(plants, nthread) if batched else PlantStack(plants)
     n = sim.n_control
-    rec = run_loop(body, CONTROLLERS[controller].stack(ctrls),
+    rec = run_loop(body, type(ctrls[0]).stack(ctrls),
                    np.array([s.x0 for s in scenarios], dtype=float), n, sim.control_period,
                    scenario_disturbance(first, n),
                    f"simulate {controller} on {plant}" if progress else None, record,
@@ -395,7 +409,8 @@ def simulate_batch(
     for b, (scenario, ctrl) in enumerate(zip(scenarios, ctrls, strict=True)):
         r = rec.sample(b)
         meta = run_meta(scenario, plant, body, segments, controller=controller,
-                        form=getattr(ctrl.gains, "form", None), q=scenario.q, status=r.status,
+                        form=getattr(getattr(ctrl, "gains", None), "form", None), q=scenario.q,
+                        status=r.status,
                         message=r.message, steps=r.steps, control_period=sim.control_period,
                         wall_time_s=r.wall, batch=len(scenarios),
                         rig=dataclasses.asdict(scenario.rig),
@@ -406,5 +421,5 @@ def simulate_batch(
         trace = Trace(t=r.t, x=r.x, y_d=scenario.reference.value(r.t), u=r.u,
                       kc=scenario.constraints.kc_series(r.t), qpos=r.qpos,
                       internals=r.internals, rig=r.rig, meta=meta)
-        out.append(RunResult(trace, compute_metrics(trace)))
+        out.append(RunResult(trace, compute_metrics(trace, sim.settle_time)))
     return out

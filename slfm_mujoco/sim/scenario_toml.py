@@ -1,0 +1,63 @@
+"""A scenario written back as TOML with every default resolved (``slfm scenario show``).
+
+:func:`resolved_tables` gives every table a run uses, each key at the value the run uses
+(the checked tables of :attr:`Scenario.tables` with their defaults, and every registered
+controller's gains); :func:`resolved_toml` writes them with
+:func:`~slfm_mujoco.sim.scenario.scenario_toml`. Loading the output with
+:func:`~slfm_mujoco.sim.scenario.load_scenario` gives the same scenario: the round trip is
+tested. ``q = "plant"`` in a gain table stays as written, since its value depends on the
+plant a run uses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+from slfm_mujoco.control import controllers
+from slfm_mujoco.control.base import PLANT_ORDER_WORD, parse_gains
+from slfm_mujoco.sim.scenario import FREE_TABLES, Scenario, scenario_toml
+
+
+def _plain(value: Any) -> Any:
+    """Tuples as lists, recursively, and no None (TOML has neither)."""
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items() if v is not None}
+    return value
+
+
+def _gains(name: str, cls: type, table: Mapping[str, Any]) -> dict[str, Any]:
+    """A controller's table with every gain at the value it gets."""
+    gains_type = getattr(cls, "gains_type", None)
+    if gains_type is None or not dataclasses.is_dataclass(gains_type):
+        return dict(table)
+    raw = dict(table)
+    words = {k for k, v in raw.items() if v == PLANT_ORDER_WORD}
+    raw.update({k: 1.0 for k in words})  # any valid order; written back as "plant" below
+    gains = parse_gains(gains_type, name, raw, {})
+    out = {f.name: getattr(gains, f.name) for f in dataclasses.fields(gains) if f.init}
+    return {**out, **{k: PLANT_ORDER_WORD for k in words}}
+
+
+def resolved_tables(scenario: Scenario) -> dict[str, Any]:
+    """Every table of ``scenario`` with its defaults resolved, as plain TOML-able data."""
+    tables: dict[str, Any] = {"name": scenario.name, "description": scenario.description}
+    for name, table in scenario.tables.items():
+        if name not in FREE_TABLES or table:
+            tables[name] = table
+    registry = controllers()
+    for name in [*registry, *(n for n in scenario.controllers if n not in registry)]:
+        table = scenario.controllers.get(name, {})
+        tables[name] = _gains(name, registry[name], table) if name in registry else dict(table)
+    return _plain(tables)
+
+
+def resolved_toml(scenario: Scenario) -> str:
+    """The TOML text of :func:`resolved_tables`."""
+    return scenario_toml(resolved_tables(scenario))
+
+
+__all__ = ["resolved_tables", "resolved_toml"]
