@@ -46,10 +46,11 @@ class DscGains:
 
 
 class DscController(Controller):
-    """DSC with first-order filters; integer order."""
+    """DSC with first-order filters; integer order. Shapes as for the proposed design."""
 
     name = "dsc"
     gains_type = DscGains
+    batched = ("b", "c", "tau", "_omega1", "_omega4")
     search_space = (  # the proposed design's ranges, τ_j = 1/β_{j−1}
         SearchDim("c[1]", 3.0, 60.0, log=True),
         *(SearchDim(f"c[{i}]", 10.0, 300.0, log=True) for i in (2, 3, 4)),
@@ -63,42 +64,60 @@ class DscController(Controller):
         self.b = np.array([1.0, -p.link_gain, 1.0, -p.omega3])
         self.c = np.asarray(self.gains.c)
         self.tau = np.asarray(self.gains.filter_tau)
+        self._omega1, self._omega4 = p.omega1, p.omega4
 
-    def _evaluate(self, t: float, x: np.ndarray, x_d_tail: np.ndarray, r4: float = 0.0):
-        p, ref = self.task.plant, self.task.reference
-        x_d = np.concatenate(([float(ref.value(t))], x_d_tail))
-        z = np.empty(4)
+    def _evaluate(self, t: float, x: np.ndarray, x_d_tail: np.ndarray, r4=0.0):
+        y_d, dy_d = self._reference(t)
+        x_d = np.concatenate((y_d[..., None], x_d_tail), axis=-1)
         S = x - x_d
-        S[3] -= r4
-        dx_d = np.zeros(4)
-        dx_d[0] = float(ref.value(t, 1))
-        drift = np.array([0.0, 0.0, 0.0, p.f4(x)])
+        S[..., 3] -= r4
+        z = np.empty(S.shape)
+        dx_d = np.empty(S.shape)
+        dx_d[..., 0] = dy_d
+        drift = (self._omega1 * (x[..., 1:2] - x[..., 3:4]) - self._omega4 * x[..., 2:3])[..., 0]
         for i in range(4):
             if i > 0:
-                dx_d[i] = (z[i - 1] - x_d[i]) / self.tau[i - 1]
-            z[i] = (-self.c[i] * S[i] + dx_d[i] - drift[i]) / self.b[i]
-        return z, dx_d[1:], {"S": S, "x_d": x_d, "z": z}
+                dx_d[..., i] = (z[..., i - 1] - x_d[..., i]) / self.tau[..., i - 1]
+            z[..., i] = (-self.c[..., i] * S[..., i] + dx_d[..., i]
+                         - (drift if i == 3 else 0.0)) / self.b[..., i]
+        return z, dx_d[..., 1:], {"S": S, "x_d": x_d, "z": z}
+
+    def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(y_d, ẏ_d) at t, (...,) each (a batch axis when stacked)."""
+        table = self._lookup(t)
+        return table[..., 0], table[..., 1]
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Filters start at x_{j,d}(0) = z_{j−1}(0), found level by level."""
+        self._tabulate(t0, lambda task, t: [task.reference.value(t), task.reference.value(t, 1)])
         x0 = np.asarray(x0, dtype=float)
-        state = np.zeros(4)  # (x_{2,d}, x_{3,d}, x_{4,d}, r_4)
+        state = np.zeros(x0.shape[:-1] + (4,))  # (x_{2,d}, x_{3,d}, x_{4,d}, r_4)
         for j in range(3):
-            z, _, _ = self._evaluate(t0, x0, state[:3])
-            state[j] = z[j]
-        self.stepper = CaputoStepper(None, t0, state, 1.0, self.task.control_period, method="full")
+            z, _, _ = self._evaluate(t0, x0, state[..., :3])
+            state[..., j] = z[..., j]
+        self._shape = state.shape
+        self.stepper = CaputoStepper(None, t0, state.ravel(), 1.0, self.task.control_period,
+                                     method="full")
         self.signals = {}
         self._du = 0.0
 
-    def update(self, t: float, x: np.ndarray) -> float:
-        """U = z_4; the filters and r_4 advance one control period."""
-        r4 = self.stepper.y[3]
-        z, d_tail, self.signals = self._evaluate(t, x, self.stepper.y[:3], r4)
-        self.signals["r4"] = np.array([r4])
-        self.stepper.advance(np.append(d_tail, -self.c[3] * r4 + self.b[3] * self._du))
+    def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
+        """U = z_4; the filters and r_4 advance one control period (NaN u if not finite)."""
+        y = self.stepper.y.reshape(self._shape)
+        r4 = y[..., 3]
+        z, d_tail, self.signals = self._evaluate(t, x, y[..., :3], r4)
+        self.signals["r4"] = r4[..., None]
+        deriv = np.concatenate(
+            (d_tail, (-self.c[..., 3] * r4 + self.b[..., 3] * self._du)[..., None]), axis=-1)
         self._du = 0.0
-        return float(z[3])
+        u = z[..., 3]
+        bad = ~np.isfinite(deriv).all(axis=-1)
+        if bad.any():
+            deriv = np.where(bad[..., None], 0.0, deriv)
+            u = np.where(bad, np.nan, u)
+        self.stepper.advance(deriv.ravel())
+        return u if self.tasks is not None else float(u)
 
-    def applied(self, u_applied: float, u_asked: float) -> None:
-        """Keep u_a − u_asked for r_4's next step (module docstring)."""
-        self._du = float(u_applied) - float(u_asked)
+    def applied(self, u_applied, u_asked) -> None:
+        """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""
+        self._du = np.asarray(u_applied, dtype=float) - np.asarray(u_asked, dtype=float)

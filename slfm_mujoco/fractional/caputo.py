@@ -30,6 +30,10 @@ predictor below in place of their product rectangle):
   Adams–Bashforth method (AB2) started by forward Euler. The last-interval rectangle has a
   local quadrature error O(h^(1+q)) and the history O(h²), so the order is min(2, 1+q)
   for D^q y ∈ C² (checked in the tests, not taken from a paper).
+
+At q = 1 both methods keep the history as one running sum (``_RunningMemory``): the same
+rule, O(1) per step, and exactly the rounding of each state alone when many are stepped
+side by side.
 """
 
 from __future__ import annotations
@@ -46,6 +50,16 @@ from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional import kernels
 
 Rhs = Callable[[float, np.ndarray], Any]
+
+
+def _weighted_rows(weights: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Σ_i weights[i] rows[i] (n_states,), summed in the order of i for every state.
+
+    Not a BLAS product: its blocking depends on the number of columns, so B samples stepped
+    side by side would round differently from one alone. ``einsum`` keeps each column's
+    sum the same whatever the width (tests/test_engine.py, batch against single runs).
+    """
+    return np.einsum("i,ij->j", weights, rows)
 
 
 class _FullMemory:
@@ -89,9 +103,9 @@ class _FullMemory:
         self._r[n] = f_right
         self._m = n + 1
         k = self._cap
-        out = self._left_desc[k - n :] @ self._f[: n + 1] + self.y0
+        out = _weighted_rows(self._left_desc[k - n :], self._f[: n + 1]) + self.y0
         if n:
-            out += self._right_desc[k - n : k] @ self._r[1 : n + 1]
+            out += _weighted_rows(self._right_desc[k - n : k], self._r[1 : n + 1])
         if explicit:
             out += self.c0 * f_left
         return out
@@ -159,17 +173,45 @@ class _SoeMemory:
         self._win_f[r - 1] = f_left
         self._win_r[r - 1] = f_right
         table = self._table_explicit if explicit else self._table_pece
-        out = table[r - 1] @ self._mem
+        out = _weighted_rows(table[r - 1], self._mem)
         if r == self._cap:
             nb, ne = self.block, self.n_exact
             hist = self._hist
             hist *= self._decay_block
-            hist += self._g @ np.vstack([self._win_f[:nb], self._win_r[1 : nb + 1]])
+            hist += np.einsum("ik,kj->ij", self._g,
+                              np.vstack([self._win_f[:nb], self._win_r[1 : nb + 1]]))
             self._win_f[:ne] = self._win_f[nb:].copy()
             self._win_r[:ne] = self._win_r[nb:].copy()
             r = ne
         self._r = r
         return out
+
+
+class _RunningMemory:
+    """q = 1: the product-trapezoid history is a running sum, O(1) per step.
+
+    At q = 1 the kernel is 1 and every weight is h/2, so y0 + S_n = y0 + Σ_(j<n) h/2
+    (f_j + f_(j+1)) + h/2 f_n is kept as one running sum: the numbers of ``"full"`` up to
+    the order of the additions, for either method. Elementwise, so a state vector holding
+    B samples side by side rounds each sample exactly as it would alone.
+    """
+
+    def __init__(self, h: float, y0: np.ndarray) -> None:
+        self.h, self.y0, self.n_states = h, y0, y0.size
+        self.c0 = h / 2.0
+        self.n_modes = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self._acc = self.y0.copy()  # y0 + the closed intervals
+        self._last: np.ndarray | None = None
+
+    def push(self, f_left: np.ndarray, f_right: np.ndarray, explicit: bool) -> np.ndarray:
+        if self._last is not None:
+            self._acc = self._acc + self.c0 * (self._last + f_right)
+        self._last = f_left
+        out = self._acc + self.c0 * f_left
+        return out + self.c0 * f_left if explicit else out
 
 
 METHODS = {"full": _FullMemory, "fast": _SoeMemory}
@@ -259,7 +301,10 @@ class CaputoStepper:
             for name, v in (("n_exact", n_exact), ("block", block)):
                 if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
                     raise ParameterError(f"{name} must be an integer >= 1, got {v!r}")
-            self._mem: Any = _SoeMemory(
+        if self.q == 1.0:
+            self._mem: Any = _RunningMemory(self.dt, y0)
+        elif method == "fast":
+            self._mem = _SoeMemory(
                 self.q, self.dt, y0, int(n_exact), int(block), self._n_max, tol
             )
         else:
