@@ -8,14 +8,14 @@ from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import state_matrices, van_loan, zoh_matrices
 from slfm_mujoco.plant.reduced_plants import IntegerPlant
-from slfm_mujoco.sim.closed_loop import run_loop
+from slfm_mujoco.sim.closed_loop import run_one
 from slfm_mujoco.sim.scenario import load_scenario
 
 X0 = np.array([0.2, 0.1, 0.15, 0.05])
 
 
 class _StateFeedback:
-    """u = −K x at each control update: the smallest controller run_loop accepts."""
+    """u = −K x at each control update: the smallest controller run_one accepts."""
 
     def __init__(self, k: np.ndarray) -> None:
         self.k, self.signals = np.asarray(k, float), {}
@@ -42,7 +42,7 @@ def test_control_loop_timing_is_zero_order_hold_without_off_by_one():
     params, tc, substeps = PlantParams(), 1e-3, 10
     k_gain = np.array([2.0, 0.5, -1.0, 0.1])
     body = IntegerPlant(params, tc / substeps)
-    rec = run_loop(body, _StateFeedback(k_gain), X0, 200, tc)
+    rec = run_one(body, _StateFeedback(k_gain), X0, 200, tc)
     phi, gamma = zoh_matrices(params, tc)
     closed = phi - np.outer(gamma, k_gain)
     expected = np.empty((4, 200))

@@ -10,6 +10,7 @@ from slfm_mujoco.cli import main
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.plant.batch import PlantStack
 from slfm_mujoco.plant.beam import BeamPlant, build_beam_model, stable_timestep
 from slfm_mujoco.plant.model import build_model, link_damping
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
@@ -255,11 +256,11 @@ class _Recorder(SmcController):
 def test_loop_reports_the_applied_torque_and_the_delayed_request():
     s = load_scenario("table1-tuned", {"simulation.t_end": 0.2, "rig.actuator": "torque",
                                        "rig.torque_limit": 2.0, "rig.delay": 1})
-    ctrl = _Recorder(s.task(), s.controllers["smc"])
-    body = make_plant("mujoco", s)
-    rec = run_loop(body, ctrl, np.asarray(s.x0), s.simulation.n_control,
-                   s.simulation.control_period, rig=s.rig)
-    applied, asked = np.array(ctrl.heard).T
+    ctrl = _Recorder.stack([_Recorder(s.task(), s.controllers["smc"])])  # a batch of one
+    body = PlantStack([make_plant("mujoco", s)])
+    rec = run_loop(body, ctrl, np.asarray(s.x0)[None], s.simulation.n_control,
+                   s.simulation.control_period, rig=s.rig).sample(0)
+    applied, asked = np.array(ctrl.heard)[..., 0].T  # each (B,) = (1,)
     np.testing.assert_array_equal(asked[1:], rec.u[:-1])  # one sample late
     assert asked[0] == 0.0
     np.testing.assert_allclose(applied, np.clip(asked, -2.0, 2.0), atol=1e-12)

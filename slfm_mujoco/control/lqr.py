@@ -54,6 +54,7 @@ class LqrController(Controller):
 
     name = "lqr"
     gains_type = LqrGains
+    batched = ("K", "_g2", "_omega1", "_omega3", "_omega4")
     search_space = (  # two decades around Bryson's weights (module docstring)
         SearchDim("state_weights[1]", 25.0, 2.5e5, log=True),
         SearchDim("state_weights[3]", 5.0, 5e4, log=True),
@@ -69,22 +70,30 @@ class LqrController(Controller):
         p = solve_discrete_are(phi, gamma, q, r)
         self.K = np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)[0]  # (4,)
         """State-feedback gain (4,) [N·m per unit of each state]."""
+        pl = task.plant
+        self._g2, self._omega1, self._omega3, self._omega4 = (pl.link_gain, pl.omega1,
+                                                              pl.omega3, pl.omega4)
 
-    def reference_state(self, t: float) -> tuple[np.ndarray, float]:
-        """(x_ref (4,), u_ff [N·m]) of the reference at t (module docstring)."""
-        p, ref = self.task.plant, self.task.reference
-        y = [float(ref.value(t, k)) for k in range(5)]
-        g2 = p.link_gain
-        x_ref = np.array([y[0], y[1], -y[2] / g2, -y[3] / g2])
-        return x_ref, (p.f4(x_ref) + y[4] / g2) / p.omega3
+    def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray | float]:
+        """(x_ref (..., 4), u_ff [N·m] (...,)) of the reference at t (module docstring)."""
+        y = self._lookup(t) if hasattr(self, "_table") else np.stack(
+            [self.task.reference.value(t, k) for k in range(5)])
+        g2 = self._g2  # scalar, or (B, 1) when stacked
+        x_ref = np.concatenate((y[..., 0:2], -y[..., 2:4] / g2), axis=-1)
+        f4 = (self._omega1 * (x_ref[..., 1:2] - x_ref[..., 3:4])
+              - self._omega4 * x_ref[..., 2:3])
+        u_ff = ((f4 + y[..., 4:5] / g2) / self._omega3)[..., 0]
+        return x_ref, (u_ff if self.tasks is not None else float(u_ff))
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
-        """Nothing to initialize."""
+        """Tabulate y_d and its first four derivatives on the control grid."""
+        self._tabulate(t0, lambda task, t: [task.reference.value(t, k) for k in range(5)])
         self.signals = {}
 
-    def update(self, t: float, x: np.ndarray) -> float:
+    def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
         """U = u_ff − K (x − x_ref)."""
         x_ref, u_ff = self.reference_state(t)
         error = np.asarray(x, dtype=float) - x_ref
-        self.signals = {"S": np.array([error[0]]), "x_ref": x_ref}
-        return float(u_ff - self.K @ error)
+        self.signals = {"S": error[..., :1], "x_ref": x_ref}
+        u = u_ff - np.einsum("...i,...i->...", self.K, error)
+        return u if self.tasks is not None else float(u)
