@@ -29,8 +29,13 @@ class _StateFeedback:
     def reset(self, t0: float, x0: np.ndarray) -> None:
         pass
 
-    def update(self, t: float, x: np.ndarray) -> float:
-        return float(-self.k @ x)
+    @classmethod
+    def stack(cls, controllers):
+        """A batch of one (run_one): the controller itself, fed x of shape (1, 4)."""
+        return controllers[0]
+
+    def update(self, t: float, x: np.ndarray) -> np.ndarray:
+        return -(np.atleast_2d(x) @ self.k)
 
 
 def test_control_loop_timing_is_zero_order_hold_without_off_by_one():
