@@ -152,6 +152,8 @@ class Controller(abc.ABC):
             SlfmError: The controllers are not all of this class with one batch key.
         """
         first = controllers[0]
+        if not cls.batched:  # a controller written for one sample (a plug-in): side by side
+            return Sequential(controllers)
         key = first.batch_key()
         for c in controllers:
             if type(c) is not cls or c.batch_key() != key:
@@ -192,6 +194,49 @@ class Controller(abc.ABC):
     def batch(self) -> int | None:
         """B of a stacked controller, None for a single one."""
         return None if self.tasks is None else len(self.tasks)
+
+
+class Sequential:
+    """B single-sample controllers behind the stacked interface, updated one by one.
+
+    What :meth:`Controller.stack` gives for a class that declares no ``batched``
+    attributes (e.g. a plug-in written for x (4,)): correct for any B, not fast.
+    """
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        self.controllers = list(controllers)
+        first = self.controllers[0]
+        self.name, self.task = first.name, first.task
+        self.gains = getattr(first, "gains", None)
+        self.tasks = tuple(c.task for c in self.controllers)
+        self.signals: dict[str, np.ndarray] = {}
+
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """Reset controller b at x0[b]."""
+        for c, x in zip(self.controllers, x0, strict=True):
+            c.reset(t0, x)
+        self.signals = {}
+
+    def update(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Torques (B,) from the states (B, 4); signals stacked (B, k)."""
+        u = np.array([c.update(t, xb) for c, xb in zip(self.controllers, x, strict=True)],
+                     dtype=float)
+        names = self.controllers[0].signals
+        self.signals = {k: np.stack([np.atleast_1d(c.signals[k]) for c in self.controllers])
+                        for k in names}
+        return u
+
+    def applied(self, u_applied: np.ndarray, u_asked: np.ndarray) -> None:
+        """Tell controller b its own applied and asked torques."""
+        for c, ua, uq in zip(self.controllers, u_applied, u_asked, strict=True):
+            c.applied(float(ua), float(uq))
+
+    def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Stacked (k_b, v), or None without a barrier."""
+        pairs = [c.barrier() for c in self.controllers]
+        if pairs[0] is None:
+            return None
+        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
 
 
 def parse_gains(cls: type, section: str, table: dict[str, Any], options: dict[str, Any]) -> Any:
