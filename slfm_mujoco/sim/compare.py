@@ -51,7 +51,7 @@ def table_markdown(metrics: dict[str, dict], paper: dict) -> str:
                      f"{_fmt(m.get('max_abs_error_after_settle'))} | "
                      f"{_fmt(m.get('max_abs_tip_deflection_after_settle'))} | "
                      f"{_fmt(m.get('max_abs_tip_deflection'), 4)} | "
-                     f"{_fmt(m['peak_applied_torque'], 2)} | {_fmt(m['saturation_fraction'])} | "
+                     f"{_fmt(m['peak_applied_torque'])} | {_fmt(m['saturation_fraction'])} | "
                      f"{'satisfied' if m['constraints_satisfied'] else 'violated'} | "
                      f"{m['status']} |")
     return "\n".join(lines) + "\n"
