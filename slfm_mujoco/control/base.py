@@ -6,19 +6,29 @@ called once per control period: :meth:`Controller.update` returns the torque u(t
 from the measured state x(t_n) and advances the controller's own states to t_{n+1}. The
 signals of the last update (tracking errors, adaptive weights, ...) are in
 :attr:`Controller.signals` for logging; each is an array of fixed shape.
+
+Batches: :meth:`Controller.stack` merges B controllers of one class into one whose
+per-sample parameters (the attributes named in ``batched``) carry a leading batch axis
+(B, ...); it then takes states (B, 4), returns torques (B,) and signals (B, k), all by
+array operations. The closed loop only ever runs stacked controllers (a single run is a
+batch of one); an unstacked controller takes (4,) and is what stability analysis and the
+unit tests differentiate and probe. Samples that must share something (the order q, the
+clock, the form) are grouped by :meth:`Controller.batch_key`.
 """
 
 from __future__ import annotations
 
 import abc
+import copy
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
 
 from slfm_mujoco.control.reference import Constraints, Reference
-from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.params import PlantParams
 
 PLANT_ORDER_WORD = "plant"
@@ -92,6 +102,11 @@ class Controller(abc.ABC):
 
     name: ClassVar[str]
     gains_type: ClassVar[type]
+    batched: ClassVar[tuple[str, ...]] = ()
+    """Attributes holding per-sample parameters, stacked along a new first axis by
+    :meth:`stack` (a scalar becomes (B, 1), so that it broadcasts against (B, k))."""
+    tasks: tuple[Task, ...] | None = None
+    """The samples' tasks of a stacked controller; None for a single one."""
     search_space: ClassVar[tuple[SearchDim, ...]] = ()
 
     def __init__(self, task: Task, table: dict[str, Any] | None = None,
@@ -124,6 +139,104 @@ class Controller(abc.ABC):
     def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(k_b, v) of the last update for barrier monitoring, or None without a barrier."""
         return None
+
+    def batch_key(self) -> tuple:
+        """What samples in one batch must share (default: the clock and the run length)."""
+        return (self.task.control_period, self.task.n_control, self.task.method)
+
+    @classmethod
+    def stack(cls, controllers: Sequence[Controller]) -> Controller:
+        """One controller running the B given ones side by side (see the module docstring).
+
+        Raises:
+            SlfmError: The controllers are not all of this class with one batch key.
+        """
+        first = controllers[0]
+        if not cls.batched:  # a controller written for one sample (a plug-in): side by side
+            return Sequential(controllers)
+        key = first.batch_key()
+        for c in controllers:
+            if type(c) is not cls or c.batch_key() != key:
+                raise SlfmError(f"cannot batch {type(c).__name__} {c.batch_key()} with "
+                                f"{cls.__name__} {key}")
+        out = copy.copy(first)
+        for name in cls.batched:
+            values = [np.asarray(getattr(c, name), dtype=float) for c in controllers]
+            stacked = np.stack(values)
+            setattr(out, name, stacked[:, None] if values[0].ndim == 0 else stacked)
+        out.tasks = tuple(c.task for c in controllers)
+        out.signals = {}
+        return out
+
+    def _tabulate(self, t0: float, fn: Callable[[Task, np.ndarray], list]) -> None:
+        """Tabulate ``fn(task, t)`` (k rows) on the control grid from t0 for every sample.
+
+        The table is (k, n) for a single controller, (B, k, n) when stacked; see
+        :meth:`_lookup`. Used for the reference signals, computed once per run.
+        """
+        task = self.task
+        self._t0 = t0
+        self._grid = t0 + task.control_period * np.arange(task.n_control + 2)
+        self._fn = fn
+        rows = [np.stack(fn(tk, self._grid)) for tk in (self.tasks or (task,))]
+        self._table = np.stack(rows) if self.tasks is not None else rows[0]
+
+    def _lookup(self, t: float) -> np.ndarray:
+        """The tabulated rows at t, (..., k): from the table on the grid, else computed."""
+        k = int(round((t - self._t0) / self.task.control_period))
+        if 0 <= k < self._grid.size and abs(self._grid[k] - t) <= 1e-9:
+            return self._table[..., k]
+        t = np.asarray(t, dtype=float)
+        rows = [np.stack(self._fn(tk, t)) for tk in (self.tasks or (self.task,))]
+        return np.stack(rows) if self.tasks is not None else rows[0]
+
+    @property
+    def batch(self) -> int | None:
+        """B of a stacked controller, None for a single one."""
+        return None if self.tasks is None else len(self.tasks)
+
+
+class Sequential:
+    """B single-sample controllers behind the stacked interface, updated one by one.
+
+    What :meth:`Controller.stack` gives for a class that declares no ``batched``
+    attributes (e.g. a plug-in written for x (4,)): correct for any B, not fast.
+    """
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        self.controllers = list(controllers)
+        first = self.controllers[0]
+        self.name, self.task = first.name, first.task
+        self.gains = getattr(first, "gains", None)
+        self.tasks = tuple(c.task for c in self.controllers)
+        self.signals: dict[str, np.ndarray] = {}
+
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """Reset controller b at x0[b]."""
+        for c, x in zip(self.controllers, x0, strict=True):
+            c.reset(t0, x)
+        self.signals = {}
+
+    def update(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Torques (B,) from the states (B, 4); signals stacked (B, k)."""
+        u = np.array([c.update(t, xb) for c, xb in zip(self.controllers, x, strict=True)],
+                     dtype=float)
+        names = self.controllers[0].signals
+        self.signals = {k: np.stack([np.atleast_1d(c.signals[k]) for c in self.controllers])
+                        for k in names}
+        return u
+
+    def applied(self, u_applied: np.ndarray, u_asked: np.ndarray) -> None:
+        """Tell controller b its own applied and asked torques."""
+        for c, ua, uq in zip(self.controllers, u_applied, u_asked, strict=True):
+            c.applied(float(ua), float(uq))
+
+    def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Stacked (k_b, v), or None without a barrier."""
+        pairs = [c.barrier() for c in self.controllers]
+        if pairs[0] is None:
+            return None
+        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
 
 
 def parse_gains(cls: type, section: str, table: dict[str, Any], options: dict[str, Any]) -> Any:
