@@ -8,8 +8,10 @@ The public API (everything else is reachable from the subpackages)::
     result = simulate(scenario, plant="mujoco", controller="proposed")
     print(result.metrics["rmse"], result.metrics["status"])
 
-The names that need MuJoCo (``simulate``, ``compare``, ``register_plant``, ...) are
-imported on first use, so ``import slfm_mujoco.fractional`` stays free of MuJoCo.
+Every name but the errors is imported on first use, so ``import slfm_mujoco.fractional``
+stays free of MuJoCo, and ``slfm`` starts by importing little more than argparse: its
+``main`` handles SIGINT and SIGTERM from its first line, so an interrupt while the
+simulator loads is one line, not a traceback from inside scipy.
 """
 
 from __future__ import annotations
@@ -18,12 +20,13 @@ import importlib
 from typing import Any
 
 from slfm_mujoco.errors import ParameterError, SlfmError
-from slfm_mujoco.fractional.caputo import CaputoStepper, caputo_solve
-from slfm_mujoco.plant.params import PlantParams
 
 __version__ = "0.1.0"
 
 _LAZY = {
+    "CaputoStepper": "slfm_mujoco.fractional.caputo",
+    "caputo_solve": "slfm_mujoco.fractional.caputo",
+    "PlantParams": "slfm_mujoco.plant.params",
     "simulate": "slfm_mujoco.sim.closed_loop",
     "RunResult": "slfm_mujoco.sim.closed_loop",
     "compare": "slfm_mujoco.sim.compare",

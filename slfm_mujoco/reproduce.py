@@ -50,7 +50,8 @@ import numpy as np
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.report import REPORT_FILE, write_report
 from slfm_mujoco.sim.provenance import command_line, provenance, record_command
-from slfm_mujoco.sim.trace import METRICS_FILE, Trace, atomic_path, write_json
+from slfm_mujoco.sim.run_dir import RunDirectory, check_out, save_run
+from slfm_mujoco.sim.trace import Trace, atomic_path, write_json
 
 SUMMARY_FILE = "reproduce.json"
 VIDEO_FILE = "arm.mp4"
@@ -86,12 +87,6 @@ def _scenario(name: str, overrides: dict[str, Any]):
     return load_scenario(name, overrides)
 
 
-def _save_run(result, run_dir: Path) -> dict:
-    result.trace.save(run_dir)
-    write_json(run_dir / METRICS_FILE, result.metrics)
-    return result.metrics
-
-
 def _rel(path: Path, out: Path) -> str:
     return path.relative_to(out).as_posix()
 
@@ -103,7 +98,7 @@ def stage_table1_printed(out: Path, overrides: dict[str, Any]) -> dict:
 
     scenario = _scenario("table1", overrides)
     run_dir = out / "table1-printed" / "fractional"
-    metrics = _save_run(simulate(scenario, "fractional", "proposed", form="printed"), run_dir)
+    metrics = save_run(run_dir, simulate(scenario, "fractional", "proposed", form="printed"))
     figs = plot_run(run_dir)
     return {"metrics": {"fractional": metrics}, "figures": [_rel(p, out) for p in figs],
             "diagnosis": printed_diagnosis(scenario)}
@@ -116,7 +111,7 @@ def stage_table1_tuned(out: Path, overrides: dict[str, Any], plant: str) -> dict
 
     scenario = _scenario("table1-tuned", overrides)
     run_dir = out / "table1-tuned" / plant
-    metrics = _save_run(simulate(scenario, plant, "proposed"), run_dir)
+    metrics = save_run(run_dir, simulate(scenario, plant, "proposed"))
     figs = plot_run(run_dir)
     return {"metrics": {plant: metrics}, "figures": [_rel(p, out) for p in figs]}
 
@@ -184,8 +179,8 @@ def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
     table = frequency_table(BeamParams.from_plant(), BEAM_FREQUENCY_SEGMENTS, 3)
     figure = save_figure(beam_frequency_figure(table), out / "beam" / "frequencies.png")
     scenario = _scenario("table1-tuned", overrides)
-    metrics = _save_run(simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS),
-                        out / "beam" / "closed-loop")
+    metrics = save_run(out / "beam" / "closed-loop",
+                       simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS))
     return {"figures": [_rel(figure, out)], **table.as_dict(), "metrics": metrics}
 
 
@@ -214,7 +209,7 @@ def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
 
     scenario = _scenario("quanser-rig", overrides)
     base = out / "rig-quanser"
-    metrics = {name: _save_run(simulate(scenario, "mujoco", name), base / name)
+    metrics = {name: save_run(base / name, simulate(scenario, "mujoco", name))
                for name in CONTROLLERS}
     figs = plot_run(base)
     return {"metrics": metrics, "figures": [_rel(p, out) for p in figs],
@@ -322,17 +317,6 @@ def printed_diagnosis(scenario) -> dict:
 
 # -- driver ---------------------------------------------------------------------------------
 
-def check_writable(out: Path) -> None:
-    """Create ``out`` and write a file in it, or raise a one-line SlfmError."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".slfm-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise SlfmError(f"cannot write to --out {str(out)!r}: {exc.strerror or exc}") from None
-
-
 def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -420,7 +404,8 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
     """Run every stage into ``out`` and write ``out/report.md``; return the summary.
 
     Args:
-        out: Output directory (created).
+        out: Output directory, written as one unit (:class:`RunDirectory`): it holds the
+            previous run until this one is complete.
         quick: Shorten every run (:data:`QUICK_OVERRIDES`), for tests.
         overrides: Extra dotted-key scenario overrides applied to every scenario.
         jobs: Worker processes (1: every stage in this process, through the same scheduler).
@@ -429,11 +414,20 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
     Returns:
         ``{"stages": {name: summary}, "wall_time_s": total, "report": path, ...}``.
     """
-    out = Path(out)
-    check_writable(out)
-    if jobs < 1:
-        raise SlfmError(f"jobs must be >= 1, got {jobs}")
+    out = check_out(out)
+    most = len(stages())  # more workers than stages would never run
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or not 1 <= jobs <= most:
+        raise SlfmError(f"jobs must be an integer in [1, {most}] (one per stage at most), "
+                        f"got {jobs!r}")
     settings = _settings(quick, overrides)
+    with RunDirectory(out) as stage:
+        summary = _run_all(stage, quick, settings, jobs, progress)
+    return {**summary, "report": out / REPORT_FILE}
+
+
+def _run_all(out: Path, quick: bool, settings: dict[str, Any], jobs: int,
+             progress: bool) -> dict:
+    """Every stage into ``out`` (a staging directory), then the summary and the report."""
     log = _log if progress else (lambda message: None)
     todo = stages()
     began = time.perf_counter()
@@ -442,12 +436,12 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
     results = {s.name: finished[s.name] for s in todo}
     record = provenance()
     summary = write_summary(out, results, total, quick, settings, record)
-    report = write_report(out, results, total, settings, quick, record, jobs=jobs,
-                          beam_segments=BEAM_SEGMENTS)
+    write_report(out, results, total, settings, quick, record, jobs=jobs,
+                 beam_segments=BEAM_SEGMENTS)
     for name, r in results.items():
         if not r["ok"]:
             log(f"stage {name} failed:\n{r['traceback']}")
-    return {**summary, "report": report}
+    return summary
 
 
 def _jsonable(value: Any) -> Any:
@@ -458,5 +452,5 @@ def _jsonable(value: Any) -> Any:
     raise TypeError(f"not JSON: {type(value).__name__}")
 
 
-__all__ = ["REPORT_FILE", "Stage", "check_writable", "printed_diagnosis", "reproduce",
+__all__ = ["REPORT_FILE", "Stage", "printed_diagnosis", "reproduce",
            "run_stages", "stages", "write_summary"]

@@ -8,10 +8,11 @@ from pathlib import Path
 from slfm_mujoco.cli.common import parse_assignments, print_json
 from slfm_mujoco.control import controllers
 from slfm_mujoco.control.proposed import FORMS
+from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.plants import plants
+from slfm_mujoco.sim.run_dir import check_out, write_run
 from slfm_mujoco.sim.scenario import load_scenario
-from slfm_mujoco.sim.trace import METRICS_FILE, write_json
 
 DEFAULT_SCENARIO = "table1-tuned"
 
@@ -72,14 +73,16 @@ def run(args: argparse.Namespace) -> int:
 
     A detected divergence or barrier breach is a result, reported in metrics.json.
     """
+    if args.form is not None and args.controller != "proposed":
+        raise SlfmError(f"--form applies to --controller proposed only, not to "
+                        f"{args.controller!r}")
     scenario = load_scenario(args.scenario, overrides(args))
+    out = check_out(args.out if args.out is not None else
+                    Path("runs") / f"{scenario.name}-{args.plant}-{args.controller}")
     options = {"form": args.form} if args.controller == "proposed" else {}
     result = simulate(scenario, args.plant, args.controller, segments=args.segments,
                       progress=not args.quiet, **options)
-    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{args.plant}-" \
-        f"{args.controller}"
-    result.trace.save(out)
-    write_json(out / METRICS_FILE, result.metrics)
+    write_run(out, result)
     if args.json:
         print_json(result.metrics)
     else:

@@ -508,6 +508,9 @@ class ArmRenderer:
         self.close()
 
 
+MIN_FPS = 1.0
+"""Slowest frame rate [1/s]: slower, a real-time video of a 20 s run is a slide show of a
+handful of frames (and a GIF's frame duration, 1000/fps ms, passes a minute at 0.016)."""
 LABEL_KEYS = ("controller", "plant", "segments", "scenario", "form", "q")
 """Metadata that names a run in a comparison's legend: those of these keys that differ."""
 REFERENCE_TOLERANCE = 1e-3
@@ -562,8 +565,8 @@ def frame_times(traces: Trace | Sequence[Trace], fps: float, start: float | None
     The default span is the trace's, or for several runs their :func:`common_span`.
     """
     traces = as_traces(traces)
-    if not (isinstance(fps, int | float) and math.isfinite(fps) and 0 < fps <= 240):
-        raise SlfmError(f"fps must be in (0, 240], got {fps!r}")
+    if not (isinstance(fps, int | float) and math.isfinite(fps) and MIN_FPS <= fps <= 240):
+        raise SlfmError(f"fps must be in [{MIN_FPS:g}, 240], got {fps!r}")
     t0, t1 = common_span(traces)
     start = t0 if start is None else float(start)
     end = t1 if end is None else float(end)

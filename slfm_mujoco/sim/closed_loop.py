@@ -30,7 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from slfm_mujoco.control import Controller, controllers
-from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.errors import Divergence, SlfmError
 from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.rig import RigParams
@@ -264,7 +264,12 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
         for k in range(n):
             t = t_arr[k]
             x = body.x
-            u = ctrl.update(t, x_m)
+            try:
+                u = ctrl.update(t, x_m)
+            except Divergence as exc:  # a stepper met a non-finite signal: a result
+                _diverge_all(active, status, message, steps, x_end, x, k,
+                             f"{exc} (controller)")
+                break
             signals = ctrl.signals
             packed = np.concatenate(tuple(signals.values()), axis=1) if signals \
                 else np.zeros((B, 0))
@@ -303,12 +308,18 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             ctrl.applied(u_applied, u_asked)
             if disturbance is not None:
                 body.set_disturbance(disturbance[:, k])
-            for j in range(samples):
-                if j:  # later samples of this period: the command of this update, delayed
-                    body.set_torque(delay.push(np.stack((rig.control(u_go, rate), u_go)))[0])
-                body.step(substeps)
-                if not exact:
-                    x_m = measure(False)
+            try:
+                for j in range(samples):
+                    if j:  # later samples of this period: the command of this update, delayed
+                        body.set_torque(delay.push(np.stack((rig.control(u_go, rate),
+                                                             u_go)))[0])
+                    body.step(substeps)
+                    if not exact:
+                        x_m = measure(False)
+            except Divergence as exc:  # the fractional plant's stepper met a non-finite value
+                _diverge_all(active, status, message, steps, x_end, body.x, k + 1,
+                             f"{exc} (plant)")
+                break
             if exact:
                 x_m = body.x
             if (k + 1) % PROGRESS_EVERY == 0:
@@ -319,6 +330,14 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
                        internals={name: packed_arr[:, rows] for name, rows in layout.items()},
                        x_end=x_end, status=status, message=message, steps=steps,
                        wall=time.perf_counter() - start, rig=rig_arr)
+
+
+def _diverge_all(active: np.ndarray, status: list, message: list, steps: np.ndarray,
+                 x_end: np.ndarray, x: np.ndarray, k_end: int, why: str) -> None:
+    """A Divergence raised for the whole batch: every running sample diverged, kept to k_end."""
+    for b in np.flatnonzero(active):
+        status[b], message[b], steps[b], x_end[b] = "diverged", why, k_end, x[b]
+    active[:] = False
 
 
 def run_one(body, ctrl, x0: np.ndarray, n: int, control_period: float,
@@ -412,7 +431,7 @@ def simulate_batch(
                         form=getattr(getattr(ctrl, "gains", None), "form", None), q=scenario.q,
                         status=r.status,
                         message=r.message, steps=r.steps, control_period=sim.control_period,
-                        wall_time_s=r.wall, batch=len(scenarios),
+                        batch=len(scenarios),
                         rig=dataclasses.asdict(scenario.rig),
                         control_limit=None if scenario.rig.actuator == "ideal"
                         else scenario.rig.control_limit)
@@ -421,5 +440,5 @@ def simulate_batch(
         trace = Trace(t=r.t, x=r.x, y_d=scenario.reference.value(r.t), u=r.u,
                       kc=scenario.constraints.kc_series(r.t), qpos=r.qpos,
                       internals=r.internals, rig=r.rig, meta=meta)
-        out.append(RunResult(trace, compute_metrics(trace, sim.settle_time)))
+        out.append(RunResult(trace, compute_metrics(trace, sim.settle_time, wall_time_s=r.wall)))
     return out

@@ -7,7 +7,8 @@ from pathlib import Path
 from slfm_mujoco.control import controllers
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.trace import METRICS_FILE, atomic_path, write_json
+from slfm_mujoco.sim.run_dir import save_run
+from slfm_mujoco.sim.trace import atomic_path, write_json
 
 COMPARE_FILE = "compare.json"
 
@@ -65,13 +66,13 @@ def table_file(scenario_name: str) -> str:
 def write_compare(out: Path, scenario, plant: str, results: dict) -> tuple[dict, str]:
     """Write OUT/NAME/{trace.npz,metrics.json}, compare.json and compare-SCENARIO.md.
 
+    ``out`` is a staging directory of :class:`~slfm_mujoco.sim.run_dir.RunDirectory` (or a
+    folder inside one).
+
     Returns:
         (metrics by controller, the Markdown table).
     """
-    metrics = {name: r.metrics for name, r in results.items()}
-    for name, r in results.items():
-        r.trace.save(out / name)
-        write_json(out / name / METRICS_FILE, r.metrics)
+    metrics = {name: save_run(out / name, r) for name, r in results.items()}
     write_json(out / COMPARE_FILE, {"controllers": metrics, "paper": scenario.paper,
                                     "scenario": scenario.name, "plant": plant})
     table = table_markdown(metrics, scenario.paper)

@@ -39,14 +39,19 @@ def _tracking_divergence(trace: Trace) -> str | None:
             f"{TRACKING_BOUND * trace.kc[i, k]:.4g} at t = {trace.t[k]:.4f} s")
 
 
-def compute_metrics(trace: Trace, settle: float = SETTLE_TIME) -> dict:
-    """The metrics.json keys (``status``, ``message`` and timings come from meta).
+def compute_metrics(trace: Trace, settle: float = SETTLE_TIME,
+                    wall_time_s: float | None = None) -> dict:
+    """The metrics.json keys (``status``, ``message`` and steps come from meta).
+
+    ``wall_time_s`` (the loop's wall time) is recorded here and not in the trace, so that two
+    runs of one scenario give byte-identical ``trace.npz``.
 
     ``rmse`` and ``max_abs_error`` are of S1 = y − y_d over every sample; the
     ``*_after_settle`` ones over t ≥ ``settle`` [s] (None if the run stopped before), the
     window recorded as ``settle_time``. ``constraint_ratio`` is max_t |x_i|/k_ci(t) for
     i = 1..4 of the true state; ``constraints_satisfied`` means every ratio is below 1 and
-    the run finished. ``peak_torque`` is max |u| [N·m] of the commanded torque,
+    the run finished (None and False for a run stopped before its first sample).
+    ``peak_torque`` is max |u| [N·m] of the commanded torque,
     ``max_abs_tip_deflection`` max |x3| [rad]. ``status`` is one of :data:`STATUSES`. Rig
     metrics: ``saturation_fraction``, the fraction of updates whose actuator input is beyond
     its limit (``meta["control_limit"]``; 0 for the ideal actuator); ``rms_applied_torque``
@@ -57,7 +62,7 @@ def compute_metrics(trace: Trace, settle: float = SETTLE_TIME) -> dict:
     """
     e = trace.error
     late = trace.t >= settle - 1e-12
-    ratio = np.max(np.abs(trace.x) / trace.kc, axis=1) if len(trace) else np.full(4, np.inf)
+    ratio = np.max(np.abs(trace.x) / trace.kc, axis=1) if len(trace) else None
     meta = trace.meta
     status, message = meta.get("status", "ok"), meta.get("message", "")
     why = _tracking_divergence(trace) if status == "ok" else None
@@ -78,8 +83,9 @@ def compute_metrics(trace: Trace, settle: float = SETTLE_TIME) -> dict:
         "max_abs_error_after_settle": _max_or_none(np.abs(e[late])),
         "max_abs_tip_deflection": _max_or_none(np.abs(trace.x[2])),
         "max_abs_tip_deflection_after_settle": _max_or_none(np.abs(trace.x[2][late])),
-        "constraints_satisfied": bool(status == "ok" and np.all(ratio < 1.0)),
-        "constraint_ratio": [float(r) for r in ratio],
+        "constraints_satisfied": bool(status == "ok" and ratio is not None
+                                      and np.all(ratio < 1.0)),
+        "constraint_ratio": None if ratio is None else [float(r) for r in ratio],
         "peak_torque": _max_or_none(np.abs(trace.u)),
         "peak_applied_torque": _max_or_none(np.abs(applied)),
         "rms_applied_torque": float(np.sqrt(np.mean(applied**2))) if len(trace) else None,
@@ -91,6 +97,6 @@ def compute_metrics(trace: Trace, settle: float = SETTLE_TIME) -> dict:
         "steps": int(meta.get("steps", len(trace))),
         "dt": meta.get("dt"),
         "control_period": meta.get("control_period"),
-        "wall_time_s": meta.get("wall_time_s"),
+        "wall_time_s": wall_time_s,
         "provenance": provenance(meta.get("scenario_tables")),
     }
