@@ -168,6 +168,19 @@ class Controller(abc.ABC):
         out.signals = {}
         return out
 
+    def _advance(self, u: np.ndarray, deriv: np.ndarray) -> np.ndarray | float:
+        """Advance ``self.stepper`` by ``deriv`` (..., n); return u, (B,) or a float.
+
+        A sample whose derivative is not finite gets u = NaN (the loop's monitor stops it)
+        and a zero derivative, so that the others of its batch go on.
+        """
+        bad = ~np.isfinite(deriv).all(axis=-1)
+        if bad.any():
+            deriv = np.where(bad[..., None], 0.0, deriv)
+            u = np.where(bad, np.nan, u)
+        self.stepper.advance(deriv.ravel())
+        return u if self.tasks is not None else float(u)
+
     def _tabulate(self, t0: float, fn: Callable[[Task, np.ndarray], list]) -> None:
         """Tabulate ``fn(task, t)`` (k rows) on the control grid from t0 for every sample.
 

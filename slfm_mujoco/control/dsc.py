@@ -110,13 +110,7 @@ class DscController(Controller):
         deriv = np.concatenate(
             (d_tail, (-self.c[..., 3] * r4 + self.b[..., 3] * self._du)[..., None]), axis=-1)
         self._du = 0.0
-        u = z[..., 3]
-        bad = ~np.isfinite(deriv).all(axis=-1)
-        if bad.any():
-            deriv = np.where(bad[..., None], 0.0, deriv)
-            u = np.where(bad, np.nan, u)
-        self.stepper.advance(deriv.ravel())
-        return u if self.tasks is not None else float(u)
+        return self._advance(z[..., 3], deriv)
 
     def applied(self, u_applied, u_asked) -> None:
         """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""

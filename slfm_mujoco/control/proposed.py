@@ -317,12 +317,7 @@ class ProposedController(Controller):
         u, deriv, self.signals = self.evaluate(t, x, self.stepper.y.reshape(self._shape),
                                                self._du)
         self._du = 0.0
-        bad = ~np.isfinite(deriv).all(axis=-1)
-        if bad.any():
-            deriv = np.where(bad[..., None], 0.0, deriv)
-            u = np.where(bad, np.nan, u)
-        self.stepper.advance(deriv.ravel())
-        return u if self.tasks is not None else float(u)
+        return self._advance(u, deriv)
 
     def applied(self, u_applied, u_asked) -> None:
         """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""
