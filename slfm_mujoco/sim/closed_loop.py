@@ -246,13 +246,7 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
     x_m = measure(True)
     ctrl.reset(0.0, x_m)
     t_arr = control_period * np.arange(n)
-    x_arr = np.empty((B, 4, n))
-    u_arr = np.empty((B, n))
-    q_arr = np.empty((B, body.qpos.shape[1] if record else 0, n))
-    rig_arr = {"x_measured": np.empty((B, 4, n)), "control": np.empty((B, n)),
-               "u_applied": np.empty((B, n))}
-    layout: dict[str, slice] = {}
-    packed_arr = np.empty((B, 0, n))
+    rec = _Recorder(B, n, body.qpos.shape[1], record)
     status, message = ["ok"] * B, [f"completed {n} control steps"] * B
     steps = np.full(B, n)
     x_end = np.empty((B, 4))
@@ -271,13 +265,7 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
                              f"{exc} (controller)")
                 break
             signals = ctrl.signals
-            packed = np.concatenate(tuple(signals.values()), axis=1) if signals \
-                else np.zeros((B, 0))
-            if record and not layout and signals:
-                sizes = np.cumsum([0] + [v.shape[1] for v in signals.values()])
-                layout = {name: slice(a, b) for name, a, b in zip(signals, sizes[:-1], sizes[1:],
-                                                                  strict=True)}
-                packed_arr = np.empty((B, sizes[-1], n))
+            packed = rec.pack(signals)
             diverged, breached = _problems(x, u, packed, signals, ctrl, active)
             # Stopped samples, and those diverging now, get zero torque from here on.
             u_go = np.where(active & ~diverged, u, 0.0)
@@ -287,20 +275,11 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             command, u_asked = delay.push(np.stack((rig.control(u_go, rate), u_go)))
             body.set_torque(command)
             u_applied = body.applied_torque()
-            x_arr[:, :, k], u_arr[:, k] = x, u
-            rig_arr["x_measured"][:, :, k] = x_m
-            rig_arr["control"][:, k], rig_arr["u_applied"][:, k] = command, u_applied
-            if record:
-                q_arr[:, :, k] = body.qpos
-                packed_arr[:, :, k] = packed
+            rec.store(k, x, u, x_m, command, u_applied, body.qpos, packed)
             stopped = diverged | breached
             if stopped.any():
-                for b in np.flatnonzero(stopped):
-                    status[b] = "diverged" if diverged[b] else "barrier_breach"
-                    why = _why(b, x, u, signals, ctrl, bool(diverged[b]))
-                    message[b] = f"{why} at t = {t:.4f} s"
-                    steps[b] = k if diverged[b] else k + 1
-                    x_end[b] = x[b]
+                _stop(stopped, diverged, status, message, steps, x_end, x, u, signals, ctrl,
+                      t, k)
                 active &= ~stopped
                 if not active.any():
                     break
@@ -326,10 +305,63 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
                 bar.update(PROGRESS_EVERY)
     if active.any():
         x_end[active] = body.x[active]
-    return BatchRecord(t=t_arr, x=x_arr, u=u_arr, qpos=q_arr,
-                       internals={name: packed_arr[:, rows] for name, rows in layout.items()},
+    return BatchRecord(t=t_arr, x=rec.x, u=rec.u, qpos=rec.qpos, internals=rec.internals(),
                        x_end=x_end, status=status, message=message, steps=steps,
-                       wall=time.perf_counter() - start, rig=rig_arr)
+                       wall=time.perf_counter() - start, rig=rec.rig)
+
+
+class _Recorder:
+    """The arrays :func:`run_loop` fills, one column per update, for B samples and n updates.
+
+    x, u and the rig's signals are always kept (the metrics need them); qpos and the
+    controller's signals only with ``record``.
+    """
+
+    def __init__(self, B: int, n: int, nq: int, record: bool) -> None:
+        self.B, self.n, self.record = B, n, record
+        self.x = np.empty((B, 4, n))
+        self.u = np.empty((B, n))
+        self.qpos = np.empty((B, nq if record else 0, n))
+        self.rig = {"x_measured": np.empty((B, 4, n)), "control": np.empty((B, n)),
+                    "u_applied": np.empty((B, n))}
+        self.layout: dict[str, slice] = {}
+        self.packed = np.empty((B, 0, n))
+
+    def pack(self, signals: dict[str, np.ndarray]) -> np.ndarray:
+        """The controller's signals side by side, (B, k); the layout fixed at the first."""
+        if not signals:
+            return np.zeros((self.B, 0))
+        packed = np.concatenate(tuple(signals.values()), axis=1)
+        if self.record and not self.layout:
+            sizes = np.cumsum([0] + [v.shape[1] for v in signals.values()])
+            self.layout = {name: slice(a, b) for name, a, b in
+                           zip(signals, sizes[:-1], sizes[1:], strict=True)}
+            self.packed = np.empty((self.B, sizes[-1], self.n))
+        return packed
+
+    def store(self, k: int, x, u, x_m, command, u_applied, qpos, packed) -> None:
+        """Column k: true and measured state, torque, actuator input and applied torque."""
+        self.x[:, :, k], self.u[:, k] = x, u
+        self.rig["x_measured"][:, :, k] = x_m
+        self.rig["control"][:, k], self.rig["u_applied"][:, k] = command, u_applied
+        if self.record:
+            self.qpos[:, :, k] = qpos
+            self.packed[:, :, k] = packed
+
+    def internals(self) -> dict[str, np.ndarray]:
+        """Each recorded controller signal, (B, k, n)."""
+        return {name: self.packed[:, rows] for name, rows in self.layout.items()}
+
+
+def _stop(stopped: np.ndarray, diverged: np.ndarray, status: list, message: list,
+          steps: np.ndarray, x_end: np.ndarray, x: np.ndarray, u: np.ndarray, signals: dict,
+          ctrl, t: float, k: int) -> None:
+    """Record why and when each sample the monitor stops at update k ended."""
+    for b in np.flatnonzero(stopped):
+        status[b] = "diverged" if diverged[b] else "barrier_breach"
+        message[b] = f"{_why(b, x, u, signals, ctrl, bool(diverged[b]))} at t = {t:.4f} s"
+        steps[b] = k if diverged[b] else k + 1
+        x_end[b] = x[b]
 
 
 def _diverge_all(active: np.ndarray, status: list, message: list, steps: np.ndarray,
