@@ -40,6 +40,7 @@ import multiprocessing
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -293,13 +294,17 @@ def _run_stage(stage: Stage, out: Path, overrides: dict[str, Any], command: str)
     """
     record_command(command)
     began = time.perf_counter()
-    try:
-        summary = stage.fn(out, overrides, *stage.args)
-        summary["ok"] = True
-    except Exception as exc:  # a failed stage is reported, not fatal to the others
-        first = " ".join(str(exc).split()) or type(exc).__name__
-        summary = {"ok": False, "error": f"{type(exc).__name__}: {first}",
-                   "traceback": traceback.format_exc()}
+    # A worker process prints no warning of its own: they travel in the summary.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            summary = stage.fn(out, overrides, *stage.args)
+            summary["ok"] = True
+        except Exception as exc:  # a failed stage is reported, not fatal to the others
+            first = " ".join(str(exc).split()) or type(exc).__name__
+            summary = {"ok": False, "error": f"{type(exc).__name__}: {first}",
+                       "traceback": traceback.format_exc()}
+    summary["warnings"] = list(dict.fromkeys(str(w.message) for w in caught))
     summary["wall_time_s"] = time.perf_counter() - began
     return summary
 
@@ -377,6 +382,8 @@ def run_stages(todo: Iterable[Stage], out: Path, settings: dict[str, Any], jobs:
                 state = "done" if summary["ok"] else f"FAILED ({summary['error']})"
                 log(f"[{len(results)}/{n}] {stage.title}: {state} in "
                     f"{summary['wall_time_s']:.1f} s (elapsed {time.perf_counter() - began:.1f} s)")
+                for message in summary["warnings"]:
+                    log(f"  warning: {message}")
     return results
 
 
