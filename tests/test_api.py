@@ -117,6 +117,7 @@ def test_entry_points_register_controllers_and_plants(monkeypatch):
     from importlib.metadata import EntryPoint
 
     import slfm_mujoco.control as control
+    import slfm_mujoco.plugins
     import slfm_mujoco.sim.plants as plants
 
     groups = {
@@ -126,8 +127,8 @@ def test_entry_points_register_controllers_and_plants(monkeypatch):
         plants.ENTRY_POINT_GROUP: [
             EntryPoint("integer2", "slfm_mujoco.sim.plants:_integer", plants.ENTRY_POINT_GROUP)],
     }
+    monkeypatch.setattr(slfm_mujoco.plugins, "entry_points", lambda group: groups[group])
     for module in (control, plants):
-        monkeypatch.setattr(module, "entry_points", lambda group: groups[group])
         monkeypatch.setattr(module, "_loaded_entry_points", False)
     monkeypatch.setattr(control, "CONTROLLERS", dict(control.CONTROLLERS))
     monkeypatch.setattr(plants, "PLANTS", dict(plants.PLANTS))

@@ -37,6 +37,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     "interop": ("slfm_mujoco.reproduce", "slfm_mujoco.cli"),
     "reproduce.py": ("slfm_mujoco.cli",),
     "errors.py": ("slfm_mujoco.",),
+    "plugins.py": ("slfm_mujoco.",),
     "schema.py": ("slfm_mujoco.fractional", "slfm_mujoco.plant", "slfm_mujoco.control",
                   "slfm_mujoco.sim", "slfm_mujoco.outputs", "slfm_mujoco.interop",
                   "slfm_mujoco.cli", "mujoco"),
@@ -83,7 +84,8 @@ def test_every_layer_imports_only_below_it():
 
 def test_every_module_lives_in_a_layer():
     top = {p.name for p in PACKAGE.glob("*.py")}
-    assert top <= {"__init__.py", "errors.py", "checks.py", "schema.py", "reproduce.py"}
+    assert top <= {"__init__.py", "errors.py", "checks.py", "schema.py", "plugins.py",
+                   "reproduce.py"}
 
 
 @pytest.mark.parametrize("layer,statement", [

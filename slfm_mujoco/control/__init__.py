@@ -12,9 +12,6 @@ builds its parser, by ``simulate`` when it looks a name up), not when this modul
 
 from __future__ import annotations
 
-import warnings
-from importlib.metadata import entry_points
-
 from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.lqr import LqrController
@@ -22,6 +19,7 @@ from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plugins import load_entry_points
 
 ENTRY_POINT_GROUP = "slfm_mujoco.controllers"
 
@@ -62,14 +60,7 @@ def controllers() -> dict[str, type[Controller]]:
     global _loaded_entry_points
     if not _loaded_entry_points:
         _loaded_entry_points = True
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            if ep.name in CONTROLLERS:
-                continue
-            try:
-                register_controller(ep.name, ep.load())
-            except Exception as exc:  # a broken plug-in must not take the CLI down
-                warnings.warn(f"controller entry point {ep.name!r} ({ep.value}) not loaded: "
-                              f"{exc}", stacklevel=2)
+        load_entry_points(ENTRY_POINT_GROUP, CONTROLLERS, register_controller, "controller")
     return CONTROLLERS
 
 

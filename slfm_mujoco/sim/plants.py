@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from importlib.metadata import entry_points
 from typing import Any
 
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.beam import BeamPlant, check_segments, default_timestep
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.reduced_plants import FractionalPlant, IntegerPlant
+from slfm_mujoco.plugins import load_entry_points
 from slfm_mujoco.sim.scenario import Scenario
 
 
@@ -78,14 +78,7 @@ def plants() -> dict[str, Callable[..., Any]]:
     global _loaded_entry_points
     if not _loaded_entry_points:
         _loaded_entry_points = True
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            if ep.name in PLANTS:
-                continue
-            try:
-                register_plant(ep.name, ep.load())
-            except Exception as exc:  # a broken plug-in must not take the CLI down
-                warnings.warn(f"plant entry point {ep.name!r} ({ep.value}) not loaded: {exc}",
-                              stacklevel=2)
+        load_entry_points(ENTRY_POINT_GROUP, PLANTS, register_plant, "plant")
     return PLANTS
 
 
