@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterable
 from typing import Any
 
 from slfm_mujoco.errors import ParameterError
@@ -23,6 +24,15 @@ def check_nonnegative(name: str, value: Any) -> float:
     if v < 0.0:
         raise ParameterError(f"{name} must be >= 0, got {v:g}")
     return v
+
+
+def check_choice(name: str, value: Any, choices: Iterable[str]) -> str:
+    """Return ``value`` unless it is not one of ``choices`` (a one-line error naming them)."""
+    choices = tuple(choices)
+    if not isinstance(value, str) or value not in choices:
+        raise ParameterError(f"{name} must be one of {', '.join(map(repr, choices))}, "
+                             f"got {value!r}")
+    return value
 
 
 def check_finite(name: str, value: Any) -> float:

@@ -57,7 +57,7 @@ def test_first_mode_calibration_matches_lumped_frequency():
     beam = BeamParams.from_plant(p, match="first_mode")
     assert beam.clamped_frequency(1) == pytest.approx(math.sqrt(p.k_s / p.j_l), rel=1e-12)
     assert beam.j_l == pytest.approx(p.j_l)
-    with pytest.raises(ParameterError, match="^match must be one of static, first_mode"):
+    with pytest.raises(ParameterError, match="^match must be one of 'static', 'first_mode'"):
         BeamParams.from_plant(p, match="dynamic")
 
 
@@ -245,7 +245,7 @@ def test_bad_segment_count(segments):
 def test_bad_timestep_and_integrator():
     with pytest.raises(ParameterError, match=r"^timestep must be > 0, got -0.0001$"):
         BeamPlant(segments=3, timestep=-1e-4)
-    with pytest.raises(SlfmError, match=r"^integrator must be one of euler, rk4"):
+    with pytest.raises(SlfmError, match=r"^integrator must be one of 'euler', 'rk4'"):
         BeamPlant(segments=3, integrator="leapfrog")
 
 

@@ -57,7 +57,7 @@ import dataclasses
 
 import numpy as np
 
-from slfm_mujoco.checks import check_finite, check_positive
+from slfm_mujoco.checks import check_choice, check_finite, check_positive
 from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.errors import ParameterError
@@ -138,12 +138,8 @@ class ProposedGains:
                 raise ParameterError(f"proposed.{name} must be in (0, 1] or \"plant\", "
                                      f"got {value!r}")
             set_(self, name, float(value))
-        if self.form not in FORMS:
-            raise ParameterError(f"proposed.form must be one of {', '.join(FORMS)}, "
-                                 f"got {self.form!r}")
-        if self.filter_init not in FILTER_INITS:
-            raise ParameterError(f"proposed.filter_init must be one of "
-                                 f"{', '.join(FILTER_INITS)}, got {self.filter_init!r}")
+        check_choice("proposed.form", self.form, FORMS)
+        check_choice("proposed.filter_init", self.filter_init, FILTER_INITS)
 
 
 # Layout of the packed fractional state vector.

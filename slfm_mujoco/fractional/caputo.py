@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from slfm_mujoco.checks import check_finite, check_positive
+from slfm_mujoco.checks import check_choice, check_finite, check_positive
 from slfm_mujoco.errors import Divergence, ParameterError
 from slfm_mujoco.fractional import kernels
 
@@ -271,10 +271,7 @@ class CaputoStepper:
         Raises:
             ParameterError: A parameter outside its allowed range.
         """
-        if method not in METHODS:
-            raise ParameterError(
-                f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}"
-            )
+        check_choice("method", method, METHODS)
         if fun is not None and not callable(fun):
             raise ParameterError(f"fun must be callable or None, got {type(fun).__name__}")
         self.q = kernels.check_order(q)

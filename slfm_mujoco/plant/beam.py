@@ -46,7 +46,7 @@ import numpy as np
 from scipy.linalg import eigh, eigvals
 from scipy.optimize import brentq
 
-from slfm_mujoco.checks import check_positive
+from slfm_mujoco.checks import check_choice, check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.model import (
     DEFAULT_INTEGRATOR,
@@ -111,7 +111,7 @@ class BeamParams:
         elif match == "first_mode":
             ei = (p.k_s / p.j_l) * rho_a * length**4 / BETA_L[0] ** 4
         else:
-            raise ParameterError(f"match must be one of {', '.join(CALIBRATIONS)}, got {match!r}")
+            check_choice("match", match, CALIBRATIONS)
         return cls(length=length, ei=ei, rho_a=rho_a)
 
     @property
@@ -206,9 +206,7 @@ def build_beam_spec(
     beam = beam if beam is not None else BeamParams.from_plant(plant_params)
     n = check_segments(segments)
     timestep = check_positive("timestep", timestep)
-    key = str(integrator).lower()
-    if key not in INTEGRATORS:
-        raise SlfmError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    key = check_choice("integrator", str(integrator).lower(), INTEGRATORS)
     spec = apply_params(load_spec(path), plant_params)
     spec.modelname = f"slfm beam N={n}"
     spec.option.timestep = timestep

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import mujoco
 
-from slfm_mujoco.checks import check_positive
+from slfm_mujoco.checks import check_choice, check_positive
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
@@ -171,9 +171,7 @@ def build_spec(
     """The scene's MjSpec with parameters, rig (ideal default), step [s], integrator applied."""
     params = params if params is not None else PlantParams()
     timestep = check_positive("timestep", timestep)
-    key = str(integrator).lower()
-    if key not in INTEGRATORS:
-        raise SlfmError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    key = check_choice("integrator", str(integrator).lower(), INTEGRATORS)
     spec = apply_rig(apply_params(load_spec(path), params),
                      rig if rig is not None else RigParams(), params)
     spec.option.timestep = timestep

@@ -33,7 +33,7 @@ import numpy as np
 import optuna
 from tqdm import tqdm
 
-from slfm_mujoco.checks import check_count, check_workers
+from slfm_mujoco.checks import check_choice, check_count, check_workers
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
@@ -85,9 +85,7 @@ class TuneSpec:
     def __post_init__(self) -> None:
         check_count("robust", self.robust, 0)
         check_workers("workers", self.workers)
-        if self.robust_stat not in ROBUST_STATS:
-            raise ParameterError(f"robust_stat must be one of {', '.join(ROBUST_STATS)}, got "
-                                 f"{self.robust_stat!r}")
+        check_choice("robust_stat", self.robust_stat, ROBUST_STATS)
         if self.controller not in CONTROLLERS:
             raise SlfmError(f"unknown controller {self.controller!r}; choose from "
                             f"{', '.join(CONTROLLERS)}")
