@@ -273,3 +273,46 @@ def test_mixed_stepper_of_one_order_is_the_caputo_stepper():
     for _ in range(1000):
         np.testing.assert_array_equal(mixed.advance(fun(0.0, mixed.y)),
                                       plain.advance(fun(0.0, plain.y)))
+
+
+def _relax_mixed(orders, lam, h, t_end, solve):
+    st = MixedStepper(0.0, np.ones(len(orders)), orders, h, method="fast", t_end=t_end + h)
+    out = [st.y]
+    for _ in range(round(t_end / h)):
+        out.append(st.advance(-lam * st.y, solve))
+        if not np.isfinite(out[-1]).all() or np.abs(out[-1]).max() > 1e6:
+            break
+    return np.array(out)
+
+
+def test_linearly_implicit_step_is_stable_where_the_explicit_one_is_not():
+    """D^α y = −λ y with λ h^α ≫ 1: bounded, and on the Mittag-Leffler tail E_α(−λ t^α)."""
+    orders, lam, h = np.array([1.0, 0.6]), 3000.0, 1e-3  # λ h^α = 3, 47
+    explicit = _relax_mixed(orders, lam, h, 0.5, None)
+    assert np.abs(explicit).max() > 1e3  # the explicit step blows up
+    implicit = _relax_mixed(orders, lam, h, 0.5, lambda d, c0: d / (1.0 + c0 * lam))
+    assert implicit.shape[0] == 501 and np.abs(implicit).max() <= 1.0
+    t = h * np.arange(501)
+    assert np.abs(implicit[t >= 0.1, 0]).max() < 1e-12  # e^{-300} = 0 to rounding
+    errors = []  # relative error on the tail ~ t^{-0.6}/(λ Γ(0.4)), far from 0
+    for step in (h, h / 2):
+        y = _relax_mixed(orders[1:], lam, step, 0.5, lambda d, c0: d / (1.0 + c0 * lam))
+        t = step * np.arange(y.shape[0])
+        late = t >= 0.1 - 1e-12
+        errors.append(np.abs(y[late, 0] / exact.relaxation(t[late], 0.6, lam) - 1).max())
+    assert errors[0] < 0.1
+    assert _order(errors) > 1.6 - 0.3  # converging at about min(2, 1 + α) already
+
+
+@pytest.mark.parametrize("q", [0.5, 0.9])
+def test_linearly_implicit_step_converges_with_the_order_of_the_explicit_one(q):
+    """Same order min(2, 1+q) as the explicit rule, against the Mittag-Leffler solution."""
+    lam, errors = 10.0, []
+    for h in RELAXATION_STEPS[(q, lam)]:
+        y = _relax_mixed(np.array([q]), lam, h, 20.0, lambda d, c0: d / (1.0 + c0 * lam))
+        t = h * np.arange(y.shape[0])
+        stride = max(1, round(0.01 / h))
+        err = np.abs(y[::stride, 0] - exact.relaxation(t[::stride], q, lam))
+        errors.append(err[t[::stride] >= 1.0].max())
+    assert errors[1] < 1e-4
+    assert abs(_order(errors) - min(2.0, 1.0 + q)) <= 0.15

@@ -356,3 +356,27 @@ def test_orders_default_to_q_and_plant_means_the_plants_order():
     assert make_controller("proposed", s, "fractional").gains.q_chain == s.q
     g = make_controller("proposed", load_scenario("table1"), "mujoco").gains
     assert g.q_chain == g.q_filter == g.q_adapt == g.q == 0.9
+
+
+def _fo_run(filter_step, q_filter, h):
+    s = load_scenario("table1-fo", {
+        "proposed.filter_step": filter_step, "proposed.q_filter": q_filter,
+        "simulation.t_end": 0.3, "simulation.control_period": h, "simulation.dt": h})
+    return simulate(s, "integer", "proposed")
+
+
+def test_implicit_filter_step_holds_where_the_explicit_one_breaches():
+    """q_filter = 0.7 at 2 kHz: β h^{q_f} = 1.4 is beyond the explicit step (DESIGN.md §6)."""
+    assert _fo_run("explicit", 0.7, 5e-4).metrics["status"] == "barrier_breach"
+    m = _fo_run("implicit", 0.7, 5e-4).metrics
+    assert m["status"] == "ok" and m["constraints_satisfied"]
+
+
+def test_implicit_and_explicit_filter_steps_converge_together():
+    """Both are consistent: their difference shrinks like h^{1+q_f} (≈ 3.7x per halving)."""
+    diffs = []
+    for h in (2e-4, 1e-4, 5e-5):
+        a, b = _fo_run("explicit", 0.9, h), _fo_run("implicit", 0.9, h)
+        diffs.append(np.abs(a.trace.x - b.trace.x).max())
+    orders = np.log2(np.array(diffs[:-1]) / np.array(diffs[1:]))
+    assert (orders > 1.5).all(), orders

@@ -168,9 +168,11 @@ class Controller(abc.ABC):
         out.signals = {}
         return out
 
-    def _advance(self, u: np.ndarray, deriv: np.ndarray) -> np.ndarray | float:
+    def _advance(self, u: np.ndarray, deriv: np.ndarray,
+                 solve: Callable | None = None) -> np.ndarray | float:
         """Advance ``self.stepper`` by ``deriv`` (..., n); return u, (B,) or a float.
 
+        ``solve``: the linearly implicit correction of ``MixedStepper.advance``, if any.
         A sample whose derivative is not finite gets u = NaN (the loop's monitor stops it)
         and a zero derivative, so that the others of its batch go on.
         """
@@ -178,7 +180,10 @@ class Controller(abc.ABC):
         if bad.any():
             deriv = np.where(bad[..., None], 0.0, deriv)
             u = np.where(bad, np.nan, u)
-        self.stepper.advance(deriv.ravel())
+        if solve is None:
+            self.stepper.advance(deriv.ravel())
+        else:
+            self.stepper.advance(deriv.ravel(), solve)
         return u if self.tasks is not None else float(u)
 
     def _tabulate(self, t0: float, fn: Callable[[Task, np.ndarray], list]) -> None:

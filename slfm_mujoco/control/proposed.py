@@ -65,6 +65,7 @@ from slfm_mujoco.fractional.caputo import MixedStepper
 
 FORMS = ("corrected", "printed")
 FILTER_INITS = ("z", "state")
+FILTER_STEPS = ("explicit", "implicit")
 ORDERS = ("q", "q_chain", "q_filter", "q_adapt")
 """The order parameters; every one but ``q`` defaults to ``q``."""
 
@@ -114,6 +115,11 @@ class ProposedGains:
     """Command-filter start: ``z`` (φ_{j,1}(0) = z_{j−1}(0), eq. 17) or ``state``
     (φ_{j,1}(0) = x_j(0))."""
 
+    filter_step: str = "explicit"
+    """Stepping of the command filters: ``explicit`` (every state explicit) or
+    ``implicit`` (the filters' own linear terms linearly implicit, stable for any
+    β h^{q_filter}; DESIGN.md §6, "Stepping")."""
+
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "c", positive_vector("proposed.c", self.c, 4))
@@ -140,6 +146,7 @@ class ProposedGains:
             set_(self, name, float(value))
         check_choice("proposed.form", self.form, FORMS)
         check_choice("proposed.filter_init", self.filter_init, FILTER_INITS)
+        check_choice("proposed.filter_step", self.filter_step, FILTER_STEPS)
 
 
 # Layout of the packed fractional state vector.
@@ -213,7 +220,7 @@ class ProposedController(Controller):
         """Orders, form, filter start, network size and clock are shared by a batch."""
         g = self.gains
         return (*super().batch_key(), self.task.t_end, g.q_chain, g.q_filter, g.q_adapt,
-                g.form, g.filter_init, self.n_nodes)
+                g.form, g.filter_init, g.filter_step, self.n_nodes)
 
     def known_drift(self, x: np.ndarray) -> np.ndarray:
         """f̂_i(x) [(..., 4)]: f4 = ω1(x2 − x4) − ω4 x3 in the corrected form, else zero."""
@@ -313,7 +320,25 @@ class ProposedController(Controller):
         u, deriv, self.signals = self.evaluate(t, x, self.stepper.y.reshape(self._shape),
                                                self._du)
         self._du = 0.0
-        return self._advance(u, deriv)
+        implicit = self.gains.filter_step == "implicit"
+        return self._advance(u, deriv, self._filter_solve if implicit else None)
+
+    def _filter_solve(self, delta: np.ndarray, c0: np.ndarray) -> np.ndarray:
+        """Δ of the linearly implicit step (``MixedStepper.advance``) for the filters.
+
+        J is the filters' own linear part, per filter j: ∂φ̇_{j,1}/∂φ_{j,2} = β,
+        ∂D^{q_f}φ_{j,2}/∂(φ_{j,1}, φ_{j,2}) = (−β, −2ξβ); z_{j−1} stays explicit. The 2×2
+        system (I − diag(c0) J) Δ = Δ_explicit is solved in closed form; every other state
+        keeps its explicit step.
+        """
+        d, c = delta.reshape(self._shape), c0.reshape(self._shape)
+        e1, e2, c1, c2 = d[..., _PHI1], d[..., _PHI2], c[..., _PHI1], c[..., _PHI2]
+        diag = 1.0 + 2.0 * c2 * self._xi * self.beta
+        det = diag + c1 * c2 * self.beta**2
+        out = d.copy()
+        out[..., _PHI1] = (diag * e1 + c1 * self.beta * e2) / det
+        out[..., _PHI2] = (e2 - c2 * self.beta * e1) / det
+        return out.ravel()
 
     def applied(self, u_applied, u_asked) -> None:
         """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""

@@ -419,13 +419,34 @@ class MixedStepper:
         """Current state, shape (n_states,) (a copy)."""
         return self._y.copy()
 
-    def advance(self, f_n: Any) -> np.ndarray:
-        """One explicit step of every group with f_n (n_states,); returns y_(n+1) (a copy)."""
+    @property
+    def c0(self) -> np.ndarray:
+        """Weight h^α/Γ(α+2) of the newest node f_(n+1) for each state, shape (n_states,)."""
+        out = np.empty(self._y.shape)
+        for idx, stepper in self.groups:
+            out[idx] = stepper._c0
+        return out
+
+    def advance(self, f_n: Any, solve: Callable[[np.ndarray, np.ndarray], np.ndarray]
+                | None = None) -> np.ndarray:
+        """One step of every group with f_n (n_states,); returns y_(n+1) (a copy).
+
+        Explicit without ``solve``. With it, linearly implicit: the unknown node value
+        f_(n+1) of the last interval is f_n + J (y_(n+1) − y_n) for the Jacobian J of a
+        part of f that the caller knows (a linear filter, say), so y_(n+1) − y_n solves
+        (I − diag(c0) J) Δ = Δ_explicit; ``solve(Δ_explicit, c0)`` returns that Δ. For
+        D^α y = −λ y this is the implicit product trapezoid, stable for every λ h^α > 0.
+        """
         f = np.asarray(f_n, dtype=float)
         if f.shape != self._y.shape:
             raise ParameterError(f"f_n must have shape {self._y.shape}, got {f.shape}")
+        y_n = self._y.copy()
         for idx, stepper in self.groups:
             self._y[idx] = stepper.advance(f[idx])
+        if solve is not None:
+            self._y = y_n + solve(self._y - y_n, self.c0)
+            for idx, stepper in self.groups:
+                stepper._y = self._y[idx].copy()
         return self._y.copy()
 
 
