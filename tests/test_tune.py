@@ -66,6 +66,18 @@ def test_best_is_the_least_feasible_rmse_and_a_torque_limit_makes_trials_infeasi
     assert all(not r["feasible"] and r["peak_torque"] > 1e-3 for r in capped.trials)
 
 
+def test_a_metric_limit_makes_trials_above_it_infeasible():
+    start = tune(_spec(trials=1)).trials[0]  # the warm start, the same in every study
+    assert start["feasible"]
+    at = tune(_spec(trials=3, limits=(("rmse", start["objective"]),)))
+    assert at.trials[0]["feasible"]
+    assert all(r["objective"] <= start["objective"] for r in at.trials if r["feasible"])
+    below = tune(_spec(trials=1, limits=(("rmse", 0.5 * start["objective"]),)))
+    assert not below.trials[0]["feasible"] and below.best is None
+    tip = tune(_spec(trials=1, limits=(("max_abs_tip_deflection_after_settle", 1e-6),)))
+    assert tip.best is None and tip.trials[0]["status"] == "ok"
+
+
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_every_controller_declares_a_valid_search_space(name):
     dims = resolve_space(name, None)
@@ -91,6 +103,9 @@ def test_scenario_toml_round_trips(tmp_path):
     (["--param", "c[1]=-1:5:log"], "log search of c[1] needs low > 0"),
     (["--param", "c[1]=5"], "--param expects NAME=LOW:HIGH"),
     (["--trials", "0"], "trials must be an integer in [1, 100000], got 0"),
+    (["--limit", "tip=0.1"], "limit metric must be one of"),
+    (["--limit", "rmse=0"], "limit rmse must be a number > 0, got 0"),
+    (["--limit", "rmse"], "--limit expects METRIC=VALUE"),
     (["--set", "proposed.nope=1"], "unknown key proposed.nope"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):

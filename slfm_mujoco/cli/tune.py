@@ -11,7 +11,14 @@ from slfm_mujoco.outputs.figures import save_search_figure
 from slfm_mujoco.sim.montecarlo import Vary
 from slfm_mujoco.sim.plants import PLANTS
 from slfm_mujoco.sim.run_dir import RunDirectory, check_out
-from slfm_mujoco.sim.tune import ROBUST_STATS, SEARCH_FILE, TuneSpec, tune, write_tuning
+from slfm_mujoco.sim.tune import (
+    LIMIT_METRICS,
+    ROBUST_STATS,
+    SEARCH_FILE,
+    TuneSpec,
+    tune,
+    write_tuning,
+)
 
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
@@ -30,6 +37,10 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
                    help="override a scenario field before tuning")
     p.add_argument("--u-max", type=float, default=None,
                    help="torque limit [N·m]: a trial whose peak |u| exceeds it is infeasible")
+    p.add_argument("--limit", action="append", metavar="METRIC=VALUE",
+                   help="a trial whose METRIC exceeds VALUE is infeasible (e.g. "
+                        "max_abs_tip_deflection_after_settle=0.045); metrics: "
+                        + ", ".join(LIMIT_METRICS))
     p.add_argument("--robust", type=int, default=0, metavar="SAMPLES",
                    help="objective over a Monte Carlo set of SAMPLES runs per trial")
     p.add_argument("--vary", action="append", metavar="KEY=DIST",
@@ -62,12 +73,28 @@ def parse_param(item: str) -> SearchDim:
     return SearchDim(name.strip(), low, high, log=len(parts) == 3)
 
 
+def parse_limits(items: list[str] | None) -> tuple[tuple[str, float], ...]:
+    """``METRIC=VALUE`` items → ((metric, bound), ...); TuneSpec checks names and bounds."""
+    out = []
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        try:
+            bound = float(value)
+        except ValueError:
+            bound = None
+        if not sep or bound is None:
+            raise SlfmError(f"--limit expects METRIC=VALUE with a number, got {item!r}")
+        out.append((name.strip(), bound))
+    return tuple(out)
+
+
 def run(args: argparse.Namespace) -> int:
     """Exit 0 when the search is written (1 if no trial was feasible); 2 for bad input."""
     space = tuple(parse_param(p) for p in args.param) if args.param else None
     spec = TuneSpec(controller=args.controller, scenario=args.scenario, trials=args.trials,
                     seed=args.seed, plant=args.plant, overrides=parse_assignments(args.set),
-                    space=space, u_max=args.u_max, robust=args.robust,
+                    space=space, u_max=args.u_max, limits=parse_limits(args.limit),
+                    robust=args.robust,
                     robust_seed=args.robust_seed, robust_stat=args.robust_stat,
                     workers=args.workers,
                     **({"robust_vary": tuple(Vary.parse(v) for v in args.vary)}

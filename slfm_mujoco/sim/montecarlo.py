@@ -54,7 +54,8 @@ Z95 = 1.959963984540054
 """Standard normal quantile for a two-sided 95 % interval."""
 
 METRIC_COLUMNS = ("status", "t_end", "rmse", "max_abs_error", "max_abs_error_after_settle",
-                  "max_abs_tip_deflection_after_settle", "peak_torque", "constraints_satisfied",
+                  "max_abs_tip_deflection_after_settle", "peak_torque", "peak_applied_torque",
+                  "saturation_fraction", "total_variation_u", "constraints_satisfied",
                   "constraint_ratio_1", "constraint_ratio_2", "constraint_ratio_3",
                   "constraint_ratio_4")
 """Metrics of each sample in ``samples.csv`` (no wall times: the file is reproducible)."""

@@ -6,7 +6,8 @@ fixed seed gives the same trials. Each trial is one closed-loop run of the scena
 plant; its objective is the RMSE of S1 = y − y_d [rad]. Trial 0 is the scenario's own gains
 (``start_from_scenario``), the same warm start for every controller. A trial is
 *infeasible* when the run did not finish (divergence, barrier breach), when any |x_i|
-reached k_ci(t), or when the peak torque exceeds ``u_max`` [N·m]; Optuna's TPE is told so
+reached k_ci(t), when the peak torque exceeds ``u_max`` [N·m], or when a metric named in
+``limits`` exceeds its bound (a goal such as the tip deflection after 2 s); Optuna's TPE is told so
 through ``Trial.set_constraint`` (Optuna ≥ 5.0), and the best trial is the feasible one of
 least RMSE. With ``robust`` > 0 the objective is the worst (or mean) RMSE over a Monte
 Carlo set run by :func:`slfm_mujoco.sim.montecarlo.run_study`, feasible only if every
@@ -48,6 +49,10 @@ ROBUST_VARY = tuple(Vary(f"plant.{k}", "uniform", 0.9, 1.1) for k in ("k_s", "j_
 """The default robust set: ±10 % on K_s, J_l, B_eq, uniform, the physics only (the
 controllers keep the nominal ``[model]``)."""
 ROBUST_STATS = ("worst", "mean")
+LIMIT_METRICS = ("rmse", "max_abs_error", "max_abs_error_after_settle",
+                 "max_abs_tip_deflection_after_settle", "peak_torque", "peak_applied_torque",
+                 "saturation_fraction", "total_variation_u")
+"""Metrics a trial may be bounded on (``--limit METRIC=VALUE``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +73,9 @@ class TuneSpec:
     """The dimensions searched; None for the controller's own ``search_space``."""
     u_max: float | None = None
     """Torque limit [N·m]: a trial whose peak |u| exceeds it is infeasible; None for none."""
+    limits: tuple[tuple[str, float], ...] = ()
+    """(metric, bound) pairs: a trial with a metric above its bound (or without it, a run
+    stopped before the settling time) is infeasible."""
     robust: int = 0
     """Monte Carlo samples per trial (``--robust``); 0 for the nominal scenario alone."""
     robust_vary: tuple[Vary, ...] = ROBUST_VARY
@@ -94,6 +102,11 @@ class TuneSpec:
             raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
         if self.u_max is not None and not (math.isfinite(self.u_max) and self.u_max > 0):
             raise ParameterError(f"u_max must be a number > 0, got {self.u_max!r}")
+        for name, bound in self.limits:
+            check_choice("limit metric", name, LIMIT_METRICS)
+            if isinstance(bound, bool) or not isinstance(bound, int | float) \
+                    or not (math.isfinite(bound) and bound > 0):
+                raise ParameterError(f"limit {name} must be a number > 0, got {bound!r}")
 
 
 @dataclasses.dataclass
@@ -164,12 +177,19 @@ def with_gains(scenario: Scenario, controller: str, table: dict[str, Any]) -> di
     return data
 
 
-def evaluate(scenario: Scenario, plant: str, controller: str,
-             u_max: float | None = None) -> tuple[float, bool, dict]:
+def within(m: dict[str, Any], u_max: float | None,
+           limits: tuple[tuple[str, float], ...] = ()) -> bool:
+    """Whether the metrics (of a run or a study row) make a feasible trial."""
+    return bool(m["status"] == "ok" and m["constraints_satisfied"]
+                and (u_max is None or m["peak_torque"] <= u_max)
+                and all(m.get(k) is not None and m[k] <= v for k, v in limits))
+
+
+def evaluate(scenario: Scenario, plant: str, controller: str, u_max: float | None = None,
+             limits: tuple[tuple[str, float], ...] = ()) -> tuple[float, bool, dict]:
     """(objective, feasible, metrics) of one run; the objective is the RMSE [rad]."""
     m = simulate(scenario, plant, controller).metrics
-    feasible = bool(m["status"] == "ok" and m["constraints_satisfied"]
-                    and (u_max is None or m["peak_torque"] <= u_max))
+    feasible = within(m, u_max, limits)
     rmse = m["rmse"]
     objective = float(rmse) if rmse is not None and math.isfinite(rmse) else math.inf
     return objective, feasible, m
@@ -205,8 +225,7 @@ def evaluate_robust(spec: TuneSpec, table: dict[str, Any]) -> tuple[float, bool,
     sample and the largest peak torque.
     """
     rows = run_study(robust_study(spec, table), workers=spec.workers).rows
-    ok = [r["status"] == "ok" and r["constraints_satisfied"] and (
-        spec.u_max is None or r["peak_torque"] <= spec.u_max) for r in rows]
+    ok = [within(r, spec.u_max, spec.limits) for r in rows]
     rmse = [r["rmse"] if r["rmse"] is not None else math.inf for r in rows]
     value = max(rmse) if spec.robust_stat == "worst" else float(np.mean(rmse))
     worst = rows[int(np.argmax(np.where(ok, rmse, np.inf)))] if all(ok) else \
@@ -231,7 +250,8 @@ def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
                 value, feasible, m = evaluate_robust(spec, table)
             else:
                 scenario = scenario_from_dict(with_gains(base, spec.controller, table))
-                value, feasible, m = evaluate(scenario, spec.plant, spec.controller, spec.u_max)
+                value, feasible, m = evaluate(scenario, spec.plant, spec.controller,
+                                              spec.u_max, spec.limits)
         except SlfmError as exc:  # e.g. a gain combination its controller refuses
             value, feasible, m = math.inf, False, {"status": "rejected", "message": str(exc),
                                                    "peak_torque": None}
@@ -268,6 +288,7 @@ def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
                                               f"samples (seed {spec.robust_seed})"
                                               if spec.robust else "rmse",
                             **({"u_max": spec.u_max} if spec.u_max is not None else {}),
+                            **({"limits": dict(spec.limits)} if spec.limits else {}),
                             **({"robust": {"samples": spec.robust, "seed": spec.robust_seed,
                                            "stat": spec.robust_stat,
                                            "vary": {v.key: v.describe()
@@ -303,7 +324,7 @@ def search_report(result: TuneResult) -> dict[str, Any]:
     return {
         "controller": spec.controller, "scenario": str(spec.scenario), "plant": spec.plant,
         "trials": spec.trials, "seed": spec.seed, "overrides": spec.overrides,
-        "u_max": spec.u_max, "objective": "rmse",
+        "u_max": spec.u_max, "limits": dict(spec.limits), "objective": "rmse",
         "space": [dataclasses.asdict(d) for d in result.space],
         "best": best,
         "feasible_trials": int(sum(r["feasible"] for r in result.trials)),
