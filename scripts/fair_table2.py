@@ -2,7 +2,9 @@
 
 Each controller of the registry is tuned by ``slfm tune`` (seeded TPE, the same number of
 trials, RMSE on the nominal MuJoCo plant, a breach or unfinished run infeasible), and each
-tuned scenario is then run on MuJoCo, on the fractional plant, and on a held-out Monte
+tuned scenario is then run on MuJoCo, on the fractional plant, on the rig of ``--rig``
+(its ``[rig]`` table and control period put under the tuned gains: gains tuned on the
+ideal plant, tested on hardware-like sensing and a torque limit), and on a held-out Monte
 Carlo set (K_s, J_l, B_eq each uniform ±10 %, a seed the tuner never saw; every controller
 meets the same plants, so the comparison is paired). Writes DIR/<controller>/ (the tuning),
 DIR/heldout/<controller>.csv, DIR/table2.json and DIR/table2.md.
@@ -58,6 +60,8 @@ def main() -> None:
     ap.add_argument("--heldout", type=int, default=30)
     ap.add_argument("--heldout-seed", type=int, default=2026)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--rig", default="table2-rig",
+                    help="scenario whose [rig] table and control period make the rig column")
     ap.add_argument("--reuse", action="store_true",
                     help="keep a controller's tuning and held-out rows already in DIR")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -67,6 +71,9 @@ def main() -> None:
     names = args.controllers.split(",")
     results: dict[str, dict] = {}
     heldout_rows: dict[str, list[dict]] = {}
+    rig_scenario = load_scenario(args.rig)
+    rig_overrides = {f"rig.{k}": v for k, v in rig_scenario.raw["rig"].items()}
+    rig_overrides["simulation.control_period"] = rig_scenario.simulation.control_period
     for name in names:
         path = out / name / SCENARIO_FILE
         if args.reuse and (out / name / SEARCH_FILE).is_file():
@@ -88,11 +95,13 @@ def main() -> None:
             best, feasible = res.best, sum(r["feasible"] for r in res.trials)
         tuned = load_scenario(path)
         row = {"feasible_trials": feasible, "gains": best["gains"]}
-        for plant in ("mujoco", "fractional"):
-            m = simulate(tuned, plant, name).metrics
-            row[plant] = {k: m[k] for k in ("status", "rmse", "max_abs_error_after_settle",
-                                            "max_abs_tip_deflection_after_settle", "peak_torque",
-                                            "constraints_satisfied")}
+        keys = ("status", "message", "rmse", "max_abs_error_after_settle",
+                "max_abs_tip_deflection_after_settle", "peak_torque", "constraints_satisfied",
+                "saturation_fraction", "peak_applied_torque")
+        for plant in ("mujoco", "fractional", "rig"):
+            scenario = load_scenario(path, rig_overrides) if plant == "rig" else tuned
+            m = simulate(scenario, "mujoco" if plant == "rig" else plant, name).metrics
+            row[plant] = {k: m[k] for k in keys}
         csv_path = out / "heldout" / f"{name}.csv"
         if args.reuse and csv_path.is_file():
             rows = read_rows(csv_path)
@@ -135,26 +144,30 @@ def main() -> None:
                 pairs[name] = {"n": int(diff.size), "mean_rmse_minus_proposed": mean,
                                "ci95": ci, "wilcoxon_p": p,
                                "proposed_better_in": int(np.sum(diff > 0))}
-    report = {"scenario": args.scenario, "trials_per_controller": args.trials,
+    report = {"scenario": args.scenario, "rig": args.rig, "trials_per_controller": args.trials,
               "tuning_seed": args.seed, "heldout_seed": args.heldout_seed,
               "heldout_vary": {v.key: v.describe() for v in HELDOUT_VARY},
               "controllers": results, "paired_vs_proposed": pairs}
     write_json(out / "table2.json", report)
     lines = [f"Fair Table 2: scenario {args.scenario}, {args.trials} TPE trials per "
              f"controller (seed {args.seed}), objective RMSE on nominal MuJoCo; held-out set "
-             f"{args.heldout} samples (seed {args.heldout_seed}, K_s, J_l, B_eq ±10 %).", "",
-             "| controller | MuJoCo RMSE | fractional RMSE | held-out P(constraints) [95 %] "
+             f"{args.heldout} samples (seed {args.heldout_seed}, K_s, J_l, B_eq ±10 %); rig: "
+             f"the [rig] of {args.rig} under the tuned gains.", "",
+             "| controller | MuJoCo RMSE | fractional RMSE | rig RMSE (saturated) "
+             "| held-out P(constraints) [95 %] "
              "| held-out mean RMSE [95 %] | held-out max RMSE | peak |u| MuJoCo |",
-             "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
         if "mujoco" not in r:
-            lines.append(f"| {name} | no feasible trial | | | | | |")
+            lines.append(f"| {name} | no feasible trial | | | | | | |")
             continue
         h = r["heldout"]
         mci = h["rmse_mean_ci95"]
         lines.append(
             f"| {name} | {r['mujoco']['rmse']:.5f} ({r['mujoco']['status']}) | "
             f"{r['fractional']['rmse']:.5f} ({r['fractional']['status']}) | "
+            f"{r['rig']['rmse']:.5f} ({r['rig']['status']}, "
+            f"{100 * r['rig']['saturation_fraction']:.0f} %) | "
             f"{h['p_constraints_held']:.2f} [{h['wilson95'][0]:.2f}, {h['wilson95'][1]:.2f}] | "
             + (f"{mci[0]:.5f} [{mci[1][0]:.5f}, {mci[1][1]:.5f}] | {h['rmse_max']:.5f} | "
                if mci else "— | — | ")

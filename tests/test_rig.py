@@ -14,6 +14,7 @@ from slfm_mujoco.plant.batch import PlantStack
 from slfm_mujoco.plant.beam import BeamPlant, build_beam_model, stable_timestep
 from slfm_mujoco.plant.model import build_model, link_damping
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+from slfm_mujoco.plant.coordinates import joint_to_paper
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import Delay, Sensors, VelocityFilter, quantize
@@ -318,3 +319,46 @@ def test_mujoco_sensors_read_the_joint_state_the_rig_samples():
             for name in ("theta", "alpha", "theta_dot", "alpha_dot")]
     np.testing.assert_allclose(read, plant.joint_state, rtol=0, atol=1e-12)
     assert float(plant.data.sensor("hub_torque").data[0]) == pytest.approx(2.0, abs=1e-12)
+
+
+def _observer_run(rig, t_end=1.0, period=1e-3):
+    """MuJoCo lumped plant under a rich torque at the rig's limit; the sensors' readings."""
+    plant = MujocoPlant(timestep=1e-4, rig=rig)
+    eta0 = np.array([0.1, -0.02, 1.5, -0.8])  # moving: the observer starts at rest
+    plant.reset(joint_to_paper(eta0))
+    sensors = Sensors(rig, period, PlantParams())
+    sensors.reset(plant.joint_state)
+    true, est = [], []
+    for k in range(int(round(t_end / period))):
+        command = 8.0 * math.sin(7.0 * k * period) + (3.0 if (k // 150) % 2 else -3.0)
+        plant.set_torque(command)
+        plant.step(int(round(period / 1e-4)))
+        true.append(plant.joint_state[2:])
+        est.append(sensors.sample(plant.joint_state, command)[2:])
+    return np.array(true), np.array(est)
+
+
+def test_observer_with_exact_readings_converges_to_the_true_rates():
+    """Exact model (MuJoCo's lumped plant is eq. 8 to 1e-9), exact readings: the Kalman
+    filter's error decays to MuJoCo's own step error, from rest, through the 5 N·m clamp."""
+    rig = RigParams(actuator="torque", torque_limit=5.0, velocity="observer")
+    true, est = _observer_run(rig, t_end=2.0)
+    assert np.abs(est[0] - true[0]).max() > 0.1  # it starts at rest, the arm does not
+    assert np.abs(est[-500:] - true[-500:]).max() < 1e-5
+
+
+def test_observer_beats_the_high_pass_filter_on_quantized_noisy_readings():
+    """The rig's encoder, gauge quantum and noise: the observer's rate error is a fraction
+    of the high-pass filter's (its lag and its differentiated quantization)."""
+    errors = {}
+    for velocity in ("hpf", "observer"):
+        rig = RigParams(actuator="torque", torque_limit=5.0, velocity=velocity,
+                        encoder_counts=4096, gauge_resolution=1.85e-5, gauge_noise=5.5e-5)
+        true, est = _observer_run(rig)
+        errors[velocity] = np.sqrt(np.mean((est[300:] - true[300:]) ** 2, axis=0))
+    assert (errors["observer"] < 0.5 * errors["hpf"]).all(), errors
+
+
+def test_the_observer_needs_the_model():
+    with pytest.raises(ParameterError, match="needs the controller's model"):
+        Sensors(RigParams(velocity="observer"), 1e-3)

@@ -115,10 +115,10 @@ class ProposedGains:
     """Command-filter start: ``z`` (φ_{j,1}(0) = z_{j−1}(0), eq. 17) or ``state``
     (φ_{j,1}(0) = x_j(0))."""
 
-    filter_step: str = "explicit"
-    """Stepping of the command filters: ``explicit`` (every state explicit) or
-    ``implicit`` (the filters' own linear terms linearly implicit, stable for any
-    β h^{q_filter}; DESIGN.md §6, "Stepping")."""
+    filter_step: str = "implicit"
+    """Stepping of the command filters: ``implicit`` (their own linear terms linearly
+    implicit, stable for any β h^{q_filter}) or ``explicit`` (every state explicit, which
+    needs β h^{q_filter} ≪ 1); DESIGN.md §6, "Stepping"."""
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -176,7 +176,7 @@ class ProposedController(Controller):
         *(SearchDim(f"c[{i}]", 10.0, 300.0, log=True) for i in (2, 3, 4)),
         SearchDim("beta[1]", 10.0, 200.0, log=True),
         *(SearchDim(f"beta[{i}]", 50.0, 800.0, log=True) for i in (2, 3)),
-        SearchDim("q_filter", 0.75, 1.0),  # lower needs a finer control step (§6)
+        SearchDim("q_filter", 0.5, 1.0),  # the implicit filter step holds at any order (§6)
         SearchDim("q_adapt", 0.5, 1.0),
     )
 

@@ -17,8 +17,10 @@ d               ``delay``              computation delay [samples], 0 or 1
 n_enc           ``encoder_counts``     hub encoder counts per revolution; 0: exact θ
 Δα              ``gauge_resolution``   strain-gauge quantum [rad]; 0: exact α
 σ_α             ``gauge_noise``        sd of the gauge's Gaussian noise [rad]
-–               ``velocity``           ``exact`` or ``hpf`` (high-pass filter estimate)
+–               ``velocity``           ``exact``, ``hpf`` (high-pass filter) or ``observer``
 ω_c, ζ_f        ``filter_omega/zeta``  the filter ω_c² s/(s² + 2ζ_f ω_c s + ω_c²) [rad/s, –]
+σ_w             ``observer_torque``    the observer's process noise, a torque [N·m]
+σ_a             ``observer_accel``     its process noise on the rates [rad/s²]
 –               ``seed``               seed of the noise generator
 ζ_l             ``link_damping``       damping ratio of the link's first mode [–]
 ==============  =====================  ===============================================
@@ -29,6 +31,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
+
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.schema import Field
@@ -37,8 +41,9 @@ ACTUATORS = ("ideal", "torque", "dc_motor")
 """``ideal``: torque u with no limit; ``torque``: a MuJoCo motor limited to ±τ_max;
 ``dc_motor``: voltage V limited to ±V_max, torque C1·V − C2·θ̇ applied by MuJoCo."""
 
-VELOCITY_SENSORS = ("exact", "hpf")
-"""How θ̇ and α̇ reach the controller: the true rates, or the Quanser high-pass filter."""
+VELOCITY_SENSORS = ("exact", "hpf", "observer")
+"""How θ̇ and α̇ reach the controller: the true rates, the Quanser high-pass filter, or a
+steady-state Kalman filter of the controller's model (``plant/sensors.py``)."""
 
 RIG_FIELDS: dict[str, Field] = {
     "actuator": Field(str, "ideal", choices=ACTUATORS, doc="actuator model"),
@@ -63,6 +68,10 @@ RIG_FIELDS: dict[str, Field] = {
                           doc="ω_c of the velocity filter [rad/s]"),
     "filter_zeta": Field(float, 0.9, range=(0.0, 100.0), bounds="(]",
                          doc="ζ_f of the velocity filter"),
+    "observer_torque": Field(float, 1.0, range=(0.0, 1e6), bounds="(]",
+                             doc="σ_w, the observer's process noise as a torque [N·m]"),
+    "observer_accel": Field(float, 0.05, range=(0.0, 1e6),
+                            doc="σ_a, the observer's process noise on the rates [rad/s²]"),
     "seed": Field(int, 0, range=(0, 2**63 - 1), doc="seed of the sensor noise"),
     "link_damping": Field(float, 0.0, range=(0.0, 1.0), bounds="[)",
                           doc="ζ_l, damping ratio of the link's first mode"),
@@ -102,6 +111,12 @@ class RigParams:
     """ω_c of the velocity filter [rad/s] (Quanser: 2π·50)."""
     filter_zeta: float = 0.9
     """ζ_f of the velocity filter [–] (Quanser: 0.9)."""
+    observer_torque: float = 1.0
+    """σ_w [N·m]: the observer's process noise, a white torque through the input channel
+    (model error); larger trusts the readings more."""
+    observer_accel: float = 0.05
+    """σ_a [rad/s²]: the observer's process noise on θ̇ + α̇ and α̇, where eq. 9's
+    disturbances enter; 0.05 is the largest amplitude of Table 1's."""
     seed: int = 0
     """Seed of the ``numpy.random.Generator`` of the sensor noise."""
     link_damping: float = 0.0
@@ -132,6 +147,20 @@ class RigParams:
         if self.actuator == "dc_motor":
             return (u + self.back_emf * theta_dot) / self.motor_gain
         return u
+
+    def torque_estimate(self, command, theta_dot):
+        """The torque the software expects from the actuator input it sent [N·m].
+
+        ``torque``: the command clamped to ±τ_max (exactly what MuJoCo applies);
+        ``dc_motor``: C1·clamp(V, ±V_max) − C2·θ̇ with the estimated hub rate θ̇;
+        ``ideal``: the command.
+        """
+        if self.actuator == "torque":
+            return np.clip(command, -self.torque_limit, self.torque_limit)
+        if self.actuator == "dc_motor":
+            volts = np.clip(command, -self.voltage_limit, self.voltage_limit)
+            return self.motor_gain * volts - self.back_emf * theta_dot
+        return command
 
     @property
     def encoder_step(self) -> float:

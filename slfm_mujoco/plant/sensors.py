@@ -7,9 +7,11 @@ none), so B runs can share one object. The rig (``slfm_mujoco/DESIGN.md`` §7):
 - α: strain gauge read by an ADC → α_m = Δα · round((α + σ_α ε)/Δα), ε ~ N(0, 1) from a
   seeded ``numpy.random.Generator`` (noise before quantization, as Modelica's
   ``SampleWithADeffects``);
-- θ̇, α̇: not measured; either the true rates (``exact``) or the Quanser high-pass filter
+- θ̇, α̇: not measured; either the true rates (``exact``), the Quanser high-pass filter
   H(s) = ω_c² s/(s² + 2ζ_f ω_c s + ω_c²) of θ_m and α_m, discretized by Tustin's rule at
-  the sample period;
+  the sample period, or (``observer``) a steady-state Kalman filter of the controller's
+  linear model (eq. 8) fed with the readings and the torque the software sent, whose
+  estimate replaces the readings too (:class:`Observer`);
 - every reading is taken at the sample instants and held until the next one;
 - :class:`Delay` holds a command back by whole samples (the computation delay).
 """
@@ -17,10 +19,16 @@ none), so B runs can share one object. The rig (``slfm_mujoco/DESIGN.md`` §7):
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.reduced import zoh_matrices
 from slfm_mujoco.plant.rig import RigParams
+
+READOUT = np.array([[1.0, 0.0, -1.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+"""(θ, α) = READOUT @ x in paper coordinates x = (θ + α, θ̇ + α̇, α, α̇)."""
 
 
 def quantize(value: np.ndarray, step: float) -> np.ndarray:
@@ -66,19 +74,67 @@ class VelocityFilter:
         return out
 
 
+class Observer:
+    """Steady-state Kalman filter of ẋ = A x + B u (eq. 8, the controller's model) at T_s.
+
+    x⁺ = Φ x + Γ u (torque held over the sample), readings y = (θ_m, α_m) = C x + v. Process
+    noise: a white torque of σ_w through Γ (model error) and, on the two rate states that
+    eq. 9's disturbances d2, d4 enter, white accelerations σ_a held over the sample:
+    Q = σ_w² Γ Γᵀ + (σ_a T)² (e2 e2ᵀ + e4 e4ᵀ); reading noise R = diag(Δθ²/12, Δα²/12 + σ_α²) (quantization as uniform noise, and the
+    gauge's own). Per sample: predict with the torque of the interval that just ended,
+    correct with the new readings, x̂ ← x̂⁻ + L (y − C x̂⁻), L the stationary gain of the
+    discrete Riccati equation (scipy ``solve_discrete_are``). The controller gets the whole
+    estimate η̂, positions included (the raw encoder steps and gauge noise would otherwise
+    pass the gain chain to u). Starts at rest on the first readings, as the high-pass
+    filter does.
+    """
+
+    def __init__(self, model: PlantParams, rig: RigParams, period: float) -> None:
+        self.phi, self.gamma = zoh_matrices(model, period)
+        floor = 1e-18  # keeps R positive definite when a reading is exact
+        r = np.diag([rig.encoder_step**2 / 12.0 + floor,
+                     rig.gauge_resolution**2 / 12.0 + rig.gauge_noise**2 + floor])
+        accel = np.diag([0.0, 1.0, 0.0, 1.0]) * (rig.observer_accel * period) ** 2
+        q = rig.observer_torque**2 * np.outer(self.gamma, self.gamma) + accel + floor * np.eye(4)
+        p = solve_discrete_are(self.phi.T, READOUT.T, q, r)
+        self.gain = p @ READOUT.T @ np.linalg.inv(READOUT @ p @ READOUT.T + r)  # (4, 2)
+        self.x = np.zeros(4)
+
+    def reset(self, positions: np.ndarray) -> None:
+        """At rest at the readings (θ_m, α_m)."""
+        theta, alpha = positions
+        self.x = np.array([theta + alpha, 0.0, alpha, 0.0])
+
+    def step(self, positions: np.ndarray, torque: float) -> np.ndarray:
+        """The estimate η̂ = (θ, α, θ̇, α̇) [rad, rad/s] after the readings (θ_m, α_m).
+
+        Predicts with ``torque`` [N·m], held since the last sample, then corrects.
+        """
+        prior = self.phi @ self.x + self.gamma * torque
+        self.x = prior + self.gain @ (positions - READOUT @ prior)
+        x = self.x
+        return np.array([x[0] - x[2], x[2], x[1] - x[3], x[3]])
+
+
 class Sensors:
     """Sampled measurement of the joint state η = (θ, α, θ̇, α̇) (..., 4) for the controller.
 
     Args:
         rig: Resolutions, noise, velocity sensor and seed.
         period: Sample period [s] (the filter's discretization step).
+        model: The controller's plant model, for the ``observer`` (required by it).
     """
 
-    def __init__(self, rig: RigParams, period: float) -> None:
+    def __init__(self, rig: RigParams, period: float, model: PlantParams | None = None) -> None:
         self.rig = rig
         self.period = check_positive("sample period", period)
         self.filter = (VelocityFilter(rig.filter_omega, rig.filter_zeta, period)
                        if rig.velocity == "hpf" else None)
+        self.observer = None
+        if rig.velocity == "observer":
+            if model is None:
+                raise ParameterError("rig.velocity = 'observer' needs the controller's model")
+            self.observer = Observer(model, rig, period)
         self.rng = np.random.default_rng(rig.seed)
 
     def _positions(self, eta: np.ndarray) -> np.ndarray:
@@ -99,16 +155,29 @@ class Sensors:
         self.rng = np.random.default_rng(self.rig.seed)
         eta = np.asarray(eta, dtype=float)
         positions = self._positions(eta)
-        if self.filter is None:
+        if self.observer is not None:
+            self.observer.reset(positions)
+        elif self.filter is None:
             return np.concatenate([positions, eta[..., 2:]], axis=-1)
-        self.filter.reset(positions)
+        else:
+            self.filter.reset(positions)
         return np.concatenate([positions, np.zeros_like(positions)], axis=-1)
 
-    def sample(self, eta: np.ndarray) -> np.ndarray:
-        """The measured η at a sample instant from the true η (..., 4)."""
+    def sample(self, eta: np.ndarray, command: float = 0.0) -> np.ndarray:
+        """The measured η at a sample instant from the true η (..., 4).
+
+        ``command``: the actuator input held since the last sample (the observer's input,
+        through :meth:`RigParams.torque_estimate`).
+        """
         eta = np.asarray(eta, dtype=float)
         positions = self._positions(eta)
-        rates = eta[..., 2:] if self.filter is None else self.filter.step(positions)
+        if self.observer is not None:
+            hub_rate = self.observer.x[1] - self.observer.x[3]
+            return self.observer.step(positions, self.rig.torque_estimate(command, hub_rate))
+        if self.filter is None:
+            rates = eta[..., 2:]
+        else:
+            rates = self.filter.step(positions)
         return np.concatenate([positions, rates], axis=-1)
 
 

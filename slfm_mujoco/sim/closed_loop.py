@@ -232,18 +232,26 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
     start = time.perf_counter()
     x0 = np.asarray(x0, dtype=float)
     B = x0.shape[0]
-    sensors = [Sensors(rig, ts) for _ in range(B)] if not exact else []
+    models = [tk.plant for tk in (getattr(ctrl, "tasks", None) or (ctrl.task,) * B)]
+    sensors = [Sensors(rig, ts, m) for m in models] if not exact else []
     delay = Delay(rig.delay, np.zeros((2, B)))
     body.reset(x0)
 
-    def measure(first: bool) -> np.ndarray:
+    def measure(held: np.ndarray | None = None) -> np.ndarray:
+        """The sensors' readings (B, 4).
+
+        ``held``: the actuator inputs of the sample just ended (None at the start).
+        """
         x = body.x
         if exact:
             return x
-        return np.stack([joint_to_paper((s.reset if first else s.sample)(paper_to_joint(xb)))
-                         for s, xb in zip(sensors, x, strict=True)])
+        if held is None:
+            return np.stack([joint_to_paper(s.reset(paper_to_joint(xb)))
+                             for s, xb in zip(sensors, x, strict=True)])
+        return np.stack([joint_to_paper(s.sample(paper_to_joint(xb), c))
+                         for s, xb, c in zip(sensors, x, held, strict=True)])
 
-    x_m = measure(True)
+    x_m = measure()
     ctrl.reset(0.0, x_m)
     t_arr = control_period * np.arange(n)
     rec = _Recorder(B, n, body.qpos.shape[1], record)
@@ -288,13 +296,14 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             if disturbance is not None:
                 body.set_disturbance(disturbance[:, k])
             try:
+                held = command
                 for j in range(samples):
                     if j:  # later samples of this period: the command of this update, delayed
-                        body.set_torque(delay.push(np.stack((rig.control(u_go, rate),
-                                                             u_go)))[0])
+                        held = delay.push(np.stack((rig.control(u_go, rate), u_go)))[0]
+                        body.set_torque(held)
                     body.step(substeps)
                     if not exact:
-                        x_m = measure(False)
+                        x_m = measure(held)
             except Divergence as exc:  # the fractional plant's stepper met a non-finite value
                 _diverge_all(active, status, message, steps, x_end, body.x, k + 1,
                              f"{exc} (plant)")
