@@ -147,7 +147,7 @@ def main() -> None:
     args = ap.parse_args()
     if ":" in args.orders:
         a, b, h = (float(v) for v in args.orders.split(":"))
-        orders = [round(v, 10) for v in np.arange(a, b + h / 2, h)]
+        orders = [round(float(v), 10) for v in np.arange(a, b + h / 2, h)]
     else:
         orders = [float(v) for v in args.orders.split(",")]
     out = Path(args.out)

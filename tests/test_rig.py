@@ -12,9 +12,9 @@ from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.plant.batch import PlantStack
 from slfm_mujoco.plant.beam import BeamPlant, build_beam_model, stable_timestep
+from slfm_mujoco.plant.coordinates import joint_to_paper
 from slfm_mujoco.plant.model import build_model, link_damping
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
-from slfm_mujoco.plant.coordinates import joint_to_paper
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import Delay, Sensors, VelocityFilter, quantize
@@ -223,7 +223,8 @@ def test_damped_beam_is_stable_at_its_step_and_decays_with_the_set_ratio():
     (["--set", "rig.sample_rate=400"], "integer multiple of the rig's sample period"),
     (["--set", "rig.actuator=servo"],
      "rig.actuator must be one of 'ideal', 'torque', 'dc_motor', got 'servo'"),
-    (["--set", "rig.velocity=tach"], "rig.velocity must be one of 'exact', 'hpf', got 'tach'"),
+    (["--set", "rig.velocity=tach"],
+     "rig.velocity must be one of 'exact', 'hpf', 'observer', got 'tach'"),
     (["--set", "rig.bogus=1"], "unknown key rig.bogus"),
     (["--set", "rig.delay=2"], "rig.delay must be an integer in [0, 1], got 2"),
     (["--plant", "integer", "--set", "rig.actuator=torque"], "need a MuJoCo plant"),

@@ -138,3 +138,14 @@ def test_robust_objective_is_the_worst_rmse_of_its_monte_carlo_set():
     assert len(rows) == 2 and len({r["rmse"] for r in rows}) == 2  # the plants differ
     assert best["objective"] == max(r["rmse"] for r in rows)
     assert res.scenario_tables["tuning"]["robust"]["samples"] == 2
+
+
+def test_scenario_toml_writes_numpy_scalars_as_numbers(tmp_path):
+    import numpy as np
+
+    s = load_scenario("table1-fo", {"proposed.q_filter": np.float64(0.55)})
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_toml({**s.raw, "proposed": {**s.raw["proposed"],
+                                                          "q_adapt": np.float32(0.5)}}))
+    other = load_scenario(path)
+    assert other.raw["proposed"]["q_filter"] == 0.55 and other.raw["proposed"]["q_adapt"] == 0.5

@@ -151,7 +151,7 @@ class SlfmEnv(gymnasium.Env):
         self._diverged = False
         self._x = np.asarray(self.scenario.x0, dtype=float)
         self._x_m = self._x.copy()
-        self._sensors = Sensors(self.rig, ts)
+        self._sensors = Sensors(self.rig, ts, self.scenario.model)
         self._delay = Delay(self.rig.delay, np.zeros(2))
 
     @property
@@ -194,7 +194,7 @@ class SlfmEnv(gymnasium.Env):
         self.body.reset(np.asarray(self.scenario.x0, dtype=float))
         self._x = self.body.x
         rig = dataclasses.replace(self.rig, seed=int(self.np_random.integers(2**62)))
-        self._sensors = Sensors(rig, self._sample_period)
+        self._sensors = Sensors(rig, self._sample_period, self.scenario.model)
         self._delay.reset(np.zeros(2))
         self._x_m = (self._x if self.rig.exact_sensors
                      else joint_to_paper(self._sensors.reset(paper_to_joint(self._x))))
@@ -219,13 +219,14 @@ class SlfmEnv(gymnasium.Env):
         if self._disturbance is not None:
             self.body.set_disturbance(self._disturbance[:, self._k])
         with np.errstate(over="ignore", invalid="ignore"):
+            held = command
             for j in range(self.samples):
                 if j:
-                    self.body.set_torque(self._delay.push((rig.control(u, x_m[1] - x_m[3]),
-                                                           u))[0])
+                    held = self._delay.push((rig.control(u, x_m[1] - x_m[3]), u))[0]
+                    self.body.set_torque(held)
                 self.body.step(self.substeps)
                 if not exact:
-                    eta_m = self._sensors.sample(paper_to_joint(self.body.x))
+                    eta_m = self._sensors.sample(paper_to_joint(self.body.x), held)
         self._k += 1
         self._x = self.body.x
         self._x_m = self._x if exact else joint_to_paper(eta_m)

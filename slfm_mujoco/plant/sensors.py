@@ -77,13 +77,14 @@ class VelocityFilter:
 class Observer:
     """Steady-state Kalman filter of ẋ = A x + B u (eq. 8, the controller's model) at T_s.
 
-    x⁺ = Φ x + Γ u (torque held over the sample), readings y = (θ_m, α_m) = C x + v. Process
-    noise: a white torque of σ_w through Γ (model error) and, on the two rate states that
-    eq. 9's disturbances d2, d4 enter, white accelerations σ_a held over the sample:
-    Q = σ_w² Γ Γᵀ + (σ_a T)² (e2 e2ᵀ + e4 e4ᵀ); reading noise R = diag(Δθ²/12, Δα²/12 + σ_α²) (quantization as uniform noise, and the
-    gauge's own). Per sample: predict with the torque of the interval that just ended,
-    correct with the new readings, x̂ ← x̂⁻ + L (y − C x̂⁻), L the stationary gain of the
-    discrete Riccati equation (scipy ``solve_discrete_are``). The controller gets the whole
+    x⁺ = Φ x + Γ u (torque held over the sample), readings y = (θ_m, α_m) = C x + v.
+    Process noise: a white torque of σ_w through Γ (model error) and, on the two rate
+    states that eq. 9's disturbances d2, d4 enter, white accelerations σ_a held over the
+    sample: Q = σ_w² Γ Γᵀ + (σ_a T)² (e2 e2ᵀ + e4 e4ᵀ). Reading noise
+    R = diag(Δθ²/12, Δα²/12 + σ_α²): quantization as uniform noise, and the gauge's own.
+    Per sample: predict with the torque of the interval that just ended, then correct
+    with the new readings, x̂ ← x̂⁻ + L (y − C x̂⁻), L the stationary gain of the discrete
+    Riccati equation (scipy ``solve_discrete_are``). The controller gets the whole
     estimate η̂, positions included (the raw encoder steps and gauge noise would otherwise
     pass the gain chain to u). Starts at rest on the first readings, as the high-pass
     filter does.

@@ -232,7 +232,10 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
     start = time.perf_counter()
     x0 = np.asarray(x0, dtype=float)
     B = x0.shape[0]
-    models = [tk.plant for tk in (getattr(ctrl, "tasks", None) or (ctrl.task,) * B)]
+    models = [None] * B  # the observer's model: the controllers' own
+    if rig.velocity == "observer":
+        tasks = getattr(ctrl, "tasks", None) or (getattr(ctrl, "task", None),) * B
+        models = [getattr(tk, "plant", None) for tk in tasks]
     sensors = [Sensors(rig, ts, m) for m in models] if not exact else []
     delay = Delay(rig.delay, np.zeros((2, B)))
     body.reset(x0)

@@ -541,6 +541,8 @@ def _toml_key(key: str) -> str:
 
 
 def _toml_value(value: Any, where: str) -> str:
+    if isinstance(value, np.generic):  # numpy scalars write as the Python numbers they are
+        value = value.item()
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int | float):
