@@ -405,10 +405,13 @@ def _rig_section(results: Results, out: Path) -> list[str]:
     after = _after(next(iter(ideal["metrics"].values()))) if ideal.get("ok") else "after 2 s"
     lines = ["### The rig: saturation, sensors, delay, link damping", "",
              "`table1-rig`: Table 1's plant with a 5 N·m torque limit, the SRV02 encoder "
-             "(4096 counts), a noisy 16-bit strain gauge, velocities from Quanser's "
-             "high-pass filter, 1 kHz with one sample of delay, link damping ζ = 0.034. "
-             "`quanser-rig`: the Quanser SRV02 + Rotary Flexible Link, its DC motor at ±10 V "
-             "(torque C1·V − C2·θ̇ applied by MuJoCo), 500 Hz. The controllers see only "
+             "(4096 counts), a noisy 16-bit strain gauge, the state from a Kalman "
+             "filter of the controllers' model, 1 kHz with one sample of delay, link "
+             "damping ζ = 0.034; the proposed design fractional, its orders and gains "
+             "tuned on this rig (the file has them). `quanser-rig`: the Quanser SRV02 + "
+             "Rotary Flexible Link, its DC motor at ±10 V (torque C1·V − C2·θ̇ applied by "
+             "MuJoCo), 500 Hz, Quanser's high-pass filter for the rates. The controllers "
+             "see only "
              "the measurements; errors and constraints are of the true state "
              "(DESIGN.md, \"The rig\"). TV(u) is the total variation of the commanded "
              "torque per second (chatter).", "",
