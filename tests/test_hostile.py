@@ -247,10 +247,20 @@ def _option_cases() -> list[Case]:
                  ["--u-max", "0"], ["--u-max", "-1"], ["--u-max", "nan"],
                  ["--robust", "-1"], ["--robust", "100000000"], ["--robust-stat", "x"],
                  ["--workers", "0"], ["--set", "smc.k=abc"], ["--set", "smcc.k=1"],
-                 ["--vary", "plant.k_s=gauss(1,1)"], ["--seed", "-5"]):
+                 ["--vary", "plant.k_s=gauss(1,1)"], ["--seed", "-5"],
+                 ["--limit", "rmse=0"], ["--limit", "rmse=-1"], ["--limit", "rmse=nan"],
+                 ["--limit", "rmse=inf"], ["--limit", "rmse"], ["--limit", "=1"],
+                 ["--limit", "tip=0.1"], ["--limit", "rmse=abc"],
+                 ["--set", "proposed.filter_step=bogus"], ["--set", "proposed.filter_step=1"],
+                 ["--set", "rig.velocity=observer", "--set", "rig.observer_torque=0"],
+                 ["--set", "rig.observer_accel=-1"], ["--set", "rig.observer_torque=nan"]):
         cases.append(Case(f"tune {' '.join(args)}", [*tune, *args, "--out", "out"]))
     cases += [Case("tune --out ''", [*tune, "--out", ""], out=None),
-              Case("tune ok", [*tune, "--out", "out"], nonsense=False)]
+              Case("tune ok", [*tune, "--out", "out"], nonsense=False),
+              Case("tune ok limit observer",
+                   [*tune, "--limit", "rmse=1", "--set", "rig.velocity=observer", "--set",
+                    "rig.encoder_counts=4096", "--set", "rig.observer_accel=0", "--out", "out"],
+                   nonsense=False)]
     for args in (["--set", "plant.k_s=abc"], ["--set", "plant.k_s=1e308"], ["--set", "nope=1"],
                  ["--scenario", "nope"], ["--loop", "bogus"], ["--bode", ""],
                  ["--bode", "b.xyz"], ["--bode", "d"]):

@@ -363,3 +363,10 @@ def test_observer_beats_the_high_pass_filter_on_quantized_noisy_readings():
 def test_the_observer_needs_the_model():
     with pytest.raises(ParameterError, match="needs the controller's model"):
         Sensors(RigParams(velocity="observer"), 1e-3)
+
+
+def test_an_observer_without_a_stabilizing_gain_is_a_one_line_parameter_error():
+    rig = RigParams(velocity="observer", observer_torque=1e3, observer_accel=0.0,
+                    encoder_counts=2**31 - 1, gauge_resolution=1.85e-5)
+    with pytest.raises(ParameterError, match="no stabilizing solution .* raise observer_accel"):
+        Sensors(rig, 0.1, PlantParams())

@@ -92,13 +92,25 @@ class Observer:
 
     def __init__(self, model: PlantParams, rig: RigParams, period: float) -> None:
         self.phi, self.gamma = zoh_matrices(model, period)
-        floor = 1e-18  # keeps R positive definite when a reading is exact
+        floor = 1e-12  # (1 µrad)²: keeps R and Q definite when a reading is exact
         r = np.diag([rig.encoder_step**2 / 12.0 + floor,
                      rig.gauge_resolution**2 / 12.0 + rig.gauge_noise**2 + floor])
         accel = np.diag([0.0, 1.0, 0.0, 1.0]) * (rig.observer_accel * period) ** 2
         q = rig.observer_torque**2 * np.outer(self.gamma, self.gamma) + accel + floor * np.eye(4)
-        p = solve_discrete_are(self.phi.T, READOUT.T, q, r)
-        self.gain = p @ READOUT.T @ np.linalg.inv(READOUT @ p @ READOUT.T + r)  # (4, 2)
+        try:
+            p = solve_discrete_are(self.phi.T, READOUT.T, q, r)
+            self.gain = p @ READOUT.T @ np.linalg.inv(READOUT @ p @ READOUT.T + r)  # (4, 2)
+            error = (np.eye(4) - self.gain @ READOUT) @ self.phi  # estimate error dynamics
+            stable = bool(np.all(np.isfinite(error))
+                          and np.abs(np.linalg.eigvals(error)).max() < 1.0 + 1e-9)
+        except (np.linalg.LinAlgError, ValueError):
+            stable = False
+        if not stable:
+            raise ParameterError(
+                "the observer's Riccati equation has no stabilizing solution for "
+                f"rig.observer_torque = {rig.observer_torque:g} N·m, rig.observer_accel = "
+                f"{rig.observer_accel:g} rad/s² at {period:g} s; lower observer_torque or "
+                "raise observer_accel")
         self.x = np.zeros(4)
 
     def reset(self, positions: np.ndarray) -> None:
