@@ -153,7 +153,7 @@ def main() -> None:
              f"controller (seed {args.seed}), objective RMSE on nominal MuJoCo; held-out set "
              f"{args.heldout} samples (seed {args.heldout_seed}, K_s, J_l, B_eq ±10 %); rig: "
              f"the [rig] of {args.rig} under the tuned gains.", "",
-             "| controller | MuJoCo RMSE | fractional RMSE | rig RMSE (saturated) "
+             "| controller | MuJoCo RMSE | fractional RMSE | rig RMSE (constraints, saturated) "
              "| held-out P(constraints) [95 %] "
              "| held-out mean RMSE [95 %] | held-out max RMSE | peak |u| MuJoCo |",
              "|---|---|---|---|---|---|---|---|"]
@@ -167,7 +167,8 @@ def main() -> None:
             f"| {name} | {r['mujoco']['rmse']:.5f} ({r['mujoco']['status']}) | "
             f"{r['fractional']['rmse']:.5f} ({r['fractional']['status']}) | "
             f"{r['rig']['rmse']:.5f} ({r['rig']['status']}, "
-            f"{100 * r['rig']['saturation_fraction']:.0f} %) | "
+            f"{'held' if r['rig']['constraints_satisfied'] else 'constraints NOT held'}, "
+            f"{100 * r['rig']['saturation_fraction']:.0f} % saturated) | "
             f"{h['p_constraints_held']:.2f} [{h['wilson95'][0]:.2f}, {h['wilson95'][1]:.2f}] | "
             + (f"{mci[0]:.5f} [{mci[1][0]:.5f}, {mci[1][1]:.5f}] | {h['rmse_max']:.5f} | "
                if mci else "— | — | ")

@@ -228,3 +228,32 @@ def test_one_scheduler_for_any_jobs(tmp_path, jobs):
     with pytest.raises(SlfmError, match="stages wait on stages that never run: x"):
         run_stages([Stage("x", "x", _write_stage, ("x",), after=("nope",))], tmp_path, {},
                    jobs, lines.append)
+
+
+def test_the_report_embeds_the_offline_studies_and_copies_their_figures(tmp_path, monkeypatch):
+    from slfm_mujoco.outputs import report
+
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "order_sweep.md").write_text("| q | P |\n|---|---|\n| 0.5 | 1 |\n")
+    (docs / "order_sweep.png").write_bytes(b"\x89PNG fake")
+    monkeypatch.setattr(report, "STUDIES_DIR", docs)
+    out = tmp_path / "out"
+    out.mkdir()
+    lines = report._studies_section(out)
+    text = "\n".join(lines)
+    assert "| 0.5 | 1 |" in text and "![order_sweep](studies/order_sweep.png)" in text
+    assert (out / "studies" / "order_sweep.png").read_bytes() == b"\x89PNG fake"
+    assert "python scripts/fair_table2.py" in text and "(not computed" in text
+
+
+def test_the_committed_order_sweep_covers_the_issues_grid():
+    """q from 0.5 to 1 in steps of 0.05, on the rig and on the fractional plant."""
+    import json
+
+    from slfm_mujoco.outputs.report import STUDIES_DIR
+
+    report = json.loads((STUDIES_DIR / "order_sweep.json").read_text())
+    for setting in ("rig", "fractional"):
+        tags = sorted(report["by_setting"][setting])
+        assert tags == [f"q{0.5 + 0.05 * k:.2f}" for k in range(11)], (setting, tags)

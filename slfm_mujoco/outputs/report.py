@@ -433,6 +433,37 @@ def _rig_section(results: Results, out: Path) -> list[str]:
     return lines
 
 
+STUDIES_DIR = Path(__file__).resolve().parent.parent / "docs"
+"""Where the offline studies' committed results are (``slfm_mujoco/docs``)."""
+STUDIES = (("fair_table2", "A fair Table 2", "python scripts/fair_table2.py --out DIR "
+            "--trials 24 --heldout 30"),
+           ("order_sweep", "What the fractional order buys: the order sweep",
+            "python scripts/order_sweep.py --out DIR --orders 0.5:1.0:0.05 --trials 12 "
+            "--samples 100"))
+"""(stem, title, command) of the studies too long for ``slfm reproduce`` (an hour each on
+two cores); their tables (``stem.md``) and figures (``stem.png``) are committed."""
+
+
+def _studies_section(out: Path) -> list[str]:
+    """The committed results of the offline studies, with the command that remakes them."""
+    lines = ["### Studies run offline", "",
+             "Too long for this command; their results are part of the package "
+             "(`slfm_mujoco/docs/`) and DESIGN.md §8 discusses them.", ""]
+    for stem, title, command in STUDIES:
+        table, figure = STUDIES_DIR / f"{stem}.md", STUDIES_DIR / f"{stem}.png"
+        lines += [f"#### {title}", "", f"`{command}`", ""]
+        if not table.is_file():
+            lines += ["(not computed in this installation)", ""]
+            continue
+        lines += [table.read_text().rstrip(), ""]
+        if figure.is_file():
+            (out / "studies").mkdir(parents=True, exist_ok=True)
+            copy = out / "studies" / figure.name
+            copy.write_bytes(figure.read_bytes())
+            lines += [_image(str(copy.relative_to(out))), ""]
+    return lines
+
+
 def _video_section(results: Results) -> list[str]:
     """The arm video and the comparison videos (``video-NAME``), one frame each inline."""
     lines = ["## 5. Videos", ""]
@@ -503,11 +534,12 @@ def write_report(out: Path, results: Results, total: float, overrides: Mapping, 
     lines = [*_header(results, total, overrides, quick, provenance),
              *summary_lines(results),
              "The details follow: §1 the printed design and every run that did not end ok, "
-             "§2 Table 1 tuned, §3 Table 2, §4 model vs physics and the rig, §5 the videos, "
+             "§2 Table 1 tuned, §3 Table 2, §4 model vs physics, the rig and the offline "
+             "studies (fair Table 2, order sweep), §5 the videos, "
              "§6 wall times, §7 provenance.", "",
              *_printed_section(results, out), *_tuned_section(results, out),
              *_table2_section(results, out), *_model_section(results, out, beam_segments),
-             *_rig_section(results, out),
+             *_rig_section(results, out), *_studies_section(out),
              *_video_section(results), *_times_section(results, total, jobs),
              *_provenance_section(provenance, overrides)]
     path = out / REPORT_FILE
