@@ -269,18 +269,21 @@ def test_argument_principle_agrees_with_matignon_for_a_common_order(scenario, ov
 
 @pytest.mark.parametrize("scenario,plant", [
     ("table1-tuned", "mujoco"), ("table1-tuned", "fractional"), ("table1-fo", "mujoco"),
-    pytest.param("table1-fo", "fractional", marks=pytest.mark.slow),
+    pytest.param("table1-fo", "fractional", marks=pytest.mark.slow), ("table1-rig", "mujoco"),
 ])
 def test_tuned_design_meets_the_papers_claims(scenario, plant):
     """Section 5 / abstract: tracking error < 0.02 rad after the transient, tip deflection
     < 0.045 rad, every |x_i| < k_ci(t); Table 2's RMSE 0.041944 as an upper bound.
 
     ``table1-fo`` is the fractional design for an integer plant (q_filter = 0.9,
-    q_adapt = 0.8 over the plant-order chain, DESIGN.md §6)."""
+    q_adapt = 0.8 over the plant-order chain, DESIGN.md §6); ``table1-rig`` the fractional
+    design on the rig (torque limit, sensors, observer, delay; DESIGN.md §7), where the
+    goals are of the true state."""
     s = load_scenario(scenario)
-    if scenario == "table1-fo":
+    if scenario in ("table1-fo", "table1-rig"):
         g = make_controller("proposed", s, plant).gains
         assert max(g.q_filter, g.q_adapt) < 1
+        assert g.q_chain == (1.0 if plant == "mujoco" else s.q)  # the plant's order
     m = simulate(s, plant, "proposed").metrics
     assert m["status"] == "ok"
     assert m["constraints_satisfied"]
