@@ -106,9 +106,13 @@ def figure(report: dict, path: Path) -> None:
     for k, (setting, by_order) in enumerate(report["by_setting"].items()):
         qs = np.array([float(t[1:]) for t, e in by_order.items() if "mc" in e])
         es = [e["mc"] for e in by_order.values() if "mc" in e]
+        shift = (k - 0.5) * 0.008
+        lost = [float(t[1:]) + shift for t, e in by_order.items() if "mc" not in e]
+        if lost:
+            axes[0].plot(lost, np.zeros(len(lost)), "x", color=f"C{k}", markersize=9,
+                         label=f"{setting}: no feasible trial")
         if not es:
             continue
-        shift = (k - 0.5) * 0.008
         p = np.array([e["p_held"] for e in es])
         lo, hi = (np.array([e["wilson95"][j] for e in es]) for j in (0, 1))
         axes[0].errorbar(qs + shift, p, yerr=[p - lo, hi - p], fmt="o-", capsize=3,
