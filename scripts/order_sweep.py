@@ -30,7 +30,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from slfm_mujoco.control.proposed import ProposedController
-from slfm_mujoco.sim.montecarlo import Study, Vary, run_study, wilson_interval
+from slfm_mujoco.sim.montecarlo import Study, Vary, run_study
 from slfm_mujoco.sim.trace import write_json
 from slfm_mujoco.sim.tune import SCENARIO_FILE, TuneSpec, tune, write_tuning
 
@@ -43,18 +43,17 @@ SETTINGS = {
 """setting -> (scenario, plant, overrides)."""
 
 
-def quantiles(rows: list[dict], key: str) -> list[float] | None:
-    v = np.array([r[key] for r in rows if r["status"] == "ok" and r[key] is not None], float)
-    return [float(x) for x in np.quantile(v, [0.05, 0.5, 0.95])] if v.size else None
+def summarize(summary: dict) -> dict:
+    """The sweep's entry from a study's ``summary.json`` (``sim.montecarlo.summarize``)."""
+    def triple(q):
+        return [q["q05"], q["q50"], q["q95"]] if q else None
 
-
-def summarize(rows: list[dict]) -> dict:
-    held = sum(bool(r["constraints_satisfied"]) for r in rows)
-    lo, hi = wilson_interval(held, len(rows))
-    return {"samples": len(rows), "held": held, "p_held": held / len(rows),
-            "wilson95": [lo, hi], "rmse_q05_q50_q95": quantiles(rows, "rmse"),
-            "tv_u_q05_q50_q95": quantiles(rows, "total_variation_u"),
-            "peak_torque_q05_q50_q95": quantiles(rows, "peak_torque")}
+    n, p = summary["samples"], summary["p_constraints_held"]
+    return {"samples": n, "held": round(p * n), "p_held": p,
+            "wilson95": summary["p_constraints_held_wilson95"],
+            "rmse_q05_q50_q95": triple(summary["rmse"]),
+            "tv_u_q05_q50_q95": triple(summary["total_variation_u"]),
+            "peak_torque_q05_q50_q95": triple(summary["peak_torque"])}
 
 
 def sweep_order(setting: str, q: float, args: argparse.Namespace, out: Path) -> dict:
@@ -72,7 +71,7 @@ def sweep_order(setting: str, q: float, args: argparse.Namespace, out: Path) -> 
     entry["gains"] = res.best["gains"]
     study = Study(scenario=str(where / SCENARIO_FILE), samples=args.samples,
                   seed=args.mc_seed, vary=VARY, controller="proposed", plant=plant)
-    entry["mc"] = summarize(run_study(study, workers=args.workers).rows)
+    entry["mc"] = summarize(run_study(study, workers=args.workers).summary)
     return entry
 
 

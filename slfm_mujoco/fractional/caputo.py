@@ -413,6 +413,9 @@ class MixedStepper:
             idx = np.flatnonzero(self.orders == q)
             self.groups.append((idx, CaputoStepper(None, t0, y0[idx], q, dt, **options)))
         self._y = y0.copy()
+        self._c0 = np.empty(y0.shape)
+        for idx, stepper in self.groups:
+            self._c0[idx] = stepper._c0
 
     @property
     def y(self) -> np.ndarray:
@@ -422,10 +425,7 @@ class MixedStepper:
     @property
     def c0(self) -> np.ndarray:
         """Weight h^α/Γ(α+2) of the newest node f_(n+1) for each state, shape (n_states,)."""
-        out = np.empty(self._y.shape)
-        for idx, stepper in self.groups:
-            out[idx] = stepper._c0
-        return out
+        return self._c0.copy()
 
     def advance(self, f_n: Any, solve: Callable[[np.ndarray, np.ndarray], np.ndarray]
                 | None = None) -> np.ndarray:
@@ -444,7 +444,7 @@ class MixedStepper:
         for idx, stepper in self.groups:
             self._y[idx] = stepper.advance(f[idx])
         if solve is not None:
-            self._y = y_n + solve(self._y - y_n, self.c0)
+            self._y = y_n + solve(self._y - y_n, self._c0)
             for idx, stepper in self.groups:
                 stepper._y = self._y[idx].copy()
         return self._y.copy()

@@ -446,7 +446,7 @@ def _quantiles(values: list[float]) -> dict[str, float] | None:
 def summarize(study: Study, rows: list[dict[str, Any]], wall: float) -> dict[str, Any]:
     """summary.json: P(all constraints held) with its Wilson 95 % interval, quantiles, worst.
 
-    RMSE and peak-torque quantiles are over the samples that ran to the end (status ok);
+    RMSE, peak-torque and TV(u) quantiles are over the samples that ran to the end (status ok);
     the worst sample is a stopped one if any (the earliest stop), else the largest RMSE.
     """
     n = len(rows)
@@ -475,6 +475,7 @@ def summarize(study: Study, rows: list[dict[str, Any]], wall: float) -> dict[str
         "p_constraints_held_wilson95": [lo, hi],
         "rmse": _quantiles([r["rmse"] for r in finished]),
         "peak_torque": _quantiles([r["peak_torque"] for r in finished]),
+        "total_variation_u": _quantiles([r["total_variation_u"] for r in finished]),
         "worst_sample": worst,
         "wall_time_s": wall,
         "samples_per_s": n / wall if wall > 0 else None,
