@@ -47,90 +47,95 @@ import numpy as np
 
 from slfm_mujoco.checks import check_choice, check_finite, check_positive
 from slfm_mujoco.errors import Divergence, ParameterError
-from slfm_mujoco.fractional import kernels
+from slfm_mujoco.fractional import kernels, memory
 
 Rhs = Callable[[float, np.ndarray], Any]
 
 
-def _weighted_rows(weights: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Σ_i weights[i] rows[i] (n_states,), summed in the order of i for every state.
+class _Memory:
+    """A memory in the flat layout of :mod:`~slfm_mujoco.fractional.memory`, stepped there.
 
-    Not a BLAS product: its blocking depends on the number of columns, so B samples stepped
-    side by side would round differently from one alone. ``einsum`` keeps each column's
-    sum the same whatever the width (tests/test_engine.py, batch against single runs).
-    """
-    return np.einsum("i,ij->j", weights, rows)
-
-
-class _FullMemory:
-    """All past values; S_n by two dot products with the exact interval weights.
-
-    Both memories share this contract: ``push(f_left, f_right, explicit)`` stores the value
-    f_n that starts the interval [t_n, t_(n+1)] and the value that ends [t_(n-1), t_n]
-    (ignored for n = 0), and returns y0 + S_n for the target t_(n+1), plus c0 f_left when
-    ``explicit``; ``reset()`` forgets everything.
+    Every memory shares this contract: ``push(f_left, f_right, explicit)`` stores the
+    value f_n that starts the interval [t_n, t_(n+1)] and the value that ends
+    [t_(n-1), t_n] (ignored for n = 0), and returns y0 + S_n for the target t_(n+1), plus
+    c0 f_left when ``explicit``; ``reset()`` forgets everything. ``dims``, ``weights``,
+    ``fold`` and ``state`` are the arrays a compiled loop steps in place.
     """
 
-    def __init__(self, q: float, h: float, y0: np.ndarray, capacity: int) -> None:
-        self.q, self.h, self.y0, self.n_states = q, h, y0, y0.size
-        self.c0 = h**q / math.gamma(q + 2.0)
-        self.n_modes = 0
-        self._cap = max(capacity, 16)
-        self._weights()
+    n_modes = 0
+
+    def __init__(self, kind: int, y0: np.ndarray, c0: float, weights: np.ndarray, rows: int,
+                 cap: int = 0, block: int = 0, n_exact: int = 0,
+                 fold: np.ndarray | None = None) -> None:
+        self.y0, self.n_states, self.c0 = y0, y0.size, c0
+        self.weights = weights
+        self.fold = np.zeros((1, 1)) if fold is None else fold
+        self.dims = np.array([kind, cap, block, n_exact, self.n_modes, 0], dtype=np.int64)
+        self._rows = rows
         self.reset()
 
-    def _weights(self) -> None:
-        left, right = kernels.interval_weights(self.q, self._cap + 1)
-        self._left_desc = self.c0 * left[::-1].copy()  # (K+1,): c0 L̃_K .. c0 L̃_0
-        self._right_desc = self.c0 * right[::-1].copy()  # (K+1,): c0 R̃_K .. c0 R̃_0
-
     def reset(self) -> None:
-        self._f = np.zeros((self._cap + 1, self.n_states))  # left values f_0 .. f_n
-        self._r = np.zeros((self._cap + 1, self.n_states))  # right values (row 0 unused)
-        self._m = 0
+        self.state = np.zeros((self._rows, self.n_states))
+        self.state[0] = self.y0
+        self.dims[memory.COUNTER] = 0
 
     def push(self, f_left: np.ndarray, f_right: np.ndarray, explicit: bool) -> np.ndarray:
-        n = self._m
-        if n > self._cap:
-            self._cap *= 2
-            self._weights()
-            for name in ("_f", "_r"):
-                old = getattr(self, name)
-                new = np.zeros((self._cap + 1, self.n_states))
-                new[: old.shape[0]] = old
-                setattr(self, name, new)
-        self._f[n] = f_left
-        self._r[n] = f_right
-        self._m = n + 1
-        k = self._cap
-        out = _weighted_rows(self._left_desc[k - n :], self._f[: n + 1]) + self.y0
-        if n:
-            out += _weighted_rows(self._right_desc[k - n : k], self._r[1 : n + 1])
-        if explicit:
-            out += self.c0 * f_left
+        out = np.empty(self.n_states)
+        memory.push(self.dims, self.weights, self.fold, self.state, f_left, f_right, explicit,
+                    out)
         return out
 
 
-class _SoeMemory:
+class _FullMemory(_Memory):
+    """All past values; S_n by two dot products with the exact interval weights."""
+
+    def __init__(self, q: float, h: float, y0: np.ndarray, capacity: int) -> None:
+        self.q, self.h = q, h
+        cap = max(capacity, 16)
+        super().__init__(memory.FULL, y0, h**q / math.gamma(q + 2.0), self._weights(cap),
+                         2 * cap + 3, cap)
+
+    def _weights(self, cap: int) -> np.ndarray:
+        c0 = self.h**self.q / math.gamma(self.q + 2.0)
+        left, right = kernels.interval_weights(self.q, cap + 1)
+        out = np.zeros((3, cap + 1))
+        out[0] = c0 * left[::-1]  # c0 L̃_cap .. c0 L̃_0
+        out[1] = c0 * right[::-1]  # c0 R̃_cap .. c0 R̃_0
+        out[2, 0] = c0  # the rectangle of the explicit step
+        return out
+
+    def push(self, f_left: np.ndarray, f_right: np.ndarray, explicit: bool) -> np.ndarray:
+        cap, m = int(self.dims[memory.CAP]), int(self.dims[memory.COUNTER])
+        if m > cap:  # grow: twice the capacity, the values kept
+            old, new_cap = self.state, 2 * cap
+            self.weights = self._weights(new_cap)
+            self.state = np.zeros((2 * new_cap + 3, self.n_states))
+            self.state[: cap + 2] = old[: cap + 2]
+            self.state[new_cap + 2 : new_cap + 3 + cap] = old[cap + 2 :]
+            self.dims[memory.CAP] = new_cap
+            self._rows = 2 * new_cap + 3
+        return super().push(f_left, f_right, explicit)
+
+
+class _SoeMemory(_Memory):
     """Recent intervals exact, older ones through exponential modes (O(1) per step).
 
-    One array ``mem`` holds, by rows: y0 (row 0), the mode integrals w_k H_k (n_modes rows),
+    ``state`` holds, by rows: y0 (row 0), the mode integrals w_k H_k (n_modes rows),
     and windows of the left and right values of the last r = n_exact .. n_exact + block
     nodes. The H_k are referred to the time t_J at which the window starts; every ``block``
     steps the oldest ``block`` intervals are folded into the modes by one matrix product and
     the windows slide. y0 + S_n is then one row of a precomputed table (indexed by r) times
-    ``mem``.
+    ``state``.
     """
 
     def __init__(
         self, q: float, h: float, y0: np.ndarray, n_exact: int, block: int, n_max: int,
         tol: float,
     ) -> None:
-        self.q, self.h, self.y0, self.n_states = q, h, y0, y0.size
-        self.n_exact, self.block = n_exact, block
-        self.c0 = c0 = h**q / math.gamma(q + 2.0)
+        self.q, self.h = q, h
+        c0 = h**q / math.gamma(q + 2.0)
         ne, nb = n_exact, block
-        self._cap = cap = ne + nb  # window capacity
+        cap = ne + nb  # window capacity
         t_max = max(n_max, ne + 1) * h
         s, w = kernels.soe_kernel(q, ne * h, t_max, tol)
         self.n_modes = nm = s.size
@@ -138,14 +143,14 @@ class _SoeMemory:
         phi_l, phi_r = kernels.soe_interval_coefficients(z)
 
         # fold: H <- e^(-z nb) H + G_l @ f_(J..J+nb-1) + G_r @ r_(J+1..J+nb), where interval
-        # i = [t_(J+i), t_(J+i+1)] ends nb-1-i steps before t_(J+nb)
+        # i = [t_(J+i), t_(J+i+1)] ends nb-1-i steps before t_(J+nb); the decay last
         lag = (w * h)[:, None] * np.exp(-np.outer(z, nb - 1 - np.arange(nb)))  # (nm, nb)
-        self._g = np.hstack([phi_l[:, None] * lag, phi_r[:, None] * lag])  # (nm, 2 nb)
-        self._decay_block = np.exp(-z * nb)[:, None]  # (nm, 1)
+        fold = np.hstack([phi_l[:, None] * lag, phi_r[:, None] * lag,
+                          np.exp(-z * nb)[:, None]])  # (nm, 2 nb + 1)
 
         left, right = kernels.interval_weights(q, cap)
         r = np.arange(1, cap + 1)
-        o_f, o_r = 1 + nm, 1 + nm + cap  # first rows of the two windows in mem
+        o_f, o_r = 1 + nm, 1 + nm + cap  # first rows of the two windows in the state
         table = np.zeros((cap, 1 + nm + 2 * cap))  # row r-1: nodes J .. J+r-1 in the window
         table[:, 0] = 1.0
         table[:, 1 : 1 + nm] = np.exp(-np.outer(r, z))  # modes seen from t_(J+r)
@@ -154,64 +159,25 @@ class _SoeMemory:
             table[rr - 1, o_f + k] = c0 * left[rr - 1 - k]
             # the oldest node's right value ends an interval already in the modes
             table[rr - 1, o_r + k[1:]] = c0 * right[rr - k[1:]]
-        self._table_pece = table
-        self._table_explicit = table.copy()
-        self._table_explicit[r - 1, o_f + r - 1] += c0  # rectangle on the last interval
-        self.reset()
-
-    def reset(self) -> None:
-        nm, cap = self.n_modes, self._cap
-        self._mem = np.zeros((1 + nm + 2 * cap, self.n_states))
-        self._mem[0] = self.y0
-        self._hist = self._mem[1 : 1 + nm]
-        self._win_f = self._mem[1 + nm : 1 + nm + cap]
-        self._win_r = self._mem[1 + nm + cap :]
-        self._r = 0
-
-    def push(self, f_left: np.ndarray, f_right: np.ndarray, explicit: bool) -> np.ndarray:
-        r = self._r + 1
-        self._win_f[r - 1] = f_left
-        self._win_r[r - 1] = f_right
-        table = self._table_explicit if explicit else self._table_pece
-        out = _weighted_rows(table[r - 1], self._mem)
-        if r == self._cap:
-            nb, ne = self.block, self.n_exact
-            hist = self._hist
-            hist *= self._decay_block
-            hist += np.einsum("ik,kj->ij", self._g,
-                              np.vstack([self._win_f[:nb], self._win_r[1 : nb + 1]]))
-            self._win_f[:ne] = self._win_f[nb:].copy()
-            self._win_r[:ne] = self._win_r[nb:].copy()
-            r = ne
-        self._r = r
-        return out
+        explicit = table.copy()
+        explicit[r - 1, o_f + r - 1] += c0  # rectangle on the last interval
+        super().__init__(memory.SOE, y0, c0, np.vstack([table, explicit]), 1 + nm + 2 * cap,
+                         cap, nb, ne, fold)
 
 
-class _RunningMemory:
+class _RunningMemory(_Memory):
     """q = 1: the product-trapezoid history is a running sum, O(1) per step.
 
     At q = 1 the kernel is 1 and every weight is h/2, so y0 + S_n = y0 + Σ_(j<n) h/2
-    (f_j + f_(j+1)) + h/2 f_n is kept as one running sum: the numbers of ``"full"`` up to
-    the order of the additions, for either method. Elementwise, so a state vector holding
-    B samples side by side rounds each sample exactly as it would alone.
+    (f_j + f_(j+1)) + h/2 f_n is kept as one running sum (``state`` row 0; row 1 holds
+    f_n): the numbers of ``"full"`` up to the order of the additions, for either method.
+    Elementwise, so a state vector holding B samples side by side rounds each sample
+    exactly as it would alone.
     """
 
     def __init__(self, h: float, y0: np.ndarray) -> None:
-        self.h, self.y0, self.n_states = h, y0, y0.size
-        self.c0 = h / 2.0
-        self.n_modes = 0
-        self.reset()
-
-    def reset(self) -> None:
-        self._acc = self.y0.copy()  # y0 + the closed intervals
-        self._last: np.ndarray | None = None
-
-    def push(self, f_left: np.ndarray, f_right: np.ndarray, explicit: bool) -> np.ndarray:
-        if self._last is not None:
-            self._acc = self._acc + self.c0 * (self._last + f_right)
-        self._last = f_left
-        out = self._acc + self.c0 * f_left
-        return out + self.c0 * f_left if explicit else out
+        self.h = h
+        super().__init__(memory.RUNNING, y0, h / 2.0, np.array([[h / 2.0]]), 2)
 
 
 METHODS = {"full": _FullMemory, "fast": _SoeMemory}
