@@ -59,9 +59,10 @@ import numpy as np
 
 from slfm_mujoco.checks import check_choice, check_finite, check_positive
 from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
-from slfm_mujoco.control.rbf import rbf_vector
+from slfm_mujoco.control.rbf import rbf_into
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.caputo import MixedStepper
+from slfm_mujoco.jit import njit
 
 FORMS = ("corrected", "printed")
 FILTER_INITS = ("z", "state")
@@ -155,6 +156,113 @@ _PHI1, _PHI2 = slice(0, 6, 2), slice(1, 6, 2)
 _R = slice(6, 10)       # r_1..r_4
 _LAM = slice(10, 14)    # Λ_1..Λ_4
 
+# Layout of the per-sample parameter vector p of the kernels.
+P_B, P_C, P_BETA, P_GAMMA, P_TAU, P_GAMMA_W, P_SIGMA = 0, 4, 8, 11, 15, 19, 23
+P_XI, P_ETA, P_VARPI, P_OMEGA1, P_OMEGA4, P_DRIFT = 27, 28, 29, 30, 31, 32
+P_KC_MEAN, P_KC_AMP, P_KC_FREQ, P_LAMBDA0, P_W0, P_CENTERS = 33, 37, 41, 42, 46, 50
+N_SIGNALS = 32
+"""S, v, r, kb, Λ, ‖Ŵ‖, x_d, z: 4 each, in this order."""
+SIGNALS = ("S", "v", "r", "kb", "Lambda", "W_norm", "x_d", "z")
+
+
+@njit
+def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
+    """The torque u (eq. 41), D^q of the packed state and the signals of one sample.
+
+    x (4,), y (n_states,) the packed state, p the parameter vector (``P_*`` layout), ref
+    (y_d, D^q y_d) at t, du = u_a − u_asked [N·m]; writes deriv (n_states,) and sig
+    (:data:`N_SIGNALS`,). The module docstring gives the equations.
+    """
+    nn = (y.size - 14) // 4
+    centers = p[P_CENTERS : P_CENTERS + 8 * nn].reshape((nn, 8))
+    x_d, dq_xd, S, v = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    r, lam = np.empty(4), np.empty(4)
+    x_d[0], dq_xd[0] = ref[0], ref[1]
+    for j in range(3):
+        x_d[j + 1] = y[2 * j]
+        dq_xd[j + 1] = p[P_BETA + j] * y[2 * j + 1]
+    kb, barrier, tanh, inputs = np.empty(4), np.empty(4), np.empty(4), np.empty(8)
+    for i in range(4):
+        r[i], lam[i] = y[6 + i], y[10 + i]
+        S[i] = x[i] - x_d[i]
+        v[i] = S[i] - r[i]
+        kc = p[P_KC_MEAN + i] + p[P_KC_AMP + i] * np.sin(p[P_KC_FREQ] * t)
+        kb[i] = kc - abs(x_d[i] + r[i])
+        barrier[i] = kb[i] ** 2 - v[i] ** 2
+        tanh[i] = np.tanh(v[i] / p[P_VARPI])
+        inputs[i], inputs[4 + i] = x[i], v[i]
+    features = np.empty(nn)
+    rbf_into(inputs, centers, p[P_ETA], features)
+    f4 = p[P_OMEGA1] * (x[1] - x[3]) - p[P_OMEGA4] * x[2]
+    z = np.empty(4)
+    for i in range(4):
+        b, c = p[P_B + i], p[P_C + i]
+        coupling_s = coupling_r = 0.0
+        if i:
+            rho = barrier[i] / barrier[i - 1]
+            coupling_s = rho * S[i - 1] / p[P_B + i - 1]
+            coupling_r = rho * r[i - 1] / p[P_B + i - 1]
+        network = 0.0
+        for j in range(nn):
+            network += y[14 + i * nn + j] * features[j]
+        drift = p[P_DRIFT] * f4 if i == 3 else 0.0
+        z[i] = (-c * S[i] - coupling_s - S[i] / (2 * barrier[i]) - lam[i] * tanh[i] - network
+                + dq_xd[i] - drift) / b
+        deriv[6 + i] = -c * r[i] - coupling_r - r[i] / (2 * barrier[i])
+    for i in range(3):
+        beta = p[P_BETA + i]
+        deriv[6 + i] += p[P_B + i] * (r[i + 1] + x_d[i + 1] - z[i])
+        deriv[2 * i] = beta * y[2 * i + 1]
+        deriv[2 * i + 1] = -2 * p[P_XI] * beta * y[2 * i + 1] - beta * (y[2 * i] - z[i])
+    deriv[9] += p[P_B + 3] * du
+    for i in range(4):
+        weight = v[i] / barrier[i]
+        deriv[10 + i] = p[P_GAMMA + i] * weight * tanh[i] - p[P_TAU + i] * lam[i]
+        norm = 0.0
+        for j in range(nn):
+            w = y[14 + i * nn + j]
+            deriv[14 + i * nn + j] = p[P_GAMMA_W + i] * weight * features[j] - p[P_SIGMA + i] * w
+            norm += w * w
+        sig[i], sig[4 + i], sig[8 + i], sig[12 + i] = S[i], v[i], r[i], kb[i]
+        sig[16 + i], sig[20 + i], sig[24 + i], sig[28 + i] = lam[i], np.sqrt(norm), x_d[i], z[i]
+    return z[3]
+
+
+@njit
+def filter_solve_kernel(delta, c0, p) -> None:
+    """Δ of the linearly implicit filter step, in place, for one sample (delta, c0 (n_states,)).
+
+    J is the filters' own linear part, per filter j: ∂φ̇_{j,1}/∂φ_{j,2} = β,
+    ∂D^{q_f}φ_{j,2}/∂(φ_{j,1}, φ_{j,2}) = (−β, −2ξβ); z_{j−1} stays explicit. The 2×2
+    system (I − diag(c0) J) Δ = Δ_explicit is solved in closed form; every other state
+    keeps its explicit step (``MixedStepper.advance``).
+    """
+    for j in range(3):
+        beta, e1, e2 = p[P_BETA + j], delta[2 * j], delta[2 * j + 1]
+        c1, c2 = c0[2 * j], c0[2 * j + 1]
+        diag = 1.0 + 2.0 * c2 * p[P_XI] * beta
+        det = diag + c1 * c2 * beta**2
+        delta[2 * j] = (diag * e1 + c1 * beta * e2) / det
+        delta[2 * j + 1] = (e2 - c2 * beta * e1) / det
+
+
+@njit
+def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
+    """:func:`evaluate_kernel` for B samples.
+
+    x (B, 4), y (B, n), p (B, k), ref (B, 2), du (B,); writes deriv (B, n), sig (B, 32),
+    u (B,).
+    """
+    for b in range(x.shape[0]):
+        u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
+
+
+@njit
+def filter_solve_rows(delta, c0, p) -> None:
+    """:func:`filter_solve_kernel` for B samples, delta and c0 (B, n), in place."""
+    for b in range(delta.shape[0]):
+        filter_solve_kernel(delta[b], c0[b], p[b])
+
 
 class ProposedController(Controller):
     """The proposed design; see the module docstring for the equations.
@@ -166,9 +274,7 @@ class ProposedController(Controller):
 
     name = "proposed"
     gains_type = ProposedGains
-    batched = ("b", "c", "beta", "_gamma", "_tau", "_Gamma", "_sigma", "_xi", "_eta",
-               "_varpi", "_omega1", "_omega4", "centers", "_kc_mean", "_kc_amp", "_kc_freq",
-               "_lambda0", "_w0")
+    batched = ("params",)
     # Error gains and filter bandwidths over the ranges of DESIGN.md §4, and the two orders
     # that are a design freedom on any plant (§6); the chain's order is the plant's.
     search_space = (
@@ -202,6 +308,12 @@ class ProposedController(Controller):
         self._kc_freq = task.constraints.frequency
         self._lambda0, self._w0 = np.asarray(g.Lambda0), np.asarray(g.W0)
         self.n_states = 14 + 4 * self.n_nodes
+        self.params = np.concatenate((
+            self.b, self.c, self.beta, self._gamma, self._tau, self._Gamma[:, 0],
+            self._sigma[:, 0], [self._xi, self._eta, self._varpi, self._omega1, self._omega4,
+                                self._drift], self._kc_mean, self._kc_amp, [self._kc_freq],
+            self._lambda0, self._w0, self.centers.ravel()))
+        """The kernels' parameters (``P_*`` layout); (B, k) when stacked."""
         self.stepper: MixedStepper | None = None
 
     def state_orders(self) -> np.ndarray:
@@ -222,65 +334,27 @@ class ProposedController(Controller):
         return (*super().batch_key(), self.task.t_end, g.q_chain, g.q_filter, g.q_adapt,
                 g.form, g.filter_init, g.filter_step, self.n_nodes)
 
-    def known_drift(self, x: np.ndarray) -> np.ndarray:
-        """f̂_i(x) [(..., 4)]: f4 = ω1(x2 − x4) − ω4 x3 in the corrected form, else zero."""
-        out = np.zeros(x.shape)
-        f4 = self._omega1 * (x[..., 1:2] - x[..., 3:4]) - self._omega4 * x[..., 2:3]
-        out[..., 3:4] = self._drift * f4
-        return out
-
-    def evaluate(self, t: float, x: np.ndarray, state: np.ndarray, du: float = 0.0):
+    def evaluate(self, t: float, x: np.ndarray, state: np.ndarray, du=0.0):
         """Torque u, D^q of the packed state, and the signals at (t, x, state).
 
-        ``du`` = u_a − u_asked [N·m], the actuator's error that r_4 absorbs.
-
-        Pure: it reads the gains and the reference only, so linear stability can
-        differentiate the closed loop through it. Shapes: x (..., 4), state
-        (..., n_states); u (...,), D^q state (..., n_states), signals (..., 4).
+        ``du`` = u_a − u_asked [N·m], the actuator's error that r_4 absorbs. Pure (it
+        reads the gains and the reference only), so linear stability can differentiate the
+        closed loop through it; computed by :func:`evaluate_kernel`. Shapes: x (4,) and
+        state (n_states,), or (B, 4) and (B, n_states) when stacked; u () or (B,), D^q
+        state like state, each signal (4,) or (B, 4).
         """
-        lead = state.shape[:-1]
-        phi = state[..., _PHI].reshape(lead + (3, 2))
-        r = state[..., _R]
-        lam = state[..., _LAM]
-        w = state[..., 14:].reshape(lead + (4, self.n_nodes))
-        y_d, dq_yd = self._reference(t)
-        x_d = np.concatenate((y_d[..., None], phi[..., 0]), axis=-1)
-        dq_xd = np.concatenate((dq_yd[..., None], self.beta * phi[..., 1]), axis=-1)
-        S = x - x_d
-        v = S - r
-        kc = self._kc_mean + self._kc_amp * np.sin(self._kc_freq * t)
-        kb = kc - np.abs(x_d + r)
-        barrier = kb**2 - v**2
-        features = rbf_vector(np.concatenate((x, v), axis=-1), self.centers, self._eta)
-        tanh = np.tanh(v / self._varpi)
-        rho = barrier[..., 1:] / barrier[..., :-1]  # ρ_2..ρ_4
-        coupling_s = np.zeros(S.shape)
-        coupling_s[..., 1:] = rho * S[..., :-1] / self.b[..., :-1]
-        coupling_r = np.zeros(S.shape)
-        coupling_r[..., 1:] = rho * r[..., :-1] / self.b[..., :-1]
-        network = np.einsum("...ij,...j->...i", w, features)
-        z = (-self.c * S - coupling_s - S / (2 * barrier) - lam * tanh - network
-             + dq_xd - self.known_drift(x)) / self.b
-        d_r = -self.c * r - coupling_r - r / (2 * barrier)
-        d_r[..., :3] += self.b[..., :3] * (r[..., 1:] + x_d[..., 1:] - z[..., :3])
-        d_r[..., 3] += self.b[..., 3] * du
-        d_phi = np.empty(lead + (3, 2))
-        d_phi[..., 0] = self.beta * phi[..., 1]
-        d_phi[..., 1] = (-2 * self._xi * self.beta * phi[..., 1]
-                         - self.beta * (phi[..., 0] - z[..., :3]))
-        weight = v / barrier
-        d_lam = self._gamma * weight * tanh - self._tau * lam
-        d_w = self._Gamma * weight[..., None] * features[..., None, :] - self._sigma * w
-        deriv = np.concatenate((d_phi.reshape(lead + (6,)), d_r, d_lam,
-                                d_w.reshape(lead + (4 * self.n_nodes,))), axis=-1)
-        signals = {"S": S, "v": v, "r": r.copy(), "kb": kb, "Lambda": lam.copy(),
-                   "W_norm": np.sqrt(np.einsum("...ij,...ij->...i", w, w)), "x_d": x_d, "z": z}
-        return z[..., 3], deriv, signals
-
-    def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(y_d, D^q y_d) at t, (...,) each: from the table made at reset on the grid."""
-        table = self._lookup(t)
-        return table[..., 0], table[..., 1]
+        single = np.ndim(state) == 1
+        y = np.ascontiguousarray(np.atleast_2d(state), dtype=float)
+        xs = np.ascontiguousarray(np.broadcast_to(x, (y.shape[0], 4)), dtype=float)
+        params = np.atleast_2d(self.params)
+        ref = np.ascontiguousarray(np.broadcast_to(self._lookup(t), (y.shape[0], 2)))
+        dus = np.ascontiguousarray(np.broadcast_to(du, (y.shape[0],)), dtype=float)
+        deriv, sig, u = np.empty(y.shape), np.empty((y.shape[0], N_SIGNALS)), np.empty(y.shape[0])
+        update_rows(float(t), xs, y, params, ref, dus, deriv, sig, u)
+        signals = {name: sig[:, 4 * i : 4 * i + 4] for i, name in enumerate(SIGNALS)}
+        if single:
+            return u[0], deriv[0], {k: v[0] for k, v in signals.items()}
+        return u, deriv, signals
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Start at Λ(0), Ŵ(0) of the gains, r(0) = 0, filters per ``filter_init``.
@@ -295,8 +369,9 @@ class ProposedController(Controller):
                                           tk.reference.caputo(t, g.q_chain)])
         x0 = np.asarray(x0, dtype=float)
         state = np.zeros(x0.shape[:-1] + (self.n_states,))
-        state[..., _LAM] = self._lambda0
-        state[..., 14:] = np.repeat(self._w0, self.n_nodes, axis=-1)
+        params = self.params  # (k,), or (B, k) when stacked
+        state[..., _LAM] = params[..., P_LAMBDA0 : P_LAMBDA0 + 4]
+        state[..., 14:] = np.repeat(params[..., P_W0 : P_W0 + 4], self.n_nodes, axis=-1)
         if g.filter_init == "state":
             state[..., 0:6:2] = x0[..., 1:]
         else:
@@ -324,21 +399,10 @@ class ProposedController(Controller):
         return self._advance(u, deriv, self._filter_solve if implicit else None)
 
     def _filter_solve(self, delta: np.ndarray, c0: np.ndarray) -> np.ndarray:
-        """Δ of the linearly implicit step (``MixedStepper.advance``) for the filters.
-
-        J is the filters' own linear part, per filter j: ∂φ̇_{j,1}/∂φ_{j,2} = β,
-        ∂D^{q_f}φ_{j,2}/∂(φ_{j,1}, φ_{j,2}) = (−β, −2ξβ); z_{j−1} stays explicit. The 2×2
-        system (I − diag(c0) J) Δ = Δ_explicit is solved in closed form; every other state
-        keeps its explicit step.
-        """
-        d, c = delta.reshape(self._shape), c0.reshape(self._shape)
-        e1, e2, c1, c2 = d[..., _PHI1], d[..., _PHI2], c[..., _PHI1], c[..., _PHI2]
-        diag = 1.0 + 2.0 * c2 * self._xi * self.beta
-        det = diag + c1 * c2 * self.beta**2
-        out = d.copy()
-        out[..., _PHI1] = (diag * e1 + c1 * self.beta * e2) / det
-        out[..., _PHI2] = (e2 - c2 * self.beta * e1) / det
-        return out.ravel()
+        """Δ of the linearly implicit step for the filters (:func:`filter_solve_kernel`)."""
+        d = np.array(delta.reshape((-1, self.n_states)))
+        filter_solve_rows(d, np.ascontiguousarray(c0.reshape(d.shape)), np.atleast_2d(self.params))
+        return d.ravel()
 
     def applied(self, u_applied, u_asked) -> None:
         """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""
