@@ -214,6 +214,33 @@ class Controller(abc.ABC):
         return None if self.tasks is None else len(self.tasks)
 
 
+def kernel_rows(rows: Callable, ctrl: Controller, t: float, x: np.ndarray,
+                signals: Sequence[tuple[str, int, int]], y: np.ndarray | None = None,
+                du: Any = 0.0, ref: np.ndarray | None = None):
+    """Run a controller's compiled ``update_rows`` kernel from Python on one or B samples.
+
+    ``rows(t, x, y, p, ref, du, deriv, sig, u)`` takes (B, ...) arrays; x is (4,) or
+    (B, 4), y the controller's states (n,) or (B, n) (none by default), ``ctrl.params``
+    its parameters, ``ref`` the reference row at t (default: ``ctrl._lookup(t)``).
+    ``signals`` names the columns of sig: (name, first, end). Returns (u (B,), signals)
+    for rows of y's or x's batch, plus deriv (B, n) when y is given.
+    """
+    xs = np.atleast_2d(np.asarray(x, dtype=float))
+    ys = np.zeros((xs.shape[0], 0)) if y is None else np.atleast_2d(y)
+    n = max(xs.shape[0], ys.shape[0])
+    ref = ctrl._lookup(t) if ref is None else ref
+    args = [np.ascontiguousarray(np.broadcast_to(a, (n, *np.shape(a)[-1:])), dtype=float)
+            for a in (xs, ys, np.atleast_2d(ctrl.params), np.atleast_2d(ref))]
+    dus = np.ascontiguousarray(np.broadcast_to(du, (n,)), dtype=float)
+    deriv, u = np.empty(args[1].shape), np.empty(n)
+    sig = np.empty((n, signals[-1][2]))
+    rows(float(t), *args, dus, deriv, sig, u)
+    named = {name: sig[:, a:b] for name, a, b in signals}
+    if ctrl.tasks is None and np.ndim(x) == 1 and (y is None or np.ndim(y) == 1):
+        named = {k: v[0] for k, v in named.items()}
+    return (u, named) if y is None else (u, deriv, named)
+
+
 class Sequential:
     """B single-sample controllers behind the stacked interface, updated one by one.
 

@@ -26,8 +26,9 @@ import dataclasses
 
 import numpy as np
 
-from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
+from slfm_mujoco.control.base import Controller, SearchDim, kernel_rows, positive_vector
 from slfm_mujoco.fractional.caputo import CaputoStepper
+from slfm_mujoco.jit import njit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,12 +46,53 @@ class DscGains:
                            positive_vector("dsc.filter_tau", self.filter_tau, 3))
 
 
+P_B, P_C, P_TAU, P_OMEGA1, P_OMEGA4 = 0, 4, 8, 11, 12
+"""Layout of the kernel's per-sample parameter vector."""
+SIGNALS = (("S", 0, 4), ("x_d", 4, 8), ("z", 8, 12), ("r4", 12, 13))
+
+
+@njit
+def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
+    """The torque u = z_4 of one sample, the filters' and r_4's derivatives, the signals.
+
+    x (4,), y = (x_{2,d}, x_{3,d}, x_{4,d}, r_4), p (``P_*`` layout), ref (y_d, ẏ_d),
+    du = u_a − u_asked [N·m]; writes deriv (4,) and sig (13,): S, x_d, z, r_4.
+    """
+    x_d, S, z, dx_d = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    x_d[0], dx_d[0] = ref[0], ref[1]
+    for i in range(3):
+        x_d[i + 1] = y[i]
+    r4 = y[3]
+    for i in range(4):
+        S[i] = x[i] - x_d[i]
+    S[3] -= r4
+    drift = p[P_OMEGA1] * (x[1] - x[3]) - p[P_OMEGA4] * x[2]
+    for i in range(4):
+        if i > 0:
+            dx_d[i] = (z[i - 1] - x_d[i]) / p[P_TAU + i - 1]
+        z[i] = (-p[P_C + i] * S[i] + dx_d[i] - (drift if i == 3 else 0.0)) / p[P_B + i]
+    for i in range(3):
+        deriv[i] = dx_d[i + 1]
+    deriv[3] = -p[P_C + 3] * r4 + p[P_B + 3] * du
+    for i in range(4):
+        sig[i], sig[4 + i], sig[8 + i] = S[i], x_d[i], z[i]
+    sig[12] = r4
+    return z[3]
+
+
+@njit
+def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
+    """:func:`evaluate_kernel` for B samples (leading axis B on every array)."""
+    for b in range(x.shape[0]):
+        u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
+
+
 class DscController(Controller):
     """DSC with first-order filters; integer order. Shapes as for the proposed design."""
 
     name = "dsc"
     gains_type = DscGains
-    batched = ("b", "c", "tau", "_omega1", "_omega4")
+    batched = ("params",)
     search_space = (  # the proposed design's ranges, τ_j = 1/β_{j−1}
         SearchDim("c[1]", 3.0, 60.0, log=True),
         *(SearchDim(f"c[{i}]", 10.0, 300.0, log=True) for i in (2, 3, 4)),
@@ -65,27 +107,13 @@ class DscController(Controller):
         self.c = np.asarray(self.gains.c)
         self.tau = np.asarray(self.gains.filter_tau)
         self._omega1, self._omega4 = p.omega1, p.omega4
+        self.params = np.concatenate((self.b, self.c, self.tau, [p.omega1, p.omega4]))
+        """The kernel's parameters (``P_*`` layout); (B, k) when stacked."""
 
-    def _evaluate(self, t: float, x: np.ndarray, x_d_tail: np.ndarray, r4=0.0):
-        y_d, dy_d = self._reference(t)
-        x_d = np.concatenate((y_d[..., None], x_d_tail), axis=-1)
-        S = x - x_d
-        S[..., 3] -= r4
-        z = np.empty(S.shape)
-        dx_d = np.empty(S.shape)
-        dx_d[..., 0] = dy_d
-        drift = (self._omega1 * (x[..., 1:2] - x[..., 3:4]) - self._omega4 * x[..., 2:3])[..., 0]
-        for i in range(4):
-            if i > 0:
-                dx_d[..., i] = (z[..., i - 1] - x_d[..., i]) / self.tau[..., i - 1]
-            z[..., i] = (-self.c[..., i] * S[..., i] + dx_d[..., i]
-                         - (drift if i == 3 else 0.0)) / self.b[..., i]
-        return z, dx_d[..., 1:], {"S": S, "x_d": x_d, "z": z}
-
-    def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(y_d, ẏ_d) at t, (...,) each (a batch axis when stacked)."""
-        table = self._lookup(t)
-        return table[..., 0], table[..., 1]
+    def _evaluate(self, t: float, x: np.ndarray, y: np.ndarray, du=0.0):
+        """(u, D y, signals) of :func:`evaluate_kernel` at (t, x, y): (B,) rows or one."""
+        u, deriv, signals = kernel_rows(update_rows, self, t, x, SIGNALS, y, du)
+        return (u[0], deriv[0], signals) if np.ndim(y) == 1 else (u, deriv, signals)
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Filters start at x_{j,d}(0) = z_{j−1}(0), found level by level."""
@@ -93,8 +121,8 @@ class DscController(Controller):
         x0 = np.asarray(x0, dtype=float)
         state = np.zeros(x0.shape[:-1] + (4,))  # (x_{2,d}, x_{3,d}, x_{4,d}, r_4)
         for j in range(3):
-            z, _, _ = self._evaluate(t0, x0, state[..., :3])
-            state[..., j] = z[..., j]
+            _, _, signals = self._evaluate(t0, x0, state)
+            state[..., j] = signals["z"][..., j]
         self._shape = state.shape
         self.stepper = CaputoStepper(None, t0, state.ravel(), 1.0, self.task.control_period,
                                      method="full")
@@ -103,14 +131,10 @@ class DscController(Controller):
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
         """U = z_4; the filters and r_4 advance one control period (NaN u if not finite)."""
-        y = self.stepper.y.reshape(self._shape)
-        r4 = y[..., 3]
-        z, d_tail, self.signals = self._evaluate(t, x, y[..., :3], r4)
-        self.signals["r4"] = r4[..., None]
-        deriv = np.concatenate(
-            (d_tail, (-self.c[..., 3] * r4 + self.b[..., 3] * self._du)[..., None]), axis=-1)
+        u, deriv, self.signals = self._evaluate(t, x, self.stepper.y.reshape(self._shape),
+                                                self._du)
         self._du = 0.0
-        return self._advance(z[..., 3], deriv)
+        return self._advance(u, deriv)
 
     def applied(self, u_applied, u_asked) -> None:
         """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""

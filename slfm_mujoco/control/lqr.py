@@ -29,7 +29,8 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
+from slfm_mujoco.control.base import Controller, SearchDim, kernel_rows, positive_vector
+from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.reduced import zoh_matrices
 
 
@@ -49,12 +50,44 @@ class LqrGains:
                            check_positive("lqr.torque_weight", self.torque_weight))
 
 
+P_K, P_G2, P_OMEGA1, P_OMEGA3, P_OMEGA4 = 0, 4, 5, 6, 7
+"""Layout of the kernel's per-sample parameter vector."""
+SIGNALS = (("S", 0, 1), ("x_ref", 1, 5))
+
+
+@njit
+def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
+    """U = u_ff − K (x − x_ref) of one sample (module docstring).
+
+    x (4,), p (``P_*`` layout), ref (y_d, ..., y_d⁗) at t; y, deriv and du unused
+    (memoryless); writes sig = (x1 − y_d, x_ref).
+    """
+    g2 = p[P_G2]
+    x_ref = np.empty(4)
+    x_ref[0], x_ref[1], x_ref[2], x_ref[3] = ref[0], ref[1], -ref[2] / g2, -ref[3] / g2
+    f4 = p[P_OMEGA1] * (x_ref[1] - x_ref[3]) - p[P_OMEGA4] * x_ref[2]
+    u_ff = (f4 + ref[4] / g2) / p[P_OMEGA3]
+    feedback = 0.0
+    for i in range(4):
+        feedback += p[P_K + i] * (x[i] - x_ref[i])
+        sig[1 + i] = x_ref[i]
+    sig[0] = x[0] - x_ref[0]
+    return u_ff - feedback
+
+
+@njit
+def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
+    """:func:`evaluate_kernel` for B samples (leading axis B on every array)."""
+    for b in range(x.shape[0]):
+        u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
+
+
 class LqrController(Controller):
     """Discrete LQR at the control period about the flat reference trajectory."""
 
     name = "lqr"
     gains_type = LqrGains
-    batched = ("K", "_g2", "_omega1", "_omega3", "_omega4")
+    batched = ("params",)
     search_space = (  # two decades around Bryson's weights (module docstring)
         SearchDim("state_weights[1]", 25.0, 2.5e5, log=True),
         SearchDim("state_weights[3]", 5.0, 5e4, log=True),
@@ -71,19 +104,18 @@ class LqrController(Controller):
         self.K = np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)[0]  # (4,)
         """State-feedback gain (4,) [N·m per unit of each state]."""
         pl = task.plant
-        self._g2, self._omega1, self._omega3, self._omega4 = (pl.link_gain, pl.omega1,
-                                                              pl.omega3, pl.omega4)
+        self.params = np.concatenate((self.K, [pl.link_gain, pl.omega1, pl.omega3, pl.omega4]))
+        """The kernel's parameters (``P_*`` layout); (B, k) when stacked."""
 
     def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray | float]:
         """(x_ref (..., 4), u_ff [N·m] (...,)) of the reference at t (module docstring)."""
         y = self._lookup(t) if hasattr(self, "_table") else np.stack(
             [self.task.reference.value(t, k) for k in range(5)])
-        g2 = self._g2  # scalar, or (B, 1) when stacked
-        x_ref = np.concatenate((y[..., 0:2], -y[..., 2:4] / g2), axis=-1)
-        f4 = (self._omega1 * (x_ref[..., 1:2] - x_ref[..., 3:4])
-              - self._omega4 * x_ref[..., 2:3])
-        u_ff = ((f4 + y[..., 4:5] / g2) / self._omega3)[..., 0]
-        return x_ref, (u_ff if self.tasks is not None else float(u_ff))
+        # the kernel's own x_ref, and its torque there: u_ff (the feedback is then 0)
+        _, signals = kernel_rows(update_rows, self, t, np.zeros(4), SIGNALS, ref=y)
+        x_ref = signals["x_ref"]
+        u_ff, _ = kernel_rows(update_rows, self, t, x_ref, SIGNALS, ref=y)
+        return x_ref, (u_ff if self.tasks is not None else float(u_ff[0]))
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Tabulate y_d and its first four derivatives on the control grid."""
@@ -91,9 +123,6 @@ class LqrController(Controller):
         self.signals = {}
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
-        """U = u_ff − K (x − x_ref)."""
-        x_ref, u_ff = self.reference_state(t)
-        error = np.asarray(x, dtype=float) - x_ref
-        self.signals = {"S": error[..., :1], "x_ref": x_ref}
-        u = u_ff - np.einsum("...i,...i->...", self.K, error)
-        return u if self.tasks is not None else float(u)
+        """U = u_ff − K (x − x_ref) (:func:`evaluate_kernel`)."""
+        u, self.signals = kernel_rows(update_rows, self, t, x, SIGNALS)
+        return u if self.tasks is not None else float(u[0])

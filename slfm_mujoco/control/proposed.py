@@ -58,7 +58,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_choice, check_finite, check_positive
-from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
+from slfm_mujoco.control.base import Controller, SearchDim, kernel_rows, positive_vector
 from slfm_mujoco.control.rbf import rbf_into
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.caputo import MixedStepper
@@ -160,9 +160,8 @@ _LAM = slice(10, 14)    # Λ_1..Λ_4
 P_B, P_C, P_BETA, P_GAMMA, P_TAU, P_GAMMA_W, P_SIGMA = 0, 4, 8, 11, 15, 19, 23
 P_XI, P_ETA, P_VARPI, P_OMEGA1, P_OMEGA4, P_DRIFT = 27, 28, 29, 30, 31, 32
 P_KC_MEAN, P_KC_AMP, P_KC_FREQ, P_LAMBDA0, P_W0, P_CENTERS = 33, 37, 41, 42, 46, 50
-N_SIGNALS = 32
-"""S, v, r, kb, Λ, ‖Ŵ‖, x_d, z: 4 each, in this order."""
-SIGNALS = ("S", "v", "r", "kb", "Lambda", "W_norm", "x_d", "z")
+SIGNALS = tuple((name, 4 * i, 4 * i + 4) for i, name in
+                enumerate(("S", "v", "r", "kb", "Lambda", "W_norm", "x_d", "z")))
 
 
 @njit
@@ -171,7 +170,7 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
 
     x (4,), y (n_states,) the packed state, p the parameter vector (``P_*`` layout), ref
     (y_d, D^q y_d) at t, du = u_a − u_asked [N·m]; writes deriv (n_states,) and sig
-    (:data:`N_SIGNALS`,). The module docstring gives the equations.
+    (32,): S, v, r, kb, Λ, ‖Ŵ‖, x_d, z. The module docstring gives the equations.
     """
     nn = (y.size - 14) // 4
     centers = p[P_CENTERS : P_CENTERS + 8 * nn].reshape((nn, 8))
@@ -343,18 +342,8 @@ class ProposedController(Controller):
         state (n_states,), or (B, 4) and (B, n_states) when stacked; u () or (B,), D^q
         state like state, each signal (4,) or (B, 4).
         """
-        single = np.ndim(state) == 1
-        y = np.ascontiguousarray(np.atleast_2d(state), dtype=float)
-        xs = np.ascontiguousarray(np.broadcast_to(x, (y.shape[0], 4)), dtype=float)
-        params = np.atleast_2d(self.params)
-        ref = np.ascontiguousarray(np.broadcast_to(self._lookup(t), (y.shape[0], 2)))
-        dus = np.ascontiguousarray(np.broadcast_to(du, (y.shape[0],)), dtype=float)
-        deriv, sig, u = np.empty(y.shape), np.empty((y.shape[0], N_SIGNALS)), np.empty(y.shape[0])
-        update_rows(float(t), xs, y, params, ref, dus, deriv, sig, u)
-        signals = {name: sig[:, 4 * i : 4 * i + 4] for i, name in enumerate(SIGNALS)}
-        if single:
-            return u[0], deriv[0], {k: v[0] for k, v in signals.items()}
-        return u, deriv, signals
+        u, deriv, signals = kernel_rows(update_rows, self, t, x, SIGNALS, state, du)
+        return (u[0], deriv[0], signals) if np.ndim(state) == 1 else (u, deriv, signals)
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Start at Λ(0), Ŵ(0) of the gains, r(0) = 0, filters per ``filter_init``.

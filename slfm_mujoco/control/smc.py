@@ -19,7 +19,8 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import Controller, SearchDim
+from slfm_mujoco.control.base import Controller, SearchDim, kernel_rows
+from slfm_mujoco.jit import njit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,6 +39,36 @@ class SmcGains:
             object.__setattr__(self, name, check_positive(f"smc.{name}", getattr(self, name)))
 
 
+P_G2, P_OMEGA1, P_OMEGA3, P_OMEGA4, P_POLE, P_K, P_BOUNDARY = range(7)
+"""Layout of the kernel's per-sample parameter vector."""
+SIGNALS = (("S", 0, 1), ("s", 1, 2))
+
+
+@njit
+def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
+    """The torque u of one sample from the sliding variable s (module docstring).
+
+    x (4,), p (``P_*`` layout), ref (y_d, ..., y_d⁗) at t; y, deriv and du unused (no
+    internal state); writes sig = (e, s).
+    """
+    g2, lam = p[P_G2], p[P_POLE]
+    e0, e1 = x[0] - ref[0], x[1] - ref[1]
+    e2, e3 = -g2 * x[2] - ref[2], -g2 * x[3] - ref[3]
+    s = lam**3.0 * e0 + 3 * lam**2.0 * e1 + 3 * lam * e2 + e3
+    f4 = p[P_OMEGA1] * (x[1] - x[3]) - p[P_OMEGA4] * x[2]
+    sat = min(max(s / p[P_BOUNDARY], -1.0), 1.0)
+    sig[0], sig[1] = e0, s
+    return (ref[4] + g2 * f4 - (lam**3.0 * e1 + 3 * lam**2.0 * e2 + 3 * lam * e3)
+            - p[P_K] * sat) / (g2 * p[P_OMEGA3])
+
+
+@njit
+def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
+    """:func:`evaluate_kernel` for B samples (leading axis B on every array)."""
+    for b in range(x.shape[0]):
+        u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
+
+
 class SmcController(Controller):
     """Tracking SMC with a boundary layer; memoryless. Shapes as for the proposed design."""
 
@@ -48,14 +79,14 @@ class SmcController(Controller):
         SearchDim("k", 1e3, 1e5, log=True),
         SearchDim("boundary", 10.0, 2000.0, log=True),
     )
-    batched = ("_g2", "_omega1", "_omega3", "_omega4", "_pole", "_k", "_boundary")
+    batched = ("params",)
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)
         p, g = task.plant, self.gains
-        self._g2, self._omega1, self._omega3, self._omega4 = (p.link_gain, p.omega1, p.omega3,
-                                                              p.omega4)
-        self._pole, self._k, self._boundary = g.pole, g.k, g.boundary
+        self.params = np.array([p.link_gain, p.omega1, p.omega3, p.omega4, g.pole, g.k,
+                                g.boundary])
+        """The kernel's parameters (``P_*`` layout); (B, k) when stacked."""
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Tabulate y_d and its first four derivatives on the control grid."""
@@ -63,16 +94,6 @@ class SmcController(Controller):
         self.signals = {}
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
-        """U from the sliding variable s(t)."""
-        yd = self._lookup(t)  # (..., 5)
-        x = np.asarray(x, dtype=float)
-        g2, lam = self._g2, self._pole  # scalars, or (B, 1) when stacked
-        e = np.concatenate((x[..., 0:2] - yd[..., 0:2], -g2 * x[..., 2:4] - yd[..., 2:4]),
-                           axis=-1)
-        e0, e1, e2, e3 = (e[..., i : i + 1] for i in range(4))
-        s = lam**3 * e0 + 3 * lam**2 * e1 + 3 * lam * e2 + e3
-        f4 = self._omega1 * (x[..., 1:2] - x[..., 3:4]) - self._omega4 * x[..., 2:3]
-        u = (yd[..., 4:5] + g2 * f4 - (lam**3 * e1 + 3 * lam**2 * e2 + 3 * lam * e3)
-             - self._k * np.clip(s / self._boundary, -1.0, 1.0)) / (g2 * self._omega3)
-        self.signals = {"S": e0, "s": s}
-        return u[..., 0] if self.tasks is not None else float(u[0])
+        """U from the sliding variable s(t) (:func:`evaluate_kernel`)."""
+        u, self.signals = kernel_rows(update_rows, self, t, x, SIGNALS)
+        return u if self.tasks is not None else float(u[0])
