@@ -1,7 +1,8 @@
 """What the controller measures: quantized, noisy, sampled joint readings and filtered rates.
 
-Pure numpy; every state is an array whose leading axes are a batch (a single run has
-none), so B runs can share one object. The rig (``slfm_mujoco/DESIGN.md`` §7):
+The arithmetic is in compiled kernels (:func:`read_positions`, :func:`highpass_step`,
+:func:`observer_step`), which the compiled loop (:mod:`slfm_mujoco.sim.engine`) calls too;
+the classes hold their states and draw the noise. The rig (``slfm_mujoco/DESIGN.md`` §7):
 
 - θ: hub encoder, n_enc counts per revolution → θ_m = Δθ · round(θ/Δθ), Δθ = 2π/n_enc;
 - α: strain gauge read by an ADC → α_m = Δα · round((α + σ_α ε)/Δα), ε ~ N(0, 1) from a
@@ -23,6 +24,7 @@ from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import zoh_matrices
 from slfm_mujoco.plant.rig import RigParams
@@ -31,10 +33,59 @@ READOUT = np.array([[1.0, 0.0, -1.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 """(θ, α) = READOUT @ x in paper coordinates x = (θ + α, θ̇ + α̇, α, α̇)."""
 
 
+@njit
+def quantize_value(value: float, step: float) -> float:
+    """``step``·round(value/step), half to even (``value`` itself for step 0)."""
+    return value if step == 0.0 else step * np.rint(value / step)
+
+
 def quantize(value: np.ndarray, step: float) -> np.ndarray:
-    """``step``·round(value/step) (``value`` itself for step 0) [same unit as value]."""
+    """:func:`quantize_value` of every element [same unit as value]."""
     value = np.asarray(value, dtype=float)
-    return value if step == 0.0 else step * np.round(value / step)
+    return value if step == 0.0 else np.vectorize(quantize_value)(value, step)
+
+
+@njit
+def read_positions(eta, encoder_step: float, gauge_resolution: float, gauge_noise: float,
+                   eps: float, out) -> None:
+    """(θ_m, α_m) of the true η (4,) into out (2,): encoder, and gauge with noise σ_α ε."""
+    alpha = eta[1]
+    if gauge_noise > 0.0:
+        alpha = alpha + gauge_noise * eps
+    out[0] = quantize_value(eta[0], encoder_step)
+    out[1] = quantize_value(alpha, gauge_resolution)
+
+
+@njit
+def highpass_step(b, a, state, y, out) -> None:
+    """One sample of the filter of :func:`tustin_highpass` per channel (DF II transposed).
+
+    b, a (3,); state (channels, 2), updated; y, out (channels,).
+    """
+    for ch in range(y.size):
+        o = b[0] * y[ch] + state[ch, 0]
+        state[ch, 0] = b[1] * y[ch] - a[1] * o + state[ch, 1]
+        state[ch, 1] = b[2] * y[ch] - a[2] * o
+        out[ch] = o
+
+
+@njit
+def observer_step(phi, gamma, gain, x, positions, torque: float, out) -> None:
+    """One sample of :class:`Observer`: predict with ``torque``, correct with the readings.
+
+    phi (4, 4), gamma (4,), gain (4, 2); x (4,) the estimate in paper coordinates, updated;
+    positions (θ_m, α_m); out (4,) the estimate as η̂ = (θ, α, θ̇, α̇).
+    """
+    prior = np.empty(4)
+    for i in range(4):
+        acc = 0.0
+        for j in range(4):
+            acc += phi[i, j] * x[j]
+        prior[i] = acc + gamma[i] * torque
+    e0, e1 = positions[0] - (prior[0] - prior[2]), positions[1] - prior[2]
+    for i in range(4):
+        x[i] = prior[i] + (gain[i, 0] * e0 + gain[i, 1] * e1)
+    out[0], out[1], out[2], out[3] = x[0] - x[2], x[2], x[1] - x[3], x[3]
 
 
 def tustin_highpass(omega: float, zeta: float, period: float) -> tuple[np.ndarray, np.ndarray]:
@@ -68,10 +119,12 @@ class VelocityFilter:
 
     def step(self, y: np.ndarray) -> np.ndarray:
         """Filter one sample y (..., channels); return the rate estimate [unit of y per s]."""
-        b, a, s = self.b, self.a, self.s
-        out = b[0] * y + s[..., 0]
-        self.s = np.stack([b[1] * y - a[1] * out + s[..., 1], b[2] * y - a[2] * out], axis=-1)
-        return out
+        y = np.asarray(y, dtype=float)
+        state = np.ascontiguousarray(self.s.reshape(-1, 2))
+        flat, out = np.ascontiguousarray(y.ravel()), np.empty(y.size)
+        highpass_step(self.b, self.a, state, flat, out)
+        self.s = state.reshape(y.shape + (2,))
+        return out.reshape(y.shape)
 
 
 class Observer:
@@ -121,12 +174,13 @@ class Observer:
     def step(self, positions: np.ndarray, torque: float) -> np.ndarray:
         """The estimate η̂ = (θ, α, θ̇, α̇) [rad, rad/s] after the readings (θ_m, α_m).
 
-        Predicts with ``torque`` [N·m], held since the last sample, then corrects.
+        Predicts with ``torque`` [N·m], held since the last sample, then corrects
+        (:func:`observer_step`).
         """
-        prior = self.phi @ self.x + self.gamma * torque
-        self.x = prior + self.gain @ (positions - READOUT @ prior)
-        x = self.x
-        return np.array([x[0] - x[2], x[2], x[1] - x[3], x[3]])
+        out = np.empty(4)
+        observer_step(self.phi, self.gamma, self.gain, self.x,
+                      np.asarray(positions, dtype=float), float(torque), out)
+        return out
 
 
 class Sensors:
@@ -153,11 +207,14 @@ class Sensors:
     def _positions(self, eta: np.ndarray) -> np.ndarray:
         """(θ_m, α_m) (..., 2) of the true η: encoder and gauge readings."""
         rig = self.rig
-        alpha = eta[..., 1]
-        if rig.gauge_noise > 0.0:
-            alpha = alpha + rig.gauge_noise * self.rng.standard_normal(np.shape(alpha))
-        return np.stack([quantize(eta[..., 0], rig.encoder_step),
-                         quantize(alpha, rig.gauge_resolution)], axis=-1)
+        eps = (self.rng.standard_normal(np.shape(eta)[:-1]) if rig.gauge_noise > 0.0
+               else np.zeros(np.shape(eta)[:-1]))
+        rows = np.ascontiguousarray(np.reshape(eta, (-1, 4)), dtype=float)
+        out = np.empty((rows.shape[0], 2))
+        for i, e in enumerate(np.ravel(eps)):
+            read_positions(rows[i], rig.encoder_step, rig.gauge_resolution, rig.gauge_noise,
+                           float(e), out[i])
+        return out.reshape(np.shape(eta)[:-1] + (2,))
 
     def reset(self, eta: np.ndarray) -> np.ndarray:
         """Restart the noise and the filter at the true η; return the first measurement.
