@@ -35,6 +35,7 @@ from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import Delay, Sensors
+from slfm_mujoco.sim import engine
 from slfm_mujoco.sim.metrics import compute_metrics
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import Scenario
@@ -182,14 +183,24 @@ def _problems(x: np.ndarray, u: np.ndarray, packed: np.ndarray, signals: dict, c
 
 def _why(b: int, x: np.ndarray, u: np.ndarray, signals: dict, ctrl, diverged: bool) -> str:
     """The message of sample b's stop (only computed for a sample that stops)."""
+    barrier = ctrl.barrier()
+    return stop_message(x[b], u[b], {k: v[b] for k, v in signals.items()},
+                        None if barrier is None else (barrier[0][b], barrier[1][b]), diverged)
+
+
+def stop_message(x: np.ndarray, u: float, signals: dict, barrier, diverged: bool) -> str:
+    """Why one sample stopped: what was not finite or too large, or which barrier it met.
+
+    x (4,), u, the signals of the update (each (k,)), barrier (k_b, v) or None.
+    """
     if diverged:
-        for name, value in (("x", x[b]), ("u", u[b]), *((k, v[b]) for k, v in signals.items())):
+        for name, value in (("x", x), ("u", u), *signals.items()):
             if not np.all(np.isfinite(value)):
                 return f"non-finite {name if name in ('x', 'u') else 'controller signal ' + name}"
-        if np.max(np.abs(x[b])) > DIVERGENCE_LIMIT:
-            return f"|x{int(np.argmax(np.abs(x[b]))) + 1}| exceeded {DIVERGENCE_LIMIT:g}"
+        if np.max(np.abs(x)) > DIVERGENCE_LIMIT:
+            return f"|x{int(np.argmax(np.abs(x))) + 1}| exceeded {DIVERGENCE_LIMIT:g}"
         return f"|u| exceeded {DIVERGENCE_LIMIT:g}"
-    kb, v = (a[b] for a in ctrl.barrier())
+    kb, v = barrier
     i = int(np.flatnonzero((kb <= 0) | (np.abs(v) >= kb))[0])
     return f"|v{i + 1}| = {abs(v[i]):.4g} reached k_b{i + 1} = {kb[i]:.4g}"
 
@@ -384,6 +395,51 @@ def _diverge_all(active: np.ndarray, status: list, message: list, steps: np.ndar
     active[:] = False
 
 
+def run_compiled_samples(plants: Sequence, ctrls: Sequence[Controller], x0: np.ndarray, n: int,
+                         control_period: float, disturbance: np.ndarray | None, rig: RigParams,
+                         record: bool = True, progress: str | None = None) -> BatchRecord:
+    """:func:`run_loop`'s record for B samples, each run whole by the compiled engine.
+
+    Every (plant, controller) pair must be :func:`~slfm_mujoco.sim.engine.supported`;
+    sample b's record is what ``run_loop`` gives it alone (samples are independent).
+    """
+    start = time.perf_counter()
+    runs = []
+    with tqdm(total=len(plants), desc=progress, disable=progress is None or len(plants) < 2,
+              delay=1.0, unit="sample", leave=False) as bar:
+        for p, c, x in zip(plants, ctrls, x0, strict=True):
+            runs.append(engine.run_compiled(p, c, x, n, control_period, disturbance, rig,
+                                            record))
+            bar.update(1)
+    status, message = [], []
+    for r in runs:
+        k, code = r["steps"], r["code"]
+        status.append(r["status"])
+        if code == engine.OK:
+            message.append(f"completed {n} control steps")
+        elif code in (engine.DIVERGED, engine.BREACHED):
+            col = k if code == engine.DIVERGED else k - 1
+            sig = {name: v[:, col] for name, v in r["internals"].items()}
+            barrier = (sig["kb"], sig["v"]) if "kb" in sig else None
+            why = stop_message(r["x"][:, col], r["u"][col], sig, barrier,
+                               code == engine.DIVERGED)
+            message.append(f"{why} at t = {control_period * col:.4f} s")
+        elif code == engine.CONTROLLER_NONFINITE:
+            message.append(f"non-finite derivative f_n at t = {control_period * k:g} "
+                           "(controller)")
+        else:
+            t = (r["plant_steps"] + r["which"]) * plants[0].timestep
+            message.append(f"fun returned a non-finite value at t = {t:g} (plant)")
+    stack = np.stack
+    return BatchRecord(
+        t=control_period * np.arange(n), x=stack([r["x"] for r in runs]),
+        u=stack([r["u"] for r in runs]), qpos=stack([r["qpos"] for r in runs]),
+        internals={k: stack([r["internals"][k] for r in runs]) for k in runs[0]["internals"]},
+        x_end=stack([r["x_end"] for r in runs]), status=status, message=message,
+        steps=np.array([r["steps"] for r in runs]), wall=time.perf_counter() - start,
+        rig={k: stack([r["rig"][k] for r in runs]) for k in runs[0]["rig"]})
+
+
 def run_one(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             disturbance: np.ndarray | None = None, progress: str | None = None,
             rig: RigParams | None = None) -> LoopRecord:
@@ -459,15 +515,22 @@ def simulate_batch(
     ctrls = [make_controller(controller, s, plant, **controller_options) for s in scenarios]
     controller = ctrls[0].name
     plants = [make_plant(plant, s, segments) for s in scenarios]
-    # rollout's state carries no actuator sensor: a limited actuator runs sample by sample
-    batched = plant == "mujoco" and len(plants) > 1 and first.rig.actuator == "ideal"
-    body = MujocoBatch(plants, nthread) if batched else PlantStack(plants)
     n = sim.n_control
-    rec = run_loop(body, type(ctrls[0]).stack(ctrls),
-                   np.array([s.x0 for s in scenarios], dtype=float), n, sim.control_period,
-                   scenario_disturbance(first, n),
-                   f"simulate {controller} on {plant}" if progress else None, record,
-                   first.rig)
+    x0 = np.array([s.x0 for s in scenarios], dtype=float)
+    disturbance = scenario_disturbance(first, n)
+    compiled = all(engine.supported(p, c) for p, c in zip(plants, ctrls, strict=True))
+    # rollout's state carries no actuator sensor: a limited actuator runs sample by sample
+    batched = (not compiled and plant == "mujoco" and len(plants) > 1
+               and first.rig.actuator == "ideal")
+    body = MujocoBatch(plants, nthread) if batched else PlantStack(plants)
+    if compiled:
+        rec = run_compiled_samples(plants, ctrls, x0, n, sim.control_period, disturbance,
+                                   first.rig, record,
+                                   f"simulate {controller} on {plant}" if progress else None)
+    else:
+        rec = run_loop(body, type(ctrls[0]).stack(ctrls), x0, n, sim.control_period,
+                       disturbance, f"simulate {controller} on {plant}" if progress else None,
+                       record, first.rig)
     out = []
     for b, (scenario, ctrl) in enumerate(zip(scenarios, ctrls, strict=True)):
         r = rec.sample(b)
