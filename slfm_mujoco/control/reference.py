@@ -11,6 +11,10 @@ from slfm_mujoco.checks import check_finite, check_positive
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.exact import caputo_sine_series
 
+CAPUTO_CACHE = 8
+"""Grids of D^q y_d kept by :meth:`Reference.caputo` (oldest dropped first)."""
+_CAPUTO: dict[tuple, np.ndarray] = {}
+
 
 @dataclasses.dataclass(frozen=True)
 class Reference:
@@ -35,10 +39,22 @@ class Reference:
         return float(sum(abs(a) for a in self.amplitudes))
 
     def caputo(self, t: float | np.ndarray, q: float) -> np.ndarray:
-        """D^q y_d(t), the Caputo derivative of order q from t = 0 (exact, Mittag-Leffler)."""
+        """D^q y_d(t), the Caputo derivative of order q from t = 0 (exact, Mittag-Leffler).
+
+        The values on a time grid are kept (the last few grids, :data:`CAPUTO_CACHE`):
+        every run of a study tabulates the same grid, and its Mittag-Leffler functions
+        cost more than a whole compiled run.
+        """
         if q == 1.0:
             return self.value(t, 1)
-        return caputo_sine_series(t, q, self.amplitudes, self.frequencies)
+        t = np.asarray(t, dtype=float)
+        key = (self, float(q), t.shape, t.tobytes())
+        if key not in _CAPUTO:
+            if len(_CAPUTO) >= CAPUTO_CACHE:
+                _CAPUTO.pop(next(iter(_CAPUTO)))
+            _CAPUTO[key] = caputo_sine_series(t, q, self.amplitudes, self.frequencies)
+            _CAPUTO[key].setflags(write=False)
+        return _CAPUTO[key]
 
     def value(self, t: float | np.ndarray, order: int = 0) -> np.ndarray:
         """The ``order``-th integer derivative of y_d at t [rad/s^order]."""

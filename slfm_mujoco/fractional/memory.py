@@ -92,7 +92,11 @@ def push(dims, weights, fold, state, f_left, f_right, explicit: bool, out) -> No
         state[o_r + r - 1, j] = f_right[j]
     for j in range(n):
         out[j] = 0.0
-    _row_dot(weights[(cap if explicit else 0) + r - 1], 0, state, 0, 1 + nm + 2 * cap, out)
+    # the row's weights vanish outside y0, the modes, the window's first r left values and
+    # its right values 1..r−1: those columns are skipped (adding 0·x changes no sum)
+    row = weights[(cap if explicit else 0) + r - 1]
+    _row_dot(row, 0, state, 0, 1 + nm + r, out)
+    _row_dot(row, o_r + 1, state, o_r + 1, r - 1, out)
     if r == cap:
         for k in range(nm):
             decay = fold[k, 2 * nb]

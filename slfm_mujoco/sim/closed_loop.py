@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from tqdm import tqdm
@@ -41,8 +42,7 @@ from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import Scenario
 from slfm_mujoco.sim.trace import Trace
 
-DIVERGENCE_LIMIT = 1e6
-"""|x_i| [rad, rad/s] or |u| [N·m] above this counts as diverged (long before overflow)."""
+DIVERGENCE_LIMIT = engine.DIVERGENCE_LIMIT
 
 PROGRESS_EVERY = 1000
 """Control updates between two progress-bar updates."""
@@ -397,20 +397,33 @@ def _diverge_all(active: np.ndarray, status: list, message: list, steps: np.ndar
 
 def run_compiled_samples(plants: Sequence, ctrls: Sequence[Controller], x0: np.ndarray, n: int,
                          control_period: float, disturbance: np.ndarray | None, rig: RigParams,
-                         record: bool = True, progress: str | None = None) -> BatchRecord:
+                         record: bool = True, progress: str | None = None,
+                         nthread: int = 1) -> BatchRecord:
     """:func:`run_loop`'s record for B samples, each run whole by the compiled engine.
 
     Every (plant, controller) pair must be :func:`~slfm_mujoco.sim.engine.supported`;
-    sample b's record is what ``run_loop`` gives it alone (samples are independent).
+    sample b's record is what ``run_loop`` gives it alone (samples are independent), on
+    ``nthread`` threads (each sample's plant and controller are its own).
     """
     start = time.perf_counter()
-    runs = []
+
+    def one(b: int) -> dict:
+        return engine.run_compiled(plants[b], ctrls[b], x0[b], n, control_period, disturbance,
+                                   rig, record)
+
     with tqdm(total=len(plants), desc=progress, disable=progress is None or len(plants) < 2,
               delay=1.0, unit="sample", leave=False) as bar:
-        for p, c, x in zip(plants, ctrls, x0, strict=True):
-            runs.append(engine.run_compiled(p, c, x, n, control_period, disturbance, rig,
-                                            record))
-            bar.update(1)
+        if nthread > 1 and len(plants) > 1:  # the compiled runs release the GIL
+            with ThreadPoolExecutor(nthread) as pool:
+                runs = []
+                for r in pool.map(one, range(len(plants))):
+                    runs.append(r)
+                    bar.update(1)
+        else:
+            runs = []
+            for b in range(len(plants)):
+                runs.append(one(b))
+                bar.update(1)
     status, message = [], []
     for r in runs:
         k, code = r["steps"], r["code"]
@@ -501,7 +514,8 @@ def simulate_batch(
         progress: Show a progress bar of the updates.
         record: Keep qpos and the controller signals in the traces (off for studies that
             need the metrics only).
-        nthread: Threads stepping a MuJoCo batch of more than one sample.
+        nthread: Threads running the samples of a batch (compiled samples, or the
+            rollout pool of a MuJoCo batch of a plug-in controller).
         **controller_options: Single gains, as for :func:`make_controller`.
     """
     first = scenarios[0]
@@ -526,7 +540,8 @@ def simulate_batch(
     if compiled:
         rec = run_compiled_samples(plants, ctrls, x0, n, sim.control_period, disturbance,
                                    first.rig, record,
-                                   f"simulate {controller} on {plant}" if progress else None)
+                                   f"simulate {controller} on {plant}" if progress else None,
+                                   nthread)
     else:
         rec = run_loop(body, type(ctrls[0]).stack(ctrls), x0, n, sim.control_period,
                        disturbance, f"simulate {controller} on {plant}" if progress else None,

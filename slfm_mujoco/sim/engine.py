@@ -18,10 +18,12 @@ and :data:`PLANT_NONFINITE` (the fractional plant's right-hand side is not finit
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 
 import mujoco
+import numba
 import numpy as np
 from llvmlite import binding as llvm
 from numba import types
@@ -32,6 +34,7 @@ from slfm_mujoco.control import dsc, lqr, proposed, smc
 from slfm_mujoco.fractional import memory
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant import sensors
+from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.reduced_plants import FractionalPlant, IntegerPlant
 
@@ -44,19 +47,31 @@ INTEGER, FRACTIONAL, MUJOCO = range(3)
 EXACT, HPF, OBSERVER = range(3)
 IDEAL, TORQUE, DC_MOTOR = range(3)
 DIVERGENCE_LIMIT = 1e6
+"""|x_i| [rad, rad/s] or |u| [N·m] above this counts as diverged (long before overflow)."""
 
-llvm.load_library_permanently(os.path.join(os.path.dirname(mujoco.__file__),
-                                           f"libmujoco.so.{mujoco.__version__}"))
-_mj_step = types.ExternalFunction("mj_step", types.void(types.voidptr, types.voidptr))
-_mj_forward = types.ExternalFunction("mj_forward", types.void(types.voidptr, types.voidptr))
+_LIBRARY = os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")
 
+if numba.config.DISABLE_JIT:  # plain Python: MuJoCo's C functions through ctypes
+    _lib = ctypes.CDLL(_LIBRARY)
+    _mj_step, _mj_forward = _lib.mj_step, _lib.mj_forward
+    for _fn in (_mj_step, _mj_forward):
+        _fn.argtypes, _fn.restype = (ctypes.c_void_p, ctypes.c_void_p), None
 
-@intrinsic
-def _address(typingctx, addr):
-    """The pointer of an integer address (an ``MjModel``'s or ``MjData``'s ``_address``)."""
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], cgutils.voidptr_t)
-    return types.voidptr(addr), codegen
+    def _address(addr):
+        """The pointer of an integer address."""
+        return ctypes.c_void_p(int(addr))
+else:  # compiled: the same functions, linked by name from MuJoCo's library
+    llvm.load_library_permanently(_LIBRARY)
+    _mj_step = types.ExternalFunction("mj_step", types.void(types.voidptr, types.voidptr))
+    _mj_forward = types.ExternalFunction("mj_forward",
+                                         types.void(types.voidptr, types.voidptr))
+
+    @intrinsic
+    def _address(typingctx, addr):
+        """The pointer of an integer address (an ``MjModel``'s or ``MjData``'s ``_address``)."""
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], cgutils.voidptr_t)
+        return types.voidptr(addr), codegen
 
 
 @njit
@@ -409,7 +424,6 @@ def run_compiled(body, ctrl, x0: np.ndarray, n: int, control_period: float,
         x_m0 = body.x
     else:
         s0 = sensors.Sensors(rig, ts, ctrl.task.plant if rig.velocity == "observer" else None)
-        from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
         x_m0 = joint_to_paper(s0.reset(paper_to_joint(body.x)))
     ctrl.reset(0.0, x_m0)
     stepper = getattr(ctrl, "stepper", None)
