@@ -1,34 +1,51 @@
-"""Benchmark of the engine: every figure a ratio of two runs made side by side here.
+"""Benchmark of the compiled engine: every figure a ratio of two runs made side by side here.
 
-1. One run of the scenario (default the 20 s table1-tuned on MuJoCo) against real time and
-   against a bare MuJoCo loop (``mj_step`` per control period, constant torque, no
-   controller) at the same physics step.
-2. A batch of N samples (K_s, J_l, B_eq ±10 %, run in batches of ``--block``) against
-   ``mujoco.rollout`` stepping the same N models the same number of steps with no
-   controller (one call per ``--chunk`` steps, the same threads): the cost of the feedback.
-3. The same study on 1 and on 2 local worker processes.
-4. Local workers against a 2-worker ``dask.distributed.LocalCluster`` on this machine.
+1. The single run (default the 20 s table1-tuned on MuJoCo) against a bare Python loop of
+   ``mj_step`` at the same physics step (``set_torque`` and ``step`` per control period, no
+   controller), measured before and after it.
+2. The rig run (table1-rig: encoder, noisy gauge, observer, delay, 5 N·m limit) likewise.
+3. The table1-tuned run on the fractional plant against real time: the first run (its
+   reference table D^q y_d, 2 × 40,000 Mittag-Leffler values, included) and a second one
+   (the table kept).
+4. A batch of N samples (K_s, J_l, B_eq ±10 %) on ``--threads`` threads against
+   ``mujoco.batch.Batch.step`` of the same N models, the same steps, in one call, with no
+   controller, on the same threads; samples per second.
+5. Compile time: a fresh process with an empty numba cache, then one with the cache.
+6. The plug-in path: a controller written in plain Python (a PD law, ``update`` per
+   sample) and a built-in controller behind it (``Sequential``), through the Python loop,
+   against the same bare loop.
 
-    python scripts/bench_closed_loop.py [--scenario table1-tuned] [--t-end 20]
-        [--samples 1000] [--block 32] [--study-samples 64] [--study-t-end 2]
+    python scripts/bench_closed_loop.py [--t-end 20] [--samples 1000] [--batch-t-end 20]
+        [--threads 2] [--skip 4,5]
 """
 
 import argparse
+import dataclasses
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
-import mujoco
 import numpy as np
-from mujoco import rollout
+from mujoco import batch as mj_batch
 
-from slfm_mujoco.sim.closed_loop import simulate, simulate_batch
-from slfm_mujoco.sim.montecarlo import Study, Vary, rows_to_csv, run_study
+from slfm_mujoco.control import Controller
+from slfm_mujoco.control.base import Sequential
+from slfm_mujoco.plant.batch import PlantStack
+from slfm_mujoco.sim.closed_loop import (
+    make_controller,
+    run_loop,
+    scenario_disturbance,
+    simulate,
+    simulate_batch,
+)
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
 
-VARY = ("plant.k_s=normal(1,0.1)", "plant.j_l=normal(1,0.1)", "plant.b_eq=normal(1,0.1)")
-
 
 def bare_loop(scenario) -> float:
+    """Wall time of the Python mj_step loop of the scenario's run, no controller [s]."""
     sim = scenario.simulation
     plant = make_plant("mujoco", scenario)
     plant.reset(scenario.x0)
@@ -39,111 +56,156 @@ def bare_loop(scenario) -> float:
     return time.perf_counter() - start
 
 
-def sample_scenarios(name: str, t_end: float, n: int, seed: int = 0) -> list:
+def single(name: str, t_end: float) -> None:
+    """Parts 1 and 2: the run between two bare loops."""
+    scenario = load_scenario(name, {"simulation.t_end": t_end})
+    simulate(load_scenario(name, {"simulation.t_end": 0.01}), "mujoco", "proposed")  # load
+    before = bare_loop(scenario)
+    result = simulate(scenario, "mujoco", "proposed")
+    after = bare_loop(scenario)
+    wall, bare = result.metrics["wall_time_s"], min(before, after)
+    sim = scenario.simulation
+    print(f"{name} on mujoco, {t_end:g} s ({sim.n_control} updates x {sim.substeps} steps of "
+          f"{sim.dt:g} s): {wall:.3f} s, {wall / bare:.2f}x the bare mj_step loop "
+          f"({before:.3f} s before, {after:.3f} s after); {t_end / wall:.1f}x real time; "
+          f"{result.metrics['status']}")
+
+
+def fractional(t_end: float) -> None:
+    """Part 3."""
+    scenario = load_scenario("table1-tuned", {"simulation.t_end": t_end})
+    first = simulate(scenario, "fractional", "proposed").metrics["wall_time_s"]
+    second = simulate(scenario, "fractional", "proposed").metrics["wall_time_s"]
+    print(f"table1-tuned on the fractional plant, {t_end:g} s: first run {first:.3f} s "
+          f"({t_end / first:.0f}x real time, its D^q y_d table computed), second "
+          f"{second:.3f} s ({t_end / second:.0f}x real time, the table kept)")
+
+
+def samples(t_end: float, n: int, seed: int = 0) -> list:
+    """N scenarios of table1-tuned with K_s, J_l, B_eq drawn ±10 %."""
     rng = np.random.default_rng(seed)
-    base = load_scenario(name, {"simulation.t_end": t_end})
+    base = load_scenario("table1-tuned", {"simulation.t_end": t_end})
     out = []
     for _ in range(n):
         f = rng.normal(1.0, 0.1, 3)
-        out.append(load_scenario(name, {"simulation.t_end": t_end,
-                                        "plant.k_s": base.plant.k_s * f[0],
-                                        "plant.j_l": base.plant.j_l * f[1],
-                                        "plant.b_eq": base.plant.b_eq * f[2]}))
+        out.append(load_scenario("table1-tuned", {
+            "simulation.t_end": t_end, "plant.k_s": base.plant.k_s * f[0],
+            "plant.j_l": base.plant.j_l * f[1], "plant.b_eq": base.plant.b_eq * f[2]}))
     return out
 
 
-def bare_rollout(scenarios, nthread: int, chunk: int) -> float:
-    """The same models, the same steps, zero torque, no feedback."""
+def bare_batch(scenarios, threads: int) -> float:
+    """Wall time of one ``Batch.step`` of every model over the run's steps [s]."""
     plants = [make_plant("mujoco", s) for s in scenarios]
-    models = [p.model for p in plants]
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.empty((len(plants), mujoco.mj_stateSize(models[0], spec)))
-    for b, p in enumerate(plants):
-        p.reset(scenarios[b].x0)
-        mujoco.mj_getState(p.model, p.data, state[b], spec)
-    datas = [mujoco.MjData(models[0]) for _ in range(max(nthread, 1))]
     sim = scenarios[0].simulation
-    total = sim.n_control * sim.substeps
-    pool = rollout.Rollout(nthread=nthread)
-    control = np.zeros((len(plants), chunk, models[0].nu))
-    out = np.empty((len(plants), chunk, state.shape[1]))
+    b = mj_batch.Batch(plants[0].model, len(plants), nthread=threads)
+    b.set_models([p.model for p in plants])
+    qpos, qvel = b.bind("qpos"), b.bind("qvel")
+    for i, (p, s) in enumerate(zip(plants, scenarios, strict=True)):
+        p.reset(s.x0)
+        qpos[i], qvel[i] = p.data.qpos, p.data.qvel
+    b.forward()
     start = time.perf_counter()
-    done = 0
-    while done < total:
-        n = min(chunk, total - done)
-        pool.rollout(models, datas, state, control[:, :n], nstep=n, skip_checks=True,
-                     state=out[:, :n])
-        state = out[:, n - 1].copy()
-        done += n
+    b.step(nstep=sim.n_control * sim.substeps)
     return time.perf_counter() - start
 
 
-def batch_run(scenarios, controller: str, block: int, nthread: int) -> tuple[float, dict]:
+def batch(t_end: float, n: int, threads: int) -> None:
+    """Part 4."""
+    scenarios = samples(t_end, n)
+    floor = bare_batch(scenarios, threads)
     start = time.perf_counter()
-    statuses: dict[str, int] = {}
-    for a in range(0, len(scenarios), block):
-        for r in simulate_batch(scenarios[a : a + block], "mujoco", controller, record=False,
-                                nthread=nthread):
-            statuses[r.metrics["status"]] = statuses.get(r.metrics["status"], 0) + 1
-    return time.perf_counter() - start, statuses
+    results = simulate_batch(scenarios, "mujoco", "proposed", record=False, nthread=threads)
+    wall = time.perf_counter() - start
+    ok = sum(r.metrics["status"] == "ok" for r in results)
+    print(f"batch of {n} x table1-tuned, {t_end:g} s each, {threads} threads: {wall:.2f} s, "
+          f"{wall / floor:.2f}x Batch.step of the same models and steps ({floor:.2f} s); "
+          f"{n / wall:.1f} samples/s (Batch.step {n / floor:.1f}/s); {ok} of {n} ok")
+
+
+RUNS = """
+import time
+from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.sim.scenario import load_scenario
+def runs():
+    t = time.perf_counter()
+    for name, plant in (("table1-tuned", "mujoco"), ("table1-rig", "mujoco"),
+                        ("table1-tuned", "fractional")):
+        for c in ("proposed", "dsc", "smc", "lqr"):
+            simulate(load_scenario(name, {"simulation.t_end": 0.01}), plant, c)
+    return time.perf_counter() - t
+print(runs(), runs())
+"""
+
+
+def compile_times() -> None:
+    """Part 5: 12 short runs (every built-in controller), cold and from the cache."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        passes = [[float(v) for v in subprocess.run(
+            [sys.executable, "-c", RUNS], env=env, check=True, capture_output=True,
+            text=True).stdout.split()] for _ in range(2)]
+    (cold, warm), (cached, again) = passes
+    print(f"12 short runs, first in a fresh process: {cold:.1f} s with an empty numba cache "
+          f"(compiling; {cold - warm:.1f} s more than the same runs again), {cached:.1f} s "
+          f"from the cache ({cached - again:.1f} s more than again: what a cached start adds)")
+
+
+class Pd(Controller):
+    """u = kp (y_d − θ) + kd (ẏ_d − θ̇): a plug-in controller in plain Python."""
+
+    name = "pd"
+
+    @dataclasses.dataclass(frozen=True)
+    class gains_type:  # noqa: N801 - the Controller interface's name
+        kp: float = 5.0
+        kd: float = 1.0
+
+    def reset(self, t0, x0):
+        self.signals = {}
+
+    def update(self, t, x):
+        yd, rate = (float(self.task.reference.value(t, k)) for k in (0, 1))
+        return self.gains.kp * (yd - x[0] + x[2]) + self.gains.kd * (rate - x[1] + x[3])
+
+
+def plug_in(t_end: float) -> None:
+    """Part 6."""
+    scenario = load_scenario("table1-tuned", {"simulation.t_end": t_end})
+    sim = scenario.simulation
+    bare = bare_loop(scenario)
+    for label, ctrl in (("a plain-Python PD plug-in", Pd(scenario.task())),
+                        ("proposed behind the plug-in path",
+                         Sequential([make_controller("proposed", scenario)]))):
+        rec = run_loop(PlantStack([make_plant("mujoco", scenario)]), ctrl,
+                       np.array([scenario.x0]), sim.n_control, sim.control_period,
+                       scenario_disturbance(scenario, sim.n_control), rig=scenario.rig)
+        print(f"{label}, table1-tuned on mujoco, {t_end:g} s: {rec.wall:.2f} s, "
+              f"{rec.wall / bare:.1f}x the bare mj_step loop "
+              f"({1e6 * (rec.wall - bare) / sim.n_control:.0f} µs per update above it)")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="table1-tuned")
-    parser.add_argument("--controller", default="proposed")
     parser.add_argument("--t-end", type=float, default=20.0)
     parser.add_argument("--samples", type=int, default=1000)
-    parser.add_argument("--block", type=int, default=32)
-    parser.add_argument("--threads", type=int, default=2, help="rollout threads (part 2)")
-    parser.add_argument("--chunk", type=int, default=1000, help="bare rollout steps per call")
-    parser.add_argument("--study-samples", type=int, default=64)
-    parser.add_argument("--study-t-end", type=float, default=2.0)
-    parser.add_argument("--skip", default="", help="parts to skip, e.g. 2,4")
+    parser.add_argument("--batch-t-end", type=float, default=20.0)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--skip", default="", help="parts to skip, e.g. 4,5")
     args = parser.parse_args()
     skip = {int(p) for p in args.skip.split(",") if p}
-
-    scenario = load_scenario(args.scenario, {"simulation.t_end": args.t_end})
-    sim = scenario.simulation
-    print(f"{scenario.name}, {args.controller}, {args.t_end:g} s: {sim.n_control} updates x "
-          f"{sim.substeps} physics steps (dt = {sim.dt:g} s, T_c = {sim.control_period:g} s)")
     if 1 not in skip:
-        bare = bare_loop(scenario)
-        result = simulate(scenario, "mujoco", args.controller)
-        wall = result.metrics["wall_time_s"]
-        print(f"1. single run: {args.t_end / wall:.2f}x faster than real time "
-              f"({1e6 * wall / sim.n_control:.1f} us per update, {result.metrics['status']}); "
-              f"{wall / bare:.2f}x the bare MuJoCo loop ({args.t_end / bare:.2f}x real time)")
+        single("table1-tuned", args.t_end)
     if 2 not in skip:
-        scenarios = sample_scenarios(args.scenario, args.t_end, args.samples)
-        floor = bare_rollout(scenarios, args.threads, args.chunk)
-        wall, statuses = batch_run(scenarios, args.controller, args.block, args.threads)
-        print(f"2. batch of {args.samples} (blocks of {args.block}, {args.threads} rollout "
-              f"threads): {wall / floor:.2f}x the bare rollout of the same models; "
-              f"{args.samples / wall:.2f} samples/s (bare rollout {args.samples / floor:.2f}"
-              f"/s); statuses {statuses}")
-    study = Study(args.scenario, samples=args.study_samples, seed=1, controller=args.controller,
-                  overrides=(("simulation.t_end", args.study_t_end),),
-                  vary=tuple(Vary.parse(v) for v in VARY), block=max(1, args.study_samples // 8))
-    walls, csvs = {}, {}
-    if 3 not in skip or 4 not in skip:
-        for workers in (1, 2):
-            r = run_study(study, workers=workers)
-            walls[workers], csvs[workers] = r.wall, rows_to_csv(r.rows)
-        print(f"3. study of {study.size} x {args.study_t_end:g} s: 2 workers take "
-              f"{walls[2] / walls[1]:.2f}x the time of 1 ({study.size / walls[1]:.2f} vs "
-              f"{study.size / walls[2]:.2f} samples/s); identical samples.csv: "
-              f"{csvs[1] == csvs[2]}")
+        single("table1-rig", args.t_end)
+    if 3 not in skip:
+        fractional(args.t_end)
     if 4 not in skip:
-        from distributed import Client, LocalCluster
-
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster, Client(cluster) as client:
-            run_study(Study(args.scenario, samples=2, overrides=study.overrides), dask=client)
-            r = run_study(study, dask=client)
-        print(f"4. the same study on a 2-worker Dask LocalCluster: {r.wall / walls[2]:.2f}x "
-              f"the time of 2 local workers; identical samples.csv: "
-              f"{rows_to_csv(r.rows) == csvs[1]}")
+        batch(args.batch_t_end, args.samples, args.threads)
+    if 5 not in skip:
+        compile_times()
+    if 6 not in skip:
+        plug_in(args.t_end)
 
 
 if __name__ == "__main__":
