@@ -90,3 +90,12 @@ def test_plug_in_path_and_compiled_path_agree(controller):
     compiled = simulate(s, "mujoco", controller).trace
     np.testing.assert_allclose(rec.x[0], compiled.x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(rec.u[0], compiled.u, rtol=0, atol=1e-9 * np.abs(compiled.u).max())
+
+
+@pytest.mark.parametrize("kind", ["mujoco", "integer", "fractional", "beam"])
+def test_every_plant_kind_offers_the_plant_interface(kind):
+    from slfm_mujoco.plant.interface import Plant
+    from slfm_mujoco.sim.plants import make_plant
+
+    s = load_scenario("table1-tuned", {"simulation.t_end": 0.01})
+    assert isinstance(make_plant(kind, s, 5 if kind == "beam" else None), Plant)

@@ -1,6 +1,6 @@
 """The plant registry: each ``--plant`` kind built from a scenario.
 
-Every plant offers the interface of :class:`~slfm_mujoco.plant.mujoco_plant.MujocoPlant`:
+Every plant offers the interface :class:`~slfm_mujoco.plant.interface.Plant`:
 ``timestep``, ``time``, ``reset(x0)``, ``set_torque(u)``, ``set_disturbance(d)``,
 ``step(n)``, ``x``, ``qpos``, ``warnings()``.
 """
