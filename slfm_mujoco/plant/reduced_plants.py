@@ -16,9 +16,43 @@ import numpy as np
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.fractional.caputo import CaputoStepper
+from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.coordinates import paper_to_joint
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import state_matrices, van_loan
+
+
+@njit
+def exact_steps(phi, gamma, b, u: float, d, x, n: int) -> None:
+    """N exact steps x ← Φ x + Γ (B u + d) of the integer model, x (4,) in place."""
+    gu, forcing, nxt = np.empty(4), np.empty(4), np.empty(4)
+    for i in range(4):
+        gu[i] = b[i] * u + d[i]
+    for i in range(4):
+        acc = 0.0
+        for j in range(4):
+            acc += gamma[i, j] * gu[j]
+        forcing[i] = acc
+    for _ in range(n):
+        for i in range(4):
+            acc = 0.0
+            for j in range(4):
+                acc += phi[i, j] * x[j]
+            nxt[i] = acc + forcing[i]
+        x[:] = nxt
+
+
+@njit
+def linear_rhs(a, forcing, y, out) -> bool:
+    """The right-hand side A y + forcing (eq. 9, u and d held) into out; False if not finite."""
+    total = 0.0
+    for i in range(4):
+        acc = 0.0
+        for j in range(4):
+            acc += a[i, j] * y[j]
+        out[i] = acc + forcing[i]
+        total += out[i]
+    return np.isfinite(total)
 
 
 class IntegerPlant:
@@ -42,7 +76,7 @@ class IntegerPlant:
 
     def reset(self, x0: np.ndarray | None = None, time: float = 0.0) -> None:
         """Reset to x0 (zeros by default) at ``time``, with no torque and no disturbance."""
-        self._x = np.zeros(4) if x0 is None else np.array(x0, dtype=float)
+        self._x = np.zeros(4) if x0 is None else np.array(x0, dtype=float).reshape(4)
         self._t = time
         self._u = 0.0
         self._d = np.zeros(4)
@@ -57,13 +91,11 @@ class IntegerPlant:
 
     def set_disturbance(self, d: np.ndarray) -> None:
         """Hold d = (d1, d2, d3, d4) added to ẋ."""
-        self._d = np.asarray(d, dtype=float)
+        self._d = np.ascontiguousarray(d, dtype=float)
 
     def step(self, n: int = 1) -> None:
         """Advance n steps."""
-        forcing = self._gamma @ (self._b * self._u + self._d)
-        for _ in range(n):
-            self._x = self._phi @ self._x + forcing
+        exact_steps(self._phi, self._gamma, self._b, self._u, self._d, self._x, n)
         self._t += n * self._dt
 
     def warnings(self) -> int:
@@ -96,7 +128,9 @@ class FractionalPlant:
     qpos = property(lambda self: paper_to_joint(self._stepper.y)[:2], doc="(θ, α) [rad].")
 
     def _rhs(self, t: float, x: np.ndarray) -> np.ndarray:
-        return self._a @ x + self._forcing
+        out = np.empty(4)
+        linear_rhs(self._a, self._forcing, x, out)
+        return out
 
     def reset(self, x0: np.ndarray | None = None, time: float = 0.0) -> None:
         """Reset to x0 (zeros by default) at ``time``; the memory starts there."""

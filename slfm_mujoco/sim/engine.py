@@ -36,7 +36,12 @@ from slfm_mujoco.jit import njit
 from slfm_mujoco.plant import sensors
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
-from slfm_mujoco.plant.reduced_plants import FractionalPlant, IntegerPlant
+from slfm_mujoco.plant.reduced_plants import (
+    FractionalPlant,
+    IntegerPlant,
+    exact_steps,
+    linear_rhs,
+)
 
 OK, DIVERGED, BREACHED, CONTROLLER_NONFINITE, PLANT_NONFINITE = range(5)
 PROPOSED, DSC, SMC, LQR = range(4)
@@ -183,19 +188,6 @@ def _plant_x(kind: int, px, mj_qpos, mj_qvel, mj_ids, x) -> None:
 
 
 @njit
-def _rhs(a, forcing, y, out) -> bool:
-    """A y + forcing of the fractional plant; False if not finite."""
-    total = 0.0
-    for i in range(4):
-        acc = 0.0
-        for j in range(4):
-            acc += a[i, j] * y[j]
-        out[i] = acc + forcing[i]
-        total += out[i]
-    return math.isfinite(total)
-
-
-@njit
 def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, gweights,
          gfold, gstate, gidx, gcount, c0, px, pmat, pmem_dims, pmem_weights, pmem_fold,
          pmem_state, mj_addr, mj_qpos, mj_qvel, mj_ctrl, mj_qfrc, mj_sensor, mj_ids, mass,
@@ -312,35 +304,21 @@ def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, g
                 for _ in range(substeps):
                     _mj_step(_address(mj_addr[0]), _address(mj_addr[1]))
             elif plant == INTEGER:
-                gu = np.empty(4)
-                for i in range(4):
-                    gu[i] = pmat[1, i] * u_held + d_held[i]  # B u + d
-                for i in range(4):
-                    acc = 0.0
-                    for jj in range(4):
-                        acc += pmat[6 + i, jj] * gu[jj]  # Γ (B u + d)
-                    forcing[i] = acc
-                for _ in range(substeps):
-                    nxt = np.empty(4)
-                    for i in range(4):
-                        acc = 0.0
-                        for jj in range(4):
-                            acc += pmat[2 + i, jj] * px[jj]  # Φ x
-                        nxt[i] = acc + forcing[i]
-                    px[:] = nxt
+                exact_steps(pmat[2:6, :4], pmat[6:10, :4], pmat[1, :4], u_held, d_held, px,
+                            substeps)
             else:  # fractional: PECE steps of the Caputo stepper
                 for i in range(4):
                     forcing[i] = pmat[1, i] * u_held + d_held[i]
                 for s_i in range(substeps):
                     c0p = pmat[0, 4]
-                    ok, which = _rhs(pmat[2:6, :4], forcing, px, f_n), 0
+                    ok, which = linear_rhs(pmat[2:6, :4], forcing, px, f_n), 0
                     if ok:
                         f_end = f_n if not have_pred else f_pred
                         memory.push(pmem_dims, pmem_weights, pmem_fold, pmem_state, f_n,
                                     f_end.copy(), False, base)
                         for i in range(4):
                             y_pred[i] = base[i] + c0p * f_n[i]
-                        ok, which = _rhs(pmat[2:6, :4], forcing, y_pred, f_pred), 1
+                        ok, which = linear_rhs(pmat[2:6, :4], forcing, y_pred, f_pred), 1
                     if not ok:
                         x_end[:] = px
                         out_int[0], out_int[1] = PLANT_NONFINITE, k + 1
