@@ -1,6 +1,6 @@
 """The architecture as a test: each subpackage imports only the layers below it.
 
-Layers, bottom up: ``errors``/``checks``/``schema`` < ``fractional`` < ``plant`` < ``control``
+Layers, bottom up: ``errors``/``checks``/``schema``/``jit`` (the compiler) < ``fractional`` < ``plant`` < ``control``
 < ``sim`` < ``outputs`` < ``interop`` < ``reproduce`` < ``cli``. Every import statement of every
 module is read with ``ast`` (those inside functions too), so a lazy import cannot hide a wrong
 direction.
@@ -41,6 +41,9 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     "schema.py": ("slfm_mujoco.fractional", "slfm_mujoco.plant", "slfm_mujoco.control",
                   "slfm_mujoco.sim", "slfm_mujoco.outputs", "slfm_mujoco.interop",
                   "slfm_mujoco.cli", "mujoco"),
+    "jit.py": ("slfm_mujoco.fractional", "slfm_mujoco.plant", "slfm_mujoco.control",
+               "slfm_mujoco.sim", "slfm_mujoco.outputs", "slfm_mujoco.interop",
+               "slfm_mujoco.cli", "mujoco"),
     "checks.py": ("slfm_mujoco.plant", "slfm_mujoco.control", "slfm_mujoco.sim",
                   "slfm_mujoco.outputs", "slfm_mujoco.interop", "slfm_mujoco.cli", "mujoco"),
 }
@@ -85,7 +88,7 @@ def test_every_layer_imports_only_below_it():
 def test_every_module_lives_in_a_layer():
     top = {p.name for p in PACKAGE.glob("*.py")}
     assert top <= {"__init__.py", "errors.py", "checks.py", "schema.py", "plugins.py",
-                   "reproduce.py"}
+                   "reproduce.py", "jit.py"}
 
 
 @pytest.mark.parametrize("layer,statement", [
