@@ -432,7 +432,7 @@ def run_compiled_samples(plants: Sequence, ctrls: Sequence[Controller], x0: np.n
             message.append(f"completed {n} control steps")
         elif code in (engine.DIVERGED, engine.BREACHED):
             col = k if code == engine.DIVERGED else k - 1
-            sig = {name: v[:, col] for name, v in r["internals"].items()}
+            sig = r["stop_signals"]
             barrier = (sig["kb"], sig["v"]) if "kb" in sig else None
             why = stop_message(r["x"][:, col], r["u"][col], sig, barrier,
                                code == engine.DIVERGED)

@@ -191,12 +191,14 @@ def _plant_x(kind: int, px, mj_qpos, mj_qvel, mj_ids, x) -> None:
 def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, gweights,
          gfold, gstate, gidx, gcount, c0, px, pmat, pmem_dims, pmem_weights, pmem_fold,
          pmem_state, mj_addr, mj_qpos, mj_qvel, mj_ctrl, mj_qfrc, mj_sensor, mj_ids, mass,
-         rec_x, rec_u, rec_xm, rec_control, rec_applied, rec_qpos, rec_sig, out_int, x_end):
+         rec_x, rec_u, rec_xm, rec_control, rec_applied, rec_qpos, rec_sig, out_int, x_end,
+         stop_sig):
     """One sample's whole run; see the module docstring and :func:`run_compiled`.
 
     cfg = (plant, controller, n, samples, substeps, record, implicit, barrier, exact,
     velocity, actuator, delay, disturbed, signals); rigp = (Δθ, Δα, σ_α, τ_max, V_max, C1,
-    C2, T_c); out_int = (status, steps, plant steps, which evaluation failed) on return.
+    C2, T_c); out_int = (status, steps, plant steps, which evaluation failed) on return;
+    stop_sig the signals of the update that stopped the run.
     """
     plant, kind, n, samples, substeps = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
     record, implicit, barrier, exact = cfg[5] != 0, cfg[6] != 0, cfg[7] != 0, cfg[8] != 0
@@ -279,6 +281,7 @@ def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, g
         if diverged or breached:
             status, steps = (DIVERGED, k) if diverged else (BREACHED, k + 1)
             x_end[:] = x
+            stop_sig[:] = sig
             break
         du = u_applied - u_asked
         if disturbed:
@@ -456,13 +459,13 @@ def run_compiled(body, ctrl, x0: np.ndarray, n: int, control_period: float,
     rigp = np.array([rig.encoder_step, rig.gauge_resolution, rig.gauge_noise,
                      rig.torque_limit, rig.voltage_limit, rig.motor_gain, rig.back_emf,
                      control_period])
-    out_int, x_end = np.zeros(4, dtype=np.int64), np.empty(4)
+    out_int, x_end, stop_sig = np.zeros(4, dtype=np.int64), np.empty(4), np.zeros(ns)
     dist = np.zeros((4, 1)) if disturbance is None else np.ascontiguousarray(disturbance)
     _run(cfg, rigp, hpf, obs, noise, dist, np.ascontiguousarray(ctrl.params),
          np.ascontiguousarray(ctrl._table), y, gdims, gweights, gfold, gstate, gidx, gcount,
          c0, px, pmat, *pmem, mj_addr, *mj_arrays, mj_ids, mass, rec["x"], rec["u"],
          rec["x_measured"], rec["control"], rec["u_applied"], rec["qpos"], rec["sig"],
-         out_int, x_end)
+         out_int, x_end, stop_sig)
     status, steps, plant_steps = int(out_int[0]), int(out_int[1]), int(out_int[2])
     _sync_plant(body, plant, px, plant_steps, samples, substeps)
     internals = {name: rec["sig"][a:b] for name, a, b in layout} if record else {}
@@ -470,7 +473,8 @@ def run_compiled(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             "x_end": x_end, "steps": steps,
             "rig": {k: rec[k] for k in ("x_measured", "control", "u_applied")},
             "status": ("ok", "diverged", "barrier_breach", "diverged", "diverged")[status],
-            "code": status, "plant_steps": plant_steps, "which": int(out_int[3])}
+            "code": status, "plant_steps": plant_steps, "which": int(out_int[3]),
+            "stop_signals": {name: stop_sig[a:b] for name, a, b in layout}}
 
 
 def _sync_plant(body, plant: int, px: np.ndarray, plant_steps: int, samples: int,
