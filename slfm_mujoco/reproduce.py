@@ -27,8 +27,8 @@ video-controllers    proposed, DSC and SMC on table2-tuned MuJoCo in one scene, 
                      strip chart (``controllers.mp4``)
 ===================  =====================================================================
 
-Then ``OUT/report.md`` (:mod:`slfm_mujoco.outputs.report`) shows it all beside the paper's
-numbers, a one-screen summary first. Nothing downstream of a
+Then ``OUT/report.md`` and ``OUT/report.html`` (:mod:`slfm_mujoco.outputs.report`, one text)
+show it all beside the paper's numbers, a one-screen summary first. Nothing downstream of a
 run re-simulates: figures, tables and the video read the saved traces.
 """
 
@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.outputs.report import REPORT_FILE, write_report
+from slfm_mujoco.outputs.report import REPORT_FILE, REPORT_HTML, write_report
 from slfm_mujoco.sim.provenance import command_line, provenance, record_command
 from slfm_mujoco.sim.run_dir import RunDirectory, check_out, save_run
 from slfm_mujoco.sim.trace import Trace, atomic_path, write_json
@@ -401,14 +401,14 @@ def write_summary(out: Path, results: dict[str, dict], total: float, quick: bool
     summary = {"stages": {k: {kk: vv for kk, vv in v.items() if kk != "traceback"}
                           for k, v in results.items()},
                "wall_time_s": total, "quick": quick, "overrides": settings,
-               "report": REPORT_FILE, "provenance": record}
+               "report": REPORT_FILE, "report_html": REPORT_HTML, "provenance": record}
     write_json(out / SUMMARY_FILE, json.loads(json.dumps(summary, default=_jsonable)))
     return summary
 
 
 def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | None = None,
               jobs: int = 2, progress: bool = True) -> dict:
-    """Run every stage into ``out`` and write ``out/report.md``; return the summary.
+    """Run every stage into ``out`` and write ``out/report.md`` and ``.html``; the summary.
 
     Args:
         out: Output directory, written as one unit (:class:`RunDirectory`): it holds the
@@ -419,7 +419,8 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
         progress: One line on stderr as each stage ends.
 
     Returns:
-        ``{"stages": {name: summary}, "wall_time_s": total, "report": path, ...}``.
+        ``{"stages": {name: summary}, "wall_time_s": total, "report": path,
+        "report_html": path, ...}``.
     """
     out = check_out(out)
     most = len(stages())  # more workers than stages would never run
@@ -429,7 +430,7 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
     settings = _settings(quick, overrides)
     with RunDirectory(out) as stage:
         summary = _run_all(stage, quick, settings, jobs, progress)
-    return {**summary, "report": out / REPORT_FILE}
+    return {**summary, "report": out / REPORT_FILE, "report_html": out / REPORT_HTML}
 
 
 def _run_all(out: Path, quick: bool, settings: dict[str, Any], jobs: int,
@@ -459,5 +460,5 @@ def _jsonable(value: Any) -> Any:
     raise TypeError(f"not JSON: {type(value).__name__}")
 
 
-__all__ = ["REPORT_FILE", "Stage", "printed_diagnosis", "reproduce",
+__all__ = ["REPORT_FILE", "REPORT_HTML", "Stage", "printed_diagnosis", "reproduce",
            "run_stages", "stages", "write_summary"]

@@ -3,7 +3,11 @@
 import pytest
 
 from slfm_mujoco import register_controller
+from slfm_mujoco.cli import main
 from slfm_mujoco.control import CONTROLLERS
+
+SHORT = {"simulation.t_end": 0.3}
+"""Overrides that make every run of a test a fraction of a second."""
 
 
 @pytest.fixture
@@ -14,3 +18,17 @@ def pd_plugin():
     register_controller("pd", PdController)
     yield PdController
     CONTROLLERS.pop("pd", None)
+
+
+@pytest.fixture(scope="session")
+def quick_run(tmp_path_factory):
+    """``slfm reproduce --quick`` with SHORT runs, once per session: (OUT, exit code).
+
+    Shared by the report's tests (tests/test_reproduce.py) and the browser's
+    (tests/test_report_html.py): it is the longest fixture of the default suite (about
+    2.5 min of CPU on two cores), the browser adds seconds.
+    """
+    out = tmp_path_factory.mktemp("reproduce")
+    code = main(["reproduce", "--out", str(out), "--quick", "--quiet",
+                 *[f"--set={k}={v}" for k, v in SHORT.items()]])
+    return out, code

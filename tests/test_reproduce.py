@@ -7,6 +7,7 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 import pytest
+from conftest import SHORT
 
 import slfm_mujoco
 from slfm_mujoco.cli import main
@@ -23,9 +24,6 @@ from slfm_mujoco.reproduce import (
 from slfm_mujoco.sim.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
 from slfm_mujoco.sim.scenario import load_scenario
 from slfm_mujoco.sim.trace import METRICS_FILE
-
-SHORT = {"simulation.t_end": 0.3}
-"""Overrides that make every run of a test a fraction of a second."""
 
 
 @pytest.fixture(scope="module")
@@ -69,14 +67,6 @@ def test_open_loop_duration_and_bad_input(scenario):
         open_loop_traces(scenario, ("nope",))
     with pytest.raises(SlfmError, match="shape"):
         open_loop_traces(scenario, ("integer",), torque=lambda t: np.zeros(3))
-
-
-@pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
-    code = main(["reproduce", "--out", str(out), "--quick", "--quiet",
-                 *[f"--set={k}={v}" for k, v in SHORT.items()]])
-    return out, code
 
 
 def _links(markdown: str) -> list[str]:

@@ -1,5 +1,8 @@
 """slfm montecarlo: one scenario over a spread of parameters; samples.csv, summary.json.
 
+The study directory also holds its figures and report.html (with report.md, the same text):
+summary.json as tables and the figures inline, to open in a browser or share as a folder.
+
 Distributions, seeds and sharding are those of slfm_mujoco.sim.montecarlo. Defaults come
 from the scenario's [montecarlo] table, if it has one; flags override them (a --vary or
 --grid replaces the table's entry for the same key).
@@ -16,6 +19,7 @@ from slfm_mujoco.cli.common import parse_assignments, print_json
 from slfm_mujoco.cli.simulate import DEFAULT_SCENARIO
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.outputs.figures import save_figure
+from slfm_mujoco.outputs.pages import write_study_page
 from slfm_mujoco.outputs.study import histogram_figure, metric_vs_key_figure, success_map_figure
 from slfm_mujoco.sim.montecarlo import (
     GridAxis,
@@ -90,7 +94,7 @@ def _figure_keys(rows: list[dict], keys: list[str]) -> list[str]:
 
 
 def _write_study(out: Path, study: Study, result) -> None:
-    """samples.csv, summary.json and the figures, into ``out`` (a staging directory)."""
+    """samples.csv, summary.json, the figures and report.html (.md), into ``out`` (staged)."""
     with atomic_path(out / "samples.csv") as tmp:
         Path(tmp).write_text(rows_to_csv(result.rows))
     write_json(out / "summary.json", result.summary)
@@ -104,6 +108,7 @@ def _write_study(out: Path, study: Study, result) -> None:
                                                     (study.grid[0].key, study.grid[1].key))
     for name, fig in figures.items():
         save_figure(fig, out / "figures" / f"{name}.png")
+    write_study_page(out)
 
 
 def run(args: argparse.Namespace) -> int:

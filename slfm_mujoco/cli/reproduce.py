@@ -1,4 +1,8 @@
-"""slfm reproduce: every run, figure, table and the video, and OUT/report.md with it all."""
+"""slfm reproduce: every run, figure, table and video; OUT/report.md and report.html show it all.
+
+report.html is report.md rendered (the same text): the figures inline, the videos in players,
+relative links only, so the folder can be zipped and opened in any browser.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +13,11 @@ from slfm_mujoco.cli.simulate import add_settle_option, overrides
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``reproduce``."""
-    p = sub.add_parser("reproduce", help="run everything and write OUT/report.md",
+    p = sub.add_parser("reproduce", help="run everything; write OUT/report.md and report.html",
                        description=__doc__)
     p.add_argument("--out", required=True, metavar="DIR",
-                   help="output directory (report.md, reproduce.json, one folder per stage)")
+                   help="output directory (report.md, report.html, reproduce.json, one folder "
+                   "per stage)")
     p.add_argument("--quick", action="store_true",
                    help="shorten every run (simulation.t_end = 2 s), for tests")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -31,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     summary = reproduce(args.out, quick=args.quick, overrides=overrides(args),
                         jobs=args.jobs, progress=not args.quiet)
     failed = [n for n, s in summary["stages"].items() if not s["ok"]]
-    print(f"wrote {summary['report']} in {summary['wall_time_s']:.1f} s"
+    print(f"wrote {summary['report']} and {summary['report_html'].name} in "
+          f"{summary['wall_time_s']:.1f} s"
           + (f"; failed stages: {', '.join(failed)}" if failed else ""))
     return 1 if failed else 0

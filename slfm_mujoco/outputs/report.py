@@ -1,4 +1,7 @@
-"""``OUT/report.md`` of ``slfm reproduce``: a one-screen summary first, then the details.
+"""``OUT/report.md`` and ``OUT/report.html`` of ``slfm reproduce``: the summary first.
+
+One Markdown text, written as ``report.md`` and rendered as ``report.html``
+(:mod:`slfm_mujoco.outputs.html`: figures inline, the videos in players).
 
 The writer reads the stage summaries that :func:`slfm_mujoco.reproduce.reproduce` returns
 (JSON-like dicts keyed by stage name) and the figures the stages saved; it runs nothing.
@@ -26,9 +29,10 @@ from pathlib import Path
 from typing import Any
 
 from slfm_mujoco.outputs.figures import format_difference_table
-from slfm_mujoco.sim.trace import atomic_path
+from slfm_mujoco.outputs.html import write_page
 
 REPORT_FILE = "report.md"
+REPORT_HTML = "report.html"
 GALLERY_FILE = "gallery.md"
 
 TRACKING_CLAIM = 0.02
@@ -92,7 +96,9 @@ def _inline(paths: list[str], *stems: str) -> list[str]:
 
 
 def write_gallery(out: Path, paths: list[str], title: str) -> str | None:
-    """Write ``DIR/gallery.md`` showing the PNGs of ``paths`` (relative to ``out``) in ``DIR``.
+    """Write ``DIR/gallery.md`` (and ``gallery.html``) showing the PNGs of ``paths``.
+
+    ``paths`` are relative to ``out``; ``DIR`` is the folder that holds them all.
 
     Returns:
         The gallery's path relative to ``out``, or None without figures.
@@ -106,9 +112,7 @@ def write_gallery(out: Path, paths: list[str], title: str) -> str | None:
     for p in pngs:
         lines += [f"## {Path(p).stem}", "", f"![{Path(p).stem}]({os.path.relpath(p, folder)})",
                   ""]
-    target = out / folder / GALLERY_FILE
-    with atomic_path(target) as tmp:
-        Path(tmp).write_text("\n".join(lines))
+    write_page(out / folder / GALLERY_FILE, lines)
     return (folder / GALLERY_FILE).as_posix()
 
 
@@ -464,15 +468,26 @@ def _studies_section(out: Path) -> list[str]:
     return lines
 
 
+def video_lines(video: str, poster: str, caption: str, details: str) -> list[str]:
+    """A video in Markdown: the caption, then its poster frame linking to the file.
+
+    A Markdown viewer shows the frame and opens the video on a click; the HTML page plays
+    it inline with that poster (:mod:`slfm_mujoco.outputs.html`).
+    """
+    return [f"**{video}**: {caption}; {details}.", "", f"[![{caption}]({poster})]({video})", ""]
+
+
 def _video_section(results: Results) -> list[str]:
-    """The arm video and the comparison videos (``video-NAME``), one frame each inline."""
+    """The arm video and the comparison videos (``video-NAME``), each with its poster frame."""
     lines = ["## 5. Videos", ""]
     v = _get(results, "video")
     if v.get("ok"):
-        lines += [f"[{v['video']}]({v['video']}): table1-tuned on MuJoCo, {v['frames']} "
-                  f"frames, {v['width']}×{v['height']} at {v['fps']:g} fps (rendered at "
-                  f"{v['render_fps']:.1f} frames/s with {v['backend']}). Frame at "
-                  f"t = {v['frame_time']:.2f} s:", "", _image(v["frame"]), ""]
+        lines += video_lines(
+            v["video"], v["frame"], "table1-tuned, proposed, on MuJoCo: the arm from above "
+            "and in perspective",
+            f"{v['frames']} frames, {v['width']}×{v['height']} at {v['fps']:g} fps (rendered "
+            f"at {v['render_fps']:.1f} frames/s with {v['backend']}); poster: the frame at "
+            f"t = {v['frame_time']:.2f} s")
     else:
         lines += [f"video failed: {v.get('error')}", ""]
     for name in [n for n in results if n.startswith("video-")]:
@@ -480,12 +495,12 @@ def _video_section(results: Results) -> list[str]:
         if not c.get("ok"):
             lines += [f"{name} failed: {c.get('error')}", ""]
             continue
-        lines += [f"[{c['video']}]({c['video']}): {c['title']} ({', '.join(c['runs'])}), "
-                  f"one arm per run with the strip chart of y, y_d and u, "
-                  f"[{c['start']:g}, {c['end']:g}] s, {c['frames']} frames, "
-                  f"{c['width']}×{c['height']} at {c['fps']:g} fps (rendered at "
-                  f"{c['render_fps']:.1f} frames/s). Frame at t = {c['frame_time']:.2f} s:",
-                  "", _image(c["frame"]), ""]
+        lines += video_lines(
+            c["video"], c["frame"], f"{c['title']} ({', '.join(c['runs'])}), one arm per run "
+            "with the strip chart of y, y_d and u",
+            f"[{c['start']:g}, {c['end']:g}] s, {c['frames']} frames, {c['width']}×"
+            f"{c['height']} at {c['fps']:g} fps (rendered at {c['render_fps']:.1f} frames/s); "
+            f"poster: the frame at t = {c['frame_time']:.2f} s")
     return lines
 
 
@@ -529,7 +544,11 @@ def _header(results: Results, total: float, overrides: Mapping, quick: bool,
 
 def write_report(out: Path, results: Results, total: float, overrides: Mapping, quick: bool,
                  provenance: Mapping[str, Any], jobs: int = 2, beam_segments: int = 10) -> Path:
-    """``OUT/report.md`` (and the galleries it links) from the stage summaries."""
+    """``OUT/report.md``, ``OUT/report.html`` and the galleries they link, from the summaries.
+
+    Returns:
+        The path of ``report.md`` (``report.html`` is beside it).
+    """
     out = Path(out)
     lines = [*_header(results, total, overrides, quick, provenance),
              *summary_lines(results),
@@ -542,11 +561,8 @@ def write_report(out: Path, results: Results, total: float, overrides: Mapping, 
              *_rig_section(results, out), *_studies_section(out),
              *_video_section(results), *_times_section(results, total, jobs),
              *_provenance_section(provenance, overrides)]
-    path = out / REPORT_FILE
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text("\n".join(lines))
-    return path
+    return write_page(out / REPORT_FILE, lines)[0]
 
 
-__all__ = ["DEFLECTION_CLAIM", "GALLERY_FILE", "REPORT_FILE", "TRACKING_CLAIM",
-           "summary_lines", "write_gallery", "write_report"]
+__all__ = ["DEFLECTION_CLAIM", "GALLERY_FILE", "REPORT_FILE", "REPORT_HTML", "TRACKING_CLAIM",
+           "summary_lines", "video_lines", "write_gallery", "write_report"]
