@@ -421,6 +421,8 @@ def _saved_run_cases() -> list[Case]:
                           nonsense=name != "empty-run"))
         cases.append(Case(f"render {name}", ["render", f"run/{name}", "--out", "out.mp4"],
                           files=files, out="out.mp4"))
+        cases.append(Case(f"plot --html {name}", ["plot", f"run/{name}", "--html"],
+                          files=files, nonsense=name != "empty-run", out=None))
     cases += [
         Case("plot missing dir", ["plot", "nowhere", "--out", "out"]),
         Case("plot empty dir", ["plot", "e", "--out", "out"], files={"e/.keep": ""}),
@@ -450,6 +452,16 @@ def _saved_run_cases() -> list[Case]:
         Case("render MUJOCO_GL=bogus", ["render", "run/g", "--out", "o.mp4"], files=good,
              env={"MUJOCO_GL": "bogus"}, out="o.mp4"),
         Case("plot ok", ["plot", "run/g", "--out", "out"], files=good, nonsense=False),
+        Case("plot --html ok", ["plot", "run/g", "--html", "--out", "run/g/f"], files=good,
+             nonsense=False, out=None),
+        Case("plot --html two runs", ["plot", "run/g", "run/g", "--html", "--out", "out"],
+             files=good),
+        Case("plot --html --out outside", ["plot", "run/g", "--html", "--out", "out"],
+             files=good),
+        Case("plot --html junk video", ["plot", "run/g", "--html", "--dpi", "20"],
+             files={**good, "run/g/arm.mp4": b"junk"}, out=None),
+        Case("plot --html video is dir", ["plot", "run/g", "--html", "--dpi", "20"],
+             files={**good, "run/g/arm.mp4/x": ""}, nonsense=False, out=None),
     ]
     return cases
 

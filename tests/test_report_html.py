@@ -177,19 +177,25 @@ def screen_problems(shown: dict) -> list[str]:
     return problems
 
 
-def _pages(out: Path) -> list[Path]:
-    return [out / REPORT_HTML, *sorted(p.with_suffix(".html") for p in out.rglob(GALLERY_FILE))]
-
-
 def test_the_report_in_a_browser(quick_run, browser):
     out, _ = quick_run
-    spans = _spans(out)
-    for page in _pages(out):
+    shown = inspect_page(browser, out / REPORT_HTML)
+    assert page_problems(shown, out / REPORT_HTML, out, _spans(out)) == []
+    assert len(shown["videos"]) == 1 + len(COMPARISON_VIDEOS)
+    assert len(shown["images"]) >= 8  # the figures inline, beside the videos' posters
+    assert screen_problems(shown) == []
+
+
+@pytest.mark.slow
+def test_every_gallery_in_a_browser(quick_run, browser):
+    """About 10 pages of 10-40 figures each: 8-12 s on two cores, so not by default."""
+    out, _ = quick_run
+    pages = sorted(p.with_suffix(".html") for p in out.rglob(GALLERY_FILE))
+    assert len(pages) > 5
+    for page in pages:
         shown = inspect_page(browser, page)
-        assert page_problems(shown, page, out, spans) == [], page
-        if page.name == REPORT_HTML:
-            assert len(shown["videos"]) == 1 + len(COMPARISON_VIDEOS)
-            assert screen_problems(shown) == []
+        assert page_problems(shown, page, out, {}) == [], page
+        assert len(shown["images"]) > 1
 
 
 def _copy(out: Path, to: Path) -> Path:

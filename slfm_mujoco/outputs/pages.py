@@ -21,6 +21,8 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.html import VIDEO_SUFFIXES, write_page
 from slfm_mujoco.outputs.report import REPORT_FILE, _cell, _f, video_lines
@@ -73,38 +75,39 @@ def _run_row(name: str, run: Path) -> str:
             f"{_f(max(ratio), 3) if ratio else '—'} |")
 
 
-def _poster(video: Path) -> Path:
-    """``STEM_frame.png`` beside ``video``: written from its middle frame if missing."""
-    poster = video.with_name(video.stem + POSTER_SUFFIX)
-    if poster.is_file():
-        return poster
+def _read_video(video: Path) -> tuple[float, int, tuple[int, int], np.ndarray]:
+    """(frame rate [1/s], frames, (width, height) [px], the middle frame) of ``video``."""
     import imageio.v2 as imageio
 
-    reader = imageio.get_reader(video)
     try:
-        n = reader.count_frames()
-        frame = reader.get_data(n // 2)
-    finally:
-        reader.close()
-    with atomic_path(poster) as tmp:
-        imageio.imwrite(tmp, frame, format="png")
-    return poster
+        reader = imageio.get_reader(video, format="FFMPEG")
+        try:
+            meta, frames = reader.get_meta_data(), reader.count_frames()
+            middle = reader.get_data(frames // 2)
+        finally:
+            reader.close()
+        fps = float(meta["fps"])
+    except Exception as exc:  # imageio and ffmpeg raise many types for a broken file
+        first = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise SlfmError(f"cannot read the video {str(video)!r}: {first}") from exc
+    if not (frames > 0 and fps > 0):
+        raise SlfmError(f"the video {str(video)!r} has no frames")
+    return fps, frames, tuple(meta["size"]), middle
 
 
 def _video_lines(folder: Path, video: Path) -> list[str]:
-    import imageio.v2 as imageio
+    """The video's caption and player; its poster ``STEM_frame.png``, written if missing."""
+    fps, frames, (width, height), middle = _read_video(video)
+    poster = video.with_name(video.stem + POSTER_SUFFIX)
+    if not poster.is_file():
+        import imageio.v2 as imageio
 
-    reader = imageio.get_reader(video)
-    try:
-        fps, frames = float(reader.get_meta_data()["fps"]), reader.count_frames()
-        width, height = reader.get_meta_data()["size"]
-    finally:
-        reader.close()
-    rel = os.path.relpath(video, folder)
-    return video_lines(rel, os.path.relpath(_poster(video), folder),
+        with atomic_path(poster) as tmp:
+            imageio.imwrite(tmp, middle, format="png")
+    return video_lines(os.path.relpath(video, folder), os.path.relpath(poster, folder),
                        f"the run rendered by slfm render ({video.name})",
                        f"{frames} frames, {width}×{height} at {fps:g} fps "
-                       f"({frames / fps:.2f} s); poster: its middle frame")
+                       f"({frames / fps:.2f} s); poster: {poster.name}")
 
 
 def check_inside(run_dir: str | Path, path: str | Path) -> None:
@@ -129,8 +132,8 @@ def write_run_page(run_dir: str | Path, figures: Sequence[str | Path]) -> Path:
 
     Returns:
         The path of ``report.html``. Videos: every ``.mp4`` and ``.webm`` directly in
-        ``run_dir`` (``slfm render RUN_DIR --out RUN_DIR/arm.mp4``), each with a poster
-        (:func:`_poster`).
+        ``run_dir`` (``slfm render RUN_DIR --out RUN_DIR/arm.mp4``), each with its poster
+        ``STEM_frame.png`` beside it (the video's middle frame, written if missing).
     """
     run_dir = Path(run_dir).resolve()
     runs = _runs(run_dir) if run_dir.is_dir() else {}
@@ -140,7 +143,8 @@ def write_run_page(run_dir: str | Path, figures: Sequence[str | Path]) -> Path:
     figures = [Path(p).resolve() for p in figures]
     for p in figures:
         check_inside(run_dir, p)
-    videos = sorted(p for p in run_dir.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES)
+    videos = sorted(p for p in run_dir.iterdir()
+                    if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file())
     lines = [f"# Run {run_dir.name}", "",
              f"The figures of `slfm plot {run_dir.name} --html`"
              + (f" and {len(videos)} video(s)" if videos else "") + "; each run's trace and "
