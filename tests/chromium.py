@@ -58,6 +58,7 @@ STATE_JS = """
                          heading: (table.previousElementSibling || {}).textContent || ''},
     links: [...document.querySelectorAll('a[href]')].map(a => a.getAttribute('href')),
     text: document.body.innerText,
+    page_width: document.documentElement.scrollWidth,
     viewport: [window.innerWidth, window.innerHeight],
     title: document.title,
   };
@@ -82,18 +83,13 @@ class Browser:
         self._profile = tempfile.mkdtemp(prefix="slfm-chromium-")
         to_browser, self._out = os.pipe()
         self._in, from_browser = os.pipe()
-
-        def fds() -> None:  # in the child: its fd 3 reads commands, fd 4 writes answers
-            a, b = os.dup(to_browser), os.dup(from_browser)
-            os.dup2(a, 3)
-            os.dup2(b, 4)
-
         self._log = open(Path(self._profile) / "stderr.log", "wb")  # noqa: SIM115
+        # The pipes arrive as stdin and stdout; the shell moves them to fds 3 and 4, where
+        # --remote-debugging-pipe reads commands and writes answers.
         self._proc = subprocess.Popen(
-            [executable, *FLAGS, f"--user-data-dir={self._profile}",
-             "--remote-debugging-pipe", "about:blank"],
-            stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log,
-            pass_fds=(3, 4), preexec_fn=fds)
+            ["/bin/sh", "-c", 'exec "$0" "$@" 3<&0 4>&1 </dev/null >&2', executable, *FLAGS,
+             f"--user-data-dir={self._profile}", "--remote-debugging-pipe", "about:blank"],
+            stdin=to_browser, stdout=from_browser, stderr=self._log)
         os.close(to_browser)
         os.close(from_browser)
         self._next = 0
@@ -211,8 +207,8 @@ def inspect_page(browser: Browser, page: Path) -> dict[str, Any]:
         ``images`` (src, naturalWidth), ``videos`` (src, poster, duration [s] or None,
         readyState, error), ``links`` (every href), ``text`` (what it reads),
         ``first_table`` (its box on the first screen [px] and the heading before it),
-        ``viewport`` [px], ``console_errors``, ``requests`` (every URL the page asked for)
-        and ``screenshot`` (PNG bytes of the first screen).
+        ``page_width`` and ``viewport`` [px], ``console_errors``, ``requests`` (every URL
+        the page asked for) and ``screenshot`` (PNG bytes of the first screen).
     """
     url = Path(page).resolve().as_uri()
     target = browser.send("Target.createTarget", url="about:blank")["targetId"]

@@ -26,7 +26,7 @@ def quick_run(tmp_path_factory):
 
     Shared by the report's tests (tests/test_reproduce.py) and the browser's
     (tests/test_report_html.py): it is the longest fixture of the default suite (about
-    2.5 min of CPU on two cores), the browser adds seconds.
+    4 min on two shared cores); the browser adds seconds.
     """
     out = tmp_path_factory.mktemp("reproduce")
     code = main(["reproduce", "--out", str(out), "--quick", "--quiet",

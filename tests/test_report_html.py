@@ -23,7 +23,7 @@ import pytest
 from chromium import VIEWPORT, Browser, find_chromium, inspect_page
 
 from slfm_mujoco.cli import main
-from slfm_mujoco.outputs.html import markdown_to_html
+from slfm_mujoco.outputs.html import markdown_to_html, write_page
 from slfm_mujoco.outputs.pages import write_run_page
 from slfm_mujoco.outputs.report import GALLERY_FILE, REPORT_HTML
 from slfm_mujoco.reproduce import (
@@ -110,8 +110,9 @@ def page_problems(shown: dict, page: Path, root: Path,
     """What is wrong with ``page`` as ``shown`` by the browser; [] for a sound page.
 
     Every image of its Markdown twin is inline and loaded; every video has a player whose
-    metadata loaded, with a duration within one frame of its runs' span; no console
-    error; every request and every relative link stays inside ``root``.
+    metadata loaded, with a duration within one frame of its runs' span; the page no wider
+    than the screen (wide tables scroll inside it); no console error; every request and
+    every relative link stays inside ``root``.
     """
     problems = []
     text = page.with_suffix(".md").read_text(encoding="utf-8")
@@ -137,6 +138,9 @@ def page_problems(shown: dict, page: Path, root: Path,
         if not abs(v["duration"] - span) <= 1.0 / fps + 1e-9:
             problems.append(f"video {src}: {v['duration']} s, runs span {span} s "
                             f"(more than one frame, {1 / fps:.3g} s)")
+    if shown["page_width"] > shown["viewport"][0]:
+        problems.append(f"the page is {shown['page_width']} px wide, wider than the screen "
+                        f"({shown['viewport'][0]} px): a table does not scroll inside it")
     problems += [f"console: {e}" for e in shown["console_errors"]]
     root = root.resolve()
     for url in shown["requests"]:
@@ -196,6 +200,16 @@ def test_every_gallery_in_a_browser(quick_run, browser):
         shown = inspect_page(browser, page)
         assert page_problems(shown, page, out, {}) == [], page
         assert len(shown["images"]) > 1
+
+
+def test_a_wide_table_scrolls_inside_the_page(browser, tmp_path):
+    columns = [f"column {k} [unit]" for k in range(40)]
+    lines = ["# Wide", "", "| " + " | ".join(columns) + " |", "|" + "---|" * 40,
+             "| " + " | ".join("0.012345" for _ in columns) + " |"]
+    page = write_page(tmp_path / "wide.md", lines)[1]
+    shown = inspect_page(browser, page)
+    assert page_problems(shown, page, tmp_path, {}) == []
+    assert shown["first_table"]["width"] <= VIEWPORT[0]
 
 
 def _copy(out: Path, to: Path) -> Path:
