@@ -251,7 +251,7 @@ def test_plot_html_page_plays_the_runs_video(quick_run, browser, tmp_path, capsy
     assert page_problems(shown, run / "report.html", run, {"arm.mp4": (span, fps)}) == []
     assert len(shown["images"]) == len(list((run / "figures").glob("*.png"))) > 3
     assert shown["videos"][0]["poster"] == "arm_frame.png" and (run / "arm_frame.png").is_file()
-    assert "| . | table2-tuned | mujoco | lqr | ok |" in (run / "report.md").read_text()
+    assert "| lqr | table2-tuned | mujoco | lqr | ok |" in (run / "report.md").read_text()
 
 
 def test_a_run_without_figures_gives_a_page_that_says_so(quick_run, browser, tmp_path):

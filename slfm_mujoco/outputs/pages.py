@@ -55,9 +55,9 @@ def _figure_lines(folder: Path, figures: Sequence[Path], where: str, how: str) -
 # -- a run ----------------------------------------------------------------------------------
 
 def _runs(run_dir: Path) -> dict[str, Path]:
-    """The run itself (``"."``), or each run of a directory of runs, by folder name."""
+    """The run itself, or each run of a directory of runs, by folder name."""
     if (run_dir / TRACE_FILE).is_file():
-        return {".": run_dir}
+        return {run_dir.name: run_dir}
     return {c.name: c for c in sorted(run_dir.iterdir()) if (c / TRACE_FILE).is_file()}
 
 
@@ -105,7 +105,7 @@ def _video_lines(folder: Path, video: Path) -> list[str]:
         with atomic_path(poster) as tmp:
             imageio.imwrite(tmp, middle, format="png")
     return video_lines(os.path.relpath(video, folder), os.path.relpath(poster, folder),
-                       f"the run rendered by slfm render ({video.name})",
+                       "the run, rendered by slfm render",
                        f"{frames} frames, {width}×{height} at {fps:g} fps "
                        f"({frames / fps:.2f} s); poster: {poster.name}")
 
@@ -146,9 +146,9 @@ def write_run_page(run_dir: str | Path, figures: Sequence[str | Path]) -> Path:
     videos = sorted(p for p in run_dir.iterdir()
                     if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file())
     lines = [f"# Run {run_dir.name}", "",
-             f"The figures of `slfm plot {run_dir.name} --html`"
-             + (f" and {len(videos)} video(s)" if videos else "") + "; each run's trace and "
-             "metrics.json are in its folder.", "",
+             "How the run ended, " + ("its videos " if videos else "") + "and its figures "
+             f"(`slfm plot {run_dir.name} --html`); each run's trace.npz and metrics.json "
+             "are in its folder.", "",
              "| run | scenario | plant | controller | status | message | RMSE of S1 [rad] | "
              "max \\|S1\\| after settling [rad] | peak \\|x3\\| [rad] | peak \\|u\\| [N·m] | "
              "worst max \\|x_i\\|/k_ci |", "|---|---|---|---|---|---|---|---|---|---|---|",
