@@ -1,5 +1,6 @@
 """python-control and Gymnasium bridges, against hand computations and the closed loop."""
 
+import dataclasses
 import json
 import warnings
 
@@ -273,3 +274,67 @@ def test_cli_lqr_loop_uses_the_scenarios_lqr_weights_and_model(capsys):
     poles = [complex(re, im) for re, im in out["poles"]]
     np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(A)),
                                atol=1e-12)
+
+
+# -- the rig's linearization ------------------------------------------------------------------
+
+def _quanser_abcd(j_eq, j_l, k_s, b_eq, c1, c2):
+    """Quanser's RFL state-space model (ROTFLEX setup script), states (θ, α, θ̇, α̇), input V.
+
+    A(3,:) = (0, K_s/J_eq, −(C2 + B_eq)/J_eq, 0), A(4,:) = (0, −K_s (J_l + J_eq)/(J_l J_eq),
+    (C2 + B_eq)/J_eq, 0), B = (0, 0, C1/J_eq, −C1/J_eq), with C1 = η_g K_g η_m k_t/R_m and
+    C2 = C1 K_g k_m; no link damping.
+    """
+    a = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                  [0.0, k_s / j_eq, -(c2 + b_eq) / j_eq, 0.0],
+                  [0.0, -k_s * (j_l + j_eq) / (j_l * j_eq), (c2 + b_eq) / j_eq, 0.0]])
+    b = np.array([0.0, 0.0, c1 / j_eq, -c1 / j_eq])
+    return a, b
+
+
+def test_quanser_rig_linearization_is_quanser_abcd_and_its_poles():
+    from slfm_mujoco.plant.reduced import rig_state_matrices
+    from slfm_mujoco.sim.scenario import load_scenario
+
+    scenario = load_scenario("quanser-rig", {"rig.link_damping": 0.0})
+    p, rig = scenario.plant, scenario.rig
+    # SRV02 high gear, from the manual's constants (not the scenario's rounded C1, C2)
+    c1 = 0.9 * 70 * 0.69 * 7.68e-3 / 2.6
+    c2 = c1 * 70 * 7.68e-3
+    rig = dataclasses.replace(rig, motor_gain=c1, back_emf=c2)
+    a_q, b_q = _quanser_abcd(p.j_eq, p.j_l, p.k_s, p.b_eq, c1, c2)
+    a, b = rig_state_matrices(p, rig)
+    # paper x = T η with η = (θ, α, θ̇, α̇)
+    t = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [0.0, 1.0, 0.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(np.linalg.inv(t) @ a @ t, a_q, rtol=1e-13, atol=1e-10)
+    np.testing.assert_allclose(np.linalg.inv(t) @ b, b_q, rtol=1e-13, atol=1e-10)
+
+
+def test_slfm_linearize_quanser_rig_poles_voltage_input_and_delay(capsys):
+    assert main(["linearize", "--scenario", "quanser-rig", "--loop", "none", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    # link damping zeta = 0.034: M q'' + diag(B_eq + C2, 2 zeta sqrt(K_s J_l)) q' + K q,
+    # eigenvalues of the 4x4 companion by numpy (independent of the code's paper coordinates)
+    j_eq, j_l, k_s, b_eq, c2 = 2.28e-3, 3.8e-3, 1.3, 0.015, 0.069
+    m = np.array([[j_eq + j_l, j_l], [j_l, j_l]])
+    d = np.diag([b_eq + c2, 2 * 0.034 * np.sqrt(k_s * j_l)])
+    k = np.diag([0.0, k_s])
+    a = np.block([[np.zeros((2, 2)), np.eye(2)],
+                  [-np.linalg.solve(m, k), -np.linalg.solve(m, d)]])
+    hand = np.sort_complex(np.linalg.eigvals(a))
+    got = np.sort_complex(np.array([complex(*z) for z in out["poles"]]))
+    np.testing.assert_allclose(got, hand, rtol=0, atol=1e-9)
+    expect = [-22.49, -8.85 - 21.96j, -8.85 + 21.96j, 0.0]  # the issue's figures, 2 decimals
+    np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(expect), atol=6e-3)
+    assert out["input"] == "voltage [V]"
+    assert out["delay"] == pytest.approx(2e-3) and out["delay_pade_pole"] == pytest.approx(-1e3)
+
+
+def test_ideal_rig_linearization_is_eq_8():
+    from slfm_mujoco.plant.reduced import rig_state_matrices
+    from slfm_mujoco.plant.rig import RigParams
+
+    a, b = rig_state_matrices(PARAMS, RigParams())
+    np.testing.assert_allclose(a, A, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(b, B, rtol=1e-12, atol=1e-12)

@@ -1,6 +1,7 @@
 """slfm linearize: the scenario's linearized plant (eq. 8) in python-control.
 
-Prints the poles, zeros and DC gain of u → tip angle y; with --loop lqr also the
+Prints the poles, zeros and DC gain of u → tip angle y, on the scenario's [rig] (the
+actuator's input, the link damping, the delay as a Padé element); with --loop lqr also the
 continuous-time LQR state feedback with the scenario's [lqr] weights, designed on its
 [model] (slfm_mujoco.interop.linear), its loop's gain and phase margins (broken at the plant
 input) and the closed loop's poles and DC gain. Needs the extra control.
@@ -46,23 +47,29 @@ def run(args: argparse.Namespace) -> int:
     from slfm_mujoco.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, parse_assignments(args.set))
-    params = scenario.plant
+    params, rig = scenario.plant, scenario.rig
+    sim = scenario.simulation
+    period = rig.sample_period(sim.dt, sim.control_period)
     k = None
     if args.loop == "lqr":
         gains = make_controller("lqr", scenario).gains  # the [lqr] table, validated
         # Designed on the controllers' [model], analysed on the physics' [plant].
         k = lqr_gain(scenario.model, gains.state_weights, gains.torque_weight)
-    summary = linear_summary(params, k)
+    summary = linear_summary(params, k, rig, period)
     if args.bode is not None:
-        save_figure(bode_figure(params, k), args.bode)
+        save_figure(bode_figure(params, k, rig=rig, sample_period=period), args.bode)
     if args.json:
         print_json({"scenario": scenario.name, "loop": args.loop, **summary.as_dict(),
                     "bode": args.bode})
         return 0
-    print(f"plant u -> y (tip angle) of {scenario.name}, eq. 8")
+    print(f"plant u -> y (tip angle) of {scenario.name}, eq. 8 with its rig; u: {summary.input}")
     print(f"poles: {_complex(summary.poles)} [1/s]")
+    if summary.delay:
+        print(f"delay: {summary.delay:.6g} s, in the loop as a first-order Padé element (pole "
+              f"{summary.delay_pade_pole:.6g} [1/s])")
     print(f"zeros: {_complex(summary.zeros)}")
-    print(f"DC gain: {_number(summary.dc_gain, ' rad/(N m)')}"
+    unit = " rad/V" if summary.input.startswith("voltage") else " rad/(N m)"
+    print(f"DC gain: {_number(summary.dc_gain, unit)}"
           + (" (a pole at 0: the hub is a free rotor)" if summary.dc_gain is None else ""))
     if k is not None:
         print("LQR u = -K (x - (r, 0, 0, 0)), K = ["

@@ -5,7 +5,16 @@ eq. 8 (:func:`slfm_mujoco.plant.reduced.state_matrices`)::
 
     ẋ = A x + B u,   y = C x = x1 (tip angle θ + α),   C = (1, 0, 0, 0)
 
-A and B are the linearization of the MuJoCo plant as well (``slfm validate`` checks that
+With a scenario's ``[rig]`` (:func:`~slfm_mujoco.plant.reduced.rig_state_matrices`), the plant
+is the rig's: its input the actuator's (the voltage of a ``dc_motor``, whose back-EMF C2 adds
+to B_eq), the link damping B_l in A, and a computation delay of d samples, τ = d T_s, as the
+first-order Padé element (1 − sτ/2)/(1 + sτ/2) in series with the input. The poles reported
+are those of A (the delay's Padé pole 2/τ is reported apart: it is an approximation, not the
+rig's). The loop of a controller on the rig: its torque u becomes the input
+V = (u + C2 θ̇)/C1 (:meth:`~slfm_mujoco.plant.rig.RigParams.control`), which cancels the
+back-EMF, so the loop sees the torque plant with B_l, delayed.
+
+A and B (ideal rig) are the linearization of the MuJoCo plant as well (``slfm validate`` checks that
 MuJoCo's finite-difference linearization equals them to ~1e-15); the fractional plant
 (Caputo order q < 1) has no rational transfer function and is not exported.
 
@@ -36,7 +45,8 @@ from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.lqr import LqrGains
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.params import PlantParams
-from slfm_mujoco.plant.reduced import state_matrices
+from slfm_mujoco.plant.reduced import rig_state_matrices, state_matrices
+from slfm_mujoco.plant.rig import RigParams
 
 C_TIP = np.array([[1.0, 0.0, 0.0, 0.0]])
 """Output row of the tip angle y = x1 (1, 4)."""
@@ -56,11 +66,40 @@ def _control():
     return control
 
 
-def plant_system(params: PlantParams | None = None):
-    """The plant u [N·m] → y [rad] as ``control.StateSpace`` (A, B of eq. 8, C = C_TIP)."""
-    a, b = state_matrices(params if params is not None else PlantParams())
+def _matrices(params: PlantParams | None, rig: RigParams | None,
+              torque: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B): eq. 8 without a rig; the rig's plant (its torque plant with ``torque``)."""
+    params = params if params is not None else PlantParams()
+    if rig is None:
+        return state_matrices(params)
+    return rig_state_matrices(params, dataclasses.replace(rig, actuator="ideal") if torque
+                              else rig)
+
+
+def plant_system(params: PlantParams | None = None, rig: RigParams | None = None):
+    """The plant u → y [rad] as ``control.StateSpace`` (C = C_TIP), without the delay.
+
+    u: the torque [N·m] (A, B of eq. 8 without ``rig``), or the rig's actuator input.
+    """
+    a, b = _matrices(params, rig)
     return _control().ss(a, b[:, None], C_TIP, 0.0, states=STATE_NAMES, inputs=["u"],
                          outputs=["y"], name="slfm")
+
+
+def delay_time(rig: RigParams | None, sample_period: float | None) -> float:
+    """τ = d T_s [s], the rig's computation delay (0 without a rig or a delay)."""
+    if rig is None or not rig.delay:
+        return 0.0
+    return rig.delay * check_positive("sample period", sample_period)
+
+
+def _delayed(system, tau: float):
+    """``system`` with the Padé element (1 − sτ/2)/(1 + sτ/2) at its input (τ = 0: as is)."""
+    if tau == 0.0:
+        return system
+    ct = _control()
+    num, den = ct.pade(tau, 1)
+    return ct.series(ct.tf2ss(ct.tf(num, den)), system)
 
 
 def lqr_gain(params: PlantParams | None = None,
@@ -83,19 +122,35 @@ def _gain(k: Sequence[float]) -> np.ndarray:
     return k
 
 
-def loop_system(params: PlantParams | None, k: Sequence[float]):
-    """L(s) = K (sI − A)⁻¹ B, the loop of u = −K x broken at the plant input (SISO)."""
-    a, b = state_matrices(params if params is not None else PlantParams())
-    return _control().ss(a, b[:, None], _gain(k)[None, :], 0.0, states=STATE_NAMES,
+def loop_system(params: PlantParams | None, k: Sequence[float], rig: RigParams | None = None,
+                tau: float = 0.0):
+    """L(s) = K (sI − A)⁻¹ B, the loop of u = −K x broken at the plant input (SISO).
+
+    With ``rig``: A, B of its torque plant, and the delay τ [s] as a Padé element.
+    """
+    a, b = _matrices(params, rig, torque=True)
+    loop = _control().ss(a, b[:, None], _gain(k)[None, :], 0.0, states=STATE_NAMES,
                          inputs=["u"], outputs=["Kx"], name="loop")
+    return _delayed(loop, tau)
 
 
-def closed_loop_system(params: PlantParams | None, k: Sequence[float]):
-    """Set point r [rad] → y [rad] under u = −K (x − (r, 0, 0, 0)): (A − BK, B K₁, C_TIP)."""
-    a, b = state_matrices(params if params is not None else PlantParams())
+def closed_loop_system(params: PlantParams | None, k: Sequence[float],
+                       rig: RigParams | None = None, tau: float = 0.0):
+    """Set point r [rad] → y [rad] under u = −K (x − (r, 0, 0, 0)): (A − BK, B K₁, C_TIP).
+
+    With ``rig``: its torque plant and the Padé delay of τ [s] on u (one more state).
+    """
+    a, b = _matrices(params, rig, torque=True)
     k = _gain(k)
-    return _control().ss(a - np.outer(b, k), (b * k[0])[:, None], C_TIP, 0.0,
-                         states=STATE_NAMES, inputs=["r"], outputs=["y"], name="closed loop")
+    ct = _control()
+    if tau == 0.0:
+        return ct.ss(a - np.outer(b, k), (b * k[0])[:, None], C_TIP, 0.0,
+                     states=STATE_NAMES, inputs=["r"], outputs=["y"], name="closed loop")
+    # x' = A x + B w, w the delayed u = K1 r − K x; states (x, Padé state)
+    states = _delayed(ct.ss(a, b[:, None], np.eye(4), 0.0), tau)
+    closed = ct.feedback(states, k[None, :], sign=-1)
+    return ct.ss(closed.A, closed.B * k[0], C_TIP @ closed.C, 0.0, inputs=["r"],
+                 outputs=["y"], name="closed loop")
 
 
 def _finite(value: float) -> float | None:
@@ -117,7 +172,7 @@ class LinearSummary:
     """
 
     poles: list[list[float]]
-    """Plant poles [1/s]: the eigenvalues of A."""
+    """Plant poles [1/s]: the eigenvalues of A (the rig's, the delay's Padé pole apart)."""
     zeros: list[list[float]]
     """Finite transmission zeros of u → y [1/s] (none: relative degree 4)."""
     dc_gain: float | None
@@ -136,26 +191,41 @@ class LinearSummary:
     """Eigenvalues of A − BK [1/s]."""
     closed_loop_dc_gain: float | None = None
     """r → y at s = 0 (1 for any stabilizing K: the set point is an equilibrium)."""
+    input: str = "torque [N·m]"
+    """What u is: the torque, or the rig's voltage [V] (``dc_motor``)."""
+    delay: float = 0.0
+    """The rig's computation delay τ [s] (0: none), in the loop as a Padé element."""
+    delay_pade_pole: float | None = None
+    """The Padé element's pole −2/τ [1/s] (None without a delay)."""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict."""
         return dataclasses.asdict(self)
 
 
-def linear_summary(params: PlantParams | None = None,
-                   k: Sequence[float] | None = None) -> LinearSummary:
-    """Poles, zeros and DC gain of the plant; with K, margins and the closed loop too."""
+def linear_summary(params: PlantParams | None = None, k: Sequence[float] | None = None,
+                   rig: RigParams | None = None,
+                   sample_period: float | None = None) -> LinearSummary:
+    """Poles, zeros and DC gain of the plant; with K, margins and the closed loop too.
+
+    ``rig`` and its ``sample_period`` T_s [s] (needed for a delay): the rig's plant.
+    """
     ct = _control()
-    plant = plant_system(params)
+    plant = plant_system(params, rig)
+    tau = delay_time(rig, sample_period)
     fields: dict[str, Any] = {
         "poles": _complex_list(ct.poles(plant)),
         "zeros": _complex_list(ct.zeros(plant)),
         "dc_gain": _finite(np.real(ct.dcgain(plant))),
+        "input": "voltage [V]" if rig is not None and rig.actuator == "dc_motor"
+        else "torque [N·m]",
+        "delay": tau,
+        "delay_pade_pole": -2.0 / tau if tau else None,
     }
     if k is not None:
         k = _gain(k)
-        gm, pm, _, w_pc, w_gc, _ = ct.stability_margins(loop_system(params, k))
-        closed = closed_loop_system(params, k)
+        gm, pm, _, w_pc, w_gc, _ = ct.stability_margins(loop_system(params, k, rig, tau))
+        closed = closed_loop_system(params, k, rig, tau)
         fields.update(gain=k.tolist(), gain_margin=_finite(gm), phase_margin_deg=_finite(pm),
                       gain_crossover=_finite(w_gc), phase_crossover=_finite(w_pc),
                       closed_loop_poles=_complex_list(ct.poles(closed)),
@@ -164,15 +234,20 @@ def linear_summary(params: PlantParams | None = None,
 
 
 def bode_figure(params: PlantParams | None = None, k: Sequence[float] | None = None,
-                omega: np.ndarray | None = None):
-    """Bode plot (magnitude [dB], phase [deg]) of the plant u → y and, with K, of L(s)."""
+                omega: np.ndarray | None = None, rig: RigParams | None = None,
+                sample_period: float | None = None):
+    """Bode plot (magnitude [dB], phase [deg]) of the plant u → y and, with K, of L(s).
+
+    With ``rig``: the rig's plant and loop, the delay included (Padé).
+    """
     from matplotlib.figure import Figure
 
     ct = _control()
     omega = np.logspace(-1, 4, 800) if omega is None else np.asarray(omega, dtype=float)
-    systems = [("plant u → y", plant_system(params))]
+    tau = delay_time(rig, sample_period)
+    systems = [("plant u → y", _delayed(plant_system(params, rig), tau))]
     if k is not None:
-        systems.append(("loop L = K (sI − A)⁻¹ B", loop_system(params, k)))
+        systems.append(("loop L = K (sI − A)⁻¹ B", loop_system(params, k, rig, tau)))
     fig = Figure(figsize=(7.0, 5.5))
     ax_mag, ax_phase = fig.subplots(2, 1, sharex=True)
     for label, sys in systems:

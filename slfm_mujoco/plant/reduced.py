@@ -26,7 +26,9 @@ from scipy.linalg import expm
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.plant.model import link_damping
 from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.rig import RigParams
 
 DisturbanceFn = Callable[[float], np.ndarray]
 """d(t) -> (d1, d2, d3, d4), added to D^q x (eq. 9)."""
@@ -45,6 +47,33 @@ def state_matrices(params: PlantParams) -> tuple[np.ndarray, np.ndarray]:
     )
     b = np.array([0.0, 0.0, 0.0, -p.omega3])
     return a, b
+
+
+def rig_state_matrices(params: PlantParams, rig: RigParams) -> tuple[np.ndarray, np.ndarray]:
+    """(A (4, 4), B (4,)) of the rig's plant ẋ = A x + B v in paper coordinates.
+
+    v is the actuator input: the torque [N·m], or for a ``dc_motor`` the voltage [V] whose
+    torque is C1 v − C2 θ̇. In joint coordinates q = (θ, α) (eq. 6 with the rig's dampers)::
+
+        M q̈ + D q̇ + K q = (1, 0) b v,   M = [[J_eq + J_l, J_l], [J_l, J_l]],
+        D = diag(B_eq + C2, B_l),   K = diag(0, K_s),   b = C1 (dc_motor) or 1,
+
+    B_l = 2 ζ_l √(K_s J_l) (:func:`slfm_mujoco.plant.model.link_damping`); C2 = 0 and b = 1
+    for the torque actuators. Input limits and the delay are not in A, B. With C2 = B_l = 0
+    and b = 1 this is eq. 8 (:func:`state_matrices`), which a test checks.
+    """
+    p = params
+    dc = rig.actuator == "dc_motor"
+    mass = np.array([[p.j_eq + p.j_l, p.j_l], [p.j_l, p.j_l]])
+    damping = np.diag([p.b_eq + (rig.back_emf if dc else 0.0), link_damping(p, rig.link_damping)])
+    stiffness = np.diag([0.0, p.k_s])
+    inv = np.linalg.inv(mass)
+    a_joint = np.block([[np.zeros((2, 2)), np.eye(2)], [-inv @ stiffness, -inv @ damping]])
+    b_joint = np.concatenate([np.zeros(2), inv @ np.array([rig.motor_gain if dc else 1.0, 0.0])])
+    # x = T η, η = (θ, α, θ̇, α̇): x1 = θ + α, x2 = θ̇ + α̇, x3 = α, x4 = α̇
+    t = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [0.0, 1.0, 0.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0]])
+    return t @ a_joint @ np.linalg.inv(t), t @ b_joint
 
 
 @dataclasses.dataclass(frozen=True)
