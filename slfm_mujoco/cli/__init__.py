@@ -33,6 +33,7 @@ SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.plot",
     "slfm_mujoco.cli.render",
     "slfm_mujoco.cli.linearize",
+    "slfm_mujoco.cli.identify",
     "slfm_mujoco.cli.reproduce",
     "slfm_mujoco.cli.scenarios",
     "slfm_mujoco.cli.tune",

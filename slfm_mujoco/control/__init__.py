@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.control.dsc import DscController
+from slfm_mujoco.control.excitation import EXCITATIONS
 from slfm_mujoco.control.lqr import LqrController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.replay import ReplayController
@@ -28,9 +29,12 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "dsc": DscController,
     "smc": SmcController,
     "lqr": LqrController,
+    **EXCITATIONS,
 }
 """Controller classes by name (``--controller``); :func:`controllers` adds the entry points.
-:class:`ReplayController` (open loop) is not one of them, it needs a torque signal."""
+The excitation signals (``prbs``, ``chirp``, ``bump``, :mod:`~slfm_mujoco.control.excitation`)
+are open loop, to record a rig with. :class:`ReplayController` (open loop) is not one of
+them, it needs a torque signal."""
 
 _loaded_entry_points = False
 

@@ -108,6 +108,10 @@ class Controller(abc.ABC):
     tasks: tuple[Task, ...] | None = None
     """The samples' tasks of a stacked controller; None for a single one."""
     search_space: ClassVar[tuple[SearchDim, ...]] = ()
+    actuator_input: ClassVar[bool] = False
+    """True: :meth:`update` returns the actuator's input itself (a voltage on a
+    ``dc_motor``), which the loop sends unchanged; False: a torque, which the rig turns
+    into its input (:meth:`~slfm_mujoco.plant.rig.RigParams.control`)."""
 
     def __init__(self, task: Task, table: dict[str, Any] | None = None,
                  **options: Any) -> None:

@@ -238,6 +238,8 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
         models = [getattr(tk, "plant", None) for tk in tasks]
     sensors = [Sensors(rig, ts, m) for m in models] if not exact else []
     delay = Delay(rig.delay, np.zeros((2, B)))
+    # The actuator input of a torque u at the measured hub rate (or u itself: an excitation)
+    to_input = (lambda u, rate: u) if getattr(ctrl, "actuator_input", False) else rig.control
     body.reset(x0)
 
     def measure(held: np.ndarray | None = None) -> np.ndarray:
@@ -283,7 +285,7 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             # The actuator input asks for u at the measured hub rate θ̇_m = x2 − x4; the
             # delay line carries it with the torque it asks for (u_asked, for ``applied``).
             rate = x_m[:, 1] - x_m[:, 3]
-            command, u_asked = delay.push(np.stack((rig.control(u_go, rate), u_go)))
+            command, u_asked = delay.push(np.stack((to_input(u_go, rate), u_go)))
             body.set_torque(command)
             u_applied = body.applied_torque()
             rec.store(k, x, u, x_m, command, u_applied, body.qpos, packed)
@@ -302,7 +304,7 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
                 held = command
                 for j in range(samples):
                     if j:  # later samples of this period: the command of this update, delayed
-                        held = delay.push(np.stack((rig.control(u_go, rate), u_go)))[0]
+                        held = delay.push(np.stack((to_input(u_go, rate), u_go)))[0]
                         body.set_torque(held)
                     body.step(substeps)
                     if not exact:

@@ -1,0 +1,96 @@
+"""slfm identify: fit the plant's parameters to a rig's recording (mujoco.sysid).
+
+RECORDING is a CSV file (columns t [s], u, theta [rad], alpha [rad]; u a voltage on a
+dc_motor rig, a torque otherwise) or a run directory of slfm simulate. Writes, as one unit,
+DIR/scenario.toml (the scenario with the fitted values, runnable as it is),
+DIR/identified.json (each key's value, 95 % interval and start, the condition number, the
+residual RMS on the fit and validation windows) and DIR/fit.png. A key the recording does
+not determine is reported unidentifiable (exit 0: it is a result). Needs the extra sysid.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from slfm_mujoco.cli.common import parse_assignments, print_json
+
+
+def add_subcommand(sub: argparse._SubParsersAction) -> None:
+    """Register ``identify``."""
+    from slfm_mujoco.sim.identify import FIT_KEYS
+
+    p = sub.add_parser("identify", help="fit plant parameters to a recording (mujoco.sysid)",
+                       description=__doc__)
+    p.add_argument("recording", metavar="RECORDING", help="CSV file or slfm simulate run dir")
+    p.add_argument("--scenario", default="quanser-rig",
+                   help="the starting model: built-in name or PATH.toml (default quanser-rig)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario key of the starting model (repeatable)")
+    p.add_argument("--fit", action="append", metavar="KEY", required=True,
+                   help=f"a key to fit (repeatable): {', '.join(FIT_KEYS)}")
+    p.add_argument("--window", default=None, metavar="A:B",
+                   help="fit the samples with A <= t <= B [s] (default: all)")
+    p.add_argument("--validate", default=None, metavar="A:B",
+                   help="report the residual on A <= t <= B [s] too (default: none)")
+    p.add_argument("--optimizer", choices=("mujoco", "scipy"), default="mujoco",
+                   help="least-squares backend of mujoco.sysid (default mujoco)")
+    p.add_argument("--max-iters", type=int, default=50, metavar="N",
+                   help="optimizer iterations at most (default 50)")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory to write")
+    p.add_argument("--json", action="store_true", help="print identified.json")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Fit, write DIR, print the table; 0 (unidentifiable keys included), 2 for bad input."""
+    from slfm_mujoco.errors import SlfmError
+    from slfm_mujoco.outputs.figures import save_figure
+    from slfm_mujoco.sim import identify as ident
+    from slfm_mujoco.sim.recording import parse_window, read_recording
+    from slfm_mujoco.sim.run_dir import RunDirectory, check_out
+    from slfm_mujoco.sim.scenario import load_scenario
+    from slfm_mujoco.sim.trace import write_json
+
+    if args.max_iters < 1:
+        raise SlfmError(f"--max-iters must be >= 1, got {args.max_iters}")
+    scenario = load_scenario(args.scenario, parse_assignments(args.set))
+    ident.check_fit_keys(args.fit, scenario)
+    check_out(args.out)
+    recording = read_recording(args.recording)
+    window = parse_window(args.window, "--window", recording.duration)
+    validate = parse_window(args.validate, "--validate", recording.duration)
+    result = ident.identify(recording, scenario, args.fit, window, validate, args.optimizer,
+                            args.max_iters)
+    summary = ident.result_json(result, recording, scenario, window, validate)
+    with RunDirectory(args.out) as stage:
+        (stage / "scenario.toml").write_text(
+            ident.identified_toml(scenario, result, recording.source))
+        write_json(stage / "identified.json", summary)
+        save_figure(ident.fit_figure(result, recording, window, validate), stage / "fit.png")
+    if args.json:
+        print_json(summary)
+        return 0
+    print(f"slfm identify: {len(recording)} samples of {recording.source}, scenario "
+          f"{scenario.name}, optimizer {args.optimizer}")
+    print(f"  {'key':<18} {'start':>12} {'fitted':>12} {'95 % interval':>27}")
+    for key, p in summary["parameters"].items():
+        lo, hi = (f"{v:.6g}" if v is not None else "inf" for v in p["interval_95"])
+        flag = "" if p["identifiable"] else "  UNIDENTIFIABLE"
+        print(f"  {key:<18} {p['start']:>12.6g} {p['value']:>12.6g} [{lo:>12}, {hi:>12}] "
+              f"{p['unit']}{flag}")
+    cond = summary["condition_number"]
+    print(f"  condition number of the (relative) Jacobian: "
+          f"{'inf' if cond is None else f'{cond:.4g}'}")
+    rms = summary["residual_rms_rad"]
+    for name in ("fit", "validate"):
+        if rms[name] is not None:
+            print(f"  residual RMS on the {name} window: theta {rms[name]['theta']:.3g} rad, "
+                  f"alpha {rms[name]['alpha']:.3g} rad")
+    noise = summary["reading_noise_rad"]
+    print(f"  (reading noise: theta {noise['theta']:.3g} rad, alpha {noise['alpha']:.3g} rad)")
+    if summary["unidentifiable"]:
+        print(f"  unidentifiable from this recording: {', '.join(summary['unidentifiable'])} "
+              f"({summary['unidentifiable_rule']}); scenario.toml keeps the fitted value, "
+              "but the recording does not determine it")
+    print(f"  wrote {args.out}/scenario.toml, identified.json, fit.png")
+    return 0

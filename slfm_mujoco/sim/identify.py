@@ -1,0 +1,439 @@
+"""Calibrate a scenario's plant to a recording with MuJoCo's system-identification toolbox.
+
+``mujoco.sysid`` (the extra ``mujoco[sysid]``) does the work: the fitted keys are
+``sysid.Parameter`` s of a ``ParameterDict``; :func:`sysid.build_residual_fn` rolls the
+MJCF model out through ``mujoco.rollout`` under the recorded input and returns the
+residuals; :func:`sysid.optimize` minimizes them with MuJoCo's own least squares
+(``mujoco.minimize``, or scipy's); :func:`sysid.calculate_intervals` gives the 95 %
+intervals from the Jacobian at the optimum. Three pieces are ours, each where the toolbox
+does not know the rig (``README.md``, "Calibrating to a rig", says so):
+
+1. **The model.** A key such as J_l sets several spec fields (the link's mass, centre and
+   inertia) and the link damping B_l = 2 ζ_l √(K_s J_l) depends on K_s and J_l, so every
+   candidate is compiled from the scenario by :func:`slfm_mujoco.plant.model.build_model`
+   (the ``build_model`` hook of the residual), not by per-field spec modifiers.
+2. **The input.** The toolbox resamples the control signal linearly to the physics step; a
+   rig holds each command (zero-order hold) and applies it d samples late. The recorded u
+   is therefore expanded here onto the physics grid, held and delayed by d T_s
+   (:func:`applied_input`), and the toolbox's resampling is turned off.
+3. **The residual** (its ``modify_residual`` hook). The joint positions of the rolled-out
+   state at the sample times (not the position sensors: MuJoCo computes those before the
+   step whose end time they are stamped with) against the readings, on the fit window
+   only, each channel divided by its reading noise σ (the encoder's Δθ/√12, the gauge's
+   √(Δα²/12 + σ_α²), at least :data:`NOISE_FLOOR`), so that the pooled variance the
+   intervals assume is one noise, not two.
+
+Parameters are fitted relative to their starting values (p = s·p₀, s near 1; ζ_l, which
+may start at 0, relative to :data:`LINK_DAMPING_SCALE`), so the Jacobian's condition number
+compares like with like. A key whose 95 % half-width is :data:`UNIDENTIFIABLE` of its value
+or more (or infinite) is reported unidentifiable with that interval and the condition
+number, never silently returned.
+
+The model starts where the scenario's experiment does, its ``[initial]`` x0 (at rest at 0
+for ``quanser-rig``: a rig switched on at rest, encoder and gauge zeroed). Table 1's scripted
+disturbances d(t) are not a rig's: a scenario with ``plant.disturbance = true`` is refused
+(``--set plant.disturbance=false`` to record and to fit).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import math
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.coordinates import paper_to_joint
+from slfm_mujoco.plant.model import build_model, build_spec
+from slfm_mujoco.plant.params import PLANT_FIELDS
+from slfm_mujoco.plant.rig import RIG_FIELDS
+from slfm_mujoco.sim.recording import Recording
+from slfm_mujoco.sim.scenario import Scenario
+
+FIT_KEYS = {
+    "plant.k_s": "N·m/rad", "plant.b_eq": "N·m·s/rad", "plant.j_l": "kg·m²",
+    "plant.j_eq": "kg·m²", "rig.motor_gain": "N·m/V", "rig.back_emf": "N·m·s/rad",
+    "rig.link_damping": "–",
+}
+"""The keys ``--fit`` takes, with their units."""
+DC_MOTOR_KEYS = ("rig.motor_gain", "rig.back_emf")
+"""Keys that exist only on a ``dc_motor`` rig."""
+LINK_DAMPING_SCALE = 0.01
+"""Unit of the relative ζ_l (it may start at 0)."""
+BOUND_FACTOR = 5.0
+"""A fitted value stays within [p₀/5, 5 p₀] (and its key's range)."""
+UNIDENTIFIABLE = 0.5
+"""95 % half-width, relative to the value, at or above which a key is unidentifiable."""
+NOISE_FLOOR = 1e-6
+"""Smallest reading noise σ [rad] a channel is weighted by (an exact reading)."""
+JOINTS = ("hub", "link")
+"""MJCF joints of θ and α."""
+CONFIDENCE = 0.95
+MINIMIZE_OPTIONS = {"mujoco": {"mu_factor": 10.0}}
+"""Options of the backend: ``mujoco.minimize`` raises its regularizer tenfold (not by
+10^0.1) after a failed step, so that a flat direction (an unidentifiable key) costs a few
+rollouts, not a hundred."""
+
+
+def check_fit_keys(keys: Sequence[str], scenario: Scenario) -> list[str]:
+    """The fit keys, checked against :data:`FIT_KEYS` and the scenario's actuator."""
+    if not keys:
+        raise SlfmError(f"give at least one --fit KEY; choose from {', '.join(FIT_KEYS)}")
+    out = []
+    for key in keys:
+        if key == "rig.delay":
+            raise SlfmError("rig.delay is a whole number of samples (0 or 1), not a "
+                            "continuous parameter: fit with --set rig.delay=0 and =1 and keep "
+                            "the smaller residual")
+        if key not in FIT_KEYS:
+            raise SlfmError(f"--fit {key!r} is not a fittable key; choose from "
+                            f"{', '.join(FIT_KEYS)}")
+        if key in DC_MOTOR_KEYS and scenario.rig.actuator != "dc_motor":
+            raise SlfmError(f"--fit {key} needs a dc_motor rig; the scenario's rig.actuator "
+                            f"is {scenario.rig.actuator!r}")
+        if key in out:
+            raise SlfmError(f"--fit {key} is given twice")
+        out.append(key)
+    return out
+
+
+def scenario_value(scenario: Scenario, key: str) -> float:
+    """The scenario's value of ``plant.KEY`` or ``rig.KEY``."""
+    table, _, name = key.partition(".")
+    return float(getattr(scenario.plant if table == "plant" else scenario.rig, name))
+
+
+def with_values(scenario: Scenario, values: dict[str, float]) -> tuple[Any, Any]:
+    """(PlantParams, RigParams) of ``scenario`` with the keys of ``values`` replaced."""
+    plant = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("plant.")}
+    rig = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("rig.")}
+    return scenario.plant.replace(**plant), dataclasses.replace(scenario.rig, **rig)
+
+
+def check_input(recording: Recording, scenario: Scenario) -> None:
+    """Refuse an input that cannot be the scenario's actuator's (10× its limit or more)."""
+    rig = scenario.rig
+    limit = rig.control_limit
+    bad = np.flatnonzero(np.abs(recording.u) >= 10.0 * limit)
+    if bad.size:
+        unit = "V" if rig.actuator == "dc_motor" else "N·m"
+        raise SlfmError(f"sample {bad[0] + 1} of {recording.source!r}: |u| = "
+                        f"{abs(recording.u[bad[0]]):.4g} is 10x the rig's limit ±{limit:g} {unit} "
+                        f"or more (rig.actuator = {rig.actuator!r}); wrong unit or wrong scenario?")
+
+
+def applied_input(recording: Recording, dt: float, delay: float) -> tuple[np.ndarray, np.ndarray]:
+    """(times (m,), input (m, 1)) on the physics grid k dt: u held, applied ``delay`` s late.
+
+    u(t) = u[j] for t_j ≤ t − delay < t_{j+1}; 0 before the first command arrives.
+    """
+    m = int(math.floor(recording.duration / dt + 1e-9)) + 1
+    times = dt * np.arange(m)
+    j = np.searchsorted(recording.t, times - delay + 1e-9 * dt, side="right") - 1
+    u = np.where(j >= 0, recording.u[np.clip(j, 0, None)], 0.0)
+    return times, u[:, None]
+
+
+def reading_noise(scenario: Scenario) -> np.ndarray:
+    """σ of the (θ, α) readings [rad] (2,): the rig's quantization and gauge noise."""
+    rig = scenario.rig
+    sigma = np.array([rig.encoder_step / math.sqrt(12.0),
+                      math.sqrt(rig.gauge_resolution**2 / 12.0 + rig.gauge_noise**2)])
+    return np.maximum(sigma, NOISE_FLOOR)
+
+
+@dataclasses.dataclass(frozen=True)
+class FitResult:
+    """What :func:`identify` found.
+
+    Attributes:
+        keys: The fitted keys, in order.
+        start: Their starting values (the scenario's).
+        value: The fitted values.
+        half_width: 95 % half-widths (inf: not determined at all).
+        identifiable: Whether each half-width is below :data:`UNIDENTIFIABLE` of its value.
+        condition: Condition number of the Jacobian of the weighted residual with respect
+            to the relative parameters, at the optimum.
+        rms_fit, rms_validate: Residual RMS of (θ, α) [rad] on the fit and the validation
+            window (None without one).
+        simulated: (θ, α) of the fitted model at every sample, (2, n).
+        simulated_start: The same for the starting values.
+        optimizer: The backend's name; ``evaluations``: its residual evaluations.
+    """
+
+    keys: list[str]
+    start: np.ndarray
+    value: np.ndarray
+    half_width: np.ndarray
+    identifiable: np.ndarray
+    condition: float
+    rms_fit: np.ndarray
+    rms_validate: np.ndarray | None
+    simulated: np.ndarray
+    simulated_start: np.ndarray
+    optimizer: str
+
+    @property
+    def values(self) -> dict[str, float]:
+        """{key: fitted value}."""
+        return dict(zip(self.keys, self.value.tolist(), strict=True))
+
+
+class _Problem:
+    """The sysid pieces for one recording and scenario (the module docstring's 1-3)."""
+
+    def __init__(self, recording: Recording, scenario: Scenario, keys: list[str],
+                 fit: np.ndarray) -> None:
+        from mujoco import sysid
+
+        self.sysid = sysid
+        self.recording, self.scenario, self.keys, self.fit = recording, scenario, keys, fit
+        sim, rig = scenario.simulation, scenario.rig
+        self.dt, self.integrator = sim.dt, sim.integrator
+        period = rig.sample_period(sim.dt, sim.control_period)
+        self.sigma = reading_noise(scenario)
+        self.scale = np.array([LINK_DAMPING_SCALE if k == "rig.link_damping"
+                               else scenario_value(scenario, k) for k in keys])
+        params = sysid.ParameterDict()
+        for key, scale in zip(keys, self.scale, strict=True):
+            start = scenario_value(scenario, key) / scale
+            lo, hi = self._bounds(key, start, scale)
+            params.add(sysid.Parameter(key, start, lo, hi))
+        self.params = params
+        model = self._model(params)
+        self.qpos = [int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                                 j)]) for j in JOINTS]
+        times, u = applied_input(recording, self.dt, rig.delay * period)
+        control = sysid.TimeSeries.from_control_names(times, u, model)
+        self.eta0 = paper_to_joint(np.asarray(scenario.x0, dtype=float))  # θ, α, θ̇, α̇
+        qpos0, qvel0 = np.zeros(model.nq), np.zeros(model.nv)
+        for i, joint in enumerate(JOINTS):
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+            qpos0[model.jnt_qposadr[jid]] = self.eta0[i]
+            qvel0[model.jnt_dofadr[jid]] = self.eta0[2 + i]
+        state0 = sysid.create_initial_state(model, qpos0, qvel0)
+        self.mapping = {"theta": (sysid.SignalType.MjStateQPos, np.array([0])),
+                        "alpha": (sysid.SignalType.MjStateQPos, np.array([1]))}
+        measured = sysid.TimeSeries(recording.t, np.column_stack(
+            [recording.theta, recording.alpha]), self.mapping)
+        spec = build_spec(scenario.plant, self.dt, self.integrator, rig=rig)  # the start
+        with _quiet():
+            self.sequences = sysid.ModelSequences("rig", spec, "recording", state0, control,
+                                                  measured, allow_missing_sensors=True)
+        self.residual_fn = sysid.build_residual_fn(
+            models_sequences=[self.sequences], build_model=lambda p, _spec: self._model(p),
+            modify_residual=self._residual, resample_true=False,
+            n_threads=max(1, os.cpu_count() or 1))
+
+    def _bounds(self, key: str, start: float, scale: float) -> tuple[float, float]:
+        """Relative box of the key: [start/5, 5 start] inside its field's range."""
+        table, _, name = key.partition(".")
+        field = (PLANT_FIELDS if table == "plant" else RIG_FIELDS)[name]
+        lo, hi = (v / scale for v in field.range)
+        if key == "rig.link_damping":
+            return 0.0, min(hi * (1 - 1e-9), max(BOUND_FACTOR * start, 50.0))
+        return max(lo * (1 + 1e-9), start / BOUND_FACTOR), min(hi, BOUND_FACTOR * start)
+
+    def values(self, x: np.ndarray) -> dict[str, float]:
+        """{key: absolute value} of the relative vector x."""
+        return {k: float(v) for k, v in zip(self.keys, np.ravel(x) * self.scale, strict=True)}
+
+    def _model(self, params) -> mujoco.MjModel:
+        plant, rig = with_values(self.scenario, self.values(params.as_vector()))
+        return build_model(plant, self.dt, self.integrator, rig=rig)
+
+    def positions(self, state: np.ndarray) -> np.ndarray:
+        """(θ, α) (n, 2) of the rolled-out state at the recording's times (state (m, ·))."""
+        times = np.concatenate([[0.0], state[:, 0]])
+        q = [np.concatenate([[self.eta0[i]], state[:, 1 + adr]])
+             for i, adr in enumerate(self.qpos)]
+        return np.column_stack([np.interp(self.recording.t, times, qi) for qi in q])
+
+    def _residual(self, params, predicted, measured, model, return_pred_all, state=None,
+                  **_):
+        """The weighted residual on the fit window (module docstring, 3)."""
+        sim = self.positions(state)
+        res = (measured.data - sim)[self.fit] / self.sigma
+        ts = self.sysid.TimeSeries
+        return (res, ts(measured.times[self.fit], sim[self.fit], self.mapping),
+                ts(measured.times[self.fit], measured.data[self.fit], self.mapping))
+
+    def simulate(self, x: np.ndarray) -> np.ndarray:
+        """(θ, α) (2, n) of the model at the relative parameters x, at every sample."""
+        params = self.params.copy()
+        params.update_from_vector(np.ravel(x))
+        model = self._model(params)
+        traj = self.sequences.measured_rollout[0]
+        control = traj.control
+        out = self.sysid.sysid_rollout(model, mujoco.MjData(model), control,
+                                       traj.initial_state)
+        return self.positions(out[0].state.data).T
+
+
+@contextlib.contextmanager
+def _quiet():
+    """Silence absl's warnings and the optimizer's iteration log for the block."""
+    from absl import logging as absl_logging
+
+    level = absl_logging.get_verbosity()
+    absl_logging.set_verbosity(absl_logging.ERROR)
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        absl_logging.set_verbosity(level)
+
+
+def _rms(recording: Recording, simulated: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    measured = np.stack([recording.theta, recording.alpha])
+    return np.sqrt(np.mean((measured - simulated)[:, mask] ** 2, axis=1))
+
+
+def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
+             window: tuple[float, float] | None = None,
+             validate: tuple[float, float] | None = None, optimizer: str = "mujoco",
+             max_iters: int = 50) -> FitResult:
+    """Fit ``keys`` of ``scenario`` to ``recording`` on ``window`` (module docstring).
+
+    Args:
+        recording: The rig's input and readings.
+        scenario: The starting model (its plant, rig, dt and integrator).
+        keys: Keys of :data:`FIT_KEYS`.
+        window: (a, b) [s] of the samples fitted (all by default).
+        validate: (a, b) [s] of the validation samples (none by default).
+        optimizer: ``mujoco`` (``mujoco.minimize``) or ``scipy``.
+        max_iters: Iterations at most.
+    """
+    try:
+        from mujoco import sysid
+        sysid.optimize  # noqa: B018 - present only with the extra's dependencies
+    except (ImportError, AttributeError):
+        raise SlfmError("mujoco.sysid needs the extra: pip install -e \".[sysid]\" "
+                        "(mujoco[sysid])") from None
+    keys = check_fit_keys(keys, scenario)
+    if scenario.disturbance:
+        raise SlfmError(f"scenario {scenario.name} has plant.disturbance = true: Table 1's "
+                        "scripted d(t) is not in a rig's recording and not in the fitted "
+                        "model; record and fit with --set plant.disturbance=false")
+    check_input(recording, scenario)
+    if optimizer not in ("mujoco", "scipy"):
+        raise SlfmError(f"optimizer must be mujoco or scipy, got {optimizer!r}")
+    fit = recording.window(window)
+    if fit.sum() <= 2 * len(keys) + 2:
+        raise SlfmError(f"the fit window holds {int(fit.sum())} samples; it needs more than "
+                        f"{2 * len(keys) + 2} for {len(keys)} keys")
+    problem = _Problem(recording, scenario, keys, fit)
+    x0 = problem.params.as_vector()
+    with _quiet():
+        opt, result = sysid.optimize(problem.params, problem.residual_fn, optimizer=optimizer,
+                                     verbose=False, max_iters=max_iters, **MINIMIZE_OPTIONS.get(optimizer, {}))
+        x = opt.as_vector()
+        residuals, _, _ = problem.residual_fn(x, opt)
+        jac = np.asarray(result.jac, dtype=float)
+        _, half = sysid.calculate_intervals(residuals, jac, alpha=1.0 - CONFIDENCE)
+    if not np.all(np.isfinite(x)) or not np.all(np.isfinite(np.concatenate(residuals))):
+        raise SlfmError("the fit diverged (non-finite residual); start nearer the rig with "
+                        "--set, or shorten the window")
+    singular = np.linalg.svd(jac, compute_uv=False)
+    condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
+    value = x * problem.scale
+    half_width = np.abs(half) * problem.scale
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relative = np.where(value != 0, half_width / np.abs(value), np.inf)
+    simulated = problem.simulate(x)
+    val = recording.window(validate) if validate is not None else None
+    return FitResult(keys=keys, start=x0 * problem.scale, value=value, half_width=half_width,
+                     identifiable=np.isfinite(relative) & (relative < UNIDENTIFIABLE),
+                     condition=condition, rms_fit=_rms(recording, simulated, fit),
+                     rms_validate=None if val is None else _rms(recording, simulated, val),
+                     simulated=simulated, simulated_start=problem.simulate(x0),
+                     optimizer=optimizer)
+
+
+def identified_toml(scenario: Scenario, result: FitResult, source: str) -> str:
+    """The scenario with the fitted values, as TOML runnable as it is (every default written).
+
+    A ``plant.KEY`` goes into ``[model]`` too: the calibrated plant is the one the
+    controllers should be designed on.
+    """
+    from slfm_mujoco.sim.scenario import scenario_toml
+    from slfm_mujoco.sim.scenario_toml import resolved_tables
+
+    tables = resolved_tables(scenario)
+    for key, value in result.values.items():
+        table, _, name = key.partition(".")
+        for target in ("plant", "model") if table == "plant" else (table,):
+            tables.setdefault(target, {})[name] = value
+    tables["description"] = f"{scenario.description} (identified from {source} by slfm identify)"
+    fitted = ", ".join(f"{k} = {v:.6g}" for k, v in result.values.items())
+    return scenario_toml(tables, header=f"slfm identify: {fitted}, fitted to {source}")
+
+
+def result_json(result: FitResult, recording: Recording, scenario: Scenario,
+                window: tuple[float, float] | None,
+                validate: tuple[float, float] | None) -> dict[str, Any]:
+    """``identified.json``: each key's value, 95 % interval and start; the residual RMS."""
+    def rms(values: np.ndarray | None) -> dict[str, float] | None:
+        return None if values is None else {"theta": float(values[0]), "alpha": float(values[1])}
+
+    def finite(v: float) -> float | None:
+        return float(v) if math.isfinite(v) else None
+
+    parameters = {}
+    for k, key in enumerate(result.keys):
+        value, half = float(result.value[k]), float(result.half_width[k])
+        parameters[key] = {
+            "value": value, "unit": FIT_KEYS[key],
+            "interval_95": [finite(value - half), finite(value + half)],
+            "half_width_95": finite(half), "start": float(result.start[k]),
+            "identifiable": bool(result.identifiable[k]),
+        }
+    return {
+        "recording": recording.source, "scenario": scenario.name, "samples": len(recording),
+        "fit_window": list(window) if window else [0.0, recording.duration],
+        "validate_window": list(validate) if validate else None,
+        "parameters": parameters,
+        "condition_number": finite(result.condition),
+        "unidentifiable": [k for k, ok in zip(result.keys, result.identifiable, strict=True)
+                           if not ok],
+        "unidentifiable_rule": f"95 % half-width >= {UNIDENTIFIABLE:g} x |value|, or infinite",
+        "residual_rms_rad": {"fit": rms(result.rms_fit), "validate": rms(result.rms_validate)},
+        "reading_noise_rad": dict(zip(("theta", "alpha"), reading_noise(scenario).tolist(),
+                                      strict=True)),
+        "optimizer": result.optimizer,
+    }
+
+
+def fit_figure(result: FitResult, recording: Recording, window: tuple[float, float] | None,
+               validate: tuple[float, float] | None):
+    """Measured against simulated θ and α [rad] over the recording, windows shaded."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, 5.5))
+    axes = fig.subplots(2, 1, sharex=True)
+    measured = (recording.theta, recording.alpha)
+    for i, (ax, label) in enumerate(zip(axes, ("θ hub [rad]", "α deflection [rad]"),
+                                        strict=True)):
+        ax.plot(recording.t, measured[i], color="0.55", linewidth=0.8, label="measured")
+        ax.plot(recording.t, result.simulated_start[i], color="tab:blue", linewidth=0.8,
+                linestyle="--", label="start")
+        ax.plot(recording.t, result.simulated[i], color="tab:red", linewidth=1.0,
+                label="fitted")
+        span = window or (0.0, recording.duration)
+        ax.axvspan(*span, color="tab:green", alpha=0.08, label="fit window")
+        if validate is not None:
+            ax.axvspan(*validate, color="tab:orange", alpha=0.12, label="validation window")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[1].set_xlabel("t [s]")
+    fitted = ", ".join(f"{k.partition('.')[2]} = {v:.4g}" for k, v in result.values.items())
+    axes[0].set_title(f"slfm identify: {fitted}", fontsize=9)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,232 @@
+"""A rig's recording: the input it was sent and what its encoder and gauge read.
+
+Two sources give the same :class:`Recording`:
+
+- a CSV file whose header names its columns: ``t`` [s], ``u`` (the actuator's input at t,
+  held until the next row: a torque [N·m], or a voltage [V] on a ``dc_motor`` rig),
+  ``theta`` [rad] (the hub encoder), ``alpha`` [rad] (the deflection gauge); other
+  columns are ignored, the order is free;
+- a run directory of ``slfm simulate``: the measured signals the controller saw
+  (``rig/x_measured``: the readings themselves unless the rig's velocity sensor is the
+  ``observer``, whose estimate replaces them, a run refused here) and the input the
+  software sent. The trace keeps the input the
+  actuator got (``rig/control``), which with a delay of d samples is the one sent d
+  updates before; the sent input is read from it and the last d rows, whose sent input
+  the run did not apply, are dropped.
+
+Every bad file is one line naming the line of the file (the header is line 1): a missing
+or repeated column, a field that is not a number or not finite, a ragged row, time that
+does not increase, too few rows, and values whose units cannot be right (a deflection
+beyond π/2, a hub faster than :data:`MAX_HUB_RATE`, a sample period above
+:data:`MAX_SAMPLE_PERIOD`).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.coordinates import paper_to_joint
+from slfm_mujoco.sim.trace import TRACE_FILE, Trace, atomic_path
+
+COLUMNS = ("t", "u", "theta", "alpha")
+"""The columns a recording needs: time [s], input, hub angle [rad], deflection [rad]."""
+MIN_ROWS = 20
+"""Fewest samples a recording may hold."""
+MAX_DEFLECTION = math.pi / 2
+"""|α| above this [rad] is not a link's deflection (degrees?)."""
+MAX_HUB_RATE = 1e3
+"""|Δθ/Δt| above this [rad/s] between two samples is not a hub (degrees, counts?): the
+SRV02's motor tops out at 628 rad/s, its hub at 1/70 of that."""
+MAX_SAMPLE_PERIOD = 0.1
+"""A median sample period above this [s] cannot resolve a flexible link (milliseconds?)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Recording:
+    """The samples of a recording, time from its first sample.
+
+    Attributes:
+        t: Sample times [s] from 0, strictly increasing, (n,).
+        u: Actuator input sent at t[k], held to t[k+1] [N·m or V], (n,).
+        theta: Hub encoder reading [rad], (n,).
+        alpha: Deflection gauge reading [rad], (n,).
+        source: Where it was read from.
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    theta: np.ndarray
+    alpha: np.ndarray
+    source: str
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def duration(self) -> float:
+        """t[-1] [s]."""
+        return float(self.t[-1])
+
+    def window(self, span: tuple[float, float] | None) -> np.ndarray:
+        """Boolean mask (n,) of the samples with a <= t <= b (all samples for None)."""
+        if span is None:
+            return np.ones(self.t.size, dtype=bool)
+        a, b = span
+        return (self.t >= a - 1e-12) & (self.t <= b + 1e-12)
+
+
+def parse_window(text: str | None, name: str, duration: float) -> tuple[float, float] | None:
+    """``"a:b"`` [s] as (a, b) inside [0, duration]; None for None. ``b`` may be omitted."""
+    if text is None:
+        return None
+    head, sep, tail = str(text).partition(":")
+    try:
+        a = float(head) if head.strip() else 0.0
+        b = float(tail) if tail.strip() else duration
+    except ValueError:
+        a = b = math.nan
+    if not sep or not (math.isfinite(a) and math.isfinite(b)):
+        raise SlfmError(f"{name} must be START:END in seconds (e.g. 0:5), got {text!r}")
+    if not 0.0 <= a < b <= duration + 1e-9:
+        raise SlfmError(f"{name} {text!r} must satisfy 0 <= START < END <= {duration:g} s "
+                        f"(the recording's length)")
+    return a, b
+
+
+def read_recording(path: str | Path) -> Recording:
+    """Read a CSV recording or a run directory (module docstring); one-line errors."""
+    path = Path(path)
+    if path.is_dir():
+        if not (path / TRACE_FILE).is_file():
+            raise SlfmError(f"recording {str(path)!r} is a directory without {TRACE_FILE}: "
+                            "not a run directory of slfm simulate")
+        return _from_run(path)
+    if not path.is_file():
+        raise SlfmError(f"recording {str(path)!r} does not exist")
+    return _from_csv(path)
+
+
+def _from_run(path: Path) -> Recording:
+    trace = Trace.load(path)
+    if "x_measured" not in trace.rig or "control" not in trace.rig:
+        raise SlfmError(f"run directory {str(path)!r} holds no measured signals (rig/"
+                        "x_measured, rig/control): record it with slfm simulate")
+    rig = trace.meta.get("rig") or {}
+    if rig.get("velocity") == "observer":
+        raise SlfmError(f"run directory {str(path)!r} was run with rig.velocity = 'observer': "
+                        "what it kept is the observer's estimate, not the encoder and gauge "
+                        "readings; record with --set rig.velocity=hpf")
+    delay = int(rig.get("delay", 0))
+    n = len(trace) - delay
+    if n < MIN_ROWS:
+        raise SlfmError(f"run directory {str(path)!r} holds {max(n, 0)} samples; a recording "
+                        f"needs at least {MIN_ROWS}")
+    eta = paper_to_joint(trace.rig["x_measured"])  # (4, n): θ, α, θ̇, α̇
+    return _checked(trace.t[:n], trace.rig["control"][delay:], eta[0, :n], eta[1, :n],
+                    str(path), lines=np.arange(n) + 1, what="sample")
+
+
+def _from_csv(path: Path) -> Recording:
+    name = str(path)
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except UnicodeDecodeError:
+        raise SlfmError(f"recording {name!r} is not a text (UTF-8) CSV file") from None
+    except (OSError, csv.Error) as exc:
+        raise SlfmError(f"cannot read recording {name!r}: {exc}") from None
+    lines = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
+    if not lines:
+        raise SlfmError(f"recording {name!r} is empty; its first line must be a header naming "
+                        f"the columns {', '.join(COLUMNS)}")
+    first, header = lines[0]
+    header = [c.strip() for c in header]
+    if all(_is_number(c) for c in header):
+        raise SlfmError(f"line {first} of {name!r} is numbers, not a header: the first line "
+                        f"must name the columns ({', '.join(COLUMNS)})")
+    for column in COLUMNS:
+        if header.count(column) > 1:
+            raise SlfmError(f"line {first} of {name!r}: column {column!r} appears "
+                            f"{header.count(column)} times")
+        if column not in header:
+            raise SlfmError(f"recording {name!r} has no column {column!r} (line {first}: "
+                            f"{', '.join(header)}); it needs t [s], u, theta [rad], alpha [rad]")
+    index = [header.index(c) for c in COLUMNS]
+    data = np.empty((len(lines) - 1, 4))
+    numbers = np.empty(len(lines) - 1, dtype=int)
+    for row, (line, fields) in enumerate(lines[1:]):
+        if len(fields) != len(header):
+            raise SlfmError(f"line {line} of {name!r} has {len(fields)} fields, the header "
+                            f"{len(header)}")
+        for j, (column, i) in enumerate(zip(COLUMNS, index, strict=True)):
+            text = fields[i].strip()
+            try:
+                value = float(text)
+            except ValueError:
+                raise SlfmError(f"line {line} of {name!r}, column {column}: {text!r} is not "
+                                "a number") from None
+            if not math.isfinite(value):
+                raise SlfmError(f"line {line} of {name!r}, column {column}: {text} is not "
+                                "finite")
+            data[row, j] = value
+        numbers[row] = line
+    return _checked(*data.T, name, lines=numbers, what="line")
+
+
+def _checked(t, u, theta, alpha, name: str, lines: np.ndarray, what: str) -> Recording:
+    """The recording after the checks of time and units; ``lines`` name each sample."""
+    t, u, theta, alpha = (np.asarray(v, dtype=float) for v in (t, u, theta, alpha))
+    where = f"of {name!r}"
+    if t.size < MIN_ROWS:
+        raise SlfmError(f"recording {name!r} has {t.size} samples; at least {MIN_ROWS} are "
+                        "needed")
+    for label, values in (("u", u), ("theta", theta), ("alpha", alpha)):
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise SlfmError(f"{what} {lines[bad[0]]} {where}: {label} is not finite")
+    step = np.diff(t)
+    bad = np.flatnonzero(step <= 0)
+    if bad.size:
+        k = bad[0] + 1
+        raise SlfmError(f"{what} {lines[k]} {where}: t = {t[k]:.9g} s is not after the previous "
+                        f"sample's {t[k - 1]:.9g} s (time must increase)")
+    period = float(np.median(step))
+    if period > MAX_SAMPLE_PERIOD:
+        raise SlfmError(f"recording {name!r}: the median sample period is {period:g} s, above "
+                        f"{MAX_SAMPLE_PERIOD:g} s; t must be in seconds (milliseconds?)")
+    bad = np.flatnonzero(np.abs(alpha) > MAX_DEFLECTION)
+    if bad.size:
+        k = bad[0]
+        raise SlfmError(f"{what} {lines[k]} {where}: |alpha| = {abs(alpha[k]):.4g} is more than "
+                        f"pi/2 rad; alpha must be in radians (degrees?)")
+    rate = np.abs(np.diff(theta)) / step
+    bad = np.flatnonzero(rate > MAX_HUB_RATE)
+    if bad.size:
+        k = bad[0] + 1
+        raise SlfmError(f"{what} {lines[k]} {where}: theta moves {rate[k - 1]:.4g} rad/s from the "
+                        f"previous sample, above {MAX_HUB_RATE:g}; theta must be in radians "
+                        "(degrees or encoder counts?)")
+    return Recording(t=t - t[0], u=u, theta=theta, alpha=alpha, source=name)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def write_recording(path: str | Path, recording: Recording) -> None:
+    """Write ``recording`` as the CSV that :func:`read_recording` reads (for tests, tools)."""
+    rows = np.column_stack([recording.t, recording.u, recording.theta, recording.alpha])
+    text = ",".join(COLUMNS) + "\n" + "".join(
+        ",".join(f"{v:.17g}" for v in row) + "\n" for row in rows)
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(text)
