@@ -454,9 +454,69 @@ def _saved_run_cases() -> list[Case]:
     return cases
 
 
+def good_recording(n: int = 40) -> str:
+    """A CSV recording of n rows at 500 Hz (t, u, theta, alpha), small and plausible."""
+    rows = [f"{k * 0.002:.3f},{(-1) ** (k // 5):g},{0.001 * k:g},{0.0001 * (k % 7):g}"
+            for k in range(n)]
+    return "t,u,theta,alpha\n" + "\n".join(rows) + "\n"
+
+
+BAD_RECORDINGS = {
+    "empty file": "",
+    "no header": good_recording().split("\n", 1)[1],
+    "missing column": good_recording().replace("alpha", "gauge", 1),
+    "repeated column": good_recording().replace("t,u,theta,alpha", "t,u,theta,alpha,theta", 1)
+    .replace("\n", ",0\n").replace("alpha,theta,0", "alpha,theta"),
+    "ragged row": good_recording().replace("0.010,", "0.010,1,", 1),
+    "not a number": good_recording().replace("0.010,", "0.010s,", 1),
+    "NaN": good_recording().replace("0.010,-1,", "0.010,nan,", 1),
+    "inf": good_recording().replace("0.010,-1,0.005,", "0.010,-1,inf,", 1),
+    "time backwards": good_recording().replace("0.010,", "0.001,", 1),
+    "repeated time": good_recording().replace("0.012,", "0.010,", 1),
+    "too few rows": good_recording(5),
+    "alpha in degrees": good_recording().replace(",0.0003\n", ",17.2\n", 1),
+    "theta in counts": good_recording().replace(",0.003,", ",2048,", 1),
+    "t in milliseconds": "t,u,theta,alpha\n" + "\n".join(
+        f"{2 * k},1,0,0" for k in range(40)) + "\n",
+    "u in millivolts": good_recording().replace("0.010,-1,", "0.010,-1500,", 1),
+    "binary": b"\x89PNG\r\n\x1a\n\x00\xff\xfe",
+}
+"""Recordings ``slfm identify`` must refuse with one line naming the row (issue 22)."""
+
+
+def _identify_cases() -> list[Case]:
+    fit = ["--fit", "plant.k_s"]
+    cases = [Case(f"identify {name}", ["identify", "rec.csv", *fit, "--out", "out"],
+                  files={"rec.csv": content}) for name, content in BAD_RECORDINGS.items()]
+    good = {"rec.csv": good_recording()}
+    for opts in (["--fit", "plant.bogus"], ["--fit", "rig.delay"], ["--fit", "plant.link_length"],
+                 ["--fit", "plant.k_s", "--fit", "plant.k_s"],
+                 ["--fit", "rig.motor_gain", "--scenario", "table1-rig"],
+                 [*fit, "--window", "5:1"], [*fit, "--window", "0:100"],
+                 [*fit, "--window", "nan:1"], [*fit, "--window", "1"],
+                 [*fit, "--validate=-1:0.01"], [*fit, "--max-iters", "0"],
+                 [*fit, "--scenario", "table1"], [*fit, "--set", "plant.k_s=-1"],
+                 [*fit, "--window", "0:0.004"], [*fit, "--window", "0.01:0.02",
+                                                  "--validate", "0:0.03"]):
+        cases.append(Case(f"identify {' '.join(opts)}", ["identify", "rec.csv", *opts,
+                                                         "--out", "out"], files=good))
+    cases += [
+        Case("identify missing file", ["identify", "nowhere.csv", *fit, "--out", "out"]),
+        Case("identify dir without trace", ["identify", "d", *fit, "--out", "out"],
+             files={"d/.keep": ""}),
+        Case("identify no --fit", ["identify", "rec.csv", "--out", "out"], files=good),
+        Case("identify --out is a file", ["identify", "rec.csv", *fit, "--out", "f"],
+             files={**good, "f": "x"}, out=None),
+        Case("identify ok", ["identify", "rec.csv", *fit, "--out", "out", "--max-iters", "2"],
+             files=good, nonsense=False),
+    ]
+    return cases
+
+
 def all_cases() -> list[Case]:
     """Every case of the harness."""
-    return _set_cases() + _option_cases() + _scenario_cases() + _saved_run_cases()
+    return (_set_cases() + _option_cases() + _scenario_cases() + _saved_run_cases()
+            + _identify_cases())
 
 
 # -- running ----------------------------------------------------------------------------

@@ -29,9 +29,11 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fit", action="append", metavar="KEY", required=True,
                    help=f"a key to fit (repeatable): {', '.join(FIT_KEYS)}")
     p.add_argument("--window", default=None, metavar="A:B",
-                   help="fit the samples with A <= t <= B [s] (default: all)")
+                   help="fit the samples with A <= t <= B [s] (default: all; A or B may be "
+                   "left out: the start, the end)")
     p.add_argument("--validate", default=None, metavar="A:B",
-                   help="report the residual on A <= t <= B [s] too (default: none)")
+                   help="leave A <= t <= B [s] out of the fit and report the residual there "
+                   "(default: none)")
     p.add_argument("--optimizer", choices=("mujoco", "scipy"), default="mujoco",
                    help="least-squares backend of mujoco.sysid (default mujoco)")
     p.add_argument("--max-iters", type=int, default=50, metavar="N",

@@ -123,7 +123,7 @@ def check_input(recording: Recording, scenario: Scenario) -> None:
     bad = np.flatnonzero(np.abs(recording.u) >= 10.0 * limit)
     if bad.size:
         unit = "V" if rig.actuator == "dc_motor" else "N·m"
-        raise SlfmError(f"sample {bad[0] + 1} of {recording.source!r}: |u| = "
+        raise SlfmError(f"{recording.row(bad[0])}: |u| = "
                         f"{abs(recording.u[bad[0]]):.4g} is 10x the rig's limit ±{limit:g} {unit} "
                         f"or more (rig.actuator = {rig.actuator!r}); wrong unit or wrong scenario?")
 
@@ -305,8 +305,8 @@ def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
         recording: The rig's input and readings.
         scenario: The starting model (its plant, rig, dt and integrator).
         keys: Keys of :data:`FIT_KEYS`.
-        window: (a, b) [s] of the samples fitted (all by default).
-        validate: (a, b) [s] of the validation samples (none by default).
+        window: (a, b) [s] of the samples fitted (all by default), less ``validate``'s.
+        validate: (a, b) [s] of the validation samples, never fitted (none by default).
         optimizer: ``mujoco`` (``mujoco.minimize``) or ``scipy``.
         max_iters: Iterations at most.
     """
@@ -325,6 +325,8 @@ def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
     if optimizer not in ("mujoco", "scipy"):
         raise SlfmError(f"optimizer must be mujoco or scipy, got {optimizer!r}")
     fit = recording.window(window)
+    if validate is not None:  # a validation sample is never fitted
+        fit &= ~recording.window(validate)
     if fit.sum() <= 2 * len(keys) + 2:
         raise SlfmError(f"the fit window holds {int(fit.sum())} samples; it needs more than "
                         f"{2 * len(keys) + 2} for {len(keys)} keys")
@@ -426,7 +428,7 @@ def fit_figure(result: FitResult, recording: Recording, window: tuple[float, flo
         ax.plot(recording.t, result.simulated[i], color="tab:red", linewidth=1.0,
                 label="fitted")
         span = window or (0.0, recording.duration)
-        ax.axvspan(*span, color="tab:green", alpha=0.08, label="fit window")
+        ax.axvspan(*span, color="tab:green", alpha=0.08, label="fit window (less validation)")
         if validate is not None:
             ax.axvspan(*validate, color="tab:orange", alpha=0.12, label="validation window")
         ax.set_ylabel(label)

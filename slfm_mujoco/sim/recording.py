@@ -57,6 +57,7 @@ class Recording:
         theta: Hub encoder reading [rad], (n,).
         alpha: Deflection gauge reading [rad], (n,).
         source: Where it was read from.
+        rows: Where each sample is in the source, for errors: "line 7" of a CSV file.
     """
 
     t: np.ndarray
@@ -64,6 +65,12 @@ class Recording:
     theta: np.ndarray
     alpha: np.ndarray
     source: str
+    rows: tuple[str, ...] = ()
+
+    def row(self, k: int) -> str:
+        """Where sample k is in the source ("line 7 of 'rec.csv'")."""
+        where = self.rows[k] if self.rows else f"sample {k + 1}"
+        return f"{where} of {self.source!r}"
 
     def __len__(self) -> int:
         return int(self.t.size)
@@ -212,7 +219,8 @@ def _checked(t, u, theta, alpha, name: str, lines: np.ndarray, what: str) -> Rec
         raise SlfmError(f"{what} {lines[k]} {where}: theta moves {rate[k - 1]:.4g} rad/s from the "
                         f"previous sample, above {MAX_HUB_RATE:g}; theta must be in radians "
                         "(degrees or encoder counts?)")
-    return Recording(t=t - t[0], u=u, theta=theta, alpha=alpha, source=name)
+    return Recording(t=t - t[0], u=u, theta=theta, alpha=alpha, source=name,
+                     rows=tuple(f"{what} {k}" for k in lines))
 
 
 def _is_number(text: str) -> bool:
