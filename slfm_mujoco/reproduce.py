@@ -203,15 +203,15 @@ def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
 
 
 def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
-    """Every registered controller on ``quanser-rig``, each with its figures."""
-    from slfm_mujoco.control import CONTROLLERS
+    """Every registered feedback controller on ``quanser-rig``, each with its figures."""
+    from slfm_mujoco.control import feedback_controllers
     from slfm_mujoco.outputs.figures import plot_run
     from slfm_mujoco.sim.closed_loop import simulate
 
     scenario = _scenario("quanser-rig", overrides)
     base = out / "rig-quanser"
     metrics = {name: save_run(base / name, simulate(scenario, "mujoco", name))
-               for name in CONTROLLERS}
+               for name in feedback_controllers()}
     figs = plot_run(base)
     return {"metrics": metrics, "figures": [_rel(p, out) for p in figs],
             "voltage_limit": scenario.rig.voltage_limit}

@@ -23,7 +23,9 @@ from slfm_mujoco.sim.scenario import load_scenario
 
 SHORT = {"simulation.t_end": 0.3}
 
-GENERIC = [*sorted(CONTROLLERS), "pd"]
+FEEDBACK = sorted(n for n, c in CONTROLLERS.items() if c.feedback)
+"""The built-in tracking controllers (not the excitation signals prbs, chirp, bump)."""
+GENERIC = [*FEEDBACK, "pd"]
 """The built-in controllers and the user controller of tests/example_pd.py (``pd_plugin``)."""
 
 
@@ -122,7 +124,7 @@ def test_registry_controller_on_mujoco_tracks_better_than_doing_nothing(register
     assert m["rmse"] < idle["rmse"] / 3
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", FEEDBACK)
 def test_builtin_controller_on_mujoco_tracks_within_a_tenth(name):
     s = load_scenario("table2-tuned", {"simulation.t_end": 1.0})
     m = simulate(s, "mujoco", name).metrics

@@ -78,7 +78,7 @@ def test_a_metric_limit_makes_trials_above_it_infeasible():
     assert tip.best is None and tip.trials[0]["status"] == "ok"
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", sorted(n for n, c in CONTROLLERS.items() if c.feedback))
 def test_every_controller_declares_a_valid_search_space(name):
     dims = resolve_space(name, None)
     assert dims and all(d.low < d.high for d in dims)

@@ -68,6 +68,11 @@ def controllers() -> dict[str, type[Controller]]:
     return CONTROLLERS
 
 
+def feedback_controllers() -> dict[str, type[Controller]]:
+    """The registered controllers that track (``feedback``), not the excitation signals."""
+    return {name: cls for name, cls in controllers().items() if cls.feedback}
+
+
 __all__ = ["CONTROLLERS", "ENTRY_POINT_GROUP", "Controller", "DscController", "LqrController",
            "ProposedController", "ReplayController", "SmcController", "Task", "controllers",
-           "register_controller"]
+           "feedback_controllers", "register_controller"]

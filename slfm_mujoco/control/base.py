@@ -108,6 +108,9 @@ class Controller(abc.ABC):
     tasks: tuple[Task, ...] | None = None
     """The samples' tasks of a stacked controller; None for a single one."""
     search_space: ClassVar[tuple[SearchDim, ...]] = ()
+    feedback: ClassVar[bool] = True
+    """False for an open-loop signal (an excitation): not a tracking controller, so not one
+    of the controllers ``slfm compare`` and ``slfm reproduce`` run by default."""
     actuator_input: ClassVar[bool] = False
     """True: :meth:`update` returns the actuator's input itself (a voltage on a
     ``dc_motor``), which the loop sends unchanged; False: a torque, which the rig turns

@@ -102,6 +102,7 @@ class Excitation(Controller):
     """
 
     actuator_input = True
+    feedback = False
     batched = ("signal",)
 
     def __init__(self, task, table=None, **options) -> None:
@@ -137,7 +138,7 @@ class PrbsExcitation(Excitation):
     gains_type = PrbsGains
 
     def values(self, t: np.ndarray) -> np.ndarray:
-        """±a by bit; the sequence repeats after 1023 bits."""
+        """The sequence ±a by bit; it repeats after 1023 bits."""
         g = self.gains
         bits = max(1, int(round(g.bit_time / self.task.control_period)))
         state = np.array([(g.seed >> i) & 1 for i in range(PRBS_BITS)], dtype=np.int8)
@@ -153,7 +154,7 @@ class ChirpExcitation(Excitation):
     gains_type = ChirpGains
 
     def values(self, t: np.ndarray) -> np.ndarray:
-        """a sin(φ(t)), φ(0) = 0."""
+        """The sweep a sin(φ(t)), φ(0) = 0."""
         g = self.gains
         end = max(float(t[-1]), self.task.control_period)
         return g.amplitude * chirp(t, g.f0, end, g.f1, method="logarithmic", phi=-90.0)

@@ -221,6 +221,8 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
     Each sample period T_s of the rig: the actuator input of the command leaving the delay
     line is set, the plant steps T_s, and the sensors sample the true joint state (held
     until the next sample). The controller runs every T_c = m T_s on the latest sample.
+    A controller whose ``actuator_input`` is true (an excitation signal) gives the
+    actuator's input itself, which is not converted.
 
     Returns:
         The :class:`BatchRecord`.

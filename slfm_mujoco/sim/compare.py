@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from slfm_mujoco.control import controllers
+from slfm_mujoco.control import controllers, feedback_controllers
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.run_dir import save_run
@@ -15,13 +15,13 @@ COMPARE_FILE = "compare.json"
 
 def compare(scenario, plant: str, segments: int | None = None, progress: bool = False,
             names: list[str] | None = None) -> dict:
-    """Run the controllers ``names`` (default: every registered one) on ``plant``.
+    """Run the controllers ``names`` (default: every registered feedback one) on ``plant``.
 
     Returns:
         {name: RunResult}.
     """
     registry = controllers()
-    names = list(registry) if not names else names
+    names = list(feedback_controllers()) if not names else names
     unknown = [n for n in names if n not in registry]
     if unknown:
         raise SlfmError(f"unknown controller {unknown[0]!r}; choose from {', '.join(registry)}")

@@ -334,7 +334,8 @@ def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
     x0 = problem.params.as_vector()
     with _quiet():
         opt, result = sysid.optimize(problem.params, problem.residual_fn, optimizer=optimizer,
-                                     verbose=False, max_iters=max_iters, **MINIMIZE_OPTIONS.get(optimizer, {}))
+                                     verbose=False, max_iters=max_iters,
+                                     **MINIMIZE_OPTIONS.get(optimizer, {}))
         x = opt.as_vector()
         residuals, _, _ = problem.residual_fn(x, opt)
         jac = np.asarray(result.jac, dtype=float)
