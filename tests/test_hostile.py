@@ -507,6 +507,10 @@ def _identify_cases() -> list[Case]:
         Case("identify no --fit", ["identify", "rec.csv", "--out", "out"], files=good),
         Case("identify --out is a file", ["identify", "rec.csv", *fit, "--out", "f"],
              files={**good, "f": "x"}, out=None),
+        Case("identify --out is the recording", ["identify", "r", *fit, "--out", "r"],
+             files={"r/.slfm-run": "x", "r/trace.npz": _npz(**_good_arrays())}, out=None),
+        Case("identify --out holds the recording", ["identify", "o/r", *fit, "--out", "o"],
+             files={"o/.slfm-run": "x", "o/r/trace.npz": _npz(**_good_arrays())}, out=None),
         Case("identify ok", ["identify", "rec.csv", *fit, "--out", "out", "--max-iters", "2"],
              files=good, nonsense=False),
     ]

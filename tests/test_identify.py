@@ -194,7 +194,7 @@ def test_fit_figure_has_measured_start_and_fitted_lines():
                     alpha=np.zeros(50), source="x")
     sim = np.zeros((2, 50))
     result = ident.FitResult(keys=["plant.k_s"], start=np.ones(1), value=np.ones(1),
-                             half_width=np.ones(1), identifiable=np.ones(1, bool),
+                             half_width=np.ones(1), identifiable=np.ones(1, bool), reasons=[""],
                              condition=1.0, rms_fit=np.zeros(2), rms_validate=None,
                              simulated=sim, simulated_start=sim, optimizer="mujoco")
     fig = ident.fit_figure(result, rec, None, (0.5, 1.0))
@@ -213,7 +213,7 @@ def test_hub_only_recording_reports_k_s_unidentifiable(tmp_path):
                             ["plant.k_s", "plant.b_eq"], max_iters=10)
     k_s, b_eq = result.identifiable
     assert not k_s and b_eq
-    assert result.half_width[0] >= ident.UNIDENTIFIABLE * result.value[0]
+    assert "below the gauge's noise" in result.reasons[0]
     assert result.condition > 100.0
 
 

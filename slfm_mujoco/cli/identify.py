@@ -11,6 +11,7 @@ not determine is reported unidentifiable (exit 0: it is a result). Needs the ext
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from slfm_mujoco.cli.common import parse_assignments, print_json
 
@@ -57,7 +58,11 @@ def run(args: argparse.Namespace) -> int:
         raise SlfmError(f"--max-iters must be >= 1, got {args.max_iters}")
     scenario = load_scenario(args.scenario, parse_assignments(args.set))
     ident.check_fit_keys(args.fit, scenario)
-    check_out(args.out)
+    out = check_out(args.out)
+    source = Path(args.recording).expanduser().resolve()
+    if source == out.resolve() or out.resolve() in source.parents:
+        raise SlfmError(f"--out {args.out!r} would replace the recording {args.recording!r}; "
+                        "write the calibration elsewhere")
     recording = read_recording(args.recording)
     window = parse_window(args.window, "--window", recording.duration)
     validate = parse_window(args.validate, "--validate", recording.duration)
@@ -90,9 +95,9 @@ def run(args: argparse.Namespace) -> int:
                   f"alpha {rms[name]['alpha']:.3g} rad")
     noise = summary["reading_noise_rad"]
     print(f"  (reading noise: theta {noise['theta']:.3g} rad, alpha {noise['alpha']:.3g} rad)")
-    if summary["unidentifiable"]:
-        print(f"  unidentifiable from this recording: {', '.join(summary['unidentifiable'])} "
-              f"({summary['unidentifiable_rule']}); scenario.toml keeps the fitted value, "
-              "but the recording does not determine it")
+    for key in summary["unidentifiable"]:
+        print(f"  {key} is unidentifiable from this recording: "
+              f"{summary['parameters'][key]['unidentifiable_because']}; scenario.toml keeps "
+              "the fitted value, but the recording does not determine it")
     print(f"  wrote {args.out}/scenario.toml, identified.json, fit.png")
     return 0

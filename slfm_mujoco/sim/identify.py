@@ -26,8 +26,9 @@ does not know the rig (``README.md``, "Calibrating to a rig", says so):
 Parameters are fitted relative to their starting values (p = s·p₀, s near 1; ζ_l, which
 may start at 0, relative to :data:`LINK_DAMPING_SCALE`), so the Jacobian's condition number
 compares like with like. A key whose 95 % half-width is :data:`UNIDENTIFIABLE` of its value
-or more (or infinite) is reported unidentifiable with that interval and the condition
-number, never silently returned.
+or more (or infinite), or a key of the link the recording cannot see (:func:`link_unseen`),
+is reported unidentifiable with that interval, the reason and the condition number, never
+silently returned.
 
 The model starts where the scenario's experiment does, its ``[initial]`` x0 (at rest at 0
 for ``quanser-rig``: a rig switched on at rest, encoder and gauge zeroed). Table 1's scripted
@@ -70,6 +71,8 @@ BOUND_FACTOR = 5.0
 """A fitted value stays within [p₀/5, 5 p₀] (and its key's range)."""
 UNIDENTIFIABLE = 0.5
 """95 % half-width, relative to the value, at or above which a key is unidentifiable."""
+LINK_KEYS = ("plant.k_s", "rig.link_damping")
+"""Keys seen only through the link's deflection (J_l is seen through the hub as well)."""
 NOISE_FLOOR = 1e-6
 """Smallest reading noise σ [rad] a channel is weighted by (an exact reading)."""
 JOINTS = ("hub", "link")
@@ -140,6 +143,52 @@ def applied_input(recording: Recording, dt: float, delay: float) -> tuple[np.nda
     return times, u[:, None]
 
 
+def check_size(recording: Recording, scenario: Scenario, n_keys: int) -> None:
+    """Refuse a fit whose rollouts exceed ``simulation.step_budget`` or the memory budget.
+
+    One Jacobian rolls the recording out n_keys + 1 times side by side, each keeping the
+    state and sensors (about 16 numbers) at every physics step.
+    """
+    sim = scenario.simulation
+    steps = int(recording.duration / sim.dt) + 1
+    total = steps * (n_keys + 1)
+    need = total * 16 * 8 / 2**30
+    if total > sim.step_budget or need > sim.memory_budget_gib:
+        raise SlfmError(
+            f"fitting {n_keys} keys to {recording.duration:g} s at simulation.dt = {sim.dt:g} s "
+            f"rolls out {total:,} physics steps at once ({need:.2g} GiB), over "
+            f"simulation.step_budget = {sim.step_budget:,} or simulation.memory_budget_gib = "
+            f"{sim.memory_budget_gib:g}; fit a shorter --window of a shorter recording, or "
+            "raise the budgets with --set")
+
+
+def link_unseen(recording: Recording, scenario: Scenario, values: dict[str, float],
+                simulated: np.ndarray, fit: np.ndarray) -> str:
+    """Why the recording cannot see the link's stiffness and damping ("" if it can).
+
+    The Jacobian's interval is local: where the deflection is buried in the gauge's noise
+    or the link's mode is above the readings' Nyquist frequency, the residual still has
+    curvature in K_s (aliased ringing of the steps), and a narrow interval would be a
+    confident wrong answer (a hub-only recording at K_s = 1e5 N·m/rad was fitted to
+    2.5e4 ± 11 % before this check). Two physical tests:
+
+    - the fitted model's deflection RMS on the fit window is below the gauge's σ_α;
+    - the free-hub mode √(K_s (J_l + J_eq)/(J_l J_eq)) is above π/T, T the median sample
+      period of the recording.
+    """
+    plant, _ = with_values(scenario, values)
+    sigma = reading_noise(scenario)[1]
+    alpha = float(np.sqrt(np.mean(simulated[1, fit] ** 2)))
+    if alpha < sigma:
+        return (f"the link barely moves: deflection RMS {alpha:.3g} rad below the gauge's "
+                f"noise {sigma:.3g} rad")
+    omega, nyquist = math.sqrt(plant.omega4), math.pi / float(np.median(np.diff(recording.t)))
+    if omega > nyquist:
+        return (f"the link's mode {omega:.4g} rad/s is above the readings' Nyquist "
+                f"{nyquist:.4g} rad/s")
+    return ""
+
+
 def reading_noise(scenario: Scenario) -> np.ndarray:
     """σ of the (θ, α) readings [rad] (2,): the rig's quantization and gauge noise."""
     rig = scenario.rig
@@ -157,7 +206,10 @@ class FitResult:
         start: Their starting values (the scenario's).
         value: The fitted values.
         half_width: 95 % half-widths (inf: not determined at all).
-        identifiable: Whether each half-width is below :data:`UNIDENTIFIABLE` of its value.
+        identifiable: Whether each key is determined by the recording: its half-width is
+            below :data:`UNIDENTIFIABLE` of its value and, for a key of the link
+            (:data:`LINK_KEYS`), the recording sees the link (:func:`link_unseen`).
+        reasons: Why each unidentifiable key is ("" for an identifiable one).
         condition: Condition number of the Jacobian of the weighted residual with respect
             to the relative parameters, at the optimum.
         rms_fit, rms_validate: Residual RMS of (θ, α) [rad] on the fit and the validation
@@ -172,6 +224,7 @@ class FitResult:
     value: np.ndarray
     half_width: np.ndarray
     identifiable: np.ndarray
+    reasons: list[str]
     condition: float
     rms_fit: np.ndarray
     rms_validate: np.ndarray | None
@@ -330,6 +383,7 @@ def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
     if fit.sum() <= 2 * len(keys) + 2:
         raise SlfmError(f"the fit window holds {int(fit.sum())} samples; it needs more than "
                         f"{2 * len(keys) + 2} for {len(keys)} keys")
+    check_size(recording, scenario, len(keys))
     problem = _Problem(recording, scenario, keys, fit)
     x0 = problem.params.as_vector()
     with _quiet():
@@ -351,8 +405,13 @@ def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
         relative = np.where(value != 0, half_width / np.abs(value), np.inf)
     simulated = problem.simulate(x)
     val = recording.window(validate) if validate is not None else None
+    why = [link_unseen(recording, scenario, problem.values(x), simulated, fit)
+           if key in LINK_KEYS else "" for key in keys]
+    why = [w or (f"95 % half-width {rel:.3g} of the value (>= {UNIDENTIFIABLE:g})"
+                 if not (np.isfinite(rel) and rel < UNIDENTIFIABLE) else "")
+           for w, rel in zip(why, relative, strict=True)]
     return FitResult(keys=keys, start=x0 * problem.scale, value=value, half_width=half_width,
-                     identifiable=np.isfinite(relative) & (relative < UNIDENTIFIABLE),
+                     identifiable=np.array([not w for w in why]), reasons=why,
                      condition=condition, rms_fit=_rms(recording, simulated, fit),
                      rms_validate=None if val is None else _rms(recording, simulated, val),
                      simulated=simulated, simulated_start=problem.simulate(x0),
@@ -396,6 +455,7 @@ def result_json(result: FitResult, recording: Recording, scenario: Scenario,
             "interval_95": [finite(value - half), finite(value + half)],
             "half_width_95": finite(half), "start": float(result.start[k]),
             "identifiable": bool(result.identifiable[k]),
+            "unidentifiable_because": result.reasons[k] or None,
         }
     return {
         "recording": recording.source, "scenario": scenario.name, "samples": len(recording),
@@ -405,7 +465,9 @@ def result_json(result: FitResult, recording: Recording, scenario: Scenario,
         "condition_number": finite(result.condition),
         "unidentifiable": [k for k, ok in zip(result.keys, result.identifiable, strict=True)
                            if not ok],
-        "unidentifiable_rule": f"95 % half-width >= {UNIDENTIFIABLE:g} x |value|, or infinite",
+        "unidentifiable_rule": f"95 % half-width >= {UNIDENTIFIABLE:g} x |value| or infinite; "
+                               "for k_s and link_damping also a deflection below the gauge "
+                               "noise or a link mode above the Nyquist frequency",
         "residual_rms_rad": {"fit": rms(result.rms_fit), "validate": rms(result.rms_validate)},
         "reading_noise_rad": dict(zip(("theta", "alpha"), reading_noise(scenario).tolist(),
                                       strict=True)),
