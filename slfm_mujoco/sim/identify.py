@@ -75,6 +75,12 @@ LINK_KEYS = ("plant.k_s", "rig.link_damping")
 """Keys seen only through the link's deflection (J_l is seen through the hub as well)."""
 NOISE_FLOOR = 1e-6
 """Smallest reading noise σ [rad] a channel is weighted by (an exact reading)."""
+STABLE_STEP = {"rk4": 2.0, "euler": 1.4}
+"""ω dt of the stiffest candidate link mode an explicit integrator is allowed (RK4 is
+stable to 2.83, MuJoCo's semi-implicit Euler to 2; the margin leaves the inertias room to
+fall by half). K_s's upper bound follows (at the starting inertias)."""
+UNSTABLE_RESIDUAL = 1e6
+"""Weighted residual of every sample where a trial point's rollout is unstable [σ]."""
 JOINTS = ("hub", "link")
 """MJCF joints of θ and α."""
 CONFIDENCE = 0.95
@@ -279,16 +285,44 @@ class _Problem:
         with _quiet():
             self.sequences = sysid.ModelSequences("rig", spec, "recording", state0, control,
                                                   measured, allow_missing_sensors=True)
-        self.residual_fn = sysid.build_residual_fn(
+        self._residual_fn = sysid.build_residual_fn(
             models_sequences=[self.sequences], build_model=lambda p, _spec: self._model(p),
             modify_residual=self._residual, resample_true=False,
             n_threads=max(1, os.cpu_count() or 1))
+
+    def residual_fn(self, x: np.ndarray, params, **options):
+        """The toolbox's residual; a penalty where a trial point's rollout is unstable.
+
+        MuJoCo resets a rollout that blows up (a stiff candidate beyond the integrator's
+        stable step), so its time runs backwards and the toolbox's ``TimeSeries`` refuses
+        it. The point (or every column of a finite-difference batch) then gets the
+        residual :data:`UNSTABLE_RESIDUAL` everywhere, which the optimizer rejects like any
+        worse step; an unstable start is an error. The bound of K_s (:meth:`_bounds`)
+        keeps the candidates stable in the first place; this is the net under it.
+        """
+        try:
+            return self._residual_fn(x, params, **options)
+        except ValueError as exc:
+            if "strictly increasing" not in str(exc):
+                raise
+            if np.ndim(x) == 1 and np.allclose(x, self.params.as_vector()):
+                raise SlfmError(
+                    f"the starting model is unstable at simulation.dt = {self.dt:g} s "
+                    f"({self.integrator}); lower simulation.dt") from None
+            shape = (2 * int(self.fit.sum()),) + np.shape(x)[1:]
+            return [np.full(shape, UNSTABLE_RESIDUAL)], [], []
 
     def _bounds(self, key: str, start: float, scale: float) -> tuple[float, float]:
         """Relative box of the key: [start/5, 5 start] inside its field's range."""
         table, _, name = key.partition(".")
         field = (PLANT_FIELDS if table == "plant" else RIG_FIELDS)[name]
         lo, hi = (v / scale for v in field.range)
+        if key == "plant.k_s" and self.integrator in STABLE_STEP:
+            # the free-hub mode ω = √(K_s (J_l + J_eq)/(J_l J_eq)) within ω dt <= limit
+            p = self.scenario.plant
+            stable = (STABLE_STEP[self.integrator] / self.dt) ** 2 * p.j_l * p.j_eq / (
+                p.j_l + p.j_eq) / scale
+            hi = min(hi, max(stable, start))
         if key == "rig.link_damping":
             return 0.0, min(hi * (1 - 1e-9), max(BOUND_FACTOR * start, 50.0))
         return max(lo * (1 + 1e-9), start / BOUND_FACTOR), min(hi, BOUND_FACTOR * start)
