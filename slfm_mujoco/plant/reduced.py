@@ -26,7 +26,6 @@ from scipy.linalg import expm
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.plant.model import link_damping
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
 
@@ -62,6 +61,8 @@ def rig_state_matrices(params: PlantParams, rig: RigParams) -> tuple[np.ndarray,
     for the torque actuators. Input limits and the delay are not in A, B. With C2 = B_l = 0
     and b = 1 this is eq. 8 (:func:`state_matrices`), which a test checks.
     """
+    from slfm_mujoco.plant.model import link_damping  # here: the reduced models need no MuJoCo
+
     p = params
     dc = rig.actuator == "dc_motor"
     mass = np.array([[p.j_eq + p.j_l, p.j_l], [p.j_l, p.j_l]])
