@@ -1,4 +1,4 @@
-"""Figures of a Monte Carlo study, from its rows (the lines of ``samples.csv``).
+"""Figures of a Monte Carlo study, from the columns of ``samples.csv`` (:func:`study_table`).
 
 ==============================  ===========================================================
 function                        shows
@@ -7,11 +7,14 @@ function                        shows
 :func:`metric_vs_key_figure`    RMSE against each varied key, held/broken constraints marked
 :func:`success_map_figure`      P(all constraints held) over a two-key grid
 ==============================  ===========================================================
+
+The figures read a table of columns (arrays), not the rows, so that a study of 100 000
+samples draws them from a few arrays streamed from disk.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -21,34 +24,48 @@ HISTOGRAM_METRICS = (("rmse", "RMSE of S1 [rad]"), ("peak_torque", "peak |u| [NÂ
                      ("max_abs_error_after_settle", "max |S1| after settling [rad]"))
 
 
-def _column(rows: Sequence[dict[str, Any]], key: str) -> np.ndarray:
-    return np.array([np.nan if r.get(key) is None else float(r[key]) for r in rows])
+def study_table(rows: Iterable[dict[str, Any]], keys: Sequence[str]) -> dict[str, np.ndarray]:
+    """The columns the figures read, from ``rows`` read once: status, held, metrics, keys.
+
+    Numbers as float arrays (NaN for an empty field), ``status`` as text, ``held`` as bool.
+    """
+    names = list(dict.fromkeys([k for k, _ in HISTOGRAM_METRICS] + ["rmse", *keys]))
+    status: list[str] = []
+    held: list[bool] = []
+    values: dict[str, list[float]] = {k: [] for k in names}
+    for r in rows:
+        status.append(r["status"])
+        held.append(bool(r["constraints_satisfied"]))
+        for k in values:
+            values[k].append(np.nan if r.get(k) is None else float(r[k]))
+    return {"status": np.array(status, dtype=object), "held": np.array(held, dtype=bool),
+            **{k: np.array(v, dtype=float) for k, v in values.items()}}
 
 
-def histogram_figure(rows: Sequence[dict[str, Any]], title: str = "") -> Figure:
+def histogram_figure(table: Mapping[str, np.ndarray], title: str = "") -> Figure:
     """One histogram per metric of :data:`HISTOGRAM_METRICS` over the finished samples."""
     fig = Figure(figsize=(10.0, 3.4), layout="constrained")
     axes = fig.subplots(1, len(HISTOGRAM_METRICS))
-    finished = [r for r in rows if r["status"] == "ok"]
+    finished = table["status"] == "ok"
     for ax, (key, label) in zip(axes, HISTOGRAM_METRICS, strict=True):
-        values = _column(finished, key)
+        values = table[key][finished]
         values = values[np.isfinite(values)]
         ax.hist(values, bins=max(5, min(40, int(np.sqrt(values.size)) + 1)), color="C0")
         ax.set_xlabel(label)
         ax.set_ylabel("samples")
-    fig.suptitle(title or f"{len(finished)} of {len(rows)} samples ran to the end")
+    fig.suptitle(title or f"{int(finished.sum())} of {finished.size} samples ran to the end")
     return fig
 
 
-def metric_vs_key_figure(rows: Sequence[dict[str, Any]], keys: Sequence[str],
+def metric_vs_key_figure(table: Mapping[str, np.ndarray], keys: Sequence[str],
                          metric: str = "rmse") -> Figure:
     """``metric`` against each key's sampled value; crosses where a constraint broke."""
     fig = Figure(figsize=(3.6 * max(len(keys), 1), 3.4), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, max(len(keys), 1)))
-    held = np.array([bool(r["constraints_satisfied"]) for r in rows])
-    y = _column(rows, metric)
+    held = table["held"]
+    y = table[metric]
     for ax, key in zip(axes, keys, strict=False):
-        x = _column(rows, key)
+        x = table[key]
         ax.plot(x[held], y[held], "o", ms=3, color="C0", label="constraints held")
         ax.plot(x[~held], y[~held], "x", ms=4, color="C3", label="a constraint broke")
         ax.set_xlabel(key)
@@ -57,21 +74,19 @@ def metric_vs_key_figure(rows: Sequence[dict[str, Any]], keys: Sequence[str],
     return fig
 
 
-def success_map_figure(rows: Sequence[dict[str, Any]], keys: tuple[str, str]) -> Figure:
+def success_map_figure(table: Mapping[str, np.ndarray], keys: tuple[str, str]) -> Figure:
     """P(all constraints held) at every point of a two-key grid (rows ``keys[0]``)."""
-    xs = sorted({float(r[keys[0]]) for r in rows})
-    ys = sorted({float(r[keys[1]]) for r in rows})
+    xs, i = np.unique(table[keys[0]], return_inverse=True)
+    ys, j = np.unique(table[keys[1]], return_inverse=True)
     held = np.zeros((len(xs), len(ys)))
     count = np.zeros((len(xs), len(ys)))
-    for r in rows:
-        i, j = xs.index(float(r[keys[0]])), ys.index(float(r[keys[1]]))
-        count[i, j] += 1
-        held[i, j] += bool(r["constraints_satisfied"])
+    np.add.at(count, (i, j), 1)
+    np.add.at(held, (i, j), table["held"])
     fig = Figure(figsize=(5.6, 4.4), layout="constrained")
     ax = fig.subplots()
     image = ax.imshow((held / np.maximum(count, 1)).T, origin="lower", aspect="auto",
                       vmin=0.0, vmax=1.0, cmap="RdYlGn",
-                      extent=_extent(xs) + _extent(ys))
+                      extent=_extent(xs.tolist()) + _extent(ys.tolist()))
     fig.colorbar(image, ax=ax, label="P(all constraints held)")
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1])

@@ -33,10 +33,12 @@ import csv
 import dataclasses
 import io
 import math
+import multiprocessing
 import os
 import re
+import signal
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -235,11 +237,19 @@ def nominal_values(study: Study) -> dict[str, Any]:
     return out
 
 
+def sample_seed(study: Study, index: int) -> int:
+    """seed_i of sample ``index``: ``SeedSequence(seed).spawn(size)[index]``'s first word.
+
+    Built directly from the child's spawn key ``(index,)`` (what ``spawn`` gives it), so one
+    seed costs O(1) whatever the study's size.
+    """
+    child = np.random.SeedSequence(study.seed, spawn_key=(index,))
+    return int(child.generate_state(1, dtype=np.uint64)[0])
+
+
 def sample_seeds(study: Study) -> np.ndarray:
-    """seed_i of every sample, (size,), from ``SeedSequence(seed).spawn(size)``."""
-    children = np.random.SeedSequence(study.seed).spawn(study.size)
-    return np.array([c.generate_state(1, dtype=np.uint64)[0] for c in children],
-                    dtype=np.uint64)
+    """seed_i of every sample, (size,)."""
+    return np.array([sample_seed(study, i) for i in range(study.size)], dtype=np.uint64)
 
 
 def sample_values(study: Study, nominal: dict[str, Any], index: int,
@@ -310,38 +320,63 @@ def _row(index: int, seed: int, values: dict[str, Any], metrics: dict) -> dict[s
     return row
 
 
-def run_shard(study: Study, indices: Sequence[int]) -> list[dict[str, Any]]:
-    """Rows of the samples ``indices``; what a worker process or a Dask task runs."""
+def block_count(study: Study) -> int:
+    """Number of blocks: ``ceil(size / block)``."""
+    return math.ceil(study.size / study.block)
+
+
+def block_range(study: Study, k: int) -> range:
+    """Sample indices of block ``k``: ``k·block`` up to ``(k + 1)·block`` (or the end)."""
+    return range(k * study.block, min((k + 1) * study.block, study.size))
+
+
+def run_block(study: Study, k: int) -> tuple[int, list[dict[str, Any]]]:
+    """(k, rows of block k): what a worker process or a Dask task runs, one batch."""
     nominal = nominal_values(study)
-    seeds = sample_seeds(study)
-    indices = list(indices)
-    values = [sample_values(study, nominal, i, seeds[i]) for i in indices]
-    rows = []
-    for a in range(0, len(indices), study.block):
-        block = slice(a, a + study.block)
-        metrics = run_samples(study, [sample_scenario(study, v) for v in values[block]])
-        rows += [_row(i, seeds[i], v, m) for i, v, m in
-                 zip(indices[block], values[block], metrics, strict=True)]
-    return rows
+    indices = block_range(study, k)
+    seeds = [sample_seed(study, i) for i in indices]
+    values = [sample_values(study, nominal, i, s) for i, s in zip(indices, seeds, strict=True)]
+    metrics = run_samples(study, [sample_scenario(study, v) for v in values])
+    return k, [_row(i, s, v, m) for i, s, v, m in zip(indices, seeds, values, metrics,
+                                                     strict=True)]
 
 
-def shards(size: int, workers: int, block: int = 1) -> list[range]:
-    """Contiguous shards of whole blocks, about four per worker (balance, a live bar)."""
-    blocks = math.ceil(size / block)
-    count = min(blocks, 4 * max(workers, 1))
-    edges = np.minimum(block * np.linspace(0, blocks, count + 1).round().astype(int), size)
-    return [range(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+IN_FLIGHT = 2
+"""Blocks queued per worker at most: enough to keep it busy, few enough that the results
+waiting for the writer (and the futures) stay bounded whatever the study's size."""
 
 
-def _local(study: Study, parts: list[range], workers: int) -> Iterator[list[dict]]:
+def _ignore_sigint() -> None:
+    """Worker initializer: an interrupt is the parent's to handle (no traceback per child)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _local(study: Study, todo: Sequence[int], workers: int) -> Iterator[tuple[int, list]]:
     if workers == 1:
-        for part in parts:
-            yield run_shard(study, part)
+        for k in todo:
+            yield run_block(study, k)
         return
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_shard, study, part) for part in parts]
-        for future in concurrent.futures.as_completed(futures):
-            yield future.result()
+    # spawn, not fork: a forked worker would inherit the --out lock and, if this process is
+    # killed, hold it while it finishes its block; a spawned one shares no descriptor.
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, initializer=_ignore_sigint,
+        mp_context=multiprocessing.get_context("spawn"))
+    queue, pending = list(reversed(todo)), set()
+    try:
+        while queue or pending:
+            while queue and len(pending) < IN_FLIGHT * workers:
+                pending.add(pool.submit(run_block, study, queue.pop()))
+            done, pending = concurrent.futures.wait(
+                pending, return_when=concurrent.futures.FIRST_COMPLETED)
+            for future in done:
+                try:
+                    yield future.result()
+                except concurrent.futures.process.BrokenProcessPool:
+                    raise SlfmError("a local worker process died (killed, or out of memory); "
+                                    "the finished blocks are kept: run the same command to "
+                                    "resume") from None
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
 DASK_TIMEOUT = 3.0
@@ -364,12 +399,66 @@ def connect_dask(address: str):
                         f"{DASK_TIMEOUT:g} s ({reason})") from None
 
 
-def _dask(study: Study, parts: list[range], client) -> Iterator[list[dict]]:
-    from distributed import as_completed
+WORKERLESS_TIMEOUT = 30.0
+"""Seconds a Dask study waits with no worker connected before it fails [s] (a worker
+restarted by its nanny reconnects within a few seconds)."""
+_POLL = 1.0
 
-    futures = [client.submit(run_shard, study, part, pure=False) for part in parts]
-    for future in as_completed(futures):
-        yield future.result()
+
+def _dask(study: Study, todo: Sequence[int], client,
+          workerless_timeout: float = WORKERLESS_TIMEOUT) -> Iterator[tuple[int, list]]:
+    """Blocks on the cluster; a lost worker's blocks are rerun by the scheduler.
+
+    Each block is one task (``pure=False``), its rows returned to this process, which
+    alone writes them: a block rerun after a worker died is still counted once.
+    """
+    from distributed import wait
+    from distributed.core import CommClosedError
+
+    queue, pending = list(reversed(todo)), set()
+    alone_since: float | None = None
+    try:
+        while queue or pending:
+            workers = len(client.nthreads())
+            limit = IN_FLIGHT * max(workers, 1)
+            while queue and len(pending) < limit:
+                pending.add(client.submit(run_block, study, queue.pop(), pure=False))
+            try:
+                done, pending = wait(pending, timeout=_POLL, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            for future in done:
+                yield _dask_result(future)
+            if done or workers:
+                alone_since = None
+            elif alone_since is None:
+                alone_since = time.monotonic()
+            elif time.monotonic() - alone_since > workerless_timeout:
+                raise SlfmError(f"no Dask worker has been connected for "
+                                f"{workerless_timeout:g} s; the finished blocks are kept: run "
+                                f"the same command to resume")
+    except (OSError, CommClosedError) as exc:
+        raise SlfmError(f"lost the Dask scheduler ({_first_line(exc)}); the finished blocks "
+                        f"are kept: run the same command to resume") from None
+    finally:
+        for future in pending:
+            future.cancel()
+
+
+def _dask_result(future) -> tuple[int, list]:
+    """A finished task's result; a task whose workers kept dying is one line."""
+    from distributed import KilledWorker
+
+    try:
+        return future.result()
+    except KilledWorker:
+        raise SlfmError("a block's Dask workers died each time it ran (KilledWorker: too "
+                        "little memory?); the finished blocks are kept: run the same command "
+                        "to resume") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
 
 def default_workers() -> int:
@@ -378,6 +467,33 @@ def default_workers() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         return os.cpu_count() or 1
+
+
+def iter_blocks(study: Study, todo: Sequence[int] | None = None, workers: int | None = None,
+                dask: Any = None) -> Iterator[tuple[int, list[dict[str, Any]]]]:
+    """(k, rows) of every block in ``todo`` (default all), in the order they finish.
+
+    Args:
+        study: What to run.
+        todo: Block numbers to run (:func:`block_range`).
+        workers: Local worker processes (default :func:`default_workers`); ignored with
+            ``dask``.
+        dask: Address of a running ``dask.distributed`` scheduler, e.g.
+            ``tcp://127.0.0.1:8786``, or a ``distributed.Client`` (left open).
+    """
+    workers = default_workers() if workers is None else workers
+    workers = check_workers("workers", workers)
+    nominal_values(study)  # fail on a bad key before any process starts
+    todo = list(range(block_count(study))) if todo is None else list(todo)
+    client = connect_dask(dask) if isinstance(dask, str) else dask
+    try:
+        if client is None:
+            yield from _local(study, todo, min(workers, max(len(todo), 1)))
+        else:
+            yield from _dask(study, todo, client)
+    finally:
+        if isinstance(dask, str):
+            client.close()
 
 
 @dataclasses.dataclass
@@ -391,38 +507,19 @@ class StudyResult:
 
 def run_study(study: Study, workers: int | None = None, dask: Any = None,
               progress: Callable[[int], None] | None = None) -> StudyResult:
-    """Run every sample of ``study``; ``progress(n)`` is called as n more samples finish.
+    """Every sample of ``study``, in memory (for a study on disk, see ``sim.study_store``).
 
-    Args:
-        study: What to run.
-        workers: Local worker processes (default :func:`default_workers`); ignored with
-            ``dask``.
-        dask: Address of a running ``dask.distributed`` scheduler, e.g.
-            ``tcp://127.0.0.1:8786``, or a ``distributed.Client`` (left open).
-        progress: Callback per finished shard.
+    ``workers`` and ``dask`` as for :func:`iter_blocks`; ``progress(n)`` is called as n more
+    samples finish.
     """
-    workers = default_workers() if workers is None else workers
-    workers = check_workers("workers", workers)
-    nominal_values(study)  # fail on a bad key before any process starts
-    client = connect_dask(dask) if isinstance(dask, str) else dask
     start = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    try:
-        if client is None:
-            source = _local(study, shards(study.size, workers, study.block), workers)
-        else:
-            source = _dask(study, shards(study.size, len(client.nthreads()) or 2, study.block),
-                           client)
-        for part_rows in source:
-            rows += part_rows
-            if progress is not None:
-                progress(len(part_rows))
-    finally:
-        if isinstance(dask, str):
-            client.close()
+    for _, block_rows in iter_blocks(study, workers=workers, dask=dask):
+        rows += block_rows
+        if progress is not None:
+            progress(len(block_rows))
     rows.sort(key=lambda r: r["sample"])
-    wall = time.perf_counter() - start
-    return StudyResult(rows, summarize(study, rows, wall), wall)
+    return StudyResult(rows, summarize(study, rows), time.perf_counter() - start)
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -443,24 +540,33 @@ def _quantiles(values: list[float]) -> dict[str, float] | None:
     return {"q05": float(q[0]), "q50": float(q[1]), "q95": float(q[2])}
 
 
-def summarize(study: Study, rows: list[dict[str, Any]], wall: float) -> dict[str, Any]:
+def summarize(study: Study, rows: Iterable[dict[str, Any]]) -> dict[str, Any]:
     """summary.json: P(all constraints held) with its Wilson 95 % interval, quantiles, worst.
 
     RMSE, peak-torque and TV(u) quantiles are over the samples that ran to the end (status ok);
     the worst sample is a stopped one if any (the earliest stop), else the largest RMSE.
+    ``rows`` is read once, in any order (a stream from disk for a large study): what is
+    kept is three floats per finished sample, not the rows. No wall time: the file is the
+    same however the study was run, interrupted and resumed.
     """
-    n = len(rows)
-    held = sum(1 for r in rows if r["constraints_satisfied"])
-    lo, hi = wilson_interval(held, n)
-    finished = [r for r in rows if r["status"] == "ok"]
-    stopped = [r for r in rows if r["status"] != "ok"]
-    if stopped:
-        worst = min(stopped, key=lambda r: (r["t_end"] or 0.0, r["sample"]))
-    else:
-        worst = max(finished, key=lambda r: (r["rmse"], -r["sample"]))
+    n = held = 0
     statuses: dict[str, int] = {}
+    finished: dict[str, list[float]] = {k: [] for k in QUANTILE_METRICS}
+    worst_stop = worst_ok = None
     for r in rows:
+        n += 1
+        held += bool(r["constraints_satisfied"])
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+        if r["status"] == "ok":
+            for k in QUANTILE_METRICS:
+                finished[k].append(r[k])
+            if worst_ok is None or (r["rmse"], -r["sample"]) > (worst_ok["rmse"],
+                                                                -worst_ok["sample"]):
+                worst_ok = r
+        elif worst_stop is None or (r["t_end"] or 0.0, r["sample"]) < (
+                worst_stop["t_end"] or 0.0, worst_stop["sample"]):
+            worst_stop = r
+    lo, hi = wilson_interval(held, n)
     return {
         "scenario": study.scenario,
         "controller": study.controller,
@@ -470,31 +576,83 @@ def summarize(study: Study, rows: list[dict[str, Any]], wall: float) -> dict[str
         "vary": {v.key: v.describe() for v in study.vary},
         "grid": {g.key: f"{g.start:g}:{g.stop:g}:{g.n}" for g in study.grid},
         "set": {k: v for k, v in study.overrides},
-        "statuses": statuses,
+        "statuses": {k: statuses[k] for k in sorted(statuses)},
         "p_constraints_held": held / n,
         "p_constraints_held_wilson95": [lo, hi],
-        "rmse": _quantiles([r["rmse"] for r in finished]),
-        "peak_torque": _quantiles([r["peak_torque"] for r in finished]),
-        "total_variation_u": _quantiles([r["total_variation_u"] for r in finished]),
-        "worst_sample": worst,
-        "wall_time_s": wall,
-        "samples_per_s": n / wall if wall > 0 else None,
+        **{k: _quantiles(finished[k]) for k in QUANTILE_METRICS},
+        "worst_sample": worst_stop if worst_stop is not None else worst_ok,
     }
 
 
-def rows_to_csv(rows: list[dict[str, Any]]) -> str:
-    """The rows as CSV text, floats written with 17 significant digits (exact round trip)."""
-    columns: list[str] = []
-    for r in rows:
-        columns += [c for c in r if c not in columns]
+QUANTILE_METRICS = ("rmse", "peak_torque", "total_variation_u")
+"""Metrics whose 5 %, 50 % and 95 % quantiles over the finished samples summary.json holds."""
+
+
+def csv_columns(study: Study, nominal: dict[str, Any]) -> list[str]:
+    """Columns of ``samples.csv``: sample, seed, the varied values, the metrics, message.
+
+    Known before any sample runs (a list-valued key has one column per element), so a
+    block's lines can be written as it finishes.
+    """
+    values: list[str] = []
+    for key in study.keys:  # a grid value is a number; a varied list stays a list
+        base = nominal[key]
+        is_list = isinstance(base, list) and key in {v.key for v in study.vary}
+        values += [f"{key}[{j}]" for j in range(len(base))] if is_list else [key]
+    return ["sample", "seed", *values, *METRIC_COLUMNS, "message"]
+
+
+def format_rows(rows: Iterable[dict[str, Any]], columns: Sequence[str]) -> str:
+    """CSV lines of ``rows`` (no header).
+
+    Floats with 17 significant digits (an exact round trip), None as an empty field.
+    """
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(columns)
     for r in rows:
         writer.writerow(["" if r.get(c) is None else
                          (repr(float(r[c])) if isinstance(r[c], float) else r[c])
                          for c in columns])
     return buf.getvalue()
+
+
+def rows_to_csv(rows: list[dict[str, Any]]) -> str:
+    """The rows as CSV text with its header (the columns in order of first appearance)."""
+    columns: list[str] = []
+    for r in rows:
+        columns += [c for c in r if c not in columns]
+    return csv_header(columns) + format_rows(rows, columns)
+
+
+def csv_header(columns: Sequence[str]) -> str:
+    """The header line of ``samples.csv``."""
+    return format_rows([dict(zip(columns, columns, strict=True))], columns)
+
+
+_TEXT_COLUMNS = ("status", "message")
+
+
+def parse_row(columns: Sequence[str], fields: Sequence[str]) -> dict[str, Any]:
+    """A row from its CSV fields, as :func:`format_rows` wrote it: the inverse, exactly.
+
+    Empty → None, ``True``/``False`` → bool, ``sample``/``seed`` → int, other fields → float
+    (``repr`` round trip); ``status`` and ``message`` stay text.
+    """
+    if len(fields) != len(columns):
+        raise ValueError(f"{len(fields)} fields, expected {len(columns)}")
+    row: dict[str, Any] = {}
+    for c, f in zip(columns, fields, strict=True):
+        if c in _TEXT_COLUMNS:
+            row[c] = f
+        elif f == "":
+            row[c] = None
+        elif f in ("True", "False"):
+            row[c] = f == "True"
+        elif c in ("sample", "seed"):
+            row[c] = int(f)
+        else:
+            row[c] = float(f)
+    return row
 
 
 def study_from_table(scenario: str, table: dict[str, Any]) -> dict[str, Any]:

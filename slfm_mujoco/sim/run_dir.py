@@ -79,14 +79,51 @@ def is_replaceable(path: Path) -> bool:
         return False
 
 
+class OutLock:
+    """The ``flock`` on ``.NAME.lock`` beside ``out`` that its one writer holds."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
+        self.path = out.parent / f".{out.name}.lock"
+        self.fd: int | None = None
+
+    def acquire(self) -> None:
+        """Take the lock, or a one-line error if another process holds it."""
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise SlfmError(f"another slfm run is writing --out {str(self.out)!r} (lock "
+                                f"{self.path.name}); wait for it or choose another "
+                                f"--out") from None
+            # The holder before us may have unlinked the file it locked: lock the live one.
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                self.fd = fd
+                return
+            os.close(fd)
+
+    def release(self) -> None:
+        """Remove the lock file and let it go (no-op if not held)."""
+        if self.fd is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)
+            os.close(self.fd)
+            self.fd = None
+
+
 class RunDirectory:
     """Context manager: yields a staging directory, which replaces ``out`` on success."""
 
     def __init__(self, out: str | Path) -> None:
         self.out = check_out(out)
         self.stage: Path | None = None
-        self._lock_fd: int | None = None
-        self._lock_path = self.out.parent / f".{self.out.name}.lock"
+        self._lock = OutLock(self.out)
 
     def final(self, path: str | Path) -> Path:
         """Where ``path`` inside the staging directory will be once committed."""
@@ -108,7 +145,7 @@ class RunDirectory:
     def _open(self) -> None:
         """Lock, remove stale staging directories, create the (marked) staging directory."""
         self.out.parent.mkdir(parents=True, exist_ok=True)
-        self._lock()
+        self._lock.acquire()
         for stale in self.out.parent.glob(f".{self.out.name}.*.part"):
             shutil.rmtree(stale, ignore_errors=True)
         self.stage = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.{os.getpid()}.",
@@ -121,7 +158,8 @@ class RunDirectory:
     def __del__(self) -> None:
         # Last resort: an interrupt at the very entry of __exit__ skips it; the lock and the
         # staging directory then go with this object.
-        if getattr(self, "_lock_fd", None) is not None or getattr(self, "stage", None):
+        lock = getattr(self, "_lock", None)
+        if (lock is not None and lock.fd is not None) or getattr(self, "stage", None):
             with contextlib.suppress(Exception):
                 self._remove_stage_and_unlock()
 
@@ -132,26 +170,6 @@ class RunDirectory:
                     self._commit()
             finally:
                 self._cleanup()
-
-    def _lock(self) -> None:
-        while True:
-            fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(fd)
-                raise SlfmError(f"another slfm run is writing --out {str(self.out)!r} (lock "
-                                f"{self._lock_path.name}); wait for it or choose another "
-                                f"--out") from None
-            # The holder before us may have unlinked the file it locked: lock the live one.
-            try:
-                same = os.path.samestat(os.fstat(fd), os.stat(self._lock_path))
-            except FileNotFoundError:
-                same = False
-            if same:
-                self._lock_fd = fd
-                return
-            os.close(fd)
 
     def _commit(self) -> None:
         if not self.out.exists():
@@ -184,11 +202,61 @@ class RunDirectory:
         if self.stage is not None:
             shutil.rmtree(self.stage, ignore_errors=True)
             self.stage = None
-        if self._lock_fd is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(self._lock_path)
-            os.close(self._lock_fd)
-            self._lock_fd = None
+        self._lock.release()
+
+
+class StudyDirectory:
+    """Context manager for a directory that a long job writes in place, file by file.
+
+    For ``montecarlo`` and ``tune``, whose state (finished blocks, the trial database) must
+    outlive a killed process, so the directory cannot be staged and swapped at the end.
+    ``with StudyDirectory(out, STATE) as root:`` takes the lock beside ``out`` (as
+    :class:`RunDirectory`), creates ``out`` with its :data:`MARKER` and yields it; each
+    file is then written atomically on its own. A run directory without ``STATE`` (a
+    finished run of another kind) is emptied first, as :class:`RunDirectory` would replace
+    it. If the block fails before :meth:`keep` is called, a directory it created is removed.
+    """
+
+    def __init__(self, out: str | Path, state: str) -> None:
+        self.out = check_out(out)
+        self.state = state
+        self._lock = OutLock(self.out)
+        self._created = False
+        self._kept = False
+
+    def keep(self) -> None:
+        """From now on the directory holds work worth keeping, even if the job fails."""
+        self._kept = True
+
+    def __enter__(self) -> Path:
+        try:
+            with signals_held():
+                self.out.parent.mkdir(parents=True, exist_ok=True)
+                self._lock.acquire()
+                if self.out.is_dir() and not (self.out / self.state).exists():
+                    for child in self.out.iterdir():  # check_out: a run directory or empty
+                        if child.is_dir() and not child.is_symlink():
+                            shutil.rmtree(child)
+                        else:
+                            child.unlink()
+                self._created = not self.out.exists()
+                self.out.mkdir(exist_ok=True)
+                (self.out / MARKER).write_text("written by slfm, a file at a time "
+                                               "(sim/run_dir.py StudyDirectory)\n")
+            return self.out
+        except OSError as exc:
+            self._lock.release()
+            raise SlfmError(f"cannot write to --out {str(self.out)!r}: "
+                            f"{exc.strerror or exc}") from None
+        except BaseException:
+            self._lock.release()
+            raise
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        with signals_held():
+            if exc_type is not None and self._created and not self._kept:
+                shutil.rmtree(self.out, ignore_errors=True)
+            self._lock.release()
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -227,4 +295,5 @@ def write_run(out: str | Path, result) -> dict:
         return save_run(stage, result)
 
 
-__all__ = ["MARKER", "RunDirectory", "check_out", "save_run", "write_run"]
+__all__ = ["MARKER", "OutLock", "RunDirectory", "StudyDirectory", "check_out", "save_run",
+           "write_run"]
