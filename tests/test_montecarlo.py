@@ -12,12 +12,13 @@ from slfm_mujoco.sim.montecarlo import (
     GridAxis,
     Study,
     Vary,
+    block_count,
+    block_range,
     nominal_values,
     rows_to_csv,
     run_study,
     sample_seeds,
     sample_values,
-    shards,
     wilson_interval,
 )
 from slfm_mujoco.sim.scenario import load_scenario
@@ -61,7 +62,7 @@ def test_relative_normal_draws_have_the_asked_mean_and_spread():
     assert abs(draws[:, 1].mean() - 0.035) < 4 * 0.01 / np.sqrt(12 * study.size)
 
 
-def test_grid_is_full_factorial_and_seeds_do_not_depend_on_shards():
+def test_grid_is_full_factorial_and_blocks_cover_every_sample_once():
     study = quick_study(samples=2, grid=(GridAxis.parse("plant.b_eq=0.5:0.7:2"),
                                          GridAxis.parse("plant.j_eq=0.01:0.02:3")))
     assert study.size == 12
@@ -70,11 +71,15 @@ def test_grid_is_full_factorial_and_seeds_do_not_depend_on_shards():
     points = {(v["plant.b_eq"], v["plant.j_eq"])
               for v in (sample_values(study, nominal, i, seeds[i]) for i in range(12))}
     assert len(points) == 6
-    for block in (1, 5):
-        parts = shards(12, 3, block)
+    for block in (1, 5, 12, 13):
+        blocked = quick_study(samples=2, block=block, grid=study.grid)
+        parts = [block_range(blocked, k) for k in range(block_count(blocked))]
         assert sorted(i for part in parts for i in part) == list(range(12))
-        assert all(part.start % block == 0 for part in parts)
+        assert all(len(part) == block for part in parts[:-1])
     assert len(set(seeds.tolist())) == 12
+    # seed_i from the spawn key alone is the i-th child of SeedSequence(seed).spawn(size)
+    children = np.random.SeedSequence(study.seed).spawn(study.size)
+    assert seeds.tolist() == [int(c.generate_state(1, dtype=np.uint64)[0]) for c in children]
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +104,7 @@ def test_each_row_is_the_single_run_of_its_sample(one_worker):
 
 
 def test_one_and_two_workers_give_identical_samples(one_worker_csv):
-    assert len(shards(quick_study().size, 2, quick_study().block)) == 3
+    assert block_count(quick_study()) == 3
     assert rows_to_csv(run_study(quick_study(), workers=2).rows) == one_worker_csv
     lines = one_worker_csv.splitlines()
     assert len(lines) == 1 + 6 and lines[0].startswith("sample,seed,plant.k_s,proposed.c[0]")

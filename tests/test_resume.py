@@ -37,12 +37,18 @@ def _files(out: Path) -> tuple[bytes, bytes]:
 
 
 @pytest.fixture(scope="module")
-def straight(tmp_path_factory) -> tuple[bytes, bytes]:
-    """samples.csv and summary.json of the study run without interruption, one worker."""
+def straight_dir(tmp_path_factory) -> Path:
+    """The study run without interruption, one worker."""
     out = tmp_path_factory.mktemp("straight") / "mc"
     assert main([*ARGS, "--workers", "1", "--out", str(out)]) == 0
     assert not (out / BLOCKS_DIR).exists()  # removed once the study is complete
-    return _files(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def straight(straight_dir) -> tuple[bytes, bytes]:
+    """samples.csv and summary.json of the study run without interruption."""
+    return _files(straight_dir)
 
 
 def _block_files(out: Path) -> list[str]:
@@ -69,6 +75,21 @@ def _kill_at_block(out: Path, at: int, sig: int, workers: int = 2) -> list[str]:
     return _block_files(out)
 
 
+def _interrupt_at_block(out: Path, at: int, monkeypatch) -> list[str]:
+    """Run the study in this process, interrupted (Ctrl-C) as block ``at`` begins."""
+    real = montecarlo.run_block
+
+    def interrupted(study, k):
+        if k == at:
+            raise KeyboardInterrupt
+        return real(study, k)
+
+    monkeypatch.setattr(montecarlo, "run_block", interrupted)
+    assert main([*ARGS, "--workers", "1", "--out", str(out)]) == 130
+    monkeypatch.setattr(montecarlo, "run_block", real)
+    return _block_files(out)
+
+
 def _count_blocks_run(monkeypatch) -> list[int]:
     """Record every block run in this process (resumes use one local worker)."""
     ran: list[int] = []
@@ -82,7 +103,8 @@ def _count_blocks_run(monkeypatch) -> list[int]:
     return ran
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, pytest.param(signal.SIGTERM, marks=pytest.mark.slow),
+@pytest.mark.parametrize("sig", [signal.SIGKILL,
+                                 pytest.param(signal.SIGTERM, marks=pytest.mark.slow),
                                  pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
 def test_a_study_killed_at_a_random_block_resumes_to_the_same_bytes(tmp_path, straight,
                                                                     monkeypatch, sig):
@@ -98,9 +120,9 @@ def test_a_study_killed_at_a_random_block_resumes_to_the_same_bytes(tmp_path, st
     assert _files(out) == straight
 
 
-def test_resume_flag_alone_continues_the_recorded_study(tmp_path, straight):
+def test_resume_flag_alone_continues_the_recorded_study(tmp_path, straight, monkeypatch):
     out = tmp_path / "mc"
-    _kill_at_block(out, 3, signal.SIGKILL, workers=1)
+    assert len(_interrupt_at_block(out, 3, monkeypatch)) == 3
     assert main(["montecarlo", "--resume", "--quiet", "--workers", "1", "--out", str(out)]) == 0
     assert _files(out) == straight
 
@@ -113,10 +135,9 @@ def test_resume_flag_alone_continues_the_recorded_study(tmp_path, straight):
     (["--scenario", "table2-tuned"], "scenario table1-tuned there, table2-tuned here"),
     (["--vary", "plant.k_s=normal(1,0.2)"], "vary plant.k_s=normal(1, 0.1), proposed.c="),
 ])
-def test_a_changed_command_is_refused_naming_what_differs(tmp_path, capsys, change, differs,
-                                                         straight):
-    out = tmp_path / "mc"
-    assert main([*ARGS, "--workers", "1", "--out", str(out)]) == 0
+def test_a_changed_command_is_refused_naming_what_differs(straight_dir, capsys, change,
+                                                         differs):
+    out = straight_dir
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     capsys.readouterr()
     argv = list(ARGS)
@@ -146,7 +167,7 @@ def test_an_edited_scenario_file_is_refused(tmp_path, capsys):
 
 def test_a_corrupted_block_is_run_again(tmp_path, straight, monkeypatch):
     out = tmp_path / "mc"
-    kept = _kill_at_block(out, 4, signal.SIGKILL, workers=1)
+    kept = _interrupt_at_block(out, 4, monkeypatch)
     victim = out / BLOCKS_DIR / kept[1]
     text = victim.read_text()
     victim.write_text(text.replace("0.", "1.", 1) if "0." in text else text + "x")
