@@ -149,3 +149,134 @@ def test_scenario_toml_writes_numpy_scalars_as_numbers(tmp_path):
                                                           "q_adapt": np.float32(0.5)}}))
     other = load_scenario(path)
     assert other.raw["proposed"]["q_filter"] == 0.55 and other.raw["proposed"]["q_adapt"] == 0.5
+
+
+# -- a study in a database (issue 23) ----------------------------------------------------
+
+TUNE = ["tune", "--controller", "smc", "--scenario", "table1-tuned", "--plant", "integer",
+        "--trials", "6", "--seed", "4", "--set", "simulation.t_end=0.05", "--quiet"]
+"""Six trials of 50 control steps: six random TPE start-up trials after the warm start."""
+
+
+def _search(out) -> dict:
+    report = json.loads((out / SEARCH_FILE).read_text())
+    assert report.pop("optuna")["study_name"] == "tune-smc-table1-tuned-integer"
+    return report
+
+
+def _states(out) -> list[str]:
+    import optuna
+
+    study = optuna.load_study(study_name="tune-smc-table1-tuned-integer",
+                              storage=f"sqlite:///{out / 'tune.db'}")
+    return [t.state.name for t in study.trials]
+
+
+@pytest.fixture(scope="module")
+def tuned_straight(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tune") / "t"
+    assert main([*TUNE, "--out", str(out)]) == 0
+    assert _states(out) == ["COMPLETE"] * 6
+    return _search(out)
+
+
+def test_an_interrupted_tuning_run_continues_to_the_same_trials(tmp_path, monkeypatch,
+                                                                tuned_straight):
+    import slfm_mujoco.sim.tune as tune_module
+
+    real, calls = tune_module.evaluate, []
+
+    def interrupted(*args, **kw):  # Ctrl-C in the middle of the fourth trial
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    out = tmp_path / "t"
+    monkeypatch.setattr(tune_module, "evaluate", interrupted)
+    assert main([*TUNE, "--out", str(out)]) == 130
+    assert _states(out) == ["COMPLETE"] * 3 + ["RUNNING"]
+    monkeypatch.setattr(tune_module, "evaluate", real)
+    assert main([*TUNE, "--out", str(out)]) == 0
+    assert _states(out) == ["COMPLETE"] * 3 + ["FAIL"] + ["COMPLETE"] * 3
+    resumed = _search(out)
+    assert resumed["best"] == tuned_straight["best"]
+    assert len(resumed["history"]) == len(tuned_straight["history"]) == 6
+    assert resumed == tuned_straight
+
+
+def test_a_tuning_run_killed_with_sigkill_continues_to_the_same_trials(tmp_path,
+                                                                       tuned_straight):
+    import sqlite3
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "t"
+    code = "import sys; from slfm_mujoco.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen([sys.executable, "-c", code, *TUNE, "--out", str(out)],
+                            stderr=subprocess.DEVNULL)
+    done, deadline = 0, time.monotonic() + 120
+    try:
+        while done < 2 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+            try:
+                with sqlite3.connect(out / "tune.db", timeout=0.1) as db:
+                    done = db.execute("SELECT count(*) FROM trials WHERE state = 'COMPLETE'"
+                                      ).fetchone()[0]
+            except sqlite3.Error:  # not created yet, or locked by the writer
+                continue
+        proc.kill()
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert 2 <= _states(out).count("COMPLETE") < 6, _states(out)
+    assert main([*TUNE, "--out", str(out)]) == 0
+    assert _search(out) == tuned_straight
+
+
+def test_optuna_alone_does_not_restore_the_sampler_on_resume(tmp_path):
+    # The premise of sim.tune.trial_sampler: a study continued with TPESampler(seed) draws
+    # from a fresh generator, so its trials after the resume are not the uninterrupted ones.
+    import optuna
+
+    def objective(trial):
+        return (trial.suggest_float("x", -3, 3) - 1) ** 2
+
+    def params(study):
+        return [t.params["x"] for t in study.trials]
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    straight = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=3))
+    straight.optimize(objective, n_trials=8)
+    url = f"sqlite:///{tmp_path / 'o.db'}"
+    first = optuna.create_study(storage=url, study_name="s",
+                                sampler=optuna.samplers.TPESampler(seed=3))
+    first.optimize(objective, n_trials=4)
+    again = optuna.load_study(storage=url, study_name="s",
+                              sampler=optuna.samplers.TPESampler(seed=3))
+    again.optimize(objective, n_trials=4)
+    assert params(again)[:4] == params(straight)[:4]
+    assert params(again)[4:] != params(straight)[4:]
+
+
+def test_a_changed_tuning_command_is_refused(tmp_path, capsys, tuned_straight):
+    out = tmp_path / "t"
+    one = ["tune", "--controller", "smc", "--scenario", "table1-tuned", "--plant", "integer",
+           "--trials", "1", "--quiet", "--out", str(out)]
+    assert main([*one, "--set", "simulation.t_end=0.05"]) == 0
+    capsys.readouterr()
+    assert main([*one, "--set", "simulation.t_end=0.06"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is another search" in err[0] and "simulation.t_end=0.05 there, " \
+        "simulation.t_end=0.06 here" in err[0], err
+
+
+@pytest.mark.parametrize("url", ["nosuchdb://x", "sqlite:////nonexistent/dir/t.db", "x"])
+def test_a_storage_that_cannot_be_opened_is_one_line(tmp_path, capsys, url):
+    out = tmp_path / "t"
+    assert main([*TUNE, "--storage", url, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot open --storage" in err[0], err
+    assert not out.exists()

@@ -1,8 +1,16 @@
-"""slfm tune: gain tuning with Optuna; writes a tuned scenario file and a search report."""
+"""slfm tune: gain tuning with Optuna; writes a tuned scenario file and a search report.
+
+Every trial is stored as it ends in an Optuna RDB storage, by default the SQLite file
+DIR/tune.db: after any interruption the same command continues the study to --trials
+completed trials and ends with the same trials and best trial as a run that never stopped
+(each trial's TPE sampler is seeded from --seed and the trial's number; slfm_mujoco.sim.tune).
+optuna-dashboard sqlite:///DIR/tune.db shows the study.
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from slfm_mujoco.cli.common import parse_assignments
 from slfm_mujoco.control.base import SearchDim
@@ -10,12 +18,14 @@ from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.figures import save_search_figure
 from slfm_mujoco.sim.montecarlo import Vary
 from slfm_mujoco.sim.plants import PLANTS
-from slfm_mujoco.sim.run_dir import RunDirectory, check_out
+from slfm_mujoco.sim.run_dir import RunDirectory, StudyDirectory, check_out
 from slfm_mujoco.sim.tune import (
     LIMIT_METRICS,
     ROBUST_STATS,
     SEARCH_FILE,
+    TUNE_DB,
     TuneSpec,
+    check_spec,
     tune,
     write_tuning,
 )
@@ -53,7 +63,14 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1,
                    help="processes for the robust set (default 1)")
     p.add_argument("--out", required=True, metavar="DIR",
-                   help="directory to write (scenario.toml, search.json, search.png)")
+                   help="directory to write (scenario.toml, search.json, search.png, and "
+                        f"the trials in {TUNE_DB} unless --storage is given)")
+    p.add_argument("--storage", default=None, metavar="URL",
+                   help=f"Optuna RDB storage of the trials, e.g. sqlite:///study.db or "
+                        f"postgresql://... (default sqlite:///DIR/{TUNE_DB})")
+    p.add_argument("--study-name", default=None, metavar="NAME",
+                   help="Optuna study name in the storage (default "
+                        "tune-CONTROLLER-SCENARIO-PLANT)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -88,6 +105,13 @@ def parse_limits(items: list[str] | None) -> tuple[tuple[str, float], ...]:
     return tuple(out)
 
 
+def _write(result, where: Path, out: Path) -> dict[str, Path]:
+    """scenario.toml, search.json and search.png into ``where`` (``out`` once committed)."""
+    paths = write_tuning(result, where, final=out)
+    paths["figure"] = save_search_figure(where / SEARCH_FILE, where / "search.png")
+    return {k: out / p.relative_to(where) for k, p in paths.items()}
+
+
 def run(args: argparse.Namespace) -> int:
     """Exit 0 when the search is written (1 if no trial was feasible); 2 for bad input."""
     space = tuple(parse_param(p) for p in args.param) if args.param else None
@@ -100,11 +124,18 @@ def run(args: argparse.Namespace) -> int:
                     **({"robust_vary": tuple(Vary.parse(v) for v in args.vary)}
                        if args.vary else {}))
     out = check_out(args.out)
-    result = tune(spec, progress=not args.quiet)
-    with RunDirectory(out) as stage:
-        paths = write_tuning(result, stage, final=out)
-        paths["figure"] = save_search_figure(stage / SEARCH_FILE, stage / "search.png")
-        paths = {k: out / p.relative_to(stage) for k, p in paths.items()}
+    check_spec(spec)  # bad input fails before --out is made
+    if args.storage is not None:
+        result = tune(spec, not args.quiet, args.storage, args.study_name)
+        with RunDirectory(out) as stage:
+            paths = _write(result, stage, out)
+    else:
+        directory = StudyDirectory(out, TUNE_DB)
+        with directory as root:
+            directory.keep()
+            result = tune(spec, not args.quiet, f"sqlite:///{(root / TUNE_DB).resolve()}",
+                          args.study_name)
+            paths = _write(result, root, out)
     feasible = sum(r["feasible"] for r in result.trials)
     print(f"tune {spec.controller} on {spec.plant}, scenario {spec.scenario}: "
           f"{feasible}/{spec.trials} trials feasible")

@@ -25,6 +25,8 @@ sample is.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 import warnings
 from pathlib import Path
@@ -32,6 +34,7 @@ from typing import Any
 
 import numpy as np
 import optuna
+from optuna.trial import TrialState
 from tqdm import tqdm
 
 from slfm_mujoco.checks import check_choice, check_count, check_workers
@@ -45,6 +48,8 @@ from slfm_mujoco.sim.trace import atomic_path, write_json
 
 SCENARIO_FILE = "scenario.toml"
 SEARCH_FILE = "search.json"
+TUNE_DB = "tune.db"
+"""The SQLite file of the trials in ``--out`` (the default ``--storage``)."""
 ROBUST_VARY = tuple(Vary(f"plant.{k}", "uniform", 0.9, 1.1) for k in ("k_s", "j_l", "b_eq"))
 """The default robust set: ±10 % on K_s, J_l, B_eq, uniform, the physics only (the
 controllers keep the nominal ``[model]``)."""
@@ -123,6 +128,10 @@ class TuneResult:
     importances: dict[str, float] | None
     scenario_tables: dict[str, Any]
     """The scenario's merged tables with the best gains, as written to scenario.toml."""
+    storage: str = "memory"
+    """The Optuna storage (URL without password) that holds the trials."""
+    study_name: str = ""
+    """The Optuna study's name there."""
 
 
 def resolve_space(controller: str, space: tuple[SearchDim, ...] | None) -> tuple[SearchDim, ...]:
@@ -235,14 +244,161 @@ def evaluate_robust(spec: TuneSpec, table: dict[str, Any]) -> tuple[float, bool,
         "peak_torque": max((r["peak_torque"] or 0.0) for r in rows)}
 
 
-def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
-    """Run the search of ``spec``; see the module docstring."""
+def spec_identity(spec: TuneSpec) -> dict[str, Any]:
+    """What a continued tuning study must share with the stored one (all but the budget).
+
+    The spec's fields but ``trials`` (a study may be continued to more trials) and
+    ``workers``, the SHA-256 of the resolved scenario and the versions that compute a trial.
+    """
+    from slfm_mujoco.sim.provenance import _versions
+
+    tables = load_scenario(spec.scenario, spec.overrides).raw
+    versions = _versions()
+    return {
+        "controller": spec.controller, "scenario": str(spec.scenario),
+        "scenario_sha256": hashlib.sha256(json.dumps(tables, sort_keys=True, default=str)
+                                          .encode()).hexdigest(),
+        "plant": spec.plant, "seed": spec.seed,
+        "set": [[k, v] for k, v in spec.overrides.items()],
+        "space": None if spec.space is None else [dataclasses.asdict(d) for d in spec.space],
+        "u_max": spec.u_max, "limits": [list(x) for x in spec.limits], "robust": spec.robust,
+        "robust_vary": [v.describe() + f" {v.key}" for v in spec.robust_vary],
+        "robust_seed": spec.robust_seed, "robust_stat": spec.robust_stat,
+        "start_from_scenario": spec.start_from_scenario,
+        "versions": {k: versions[k] for k in ("slfm_mujoco", "mujoco", "numpy")},
+    }
+
+
+def default_study_name(spec: TuneSpec) -> str:
+    """``tune-CONTROLLER-SCENARIO-PLANT``: the Optuna study of a tuning run.
+
+    Without the seed: like every other field, a changed seed is refused (naming the
+    difference), not silently begun as a second study beside the first in ``tune.db``.
+    """
+    return f"tune-{spec.controller}-{Path(str(spec.scenario)).stem}-{spec.plant}"
+
+
+def open_study(spec: TuneSpec, storage: str | None = None,
+               study_name: str | None = None) -> optuna.Study:
+    """The Optuna study of ``spec`` in ``storage`` (an RDB URL; None: in memory).
+
+    A study of that name is continued if its recorded spec (:func:`spec_identity`, a user
+    attribute) is this one, refused with what differs otherwise. Trials left RUNNING by a
+    killed process are marked FAIL (this process holds the ``--out`` lock; nothing else
+    runs them), which TPE ignores.
+    """
+    from slfm_mujoco.sim.study_store import differences
+
+    name = study_name if study_name is not None else default_study_name(spec)
+    if not isinstance(name, str) or not name.strip() or len(name) > 512:
+        raise ParameterError(f"--study-name must be a non-empty name of at most 512 "
+                             f"characters, got {name!r}")
+    identity = spec_identity(spec)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            study = optuna.create_study(storage=storage, study_name=name,
+                                        direction="minimize", load_if_exists=True)
+            stored = study.user_attrs.get(SPEC_ATTR)
+            if stored is None:
+                if study.trials:
+                    raise SlfmError(f"the Optuna study {name!r} in --storage was not made by "
+                                    f"slfm tune; choose another --study-name")
+                study.set_user_attr(SPEC_ATTR, identity)
+            elif diff := differences(stored, json.loads(json.dumps(identity))):
+                raise SlfmError(f"the Optuna study {name!r} in --storage is another search "
+                                f"({'; '.join(diff)}); run the command that began it, or choose "
+                                f"another --study-name")
+            for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+                study.tell(t.number, state=TrialState.FAIL)
+    except SlfmError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - SQLAlchemy and driver errors of a bad URL
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise SlfmError(f"cannot open --storage {_shown(storage)!r}: {reason}") from None
+    if study.direction != optuna.study.StudyDirection.MINIMIZE:
+        raise SlfmError(f"the Optuna study {name!r} in --storage maximizes; choose another "
+                        f"--study-name")
+    return study
+
+
+def _shown(storage: str | None) -> str:
+    """The storage URL without its password."""
+    if storage is None:
+        return "memory"
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(storage).render_as_string(hide_password=True)
+    except Exception:  # noqa: BLE001 - not a URL at all: show it as given
+        return str(storage)
+
+
+SPEC_ATTR = "slfm_tune_spec"
+"""User attribute of the Optuna study that records :func:`spec_identity`."""
+RECORD_ATTR = "slfm_record"
+"""User attribute of a trial: its row of search.json (number, feasibility, gains...)."""
+
+
+def trial_sampler(seed: int, index: int) -> optuna.samplers.TPESampler:
+    """The TPE sampler of the ``index``-th completed trial: seeded from (seed, index).
+
+    Optuna keeps the trials in its storage but not the sampler's random state: a study
+    resumed with ``TPESampler(seed=seed)`` draws from a fresh generator, so its later trials
+    differ from an uninterrupted run's. A sampler per trial, seeded by
+    ``SeedSequence(seed, spawn_key=(index,))``, makes trial ``index`` a function of the
+    seed and the trials before it alone, which a resumed study shares.
+    """
+    word = np.random.SeedSequence(seed, spawn_key=(index,)).generate_state(1)[0]
+    return optuna.samplers.TPESampler(seed=int(word))
+
+
+def completed_records(study: optuna.Study) -> list[dict[str, Any]]:
+    """The records of the study's completed trials, in order of ``number``.
+
+    ``number`` counts completed trials (0, 1, ...); it is Optuna's trial number in a study
+    that was never interrupted, and skips the FAIL trials a killed run leaves.
+    """
+    out = []
+    for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        record = dict(t.user_attrs.get(RECORD_ATTR) or {})
+        if "number" not in record or "objective" not in record:
+            raise SlfmError(f"trial {t.number} of the Optuna study {study.study_name!r} was "
+                            f"not made by slfm tune; choose another --study-name")
+        record["objective"] = math.inf if record["objective"] is None else record["objective"]
+        out.append(record)
+    out.sort(key=lambda r: r["number"])
+    if [r["number"] for r in out] != list(range(len(out))):
+        raise SlfmError(f"the Optuna study {study.study_name!r} has gaps in its trials; choose "
+                        f"another --study-name")
+    return out
+
+
+def check_spec(spec: TuneSpec) -> tuple[tuple[SearchDim, ...], Scenario]:
+    """(dimensions, scenario) of ``spec``; a one-line error for a bad space or gain table."""
     dims = resolve_space(spec.controller, spec.space)
     base = load_scenario(spec.scenario, spec.overrides)
     make_controller(spec.controller, base, spec.plant)  # a bad gain table fails here, once
-    records: list[dict[str, Any]] = []
+    return dims, base
 
-    def objective(trial: optuna.Trial) -> float:
+
+def tune(spec: TuneSpec, progress: bool = False, storage: str | None = None,
+         study_name: str | None = None) -> TuneResult:
+    """Run the search of ``spec``; see the module docstring.
+
+    Args:
+        spec: What to tune.
+        progress: Show a progress bar.
+        storage: Optuna RDB URL (``sqlite:///DIR/tune.db``); a study found there under
+            ``study_name`` is continued to ``spec.trials`` completed trials. None: in memory.
+        study_name: Default :func:`default_study_name`.
+    """
+    dims, base = check_spec(spec)
+    study = open_study(spec, storage, study_name)
+    records = completed_records(study)
+
+    def objective(trial: optuna.Trial, index: int) -> tuple[float, dict[str, Any]]:
         values = {d.name: trial.suggest_float(d.name, d.low, d.high, log=d.log) for d in dims}
         table = gains_table(base, spec.plant, spec.controller, dims, values)
         try:
@@ -256,23 +412,30 @@ def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
             value, feasible, m = math.inf, False, {"status": "rejected", "message": str(exc),
                                                    "peak_torque": None}
         trial.set_constraint("infeasible", 0.0 if feasible else 1.0)
-        records.append({"number": trial.number, "params": values, "objective": value,
-                        "feasible": feasible, "status": m["status"], "message": m["message"],
-                        "peak_torque": m["peak_torque"], "gains": table})
-        bar.update(1)
+        record = {"number": index, "params": values, "objective": value,
+                  "feasible": feasible, "status": m["status"], "message": m["message"],
+                  "peak_torque": m["peak_torque"], "gains": table}
+        trial.set_user_attr(RECORD_ATTR, {**record, "objective": value
+                                          if math.isfinite(value) else None})
         # TPE models finite values only; an infeasible trial is also marked by the constraint.
-        return value if math.isfinite(value) else 1e3
+        return (value if math.isfinite(value) else 1e3), record
 
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(direction="minimize",
-                                sampler=optuna.samplers.TPESampler(seed=spec.seed))
-    bar = tqdm(total=spec.trials, desc=f"tune {spec.controller}", disable=not progress,
-               unit="trial", leave=False)
-    if spec.start_from_scenario:
-        study.enqueue_trial(start_values(base, spec.plant, spec.controller, dims))
+    bar = tqdm(total=spec.trials, initial=min(len(records), spec.trials),
+               desc=f"tune {spec.controller}", disable=not progress, unit="trial", leave=False)
     with bar, warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        study.optimize(objective, n_trials=spec.trials, n_jobs=1, catch=())
+        while len(records) < spec.trials:
+            index = len(records)
+            waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+            if index == 0 and spec.start_from_scenario and not waiting:
+                study.enqueue_trial(start_values(base, spec.plant, spec.controller, dims))
+            study.sampler = trial_sampler(spec.seed, index)
+            trial = study.ask()
+            value, record = objective(trial, index)
+            study.tell(trial, value)
+            records.append(record)
+            bar.update(1)
+    records = records[:spec.trials]
     feasible = [r for r in records if r["feasible"]]
     best = min(feasible, key=lambda r: (r["objective"], r["number"])) if feasible else None
     tables = with_gains(base, spec.controller, best["gains"]) if best else dict(base.raw)
@@ -295,7 +458,8 @@ def tune(spec: TuneSpec, progress: bool = False) -> TuneResult:
                                                     for v in spec.robust_vary}}}
                                if spec.robust else {})}
     return TuneResult(spec=spec, space=dims, trials=records, best=best,
-                      importances=_importances(study, dims), scenario_tables=tables)
+                      importances=_importances(study, dims), scenario_tables=tables,
+                      storage=_shown(storage), study_name=study.study_name)
 
 
 def _importances(study: optuna.Study, dims: tuple[SearchDim, ...]) -> dict[str, float] | None:
@@ -333,6 +497,7 @@ def search_report(result: TuneResult) -> dict[str, Any]:
                     | {"objective": r["objective"] if math.isfinite(r["objective"]) else None}
                     for r in result.trials],
         "running_best": _running_best(result.trials),
+        "optuna": {"storage": result.storage, "study_name": result.study_name},
     }
 
 
