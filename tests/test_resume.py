@@ -215,3 +215,64 @@ def test_the_file_summary_is_the_in_memory_summary(tmp_path):
     assert list(store.rows()) == result.rows
     assert summarize(study, store.rows()) == result.summary
     assert (tmp_path / STUDY_FILE).is_file()
+
+
+# -- lost Dask workers -------------------------------------------------------------------
+
+@pytest.fixture
+def cluster():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        yield cluster, client
+
+
+def _after_first_block(monkeypatch, action) -> None:
+    """Call ``action()`` once the first block file is written."""
+    real = StudyStore.write_block
+
+    def write_block(self, k, rows):
+        real(self, k, rows)
+        if not getattr(write_block, "done", False):
+            write_block.done = True
+            action()
+
+    monkeypatch.setattr(StudyStore, "write_block", write_block)
+
+
+@pytest.mark.slow
+def test_a_dask_worker_killed_mid_run_costs_nothing(tmp_path, straight, monkeypatch, cluster):
+    cluster, client = cluster
+    pids = client.run(os.getpid)  # worker address -> process id
+    victim = sorted(pids.values())[0]
+    _after_first_block(monkeypatch, lambda: os.kill(victim, signal.SIGKILL))
+    out = tmp_path / "mc"
+    assert main([*ARGS, "--dask", cluster.scheduler_address, "--out", str(out)]) == 0
+    assert victim not in client.run(os.getpid).values()  # it was really gone
+    assert _files(out) == straight
+
+
+@pytest.mark.slow
+def test_a_dask_study_without_workers_fails_in_bounded_time_and_resumes(
+        tmp_path, straight, monkeypatch, cluster, capsys):
+    cluster, client = cluster
+    monkeypatch.setattr(montecarlo, "WORKERLESS_TIMEOUT", 3.0)
+
+    def every_worker_gone():
+        cluster.scale(0)  # out of the cluster's spec too, or it would start new ones
+        while client.nthreads():
+            time.sleep(0.05)
+
+    _after_first_block(monkeypatch, every_worker_gone)
+    out = tmp_path / "mc"
+    start = time.monotonic()
+    assert main([*ARGS, "--dask", cluster.scheduler_address, "--out", str(out)]) == 2
+    assert time.monotonic() - start < 60
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no Dask worker has been connected for 3 s" in err[0], err
+    kept = _block_files(out)
+    assert 1 <= len(kept) < BLOCKS
+    monkeypatch.undo()
+    assert main([*ARGS, "--workers", "1", "--out", str(out)]) == 0
+    assert _files(out) == straight

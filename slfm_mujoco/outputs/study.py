@@ -14,6 +14,7 @@ samples draws them from a few arrays streamed from disk.
 
 from __future__ import annotations
 
+import array
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -25,28 +26,29 @@ HISTOGRAM_METRICS = (("rmse", "RMSE of S1 [rad]"), ("peak_torque", "peak |u| [NÂ
 
 
 def study_table(rows: Iterable[dict[str, Any]], keys: Sequence[str]) -> dict[str, np.ndarray]:
-    """The columns the figures read, from ``rows`` read once: status, held, metrics, keys.
+    """The columns the figures read, from ``rows`` read once: finished, held, metrics, keys.
 
-    Numbers as float arrays (NaN for an empty field), ``status`` as text, ``held`` as bool.
+    Numbers as float arrays (NaN for an empty field); ``finished`` (status ok) and ``held``
+    as bool. Gathered in typed arrays, 8 bytes a number, not in lists of Python floats.
     """
     names = list(dict.fromkeys([k for k, _ in HISTOGRAM_METRICS] + ["rmse", *keys]))
-    status: list[str] = []
-    held: list[bool] = []
-    values: dict[str, list[float]] = {k: [] for k in names}
+    finished, held = array.array("b"), array.array("b")
+    values = {k: array.array("d") for k in names}
     for r in rows:
-        status.append(r["status"])
+        finished.append(r["status"] == "ok")
         held.append(bool(r["constraints_satisfied"]))
-        for k in values:
-            values[k].append(np.nan if r.get(k) is None else float(r[k]))
-    return {"status": np.array(status, dtype=object), "held": np.array(held, dtype=bool),
-            **{k: np.array(v, dtype=float) for k, v in values.items()}}
+        for k, column in values.items():
+            column.append(np.nan if r.get(k) is None else float(r[k]))
+    return {"finished": np.frombuffer(finished, dtype=np.int8).astype(bool),
+            "held": np.frombuffer(held, dtype=np.int8).astype(bool),
+            **{k: np.frombuffer(v, dtype=float) for k, v in values.items()}}
 
 
 def histogram_figure(table: Mapping[str, np.ndarray], title: str = "") -> Figure:
     """One histogram per metric of :data:`HISTOGRAM_METRICS` over the finished samples."""
     fig = Figure(figsize=(10.0, 3.4), layout="constrained")
     axes = fig.subplots(1, len(HISTOGRAM_METRICS))
-    finished = table["status"] == "ok"
+    finished = table["finished"]
     for ax, (key, label) in zip(axes, HISTOGRAM_METRICS, strict=True):
         values = table[key][finished]
         values = values[np.isfinite(values)]

@@ -28,6 +28,7 @@ every grid point.
 
 from __future__ import annotations
 
+import array
 import concurrent.futures
 import csv
 import dataclasses
@@ -405,8 +406,7 @@ restarted by its nanny reconnects within a few seconds)."""
 _POLL = 1.0
 
 
-def _dask(study: Study, todo: Sequence[int], client,
-          workerless_timeout: float = WORKERLESS_TIMEOUT) -> Iterator[tuple[int, list]]:
+def _dask(study: Study, todo: Sequence[int], client) -> Iterator[tuple[int, list]]:
     """Blocks on the cluster; a lost worker's blocks are rerun by the scheduler.
 
     Each block is one task (``pure=False``), its rows returned to this process, which
@@ -433,9 +433,9 @@ def _dask(study: Study, todo: Sequence[int], client,
                 alone_since = None
             elif alone_since is None:
                 alone_since = time.monotonic()
-            elif time.monotonic() - alone_since > workerless_timeout:
+            elif time.monotonic() - alone_since > WORKERLESS_TIMEOUT:
                 raise SlfmError(f"no Dask worker has been connected for "
-                                f"{workerless_timeout:g} s; the finished blocks are kept: run "
+                                f"{WORKERLESS_TIMEOUT:g} s; the finished blocks are kept: run "
                                 f"the same command to resume")
     except (OSError, CommClosedError) as exc:
         raise SlfmError(f"lost the Dask scheduler ({_first_line(exc)}); the finished blocks "
@@ -533,8 +533,8 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     return max(0.0, center - half), min(1.0, center + half)
 
 
-def _quantiles(values: list[float]) -> dict[str, float] | None:
-    if not values:
+def _quantiles(values: Sequence[float]) -> dict[str, float] | None:
+    if not len(values):
         return None
     q = np.quantile(np.asarray(values, dtype=float), [0.05, 0.5, 0.95])
     return {"q05": float(q[0]), "q50": float(q[1]), "q95": float(q[2])}
@@ -546,12 +546,12 @@ def summarize(study: Study, rows: Iterable[dict[str, Any]]) -> dict[str, Any]:
     RMSE, peak-torque and TV(u) quantiles are over the samples that ran to the end (status ok);
     the worst sample is a stopped one if any (the earliest stop), else the largest RMSE.
     ``rows`` is read once, in any order (a stream from disk for a large study): what is
-    kept is three floats per finished sample, not the rows. No wall time: the file is the
-    same however the study was run, interrupted and resumed.
+    kept is three floats per finished sample (typed arrays, 8 bytes each), not the rows.
+    No wall time: the file is the same however the study was run, interrupted and resumed.
     """
     n = held = 0
     statuses: dict[str, int] = {}
-    finished: dict[str, list[float]] = {k: [] for k in QUANTILE_METRICS}
+    finished = {k: array.array("d") for k in QUANTILE_METRICS}
     worst_stop = worst_ok = None
     for r in rows:
         n += 1
@@ -559,7 +559,7 @@ def summarize(study: Study, rows: Iterable[dict[str, Any]]) -> dict[str, Any]:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
         if r["status"] == "ok":
             for k in QUANTILE_METRICS:
-                finished[k].append(r[k])
+                finished[k].append(math.nan if r[k] is None else r[k])
             if worst_ok is None or (r["rmse"], -r["sample"]) > (worst_ok["rmse"],
                                                                 -worst_ok["sample"]):
                 worst_ok = r
