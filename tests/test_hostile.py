@@ -54,6 +54,9 @@ class Case:
     env: dict[str, str] = field(default_factory=dict)
     out: str | None = "out"
     """The case's output path (relative), checked to be absent after an error."""
+    file_limit: int | None = None
+    """Largest file the case may write [bytes] (``RLIMIT_FSIZE``, in a fresh process): a
+    full disk, as each write past it fails with EFBIG."""
 
 
 # -- values -----------------------------------------------------------------------------
@@ -454,9 +457,94 @@ def _saved_run_cases() -> list[Case]:
     return cases
 
 
+# -- long jobs: studies on disk, trial databases (issue 23) ------------------------------
+
+MC = ["montecarlo", "--samples", "2", "--block", "1", "--workers", "1", "--quiet", "--set",
+      "simulation.t_end=0.02", "--plant", "integer", "--vary", "plant.k_s=normal(1,0.05)"]
+TUNE = ["tune", "--controller", "smc", "--scenario", "table1-tuned", "--plant", "integer",
+        "--trials", "2", "--quiet", "--set", "simulation.t_end=0.02"]
+
+
+def _study_files(seed: int = 0, blocks: dict[str, str] | None = None) -> dict[str, str]:
+    """A study directory ``out`` begun by ``MC`` with ``--seed seed`` (nothing finished)."""
+    from slfm_mujoco.sim.montecarlo import Study, Vary
+    from slfm_mujoco.sim.study_store import study_identity
+
+    study = Study("table1-tuned", samples=2, seed=seed, block=1, plant="integer",
+                  overrides=(("simulation.t_end", 0.02),),
+                  vary=(Vary.parse("plant.k_s=normal(1,0.05)"),))
+    files = {"out/.slfm-run": "", "out/study.json": json.dumps(study_identity(study))}
+    return {**files, **{f"out/blocks/{k}": v for k, v in (blocks or {}).items()}}
+
+
+def _long_job_cases() -> list[Case]:
+    cases = []
+    for args in (["--block", "0"], ["--block", "-1"], ["--block", "x"], ["--block", "1.5"],
+                 ["--block", "100000000000"], ["--resume"], ["--resume", "--out", "nowhere"],
+                 ["--resume", "--out", "/proc/slfm-study"]):
+        out = args[args.index("--out") + 1] if "--out" in args else "out"
+        cases.append(Case(f"montecarlo {' '.join(args)}", [*MC, *args] if "--out" in args
+                          else [*MC, *args, "--out", "out"], out=out))
+    cases += [
+        Case("montecarlo --out read-only fs", [*MC, "--out", "/proc/slfm-study"], out=None),
+        Case("montecarlo --out under a file", [*MC, "--out", "f/out"], files={"f": "x"},
+             out=None),
+        Case("montecarlo full disk", [*MC, "--out", "out"], file_limit=1500, out=None),
+        Case("montecarlo study.json garbage", [*MC, "--out", "out"], out=None,
+             files={"out/.slfm-run": "", "out/study.json": "{not json"}),
+        Case("montecarlo study.json binary", [*MC, "--out", "out"], out=None,
+             files={"out/.slfm-run": "", "out/study.json": b"\xff\xfe\x00"}),
+        Case("montecarlo study.json list", [*MC, "--out", "out"], out=None,
+             files={"out/.slfm-run": "", "out/study.json": "[1, 2]"}),
+        Case("montecarlo study.json wrong fields", [*MC, "--out", "out"], out=None,
+             files={"out/.slfm-run": "", "out/study.json": '{"scenario": 5, "vary": 3}'}),
+        Case("montecarlo --resume study.json wrong fields", [*MC[:1], "--resume", "--out", "out"],
+             out=None, files={"out/.slfm-run": "", "out/study.json": '{"vary": [[1]]}'}),
+        Case("montecarlo changed seed", [*MC, "--seed", "0", "--out", "out"], out=None,
+             files=_study_files(seed=3)),
+        Case("montecarlo changed samples", [*MC, "--samples", "3", "--out", "out"], out=None,
+             files=_study_files()),
+        Case("montecarlo changed vary", [*MC, "--vary", "plant.k_s=normal(1,0.2)", "--out",
+                                         "out"], out=None, files=_study_files()),
+        Case("montecarlo resume ok", [*MC, "--out", "out"], out=None, nonsense=False,
+             files=_study_files()),
+        Case("montecarlo --resume alone ok", ["montecarlo", "--resume", "--quiet", "--workers",
+                                              "1", "--out", "out"], out=None, nonsense=False,
+             files=_study_files()),
+    ]
+    for name, text in (("garbage", "garbage"), ("empty", ""), ("binary", "\udcff"),
+                       ("bad hash", "# slfm block 0 samples 0..0 sha256 " + "0" * 64 + "\n1,2\n"),
+                       ("other block", "# slfm block 1 samples 1..1 sha256 " + "0" * 64 + "\n")):
+        blocks = {"000000.csv": text.encode("utf-8", "surrogateescape")} if name == "binary" \
+            else {"000000.csv": text}
+        # A corrupt block file is reported and run again: a result, like a resume.
+        cases.append(Case(f"montecarlo corrupted block {name}", [*MC, "--out", "out"],
+                          out=None, nonsense=False, files=_study_files(blocks=blocks)))
+    cases.append(Case("montecarlo block dir is a file", [*MC, "--out", "out"], out=None,
+                      files={**_study_files(), "out/blocks": "x"}))
+    for url in ("", "x", "nosuchdb://x", "sqlite:////proc/slfm/t.db",
+                "postgresql://user:secret@127.0.0.1:9/db", "mysql://a@b/c", "sqlite:///d.db"):
+        cases.append(Case(f"tune --storage {url!r}", [*TUNE, "--storage", url, "--out", "out"],
+                          files={"d.db/x": ""}))
+    cases += [
+        Case("tune --study-name ''", [*TUNE, "--study-name", "", "--out", "out"]),
+        Case("tune --study-name huge", [*TUNE, "--study-name", "n" * 1000, "--out", "out"]),
+        Case("tune --out read-only fs", [*TUNE, "--out", "/proc/slfm-tune"], out=None),
+        Case("tune tune.db garbage", [*TUNE, "--out", "out"], out=None,
+             files={"out/.slfm-run": "", "out/tune.db": "garbage"}),
+        Case("tune tune.db is a dir", [*TUNE, "--out", "out"], out=None,
+             files={"out/.slfm-run": "", "out/tune.db/x": ""}),
+        Case("tune full disk", [*TUNE, "--out", "out"], file_limit=20000, out=None),
+        Case("tune ok --storage", [*TUNE, "--storage", "sqlite:///s.db", "--study-name", "a",
+                                   "--out", "out"], nonsense=False),
+    ]
+    return cases
+
+
 def all_cases() -> list[Case]:
     """Every case of the harness."""
-    return _set_cases() + _option_cases() + _scenario_cases() + _saved_run_cases()
+    return (_set_cases() + _option_cases() + _scenario_cases() + _saved_run_cases()
+            + _long_job_cases())
 
 
 # -- running ----------------------------------------------------------------------------
@@ -496,7 +584,7 @@ def run_case(case: Case, root: Path) -> Outcome:
             path.write_bytes(content)
         else:
             path.write_text(content)
-    if case.env:
+    if case.env or case.file_limit is not None:
         return _run_in_subprocess(case, root)
     stdout, stderr = io.StringIO(), io.StringIO()
     old_env = {k: os.environ.get(k) for k in case.env}
@@ -536,6 +624,10 @@ def run_case(case: Case, root: Path) -> Outcome:
 def _run_in_subprocess(case: Case, root: Path) -> Outcome:
     """Run a case that sets environment variables in a fresh ``slfm`` process."""
     code = "import sys; from slfm_mujoco.cli import main; sys.exit(main(sys.argv[1:]))"
+    if case.file_limit is not None:
+        code = (f"import resource, signal; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+                f"resource.setrlimit(resource.RLIMIT_FSIZE, ({case.file_limit}, "
+                f"{case.file_limit})); {code}")
     try:
         proc = subprocess.run([sys.executable, "-c", code, *case.argv], cwd=root,
                               env={**os.environ, **case.env}, capture_output=True, text=True,

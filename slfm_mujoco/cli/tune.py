@@ -26,6 +26,7 @@ from slfm_mujoco.sim.tune import (
     TUNE_DB,
     TuneSpec,
     check_spec,
+    open_study,
     tune,
     write_tuning,
 )
@@ -132,9 +133,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         directory = StudyDirectory(out, TUNE_DB)
         with directory as root:
+            storage = f"sqlite:///{(root / TUNE_DB).resolve()}"
+            open_study(spec, storage, args.study_name)  # refused: --out left as it was
             directory.keep()
-            result = tune(spec, not args.quiet, f"sqlite:///{(root / TUNE_DB).resolve()}",
-                          args.study_name)
+            result = tune(spec, not args.quiet, storage, args.study_name)
             paths = _write(result, root, out)
     feasible = sum(r["feasible"] for r in result.trials)
     print(f"tune {spec.controller} on {spec.plant}, scenario {spec.scenario}: "

@@ -162,6 +162,12 @@ class GridAxis:
         return np.linspace(self.start, self.stop, self.n)
 
 
+MAX_BLOCK = 4096
+"""Most samples in one block: a block is one batch in memory and one file; past a few
+hundred the batched loop gains nothing (scripts/bench_closed_loop.py), and a larger block only
+delays the first file that a resume can keep."""
+
+
 @dataclasses.dataclass(frozen=True)
 class Study:
     """A Monte Carlo study: what runs, how often, and what varies."""
@@ -185,8 +191,7 @@ class Study:
         check_count("samples", self.samples)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
-        if isinstance(self.block, bool) or not isinstance(self.block, int) or self.block < 1:
-            raise ParameterError(f"block must be an integer >= 1, got {self.block!r}")
+        check_count("block", self.block, 1, MAX_BLOCK)
         if self.controller not in CONTROLLERS:
             raise ParameterError(f"unknown controller {self.controller!r}; choose from "
                                  f"{', '.join(CONTROLLERS)}")

@@ -100,12 +100,16 @@ def study_from_identity(identity: dict[str, Any]) -> Study:
 
 
 def _describe(key: str, value: Any) -> str:
-    if key == "vary":
-        return ", ".join(f"{v[0]}={Vary(*v).describe()}" for v in value) or "none"
-    if key == "grid":
-        return ", ".join(f"{k}={a:g}:{b:g}:{n}" for k, a, b, n in value) or "none"
-    if key == "set":
-        return ", ".join(f"{k}={v}" for k, v in value) or "none"
+    """A field of an identity as the command line spells it (as stored, if malformed)."""
+    try:
+        if key == "vary":
+            return ", ".join(f"{v[0]}={Vary(*v).describe()}" for v in value) or "none"
+        if key == "grid":
+            return ", ".join(f"{k}={a:g}:{b:g}:{n}" for k, a, b, n in value) or "none"
+        if key == "set":
+            return ", ".join(f"{k}={v}" for k, v in value) or "none"
+    except (TypeError, ValueError):
+        return json.dumps(value)
     return str(value)
 
 
@@ -154,6 +158,9 @@ class StudyStore:
         self.root = Path(root)
         self.study = study
         self.blocks = self.root / BLOCKS_DIR
+        if self.blocks.exists() and not self.blocks.is_dir():
+            raise SlfmError(f"{str(self.blocks)!r} is not a directory of block files; delete "
+                            f"it to start the study over")
         self.columns = csv_columns(study, nominal_values(study))
         identity = study_identity(study)
         stored = read_identity(self.root)

@@ -292,7 +292,8 @@ def open_study(spec: TuneSpec, storage: str | None = None,
     name = study_name if study_name is not None else default_study_name(spec)
     if not isinstance(name, str) or not name.strip() or len(name) > 512:
         raise ParameterError(f"--study-name must be a non-empty name of at most 512 "
-                             f"characters, got {name!r}")
+                             f"characters, got {name[:40]!r}{'...' if len(name) > 40 else ''}"
+                             f" ({len(name)} characters)")
     identity = spec_identity(spec)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
