@@ -59,15 +59,24 @@ def histogram_figure(table: Mapping[str, np.ndarray], title: str = "") -> Figure
     return fig
 
 
+SCATTER_POINTS = 10_000
+"""Most samples a scatter plot draws: beyond, every k-th sample (k = ceil(n / 10 000)), so
+that the figure's memory and time stay bounded at any study size (the title says so)."""
+
+
 def metric_vs_key_figure(table: Mapping[str, np.ndarray], keys: Sequence[str],
                          metric: str = "rmse") -> Figure:
     """``metric`` against each key's sampled value; crosses where a constraint broke."""
     fig = Figure(figsize=(3.6 * max(len(keys), 1), 3.4), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, max(len(keys), 1)))
-    held = table["held"]
-    y = table[metric]
+    n = table["held"].size
+    every = -(-n // SCATTER_POINTS)
+    if every > 1:
+        fig.suptitle(f"every {every}th of {n} samples")
+    held = table["held"][::every]
+    y = table[metric][::every]
     for ax, key in zip(axes, keys, strict=False):
-        x = table[key]
+        x = table[key][::every]
         ax.plot(x[held], y[held], "o", ms=3, color="C0", label="constraints held")
         ax.plot(x[~held], y[~held], "x", ms=4, color="C3", label="a constraint broke")
         ax.set_xlabel(key)

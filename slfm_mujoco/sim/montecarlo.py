@@ -5,11 +5,14 @@ seed, the varied keys (:class:`Vary`, a distribution per dotted scenario key) an
 optional full-factorial grid of one or two keys (:class:`GridAxis`). Sample i draws its
 values from ``numpy.random.default_rng(seed_i)``, seed_i from
 ``numpy.random.SeedSequence(seed).spawn(n)[i]``: a sample's values depend on the seed and
-its index alone, never on how the samples are split into shards or where a shard runs, so
-1 or N workers and local processes or a Dask cluster give the same ``samples.csv``. The
-samples run in batches (:func:`~slfm_mujoco.sim.closed_loop.simulate_batch`) of at most
-``Study.block`` consecutive indices; shards are made of whole blocks, so a sample is batched
-with the same others for any sharding.
+its index alone (:func:`sample_seed`), never on which worker runs it or when, so 1 or N
+workers, local processes or a Dask cluster, and a study interrupted and resumed give the
+same ``samples.csv``. The samples run in blocks (:func:`block_range`) of ``Study.block``
+consecutive indices, one batch (:func:`~slfm_mujoco.sim.closed_loop.simulate_batch`) and
+one task each, so a sample is always batched with the same others. :func:`iter_blocks`
+yields the blocks as they finish, at most :data:`IN_FLIGHT` per worker queued (bounded
+memory); :mod:`slfm_mujoco.sim.study_store` writes them to disk, :func:`run_study` keeps
+them in memory (small studies: robust tuning).
 
 Distributions (``--vary KEY=DIST``):
 
@@ -184,8 +187,8 @@ class Study:
     controller: str = "proposed"
     plant: str = "mujoco"
     block: int = 32
-    """Samples run as one batch at most: consecutive indices, the same blocks whatever the
-    sharding, so that a sample is always batched with the same others."""
+    """Samples per block (one batch, one task, one file of the study directory): consecutive
+    indices, so that a sample is always batched with the same others."""
 
     def __post_init__(self) -> None:
         check_count("samples", self.samples)
