@@ -520,6 +520,11 @@ def _long_job_cases() -> list[Case]:
         # A corrupt block file is reported and run again: a result, like a resume.
         cases.append(Case(f"montecarlo corrupted block {name}", [*MC, "--out", "out"],
                           out=None, nonsense=False, files=_study_files(blocks=blocks)))
+    cases += [Case("simulate --out a study", ["simulate", "--plant", "integer", *SHORT, "--out",
+                                              "out"], out=None, files=_study_files()),
+              Case("compare --out a tuning study", ["compare", "--plant", "integer", *SHORT,
+                                                    "--out", "out"], out=None,
+                   files={"out/.slfm-run": "", "out/tune.db": ""})]
     cases.append(Case("montecarlo block dir is a file", [*MC, "--out", "out"], out=None,
                       files={**_study_files(), "out/blocks": "x"}))
     for url in ("", "x", "nosuchdb://x", "sqlite:////proc/slfm/t.db",
@@ -539,6 +544,32 @@ def _long_job_cases() -> list[Case]:
                                    "--out", "out"], nonsense=False),
     ]
     return cases
+
+
+ENV_OPTIONS = [
+    {"scenario": 5}, {"scenario": "nope"}, {"plant": "nope"}, {"segments": -1},
+    {"plant": "beam", "segments": 0}, {"plant": "beam", "segments": 10**6},
+    {"torque_limit": float("nan")}, {"torque_limit": -1}, {"torque_limit": "abc"},
+    {"measurement_noise": "abc"}, {"measurement_noise": [1, 2]},
+    {"measurement_noise": float("inf")}, {"measurement_noise": [[1, 2], [3, 4]]},
+    {"measurement_noise": -1}, {"error_scale": 0}, {"error_scale": "x"},
+    {"torque_weight": -1}, {"torque_weight": float("nan")}, {"render_mode": "human"},
+    {"width": "abc"}, {"height": 1.5}, {"width": True}, {"rig": {"nope": 1}}, {"rig": 5},
+    {"rig": {"torque_limit": -1}}, {"overrides": {"plant.k_s": "abc"}}, {"overrides": 3},
+    {"overrides": {"simulation.t_end": float("inf")}}, {"bogus": 1},
+]
+"""Options of the Gymnasium environment that must be refused in one line (issue 23)."""
+
+
+@pytest.mark.parametrize("options", ENV_OPTIONS, ids=[str(o) for o in ENV_OPTIONS])
+def test_bad_environment_options_are_one_line_errors(options):
+    pytest.importorskip("gymnasium")
+    from slfm_mujoco.errors import SlfmError
+    from slfm_mujoco.interop.gym_env import SlfmEnv
+
+    with pytest.raises(SlfmError) as info:
+        SlfmEnv(**{"plant": "integer", **options})
+    assert len(str(info.value).splitlines()) == 1
 
 
 def all_cases() -> list[Case]:

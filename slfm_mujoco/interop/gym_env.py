@@ -105,6 +105,10 @@ class SlfmEnv(gymnasium.Env):
                      if k not in ("self", "unknown")]
             raise ParameterError(f"unknown environment option {sorted(unknown)[0]!r}; known: "
                                  f"{', '.join(known)}")
+        for name, table in (("rig", rig), ("overrides", overrides)):
+            if table is not None and not isinstance(table, Mapping):
+                raise ParameterError(f"{name} must be a mapping of scenario keys to values, "
+                                     f"got {table!r}")
         settings = {**{f"rig.{k}": v for k, v in (rig or {}).items()}, **(overrides or {})}
         self.scenario = load_scenario(scenario, settings)
         self.plant_kind = plant
@@ -123,9 +127,12 @@ class SlfmEnv(gymnasium.Env):
                             "dc_motor": self.rig.motor_gain * self.rig.voltage_limit}.get(
                                 self.rig.actuator, DEFAULT_TORQUE_LIMIT)
         self.torque_limit = check_positive("torque_limit", torque_limit)
-        noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (4,)).copy() \
-            if np.ndim(measurement_noise) in (0, 1) and np.size(measurement_noise) in (1, 4) \
-            else None
+        try:
+            noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (4,)).copy() \
+                if np.ndim(measurement_noise) in (0, 1) and np.size(measurement_noise) in (1, 4) \
+                else None
+        except (TypeError, ValueError):  # e.g. "abc"
+            noise = None
         if noise is None or not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise ParameterError(f"measurement_noise must be 1 or 4 numbers >= 0, got "
                                  f"{measurement_noise!r}")
@@ -135,6 +142,10 @@ class SlfmEnv(gymnasium.Env):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ParameterError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
+        for name, value in (("width", width), ("height", height)):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer):
+                raise ParameterError(f"{name} must be an integer number of pixels, got "
+                                     f"{value!r}")
         self._frame = (int(width), int(height), str(camera))
         self._segments = segments
         self._renderer = None

@@ -43,6 +43,9 @@ MARKER = ".slfm-run"
 
 RUN_FILES = (MARKER, TRACE_FILE, "compare.json", "report.md")
 """Any of these in a directory makes it a run directory (replaceable)."""
+STUDY_STATE = ("study.json", "tune.db")
+"""The state of a :class:`StudyDirectory` (a Monte Carlo study, a tuning database): a
+:class:`RunDirectory` never replaces a directory that holds one."""
 
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
@@ -123,6 +126,10 @@ class RunDirectory:
     def __init__(self, out: str | Path) -> None:
         self.out = check_out(out)
         self.stage: Path | None = None
+        for name in STUDY_STATE:
+            if (self.out / name).exists():
+                raise SlfmError(f"--out {str(out)!r} holds a study ({name}) that this run "
+                                f"would replace; choose another --out")
         self._lock = OutLock(self.out)
 
     def final(self, path: str | Path) -> Path:

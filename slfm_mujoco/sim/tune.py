@@ -262,7 +262,7 @@ def spec_identity(spec: TuneSpec) -> dict[str, Any]:
         "set": [[k, v] for k, v in spec.overrides.items()],
         "space": None if spec.space is None else [dataclasses.asdict(d) for d in spec.space],
         "u_max": spec.u_max, "limits": [list(x) for x in spec.limits], "robust": spec.robust,
-        "robust_vary": [v.describe() + f" {v.key}" for v in spec.robust_vary],
+        "robust_vary": [f"{v.key}={v.describe()}" for v in spec.robust_vary],
         "robust_seed": spec.robust_seed, "robust_stat": spec.robust_stat,
         "start_from_scenario": spec.start_from_scenario,
         "versions": {k: versions[k] for k in ("slfm_mujoco", "mujoco", "numpy")},
