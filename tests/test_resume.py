@@ -120,6 +120,7 @@ def test_a_study_killed_at_a_random_block_resumes_to_the_same_bytes(tmp_path, st
     assert _files(out) == straight
 
 
+@pytest.mark.slow
 def test_resume_flag_alone_continues_the_recorded_study(tmp_path, straight, monkeypatch):
     out = tmp_path / "mc"
     assert len(_interrupt_at_block(out, 3, monkeypatch)) == 3
@@ -178,6 +179,7 @@ def test_a_corrupted_block_is_run_again(tmp_path, straight, monkeypatch):
     assert _files(out) == straight
 
 
+@pytest.mark.slow
 def test_a_full_disk_keeps_the_finished_blocks_for_a_resume(tmp_path, straight, monkeypatch,
                                                            capsys):
     out = tmp_path / "mc"

@@ -205,6 +205,7 @@ def test_an_interrupted_tuning_run_continues_to_the_same_trials(tmp_path, monkey
     assert resumed == tuned_straight
 
 
+@pytest.mark.slow
 def test_a_tuning_run_killed_with_sigkill_continues_to_the_same_trials(tmp_path,
                                                                        tuned_straight):
     import sqlite3

@@ -160,6 +160,8 @@ def run(args: argparse.Namespace) -> int:
     directory = StudyDirectory(out, STUDY_FILE)
     with directory as root:
         store = StudyStore(root, study)
+        if store.complete:
+            store.remove_blocks()
         todo = [] if store.complete else store.missing()
         if len(todo) < block_count(study):
             directory.keep()

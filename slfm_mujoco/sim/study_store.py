@@ -248,4 +248,8 @@ class StudyStore:
     def finish(self, summary: dict[str, Any]) -> None:
         """Write ``summary.json`` (the study is complete), then remove the block files."""
         write_json(self.root / SUMMARY_FILE, summary)
+        self.remove_blocks()
+
+    def remove_blocks(self) -> None:
+        """Remove ``blocks/`` (also what a process killed while removing it left)."""
         shutil.rmtree(self.blocks, ignore_errors=True)
