@@ -346,8 +346,35 @@ def run_block(study: Study, k: int) -> tuple[int, list[dict[str, Any]]]:
     seeds = [sample_seed(study, i) for i in indices]
     values = [sample_values(study, nominal, i, s) for i, s in zip(indices, seeds, strict=True)]
     metrics = run_samples(study, [sample_scenario(study, v) for v in values])
+    _return_freed_memory()
     return k, [_row(i, s, v, m) for i, s, v, m in zip(indices, seeds, values, metrics,
                                                      strict=True)]
+
+
+def _return_freed_memory() -> None:
+    """Give the heap's free pages back to the system (glibc ``malloc_trim``; elsewhere no-op).
+
+    Each MuJoCo sample allocates and frees its model and data, on the rollout's threads;
+    glibc keeps the freed pages in per-thread arenas, so without this a worker's RSS kept
+    growing (148 to 175 MiB over 160 blocks of 32 short runs, measured for issue 23; back to
+    110 MiB after a trim) although nothing was leaked.
+    """
+    if _LIBC is not None:
+        _LIBC.malloc_trim(0)
+
+
+def _load_libc():
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return libc if hasattr(libc, "malloc_trim") else None
+    except OSError:
+        return None
+
+
+_LIBC = _load_libc()
 
 
 IN_FLIGHT = 2
