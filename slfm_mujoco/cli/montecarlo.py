@@ -5,7 +5,7 @@ from the scenario's [montecarlo] table, if it has one; flags override them (a --
 --grid replaces the table's entry for the same key).
 
 Each block of samples is written to DIR/blocks/ as it finishes; after any interruption the
-same command (or `--resume --out DIR`) runs only the missing blocks and writes the same
+same command (or --resume --out DIR) runs only the missing blocks and writes the same
 samples.csv and summary.json as a run that never stopped (slfm_mujoco.sim.study_store). A
 different study is never written into DIR: the command is refused, naming what differs.
 """
