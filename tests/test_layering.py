@@ -1,8 +1,8 @@
 """The architecture as a test: each subpackage imports only the layers below it.
 
 Layers, bottom up: ``errors``/``checks``/``schema``/``jit`` (the compiler) < ``fractional``
-< ``plant`` < ``control`` < ``sim`` < ``outputs`` < ``interop`` < ``reproduce`` < ``cli``. Every import statement of every
-module is read with ``ast`` (those inside functions too), so a lazy import cannot hide a wrong
+< ``plant`` < ``control`` < ``sim`` < ``outputs`` < ``interop`` < ``reproduce`` < ``cli``.
+Every import statement of every module is read with ``ast`` (those inside functions too), so a lazy import cannot hide a wrong
 direction.
 """
 
