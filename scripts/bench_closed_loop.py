@@ -174,7 +174,7 @@ def plug_in(t_end: float) -> None:
     scenario = load_scenario("table1-tuned", {"simulation.t_end": t_end})
     sim = scenario.simulation
     bare = bare_loop(scenario)
-    for label, ctrl in (("a plain-Python PD plug-in", Pd(scenario.task())),
+    for label, ctrl in (("a plain-Python PD plug-in", Sequential([Pd(scenario.task())])),
                         ("proposed behind the plug-in path",
                          Sequential([make_controller("proposed", scenario)]))):
         rec = run_loop(PlantStack([make_plant("mujoco", scenario)]), ctrl,

@@ -2,8 +2,8 @@
 
 Layers, bottom up: ``errors``/``checks``/``schema``/``jit`` (the compiler) < ``fractional``
 < ``plant`` < ``control`` < ``sim`` < ``outputs`` < ``interop`` < ``reproduce`` < ``cli``.
-Every import statement of every module is read with ``ast`` (those inside functions too), so a lazy import cannot hide a wrong
-direction.
+Every import statement of every module is read with ``ast`` (those inside functions too),
+so a lazy import cannot hide a wrong direction.
 """
 
 from __future__ import annotations

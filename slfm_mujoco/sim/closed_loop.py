@@ -553,7 +553,8 @@ def simulate_batch(
     out = []
     for b, (scenario, ctrl) in enumerate(zip(scenarios, ctrls, strict=True)):
         r = rec.sample(b)
-        meta = run_meta(scenario, plant, body, segments, controller=controller,
+        meta = run_meta(scenario, plant, plants[b] if compiled else body, segments,
+                        controller=controller,
                         form=getattr(getattr(ctrl, "gains", None), "form", None), q=scenario.q,
                         status=r.status,
                         message=r.message, steps=r.steps, control_period=sim.control_period,
