@@ -179,11 +179,12 @@ def study_lines(summary: dict, figures: Sequence[Path], folder: Path) -> list[st
     """The Markdown of a study's page: ``summary.json`` as tables, then the figures."""
     lo, hi = summary["p_constraints_held_wilson95"]
     w = summary["worst_sample"]
-    rate = summary.get("samples_per_s")
+    # a resumable study's summary holds no wall time (a resumed one must equal a whole run)
+    wall, rate = summary.get("wall_time_s"), summary.get("samples_per_s")
     lines = [f"# Monte Carlo study: {summary['scenario']}, {summary['controller']} on "
              f"{summary['plant']}", "",
-             f"{summary['samples']} samples, seed {summary['seed']}, "
-             f"{summary['wall_time_s']:.1f} s wall"
+             f"{summary['samples']} samples, seed {summary['seed']}"
+             + (f", {wall:.1f} s wall" if wall is not None else "")
              + (f" ({rate:.2f} samples/s)" if rate else "")
              + f"; every sample is a row of [{SAMPLES_FILE}]({SAMPLES_FILE}), this summary is "
              f"[{SUMMARY_FILE}]({SUMMARY_FILE}).", "",
