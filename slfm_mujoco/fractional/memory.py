@@ -24,6 +24,8 @@ state stepped beside others rounds as it does alone.
 
 from __future__ import annotations
 
+import numpy as np
+
 from slfm_mujoco.jit import njit
 
 RUNNING, SOE, FULL = 0, 1, 2
@@ -32,11 +34,72 @@ KIND, CAP, BLOCK, EXACT, MODES, COUNTER = range(6)
 
 @njit
 def _row_dot(weights, w0: int, rows, r0: int, count: int, out) -> None:
-    """out[j] += Σ_i weights[w0 + i] rows[r0 + i, j], i = 0..count−1, in the order of i."""
-    for i in range(count):
-        w = weights[w0 + i]
-        for j in range(out.size):
-            out[j] += w * rows[r0 + i, j]
+    """out[j] += Σ_i weights[w0 + i] rows[r0 + i, j], i = 0..count−1, in the order of i.
+
+    The sums are kept where the compiler can vectorize them: in local sums (four columns
+    at a time) for fewer than 8 columns, else in a fresh array (which aliases nothing),
+    four rows at a time. Each column adds its terms in the order of i either way.
+    """
+    n = out.size
+    if n < 8:
+        j = 0
+        if n >= 4:
+            a0, a1, a2, a3 = out[0], out[1], out[2], out[3]
+            for i in range(count):
+                w, r = weights[w0 + i], r0 + i
+                a0 += w * rows[r, 0]
+                a1 += w * rows[r, 1]
+                a2 += w * rows[r, 2]
+                a3 += w * rows[r, 3]
+            out[0], out[1], out[2], out[3] = a0, a1, a2, a3
+            j = 4
+        for c in range(j, n):
+            a = out[c]
+            for i in range(count):
+                a += weights[w0 + i] * rows[r0 + i, c]
+            out[c] = a
+        return
+    acc = out.copy()
+    i = 0
+    while i + 4 <= count:
+        wa, wb, wc, wd = (
+            weights[w0 + i],
+            weights[w0 + i + 1],
+            weights[w0 + i + 2],
+            weights[w0 + i + 3],
+        )
+        ra, rb, rc, rd = rows[r0 + i], rows[r0 + i + 1], rows[r0 + i + 2], rows[r0 + i + 3]
+        for j in range(n):
+            a = acc[j]
+            a += wa * ra[j]
+            a += wb * rb[j]
+            a += wc * rc[j]
+            a += wd * rd[j]
+            acc[j] = a
+        i += 4
+    for last in range(i, count):
+        w, ra = weights[w0 + last], rows[r0 + last]
+        for j in range(n):
+            acc[j] += w * ra[j]
+    out[:] = acc
+
+
+@njit
+def _fold(fold, nb: int, nm: int, state, o_f: int, o_r: int) -> None:
+    """Fold the window's oldest nb intervals into the modes (rows 1..nm).
+
+    Mode k += Σ_i fold[k, i] f_i + Σ_i fold[k, nb + i] r_i, f the left values (rows o_f..),
+    r the right values (rows o_r..), the sum from 0 in the order of i.
+    """
+    n = state.shape[1]
+    acc = np.empty(n)
+    for k in range(nm):
+        weights = fold[k]
+        acc[:] = 0.0
+        _row_dot(weights, 0, state, o_f, nb, acc)
+        _row_dot(weights, nb, state, o_r, nb, acc)
+        for j in range(n):
+            state[1 + k, j] += acc[j]
 
 
 @njit
@@ -102,14 +165,7 @@ def push(dims, weights, fold, state, f_left, f_right, explicit: bool, out) -> No
             decay = fold[k, 2 * nb]
             for j in range(n):
                 state[1 + k, j] *= decay
-        for k in range(nm):
-            acc = state[1 + k].copy()
-            for j in range(n):
-                acc[j] = 0.0
-            _row_dot(fold[k], 0, state, o_f, nb, acc)
-            _row_dot(fold[k], nb, state, o_r + 1, nb, acc)
-            for j in range(n):
-                state[1 + k, j] += acc[j]
+        _fold(fold, nb, nm, state, o_f, o_r + 1)
         for i in range(ne):
             for j in range(n):
                 state[o_f + i, j] = state[o_f + nb + i, j]
