@@ -365,8 +365,20 @@ def test_the_observer_needs_the_model():
         Sensors(RigParams(velocity="observer"), 1e-3)
 
 
-def test_an_observer_without_a_stabilizing_gain_is_a_one_line_parameter_error():
-    rig = RigParams(velocity="observer", observer_torque=1e3, observer_accel=0.0,
-                    encoder_counts=2**31 - 1, gauge_resolution=1.85e-5)
+@pytest.mark.parametrize("failure", ["raises", "not finite"])
+def test_an_observer_without_a_stabilizing_gain_is_a_one_line_parameter_error(monkeypatch,
+                                                                              failure):
+    # Whether scipy's solver fails on extreme noise settings depends on the machine's
+    # rounding (the Riccati equation is solvable in exact arithmetic whenever the readings
+    # make the model detectable), so its two ways of failing are made to happen here.
+    from slfm_mujoco.plant import sensors
+
+    def solver(*args):
+        if failure == "raises":
+            raise np.linalg.LinAlgError("failed to find a finite solution")
+        return np.full((4, 4), np.nan)
+
+    monkeypatch.setattr(sensors, "solve_discrete_are", solver)
+    rig = RigParams(velocity="observer", observer_torque=1e3, observer_accel=0.0)
     with pytest.raises(ParameterError, match="no stabilizing solution .* raise observer_accel"):
         Sensors(rig, 0.1, PlantParams())

@@ -5,8 +5,9 @@ registers the id (Gymnasium ≥ 1.0 has no plugin entry points), so either
 ``import slfm_mujoco.interop.gym_env`` first or name the module in the id:
 ``gymnasium.make("slfm_mujoco.interop.gym_env:slfm_mujoco/SLFM-v0")``.
 
-One step is one control period T_c of the scenario, with the same operations in the same
-order as :func:`slfm_mujoco.sim.closed_loop.run_loop`: the torque u = a τ_max goes through
+One step is one control period T_c of the scenario, through the object that
+:func:`slfm_mujoco.sim.closed_loop.run_loop` steps too
+(:class:`~slfm_mujoco.plant.rig_plant.RigPlant`): the torque u = a τ_max goes through
 the scenario's rig (``[rig]``: actuator input, computation delay), is held over the period's
 physics steps, the rig's sensors sample the joints, and the scenario's disturbance d(t_k)
 (``scenario_disturbance``) acts over the period. So
@@ -41,7 +42,6 @@ for example ``rig={"actuator": "torque", "torque_limit": 5.0, "gauge_noise": 1e-
 
 from __future__ import annotations
 
-import dataclasses
 import inspect
 import math
 from collections.abc import Mapping, Sequence
@@ -53,8 +53,8 @@ from gymnasium import spaces
 
 from slfm_mujoco.checks import check_nonnegative, check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
-from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
-from slfm_mujoco.plant.sensors import Delay, Sensors
+from slfm_mujoco.plant.batch import PlantStack
+from slfm_mujoco.plant.rig_plant import RigPlant
 from slfm_mujoco.sim.closed_loop import scenario_disturbance
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
@@ -116,10 +116,9 @@ class SlfmEnv(gymnasium.Env):
         sim = self.scenario.simulation
         self.control_period = sim.control_period
         self.rig = self.scenario.rig
-        ts = self.rig.sample_period(self.body.timestep, sim.control_period)
-        self.samples = int(round(sim.control_period / ts))
-        self.substeps = int(round(ts / self.body.timestep))
-        self._sample_period = ts
+        self._plant = RigPlant(PlantStack([self.body]), self.rig, sim.control_period,
+                               [self.scenario.model])
+        self.samples, self.substeps = self._plant.samples, self._plant.substeps
         self.n_steps = sim.n_control
         self._disturbance = scenario_disturbance(self.scenario, self.n_steps)
         if torque_limit is None:
@@ -162,8 +161,6 @@ class SlfmEnv(gymnasium.Env):
         self._diverged = False
         self._x = np.asarray(self.scenario.x0, dtype=float)
         self._x_m = self._x.copy()
-        self._sensors = Sensors(self.rig, ts, self.scenario.model)
-        self._delay = Delay(self.rig.delay, np.zeros(2))
 
     @property
     def time(self) -> float:
@@ -202,13 +199,10 @@ class SlfmEnv(gymnasium.Env):
             raise ParameterError(f"reset takes no options, got {sorted(options)}")
         self._k = 0
         self._diverged = False
-        self.body.reset(np.asarray(self.scenario.x0, dtype=float))
+        seed = int(self.np_random.integers(2**62))
+        self._x_m = self._plant.reset(np.asarray(self.scenario.x0, dtype=float)[None],
+                                      seed)[0]
         self._x = self.body.x
-        rig = dataclasses.replace(self.rig, seed=int(self.np_random.integers(2**62)))
-        self._sensors = Sensors(rig, self._sample_period, self.scenario.model)
-        self._delay.reset(np.zeros(2))
-        self._x_m = (self._x if self.rig.exact_sensors
-                     else joint_to_paper(self._sensors.reset(paper_to_joint(self._x))))
         return self._observation(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -221,26 +215,15 @@ class SlfmEnv(gymnasium.Env):
                             f"{self.scenario.simulation.t_end:g} s); call reset()")
         a_c = float(np.clip(a[0], -1.0, 1.0))
         u = a_c * self.torque_limit
-        # As run_loop: the actuator input asks for u at the measured hub rate; the delay
-        # line carries it with the torque it asks for.
-        rig, x_m, exact = self.rig, self._x_m, self.rig.exact_sensors
-        command, u_asked = self._delay.push((rig.control(u, x_m[1] - x_m[3]), u))
-        self.body.set_torque(command)
-        u_applied = float(self.body.applied_torque())
-        if self._disturbance is not None:
-            self.body.set_disturbance(self._disturbance[:, self._k])
+        # As run_loop: the rig around the plant, one control period (RigPlant)
         with np.errstate(over="ignore", invalid="ignore"):
-            held = command
-            for j in range(self.samples):
-                if j:
-                    held = self._delay.push((rig.control(u, x_m[1] - x_m[3]), u))[0]
-                    self.body.set_torque(held)
-                self.body.step(self.substeps)
-                if not exact:
-                    eta_m = self._sensors.sample(paper_to_joint(self.body.x), held)
+            u_b = np.array([u])
+            command, u_asked, u_applied = self._plant.actuate(u_b, self._x_m[None])
+            d = None if self._disturbance is None else self._disturbance[:, self._k]
+            x_m = self._plant.advance(u_b, command, d)[0]
         self._k += 1
         self._x = self.body.x
-        self._x_m = self._x if exact else joint_to_paper(eta_m)
+        self._x_m = x_m
         t1 = self.time
         finite = bool(np.all(np.isfinite(self._x)))
         error = (self._x[0] - float(self.scenario.reference.value(t1))) / self.error_scale \
@@ -254,7 +237,7 @@ class SlfmEnv(gymnasium.Env):
             self._x = np.zeros(4)  # observations stay finite; the episode is over
             self._x_m = np.zeros(4)
         return (self._observation(), float(reward), terminated, truncated,
-                self._info(u, u_applied, float(u_asked)))
+                self._info(u, float(u_applied[0]), float(u_asked[0])))
 
     def render(self) -> np.ndarray | None:
         """An RGB frame (height, width, 3) uint8 with ``render_mode="rgb_array"``."""

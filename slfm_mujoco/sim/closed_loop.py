@@ -33,9 +33,8 @@ from tqdm import tqdm
 from slfm_mujoco.control import Controller, controllers
 from slfm_mujoco.errors import Divergence, SlfmError
 from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
-from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.rig import RigParams
-from slfm_mujoco.plant.sensors import Delay, Sensors
+from slfm_mujoco.plant.rig_plant import RigPlant
 from slfm_mujoco.sim import engine
 from slfm_mujoco.sim.metrics import compute_metrics
 from slfm_mujoco.sim.plants import make_plant
@@ -229,47 +228,27 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             every sample (the ideal rig by default: exact state, no delay, the torque as
             the actuator input).
 
-    Each sample period T_s of the rig: the actuator input of the command leaving the delay
-    line is set, the plant steps T_s, and the sensors sample the true joint state (held
-    until the next sample). The controller runs every T_c = m T_s on the latest sample.
-    A controller whose ``actuator_input`` is true (an excitation signal) gives the
-    actuator's input itself, which is not converted.
+    The rig wraps the plant (:class:`~slfm_mujoco.plant.rig_plant.RigPlant`, the object the
+    Gymnasium environment steps too): each sample period T_s the actuator input of the
+    command leaving the delay line is set, the plant steps T_s, and the sensors sample the
+    true joint state (held until the next sample). The controller runs every T_c = m T_s on
+    the latest sample. A controller whose ``actuator_input`` is true (an excitation signal)
+    gives the actuator's input itself, which is not converted.
 
     Returns:
         The :class:`BatchRecord`.
     """
     rig = rig if rig is not None else RigParams()
-    ts = rig.sample_period(body.timestep, control_period)
-    samples, substeps = int(round(control_period / ts)), int(round(ts / body.timestep))
-    exact = rig.exact_sensors
     start = time.perf_counter()
     x0 = np.asarray(x0, dtype=float)
     B = x0.shape[0]
-    models = [None] * B  # the observer's model: the controllers' own
+    models = None  # the observer's model: the controllers' own
     if rig.velocity == "observer":
         tasks = getattr(ctrl, "tasks", None) or (getattr(ctrl, "task", None),) * B
         models = [getattr(tk, "plant", None) for tk in tasks]
-    sensors = [Sensors(rig, ts, m) for m in models] if not exact else []
-    delay = Delay(rig.delay, np.zeros((2, B)))
-    # The actuator input of a torque u at the measured hub rate (or u itself: an excitation)
-    to_input = (lambda u, rate: u) if getattr(ctrl, "actuator_input", False) else rig.control
-    body.reset(x0)
-
-    def measure(held: np.ndarray | None = None) -> np.ndarray:
-        """The sensors' readings (B, 4).
-
-        ``held``: the actuator inputs of the sample just ended (None at the start).
-        """
-        x = body.x
-        if exact:
-            return x
-        if held is None:
-            return np.stack([joint_to_paper(s.reset(paper_to_joint(xb)))
-                             for s, xb in zip(sensors, x, strict=True)])
-        return np.stack([joint_to_paper(s.sample(paper_to_joint(xb), c))
-                         for s, xb, c in zip(sensors, x, held, strict=True)])
-
-    x_m = measure()
+    plant = RigPlant(body, rig, control_period, models,
+                     actuator_input=getattr(ctrl, "actuator_input", False))
+    x_m = plant.reset(x0)
     ctrl.reset(0.0, x_m)
     t_arr = control_period * np.arange(n)
     rec = _Recorder(B, n, body.qpos.shape[1], record)
@@ -295,12 +274,7 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
             diverged, breached = _problems(x, u, packed, signals, ctrl, active)
             # Stopped samples, and those diverging now, get zero torque from here on.
             u_go = np.where(active & ~diverged, u, 0.0)
-            # The actuator input asks for u at the measured hub rate θ̇_m = x2 − x4; the
-            # delay line carries it with the torque it asks for (u_asked, for ``applied``).
-            rate = x_m[:, 1] - x_m[:, 3]
-            command, u_asked = delay.push(np.stack((to_input(u_go, rate), u_go)))
-            body.set_torque(command)
-            u_applied = body.applied_torque()
+            command, u_asked, u_applied = plant.actuate(u_go, x_m)
             rec.store(k, x, u, x_m, command, u_applied, body.qpos, packed)
             stopped = diverged | breached
             if stopped.any():
@@ -311,23 +285,13 @@ def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
                     break
                 u_go = np.where(active, u_go, 0.0)
             ctrl.applied(u_applied, u_asked)
-            if disturbance is not None:
-                body.set_disturbance(disturbance[:, k])
             try:
-                held = command
-                for j in range(samples):
-                    if j:  # later samples of this period: the command of this update, delayed
-                        held = delay.push(np.stack((to_input(u_go, rate), u_go)))[0]
-                        body.set_torque(held)
-                    body.step(substeps)
-                    if not exact:
-                        x_m = measure(held)
+                x_m = plant.advance(u_go, command,
+                                    None if disturbance is None else disturbance[:, k])
             except Divergence as exc:  # the fractional plant's stepper met a non-finite value
                 _diverge_all(active, status, message, steps, x_end, body.x, k + 1,
                              f"{exc} (plant)")
                 break
-            if exact:
-                x_m = body.x
             if (k + 1) % PROGRESS_EVERY == 0:
                 bar.update(PROGRESS_EVERY)
     if active.any():
