@@ -9,14 +9,15 @@
    (the table kept).
 4. A batch of N samples (K_s, J_l, B_eq ±10 %) on ``--threads`` threads against
    ``mujoco.batch.Batch.step`` of the same N models, the same steps, in one call, with no
-   controller, on the same threads; samples per second.
+   controller, on the same threads; samples per second. With ``--repeat N`` the two are
+   alternated N times and the best of each compared (a shared machine's load moves both).
 5. Compile time: a fresh process with an empty numba cache, then one with the cache.
 6. The plug-in path: a controller written in plain Python (a PD law, ``update`` per
    sample) and a built-in controller behind it (``Sequential``), through the Python loop,
    against the same bare loop.
 
     python scripts/bench_closed_loop.py [--t-end 20] [--samples 1000] [--batch-t-end 20]
-        [--threads 2] [--skip 4,5]
+        [--threads 2] [--repeat 1] [--skip 4,5]
 """
 
 import argparse
@@ -110,17 +111,23 @@ def bare_batch(scenarios, threads: int) -> float:
     return time.perf_counter() - start
 
 
-def batch(t_end: float, n: int, threads: int) -> None:
-    """Part 4."""
+def batch(t_end: float, n: int, threads: int, repeat: int) -> None:
+    """Part 4: batch and Batch.step alternated ``repeat`` times, the best of each compared."""
     scenarios = samples(t_end, n)
-    floor = bare_batch(scenarios, threads)
-    start = time.perf_counter()
-    results = simulate_batch(scenarios, "mujoco", "proposed", record=False, nthread=threads)
-    wall = time.perf_counter() - start
+    floors, walls = [], []
+    for _ in range(repeat):
+        floors.append(bare_batch(scenarios, threads))
+        start = time.perf_counter()
+        results = simulate_batch(scenarios, "mujoco", "proposed", record=False,
+                                 nthread=threads)
+        walls.append(time.perf_counter() - start)
+    wall, floor = min(walls), min(floors)
     ok = sum(r.metrics["status"] == "ok" for r in results)
-    print(f"batch of {n} x table1-tuned, {t_end:g} s each, {threads} threads: {wall:.2f} s, "
-          f"{wall / floor:.2f}x Batch.step of the same models and steps ({floor:.2f} s); "
-          f"{n / wall:.1f} samples/s (Batch.step {n / floor:.1f}/s); {ok} of {n} ok")
+    print(f"batch of {n} x table1-tuned, {t_end:g} s each, {threads} threads, best of "
+          f"{repeat}: {wall:.2f} s, {wall / floor:.2f}x Batch.step of the same models and "
+          f"steps ({floor:.2f} s); {n / wall:.1f} samples/s (Batch.step {n / floor:.1f}/s); "
+          f"{ok} of {n} ok (runs {', '.join(f'{w:.2f}' for w in walls)} s; Batch.step "
+          f"{', '.join(f'{f:.2f}' for f in floors)} s)")
 
 
 RUNS = """
@@ -191,6 +198,8 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=1000)
     parser.add_argument("--batch-t-end", type=float, default=20.0)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="part 4: alternate batch and Batch.step this many times")
     parser.add_argument("--skip", default="", help="parts to skip, e.g. 4,5")
     args = parser.parse_args()
     skip = {int(p) for p in args.skip.split(",") if p}
@@ -201,7 +210,7 @@ def main() -> None:
     if 3 not in skip:
         fractional(args.t_end)
     if 4 not in skip:
-        batch(args.batch_t_end, args.samples, args.threads)
+        batch(args.batch_t_end, args.samples, args.threads, args.repeat)
     if 5 not in skip:
         compile_times()
     if 6 not in skip:
