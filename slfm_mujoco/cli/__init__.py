@@ -81,6 +81,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError:  # not the main thread (an embedding program): leave SIGTERM alone
         previous = None
     name = "slfm"
+    # The package's BLAS calls are on matrices of at most a few dozen rows (expm, the
+    # Riccati equations, the SOE fits), where OpenBLAS's worker threads only spin: they
+    # took a core from the compiled runs of a batch. One BLAS thread, unless the user set
+    # it (effective when numpy is not loaded yet, as in the console script).
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
         try:
             # An interrupt inside an extension module's init can surface as ImportError:
