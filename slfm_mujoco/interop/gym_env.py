@@ -217,13 +217,11 @@ class SlfmEnv(gymnasium.Env):
         u = a_c * self.torque_limit
         # As run_loop: the rig around the plant, one control period (RigPlant)
         with np.errstate(over="ignore", invalid="ignore"):
-            u_b = np.array([u])
-            command, u_asked, u_applied = self._plant.actuate(u_b, self._x_m[None])
             d = None if self._disturbance is None else self._disturbance[:, self._k]
-            x_m = self._plant.advance(u_b, command, d)[0]
+            x_m, _, u_asked, u_applied = self._plant.step(np.array([u]), self._x_m[None], d)
         self._k += 1
         self._x = self.body.x
-        self._x_m = x_m
+        self._x_m = x_m[0]
         t1 = self.time
         finite = bool(np.all(np.isfinite(self._x)))
         error = (self._x[0] - float(self.scenario.reference.value(t1))) / self.error_scale \

@@ -108,3 +108,13 @@ class RigPlant:
                 x_m = np.stack([joint_to_paper(s.sample(paper_to_joint(xb), c))
                                 for s, xb, c in zip(self._sensors, body.x, held, strict=True)])
         return body.x if exact else x_m
+
+    def step(self, u: np.ndarray, x_m: np.ndarray, disturbance: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One control period, :meth:`actuate` then :meth:`advance`, no sample stopped.
+
+        Returns the new readings (B, 4), the actuator input, the torque it asks for and
+        the applied torque [N·m], (B,) each.
+        """
+        command, u_asked, u_applied = self.actuate(u, x_m)
+        return self.advance(u, command, disturbance), command, u_asked, u_applied
