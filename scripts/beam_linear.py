@@ -126,11 +126,14 @@ def report(scenario_name: str, segments: int, zeta: float, sets: dict[str, dict]
         eig = np.linalg.eigvals(jac)
         worst = eig[np.argsort(-eig.real)[:6]]
         mixed = unstable_roots_mixed(jac, orders) if np.any(orders != 1.0) else None
-        print(f"{scenario_name} {label} N={segments} zeta={zeta}: beam modes "
-              f"{np.round(open_modes[:4], 1).tolist()} rad/s; closed loop (orders 1) "
-              f"max Re = {eig.real.max():+.3g}, rightmost "
-              f"{[f'{z.real:+.3g}{z.imag:+.4g}j' for z in worst[::2]]}; unstable roots with "
-              f"the controller's orders: {mixed}", flush=True)
+        print(
+            f"{scenario_name} {label} N={segments} zeta={zeta}: beam modes "
+            f"{np.round(open_modes[:4], 1).tolist()} rad/s; closed loop (orders 1) "
+            f"max Re = {eig.real.max():+.3g}, rightmost "
+            f"{[f'{z.real:+.3g}{z.imag:+.4g}j' for z in worst[::2]]}; unstable roots with "
+            f"the controller's orders: {mixed}",
+            flush=True,
+        )
 
 
 def main() -> None:
@@ -141,19 +144,28 @@ def main() -> None:
     args = ap.parse_args()
     sets = {
         "file gains": {},
-        "c=(15,30,30,30) beta=(40,150,150)": {"c": (15.0, 30.0, 30.0, 30.0),
-                                               "beta": (40.0, 150.0, 150.0)},
-        "c=(15,20,20,20) beta=(40,60,60)": {"c": (15.0, 20.0, 20.0, 20.0),
-                                             "beta": (40.0, 60.0, 60.0)},
-        "c=(5,20,20,20) beta=(20,60,60)": {"c": (5.0, 20.0, 20.0, 20.0),
-                                            "beta": (20.0, 60.0, 60.0)},
+        "c=(15,30,30,30) beta=(40,150,150)": {
+            "c": (15.0, 30.0, 30.0, 30.0),
+            "beta": (40.0, 150.0, 150.0),
+        },
+        "c=(15,20,20,20) beta=(40,60,60)": {
+            "c": (15.0, 20.0, 20.0, 20.0),
+            "beta": (40.0, 60.0, 60.0),
+        },
+        "c=(5,20,20,20) beta=(20,60,60)": {
+            "c": (5.0, 20.0, 20.0, 20.0),
+            "beta": (20.0, 60.0, 60.0),
+        },
     }
     s = load_scenario(args.scenario)
     a, b, c = beam_linear(BeamPlant(s.plant, segments=args.segments))
     z = transmission_zeros(a, b, c[0])
-    print(f"u -> tip angle x1 of the {args.segments}-segment beam: zeros in Re s > 0 "
-          f"{np.round(np.sort(z[z.real > 1e-6].real)[:4], 1).tolist()} rad/s (the lumped "
-          f"model has none)", flush=True)
+    print(
+        f"u -> tip angle x1 of the {args.segments}-segment beam: zeros in Re s > 0 "
+        f"{np.round(np.sort(z[z.real > 1e-6].real)[:4], 1).tolist()} rad/s (the lumped "
+        f"model has none)",
+        flush=True,
+    )
     for zeta in (0.0, args.zeta):
         report(args.scenario, args.segments, zeta, sets)
 

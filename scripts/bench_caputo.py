@@ -86,13 +86,19 @@ def main():
     args = ap.parse_args()
     q = args.q
     lam = np.linspace(1.0, 10.0, args.states)
-    print(f"q = {q}, {lam.size} states, dt = {DT:g} s, BLAS threads = "
-          f"{os.environ['OPENBLAS_NUM_THREADS']}")
+    print(
+        f"q = {q}, {lam.size} states, dt = {DT:g} s, BLAS threads = "
+        f"{os.environ['OPENBLAS_NUM_THREADS']}"
+    )
     print(f"{'N':>7} {'solver':<22} {'us/step':>10} {'max err':>10} {'modes':>6}")
     per_step = {}
     for n in (2000, 20000, 200000):
-        for method, mode in (("fast", "step"), ("full", "step"), ("fast", "advance"),
-                             ("full", "advance")):
+        for method, mode in (
+            ("fast", "step"),
+            ("full", "step"),
+            ("fast", "advance"),
+            ("full", "advance"),
+        ):
             if method == "full" and n > args.full_max:
                 continue
             c, y, checks, nm = run_ours(method, q, lam, n, mode)
@@ -118,8 +124,10 @@ def main():
         if (n, "pycaputo", "step") in per_step:
             pc, pe = per_step[(n, "pycaputo", "step")]
             fc, fe = per_step[(n, "fast", "step")]
-            print(f"  pycaputo/fast step at N = {n}: {pc / fc:.1f}x  (target >= 50 at 2e4); "
-                  f"errors {fe:.2e} (fast) vs {pe:.2e} (pycaputo)")
+            print(
+                f"  pycaputo/fast step at N = {n}: {pc / fc:.1f}x  (target >= 50 at 2e4); "
+                f"errors {fe:.2e} (fast) vs {pe:.2e} (pycaputo)"
+            )
 
 
 if __name__ == "__main__":

@@ -23,10 +23,22 @@ def swing(controller: str, phase: float, duration: float) -> Trace:
     alpha = 0.04 * np.sin(7 * t + phase)
     y = y_d + 0.05 * np.sin(9 * t + phase)
     x = np.stack([y, np.gradient(y, t), alpha, np.gradient(alpha, t)])
-    meta = {"scenario": "bench", "plant": "mujoco", "controller": controller, "params": {},
-            "status": "ok"}
-    return Trace(t=t, x=x, y_d=y_d, u=np.sin(3 * t), kc=np.ones((4, t.size)),
-                 qpos=np.stack([y - alpha, alpha]), meta=meta)
+    meta = {
+        "scenario": "bench",
+        "plant": "mujoco",
+        "controller": controller,
+        "params": {},
+        "status": "ok",
+    }
+    return Trace(
+        t=t,
+        x=x,
+        y_d=y_d,
+        u=np.sin(3 * t),
+        kc=np.ones((4, t.size)),
+        qpos=np.stack([y - alpha, alpha]),
+        meta=meta,
+    )
 
 
 def main() -> None:
@@ -39,20 +51,32 @@ def main() -> None:
     args = parser.parse_args()
     duration = (args.frames - 1) / args.fps
     cases = {"1 run": [swing("proposed", 0.0, duration)]}
-    cases["3 runs"] = cases["1 run"] + [swing(c, p, duration) for c, p in (("dsc", 1.0),
-                                                                           ("smc", 2.0))]
-    print(f"{args.frames} frames, arm view {args.width}x{args.height}, "
-          f"samples {args.samples if args.samples is not None else 'default'}")
+    cases["3 runs"] = cases["1 run"] + [
+        swing(c, p, duration) for c, p in (("dsc", 1.0), ("smc", 2.0))
+    ]
+    print(
+        f"{args.frames} frames, arm view {args.width}x{args.height}, "
+        f"samples {args.samples if args.samples is not None else 'default'}"
+    )
     print(f"{'case':8} {'no panel [frames/s]':>20} {'panel [frames/s]':>17} {'ratio':>6}")
     with tempfile.TemporaryDirectory() as tmp:
         for name, traces in cases.items():
             speed = []
             for panel in (False, True):
-                stats = render_video(traces, Path(tmp) / "v.mp4", args.width, args.height,
-                                     args.fps, samples=args.samples, panel=panel)
+                stats = render_video(
+                    traces,
+                    Path(tmp) / "v.mp4",
+                    args.width,
+                    args.height,
+                    args.fps,
+                    samples=args.samples,
+                    panel=panel,
+                )
                 speed.append(stats.frames_per_second)
-            print(f"{name:8} {speed[0]:20.1f} {speed[1]:17.1f} {speed[0] / speed[1]:6.2f}"
-                  f"   ({stats.backend})")
+            print(
+                f"{name:8} {speed[0]:20.1f} {speed[1]:17.1f} {speed[0] / speed[1]:6.2f}"
+                f"   ({stats.backend})"
+            )
 
 
 if __name__ == "__main__":

@@ -21,11 +21,24 @@ import sys
 import tempfile
 import time
 
-ARGS = ["montecarlo", "--samples", "{n}", "--set", "simulation.t_end=0.5", "--vary",
-        "plant.k_s=normal(1,0.1)", "--vary", "plant.j_l=normal(1,0.1)", "--workers", "1",
-        "--quiet", "--out", "{out}"]
+ARGS = [
+    "montecarlo",
+    "--samples",
+    "{n}",
+    "--set",
+    "simulation.t_end=0.5",
+    "--vary",
+    "plant.k_s=normal(1,0.1)",
+    "--vary",
+    "plant.j_l=normal(1,0.1)",
+    "--workers",
+    "1",
+    "--quiet",
+    "--out",
+    "{out}",
+]
 
-STUB = '''
+STUB = """
 import math
 import sys
 
@@ -49,7 +62,7 @@ def run_samples(study, scenarios):
 
 montecarlo.sample_scenario = sample_scenario
 montecarlo.run_samples = run_samples
-'''
+"""
 
 RUN = "import sys; from slfm_mujoco.cli import main; sys.exit(main(sys.argv[1:]))"
 
@@ -76,8 +89,11 @@ def main() -> None:
         raise SystemExit("usage: bench_study_memory.py real|stub N ...")
     for n in sizes:
         rss, wall = measure(mode, n)
-        print(f"{mode} {n} samples: peak RSS {rss:.1f} MiB, wall {wall:.1f} s "
-              f"({n / wall:.1f} samples/s)", flush=True)
+        print(
+            f"{mode} {n} samples: peak RSS {rss:.1f} MiB, wall {wall:.1f} s "
+            f"({n / wall:.1f} samples/s)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -60,12 +60,23 @@ def main() -> None:
     ap.add_argument("--heldout", type=int, default=30)
     ap.add_argument("--heldout-seed", type=int, default=2026)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--rig", default="table2-rig",
-                    help="scenario whose [rig] table and control period make the rig column")
-    ap.add_argument("--reuse", action="store_true",
-                    help="keep a controller's tuning and held-out rows already in DIR")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="scenario override for every run (e.g. simulation.t_end=1 to try)")
+    ap.add_argument(
+        "--rig",
+        default="table2-rig",
+        help="scenario whose [rig] table and control period make the rig column",
+    )
+    ap.add_argument(
+        "--reuse",
+        action="store_true",
+        help="keep a controller's tuning and held-out rows already in DIR",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override for every run (e.g. simulation.t_end=1 to try)",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     names = args.controllers.split(",")
@@ -83,9 +94,14 @@ def main() -> None:
                 continue
             best, feasible = search["best"], search["feasible_trials"]
         else:
-            spec = TuneSpec(controller=name, scenario=args.scenario, trials=args.trials,
-                            seed=args.seed, plant="mujoco",
-                            overrides=parse_assignments(args.set))
+            spec = TuneSpec(
+                controller=name,
+                scenario=args.scenario,
+                trials=args.trials,
+                seed=args.seed,
+                plant="mujoco",
+                overrides=parse_assignments(args.set),
+            )
             res = tune(spec, progress=True)
             write_tuning(res, out / name)
             if res.best is None:
@@ -95,9 +111,17 @@ def main() -> None:
             best, feasible = res.best, sum(r["feasible"] for r in res.trials)
         tuned = load_scenario(path)
         row = {"feasible_trials": feasible, "gains": best["gains"]}
-        keys = ("status", "message", "rmse", "max_abs_error_after_settle",
-                "max_abs_tip_deflection_after_settle", "peak_torque", "constraints_satisfied",
-                "saturation_fraction", "peak_applied_torque")
+        keys = (
+            "status",
+            "message",
+            "rmse",
+            "max_abs_error_after_settle",
+            "max_abs_tip_deflection_after_settle",
+            "peak_torque",
+            "constraints_satisfied",
+            "saturation_fraction",
+            "peak_applied_torque",
+        )
         for plant in ("mujoco", "fractional", "rig"):
             scenario = load_scenario(path, rig_overrides) if plant == "rig" else tuned
             m = simulate(scenario, "mujoco" if plant == "rig" else plant, name).metrics
@@ -106,8 +130,14 @@ def main() -> None:
         if args.reuse and csv_path.is_file():
             rows = read_rows(csv_path)
         else:
-            study = Study(scenario=str(path), samples=args.heldout, seed=args.heldout_seed,
-                          vary=HELDOUT_VARY, controller=name, plant="mujoco")
+            study = Study(
+                scenario=str(path),
+                samples=args.heldout,
+                seed=args.heldout_seed,
+                vary=HELDOUT_VARY,
+                controller=name,
+                plant="mujoco",
+            )
             rows = run_study(study, workers=args.workers).rows
             csv_path.parent.mkdir(parents=True, exist_ok=True)
             csv_path.write_text(rows_to_csv(rows))
@@ -117,7 +147,8 @@ def main() -> None:
         finished = rmse[np.isfinite(rmse)]
         rng = np.random.default_rng(0)
         row["heldout"] = {
-            "samples": len(rows), "p_constraints_held": held / len(rows),
+            "samples": len(rows),
+            "p_constraints_held": held / len(rows),
             "wilson95": list(wilson_interval(held, len(rows))),
             "rmse_mean_ci95": mean_ci(finished, rng) if finished.size else None,
             "rmse_max": float(finished.max()) if finished.size else None,
@@ -134,29 +165,49 @@ def main() -> None:
             # Sample i is the same plant for every controller (seed and index alone).
             k = min(len(rows), base.size)
             other = np.array([r["rmse"] for r in rows[:k]], dtype=float)
-            both = np.isfinite(base[:k]) & np.isfinite(other) & np.array(
-                [a["status"] == "ok" and b["status"] == "ok"
-                 for a, b in zip(heldout_rows["proposed"][:k], rows[:k], strict=True)])
+            both = (
+                np.isfinite(base[:k])
+                & np.isfinite(other)
+                & np.array(
+                    [
+                        a["status"] == "ok" and b["status"] == "ok"
+                        for a, b in zip(heldout_rows["proposed"][:k], rows[:k], strict=True)
+                    ]
+                )
+            )
             diff = other[both] - base[:k][both]
             if diff.size >= 2:
                 mean, ci = mean_ci(diff, np.random.default_rng(1))
                 p = float(stats.wilcoxon(diff).pvalue) if np.any(diff != 0) else 1.0
-                pairs[name] = {"n": int(diff.size), "mean_rmse_minus_proposed": mean,
-                               "ci95": ci, "wilcoxon_p": p,
-                               "proposed_better_in": int(np.sum(diff > 0))}
-    report = {"scenario": args.scenario, "rig": args.rig, "trials_per_controller": args.trials,
-              "tuning_seed": args.seed, "heldout_seed": args.heldout_seed,
-              "heldout_vary": {v.key: v.describe() for v in HELDOUT_VARY},
-              "controllers": results, "paired_vs_proposed": pairs}
+                pairs[name] = {
+                    "n": int(diff.size),
+                    "mean_rmse_minus_proposed": mean,
+                    "ci95": ci,
+                    "wilcoxon_p": p,
+                    "proposed_better_in": int(np.sum(diff > 0)),
+                }
+    report = {
+        "scenario": args.scenario,
+        "rig": args.rig,
+        "trials_per_controller": args.trials,
+        "tuning_seed": args.seed,
+        "heldout_seed": args.heldout_seed,
+        "heldout_vary": {v.key: v.describe() for v in HELDOUT_VARY},
+        "controllers": results,
+        "paired_vs_proposed": pairs,
+    }
     write_json(out / "table2.json", report)
-    lines = [f"Fair Table 2: scenario {args.scenario}, {args.trials} TPE trials per "
-             f"controller (seed {args.seed}), objective RMSE on nominal MuJoCo; held-out set "
-             f"{args.heldout} samples (seed {args.heldout_seed}, K_s, J_l, B_eq ±10 %); rig: "
-             f"the [rig] of {args.rig} under the tuned gains.", "",
-             "| controller | MuJoCo RMSE | fractional RMSE | rig RMSE (constraints, saturated) "
-             "| held-out P(constraints) [95 %] "
-             "| held-out mean RMSE [95 %] | held-out max RMSE | peak |u| MuJoCo |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Fair Table 2: scenario {args.scenario}, {args.trials} TPE trials per "
+        f"controller (seed {args.seed}), objective RMSE on nominal MuJoCo; held-out set "
+        f"{args.heldout} samples (seed {args.heldout_seed}, K_s, J_l, B_eq ±10 %); rig: "
+        f"the [rig] of {args.rig} under the tuned gains.",
+        "",
+        "| controller | MuJoCo RMSE | fractional RMSE | rig RMSE (constraints, saturated) "
+        "| held-out P(constraints) [95 %] "
+        "| held-out mean RMSE [95 %] | held-out max RMSE | peak |u| MuJoCo |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for name, r in results.items():
         if "mujoco" not in r:
             lines.append(f"| {name} | no feasible trial | | | | | | |")
@@ -170,15 +221,21 @@ def main() -> None:
             f"{'held' if r['rig']['constraints_satisfied'] else 'constraints NOT held'}, "
             f"{100 * r['rig']['saturation_fraction']:.0f} % saturated) | "
             f"{h['p_constraints_held']:.2f} [{h['wilson95'][0]:.2f}, {h['wilson95'][1]:.2f}] | "
-            + (f"{mci[0]:.5f} [{mci[1][0]:.5f}, {mci[1][1]:.5f}] | {h['rmse_max']:.5f} | "
-               if mci else "— | — | ")
-            + f"{r['mujoco']['peak_torque']:.1f} |")
+            + (
+                f"{mci[0]:.5f} [{mci[1][0]:.5f}, {mci[1][1]:.5f}] | {h['rmse_max']:.5f} | "
+                if mci
+                else "— | — | "
+            )
+            + f"{r['mujoco']['peak_torque']:.1f} |"
+        )
     for name, p in pairs.items():
         diff = p["mean_rmse_minus_proposed"]
-        lines.append(f"\n{name} − proposed, held-out RMSE: mean {diff:+.5f} rad "
-                     f"[{p['ci95'][0]:+.5f}, {p['ci95'][1]:+.5f}], Wilcoxon p = "
-                     f"{p['wilcoxon_p']:.3g}, proposed better in {p['proposed_better_in']}/"
-                     f"{p['n']}")
+        lines.append(
+            f"\n{name} − proposed, held-out RMSE: mean {diff:+.5f} rad "
+            f"[{p['ci95'][0]:+.5f}, {p['ci95'][1]:+.5f}], Wilcoxon p = "
+            f"{p['wilcoxon_p']:.3g}, proposed better in {p['proposed_better_in']}/"
+            f"{p['n']}"
+        )
     (out / "table2.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

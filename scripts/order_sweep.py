@@ -45,22 +45,34 @@ SETTINGS = {
 
 def summarize(summary: dict) -> dict:
     """The sweep's entry from a study's ``summary.json`` (``sim.montecarlo.summarize``)."""
+
     def triple(q):
         return [q["q05"], q["q50"], q["q95"]] if q else None
 
     n, p = summary["samples"], summary["p_constraints_held"]
-    return {"samples": n, "held": round(p * n), "p_held": p,
-            "wilson95": summary["p_constraints_held_wilson95"],
-            "rmse_q05_q50_q95": triple(summary["rmse"]),
-            "tv_u_q05_q50_q95": triple(summary["total_variation_u"]),
-            "peak_torque_q05_q50_q95": triple(summary["peak_torque"])}
+    return {
+        "samples": n,
+        "held": round(p * n),
+        "p_held": p,
+        "wilson95": summary["p_constraints_held_wilson95"],
+        "rmse_q05_q50_q95": triple(summary["rmse"]),
+        "tv_u_q05_q50_q95": triple(summary["total_variation_u"]),
+        "peak_torque_q05_q50_q95": triple(summary["peak_torque"]),
+    }
 
 
 def sweep_order(setting: str, q: float, args: argparse.Namespace, out: Path) -> dict:
     scenario, plant, overrides = SETTINGS[setting]
     overrides = {**overrides, "proposed.q_filter": q, "proposed.q_adapt": q}
-    spec = TuneSpec(controller="proposed", scenario=scenario, trials=args.trials,
-                    seed=args.seed, plant=plant, overrides=overrides, space=SPACE)
+    spec = TuneSpec(
+        controller="proposed",
+        scenario=scenario,
+        trials=args.trials,
+        seed=args.seed,
+        plant=plant,
+        overrides=overrides,
+        space=SPACE,
+    )
     res = tune(spec)
     where = out / setting / f"q{q:.2f}"
     write_tuning(res, where)
@@ -69,20 +81,29 @@ def sweep_order(setting: str, q: float, args: argparse.Namespace, out: Path) -> 
         return entry
     entry["nominal_rmse"] = res.best["objective"]
     entry["gains"] = res.best["gains"]
-    study = Study(scenario=str(where / SCENARIO_FILE), samples=args.samples,
-                  seed=args.mc_seed, vary=VARY, controller="proposed", plant=plant)
+    study = Study(
+        scenario=str(where / SCENARIO_FILE),
+        samples=args.samples,
+        seed=args.mc_seed,
+        vary=VARY,
+        controller="proposed",
+        plant=plant,
+    )
     entry["mc"] = summarize(run_study(study, workers=args.workers).summary)
     return entry
 
 
 def table(report: dict) -> list[str]:
-    lines = [f"Order sweep: q_filter = q_adapt = q over the plant-order chain, {report['trials']} "
-             f"TPE trials per order (seed {report['tuning_seed']}), {report['samples']} Monte "
-             f"Carlo samples per order (K_s, J_l, B_eq uniform ±20 %, seed "
-             f"{report['mc_seed']}).", "",
-             "| setting | q | feasible trials | nominal RMSE | P(held) [Wilson 95 %] "
-             "| RMSE q05/q50/q95 | TV(u) q05/q50/q95 [N·m/s] |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Order sweep: q_filter = q_adapt = q over the plant-order chain, {report['trials']} "
+        f"TPE trials per order (seed {report['tuning_seed']}), {report['samples']} Monte "
+        f"Carlo samples per order (K_s, J_l, B_eq uniform ±20 %, seed "
+        f"{report['mc_seed']}).",
+        "",
+        "| setting | q | feasible trials | nominal RMSE | P(held) [Wilson 95 %] "
+        "| RMSE q05/q50/q95 | TV(u) q05/q50/q95 [N·m/s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for setting, by_order in report["by_setting"].items():
         for tag, e in by_order.items():
             head = f"| {setting} | {tag[1:]} | {e['feasible_trials']}/{report['trials']} |"
@@ -90,9 +111,11 @@ def table(report: dict) -> list[str]:
                 lines.append(head + " no feasible trial | | | |")
                 continue
             s = e["mc"]
-            cells = [f"{e['nominal_rmse']:.5f}",
-                     f"{s['held']}/{s['samples']} = {s['p_held']:.2f} "
-                     f"[{s['wilson95'][0]:.2f}, {s['wilson95'][1]:.2f}]"]
+            cells = [
+                f"{e['nominal_rmse']:.5f}",
+                f"{s['held']}/{s['samples']} = {s['p_held']:.2f} "
+                f"[{s['wilson95'][0]:.2f}, {s['wilson95'][1]:.2f}]",
+            ]
             for key, fmt in (("rmse_q05_q50_q95", "{:.4f}"), ("tv_u_q05_q50_q95", "{:.0f}")):
                 cells.append("/".join(fmt.format(v) for v in s[key]) if s[key] else "—")
             lines.append(head + " " + " | ".join(cells) + " |")
@@ -108,24 +131,36 @@ def figure(report: dict, path: Path) -> None:
         shift = (k - 0.5) * 0.008
         lost = [float(t[1:]) + shift for t, e in by_order.items() if "mc" not in e]
         if lost:
-            axes[0].plot(lost, np.zeros(len(lost)), "x", color=f"C{k}", markersize=9,
-                         label=f"{setting}: no feasible trial")
+            axes[0].plot(
+                lost,
+                np.zeros(len(lost)),
+                "x",
+                color=f"C{k}",
+                markersize=9,
+                label=f"{setting}: no feasible trial",
+            )
         if not es:
             continue
         p = np.array([e["p_held"] for e in es])
         lo, hi = (np.array([e["wilson95"][j] for e in es]) for j in (0, 1))
-        axes[0].errorbar(qs + shift, p, yerr=[p - lo, hi - p], fmt="o-", capsize=3,
-                         label=setting)
+        axes[0].errorbar(qs + shift, p, yerr=[p - lo, hi - p], fmt="o-", capsize=3, label=setting)
         for ax, key in ((axes[1], "rmse_q05_q50_q95"), (axes[2], "tv_u_q05_q50_q95")):
             ok = [i for i, e in enumerate(es) if e[key]]
             if not ok:
                 continue
             q05, med, q95 = (np.array([es[i][key][j] for i in ok]) for j in range(3))
-            ax.errorbar(qs[ok] + shift, med, yerr=[med - q05, q95 - med], fmt="o-",
-                        capsize=3, label=f"{setting} (median, 5-95 %)")
+            ax.errorbar(
+                qs[ok] + shift,
+                med,
+                yerr=[med - q05, q95 - med],
+                fmt="o-",
+                capsize=3,
+                label=f"{setting} (median, 5-95 %)",
+            )
     axes[0].set_ylabel("P(every constraint held)")
-    axes[0].set_title(f"Order sweep: {report['samples']} samples per point, "
-                      "±20 % on K_s, J_l, B_eq")
+    axes[0].set_title(
+        f"Order sweep: {report['samples']} samples per point, ±20 % on K_s, J_l, B_eq"
+    )
     axes[1].set_ylabel("RMSE [rad]")
     axes[2].set_ylabel("TV(u) [N·m/s]")
     axes[2].set_yscale("log")
@@ -154,11 +189,18 @@ def main() -> None:
     else:
         orders = [float(v) for v in args.orders.split(",")]
     out = Path(args.out)
-    report = {"orders": orders, "trials": args.trials, "samples": args.samples,
-              "tuning_seed": args.seed, "mc_seed": args.mc_seed,
-              "vary": {v.key: v.describe() for v in VARY},
-              "settings": {k: {"scenario": s, "plant": p, "overrides": o}
-                           for k, (s, p, o) in SETTINGS.items()}, "by_setting": {}}
+    report = {
+        "orders": orders,
+        "trials": args.trials,
+        "samples": args.samples,
+        "tuning_seed": args.seed,
+        "mc_seed": args.mc_seed,
+        "vary": {v.key: v.describe() for v in VARY},
+        "settings": {
+            k: {"scenario": s, "plant": p, "overrides": o} for k, (s, p, o) in SETTINGS.items()
+        },
+        "by_setting": {},
+    }
     if args.reuse and (out / "sweep.json").is_file():
         report["by_setting"] = json.loads((out / "sweep.json").read_text())["by_setting"]
     for setting in args.settings.split(","):

@@ -53,6 +53,20 @@ def __dir__() -> list[str]:
     return sorted([*globals(), *_LAZY])
 
 
-__all__ = ["CaputoStepper", "Controller", "ParameterError", "PlantParams", "RunResult",
-           "Scenario", "SlfmError", "Task", "Trace", "caputo_solve", "compare",
-           "load_scenario", "register_controller", "register_plant", "simulate"]
+__all__ = [
+    "CaputoStepper",
+    "Controller",
+    "ParameterError",
+    "PlantParams",
+    "RunResult",
+    "Scenario",
+    "SlfmError",
+    "Task",
+    "Trace",
+    "caputo_solve",
+    "compare",
+    "load_scenario",
+    "register_controller",
+    "register_plant",
+    "simulate",
+]

@@ -30,8 +30,9 @@ def check_choice(name: str, value: Any, choices: Iterable[str]) -> str:
     """Return ``value`` unless it is not one of ``choices`` (a one-line error naming them)."""
     choices = tuple(choices)
     if not isinstance(value, str) or value not in choices:
-        raise ParameterError(f"{name} must be one of {', '.join(map(repr, choices))}, "
-                             f"got {value!r}")
+        raise ParameterError(
+            f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}"
+        )
     return value
 
 

@@ -15,8 +15,10 @@ from slfm_mujoco.errors import SlfmError
 try:
     import numba
 except Exception as exc:  # missing, or broken (an llvmlite that does not load)  # noqa: BLE001
-    raise SlfmError(f"the compiled engine needs numba, which failed to import ({exc}); "
-                    "install it with: pip install 'numba>=0.60'") from None
+    raise SlfmError(
+        f"the compiled engine needs numba, which failed to import ({exc}); "
+        "install it with: pip install 'numba>=0.60'"
+    ) from None
 
 
 def njit(fn):

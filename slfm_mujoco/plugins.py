@@ -8,8 +8,9 @@ from importlib.metadata import entry_points
 from typing import Any
 
 
-def load_entry_points(group: str, registry: dict[str, Any],
-                      register: Callable[[str, Any], Any], what: str) -> None:
+def load_entry_points(
+    group: str, registry: dict[str, Any], register: Callable[[str, Any], Any], what: str
+) -> None:
     """``register(name, object)`` each entry point of ``group`` not yet in ``registry``.
 
     A plug-in that fails to load warns (``what`` names its kind) and the others load: a
@@ -21,5 +22,6 @@ def load_entry_points(group: str, registry: dict[str, Any],
         try:
             register(ep.name, ep.load())
         except Exception as exc:  # noqa: BLE001 - any failure of foreign code
-            warnings.warn(f"{what} entry point {ep.name!r} ({ep.value}) not loaded: {exc}",
-                          stacklevel=3)
+            warnings.warn(
+                f"{what} entry point {ep.name!r} ({ep.value}) not loaded: {exc}", stacklevel=3
+            )

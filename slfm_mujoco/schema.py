@@ -91,16 +91,20 @@ def suggest(word: str, known: list[str] | tuple[str, ...]) -> str:
 
 def unknown_name(what: str, name: str, known: list[str] | tuple[str, ...]) -> ParameterError:
     """The one-line error for an unknown table or key, with the known names."""
-    return ParameterError(f"unknown {what} {name!r}; known: {', '.join(known) or '(none)'}"
-                          f"{suggest(name.rsplit('.', 1)[-1], known)}")
+    return ParameterError(
+        f"unknown {what} {name!r}; known: {', '.join(known) or '(none)'}"
+        f"{suggest(name.rsplit('.', 1)[-1], known)}"
+    )
 
 
 def unknown_key(table: str, key: str, known: list[str] | tuple[str, ...]) -> ParameterError:
     """The one-line error for ``table.key`` not among ``known`` (the table's keys)."""
     where = f"{table}.{key}" if table else repr(key)
-    return ParameterError(f"unknown key {where}; known"
-                          f"{f' in [{table}]' if table else ''}: {', '.join(known)}"
-                          f"{suggest(key, known)}")
+    return ParameterError(
+        f"unknown key {where}; known"
+        f"{f' in [{table}]' if table else ''}: {', '.join(known)}"
+        f"{suggest(key, known)}"
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -136,8 +140,13 @@ class Field:
         if self.shape is None:
             return what + "".join(f" or {w!r}" for w in self.words)
         lo_n, hi_n = (self.shape, self.shape) if isinstance(self.shape, int) else self.shape
-        count = (f"{lo_n}" if lo_n == hi_n else f"at least {lo_n}" if hi_n is None
-                 else f"{lo_n} to {hi_n}")
+        count = (
+            f"{lo_n}"
+            if lo_n == hi_n
+            else f"at least {lo_n}"
+            if hi_n is None
+            else f"{lo_n} to {hi_n}"
+        )
         return f"a list of {count} values, each {what}"
 
     def _describe_item(self) -> str:
@@ -162,33 +171,41 @@ class Field:
         if self.broadcast and isinstance(self.shape, int) and _is_number(value):
             value = [value] * self.shape
         if not isinstance(value, list | tuple):
-            raise ParameterError(f"{name} must be {self.describe()}, got {fmt(value)} "
-                                 f"({_kind(value)})")
+            raise ParameterError(
+                f"{name} must be {self.describe()}, got {fmt(value)} ({_kind(value)})"
+            )
         lo_n, hi_n = (self.shape, self.shape) if isinstance(self.shape, int) else self.shape
         if len(value) < lo_n or (hi_n is not None and len(value) > hi_n):
-            raise ParameterError(f"{name} must be {self.describe()}, got {len(value)} "
-                                 f"value(s): {fmt(value)}")
-        return tuple(self._scalar(f"{name}[{i}]", v, self._describe_item())
-                     for i, v in enumerate(value))
+            raise ParameterError(
+                f"{name} must be {self.describe()}, got {len(value)} value(s): {fmt(value)}"
+            )
+        return tuple(
+            self._scalar(f"{name}[{i}]", v, self._describe_item()) for i, v in enumerate(value)
+        )
 
     def _scalar(self, name: str, value: Any, described: str | None = None) -> Any:
         described = described or self.describe()
         if self.type is bool:
             if not isinstance(value, bool):
-                raise ParameterError(f"{name} must be true or false, got {fmt(value)} "
-                                     f"({_kind(value)})")
+                raise ParameterError(
+                    f"{name} must be true or false, got {fmt(value)} ({_kind(value)})"
+                )
             return value
         if self.type is str:
             if not isinstance(value, str) or (self.choices and value not in self.choices):
-                raise ParameterError(f"{name} must be {described}, got {fmt(value)}"
-                                     + (suggest(value, self.choices)
-                                        if isinstance(value, str) else f" ({_kind(value)})"))
+                raise ParameterError(
+                    f"{name} must be {described}, got {fmt(value)}"
+                    + (
+                        suggest(value, self.choices)
+                        if isinstance(value, str)
+                        else f" ({_kind(value)})"
+                    )
+                )
             return value
         if isinstance(value, str) and value in self.words:
             return value
         if not _is_number(value):
-            raise ParameterError(f"{name} must be {described}, got {fmt(value)} "
-                                 f"({_kind(value)})")
+            raise ParameterError(f"{name} must be {described}, got {fmt(value)} ({_kind(value)})")
         if self.type is int:
             if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
                 raise ParameterError(f"{name} must be {described}, got {fmt(value)}")
@@ -215,8 +232,9 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-def check_table(table: str, values: Any, fields: Mapping[str, Field],
-                fill_defaults: bool = True) -> dict[str, Any]:
+def check_table(
+    table: str, values: Any, fields: Mapping[str, Field], fill_defaults: bool = True
+) -> dict[str, Any]:
     """Check a table ``{key: value}`` against its declared ``fields``.
 
     Args:
@@ -231,8 +249,9 @@ def check_table(table: str, values: Any, fields: Mapping[str, Field],
     """
     prefix = f"{table}." if table else ""
     if not isinstance(values, Mapping):
-        raise ParameterError(f"[{table}] must be a table of keys, got {fmt(values)} "
-                             f"({_kind(values)})")
+        raise ParameterError(
+            f"[{table}] must be a table of keys, got {fmt(values)} ({_kind(values)})"
+        )
     for key in values:
         if key not in fields:
             raise unknown_key(table, str(key), list(fields))
@@ -260,11 +279,16 @@ def fields_from_dataclass(cls: type, **overrides: Field) -> dict[str, Field]:
     for f in dataclasses.fields(cls):
         if not f.init:
             continue
-        default = (f.default if f.default is not dataclasses.MISSING else
-                   f.default_factory() if f.default_factory is not dataclasses.MISSING
-                   else REQUIRED)
-        out[f.name] = overrides.get(f.name) or _field_of_hint(hints[f.name], default,
-                                                              f.metadata.get("doc", ""))
+        default = (
+            f.default
+            if f.default is not dataclasses.MISSING
+            else f.default_factory()
+            if f.default_factory is not dataclasses.MISSING
+            else REQUIRED
+        )
+        out[f.name] = overrides.get(f.name) or _field_of_hint(
+            hints[f.name], default, f.metadata.get("doc", "")
+        )
     return out
 
 
@@ -272,15 +296,15 @@ def _field_of_hint(hint: Any, default: Any, doc: str) -> Field:
     origin = typing.get_origin(hint)
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(hint) if a is not type(None)]
-        return _field_of_hint(args[0], default, doc) if len(args) == 1 else Field(object,
-                                                                                  default)
+        return _field_of_hint(args[0], default, doc) if len(args) == 1 else Field(object, default)
     if origin is tuple:
         args = typing.get_args(hint)
         item = args[0] if args else float
         if item not in (float, int):
             return Field(object, default, doc=doc)
-        shape: int | tuple[int, None] = (1, None) if len(args) == 2 and args[1] is Ellipsis \
-            else len(args)
+        shape: int | tuple[int, None] = (
+            (1, None) if len(args) == 2 and args[1] is Ellipsis else len(args)
+        )
         return Field(item, default, shape=shape, broadcast=isinstance(shape, int), doc=doc)
     if hint in (float, int, bool, str):
         return Field(hint, default, doc=doc)

@@ -25,9 +25,18 @@ import time
 from pathlib import Path
 from typing import Any
 
-FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--mute-audio", "--hide-scrollbars")
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--mute-audio",
+    "--hide-scrollbars",
+)
 """Flags without which Chromium stalls on an offline machine (or opens a sandbox it cannot)."""
 
 VIEWPORT = (1366, 768)
@@ -87,9 +96,20 @@ class Browser:
         # The pipes arrive as stdin and stdout; the shell moves them to fds 3 and 4, where
         # --remote-debugging-pipe reads commands and writes answers.
         self._proc = subprocess.Popen(
-            ["/bin/sh", "-c", 'exec "$0" "$@" 3<&0 4>&1 </dev/null >&2', executable, *FLAGS,
-             f"--user-data-dir={self._profile}", "--remote-debugging-pipe", "about:blank"],
-            stdin=to_browser, stdout=from_browser, stderr=self._log)
+            [
+                "/bin/sh",
+                "-c",
+                'exec "$0" "$@" 3<&0 4>&1 </dev/null >&2',
+                executable,
+                *FLAGS,
+                f"--user-data-dir={self._profile}",
+                "--remote-debugging-pipe",
+                "about:blank",
+            ],
+            stdin=to_browser,
+            stdout=from_browser,
+            stderr=self._log,
+        )
         os.close(to_browser)
         os.close(from_browser)
         self._next = 0
@@ -189,8 +209,9 @@ def _console_errors(events: list[dict]) -> list[str]:
     for e in events:
         p = e.get("params", {})
         if e["method"] == "Runtime.consoleAPICalled" and p["type"] in ("error", "assert"):
-            errors.append(" ".join(str(a.get("value", a.get("description", "")))
-                                   for a in p["args"]))
+            errors.append(
+                " ".join(str(a.get("value", a.get("description", ""))) for a in p["args"])
+            )
         elif e["method"] == "Runtime.exceptionThrown":
             errors.append(p["exceptionDetails"].get("text", "exception"))
         elif e["method"] == "Log.entryAdded" and p["entry"]["level"] == "error":
@@ -217,13 +238,20 @@ def inspect_page(browser: Browser, page: Path) -> dict[str, Any]:
         for domain in ("Page", "Runtime", "Log", "Network"):
             browser.send(f"{domain}.enable", session)
         width, height = VIEWPORT
-        browser.send("Emulation.setDeviceMetricsOverride", session, width=width,
-                     height=height, deviceScaleFactor=1, mobile=False)
+        browser.send(
+            "Emulation.setDeviceMetricsOverride",
+            session,
+            width=width,
+            height=height,
+            deviceScaleFactor=1,
+            mobile=False,
+        )
         events: list[dict] = []
         browser.send("Page.navigate", session, url=url)
         browser.wait_event("Page.loadEventFired", events)
-        state = browser.send("Runtime.evaluate", session, expression=STATE_JS,
-                             awaitPromise=True, returnByValue=True)
+        state = browser.send(
+            "Runtime.evaluate", session, expression=STATE_JS, awaitPromise=True, returnByValue=True
+        )
         if "exceptionDetails" in state:
             raise RuntimeError(f"page state: {state['exceptionDetails']}")
         shot = browser.send("Page.captureScreenshot", session, format="png")
@@ -231,11 +259,12 @@ def inspect_page(browser: Browser, page: Path) -> dict[str, Any]:
     finally:
         browser.send("Target.closeTarget", targetId=target)
     result = state["result"]["value"]
-    result["console_errors"] = _console_errors(
-        [e for e in events if e.get("sessionId") == session])
-    result["requests"] = [e["params"]["request"]["url"] for e in events
-                          if e["method"] == "Network.requestWillBeSent"
-                          and e.get("sessionId") == session]
+    result["console_errors"] = _console_errors([e for e in events if e.get("sessionId") == session])
+    result["requests"] = [
+        e["params"]["request"]["url"]
+        for e in events
+        if e["method"] == "Network.requestWillBeSent" and e.get("sessionId") == session
+    ]
     result["screenshot"] = base64.b64decode(shot["data"])
     return result
 

@@ -29,6 +29,14 @@ def quick_run(tmp_path_factory):
     4 min on two shared cores); the browser adds seconds.
     """
     out = tmp_path_factory.mktemp("reproduce")
-    code = main(["reproduce", "--out", str(out), "--quick", "--quiet",
-                 *[f"--set={k}={v}" for k, v in SHORT.items()]])
+    code = main(
+        [
+            "reproduce",
+            "--out",
+            str(out),
+            "--quick",
+            "--quiet",
+            *[f"--set={k}={v}" for k, v in SHORT.items()],
+        ]
+    )
     return out, code

@@ -21,8 +21,16 @@ SHORT = {"simulation.t_end": 0.3}
 
 
 def test_public_names_are_exported():
-    for name in ("simulate", "load_scenario", "Controller", "register_controller", "compare",
-                 "Scenario", "Trace", "register_plant"):
+    for name in (
+        "simulate",
+        "load_scenario",
+        "Controller",
+        "register_controller",
+        "compare",
+        "Scenario",
+        "Trace",
+        "register_plant",
+    ):
         assert name in slfm_mujoco.__all__ and getattr(slfm_mujoco, name) is not None
 
 
@@ -43,8 +51,9 @@ def test_user_controller_through_simulate(pd_plugin):
     # u(0) = kp (y_d(0) − θ(0)) + kd (ẏ_d(0) − θ̇(0)), θ = x1 − x3, by hand.
     x = s.x0
     yd, yd_dot = s.reference.value(0.0), s.reference.value(0.0, 1)
-    assert by_name.trace.u[0] == pytest.approx(8.0 * (yd - x[0] + x[2])
-                                               + 1.0 * (yd_dot - x[1] + x[3]))
+    assert by_name.trace.u[0] == pytest.approx(
+        8.0 * (yd - x[0] + x[2]) + 1.0 * (yd_dot - x[1] + x[3])
+    )
     with pytest.raises(SlfmError, match="apply to a controller name"):
         simulate(s, "integer", instance, form="printed")
 
@@ -61,12 +70,46 @@ def test_user_controller_through_compare(tmp_path, pd_plugin):
 
 def test_user_controller_through_the_cli(tmp_path, capsys, pd_plugin):
     out = tmp_path / "run"
-    assert main(["simulate", "--controller", "pd", "--plant", "integer", "--set", "pd.kp=8",
-                 "--set", "simulation.t_end=0.3", "--out", str(out), "--json", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--controller",
+                "pd",
+                "--plant",
+                "integer",
+                "--set",
+                "pd.kp=8",
+                "--set",
+                "simulation.t_end=0.3",
+                "--out",
+                str(out),
+                "--json",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["status"] == "ok"
-    assert main(["compare", "--controller", "pd", "--controller", "dsc", "--plant", "integer",
-                 "--set", "simulation.t_end=0.3", "--out", str(tmp_path / "cmp"),
-                 "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "--controller",
+                "pd",
+                "--controller",
+                "dsc",
+                "--plant",
+                "integer",
+                "--set",
+                "simulation.t_end=0.3",
+                "--out",
+                str(tmp_path / "cmp"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert "| pd |" in capsys.readouterr().out
 
 
@@ -88,8 +131,10 @@ def test_scenario_show_round_trips(name, tmp_path, capsys):
             assert getattr(reloaded, field.name) == getattr(original, field.name), field.name
     for ctrl, cls in controllers().items():  # every gain at the value a run uses
         task = original.task("mujoco")
-        assert (cls(task, reloaded.controllers.get(ctrl)).gains
-                == cls(task, original.controllers.get(ctrl)).gains), ctrl
+        assert (
+            cls(task, reloaded.controllers.get(ctrl)).gains
+            == cls(task, original.controllers.get(ctrl)).gains
+        ), ctrl
     assert resolved_toml(reloaded) == text
 
 
@@ -123,9 +168,11 @@ def test_entry_points_register_controllers_and_plants(monkeypatch):
     groups = {
         control.ENTRY_POINT_GROUP: [
             EntryPoint("pd", "example_pd:PdController", control.ENTRY_POINT_GROUP),
-            EntryPoint("broken", "example_pd:Nope", control.ENTRY_POINT_GROUP)],
+            EntryPoint("broken", "example_pd:Nope", control.ENTRY_POINT_GROUP),
+        ],
         plants.ENTRY_POINT_GROUP: [
-            EntryPoint("integer2", "slfm_mujoco.sim.plants:_integer", plants.ENTRY_POINT_GROUP)],
+            EntryPoint("integer2", "slfm_mujoco.sim.plants:_integer", plants.ENTRY_POINT_GROUP)
+        ],
     }
     monkeypatch.setattr(slfm_mujoco.plugins, "entry_points", lambda group: groups[group])
     for module in (control, plants):

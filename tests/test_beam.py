@@ -127,8 +127,7 @@ def test_stable_timestep_is_rk4_limit_of_fastest_mode_and_scales_as_one_over_n2(
     for n in (10, 20):
         m = clamped(n)
         limits[n] = stable_timestep(m)
-        assert limits[n] == pytest.approx(2 * math.sqrt(2) / natural_frequencies(m)[-1],
-                                          rel=3e-3)
+        assert limits[n] == pytest.approx(2 * math.sqrt(2) / natural_frequencies(m)[-1], rel=3e-3)
     assert limits[10] / limits[20] == pytest.approx(4.0, rel=0.01)
 
 
@@ -198,8 +197,9 @@ def test_x_agrees_with_mujoco_kinematics_after_steps():
     np.testing.assert_allclose(plant.tip_position, pos, atol=1e-14)
     angle = math.atan2(pos[1], pos[0])
     assert math.remainder(x[0] - angle, 2 * math.pi) == pytest.approx(0.0, abs=1e-13)
-    assert x[1] == pytest.approx((pos[0] * vel[1] - pos[1] * vel[0]) / (pos[:2] @ pos[:2]),
-                                 rel=1e-12)
+    assert x[1] == pytest.approx(
+        (pos[0] * vel[1] - pos[1] * vel[0]) / (pos[:2] @ pos[:2]), rel=1e-12
+    )
     assert x[0] - x[2] == pytest.approx(d.qpos[0], abs=1e-15)  # x3 = x1 − θ
     assert x[1] - x[3] == pytest.approx(d.qvel[0], abs=1e-14)
 
@@ -224,12 +224,15 @@ def test_open_loop_beam_is_close_to_but_not_the_lumped_plant():
     assert report["beam_lumped"]["rms_x1"] < report["beam_lumped"]["max_x1"]
 
 
-@pytest.mark.parametrize(("kwargs", "message"), [
-    ({"ei": -1.0}, "ei must be > 0, got -1"),
-    ({"rho_a": 0.0}, "rho_a must be > 0, got 0"),
-    ({"length": float("nan")}, "length must be a finite number, got nan"),
-    ({"length": "long"}, "length must be a finite number, got 'long'"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"ei": -1.0}, "ei must be > 0, got -1"),
+        ({"rho_a": 0.0}, "rho_a must be > 0, got 0"),
+        ({"length": float("nan")}, "length must be a finite number, got nan"),
+        ({"length": "long"}, "length must be a finite number, got 'long'"),
+    ],
+)
 def test_bad_beam_parameters(kwargs, message):
     with pytest.raises(ParameterError) as err:
         BeamParams(**kwargs)
@@ -254,8 +257,9 @@ def test_timestep_above_stable_limit_is_refused_with_the_limit():
         BeamPlant(segments=20, timestep=2e-4)
     message = str(err.value)
     assert "\n" not in message
-    assert message.startswith("timestep 0.0002 s is above the stable limit 0.000151 s of the "
-                              "20-segment beam with rk4")
+    assert message.startswith(
+        "timestep 0.0002 s is above the stable limit 0.000151 s of the 20-segment beam with rk4"
+    )
     BeamPlant(segments=20, timestep=1.5e-4)  # just below: accepted
 
 
@@ -272,10 +276,11 @@ def test_cli_beam_frequencies(capsys):
     table = json.loads(capsys.readouterr().out)
     assert table["segments"] == [5, 10] and table["default_timestep"] == [1e-4, 1e-4]
     assert abs(table["errors"][1][0]) < 5e-3
-    for argv, message in ((["--segments", "0"], "segments must be an integer in [1, 64], got 0"),
-                          (["--modes", "5"], "modes must be an integer in 1..4, got 5"),
-                          (["--set", "plant.k_s=-1"],
-                           "k_s must be a number in [1e-06, 1e+06], got -1.0")):
+    for argv, message in (
+        (["--segments", "0"], "segments must be an integer in [1, 64], got 0"),
+        (["--modes", "5"], "modes must be an integer in 1..4, got 5"),
+        (["--set", "plant.k_s=-1"], "k_s must be a number in [1e-06, 1e+06], got -1.0"),
+    ):
         assert main(["beam-frequencies", *argv]) == 2
         err = capsys.readouterr().err
         assert err == f"slfm beam-frequencies: error: {message}\n"

@@ -66,8 +66,14 @@ def test_dff_nonlinear_problem_order(q):
     # Diethelm, Ford, Freed 2002 §5 (also Garrappa 2018 survey): D^q y ∈ C², order 1 + q
     errors = []
     for n in (80, 160):
-        res = caputo_solve(lambda t, y: exact.dff_nonlinear_rhs(t, y, q), (0.0, 1.0), [0.0],
-                           q, 1.0 / n, method="full")
+        res = caputo_solve(
+            lambda t, y: exact.dff_nonlinear_rhs(t, y, q),
+            (0.0, 1.0),
+            [0.0],
+            q,
+            1.0 / n,
+            method="full",
+        )
         errors.append(np.abs(res.y[0] - exact.dff_nonlinear_solution(res.t, q)).max())
     assert errors[1] < 1e-3
     assert abs(_order(errors) - (1.0 + q)) <= 0.15, f"order {_order(errors):.3f}"
@@ -77,8 +83,9 @@ def test_dff_nonlinear_problem_order(q):
 def test_dff_linear_problem(q):
     # DFF 2002 §5: D^q y = 2 t^(2-q)/Γ(3-q) - t^(1-q)/Γ(2-q) - y + t² - t, y = t² - t
     def fun(t, y):
-        return (2 * t ** (2 - q) / math.gamma(3 - q) - t ** (1 - q) / math.gamma(2 - q)
-                - y + t**2 - t)
+        return (
+            2 * t ** (2 - q) / math.gamma(3 - q) - t ** (1 - q) / math.gamma(2 - q) - y + t**2 - t
+        )
 
     errors = []
     for n in (100, 200):
@@ -124,8 +131,10 @@ def test_fast_matches_full_over_2e4_steps(q):
 @pytest.mark.parametrize("q", [0.5, 0.9])
 def test_fast_matches_full_with_advance(q):
     fun = _oscillator(q)
-    steppers = [CaputoStepper(None, 0.0, [1.0, 0.0, -0.5], q, 1e-3, method=m, t_end=20.0)
-                for m in ("full", "fast")]
+    steppers = [
+        CaputoStepper(None, 0.0, [1.0, 0.0, -0.5], q, 1e-3, method=m, t_end=20.0)
+        for m in ("full", "fast")
+    ]
     ys = [[], []]
     for _ in range(20000):
         for k, st in enumerate(steppers):
@@ -153,8 +162,7 @@ def test_q1_step_is_heun_and_advance_is_ab2():
             ya = ya + h * fa if f_prev is None else ya + h * (1.5 * fa - 0.5 * f_prev)
             f_prev = fa
             np.testing.assert_allclose(pece.step(), yh, rtol=0, atol=1e-12)
-            np.testing.assert_allclose(expl.advance(fun(expl.t, expl.y)), ya, rtol=0,
-                                       atol=1e-12)
+            np.testing.assert_allclose(expl.advance(fun(expl.t, expl.y)), ya, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("q", [0.5, 0.9])
@@ -215,23 +223,36 @@ def neg(t, y):
         (lambda: caputo_solve(neg, (0, 1), [1.0], 0.5, -1e-3), "dt must be > 0, got -0.001"),
         (lambda: caputo_solve(neg, (0, 1), [np.nan], 0.5, 0.1), "y0 must be finite"),
         (lambda: caputo_solve(neg, (0, 1), [1.0, np.inf], 0.5, 0.1), "y0 must be finite"),
-        (lambda: caputo_solve(lambda t, y: np.ones(3), (0, 1), [1.0, 2.0], 0.5, 0.1),
-         "fun must return shape (2,), got (3,)"),
-        (lambda: caputo_solve(lambda t, y: y * np.inf, (0, 1), [1.0], 0.5, 0.1),
-         "fun returned a non-finite value at t = 0"),
-        (lambda: caputo_solve(neg, (0, 1), [1.0], 0.5, 0.1, method="rk4"),
-         "method must be one of 'full', 'fast', got 'rk4'"),
-        (lambda: caputo_solve(neg, (1, 0), [1.0], 0.5, 0.1),
-         "t_span[1] must be > t_span[0] = 1, got 0"),
-        (lambda: caputo_solve(neg, (0, 1), [1.0], 0.5, 0.1, foo=1),
-         "unknown option(s) ['foo']; allowed: tol, n_exact, block"),
-        (lambda: caputo_solve(neg, (0, 1), [1.0], 0.5, 0.1, n_exact=0),
-         "n_exact must be an integer >= 1, got 0"),
+        (
+            lambda: caputo_solve(lambda t, y: np.ones(3), (0, 1), [1.0, 2.0], 0.5, 0.1),
+            "fun must return shape (2,), got (3,)",
+        ),
+        (
+            lambda: caputo_solve(lambda t, y: y * np.inf, (0, 1), [1.0], 0.5, 0.1),
+            "fun returned a non-finite value at t = 0",
+        ),
+        (
+            lambda: caputo_solve(neg, (0, 1), [1.0], 0.5, 0.1, method="rk4"),
+            "method must be one of 'full', 'fast', got 'rk4'",
+        ),
+        (
+            lambda: caputo_solve(neg, (1, 0), [1.0], 0.5, 0.1),
+            "t_span[1] must be > t_span[0] = 1, got 0",
+        ),
+        (
+            lambda: caputo_solve(neg, (0, 1), [1.0], 0.5, 0.1, foo=1),
+            "unknown option(s) ['foo']; allowed: tol, n_exact, block",
+        ),
+        (
+            lambda: caputo_solve(neg, (0, 1), [1.0], 0.5, 0.1, n_exact=0),
+            "n_exact must be an integer >= 1, got 0",
+        ),
         (lambda: CaputoStepper(neg, 0.0, [1.0], 0.5, 0.1), "t_end is required for method"),
-        (lambda: CaputoStepper(None, 0.0, [1.0], 0.5, 0.1, method="full").advance([1.0, 2.0]),
-         "f_n must have shape (1,), got (2,)"),
-        (lambda: CaputoStepper(None, 0.0, [1.0], 0.5, 0.1, method="full").step(),
-         "fun is None"),
+        (
+            lambda: CaputoStepper(None, 0.0, [1.0], 0.5, 0.1, method="full").advance([1.0, 2.0]),
+            "f_n must have shape (1,), got (2,)",
+        ),
+        (lambda: CaputoStepper(None, 0.0, [1.0], 0.5, 0.1, method="full").step(), "fun is None"),
     ],
 )
 def test_bad_input(call, message):
@@ -271,8 +292,9 @@ def test_mixed_stepper_of_one_order_is_the_caputo_stepper():
     mixed = MixedStepper(0.0, [1.0, 0.0, -0.5], 0.7, 1e-3, method="fast", t_end=2.0)
     plain = CaputoStepper(None, 0.0, [1.0, 0.0, -0.5], 0.7, 1e-3, method="fast", t_end=2.0)
     for _ in range(1000):
-        np.testing.assert_array_equal(mixed.advance(fun(0.0, mixed.y)),
-                                      plain.advance(fun(0.0, plain.y)))
+        np.testing.assert_array_equal(
+            mixed.advance(fun(0.0, mixed.y)), plain.advance(fun(0.0, plain.y))
+        )
 
 
 def _relax_mixed(orders, lam, h, t_end, solve):

@@ -34,8 +34,9 @@ def test_help_states_every_default(command):
     for action in COMMANDS[command]._actions:
         if action.help in (None, argparse.SUPPRESS) or action.default in (None, False, []):
             continue
-        if isinstance(action, argparse._HelpAction | argparse._VersionAction
-                      | argparse._SubParsersAction):
+        if isinstance(
+            action, argparse._HelpAction | argparse._VersionAction | argparse._SubParsersAction
+        ):
             continue
         assert "default" in action.help, f"{command} {action.option_strings}: no default"
 
@@ -54,8 +55,12 @@ def test_every_option_has_help():
 
 def test_docs_do_not_point_outside_the_repository():
     root = Path(__file__).resolve().parents[1]
-    docs = [root / "README.md", root / "models" / "README.md",
-            *(root / "slfm_mujoco").rglob("*.md"), *(root / "slfm_mujoco").rglob("*.py")]
+    docs = [
+        root / "README.md",
+        root / "models" / "README.md",
+        *(root / "slfm_mujoco").rglob("*.md"),
+        *(root / "slfm_mujoco").rglob("*.py"),
+    ]
     for path in docs:
         found = re.findall(r"EQUATIONS\.md|STYLE\.md|shared/paper|shared/notes", path.read_text())
         assert not found, f"{path.relative_to(root)} cites {found}"

@@ -31,8 +31,14 @@ json.dump(out, sys.stdout)
 
 def _run(env_extra: dict) -> dict:
     env = {**os.environ, **env_extra}
-    done = subprocess.run([sys.executable, "-c", RUN], env=env, capture_output=True, text=True,
-                          timeout=600, check=True)
+    done = subprocess.run(
+        [sys.executable, "-c", RUN],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    )
     return json.loads(done.stdout)
 
 
@@ -48,8 +54,10 @@ def test_numba_disabled_runs_the_same_code_to_1e12():
 
 
 def test_a_sample_in_a_threaded_batch_is_its_single_run():
-    scenarios = [load_scenario("table1-rig", {"simulation.t_end": 0.05, "plant.k_s": k})
-                 for k in (7.0, 7.8, 8.5)]
+    scenarios = [
+        load_scenario("table1-rig", {"simulation.t_end": 0.05, "plant.k_s": k})
+        for k in (7.0, 7.8, 8.5)
+    ]
     batch = simulate_batch(scenarios, "mujoco", "proposed", nthread=2)
     for s, r in zip(scenarios, batch, strict=True):
         alone = simulate(s, "mujoco", "proposed").trace
@@ -59,12 +67,13 @@ def test_a_sample_in_a_threaded_batch_is_its_single_run():
 
 
 def test_a_broken_numba_is_one_line_naming_the_fix():
-    code = ("import sys; sys.modules['numba'] = None\n"
-            "from slfm_mujoco.cli import main\n"
-            "sys.exit(main(['simulate', '--scenario', 'table1', '--set', "
-            "'simulation.t_end=0.01']))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=300)
+    code = (
+        "import sys; sys.modules['numba'] = None\n"
+        "from slfm_mujoco.cli import main\n"
+        "sys.exit(main(['simulate', '--scenario', 'table1', '--set', "
+        "'simulation.t_end=0.01']))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2, done.stderr
     assert len(lines) == 1 and "numba" in lines[0] and "pip install" in lines[0], lines
@@ -84,9 +93,15 @@ def test_plug_in_path_and_compiled_path_agree(controller):
     s = load_scenario("table1-rig", {"simulation.t_end": 0.05})
     sim = s.simulation
     ctrl = make_controller(controller, s)
-    rec = run_loop(PlantStack([make_plant("mujoco", s)]), Sequential([ctrl]),
-                   np.array([s.x0]), sim.n_control, sim.control_period,
-                   scenario_disturbance(s, sim.n_control), rig=s.rig)
+    rec = run_loop(
+        PlantStack([make_plant("mujoco", s)]),
+        Sequential([ctrl]),
+        np.array([s.x0]),
+        sim.n_control,
+        sim.control_period,
+        scenario_disturbance(s, sim.n_control),
+        rig=s.rig,
+    )
     compiled = simulate(s, "mujoco", controller).trace
     np.testing.assert_allclose(rec.x[0], compiled.x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(rec.u[0], compiled.u, rtol=0, atol=1e-9 * np.abs(compiled.u).max())

@@ -72,18 +72,34 @@ def test_replay_controller_rejects_a_bad_signal():
 
 
 # Five parameter sets: physics, the controllers' model, gains and the initial state differ.
-FIVE = [{"plant.k_s": 7.7886 * (1 + 0.1 * i), "plant.j_l": 0.0312 * (1 - 0.05 * i),
-         "model.b_eq": 0.6153 * (1 + 0.03 * i), "dsc.c": [15.0, 60.0, 60.0, 60.0 + 5 * i],
-         "proposed.c": [15.0 + i, 60.0, 60.0, 60.0], "smc.pole": 20.0 + i,
-         "initial.x0": [0.2, 0.1, 0.15 - 0.01 * i, 0.05]} for i in range(5)]
+FIVE = [
+    {
+        "plant.k_s": 7.7886 * (1 + 0.1 * i),
+        "plant.j_l": 0.0312 * (1 - 0.05 * i),
+        "model.b_eq": 0.6153 * (1 + 0.03 * i),
+        "dsc.c": [15.0, 60.0, 60.0, 60.0 + 5 * i],
+        "proposed.c": [15.0 + i, 60.0, 60.0, 60.0],
+        "smc.pole": 20.0 + i,
+        "initial.x0": [0.2, 0.1, 0.15 - 0.01 * i, 0.05],
+    }
+    for i in range(5)
+]
 TRACE_ARRAYS = ("t", "x", "y_d", "u", "kc", "qpos")
 
 
-@pytest.mark.parametrize("scenario, controller, plant", [
-    ("table1-tuned", "proposed", "mujoco"), ("table1-tuned", "dsc", "mujoco"),
-    ("table1-tuned", "smc", "mujoco"), ("table1-tuned", "lqr", "mujoco"),
-    ("table1-fo", "proposed", "mujoco"), ("table1-rig", "dsc", "mujoco"),
-    ("table1-tuned", "proposed", "integer"), ("table1-tuned", "proposed", "fractional")])
+@pytest.mark.parametrize(
+    "scenario, controller, plant",
+    [
+        ("table1-tuned", "proposed", "mujoco"),
+        ("table1-tuned", "dsc", "mujoco"),
+        ("table1-tuned", "smc", "mujoco"),
+        ("table1-tuned", "lqr", "mujoco"),
+        ("table1-fo", "proposed", "mujoco"),
+        ("table1-rig", "dsc", "mujoco"),
+        ("table1-tuned", "proposed", "integer"),
+        ("table1-tuned", "proposed", "fractional"),
+    ],
+)
 def test_a_batch_of_five_equals_five_single_runs(scenario, controller, plant):
     # The batch steps MuJoCo with mujoco.rollout over five models, a single run with
     # mj_step on one: each sample must follow its own trajectory, untouched by the others.
@@ -97,12 +113,18 @@ def test_a_batch_of_five_equals_five_single_runs(scenario, controller, plant):
         assert got.metrics["status"] == alone.metrics["status"]
         assert got.metrics["message"] == alone.metrics["message"]
         for name in TRACE_ARRAYS:
-            np.testing.assert_allclose(getattr(got.trace, name), getattr(alone.trace, name),
-                                       rtol=0, atol=1e-12, err_msg=name)
+            np.testing.assert_allclose(
+                getattr(got.trace, name),
+                getattr(alone.trace, name),
+                rtol=0,
+                atol=1e-12,
+                err_msg=name,
+            )
         assert got.trace.internals.keys() == alone.trace.internals.keys()
         for name, value in alone.trace.internals.items():
-            np.testing.assert_allclose(got.trace.internals[name], value, rtol=0, atol=1e-12,
-                                       err_msg=name)
+            np.testing.assert_allclose(
+                got.trace.internals[name], value, rtol=0, atol=1e-12, err_msg=name
+            )
     # the samples really differ (the proposed design breaches a barrier on the last one)
     assert np.ptp([r.metrics["rmse"] for r in batch[:4]]) > 1e-5
     assert sum(r.metrics["status"] == "ok" for r in batch) >= 4

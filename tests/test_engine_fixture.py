@@ -43,13 +43,21 @@ def _close(got: np.ndarray, want: np.ndarray) -> bool:
 def test_trace_equals_the_recorded_reference(case):
     key, scenarios, plant, ctrl, segments = case
     got = record_traces.arrays(key, record_traces.run(scenarios, plant, ctrl, segments))
-    want = {k: REFERENCE[k][...] for k in REFERENCE.files if k.startswith(key + "|")
-            and k[len(key) + 1:].split("|")[0] in ("error",) + tuple(map(str, range(9)))}
+    want = {
+        k: REFERENCE[k][...]
+        for k in REFERENCE.files
+        if k.startswith(key + "|")
+        and k[len(key) + 1 :].split("|")[0] in ("error",) + tuple(map(str, range(9)))
+    }
     assert sorted(got) == sorted(want)
     for k in want:
         sample = k.rsplit("|", 1)[0]
         if "|ctrl/" in k and str(want[f"{sample}|status"]).startswith("barrier_breach"):
             got[k], want[k] = got[k][..., :-1], want[k][..., :-1]  # the singular column
-    bad = [k for k in want if (got[k].dtype.kind == "U" and str(got[k]) != str(want[k]))
-           or (got[k].dtype.kind != "U" and not _close(got[k], want[k]))]
+    bad = [
+        k
+        for k in want
+        if (got[k].dtype.kind == "U" and str(got[k]) != str(want[k]))
+        or (got[k].dtype.kind != "U" and not _close(got[k], want[k]))
+    ]
     assert not bad, f"differ from the reference: {bad}"

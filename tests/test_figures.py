@@ -13,27 +13,58 @@ from slfm_mujoco.outputs import figures as F
 from slfm_mujoco.sim.trace import Trace
 
 
-def synthetic_trace(n=200, duration=2.0, controller="proposed", plant="mujoco", phase=0.0,
-                    offset=0.0, internals=True):
+def synthetic_trace(
+    n=200,
+    duration=2.0,
+    controller="proposed",
+    plant="mujoco",
+    phase=0.0,
+    offset=0.0,
+    internals=True,
+):
     """A Trace of the closed loop's shapes, made of sinusoids."""
     t = np.linspace(0.0, duration, n)
     y_d = np.sin(t) + np.sin(2 * t)
     y = y_d + 0.02 * np.sin(5 * t + phase) + offset
     alpha = 0.03 * np.sin(7 * t + phase)
     x = np.stack([y, np.gradient(y, t), alpha, np.gradient(alpha, t)])
-    kc = np.stack([2 + 0.2 * np.sin(t), 4 + 0.4 * np.sin(t), 0.4 + 0.04 * np.sin(t),
-                   25 + 2.5 * np.sin(t)])
+    kc = np.stack(
+        [2 + 0.2 * np.sin(t), 4 + 0.4 * np.sin(t), 0.4 + 0.04 * np.sin(t), 25 + 2.5 * np.sin(t)]
+    )
     sig = np.stack([0.01 * (k + 1) * np.sin((k + 1) * t) for k in range(4)])
-    signals = {"S": sig, "v": sig, "r": 0.1 * sig, "kb": 0.9 * kc, "Lambda": sig + 0.5,
-               "W_norm": sig + 1.0, "x_d": np.stack([y_d] * 4)}
+    signals = {
+        "S": sig,
+        "v": sig,
+        "r": 0.1 * sig,
+        "kb": 0.9 * kc,
+        "Lambda": sig + 0.5,
+        "W_norm": sig + 1.0,
+        "x_d": np.stack([y_d] * 4),
+    }
     if internals == "dsc":
         signals = {"S": sig}
     elif not internals:
         signals = {}
-    meta = {"scenario": "table1", "plant": plant, "controller": controller, "form": None,
-            "params": {}, "segments": None, "status": "ok", "message": ""}
-    return Trace(t=t, x=x, y_d=y_d, u=0.5 * np.cos(3 * t + phase), kc=kc,
-                 qpos=np.stack([y - alpha, alpha]), internals=signals, meta=meta)
+    meta = {
+        "scenario": "table1",
+        "plant": plant,
+        "controller": controller,
+        "form": None,
+        "params": {},
+        "segments": None,
+        "status": "ok",
+        "message": "",
+    }
+    return Trace(
+        t=t,
+        x=x,
+        y_d=y_d,
+        u=0.5 * np.cos(3 * t + phase),
+        kc=kc,
+        qpos=np.stack([y - alpha, alpha]),
+        internals=signals,
+        meta=meta,
+    )
 
 
 def legend_labels(ax):
@@ -100,11 +131,14 @@ def test_weight_norms_default_to_w2_and_w4(trace):
     assert [legend_labels(ax) for ax in axes] == [["‖Ŵ2‖"], ["‖Ŵ4‖"]]
 
 
-@pytest.mark.parametrize("fn, prefix, banded", [
-    (F.adaptive_gain_figure, "Λ", False),
-    (F.compensation_figure, "r", False),
-    (F.compensated_error_figure, "v", True),
-])
+@pytest.mark.parametrize(
+    "fn, prefix, banded",
+    [
+        (F.adaptive_gain_figure, "Λ", False),
+        (F.compensation_figure, "r", False),
+        (F.compensated_error_figure, "v", True),
+    ],
+)
 def test_four_panel_figures(trace, fn, prefix, banded):
     axes = fn(trace).get_axes()
     assert len(axes) == 4
@@ -125,13 +159,21 @@ def test_missing_controller_signal_is_one_line_error():
     dsc = synthetic_trace(controller="dsc", internals="dsc")
     with pytest.raises(SlfmError, match=r"no controller signal 'Lambda' \(has: S\)"):
         F.adaptive_gain_figure(dsc)
-    assert set(F.run_figures(dsc)) == {"fig04_tracking", "fig05_x2", "fig06_x3", "fig07_x4",
-                                       "fig12_u", "transient"}
+    assert set(F.run_figures(dsc)) == {
+        "fig04_tracking",
+        "fig05_x2",
+        "fig06_x3",
+        "fig07_x4",
+        "fig12_u",
+        "transient",
+    }
 
 
 def test_compare_figures_one_line_per_controller():
-    traces = {name: synthetic_trace(controller=name, phase=k)
-              for k, name in enumerate(("proposed", "dsc", "smc"))}
+    traces = {
+        name: synthetic_trace(controller=name, phase=k)
+        for k, name in enumerate(("proposed", "dsc", "smc"))
+    }
     [ax] = F.compare_tracking_figure(traces).get_axes()
     assert legend_labels(ax) == ["y_d", "proposed", "dsc", "smc"]
     assert "Fig. 13" in ax.get_title()
@@ -143,8 +185,11 @@ def test_compare_figures_one_line_per_controller():
 
 
 def test_plant_overlay_figure_layout():
-    traces = {"mujoco": synthetic_trace(), "integer": synthetic_trace(offset=0.01),
-              "fractional": synthetic_trace(phase=0.2, n=150)}
+    traces = {
+        "mujoco": synthetic_trace(),
+        "integer": synthetic_trace(offset=0.01),
+        "fractional": synthetic_trace(phase=0.2, n=150),
+    }
     fig = F.plant_overlay_figure(traces)
     axes = fig.get_axes()
     assert len(axes) == 6  # (y, α, u) × (signals, differences)
@@ -170,18 +215,23 @@ def test_difference_table_values():
 
 def test_differences_on_a_common_grid():
     """Different sample grids and spans: linear y interpolates exactly; u is held."""
+
     def ramp(n, t_end):
         tr = synthetic_trace(n=n, duration=t_end)
         tr.x[0] = 2.0 * tr.t
         tr.u = np.floor(tr.t * 4) / 4  # steps at multiples of 0.25 s
         return tr
+
     ref, other = ramp(201, 2.0), ramp(73, 1.5)
     name, t, diffs = F.differences({"mujoco": ref, "integer": other})
     assert name == "mujoco" and t[0] == 0.0 and t[-1] <= 1.5
     assert np.max(np.abs(diffs["integer"]["y"])) < 1e-12
-    np.testing.assert_array_equal(F.resample(np.array([0.0, 1.0]), np.array([3.0, 4.0]),
-                                             np.array([0.0, 0.5, 0.99, 1.0]), hold=True),
-                                  [3.0, 3.0, 3.0, 4.0])
+    np.testing.assert_array_equal(
+        F.resample(
+            np.array([0.0, 1.0]), np.array([3.0, 4.0]), np.array([0.0, 0.5, 0.99, 1.0]), hold=True
+        ),
+        [3.0, 3.0, 3.0, 4.0],
+    )
 
 
 def test_difference_errors():
@@ -212,15 +262,22 @@ def test_plot_run_compare_and_plants_directories(tmp_path):
     for k, name in enumerate(("proposed", "dsc", "smc")):
         signals = True if name == "proposed" else "dsc"
         synthetic_trace(controller=name, phase=k, internals=signals).save(tmp_path / "cmp" / name)
-    names = {p.relative_to(tmp_path / "out").as_posix() for p in
-             F.plot_run(tmp_path / "cmp", tmp_path / "out", dpi=30)}
-    assert {"fig13_compare_tracking.png", "fig14_compare_error.png",
-            "proposed/fig11_v.png", "dsc/fig04_tracking.png"} <= names
+    names = {
+        p.relative_to(tmp_path / "out").as_posix()
+        for p in F.plot_run(tmp_path / "cmp", tmp_path / "out", dpi=30)
+    }
+    assert {
+        "fig13_compare_tracking.png",
+        "fig14_compare_error.png",
+        "proposed/fig11_v.png",
+        "dsc/fig04_tracking.png",
+    } <= names
     assert "plants.png" not in names
 
     for k, plant in enumerate(("mujoco", "integer", "fractional")):
         synthetic_trace(plant=plant, offset=0.001 * k, internals=False).save(
-            tmp_path / "mvp" / f"run_{plant}")
+            tmp_path / "mvp" / f"run_{plant}"
+        )
     paths = F.plot_run(tmp_path / "mvp", dpi=30)
     names = {p.name for p in paths}
     assert {"plants.png", "plants_differences.json", "plants_differences.md"} <= names
@@ -273,8 +330,13 @@ def test_beam_frequency_figure_structure():
     n = (5, 10, 20)
     exact = np.array([18.5, 116.0])
     errors = np.array([[9e-3, 3e-2], [2.3e-3, 8e-3], [5.7e-4, 2e-3]])
-    table = SimpleNamespace(segments=n, exact=exact, frequencies=exact * (1 + errors),
-                            errors=errors, beam=SimpleNamespace(length=0.5, ei=1.3, rho_a=0.75))
+    table = SimpleNamespace(
+        segments=n,
+        exact=exact,
+        frequencies=exact * (1 + errors),
+        errors=errors,
+        beam=SimpleNamespace(length=0.5, ei=1.3, rho_a=0.75),
+    )
     fig = beam_frequency_figure(table)
     ax_w, ax_e = fig.axes
     assert ax_w.get_ylabel() == "natural frequency ω_n [rad/s]"
@@ -290,16 +352,19 @@ def test_plot_overlays_two_runs_of_one_controller_labelled_by_the_gain(tmp_path,
         tr.meta["scenario_tables"] = {"proposed": {"c": [c1, 60.0]}, "plant": {"k_s": 7.8}}
         tr.save(tmp_path / name)
     out = tmp_path / "overlay"
-    assert main(["plot", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out),
-                 "--dpi", "30"]) == 0
+    assert (
+        main(["plot", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out), "--dpi", "30"])
+        == 0
+    )
     assert "wrote 3 file(s)" in capsys.readouterr().out
     loaded = {n: Trace.load(tmp_path / n) for n in ("a", "b")}
-    assert F.run_labels(loaded) == {"a": "proposed.c=[15.0, 60.0]",
-                                    "b": "proposed.c=[30.0, 60.0]"}
+    assert F.run_labels(loaded) == {"a": "proposed.c=[15.0, 60.0]", "b": "proposed.c=[30.0, 60.0]"}
     fig = F.compare_error_figure({F.run_labels(loaded)[n]: tr for n, tr in loaded.items()})
     labels = line_labels(fig.axes[0])
-    assert [label.split(" (")[0] for label in labels] == ["proposed.c=[15.0, 60.0]",
-                                                          "proposed.c=[30.0, 60.0]"]
+    assert [label.split(" (")[0] for label in labels] == [
+        "proposed.c=[15.0, 60.0]",
+        "proposed.c=[30.0, 60.0]",
+    ]
     assert main(["plot", str(tmp_path / "a"), str(tmp_path / "a")]) == 0  # same run twice
 
 
@@ -316,5 +381,9 @@ def test_transient_figure_shows_the_first_0_3_s(trace):
     fig = F.transient_figure(synthetic_trace(n=2001, duration=20.0))
     t_max = max(line.get_xdata().max() for line in fig.axes[0].get_lines())
     assert 0.29 <= t_max <= 0.3 + 1e-9
-    assert [ax.get_ylabel() for ax in fig.axes] == ["tip angle [rad]", "S1 [rad]",
-                                                    "deflection x3 [rad]", "u [N·m]"]
+    assert [ax.get_ylabel() for ax in fig.axes] == [
+        "tip angle [rad]",
+        "S1 [rad]",
+        "deflection x3 [rad]",
+        "u [N·m]",
+    ]

@@ -33,8 +33,9 @@ OFF = {"plant.k_s": 1.10, "plant.b_eq": 0.92, "plant.j_l": 1.07}
 FAST = {"simulation.dt": 5e-4}
 
 
-def _record(tmp: Path, name: str, t_end: float, extra: dict, off: dict = OFF,
-            controller: str = "prbs"):
+def _record(
+    tmp: Path, name: str, t_end: float, extra: dict, off: dict = OFF, controller: str = "prbs"
+):
     """A recording of ``controller`` on the rig with the plant moved by ``off``; truth."""
     base = {"simulation.t_end": t_end, **extra}
     start = load_scenario(name, base)
@@ -45,6 +46,7 @@ def _record(tmp: Path, name: str, t_end: float, extra: dict, off: dict = OFF,
 
 
 # -- excitation ---------------------------------------------------------------------------
+
 
 def test_excitations_are_registered_controllers():
     for name, cls in EXCITATIONS.items():
@@ -63,7 +65,7 @@ def test_prbs_is_a_maximum_length_sequence_held_per_bit():
     one_period = per_bit[:period, 0] > 0
     assert one_period.sum() == 2 ** (PRBS_BITS - 1)  # an m-sequence: 512 ones, 511 zeros
     again = per_bit[period:, 0] > 0  # it repeats after 1023 bits
-    np.testing.assert_array_equal(again, one_period[:again.size])
+    np.testing.assert_array_equal(again, one_period[: again.size])
 
 
 def test_chirp_sweeps_and_bump_is_a_pulse():
@@ -93,6 +95,7 @@ def test_prbs_on_the_dc_motor_rig_sends_its_voltage_unchanged_one_sample_late():
 
 
 # -- recordings -----------------------------------------------------------------------------
+
 
 def test_run_directory_recording_is_the_sent_input_and_the_readings(tmp_path):
     scenario = load_scenario("quanser-rig", {"simulation.t_end": 0.2, **FAST})
@@ -129,16 +132,24 @@ def test_bad_recording_is_one_line_exit_2(kind, tmp_path, capsys, monkeypatch):
     assert main(["identify", "rec.csv", "--fit", "plant.k_s", "--out", "out"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("slfm identify: error: ")
-    row_kinds = {"ragged row", "not a number", "NaN", "inf", "time backwards",
-                 "repeated time", "alpha in degrees", "theta in counts", "u in millivolts"}
+    row_kinds = {
+        "ragged row",
+        "not a number",
+        "NaN",
+        "inf",
+        "time backwards",
+        "repeated time",
+        "alpha in degrees",
+        "theta in counts",
+        "u in millivolts",
+    }
     if kind in row_kinds:
         assert "line " in err[0]
     assert not (tmp_path / "out").exists()
 
 
 def test_observer_run_is_refused_as_a_recording(tmp_path):
-    scenario = load_scenario("table1-rig", {"simulation.t_end": 0.05,
-                                            "plant.disturbance": False})
+    scenario = load_scenario("table1-rig", {"simulation.t_end": 0.05, "plant.disturbance": False})
     write_run(tmp_path / "run", simulate(scenario, controller="prbs"))
     with pytest.raises(Exception, match="observer"):
         read_recording(tmp_path / "run")
@@ -146,14 +157,26 @@ def test_observer_run_is_refused_as_a_recording(tmp_path):
 
 # -- identification ------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def quanser_fit(tmp_path_factory):
     """slfm identify of a 2 s PRBS recording of quanser-rig, K_s, B_eq, J_l off 7-10 %."""
     tmp = tmp_path_factory.mktemp("quanser")
     run, truth, base = _record(tmp, "quanser-rig", 2.0, FAST)
     out = tmp / "fit"
-    argv = ["identify", str(run), "--scenario", "quanser-rig", "--set", "simulation.dt=5e-4",
-            *sum((["--fit", k] for k in OFF), []), "--validate", "1.4:", "--out", str(out)]
+    argv = [
+        "identify",
+        str(run),
+        "--scenario",
+        "quanser-rig",
+        "--set",
+        "simulation.dt=5e-4",
+        *sum((["--fit", k] for k in OFF), []),
+        "--validate",
+        "1.4:",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 0
     return out, truth
 
@@ -190,13 +213,24 @@ def test_identified_scenario_runs_and_holds_the_fitted_values(quanser_fit):
 
 
 def test_fit_figure_has_measured_start_and_fitted_lines():
-    rec = Recording(t=np.linspace(0, 1, 50), u=np.zeros(50), theta=np.zeros(50),
-                    alpha=np.zeros(50), source="x")
+    rec = Recording(
+        t=np.linspace(0, 1, 50), u=np.zeros(50), theta=np.zeros(50), alpha=np.zeros(50), source="x"
+    )
     sim = np.zeros((2, 50))
-    result = ident.FitResult(keys=["plant.k_s"], start=np.ones(1), value=np.ones(1),
-                             half_width=np.ones(1), identifiable=np.ones(1, bool), reasons=[""],
-                             condition=1.0, rms_fit=np.zeros(2), rms_validate=None,
-                             simulated=sim, simulated_start=sim, optimizer="mujoco")
+    result = ident.FitResult(
+        keys=["plant.k_s"],
+        start=np.ones(1),
+        value=np.ones(1),
+        half_width=np.ones(1),
+        identifiable=np.ones(1, bool),
+        reasons=[""],
+        condition=1.0,
+        rms_fit=np.zeros(2),
+        rms_validate=None,
+        simulated=sim,
+        simulated_start=sim,
+        optimizer="mujoco",
+    )
     fig = ident.fit_figure(result, rec, None, (0.5, 1.0))
     axes = fig.get_axes()
     assert len(axes) == 2 and all(len(ax.get_lines()) == 3 for ax in axes)
@@ -209,8 +243,9 @@ def test_hub_only_recording_reports_k_s_unidentifiable(tmp_path):
     extra = {"simulation.dt": 2e-4, "plant.k_s": 1e5}
     run, _, base = _record(tmp_path, "quanser-rig", 0.6, extra, off={"plant.b_eq": 0.92})
     rec = read_recording(run)
-    result = ident.identify(rec, load_scenario("quanser-rig", base),
-                            ["plant.k_s", "plant.b_eq"], max_iters=10)
+    result = ident.identify(
+        rec, load_scenario("quanser-rig", base), ["plant.k_s", "plant.b_eq"], max_iters=10
+    )
     k_s, b_eq = result.identifiable
     assert not k_s and b_eq
     assert "below the gauge's noise" in result.reasons[0]
@@ -221,17 +256,24 @@ def test_hub_only_recording_reports_k_s_unidentifiable(tmp_path):
 def test_b_eq_and_back_emf_together_are_unidentifiable(tmp_path):
     # The hub's damping is B_eq + C2 (rig_state_matrices): only the sum is seen.
     run, _, base = _record(tmp_path, "quanser-rig", 2.0, FAST, off={"plant.b_eq": 0.92})
-    result = ident.identify(read_recording(run), load_scenario("quanser-rig", base),
-                            ["plant.b_eq", "rig.back_emf"], max_iters=10)
+    result = ident.identify(
+        read_recording(run),
+        load_scenario("quanser-rig", base),
+        ["plant.b_eq", "rig.back_emf"],
+        max_iters=10,
+    )
     assert not result.identifiable.any()
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, extra", [
-    ("quanser-rig", {}),
-    # the torque rig: no Table 1 disturbances, the readings kept (not the observer's estimate)
-    ("table1-rig", {"plant.disturbance": False, "rig.velocity": "hpf"}),
-])
+@pytest.mark.parametrize(
+    "name, extra",
+    [
+        ("quanser-rig", {}),
+        # the torque rig: no Table 1 disturbances, the readings kept (not the observer's estimate)
+        ("table1-rig", {"plant.disturbance": False, "rig.velocity": "hpf"}),
+    ],
+)
 def test_acceptance_10_s_prbs_recovers_k_s_b_eq_j_l(name, extra, tmp_path):
     run, truth, base = _record(tmp_path, name, 10.0, extra)
     result = ident.identify(read_recording(run), load_scenario(name, base), list(OFF))

@@ -29,6 +29,7 @@ C = np.array([1.0, 0.0, 0.0, 0.0])
 
 # -- python-control -----------------------------------------------------------------------
 
+
 def test_exported_plant_is_A_B_C_and_its_poles_are_the_eigenvalues_of_A():
     sys = L.plant_system(PARAMS)
     np.testing.assert_array_equal(sys.A, A)
@@ -99,11 +100,14 @@ def test_cli_linearize_prints_and_writes_a_bode_plot(tmp_path, capsys):
     assert len(out["poles"]) == 4 and out["dc_gain"] is None and out["gain"] is None
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--scenario", "nope"], "unknown scenario 'nope'"),
-    (["--set", "plant.k_s=-1"], "k_s"),
-    (["--bode", "x.txt"], "figure path must end in"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--scenario", "nope"], "unknown scenario 'nope'"),
+        (["--set", "plant.k_s=-1"], "k_s"),
+        (["--bode", "x.txt"], "figure path must end in"),
+    ],
+)
 def test_cli_linearize_bad_input_exits_2(tmp_path, capsys, args, message):
     args = [a.replace("x.txt", str(tmp_path / "x.txt")) for a in args]
     assert main(["linearize", *args]) == 2
@@ -124,8 +128,7 @@ SHORT = {"simulation.t_end": 0.2}
 
 
 def test_env_passes_gymnasiums_checker():
-    env = gymnasium.make(G.ENV_ID, overrides=SHORT, render_mode="rgb_array", width=64,
-                         height=48)
+    env = gymnasium.make(G.ENV_ID, overrides=SHORT, render_mode="rgb_array", width=64, height=48)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped)
@@ -223,8 +226,9 @@ def test_controller_policy_through_the_env_reproduces_simulate(plant, name):
 def test_controller_policy_on_a_rig_reproduces_simulate(name):
     # table1-rig without its gauge noise (whose seed the environment's seed replaces): the
     # 5 N·m actuator, encoder, gauge quantum, HPF rates, 1-sample delay and link damping.
-    env = G.SlfmEnv("table1-rig", rig={"gauge_noise": 0.0}, overrides=SHORT,
-                    torque_limit=1000.0)  # the actuator clamps at 5 N·m, not the policy
+    env = G.SlfmEnv(
+        "table1-rig", rig={"gauge_noise": 0.0}, overrides=SHORT, torque_limit=1000.0
+    )  # the actuator clamps at 5 N·m, not the policy
     assert env.rig.actuator == "torque" and env.rig.delay == 1 and not env.rig.exact_sensors
     reference = simulate(env.scenario, "mujoco", name).trace
     assert reference.meta["status"] == "ok"
@@ -247,15 +251,18 @@ def test_rig_noise_follows_the_reset_seed():
     assert np.abs(first[:, 2] - episode(2)[:, 2]).max() > 0  # the gauge's noise on x3
 
 
-@pytest.mark.parametrize("options, message", [
-    ({"colour": "red"}, "unknown environment option 'colour'; known: scenario, plant"),
-    ({"torque_limit": 0}, "torque_limit must be > 0"),
-    ({"measurement_noise": [1, 2]}, "measurement_noise must be 1 or 4 numbers >= 0"),
-    ({"render_mode": "human"}, "render_mode must be None or 'rgb_array'"),
-    ({"plant": "rubber"}, "unknown plant 'rubber'"),
-    ({"rig": {"colour": 1}}, "unknown key rig.colour; known in [rig]"),
-    ({"overrides": {"plant.kk": 1}}, "unknown key plant.kk"),
-])
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"colour": "red"}, "unknown environment option 'colour'; known: scenario, plant"),
+        ({"torque_limit": 0}, "torque_limit must be > 0"),
+        ({"measurement_noise": [1, 2]}, "measurement_noise must be 1 or 4 numbers >= 0"),
+        ({"render_mode": "human"}, "render_mode must be None or 'rgb_array'"),
+        ({"plant": "rubber"}, "unknown plant 'rubber'"),
+        ({"rig": {"colour": 1}}, "unknown key rig.colour; known in [rig]"),
+        ({"overrides": {"plant.kk": 1}}, "unknown key plant.kk"),
+    ],
+)
 def test_bad_environment_options_are_one_line_errors(options, message):
     # gymnasium.make would wrap render_mode="human" before the environment could refuse it.
     make = G.SlfmEnv if "render_mode" in options else lambda **o: gymnasium.make(G.ENV_ID, **o)
@@ -265,18 +272,22 @@ def test_bad_environment_options_are_one_line_errors(options, message):
 
 
 def test_cli_lqr_loop_uses_the_scenarios_lqr_weights_and_model(capsys):
-    assert main(["linearize", "--json", "--set", "lqr.torque_weight=0.4",
-                 "--set", "model.k_s=7.0"]) == 0
+    assert (
+        main(["linearize", "--json", "--set", "lqr.torque_weight=0.4", "--set", "model.k_s=7.0"])
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     expected = L.lqr_gain(PARAMS.replace(k_s=7.0), L.LQR_STATE_WEIGHTS, 0.4)
     np.testing.assert_allclose(out["gain"], expected, rtol=1e-12)
     # The plant is still the physics' [plant]: its poles are those of A.
     poles = [complex(re, im) for re, im in out["poles"]]
-    np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(A)),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(A)), atol=1e-12
+    )
 
 
 # -- the rig's linearization ------------------------------------------------------------------
+
 
 def _quanser_abcd(j_eq, j_l, k_s, b_eq, c1, c2):
     """Quanser's RFL state-space model (ROTFLEX setup script), states (θ, α, θ̇, α̇), input V.
@@ -285,9 +296,14 @@ def _quanser_abcd(j_eq, j_l, k_s, b_eq, c1, c2):
     (C2 + B_eq)/J_eq, 0), B = (0, 0, C1/J_eq, −C1/J_eq), with C1 = η_g K_g η_m k_t/R_m and
     C2 = C1 K_g k_m; no link damping.
     """
-    a = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
-                  [0.0, k_s / j_eq, -(c2 + b_eq) / j_eq, 0.0],
-                  [0.0, -k_s * (j_l + j_eq) / (j_l * j_eq), (c2 + b_eq) / j_eq, 0.0]])
+    a = np.array(
+        [
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [0.0, k_s / j_eq, -(c2 + b_eq) / j_eq, 0.0],
+            [0.0, -k_s * (j_l + j_eq) / (j_l * j_eq), (c2 + b_eq) / j_eq, 0.0],
+        ]
+    )
     b = np.array([0.0, 0.0, c1 / j_eq, -c1 / j_eq])
     return a, b
 
@@ -305,8 +321,9 @@ def test_quanser_rig_linearization_is_quanser_abcd_and_its_poles():
     a_q, b_q = _quanser_abcd(p.j_eq, p.j_l, p.k_s, p.b_eq, c1, c2)
     a, b = rig_state_matrices(p, rig)
     # paper x = T η with η = (θ, α, θ̇, α̇)
-    t = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [0.0, 1.0, 0.0, 0.0],
-                  [0.0, 0.0, 0.0, 1.0]])
+    t = np.array(
+        [[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    )
     np.testing.assert_allclose(np.linalg.inv(t) @ a @ t, a_q, rtol=1e-13, atol=1e-10)
     np.testing.assert_allclose(np.linalg.inv(t) @ b, b_q, rtol=1e-13, atol=1e-10)
 
@@ -320,8 +337,7 @@ def test_slfm_linearize_quanser_rig_poles_voltage_input_and_delay(capsys):
     m = np.array([[j_eq + j_l, j_l], [j_l, j_l]])
     d = np.diag([b_eq + c2, 2 * 0.034 * np.sqrt(k_s * j_l)])
     k = np.diag([0.0, k_s])
-    a = np.block([[np.zeros((2, 2)), np.eye(2)],
-                  [-np.linalg.solve(m, k), -np.linalg.solve(m, d)]])
+    a = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(m, k), -np.linalg.solve(m, d)]])
     hand = np.sort_complex(np.linalg.eigvals(a))
     got = np.sort_complex(np.array([complex(*z) for z in out["poles"]]))
     np.testing.assert_allclose(got, hand, rtol=0, atol=1e-9)

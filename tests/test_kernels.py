@@ -94,8 +94,7 @@ def test_soe_modes_grow_slowly_with_horizon():
 def test_soe_interval_coefficients(z):
     phi_l, phi_r = kernels.soe_interval_coefficients(np.array([z]))
     ql = scipy.integrate.quad(lambda v: v * math.exp(-z * v), 0, 1, epsabs=0, epsrel=1e-13)[0]
-    qr = scipy.integrate.quad(lambda v: (1 - v) * math.exp(-z * v), 0, 1, epsabs=0,
-                              epsrel=1e-13)[0]
+    qr = scipy.integrate.quad(lambda v: (1 - v) * math.exp(-z * v), 0, 1, epsabs=0, epsrel=1e-13)[0]
     assert phi_l[0] == pytest.approx(ql, rel=1e-13)
     assert phi_r[0] == pytest.approx(qr, rel=1e-13)
 

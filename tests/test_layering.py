@@ -16,36 +16,89 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / "slfm_mujoco"
 
 FORBIDDEN: dict[str, tuple[str, ...]] = {
-    "fractional": ("mujoco", "slfm_mujoco.plant", "slfm_mujoco.control", "slfm_mujoco.sim",
-                   "slfm_mujoco.outputs", "slfm_mujoco.interop", "slfm_mujoco.reproduce",
-                   "slfm_mujoco.cli"),
-    "plant": ("slfm_mujoco.control", "slfm_mujoco.sim", "slfm_mujoco.outputs",
-              "slfm_mujoco.interop", "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
-    "control": ("mujoco", "slfm_mujoco.plant.mujoco_plant", "slfm_mujoco.plant.beam",
-                "slfm_mujoco.plant.model", "slfm_mujoco.sim", "slfm_mujoco.outputs",
-                "slfm_mujoco.interop", "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
-    "sim": ("slfm_mujoco.outputs", "slfm_mujoco.interop", "slfm_mujoco.reproduce",
-            "slfm_mujoco.cli"),
+    "fractional": (
+        "mujoco",
+        "slfm_mujoco.plant",
+        "slfm_mujoco.control",
+        "slfm_mujoco.sim",
+        "slfm_mujoco.outputs",
+        "slfm_mujoco.interop",
+        "slfm_mujoco.reproduce",
+        "slfm_mujoco.cli",
+    ),
+    "plant": (
+        "slfm_mujoco.control",
+        "slfm_mujoco.sim",
+        "slfm_mujoco.outputs",
+        "slfm_mujoco.interop",
+        "slfm_mujoco.reproduce",
+        "slfm_mujoco.cli",
+    ),
+    "control": (
+        "mujoco",
+        "slfm_mujoco.plant.mujoco_plant",
+        "slfm_mujoco.plant.beam",
+        "slfm_mujoco.plant.model",
+        "slfm_mujoco.sim",
+        "slfm_mujoco.outputs",
+        "slfm_mujoco.interop",
+        "slfm_mujoco.reproduce",
+        "slfm_mujoco.cli",
+    ),
+    "sim": (
+        "slfm_mujoco.outputs",
+        "slfm_mujoco.interop",
+        "slfm_mujoco.reproduce",
+        "slfm_mujoco.cli",
+    ),
     # Outputs read saved traces: no controller, no loop. The MJCF builders are scene
     # geometry for the renderer, so plant.params, plant.model and plant.beam are allowed.
-    "outputs": ("slfm_mujoco.control", "slfm_mujoco.sim.closed_loop", "slfm_mujoco.sim.plants",
-                "slfm_mujoco.sim.compare", "slfm_mujoco.plant.mujoco_plant",
-                "slfm_mujoco.plant.reduced_plants", "slfm_mujoco.interop",
-                "slfm_mujoco.reproduce", "slfm_mujoco.cli"),
+    "outputs": (
+        "slfm_mujoco.control",
+        "slfm_mujoco.sim.closed_loop",
+        "slfm_mujoco.sim.plants",
+        "slfm_mujoco.sim.compare",
+        "slfm_mujoco.plant.mujoco_plant",
+        "slfm_mujoco.plant.reduced_plants",
+        "slfm_mujoco.interop",
+        "slfm_mujoco.reproduce",
+        "slfm_mujoco.cli",
+    ),
     # Bridges to python-control and Gymnasium may drive the plant (an environment steps
     # it), so they sit above outputs; only reproduce and cli may use them.
     "interop": ("slfm_mujoco.reproduce", "slfm_mujoco.cli"),
     "reproduce.py": ("slfm_mujoco.cli",),
     "errors.py": ("slfm_mujoco.",),
     "plugins.py": ("slfm_mujoco.",),
-    "schema.py": ("slfm_mujoco.fractional", "slfm_mujoco.plant", "slfm_mujoco.control",
-                  "slfm_mujoco.sim", "slfm_mujoco.outputs", "slfm_mujoco.interop",
-                  "slfm_mujoco.cli", "mujoco"),
-    "jit.py": ("slfm_mujoco.fractional", "slfm_mujoco.plant", "slfm_mujoco.control",
-               "slfm_mujoco.sim", "slfm_mujoco.outputs", "slfm_mujoco.interop",
-               "slfm_mujoco.cli", "mujoco"),
-    "checks.py": ("slfm_mujoco.plant", "slfm_mujoco.control", "slfm_mujoco.sim",
-                  "slfm_mujoco.outputs", "slfm_mujoco.interop", "slfm_mujoco.cli", "mujoco"),
+    "schema.py": (
+        "slfm_mujoco.fractional",
+        "slfm_mujoco.plant",
+        "slfm_mujoco.control",
+        "slfm_mujoco.sim",
+        "slfm_mujoco.outputs",
+        "slfm_mujoco.interop",
+        "slfm_mujoco.cli",
+        "mujoco",
+    ),
+    "jit.py": (
+        "slfm_mujoco.fractional",
+        "slfm_mujoco.plant",
+        "slfm_mujoco.control",
+        "slfm_mujoco.sim",
+        "slfm_mujoco.outputs",
+        "slfm_mujoco.interop",
+        "slfm_mujoco.cli",
+        "mujoco",
+    ),
+    "checks.py": (
+        "slfm_mujoco.plant",
+        "slfm_mujoco.control",
+        "slfm_mujoco.sim",
+        "slfm_mujoco.outputs",
+        "slfm_mujoco.interop",
+        "slfm_mujoco.cli",
+        "mujoco",
+    ),
 }
 """Subpackage (or top-level module) → module prefixes it must not import."""
 
@@ -75,9 +128,11 @@ def violations(root: Path = PACKAGE) -> list[str]:
                 if module == prefix.rstrip(".") or module.startswith(prefix.rstrip(".") + "."):
                     out.append(f"{rel}:{line} imports {module}")
         if layer != "cli":
-            out += [f"{rel}:{line} imports {m} (only cli/ may)"
-                    for line, m in imported_modules(path)
-                    if m == "slfm_mujoco.cli" or m.startswith("slfm_mujoco.cli.")]
+            out += [
+                f"{rel}:{line} imports {m} (only cli/ may)"
+                for line, m in imported_modules(path)
+                if m == "slfm_mujoco.cli" or m.startswith("slfm_mujoco.cli.")
+            ]
     return out
 
 
@@ -87,19 +142,29 @@ def test_every_layer_imports_only_below_it():
 
 def test_every_module_lives_in_a_layer():
     top = {p.name for p in PACKAGE.glob("*.py")}
-    assert top <= {"__init__.py", "errors.py", "checks.py", "schema.py", "plugins.py",
-                   "reproduce.py", "jit.py"}
+    assert top <= {
+        "__init__.py",
+        "errors.py",
+        "checks.py",
+        "schema.py",
+        "plugins.py",
+        "reproduce.py",
+        "jit.py",
+    }
 
 
-@pytest.mark.parametrize("layer,statement", [
-    ("fractional", "import mujoco\n"),
-    ("control", "from slfm_mujoco.sim.scenario import Scenario\n"),
-    ("outputs", "def f():\n    from slfm_mujoco.sim.closed_loop import simulate\n"),
-    ("plant", "from slfm_mujoco import cli\n"),
-    ("sim", "from slfm_mujoco.interop.gym_env import SlfmEnv\n"),
-    ("outputs", "import slfm_mujoco.interop.linear\n"),
-    ("interop", "from slfm_mujoco.reproduce import reproduce\n"),
-])
+@pytest.mark.parametrize(
+    "layer,statement",
+    [
+        ("fractional", "import mujoco\n"),
+        ("control", "from slfm_mujoco.sim.scenario import Scenario\n"),
+        ("outputs", "def f():\n    from slfm_mujoco.sim.closed_loop import simulate\n"),
+        ("plant", "from slfm_mujoco import cli\n"),
+        ("sim", "from slfm_mujoco.interop.gym_env import SlfmEnv\n"),
+        ("outputs", "import slfm_mujoco.interop.linear\n"),
+        ("interop", "from slfm_mujoco.reproduce import reproduce\n"),
+    ],
+)
 def test_a_forbidden_import_is_caught(tmp_path, layer, statement):
     (tmp_path / layer).mkdir()
     (tmp_path / layer / "bad.py").write_text(statement)

@@ -19,8 +19,7 @@ def ramp_trace(growth=0.0, n=101, duration=10.0):
     kc = np.tile(np.array([[2.0], [4.0], [0.4], [25.0]]), (1, n))
     u = np.linspace(-3.0, 1.0, n)
     meta = {"status": "ok", "message": f"completed {n} control steps"}
-    return Trace(t=t, x=x, y_d=y_d, u=u, kc=kc, qpos=np.zeros((2, n)), internals={},
-                 meta=meta)
+    return Trace(t=t, x=x, y_d=y_d, u=u, kc=kc, qpos=np.zeros((2, n)), internals={}, meta=meta)
 
 
 def test_settled_window_and_peaks_by_hand():
@@ -56,8 +55,17 @@ def test_settle_default_and_refusal():
 
 
 def test_cli_settle(tmp_path, capsys):
-    args = ["simulate", "--plant", "integer", "--set", "simulation.t_end=0.4", "--quiet",
-            "--out", str(tmp_path / "run"), "--json"]
+    args = [
+        "simulate",
+        "--plant",
+        "integer",
+        "--set",
+        "simulation.t_end=0.4",
+        "--quiet",
+        "--out",
+        str(tmp_path / "run"),
+        "--json",
+    ]
     assert main([*args, "--settle", "0.1"]) == 0
     import json
 

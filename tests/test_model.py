@@ -60,8 +60,10 @@ def test_visual_geoms_carry_no_mass():
     assert body_mass_from_geoms.compiler.inertiafromgeom == 0  # explicit <inertial> only
 
 
-@pytest.mark.parametrize("field,value", [("k_s", 3.0), ("j_l", 0.05), ("j_eq", 0.02),
-                                         ("b_eq", 0.0), ("link_length", 0.8)])
+@pytest.mark.parametrize(
+    "field,value",
+    [("k_s", 3.0), ("j_l", 0.05), ("j_eq", 0.02), ("b_eq", 0.0), ("link_length", 0.8)],
+)
 def test_any_parameter_can_be_overridden(field, value):
     p = PlantParams().replace(**{field: value})
     model = build_model(p)
@@ -103,7 +105,8 @@ def test_missing_and_malformed_model(tmp_path):
         build_model(path=bad)
     other = tmp_path / "other.xml"
     other.write_text(
-        "<mujoco><worldbody><body><joint/><geom size='1'/></body></worldbody></mujoco>")
+        "<mujoco><worldbody><body><joint/><geom size='1'/></body></worldbody></mujoco>"
+    )
     with pytest.raises(SlfmError, match="must name joints"):
         build_model(path=other)
 

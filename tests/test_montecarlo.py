@@ -27,10 +27,15 @@ QUICK = (("simulation.t_end", 0.2),)
 
 
 def quick_study(**changes) -> Study:
-    fields = dict(scenario="table1-tuned", samples=3, seed=7, overrides=QUICK, block=2,
-                  vary=(Vary.parse("plant.k_s=normal(1,0.1)"),
-                        Vary.parse("proposed.c=uniform(0.8,1.2)")),
-                  grid=(GridAxis.parse("plant.b_eq=0.5:0.7:2"),))
+    fields = dict(
+        scenario="table1-tuned",
+        samples=3,
+        seed=7,
+        overrides=QUICK,
+        block=2,
+        vary=(Vary.parse("plant.k_s=normal(1,0.1)"), Vary.parse("proposed.c=uniform(0.8,1.2)")),
+        grid=(GridAxis.parse("plant.b_eq=0.5:0.7:2"),),
+    )
     fields.update(changes)
     return Study(**fields)
 
@@ -47,13 +52,23 @@ def test_wilson_interval_matches_a_hand_computation():
 
 
 def test_relative_normal_draws_have_the_asked_mean_and_spread():
-    study = Study(scenario="table1-tuned", samples=4000, seed=1,
-                  vary=(Vary.parse("plant.k_s=normal(1,0.1)"),
-                        Vary.parse("plant.j_l=abs:uniform(0.03,0.04)")))
+    study = Study(
+        scenario="table1-tuned",
+        samples=4000,
+        seed=1,
+        vary=(
+            Vary.parse("plant.k_s=normal(1,0.1)"),
+            Vary.parse("plant.j_l=abs:uniform(0.03,0.04)"),
+        ),
+    )
     nominal = nominal_values(study)
     seeds = sample_seeds(study)
-    draws = np.array([[sample_values(study, nominal, i, seeds[i])[k] for k in study.keys]
-                      for i in range(study.size)])
+    draws = np.array(
+        [
+            [sample_values(study, nominal, i, seeds[i])[k] for k in study.keys]
+            for i in range(study.size)
+        ]
+    )
     k_s = draws[:, 0] / nominal["plant.k_s"]
     se = 0.1 / np.sqrt(study.size)
     assert abs(k_s.mean() - 1.0) < 4 * se
@@ -63,13 +78,17 @@ def test_relative_normal_draws_have_the_asked_mean_and_spread():
 
 
 def test_grid_is_full_factorial_and_blocks_cover_every_sample_once():
-    study = quick_study(samples=2, grid=(GridAxis.parse("plant.b_eq=0.5:0.7:2"),
-                                         GridAxis.parse("plant.j_eq=0.01:0.02:3")))
+    study = quick_study(
+        samples=2,
+        grid=(GridAxis.parse("plant.b_eq=0.5:0.7:2"), GridAxis.parse("plant.j_eq=0.01:0.02:3")),
+    )
     assert study.size == 12
     nominal = nominal_values(study)
     seeds = sample_seeds(study)
-    points = {(v["plant.b_eq"], v["plant.j_eq"])
-              for v in (sample_values(study, nominal, i, seeds[i]) for i in range(12))}
+    points = {
+        (v["plant.b_eq"], v["plant.j_eq"])
+        for v in (sample_values(study, nominal, i, seeds[i]) for i in range(12))
+    }
     assert len(points) == 6
     for block in (1, 5, 12, 13):
         blocked = quick_study(samples=2, block=block, grid=study.grid)
@@ -96,8 +115,11 @@ def test_each_row_is_the_single_run_of_its_sample(one_worker):
     # Samples run in batches of two; each row must be what `simulate` gives alone.
     study = quick_study()
     for row in one_worker.rows[::2]:
-        values = {"plant.k_s": row["plant.k_s"], "plant.b_eq": row["plant.b_eq"],
-                  "proposed.c": [row[f"proposed.c[{j}]"] for j in range(4)]}
+        values = {
+            "plant.k_s": row["plant.k_s"],
+            "plant.b_eq": row["plant.b_eq"],
+            "proposed.c": [row[f"proposed.c[{j}]"] for j in range(4)],
+        }
         alone = simulate(load_scenario(study.scenario, {**dict(study.overrides), **values}))
         for name in ("status", "rmse", "peak_torque", "max_abs_error", "t_end"):
             assert row[name] == alone.metrics[name], name
@@ -112,12 +134,17 @@ def test_one_and_two_workers_give_identical_samples(one_worker_csv):
 
 def test_dask_local_cluster_gives_identical_samples(one_worker_csv):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         assert rows_to_csv(run_study(quick_study(), dask=client).rows) == one_worker_csv
-        assert rows_to_csv(run_study(quick_study(), dask=cluster.scheduler_address).rows) \
+        assert (
+            rows_to_csv(run_study(quick_study(), dask=cluster.scheduler_address).rows)
             == one_worker_csv
+        )
 
 
 def test_summary_counts_and_worst_sample():
@@ -135,41 +162,71 @@ def test_summary_counts_and_worst_sample():
 
 def test_montecarlo_cli_writes_study(tmp_path, capsys):
     out = tmp_path / "mc"
-    rc = main(["montecarlo", "--samples", "2", "--seed", "3", "--set", "simulation.t_end=0.2",
-               "--vary", "plant.k_s=normal(1,0.1)", "--grid", "plant.b_eq=0.5:0.7:2",
-               "--grid", "plant.j_l=0.03:0.032:2", "--workers", "1", "--quiet", "--out",
-               str(out)])
+    rc = main(
+        [
+            "montecarlo",
+            "--samples",
+            "2",
+            "--seed",
+            "3",
+            "--set",
+            "simulation.t_end=0.2",
+            "--vary",
+            "plant.k_s=normal(1,0.1)",
+            "--grid",
+            "plant.b_eq=0.5:0.7:2",
+            "--grid",
+            "plant.j_l=0.03:0.032:2",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     assert sorted(p.name for p in (out / "figures").iterdir()) == [
-        "histograms.png", "metric_vs_key.png", "success_map.png"]
+        "histograms.png",
+        "metric_vs_key.png",
+        "success_map.png",
+    ]
     assert len((out / "samples.csv").read_text().splitlines()) == 1 + 8
     assert "P(all constraints held)" in capsys.readouterr().out
 
 
 def test_montecarlo_table_in_a_scenario_file(tmp_path):
     path = tmp_path / "s.toml"
-    path.write_text('extends = "table1-tuned"\n[simulation]\nt_end = 0.2\n'
-                    '[montecarlo]\nsamples = 2\ncontroller = "smc"\n'
-                    '[montecarlo.vary]\n"plant.k_s" = "normal(1, 0.05)"\n')
+    path.write_text(
+        'extends = "table1-tuned"\n[simulation]\nt_end = 0.2\n'
+        '[montecarlo]\nsamples = 2\ncontroller = "smc"\n'
+        '[montecarlo.vary]\n"plant.k_s" = "normal(1, 0.05)"\n'
+    )
     out = tmp_path / "mc"
-    assert main(["montecarlo", "--scenario", str(path), "--workers", "1", "--quiet",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            ["montecarlo", "--scenario", str(path), "--workers", "1", "--quiet", "--out", str(out)]
+        )
+        == 0
+    )
     text = (out / "samples.csv").read_text().splitlines()
     assert len(text) == 3 and "plant.k_s" in text[0]
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--vary", "plant.kk=normal(1,0.1)"], "unknown scenario key 'plant.kk'"),
-    (["--vary", "plant.k_s=gauss(1,0.1)"], "unknown distribution 'gauss'"),
-    (["--vary", "plant.k_s=normal(1,-0.1)"], "sd must be >= 0"),
-    (["--vary", "plant.k_s=uniform(2,1)"], "needs a < b"),
-    (["--samples", "0"], "samples must be an integer in [1, 100000], got 0"),
-    (["--grid", "plant.k_s=1:2"], "--grid expects KEY=a:b:n"),
-    (["--workers", "0"], "workers must be an integer in [1, "),
-    (["--workers", "100000"], "workers must be an integer in [1, "),
-    (["--samples", "2", "--grid", "plant.k_s=1:2:100000"], "runs, over the most"),
-    (["--dask", "tcp://127.0.0.1:9"], "cannot reach a Dask scheduler"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--vary", "plant.kk=normal(1,0.1)"], "unknown scenario key 'plant.kk'"),
+        (["--vary", "plant.k_s=gauss(1,0.1)"], "unknown distribution 'gauss'"),
+        (["--vary", "plant.k_s=normal(1,-0.1)"], "sd must be >= 0"),
+        (["--vary", "plant.k_s=uniform(2,1)"], "needs a < b"),
+        (["--samples", "0"], "samples must be an integer in [1, 100000], got 0"),
+        (["--grid", "plant.k_s=1:2"], "--grid expects KEY=a:b:n"),
+        (["--workers", "0"], "workers must be an integer in [1, "),
+        (["--workers", "100000"], "workers must be an integer in [1, "),
+        (["--samples", "2", "--grid", "plant.k_s=1:2:100000"], "runs, over the most"),
+        (["--dask", "tcp://127.0.0.1:9"], "cannot reach a Dask scheduler"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2(tmp_path, capsys, args, message):
     out = tmp_path / "mc"
     rc = main(["montecarlo", "--samples", "2", "--quiet", "--out", str(out), *args])

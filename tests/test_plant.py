@@ -103,8 +103,15 @@ def test_integer_model_solve_ivp_matches_matrix_exponential(u0):
     params = PlantParams()
     model = integer_model(params)
     times = np.linspace(0.0, 2.0, 21)
-    sol = solve_ivp(lambda t, x: model.dynamics(t, x, u0), (0.0, 2.0), X0, t_eval=times,
-                    method="DOP853", rtol=1e-12, atol=1e-14)
+    sol = solve_ivp(
+        lambda t, x: model.dynamics(t, x, u0),
+        (0.0, 2.0),
+        X0,
+        t_eval=times,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+    )
     for k, t in enumerate(times):
         phi, gamma = zoh_matrices(params, t) if t > 0 else (np.eye(4), np.zeros(4))
         np.testing.assert_allclose(sol.y[:, k], phi @ X0 + gamma * u0, atol=1e-9)
@@ -116,9 +123,10 @@ def test_validate_cli_exit_codes(capsys):
     assert main(["validate", "--set", "plant.j_l=0"]) == 2
     assert main(["validate", "--set", "j_l=0"]) == 2  # the bare key is refused with the spelling
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["slfm validate: error: j_l must be a number in [1e-08, 1000], got 0.0",
-                   "slfm validate: error: --set takes plant.KEY=VALUE here (e.g. plant.k_s=5), "
-                   "got 'j_l'"]
+    assert err == [
+        "slfm validate: error: j_l must be a number in [1e-08, 1000], got 0.0",
+        "slfm validate: error: --set takes plant.KEY=VALUE here (e.g. plant.k_s=5), got 'j_l'",
+    ]
 
 
 def test_mujoco_warning_leaves_no_log_file(tmp_path, monkeypatch, caplog):

@@ -38,8 +38,9 @@ from slfm_mujoco.sim.scenario import (
 )
 from slfm_mujoco.sim.trace import METRICS_FILE, Trace
 
-FAST = settings(max_examples=40, deadline=None, derandomize=True,
-                suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(
+    max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 LONG = settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -50,13 +51,24 @@ def _one_line(exc: BaseException) -> None:
 
 # -- 1. scenario tables and --set values --------------------------------------------------
 
-floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
-                   st.sampled_from([0.0, -0.0, 1e308, -1e308, 1e-300, 5e4, 1e-12, 0.5, 2.0]))
-scalars = st.one_of(floats, st.integers(-10**30, 10**30), st.booleans(),
-                    st.text(max_size=8), st.sampled_from(["plant", "fast", "rk4", "false"]))
-values = st.recursive(scalars, lambda inner: st.one_of(
-    st.lists(inner, max_size=6), st.dictionaries(st.text(max_size=5), inner, max_size=3)),
-    max_leaves=8)
+floats = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, -0.0, 1e308, -1e308, 1e-300, 5e4, 1e-12, 0.5, 2.0]),
+)
+scalars = st.one_of(
+    floats,
+    st.integers(-(10**30), 10**30),
+    st.booleans(),
+    st.text(max_size=8),
+    st.sampled_from(["plant", "fast", "rk4", "false"]),
+)
+values = st.recursive(
+    scalars,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=6), st.dictionaries(st.text(max_size=5), inner, max_size=3)
+    ),
+    max_leaves=8,
+)
 
 
 def _keys() -> list[str]:
@@ -67,10 +79,12 @@ def _keys() -> list[str]:
 
 
 KNOWN_KEYS = _keys()
-key_names = st.one_of(st.sampled_from(KNOWN_KEYS),
-                      st.sampled_from(KNOWN_KEYS).map(lambda k: k[:-1] or "x"),
-                      st.text(min_size=1, max_size=12), st.sampled_from(
-                          ["name", "description", "extends", "plant", "paper.x.y", "a.b.c"]))
+key_names = st.one_of(
+    st.sampled_from(KNOWN_KEYS),
+    st.sampled_from(KNOWN_KEYS).map(lambda k: k[:-1] or "x"),
+    st.text(min_size=1, max_size=12),
+    st.sampled_from(["name", "description", "extends", "plant", "paper.x.y", "a.b.c"]),
+)
 
 
 def _valid(s: Scenario) -> None:
@@ -100,26 +114,57 @@ def test_overrides_load_or_one_line(overrides):
 
 
 def _toml_text(value) -> st.SearchStrategy[str]:
-    return st.sampled_from(["1", "1e308", "nan", "-inf", "true", '"0.5"', "[1, 2]",
-                            "[1, \"a\", 3, 4]", "[true, 1, 1, 1]", "{a = 1}", "", "abc",
-                            "[1e308, 1e308, 1e308, 1e308]", "0", "-1", "[]", "\"plant\""])
+    return st.sampled_from(
+        [
+            "1",
+            "1e308",
+            "nan",
+            "-inf",
+            "true",
+            '"0.5"',
+            "[1, 2]",
+            '[1, "a", 3, 4]',
+            "[true, 1, 1, 1]",
+            "{a = 1}",
+            "",
+            "abc",
+            "[1e308, 1e308, 1e308, 1e308]",
+            "0",
+            "-1",
+            "[]",
+            '"plant"',
+        ]
+    )
 
 
 @FAST
 @given(st.lists(st.tuples(key_names, _toml_text(None)), max_size=4))
 def test_set_strings_load_or_one_line(items):
     """``--set KEY=VALUE`` as the CLI reads it: TOML values, bare words as strings."""
+
     def make():
         return load_scenario("table2-tuned", parse_assignments([f"{k}={v}" for k, v in items]))
+
     _load_or_one_line(make)
 
 
 tables = st.dictionaries(
-    st.one_of(st.sampled_from([*TABLES, *known_tables(), "simulaton", "proposd", "name"]),
-              st.text(max_size=6)),
-    st.one_of(st.dictionaries(st.one_of(st.sampled_from(KNOWN_KEYS).map(
-        lambda k: k.split(".", 1)[1]), st.text(max_size=6)), values, max_size=4), scalars),
-    max_size=5)
+    st.one_of(
+        st.sampled_from([*TABLES, *known_tables(), "simulaton", "proposd", "name"]),
+        st.text(max_size=6),
+    ),
+    st.one_of(
+        st.dictionaries(
+            st.one_of(
+                st.sampled_from(KNOWN_KEYS).map(lambda k: k.split(".", 1)[1]), st.text(max_size=6)
+            ),
+            values,
+            max_size=4,
+        ),
+        scalars,
+    ),
+    max_size=5,
+)
 
 
 @FAST
@@ -147,12 +192,15 @@ def test_scenarios_load_or_one_line_long(overrides, data):
 
 # -- 2. generated traces ------------------------------------------------------------------
 
+
 def _array(n: int, rows: int | None, draw) -> np.ndarray:
     shape = (n,) if rows is None else (rows, n)
     if draw(st.integers(0, 9)) == 0:  # a wrong shape, sometimes
         shape = draw(st.sampled_from([(n + 1,), (max(n - 1, 0),), (3, n), (n, 4), (), (2, 2, n)]))
-    a = np.asarray(draw(st.lists(st.floats(-10, 10), min_size=1, max_size=1))[0]
-                   + np.linspace(0.0, 1.0, int(np.prod(shape)))).reshape(shape)
+    a = np.asarray(
+        draw(st.lists(st.floats(-10, 10), min_size=1, max_size=1))[0]
+        + np.linspace(0.0, 1.0, int(np.prod(shape)))
+    ).reshape(shape)
     if a.size and draw(st.integers(0, 5)) == 0:
         a.flat[draw(st.integers(0, a.size - 1))] = draw(st.sampled_from([np.nan, np.inf]))
     return a
@@ -167,16 +215,29 @@ def trace_files(draw) -> dict:
         t = t[::-1].copy()
     elif order == "repeated" and n:
         t[-1] = t[0]
-    arrays = {"t": t, "x": _array(n, 4, draw), "y_d": _array(n, None, draw),
-              "u": _array(n, None, draw), "kc": np.abs(_array(n, 4, draw)) + 1.0,
-              "qpos": _array(n, 2, draw)}
+    arrays = {
+        "t": t,
+        "x": _array(n, 4, draw),
+        "y_d": _array(n, None, draw),
+        "u": _array(n, None, draw),
+        "kc": np.abs(_array(n, 4, draw)) + 1.0,
+        "qpos": _array(n, 2, draw),
+    }
     if draw(st.booleans()):
         arrays["ctrl/S"] = _array(n, 4, draw)
-    meta = draw(st.one_of(
-        st.fixed_dictionaries({"plant": st.sampled_from(["integer", "mujoco", 3, None]),
-                               "controller": st.sampled_from(["proposed", "smc", ["x"]]),
-                               "status": st.sampled_from(["ok", "diverged", 1])}),
-        st.lists(st.integers(), max_size=2), st.integers()))
+    meta = draw(
+        st.one_of(
+            st.fixed_dictionaries(
+                {
+                    "plant": st.sampled_from(["integer", "mujoco", 3, None]),
+                    "controller": st.sampled_from(["proposed", "smc", ["x"]]),
+                    "status": st.sampled_from(["ok", "diverged", 1]),
+                }
+            ),
+            st.lists(st.integers(), max_size=2),
+            st.integers(),
+        )
+    )
     arrays["meta"] = np.array(json.dumps(meta))
     drop = draw(st.sampled_from([None, None, None, "t", "meta", "x"]))
     if drop:
@@ -203,8 +264,9 @@ def _plot_or_one_line(arrays: dict, truncate: bool) -> None:
             assert written and all(p.is_file() for p in written)
 
 
-@settings(max_examples=25, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(trace_files(), st.booleans())
 def test_traces_plot_or_one_line(arrays, truncate):
     _plot_or_one_line(arrays, truncate)
@@ -231,8 +293,11 @@ class _Interrupter:
 
     def __call__(self, frame, event, arg):
         if event == "call":  # (Python drops what __del__ raises: not an interruption point)
-            return self if frame.f_code.co_filename in WATCHED and \
-                frame.f_code.co_name != "__del__" else None
+            return (
+                self
+                if frame.f_code.co_filename in WATCHED and frame.f_code.co_name != "__del__"
+                else None
+            )
         if event == "line" and not self.fired:
             self.count += 1
             if self.count >= self.k and not signals_are_held():
@@ -244,9 +309,15 @@ class _Interrupter:
 class _Result:
     def __init__(self, tag: float) -> None:
         n = 30
-        self.trace = Trace(t=np.arange(n) * 1e-3, x=np.full((4, n), tag), y_d=np.zeros(n),
-                           u=np.full(n, tag), kc=np.ones((4, n)), qpos=np.zeros((2, n)),
-                           meta={"tag": tag})
+        self.trace = Trace(
+            t=np.arange(n) * 1e-3,
+            x=np.full((4, n), tag),
+            y_d=np.zeros(n),
+            u=np.full(n, tag),
+            kc=np.ones((4, n)),
+            qpos=np.zeros((2, n)),
+            meta={"tag": tag},
+        )
         self.metrics = {"tag": tag, "steps": n}
 
 
@@ -278,16 +349,16 @@ def _interrupted_write(k: int, exchange: bool) -> None:
         assert sorted(p.name for p in Path(tmp).iterdir()) == ["run"]
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(st.integers(1, 400), st.booleans())
 def test_interrupted_writer_leaves_old_or_new(k, exchange):
     _interrupted_write(k, exchange)
 
 
 @pytest.mark.slow
-@settings(max_examples=300, deadline=None,
-          suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(1, 1500), st.booleans())
 def test_interrupted_writer_leaves_old_or_new_long(k, exchange):
     _interrupted_write(k, exchange)

@@ -22,8 +22,10 @@ def _matrix_mittag_leffler_solution(a, q, t):
 def _max_error(model, q, dt, t_end=2.0):
     sol = caputo_solve(lambda t, x: model.dynamics(t, x, 0.0), (0.0, t_end), X0, q, dt)
     picks = range(1, sol.t.size, max(1, sol.t.size // 100))
-    return max(np.abs(sol.y[:, k] - _matrix_mittag_leffler_solution(model.a, q, sol.t[k])).max()
-               for k in picks)
+    return max(
+        np.abs(sol.y[:, k] - _matrix_mittag_leffler_solution(model.a, q, sol.t[k])).max()
+        for k in picks
+    )
 
 
 def test_free_response_converges_to_matrix_mittag_leffler():

@@ -25,8 +25,15 @@ def synthetic_trace(n=101, duration=1.0, plant="mujoco", nq=2, segments=None):
     qpos = np.zeros((nq, n))
     qpos[0] = y - alpha
     qpos[1:] = alpha / (nq - 1)
-    meta = {"scenario": "test", "plant": plant, "controller": "proposed", "params": {},
-            "segments": segments, "status": "ok", "message": ""}
+    meta = {
+        "scenario": "test",
+        "plant": plant,
+        "controller": "proposed",
+        "params": {},
+        "segments": segments,
+        "status": "ok",
+        "message": "",
+    }
     return Trace(t=t, x=x, y_d=y_d, u=np.zeros(n), kc=np.ones((4, n)), qpos=qpos, meta=meta)
 
 
@@ -94,18 +101,21 @@ def test_beam_trace_renders_if_available():
     assert frame.shape == (H, W, 3) and frame.std() > 10.0
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"camera": "side"}, "unknown camera 'side'; available: top, perspective, free"),
-    ({"camera": "top+side"}, "unknown camera 'side'; available: top, perspective, free"),
-    ({"width": 5000}, "frame width must be between 16 and 4096 px, got 5000"),
-    ({"height": 8}, "frame height must be between 16 and 4096 px, got 8"),
-    ({"width": 161}, "MP4 (H.264, yuv420p) needs an even width and height, got 161x120"),
-    ({"fps": 0}, "fps must be in [1, 240], got 0"),
-    ({"fps": 0.001}, "fps must be in [1, 240], got 0.001"),
-    ({"start": 0.5, "end": 0.2}, "need 0 <= start < end <= 1 s"),
-    ({"quality": 11}, "quality must be between 0 and 10, got 11"),
-    ({"samples": -1}, "samples must be an integer from 0 to 16, got -1"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"camera": "side"}, "unknown camera 'side'; available: top, perspective, free"),
+        ({"camera": "top+side"}, "unknown camera 'side'; available: top, perspective, free"),
+        ({"width": 5000}, "frame width must be between 16 and 4096 px, got 5000"),
+        ({"height": 8}, "frame height must be between 16 and 4096 px, got 8"),
+        ({"width": 161}, "MP4 (H.264, yuv420p) needs an even width and height, got 161x120"),
+        ({"fps": 0}, "fps must be in [1, 240], got 0"),
+        ({"fps": 0.001}, "fps must be in [1, 240], got 0.001"),
+        ({"start": 0.5, "end": 0.2}, "need 0 <= start < end <= 1 s"),
+        ({"quality": 11}, "quality must be between 0 and 10, got 11"),
+        ({"samples": -1}, "samples must be an integer from 0 to 16, got -1"),
+    ],
+)
 def test_bad_render_options(tmp_path, trace, kwargs, message):
     options = {"width": W, "height": H, **kwargs}
     with pytest.raises(SlfmError) as info:
@@ -122,8 +132,11 @@ def test_bad_paths_and_traces(tmp_path, trace):
     with pytest.raises(SlfmError, match="cannot write"):
         R.render_video(trace, blocker / "arm.mp4", width=W, height=H)
     wrong = synthetic_trace(nq=3)
-    with pytest.raises(SlfmError, match=r"trace qpos has shape \(3, 101\), but the mujoco model "
-                                        r"has nq = 2"):
+    with pytest.raises(
+        SlfmError,
+        match=r"trace qpos has shape \(3, 101\), but the mujoco model "
+        r"has nq = 2",
+    ):
         R.render_frames(wrong, [0.0], width=W, height=H)
     odd = synthetic_trace(plant="rubber")
     with pytest.raises(SlfmError, match="cannot render plant 'rubber'"):
@@ -144,25 +157,41 @@ def test_interrupted_video_leaves_no_file(tmp_path, trace, monkeypatch):
 def test_cli_render(tmp_path, capsys, trace):
     trace.save(tmp_path / "run")
     out = tmp_path / "arm.mp4"
-    args = ["render", str(tmp_path / "run"), "--out", str(out), "--width", str(W),
-            "--height", str(H), "--fps", "10", "--end", "0.5", "--samples", "0"]
+    args = [
+        "render",
+        str(tmp_path / "run"),
+        "--out",
+        str(out),
+        "--width",
+        str(W),
+        "--height",
+        str(H),
+        "--fps",
+        "10",
+        "--end",
+        "0.5",
+        "--samples",
+        "0",
+    ]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "6 frames, 160x120 at 10 fps" in text and "frames/s" in text
     assert out.stat().st_size > 0
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--camera", "side"], "unknown camera 'side'"),
-    (["--width", "9999"], "frame width must be between"),
-    (["--out", "RUN/blocked/arm.mp4"], "cannot write"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--camera", "side"], "unknown camera 'side'"),
+        (["--width", "9999"], "frame width must be between"),
+        (["--out", "RUN/blocked/arm.mp4"], "cannot write"),
+    ],
+)
 def test_cli_render_bad_input_exits_2(tmp_path, capsys, trace, extra, message):
     trace.save(tmp_path / "run")
     (tmp_path / "run" / "blocked").write_text("")
     extra = [e.replace("RUN", str(tmp_path / "run")) for e in extra]
-    assert main(["render", str(tmp_path / "run"), "--out", str(tmp_path / "a.mp4"),
-                 *extra]) == 2
+    assert main(["render", str(tmp_path / "run"), "--out", str(tmp_path / "a.mp4"), *extra]) == 2
     err = capsys.readouterr().err
     assert err.startswith("slfm render: error: ") and message in err and err.count("\n") == 1
 
@@ -175,8 +204,11 @@ def test_cli_render_without_trace_exits_2(tmp_path, capsys):
 def test_no_working_gl_backend_is_one_line_error(monkeypatch, trace):
     monkeypatch.setattr(R, "_chosen_backend", None)
     monkeypatch.setattr(R, "_backend_order", lambda: ("nonexistent",))
-    with pytest.raises(SlfmError, match=r"^no OpenGL backend can render offscreen "
-                                        r"\(nonexistent: .*\); install EGL"):
+    with pytest.raises(
+        SlfmError,
+        match=r"^no OpenGL backend can render offscreen "
+        r"\(nonexistent: .*\); install EGL",
+    ):
         R.render_frames(trace, [0.0], width=W, height=H)
 
 
@@ -189,12 +221,14 @@ def test_unusable_user_gl_choice_is_named(monkeypatch):
 
 # -- the bending link, by structure -------------------------------------------------------
 
+
 def test_bent_link_is_clamped_at_the_hub_and_ends_at_the_tip_angle():
     theta, alpha, length = 0.4, 0.1, 0.5
     pts = R.bent_link(theta, alpha, length, n=200)
     np.testing.assert_allclose(pts[0], 0.0, atol=1e-15)
-    np.testing.assert_allclose(pts[-1], length * np.array([np.cos(theta + alpha),
-                                                            np.sin(theta + alpha)]), atol=1e-15)
+    np.testing.assert_allclose(
+        pts[-1], length * np.array([np.cos(theta + alpha), np.sin(theta + alpha)]), atol=1e-15
+    )
     root = pts[1] - pts[0]
     assert abs(np.arctan2(root[1], root[0]) - theta) < 2e-3  # leaves the hub along θ
     # In the hub's frame the lateral offset is the cantilever shape w(ξ) = α L (3ξ² − ξ³)/2
@@ -202,8 +236,9 @@ def test_bent_link_is_clamped_at_the_hub_and_ends_at_the_tip_angle():
     c, s = np.cos(theta), np.sin(theta)
     lateral = -s * pts[:, 0] + c * pts[:, 1]
     xi = np.linspace(0, 1, 201)
-    np.testing.assert_allclose(lateral, alpha * length * (3 * xi**2 - xi**3) / 2,
-                               atol=alpha**3 * length)
+    np.testing.assert_allclose(
+        lateral, alpha * length * (3 * xi**2 - xi**3) / 2, atol=alpha**3 * length
+    )
 
 
 def top_projection(renderer, point, view_width, height):
@@ -246,8 +281,10 @@ def top_frame(trace):
 def test_rendered_link_bends_by_the_shape_midpoint_offset(top_frame):
     frame, project, length = top_frame
     theta, alpha = POSE
-    hub, tip = project([0, 0, 0]), project([length * np.cos(theta + alpha),
-                                            length * np.sin(theta + alpha), 0])
+    hub, tip = (
+        project([0, 0, 0]),
+        project([length * np.cos(theta + alpha), length * np.sin(theta + alpha), 0]),
+    )
     chord = (tip - hub) / np.linalg.norm(tip - hub)
     normal = np.array([-chord[1], chord[0]])
     # The drawn centre line (capsules at z = 0) projected, and its offset from the chord
@@ -308,6 +345,7 @@ def test_default_view_is_top_beside_perspective(trace):
 
 # -- comparisons ---------------------------------------------------------------------------
 
+
 def run_of(controller, theta, duration=1.0):
     tr = synthetic_trace(duration=duration)
     tr.meta = {**tr.meta, "controller": controller}
@@ -320,8 +358,7 @@ def test_comparison_draws_one_arm_per_run_in_its_colour():
     runs = [run_of("proposed", -1.2), run_of("dsc", 0.0), run_of("smc", 1.2)]
     model = R.model_for_trace(runs[0])
     models = [R.model_for_trace(r) for r in runs]
-    with R.ArmRenderer(models, 640, 480, camera="top",
-                       colours=R.ARM_COLOURS[:3]) as renderer:
+    with R.ArmRenderer(models, 640, 480, camera="top", colours=R.ARM_COLOURS[:3]) as renderer:
         frame = renderer.render([r.qpos[:, 0] for r in runs])
         project = lambda p: top_projection(renderer, p, 640, 480)  # noqa: E731
     assert model.nq == 2
@@ -329,7 +366,7 @@ def test_comparison_draws_one_arm_per_run_in_its_colour():
     palette = palette / np.linalg.norm(palette, axis=1, keepdims=True)
     for k, theta in enumerate((-1.2, 0.0, 1.2)):
         col, row = project([0.3 * np.cos(theta), 0.3 * np.sin(theta), 0.0]).astype(int)
-        patch = frame[row - 1:row + 2, col - 1:col + 2].reshape(-1, 3).astype(float)
+        patch = frame[row - 1 : row + 2, col - 1 : col + 2].reshape(-1, 3).astype(float)
         direction = patch.mean(axis=0) / np.linalg.norm(patch.mean(axis=0))
         assert int(np.argmax(palette @ direction)) == k
 
@@ -381,12 +418,17 @@ def test_panel_is_stacked_under_the_arm_in_each_frame(trace):
     assert first.size and second.size and second.mean() > first.mean() + 10
 
 
-@pytest.mark.parametrize("make, message", [
-    (lambda: [run_of("a", 0.0), shifted(run_of("b", 0.0), 5.0)], "the runs share no time span"),
-    (lambda: [run_of("a", 0.0), other_reference(run_of("b", 0.0))],
-     "runs track different references: b's y_d differs from a's by up to"),
-    (lambda: [run_of(str(k), 0.0) for k in range(9)], "at most 8 runs fit in one video"),
-])
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: [run_of("a", 0.0), shifted(run_of("b", 0.0), 5.0)], "the runs share no time span"),
+        (
+            lambda: [run_of("a", 0.0), other_reference(run_of("b", 0.0))],
+            "runs track different references: b's y_d differs from a's by up to",
+        ),
+        (lambda: [run_of(str(k), 0.0) for k in range(9)], "at most 8 runs fit in one video"),
+    ],
+)
 def test_bad_comparisons_are_one_line_errors(tmp_path, make, message):
     with pytest.raises(SlfmError) as info:
         R.render_video(make(), tmp_path / "cmp.mp4", width=W, height=H)
@@ -408,9 +450,27 @@ def test_cli_comparison_with_panel(tmp_path, capsys):
     run_of("proposed", 0.0).save(tmp_path / "a")
     run_of("dsc", 1.0, duration=0.5).save(tmp_path / "b")
     out = tmp_path / "cmp.mp4"
-    assert main(["render", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out),
-                 "--width", str(W), "--height", str(H), "--fps", "10", "--panel",
-                 "--samples", "0"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(tmp_path / "a"),
+                str(tmp_path / "b"),
+                "--out",
+                str(out),
+                "--width",
+                str(W),
+                "--height",
+                str(H),
+                "--fps",
+                "10",
+                "--panel",
+                "--samples",
+                "0",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert f"6 frames, {W}x{H + P.panel_height(H)} at 10 fps" in text
     assert "2 runs (proposed, dsc)" in text and "common span [0, 0.5] s" in text
@@ -419,8 +479,10 @@ def test_cli_comparison_with_panel(tmp_path, capsys):
 def test_cli_comparison_of_different_references_exits_2(tmp_path, capsys):
     run_of("proposed", 0.0).save(tmp_path / "a")
     other_reference(run_of("dsc", 0.0)).save(tmp_path / "b")
-    assert main(["render", str(tmp_path / "a"), str(tmp_path / "b"), "--out",
-                 str(tmp_path / "c.mp4")]) == 2
+    assert (
+        main(["render", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "c.mp4")])
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.startswith("slfm render: error: runs track different references")
     assert err.count("\n") == 1 and not (tmp_path / "c.mp4").exists()

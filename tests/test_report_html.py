@@ -43,11 +43,14 @@ VIDEO = re.compile(r"\[!\[[^\]]*\]\(([^)]+)\)\]\(([^)]+\.mp4)\)")
 
 # -- the HTML is the Markdown rendered ------------------------------------------------------
 
+
 def test_videos_links_and_raw_html():
-    text = ("# A <b>title</b>\n\nsee [the gallery](figs/gallery.md#top) and "
-            "[a site](https://example.org/x.md)\n\n"
-            "[![the arm](arm_frame.png)](arm.mp4)\n\n[![a figure](f.png)](f.png)\n\n"
-            "<script>alert(1)</script>\n\n| a | b |\n|---|---|\n| 1 \\| 2 | 3 |\n")
+    text = (
+        "# A <b>title</b>\n\nsee [the gallery](figs/gallery.md#top) and "
+        "[a site](https://example.org/x.md)\n\n"
+        "[![the arm](arm_frame.png)](arm.mp4)\n\n[![a figure](f.png)](f.png)\n\n"
+        "<script>alert(1)</script>\n\n| a | b |\n|---|---|\n| 1 \\| 2 | 3 |\n"
+    )
     page = markdown_to_html(text)
     assert "<title>A &lt;b&gt;title&lt;/b&gt;</title>" in page
     assert '<video controls preload="metadata" src="arm.mp4" poster="arm_frame.png"' in page
@@ -76,14 +79,17 @@ def test_report_html_is_report_md_rendered(quick_run):
 
 # -- what the browser shows -----------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def browser():
     executable = find_chromium()
     if executable is None:
         if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
             pytest.fail("CI=true but no chromium on PATH: .ci/run installs Debian's chromium")
-        pytest.skip("no chromium on PATH: apt-get install chromium, then python -m pytest "
-                    "tests/test_report_html.py (runs without skipping in CI)")
+        pytest.skip(
+            "no chromium on PATH: apt-get install chromium, then python -m pytest "
+            "tests/test_report_html.py (runs without skipping in CI)"
+        )
     with Browser(executable) as b:
         yield b
 
@@ -100,13 +106,16 @@ def _spans(out: Path) -> dict[str, tuple[float, float]]:
     for name, (folder, runs, _) in COMPARISON_VIDEOS.items():
         ts = [Trace.load(out / folder / run).t for run in runs]
         start, end = max(x[0] for x in ts), min(x[-1] for x in ts)
-        spans[f"{name}.mp4"] = (float(min(end, start + COMPARISON_SECONDS) - start),
-                                COMPARISON_OPTIONS["fps"])
+        spans[f"{name}.mp4"] = (
+            float(min(end, start + COMPARISON_SECONDS) - start),
+            COMPARISON_OPTIONS["fps"],
+        )
     return spans
 
 
-def page_problems(shown: dict, page: Path, root: Path,
-                  spans: dict[str, tuple[float, float]]) -> list[str]:
+def page_problems(
+    shown: dict, page: Path, root: Path, spans: dict[str, tuple[float, float]]
+) -> list[str]:
     """What is wrong with ``page`` as ``shown`` by the browser; [] for a sound page.
 
     Every image of its Markdown twin is inline and loaded; every video has a player whose
@@ -120,14 +129,17 @@ def page_problems(shown: dict, page: Path, root: Path,
     expected = [src for src in IMAGE.findall(text) if src not in videos.values()]
     images = [i["src"] for i in shown["images"]]
     if sorted(images) != sorted(expected):
-        problems.append(f"images {sorted(set(images) ^ set(expected))} not both in the "
-                        "Markdown and the page")
-    problems += [f"image {i['src']} did not load" for i in shown["images"]
-                 if not i["naturalWidth"] > 0]
+        problems.append(
+            f"images {sorted(set(images) ^ set(expected))} not both in the Markdown and the page"
+        )
+    problems += [
+        f"image {i['src']} did not load" for i in shown["images"] if not i["naturalWidth"] > 0
+    ]
     players = {v["src"]: v for v in shown["videos"]}
     if set(players) != set(videos):
-        problems.append(f"videos {sorted(set(players) ^ set(videos))} not both in the "
-                        "Markdown and the page")
+        problems.append(
+            f"videos {sorted(set(players) ^ set(videos))} not both in the Markdown and the page"
+        )
     for src, v in players.items():
         if v["readyState"] < 1 or v["error"] is not None or v["duration"] is None:
             problems.append(f"video {src}: metadata did not load (error {v['error']})")
@@ -136,11 +148,15 @@ def page_problems(shown: dict, page: Path, root: Path,
             problems.append(f"video {src}: poster {v['poster']}, not {videos.get(src)}")
         span, fps = spans[Path(src).name]
         if not abs(v["duration"] - span) <= 1.0 / fps + 1e-9:
-            problems.append(f"video {src}: {v['duration']} s, runs span {span} s "
-                            f"(more than one frame, {1 / fps:.3g} s)")
+            problems.append(
+                f"video {src}: {v['duration']} s, runs span {span} s "
+                f"(more than one frame, {1 / fps:.3g} s)"
+            )
     if shown["page_width"] > shown["viewport"][0]:
-        problems.append(f"the page is {shown['page_width']} px wide, wider than the screen "
-                        f"({shown['viewport'][0]} px): a table does not scroll inside it")
+        problems.append(
+            f"the page is {shown['page_width']} px wide, wider than the screen "
+            f"({shown['viewport'][0]} px): a table does not scroll inside it"
+        )
     problems += [f"console: {e}" for e in shown["console_errors"]]
     root = root.resolve()
     for url in shown["requests"]:
@@ -175,7 +191,7 @@ def screen_problems(shown: dict) -> list[str]:
     if not (0 <= box["top"] and box["top"] + box["height"] <= height and box["width"] > 0):
         problems.append(f"the summary table is not whole on the first screen: {box}")
     top, left = int(box["top"]), int(box["left"])
-    inside = grey[top:top + int(box["height"]), left:left + int(box["width"])]
+    inside = grey[top : top + int(box["height"]), left : left + int(box["width"])]
     if inside.size == 0 or not 0.01 < (inside < 128).mean() < 0.5:
         problems.append("the summary table's box shows no text")
     return problems
@@ -204,8 +220,13 @@ def test_every_gallery_in_a_browser(quick_run, browser):
 
 def test_a_wide_table_scrolls_inside_the_page(browser, tmp_path):
     columns = [f"column {k} [unit]" for k in range(40)]
-    lines = ["# Wide", "", "| " + " | ".join(columns) + " |", "|" + "---|" * 40,
-             "| " + " | ".join("0.012345" for _ in columns) + " |"]
+    lines = [
+        "# Wide",
+        "",
+        "| " + " | ".join(columns) + " |",
+        "|" + "---|" * 40,
+        "| " + " | ".join("0.012345" for _ in columns) + " |",
+    ]
     page = write_page(tmp_path / "wide.md", lines)[1]
     shown = inspect_page(browser, page)
     assert page_problems(shown, page, tmp_path, {}) == []
@@ -233,6 +254,7 @@ def test_the_browser_check_fails_without_an_image_or_a_video(quick_run, browser,
 
 # -- a run's page and a study's -------------------------------------------------------------
 
+
 def test_plot_html_page_plays_the_runs_video(quick_run, browser, tmp_path, capsys):
     from slfm_mujoco.outputs.render import render_video
 
@@ -242,8 +264,7 @@ def test_plot_html_page_plays_the_runs_video(quick_run, browser, tmp_path, capsy
         shutil.copy(quick_run[0] / "table2-tuned" / "mujoco" / "lqr" / name, run / name)
     trace = Trace.load(run)
     fps = 10.0  # as slfm render RUN --out RUN/arm.mp4, small
-    render_video(trace, run / "arm.mp4", width=160, height=120, fps=fps, samples=0,
-                 camera="top")
+    render_video(trace, run / "arm.mp4", width=160, height=120, fps=fps, samples=0, camera="top")
     assert main(["plot", str(run), "--html", "--dpi", "40"]) == 0
     assert str(run / "report.html") in capsys.readouterr().out
     shown = inspect_page(browser, run / "report.html")
@@ -259,8 +280,9 @@ def test_a_run_without_figures_gives_a_page_that_says_so(quick_run, browser, tmp
     run.mkdir()
     shutil.copy(quick_run[0] / "table1-printed" / "fractional" / "trace.npz", run)
     page = write_run_page(run, [])
-    assert "**No figures** in `bare`: `slfm plot bare` draws them." in \
-        (run / "report.md").read_text()
+    assert (
+        "**No figures** in `bare`: `slfm plot bare` draws them." in (run / "report.md").read_text()
+    )
     shown = inspect_page(browser, page)
     assert page_problems(shown, page, run, {}) == []
     assert shown["images"] == [] and "No figures in bare" in shown["text"]
@@ -269,15 +291,37 @@ def test_a_run_without_figures_gives_a_page_that_says_so(quick_run, browser, tmp
 
 def test_the_study_page(browser, tmp_path):
     out = tmp_path / "mc"
-    assert main(["montecarlo", "--samples", "2", "--set", "simulation.t_end=0.1", "--plant",
-                 "integer", "--grid", "plant.b_eq=0.5:0.7:2", "--grid",
-                 "plant.j_l=0.03:0.032:2", "--workers", "1", "--quiet", "--out",
-                 str(out)]) == 0
+    assert (
+        main(
+            [
+                "montecarlo",
+                "--samples",
+                "2",
+                "--set",
+                "simulation.t_end=0.1",
+                "--plant",
+                "integer",
+                "--grid",
+                "plant.b_eq=0.5:0.7:2",
+                "--grid",
+                "plant.j_l=0.03:0.032:2",
+                "--workers",
+                "1",
+                "--quiet",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     shown = inspect_page(browser, out / "report.html")
     assert page_problems(shown, out / "report.html", out, {}) == []
     assert sorted(Path(i["src"]).name for i in shown["images"]) == [
-        "histograms.png", "metric_vs_key.png", "success_map.png"]
+        "histograms.png",
+        "metric_vs_key.png",
+        "success_map.png",
+    ]
     assert f"{summary['p_constraints_held']:.3f} (Wilson 95 %" in shown["text"]
     assert "plant.b_eq\tgrid 0.5:0.7:2" in shown["text"]
     # ... and without its figures, a page that says so.

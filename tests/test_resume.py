@@ -24,9 +24,24 @@ from slfm_mujoco.sim import montecarlo
 from slfm_mujoco.sim.montecarlo import Study, Vary, rows_to_csv, run_study, summarize
 from slfm_mujoco.sim.study_store import BLOCKS_DIR, STUDY_FILE, StudyStore
 
-ARGS = ["montecarlo", "--plant", "integer", "--samples", "12", "--block", "1", "--seed", "5",
-        "--set", "simulation.t_end=0.05", "--vary", "plant.k_s=normal(1,0.1)", "--vary",
-        "proposed.c=uniform(0.8,1.2)", "--quiet"]
+ARGS = [
+    "montecarlo",
+    "--plant",
+    "integer",
+    "--samples",
+    "12",
+    "--block",
+    "1",
+    "--seed",
+    "5",
+    "--set",
+    "simulation.t_end=0.05",
+    "--vary",
+    "plant.k_s=normal(1,0.1)",
+    "--vary",
+    "proposed.c=uniform(0.8,1.2)",
+    "--quiet",
+]
 """12 blocks of one sample, 50 control steps each (about 0.05 s a block)."""
 BLOCKS = 12
 _CLI = "import sys; from slfm_mujoco.cli import main; sys.exit(main(sys.argv[1:]))"
@@ -58,9 +73,12 @@ def _block_files(out: Path) -> list[str]:
 
 def _kill_at_block(out: Path, at: int, sig: int, workers: int = 2) -> list[str]:
     """Start the study in a process, send ``sig`` once ``at`` blocks are written."""
-    proc = subprocess.Popen([sys.executable, "-c", _CLI, *ARGS, "--workers", str(workers),
-                             "--out", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _CLI, *ARGS, "--workers", str(workers), "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 120
     try:
         while len(_block_files(out)) < at:
@@ -103,11 +121,17 @@ def _count_blocks_run(monkeypatch) -> list[int]:
     return ran
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL,
-                                 pytest.param(signal.SIGTERM, marks=pytest.mark.slow),
-                                 pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
-def test_a_study_killed_at_a_random_block_resumes_to_the_same_bytes(tmp_path, straight,
-                                                                    monkeypatch, sig):
+@pytest.mark.parametrize(
+    "sig",
+    [
+        signal.SIGKILL,
+        pytest.param(signal.SIGTERM, marks=pytest.mark.slow),
+        pytest.param(signal.SIGINT, marks=pytest.mark.slow),
+    ],
+)
+def test_a_study_killed_at_a_random_block_resumes_to_the_same_bytes(
+    tmp_path, straight, monkeypatch, sig
+):
     at = random.Random().randrange(1, BLOCKS - 2)
     out = tmp_path / "mc"
     kept = _kill_at_block(out, at, sig)
@@ -115,8 +139,9 @@ def test_a_study_killed_at_a_random_block_resumes_to_the_same_bytes(tmp_path, st
     assert at <= len(kept) < BLOCKS, (at, kept)
     ran = _count_blocks_run(monkeypatch)
     assert main([*ARGS, "--workers", "1", "--out", str(out)]) == 0
-    assert sorted(ran) == sorted(set(range(BLOCKS)) - {int(n[:6]) for n in kept}), \
+    assert sorted(ran) == sorted(set(range(BLOCKS)) - {int(n[:6]) for n in kept}), (
         f"killed at block {at}: the resume must run exactly the missing blocks"
+    )
     assert _files(out) == straight
 
 
@@ -128,16 +153,18 @@ def test_resume_flag_alone_continues_the_recorded_study(tmp_path, straight, monk
     assert _files(out) == straight
 
 
-@pytest.mark.parametrize("change, differs", [
-    (["--seed", "6"], "seed 5 there, 6 here"),
-    (["--samples", "13"], "samples 12 there, 13 here"),
-    (["--block", "2"], "block 1 there, 2 here"),
-    (["--plant", "fractional"], "plant integer there, fractional here"),
-    (["--scenario", "table2-tuned"], "scenario table1-tuned there, table2-tuned here"),
-    (["--vary", "plant.k_s=normal(1,0.2)"], "vary plant.k_s=normal(1, 0.1), proposed.c="),
-])
-def test_a_changed_command_is_refused_naming_what_differs(straight_dir, capsys, change,
-                                                         differs):
+@pytest.mark.parametrize(
+    "change, differs",
+    [
+        (["--seed", "6"], "seed 5 there, 6 here"),
+        (["--samples", "13"], "samples 12 there, 13 here"),
+        (["--block", "2"], "block 1 there, 2 here"),
+        (["--plant", "fractional"], "plant integer there, fractional here"),
+        (["--scenario", "table2-tuned"], "scenario table1-tuned there, table2-tuned here"),
+        (["--vary", "plant.k_s=normal(1,0.2)"], "vary plant.k_s=normal(1, 0.1), proposed.c="),
+    ],
+)
+def test_a_changed_command_is_refused_naming_what_differs(straight_dir, capsys, change, differs):
     out = straight_dir
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     capsys.readouterr()
@@ -156,9 +183,22 @@ def test_a_changed_command_is_refused_naming_what_differs(straight_dir, capsys, 
 def test_an_edited_scenario_file_is_refused(tmp_path, capsys):
     scenario = tmp_path / "s.toml"
     scenario.write_text('extends = "table1-tuned"\n[simulation]\nt_end = 0.02\n')
-    argv = ["montecarlo", "--plant", "integer", "--samples", "2", "--scenario", str(scenario),
-            "--vary", "plant.k_s=normal(1,0.1)", "--quiet", "--workers", "1", "--out",
-            str(tmp_path / "mc")]
+    argv = [
+        "montecarlo",
+        "--plant",
+        "integer",
+        "--samples",
+        "2",
+        "--scenario",
+        str(scenario),
+        "--vary",
+        "plant.k_s=normal(1,0.1)",
+        "--quiet",
+        "--workers",
+        "1",
+        "--out",
+        str(tmp_path / "mc"),
+    ]
     assert main(argv) == 0
     scenario.write_text('extends = "table1-tuned"\n[simulation]\nt_end = 0.03\n')
     capsys.readouterr()
@@ -180,8 +220,9 @@ def test_a_corrupted_block_is_run_again(tmp_path, straight, monkeypatch):
 
 
 @pytest.mark.slow
-def test_a_full_disk_keeps_the_finished_blocks_for_a_resume(tmp_path, straight, monkeypatch,
-                                                           capsys):
+def test_a_full_disk_keeps_the_finished_blocks_for_a_resume(
+    tmp_path, straight, monkeypatch, capsys
+):
     out = tmp_path / "mc"
     real_replace = os.replace
     calls = {"n": 0}
@@ -205,9 +246,15 @@ def test_a_full_disk_keeps_the_finished_blocks_for_a_resume(tmp_path, straight, 
 
 def test_the_file_summary_is_the_in_memory_summary(tmp_path):
     # samples.csv parsed back gives the rows run_study holds: the same summary, to the bit.
-    study = Study("table1-tuned", samples=4, seed=2, plant="integer", block=3,
-                  overrides=(("simulation.t_end", 0.05),),
-                  vary=(Vary.parse("plant.k_s=abs:uniform(-1,3)"),))
+    study = Study(
+        "table1-tuned",
+        samples=4,
+        seed=2,
+        plant="integer",
+        block=3,
+        overrides=(("simulation.t_end", 0.05),),
+        vary=(Vary.parse("plant.k_s=abs:uniform(-1,3)"),),
+    )
     result = run_study(study, workers=1)
     store = StudyStore(tmp_path, study)
     for k, rows in montecarlo.iter_blocks(study, workers=1):
@@ -221,12 +268,16 @@ def test_the_file_summary_is_the_in_memory_summary(tmp_path):
 
 # -- lost Dask workers -------------------------------------------------------------------
 
+
 @pytest.fixture
 def cluster():
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         yield cluster, client
 
 
@@ -257,7 +308,8 @@ def test_a_dask_worker_killed_mid_run_costs_nothing(tmp_path, straight, monkeypa
 
 @pytest.mark.slow
 def test_a_dask_study_without_workers_fails_in_bounded_time_and_resumes(
-        tmp_path, straight, monkeypatch, cluster, capsys):
+    tmp_path, straight, monkeypatch, cluster, capsys
+):
     cluster, client = cluster
     monkeypatch.setattr(montecarlo, "WORKERLESS_TIMEOUT", 3.0)
 

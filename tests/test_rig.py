@@ -22,8 +22,12 @@ from slfm_mujoco.sim.closed_loop import run_loop, simulate
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
 
-SENSED = {"rig.encoder_counts": 4096, "rig.gauge_resolution": 1.85e-5,
-          "rig.gauge_noise": 5.5e-5, "rig.velocity": "hpf"}
+SENSED = {
+    "rig.encoder_counts": 4096,
+    "rig.gauge_resolution": 1.85e-5,
+    "rig.gauge_noise": 5.5e-5,
+    "rig.velocity": "hpf",
+}
 
 
 def _hub_force(plant: MujocoPlant) -> float:
@@ -41,8 +45,9 @@ def test_torque_actuator_applies_at_most_its_limit(u):
 
 
 def test_closed_loop_applied_torque_never_exceeds_the_limit_but_the_command_does():
-    s = load_scenario("table1-tuned", {"simulation.t_end": 0.3, "rig.actuator": "torque",
-                                       "rig.torque_limit": 5.0})
+    s = load_scenario(
+        "table1-tuned", {"simulation.t_end": 0.3, "rig.actuator": "torque", "rig.torque_limit": 5.0}
+    )
     r = simulate(s, "mujoco", "dsc")
     applied, commanded = r.trace.rig["u_applied"], r.trace.u
     assert np.max(np.abs(commanded)) > 5.0  # the limit is active, so the test can fail
@@ -51,8 +56,9 @@ def test_closed_loop_applied_torque_never_exceeds_the_limit_but_the_command_does
     assert 0.0 < r.metrics["saturation_fraction"] < 1.0
 
 
-@pytest.mark.parametrize("volts,speed", [(6.0, 0.0), (-4.0, 0.0), (6.0, 5.0), (2.0, -12.0),
-                                         (25.0, 3.0)])
+@pytest.mark.parametrize(
+    "volts,speed", [(6.0, 0.0), (-4.0, 0.0), (6.0, 5.0), (2.0, -12.0), (25.0, 3.0)]
+)
 def test_dc_motor_torque_is_c1_v_minus_c2_speed(volts, speed):
     rig = RigParams(actuator="dc_motor", voltage_limit=10.0, motor_gain=0.128, back_emf=0.069)
     plant = MujocoPlant(PlantParams(b_eq=0.015, j_eq=2.28e-3, j_l=3.8e-3, k_s=1.3), rig=rig)
@@ -98,8 +104,9 @@ def test_gauge_noise_at_rest_has_the_set_standard_deviation(resolution):
     readings = np.array([sensors.sample(np.zeros(4))[1] for _ in range(10_000)])
     assert np.std(readings) == pytest.approx(sd, rel=0.10)
     if resolution:
-        np.testing.assert_allclose(readings / resolution, np.round(readings / resolution),
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            readings / resolution, np.round(readings / resolution), atol=1e-9
+        )
 
 
 @pytest.mark.parametrize("hz", [2.0, 10.0, 25.0])
@@ -142,8 +149,15 @@ def test_delay_line():
 
 
 def test_one_sample_delay_shifts_the_applied_torque_by_one_period():
-    s = load_scenario("table1-tuned", {"simulation.t_end": 0.2, "rig.actuator": "torque",
-                                       "rig.torque_limit": 1e3, "rig.delay": 1})
+    s = load_scenario(
+        "table1-tuned",
+        {
+            "simulation.t_end": 0.2,
+            "rig.actuator": "torque",
+            "rig.torque_limit": 1e3,
+            "rig.delay": 1,
+        },
+    )
     r = simulate(s, "mujoco", "smc")
     applied, commanded = r.trace.rig["u_applied"], r.trace.u
     assert applied[0] == 0.0
@@ -216,19 +230,32 @@ def test_damped_beam_is_stable_at_its_step_and_decays_with_the_set_ratio():
     assert _damping_ratio(t[late], x3[late]) == pytest.approx(zeta, rel=0.02)
 
 
-@pytest.mark.parametrize("argv,fragment", [
-    (["--set", "rig.torque_limit=-5"], "rig.torque_limit must be a number in (0, 1e+06], got -5.0"),
-    (["--set", "rig.gauge_noise=-1e-5"], "rig.gauge_noise must be a number in [0, 1], got -1e-05"),
-    (["--set", "rig.sample_rate=3000"], "must divide the physics rate"),
-    (["--set", "rig.sample_rate=400"], "integer multiple of the rig's sample period"),
-    (["--set", "rig.actuator=servo"],
-     "rig.actuator must be one of 'ideal', 'torque', 'dc_motor', got 'servo'"),
-    (["--set", "rig.velocity=tach"],
-     "rig.velocity must be one of 'exact', 'hpf', 'observer', got 'tach'"),
-    (["--set", "rig.bogus=1"], "unknown key rig.bogus"),
-    (["--set", "rig.delay=2"], "rig.delay must be an integer in [0, 1], got 2"),
-    (["--plant", "integer", "--set", "rig.actuator=torque"], "need a MuJoCo plant"),
-])
+@pytest.mark.parametrize(
+    "argv,fragment",
+    [
+        (
+            ["--set", "rig.torque_limit=-5"],
+            "rig.torque_limit must be a number in (0, 1e+06], got -5.0",
+        ),
+        (
+            ["--set", "rig.gauge_noise=-1e-5"],
+            "rig.gauge_noise must be a number in [0, 1], got -1e-05",
+        ),
+        (["--set", "rig.sample_rate=3000"], "must divide the physics rate"),
+        (["--set", "rig.sample_rate=400"], "integer multiple of the rig's sample period"),
+        (
+            ["--set", "rig.actuator=servo"],
+            "rig.actuator must be one of 'ideal', 'torque', 'dc_motor', got 'servo'",
+        ),
+        (
+            ["--set", "rig.velocity=tach"],
+            "rig.velocity must be one of 'exact', 'hpf', 'observer', got 'tach'",
+        ),
+        (["--set", "rig.bogus=1"], "unknown key rig.bogus"),
+        (["--set", "rig.delay=2"], "rig.delay must be an integer in [0, 1], got 2"),
+        (["--plant", "integer", "--set", "rig.actuator=torque"], "need a MuJoCo plant"),
+    ],
+)
 def test_bad_rig_input_exits_2_with_one_line(argv, fragment, capsys, tmp_path):
     code = main(["simulate", "--quiet", "--out", str(tmp_path / "run"), *argv])
     err = capsys.readouterr().err.strip().splitlines()
@@ -256,12 +283,25 @@ class _Recorder(SmcController):
 
 
 def test_loop_reports_the_applied_torque_and_the_delayed_request():
-    s = load_scenario("table1-tuned", {"simulation.t_end": 0.2, "rig.actuator": "torque",
-                                       "rig.torque_limit": 2.0, "rig.delay": 1})
+    s = load_scenario(
+        "table1-tuned",
+        {
+            "simulation.t_end": 0.2,
+            "rig.actuator": "torque",
+            "rig.torque_limit": 2.0,
+            "rig.delay": 1,
+        },
+    )
     ctrl = _Recorder.stack([_Recorder(s.task(), s.controllers["smc"])])  # a batch of one
     body = PlantStack([make_plant("mujoco", s)])
-    rec = run_loop(body, ctrl, np.asarray(s.x0)[None], s.simulation.n_control,
-                   s.simulation.control_period, rig=s.rig).sample(0)
+    rec = run_loop(
+        body,
+        ctrl,
+        np.asarray(s.x0)[None],
+        s.simulation.n_control,
+        s.simulation.control_period,
+        rig=s.rig,
+    ).sample(0)
     applied, asked = np.array(ctrl.heard)[..., 0].T  # each (B,) = (1,)
     np.testing.assert_array_equal(asked[1:], rec.u[:-1])  # one sample late
     assert asked[0] == 0.0
@@ -276,8 +316,9 @@ def test_dsc_compensating_signal_integrates_the_saturation_error():
     explicit step is second order, the reference here the exact hold solution; they agree
     to a few per cent of r4's range.
     """
-    s = load_scenario("table1-tuned", {"simulation.t_end": 0.3, "rig.actuator": "torque",
-                                       "rig.torque_limit": 5.0})
+    s = load_scenario(
+        "table1-tuned", {"simulation.t_end": 0.3, "rig.actuator": "torque", "rig.torque_limit": 5.0}
+    )
     r = simulate(s, "mujoco", "dsc")
     tr, tc = r.trace, s.simulation.control_period
     dsc = DscController(s.task(), s.controllers["dsc"])
@@ -304,8 +345,9 @@ def test_quanser_rig_keeps_the_voltage_and_torque_within_the_motor():
     theta_dot = tr.x[1] - tr.x[3]
     volts = np.clip(tr.rig["control"], -rig.voltage_limit, rig.voltage_limit)
     # MuJoCo's applied torque is C1·clip(V) − C2·θ̇ at each update, nothing more.
-    np.testing.assert_allclose(tr.rig["u_applied"],
-                               rig.motor_gain * volts - rig.back_emf * theta_dot, atol=1e-9)
+    np.testing.assert_allclose(
+        tr.rig["u_applied"], rig.motor_gain * volts - rig.back_emf * theta_dot, atol=1e-9
+    )
     assert np.max(np.abs(tr.rig["control"])) > rig.voltage_limit  # the DAC clamp acts
 
 
@@ -316,8 +358,10 @@ def test_mujoco_sensors_read_the_joint_state_the_rig_samples():
     plant.set_torque(2.0)
     plant.step(37)
     mujoco.mj_forward(plant.model, plant.data)
-    read = [float(plant.data.sensor(name).data[0])
-            for name in ("theta", "alpha", "theta_dot", "alpha_dot")]
+    read = [
+        float(plant.data.sensor(name).data[0])
+        for name in ("theta", "alpha", "theta_dot", "alpha_dot")
+    ]
     np.testing.assert_allclose(read, plant.joint_state, rtol=0, atol=1e-12)
     assert float(plant.data.sensor("hub_torque").data[0]) == pytest.approx(2.0, abs=1e-12)
 
@@ -353,8 +397,14 @@ def test_observer_beats_the_high_pass_filter_on_quantized_noisy_readings():
     of the high-pass filter's (its lag and its differentiated quantization)."""
     errors = {}
     for velocity in ("hpf", "observer"):
-        rig = RigParams(actuator="torque", torque_limit=5.0, velocity=velocity,
-                        encoder_counts=4096, gauge_resolution=1.85e-5, gauge_noise=5.5e-5)
+        rig = RigParams(
+            actuator="torque",
+            torque_limit=5.0,
+            velocity=velocity,
+            encoder_counts=4096,
+            gauge_resolution=1.85e-5,
+            gauge_noise=5.5e-5,
+        )
         true, est = _observer_run(rig)
         errors[velocity] = np.sqrt(np.mean((est[300:] - true[300:]) ** 2, axis=0))
     assert (errors["observer"] < 0.5 * errors["hpf"]).all(), errors
@@ -366,7 +416,12 @@ def test_the_observer_needs_the_model():
 
 
 def test_an_observer_without_a_stabilizing_gain_is_a_one_line_parameter_error():
-    rig = RigParams(velocity="observer", observer_torque=1e3, observer_accel=0.0,
-                    encoder_counts=2**31 - 1, gauge_resolution=1.85e-5)
+    rig = RigParams(
+        velocity="observer",
+        observer_torque=1e3,
+        observer_accel=0.0,
+        encoder_counts=2**31 - 1,
+        gauge_resolution=1.85e-5,
+    )
     with pytest.raises(ParameterError, match="no stabilizing solution .* raise observer_accel"):
         Sensors(rig, 0.1, PlantParams())

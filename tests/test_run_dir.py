@@ -25,8 +25,15 @@ class _Result:
 
     def __init__(self, tag: float, n: int = 50) -> None:
         t = np.arange(n) * 1e-3
-        self.trace = Trace(t=t, x=np.full((4, n), tag), y_d=np.zeros(n), u=np.full(n, tag),
-                           kc=np.ones((4, n)), qpos=np.zeros((2, n)), meta={"tag": tag})
+        self.trace = Trace(
+            t=t,
+            x=np.full((4, n), tag),
+            y_d=np.zeros(n),
+            u=np.full(n, tag),
+            kc=np.ones((4, n)),
+            qpos=np.zeros((2, n)),
+            meta={"tag": tag},
+        )
         self.metrics = {"tag": tag, "steps": n}
 
 
@@ -94,8 +101,10 @@ def test_root_refused():
 
 def test_atomic_path_target_is_directory(tmp_path):
     (tmp_path / "metrics.json").mkdir()
-    with pytest.raises(SlfmError, match="is a directory"), \
-            atomic_path(tmp_path / "metrics.json") as tmp:
+    with (
+        pytest.raises(SlfmError, match="is a directory"),
+        atomic_path(tmp_path / "metrics.json") as tmp,
+    ):
         Path(tmp).write_text("{}")
     assert _leftovers(tmp_path) == []
 
@@ -146,8 +155,12 @@ def _interrupted_writers(tmp_path: Path, rounds: int, seed: int) -> None:
     code = _WRITER.format(tests=str(Path(__file__).parent))
     for k in range(rounds):
         tag = float(k % 2 + 1)
-        proc = subprocess.Popen([sys.executable, "-c", code, str(tag), str(out)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code, str(tag), str(out)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         assert proc.stdout.readline() == "ready\n"
         time.sleep(float(rng.uniform(0.0, 0.6)))
         proc.send_signal(signal.SIGINT if k % 2 else signal.SIGTERM)
@@ -169,8 +182,12 @@ def test_interrupted_writer_leaves_one_run_20_times(tmp_path):
 def test_concurrent_writer_refused_then_one_run(tmp_path):
     out = tmp_path / "run"
     code = _WRITER.format(tests=str(Path(__file__).parent))
-    proc = subprocess.Popen([sys.executable, "-c", code, "1.0", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, "1.0", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert proc.stdout.readline() == "ready\n"
         refused = 0
@@ -196,8 +213,21 @@ def test_two_simulate_runs_byte_identical(tmp_path):
     from slfm_mujoco.cli import main
 
     for name in ("a", "b"):
-        assert main(["simulate", "--plant", "integer", "--quiet", "--set",
-                     "simulation.t_end=0.05", "--out", str(tmp_path / name)]) == 0
+        assert (
+            main(
+                [
+                    "simulate",
+                    "--plant",
+                    "integer",
+                    "--quiet",
+                    "--set",
+                    "simulation.t_end=0.05",
+                    "--out",
+                    str(tmp_path / name),
+                ]
+            )
+            == 0
+        )
     a, b = (tmp_path / n / TRACE_FILE for n in ("a", "b"))
     assert a.read_bytes() == b.read_bytes()
     assert "wall_time_s" not in Trace.load(tmp_path / "a").meta
@@ -208,8 +238,15 @@ def test_metrics_of_empty_run_are_json():
     """A run stopped before its first sample is still a result that JSON can hold."""
     from slfm_mujoco.sim.metrics import compute_metrics
 
-    empty = Trace(t=np.zeros(0), x=np.zeros((4, 0)), y_d=np.zeros(0), u=np.zeros(0),
-                  kc=np.ones((4, 0)), qpos=np.zeros((2, 0)), meta={"status": "diverged"})
+    empty = Trace(
+        t=np.zeros(0),
+        x=np.zeros((4, 0)),
+        y_d=np.zeros(0),
+        u=np.zeros(0),
+        kc=np.ones((4, 0)),
+        qpos=np.zeros((2, 0)),
+        meta={"status": "diverged"},
+    )
     m = compute_metrics(empty)
     json.dumps(m, allow_nan=False)
     assert m["constraint_ratio"] is None and m["constraints_satisfied"] is False
@@ -222,16 +259,29 @@ def test_simulate_interrupted_20_times_leaves_one_complete_run(tmp_path):
     run, either the first (t_end 0.2 s) or the second (t_end 0.3 s)."""
     rng = np.random.default_rng(10)
     out = tmp_path / "run"
-    base = [sys.executable, "-c",
-            "import sys; from slfm_mujoco.cli import entry; sys.argv[0] = 'slfm'; "
-            "sys.exit(entry())", "simulate", "--plant", "integer", "--quiet", "--out", str(out)]
-    first = subprocess.run([*base, "--set", "simulation.t_end=0.2"], capture_output=True,
-                           text=True, timeout=120)
+    base = [
+        sys.executable,
+        "-c",
+        "import sys; from slfm_mujoco.cli import entry; sys.argv[0] = 'slfm'; sys.exit(entry())",
+        "simulate",
+        "--plant",
+        "integer",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
+    first = subprocess.run(
+        [*base, "--set", "simulation.t_end=0.2"], capture_output=True, text=True, timeout=120
+    )
     assert first.returncode == 0, first.stderr
     codes = []
     for k in range(20):
-        proc = subprocess.Popen([*base, "--set", "simulation.t_end=0.3"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [*base, "--set", "simulation.t_end=0.3"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         # From 0.3 s on: the interpreter's own start (before slfm is imported, ~0.1 s) is
         # the one moment where Python itself prints a KeyboardInterrupt traceback.
         time.sleep(float(rng.uniform(0.3, 4.0)))
@@ -246,6 +296,5 @@ def test_simulate_interrupted_20_times_leaves_one_complete_run(tmp_path):
         assert metrics["steps"] == len(trace) and metrics["t_end"] == pytest.approx(trace.t[-1])
         assert len(trace) in (400, 600)  # 0.2 s or 0.3 s at T_c = 0.5 ms
         assert _leftovers(tmp_path) == []
-    print("exit codes of the 20 interrupted runs:",
-          {c: codes.count(c) for c in sorted(set(codes))})
+    print("exit codes of the 20 interrupted runs:", {c: codes.count(c) for c in sorted(set(codes))})
     assert {130, 143} & set(codes), f"no run was interrupted: {codes}"

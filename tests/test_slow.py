@@ -13,8 +13,10 @@ def test_halving_both_steps_changes_rmse_by_less_than_one_percent():
     """Issue 4: the tuned run is converged in the physics step and the control period."""
     base = load_scenario("table1-tuned")
     sim = base.simulation
-    fine = load_scenario("table1-tuned", {"simulation.dt": sim.dt / 2,
-                                          "simulation.control_period": sim.control_period / 2})
+    fine = load_scenario(
+        "table1-tuned",
+        {"simulation.dt": sim.dt / 2, "simulation.control_period": sim.control_period / 2},
+    )
     coarse_rmse = simulate(base, "mujoco", "proposed").metrics["rmse"]
     fine_rmse = simulate(fine, "mujoco", "proposed").metrics["rmse"]
     assert abs(fine_rmse - coarse_rmse) < 0.01 * coarse_rmse

@@ -24,19 +24,51 @@ from slfm_mujoco.sim.tune import (
 
 SHORT = {"simulation.t_end": 0.3}
 # Around the tuned gains (DESIGN.md §4), so that some trials are feasible on a short run.
-SPACE = (SearchDim("c[1]", 10.0, 20.0), SearchDim("c[2]", 40.0, 80.0, log=True),
-         SearchDim("q_adapt", 0.6, 1.0))
+SPACE = (
+    SearchDim("c[1]", 10.0, 20.0),
+    SearchDim("c[2]", 40.0, 80.0, log=True),
+    SearchDim("q_adapt", 0.6, 1.0),
+)
 
 
 def _spec(seed=1, trials=3, **kw):
-    return TuneSpec(controller="proposed", scenario="table1-fo", trials=trials, seed=seed,
-                    plant="integer", overrides=SHORT, space=SPACE, **kw)
+    return TuneSpec(
+        controller="proposed",
+        scenario="table1-fo",
+        trials=trials,
+        seed=seed,
+        plant="integer",
+        overrides=SHORT,
+        space=SPACE,
+        **kw,
+    )
 
 
 def test_tuned_scenario_file_reproduces_its_recorded_objective(tmp_path):
-    main(["tune", "--controller", "proposed", "--scenario", "table1-fo", "--plant", "integer",
-          "--trials", "3", "--seed", "1", "--set", "simulation.t_end=0.3", "--param",
-          "c[1]=10:20", "--param", "c[2]=40:80:log", "--quiet", "--out", str(tmp_path)])
+    main(
+        [
+            "tune",
+            "--controller",
+            "proposed",
+            "--scenario",
+            "table1-fo",
+            "--plant",
+            "integer",
+            "--trials",
+            "3",
+            "--seed",
+            "1",
+            "--set",
+            "simulation.t_end=0.3",
+            "--param",
+            "c[1]=10:20",
+            "--param",
+            "c[2]=40:80:log",
+            "--quiet",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     path = tmp_path / SCENARIO_FILE
     scenario = load_scenario(path)
     recorded = scenario.raw["tuning"]["objective"]
@@ -51,8 +83,9 @@ def test_tuned_scenario_file_reproduces_its_recorded_objective(tmp_path):
 
 def test_tuner_with_a_fixed_seed_is_deterministic():
     a, b, c = tune(_spec(seed=7)), tune(_spec(seed=7)), tune(_spec(seed=8))
-    strip = [[(r["params"], r["objective"], r["feasible"]) for r in res.trials]
-             for res in (a, b, c)]
+    strip = [
+        [(r["params"], r["objective"], r["feasible"]) for r in res.trials] for res in (a, b, c)
+    ]
     assert strip[0] == strip[1]
     assert strip[0] != strip[2]
 
@@ -89,25 +122,37 @@ def test_scenario_toml_round_trips(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(scenario_toml(s.raw, "a header\nof two lines"))
     other = load_scenario(path)
-    for field in ("plant", "model", "q", "disturbance", "reference", "x0", "constraints",
-                  "simulation", "controllers"):
+    for field in (
+        "plant",
+        "model",
+        "q",
+        "disturbance",
+        "reference",
+        "x0",
+        "constraints",
+        "simulation",
+        "controllers",
+    ):
         assert getattr(other, field) == getattr(s, field), field
     assert other.model.k_s != other.plant.k_s == 5.5
 
 
-@pytest.mark.parametrize("argv,message", [
-    (["--controller", "pid"], "unknown controller 'pid'"),
-    (["--param", "gain_x=1:2"], "unknown gain 'gain_x' of controller proposed"),
-    (["--param", "c[5]=1:2"], "c[5]: proposed.c has 4 entries"),
-    (["--param", "c[1]=5:5"], "low must be < high"),
-    (["--param", "c[1]=-1:5:log"], "log search of c[1] needs low > 0"),
-    (["--param", "c[1]=5"], "--param expects NAME=LOW:HIGH"),
-    (["--trials", "0"], "trials must be an integer in [1, 100000], got 0"),
-    (["--limit", "tip=0.1"], "limit metric must be one of"),
-    (["--limit", "rmse=0"], "limit rmse must be a number > 0, got 0"),
-    (["--limit", "rmse"], "--limit expects METRIC=VALUE"),
-    (["--set", "proposed.nope=1"], "unknown key proposed.nope"),
-])
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--controller", "pid"], "unknown controller 'pid'"),
+        (["--param", "gain_x=1:2"], "unknown gain 'gain_x' of controller proposed"),
+        (["--param", "c[5]=1:2"], "c[5]: proposed.c has 4 entries"),
+        (["--param", "c[1]=5:5"], "low must be < high"),
+        (["--param", "c[1]=-1:5:log"], "log search of c[1] needs low > 0"),
+        (["--param", "c[1]=5"], "--param expects NAME=LOW:HIGH"),
+        (["--trials", "0"], "trials must be an integer in [1, 100000], got 0"),
+        (["--limit", "tip=0.1"], "limit metric must be one of"),
+        (["--limit", "rmse=0"], "limit rmse must be a number > 0, got 0"),
+        (["--limit", "rmse"], "--limit expects METRIC=VALUE"),
+        (["--set", "proposed.nope=1"], "unknown key proposed.nope"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
     base = {"--controller": "proposed", "--trials": "2"}
     args = dict(base)
@@ -116,7 +161,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
         if argv[i] in base:
             args[argv[i]] = argv[i + 1]
         else:
-            extra += argv[i:i + 2]
+            extra += argv[i : i + 2]
     cli = ["tune", "--scenario", "table1-fo", "--quiet", "--out", str(tmp_path / "t")]
     cli += [x for kv in args.items() for x in kv] + extra
     assert main(cli) == 2
@@ -145,16 +190,31 @@ def test_scenario_toml_writes_numpy_scalars_as_numbers(tmp_path):
 
     s = load_scenario("table1-fo", {"proposed.q_filter": np.float64(0.55)})
     path = tmp_path / "s.toml"
-    path.write_text(scenario_toml({**s.raw, "proposed": {**s.raw["proposed"],
-                                                          "q_adapt": np.float32(0.5)}}))
+    path.write_text(
+        scenario_toml({**s.raw, "proposed": {**s.raw["proposed"], "q_adapt": np.float32(0.5)}})
+    )
     other = load_scenario(path)
     assert other.raw["proposed"]["q_filter"] == 0.55 and other.raw["proposed"]["q_adapt"] == 0.5
 
 
 # -- a study in a database (issue 23) ----------------------------------------------------
 
-TUNE = ["tune", "--controller", "smc", "--scenario", "table1-tuned", "--plant", "integer",
-        "--trials", "6", "--seed", "4", "--set", "simulation.t_end=0.05", "--quiet"]
+TUNE = [
+    "tune",
+    "--controller",
+    "smc",
+    "--scenario",
+    "table1-tuned",
+    "--plant",
+    "integer",
+    "--trials",
+    "6",
+    "--seed",
+    "4",
+    "--set",
+    "simulation.t_end=0.05",
+    "--quiet",
+]
 """Six trials of 50 control steps: six random TPE start-up trials after the warm start."""
 
 
@@ -167,8 +227,9 @@ def _search(out) -> dict:
 def _states(out) -> list[str]:
     import optuna
 
-    study = optuna.load_study(study_name="tune-smc-table1-tuned-integer",
-                              storage=f"sqlite:///{out / 'tune.db'}")
+    study = optuna.load_study(
+        study_name="tune-smc-table1-tuned-integer", storage=f"sqlite:///{out / 'tune.db'}"
+    )
     return [t.state.name for t in study.trials]
 
 
@@ -180,8 +241,9 @@ def tuned_straight(tmp_path_factory):
     return _search(out)
 
 
-def test_an_interrupted_tuning_run_continues_to_the_same_trials(tmp_path, monkeypatch,
-                                                                tuned_straight):
+def test_an_interrupted_tuning_run_continues_to_the_same_trials(
+    tmp_path, monkeypatch, tuned_straight
+):
     import slfm_mujoco.sim.tune as tune_module
 
     real, calls = tune_module.evaluate, []
@@ -206,8 +268,7 @@ def test_an_interrupted_tuning_run_continues_to_the_same_trials(tmp_path, monkey
 
 
 @pytest.mark.slow
-def test_a_tuning_run_killed_with_sigkill_continues_to_the_same_trials(tmp_path,
-                                                                       tuned_straight):
+def test_a_tuning_run_killed_with_sigkill_continues_to_the_same_trials(tmp_path, tuned_straight):
     import sqlite3
     import subprocess
     import sys
@@ -215,16 +276,18 @@ def test_a_tuning_run_killed_with_sigkill_continues_to_the_same_trials(tmp_path,
 
     out = tmp_path / "t"
     code = "import sys; from slfm_mujoco.cli import main; sys.exit(main(sys.argv[1:]))"
-    proc = subprocess.Popen([sys.executable, "-c", code, *TUNE, "--out", str(out)],
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, *TUNE, "--out", str(out)], stderr=subprocess.DEVNULL
+    )
     done, deadline = 0, time.monotonic() + 120
     try:
         while done < 2 and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.01)
             try:
                 with sqlite3.connect(out / "tune.db", timeout=0.1) as db:
-                    done = db.execute("SELECT count(*) FROM trials WHERE state = 'COMPLETE'"
-                                      ).fetchone()[0]
+                    done = db.execute(
+                        "SELECT count(*) FROM trials WHERE state = 'COMPLETE'"
+                    ).fetchone()[0]
             except sqlite3.Error:  # not created yet, or locked by the writer
                 continue
         proc.kill()
@@ -252,11 +315,13 @@ def test_optuna_alone_does_not_restore_the_sampler_on_resume(tmp_path):
     straight = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=3))
     straight.optimize(objective, n_trials=8)
     url = f"sqlite:///{tmp_path / 'o.db'}"
-    first = optuna.create_study(storage=url, study_name="s",
-                                sampler=optuna.samplers.TPESampler(seed=3))
+    first = optuna.create_study(
+        storage=url, study_name="s", sampler=optuna.samplers.TPESampler(seed=3)
+    )
     first.optimize(objective, n_trials=4)
-    again = optuna.load_study(storage=url, study_name="s",
-                              sampler=optuna.samplers.TPESampler(seed=3))
+    again = optuna.load_study(
+        storage=url, study_name="s", sampler=optuna.samplers.TPESampler(seed=3)
+    )
     again.optimize(objective, n_trials=4)
     assert params(again)[:4] == params(straight)[:4]
     assert params(again)[4:] != params(straight)[4:]
@@ -264,14 +329,29 @@ def test_optuna_alone_does_not_restore_the_sampler_on_resume(tmp_path):
 
 def test_a_changed_tuning_command_is_refused(tmp_path, capsys, tuned_straight):
     out = tmp_path / "t"
-    one = ["tune", "--controller", "smc", "--scenario", "table1-tuned", "--plant", "integer",
-           "--trials", "1", "--quiet", "--out", str(out)]
+    one = [
+        "tune",
+        "--controller",
+        "smc",
+        "--scenario",
+        "table1-tuned",
+        "--plant",
+        "integer",
+        "--trials",
+        "1",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
     assert main([*one, "--set", "simulation.t_end=0.05"]) == 0
     capsys.readouterr()
     assert main([*one, "--set", "simulation.t_end=0.06"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "is another search" in err[0] and "simulation.t_end=0.05 there, " \
-        "simulation.t_end=0.06 here" in err[0], err
+    assert (
+        len(err) == 1
+        and "is another search" in err[0]
+        and "simulation.t_end=0.05 there, simulation.t_end=0.06 here" in err[0]
+    ), err
 
 
 @pytest.mark.parametrize("url", ["nosuchdb://x", "sqlite:////nonexistent/dir/t.db", "x"])

@@ -48,10 +48,15 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulation and fractional-order adaptive control of a single-link "
         "flexible manipulator on MuJoCo.",
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
-                        help="print the version and exit")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
-                                help="slfm COMMAND --help for its options")
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"%(prog)s {__version__}",
+        help="print the version and exit",
+    )
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", help="slfm COMMAND --help for its options"
+    )
     for name in SUBCOMMAND_MODULES:
         importlib.import_module(name).add_subcommand(sub)
     return parser
@@ -88,8 +93,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             with signals_held():
                 parser = build_parser()
         except (ImportError, RuntimeError, OSError) as exc:  # e.g. MUJOCO_GL=bogus
-            return _fail(f"slfm: error: cannot load the simulator in this environment: "
-                         f"{_one_line(exc)}", 2)
+            return _fail(
+                f"slfm: error: cannot load the simulator in this environment: {_one_line(exc)}", 2
+            )
         args = parser.parse_args(argv)
         record_command(["slfm", *(sys.argv[1:] if argv is None else argv)])
         name = f"slfm {args.command}"
@@ -110,11 +116,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         _drop_stdout()
         return _fail(f"{name}: error: {exc.strerror or _one_line(exc)}", 2)
     except MemoryError:
-        return _fail(f"{name}: error: out of memory (shorten simulation.t_end or raise "
-                     f"simulation.dt)", 2)
+        return _fail(
+            f"{name}: error: out of memory (shorten simulation.t_end or raise simulation.dt)", 2
+        )
     except Exception as exc:  # noqa: BLE001 - the one place that turns a bug into one line
-        return _fail(f"{name}: internal error: {type(exc).__name__}: {_one_line(exc)} "
-                     f"(a bug; please report it with the command line)", 1)
+        return _fail(
+            f"{name}: internal error: {type(exc).__name__}: {_one_line(exc)} "
+            f"(a bug; please report it with the command line)",
+            1,
+        )
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

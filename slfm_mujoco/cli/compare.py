@@ -20,21 +20,34 @@ DEFAULT_SCENARIO = "table2-tuned"
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``compare``."""
-    p = sub.add_parser("compare", help="run the controllers on one plant; table beside the "
-                       "paper's", description=__doc__)
+    p = sub.add_parser(
+        "compare",
+        help="run the controllers on one plant; table beside the paper's",
+        description=__doc__,
+    )
     add_run_options(p, DEFAULT_SCENARIO)
-    p.add_argument("--controller", action="append", default=None, metavar="NAME",
-                   help="a controller to run (repeatable; default every registered one)")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="directory to write (default runs/compare-SCENARIO-PLANT)")
+    p.add_argument(
+        "--controller",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="a controller to run (repeatable; default every registered one)",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="directory to write (default runs/compare-SCENARIO-PLANT)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """0 once every run is written, whatever the statuses; 2 for bad input."""
     scenario = load_scenario(args.scenario, overrides(args))
-    out = check_out(args.out if args.out is not None else
-                    Path("runs") / f"compare-{scenario.name}-{args.plant}")
+    out = check_out(
+        args.out if args.out is not None else Path("runs") / f"compare-{scenario.name}-{args.plant}"
+    )
     results = compare(scenario, args.plant, args.segments, not args.quiet, args.controller)
     with RunDirectory(out) as stage:
         metrics, table = write_compare(stage, scenario, args.plant, results)

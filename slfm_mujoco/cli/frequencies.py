@@ -12,16 +12,31 @@ from slfm_mujoco.plant.params import PlantParams
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``beam-frequencies``."""
-    p = sub.add_parser("beam-frequencies", help="natural frequencies of the beam plant vs N",
-                       description=__doc__)
-    p.add_argument("--segments", type=int, nargs="+", default=[5, 10, 20, 40], metavar="N",
-                   help="segment counts (default 5 10 20 40)")
+    p = sub.add_parser(
+        "beam-frequencies", help="natural frequencies of the beam plant vs N", description=__doc__
+    )
+    p.add_argument(
+        "--segments",
+        type=int,
+        nargs="+",
+        default=[5, 10, 20, 40],
+        metavar="N",
+        help="segment counts (default 5 10 20 40)",
+    )
     p.add_argument("--modes", type=int, default=3, help="modes to list, 1..4 (default 3)")
-    p.add_argument("--set", action="append", metavar="plant.KEY=VALUE",
-                   help="override a lumped parameter the beam is calibrated from, as in "
-                   "simulate: plant.j_l, plant.k_s, plant.link_length (repeatable)")
-    p.add_argument("--match", choices=CALIBRATIONS, default="static",
-                   help="calibration to the lumped model (default static)")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="plant.KEY=VALUE",
+        help="override a lumped parameter the beam is calibrated from, as in "
+        "simulate: plant.j_l, plant.k_s, plant.link_length (repeatable)",
+    )
+    p.add_argument(
+        "--match",
+        choices=CALIBRATIONS,
+        default="static",
+        help="calibration to the lumped model (default static)",
+    )
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.set_defaults(func=run)
 
@@ -37,12 +52,22 @@ def run(args: argparse.Namespace) -> int:
         out["default_timestep"] = [steps[n] for n in table.segments]
         print_json(out)
         return 0
-    print(f"Clamped beam L = {beam.length:g} m, EI = {beam.ei:.5g} N m^2, "
-          f"rhoA = {beam.rho_a:.5g} kg/m ({args.match} calibration)")
-    print("Euler-Bernoulli: " + ", ".join(
-        f"w{k + 1} = {w:.4f} rad/s" for k, w in enumerate(table.exact)))
-    header = "    N  " + "".join(f"{'w' + str(k + 1) + ' [rad/s]':>14}{'error':>11}{'order':>7}"
-                                for k in range(args.modes)) + "   default dt [s]"
+    print(
+        f"Clamped beam L = {beam.length:g} m, EI = {beam.ei:.5g} N m^2, "
+        f"rhoA = {beam.rho_a:.5g} kg/m ({args.match} calibration)"
+    )
+    print(
+        "Euler-Bernoulli: "
+        + ", ".join(f"w{k + 1} = {w:.4f} rad/s" for k, w in enumerate(table.exact))
+    )
+    header = (
+        "    N  "
+        + "".join(
+            f"{'w' + str(k + 1) + ' [rad/s]':>14}{'error':>11}{'order':>7}"
+            for k in range(args.modes)
+        )
+        + "   default dt [s]"
+    )
     print(header)
     for i, n in enumerate(table.segments):
         cells = []

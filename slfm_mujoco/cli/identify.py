@@ -20,25 +20,54 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``identify``."""
     from slfm_mujoco.sim.identify import FIT_KEYS
 
-    p = sub.add_parser("identify", help="fit plant parameters to a recording (mujoco.sysid)",
-                       description=__doc__)
+    p = sub.add_parser(
+        "identify", help="fit plant parameters to a recording (mujoco.sysid)", description=__doc__
+    )
     p.add_argument("recording", metavar="RECORDING", help="CSV file or slfm simulate run dir")
-    p.add_argument("--scenario", default="quanser-rig",
-                   help="the starting model: built-in name or PATH.toml (default quanser-rig)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario key of the starting model (repeatable)")
-    p.add_argument("--fit", action="append", metavar="KEY", required=True,
-                   help=f"a key to fit (repeatable): {', '.join(FIT_KEYS)}")
-    p.add_argument("--window", default=None, metavar="A:B",
-                   help="fit the samples with A <= t <= B [s] (default: all; A or B may be "
-                   "left out: the start, the end)")
-    p.add_argument("--validate", default=None, metavar="A:B",
-                   help="leave A <= t <= B [s] out of the fit and report the residual there "
-                   "(default: none)")
-    p.add_argument("--optimizer", choices=("mujoco", "scipy"), default="mujoco",
-                   help="least-squares backend of mujoco.sysid (default mujoco)")
-    p.add_argument("--max-iters", type=int, default=50, metavar="N",
-                   help="optimizer iterations at most (default 50)")
+    p.add_argument(
+        "--scenario",
+        default="quanser-rig",
+        help="the starting model: built-in name or PATH.toml (default quanser-rig)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scenario key of the starting model (repeatable)",
+    )
+    p.add_argument(
+        "--fit",
+        action="append",
+        metavar="KEY",
+        required=True,
+        help=f"a key to fit (repeatable): {', '.join(FIT_KEYS)}",
+    )
+    p.add_argument(
+        "--window",
+        default=None,
+        metavar="A:B",
+        help="fit the samples with A <= t <= B [s] (default: all; A or B may be "
+        "left out: the start, the end)",
+    )
+    p.add_argument(
+        "--validate",
+        default=None,
+        metavar="A:B",
+        help="leave A <= t <= B [s] out of the fit and report the residual there (default: none)",
+    )
+    p.add_argument(
+        "--optimizer",
+        choices=("mujoco", "scipy"),
+        default="mujoco",
+        help="least-squares backend of mujoco.sysid (default mujoco)",
+    )
+    p.add_argument(
+        "--max-iters",
+        type=int,
+        default=50,
+        metavar="N",
+        help="optimizer iterations at most (default 50)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="directory to write")
     p.add_argument("--json", action="store_true", help="print identified.json")
     p.set_defaults(func=run)
@@ -61,43 +90,56 @@ def run(args: argparse.Namespace) -> int:
     out = check_out(args.out)
     source = Path(args.recording).expanduser().resolve()
     if source == out.resolve() or out.resolve() in source.parents:
-        raise SlfmError(f"--out {args.out!r} would replace the recording {args.recording!r}; "
-                        "write the calibration elsewhere")
+        raise SlfmError(
+            f"--out {args.out!r} would replace the recording {args.recording!r}; "
+            "write the calibration elsewhere"
+        )
     recording = read_recording(args.recording)
     window = parse_window(args.window, "--window", recording.duration)
     validate = parse_window(args.validate, "--validate", recording.duration)
-    result = ident.identify(recording, scenario, args.fit, window, validate, args.optimizer,
-                            args.max_iters)
+    result = ident.identify(
+        recording, scenario, args.fit, window, validate, args.optimizer, args.max_iters
+    )
     summary = ident.result_json(result, recording, scenario, window, validate)
     with RunDirectory(args.out) as stage:
         (stage / "scenario.toml").write_text(
-            ident.identified_toml(scenario, result, recording.source))
+            ident.identified_toml(scenario, result, recording.source)
+        )
         write_json(stage / "identified.json", summary)
         save_figure(ident.fit_figure(result, recording, window, validate), stage / "fit.png")
     if args.json:
         print_json(summary)
         return 0
-    print(f"slfm identify: {len(recording)} samples of {recording.source}, scenario "
-          f"{scenario.name}, optimizer {args.optimizer}")
+    print(
+        f"slfm identify: {len(recording)} samples of {recording.source}, scenario "
+        f"{scenario.name}, optimizer {args.optimizer}"
+    )
     print(f"  {'key':<18} {'start':>12} {'fitted':>12} {'95 % interval':>27}")
     for key, p in summary["parameters"].items():
         lo, hi = (f"{v:.6g}" if v is not None else "inf" for v in p["interval_95"])
         flag = "" if p["identifiable"] else "  UNIDENTIFIABLE"
-        print(f"  {key:<18} {p['start']:>12.6g} {p['value']:>12.6g} [{lo:>12}, {hi:>12}] "
-              f"{p['unit']}{flag}")
+        print(
+            f"  {key:<18} {p['start']:>12.6g} {p['value']:>12.6g} [{lo:>12}, {hi:>12}] "
+            f"{p['unit']}{flag}"
+        )
     cond = summary["condition_number"]
-    print(f"  condition number of the (relative) Jacobian: "
-          f"{'inf' if cond is None else f'{cond:.4g}'}")
+    print(
+        f"  condition number of the (relative) Jacobian: {'inf' if cond is None else f'{cond:.4g}'}"
+    )
     rms = summary["residual_rms_rad"]
     for name in ("fit", "validate"):
         if rms[name] is not None:
-            print(f"  residual RMS on the {name} window: theta {rms[name]['theta']:.3g} rad, "
-                  f"alpha {rms[name]['alpha']:.3g} rad")
+            print(
+                f"  residual RMS on the {name} window: theta {rms[name]['theta']:.3g} rad, "
+                f"alpha {rms[name]['alpha']:.3g} rad"
+            )
     noise = summary["reading_noise_rad"]
     print(f"  (reading noise: theta {noise['theta']:.3g} rad, alpha {noise['alpha']:.3g} rad)")
     for key in summary["unidentifiable"]:
-        print(f"  {key} is unidentifiable from this recording: "
-              f"{summary['parameters'][key]['unidentifiable_because']}; scenario.toml keeps "
-              "the fitted value, but the recording does not determine it")
+        print(
+            f"  {key} is unidentifiable from this recording: "
+            f"{summary['parameters'][key]['unidentifiable_because']}; scenario.toml keeps "
+            "the fitted value, but the recording does not determine it"
+        )
     print(f"  wrote {args.out}/scenario.toml, identified.json, fit.png")
     return 0

@@ -18,14 +18,26 @@ LOOPS = ("none", "lqr")
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``linearize``."""
-    p = sub.add_parser("linearize", help="linearized plant and LQR loop in python-control",
-                       description=__doc__)
-    p.add_argument("--scenario", default="table1-tuned",
-                   help="built-in scenario or TOML path (default table1-tuned)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario key, e.g. plant.k_s=5")
-    p.add_argument("--loop", choices=LOOPS, default="lqr",
-                   help="linear loop to analyse (default lqr; none: the plant only)")
+    p = sub.add_parser(
+        "linearize", help="linearized plant and LQR loop in python-control", description=__doc__
+    )
+    p.add_argument(
+        "--scenario",
+        default="table1-tuned",
+        help="built-in scenario or TOML path (default table1-tuned)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. plant.k_s=5",
+    )
+    p.add_argument(
+        "--loop",
+        choices=LOOPS,
+        default="lqr",
+        help="linear loop to analyse (default lqr; none: the plant only)",
+    )
     p.add_argument("--bode", metavar="OUT.png", default=None, help="write a Bode plot")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
@@ -59,26 +71,39 @@ def run(args: argparse.Namespace) -> int:
     if args.bode is not None:
         save_figure(bode_figure(params, k, rig=rig, sample_period=period), args.bode)
     if args.json:
-        print_json({"scenario": scenario.name, "loop": args.loop, **summary.as_dict(),
-                    "bode": args.bode})
+        print_json(
+            {"scenario": scenario.name, "loop": args.loop, **summary.as_dict(), "bode": args.bode}
+        )
         return 0
     print(f"plant u -> y (tip angle) of {scenario.name}, eq. 8 with its rig; u: {summary.input}")
     print(f"poles: {_complex(summary.poles)} [1/s]")
     if summary.delay:
-        print(f"delay: {summary.delay:.6g} s, in the loop as a first-order Padé element (pole "
-              f"{summary.delay_pade_pole:.6g} [1/s])")
+        print(
+            f"delay: {summary.delay:.6g} s, in the loop as a first-order Padé element (pole "
+            f"{summary.delay_pade_pole:.6g} [1/s])"
+        )
     print(f"zeros: {_complex(summary.zeros)}")
     unit = " rad/V" if summary.input.startswith("voltage") else " rad/(N m)"
-    print(f"DC gain: {_number(summary.dc_gain, unit)}"
-          + (" (a pole at 0: the hub is a free rotor)" if summary.dc_gain is None else ""))
+    print(
+        f"DC gain: {_number(summary.dc_gain, unit)}"
+        + (" (a pole at 0: the hub is a free rotor)" if summary.dc_gain is None else "")
+    )
     if k is not None:
-        print("LQR u = -K (x - (r, 0, 0, 0)), K = ["
-              + ", ".join(f"{v:.6g}" for v in summary.gain) + "]")
-        crossing = ("(the phase never reaches -180 deg)" if summary.phase_crossover is None
-                    else f"at {summary.phase_crossover:.6g} rad/s")
-        print(f"gain margin: {_number(summary.gain_margin)} {crossing}; phase margin: "
-              f"{_number(summary.phase_margin_deg, ' deg')} at "
-              f"{_number(summary.gain_crossover, ' rad/s')}")
+        print(
+            "LQR u = -K (x - (r, 0, 0, 0)), K = ["
+            + ", ".join(f"{v:.6g}" for v in summary.gain)
+            + "]"
+        )
+        crossing = (
+            "(the phase never reaches -180 deg)"
+            if summary.phase_crossover is None
+            else f"at {summary.phase_crossover:.6g} rad/s"
+        )
+        print(
+            f"gain margin: {_number(summary.gain_margin)} {crossing}; phase margin: "
+            f"{_number(summary.phase_margin_deg, ' deg')} at "
+            f"{_number(summary.gain_crossover, ' rad/s')}"
+        )
         print(f"closed-loop poles: {_complex(summary.closed_loop_poles)} [1/s]")
         print(f"closed-loop DC gain r -> y: {_number(summary.closed_loop_dc_gain)}")
     if args.bode is not None:

@@ -62,43 +62,86 @@ DEFAULT_SAMPLES = 100
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``montecarlo``."""
-    p = sub.add_parser("montecarlo", help="a Monte Carlo study over varied parameters",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", default=None,
-                   help=f"built-in name or PATH.toml (default {DEFAULT_SCENARIO})")
-    p.add_argument("--samples", type=int, default=None,
-                   help=f"runs (per grid point); default the [montecarlo] table's or "
-                        f"{DEFAULT_SAMPLES}")
+    p = sub.add_parser(
+        "montecarlo",
+        help="a Monte Carlo study over varied parameters",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--scenario", default=None, help=f"built-in name or PATH.toml (default {DEFAULT_SCENARIO})"
+    )
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        help=f"runs (per grid point); default the [montecarlo] table's or {DEFAULT_SAMPLES}",
+    )
     p.add_argument("--seed", type=int, default=None, help="study seed (default 0)")
-    p.add_argument("--vary", action="append", default=[], metavar="KEY=DIST",
-                   help="e.g. plant.k_s=normal(1,0.1) (relative: nominal × draw), "
-                        "plant.j_l=abs:uniform(0.03,0.035); uniform, normal, lognormal")
-    p.add_argument("--grid", action="append", default=[], metavar="KEY=a:b:n",
-                   help="full-factorial sweep of one or two keys, n values from a to b")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario field for every sample, as in simulate")
-    p.add_argument("--controller", choices=sorted(CONTROLLERS), default=None,
-                   help="default the [montecarlo] table's or proposed")
-    p.add_argument("--plant", choices=sorted(PLANTS), default=None,
-                   help="default the [montecarlo] table's or mujoco")
-    p.add_argument("--block", type=int, default=None,
-                   help=f"samples per batch and per block file (default {Study.block})")
-    p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default: the machine's cores)")
-    p.add_argument("--dask", default=None, metavar="ADDRESS",
-                   help="run the blocks on a dask.distributed scheduler, e.g. "
-                        "tcp://127.0.0.1:8786")
+    p.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=DIST",
+        help="e.g. plant.k_s=normal(1,0.1) (relative: nominal × draw), "
+        "plant.j_l=abs:uniform(0.03,0.035); uniform, normal, lognormal",
+    )
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=a:b:n",
+        help="full-factorial sweep of one or two keys, n values from a to b",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scenario field for every sample, as in simulate",
+    )
+    p.add_argument(
+        "--controller",
+        choices=sorted(CONTROLLERS),
+        default=None,
+        help="default the [montecarlo] table's or proposed",
+    )
+    p.add_argument(
+        "--plant",
+        choices=sorted(PLANTS),
+        default=None,
+        help="default the [montecarlo] table's or mujoco",
+    )
+    p.add_argument(
+        "--block",
+        type=int,
+        default=None,
+        help=f"samples per batch and per block file (default {Study.block})",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default: the machine's cores)",
+    )
+    p.add_argument(
+        "--dask",
+        default=None,
+        metavar="ADDRESS",
+        help="run the blocks on a dask.distributed scheduler, e.g. tcp://127.0.0.1:8786",
+    )
     p.add_argument("--out", default=None, metavar="DIR", help="study directory to write")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the study in --out DIR (its own command if no study flag "
-                        "is given; otherwise the flags must describe the same study)")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the study in --out DIR (its own command if no study flag "
+        "is given; otherwise the flags must describe the same study)",
+    )
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
-STUDY_FLAGS = ("scenario", "samples", "seed", "vary", "grid", "set", "controller", "plant",
-               "block")
+STUDY_FLAGS = ("scenario", "samples", "seed", "vary", "grid", "set", "controller", "plant", "block")
 """The flags that define a study (the others say how to run it)."""
 
 
@@ -116,8 +159,13 @@ def build_study(args: argparse.Namespace) -> Study:
         if getattr(args, name) is not None:
             fields[name] = getattr(args, name)
     fields.setdefault("samples", DEFAULT_SAMPLES)
-    return Study(scenario=scenario, vary=tuple(vary.values()), grid=tuple(grid.values()),
-                 overrides=tuple(overrides.items()), **fields)
+    return Study(
+        scenario=scenario,
+        vary=tuple(vary.values()),
+        grid=tuple(grid.values()),
+        overrides=tuple(overrides.items()),
+        **fields,
+    )
 
 
 def resumed_study(args: argparse.Namespace) -> Study:
@@ -126,8 +174,10 @@ def resumed_study(args: argparse.Namespace) -> Study:
         raise SlfmError("--resume needs --out DIR, the study directory to continue")
     identity = read_identity(check_out(args.out))
     if identity is None:
-        raise SlfmError(f"--resume: --out {args.out!r} holds no study ({STUDY_FILE} missing); "
-                        f"run the study's command without --resume to begin it")
+        raise SlfmError(
+            f"--resume: --out {args.out!r} holds no study ({STUDY_FILE} missing); "
+            f"run the study's command without --resume to begin it"
+        )
     if any(getattr(args, name) not in (None, []) for name in STUDY_FLAGS):
         return build_study(args)  # StudyStore refuses it if it differs
     return study_from_identity(identity)
@@ -143,13 +193,15 @@ def _write_figures(store: StudyStore) -> None:
     study = store.study
     keys = _figure_keys(store.columns, study.keys)
     table = study_table(store.rows(), keys)
-    figures = {"histograms": histogram_figure(table, f"{study.scenario}, "
-                                              f"{study.controller}: {study.size} samples")}
+    figures = {
+        "histograms": histogram_figure(
+            table, f"{study.scenario}, {study.controller}: {study.size} samples"
+        )
+    }
     if keys:
         figures["metric_vs_key"] = metric_vs_key_figure(table, keys)
     if len(study.grid) == 2:
-        figures["success_map"] = success_map_figure(table, (study.grid[0].key,
-                                                            study.grid[1].key))
+        figures["success_map"] = success_map_figure(table, (study.grid[0].key, study.grid[1].key))
     for name, fig in figures.items():
         save_figure(fig, store.root / "figures" / f"{name}.png")
 
@@ -157,8 +209,11 @@ def _write_figures(store: StudyStore) -> None:
 def run(args: argparse.Namespace) -> int:
     """0 once the study is written; 2 for bad input (before anything runs)."""
     study = resumed_study(args) if args.resume else build_study(args)
-    out = check_out(args.out if args.out is not None else Path("runs") /
-                    f"montecarlo-{Path(study.scenario).stem}-{study.controller}")
+    out = check_out(
+        args.out
+        if args.out is not None
+        else Path("runs") / f"montecarlo-{Path(study.scenario).stem}-{study.controller}"
+    )
     nominal_values(study)  # bad keys and values fail here, before a bar or a process
     start = time.perf_counter()
     directory = StudyDirectory(out, STUDY_FILE)
@@ -173,9 +228,14 @@ def run(args: argparse.Namespace) -> int:
         if todo:
             client = connect_dask(args.dask) if args.dask else None
             try:
-                with tqdm(total=study.size, initial=study.size - ran, unit="sample",
-                          desc=f"montecarlo {study.controller}", disable=args.quiet,
-                          smoothing=0.1) as bar:
+                with tqdm(
+                    total=study.size,
+                    initial=study.size - ran,
+                    unit="sample",
+                    desc=f"montecarlo {study.controller}",
+                    disable=args.quiet,
+                    smoothing=0.1,
+                ) as bar:
                     for k, rows in iter_blocks(study, todo, args.workers, client):
                         store.write_block(k, rows)
                         directory.keep()
@@ -197,10 +257,14 @@ def run(args: argparse.Namespace) -> int:
     lo, hi = s["p_constraints_held_wilson95"]
     earlier = f", {study.size - ran} of them from an earlier run" if ran < study.size else ""
     rate = f"{ran} run in {wall:.1f} s ({ran / wall:.2f}/s)" if ran else "nothing left to run"
-    print(f"{study.controller} on {study.plant}, {study.scenario}: {s['samples']} samples"
-          f"{earlier}; {rate}; statuses {s['statuses']}")
-    print(f"  P(all constraints held) = {s['p_constraints_held']:.3f} "
-          f"(Wilson 95 %: {lo:.3f} .. {hi:.3f})")
+    print(
+        f"{study.controller} on {study.plant}, {study.scenario}: {s['samples']} samples"
+        f"{earlier}; {rate}; statuses {s['statuses']}"
+    )
+    print(
+        f"  P(all constraints held) = {s['p_constraints_held']:.3f} "
+        f"(Wilson 95 %: {lo:.3f} .. {hi:.3f})"
+    )
     for name in ("rmse", "peak_torque"):
         if s[name] is not None:
             q = s[name]

@@ -17,18 +17,33 @@ import argparse
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``plot``."""
-    p = sub.add_parser("plot", help="write the figures of saved runs as PNG; overlay several",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
-                   help="run directory (with trace.npz) or a directory of run directories; "
-                   "two or more run directories are overlaid")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="where to write the figures (default RUN_DIR/figures for one run, "
-                   "runs/overlay for several)")
+    p = sub.add_parser(
+        "plot",
+        help="write the figures of saved runs as PNG; overlay several",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "run_dirs",
+        nargs="+",
+        metavar="RUN_DIR",
+        help="run directory (with trace.npz) or a directory of run directories; "
+        "two or more run directories are overlaid",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="where to write the figures (default RUN_DIR/figures for one run, "
+        "runs/overlay for several)",
+    )
     p.add_argument("--dpi", type=int, default=120, help="resolution (default 120)")
-    p.add_argument("--html", action="store_true",
-                   help="also write RUN_DIR/report.html (and .md): the figures inline, the "
-                   "videos in RUN_DIR in a player (one RUN_DIR; figures inside it)")
+    p.add_argument(
+        "--html",
+        action="store_true",
+        help="also write RUN_DIR/report.html (and .md): the figures inline, the "
+        "videos in RUN_DIR in a player (one RUN_DIR; figures inside it)",
+    )
     p.set_defaults(func=run)
 
 

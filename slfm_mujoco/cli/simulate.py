@@ -23,16 +23,26 @@ def _fmt(value: float | None) -> str:
 
 def add_run_options(p: argparse.ArgumentParser, default_scenario: str = DEFAULT_SCENARIO) -> None:
     """Options shared by ``simulate`` and ``compare``."""
-    p.add_argument("--scenario", default=default_scenario,
-                   help=f"built-in name (see slfm scenarios) or PATH.toml "
-                   f"(default {default_scenario})")
-    p.add_argument("--plant", default="mujoco", metavar="PLANT",
-                   help=f"plant: {', '.join(plants())} (default mujoco)")
-    p.add_argument("--segments", type=int, default=None,
-                   help="beam segments N for --plant beam (default 10)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. plant.k_s=5 or proposed.c=[10,40,40,40] "
-                   "(repeatable)")
+    p.add_argument(
+        "--scenario",
+        default=default_scenario,
+        help=f"built-in name (see slfm scenarios) or PATH.toml (default {default_scenario})",
+    )
+    p.add_argument(
+        "--plant",
+        default="mujoco",
+        metavar="PLANT",
+        help=f"plant: {', '.join(plants())} (default mujoco)",
+    )
+    p.add_argument(
+        "--segments", type=int, default=None, help="beam segments N for --plant beam (default 10)"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scenario field, e.g. plant.k_s=5 or proposed.c=[10,40,40,40] (repeatable)",
+    )
     add_settle_option(p)
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -40,10 +50,15 @@ def add_run_options(p: argparse.ArgumentParser, default_scenario: str = DEFAULT_
 
 def add_settle_option(p: argparse.ArgumentParser) -> None:
     """``--settle SECONDS``: the same as ``--set simulation.settle=SECONDS``."""
-    p.add_argument("--settle", type=float, default=None, metavar="SECONDS",
-                   help="start of the settled window of the 'after settling' metrics (default "
-                   "2 s, or half the run for runs of 4 s or less; refused if it leaves no "
-                   "samples)")
+    p.add_argument(
+        "--settle",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="start of the settled window of the 'after settling' metrics (default "
+        "2 s, or half the run for runs of 4 s or less; refused if it leaves no "
+        "samples)",
+    )
 
 
 def overrides(args: argparse.Namespace) -> dict:
@@ -58,13 +73,25 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``simulate``."""
     p = sub.add_parser("simulate", help="run one controller on one plant", description=__doc__)
     add_run_options(p)
-    p.add_argument("--controller", default="proposed", metavar="NAME",
-                   help=f"controller: {', '.join(controllers())} (default proposed; more with "
-                   "slfm_mujoco.register_controller or an entry point)")
-    p.add_argument("--form", choices=FORMS, default=None,
-                   help="proposed controller: corrected (default) or printed (as in the paper)")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="run directory to write (default runs/SCENARIO-PLANT-CONTROLLER)")
+    p.add_argument(
+        "--controller",
+        default="proposed",
+        metavar="NAME",
+        help=f"controller: {', '.join(controllers())} (default proposed; more with "
+        "slfm_mujoco.register_controller or an entry point)",
+    )
+    p.add_argument(
+        "--form",
+        choices=FORMS,
+        default=None,
+        help="proposed controller: corrected (default) or printed (as in the paper)",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="run directory to write (default runs/SCENARIO-PLANT-CONTROLLER)",
+    )
     p.set_defaults(func=run)
 
 
@@ -74,36 +101,52 @@ def run(args: argparse.Namespace) -> int:
     A detected divergence or barrier breach is a result, reported in metrics.json.
     """
     if args.form is not None and args.controller != "proposed":
-        raise SlfmError(f"--form applies to --controller proposed only, not to "
-                        f"{args.controller!r}")
+        raise SlfmError(f"--form applies to --controller proposed only, not to {args.controller!r}")
     scenario = load_scenario(args.scenario, overrides(args))
-    out = check_out(args.out if args.out is not None else
-                    Path("runs") / f"{scenario.name}-{args.plant}-{args.controller}")
+    out = check_out(
+        args.out
+        if args.out is not None
+        else Path("runs") / f"{scenario.name}-{args.plant}-{args.controller}"
+    )
     options = {"form": args.form} if args.controller == "proposed" else {}
-    result = simulate(scenario, args.plant, args.controller, segments=args.segments,
-                      progress=not args.quiet, **options)
+    result = simulate(
+        scenario,
+        args.plant,
+        args.controller,
+        segments=args.segments,
+        progress=not args.quiet,
+        **options,
+    )
     write_run(out, result)
     if args.json:
         print_json(result.metrics)
     else:
         m = result.metrics
         after = f"after {m['settle_time']:g} s"
-        print(f"{args.controller} on {args.plant}, scenario {scenario.name}: {m['status']} "
-              f"({m['message']})")
+        print(
+            f"{args.controller} on {args.plant}, scenario {scenario.name}: {m['status']} "
+            f"({m['message']})"
+        )
         if m["rmse"] is not None:
-            print(f"  rmse {m['rmse']:.5f} rad, max |S1| {m['max_abs_error']:.4f} rad, "
-                  f"{after} {_fmt(m['max_abs_error_after_settle'])}")
-            print(f"  max |x3| {m['max_abs_tip_deflection']:.4f} rad, {after} "
-                  f"{_fmt(m['max_abs_tip_deflection_after_settle'])}, "
-                  f"peak |u| {m['peak_torque']:.3f} N·m, constraints "
-                  f"{'satisfied' if m['constraints_satisfied'] else 'NOT satisfied'}")
+            print(
+                f"  rmse {m['rmse']:.5f} rad, max |S1| {m['max_abs_error']:.4f} rad, "
+                f"{after} {_fmt(m['max_abs_error_after_settle'])}"
+            )
+            print(
+                f"  max |x3| {m['max_abs_tip_deflection']:.4f} rad, {after} "
+                f"{_fmt(m['max_abs_tip_deflection_after_settle'])}, "
+                f"peak |u| {m['peak_torque']:.3f} N·m, constraints "
+                f"{'satisfied' if m['constraints_satisfied'] else 'NOT satisfied'}"
+            )
             rig = scenario.rig
             if rig.actuator != "ideal":
                 unit = "V" if rig.actuator == "dc_motor" else "N·m"
-                print(f"  rig: saturated {100 * m['saturation_fraction']:.2f} % of updates, "
-                      f"input peak {m['peak_actuator_input']:.3f} {unit} (limit "
-                      f"±{rig.control_limit:g}), applied torque peak "
-                      f"{m['peak_applied_torque']:.3f} / RMS {m['rms_applied_torque']:.3f} N·m, "
-                      f"TV(u) {m['total_variation_u']:.4g} N·m/s")
+                print(
+                    f"  rig: saturated {100 * m['saturation_fraction']:.2f} % of updates, "
+                    f"input peak {m['peak_actuator_input']:.3f} {unit} (limit "
+                    f"±{rig.control_limit:g}), applied torque peak "
+                    f"{m['peak_applied_torque']:.3f} / RMS {m['rms_applied_torque']:.3f} N·m, "
+                    f"TV(u) {m['total_variation_u']:.4g} N·m/s"
+                )
         print(f"  wrote {out}/")
     return 0

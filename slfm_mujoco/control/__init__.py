@@ -46,10 +46,12 @@ def register_controller(name: str, cls: type[Controller] | None = None):
     ``@register_controller("pd")``. The class's ``name`` is set to ``name``; its gain table
     in a scenario is ``[name]`` (optional: ``--set name.key=value`` creates it).
     """
+
     def add(klass: type[Controller]) -> type[Controller]:
         if not (isinstance(klass, type) and issubclass(klass, Controller)):
-            raise SlfmError(f"controller {name!r} must be a subclass of "
-                            f"slfm_mujoco.Controller, got {klass!r}")
+            raise SlfmError(
+                f"controller {name!r} must be a subclass of slfm_mujoco.Controller, got {klass!r}"
+            )
         if not name.isidentifier():
             raise SlfmError(f"controller name must be an identifier, got {name!r}")
         klass.name = name
@@ -73,6 +75,17 @@ def feedback_controllers() -> dict[str, type[Controller]]:
     return {name: cls for name, cls in controllers().items() if cls.feedback}
 
 
-__all__ = ["CONTROLLERS", "ENTRY_POINT_GROUP", "Controller", "DscController", "LqrController",
-           "ProposedController", "ReplayController", "SmcController", "Task", "controllers",
-           "feedback_controllers", "register_controller"]
+__all__ = [
+    "CONTROLLERS",
+    "ENTRY_POINT_GROUP",
+    "Controller",
+    "DscController",
+    "LqrController",
+    "ProposedController",
+    "ReplayController",
+    "SmcController",
+    "Task",
+    "controllers",
+    "feedback_controllers",
+    "register_controller",
+]

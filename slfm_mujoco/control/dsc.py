@@ -42,8 +42,9 @@ class DscGains:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "c", positive_vector("dsc.c", self.c, 4))
-        object.__setattr__(self, "filter_tau",
-                           positive_vector("dsc.filter_tau", self.filter_tau, 3))
+        object.__setattr__(
+            self, "filter_tau", positive_vector("dsc.filter_tau", self.filter_tau, 3)
+        )
 
 
 P_B, P_C, P_TAU, P_OMEGA1, P_OMEGA4 = 0, 4, 8, 11, 12
@@ -124,15 +125,15 @@ class DscController(Controller):
             _, _, signals = self._evaluate(t0, x0, state)
             state[..., j] = signals["z"][..., j]
         self._shape = state.shape
-        self.stepper = CaputoStepper(None, t0, state.ravel(), 1.0, self.task.control_period,
-                                     method="full")
+        self.stepper = CaputoStepper(
+            None, t0, state.ravel(), 1.0, self.task.control_period, method="full"
+        )
         self.signals = {}
         self._du = 0.0
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
         """U = z_4; the filters and r_4 advance one control period (NaN u if not finite)."""
-        u, deriv, self.signals = self._evaluate(t, x, self.stepper.y.reshape(self._shape),
-                                                self._du)
+        u, deriv, self.signals = self._evaluate(t, x, self.stepper.y.reshape(self._shape), self._du)
         self._du = 0.0
         return self._advance(u, deriv)
 

@@ -53,10 +53,14 @@ class PrbsGains:
     def __post_init__(self) -> None:
         check_positive("prbs.amplitude", self.amplitude)
         check_positive("prbs.bit_time", self.bit_time)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not (
-                1 <= self.seed < 2**PRBS_BITS):
-            raise ParameterError(f"prbs.seed must be an integer in [1, {2**PRBS_BITS - 1}], "
-                                 f"got {self.seed!r}")
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, int)
+            or not (1 <= self.seed < 2**PRBS_BITS)
+        ):
+            raise ParameterError(
+                f"prbs.seed must be an integer in [1, {2**PRBS_BITS - 1}], got {self.seed!r}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,8 +129,7 @@ class Excitation(Controller):
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
         """The signal's sample at t."""
-        k = min(int(round((t - self._t0) / self.task.control_period)),
-                self.signal.shape[-1] - 1)
+        k = min(int(round((t - self._t0) / self.task.control_period)), self.signal.shape[-1] - 1)
         u = self.signal[..., k]
         return np.array(u, dtype=float).ravel() if self.tasks is not None else float(u)
 

@@ -26,8 +26,10 @@ class Reference:
 
     def __post_init__(self) -> None:
         if len(self.amplitudes) != len(self.frequencies) or not self.amplitudes:
-            raise ParameterError("reference.amplitudes and reference.frequencies must be "
-                                 "non-empty lists of equal length")
+            raise ParameterError(
+                "reference.amplitudes and reference.frequencies must be "
+                "non-empty lists of equal length"
+            )
         for a in self.amplitudes:
             check_finite("reference.amplitudes", a)
         for w in self.frequencies:
@@ -91,5 +93,7 @@ class Constraints:
     def kc_series(self, t: np.ndarray) -> np.ndarray:
         """k_c at every time of ``t`` (n,), shape (4, n)."""
         t = np.asarray(t, dtype=float)
-        return (np.asarray(self.mean)[:, None]
-                + np.asarray(self.amplitude)[:, None] * np.sin(self.frequency * t)[None, :])
+        return (
+            np.asarray(self.mean)[:, None]
+            + np.asarray(self.amplitude)[:, None] * np.sin(self.frequency * t)[None, :]
+        )

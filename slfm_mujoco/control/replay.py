@@ -25,8 +25,9 @@ class ReplayController(Controller):
     def __init__(self, u: np.ndarray) -> None:
         self.u = np.asarray(u, dtype=float)
         if self.u.ndim != 1 or not np.all(np.isfinite(self.u)):
-            raise SlfmError(f"replayed torque must be a finite 1-D signal, got shape "
-                            f"{self.u.shape}")
+            raise SlfmError(
+                f"replayed torque must be a finite 1-D signal, got shape {self.u.shape}"
+            )
         self.gains = None
         self.signals: dict[str, np.ndarray] = {}
         self._k = 0

@@ -58,8 +58,9 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     f4 = p[P_OMEGA1] * (x[1] - x[3]) - p[P_OMEGA4] * x[2]
     sat = min(max(s / p[P_BOUNDARY], -1.0), 1.0)
     sig[0], sig[1] = e0, s
-    return (ref[4] + g2 * f4 - (lam**3.0 * e1 + 3 * lam**2.0 * e2 + 3 * lam * e3)
-            - p[P_K] * sat) / (g2 * p[P_OMEGA3])
+    return (
+        ref[4] + g2 * f4 - (lam**3.0 * e1 + 3 * lam**2.0 * e2 + 3 * lam * e3) - p[P_K] * sat
+    ) / (g2 * p[P_OMEGA3])
 
 
 @njit
@@ -84,8 +85,7 @@ class SmcController(Controller):
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)
         p, g = task.plant, self.gains
-        self.params = np.array([p.link_gain, p.omega1, p.omega3, p.omega4, g.pole, g.k,
-                                g.boundary])
+        self.params = np.array([p.link_gain, p.omega1, p.omega3, p.omega4, g.pole, g.k, g.boundary])
         """The kernel's parameters (``P_*`` layout); (B, k) when stacked."""
 
     def reset(self, t0: float, x0: np.ndarray) -> None:

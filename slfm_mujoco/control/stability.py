@@ -31,8 +31,9 @@ def _quiet(task: Task) -> Task:
     return dataclasses.replace(task, reference=Reference((0.0,), (1.0,)))
 
 
-def closed_loop_jacobian(task: Task, table: dict | None = None, eps: float = 1e-7,
-                         **options) -> np.ndarray:
+def closed_loop_jacobian(
+    task: Task, table: dict | None = None, eps: float = 1e-7, **options
+) -> np.ndarray:
     """J of the closed loop [x; ξ] with the proposed controller, shape (4 + n_ξ, 4 + n_ξ).
 
     ``table`` is the controller's gain table, ``options`` override single gains.
@@ -60,8 +61,9 @@ def matignon_margin(jac: np.ndarray, q: float) -> float:
     return float(np.min(np.abs(np.angle(np.linalg.eigvals(jac)))) - q * np.pi / 2)
 
 
-def unstable_roots_mixed(jac: np.ndarray, orders: np.ndarray, w_max: float = 1e6,
-                         n_points: int = 20001) -> int:
+def unstable_roots_mixed(
+    jac: np.ndarray, orders: np.ndarray, w_max: float = 1e6, n_points: int = 20001
+) -> int:
     """Number of zeros of det(diag(s^α) − J) in Re s ≥ 0, by the argument principle.
 
     The contour runs down the imaginary axis from i w_max to −i w_max and back along the

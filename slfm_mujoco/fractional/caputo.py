@@ -64,9 +64,18 @@ class _Memory:
 
     n_modes = 0
 
-    def __init__(self, kind: int, y0: np.ndarray, c0: float, weights: np.ndarray, rows: int,
-                 cap: int = 0, block: int = 0, n_exact: int = 0,
-                 fold: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        kind: int,
+        y0: np.ndarray,
+        c0: float,
+        weights: np.ndarray,
+        rows: int,
+        cap: int = 0,
+        block: int = 0,
+        n_exact: int = 0,
+        fold: np.ndarray | None = None,
+    ) -> None:
         self.y0, self.n_states, self.c0 = y0, y0.size, c0
         self.weights = weights
         self.fold = np.zeros((1, 1)) if fold is None else fold
@@ -81,8 +90,7 @@ class _Memory:
 
     def push(self, f_left: np.ndarray, f_right: np.ndarray, explicit: bool) -> np.ndarray:
         out = np.empty(self.n_states)
-        memory.push(self.dims, self.weights, self.fold, self.state, f_left, f_right, explicit,
-                    out)
+        memory.push(self.dims, self.weights, self.fold, self.state, f_left, f_right, explicit, out)
         return out
 
 
@@ -92,8 +100,9 @@ class _FullMemory(_Memory):
     def __init__(self, q: float, h: float, y0: np.ndarray, capacity: int) -> None:
         self.q, self.h = q, h
         cap = max(capacity, 16)
-        super().__init__(memory.FULL, y0, h**q / math.gamma(q + 2.0), self._weights(cap),
-                         2 * cap + 3, cap)
+        super().__init__(
+            memory.FULL, y0, h**q / math.gamma(q + 2.0), self._weights(cap), 2 * cap + 3, cap
+        )
 
     def _weights(self, cap: int) -> np.ndarray:
         c0 = self.h**self.q / math.gamma(self.q + 2.0)
@@ -129,7 +138,13 @@ class _SoeMemory(_Memory):
     """
 
     def __init__(
-        self, q: float, h: float, y0: np.ndarray, n_exact: int, block: int, n_max: int,
+        self,
+        q: float,
+        h: float,
+        y0: np.ndarray,
+        n_exact: int,
+        block: int,
+        n_max: int,
         tol: float,
     ) -> None:
         self.q, self.h = q, h
@@ -145,8 +160,9 @@ class _SoeMemory(_Memory):
         # fold: H <- e^(-z nb) H + G_l @ f_(J..J+nb-1) + G_r @ r_(J+1..J+nb), where interval
         # i = [t_(J+i), t_(J+i+1)] ends nb-1-i steps before t_(J+nb); the decay last
         lag = (w * h)[:, None] * np.exp(-np.outer(z, nb - 1 - np.arange(nb)))  # (nm, nb)
-        fold = np.hstack([phi_l[:, None] * lag, phi_r[:, None] * lag,
-                          np.exp(-z * nb)[:, None]])  # (nm, 2 nb + 1)
+        fold = np.hstack(
+            [phi_l[:, None] * lag, phi_r[:, None] * lag, np.exp(-z * nb)[:, None]]
+        )  # (nm, 2 nb + 1)
 
         left, right = kernels.interval_weights(q, cap)
         r = np.arange(1, cap + 1)
@@ -161,8 +177,9 @@ class _SoeMemory(_Memory):
             table[rr - 1, o_r + k[1:]] = c0 * right[rr - k[1:]]
         explicit = table.copy()
         explicit[r - 1, o_f + r - 1] += c0  # rectangle on the last interval
-        super().__init__(memory.SOE, y0, c0, np.vstack([table, explicit]), 1 + nm + 2 * cap,
-                         cap, nb, ne, fold)
+        super().__init__(
+            memory.SOE, y0, c0, np.vstack([table, explicit]), 1 + nm + 2 * cap, cap, nb, ne, fold
+        )
 
 
 class _RunningMemory(_Memory):
@@ -267,9 +284,7 @@ class CaputoStepper:
         if self.q == 1.0:
             self._mem: Any = _RunningMemory(self.dt, y0)
         elif method == "fast":
-            self._mem = _SoeMemory(
-                self.q, self.dt, y0, int(n_exact), int(block), self._n_max, tol
-            )
+            self._mem = _SoeMemory(self.q, self.dt, y0, int(n_exact), int(block), self._n_max, tol)
         else:
             self._mem = _FullMemory(self.q, self.dt, y0, self._n_max or 1024)
         self.n_modes = self._mem.n_modes
@@ -393,8 +408,9 @@ class MixedStepper:
         """Weight h^α/Γ(α+2) of the newest node f_(n+1) for each state, shape (n_states,)."""
         return self._c0.copy()
 
-    def advance(self, f_n: Any, solve: Callable[[np.ndarray, np.ndarray], np.ndarray]
-                | None = None) -> np.ndarray:
+    def advance(
+        self, f_n: Any, solve: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    ) -> np.ndarray:
         """One step of every group with f_n (n_states,); returns y_(n+1) (a copy).
 
         Explicit without ``solve``. With it, linearly implicit: the unknown node value
@@ -470,9 +486,7 @@ def caputo_solve(
     dt = check_positive("dt", dt)
     unknown = set(options) - {"tol", "n_exact", "block"}
     if unknown:
-        raise ParameterError(
-            f"unknown option(s) {sorted(unknown)}; allowed: tol, n_exact, block"
-        )
+        raise ParameterError(f"unknown option(s) {sorted(unknown)}; allowed: tol, n_exact, block")
     n = max(1, math.ceil((t1 - t0) / dt * (1.0 - 1e-12)))
     h = (t1 - t0) / n
     stepper = CaputoStepper(fun, t0, y0, q, h, method=method, t_end=t1, **options)

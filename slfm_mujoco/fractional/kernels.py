@@ -133,7 +133,7 @@ def trapezoid_weights(q: float, n: int) -> np.ndarray:
     left, right = interval_weights(q, n)
     a = np.zeros(n + 1)
     # node j = n - ℓ is the left node of interval ℓ and the right node of interval ℓ - 1
-    a[: n][::-1] += left
+    a[:n][::-1] += left
     a[1:][::-1] += right
     return a
 

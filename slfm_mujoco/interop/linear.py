@@ -61,19 +61,20 @@ def _control():
     try:
         import control
     except ImportError:
-        raise SlfmError("python-control is not installed; install the extra: "
-                        "pip install -e \".[control]\"") from None
+        raise SlfmError(
+            'python-control is not installed; install the extra: pip install -e ".[control]"'
+        ) from None
     return control
 
 
-def _matrices(params: PlantParams | None, rig: RigParams | None,
-              torque: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def _matrices(
+    params: PlantParams | None, rig: RigParams | None, torque: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """(A, B): eq. 8 without a rig; the rig's plant (its torque plant with ``torque``)."""
     params = params if params is not None else PlantParams()
     if rig is None:
         return state_matrices(params)
-    return rig_state_matrices(params, dataclasses.replace(rig, actuator="ideal") if torque
-                              else rig)
+    return rig_state_matrices(params, dataclasses.replace(rig, actuator="ideal") if torque else rig)
 
 
 def plant_system(params: PlantParams | None = None, rig: RigParams | None = None):
@@ -82,8 +83,9 @@ def plant_system(params: PlantParams | None = None, rig: RigParams | None = None
     u: the torque [N·m] (A, B of eq. 8 without ``rig``), or the rig's actuator input.
     """
     a, b = _matrices(params, rig)
-    return _control().ss(a, b[:, None], C_TIP, 0.0, states=STATE_NAMES, inputs=["u"],
-                         outputs=["y"], name="slfm")
+    return _control().ss(
+        a, b[:, None], C_TIP, 0.0, states=STATE_NAMES, inputs=["u"], outputs=["y"], name="slfm"
+    )
 
 
 def delay_time(rig: RigParams | None, sample_period: float | None) -> float:
@@ -102,9 +104,11 @@ def _delayed(system, tau: float):
     return ct.series(ct.tf2ss(ct.tf(num, den)), system)
 
 
-def lqr_gain(params: PlantParams | None = None,
-             state_weights: Sequence[float] = LQR_STATE_WEIGHTS,
-             torque_weight: float = LQR_TORQUE_WEIGHT) -> np.ndarray:
+def lqr_gain(
+    params: PlantParams | None = None,
+    state_weights: Sequence[float] = LQR_STATE_WEIGHTS,
+    torque_weight: float = LQR_TORQUE_WEIGHT,
+) -> np.ndarray:
     """Continuous LQR gain K (4,) minimizing ∫ (eᵀ Q e + R u²) dt for ẋ = A x + B u."""
     weights = np.asarray(state_weights, dtype=float)
     if weights.shape != (4,) or not np.all(np.isfinite(weights)) or np.any(weights <= 0):
@@ -122,20 +126,30 @@ def _gain(k: Sequence[float]) -> np.ndarray:
     return k
 
 
-def loop_system(params: PlantParams | None, k: Sequence[float], rig: RigParams | None = None,
-                tau: float = 0.0):
+def loop_system(
+    params: PlantParams | None, k: Sequence[float], rig: RigParams | None = None, tau: float = 0.0
+):
     """L(s) = K (sI − A)⁻¹ B, the loop of u = −K x broken at the plant input (SISO).
 
     With ``rig``: A, B of its torque plant, and the delay τ [s] as a Padé element.
     """
     a, b = _matrices(params, rig, torque=True)
-    loop = _control().ss(a, b[:, None], _gain(k)[None, :], 0.0, states=STATE_NAMES,
-                         inputs=["u"], outputs=["Kx"], name="loop")
+    loop = _control().ss(
+        a,
+        b[:, None],
+        _gain(k)[None, :],
+        0.0,
+        states=STATE_NAMES,
+        inputs=["u"],
+        outputs=["Kx"],
+        name="loop",
+    )
     return _delayed(loop, tau)
 
 
-def closed_loop_system(params: PlantParams | None, k: Sequence[float],
-                       rig: RigParams | None = None, tau: float = 0.0):
+def closed_loop_system(
+    params: PlantParams | None, k: Sequence[float], rig: RigParams | None = None, tau: float = 0.0
+):
     """Set point r [rad] → y [rad] under u = −K (x − (r, 0, 0, 0)): (A − BK, B K₁, C_TIP).
 
     With ``rig``: its torque plant and the Padé delay of τ [s] on u (one more state).
@@ -144,13 +158,28 @@ def closed_loop_system(params: PlantParams | None, k: Sequence[float],
     k = _gain(k)
     ct = _control()
     if tau == 0.0:
-        return ct.ss(a - np.outer(b, k), (b * k[0])[:, None], C_TIP, 0.0,
-                     states=STATE_NAMES, inputs=["r"], outputs=["y"], name="closed loop")
+        return ct.ss(
+            a - np.outer(b, k),
+            (b * k[0])[:, None],
+            C_TIP,
+            0.0,
+            states=STATE_NAMES,
+            inputs=["r"],
+            outputs=["y"],
+            name="closed loop",
+        )
     # x' = A x + B w, w the delayed u = K1 r − K x; states (x, Padé state)
     states = _delayed(ct.ss(a, b[:, None], np.eye(4), 0.0), tau)
     closed = ct.feedback(states, k[None, :], sign=-1)
-    return ct.ss(closed.A, closed.B * k[0], C_TIP @ closed.C, 0.0, inputs=["r"],
-                 outputs=["y"], name="closed loop")
+    return ct.ss(
+        closed.A,
+        closed.B * k[0],
+        C_TIP @ closed.C,
+        0.0,
+        inputs=["r"],
+        outputs=["y"],
+        name="closed loop",
+    )
 
 
 def _finite(value: float) -> float | None:
@@ -160,8 +189,10 @@ def _finite(value: float) -> float | None:
 
 
 def _complex_list(values: np.ndarray) -> list[list[float]]:
-    return [[float(v.real), float(v.imag)] for v in sorted(np.asarray(values, dtype=complex),
-                                                            key=lambda v: (v.real, v.imag))]
+    return [
+        [float(v.real), float(v.imag)]
+        for v in sorted(np.asarray(values, dtype=complex), key=lambda v: (v.real, v.imag))
+    ]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -203,9 +234,12 @@ class LinearSummary:
         return dataclasses.asdict(self)
 
 
-def linear_summary(params: PlantParams | None = None, k: Sequence[float] | None = None,
-                   rig: RigParams | None = None,
-                   sample_period: float | None = None) -> LinearSummary:
+def linear_summary(
+    params: PlantParams | None = None,
+    k: Sequence[float] | None = None,
+    rig: RigParams | None = None,
+    sample_period: float | None = None,
+) -> LinearSummary:
     """Poles, zeros and DC gain of the plant; with K, margins and the closed loop too.
 
     ``rig`` and its ``sample_period`` T_s [s] (needed for a delay): the rig's plant.
@@ -217,7 +251,8 @@ def linear_summary(params: PlantParams | None = None, k: Sequence[float] | None 
         "poles": _complex_list(ct.poles(plant)),
         "zeros": _complex_list(ct.zeros(plant)),
         "dc_gain": _finite(np.real(ct.dcgain(plant))),
-        "input": "voltage [V]" if rig is not None and rig.actuator == "dc_motor"
+        "input": "voltage [V]"
+        if rig is not None and rig.actuator == "dc_motor"
         else "torque [N·m]",
         "delay": tau,
         "delay_pade_pole": -2.0 / tau if tau else None,
@@ -226,16 +261,25 @@ def linear_summary(params: PlantParams | None = None, k: Sequence[float] | None 
         k = _gain(k)
         gm, pm, _, w_pc, w_gc, _ = ct.stability_margins(loop_system(params, k, rig, tau))
         closed = closed_loop_system(params, k, rig, tau)
-        fields.update(gain=k.tolist(), gain_margin=_finite(gm), phase_margin_deg=_finite(pm),
-                      gain_crossover=_finite(w_gc), phase_crossover=_finite(w_pc),
-                      closed_loop_poles=_complex_list(ct.poles(closed)),
-                      closed_loop_dc_gain=_finite(np.real(ct.dcgain(closed))))
+        fields.update(
+            gain=k.tolist(),
+            gain_margin=_finite(gm),
+            phase_margin_deg=_finite(pm),
+            gain_crossover=_finite(w_gc),
+            phase_crossover=_finite(w_pc),
+            closed_loop_poles=_complex_list(ct.poles(closed)),
+            closed_loop_dc_gain=_finite(np.real(ct.dcgain(closed))),
+        )
     return LinearSummary(**fields)
 
 
-def bode_figure(params: PlantParams | None = None, k: Sequence[float] | None = None,
-                omega: np.ndarray | None = None, rig: RigParams | None = None,
-                sample_period: float | None = None):
+def bode_figure(
+    params: PlantParams | None = None,
+    k: Sequence[float] | None = None,
+    omega: np.ndarray | None = None,
+    rig: RigParams | None = None,
+    sample_period: float | None = None,
+):
     """Bode plot (magnitude [dB], phase [deg]) of the plant u → y and, with K, of L(s).
 
     With ``rig``: the rig's plant and loop, the delay included (Padé).
@@ -252,8 +296,7 @@ def bode_figure(params: PlantParams | None = None, k: Sequence[float] | None = N
     ax_mag, ax_phase = fig.subplots(2, 1, sharex=True)
     for label, sys in systems:
         response = ct.frequency_response(sys, omega)
-        mag, phase = np.abs(response.complex).ravel(), np.unwrap(np.angle(response.complex)
-                                                                   .ravel())
+        mag, phase = np.abs(response.complex).ravel(), np.unwrap(np.angle(response.complex).ravel())
         ax_mag.semilogx(omega, 20 * np.log10(mag), label=label)
         ax_phase.semilogx(omega, np.degrees(phase), label=label)
     ax_mag.axhline(0.0, color="grey", linewidth=0.8)

@@ -47,8 +47,17 @@ STATE_UNITS = ("rad", "rad/s", "rad", "rad/s")
 
 STATE_MEANING = ("tip angle y = θ + α", "tip rate θ̇ + α̇", "tip deflection α", "deflection rate α̇")
 
-COLORS = {"proposed": "C0", "dsc": "C1", "smc": "C2", "lqr": "C4", "mujoco": "k",
-          "fractional": "C3", "integer": "C0", "beam": "C2", "reference": "0.35"}
+COLORS = {
+    "proposed": "C0",
+    "dsc": "C1",
+    "smc": "C2",
+    "lqr": "C4",
+    "mujoco": "k",
+    "fractional": "C3",
+    "integer": "C0",
+    "beam": "C2",
+    "reference": "0.35",
+}
 """Colours by controller or plant name, so a name looks the same in every figure."""
 
 BAND_COLOR = "tab:red"
@@ -60,6 +69,7 @@ FIGSIZE_GRID = (10.0, 6.4)
 
 
 # -- helpers -------------------------------------------------------------------------------
+
 
 def _figure(size: tuple[float, float]) -> Figure:
     return Figure(figsize=size, layout="constrained")
@@ -88,15 +98,16 @@ def _internal(trace: Trace, name: str, rows: int | None = None) -> np.ndarray:
         raise SlfmError(f"trace has no controller signal {name!r} (has: {have})")
     value = np.atleast_2d(trace.internals[name])
     if value.shape[-1] != len(trace) or (rows is not None and value.shape[0] < rows):
-        raise SlfmError(f"controller signal {name!r} has shape {value.shape}, expected "
-                        f"({rows or 'k'}, {len(trace)})")
+        raise SlfmError(
+            f"controller signal {name!r} has shape {value.shape}, expected "
+            f"({rows or 'k'}, {len(trace)})"
+        )
     return value
 
 
 def _band(ax: Axes, t: np.ndarray, bound: np.ndarray, label: str) -> None:
     """Shade |value| < bound and draw its edges dashed."""
-    ax.fill_between(t, -bound, bound, color=BAND_COLOR, alpha=BAND_ALPHA, linewidth=0,
-                    label=label)
+    ax.fill_between(t, -bound, bound, color=BAND_COLOR, alpha=BAND_ALPHA, linewidth=0, label=label)
     ax.plot(t, bound, color=BAND_COLOR, linestyle="--", linewidth=0.9)
     ax.plot(t, -bound, color=BAND_COLOR, linestyle="--", linewidth=0.9)
 
@@ -118,6 +129,7 @@ def _grid4(title: str) -> tuple[Figure, list[Axes]]:
 
 
 # -- Figs. 4-12: one run ---------------------------------------------------------------------
+
 
 def tracking_figure(trace: Trace) -> Figure:
     """Fig. 4: tip angle y = x1 and reference y_d inside ±k_c1, and S1 = y − y_d below."""
@@ -161,8 +173,7 @@ def weight_norm_figure(trace: Trace, indices: Sequence[int] = (2, 4)) -> Figure:
     return fig
 
 
-def _four_signals(trace: Trace, key: str, symbol: str, title: str,
-                  units: Sequence[str]) -> Figure:
+def _four_signals(trace: Trace, key: str, symbol: str, title: str, units: Sequence[str]) -> Figure:
     """A 2×2 grid of the internal signal ``key`` (4, n), panel i labelled symbol_i [units_i]."""
     values = _internal(trace, key, rows=4)
     fig, axes = _grid4(_titled(title, trace))
@@ -244,14 +255,21 @@ def stopped_figure(trace: Trace) -> Figure:
     _finish(ax_u, "u [N·m]")
     reason = f"{trace.meta.get('status', 'stopped')}: {trace.meta.get('message', '')}"
     ax_note.axis("off")
-    ax_note.text(0.0, 0.9, "\n".join(textwrap.wrap(reason, 48)), transform=ax_note.transAxes,
-                 va="top", ha="left")
+    ax_note.text(
+        0.0,
+        0.9,
+        "\n".join(textwrap.wrap(reason, 48)),
+        transform=ax_note.transAxes,
+        va="top",
+        ha="left",
+    )
     ax_note.set_xlabel("t [s]")
     fig.suptitle(_titled("The run was stopped by the monitor", trace))
     return fig
 
 
 # -- Figs. 13-14: several controllers ---------------------------------------------------------
+
 
 def _check_traces(traces: Mapping[str, Trace]) -> None:
     if not traces:
@@ -270,7 +288,8 @@ def _healthy(trace: Trace) -> bool:
 
 
 def _common_setting(traces: Mapping[str, Trace]) -> str:
-    """"scenario S on plant P" for what the traces share (empty if they share neither)."""
+    """The words "scenario S on plant P" for what the traces share (empty if neither)."""
+
     def shared(key: str) -> str | None:
         values = {str(tr.meta.get(key)) for tr in traces.values() if tr.meta.get(key)}
         return values.pop() if len(values) == 1 else None
@@ -306,11 +325,22 @@ def compare_tracking_figure(traces: Mapping[str, Trace]) -> Figure:
     fig = _figure(FIGSIZE_ONE)
     ax = fig.subplots()
     longest = max(traces.values(), key=len)
-    ax.plot(longest.t, longest.y_d, color=COLORS["reference"], linestyle="--", linewidth=1.6,
-            label="y_d")
+    ax.plot(
+        longest.t,
+        longest.y_d,
+        color=COLORS["reference"],
+        linestyle="--",
+        linewidth=1.6,
+        label="y_d",
+    )
     for k, (name, tr) in enumerate(traces.items()):
-        ax.plot(tr.t, tr.x[0], color=COLORS.get(name, f"C{k}"), linewidth=1.0,
-                label=_run_label(name, tr))
+        ax.plot(
+            tr.t,
+            tr.x[0],
+            color=COLORS.get(name, f"C{k}"),
+            linewidth=1.0,
+            label=_run_label(name, tr),
+        )
     healthy = [tr.x[0] for tr in traces.values() if _healthy(tr)]
     if healthy and len(healthy) < len(traces):
         _limit_to(ax, [*healthy, longest.y_d])
@@ -326,8 +356,13 @@ def compare_error_figure(traces: Mapping[str, Trace]) -> Figure:
     ax = fig.subplots()
     for k, (name, tr) in enumerate(traces.items()):
         rms = float(np.sqrt(np.mean(tr.error**2))) if len(tr) else float("nan")
-        ax.plot(tr.t, tr.error, color=COLORS.get(name, f"C{k}"), linewidth=1.0,
-                label=f"{_run_label(name, tr)} (RMS {rms:.4g} rad)")
+        ax.plot(
+            tr.t,
+            tr.error,
+            color=COLORS.get(name, f"C{k}"),
+            linewidth=1.0,
+            label=f"{_run_label(name, tr)} (RMS {rms:.4g} rad)",
+        )
     healthy = [tr.error for tr in traces.values() if _healthy(tr)]
     if healthy and len(healthy) < len(traces):
         _limit_to(ax, healthy)
@@ -351,8 +386,9 @@ def _signal(trace: Trace, name: str) -> np.ndarray:
     return {"y": trace.x[0], "alpha": trace.x[2], "u": trace.u}[name]
 
 
-def resample(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,
-             hold: bool = False) -> np.ndarray:
+def resample(
+    t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray, hold: bool = False
+) -> np.ndarray:
     """Values of a sampled signal at times ``t_dst`` (inside the source's time span).
 
     Linear interpolation, or zero-order hold (the last sample at or before each time) for a
@@ -380,13 +416,13 @@ def _pick_reference(traces: Mapping[str, Trace], reference: str | None) -> str:
     if reference is None:
         reference = "mujoco" if "mujoco" in traces else next(iter(traces))
     if reference not in traces:
-        raise SlfmError(f"reference {reference!r} is not among the traces "
-                        f"({', '.join(traces)})")
+        raise SlfmError(f"reference {reference!r} is not among the traces ({', '.join(traces)})")
     return reference
 
 
-def differences(traces: Mapping[str, Trace], reference: str | None = None
-                ) -> tuple[str, np.ndarray, dict[str, dict[str, np.ndarray]]]:
+def differences(
+    traces: Mapping[str, Trace], reference: str | None = None
+) -> tuple[str, np.ndarray, dict[str, dict[str, np.ndarray]]]:
     """Differences of each trace's y, α, u to the reference's, on a common time grid.
 
     Returns:
@@ -407,8 +443,9 @@ def differences(traces: Mapping[str, Trace], reference: str | None = None
     return ref_name, t, out
 
 
-def difference_table(traces: Mapping[str, Trace], reference: str | None = None
-                     ) -> dict[str, dict[str, dict[str, float]]]:
+def difference_table(
+    traces: Mapping[str, Trace], reference: str | None = None
+) -> dict[str, dict[str, dict[str, float]]]:
     """Max and RMS of the differences to the reference (MuJoCo by default).
 
     Returns:
@@ -416,13 +453,18 @@ def difference_table(traces: Mapping[str, Trace], reference: str | None = None
         one entry per non-reference trace.
     """
     _, _, diffs = differences(traces, reference)
-    return {name: {sig: {"max": float(np.max(np.abs(d))), "rms": float(np.sqrt(np.mean(d**2)))}
-                   for sig, d in sigs.items()}
-            for name, sigs in diffs.items()}
+    return {
+        name: {
+            sig: {"max": float(np.max(np.abs(d))), "rms": float(np.sqrt(np.mean(d**2)))}
+            for sig, d in sigs.items()
+        }
+        for name, sigs in diffs.items()
+    }
 
 
-def format_difference_table(table: Mapping[str, Mapping[str, Mapping[str, float]]],
-                            reference: str = "mujoco") -> str:
+def format_difference_table(
+    table: Mapping[str, Mapping[str, Mapping[str, float]]], reference: str = "mujoco"
+) -> str:
     """The :func:`difference_table` as a Markdown table."""
     head = ["plant"]
     for sig, (_, unit, _) in PLANT_SIGNALS.items():
@@ -436,8 +478,9 @@ def format_difference_table(table: Mapping[str, Mapping[str, Mapping[str, float]
     return "\n".join(lines)
 
 
-def plant_overlay_figure(traces: Mapping[str, Trace], reference: str | None = None,
-                         title: str | None = None) -> Figure:
+def plant_overlay_figure(
+    traces: Mapping[str, Trace], reference: str | None = None, title: str | None = None
+) -> Figure:
     """The same input on several plants: y, α, u overlaid (left) and Δ to the reference (right).
 
     Args:
@@ -462,26 +505,47 @@ def plant_overlay_figure(traces: Mapping[str, Trace], reference: str | None = No
             color = COLORS.get(name, f"C{k}")
             width, style = (2.2, "-") if name == ref_name else (1.0, "--")
             if hold:
-                left.step(tr.t, _signal(tr, sig), where="post", color=color,
-                          linewidth=width, linestyle=style, label=name)
+                left.step(
+                    tr.t,
+                    _signal(tr, sig),
+                    where="post",
+                    color=color,
+                    linewidth=width,
+                    linestyle=style,
+                    label=name,
+                )
             else:
-                left.plot(tr.t, _signal(tr, sig), color=color, linewidth=width,
-                          linestyle=style, label=name)
+                left.plot(
+                    tr.t,
+                    _signal(tr, sig),
+                    color=color,
+                    linewidth=width,
+                    linestyle=style,
+                    label=name,
+                )
         _finish(left, f"{label} [{unit}]", xlabel=last)
         for k, (name, d) in enumerate(diffs.items()):
             color = COLORS.get(name, f"C{k + 1}")
             peak = float(np.max(np.abs(d[sig])))
-            right.plot(t, d[sig], color=color, linewidth=1.0,
-                       label=f"{name} − {ref_name} (max {peak:.2e})")
+            right.plot(
+                t, d[sig], color=color, linewidth=1.0, label=f"{name} − {ref_name} (max {peak:.2e})"
+            )
         right.axhline(0.0, color="0.5", linewidth=0.6)
         _finish(right, f"Δ {label} [{unit}]", xlabel=last, legend=bool(diffs))
         if note:
-            right.text(0.5, 0.5, note, transform=right.transAxes, ha="center", va="center",
-                       wrap=True, color="0.3")
+            right.text(
+                0.5,
+                0.5,
+                note,
+                transform=right.transAxes,
+                ha="center",
+                va="center",
+                wrap=True,
+                color="0.3",
+            )
     axes[0][0].set_title("signals")
     axes[0][1].set_title(f"difference to {ref_name}")
-    fig.suptitle(title or f"Model vs physics: the same input on each plant "
-                          f"(reference {ref_name})")
+    fig.suptitle(title or f"Model vs physics: the same input on each plant (reference {ref_name})")
     return fig
 
 
@@ -489,9 +553,9 @@ DIFFERENCES_STEM = "plants_differences"
 """``plants_differences.{json,md}``: the :func:`difference_table` beside ``plants.png``."""
 
 
-def write_plant_comparison(traces: Mapping[str, Trace], out: str | Path,
-                           title: str | None = None, dpi: int = 120
-                           ) -> tuple[list[Path], dict]:
+def write_plant_comparison(
+    traces: Mapping[str, Trace], out: str | Path, title: str | None = None, dpi: int = 120
+) -> tuple[list[Path], dict]:
     """``out/plants.png`` and, when the runs share a time span, the difference table.
 
     Returns:
@@ -499,14 +563,16 @@ def write_plant_comparison(traces: Mapping[str, Trace], out: str | Path,
     """
     out = Path(out)
     ref = _pick_reference(traces, None)
-    written = [save_figure(plant_overlay_figure(traces, ref, title=title), out / "plants.png",
-                           dpi=dpi)]
+    written = [
+        save_figure(plant_overlay_figure(traces, ref, title=title), out / "plants.png", dpi=dpi)
+    ]
     try:
         table = difference_table(traces, ref)
     except SlfmError as exc:  # e.g. a run that stopped at once: no common span
         return written, {"error": str(exc)}
-    written.append(write_json(out / f"{DIFFERENCES_STEM}.json",
-                              {"reference": ref, "differences": table}))
+    written.append(
+        write_json(out / f"{DIFFERENCES_STEM}.json", {"reference": ref, "differences": table})
+    )
     md = out / f"{DIFFERENCES_STEM}.md"
     with atomic_path(md) as tmp:
         Path(tmp).write_text(format_difference_table(table, ref) + "\n")
@@ -516,8 +582,16 @@ def write_plant_comparison(traces: Mapping[str, Trace], out: str | Path,
 
 # -- several runs of anything: a legend from what differs ----------------------------------
 
-VOLATILE_META = ("message", "status", "steps", "wall_time_s", "plant_time", "warnings",
-                 "provenance", "params")
+VOLATILE_META = (
+    "message",
+    "status",
+    "steps",
+    "wall_time_s",
+    "plant_time",
+    "warnings",
+    "provenance",
+    "params",
+)
 """Metadata keys that describe how a run went, not what it was (left out of the labels);
 ``params`` repeats ``scenario_tables.plant``."""
 
@@ -553,8 +627,7 @@ def run_labels(traces: Mapping[str, Trace]) -> dict[str, str]:
     return labels
 
 
-def plot_overlay(run_dirs: Sequence[str | Path], out_dir: str | Path, dpi: int = 120
-                 ) -> list[Path]:
+def plot_overlay(run_dirs: Sequence[str | Path], out_dir: str | Path, dpi: int = 120) -> list[Path]:
     """Overlay any set of saved runs: Figs. 13-14 and y, α, u with Δ to the first run.
 
     The legend of each run is what differs in its metadata from the others
@@ -569,10 +642,13 @@ def plot_overlay(run_dirs: Sequence[str | Path], out_dir: str | Path, dpi: int =
     traces = {labels[name]: tr for name, tr in loaded.items()}
     first = next(iter(traces))
     out = Path(out_dir)
-    figs = {"overlay_tracking": compare_tracking_figure(traces),
-            "overlay_error": compare_error_figure(traces),
-            "overlay_signals": plant_overlay_figure(
-                traces, first, title=f"{len(traces)} runs overlaid; Δ to the first")}
+    figs = {
+        "overlay_tracking": compare_tracking_figure(traces),
+        "overlay_error": compare_error_figure(traces),
+        "overlay_signals": plant_overlay_figure(
+            traces, first, title=f"{len(traces)} runs overlaid; Δ to the first"
+        ),
+    }
     return _write_all(figs, out, dpi)
 
 
@@ -596,10 +672,17 @@ def search_figure(report: Mapping) -> Figure:
     else:
         top = 1.0
     if (~ok).any():
-        ax_obj.plot(n[~ok], np.full((~ok).sum(), top), "x", color=BAND_COLOR,
-                    label="infeasible (breach, saturation or unfinished)")
-    ax_obj.set_title(f"slfm tune {report['controller']} on {report['plant']}, "
-                     f"{report['scenario']}: {report['trials']} trials, seed {report['seed']}")
+        ax_obj.plot(
+            n[~ok],
+            np.full((~ok).sum(), top),
+            "x",
+            color=BAND_COLOR,
+            label="infeasible (breach, saturation or unfinished)",
+        )
+    ax_obj.set_title(
+        f"slfm tune {report['controller']} on {report['plant']}, "
+        f"{report['scenario']}: {report['trials']} trials, seed {report['seed']}"
+    )
     _finish(ax_obj, "RMSE of S1 [rad]", xlabel=False)
     ax_obj.set_xlabel("trial")
     imp = report.get("importances")
@@ -609,8 +692,14 @@ def search_figure(report: Mapping) -> Figure:
         ax_imp.invert_yaxis()
         ax_imp.set_xlabel("importance (PED-ANOVA)")
     else:
-        ax_imp.text(0.5, 0.5, "importances: too few trials", ha="center", va="center",
-                    transform=ax_imp.transAxes)
+        ax_imp.text(
+            0.5,
+            0.5,
+            "importances: too few trials",
+            ha="center",
+            va="center",
+            transform=ax_imp.transAxes,
+        )
         ax_imp.set_axis_off()
     return fig
 
@@ -626,6 +715,7 @@ def save_search_figure(report_path: str | Path, path: str | Path) -> Path:
 
 # -- files ---------------------------------------------------------------------------------
 
+
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     """Write ``fig`` to ``path`` (format from the suffix: png, pdf, svg) atomically."""
     path = Path(path)
@@ -638,6 +728,7 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
 
 
 # -- the rig: what the controller saw and what the actuator did -------------------------------
+
 
 def has_rig(trace: Trace) -> bool:
     """True when the rig changed something: measured ≠ true state or applied ≠ commanded."""
@@ -664,8 +755,9 @@ def rig_torque_figure(trace: Trace) -> Figure:
     fig = _figure(FIGSIZE_ONE)
     ax = fig.subplots()
     ax.step(trace.t, trace.u, where="post", color="C0", linewidth=0.7, label="commanded u")
-    ax.step(trace.t, trace.rig["u_applied"], where="post", color="C3", linewidth=1.0,
-            label="applied")
+    ax.step(
+        trace.t, trace.rig["u_applied"], where="post", color="C3", linewidth=1.0, label="applied"
+    )
     limit = trace.meta.get("control_limit")
     rig = trace.meta.get("rig", {})
     if limit is not None and rig.get("actuator") == "torque":
@@ -705,8 +797,11 @@ def run_figures(trace: Trace) -> dict[str, Figure]:
     """
     if not _healthy(trace):
         return {STOPPED_STEM: stopped_figure(trace)}
-    figs = {stem: fn(trace) for stem, (fn, needs) in RUN_FIGURES.items()
-            if all(k in trace.internals for k in needs)}
+    figs = {
+        stem: fn(trace)
+        for stem, (fn, needs) in RUN_FIGURES.items()
+        if all(k in trace.internals for k in needs)
+    }
     if has_rig(trace):
         figs.update(rig_states=rig_state_figure(trace), rig_torque=rig_torque_figure(trace))
     return figs
@@ -718,15 +813,13 @@ RUN_ORDER = ("proposed", "dsc", "smc", "lqr", "mujoco", "integer", "fractional",
 
 def _child_traces(run_dir: Path) -> dict[str, Trace]:
     def key(path: Path) -> tuple[int, str]:
-        return (RUN_ORDER.index(path.name) if path.name in RUN_ORDER else len(RUN_ORDER),
-                path.name)
+        return (RUN_ORDER.index(path.name) if path.name in RUN_ORDER else len(RUN_ORDER), path.name)
 
     children = sorted((c for c in run_dir.iterdir() if (c / TRACE_FILE).is_file()), key=key)
     return {child.name: Trace.load(child) for child in children}
 
 
-def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, dpi: int = 120
-             ) -> list[Path]:
+def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, dpi: int = 120) -> list[Path]:
     """Write every figure of a run directory as PNG; return the paths written.
 
     - A run (``RUN_DIR/trace.npz``): Figs. 4-12, those its controller has signals for.
@@ -751,17 +844,23 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None, dpi: int = 
         return written
     children = _child_traces(run_dir)
     if not children:
-        raise SlfmError(f"no {TRACE_FILE} in run directory {str(run_dir)!r} "
-                        f"or in its subdirectories")
+        raise SlfmError(
+            f"no {TRACE_FILE} in run directory {str(run_dir)!r} or in its subdirectories"
+        )
     for name, trace in children.items():
         written += _write_all(run_figures(trace), out / name, dpi)
     if len(children) > 1:
         controllers = {tr.meta.get("controller") for tr in children.values()}
         plants = {tr.meta.get("plant") for tr in children.values()}
         if len(controllers) > 1 and any(_healthy(tr) for tr in children.values()):
-            written += _write_all({"fig13_compare_tracking": compare_tracking_figure(children),
-                                   "fig14_compare_error": compare_error_figure(children)},
-                                  out, dpi)
+            written += _write_all(
+                {
+                    "fig13_compare_tracking": compare_tracking_figure(children),
+                    "fig14_compare_error": compare_error_figure(children),
+                },
+                out,
+                dpi,
+            )
         if len(plants) > 1:
             # Name each run by its plant when that is unambiguous, so "mujoco" is the reference.
             by_plant = {str(tr.meta.get("plant") or name): tr for name, tr in children.items()}
@@ -779,13 +878,35 @@ def _write_all(figs: Mapping[str, Figure], out: Path, dpi: int) -> list[Path]:
 
 
 __all__ = [
-    "RUN_FIGURES", "RUN_ORDER", "adaptive_gain_figure", "beam_frequency_figure",
-    "common_time", "compare_error_figure", "compare_tracking_figure",
-    "compensated_error_figure", "compensation_figure", "control_figure", "difference_table",
-    "differences", "format_difference_table", "has_rig", "plant_overlay_figure",
-    "plot_overlay", "plot_run", "resample", "rig_state_figure", "rig_torque_figure",
-    "run_figures", "run_labels", "save_figure", "state_figure", "stopped_figure",
-    "tracking_figure", "transient_figure", "weight_norm_figure", "write_plant_comparison",
+    "RUN_FIGURES",
+    "RUN_ORDER",
+    "adaptive_gain_figure",
+    "beam_frequency_figure",
+    "common_time",
+    "compare_error_figure",
+    "compare_tracking_figure",
+    "compensated_error_figure",
+    "compensation_figure",
+    "control_figure",
+    "difference_table",
+    "differences",
+    "format_difference_table",
+    "has_rig",
+    "plant_overlay_figure",
+    "plot_overlay",
+    "plot_run",
+    "resample",
+    "rig_state_figure",
+    "rig_torque_figure",
+    "run_figures",
+    "run_labels",
+    "save_figure",
+    "state_figure",
+    "stopped_figure",
+    "tracking_figure",
+    "transient_figure",
+    "weight_norm_figure",
+    "write_plant_comparison",
 ]
 
 
@@ -806,10 +927,16 @@ def beam_frequency_figure(table) -> Figure:
     ax_w, ax_e = fig.subplots(1, 2)
     for k, exact in enumerate(table.exact):
         (line,) = ax_w.plot(n, table.frequencies[:, k], "o-", label=f"mode {k + 1}, chain")
-        ax_w.axhline(exact, ls="--", color=line.get_color(), lw=0.8,
-                     label=f"mode {k + 1}, Euler–Bernoulli {exact:.2f} rad/s")
-        ax_e.loglog(n, np.abs(table.errors[:, k]), "o-", color=line.get_color(),
-                    label=f"mode {k + 1}")
+        ax_w.axhline(
+            exact,
+            ls="--",
+            color=line.get_color(),
+            lw=0.8,
+            label=f"mode {k + 1}, Euler–Bernoulli {exact:.2f} rad/s",
+        )
+        ax_e.loglog(
+            n, np.abs(table.errors[:, k]), "o-", color=line.get_color(), label=f"mode {k + 1}"
+        )
     finite = np.isfinite(table.errors[:, 0])
     anchor_n, anchor_e = n[finite][-1], abs(table.errors[finite, 0][-1])
     ax_e.loglog(n, anchor_e * (n / anchor_n) ** -2.0, "k:", label="slope −2")
@@ -826,6 +953,8 @@ def beam_frequency_figure(table) -> Figure:
     ax_e.set_ylabel("relative error |ω_n/ω_n,EB − 1| [–]")
     ax_e.set_title("(b) convergence to Euler–Bernoulli")
     ax_e.legend(fontsize=8)
-    fig.suptitle(f"N-segment beam, L = {table.beam.length:g} m, EI = {table.beam.ei:.4g} N·m², "
-                 f"ρA = {table.beam.rho_a:.4g} kg/m")
+    fig.suptitle(
+        f"N-segment beam, L = {table.beam.length:g} m, EI = {table.beam.ei:.4g} N·m², "
+        f"ρA = {table.beam.rho_a:.4g} kg/m"
+    )
     return fig

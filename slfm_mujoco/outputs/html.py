@@ -82,13 +82,16 @@ def _videos_and_links(state) -> None:
         i = 0
         while i < len(tokens):
             t = tokens[i]
-            if (t.type == "link_open" and _is_video(str(t.attrGet("href")))
-                    and i + 2 < len(tokens) and tokens[i + 1].type == "image"
-                    and tokens[i + 2].type == "link_close"):
+            if (
+                t.type == "link_open"
+                and _is_video(str(t.attrGet("href")))
+                and i + 2 < len(tokens)
+                and tokens[i + 1].type == "image"
+                and tokens[i + 2].type == "link_close"
+            ):
                 image = tokens[i + 1]
                 video = Token("video", "video", 0)
-                video.attrs = {"src": str(t.attrGet("href")),
-                               "poster": str(image.attrGet("src"))}
+                video.attrs = {"src": str(t.attrGet("href")), "poster": str(image.attrGet("src"))}
                 video.content = image.content
                 children.append(video)
                 i += 3
@@ -107,8 +110,10 @@ def _render_video(self, tokens, idx, options, env) -> str:
     t = tokens[idx]
     src, poster = (html.escape(str(t.attrGet(k)), quote=True) for k in ("src", "poster"))
     caption = html.escape(t.content, quote=True)
-    return (f'<video controls preload="metadata" src="{src}" poster="{poster}" '
-            f'title="{caption}"><a href="{src}">{caption}</a></video>')
+    return (
+        f'<video controls preload="metadata" src="{src}" poster="{poster}" '
+        f'title="{caption}"><a href="{src}">{caption}</a></video>'
+    )
 
 
 def _parser() -> MarkdownIt:

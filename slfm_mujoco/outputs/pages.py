@@ -54,6 +54,7 @@ def _figure_lines(folder: Path, figures: Sequence[Path], where: str, how: str) -
 
 # -- a run ----------------------------------------------------------------------------------
 
+
 def _runs(run_dir: Path) -> dict[str, Path]:
     """The run itself, or each run of a directory of runs, by folder name."""
     if (run_dir / TRACE_FILE).is_file():
@@ -66,13 +67,15 @@ def _run_row(name: str, run: Path) -> str:
     path = run / METRICS_FILE
     m = json.loads(path.read_text()) if path.is_file() else {}
     ratio = m.get("constraint_ratio") or []
-    return (f"| {_cell(name)} | {_cell(meta.get('scenario', '—'))} | "
-            f"{_cell(meta.get('plant', '—'))} | {_cell(meta.get('controller', '—'))} | "
-            f"{_cell(m.get('status', meta.get('status', '—')))} | "
-            f"{_cell(m.get('message', '—'))} | {_f(m.get('rmse'))} | "
-            f"{_f(m.get('max_abs_error_after_settle'))} | "
-            f"{_f(m.get('max_abs_tip_deflection'), 3)} | {_f(m.get('peak_torque'), 3)} | "
-            f"{_f(max(ratio), 3) if ratio else '—'} |")
+    return (
+        f"| {_cell(name)} | {_cell(meta.get('scenario', '—'))} | "
+        f"{_cell(meta.get('plant', '—'))} | {_cell(meta.get('controller', '—'))} | "
+        f"{_cell(m.get('status', meta.get('status', '—')))} | "
+        f"{_cell(m.get('message', '—'))} | {_f(m.get('rmse'))} | "
+        f"{_f(m.get('max_abs_error_after_settle'))} | "
+        f"{_f(m.get('max_abs_tip_deflection'), 3)} | {_f(m.get('peak_torque'), 3)} | "
+        f"{_f(max(ratio), 3) if ratio else '—'} |"
+    )
 
 
 def _read_video(video: Path) -> tuple[float, int, tuple[int, int], np.ndarray]:
@@ -104,10 +107,13 @@ def _video_lines(folder: Path, video: Path) -> list[str]:
 
         with atomic_path(poster) as tmp:
             imageio.imwrite(tmp, middle, format="png")
-    return video_lines(os.path.relpath(video, folder), os.path.relpath(poster, folder),
-                       "the run, rendered by slfm render",
-                       f"{frames} frames, {width}×{height} at {fps:g} fps "
-                       f"({frames / fps:.2f} s); poster: {poster.name}")
+    return video_lines(
+        os.path.relpath(video, folder),
+        os.path.relpath(poster, folder),
+        "the run, rendered by slfm render",
+        f"{frames} frames, {width}×{height} at {fps:g} fps "
+        f"({frames / fps:.2f} s); poster: {poster.name}",
+    )
 
 
 def check_inside(run_dir: str | Path, path: str | Path) -> None:
@@ -117,9 +123,11 @@ def check_inside(run_dir: str | Path, path: str | Path) -> None:
     """
     run_dir, path = Path(run_dir).resolve(), Path(path).resolve()
     if not path.is_relative_to(run_dir):
-        raise SlfmError(f"--html links the figures from RUN_DIR, so they must lie inside "
-                        f"{str(run_dir)!r}, not in {str(path)!r} (leave --out out, or give a "
-                        f"folder inside RUN_DIR)")
+        raise SlfmError(
+            f"--html links the figures from RUN_DIR, so they must lie inside "
+            f"{str(run_dir)!r}, not in {str(path)!r} (leave --out out, or give a "
+            f"folder inside RUN_DIR)"
+        )
 
 
 def write_run_page(run_dir: str | Path, figures: Sequence[str | Path]) -> Path:
@@ -138,28 +146,40 @@ def write_run_page(run_dir: str | Path, figures: Sequence[str | Path]) -> Path:
     run_dir = Path(run_dir).resolve()
     runs = _runs(run_dir) if run_dir.is_dir() else {}
     if not runs:
-        raise SlfmError(f"no {TRACE_FILE} in run directory {str(run_dir)!r} "
-                        "or in its subdirectories")
+        raise SlfmError(
+            f"no {TRACE_FILE} in run directory {str(run_dir)!r} or in its subdirectories"
+        )
     figures = [Path(p).resolve() for p in figures]
     for p in figures:
         check_inside(run_dir, p)
-    videos = sorted(p for p in run_dir.iterdir()
-                    if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file())
-    lines = [f"# Run {run_dir.name}", "",
-             "How the run ended, " + ("its videos " if videos else "") + "and its figures "
-             f"(`slfm plot {run_dir.name} --html`); each run's trace.npz and metrics.json "
-             "are in its folder.", "",
-             "| run | scenario | plant | controller | status | message | RMSE of S1 [rad] | "
-             "max \\|S1\\| after settling [rad] | peak \\|x3\\| [rad] | peak \\|u\\| [N·m] | "
-             "worst max \\|x_i\\|/k_ci |", "|---|---|---|---|---|---|---|---|---|---|---|",
-             *(_run_row(name, run) for name, run in runs.items()), ""]
+    videos = sorted(
+        p for p in run_dir.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file()
+    )
+    lines = [
+        f"# Run {run_dir.name}",
+        "",
+        "How the run ended, " + ("its videos " if videos else "") + "and its figures "
+        f"(`slfm plot {run_dir.name} --html`); each run's trace.npz and metrics.json "
+        "are in its folder.",
+        "",
+        "| run | scenario | plant | controller | status | message | RMSE of S1 [rad] | "
+        "max \\|S1\\| after settling [rad] | peak \\|x3\\| [rad] | peak \\|u\\| [N·m] | "
+        "worst max \\|x_i\\|/k_ci |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+        *(_run_row(name, run) for name, run in runs.items()),
+        "",
+    ]
     if videos:
         lines += ["## Videos", ""]
         for video in videos:
             lines += _video_lines(run_dir, video)
-    lines += ["## Figures", "",
-              *_figure_lines(run_dir, figures, f"`{run_dir.name}`",
-                             f"`slfm plot {run_dir.name}` draws them")]
+    lines += [
+        "## Figures",
+        "",
+        *_figure_lines(
+            run_dir, figures, f"`{run_dir.name}`", f"`slfm plot {run_dir.name}` draws them"
+        ),
+    ]
     return write_page(run_dir / REPORT_FILE, lines)[1]
 
 
@@ -181,33 +201,52 @@ def study_lines(summary: dict, figures: Sequence[Path], folder: Path) -> list[st
     w = summary["worst_sample"]
     # a resumable study's summary holds no wall time (a resumed one must equal a whole run)
     wall, rate = summary.get("wall_time_s"), summary.get("samples_per_s")
-    lines = [f"# Monte Carlo study: {summary['scenario']}, {summary['controller']} on "
-             f"{summary['plant']}", "",
-             f"{summary['samples']} samples, seed {summary['seed']}"
-             + (f", {wall:.1f} s wall" if wall is not None else "")
-             + (f" ({rate:.2f} samples/s)" if rate else "")
-             + f"; every sample is a row of [{SAMPLES_FILE}]({SAMPLES_FILE}), this summary is "
-             f"[{SUMMARY_FILE}]({SUMMARY_FILE}).", "",
-             "## Summary", "", "| quantity | value |", "|---|---|",
-             f"| P(all constraints held) | {summary['p_constraints_held']:.3f} (Wilson 95 %: "
-             f"{lo:.3f} .. {hi:.3f}) |",
-             "| statuses | " + _cell(", ".join(f"{k}: {v}" for k, v in
-                                             summary["statuses"].items())) + " |",
-             _quantile_row("RMSE of S1 [rad], 5 % / median / 95 %", summary["rmse"]),
-             _quantile_row("peak \\|u\\| [N·m], 5 % / median / 95 %", summary["peak_torque"]),
-             _quantile_row("TV(u) [N·m/s], 5 % / median / 95 %",
-                           summary.get("total_variation_u")),
-             f"| worst sample | {w['sample']}: {_cell(w['status'])}, RMSE {_f(w.get('rmse'))} "
-             f"rad, ran to t = {_f(w.get('t_end'))} s |", "",
-             "## What was varied", "", "| key | distribution or grid |", "|---|---|"]
-    spread = {**summary.get("vary", {}), **{k: f"grid {v}" for k, v in
-                                            summary.get("grid", {}).items()}}
+    lines = [
+        f"# Monte Carlo study: {summary['scenario']}, {summary['controller']} on "
+        f"{summary['plant']}",
+        "",
+        f"{summary['samples']} samples, seed {summary['seed']}"
+        + (f", {wall:.1f} s wall" if wall is not None else "")
+        + (f" ({rate:.2f} samples/s)" if rate else "")
+        + f"; every sample is a row of [{SAMPLES_FILE}]({SAMPLES_FILE}), this summary is "
+        f"[{SUMMARY_FILE}]({SUMMARY_FILE}).",
+        "",
+        "## Summary",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| P(all constraints held) | {summary['p_constraints_held']:.3f} (Wilson 95 %: "
+        f"{lo:.3f} .. {hi:.3f}) |",
+        "| statuses | "
+        + _cell(", ".join(f"{k}: {v}" for k, v in summary["statuses"].items()))
+        + " |",
+        _quantile_row("RMSE of S1 [rad], 5 % / median / 95 %", summary["rmse"]),
+        _quantile_row("peak \\|u\\| [N·m], 5 % / median / 95 %", summary["peak_torque"]),
+        _quantile_row("TV(u) [N·m/s], 5 % / median / 95 %", summary.get("total_variation_u")),
+        f"| worst sample | {w['sample']}: {_cell(w['status'])}, RMSE {_f(w.get('rmse'))} "
+        f"rad, ran to t = {_f(w.get('t_end'))} s |",
+        "",
+        "## What was varied",
+        "",
+        "| key | distribution or grid |",
+        "|---|---|",
+    ]
+    spread = {
+        **summary.get("vary", {}),
+        **{k: f"grid {v}" for k, v in summary.get("grid", {}).items()},
+    }
     lines += [f"| {_cell(k)} | {_cell(v)} |" for k, v in spread.items()] or ["| (none) | |"]
-    lines += ["", "Set on every sample: " + (", ".join(f"`{k}={v}`" for k, v in
-                                                     summary.get("set", {}).items()) or "—"),
-              "", "## Figures", "",
-              *_figure_lines(folder, figures, "`figures/`",
-                             "the study has no figures (`slfm montecarlo` draws them)")]
+    lines += [
+        "",
+        "Set on every sample: "
+        + (", ".join(f"`{k}={v}`" for k, v in summary.get("set", {}).items()) or "—"),
+        "",
+        "## Figures",
+        "",
+        *_figure_lines(
+            folder, figures, "`figures/`", "the study has no figures (`slfm montecarlo` draws them)"
+        ),
+    ]
     return lines
 
 

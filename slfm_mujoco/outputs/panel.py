@@ -42,8 +42,16 @@ class StripChart:
         colours: RGB (0-1) per run.
     """
 
-    def __init__(self, traces: Sequence[Trace], labels: Sequence[str], width: int, height: int,
-                 start: float, end: float, colours: Sequence[Sequence[float]]) -> None:
+    def __init__(
+        self,
+        traces: Sequence[Trace],
+        labels: Sequence[str],
+        width: int,
+        height: int,
+        start: float,
+        end: float,
+        colours: Sequence[Sequence[float]],
+    ) -> None:
         self.width, self.height = int(width), int(height)
         fig = Figure(figsize=(self.width / DPI, self.height / DPI), dpi=DPI)
         canvas = FigureCanvasAgg(fig)
@@ -81,5 +89,5 @@ class StripChart:
         out = self.background.copy()
         for column, (_, top, bottom) in zip(self.cursor_columns(t), self._axes, strict=True):
             lo = min(max(column - CURSOR_WIDTH // 2, 0), self.width - CURSOR_WIDTH)
-            out[top:bottom, lo:lo + CURSOR_WIDTH] = CURSOR_RGB
+            out[top:bottom, lo : lo + CURSOR_WIDTH] = CURSOR_RGB
         return out

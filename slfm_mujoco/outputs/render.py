@@ -60,8 +60,10 @@ def _backend_order() -> tuple[str, ...]:
     user = os.environ.get("MUJOCO_GL", "").strip().lower()
     if user:
         if user not in GL_BACKENDS:
-            raise SlfmError(f"MUJOCO_GL={user!r} cannot render offscreen here; "
-                            f"use one of {', '.join(GL_BACKENDS)} or unset it")
+            raise SlfmError(
+                f"MUJOCO_GL={user!r} cannot render offscreen here; "
+                f"use one of {', '.join(GL_BACKENDS)} or unset it"
+            )
         return (user,)
     return GL_BACKENDS
 
@@ -84,8 +86,11 @@ def create_gl_context(width: int, height: int):
             continue
         _chosen_backend = name
         return name, ctx
-    raise SlfmError("no OpenGL backend can render offscreen (" + "; ".join(errors)
-                    + "); install EGL (libegl1) or OSMesa (libosmesa6), or set MUJOCO_GL")
+    raise SlfmError(
+        "no OpenGL backend can render offscreen ("
+        + "; ".join(errors)
+        + "); install EGL (libegl1) or OSMesa (libosmesa6), or set MUJOCO_GL"
+    )
 
 
 def plant_model(plant: str, params: PlantParams, segments: int | None = None) -> mujoco.MjModel:
@@ -102,15 +107,18 @@ def plant_model(plant: str, params: PlantParams, segments: int | None = None) ->
         try:
             beam = importlib.import_module("slfm_mujoco.plant.beam")
         except ImportError:
-            raise SlfmError("trace is of plant 'beam' but slfm_mujoco.plant.beam is not available "
-                            "in this installation") from None
+            raise SlfmError(
+                "trace is of plant 'beam' but slfm_mujoco.plant.beam is not available "
+                "in this installation"
+            ) from None
         # The spec, not build_beam_model: drawing needs no stable time step.
         spec = beam.build_beam_spec(plant_params=params, segments=int(segments or 10))
         try:
             return spec.compile()
         except Exception as exc:
-            raise SlfmError(f"cannot compile the beam model: {' '.join(str(exc).split())}") \
-                from None
+            raise SlfmError(
+                f"cannot compile the beam model: {' '.join(str(exc).split())}"
+            ) from None
     if plant in ("mujoco", "integer", "fractional"):
         return build_model(params)
     raise SlfmError(f"cannot render plant {plant!r}; known: mujoco, integer, fractional, beam")
@@ -123,11 +131,13 @@ def model_for_trace(trace: Trace) -> mujoco.MjModel:
     """
     meta = trace.meta
     plant = meta.get("plant", "mujoco")
-    model = plant_model(plant, PlantParams.from_mapping(meta.get("params") or {}),
-                        meta.get("segments"))
+    model = plant_model(
+        plant, PlantParams.from_mapping(meta.get("params") or {}), meta.get("segments")
+    )
     if trace.qpos.ndim != 2 or trace.qpos.shape[0] != model.nq:
-        raise SlfmError(f"trace qpos has shape {trace.qpos.shape}, but the {plant} model has "
-                        f"nq = {model.nq}")
+        raise SlfmError(
+            f"trace qpos has shape {trace.qpos.shape}, but the {plant} model has nq = {model.nq}"
+        )
     return model
 
 
@@ -137,8 +147,7 @@ def check_frame_size(width: int, height: int) -> tuple[int, int]:
         if isinstance(value, bool) or int(value) != value:
             raise SlfmError(f"frame {name} must be an integer, got {value!r}")
         if not 16 <= int(value) <= MAX_FRAME_SIZE:
-            raise SlfmError(f"frame {name} must be between 16 and {MAX_FRAME_SIZE} px, "
-                            f"got {value}")
+            raise SlfmError(f"frame {name} must be between 16 and {MAX_FRAME_SIZE} px, got {value}")
     return int(width), int(height)
 
 
@@ -154,12 +163,12 @@ ARM_LIFT = 0.005
 (the later run is drawn above)."""
 ARM_COLOURS = (
     (0.85, 0.55, 0.15),  # orange, the link material of models/slfm.xml
-    (0.15, 0.45, 0.9),   # blue
+    (0.15, 0.45, 0.9),  # blue
     (0.65, 0.35, 0.85),  # purple
-    (0.95, 0.9, 0.2),    # yellow
-    (0.9, 0.45, 0.75),   # pink
-    (0.1, 0.75, 0.8),    # cyan
-    (0.6, 0.4, 0.25),    # brown
+    (0.95, 0.9, 0.2),  # yellow
+    (0.9, 0.45, 0.75),  # pink
+    (0.1, 0.75, 0.8),  # cyan
+    (0.6, 0.4, 0.25),  # brown
     (0.85, 0.85, 0.85),  # light grey
 )
 """One colour per arm of a comparison (RGB 0-1); green and red are the reference ghost's
@@ -206,8 +215,10 @@ def parse_cameras(model: mujoco.MjModel, camera: str) -> list[mujoco.MjvCamera]:
             cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
             if cam_id < 0:
                 known = [model.camera(i).name for i in range(model.ncam)] + ["free"]
-                raise SlfmError(f"unknown camera {name!r}; available: {', '.join(known)} "
-                                "(or several joined by +)")
+                raise SlfmError(
+                    f"unknown camera {name!r}; available: {', '.join(known)} "
+                    "(or several joined by +)"
+                )
             cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
             cam.fixedcamid = cam_id
         out.append(cam)
@@ -265,30 +276,37 @@ class ArmRenderer:
     Use as a context manager, or call :meth:`close`.
     """
 
-    def __init__(self, model: mujoco.MjModel | Sequence[mujoco.MjModel], width: int = 640,
-                 height: int = 480, camera: str = DEFAULT_CAMERA, max_trail: int = 200,
-                 reflection: bool = False, shadows: bool | None = None,
-                 samples: int | None = None,
-                 colours: Sequence[Sequence[float]] | None = None) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel | Sequence[mujoco.MjModel],
+        width: int = 640,
+        height: int = 480,
+        camera: str = DEFAULT_CAMERA,
+        max_trail: int = 200,
+        reflection: bool = False,
+        shadows: bool | None = None,
+        samples: int | None = None,
+        colours: Sequence[Sequence[float]] | None = None,
+    ) -> None:
         self.width, self.height = check_frame_size(width, height)
         models = [model] if isinstance(model, mujoco.MjModel) else list(model)
         if colours is not None and len(colours) != len(models):
-            raise SlfmError(f"need one colour per arm: {len(models)} arms, "
-                            f"{len(colours)} colours")
+            raise SlfmError(f"need one colour per arm: {len(models)} arms, {len(colours)} colours")
         self.model = models[0]
         self._cameras = parse_cameras(self.model, camera)
         names = [c.strip() for c in str(camera).split("+")]
         vis = self.model.vis.global_
         vis.offwidth = max(int(vis.offwidth), self.width)
         vis.offheight = max(int(vis.offheight), self.height)
-        self.model.vis.quality.shadowsize = min(int(self.model.vis.quality.shadowsize),
-                                                SHADOW_SIZE)
+        self.model.vis.quality.shadowsize = min(int(self.model.vis.quality.shadowsize), SHADOW_SIZE)
         if samples is not None:
             if isinstance(samples, bool) or int(samples) != samples or not 0 <= samples <= 16:
                 raise SlfmError(f"samples must be an integer from 0 to 16, got {samples!r}")
             self.model.vis.quality.offsamples = int(samples)
-        self.arms = [self._make_arm(m, k, None if colours is None else colours[k])
-                     for k, m in enumerate(models)]
+        self.arms = [
+            self._make_arm(m, k, None if colours is None else colours[k])
+            for k, m in enumerate(models)
+        ]
         self.data = self.arms[0].data
         self.tip_radius = self.arms[0].length
         self.backend, self._gl = create_gl_context(self.width, self.height)
@@ -297,8 +315,7 @@ class ArmRenderer:
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
         extra = sum(m.ngeom for m in models[1:]) + len(models) * (max_trail + LINK_CAPSULES)
         self._scene = mujoco.MjvScene(self.model, maxgeom=self.model.ngeom + extra + 16)
-        self._shadows = [bool(shadows) if shadows is not None else name != "top"
-                         for name in names]
+        self._shadows = [bool(shadows) if shadows is not None else name != "top" for name in names]
         self._reflection = bool(reflection)
         self._option = mujoco.MjvOption()
         self._option.geomgroup[HIDDEN_GROUP] = 0
@@ -309,12 +326,13 @@ class ArmRenderer:
         self._perturb = mujoco.MjvPerturb()
         self._viewport = mujoco.MjrRect(0, 0, self.width, self.height)
         edges = np.linspace(0, self.width, len(self._cameras) + 1).round().astype(int)
-        self._views = [mujoco.MjrRect(int(a), 0, int(b - a), self.height)
-                       for a, b in zip(edges[:-1], edges[1:], strict=True)]
+        self._views = [
+            mujoco.MjrRect(int(a), 0, int(b - a), self.height)
+            for a, b in zip(edges[:-1], edges[1:], strict=True)
+        ]
         self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
 
-    def _make_arm(self, model: mujoco.MjModel, k: int,
-                  colour: Sequence[float] | None) -> _Arm:
+    def _make_arm(self, model: mujoco.MjModel, k: int, colour: Sequence[float] | None) -> _Arm:
         bar = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "link_bar")
         if bar >= 0:
             model.geom_group[bar] = HIDDEN_GROUP
@@ -325,11 +343,20 @@ class ArmRenderer:
                 mat = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MATERIAL, name)
                 if mat >= 0:
                     model.mat_rgba[mat, :3] = rgb * shade
-        rgba = (model.mat_rgba[link_mat].copy() if link_mat >= 0
-                else np.array([*ARM_COLOURS[0], 1.0], dtype=np.float32))
-        arm = _Arm(model, mujoco.MjData(model),
-                   mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tip"), 0.0, bar >= 0,
-                   rgba, k * ARM_LIFT)
+        rgba = (
+            model.mat_rgba[link_mat].copy()
+            if link_mat >= 0
+            else np.array([*ARM_COLOURS[0], 1.0], dtype=np.float32)
+        )
+        arm = _Arm(
+            model,
+            mujoco.MjData(model),
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tip"),
+            0.0,
+            bar >= 0,
+            rgba,
+            k * ARM_LIFT,
+        )
         arm.length = float(np.linalg.norm(arm.pose(np.zeros(model.nq))[:2]))
         return arm
 
@@ -351,11 +378,15 @@ class ArmRenderer:
         mujoco.mj_camlight(self.model, self.data)  # camera poses are not part of kinematics
         return tips[0] if len(self.arms) == 1 else tips
 
-    def render(self, qpos: np.ndarray | Sequence[np.ndarray],
-               reference_angle: float | None = None,
-               trail: np.ndarray | Sequence[np.ndarray | None] | None = None,
-               text: Sequence[tuple[str, str]] = (), footer: str = "",
-               legend: Sequence[str] = ()) -> np.ndarray:
+    def render(
+        self,
+        qpos: np.ndarray | Sequence[np.ndarray],
+        reference_angle: float | None = None,
+        trail: np.ndarray | Sequence[np.ndarray | None] | None = None,
+        text: Sequence[tuple[str, str]] = (),
+        footer: str = "",
+        legend: Sequence[str] = (),
+    ) -> np.ndarray:
         """Render one frame (height, width, 3) uint8.
 
         Args:
@@ -369,8 +400,7 @@ class ArmRenderer:
         """
         self.pose(qpos)
         trails = [trail] if len(self.arms) == 1 else list(trail or [None] * len(self.arms))
-        for view, camera, shadows in zip(self._views, self._cameras, self._shadows,
-                                         strict=True):
+        for view, camera, shadows in zip(self._views, self._cameras, self._shadows, strict=True):
             self._build_scene(camera, reference_angle, trails)
             self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self._reflection
             self._scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
@@ -379,49 +409,89 @@ class ArmRenderer:
         mujoco.mjr_readPixels(self._rgb, None, self._viewport, self._con)
         return np.flipud(self._rgb).copy()
 
-    def _build_scene(self, camera: mujoco.MjvCamera, reference_angle: float | None,
-                     trails: Sequence[np.ndarray | None]) -> None:
+    def _build_scene(
+        self,
+        camera: mujoco.MjvCamera,
+        reference_angle: float | None,
+        trails: Sequence[np.ndarray | None],
+    ) -> None:
         scn = self._scene
-        mujoco.mjv_updateScene(self.model, self.data, self._option, self._perturb, camera,
-                               mujoco.mjtCatBit.mjCAT_ALL, scn)
+        mujoco.mjv_updateScene(
+            self.model,
+            self.data,
+            self._option,
+            self._perturb,
+            camera,
+            mujoco.mjtCatBit.mjCAT_ALL,
+            scn,
+        )
         for arm in self.arms[1:]:
             first = scn.ngeom
-            mujoco.mjv_addGeoms(arm.model, arm.data, self._arm_option, self._perturb,
-                                mujoco.mjtCatBit.mjCAT_ALL, scn)
+            mujoco.mjv_addGeoms(
+                arm.model,
+                arm.data,
+                self._arm_option,
+                self._perturb,
+                mujoco.mjtCatBit.mjCAT_ALL,
+                scn,
+            )
             for i in range(first, scn.ngeom):
                 scn.geoms[i].pos[2] += arm.lift
         for arm in self.arms:
             if arm.bends:
                 theta, alpha = arm.data.qpos[0], arm.data.qpos[1]
-                self._add_chain(bent_link(theta, alpha, arm.length), arm.lift, LINK_RADIUS,
-                                [arm.rgba] * LINK_CAPSULES)
-        colours = ([np.array(TRAIL_RGBA, dtype=np.float32)] if len(self.arms) == 1
-                   else [np.array([*arm.rgba[:3], 0.9], dtype=np.float32) for arm in self.arms])
+                self._add_chain(
+                    bent_link(theta, alpha, arm.length),
+                    arm.lift,
+                    LINK_RADIUS,
+                    [arm.rgba] * LINK_CAPSULES,
+                )
+        colours = (
+            [np.array(TRAIL_RGBA, dtype=np.float32)]
+            if len(self.arms) == 1
+            else [np.array([*arm.rgba[:3], 0.9], dtype=np.float32) for arm in self.arms]
+        )
         for points, rgba, arm in zip(trails, colours, self.arms, strict=False):
             if points is not None and len(points) > 1:
                 points = np.asarray(points, dtype=float)
                 n = len(points) - 1
-                fade = [np.array([*rgba[:3], rgba[3] * (k + 1) / n], dtype=np.float32)
-                        for k in range(n)]
+                fade = [
+                    np.array([*rgba[:3], rgba[3] * (k + 1) / n], dtype=np.float32) for k in range(n)
+                ]
                 self._add_chain(points[:, :2], points[0, 2] + arm.lift, TRAIL_RADIUS, fade)
         if reference_angle is not None:
             self._add_ghost(float(reference_angle))
 
-    def _overlay(self, text: Sequence[tuple[str, str]], footer: str, legend: Sequence[str],
-                 ghost_or_trail: bool) -> None:
+    def _overlay(
+        self,
+        text: Sequence[tuple[str, str]],
+        footer: str,
+        legend: Sequence[str],
+        ghost_or_trail: bool,
+    ) -> None:
         font, full = mujoco.mjtFont.mjFONT_NORMAL, self._viewport
         if text:
-            mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, full,
-                               "\n".join(k for k, _ in text), "\n".join(v for _, v in text),
-                               self._con)
+            mujoco.mjr_overlay(
+                font,
+                mujoco.mjtGridPos.mjGRID_TOPLEFT,
+                full,
+                "\n".join(k for k, _ in text),
+                "\n".join(v for _, v in text),
+                self._con,
+            )
         if footer:
-            mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, full, footer, "",
-                               self._con)
+            mujoco.mjr_overlay(
+                font, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, full, footer, "", self._con
+            )
         if ghost_or_trail:
-            mujoco.mjr_overlay(font, mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT, full,
-                               "green\nred" if len(self.arms) == 1 else "green",
-                               "reference y_d\ntip path" if len(self.arms) == 1
-                               else "reference y_d", self._con)
+            mujoco.mjr_overlay(
+                font,
+                mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT,
+                full,
+                "green\nred" if len(self.arms) == 1 else "green",
+                "reference y_d\ntip path" if len(self.arms) == 1 else "reference y_d",
+                self._con,
+            )
         if legend:
             self._legend(legend, text)
 
@@ -440,21 +510,32 @@ class ArmRenderer:
         top = 0  # rows from the top edge [px]
         if text:
             # mjr_overlay: label and value columns, a few character widths of margin.
-            text_wide = (max(self._text_width(k) for k, _ in text)
-                         + max(self._text_width(v) for _, v in text) + 6 * con.charWidth[ord("0")])
+            text_wide = (
+                max(self._text_width(k) for k, _ in text)
+                + max(self._text_width(v) for _, v in text)
+                + 6 * con.charWidth[ord("0")]
+            )
             if text_wide + wide + 2 * pad > self.width:
                 top = int(round(1.35 * con.charHeight * len(text))) + 2 * pad
         left = max(0, self.width - wide - 2 * pad) if top == 0 else 0
-        box = mujoco.MjrRect(left, max(0, self.height - top - step * len(lines) - 2 * pad),
-                             min(self.width, wide + 2 * pad),
-                             min(self.height, step * len(lines) + 2 * pad))
+        box = mujoco.MjrRect(
+            left,
+            max(0, self.height - top - step * len(lines) - 2 * pad),
+            min(self.width, wide + 2 * pad),
+            min(self.height, step * len(lines) + 2 * pad),
+        )
         mujoco.mjr_rectangle(box, 0.0, 0.0, 0.0, 0.6)
         mujoco.mjr_rectangle(self._viewport, 0.0, 0.0, 0.0, 0.0)  # mjr_text: whole frame
         for k, (line, arm) in enumerate(zip(lines, self.arms, strict=False)):
             y = self.height - top - pad - (k + 1) * step + 0.25 * step
-            mujoco.mjr_text(mujoco.mjtFont.mjFONT_NORMAL, line, con,
-                            (box.left + pad) / self.width, y / self.height,
-                            *(float(c) for c in arm.rgba[:3]))
+            mujoco.mjr_text(
+                mujoco.mjtFont.mjFONT_NORMAL,
+                line,
+                con,
+                (box.left + pad) / self.width,
+                y / self.height,
+                *(float(c) for c in arm.rgba[:3]),
+            )
 
     def _new_geom(self) -> mujoco.MjvGeom | None:
         scn = self._scene
@@ -463,17 +544,29 @@ class ArmRenderer:
         scn.ngeom += 1
         return scn.geoms[scn.ngeom - 1]
 
-    def _add_chain(self, points: np.ndarray, z: float, radius: float,
-                   colours: Sequence[np.ndarray]) -> None:
+    def _add_chain(
+        self, points: np.ndarray, z: float, radius: float, colours: Sequence[np.ndarray]
+    ) -> None:
         """Capsules from points[k] to points[k + 1] ((m, 2) [m], in the plane at height z)."""
         for k, rgba in enumerate(colours):
             geom = self._new_geom()
             if geom is None:
                 return
-            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
-                                np.eye(3).reshape(-1), np.asarray(rgba, dtype=np.float32))
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, radius,
-                                 np.array([*points[k], z]), np.array([*points[k + 1], z]))
+            mujoco.mjv_initGeom(
+                geom,
+                mujoco.mjtGeom.mjGEOM_CAPSULE,
+                np.zeros(3),
+                np.zeros(3),
+                np.eye(3).reshape(-1),
+                np.asarray(rgba, dtype=np.float32),
+            )
+            mujoco.mjv_connector(
+                geom,
+                mujoco.mjtGeom.mjGEOM_CAPSULE,
+                radius,
+                np.array([*points[k], z]),
+                np.array([*points[k + 1], z]),
+            )
 
     def _add_ghost(self, angle: float) -> None:
         r = self.tip_radius
@@ -483,13 +576,24 @@ class ArmRenderer:
         lift = -GHOST_DROP
         bar = self._new_geom()
         if bar is not None:
-            mujoco.mjv_initGeom(bar, mujoco.mjtGeom.mjGEOM_BOX,
-                                np.array([r / 2, GHOST_HALF_WIDTH, 0.004]),
-                                np.array([c * r / 2, s * r / 2, lift]), rot, rgba)
+            mujoco.mjv_initGeom(
+                bar,
+                mujoco.mjtGeom.mjGEOM_BOX,
+                np.array([r / 2, GHOST_HALF_WIDTH, 0.004]),
+                np.array([c * r / 2, s * r / 2, lift]),
+                rot,
+                rgba,
+            )
         ball = self._new_geom()
         if ball is not None:
-            mujoco.mjv_initGeom(ball, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.024, 0, 0]),
-                                np.array([c * r, s * r, lift]), np.eye(3).reshape(-1), rgba)
+            mujoco.mjv_initGeom(
+                ball,
+                mujoco.mjtGeom.mjGEOM_SPHERE,
+                np.array([0.024, 0, 0]),
+                np.array([c * r, s * r, lift]),
+                np.eye(3).reshape(-1),
+                rgba,
+            )
 
     def close(self) -> None:
         """Free the GL resources."""
@@ -534,10 +638,10 @@ def as_traces(traces: Trace | Sequence[Trace]) -> list[Trace]:
 
 def default_labels(traces: Sequence[Trace]) -> list[str]:
     """Legend labels: the values of the :data:`LABEL_KEYS` that differ between the runs."""
-    keys = [k for k in LABEL_KEYS
-            if len({repr(tr.meta.get(k)) for tr in traces}) > 1]
-    labels = [" ".join(str(tr.meta[k]) for k in keys if tr.meta.get(k) is not None)
-              for tr in traces]
+    keys = [k for k in LABEL_KEYS if len({repr(tr.meta.get(k)) for tr in traces}) > 1]
+    labels = [
+        " ".join(str(tr.meta[k]) for k in keys if tr.meta.get(k) is not None) for tr in traces
+    ]
     if not keys or len(set(labels)) < len(labels):
         return [f"run {k + 1}" for k in range(len(traces))]
     return labels
@@ -553,13 +657,16 @@ def common_span(traces: Sequence[Trace]) -> tuple[float, float]:
     t1 = min(float(tr.t[-1]) for tr in traces)
     if t1 <= t0:
         spans = ", ".join(f"[{tr.t[0]:g}, {tr.t[-1]:g}] s" for tr in traces)
-        raise SlfmError(f"the runs share no time span ({spans}); compare runs that overlap "
-                        "in time")
+        raise SlfmError(f"the runs share no time span ({spans}); compare runs that overlap in time")
     return t0, t1
 
 
-def frame_times(traces: Trace | Sequence[Trace], fps: float, start: float | None = None,
-                end: float | None = None) -> np.ndarray:
+def frame_times(
+    traces: Trace | Sequence[Trace],
+    fps: float,
+    start: float | None = None,
+    end: float | None = None,
+) -> np.ndarray:
     """Times [s] of the video frames: start, start + 1/fps, ... up to end (real time).
 
     The default span is the trace's, or for several runs their :func:`common_span`.
@@ -572,31 +679,38 @@ def frame_times(traces: Trace | Sequence[Trace], fps: float, start: float | None
     end = t1 if end is None else float(end)
     if not t0 <= start < end <= t1 + 1e-9:
         span = "the trace's span" if len(traces) == 1 else "the runs' common span"
-        raise SlfmError(f"need {t0:g} <= start < end <= {t1:g} s ({span}), "
-                        f"got start = {start:g}, end = {end:g}")
+        raise SlfmError(
+            f"need {t0:g} <= start < end <= {t1:g} s ({span}), got start = {start:g}, end = {end:g}"
+        )
     n = int(math.floor((end - start) * fps + 1e-9)) + 1
     return start + np.arange(n) / fps
 
 
-def check_references(traces: Sequence[Trace], times: np.ndarray,
-                     labels: Sequence[str]) -> None:
+def check_references(traces: Sequence[Trace], times: np.ndarray, labels: Sequence[str]) -> None:
     """Refuse runs whose references y_d differ: one ghost and one y_d curve are drawn."""
     first = np.interp(times, traces[0].t, traces[0].y_d)
     for tr, label in zip(traces[1:], labels[1:], strict=True):
         gap = float(np.max(np.abs(np.interp(times, tr.t, tr.y_d) - first)))
         if gap > REFERENCE_TOLERANCE:
-            raise SlfmError(f"runs track different references: {label}'s y_d differs from "
-                            f"{labels[0]}'s by up to {gap:.3g} rad; compare runs of one "
-                            "reference")
+            raise SlfmError(
+                f"runs track different references: {label}'s y_d differs from "
+                f"{labels[0]}'s by up to {gap:.3g} rad; compare runs of one "
+                "reference"
+            )
 
 
 def _interp_rows(when: float, t: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return np.array([np.interp(when, t, row) for row in rows])
 
 
-def iter_frames(traces: Trace | Sequence[Trace], times: np.ndarray, renderer: ArmRenderer,
-                trail_seconds: float = 1.0, labels: Sequence[str] | None = None,
-                panel: StripChart | None = None) -> Iterator[np.ndarray]:
+def iter_frames(
+    traces: Trace | Sequence[Trace],
+    times: np.ndarray,
+    renderer: ArmRenderer,
+    trail_seconds: float = 1.0,
+    labels: Sequence[str] | None = None,
+    panel: StripChart | None = None,
+) -> Iterator[np.ndarray]:
     """Yield one frame per time [s]: the arms posed from their traces, ghost, trails, text.
 
     With ``panel``, its strip chart (cursor at the frame's time) is stacked under the arms.
@@ -612,8 +726,9 @@ def iter_frames(traces: Trace | Sequence[Trace], times: np.ndarray, renderer: Ar
     first = traces[0]
     if len(traces) == 1:
         meta = first.meta
-        footer = " | ".join(str(meta[k]) for k in ("controller", "plant", "scenario")
-                            if meta.get(k))
+        footer = " | ".join(
+            str(meta[k]) for k in ("controller", "plant", "scenario") if meta.get(k)
+        )
     else:
         footer = " | ".join(sorted({str(tr.meta.get("scenario", "")) for tr in traces}))
     for tr, label in zip(traces, labels, strict=True):
@@ -626,28 +741,45 @@ def iter_frames(traces: Trace | Sequence[Trace], times: np.ndarray, renderer: Ar
         trails = []
         for sample_t, tips in paths:
             ok = sample_t.size >= 2 and past[-1] > past[0]
-            trails.append(np.stack([np.interp(past, sample_t, tips[:, j]) for j in range(3)],
-                                   axis=1) if ok else None)
+            trails.append(
+                np.stack([np.interp(past, sample_t, tips[:, j]) for j in range(3)], axis=1)
+                if ok
+                else None
+            )
         y_d = float(np.interp(when, first.t, first.y_d))
         y = [float(np.interp(when, tr.t, tr.x[0])) for tr in traces]
         text = [("time", f"{when:6.2f} s"), ("reference y_d", f"{y_d:+.3f} rad")]
         legend: list[str] = []
         if len(traces) == 1:
-            text += [("tip angle y", f"{y[0]:+.3f} rad"),
-                     ("hub angle theta", f"{qpos[0][0]:+.3f} rad"),
-                     ("error y - y_d", f"{y[0] - y_d:+.4f} rad")]
+            text += [
+                ("tip angle y", f"{y[0]:+.3f} rad"),
+                ("hub angle theta", f"{qpos[0][0]:+.3f} rad"),
+                ("error y - y_d", f"{y[0] - y_d:+.4f} rad"),
+            ]
         else:
-            legend = [f"{label}: y {yk:+.3f}  e {yk - y_d:+.4f}"
-                      for label, yk in zip(labels, y, strict=True)]
-        frame = renderer.render(qpos if len(traces) > 1 else qpos[0], reference_angle=y_d,
-                                trail=trails if len(traces) > 1 else trails[0], text=text,
-                                footer=footer if len(traces) == 1
-                                else f"{footer} | y, e = y - y_d [rad]", legend=legend)
+            legend = [
+                f"{label}: y {yk:+.3f}  e {yk - y_d:+.4f}"
+                for label, yk in zip(labels, y, strict=True)
+            ]
+        frame = renderer.render(
+            qpos if len(traces) > 1 else qpos[0],
+            reference_angle=y_d,
+            trail=trails if len(traces) > 1 else trails[0],
+            text=text,
+            footer=footer if len(traces) == 1 else f"{footer} | y, e = y - y_d [rad]",
+            legend=legend,
+        )
         yield frame if panel is None else np.concatenate([frame, panel.frame(when)], axis=0)
 
 
-def _setup(traces: Trace | Sequence[Trace], times: np.ndarray | None, fps: float,
-           start: float | None, end: float | None, labels: Sequence[str] | None):
+def _setup(
+    traces: Trace | Sequence[Trace],
+    times: np.ndarray | None,
+    fps: float,
+    start: float | None,
+    end: float | None,
+    labels: Sequence[str] | None,
+):
     traces = as_traces(traces)
     labels = list(labels) if labels is not None else default_labels(traces)
     if len(labels) != len(traces):
@@ -656,14 +788,20 @@ def _setup(traces: Trace | Sequence[Trace], times: np.ndarray | None, fps: float
         times = frame_times(traces, fps, start, end)
     check_references(traces, times, labels)
     models = [model_for_trace(tr) for tr in traces]
-    colours = None if len(traces) == 1 else ARM_COLOURS[:len(traces)]
+    colours = None if len(traces) == 1 else ARM_COLOURS[: len(traces)]
     return traces, labels, times, models, colours
 
 
-def render_frames(traces: Trace | Sequence[Trace], times: Sequence[float] | np.ndarray,
-                  width: int = 640, height: int = 480, camera: str = DEFAULT_CAMERA,
-                  panel: bool = False, labels: Sequence[str] | None = None,
-                  samples: int | None = None) -> np.ndarray:
+def render_frames(
+    traces: Trace | Sequence[Trace],
+    times: Sequence[float] | np.ndarray,
+    width: int = 640,
+    height: int = 480,
+    camera: str = DEFAULT_CAMERA,
+    panel: bool = False,
+    labels: Sequence[str] | None = None,
+    samples: int | None = None,
+) -> np.ndarray:
     """Render the run(s) at the given times [s]; return (k, height', width, 3) uint8.
 
     height' is ``height`` plus the panel's :func:`~slfm_mujoco.outputs.panel.panel_height`
@@ -678,12 +816,13 @@ def render_frames(traces: Trace | Sequence[Trace], times: Sequence[float] | np.n
         span = "the trace's span" if len(traces) == 1 else "the runs' common span"
         raise SlfmError(f"times must lie in {span} [{t0:g}, {t1:g}] s")
     traces, labels, times, models, colours = _setup(traces, times, 0, None, None, labels)
-    chart = (StripChart(traces, labels, width, panel_height(height), t0, t1,
-                        colours or ARM_COLOURS) if panel else None)
-    with ArmRenderer(models, width, height, camera, samples=samples,
-                     colours=colours) as renderer:
-        return np.stack(list(iter_frames(traces, times, renderer, labels=labels,
-                                         panel=chart)))
+    chart = (
+        StripChart(traces, labels, width, panel_height(height), t0, t1, colours or ARM_COLOURS)
+        if panel
+        else None
+    )
+    with ArmRenderer(models, width, height, camera, samples=samples, colours=colours) as renderer:
+        return np.stack(list(iter_frames(traces, times, renderer, labels=labels, panel=chart)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -719,11 +858,21 @@ class RenderStats:
         return self.frames / self.seconds if self.seconds > 0 else float("inf")
 
 
-def render_video(traces: Trace | Sequence[Trace], path: str | Path, width: int = 640,
-                 height: int = 480, fps: float = 30.0, camera: str = DEFAULT_CAMERA,
-                 start: float | None = None, end: float | None = None, quality: float = 7.0,
-                 trail_seconds: float = 1.0, samples: int | None = None, panel: bool = False,
-                 labels: Sequence[str] | None = None) -> RenderStats:
+def render_video(
+    traces: Trace | Sequence[Trace],
+    path: str | Path,
+    width: int = 640,
+    height: int = 480,
+    fps: float = 30.0,
+    camera: str = DEFAULT_CAMERA,
+    start: float | None = None,
+    end: float | None = None,
+    quality: float = 7.0,
+    trail_seconds: float = 1.0,
+    samples: int | None = None,
+    panel: bool = False,
+    labels: Sequence[str] | None = None,
+) -> RenderStats:
     """Render one run, or several in one scene, in real time to an MP4 or a GIF.
 
     Several runs: one arm each, coloured from :data:`ARM_COLOURS` with a legend, shown over
@@ -751,29 +900,49 @@ def render_video(traces: Trace | Sequence[Trace], path: str | Path, width: int =
         raise SlfmError(f"video path must end in {' or '.join(VIDEO_FORMATS)}, got {str(path)!r}")
     width, height = check_frame_size(width, height)
     if kind == "mp4" and (width % 2 or height % 2):
-        raise SlfmError(f"MP4 (H.264, yuv420p) needs an even width and height, "
-                        f"got {width}x{height}")
+        raise SlfmError(
+            f"MP4 (H.264, yuv420p) needs an even width and height, got {width}x{height}"
+        )
     if not 0 <= quality <= 10:
         raise SlfmError(f"quality must be between 0 and 10, got {quality:g}")
     traces, labels, times, models, colours = _setup(traces, None, fps, start, end, labels)
-    chart = (StripChart(traces, labels, width, panel_height(height), float(times[0]),
-                        float(times[-1]), colours or ARM_COLOURS) if panel else None)
+    chart = (
+        StripChart(
+            traces,
+            labels,
+            width,
+            panel_height(height),
+            float(times[0]),
+            float(times[-1]),
+            colours or ARM_COLOURS,
+        )
+        if panel
+        else None
+    )
     import imageio.v2 as imageio
 
     began = time.perf_counter()
-    with ArmRenderer(models, width, height, camera, samples=samples,
-                     colours=colours) as renderer, atomic_path(path) as tmp:
+    with (
+        ArmRenderer(models, width, height, camera, samples=samples, colours=colours) as renderer,
+        atomic_path(path) as tmp,
+    ):
         staged = tmp + path.suffix  # imageio picks the writer by the file's suffix
         try:
             if kind == "mp4":
-                writer = imageio.get_writer(staged, format="FFMPEG", mode="I", fps=fps,
-                                            codec="libx264", quality=quality,
-                                            pixelformat="yuv420p", macro_block_size=2)
+                writer = imageio.get_writer(
+                    staged,
+                    format="FFMPEG",
+                    mode="I",
+                    fps=fps,
+                    codec="libx264",
+                    quality=quality,
+                    pixelformat="yuv420p",
+                    macro_block_size=2,
+                )
             else:
                 writer = imageio.get_writer(staged, mode="I", duration=1000.0 / fps, loop=0)
             try:
-                for frame in iter_frames(traces, times, renderer, trail_seconds, labels,
-                                         chart):
+                for frame in iter_frames(traces, times, renderer, trail_seconds, labels, chart):
                     writer.append_data(frame)
             finally:
                 writer.close()
@@ -784,5 +953,16 @@ def render_video(traces: Trace | Sequence[Trace], path: str | Path, width: int =
         backend = renderer.backend
     seconds = time.perf_counter() - began
     total = height + (chart.height if chart is not None else 0)
-    return RenderStats(path, len(times), width, total, float(fps), seconds, backend,
-                       len(traces), float(times[0]), float(times[-1]), tuple(labels))
+    return RenderStats(
+        path,
+        len(times),
+        width,
+        total,
+        float(fps),
+        seconds,
+        backend,
+        len(traces),
+        float(times[0]),
+        float(times[-1]),
+        tuple(labels),
+    )

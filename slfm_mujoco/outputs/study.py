@@ -21,8 +21,11 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-HISTOGRAM_METRICS = (("rmse", "RMSE of S1 [rad]"), ("peak_torque", "peak |u| [N·m]"),
-                     ("max_abs_error_after_settle", "max |S1| after settling [rad]"))
+HISTOGRAM_METRICS = (
+    ("rmse", "RMSE of S1 [rad]"),
+    ("peak_torque", "peak |u| [N·m]"),
+    ("max_abs_error_after_settle", "max |S1| after settling [rad]"),
+)
 
 
 def study_table(rows: Iterable[dict[str, Any]], keys: Sequence[str]) -> dict[str, np.ndarray]:
@@ -39,9 +42,11 @@ def study_table(rows: Iterable[dict[str, Any]], keys: Sequence[str]) -> dict[str
         held.append(bool(r["constraints_satisfied"]))
         for k, column in values.items():
             column.append(np.nan if r.get(k) is None else float(r[k]))
-    return {"finished": np.frombuffer(finished, dtype=np.int8).astype(bool),
-            "held": np.frombuffer(held, dtype=np.int8).astype(bool),
-            **{k: np.frombuffer(v, dtype=float) for k, v in values.items()}}
+    return {
+        "finished": np.frombuffer(finished, dtype=np.int8).astype(bool),
+        "held": np.frombuffer(held, dtype=np.int8).astype(bool),
+        **{k: np.frombuffer(v, dtype=float) for k, v in values.items()},
+    }
 
 
 def histogram_figure(table: Mapping[str, np.ndarray], title: str = "") -> Figure:
@@ -64,8 +69,9 @@ SCATTER_POINTS = 10_000
 that the figure's memory and time stay bounded at any study size (the title says so)."""
 
 
-def metric_vs_key_figure(table: Mapping[str, np.ndarray], keys: Sequence[str],
-                         metric: str = "rmse") -> Figure:
+def metric_vs_key_figure(
+    table: Mapping[str, np.ndarray], keys: Sequence[str], metric: str = "rmse"
+) -> Figure:
     """``metric`` against each key's sampled value; crosses where a constraint broke."""
     fig = Figure(figsize=(3.6 * max(len(keys), 1), 3.4), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, max(len(keys), 1)))
@@ -95,9 +101,15 @@ def success_map_figure(table: Mapping[str, np.ndarray], keys: tuple[str, str]) -
     np.add.at(held, (i, j), table["held"])
     fig = Figure(figsize=(5.6, 4.4), layout="constrained")
     ax = fig.subplots()
-    image = ax.imshow((held / np.maximum(count, 1)).T, origin="lower", aspect="auto",
-                      vmin=0.0, vmax=1.0, cmap="RdYlGn",
-                      extent=_extent(xs.tolist()) + _extent(ys.tolist()))
+    image = ax.imshow(
+        (held / np.maximum(count, 1)).T,
+        origin="lower",
+        aspect="auto",
+        vmin=0.0,
+        vmax=1.0,
+        cmap="RdYlGn",
+        extent=_extent(xs.tolist()) + _extent(ys.tolist()),
+    )
     fig.colorbar(image, ax=ax, label="P(all constraints held)")
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1])

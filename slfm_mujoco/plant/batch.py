@@ -37,8 +37,9 @@ class PlantStack:
     timestep = property(lambda self: self.plants[0].timestep, doc="Physics step [s].")
     time = property(lambda self: self.plants[0].time, doc="Simulation time [s].")
     x = property(lambda self: np.stack([p.x for p in self.plants]), doc="State (B, 4).")
-    qpos = property(lambda self: np.stack([p.qpos for p in self.plants]),
-                    doc="Joint positions (B, nq).")
+    qpos = property(
+        lambda self: np.stack([p.qpos for p in self.plants]), doc="Joint positions (B, nq)."
+    )
 
     def reset(self, x0: np.ndarray) -> None:
         """Reset sample b to x0[b]."""
@@ -93,7 +94,7 @@ class MujocoBatch:
         self._nstate = mujoco.mj_stateSize(m, _STATE)
         self._state = np.zeros((self.batch, self._nstate))
         self._control = np.zeros((self.batch, m.nu + m.nv))
-        self._qpos_cols = 1 + np.asarray(first._qpos)          # state = (time, qpos, qvel, ...)
+        self._qpos_cols = 1 + np.asarray(first._qpos)  # state = (time, qpos, qvel, ...)
         self._qvel_cols = 1 + m.nq + np.asarray(first._dof)
         self._nq = m.nq
         self._motor = first._motor
@@ -135,25 +136,36 @@ class MujocoBatch:
     def set_disturbance(self, d: np.ndarray) -> None:
         """d2, d4 of eq. 9 as joint forces M_b (d2 − d4, d4) on every sample (as MujocoPlant)."""
         d2, d4 = d[1], d[3]
-        self._control[:, self._dof_cols] = self._mass[:, :, 0] * (d2 - d4) \
-            + self._mass[:, :, 1] * d4
+        self._control[:, self._dof_cols] = (
+            self._mass[:, :, 0] * (d2 - d4) + self._mass[:, :, 1] * d4
+        )
 
     def step(self, n: int = 1) -> None:
         """Advance every sample n physics steps with the held torque and disturbance."""
         if self._out is None or self._out.shape[1] != n:
             self._out = np.empty((self.batch, n, self._nstate))
         control = np.ascontiguousarray(
-            np.broadcast_to(self._control[:, None, :], (self.batch, n, self._control.shape[1])))
-        self._pool.rollout(self.models, self._datas, self._state, control,
-                           control_spec=_CONTROL, nstep=n, skip_checks=True, state=self._out)
+            np.broadcast_to(self._control[:, None, :], (self.batch, n, self._control.shape[1]))
+        )
+        self._pool.rollout(
+            self.models,
+            self._datas,
+            self._state,
+            control,
+            control_spec=_CONTROL,
+            nstep=n,
+            skip_checks=True,
+            state=self._out,
+        )
         self._state = self._out[:, -1].copy()
 
     @property
     def x(self) -> np.ndarray:
         """(x1, x2, x3, x4) = (θ+α, θ̇+α̇, α, α̇) of every sample, (B, 4) (eq. 8)."""
         qpos, qvel = self._state[:, self._qpos_cols], self._state[:, self._qvel_cols]
-        return np.stack([qpos[:, 0] + qpos[:, 1], qvel[:, 0] + qvel[:, 1], qpos[:, 1],
-                         qvel[:, 1]], axis=1)
+        return np.stack(
+            [qpos[:, 0] + qpos[:, 1], qvel[:, 0] + qvel[:, 1], qpos[:, 1], qvel[:, 1]], axis=1
+        )
 
     @property
     def qpos(self) -> np.ndarray:

@@ -150,10 +150,14 @@ N = 100); the convergence study stops at N = 40."""
 
 def check_segments(segments: object) -> int:
     """``segments`` as an int, or a one-line error unless 1 ≤ segments ≤ MAX_SEGMENTS."""
-    if isinstance(segments, bool) or not isinstance(segments, (int, np.integer)) \
-            or not 1 <= segments <= MAX_SEGMENTS:
-        raise ParameterError(f"segments must be an integer in [1, {MAX_SEGMENTS}], got "
-                             f"{segments!r}")
+    if (
+        isinstance(segments, bool)
+        or not isinstance(segments, (int, np.integer))
+        or not 1 <= segments <= MAX_SEGMENTS
+    ):
+        raise ParameterError(
+            f"segments must be an integer in [1, {MAX_SEGMENTS}], got {segments!r}"
+        )
     return int(segments)
 
 
@@ -223,8 +227,9 @@ def build_beam_spec(
     stiffness = beam.ei / ell
     damping = 2.0 * rig.link_damping / beam.clamped_frequency(1) * stiffness
 
-    def add_piece(parent: mujoco.MjsBody, name: str, pos: float, length: float,
-                  joint: bool) -> mujoco.MjsBody:
+    def add_piece(
+        parent: mujoco.MjsBody, name: str, pos: float, length: float, joint: bool
+    ) -> mujoco.MjsBody:
         body = parent.add_body(name=name, pos=[pos, 0.0, 0.0])
         mass = beam.rho_a * length
         izz = mass * length**2 / 12.0  # rod about its centre; bending is about z
@@ -233,11 +238,21 @@ def build_beam_spec(
         body.inertia = [izz / 100.0, izz, izz]
         body.explicitinertial = True
         if joint:
-            body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0.0, 0.0, 1.0],
-                           stiffness=[stiffness, 0.0, 0.0], damping=[damping, 0.0, 0.0])
-        body.add_geom(visual, name=f"{name}_bar", type=mujoco.mjtGeom.mjGEOM_BOX,
-                      size=[length / 2, 0.008, 0.012], pos=[length / 2, 0.0, 0.0],
-                      material="link")
+            body.add_joint(
+                name=name,
+                type=mujoco.mjtJoint.mjJNT_HINGE,
+                axis=[0.0, 0.0, 1.0],
+                stiffness=[stiffness, 0.0, 0.0],
+                damping=[damping, 0.0, 0.0],
+            )
+        body.add_geom(
+            visual,
+            name=f"{name}_bar",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[length / 2, 0.008, 0.012],
+            pos=[length / 2, 0.0, 0.0],
+            material="link",
+        )
         return body
 
     parent = add_piece(spec.body("hub"), "root", 0.0, ell / 2, joint=False)
@@ -245,8 +260,14 @@ def build_beam_spec(
         length = ell / 2 if i == n else ell
         parent = add_piece(parent, f"seg_{i}", ell / 2 if i == 1 else ell, length, joint=True)
     parent.add_site(name="tip", pos=[ell / 2, 0.0, 0.0], size=[0.01, 0.0, 0.0])
-    parent.add_geom(visual, name="tip_mass", type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                    size=[0.02, 0.0, 0.0], pos=[ell / 2, 0.0, 0.0], material="tip")
+    parent.add_geom(
+        visual,
+        name="tip_mass",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.02, 0.0, 0.0],
+        pos=[ell / 2, 0.0, 0.0],
+        material="tip",
+    )
     return spec
 
 
@@ -283,8 +304,9 @@ def build_beam_model(
     if timestep is not None:
         timestep = check_positive("timestep", timestep)
     rig = rig if rig is not None else RigParams()
-    limit = _stable_limit(beam, plant_params, n, key, bool(clamp_hub),
-                          None if path is None else str(path), rig)
+    limit = _stable_limit(
+        beam, plant_params, n, key, bool(clamp_hub), None if path is None else str(path), rig
+    )
     if timestep is None:
         timestep = default_timestep_for_limit(limit)
     if timestep > limit:
@@ -369,14 +391,28 @@ def default_timestep(
     """The default physics step [s] of the N-segment beam (divides the 1 ms control period)."""
     plant_params = plant_params if plant_params is not None else PlantParams()
     beam = beam if beam is not None else BeamParams.from_plant(plant_params)
-    limit = _stable_limit(beam, plant_params, check_segments(segments), str(integrator).lower(),
-                          False, None, rig if rig is not None else RigParams())
+    limit = _stable_limit(
+        beam,
+        plant_params,
+        check_segments(segments),
+        str(integrator).lower(),
+        False,
+        None,
+        rig if rig is not None else RigParams(),
+    )
     return default_timestep_for_limit(limit)
 
 
 @functools.lru_cache(maxsize=64)
-def _stable_limit(beam: BeamParams, plant_params: PlantParams, segments: int, integrator: str,
-                  clamp_hub: bool, path: str | None, rig: RigParams) -> float:
+def _stable_limit(
+    beam: BeamParams,
+    plant_params: PlantParams,
+    segments: int,
+    integrator: str,
+    clamp_hub: bool,
+    path: str | None,
+    rig: RigParams,
+) -> float:
     spec = build_beam_spec(beam, plant_params, segments, 1e-4, integrator, clamp_hub, path, rig)
     return stable_timestep(_compile(spec))
 
@@ -423,8 +459,9 @@ class BeamPlant:
         self.params = params if params is not None else PlantParams()
         self.beam = beam if beam is not None else BeamParams.from_plant(self.params)
         self.segments = check_segments(segments)
-        self.model = build_beam_model(self.beam, self.params, self.segments, timestep,
-                                      integrator, rig=rig)
+        self.model = build_beam_model(
+            self.beam, self.params, self.segments, timestep, integrator, rig=rig
+        )
         self.data = mujoco.MjData(self.model)
         m, n = self.model, self.segments
         names = ["hub"] + [f"seg_{i}" for i in range(1, n + 1)]
@@ -432,8 +469,9 @@ class BeamPlant:
         self._motor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "motor")
         self._tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tip")
         if min(ids + [self._motor, self._tip]) < 0:
-            raise SlfmError("beam model must have joints 'hub', 'seg_1'.., actuator 'motor', "
-                            "site 'tip'")
+            raise SlfmError(
+                "beam model must have joints 'hub', 'seg_1'.., actuator 'motor', site 'tip'"
+            )
         self._torque_sensor = hub_torque_address(m)
         qadr, dadr = m.jnt_qposadr[ids], m.jnt_dofadr[ids]
         self._hub_q, self._seg_q = int(qadr[0]), np.asarray(qadr[1:])
@@ -507,8 +545,10 @@ class BeamPlant:
         top = int(np.argmax(np.diff(values) <= 0.0)) if np.any(np.diff(values) <= 0.0) else 200
         reach = values[top]
         if abs(x3) >= reach:
-            raise SlfmError(f"|x3| = {abs(x3):g} rad is beyond the largest tip deflection of "
-                            f"the static shape, {reach:.3g} rad")
+            raise SlfmError(
+                f"|x3| = {abs(x3):g} rad is beyond the largest tip deflection of "
+                f"the static shape, {reach:.3g} rad"
+            )
         s = brentq(lambda s: deflection(s) - abs(x3), 0.0, grid[top], xtol=1e-15, rtol=1e-15)
         return math.copysign(s, x3)
 
@@ -580,11 +620,13 @@ class BeamPlant:
         d = self.data
         big_phi = d.qpos[self._hub_q] + np.cumsum(d.qpos[self._seg_q])
         theta = d.qpos[self._hub_q]
-        return np.array([
-            self._root * math.cos(theta) + self._arms @ np.cos(big_phi),
-            self._root * math.sin(theta) + self._arms @ np.sin(big_phi),
-            0.0,
-        ])
+        return np.array(
+            [
+                self._root * math.cos(theta) + self._arms @ np.cos(big_phi),
+                self._root * math.sin(theta) + self._arms @ np.sin(big_phi),
+                0.0,
+            ]
+        )
 
     def warnings(self) -> int:
         """Total count of MuJoCo warnings raised so far."""
@@ -613,13 +655,18 @@ class FrequencyTable:
 
     def as_dict(self) -> dict:
         """Plain dict for JSON (NaN as None)."""
+
         def clean(a: np.ndarray) -> list:
             return [[None if not np.isfinite(v) else float(v) for v in row] for row in a]
 
-        return {"beam": dataclasses.asdict(self.beam), "segments": list(self.segments),
-                "exact": [float(v) for v in self.exact],
-                "frequencies": clean(self.frequencies), "errors": clean(self.errors),
-                "orders": clean(self.orders)}
+        return {
+            "beam": dataclasses.asdict(self.beam),
+            "segments": list(self.segments),
+            "exact": [float(v) for v in self.exact],
+            "frequencies": clean(self.frequencies),
+            "errors": clean(self.errors),
+            "orders": clean(self.orders),
+        }
 
 
 def frequency_table(
@@ -671,4 +718,3 @@ def natural_frequencies(model: mujoco.MjModel, eps: float = 1e-6) -> np.ndarray:
         stiff[:, i] = -(force(dq) - force(-dq)) / (2 * eps)
     stiff = 0.5 * (stiff + stiff.T)
     return np.sqrt(np.abs(eigh(stiff, mass, eigvals_only=True)))
-

@@ -23,7 +23,6 @@ PAPER_TO_JOINT = np.linalg.inv(JOINT_TO_PAPER)
 """η = PAPER_TO_JOINT @ x."""
 
 
-
 def joint_to_paper(eta: np.ndarray) -> np.ndarray:
     """Map joint coordinates (θ, α, θ̇, α̇) [rad, rad/s] to x (eq. 8); works on (4, ...) arrays."""
     return np.tensordot(JOINT_TO_PAPER, np.asarray(eta, dtype=float), axes=1)

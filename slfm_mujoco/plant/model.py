@@ -18,9 +18,13 @@ from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
 
-SENSORS = {"theta": ("jointpos", "hub"), "theta_dot": ("jointvel", "hub"),
-           "alpha": ("jointpos", "link"), "alpha_dot": ("jointvel", "link"),
-           "hub_torque": ("actuatorfrc", "motor")}
+SENSORS = {
+    "theta": ("jointpos", "hub"),
+    "theta_dot": ("jointvel", "hub"),
+    "alpha": ("jointpos", "link"),
+    "alpha_dot": ("jointvel", "link"),
+    "hub_torque": ("actuatorfrc", "motor"),
+}
 """MuJoCo ``<sensor>`` elements added by :func:`apply_rig`: name → (type, object); those
 of the joint ``link`` only where it exists (not on the beam)."""
 
@@ -154,10 +158,15 @@ def apply_rig(spec: mujoco.MjSpec, rig: RigParams, params: PlantParams) -> mujoc
     for name, (kind, target) in SENSORS.items():
         if target == "link" and link is None:
             continue
-        objtype = mujoco.mjtObj.mjOBJ_ACTUATOR if kind == "actuatorfrc" else \
-            mujoco.mjtObj.mjOBJ_JOINT
-        spec.add_sensor(name=name, type=getattr(mujoco.mjtSensor, f"mjSENS_{kind.upper()}"),
-                        objtype=objtype, objname=target)
+        objtype = (
+            mujoco.mjtObj.mjOBJ_ACTUATOR if kind == "actuatorfrc" else mujoco.mjtObj.mjOBJ_JOINT
+        )
+        spec.add_sensor(
+            name=name,
+            type=getattr(mujoco.mjtSensor, f"mjSENS_{kind.upper()}"),
+            objtype=objtype,
+            objname=target,
+        )
     return spec
 
 
@@ -172,8 +181,9 @@ def build_spec(
     params = params if params is not None else PlantParams()
     timestep = check_positive("timestep", timestep)
     key = check_choice("integrator", str(integrator).lower(), INTEGRATORS)
-    spec = apply_rig(apply_params(load_spec(path), params),
-                     rig if rig is not None else RigParams(), params)
+    spec = apply_rig(
+        apply_params(load_spec(path), params), rig if rig is not None else RigParams(), params
+    )
     spec.option.timestep = timestep
     spec.option.integrator = INTEGRATORS[key]
     return spec

@@ -48,14 +48,19 @@ class MujocoPlant:
         self.params = params if params is not None else PlantParams()
         self.rig = rig if rig is not None else RigParams()
         route_mujoco_warnings()
-        self.model = model if model is not None else build_model(self.params, timestep, integrator,
-                                                                 rig=rig)
+        self.model = (
+            model if model is not None else build_model(self.params, timestep, integrator, rig=rig)
+        )
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._qpos = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
-                      for n in ("hub", "link")]
-        self._dof = [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
-                     for n in ("hub", "link")]
+        self._qpos = [
+            m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
+            for n in ("hub", "link")
+        ]
+        self._dof = [
+            m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
+            for n in ("hub", "link")
+        ]
         self._motor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "motor")
         self._tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tip")
         if min(self._qpos + self._dof + [self._motor, self._tip]) < 0:
@@ -127,8 +132,14 @@ class MujocoPlant:
     def joint_state(self) -> np.ndarray:
         """(θ, α, θ̇, α̇) [rad, rad/s], a copy."""
         d = self.data
-        return np.array([d.qpos[self._qpos[0]], d.qpos[self._qpos[1]],
-                         d.qvel[self._dof[0]], d.qvel[self._dof[1]]])
+        return np.array(
+            [
+                d.qpos[self._qpos[0]],
+                d.qpos[self._qpos[1]],
+                d.qvel[self._dof[0]],
+                d.qvel[self._dof[1]],
+            ]
+        )
 
     @property
     def x(self) -> np.ndarray:
@@ -152,11 +163,10 @@ class MujocoPlant:
         """T + V = ½J_eq θ̇² + ½J_l(θ̇+α̇)² + ½K_s α² [J] from the state (Section 2.1)."""
         _, alpha, theta_dot, alpha_dot = self.joint_state
         p = self.params
-        return 0.5 * (p.j_eq * theta_dot**2 + p.j_l * (theta_dot + alpha_dot) ** 2
-                      + p.k_s * alpha**2)
+        return 0.5 * (
+            p.j_eq * theta_dot**2 + p.j_l * (theta_dot + alpha_dot) ** 2 + p.k_s * alpha**2
+        )
 
     def warnings(self) -> int:
         """Total count of MuJoCo warnings raised so far."""
         return int(sum(w.number for w in self.data.warning))
-
-

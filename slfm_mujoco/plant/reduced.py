@@ -72,8 +72,9 @@ def rig_state_matrices(params: PlantParams, rig: RigParams) -> tuple[np.ndarray,
     a_joint = np.block([[np.zeros((2, 2)), np.eye(2)], [-inv @ stiffness, -inv @ damping]])
     b_joint = np.concatenate([np.zeros(2), inv @ np.array([rig.motor_gain if dc else 1.0, 0.0])])
     # x = T η, η = (θ, α, θ̇, α̇): x1 = θ + α, x2 = θ̇ + α̇, x3 = α, x4 = α̇
-    t = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [0.0, 1.0, 0.0, 0.0],
-                  [0.0, 0.0, 0.0, 1.0]])
+    t = np.array(
+        [[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    )
     return t @ a_joint @ np.linalg.inv(t), t @ b_joint
 
 
@@ -95,8 +96,10 @@ class Disturbance:
         """d(t): (4,) at one time t [s], (4, n) at n times."""
         t = np.asarray(t, dtype=float)
         col = (slice(None),) + (None,) * t.ndim
-        a, w, phi = (np.asarray(v, dtype=float)[col]
-                     for v in (self.amplitudes, self.frequencies, self.phases))
+        a, w, phi = (
+            np.asarray(v, dtype=float)[col]
+            for v in (self.amplitudes, self.frequencies, self.phases)
+        )
         return a * np.sin(w * t + phi)
 
 
@@ -118,7 +121,9 @@ class ReducedModel:
     """
 
     def __init__(
-        self, params: PlantParams | None = None, q: float = 1.0,
+        self,
+        params: PlantParams | None = None,
+        q: float = 1.0,
         disturbance: DisturbanceFn | None = None,
     ) -> None:
         self.params = params if params is not None else PlantParams()
@@ -137,14 +142,16 @@ class ReducedModel:
         return dx
 
 
-def integer_model(params: PlantParams | None = None,
-                  disturbance: DisturbanceFn | None = None) -> ReducedModel:
+def integer_model(
+    params: PlantParams | None = None, disturbance: DisturbanceFn | None = None
+) -> ReducedModel:
     """The integer-order reduced model (eq. 8)."""
     return ReducedModel(params, 1.0, disturbance)
 
 
-def fractional_model(params: PlantParams | None = None, q: float = 0.9,
-                     disturbance: DisturbanceFn | None = None) -> ReducedModel:
+def fractional_model(
+    params: PlantParams | None = None, q: float = 0.9, disturbance: DisturbanceFn | None = None
+) -> ReducedModel:
     """The fractional-order reduced model (eq. 9, corrected), default q = 0.9 (Table 1)."""
     return ReducedModel(params, q, disturbance)
 

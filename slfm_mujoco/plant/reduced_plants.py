@@ -111,8 +111,9 @@ class FractionalPlant:
     d held between updates.
     """
 
-    def __init__(self, params: PlantParams, q: float, timestep: float, t_end: float,
-                 method: str = "fast") -> None:
+    def __init__(
+        self, params: PlantParams, q: float, timestep: float, t_end: float, method: str = "fast"
+    ) -> None:
         self.params = params
         self.q = q
         self._dt = check_positive("timestep", timestep)
@@ -137,8 +138,15 @@ class FractionalPlant:
         x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
         self._u, self._d = 0.0, np.zeros(4)
         self._forcing = np.zeros(4)
-        self._stepper = CaputoStepper(self._rhs, time, x0, self.q, self._dt, method=self._method,
-                                      t_end=time + self._t_end + 2 * self._dt)
+        self._stepper = CaputoStepper(
+            self._rhs,
+            time,
+            x0,
+            self.q,
+            self._dt,
+            method=self._method,
+            t_end=time + self._t_end + 2 * self._dt,
+        )
 
     def set_torque(self, u: float) -> None:
         """Hold u [N·m]."""

@@ -47,34 +47,54 @@ steady-state Kalman filter of the controller's model (``plant/sensors.py``)."""
 
 RIG_FIELDS: dict[str, Field] = {
     "actuator": Field(str, "ideal", choices=ACTUATORS, doc="actuator model"),
-    "torque_limit": Field(float, 5.0, range=(0.0, 1e6), bounds="(]",
-                          doc="τ_max of the torque actuator [N·m]"),
-    "voltage_limit": Field(float, 10.0, range=(0.0, 1e4), bounds="(]",
-                           doc="V_max of the dc_motor [V]"),
-    "motor_gain": Field(float, 0.128, range=(0.0, 1e4), bounds="(]",
-                        doc="C1, dc_motor torque per volt [N·m/V]"),
+    "torque_limit": Field(
+        float, 5.0, range=(0.0, 1e6), bounds="(]", doc="τ_max of the torque actuator [N·m]"
+    ),
+    "voltage_limit": Field(
+        float, 10.0, range=(0.0, 1e4), bounds="(]", doc="V_max of the dc_motor [V]"
+    ),
+    "motor_gain": Field(
+        float, 0.128, range=(0.0, 1e4), bounds="(]", doc="C1, dc_motor torque per volt [N·m/V]"
+    ),
     "back_emf": Field(float, 0.069, range=(0.0, 1e4), doc="C2, back-EMF damping [N·m·s/rad]"),
-    "sample_rate": Field(float, 0.0, range=(0.0, 1e7),
-                         doc="sensor sample rate [Hz]; 0: the control rate"),
+    "sample_rate": Field(
+        float, 0.0, range=(0.0, 1e7), doc="sensor sample rate [Hz]; 0: the control rate"
+    ),
     "delay": Field(int, 0, range=(0, 1), doc="computation delay [samples]"),
-    "encoder_counts": Field(int, 0, range=(0, 2**31 - 1),
-                            doc="hub encoder counts per revolution; 0: exact θ"),
-    "gauge_resolution": Field(float, 0.0, range=(0.0, 1.0),
-                              doc="strain-gauge quantum [rad]; 0: exact α"),
-    "gauge_noise": Field(float, 0.0, range=(0.0, 1.0),
-                         doc="sd of the gauge's Gaussian noise [rad]"),
+    "encoder_counts": Field(
+        int, 0, range=(0, 2**31 - 1), doc="hub encoder counts per revolution; 0: exact θ"
+    ),
+    "gauge_resolution": Field(
+        float, 0.0, range=(0.0, 1.0), doc="strain-gauge quantum [rad]; 0: exact α"
+    ),
+    "gauge_noise": Field(
+        float, 0.0, range=(0.0, 1.0), doc="sd of the gauge's Gaussian noise [rad]"
+    ),
     "velocity": Field(str, "exact", choices=VELOCITY_SENSORS, doc="rate sensor"),
-    "filter_omega": Field(float, 2.0 * math.pi * 50.0, range=(0.0, 1e7), bounds="(]",
-                          doc="ω_c of the velocity filter [rad/s]"),
-    "filter_zeta": Field(float, 0.9, range=(0.0, 100.0), bounds="(]",
-                         doc="ζ_f of the velocity filter"),
-    "observer_torque": Field(float, 1.0, range=(0.0, 1e3), bounds="(]",
-                             doc="σ_w, the observer's process noise as a torque [N·m]"),
-    "observer_accel": Field(float, 0.05, range=(0.0, 1e4),
-                            doc="σ_a, the observer's process noise on the rates [rad/s²]"),
+    "filter_omega": Field(
+        float,
+        2.0 * math.pi * 50.0,
+        range=(0.0, 1e7),
+        bounds="(]",
+        doc="ω_c of the velocity filter [rad/s]",
+    ),
+    "filter_zeta": Field(
+        float, 0.9, range=(0.0, 100.0), bounds="(]", doc="ζ_f of the velocity filter"
+    ),
+    "observer_torque": Field(
+        float,
+        1.0,
+        range=(0.0, 1e3),
+        bounds="(]",
+        doc="σ_w, the observer's process noise as a torque [N·m]",
+    ),
+    "observer_accel": Field(
+        float, 0.05, range=(0.0, 1e4), doc="σ_a, the observer's process noise on the rates [rad/s²]"
+    ),
     "seed": Field(int, 0, range=(0, 2**63 - 1), doc="seed of the sensor noise"),
-    "link_damping": Field(float, 0.0, range=(0.0, 1.0), bounds="[)",
-                          doc="ζ_l, damping ratio of the link's first mode"),
+    "link_damping": Field(
+        float, 0.0, range=(0.0, 1.0), bounds="[)", doc="ζ_l, damping ratio of the link's first mode"
+    ),
 }
 """The ``[rig]`` table's declaration (:mod:`slfm_mujoco.schema`); the ranges are what the
 models can mean (ζ_l < 1: an underdamped mode; one sample of delay at most)."""
@@ -129,14 +149,19 @@ class RigParams:
     @property
     def exact_sensors(self) -> bool:
         """True when the controller reads the true state (no quantization, noise, filter)."""
-        return (self.encoder_counts == 0 and self.gauge_resolution == 0.0
-                and self.gauge_noise == 0.0 and self.velocity == "exact")
+        return (
+            self.encoder_counts == 0
+            and self.gauge_resolution == 0.0
+            and self.gauge_noise == 0.0
+            and self.velocity == "exact"
+        )
 
     @property
     def control_limit(self) -> float:
         """Bound of the actuator's input: τ_max [N·m], V_max [V], or inf (``ideal``)."""
         return {"torque": self.torque_limit, "dc_motor": self.voltage_limit}.get(
-            self.actuator, math.inf)
+            self.actuator, math.inf
+        )
 
     def control(self, u: float, theta_dot: float) -> float:
         """The actuator input that asks for the torque u [N·m] at the measured hub rate θ̇_m.
@@ -182,10 +207,12 @@ class RigParams:
         if round(per_step) < 1 or abs(per_step - round(per_step)) > 1e-9 * per_step:
             raise ParameterError(
                 f"rig.sample_rate ({self.sample_rate:g} Hz) must divide the physics rate "
-                f"1/simulation.dt ({1.0 / dt:g} Hz) into an integer ratio")
+                f"1/simulation.dt ({1.0 / dt:g} Hz) into an integer ratio"
+            )
         per_control = control_period / period
         if round(per_control) < 1 or abs(per_control - round(per_control)) > 1e-9 * per_control:
             raise ParameterError(
                 f"simulation.control_period ({control_period:g} s) must be an integer multiple "
-                f"of the rig's sample period 1/rig.sample_rate ({period:g} s)")
+                f"of the rig's sample period 1/rig.sample_rate ({period:g} s)"
+            )
         return period

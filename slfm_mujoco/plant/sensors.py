@@ -46,8 +46,9 @@ def quantize(value: np.ndarray, step: float) -> np.ndarray:
 
 
 @njit
-def read_positions(eta, encoder_step: float, gauge_resolution: float, gauge_noise: float,
-                   eps: float, out) -> None:
+def read_positions(
+    eta, encoder_step: float, gauge_resolution: float, gauge_noise: float, eps: float, out
+) -> None:
     """(θ_m, α_m) of the true η (4,) into out (2,): encoder, and gauge with noise σ_α ε."""
     alpha = eta[1]
     if gauge_noise > 0.0:
@@ -97,7 +98,7 @@ def tustin_highpass(omega: float, zeta: float, period: float) -> tuple[np.ndarra
     omega, zeta = check_positive("filter_omega", omega), check_positive("filter_zeta", zeta)
     k = 2.0 / check_positive("sample period", period)
     d0 = k * k + 2.0 * zeta * omega * k + omega * omega
-    b = np.array([omega**2 * k, 0.0, -omega**2 * k]) / d0
+    b = np.array([omega**2 * k, 0.0, -(omega**2) * k]) / d0
     a = np.array([d0, 2.0 * (omega**2 - k * k), k * k - 2.0 * zeta * omega * k + omega**2]) / d0
     return b, a
 
@@ -146,16 +147,21 @@ class Observer:
     def __init__(self, model: PlantParams, rig: RigParams, period: float) -> None:
         self.phi, self.gamma = zoh_matrices(model, period)
         floor = 1e-12  # (1 µrad)²: keeps R and Q definite when a reading is exact
-        r = np.diag([rig.encoder_step**2 / 12.0 + floor,
-                     rig.gauge_resolution**2 / 12.0 + rig.gauge_noise**2 + floor])
+        r = np.diag(
+            [
+                rig.encoder_step**2 / 12.0 + floor,
+                rig.gauge_resolution**2 / 12.0 + rig.gauge_noise**2 + floor,
+            ]
+        )
         accel = np.diag([0.0, 1.0, 0.0, 1.0]) * (rig.observer_accel * period) ** 2
         q = rig.observer_torque**2 * np.outer(self.gamma, self.gamma) + accel + floor * np.eye(4)
         try:
             p = solve_discrete_are(self.phi.T, READOUT.T, q, r)
             self.gain = p @ READOUT.T @ np.linalg.inv(READOUT @ p @ READOUT.T + r)  # (4, 2)
             error = (np.eye(4) - self.gain @ READOUT) @ self.phi  # estimate error dynamics
-            stable = bool(np.all(np.isfinite(error))
-                          and np.abs(np.linalg.eigvals(error)).max() < 1.0 + 1e-9)
+            stable = bool(
+                np.all(np.isfinite(error)) and np.abs(np.linalg.eigvals(error)).max() < 1.0 + 1e-9
+            )
         except (np.linalg.LinAlgError, ValueError):
             stable = False
         if not stable:
@@ -163,7 +169,8 @@ class Observer:
                 "the observer's Riccati equation has no stabilizing solution for "
                 f"rig.observer_torque = {rig.observer_torque:g} N·m, rig.observer_accel = "
                 f"{rig.observer_accel:g} rad/s² at {period:g} s; lower observer_torque or "
-                "raise observer_accel")
+                "raise observer_accel"
+            )
         self.x = np.zeros(4)
 
     def reset(self, positions: np.ndarray) -> None:
@@ -178,8 +185,15 @@ class Observer:
         (:func:`observer_step`).
         """
         out = np.empty(4)
-        observer_step(self.phi, self.gamma, self.gain, self.x,
-                      np.asarray(positions, dtype=float), float(torque), out)
+        observer_step(
+            self.phi,
+            self.gamma,
+            self.gain,
+            self.x,
+            np.asarray(positions, dtype=float),
+            float(torque),
+            out,
+        )
         return out
 
 
@@ -195,8 +209,11 @@ class Sensors:
     def __init__(self, rig: RigParams, period: float, model: PlantParams | None = None) -> None:
         self.rig = rig
         self.period = check_positive("sample period", period)
-        self.filter = (VelocityFilter(rig.filter_omega, rig.filter_zeta, period)
-                       if rig.velocity == "hpf" else None)
+        self.filter = (
+            VelocityFilter(rig.filter_omega, rig.filter_zeta, period)
+            if rig.velocity == "hpf"
+            else None
+        )
         self.observer = None
         if rig.velocity == "observer":
             if model is None:
@@ -207,13 +224,17 @@ class Sensors:
     def _positions(self, eta: np.ndarray) -> np.ndarray:
         """(θ_m, α_m) (..., 2) of the true η: encoder and gauge readings."""
         rig = self.rig
-        eps = (self.rng.standard_normal(np.shape(eta)[:-1]) if rig.gauge_noise > 0.0
-               else np.zeros(np.shape(eta)[:-1]))
+        eps = (
+            self.rng.standard_normal(np.shape(eta)[:-1])
+            if rig.gauge_noise > 0.0
+            else np.zeros(np.shape(eta)[:-1])
+        )
         rows = np.ascontiguousarray(np.reshape(eta, (-1, 4)), dtype=float)
         out = np.empty((rows.shape[0], 2))
         for i, e in enumerate(np.ravel(eps)):
-            read_positions(rows[i], rig.encoder_step, rig.gauge_resolution, rig.gauge_noise,
-                           float(e), out[i])
+            read_positions(
+                rows[i], rig.encoder_step, rig.gauge_resolution, rig.gauge_noise, float(e), out[i]
+            )
         return out.reshape(np.shape(eta)[:-1] + (2,))
 
     def reset(self, eta: np.ndarray) -> np.ndarray:

@@ -13,8 +13,13 @@ from slfm_mujoco.sim.trace import atomic_path, write_json
 COMPARE_FILE = "compare.json"
 
 
-def compare(scenario, plant: str, segments: int | None = None, progress: bool = False,
-            names: list[str] | None = None) -> dict:
+def compare(
+    scenario,
+    plant: str,
+    segments: int | None = None,
+    progress: bool = False,
+    names: list[str] | None = None,
+) -> dict:
     """Run the controllers ``names`` (default: every registered feedback one) on ``plant``.
 
     Returns:
@@ -25,8 +30,10 @@ def compare(scenario, plant: str, segments: int | None = None, progress: bool = 
     unknown = [n for n in names if n not in registry]
     if unknown:
         raise SlfmError(f"unknown controller {unknown[0]!r}; choose from {', '.join(registry)}")
-    return {name: simulate(scenario, plant, name, segments=segments, progress=progress)
-            for name in names}
+    return {
+        name: simulate(scenario, plant, name, segments=segments, progress=progress)
+        for name in names
+    }
 
 
 def _fmt(value: float | None, digits: int = 5) -> str:
@@ -42,19 +49,24 @@ def table_markdown(metrics: dict[str, dict], paper: dict) -> str:
     """
     settle = {m.get("settle_time") for m in metrics.values()} - {None}
     after = f"after {settle.pop():g} s" if len(settle) == 1 else "after settling"
-    lines = ["| controller | RMSE of S1 [rad] | paper RMSE | max abs S1 [rad] | paper max "
-             f"| max abs S1 {after} [rad] | max abs x3 {after} [rad] | peak abs x3 [rad] "
-             "| peak applied u [N·m] | saturated | constraints | status |", "|---" * 12 + "|"]
+    lines = [
+        "| controller | RMSE of S1 [rad] | paper RMSE | max abs S1 [rad] | paper max "
+        f"| max abs S1 {after} [rad] | max abs x3 {after} [rad] | peak abs x3 [rad] "
+        "| peak applied u [N·m] | saturated | constraints | status |",
+        "|---" * 12 + "|",
+    ]
     for name, m in metrics.items():
         ref = paper.get(name, {})
-        lines.append(f"| {name} | {_fmt(m['rmse'])} | {_fmt(ref.get('rmse'))} | "
-                     f"{_fmt(m['max_abs_error'])} | {_fmt(ref.get('max_abs_error'))} | "
-                     f"{_fmt(m.get('max_abs_error_after_settle'))} | "
-                     f"{_fmt(m.get('max_abs_tip_deflection_after_settle'))} | "
-                     f"{_fmt(m.get('max_abs_tip_deflection'), 4)} | "
-                     f"{_fmt(m['peak_applied_torque'])} | {_fmt(m['saturation_fraction'])} | "
-                     f"{'satisfied' if m['constraints_satisfied'] else 'violated'} | "
-                     f"{m['status']} |")
+        lines.append(
+            f"| {name} | {_fmt(m['rmse'])} | {_fmt(ref.get('rmse'))} | "
+            f"{_fmt(m['max_abs_error'])} | {_fmt(ref.get('max_abs_error'))} | "
+            f"{_fmt(m.get('max_abs_error_after_settle'))} | "
+            f"{_fmt(m.get('max_abs_tip_deflection_after_settle'))} | "
+            f"{_fmt(m.get('max_abs_tip_deflection'), 4)} | "
+            f"{_fmt(m['peak_applied_torque'])} | {_fmt(m['saturation_fraction'])} | "
+            f"{'satisfied' if m['constraints_satisfied'] else 'violated'} | "
+            f"{m['status']} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -73,8 +85,15 @@ def write_compare(out: Path, scenario, plant: str, results: dict) -> tuple[dict,
         (metrics by controller, the Markdown table).
     """
     metrics = {name: save_run(out / name, r) for name, r in results.items()}
-    write_json(out / COMPARE_FILE, {"controllers": metrics, "paper": scenario.paper,
-                                    "scenario": scenario.name, "plant": plant})
+    write_json(
+        out / COMPARE_FILE,
+        {
+            "controllers": metrics,
+            "paper": scenario.paper,
+            "scenario": scenario.name,
+            "plant": plant,
+        },
+    )
     table = table_markdown(metrics, scenario.paper)
     with atomic_path(out / table_file(scenario.name)) as tmp:
         Path(tmp).write_text(table)

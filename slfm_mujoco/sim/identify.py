@@ -58,8 +58,12 @@ from slfm_mujoco.sim.recording import Recording
 from slfm_mujoco.sim.scenario import Scenario
 
 FIT_KEYS = {
-    "plant.k_s": "N·m/rad", "plant.b_eq": "N·m·s/rad", "plant.j_l": "kg·m²",
-    "plant.j_eq": "kg·m²", "rig.motor_gain": "N·m/V", "rig.back_emf": "N·m·s/rad",
+    "plant.k_s": "N·m/rad",
+    "plant.b_eq": "N·m·s/rad",
+    "plant.j_l": "kg·m²",
+    "plant.j_eq": "kg·m²",
+    "rig.motor_gain": "N·m/V",
+    "rig.back_emf": "N·m·s/rad",
     "rig.link_damping": "–",
 }
 """The keys ``--fit`` takes, with their units."""
@@ -97,15 +101,20 @@ def check_fit_keys(keys: Sequence[str], scenario: Scenario) -> list[str]:
     out = []
     for key in keys:
         if key == "rig.delay":
-            raise SlfmError("rig.delay is a whole number of samples (0 or 1), not a "
-                            "continuous parameter: fit with --set rig.delay=0 and =1 and keep "
-                            "the smaller residual")
+            raise SlfmError(
+                "rig.delay is a whole number of samples (0 or 1), not a "
+                "continuous parameter: fit with --set rig.delay=0 and =1 and keep "
+                "the smaller residual"
+            )
         if key not in FIT_KEYS:
-            raise SlfmError(f"--fit {key!r} is not a fittable key; choose from "
-                            f"{', '.join(FIT_KEYS)}")
+            raise SlfmError(
+                f"--fit {key!r} is not a fittable key; choose from {', '.join(FIT_KEYS)}"
+            )
         if key in DC_MOTOR_KEYS and scenario.rig.actuator != "dc_motor":
-            raise SlfmError(f"--fit {key} needs a dc_motor rig; the scenario's rig.actuator "
-                            f"is {scenario.rig.actuator!r}")
+            raise SlfmError(
+                f"--fit {key} needs a dc_motor rig; the scenario's rig.actuator "
+                f"is {scenario.rig.actuator!r}"
+            )
         if key in out:
             raise SlfmError(f"--fit {key} is given twice")
         out.append(key)
@@ -132,9 +141,11 @@ def check_input(recording: Recording, scenario: Scenario) -> None:
     bad = np.flatnonzero(np.abs(recording.u) >= 10.0 * limit)
     if bad.size:
         unit = "V" if rig.actuator == "dc_motor" else "N·m"
-        raise SlfmError(f"{recording.row(bad[0])}: |u| = "
-                        f"{abs(recording.u[bad[0]]):.4g} is 10x the rig's limit ±{limit:g} {unit} "
-                        f"or more (rig.actuator = {rig.actuator!r}); wrong unit or wrong scenario?")
+        raise SlfmError(
+            f"{recording.row(bad[0])}: |u| = "
+            f"{abs(recording.u[bad[0]]):.4g} is 10x the rig's limit ±{limit:g} {unit} "
+            f"or more (rig.actuator = {rig.actuator!r}); wrong unit or wrong scenario?"
+        )
 
 
 def applied_input(recording: Recording, dt: float, delay: float) -> tuple[np.ndarray, np.ndarray]:
@@ -165,11 +176,17 @@ def check_size(recording: Recording, scenario: Scenario, n_keys: int) -> None:
             f"rolls out {total:,} physics steps at once ({need:.2g} GiB), over "
             f"simulation.step_budget = {sim.step_budget:,} or simulation.memory_budget_gib = "
             f"{sim.memory_budget_gib:g}; fit a shorter --window of a shorter recording, or "
-            "raise the budgets with --set")
+            "raise the budgets with --set"
+        )
 
 
-def link_unseen(recording: Recording, scenario: Scenario, values: dict[str, float],
-                simulated: np.ndarray, fit: np.ndarray) -> str:
+def link_unseen(
+    recording: Recording,
+    scenario: Scenario,
+    values: dict[str, float],
+    simulated: np.ndarray,
+    fit: np.ndarray,
+) -> str:
     """Why the recording cannot see the link's stiffness and damping ("" if it can).
 
     The Jacobian's interval is local: where the deflection is buried in the gauge's noise
@@ -186,20 +203,27 @@ def link_unseen(recording: Recording, scenario: Scenario, values: dict[str, floa
     sigma = reading_noise(scenario)[1]
     alpha = float(np.sqrt(np.mean(simulated[1, fit] ** 2)))
     if alpha < sigma:
-        return (f"the link barely moves: deflection RMS {alpha:.3g} rad below the gauge's "
-                f"noise {sigma:.3g} rad")
+        return (
+            f"the link barely moves: deflection RMS {alpha:.3g} rad below the gauge's "
+            f"noise {sigma:.3g} rad"
+        )
     omega, nyquist = math.sqrt(plant.omega4), math.pi / float(np.median(np.diff(recording.t)))
     if omega > nyquist:
-        return (f"the link's mode {omega:.4g} rad/s is above the readings' Nyquist "
-                f"{nyquist:.4g} rad/s")
+        return (
+            f"the link's mode {omega:.4g} rad/s is above the readings' Nyquist {nyquist:.4g} rad/s"
+        )
     return ""
 
 
 def reading_noise(scenario: Scenario) -> np.ndarray:
     """σ of the (θ, α) readings [rad] (2,): the rig's quantization and gauge noise."""
     rig = scenario.rig
-    sigma = np.array([rig.encoder_step / math.sqrt(12.0),
-                      math.sqrt(rig.gauge_resolution**2 / 12.0 + rig.gauge_noise**2)])
+    sigma = np.array(
+        [
+            rig.encoder_step / math.sqrt(12.0),
+            math.sqrt(rig.gauge_resolution**2 / 12.0 + rig.gauge_noise**2),
+        ]
+    )
     return np.maximum(sigma, NOISE_FLOOR)
 
 
@@ -247,8 +271,9 @@ class FitResult:
 class _Problem:
     """The sysid pieces for one recording and scenario (the module docstring's 1-3)."""
 
-    def __init__(self, recording: Recording, scenario: Scenario, keys: list[str],
-                 fit: np.ndarray) -> None:
+    def __init__(
+        self, recording: Recording, scenario: Scenario, keys: list[str], fit: np.ndarray
+    ) -> None:
         from mujoco import sysid
 
         self.sysid = sysid
@@ -257,8 +282,12 @@ class _Problem:
         self.dt, self.integrator = sim.dt, sim.integrator
         period = rig.sample_period(sim.dt, sim.control_period)
         self.sigma = reading_noise(scenario)
-        self.scale = np.array([LINK_DAMPING_SCALE if k == "rig.link_damping"
-                               else scenario_value(scenario, k) for k in keys])
+        self.scale = np.array(
+            [
+                LINK_DAMPING_SCALE if k == "rig.link_damping" else scenario_value(scenario, k)
+                for k in keys
+            ]
+        )
         params = sysid.ParameterDict()
         for key, scale in zip(keys, self.scale, strict=True):
             start = scenario_value(scenario, key) / scale
@@ -266,8 +295,10 @@ class _Problem:
             params.add(sysid.Parameter(key, start, lo, hi))
         self.params = params
         model = self._model(params)
-        self.qpos = [int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
-                                                                 j)]) for j in JOINTS]
+        self.qpos = [
+            int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)])
+            for j in JOINTS
+        ]
         times, u = applied_input(recording, self.dt, rig.delay * period)
         control = sysid.TimeSeries.from_control_names(times, u, model)
         self.eta0 = paper_to_joint(np.asarray(scenario.x0, dtype=float))  # θ, α, θ̇, α̇
@@ -277,18 +308,25 @@ class _Problem:
             qpos0[model.jnt_qposadr[jid]] = self.eta0[i]
             qvel0[model.jnt_dofadr[jid]] = self.eta0[2 + i]
         state0 = sysid.create_initial_state(model, qpos0, qvel0)
-        self.mapping = {"theta": (sysid.SignalType.MjStateQPos, np.array([0])),
-                        "alpha": (sysid.SignalType.MjStateQPos, np.array([1]))}
-        measured = sysid.TimeSeries(recording.t, np.column_stack(
-            [recording.theta, recording.alpha]), self.mapping)
+        self.mapping = {
+            "theta": (sysid.SignalType.MjStateQPos, np.array([0])),
+            "alpha": (sysid.SignalType.MjStateQPos, np.array([1])),
+        }
+        measured = sysid.TimeSeries(
+            recording.t, np.column_stack([recording.theta, recording.alpha]), self.mapping
+        )
         spec = build_spec(scenario.plant, self.dt, self.integrator, rig=rig)  # the start
         with _quiet():
-            self.sequences = sysid.ModelSequences("rig", spec, "recording", state0, control,
-                                                  measured, allow_missing_sensors=True)
+            self.sequences = sysid.ModelSequences(
+                "rig", spec, "recording", state0, control, measured, allow_missing_sensors=True
+            )
         self._residual_fn = sysid.build_residual_fn(
-            models_sequences=[self.sequences], build_model=lambda p, _spec: self._model(p),
-            modify_residual=self._residual, resample_true=False,
-            n_threads=max(1, os.cpu_count() or 1))
+            models_sequences=[self.sequences],
+            build_model=lambda p, _spec: self._model(p),
+            modify_residual=self._residual,
+            resample_true=False,
+            n_threads=max(1, os.cpu_count() or 1),
+        )
 
     def residual_fn(self, x: np.ndarray, params, **options):
         """The toolbox's residual; a penalty where a trial point's rollout is unstable.
@@ -308,7 +346,8 @@ class _Problem:
             if np.ndim(x) == 1 and np.allclose(x, self.params.as_vector()):
                 raise SlfmError(
                     f"the starting model is unstable at simulation.dt = {self.dt:g} s "
-                    f"({self.integrator}); lower simulation.dt") from None
+                    f"({self.integrator}); lower simulation.dt"
+                ) from None
             shape = (2 * int(self.fit.sum()),) + np.shape(x)[1:]
             return [np.full(shape, UNSTABLE_RESIDUAL)], [], []
 
@@ -320,8 +359,13 @@ class _Problem:
         if key == "plant.k_s" and self.integrator in STABLE_STEP:
             # the free-hub mode ω = √(K_s (J_l + J_eq)/(J_l J_eq)) within ω dt <= limit
             p = self.scenario.plant
-            stable = (STABLE_STEP[self.integrator] / self.dt) ** 2 * p.j_l * p.j_eq / (
-                p.j_l + p.j_eq) / scale
+            stable = (
+                (STABLE_STEP[self.integrator] / self.dt) ** 2
+                * p.j_l
+                * p.j_eq
+                / (p.j_l + p.j_eq)
+                / scale
+            )
             hi = min(hi, max(stable, start))
         if key == "rig.link_damping":
             return 0.0, min(hi * (1 - 1e-9), max(BOUND_FACTOR * start, 50.0))
@@ -338,18 +382,19 @@ class _Problem:
     def positions(self, state: np.ndarray) -> np.ndarray:
         """(θ, α) (n, 2) of the rolled-out state at the recording's times (state (m, ·))."""
         times = np.concatenate([[0.0], state[:, 0]])
-        q = [np.concatenate([[self.eta0[i]], state[:, 1 + adr]])
-             for i, adr in enumerate(self.qpos)]
+        q = [np.concatenate([[self.eta0[i]], state[:, 1 + adr]]) for i, adr in enumerate(self.qpos)]
         return np.column_stack([np.interp(self.recording.t, times, qi) for qi in q])
 
-    def _residual(self, params, predicted, measured, model, return_pred_all, state=None,
-                  **_):
+    def _residual(self, params, predicted, measured, model, return_pred_all, state=None, **_):
         """The weighted residual on the fit window (module docstring, 3)."""
         sim = self.positions(state)
         res = (measured.data - sim)[self.fit] / self.sigma
         ts = self.sysid.TimeSeries
-        return (res, ts(measured.times[self.fit], sim[self.fit], self.mapping),
-                ts(measured.times[self.fit], measured.data[self.fit], self.mapping))
+        return (
+            res,
+            ts(measured.times[self.fit], sim[self.fit], self.mapping),
+            ts(measured.times[self.fit], measured.data[self.fit], self.mapping),
+        )
 
     def simulate(self, x: np.ndarray) -> np.ndarray:
         """(θ, α) (2, n) of the model at the relative parameters x, at every sample."""
@@ -358,8 +403,7 @@ class _Problem:
         model = self._model(params)
         traj = self.sequences.measured_rollout[0]
         control = traj.control
-        out = self.sysid.sysid_rollout(model, mujoco.MjData(model), control,
-                                       traj.initial_state)
+        out = self.sysid.sysid_rollout(model, mujoco.MjData(model), control, traj.initial_state)
         return self.positions(out[0].state.data).T
 
 
@@ -382,10 +426,15 @@ def _rms(recording: Recording, simulated: np.ndarray, mask: np.ndarray) -> np.nd
     return np.sqrt(np.mean((measured - simulated)[:, mask] ** 2, axis=1))
 
 
-def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
-             window: tuple[float, float] | None = None,
-             validate: tuple[float, float] | None = None, optimizer: str = "mujoco",
-             max_iters: int = 50) -> FitResult:
+def identify(
+    recording: Recording,
+    scenario: Scenario,
+    keys: Sequence[str],
+    window: tuple[float, float] | None = None,
+    validate: tuple[float, float] | None = None,
+    optimizer: str = "mujoco",
+    max_iters: int = 50,
+) -> FitResult:
     """Fit ``keys`` of ``scenario`` to ``recording`` on ``window`` (module docstring).
 
     Args:
@@ -399,15 +448,19 @@ def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
     """
     try:
         from mujoco import sysid
+
         sysid.optimize  # noqa: B018 - present only with the extra's dependencies
     except (ImportError, AttributeError):
-        raise SlfmError("mujoco.sysid needs the extra: pip install -e \".[sysid]\" "
-                        "(mujoco[sysid])") from None
+        raise SlfmError(
+            'mujoco.sysid needs the extra: pip install -e ".[sysid]" (mujoco[sysid])'
+        ) from None
     keys = check_fit_keys(keys, scenario)
     if scenario.disturbance:
-        raise SlfmError(f"scenario {scenario.name} has plant.disturbance = true: Table 1's "
-                        "scripted d(t) is not in a rig's recording and not in the fitted "
-                        "model; record and fit with --set plant.disturbance=false")
+        raise SlfmError(
+            f"scenario {scenario.name} has plant.disturbance = true: Table 1's "
+            "scripted d(t) is not in a rig's recording and not in the fitted "
+            "model; record and fit with --set plant.disturbance=false"
+        )
     check_input(recording, scenario)
     if optimizer not in ("mujoco", "scipy"):
         raise SlfmError(f"optimizer must be mujoco or scipy, got {optimizer!r}")
@@ -415,22 +468,31 @@ def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
     if validate is not None:  # a validation sample is never fitted
         fit &= ~recording.window(validate)
     if fit.sum() <= 2 * len(keys) + 2:
-        raise SlfmError(f"the fit window holds {int(fit.sum())} samples; it needs more than "
-                        f"{2 * len(keys) + 2} for {len(keys)} keys")
+        raise SlfmError(
+            f"the fit window holds {int(fit.sum())} samples; it needs more than "
+            f"{2 * len(keys) + 2} for {len(keys)} keys"
+        )
     check_size(recording, scenario, len(keys))
     problem = _Problem(recording, scenario, keys, fit)
     x0 = problem.params.as_vector()
     with _quiet():
-        opt, result = sysid.optimize(problem.params, problem.residual_fn, optimizer=optimizer,
-                                     verbose=False, max_iters=max_iters,
-                                     **MINIMIZE_OPTIONS.get(optimizer, {}))
+        opt, result = sysid.optimize(
+            problem.params,
+            problem.residual_fn,
+            optimizer=optimizer,
+            verbose=False,
+            max_iters=max_iters,
+            **MINIMIZE_OPTIONS.get(optimizer, {}),
+        )
         x = opt.as_vector()
         residuals, _, _ = problem.residual_fn(x, opt)
         jac = np.asarray(result.jac, dtype=float)
         _, half = sysid.calculate_intervals(residuals, jac, alpha=1.0 - CONFIDENCE)
     if not np.all(np.isfinite(x)) or not np.all(np.isfinite(np.concatenate(residuals))):
-        raise SlfmError("the fit diverged (non-finite residual); start nearer the rig with "
-                        "--set, or shorten the window")
+        raise SlfmError(
+            "the fit diverged (non-finite residual); start nearer the rig with "
+            "--set, or shorten the window"
+        )
     singular = np.linalg.svd(jac, compute_uv=False)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
     value = x * problem.scale
@@ -439,17 +501,35 @@ def identify(recording: Recording, scenario: Scenario, keys: Sequence[str],
         relative = np.where(value != 0, half_width / np.abs(value), np.inf)
     simulated = problem.simulate(x)
     val = recording.window(validate) if validate is not None else None
-    why = [link_unseen(recording, scenario, problem.values(x), simulated, fit)
-           if key in LINK_KEYS else "" for key in keys]
-    why = [w or (f"95 % half-width {rel:.3g} of the value (>= {UNIDENTIFIABLE:g})"
-                 if not (np.isfinite(rel) and rel < UNIDENTIFIABLE) else "")
-           for w, rel in zip(why, relative, strict=True)]
-    return FitResult(keys=keys, start=x0 * problem.scale, value=value, half_width=half_width,
-                     identifiable=np.array([not w for w in why]), reasons=why,
-                     condition=condition, rms_fit=_rms(recording, simulated, fit),
-                     rms_validate=None if val is None else _rms(recording, simulated, val),
-                     simulated=simulated, simulated_start=problem.simulate(x0),
-                     optimizer=optimizer)
+    why = [
+        link_unseen(recording, scenario, problem.values(x), simulated, fit)
+        if key in LINK_KEYS
+        else ""
+        for key in keys
+    ]
+    why = [
+        w
+        or (
+            f"95 % half-width {rel:.3g} of the value (>= {UNIDENTIFIABLE:g})"
+            if not (np.isfinite(rel) and rel < UNIDENTIFIABLE)
+            else ""
+        )
+        for w, rel in zip(why, relative, strict=True)
+    ]
+    return FitResult(
+        keys=keys,
+        start=x0 * problem.scale,
+        value=value,
+        half_width=half_width,
+        identifiable=np.array([not w for w in why]),
+        reasons=why,
+        condition=condition,
+        rms_fit=_rms(recording, simulated, fit),
+        rms_validate=None if val is None else _rms(recording, simulated, val),
+        simulated=simulated,
+        simulated_start=problem.simulate(x0),
+        optimizer=optimizer,
+    )
 
 
 def identified_toml(scenario: Scenario, result: FitResult, source: str) -> str:
@@ -471,10 +551,15 @@ def identified_toml(scenario: Scenario, result: FitResult, source: str) -> str:
     return scenario_toml(tables, header=f"slfm identify: {fitted}, fitted to {source}")
 
 
-def result_json(result: FitResult, recording: Recording, scenario: Scenario,
-                window: tuple[float, float] | None,
-                validate: tuple[float, float] | None) -> dict[str, Any]:
+def result_json(
+    result: FitResult,
+    recording: Recording,
+    scenario: Scenario,
+    window: tuple[float, float] | None,
+    validate: tuple[float, float] | None,
+) -> dict[str, Any]:
     """``identified.json``: each key's value, 95 % interval and start; the residual RMS."""
+
     def rms(values: np.ndarray | None) -> dict[str, float] | None:
         return None if values is None else {"theta": float(values[0]), "alpha": float(values[1])}
 
@@ -485,45 +570,59 @@ def result_json(result: FitResult, recording: Recording, scenario: Scenario,
     for k, key in enumerate(result.keys):
         value, half = float(result.value[k]), float(result.half_width[k])
         parameters[key] = {
-            "value": value, "unit": FIT_KEYS[key],
+            "value": value,
+            "unit": FIT_KEYS[key],
             "interval_95": [finite(value - half), finite(value + half)],
-            "half_width_95": finite(half), "start": float(result.start[k]),
+            "half_width_95": finite(half),
+            "start": float(result.start[k]),
             "identifiable": bool(result.identifiable[k]),
             "unidentifiable_because": result.reasons[k] or None,
         }
     return {
-        "recording": recording.source, "scenario": scenario.name, "samples": len(recording),
+        "recording": recording.source,
+        "scenario": scenario.name,
+        "samples": len(recording),
         "fit_window": list(window) if window else [0.0, recording.duration],
         "validate_window": list(validate) if validate else None,
         "parameters": parameters,
         "condition_number": finite(result.condition),
-        "unidentifiable": [k for k, ok in zip(result.keys, result.identifiable, strict=True)
-                           if not ok],
+        "unidentifiable": [
+            k for k, ok in zip(result.keys, result.identifiable, strict=True) if not ok
+        ],
         "unidentifiable_rule": f"95 % half-width >= {UNIDENTIFIABLE:g} x |value| or infinite; "
-                               "for k_s and link_damping also a deflection below the gauge "
-                               "noise or a link mode above the Nyquist frequency",
+        "for k_s and link_damping also a deflection below the gauge "
+        "noise or a link mode above the Nyquist frequency",
         "residual_rms_rad": {"fit": rms(result.rms_fit), "validate": rms(result.rms_validate)},
-        "reading_noise_rad": dict(zip(("theta", "alpha"), reading_noise(scenario).tolist(),
-                                      strict=True)),
+        "reading_noise_rad": dict(
+            zip(("theta", "alpha"), reading_noise(scenario).tolist(), strict=True)
+        ),
         "optimizer": result.optimizer,
     }
 
 
-def fit_figure(result: FitResult, recording: Recording, window: tuple[float, float] | None,
-               validate: tuple[float, float] | None):
+def fit_figure(
+    result: FitResult,
+    recording: Recording,
+    window: tuple[float, float] | None,
+    validate: tuple[float, float] | None,
+):
     """Measured against simulated θ and α [rad] over the recording, windows shaded."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8.0, 5.5))
     axes = fig.subplots(2, 1, sharex=True)
     measured = (recording.theta, recording.alpha)
-    for i, (ax, label) in enumerate(zip(axes, ("θ hub [rad]", "α deflection [rad]"),
-                                        strict=True)):
+    for i, (ax, label) in enumerate(zip(axes, ("θ hub [rad]", "α deflection [rad]"), strict=True)):
         ax.plot(recording.t, measured[i], color="0.55", linewidth=0.8, label="measured")
-        ax.plot(recording.t, result.simulated_start[i], color="tab:blue", linewidth=0.8,
-                linestyle="--", label="start")
-        ax.plot(recording.t, result.simulated[i], color="tab:red", linewidth=1.0,
-                label="fitted")
+        ax.plot(
+            recording.t,
+            result.simulated_start[i],
+            color="tab:blue",
+            linewidth=0.8,
+            linestyle="--",
+            label="start",
+        )
+        ax.plot(recording.t, result.simulated[i], color="tab:red", linewidth=1.0, label="fitted")
         span = window or (0.0, recording.duration)
         ax.axvspan(*span, color="tab:green", alpha=0.08, label="fit window (less validation)")
         if validate is not None:

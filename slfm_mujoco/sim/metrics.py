@@ -35,12 +35,15 @@ def _tracking_divergence(trace: Trace) -> str | None:
     if not np.any(excess > 1.0):
         return None
     i, k = np.unravel_index(int(np.argmax(excess > 1.0)), excess.shape)
-    return (f"|x{i + 1}| = {abs(trace.x[i, k]):.4g} exceeded {TRACKING_BOUND:g}·k_c{i + 1} = "
-            f"{TRACKING_BOUND * trace.kc[i, k]:.4g} at t = {trace.t[k]:.4f} s")
+    return (
+        f"|x{i + 1}| = {abs(trace.x[i, k]):.4g} exceeded {TRACKING_BOUND:g}·k_c{i + 1} = "
+        f"{TRACKING_BOUND * trace.kc[i, k]:.4g} at t = {trace.t[k]:.4f} s"
+    )
 
 
-def compute_metrics(trace: Trace, settle: float = SETTLE_TIME,
-                    wall_time_s: float | None = None) -> dict:
+def compute_metrics(
+    trace: Trace, settle: float = SETTLE_TIME, wall_time_s: float | None = None
+) -> dict:
     """The metrics.json keys (``status``, ``message`` and steps come from meta).
 
     ``wall_time_s`` (the loop's wall time) is recorded here and not in the trace, so that two
@@ -83,17 +86,18 @@ def compute_metrics(trace: Trace, settle: float = SETTLE_TIME,
         "max_abs_error_after_settle": _max_or_none(np.abs(e[late])),
         "max_abs_tip_deflection": _max_or_none(np.abs(trace.x[2])),
         "max_abs_tip_deflection_after_settle": _max_or_none(np.abs(trace.x[2][late])),
-        "constraints_satisfied": bool(status == "ok" and ratio is not None
-                                      and np.all(ratio < 1.0)),
+        "constraints_satisfied": bool(status == "ok" and ratio is not None and np.all(ratio < 1.0)),
         "constraint_ratio": None if ratio is None else [float(r) for r in ratio],
         "peak_torque": _max_or_none(np.abs(trace.u)),
         "peak_applied_torque": _max_or_none(np.abs(applied)),
         "rms_applied_torque": float(np.sqrt(np.mean(applied**2))) if len(trace) else None,
         "saturation_fraction": float(np.mean(saturated)) if len(trace) else None,
-        "peak_actuator_input": _max_or_none(np.minimum(np.abs(control), limit)
-                                            if limit is not None else np.abs(control)),
-        "total_variation_u": (float(np.sum(np.abs(np.diff(trace.u)))) / duration
-                              if duration > 0 else None),
+        "peak_actuator_input": _max_or_none(
+            np.minimum(np.abs(control), limit) if limit is not None else np.abs(control)
+        ),
+        "total_variation_u": (
+            float(np.sum(np.abs(np.diff(trace.u)))) / duration if duration > 0 else None
+        ),
         "steps": int(meta.get("steps", len(trace))),
         "dt": meta.get("dt"),
         "control_period": meta.get("control_period"),

@@ -59,11 +59,23 @@ DISTRIBUTIONS = {"uniform": ("a", "b"), "normal": ("mean", "sd"), "lognormal": (
 Z95 = 1.959963984540054
 """Standard normal quantile for a two-sided 95 % interval."""
 
-METRIC_COLUMNS = ("status", "t_end", "rmse", "max_abs_error", "max_abs_error_after_settle",
-                  "max_abs_tip_deflection_after_settle", "peak_torque", "peak_applied_torque",
-                  "saturation_fraction", "total_variation_u", "constraints_satisfied",
-                  "constraint_ratio_1", "constraint_ratio_2", "constraint_ratio_3",
-                  "constraint_ratio_4")
+METRIC_COLUMNS = (
+    "status",
+    "t_end",
+    "rmse",
+    "max_abs_error",
+    "max_abs_error_after_settle",
+    "max_abs_tip_deflection_after_settle",
+    "peak_torque",
+    "peak_applied_torque",
+    "saturation_fraction",
+    "total_variation_u",
+    "constraints_satisfied",
+    "constraint_ratio_1",
+    "constraint_ratio_2",
+    "constraint_ratio_3",
+    "constraint_ratio_4",
+)
 """Metrics of each sample in ``samples.csv`` (no wall times: the file is reproducible)."""
 
 _DIST = re.compile(r"^\s*(abs:)?\s*([a-z]+)\s*\(\s*([^,()]+?)\s*,\s*([^,()]+?)\s*\)\s*$")
@@ -89,17 +101,23 @@ class Vary:
 
     def __post_init__(self) -> None:
         if self.distribution not in DISTRIBUTIONS:
-            raise ParameterError(f"--vary {self.key}: unknown distribution "
-                                 f"{self.distribution!r}; choose from {', '.join(DISTRIBUTIONS)}")
+            raise ParameterError(
+                f"--vary {self.key}: unknown distribution "
+                f"{self.distribution!r}; choose from {', '.join(DISTRIBUTIONS)}"
+            )
         names = DISTRIBUTIONS[self.distribution]
         limit = LOGNORMAL_LIMIT if self.distribution == "lognormal" else PARAMETER_LIMIT
         for name, v in zip(names, (self.p1, self.p2), strict=True):
             if not (math.isfinite(v) and abs(v) <= limit):
-                raise ParameterError(f"--vary {self.key}: {name} must be a number in "
-                                     f"[-{limit:g}, {limit:g}], got {v!r}")
+                raise ParameterError(
+                    f"--vary {self.key}: {name} must be a number in "
+                    f"[-{limit:g}, {limit:g}], got {v!r}"
+                )
         if self.distribution == "uniform" and not self.p1 < self.p2:
-            raise ParameterError(f"--vary {self.key}: uniform(a, b) needs a < b, got "
-                                 f"a = {self.p1:g}, b = {self.p2:g}")
+            raise ParameterError(
+                f"--vary {self.key}: uniform(a, b) needs a < b, got "
+                f"a = {self.p1:g}, b = {self.p2:g}"
+            )
         if self.distribution != "uniform" and self.p2 < 0:
             raise ParameterError(f"--vary {self.key}: {names[1]} must be >= 0, got {self.p2:g}")
 
@@ -110,14 +128,17 @@ class Vary:
         key = key.strip()
         match = _DIST.match(dist)
         if not sep or not key or match is None:
-            raise ParameterError(f"--vary expects KEY=DIST with DIST like normal(1, 0.1) or "
-                                 f"abs:uniform(5, 10), got {text!r}")
+            raise ParameterError(
+                f"--vary expects KEY=DIST with DIST like normal(1, 0.1) or "
+                f"abs:uniform(5, 10), got {text!r}"
+            )
         absolute, name, a, b = match.groups()
         try:
             p1, p2 = float(a), float(b)
         except ValueError:
-            raise ParameterError(f"--vary {key}: parameters must be numbers, got {dist!r}") \
-                from None
+            raise ParameterError(
+                f"--vary {key}: parameters must be numbers, got {dist!r}"
+            ) from None
         return cls(key, name, p1, p2, relative=absolute is None)
 
     def draw(self, rng: np.random.Generator) -> float:
@@ -152,11 +173,13 @@ class GridAxis:
                 raise ValueError
             a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
         except ValueError:
-            raise ParameterError(f"--grid expects KEY=a:b:n, e.g. plant.k_s=5:10:6, "
-                                 f"got {text!r}") from None
+            raise ParameterError(
+                f"--grid expects KEY=a:b:n, e.g. plant.k_s=5:10:6, got {text!r}"
+            ) from None
         if not 1 <= n <= MAX_RUNS or not (math.isfinite(a) and math.isfinite(b)):
-            raise ParameterError(f"--grid {key.strip()}: needs finite a, b and n in "
-                                 f"[1, {MAX_RUNS}], got {rng!r}")
+            raise ParameterError(
+                f"--grid {key.strip()}: needs finite a, b and n in [1, {MAX_RUNS}], got {rng!r}"
+            )
         return cls(key.strip(), a, b, n)
 
     @property
@@ -196,15 +219,18 @@ class Study:
             raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
         check_count("block", self.block, 1, MAX_BLOCK)
         if self.controller not in CONTROLLERS:
-            raise ParameterError(f"unknown controller {self.controller!r}; choose from "
-                                 f"{', '.join(CONTROLLERS)}")
+            raise ParameterError(
+                f"unknown controller {self.controller!r}; choose from {', '.join(CONTROLLERS)}"
+            )
         if self.plant not in PLANTS:
             raise ParameterError(f"unknown plant {self.plant!r}; choose from {', '.join(PLANTS)}")
         if len(self.grid) > 2:
             raise ParameterError(f"--grid takes one or two keys, got {len(self.grid)}")
         if self.size > MAX_RUNS:
-            raise ParameterError(f"the study has samples x grid points = {self.size} runs, "
-                                 f"over the most one command may ask for ({MAX_RUNS})")
+            raise ParameterError(
+                f"the study has samples x grid points = {self.size} runs, "
+                f"over the most one command may ask for ({MAX_RUNS})"
+            )
         keys = [v.key for v in self.vary] + [g.key for g in self.grid]
         if len(set(keys)) != len(keys):
             raise ParameterError(f"each key may be varied once, got {', '.join(keys)}")
@@ -234,11 +260,13 @@ def nominal_values(study: Study) -> dict[str, Any]:
             if not isinstance(node, dict) or part not in node:
                 raise ParameterError(f"unknown scenario key {key!r} in --vary/--grid")
             node = node[part]
-        if isinstance(node, bool) or not (isinstance(node, int | float) or (
-                isinstance(node, list) and node and all(isinstance(v, int | float)
-                                                        for v in node))):
-            raise ParameterError(f"{key!r} is {node!r}: only numbers and lists of numbers "
-                                 f"can be varied")
+        if isinstance(node, bool) or not (
+            isinstance(node, int | float)
+            or (isinstance(node, list) and node and all(isinstance(v, int | float) for v in node))
+        ):
+            raise ParameterError(
+                f"{key!r} is {node!r}: only numbers and lists of numbers can be varied"
+            )
         out[key] = node
     for vary in study.vary:
         if isinstance(out[vary.key], list) and not vary.relative:
@@ -261,8 +289,7 @@ def sample_seeds(study: Study) -> np.ndarray:
     return np.array([sample_seed(study, i) for i in range(study.size)], dtype=np.uint64)
 
 
-def sample_values(study: Study, nominal: dict[str, Any], index: int,
-                  seed: int) -> dict[str, Any]:
+def sample_values(study: Study, nominal: dict[str, Any], index: int, seed: int) -> dict[str, Any]:
     """The varied values of sample ``index`` (drawn from ``default_rng(seed)``)."""
     rng = np.random.default_rng(int(seed))
     values: dict[str, Any] = {}
@@ -305,8 +332,9 @@ def run_samples(study: Study, scenarios: Sequence) -> list[dict[str, Any]]:
         else:
             groups.setdefault(batch_key(scenario, study.plant, study.controller), []).append(j)
     for members in groups.values():
-        results = simulate_batch([scenarios[j] for j in members], study.plant,
-                                 study.controller, record=False)
+        results = simulate_batch(
+            [scenarios[j] for j in members], study.plant, study.controller, record=False
+        )
         for j, result in zip(members, results, strict=True):
             metrics[j] = result.metrics
     return metrics
@@ -347,8 +375,7 @@ def run_block(study: Study, k: int) -> tuple[int, list[dict[str, Any]]]:
     values = [sample_values(study, nominal, i, s) for i, s in zip(indices, seeds, strict=True)]
     metrics = run_samples(study, [sample_scenario(study, v) for v in values])
     _return_freed_memory()
-    return k, [_row(i, s, v, m) for i, s, v, m in zip(indices, seeds, values, metrics,
-                                                     strict=True)]
+    return k, [_row(i, s, v, m) for i, s, v, m in zip(indices, seeds, values, metrics, strict=True)]
 
 
 def _return_freed_memory() -> None:
@@ -395,22 +422,27 @@ def _local(study: Study, todo: Sequence[int], workers: int) -> Iterator[tuple[in
     # spawn, not fork: a forked worker would inherit the --out lock and, if this process is
     # killed, hold it while it finishes its block; a spawned one shares no descriptor.
     pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, initializer=_ignore_sigint,
-        mp_context=multiprocessing.get_context("spawn"))
+        max_workers=workers,
+        initializer=_ignore_sigint,
+        mp_context=multiprocessing.get_context("spawn"),
+    )
     queue, pending = list(reversed(todo)), set()
     try:
         while queue or pending:
             while queue and len(pending) < IN_FLIGHT * workers:
                 pending.add(pool.submit(run_block, study, queue.pop()))
             done, pending = concurrent.futures.wait(
-                pending, return_when=concurrent.futures.FIRST_COMPLETED)
+                pending, return_when=concurrent.futures.FIRST_COMPLETED
+            )
             for future in done:
                 try:
                     yield future.result()
                 except concurrent.futures.process.BrokenProcessPool:
-                    raise SlfmError("a local worker process died (killed, or out of memory); "
-                                    "the finished blocks are kept: run the same command to "
-                                    "resume") from None
+                    raise SlfmError(
+                        "a local worker process died (killed, or out of memory); "
+                        "the finished blocks are kept: run the same command to "
+                        "resume"
+                    ) from None
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
 
@@ -424,15 +456,15 @@ def connect_dask(address: str):
     try:
         from distributed import Client
     except ImportError:
-        raise SlfmError("--dask needs dask.distributed: pip install 'slfm-mujoco[dask]'") \
-            from None
+        raise SlfmError("--dask needs dask.distributed: pip install 'slfm-mujoco[dask]'") from None
     try:
         return Client(address, timeout=DASK_TIMEOUT)
     except Exception as exc:  # noqa: BLE001 - whatever answers there, it is no scheduler
         # (e.g. a non-Dask server whose reply decodes as an exabyte-long frame: MemoryError)
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise SlfmError(f"cannot reach a Dask scheduler at {address!r} within "
-                        f"{DASK_TIMEOUT:g} s ({reason})") from None
+        raise SlfmError(
+            f"cannot reach a Dask scheduler at {address!r} within {DASK_TIMEOUT:g} s ({reason})"
+        ) from None
 
 
 WORKERLESS_TIMEOUT = 30.0
@@ -469,12 +501,16 @@ def _dask(study: Study, todo: Sequence[int], client) -> Iterator[tuple[int, list
             elif alone_since is None:
                 alone_since = time.monotonic()
             elif time.monotonic() - alone_since > WORKERLESS_TIMEOUT:
-                raise SlfmError(f"no Dask worker has been connected for "
-                                f"{WORKERLESS_TIMEOUT:g} s; the finished blocks are kept: run "
-                                f"the same command to resume")
+                raise SlfmError(
+                    f"no Dask worker has been connected for "
+                    f"{WORKERLESS_TIMEOUT:g} s; the finished blocks are kept: run "
+                    f"the same command to resume"
+                )
     except (OSError, CommClosedError) as exc:
-        raise SlfmError(f"lost the Dask scheduler ({_first_line(exc)}); the finished blocks "
-                        f"are kept: run the same command to resume") from None
+        raise SlfmError(
+            f"lost the Dask scheduler ({_first_line(exc)}); the finished blocks "
+            f"are kept: run the same command to resume"
+        ) from None
     finally:
         for future in pending:
             future.cancel()
@@ -487,9 +523,11 @@ def _dask_result(future) -> tuple[int, list]:
     try:
         return future.result()
     except KilledWorker:
-        raise SlfmError("a block's Dask workers died each time it ran (KilledWorker: too "
-                        "little memory?); the finished blocks are kept: run the same command "
-                        "to resume") from None
+        raise SlfmError(
+            "a block's Dask workers died each time it ran (KilledWorker: too "
+            "little memory?); the finished blocks are kept: run the same command "
+            "to resume"
+        ) from None
 
 
 def _first_line(exc: BaseException) -> str:
@@ -504,8 +542,9 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def iter_blocks(study: Study, todo: Sequence[int] | None = None, workers: int | None = None,
-                dask: Any = None) -> Iterator[tuple[int, list[dict[str, Any]]]]:
+def iter_blocks(
+    study: Study, todo: Sequence[int] | None = None, workers: int | None = None, dask: Any = None
+) -> Iterator[tuple[int, list[dict[str, Any]]]]:
     """(k, rows) of every block in ``todo`` (default all), in the order they finish.
 
     Args:
@@ -540,8 +579,12 @@ class StudyResult:
     wall: float
 
 
-def run_study(study: Study, workers: int | None = None, dask: Any = None,
-              progress: Callable[[int], None] | None = None) -> StudyResult:
+def run_study(
+    study: Study,
+    workers: int | None = None,
+    dask: Any = None,
+    progress: Callable[[int], None] | None = None,
+) -> StudyResult:
     """Every sample of ``study``, in memory (for a study on disk, see ``sim.study_store``).
 
     ``workers`` and ``dask`` as for :func:`iter_blocks`; ``progress(n)`` is called as n more
@@ -595,11 +638,15 @@ def summarize(study: Study, rows: Iterable[dict[str, Any]]) -> dict[str, Any]:
         if r["status"] == "ok":
             for k in QUANTILE_METRICS:
                 finished[k].append(math.nan if r[k] is None else r[k])
-            if worst_ok is None or (r["rmse"], -r["sample"]) > (worst_ok["rmse"],
-                                                                -worst_ok["sample"]):
+            if worst_ok is None or (r["rmse"], -r["sample"]) > (
+                worst_ok["rmse"],
+                -worst_ok["sample"],
+            ):
                 worst_ok = r
         elif worst_stop is None or (r["t_end"] or 0.0, r["sample"]) < (
-                worst_stop["t_end"] or 0.0, worst_stop["sample"]):
+            worst_stop["t_end"] or 0.0,
+            worst_stop["sample"],
+        ):
             worst_stop = r
     lo, hi = wilson_interval(held, n)
     return {
@@ -645,9 +692,12 @@ def format_rows(rows: Iterable[dict[str, Any]], columns: Sequence[str]) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     for r in rows:
-        writer.writerow(["" if r.get(c) is None else
-                         (repr(float(r[c])) if isinstance(r[c], float) else r[c])
-                         for c in columns])
+        writer.writerow(
+            [
+                "" if r.get(c) is None else (repr(float(r[c])) if isinstance(r[c], float) else r[c])
+                for c in columns
+            ]
+        )
     return buf.getvalue()
 
 
@@ -700,8 +750,9 @@ def study_from_table(scenario: str, table: dict[str, Any]) -> dict[str, Any]:
     for key in table:
         if key not in known:
             raise ParameterError(f"unknown key montecarlo.{key}; known: {', '.join(sorted(known))}")
-    out: dict[str, Any] = {k: table[k] for k in ("samples", "seed", "controller", "plant")
-                           if k in table}
+    out: dict[str, Any] = {
+        k: table[k] for k in ("samples", "seed", "controller", "plant") if k in table
+    }
     out["vary"] = tuple(Vary.parse(f"{k}={v}") for k, v in _flat(table.get("vary", {})))
     out["grid"] = tuple(GridAxis.parse(f"{k}={v}") for k, v in _flat(table.get("grid", {})))
     return out

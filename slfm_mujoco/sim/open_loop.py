@@ -47,8 +47,9 @@ def _with_duration(scenario: Scenario, duration: float | None) -> Scenario:
     return dataclasses.replace(scenario, simulation=sim)
 
 
-def open_loop_trace(scenario: Scenario, plant: str, u: np.ndarray, segments: int = 10,
-                    disturbance: bool = False) -> Trace:
+def open_loop_trace(
+    scenario: Scenario, plant: str, u: np.ndarray, segments: int = 10, disturbance: bool = False
+) -> Trace:
     """Drive one plant with the torques ``u`` [N·m], (n,), each held for a control period.
 
     Args:
@@ -66,15 +67,38 @@ def open_loop_trace(scenario: Scenario, plant: str, u: np.ndarray, segments: int
     u = np.asarray(u, dtype=float)
     apply_d = disturbance and scenario.disturbance
     n = int(u.size)
-    rec = run_one(body, ReplayController(u), np.asarray(scenario.x0, dtype=float), n,
-                   sim.control_period, scenario_disturbance(scenario, n) if apply_d else None)
-    meta = run_meta(scenario, plant, body, segments, controller=CONTROLLER_NAME, form=None,
-                    q=scenario.plant_order(plant), status=rec.status, message=rec.message,
-                    steps=rec.steps, control_period=sim.control_period,
-                    disturbance=bool(apply_d))
-    return Trace(t=rec.t, x=rec.x, y_d=np.zeros(rec.steps), u=rec.u,
-                 kc=scenario.constraints.kc_series(rec.t), qpos=rec.qpos, internals={},
-                 meta=meta)
+    rec = run_one(
+        body,
+        ReplayController(u),
+        np.asarray(scenario.x0, dtype=float),
+        n,
+        sim.control_period,
+        scenario_disturbance(scenario, n) if apply_d else None,
+    )
+    meta = run_meta(
+        scenario,
+        plant,
+        body,
+        segments,
+        controller=CONTROLLER_NAME,
+        form=None,
+        q=scenario.plant_order(plant),
+        status=rec.status,
+        message=rec.message,
+        steps=rec.steps,
+        control_period=sim.control_period,
+        disturbance=bool(apply_d),
+    )
+    return Trace(
+        t=rec.t,
+        x=rec.x,
+        y_d=np.zeros(rec.steps),
+        u=rec.u,
+        kc=scenario.constraints.kc_series(rec.t),
+        qpos=rec.qpos,
+        internals={},
+        meta=meta,
+    )
 
 
 def open_loop_traces(
@@ -114,8 +138,9 @@ def open_loop_traces(
     t = np.arange(sim.n_control) * sim.control_period
     u = np.asarray(torque(t), dtype=float)
     if u.shape != t.shape or not np.all(np.isfinite(u)):
-        raise SlfmError(f"torque(t) must return finite values of shape {t.shape}, "
-                        f"got shape {u.shape}")
+        raise SlfmError(
+            f"torque(t) must return finite values of shape {t.shape}, got shape {u.shape}"
+        )
     return {p: open_loop_trace(scenario, p, u, segments, disturbance) for p in plants}
 
 
@@ -153,8 +178,12 @@ def open_loop_beam_vs_lumped(
         "lumped": simulate_open_loop(MujocoPlant(params, timestep=dt), x0, u),
         "reduced": exact_response(params, x0, u, dt),
     }
-    out: dict = {"timestep": dt, "duration": n * dt, "segments": beam_plant.segments,
-                 "tip_angle_peak": float(np.abs(runs["beam"][0]).max())}
+    out: dict = {
+        "timestep": dt,
+        "duration": n * dt,
+        "segments": beam_plant.segments,
+        "tip_angle_peak": float(np.abs(runs["beam"][0]).max()),
+    }
     for first, second in (("beam", "lumped"), ("beam", "reduced"), ("lumped", "reduced")):
         diff = runs[first] - runs[second]
         out[f"{first}_{second}"] = {

@@ -21,8 +21,7 @@ from slfm_mujoco.sim.scenario import Scenario
 
 def _mujoco(scenario: Scenario) -> MujocoPlant:
     sim = scenario.simulation
-    return MujocoPlant(scenario.plant, timestep=sim.dt, integrator=sim.integrator,
-                       rig=scenario.rig)
+    return MujocoPlant(scenario.plant, timestep=sim.dt, integrator=sim.integrator, rig=scenario.rig)
 
 
 def _integer(scenario: Scenario) -> IntegerPlant:
@@ -46,18 +45,26 @@ def _beam(scenario: Scenario, segments: int | None = None) -> BeamPlant:
     stable = default_timestep(n, plant_params=scenario.plant, integrator=integrator, rig=rig)
     dt = sim.dt
     if dt > stable:
-        warnings.warn(f"simulation.dt = {dt:g} s is above the stable step of the {n}-segment "
-                      f"beam ({stable:g} s, BEAM.md); using {stable:g} s", stacklevel=2)
+        warnings.warn(
+            f"simulation.dt = {dt:g} s is above the stable step of the {n}-segment "
+            f"beam ({stable:g} s, BEAM.md); using {stable:g} s",
+            stacklevel=2,
+        )
         dt = stable
     substeps = sim.control_period / dt
     if abs(substeps - round(substeps)) > 1e-9 * substeps:
-        raise SlfmError(f"beam step {dt:g} s does not divide the control period "
-                        f"{sim.control_period:g} s")
+        raise SlfmError(
+            f"beam step {dt:g} s does not divide the control period {sim.control_period:g} s"
+        )
     return BeamPlant(scenario.plant, segments=n, timestep=dt, integrator=integrator, rig=rig)
 
 
-PLANTS: dict[str, Callable[..., Any]] = {"mujoco": _mujoco, "fractional": _fractional,
-                                          "integer": _integer, "beam": _beam}
+PLANTS: dict[str, Callable[..., Any]] = {
+    "mujoco": _mujoco,
+    "fractional": _fractional,
+    "integer": _integer,
+    "beam": _beam,
+}
 """Plant factories by name (``--plant``): ``factory(scenario) -> plant``; the beam's also
 takes ``segments``. :func:`plants` adds the ``slfm_mujoco.plants`` entry points."""
 
@@ -89,9 +96,11 @@ def make_plant(kind: str, scenario: Scenario, segments: int | None = None):
         raise SlfmError(f"unknown plant {kind!r}; choose from {', '.join(registry)}")
     rig = scenario.rig
     if kind not in ("mujoco", "beam") and (rig.actuator != "ideal" or rig.link_damping):
-        raise SlfmError(f"rig.actuator = {rig.actuator!r} and rig.link_damping = "
-                        f"{rig.link_damping:g} need a MuJoCo plant (mujoco or beam), not "
-                        f"{kind!r}; the reduced plants have only the ideal actuator and B_l = 0")
+        raise SlfmError(
+            f"rig.actuator = {rig.actuator!r} and rig.link_damping = "
+            f"{rig.link_damping:g} need a MuJoCo plant (mujoco or beam), not "
+            f"{kind!r}; the reduced plants have only the ideal actuator and B_l = 0"
+        )
     if kind == "beam":
         return _beam(scenario, segments)
     if segments is not None:

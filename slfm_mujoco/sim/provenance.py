@@ -41,11 +41,20 @@ def git_commit() -> str | None:
     if not (root / ".git").exists():
         return None
     try:
-        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
-                                "--untracked-files=no"], capture_output=True, text=True,
-                               timeout=5, check=True).stdout.strip()
+        sha = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
     return f"{sha}+dirty" if dirty else sha
@@ -58,8 +67,12 @@ def _versions() -> dict[str, str]:
 
     from slfm_mujoco import __version__
 
-    return {"slfm_mujoco": __version__, "python": platform.python_version(),
-            "mujoco": mujoco.__version__, "numpy": numpy.__version__}
+    return {
+        "slfm_mujoco": __version__,
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "numpy": numpy.__version__,
+    }
 
 
 def seeds(tables: Mapping[str, Any]) -> dict[str, Any]:
@@ -75,8 +88,12 @@ def seeds(tables: Mapping[str, Any]) -> dict[str, Any]:
 
 def provenance(scenario_tables: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The provenance block of a metrics.json or a report (JSON-serializable)."""
-    return {**_versions(), "git_commit": git_commit(), "command": command_line(),
-            "seeds": seeds(scenario_tables or {})}
+    return {
+        **_versions(),
+        "git_commit": git_commit(),
+        "command": command_line(),
+        "seeds": seeds(scenario_tables or {}),
+    }
 
 
 __all__ = ["command_line", "git_commit", "provenance", "record_command", "seeds"]

@@ -101,8 +101,10 @@ def parse_window(text: str | None, name: str, duration: float) -> tuple[float, f
     if not sep or not (math.isfinite(a) and math.isfinite(b)):
         raise SlfmError(f"{name} must be START:END in seconds (e.g. 0:5), got {text!r}")
     if not 0.0 <= a < b <= duration + 1e-9:
-        raise SlfmError(f"{name} {text!r} must satisfy 0 <= START < END <= {duration:g} s "
-                        f"(the recording's length)")
+        raise SlfmError(
+            f"{name} {text!r} must satisfy 0 <= START < END <= {duration:g} s "
+            f"(the recording's length)"
+        )
     return a, b
 
 
@@ -111,8 +113,10 @@ def read_recording(path: str | Path) -> Recording:
     path = Path(path)
     if path.is_dir():
         if not (path / TRACE_FILE).is_file():
-            raise SlfmError(f"recording {str(path)!r} is a directory without {TRACE_FILE}: "
-                            "not a run directory of slfm simulate")
+            raise SlfmError(
+                f"recording {str(path)!r} is a directory without {TRACE_FILE}: "
+                "not a run directory of slfm simulate"
+            )
         return _from_run(path)
     if not path.is_file():
         raise SlfmError(f"recording {str(path)!r} does not exist")
@@ -122,21 +126,34 @@ def read_recording(path: str | Path) -> Recording:
 def _from_run(path: Path) -> Recording:
     trace = Trace.load(path)
     if "x_measured" not in trace.rig or "control" not in trace.rig:
-        raise SlfmError(f"run directory {str(path)!r} holds no measured signals (rig/"
-                        "x_measured, rig/control): record it with slfm simulate")
+        raise SlfmError(
+            f"run directory {str(path)!r} holds no measured signals (rig/"
+            "x_measured, rig/control): record it with slfm simulate"
+        )
     rig = trace.meta.get("rig") or {}
     if rig.get("velocity") == "observer":
-        raise SlfmError(f"run directory {str(path)!r} was run with rig.velocity = 'observer': "
-                        "what it kept is the observer's estimate, not the encoder and gauge "
-                        "readings; record with --set rig.velocity=hpf")
+        raise SlfmError(
+            f"run directory {str(path)!r} was run with rig.velocity = 'observer': "
+            "what it kept is the observer's estimate, not the encoder and gauge "
+            "readings; record with --set rig.velocity=hpf"
+        )
     delay = int(rig.get("delay", 0))
     n = len(trace) - delay
     if n < MIN_ROWS:
-        raise SlfmError(f"run directory {str(path)!r} holds {max(n, 0)} samples; a recording "
-                        f"needs at least {MIN_ROWS}")
+        raise SlfmError(
+            f"run directory {str(path)!r} holds {max(n, 0)} samples; a recording "
+            f"needs at least {MIN_ROWS}"
+        )
     eta = paper_to_joint(trace.rig["x_measured"])  # (4, n): θ, α, θ̇, α̇
-    return _checked(trace.t[:n], trace.rig["control"][delay:], eta[0, :n], eta[1, :n],
-                    str(path), lines=np.arange(n) + 1, what="sample")
+    return _checked(
+        trace.t[:n],
+        trace.rig["control"][delay:],
+        eta[0, :n],
+        eta[1, :n],
+        str(path),
+        lines=np.arange(n) + 1,
+        what="sample",
+    )
 
 
 def _from_csv(path: Path) -> Recording:
@@ -150,37 +167,45 @@ def _from_csv(path: Path) -> Recording:
         raise SlfmError(f"cannot read recording {name!r}: {exc}") from None
     lines = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
     if not lines:
-        raise SlfmError(f"recording {name!r} is empty; its first line must be a header naming "
-                        f"the columns {', '.join(COLUMNS)}")
+        raise SlfmError(
+            f"recording {name!r} is empty; its first line must be a header naming "
+            f"the columns {', '.join(COLUMNS)}"
+        )
     first, header = lines[0]
     header = [c.strip() for c in header]
     if all(_is_number(c) for c in header):
-        raise SlfmError(f"line {first} of {name!r} is numbers, not a header: the first line "
-                        f"must name the columns ({', '.join(COLUMNS)})")
+        raise SlfmError(
+            f"line {first} of {name!r} is numbers, not a header: the first line "
+            f"must name the columns ({', '.join(COLUMNS)})"
+        )
     for column in COLUMNS:
         if header.count(column) > 1:
-            raise SlfmError(f"line {first} of {name!r}: column {column!r} appears "
-                            f"{header.count(column)} times")
+            raise SlfmError(
+                f"line {first} of {name!r}: column {column!r} appears {header.count(column)} times"
+            )
         if column not in header:
-            raise SlfmError(f"recording {name!r} has no column {column!r} (line {first}: "
-                            f"{', '.join(header)}); it needs t [s], u, theta [rad], alpha [rad]")
+            raise SlfmError(
+                f"recording {name!r} has no column {column!r} (line {first}: "
+                f"{', '.join(header)}); it needs t [s], u, theta [rad], alpha [rad]"
+            )
     index = [header.index(c) for c in COLUMNS]
     data = np.empty((len(lines) - 1, 4))
     numbers = np.empty(len(lines) - 1, dtype=int)
     for row, (line, fields) in enumerate(lines[1:]):
         if len(fields) != len(header):
-            raise SlfmError(f"line {line} of {name!r} has {len(fields)} fields, the header "
-                            f"{len(header)}")
+            raise SlfmError(
+                f"line {line} of {name!r} has {len(fields)} fields, the header {len(header)}"
+            )
         for j, (column, i) in enumerate(zip(COLUMNS, index, strict=True)):
             text = fields[i].strip()
             try:
                 value = float(text)
             except ValueError:
-                raise SlfmError(f"line {line} of {name!r}, column {column}: {text!r} is not "
-                                "a number") from None
+                raise SlfmError(
+                    f"line {line} of {name!r}, column {column}: {text!r} is not a number"
+                ) from None
             if not math.isfinite(value):
-                raise SlfmError(f"line {line} of {name!r}, column {column}: {text} is not "
-                                "finite")
+                raise SlfmError(f"line {line} of {name!r}, column {column}: {text} is not finite")
             data[row, j] = value
         numbers[row] = line
     return _checked(*data.T, name, lines=numbers, what="line")
@@ -191,8 +216,7 @@ def _checked(t, u, theta, alpha, name: str, lines: np.ndarray, what: str) -> Rec
     t, u, theta, alpha = (np.asarray(v, dtype=float) for v in (t, u, theta, alpha))
     where = f"of {name!r}"
     if t.size < MIN_ROWS:
-        raise SlfmError(f"recording {name!r} has {t.size} samples; at least {MIN_ROWS} are "
-                        "needed")
+        raise SlfmError(f"recording {name!r} has {t.size} samples; at least {MIN_ROWS} are needed")
     for label, values in (("u", u), ("theta", theta), ("alpha", alpha)):
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
@@ -201,26 +225,40 @@ def _checked(t, u, theta, alpha, name: str, lines: np.ndarray, what: str) -> Rec
     bad = np.flatnonzero(step <= 0)
     if bad.size:
         k = bad[0] + 1
-        raise SlfmError(f"{what} {lines[k]} {where}: t = {t[k]:.9g} s is not after the previous "
-                        f"sample's {t[k - 1]:.9g} s (time must increase)")
+        raise SlfmError(
+            f"{what} {lines[k]} {where}: t = {t[k]:.9g} s is not after the previous "
+            f"sample's {t[k - 1]:.9g} s (time must increase)"
+        )
     period = float(np.median(step))
     if period > MAX_SAMPLE_PERIOD:
-        raise SlfmError(f"recording {name!r}: the median sample period is {period:g} s, above "
-                        f"{MAX_SAMPLE_PERIOD:g} s; t must be in seconds (milliseconds?)")
+        raise SlfmError(
+            f"recording {name!r}: the median sample period is {period:g} s, above "
+            f"{MAX_SAMPLE_PERIOD:g} s; t must be in seconds (milliseconds?)"
+        )
     bad = np.flatnonzero(np.abs(alpha) > MAX_DEFLECTION)
     if bad.size:
         k = bad[0]
-        raise SlfmError(f"{what} {lines[k]} {where}: |alpha| = {abs(alpha[k]):.4g} is more than "
-                        f"pi/2 rad; alpha must be in radians (degrees?)")
+        raise SlfmError(
+            f"{what} {lines[k]} {where}: |alpha| = {abs(alpha[k]):.4g} is more than "
+            f"pi/2 rad; alpha must be in radians (degrees?)"
+        )
     rate = np.abs(np.diff(theta)) / step
     bad = np.flatnonzero(rate > MAX_HUB_RATE)
     if bad.size:
         k = bad[0] + 1
-        raise SlfmError(f"{what} {lines[k]} {where}: theta moves {rate[k - 1]:.4g} rad/s from the "
-                        f"previous sample, above {MAX_HUB_RATE:g}; theta must be in radians "
-                        "(degrees or encoder counts?)")
-    return Recording(t=t - t[0], u=u, theta=theta, alpha=alpha, source=name,
-                     rows=tuple(f"{what} {k}" for k in lines))
+        raise SlfmError(
+            f"{what} {lines[k]} {where}: theta moves {rate[k - 1]:.4g} rad/s from the "
+            f"previous sample, above {MAX_HUB_RATE:g}; theta must be in radians "
+            "(degrees or encoder counts?)"
+        )
+    return Recording(
+        t=t - t[0],
+        u=u,
+        theta=theta,
+        alpha=alpha,
+        source=name,
+        rows=tuple(f"{what} {k}" for k in lines),
+    )
 
 
 def _is_number(text: str) -> bool:
@@ -234,7 +272,10 @@ def _is_number(text: str) -> bool:
 def write_recording(path: str | Path, recording: Recording) -> None:
     """Write ``recording`` as the CSV that :func:`read_recording` reads (for tests, tools)."""
     rows = np.column_stack([recording.t, recording.u, recording.theta, recording.alpha])
-    text = ",".join(COLUMNS) + "\n" + "".join(
-        ",".join(f"{v:.17g}" for v in row) + "\n" for row in rows)
+    text = (
+        ",".join(COLUMNS)
+        + "\n"
+        + "".join(",".join(f"{v:.17g}" for v in row) + "\n" for row in rows)
+    )
     with atomic_path(path) as tmp:
         Path(tmp).write_text(text)

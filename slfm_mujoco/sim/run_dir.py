@@ -66,11 +66,15 @@ def check_out(out: str | Path) -> Path:
     while not ancestor.exists():
         ancestor = ancestor.parent
     if not ancestor.is_dir() or not os.access(ancestor, os.W_OK | os.X_OK):
-        raise SlfmError(f"cannot write to --out {str(out)!r}: {str(ancestor)!r} is "
-                        f"{'not a directory' if not ancestor.is_dir() else 'not writable'}")
+        raise SlfmError(
+            f"cannot write to --out {str(out)!r}: {str(ancestor)!r} is "
+            f"{'not a directory' if not ancestor.is_dir() else 'not writable'}"
+        )
     if path.is_dir() and not is_replaceable(path):
-        raise SlfmError(f"--out {str(out)!r} is a directory that holds something other than "
-                        f"a run (no {MARKER}); choose a new directory or empty it")
+        raise SlfmError(
+            f"--out {str(out)!r} is a directory that holds something other than "
+            f"a run (no {MARKER}); choose a new directory or empty it"
+        )
     return path
 
 
@@ -98,9 +102,11 @@ class OutLock:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 os.close(fd)
-                raise SlfmError(f"another slfm run is writing --out {str(self.out)!r} (lock "
-                                f"{self.path.name}); wait for it or choose another "
-                                f"--out") from None
+                raise SlfmError(
+                    f"another slfm run is writing --out {str(self.out)!r} (lock "
+                    f"{self.path.name}); wait for it or choose another "
+                    f"--out"
+                ) from None
             # The holder before us may have unlinked the file it locked: lock the live one.
             try:
                 same = os.path.samestat(os.fstat(fd), os.stat(self.path))
@@ -128,8 +134,10 @@ class RunDirectory:
         self.stage: Path | None = None
         for name in STUDY_STATE:
             if (self.out / name).exists():
-                raise SlfmError(f"--out {str(out)!r} holds a study ({name}) that this run "
-                                f"would replace; choose another --out")
+                raise SlfmError(
+                    f"--out {str(out)!r} holds a study ({name}) that this run "
+                    f"would replace; choose another --out"
+                )
         self._lock = OutLock(self.out)
 
     def final(self, path: str | Path) -> Path:
@@ -143,8 +151,9 @@ class RunDirectory:
             return self.stage
         except OSError as exc:
             self._cleanup()
-            raise SlfmError(f"cannot write to --out {str(self.out)!r}: "
-                            f"{exc.strerror or exc}") from None
+            raise SlfmError(
+                f"cannot write to --out {str(self.out)!r}: {exc.strerror or exc}"
+            ) from None
         except BaseException:
             self._cleanup()
             raise
@@ -155,8 +164,11 @@ class RunDirectory:
         self._lock.acquire()
         for stale in self.out.parent.glob(f".{self.out.name}.*.part"):
             shutil.rmtree(stale, ignore_errors=True)
-        self.stage = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.{os.getpid()}.",
-                                           suffix=".part", dir=self.out.parent))
+        self.stage = Path(
+            tempfile.mkdtemp(
+                prefix=f".{self.out.name}.{os.getpid()}.", suffix=".part", dir=self.out.parent
+            )
+        )
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(self.stage, 0o777 & ~umask)  # mkdtemp makes 0700; runs are ordinary
@@ -185,15 +197,22 @@ class RunDirectory:
                 return
             except OSError as exc:
                 if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
-                    raise SlfmError(f"cannot write to --out {str(self.out)!r}: "
-                                    f"{exc.strerror}") from None
+                    raise SlfmError(
+                        f"cannot write to --out {str(self.out)!r}: {exc.strerror}"
+                    ) from None
         if not (self.out.is_dir() and is_replaceable(self.out)):
-            raise SlfmError(f"--out {str(self.out)!r} changed while the run was written; "
-                            f"the run was not saved")
+            raise SlfmError(
+                f"--out {str(self.out)!r} changed while the run was written; the run was not saved"
+            )
         try:
             if not _exchange(self.stage, self.out):
-                aside = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.{os.getpid()}.",
-                                              suffix=".part", dir=self.out.parent))
+                aside = Path(
+                    tempfile.mkdtemp(
+                        prefix=f".{self.out.name}.{os.getpid()}.",
+                        suffix=".part",
+                        dir=self.out.parent,
+                    )
+                )
                 os.rename(self.out, aside / "old")
                 os.rename(self.stage, self.out)
                 self.stage = aside
@@ -248,13 +267,15 @@ class StudyDirectory:
                             child.unlink()
                 self._created = not self.out.exists()
                 self.out.mkdir(exist_ok=True)
-                (self.out / MARKER).write_text("written by slfm, a file at a time "
-                                               "(sim/run_dir.py StudyDirectory)\n")
+                (self.out / MARKER).write_text(
+                    "written by slfm, a file at a time (sim/run_dir.py StudyDirectory)\n"
+                )
             return self.out
         except OSError as exc:
             self._lock.release()
-            raise SlfmError(f"cannot write to --out {str(self.out)!r}: "
-                            f"{exc.strerror or exc}") from None
+            raise SlfmError(
+                f"cannot write to --out {str(self.out)!r}: {exc.strerror or exc}"
+            ) from None
         except BaseException:
             self._lock.release()
             raise
@@ -302,5 +323,12 @@ def write_run(out: str | Path, result) -> dict:
         return save_run(stage, result)
 
 
-__all__ = ["MARKER", "OutLock", "RunDirectory", "StudyDirectory", "check_out", "save_run",
-           "write_run"]
+__all__ = [
+    "MARKER",
+    "OutLock",
+    "RunDirectory",
+    "StudyDirectory",
+    "check_out",
+    "save_run",
+    "write_run",
+]

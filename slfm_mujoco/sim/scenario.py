@@ -72,6 +72,7 @@ BYTES_PER_SAMPLE = 8 * 64
 """Memory of one control sample of a run [B]: the trace arrays (t, x, u, y_d, k_c, qpos and
 about 40 controller signals, float64) with room for the copies metrics and saving make."""
 
+
 @dataclasses.dataclass(frozen=True)
 class Simulation:
     """Clocks, numerics and resource budget of a run."""
@@ -98,8 +99,7 @@ class Simulation:
         for name, field in SIMULATION_FIELDS.items():
             if getattr(self, name) is None and field.default is None:
                 continue  # optional (settle)
-            object.__setattr__(self, name, field.check(f"simulation.{name}",
-                                                       getattr(self, name)))
+            object.__setattr__(self, name, field.check(f"simulation.{name}", getattr(self, name)))
         ratio = self.control_period / self.dt
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise ParameterError(
@@ -107,15 +107,25 @@ class Simulation:
                 f"multiple of simulation.dt ({fmt(self.dt)} s)"
             )
         if self.t_end < self.control_period * (1 - 1e-9):
-            raise ParameterError(f"simulation.t_end = {fmt(self.t_end)} s is shorter than one "
-                                 f"control period ({fmt(self.control_period)} s)")
-        check_budget(self.t_end, self.dt, self.control_period, self.method,
-                     self.memory_budget_gib, self.step_budget)
+            raise ParameterError(
+                f"simulation.t_end = {fmt(self.t_end)} s is shorter than one "
+                f"control period ({fmt(self.control_period)} s)"
+            )
+        check_budget(
+            self.t_end,
+            self.dt,
+            self.control_period,
+            self.method,
+            self.memory_budget_gib,
+            self.step_budget,
+        )
         last = (self.n_control - 1) * self.control_period
         if self.settle is not None and not 0 <= self.settle <= last:
-            raise ParameterError(f"simulation.settle (--settle) must be in [0, {last:g}] s "
-                                 f"to leave samples in a {fmt(self.t_end)} s run, got "
-                                 f"{fmt(self.settle)}")
+            raise ParameterError(
+                f"simulation.settle (--settle) must be in [0, {last:g}] s "
+                f"to leave samples in a {fmt(self.t_end)} s run, got "
+                f"{fmt(self.settle)}"
+            )
 
     @property
     def settle_time(self) -> float:
@@ -147,8 +157,14 @@ def run_memory_bytes(t_end: float, dt: float, control_period: float, method: str
     return BYTES_PER_SAMPLE * n_control + full
 
 
-def check_budget(t_end: float, dt: float, control_period: float, method: str,
-                 memory_budget_gib: float, step_budget: int) -> None:
+def check_budget(
+    t_end: float,
+    dt: float,
+    control_period: float,
+    method: str,
+    memory_budget_gib: float,
+    step_budget: int,
+) -> None:
     """Refuse a run over its memory or step budget, saying what it needs and how to raise it."""
     need = run_memory_bytes(t_end, dt, control_period, method) / 2**30
     if need > memory_budget_gib:
@@ -157,15 +173,25 @@ def check_budget(t_end: float, dt: float, control_period: float, method: str,
             f"a run of t_end = {fmt(t_end)} s at control_period = {fmt(control_period)} s "
             f"needs {f'about {need:.3g} GiB' if finite else 'unbounded memory'} for its "
             f"arrays, over simulation.memory_budget_gib = {memory_budget_gib:g}; shorten the "
-            f"run" + (f" or raise the budget (--set simulation.memory_budget_gib="
-                      f"{_round_up(need)})" if finite else ""))
+            f"run"
+            + (
+                f" or raise the budget (--set simulation.memory_budget_gib={_round_up(need)})"
+                if finite
+                else ""
+            )
+        )
     steps = t_end / dt
     if steps > step_budget:
         raise ParameterError(
             f"simulation.t_end / simulation.dt = {fmt(t_end)} / {fmt(dt)} = {steps:.3g} "
             f"physics steps, over simulation.step_budget = {step_budget:g}; shorten the run, "
-            f"lengthen dt" + (", or raise the budget (--set simulation.step_budget="
-            f"{_round_up(steps)})" if math.isfinite(steps) else ""))
+            f"lengthen dt"
+            + (
+                f", or raise the budget (--set simulation.step_budget={_round_up(steps)})"
+                if math.isfinite(steps)
+                else ""
+            )
+        )
 
 
 def _round_up(x: float) -> str:
@@ -176,16 +202,27 @@ def _round_up(x: float) -> str:
 SIMULATION_FIELDS: dict[str, Field] = {
     "t_end": Field(float, 20.0, range=(0.0, math.inf), bounds="()", doc="run length [s]"),
     "dt": Field(float, 1e-4, range=(0.0, 0.1), bounds="(]", doc="physics step [s]"),
-    "control_period": Field(float, 1e-3, range=(0.0, 1.0), bounds="(]",
-                            doc="controller update period [s], a multiple of dt"),
+    "control_period": Field(
+        float,
+        1e-3,
+        range=(0.0, 1.0),
+        bounds="(]",
+        doc="controller update period [s], a multiple of dt",
+    ),
     "integrator": Field(str, "rk4", choices=tuple(INTEGRATORS), doc="MuJoCo integrator"),
     "method": Field(str, "fast", choices=("fast", "full"), doc="fractional stepping"),
-    "memory_budget_gib": Field(float, 4.0, range=(0.0, 1e6), bounds="(]",
-                               doc="largest memory of a run's arrays [GiB]"),
-    "step_budget": Field(int, 100_000_000, range=(1, 1e15),
-                         doc="largest number of physics steps of a run"),
-    "settle": Field(float, None, range=(0.0, math.inf),
-                    doc="start of the settled window of the after-settling metrics [s]"),
+    "memory_budget_gib": Field(
+        float, 4.0, range=(0.0, 1e6), bounds="(]", doc="largest memory of a run's arrays [GiB]"
+    ),
+    "step_budget": Field(
+        int, 100_000_000, range=(1, 1e15), doc="largest number of physics steps of a run"
+    ),
+    "settle": Field(
+        float,
+        None,
+        range=(0.0, math.inf),
+        doc="start of the settled window of the after-settling metrics [s]",
+    ),
 }
 """``[simulation]``. dt ≤ 0.1 s and control_period ≤ 1 s: the link's first mode is about
 27 rad/s (Table 1), so slower clocks cannot resolve the plant they control."""
@@ -254,9 +291,15 @@ class Scenario:
         ``Task.plant`` is the scenario's ``model``, not the physics ``plant``.
         """
         sim = self.simulation
-        return Task(plant=self.model, reference=self.reference, constraints=self.constraints,
-                    control_period=sim.control_period, t_end=sim.t_end, method=sim.method,
-                    plant_order=self.plant_order(plant))
+        return Task(
+            plant=self.model,
+            reference=self.reference,
+            constraints=self.constraints,
+            control_period=sim.control_period,
+            t_end=sim.t_end,
+            method=sim.method,
+            plant_order=self.plant_order(plant),
+        )
 
 
 REFERENCE_SAMPLES = 200_000
@@ -270,9 +313,11 @@ def _check_reference(ref: Reference, constraints: Constraints, sim: Simulation) 
     nyquist = math.pi / sim.control_period
     w_max = max(ref.frequencies)
     if w_max >= nyquist:
-        raise ParameterError(f"reference.frequencies: {fmt(w_max)} rad/s is at or above the "
-                             f"controller's Nyquist frequency pi/control_period = "
-                             f"{nyquist:.4g} rad/s")
+        raise ParameterError(
+            f"reference.frequencies: {fmt(w_max)} rad/s is at or above the "
+            f"controller's Nyquist frequency pi/control_period = "
+            f"{nyquist:.4g} rad/s"
+        )
     step = min(sim.control_period, 2 * math.pi / w_max / 50)
     n = int(min(REFERENCE_SAMPLES, sim.t_end / step + 1))
     t = np.linspace(0.0, sim.t_end, max(n, 2))
@@ -285,40 +330,65 @@ def _check_reference(ref: Reference, constraints: Constraints, sim: Simulation) 
             raise ParameterError(
                 f"the reference leaves its constraint: |{what}({t[k]:.4g} s)| = "
                 f"{abs(ref.value(t[k], order)):.4g} >= k_c{row + 1} = {kc[row, k]:.4g} "
-                f"(reference.amplitudes, reference.frequencies, constraints.mean)")
+                f"(reference.amplitudes, reference.frequencies, constraints.mean)"
+            )
 
 
 TableFields = dict[str, Field]
 
 TABLES: dict[str, TableFields] = {
-    "plant": {**PLANT_FIELDS,
-              "q": Field(float, 1.0, range=(0.0, 1.0), bounds="(]",
-                         doc="order of the fractional reduced plant"),
-              "disturbance": Field(bool, False, doc="whether d(t) of [disturbance] acts")},
-    "reference": {
-        "amplitudes": Field(float, REQUIRED, shape=(1, 64), range=(-1e3, 1e3),
-                            doc="a_k of y_d = sum a_k sin(w_k t) [rad]"),
-        "frequencies": Field(float, REQUIRED, shape=(1, 64), range=(0.0, 1e4), bounds="(]",
-                             doc="w_k [rad/s]"),
+    "plant": {
+        **PLANT_FIELDS,
+        "q": Field(
+            float, 1.0, range=(0.0, 1.0), bounds="(]", doc="order of the fractional reduced plant"
+        ),
+        "disturbance": Field(bool, False, doc="whether d(t) of [disturbance] acts"),
     },
-    "initial": {"x0": Field(float, REQUIRED, shape=4, range=(-1e3, 1e3),
-                            doc="x(0) = (x1, x2, x3, x4) [rad, rad/s]")},
+    "reference": {
+        "amplitudes": Field(
+            float,
+            REQUIRED,
+            shape=(1, 64),
+            range=(-1e3, 1e3),
+            doc="a_k of y_d = sum a_k sin(w_k t) [rad]",
+        ),
+        "frequencies": Field(
+            float, REQUIRED, shape=(1, 64), range=(0.0, 1e4), bounds="(]", doc="w_k [rad/s]"
+        ),
+    },
+    "initial": {
+        "x0": Field(
+            float, REQUIRED, shape=4, range=(-1e3, 1e3), doc="x(0) = (x1, x2, x3, x4) [rad, rad/s]"
+        )
+    },
     "constraints": {
-        "mean": Field(float, REQUIRED, shape=4, range=(0.0, 1e6), bounds="(]",
-                      doc="mean of k_ci(t) [rad, rad/s]"),
-        "amplitude": Field(float, REQUIRED, shape=4, range=(0.0, 1e6),
-                           doc="amplitude of k_ci(t), below the mean"),
+        "mean": Field(
+            float,
+            REQUIRED,
+            shape=4,
+            range=(0.0, 1e6),
+            bounds="(]",
+            doc="mean of k_ci(t) [rad, rad/s]",
+        ),
+        "amplitude": Field(
+            float, REQUIRED, shape=4, range=(0.0, 1e6), doc="amplitude of k_ci(t), below the mean"
+        ),
         "frequency": Field(float, 1.0, range=(0.0, 1e4), doc="frequency of k_ci(t) [rad/s]"),
     },
     "model": PLANT_FIELDS,
     "simulation": SIMULATION_FIELDS,
     "disturbance": {
-        "amplitudes": Field(float, Disturbance().amplitudes, shape=4, range=(-1e3, 1e3),
-                            doc="a_i of d_i = a_i sin(w_i t + phi_i)"),
-        "frequencies": Field(float, Disturbance().frequencies, shape=4, range=(0.0, 1e4),
-                             doc="w_i [rad/s]"),
-        "phases": Field(float, Disturbance().phases, shape=4, range=(-1e3, 1e3),
-                        doc="phi_i [rad]"),
+        "amplitudes": Field(
+            float,
+            Disturbance().amplitudes,
+            shape=4,
+            range=(-1e3, 1e3),
+            doc="a_i of d_i = a_i sin(w_i t + phi_i)",
+        ),
+        "frequencies": Field(
+            float, Disturbance().frequencies, shape=4, range=(0.0, 1e4), doc="w_i [rad/s]"
+        ),
+        "phases": Field(float, Disturbance().phases, shape=4, range=(-1e3, 1e3), doc="phi_i [rad]"),
     },
     "rig": RIG_FIELDS,
     "paper": {},
@@ -332,8 +402,11 @@ TABLES: dict[str, TableFields] = {
 how ``slfm tune`` found a tuned file's gains (:mod:`slfm_mujoco.sim.tune`), for the record."""
 
 FREE_TABLES = ("paper", "montecarlo", "tuning")
-TOP_KEYS: dict[str, Field] = {"name": Field(str, "custom"), "description": Field(str, ""),
-                              "extends": Field(str, None)}
+TOP_KEYS: dict[str, Field] = {
+    "name": Field(str, "custom"),
+    "description": Field(str, ""),
+    "extends": Field(str, None),
+}
 
 
 def register_table(name: str, fields: TableFields) -> None:
@@ -342,10 +415,13 @@ def register_table(name: str, fields: TableFields) -> None:
     How-to: :mod:`slfm_mujoco.schema`. Declaring the same fields again (a module imported
     twice) is a no-op; other fields under a taken name are a programming error.
     """
-    if not name.isidentifier() or not all(isinstance(f, Field) and k.isidentifier()
-                                          for k, f in fields.items()):
-        raise ValueError(f"register_table({name!r}, ...): names must be identifiers and "
-                         f"every value a schema.Field")
+    if not name.isidentifier() or not all(
+        isinstance(f, Field) and k.isidentifier() for k, f in fields.items()
+    ):
+        raise ValueError(
+            f"register_table({name!r}, ...): names must be identifiers and "
+            f"every value a schema.Field"
+        )
     if TABLES.get(name) == dict(fields):
         return
     if name in TABLES or name in CONTROLLERS or name in TOP_KEYS:
@@ -388,14 +464,17 @@ def known_tables() -> list[str]:
 def _locate(name_or_path: Any, base: Path | None) -> Path:
     """The file of a scenario name or path (a relative path is relative to ``base``)."""
     if not isinstance(name_or_path, str | Path) or not str(name_or_path):
-        raise SlfmError(f"extends must be a scenario name or a path to a .toml file, got "
-                        f"{fmt(name_or_path)}")
+        raise SlfmError(
+            f"extends must be a scenario name or a path to a .toml file, got {fmt(name_or_path)}"
+        )
     path = Path(name_or_path).expanduser()
     if path.suffix != ".toml":
         candidate = SCENARIO_DIR / f"{name_or_path}.toml"
         if not candidate.is_file():
-            raise SlfmError(f"unknown scenario {str(name_or_path)!r}; built-in: "
-                            f"{', '.join(builtin_scenarios())} (or a path to a .toml file)")
+            raise SlfmError(
+                f"unknown scenario {str(name_or_path)!r}; built-in: "
+                f"{', '.join(builtin_scenarios())} (or a path to a .toml file)"
+            )
         return candidate
     if base is not None and not path.is_absolute():
         path = base / path
@@ -413,8 +492,9 @@ def _read_toml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SlfmError(f"cannot parse scenario {str(path)!r}: {' '.join(str(exc).split())}") \
-            from None
+        raise SlfmError(
+            f"cannot parse scenario {str(path)!r}: {' '.join(str(exc).split())}"
+        ) from None
     except OSError as exc:
         raise SlfmError(f"cannot read scenario {str(path)!r}: {exc.strerror}") from None
     # A file without a name is called after itself, not after the scenario it extends.
@@ -470,8 +550,7 @@ def _with_model(data: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
-def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
-                  ) -> Scenario:
+def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
     """Read a built-in scenario by name or a TOML file, apply dotted-key overrides, validate."""
     controllers()  # the entry-point controllers' tables are known from here on
     data = _with_model(_read_toml(_locate(name_or_path, None)))
@@ -492,9 +571,11 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         if key in TOP_KEYS and key != "extends":
             TOP_KEYS[key].check(key, value)
         elif key not in TABLES and key not in CONTROLLERS:
-            raise unknown_name("scenario table" if isinstance(value, dict) else
-                               "top-level scenario key", key,
-                               [*known_tables(), "name", "description"])
+            raise unknown_name(
+                "scenario table" if isinstance(value, dict) else "top-level scenario key",
+                key,
+                [*known_tables(), "name", "description"],
+            )
     for name in TABLES:
         if name in FREE_TABLES:
             value = data.get(name, {})
@@ -506,11 +587,14 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     controllers = {}
     for name in CONTROLLERS:
         if name in data:
-            controllers[name] = check_table(name, data[name], controller_fields(name),
-                                            fill_defaults=False)
+            controllers[name] = check_table(
+                name, data[name], controller_fields(name), fill_defaults=False
+            )
             # The gains dataclass checks its ranges now, not when the run starts.
-            resolved = {k: 1.0 if _is_order(k) and v == PLANT_ORDER_WORD else v
-                        for k, v in controllers[name].items()}
+            resolved = {
+                k: 1.0 if _is_order(k) and v == PLANT_ORDER_WORD else v
+                for k, v in controllers[name].items()
+            }
             parse_gains(CONTROLLERS[name].gains_type, name, resolved, {})
     plant_values = {k: v for k, v in tables["plant"].items() if k in PLANT_FIELDS}
     return Scenario(
@@ -554,8 +638,13 @@ def _toml_value(value: Any, where: str) -> str:
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_toml_value(v, where) for v in value) + "]"
     if isinstance(value, dict):
-        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v, f'{where}.{k}')}"
-                                for k, v in value.items()) + " }"
+        return (
+            "{ "
+            + ", ".join(
+                f"{_toml_key(k)} = {_toml_value(v, f'{where}.{k}')}" for k, v in value.items()
+            )
+            + " }"
+        )
     raise SlfmError(f"cannot write {where} of type {type(value).__name__} to TOML")
 
 
@@ -566,11 +655,11 @@ def scenario_toml(data: dict[str, Any], header: str = "") -> str:
     ``load_scenario`` of the text gives the scenario of ``data`` exactly (floats by repr).
     """
     lines = [f"# {line}" if line else "#" for line in header.splitlines()]
-    lines += [f"{_toml_key(k)} = {_toml_value(v, k)}" for k, v in data.items()
-              if not isinstance(v, dict)]
+    lines += [
+        f"{_toml_key(k)} = {_toml_value(v, k)}" for k, v in data.items() if not isinstance(v, dict)
+    ]
     for name, table in data.items():
         if isinstance(table, dict):
             lines += ["", f"[{_toml_key(name)}]"]
-            lines += [f"{_toml_key(k)} = {_toml_value(v, f'{name}.{k}')}"
-                      for k, v in table.items()]
+            lines += [f"{_toml_key(k)} = {_toml_value(v, f'{name}.{k}')}" for k, v in table.items()]
     return "\n".join(lines) + "\n"

@@ -87,12 +87,17 @@ def study_identity(study: Study) -> dict[str, Any]:
 def study_from_identity(identity: dict[str, Any]) -> Study:
     """The :class:`Study` that ``study.json`` records (``--resume`` without the flags)."""
     try:
-        return Study(scenario=identity["scenario"], samples=identity["samples"],
-                     seed=identity["seed"], controller=identity["controller"],
-                     plant=identity["plant"], block=identity["block"],
-                     vary=tuple(Vary(k, d, a, b, r) for k, d, a, b, r in identity["vary"]),
-                     grid=tuple(GridAxis(k, a, b, n) for k, a, b, n in identity["grid"]),
-                     overrides=tuple((k, v) for k, v in identity["set"]))
+        return Study(
+            scenario=identity["scenario"],
+            samples=identity["samples"],
+            seed=identity["seed"],
+            controller=identity["controller"],
+            plant=identity["plant"],
+            block=identity["block"],
+            vary=tuple(Vary(k, d, a, b, r) for k, d, a, b, r in identity["vary"]),
+            grid=tuple(GridAxis(k, a, b, n) for k, a, b, n in identity["grid"]),
+            overrides=tuple((k, v) for k, v in identity["set"]),
+        )
     except SlfmError:
         raise
     except (KeyError, TypeError, ValueError) as exc:
@@ -123,11 +128,14 @@ def differences(stored: dict[str, Any], identity: dict[str, Any]) -> list[str]:
             out.append("the scenario's content changed")
         elif key == "versions":
             there, here = stored.get(key) or {}, identity[key]
-            out += [f"{k} {there.get(k)} there, {here[k]} here" for k in here
-                    if there.get(k) != here[k]]
+            out += [
+                f"{k} {there.get(k)} there, {here[k]} here" for k in here if there.get(k) != here[k]
+            ]
         else:
-            out.append(f"{key} {_describe(key, stored.get(key))} there, "
-                       f"{_describe(key, identity[key])} here")
+            out.append(
+                f"{key} {_describe(key, stored.get(key))} there, "
+                f"{_describe(key, identity[key])} here"
+            )
     return out
 
 
@@ -139,11 +147,11 @@ def read_identity(root: Path) -> dict[str, Any] | None:
     try:
         identity = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SlfmError(f"{str(path)!r} is unreadable ({exc}); delete the directory to start "
-                        f"over") from None
+        raise SlfmError(
+            f"{str(path)!r} is unreadable ({exc}); delete the directory to start over"
+        ) from None
     if not isinstance(identity, dict):
-        raise SlfmError(f"{str(path)!r} is not a study record; delete the directory to start "
-                        f"over")
+        raise SlfmError(f"{str(path)!r} is not a study record; delete the directory to start over")
     return identity
 
 
@@ -159,16 +167,20 @@ class StudyStore:
         self.study = study
         self.blocks = self.root / BLOCKS_DIR
         if self.blocks.exists() and not self.blocks.is_dir():
-            raise SlfmError(f"{str(self.blocks)!r} is not a directory of block files; delete "
-                            f"it to start the study over")
+            raise SlfmError(
+                f"{str(self.blocks)!r} is not a directory of block files; delete "
+                f"it to start the study over"
+            )
         self.columns = csv_columns(study, nominal_values(study))
         identity = study_identity(study)
         stored = read_identity(self.root)
         if stored is None:
             write_json(self.root / STUDY_FILE, identity)
         elif diff := differences(stored, identity):
-            raise SlfmError(f"--out {str(self.root)!r} holds another study ({'; '.join(diff)}); "
-                            f"run the command that began it, or choose another --out")
+            raise SlfmError(
+                f"--out {str(self.root)!r} holds another study ({'; '.join(diff)}); "
+                f"run the command that began it, or choose another --out"
+            )
 
     @property
     def complete(self) -> bool:
@@ -188,17 +200,22 @@ class StudyStore:
             return self._reject(k, f"unreadable ({exc})")
         match = _HEADER.match(raw)
         indices = block_range(self.study, k)
-        if match is None or [int(g) for g in match.groups()[:3]] != [k, indices.start,
-                                                                     indices.stop - 1]:
+        if match is None or [int(g) for g in match.groups()[:3]] != [
+            k,
+            indices.start,
+            indices.stop - 1,
+        ]:
             return self._reject(k, "its header is not this block's")
-        text = raw[match.end():]
+        text = raw[match.end() :]
         if hashlib.sha256(text.encode()).hexdigest() != match.group(4):
             return self._reject(k, "its content does not match its checksum")
         return text
 
     def _reject(self, k: int, why: str) -> None:
-        warnings.warn(f"block file {self._path(k).name} is corrupt ({why}); running block {k} "
-                      f"again", stacklevel=2)
+        warnings.warn(
+            f"block file {self._path(k).name} is corrupt ({why}); running block {k} again",
+            stacklevel=2,
+        )
         self._path(k).unlink(missing_ok=True)
         return None
 
@@ -213,8 +230,10 @@ class StudyStore:
         """Block k's file, atomically."""
         text = format_rows(rows, self.columns)
         indices = block_range(self.study, k)
-        header = (f"# slfm block {k} samples {indices.start}..{indices.stop - 1} sha256 "
-                  f"{hashlib.sha256(text.encode()).hexdigest()}\n")
+        header = (
+            f"# slfm block {k} samples {indices.start}..{indices.stop - 1} sha256 "
+            f"{hashlib.sha256(text.encode()).hexdigest()}\n"
+        )
         with atomic_path(self._path(k)) as tmp:
             Path(tmp).write_text(header + text)
 
@@ -222,8 +241,10 @@ class StudyStore:
         for k in range(block_count(self.study)):
             text = self.block_text(k)
             if text is None:
-                raise SlfmError(f"block {k} disappeared from {str(self.blocks)!r} while the "
-                                f"study was assembled; run the same command again")
+                raise SlfmError(
+                    f"block {k} disappeared from {str(self.blocks)!r} while the "
+                    f"study was assembled; run the same command again"
+                )
             yield text
 
     def write_samples(self) -> Path:

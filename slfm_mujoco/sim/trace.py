@@ -81,16 +81,23 @@ class Trace:
             raise SlfmError(f"{where}: meta must be a JSON object, got {type(self.meta).__name__}")
         for key, types in META_TYPES.items():
             value = self.meta.get(key)
-            if value is not None and (not isinstance(value, types) or isinstance(value, bool)
-                                      and bool not in types):
-                raise SlfmError(f"{where}: meta[{key!r}] must be "
-                                f"{' or '.join(t.__name__ for t in types)}, got {value!r}")
+            if value is not None and (
+                not isinstance(value, types) or isinstance(value, bool) and bool not in types
+            ):
+                raise SlfmError(
+                    f"{where}: meta[{key!r}] must be "
+                    f"{' or '.join(t.__name__ for t in types)}, got {value!r}"
+                )
         for key in ("params", "model_params"):
             for name, value in (self.meta.get(key) or {}).items():
-                if isinstance(value, bool) or not isinstance(value, int | float) \
-                        or not math.isfinite(value):
-                    raise SlfmError(f"{where}: meta[{key!r}][{name!r}] must be a finite "
-                                    f"number, got {value!r}")
+                if (
+                    isinstance(value, bool)
+                    or not isinstance(value, int | float)
+                    or not math.isfinite(value)
+                ):
+                    raise SlfmError(
+                        f"{where}: meta[{key!r}][{name!r}] must be a finite number, got {value!r}"
+                    )
         arrays = {name: getattr(self, name) for name in ("t", "x", "y_d", "u", "kc", "qpos")}
         arrays.update({f"ctrl/{k}": v for k, v in self.internals.items()})
         arrays.update({f"rig/{k}": v for k, v in self.rig.items()})
@@ -109,15 +116,20 @@ class Trace:
         expected = {"x": (4, n), "kc": (4, n), "y_d": (n,), "u": (n,)}
         for name, shape in expected.items():
             if arrays[name].shape != shape:
-                raise SlfmError(f"{where}: {name} must have shape {shape} for {n} samples, "
-                                f"got {arrays[name].shape}")
+                raise SlfmError(
+                    f"{where}: {name} must have shape {shape} for {n} samples, "
+                    f"got {arrays[name].shape}"
+                )
         for name, value in arrays.items():
             if name in ("qpos",) or name.startswith(("ctrl/", "rig/")):
-                ok = value.ndim == 2 and value.shape[1] == n and value.shape[0] >= 1 or (
-                    name != "qpos" and value.shape == (n,))
+                ok = (
+                    value.ndim == 2
+                    and value.shape[1] == n
+                    and value.shape[0] >= 1
+                    or (name != "qpos" and value.shape == (n,))
+                )
                 if not ok:
-                    raise SlfmError(f"{where}: {name} must have shape (k, {n}), got "
-                                    f"{value.shape}")
+                    raise SlfmError(f"{where}: {name} must have shape (k, {n}), got {value.shape}")
         if np.any(self.kc <= 0):
             raise SlfmError(f"{where}: the constraint bounds kc must be positive")
         return self
@@ -154,11 +166,16 @@ class Trace:
                 meta = json.loads(str(meta_raw))
         except SlfmError:
             raise
-        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile,
-                zipfile.LargeZipFile) as exc:
+        except (
+            OSError,
+            KeyError,
+            ValueError,
+            EOFError,
+            zipfile.BadZipFile,
+            zipfile.LargeZipFile,
+        ) as exc:
             reason = " ".join(str(exc).split()) or type(exc).__name__
-            raise SlfmError(f"cannot read {path} (truncated or not a trace): {reason}") \
-                from None
+            raise SlfmError(f"cannot read {path} (truncated or not a trace): {reason}") from None
         return cls(**fields, internals=internals, rig=rig, meta=meta).check(str(path))
 
 
@@ -166,10 +183,19 @@ SIGNALS = ("t", "x", "y_d", "u", "kc", "qpos")
 """The arrays every trace holds."""
 
 META_TYPES: dict[str, tuple[type, ...]] = {
-    "scenario": (str,), "plant": (str,), "controller": (str,), "status": (str,),
-    "message": (str,), "form": (str,), "params": (dict,), "model_params": (dict,),
-    "segments": (int,), "dt": (int, float), "control_period": (int, float),
-    "q": (int, float), "steps": (int,),
+    "scenario": (str,),
+    "plant": (str,),
+    "controller": (str,),
+    "status": (str,),
+    "message": (str,),
+    "form": (str,),
+    "params": (dict,),
+    "model_params": (dict,),
+    "segments": (int,),
+    "dt": (int, float),
+    "control_period": (int, float),
+    "q": (int, float),
+    "steps": (int,),
 }
 """Types of the metadata keys that readers use (None is allowed for each)."""
 
@@ -216,8 +242,9 @@ class atomic_path:  # noqa: N801 - used as a context manager, like open()
             if self.path.is_dir():
                 raise SlfmError(f"cannot write {str(self.path)!r}: it is a directory")
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part",
-                                            dir=self.path.parent)
+            fd, self.tmp = tempfile.mkstemp(
+                prefix=f".{self.path.name}.", suffix=".part", dir=self.path.parent
+            )
             os.close(fd)
             umask = os.umask(0)
             os.umask(umask)
@@ -228,8 +255,7 @@ class atomic_path:  # noqa: N801 - used as a context manager, like open()
                 os.remove(self.tmp)
             self._held.__exit__(None, None, None)
             if isinstance(exc, OSError):
-                raise SlfmError(f"cannot write {str(self.path)!r}: "
-                                f"{exc.strerror or exc}") from None
+                raise SlfmError(f"cannot write {str(self.path)!r}: {exc.strerror or exc}") from None
             raise
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -238,11 +264,11 @@ class atomic_path:  # noqa: N801 - used as a context manager, like open()
                 try:
                     os.replace(self.tmp, self.path)
                 except OSError as err:
-                    raise SlfmError(f"cannot write {str(self.path)!r}: "
-                                    f"{err.strerror or err}") from None
+                    raise SlfmError(
+                        f"cannot write {str(self.path)!r}: {err.strerror or err}"
+                    ) from None
             elif issubclass(exc_type, OSError):
-                raise SlfmError(f"cannot write {str(self.path)!r}: "
-                                f"{exc.strerror or exc}") from None
+                raise SlfmError(f"cannot write {str(self.path)!r}: {exc.strerror or exc}") from None
         finally:
             if os.path.exists(self.tmp):
                 os.remove(self.tmp)

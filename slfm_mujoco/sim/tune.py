@@ -54,9 +54,16 @@ ROBUST_VARY = tuple(Vary(f"plant.{k}", "uniform", 0.9, 1.1) for k in ("k_s", "j_
 """The default robust set: ±10 % on K_s, J_l, B_eq, uniform, the physics only (the
 controllers keep the nominal ``[model]``)."""
 ROBUST_STATS = ("worst", "mean")
-LIMIT_METRICS = ("rmse", "max_abs_error", "max_abs_error_after_settle",
-                 "max_abs_tip_deflection_after_settle", "peak_torque", "peak_applied_torque",
-                 "saturation_fraction", "total_variation_u")
+LIMIT_METRICS = (
+    "rmse",
+    "max_abs_error",
+    "max_abs_error_after_settle",
+    "max_abs_tip_deflection_after_settle",
+    "peak_torque",
+    "peak_applied_torque",
+    "saturation_fraction",
+    "total_variation_u",
+)
 """Metrics a trial may be bounded on (``--limit METRIC=VALUE``)."""
 
 
@@ -100,8 +107,9 @@ class TuneSpec:
         check_workers("workers", self.workers)
         check_choice("robust_stat", self.robust_stat, ROBUST_STATS)
         if self.controller not in CONTROLLERS:
-            raise SlfmError(f"unknown controller {self.controller!r}; choose from "
-                            f"{', '.join(CONTROLLERS)}")
+            raise SlfmError(
+                f"unknown controller {self.controller!r}; choose from {', '.join(CONTROLLERS)}"
+            )
         check_count("trials", self.trials)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}")
@@ -109,8 +117,11 @@ class TuneSpec:
             raise ParameterError(f"u_max must be a number > 0, got {self.u_max!r}")
         for name, bound in self.limits:
             check_choice("limit metric", name, LIMIT_METRICS)
-            if isinstance(bound, bool) or not isinstance(bound, int | float) \
-                    or not (math.isfinite(bound) and bound > 0):
+            if (
+                isinstance(bound, bool)
+                or not isinstance(bound, int | float)
+                or not (math.isfinite(bound) and bound > 0)
+            ):
                 raise ParameterError(f"limit {name} must be a number > 0, got {bound!r}")
 
 
@@ -146,12 +157,16 @@ def resolve_space(controller: str, space: tuple[SearchDim, ...] | None) -> tuple
     for dim in dims:
         name, index = dim.field
         if name not in fields:
-            raise ParameterError(f"unknown gain {dim.name!r} of controller {controller} in the "
-                                 f"search space; gains: {', '.join(sorted(fields))}")
+            raise ParameterError(
+                f"unknown gain {dim.name!r} of controller {controller} in the "
+                f"search space; gains: {', '.join(sorted(fields))}"
+            )
         value = getattr(defaults, name)
         if index is None and isinstance(value, tuple):
-            raise ParameterError(f"gain {controller}.{name} is a vector: tune its entries "
-                                 f"{name}[1] .. {name}[{len(value)}]")
+            raise ParameterError(
+                f"gain {controller}.{name} is a vector: tune its entries "
+                f"{name}[1] .. {name}[{len(value)}]"
+            )
         if index is not None and (not isinstance(value, tuple) or index >= len(value)):
             size = len(value) if isinstance(value, tuple) else "no"
             raise ParameterError(f"{dim.name}: {controller}.{name} has {size} entries")
@@ -164,8 +179,13 @@ def resolve_space(controller: str, space: tuple[SearchDim, ...] | None) -> tuple
     return dims
 
 
-def gains_table(scenario: Scenario, plant: str, controller: str,
-                dims: tuple[SearchDim, ...], values: dict[str, float]) -> dict[str, Any]:
+def gains_table(
+    scenario: Scenario,
+    plant: str,
+    controller: str,
+    dims: tuple[SearchDim, ...],
+    values: dict[str, float],
+) -> dict[str, Any]:
     """The fields of the controller's gain table that ``values`` set (whole vectors)."""
     gains = make_controller(controller, scenario, plant).gains
     table: dict[str, Any] = {}
@@ -186,16 +206,25 @@ def with_gains(scenario: Scenario, controller: str, table: dict[str, Any]) -> di
     return data
 
 
-def within(m: dict[str, Any], u_max: float | None,
-           limits: tuple[tuple[str, float], ...] = ()) -> bool:
+def within(
+    m: dict[str, Any], u_max: float | None, limits: tuple[tuple[str, float], ...] = ()
+) -> bool:
     """Whether the metrics (of a run or a study row) make a feasible trial."""
-    return bool(m["status"] == "ok" and m["constraints_satisfied"]
-                and (u_max is None or m["peak_torque"] <= u_max)
-                and all(m.get(k) is not None and m[k] <= v for k, v in limits))
+    return bool(
+        m["status"] == "ok"
+        and m["constraints_satisfied"]
+        and (u_max is None or m["peak_torque"] <= u_max)
+        and all(m.get(k) is not None and m[k] <= v for k, v in limits)
+    )
 
 
-def evaluate(scenario: Scenario, plant: str, controller: str, u_max: float | None = None,
-             limits: tuple[tuple[str, float], ...] = ()) -> tuple[float, bool, dict]:
+def evaluate(
+    scenario: Scenario,
+    plant: str,
+    controller: str,
+    u_max: float | None = None,
+    limits: tuple[tuple[str, float], ...] = (),
+) -> tuple[float, bool, dict]:
     """(objective, feasible, metrics) of one run; the objective is the RMSE [rad]."""
     m = simulate(scenario, plant, controller).metrics
     feasible = within(m, u_max, limits)
@@ -204,8 +233,9 @@ def evaluate(scenario: Scenario, plant: str, controller: str, u_max: float | Non
     return objective, feasible, m
 
 
-def start_values(scenario: Scenario, plant: str, controller: str,
-                 dims: tuple[SearchDim, ...]) -> dict[str, float]:
+def start_values(
+    scenario: Scenario, plant: str, controller: str, dims: tuple[SearchDim, ...]
+) -> dict[str, float]:
     """The scenario's own gains at each dimension, clipped into its bounds (trial 0)."""
     gains = make_controller(controller, scenario, plant).gains
     out = {}
@@ -217,14 +247,20 @@ def start_values(scenario: Scenario, plant: str, controller: str,
     return out
 
 
-def robust_study(spec: TuneSpec, table: dict[str, Any], samples: int | None = None,
-                 seed: int | None = None) -> Study:
+def robust_study(
+    spec: TuneSpec, table: dict[str, Any], samples: int | None = None, seed: int | None = None
+) -> Study:
     """The Monte Carlo set of ``spec`` for the gains ``table`` (another seed: held out)."""
     gains = tuple((f"{spec.controller}.{k}", v) for k, v in table.items())
-    return Study(scenario=spec.scenario, samples=samples or spec.robust,
-                 seed=spec.robust_seed if seed is None else seed, vary=spec.robust_vary,
-                 overrides=(*spec.overrides.items(), *gains), controller=spec.controller,
-                 plant=spec.plant)
+    return Study(
+        scenario=spec.scenario,
+        samples=samples or spec.robust,
+        seed=spec.robust_seed if seed is None else seed,
+        vary=spec.robust_vary,
+        overrides=(*spec.overrides.items(), *gains),
+        controller=spec.controller,
+        plant=spec.plant,
+    )
 
 
 def evaluate_robust(spec: TuneSpec, table: dict[str, Any]) -> tuple[float, bool, dict]:
@@ -237,11 +273,16 @@ def evaluate_robust(spec: TuneSpec, table: dict[str, Any]) -> tuple[float, bool,
     ok = [within(r, spec.u_max, spec.limits) for r in rows]
     rmse = [r["rmse"] if r["rmse"] is not None else math.inf for r in rows]
     value = max(rmse) if spec.robust_stat == "worst" else float(np.mean(rmse))
-    worst = rows[int(np.argmax(np.where(ok, rmse, np.inf)))] if all(ok) else \
-        rows[ok.index(False)]
-    return float(value), bool(all(ok)), {
-        "status": worst["status"], "message": f"worst of {len(rows)}: {worst['message']}",
-        "peak_torque": max((r["peak_torque"] or 0.0) for r in rows)}
+    worst = rows[int(np.argmax(np.where(ok, rmse, np.inf)))] if all(ok) else rows[ok.index(False)]
+    return (
+        float(value),
+        bool(all(ok)),
+        {
+            "status": worst["status"],
+            "message": f"worst of {len(rows)}: {worst['message']}",
+            "peak_torque": max((r["peak_torque"] or 0.0) for r in rows),
+        },
+    )
 
 
 def spec_identity(spec: TuneSpec) -> dict[str, Any]:
@@ -255,15 +296,21 @@ def spec_identity(spec: TuneSpec) -> dict[str, Any]:
     tables = load_scenario(spec.scenario, spec.overrides).raw
     versions = _versions()
     return {
-        "controller": spec.controller, "scenario": str(spec.scenario),
-        "scenario_sha256": hashlib.sha256(json.dumps(tables, sort_keys=True, default=str)
-                                          .encode()).hexdigest(),
-        "plant": spec.plant, "seed": spec.seed,
+        "controller": spec.controller,
+        "scenario": str(spec.scenario),
+        "scenario_sha256": hashlib.sha256(
+            json.dumps(tables, sort_keys=True, default=str).encode()
+        ).hexdigest(),
+        "plant": spec.plant,
+        "seed": spec.seed,
         "set": [[k, v] for k, v in spec.overrides.items()],
         "space": None if spec.space is None else [dataclasses.asdict(d) for d in spec.space],
-        "u_max": spec.u_max, "limits": [list(x) for x in spec.limits], "robust": spec.robust,
+        "u_max": spec.u_max,
+        "limits": [list(x) for x in spec.limits],
+        "robust": spec.robust,
         "robust_vary": [f"{v.key}={v.describe()}" for v in spec.robust_vary],
-        "robust_seed": spec.robust_seed, "robust_stat": spec.robust_stat,
+        "robust_seed": spec.robust_seed,
+        "robust_stat": spec.robust_stat,
         "start_from_scenario": spec.start_from_scenario,
         "versions": {k: versions[k] for k in ("slfm_mujoco", "mujoco", "numpy")},
     }
@@ -278,8 +325,9 @@ def default_study_name(spec: TuneSpec) -> str:
     return f"tune-{spec.controller}-{Path(str(spec.scenario)).stem}-{spec.plant}"
 
 
-def open_study(spec: TuneSpec, storage: str | None = None,
-               study_name: str | None = None) -> optuna.Study:
+def open_study(
+    spec: TuneSpec, storage: str | None = None, study_name: str | None = None
+) -> optuna.Study:
     """The Optuna study of ``spec`` in ``storage`` (an RDB URL; None: in memory).
 
     A study of that name is continued if its recorded spec (:func:`spec_identity`, a user
@@ -291,26 +339,33 @@ def open_study(spec: TuneSpec, storage: str | None = None,
 
     name = study_name if study_name is not None else default_study_name(spec)
     if not isinstance(name, str) or not name.strip() or len(name) > 512:
-        raise ParameterError(f"--study-name must be a non-empty name of at most 512 "
-                             f"characters, got {name[:40]!r}{'...' if len(name) > 40 else ''}"
-                             f" ({len(name)} characters)")
+        raise ParameterError(
+            f"--study-name must be a non-empty name of at most 512 "
+            f"characters, got {name[:40]!r}{'...' if len(name) > 40 else ''}"
+            f" ({len(name)} characters)"
+        )
     identity = spec_identity(spec)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            study = optuna.create_study(storage=storage, study_name=name,
-                                        direction="minimize", load_if_exists=True)
+            study = optuna.create_study(
+                storage=storage, study_name=name, direction="minimize", load_if_exists=True
+            )
             stored = study.user_attrs.get(SPEC_ATTR)
             if stored is None:
                 if study.trials:
-                    raise SlfmError(f"the Optuna study {name!r} in --storage was not made by "
-                                    f"slfm tune; choose another --study-name")
+                    raise SlfmError(
+                        f"the Optuna study {name!r} in --storage was not made by "
+                        f"slfm tune; choose another --study-name"
+                    )
                 study.set_user_attr(SPEC_ATTR, identity)
             elif diff := differences(stored, json.loads(json.dumps(identity))):
-                raise SlfmError(f"the Optuna study {name!r} in --storage is another search "
-                                f"({'; '.join(diff)}); run the command that began it, or choose "
-                                f"another --study-name")
+                raise SlfmError(
+                    f"the Optuna study {name!r} in --storage is another search "
+                    f"({'; '.join(diff)}); run the command that began it, or choose "
+                    f"another --study-name"
+                )
             for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
                 study.tell(t.number, state=TrialState.FAIL)
     except SlfmError:
@@ -319,8 +374,9 @@ def open_study(spec: TuneSpec, storage: str | None = None,
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise SlfmError(f"cannot open --storage {_shown(storage)!r}: {reason}") from None
     if study.direction != optuna.study.StudyDirection.MINIMIZE:
-        raise SlfmError(f"the Optuna study {name!r} in --storage maximizes; choose another "
-                        f"--study-name")
+        raise SlfmError(
+            f"the Optuna study {name!r} in --storage maximizes; choose another --study-name"
+        )
     return study
 
 
@@ -365,14 +421,18 @@ def completed_records(study: optuna.Study) -> list[dict[str, Any]]:
     for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
         record = dict(t.user_attrs.get(RECORD_ATTR) or {})
         if "number" not in record or "objective" not in record:
-            raise SlfmError(f"trial {t.number} of the Optuna study {study.study_name!r} was "
-                            f"not made by slfm tune; choose another --study-name")
+            raise SlfmError(
+                f"trial {t.number} of the Optuna study {study.study_name!r} was "
+                f"not made by slfm tune; choose another --study-name"
+            )
         record["objective"] = math.inf if record["objective"] is None else record["objective"]
         out.append(record)
     out.sort(key=lambda r: r["number"])
     if [r["number"] for r in out] != list(range(len(out))):
-        raise SlfmError(f"the Optuna study {study.study_name!r} has gaps in its trials; choose "
-                        f"another --study-name")
+        raise SlfmError(
+            f"the Optuna study {study.study_name!r} has gaps in its trials; choose "
+            f"another --study-name"
+        )
     return out
 
 
@@ -384,8 +444,12 @@ def check_spec(spec: TuneSpec) -> tuple[tuple[SearchDim, ...], Scenario]:
     return dims, base
 
 
-def tune(spec: TuneSpec, progress: bool = False, storage: str | None = None,
-         study_name: str | None = None) -> TuneResult:
+def tune(
+    spec: TuneSpec,
+    progress: bool = False,
+    storage: str | None = None,
+    study_name: str | None = None,
+) -> TuneResult:
     """Run the search of ``spec``; see the module docstring.
 
     Args:
@@ -407,22 +471,40 @@ def tune(spec: TuneSpec, progress: bool = False, storage: str | None = None,
                 value, feasible, m = evaluate_robust(spec, table)
             else:
                 scenario = scenario_from_dict(with_gains(base, spec.controller, table))
-                value, feasible, m = evaluate(scenario, spec.plant, spec.controller,
-                                              spec.u_max, spec.limits)
+                value, feasible, m = evaluate(
+                    scenario, spec.plant, spec.controller, spec.u_max, spec.limits
+                )
         except SlfmError as exc:  # e.g. a gain combination its controller refuses
-            value, feasible, m = math.inf, False, {"status": "rejected", "message": str(exc),
-                                                   "peak_torque": None}
+            value, feasible, m = (
+                math.inf,
+                False,
+                {"status": "rejected", "message": str(exc), "peak_torque": None},
+            )
         trial.set_constraint("infeasible", 0.0 if feasible else 1.0)
-        record = {"number": index, "params": values, "objective": value,
-                  "feasible": feasible, "status": m["status"], "message": m["message"],
-                  "peak_torque": m["peak_torque"], "gains": table}
-        trial.set_user_attr(RECORD_ATTR, {**record, "objective": value
-                                          if math.isfinite(value) else None})
+        record = {
+            "number": index,
+            "params": values,
+            "objective": value,
+            "feasible": feasible,
+            "status": m["status"],
+            "message": m["message"],
+            "peak_torque": m["peak_torque"],
+            "gains": table,
+        }
+        trial.set_user_attr(
+            RECORD_ATTR, {**record, "objective": value if math.isfinite(value) else None}
+        )
         # TPE models finite values only; an infeasible trial is also marked by the constraint.
         return (value if math.isfinite(value) else 1e3), record
 
-    bar = tqdm(total=spec.trials, initial=min(len(records), spec.trials),
-               desc=f"tune {spec.controller}", disable=not progress, unit="trial", leave=False)
+    bar = tqdm(
+        total=spec.trials,
+        initial=min(len(records), spec.trials),
+        desc=f"tune {spec.controller}",
+        disable=not progress,
+        unit="trial",
+        leave=False,
+    )
     with bar, warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         while len(records) < spec.trials:
@@ -436,31 +518,53 @@ def tune(spec: TuneSpec, progress: bool = False, storage: str | None = None,
             study.tell(trial, value)
             records.append(record)
             bar.update(1)
-    records = records[:spec.trials]
+    records = records[: spec.trials]
     feasible = [r for r in records if r["feasible"]]
     best = min(feasible, key=lambda r: (r["objective"], r["number"])) if feasible else None
     tables = with_gains(base, spec.controller, best["gains"]) if best else dict(base.raw)
     if best is not None:
         tables["name"] = f"tuned-{spec.controller}-{base.name}"
-        tables["description"] = (f"{base.description}; {spec.controller} gains tuned by "
-                                 f"slfm tune ({spec.trials} trials, seed {spec.seed})")
-        tables["tuning"] = {"controller": spec.controller, "plant": spec.plant,
-                            "base": str(spec.scenario), "trials": spec.trials,
-                            "seed": spec.seed, "best_trial": best["number"],
-                            "objective": best["objective"],
-                            "objective_name": f"{spec.robust_stat} rmse over {spec.robust} "
-                                              f"samples (seed {spec.robust_seed})"
-                                              if spec.robust else "rmse",
-                            **({"u_max": spec.u_max} if spec.u_max is not None else {}),
-                            **({"limits": dict(spec.limits)} if spec.limits else {}),
-                            **({"robust": {"samples": spec.robust, "seed": spec.robust_seed,
-                                           "stat": spec.robust_stat,
-                                           "vary": {v.key: v.describe()
-                                                    for v in spec.robust_vary}}}
-                               if spec.robust else {})}
-    return TuneResult(spec=spec, space=dims, trials=records, best=best,
-                      importances=_importances(study, dims), scenario_tables=tables,
-                      storage=_shown(storage), study_name=study.study_name)
+        tables["description"] = (
+            f"{base.description}; {spec.controller} gains tuned by "
+            f"slfm tune ({spec.trials} trials, seed {spec.seed})"
+        )
+        tables["tuning"] = {
+            "controller": spec.controller,
+            "plant": spec.plant,
+            "base": str(spec.scenario),
+            "trials": spec.trials,
+            "seed": spec.seed,
+            "best_trial": best["number"],
+            "objective": best["objective"],
+            "objective_name": f"{spec.robust_stat} rmse over {spec.robust} "
+            f"samples (seed {spec.robust_seed})"
+            if spec.robust
+            else "rmse",
+            **({"u_max": spec.u_max} if spec.u_max is not None else {}),
+            **({"limits": dict(spec.limits)} if spec.limits else {}),
+            **(
+                {
+                    "robust": {
+                        "samples": spec.robust,
+                        "seed": spec.robust_seed,
+                        "stat": spec.robust_stat,
+                        "vary": {v.key: v.describe() for v in spec.robust_vary},
+                    }
+                }
+                if spec.robust
+                else {}
+            ),
+        }
+    return TuneResult(
+        spec=spec,
+        space=dims,
+        trials=records,
+        best=best,
+        importances=_importances(study, dims),
+        scenario_tables=tables,
+        storage=_shown(storage),
+        study_name=study.study_name,
+    )
 
 
 def _importances(study: optuna.Study, dims: tuple[SearchDim, ...]) -> dict[str, float] | None:
@@ -476,7 +580,8 @@ def _importances(study: optuna.Study, dims: tuple[SearchDim, ...]) -> dict[str, 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             result = optuna.importance.get_param_importances(
-                study, evaluator=optuna.importance.PedAnovaImportanceEvaluator())
+                study, evaluator=optuna.importance.PedAnovaImportanceEvaluator()
+            )
     except (RuntimeError, ValueError, ZeroDivisionError):
         return None
     return {d.name: float(result.get(d.name, 0.0)) for d in dims}
@@ -487,16 +592,24 @@ def search_report(result: TuneResult) -> dict[str, Any]:
     spec = result.spec
     best = result.best
     return {
-        "controller": spec.controller, "scenario": str(spec.scenario), "plant": spec.plant,
-        "trials": spec.trials, "seed": spec.seed, "overrides": spec.overrides,
-        "u_max": spec.u_max, "limits": dict(spec.limits), "objective": "rmse",
+        "controller": spec.controller,
+        "scenario": str(spec.scenario),
+        "plant": spec.plant,
+        "trials": spec.trials,
+        "seed": spec.seed,
+        "overrides": spec.overrides,
+        "u_max": spec.u_max,
+        "limits": dict(spec.limits),
+        "objective": "rmse",
         "space": [dataclasses.asdict(d) for d in result.space],
         "best": best,
         "feasible_trials": int(sum(r["feasible"] for r in result.trials)),
         "importances": result.importances,
-        "history": [{k: v for k, v in r.items() if k != "gains"}
-                    | {"objective": r["objective"] if math.isfinite(r["objective"]) else None}
-                    for r in result.trials],
+        "history": [
+            {k: v for k, v in r.items() if k != "gains"}
+            | {"objective": r["objective"] if math.isfinite(r["objective"]) else None}
+            for r in result.trials
+        ],
         "running_best": _running_best(result.trials),
         "optuna": {"storage": result.storage, "study_name": result.study_name},
     }
@@ -511,8 +624,9 @@ def _running_best(trials: list[dict[str, Any]]) -> list[float | None]:
     return out
 
 
-def write_tuning(result: TuneResult, out: str | Path, final: str | Path | None = None
-                 ) -> dict[str, Path]:
+def write_tuning(
+    result: TuneResult, out: str | Path, final: str | Path | None = None
+) -> dict[str, Path]:
     """Write ``scenario.toml`` (if a feasible trial exists) and ``search.json`` under out.
 
     ``final``: where ``out`` will be once committed, when ``out`` is the staging directory
@@ -523,10 +637,12 @@ def write_tuning(result: TuneResult, out: str | Path, final: str | Path | None =
     paths = {"search": write_json(out / SEARCH_FILE, search_report(result))}
     if result.best is not None:
         spec = result.spec
-        header = (f"Written by slfm tune: {spec.controller} on {spec.plant}, scenario "
-                  f"{spec.scenario}, {spec.trials} trials, seed {spec.seed}.\n"
-                  f"Reproduce: slfm simulate --scenario {shown / SCENARIO_FILE} --plant "
-                  f"{spec.plant} --controller {spec.controller}")
+        header = (
+            f"Written by slfm tune: {spec.controller} on {spec.plant}, scenario "
+            f"{spec.scenario}, {spec.trials} trials, seed {spec.seed}.\n"
+            f"Reproduce: slfm simulate --scenario {shown / SCENARIO_FILE} --plant "
+            f"{spec.plant} --controller {spec.controller}"
+        )
         text = scenario_toml(result.scenario_tables, header)
         path = out / SCENARIO_FILE
         with atomic_path(path) as tmp:

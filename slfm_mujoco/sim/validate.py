@@ -37,14 +37,23 @@ MIN_STEPS = 100
 MAX_STEPS = 2_000_000
 """Most physics steps (the exact solution holds 4 floats per step, twice)."""
 DURATION = Field(float, 5.0, range=(0.0, 3600.0), bounds="(]", doc="run length [s]")
-TIMESTEP = Field(float, None, range=(0.0, 0.01), bounds="(]",
-                 doc="physics step [s]; the plant's modes (up to ~30 rad/s) need dt << 0.03 s")
+TIMESTEP = Field(
+    float,
+    None,
+    range=(0.0, 0.01),
+    bounds="(]",
+    doc="physics step [s]; the plant's modes (up to ~30 rad/s) need dt << 0.03 s",
+)
 
 
 def multisine_torque(t: np.ndarray) -> np.ndarray:
     """Multisine plus a step [N·m]: 0.3 sin 2t + 0.2 sin(7.3t + 1) + 0.1 sin 31t + 0.2·1(t ≥ 1)."""
-    return (0.3 * np.sin(2.0 * t) + 0.2 * np.sin(7.3 * t + 1.0) + 0.1 * np.sin(31.0 * t)
-            + 0.2 * (t >= 1.0))
+    return (
+        0.3 * np.sin(2.0 * t)
+        + 0.2 * np.sin(7.3 * t + 1.0)
+        + 0.1 * np.sin(31.0 * t)
+        + 0.2 * (t >= 1.0)
+    )
 
 
 def simulate_open_loop(plant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -53,8 +62,9 @@ def simulate_open_loop(plant, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     Runs :func:`~slfm_mujoco.sim.closed_loop.run_one` with a
     :class:`~slfm_mujoco.control.replay.ReplayController` at a control period of one step.
     """
-    rec = run_one(plant, ReplayController(u), np.asarray(x0, dtype=float), int(u.size),
-                  plant.timestep)
+    rec = run_one(
+        plant, ReplayController(u), np.asarray(x0, dtype=float), int(u.size), plant.timestep
+    )
     return np.hstack([rec.x, rec.x_end[:, None]])
 
 
@@ -139,14 +149,17 @@ def run_validation(
     duration = DURATION.check("duration", duration)
     if timestep is not None:
         timestep = TIMESTEP.check("timestep", timestep)
-    kwargs = {k: v for k, v in (("timestep", timestep), ("integrator", integrator))
-              if v is not None}
+    kwargs = {
+        k: v for k, v in (("timestep", timestep), ("integrator", integrator)) if v is not None
+    }
     plant = MujocoPlant(params, model=model, **kwargs)
     dt = plant.timestep
     n = int(round(duration / dt))
     if not MIN_STEPS <= n <= MAX_STEPS:
-        raise ParameterError(f"duration / timestep = {duration:g} s / {dt:g} s = {n} physics "
-                             f"steps; a validation compares {MIN_STEPS} to {MAX_STEPS} steps")
+        raise ParameterError(
+            f"duration / timestep = {duration:g} s / {dt:g} s = {n} physics "
+            f"steps; a validation compares {MIN_STEPS} to {MAX_STEPS} steps"
+        )
     u = multisine_torque(np.arange(n) * dt)
     x0 = np.asarray(x0, dtype=float)
     sim = simulate_open_loop(plant, x0, u)
@@ -166,7 +179,9 @@ def run_validation(
         eig_rel=relative_difference(eig_fd, eig),
         duration=n * dt,
         timestep=dt,
-        integrator=mujoco.mjtIntegrator(plant.model.opt.integrator).name.removeprefix("mjINT_").lower(),
+        integrator=mujoco.mjtIntegrator(plant.model.opt.integrator)
+        .name.removeprefix("mjINT_")
+        .lower(),
         passed=False,
     )
     report.passed = bool(
