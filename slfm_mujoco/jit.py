@@ -3,7 +3,7 @@
 Every compiled function of the package is decorated with :func:`njit` (numba's
 ``njit(cache=True, nogil=True)``; a kernel is compiled at its first call and cached on
 disk, so later processes load it). ``NUMBA_DISABLE_JIT=1`` runs the very same functions as
-plain Python, for debugging; ``tests/test_compiled.py`` runs a scenario both ways.
+plain Python, for debugging; ``tests/sim/test_compiled.py`` runs a scenario both ways.
 Without a working numba, importing the package raises :class:`~slfm_mujoco.errors.SlfmError`
 with the fix, which the CLI prints as one line.
 """

@@ -24,8 +24,8 @@ def pd_plugin():
 def quick_run(tmp_path_factory):
     """``slfm reproduce --quick`` with SHORT runs, once per session: (OUT, exit code).
 
-    Shared by the report's tests (tests/test_reproduce.py) and the browser's
-    (tests/test_report_html.py): it is the longest fixture of the default suite (about
+    Shared by the report's tests (tests/outputs/test_reproduce.py) and the browser's
+    (tests/outputs/test_report_html.py): it is the longest fixture of the default suite (about
     4 min on two shared cores); the browser adds seconds.
     """
     out = tmp_path_factory.mktemp("reproduce")

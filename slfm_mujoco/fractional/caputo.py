@@ -24,7 +24,7 @@ predictor below in place of their product rectangle):
   y_(n+1) = y0 + S_n + c0 f(t_(n+1), y^P), c0 = h^q/Γ(q+2). For q = 1 this is Heun's method
   (explicit trapezoid) exactly. Order min(2, 1+q) when D^q y ∈ C²[0, T] (Diethelm, Ford,
   Freed 2004, Numer. Algorithms 36, 31–52); lower for solutions like E_q(-λ t^q), see
-  ``tests/test_caputo.py``.
+  ``tests/fractional/test_caputo.py``.
 * :meth:`CaputoStepper.advance`, explicit: the caller supplies f_n and gets
   y_(n+1) = y0 + S_n + c0 f_n (the predictor alone). For q = 1 this is the two-step
   Adams–Bashforth method (AB2) started by forward Euler. The last-interval rectangle has a

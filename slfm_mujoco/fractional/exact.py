@@ -2,7 +2,7 @@
 
 The Mittag-Leffler function E_(α,β)(z) = Σ_k z^k / Γ(α k + β) is taken from
 ``pymittagleffler`` (Garrappa's algorithm, about 1e-15 accurate; checked in
-``tests/test_exact.py`` against E_1(z) = exp z, E_2(-z²) = cos z and
+``tests/fractional/test_exact.py`` against E_1(z) = exp z, E_2(-z²) = cos z and
 E_(1/2)(-z) = exp(z²) erfc z; its nan at z = 0 for (α, β) = (2, 2) is replaced by the
 value 1/Γ(β)). All Caputo derivatives here start at t = 0.
 

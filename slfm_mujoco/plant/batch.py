@@ -10,7 +10,7 @@ every sample), ``step(n)``, ``x`` (B, 4), ``qpos`` (B, nq) and ``warnings()``.
 - :class:`MujocoBatch` steps B MuJoCo models (one per sample, parameters varied) with
   ``mujoco.rollout`` on a persistent thread pool, one call per control period, and keeps
   each sample's full physics state between calls. The physics is that of ``mj_step``:
-  a sample in a batch follows the trajectory it follows alone (tests/test_engine.py).
+  a sample in a batch follows the trajectory it follows alone (tests/sim/test_engine.py).
 """
 
 from __future__ import annotations

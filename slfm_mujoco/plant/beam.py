@@ -7,7 +7,7 @@ the N equal segments (the "rigid finite element" layout: a rigid root piece of l
 welded to the hub, N − 1 pieces of length ℓ, a tip piece of length ℓ/2). This layout is
 the midpoint rule for the strain energy ∫ ½ EI w″² dx, so static deflections and natural
 frequencies converge at second order in 1/N (derivation and measurements in
-``slfm_mujoco/BEAM.md``; tests in ``tests/test_beam.py``).
+``slfm_mujoco/BEAM.md``; tests in ``tests/plant/test_beam.py``).
 
 Notation (paper symbols as in :mod:`slfm_mujoco.plant.params`):
 

@@ -2,7 +2,7 @@
 
 :class:`Plant` declares what ``sim.closed_loop`` and ``sim.engine`` call; the MuJoCo plant,
 the reduced models and the beam implement it, and so must a plug-in plant
-(``register_plant``). ``tests/test_compiled.py`` checks every registered kind against it.
+(``register_plant``). ``tests/sim/test_compiled.py`` checks every registered kind against it.
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ from slfm_mujoco.sim.recording import Recording, read_recording, write_recording
 from slfm_mujoco.sim.run_dir import write_run
 from slfm_mujoco.sim.scenario import load_scenario
 
-sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).parents[1]))
 from test_hostile import BAD_RECORDINGS, good_recording  # noqa: E402
 
 pytest.importorskip("absl", reason="mujoco.sysid needs the extra mujoco[sysid]")

@@ -5,7 +5,7 @@ The browser tests need Debian's ``chromium`` (``.ci/run`` installs it). Without 
 except in CI (``CI=true``), where they fail. By hand::
 
     apt-get install chromium
-    python -m pytest tests/test_report_html.py
+    python -m pytest tests/outputs/test_report_html.py
     python tests/chromium.py OUT/report.html    # what one page shows, as JSON
 """
 
@@ -88,7 +88,7 @@ def browser():
             pytest.fail("CI=true but no chromium on PATH: .ci/run installs Debian's chromium")
         pytest.skip(
             "no chromium on PATH: apt-get install chromium, then python -m pytest "
-            "tests/test_report_html.py (runs without skipping in CI)"
+            "tests/outputs/test_report_html.py (runs without skipping in CI)"
         )
     with Browser(executable) as b:
         yield b

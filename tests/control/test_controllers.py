@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from slfm_mujoco.cli import main
+from slfm_mujoco.cli.compare import compare
 from slfm_mujoco.control import CONTROLLERS, ReplayController
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.control.stability import (
@@ -477,3 +478,25 @@ def test_implicit_and_explicit_filter_steps_converge_together():
         diffs.append(np.abs(a.trace.x - b.trace.x).max())
     orders = np.log2(np.array(diffs[:-1]) / np.array(diffs[1:]))
     assert (orders > 1.5).all(), orders
+
+
+@pytest.mark.parametrize("name", ["table1-tuned", "table2-tuned"])
+def test_predict_stable_resolves_q_plant_on_the_tuned_scenarios(name):
+    """The tuned tables say ``q = "plant"``: the controller's orders follow the plant's."""
+    s = load_scenario(name)
+    assert s.controllers["proposed"].get("q") == "plant"
+    for plant in ("fractional", "integer"):
+        task = s.task(plant)
+        orders = closed_loop_orders(task, s.controllers["proposed"])
+        assert orders[0] == task.plant_order and orders[4] == task.plant_order
+        assert predict_stable(task, s.controllers["proposed"]) in (True, False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ["mujoco", "fractional"])
+def test_tuned_comparison_every_controller_satisfies_the_constraints(plant):
+    """Section 5 compares the controllers under the same constraints k_ci(t)."""
+    results = compare(load_scenario("table2-tuned"), plant, None, False)
+    for name, result in results.items():
+        assert result.metrics["status"] == "ok", name
+        assert result.metrics["constraints_satisfied"], name

@@ -287,7 +287,7 @@ def test_cli_beam_frequencies(capsys):
 
 
 def test_frequency_script_writes_figure(tmp_path, capsys):
-    path = Path(__file__).resolve().parents[1] / "scripts" / "beam_frequencies.py"
+    path = Path(__file__).resolve().parents[2] / "scripts" / "beam_frequencies.py"
     spec = importlib.util.spec_from_file_location("beam_frequencies", path)
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)

@@ -54,7 +54,7 @@ def test_every_option_has_help():
 
 
 def test_docs_do_not_point_outside_the_repository():
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     docs = [
         root / "README.md",
         root / "models" / "README.md",

@@ -9,6 +9,7 @@ from slfm_mujoco.fractional.caputo import caputo_solve
 from slfm_mujoco.fractional.exact import mittag_leffler
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import fractional_model, integer_model
+from slfm_mujoco.plant.reduced_plants import IntegerPlant
 
 X0 = np.array([0.2, 0.1, 0.15, 0.05])
 
@@ -56,3 +57,16 @@ def test_x2_row_equals_printed_x3_plus_f2():
 def test_order_out_of_range():
     with pytest.raises(ParameterError, match=r"^q must be in \(0, 1\], got 1.5$"):
         fractional_model(q=1.5)
+
+
+def test_integer_plant_reset_clears_the_disturbance():
+    params = PlantParams()
+    plant = IntegerPlant(params, 1e-3)
+    plant.set_disturbance(np.array([0.0, 5.0, 0.0, -3.0]))
+    plant.step(10)
+    plant.reset(X0)
+    plant.step(100)
+    fresh = IntegerPlant(params, 1e-3)
+    fresh.reset(X0)
+    fresh.step(100)
+    np.testing.assert_array_equal(plant.x, fresh.x)

@@ -9,7 +9,13 @@ from slfm_mujoco.cli import main
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
-from slfm_mujoco.plant.reduced import exact_response, integer_model, state_matrices, zoh_matrices
+from slfm_mujoco.plant.reduced import (
+    exact_response,
+    integer_model,
+    state_matrices,
+    van_loan,
+    zoh_matrices,
+)
 from slfm_mujoco.sim.validate import linearize, multisine_torque, run_validation, simulate_open_loop
 
 X0 = np.array([0.2, 0.1, 0.15, 0.05])  # Table 1 initial state
@@ -142,3 +148,38 @@ def test_mujoco_warning_leaves_no_log_file(tmp_path, monkeypatch, caplog):
         plant.step(2)
     assert plant.warnings() >= 1 and "unstable" in caplog.text
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_mujoco_disturbance_matches_exact_solution_with_the_same_d():
+    """MuJoCo (RK4, dt = 1e-4 s) with d2, d4 held per step against x⁺ = Φ x + ∫e^{As}ds (B u + d).
+
+    The same tolerance as the undisturbed validation (1e-9 rad, issue 2).
+    """
+    params, dt, n = PlantParams(), 1e-4, 5000
+    t = np.arange(n) * dt
+    u = 0.2 * np.sin(3.0 * t)
+    d = np.zeros((4, n))
+    d[1], d[3] = 0.5 * np.sin(5.0 * t + 0.3), -0.8 * np.cos(2.0 * t)
+    plant = MujocoPlant(params, timestep=dt)
+    plant.reset(X0)
+    a, b = state_matrices(params)
+    phi, integral = van_loan(a, dt)
+    x = X0.copy()
+    err = 0.0
+    for k in range(n):
+        plant.set_torque(u[k])
+        plant.set_disturbance(d[:, k])
+        plant.step(1)
+        x = phi @ x + integral @ (b * u[k] + d[:, k])
+        err = max(err, float(np.abs(plant.x - x)[[0, 2]].max()))
+    assert err <= 1e-9
+    # and d matters: without it the two differ by far more than the tolerance
+    assert float(np.abs(x - _undisturbed(params, u, dt))[[0, 2]].max()) > 1e-4
+
+
+def _undisturbed(params, u, dt):
+    phi, gamma = zoh_matrices(params, dt)
+    x = X0.copy()
+    for uk in u:
+        x = phi @ x + gamma * uk
+    return x
