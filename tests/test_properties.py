@@ -28,14 +28,8 @@ from hypothesis import strategies as st
 from slfm_mujoco.cli.common import parse_assignments
 from slfm_mujoco.errors import SlfmError, signals_are_held
 from slfm_mujoco.sim import run_dir, trace
-from slfm_mujoco.sim.scenario import (
-    TABLES,
-    Scenario,
-    known_tables,
-    load_scenario,
-    scenario_from_dict,
-    table_fields,
-)
+from slfm_mujoco.sim.scenario import Scenario, load_scenario, scenario_from_dict
+from slfm_mujoco.sim.tables import TABLES, known_tables, table_fields
 from slfm_mujoco.sim.trace import METRICS_FILE, Trace
 
 FAST = settings(

@@ -538,8 +538,7 @@ def identified_toml(scenario: Scenario, result: FitResult, source: str) -> str:
     A ``plant.KEY`` goes into ``[model]`` too: the calibrated plant is the one the
     controllers should be designed on.
     """
-    from slfm_mujoco.sim.scenario import scenario_toml
-    from slfm_mujoco.sim.scenario_toml import resolved_tables
+    from slfm_mujoco.sim.scenario_toml import resolved_tables, scenario_toml
 
     tables = resolved_tables(scenario)
     for key, value in result.values.items():

@@ -5,10 +5,12 @@ parameters, reference, initial state, constraints k_ci(t), disturbance d(t), tim
 and one table of gains per controller. Built-in scenarios live in
 ``slfm_mujoco/sim/scenarios/NAME.toml``; :func:`load_scenario` also takes a path.
 
-Every table is declared in :data:`TABLES` (a :class:`~slfm_mujoco.schema.Field` per key)
+Every table is declared in :data:`~slfm_mujoco.sim.tables.TABLES` (a
+:class:`~slfm_mujoco.schema.Field` per key)
 and checked by one layer, :mod:`slfm_mujoco.schema`: types, vector lengths, ranges,
 unknown tables and keys (with "did you mean"). A controller's table is declared by its
-gains dataclass. Another module adds a table with :func:`register_table`; its checked
+gains dataclass. Another module adds a table with
+:func:`~slfm_mujoco.sim.tables.register_table`; its checked
 values are in :attr:`Scenario.tables`.
 
 ``extends = "NAME"`` or ``extends = "PATH.toml"`` starts from another scenario (a path is
@@ -24,16 +26,15 @@ controllers' knowledge only, and a study that varies ``plant.*`` keeps a nominal
 Checks across tables: the initial state and the reference stay inside the constraints
 (|x_i(0)| < k_ci(0); |y_d(t)| < k_c1(t) and |ẏ_d(t)| < k_c2(t) on the run, since tracking
 needs x1 ≈ y_d and x2 ≈ ẏ_d), the reference is below the controller's Nyquist frequency,
-and the run fits :attr:`Simulation.memory_budget_gib` and :attr:`Simulation.step_budget`.
+and the run fits its budgets (:mod:`slfm_mujoco.sim.simulation`). The one TOML writer is
+:mod:`slfm_mujoco.sim.scenario_toml`.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import math
-import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -45,20 +46,20 @@ from slfm_mujoco.control import CONTROLLERS, controllers
 from slfm_mujoco.control.base import PLANT_ORDER_WORD, Task, parse_gains
 from slfm_mujoco.control.reference import Constraints, Reference
 from slfm_mujoco.errors import ParameterError, SlfmError
-from slfm_mujoco.plant.model import INTEGRATORS
 from slfm_mujoco.plant.params import PLANT_FIELDS, PlantParams
 from slfm_mujoco.plant.reduced import Disturbance
-from slfm_mujoco.plant.rig import RIG_FIELDS, RigParams
-from slfm_mujoco.schema import (
-    REQUIRED,
-    Field,
-    check_table,
-    fields_from_dataclass,
-    fmt,
-    unknown_key,
-    unknown_name,
+from slfm_mujoco.plant.rig import RigParams
+from slfm_mujoco.schema import check_table, fmt, unknown_key, unknown_name
+from slfm_mujoco.sim.simulation import Simulation
+from slfm_mujoco.sim.tables import (
+    FREE_TABLES,
+    TABLES,
+    TOP_KEYS,
+    controller_fields,
+    is_order,
+    known_tables,
+    table_fields,
 )
-from slfm_mujoco.sim.metrics import SETTLE_TIME
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -66,166 +67,6 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 def builtin_scenarios() -> list[str]:
     """Names of the packaged scenarios."""
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
-
-
-BYTES_PER_SAMPLE = 8 * 64
-"""Memory of one control sample of a run [B]: the trace arrays (t, x, u, y_d, k_c, qpos and
-about 40 controller signals, float64) with room for the copies metrics and saving make."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Simulation:
-    """Clocks, numerics and resource budget of a run."""
-
-    t_end: float = 20.0
-    """Run length [s]."""
-    dt: float = 1e-4
-    """Physics step [s]."""
-    control_period: float = 1e-3
-    """Controller update period [s]; an integer multiple of ``dt`` (zero-order hold)."""
-    integrator: str = "rk4"
-    """MuJoCo integrator."""
-    method: str = "fast"
-    """Fractional stepping: ``fast`` (compressed memory) or ``full``."""
-    memory_budget_gib: float = 4.0
-    """Largest memory the run's arrays may need [GiB]; a longer run is refused."""
-    step_budget: int = 100_000_000
-    """Largest number of physics steps (t_end/dt) of a run; a longer run is refused."""
-    settle: float | None = None
-    """Start of the settled window of the ``*_after_settle`` metrics [s]; None: 2 s, or
-    half the run when the run is 4 s or shorter (so the window always holds samples)."""
-
-    def __post_init__(self) -> None:
-        for name, field in SIMULATION_FIELDS.items():
-            if getattr(self, name) is None and field.default is None:
-                continue  # optional (settle)
-            object.__setattr__(self, name, field.check(f"simulation.{name}", getattr(self, name)))
-        ratio = self.control_period / self.dt
-        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-            raise ParameterError(
-                f"simulation.control_period ({fmt(self.control_period)} s) must be an integer "
-                f"multiple of simulation.dt ({fmt(self.dt)} s)"
-            )
-        if self.t_end < self.control_period * (1 - 1e-9):
-            raise ParameterError(
-                f"simulation.t_end = {fmt(self.t_end)} s is shorter than one "
-                f"control period ({fmt(self.control_period)} s)"
-            )
-        check_budget(
-            self.t_end,
-            self.dt,
-            self.control_period,
-            self.method,
-            self.memory_budget_gib,
-            self.step_budget,
-        )
-        last = (self.n_control - 1) * self.control_period
-        if self.settle is not None and not 0 <= self.settle <= last:
-            raise ParameterError(
-                f"simulation.settle (--settle) must be in [0, {last:g}] s "
-                f"to leave samples in a {fmt(self.t_end)} s run, got "
-                f"{fmt(self.settle)}"
-            )
-
-    @property
-    def settle_time(self) -> float:
-        """The settled window's start [s]: ``settle``, or its default."""
-        if self.settle is not None:
-            return float(self.settle)
-        return SETTLE_TIME if self.t_end > 2 * SETTLE_TIME else 0.5 * self.t_end
-
-    @property
-    def substeps(self) -> int:
-        """Physics steps per control period."""
-        return int(round(self.control_period / self.dt))
-
-    @property
-    def n_control(self) -> int:
-        """Number of control updates in the run."""
-        return int(math.floor(self.t_end / self.control_period + 1e-9))
-
-
-def run_memory_bytes(t_end: float, dt: float, control_period: float, method: str) -> float:
-    """Estimated memory of a run's arrays [B].
-
-    :data:`BYTES_PER_SAMPLE` per control update, and for ``method = "full"`` the whole
-    fractional history (controller: about 40 states per update; fractional plant: 4 states
-    per physics step; values and weights).
-    """
-    n_control, n_physics = t_end / control_period, t_end / dt
-    full = 8.0 * 2 * (40 * n_control + 4 * n_physics) if method == "full" else 0.0
-    return BYTES_PER_SAMPLE * n_control + full
-
-
-def check_budget(
-    t_end: float,
-    dt: float,
-    control_period: float,
-    method: str,
-    memory_budget_gib: float,
-    step_budget: int,
-) -> None:
-    """Refuse a run over its memory or step budget, saying what it needs and how to raise it."""
-    need = run_memory_bytes(t_end, dt, control_period, method) / 2**30
-    if need > memory_budget_gib:
-        finite = math.isfinite(need)
-        raise ParameterError(
-            f"a run of t_end = {fmt(t_end)} s at control_period = {fmt(control_period)} s "
-            f"needs {f'about {need:.3g} GiB' if finite else 'unbounded memory'} for its "
-            f"arrays, over simulation.memory_budget_gib = {memory_budget_gib:g}; shorten the "
-            f"run"
-            + (
-                f" or raise the budget (--set simulation.memory_budget_gib={_round_up(need)})"
-                if finite
-                else ""
-            )
-        )
-    steps = t_end / dt
-    if steps > step_budget:
-        raise ParameterError(
-            f"simulation.t_end / simulation.dt = {fmt(t_end)} / {fmt(dt)} = {steps:.3g} "
-            f"physics steps, over simulation.step_budget = {step_budget:g}; shorten the run, "
-            f"lengthen dt"
-            + (
-                f", or raise the budget (--set simulation.step_budget={_round_up(steps)})"
-                if math.isfinite(steps)
-                else ""
-            )
-        )
-
-
-def _round_up(x: float) -> str:
-    """A round number above x, for a suggested budget."""
-    return f"{float(f'{x * 1.1:.2g}'):g}"
-
-
-SIMULATION_FIELDS: dict[str, Field] = {
-    "t_end": Field(float, 20.0, range=(0.0, math.inf), bounds="()", doc="run length [s]"),
-    "dt": Field(float, 1e-4, range=(0.0, 0.1), bounds="(]", doc="physics step [s]"),
-    "control_period": Field(
-        float,
-        1e-3,
-        range=(0.0, 1.0),
-        bounds="(]",
-        doc="controller update period [s], a multiple of dt",
-    ),
-    "integrator": Field(str, "rk4", choices=tuple(INTEGRATORS), doc="MuJoCo integrator"),
-    "method": Field(str, "fast", choices=("fast", "full"), doc="fractional stepping"),
-    "memory_budget_gib": Field(
-        float, 4.0, range=(0.0, 1e6), bounds="(]", doc="largest memory of a run's arrays [GiB]"
-    ),
-    "step_budget": Field(
-        int, 100_000_000, range=(1, 1e15), doc="largest number of physics steps of a run"
-    ),
-    "settle": Field(
-        float,
-        None,
-        range=(0.0, math.inf),
-        doc="start of the settled window of the after-settling metrics [s]",
-    ),
-}
-"""``[simulation]``. dt ≤ 0.1 s and control_period ≤ 1 s: the link's first mode is about
-27 rad/s (Table 1), so slower clocks cannot resolve the plant they control."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -332,133 +173,6 @@ def _check_reference(ref: Reference, constraints: Constraints, sim: Simulation) 
                 f"{abs(ref.value(t[k], order)):.4g} >= k_c{row + 1} = {kc[row, k]:.4g} "
                 f"(reference.amplitudes, reference.frequencies, constraints.mean)"
             )
-
-
-TableFields = dict[str, Field]
-
-TABLES: dict[str, TableFields] = {
-    "plant": {
-        **PLANT_FIELDS,
-        "q": Field(
-            float, 1.0, range=(0.0, 1.0), bounds="(]", doc="order of the fractional reduced plant"
-        ),
-        "disturbance": Field(bool, False, doc="whether d(t) of [disturbance] acts"),
-    },
-    "reference": {
-        "amplitudes": Field(
-            float,
-            REQUIRED,
-            shape=(1, 64),
-            range=(-1e3, 1e3),
-            doc="a_k of y_d = sum a_k sin(w_k t) [rad]",
-        ),
-        "frequencies": Field(
-            float, REQUIRED, shape=(1, 64), range=(0.0, 1e4), bounds="(]", doc="w_k [rad/s]"
-        ),
-    },
-    "initial": {
-        "x0": Field(
-            float, REQUIRED, shape=4, range=(-1e3, 1e3), doc="x(0) = (x1, x2, x3, x4) [rad, rad/s]"
-        )
-    },
-    "constraints": {
-        "mean": Field(
-            float,
-            REQUIRED,
-            shape=4,
-            range=(0.0, 1e6),
-            bounds="(]",
-            doc="mean of k_ci(t) [rad, rad/s]",
-        ),
-        "amplitude": Field(
-            float, REQUIRED, shape=4, range=(0.0, 1e6), doc="amplitude of k_ci(t), below the mean"
-        ),
-        "frequency": Field(float, 1.0, range=(0.0, 1e4), doc="frequency of k_ci(t) [rad/s]"),
-    },
-    "model": PLANT_FIELDS,
-    "simulation": SIMULATION_FIELDS,
-    "disturbance": {
-        "amplitudes": Field(
-            float,
-            Disturbance().amplitudes,
-            shape=4,
-            range=(-1e3, 1e3),
-            doc="a_i of d_i = a_i sin(w_i t + phi_i)",
-        ),
-        "frequencies": Field(
-            float, Disturbance().frequencies, shape=4, range=(0.0, 1e4), doc="w_i [rad/s]"
-        ),
-        "phases": Field(float, Disturbance().phases, shape=4, range=(-1e3, 1e3), doc="phi_i [rad]"),
-    },
-    "rig": RIG_FIELDS,
-    "paper": {},
-    "montecarlo": {},
-    "tuning": {},
-}
-"""Every table a scenario may hold → its fields; controller tables are added from
-:data:`~slfm_mujoco.control.CONTROLLERS` (:func:`controller_fields`). ``[paper]`` is free
-(what the paper reports, for comparison only); ``[montecarlo]`` is checked by
-:func:`slfm_mujoco.sim.montecarlo.study_from_table` when a study reads it; ``[tuning]`` is
-how ``slfm tune`` found a tuned file's gains (:mod:`slfm_mujoco.sim.tune`), for the record."""
-
-FREE_TABLES = ("paper", "montecarlo", "tuning")
-TOP_KEYS: dict[str, Field] = {
-    "name": Field(str, "custom"),
-    "description": Field(str, ""),
-    "extends": Field(str, None),
-}
-
-
-def register_table(name: str, fields: TableFields) -> None:
-    """Declare the table ``[name]`` (for a module that adds its own, e.g. ``[rig]``).
-
-    How-to: :mod:`slfm_mujoco.schema`. Declaring the same fields again (a module imported
-    twice) is a no-op; other fields under a taken name are a programming error.
-    """
-    if not name.isidentifier() or not all(
-        isinstance(f, Field) and k.isidentifier() for k, f in fields.items()
-    ):
-        raise ValueError(
-            f"register_table({name!r}, ...): names must be identifiers and "
-            f"every value a schema.Field"
-        )
-    if TABLES.get(name) == dict(fields):
-        return
-    if name in TABLES or name in CONTROLLERS or name in TOP_KEYS:
-        raise ValueError(f"scenario table {name!r} is already declared")
-    TABLES[name] = dict(fields)
-
-
-def controller_fields(name: str) -> TableFields:
-    """The fields of controller ``name``'s table, from its gains dataclass.
-
-    An order (``q`` or ``q_*``) may also be ``"plant"``: the order of the plant the
-    controller runs on.
-    """
-    fields = fields_from_dataclass(CONTROLLERS[name].gains_type)
-    for key in fields:
-        if _is_order(key):
-            fields[key] = dataclasses.replace(fields[key], words=(PLANT_ORDER_WORD,))
-    return fields
-
-
-def _is_order(key: str) -> bool:
-    """Whether a gain is a fractional order (``q``, ``q_chain``, ...)."""
-    return key == "q" or key.startswith("q_")
-
-
-def table_fields(name: str) -> TableFields:
-    """The fields of table ``name`` (scenario tables and controller tables)."""
-    if name in CONTROLLERS:
-        return controller_fields(name)
-    if name in TABLES:
-        return TABLES[name]
-    raise unknown_name("scenario table", name, known_tables())
-
-
-def known_tables() -> list[str]:
-    """Every table name a scenario may hold."""
-    return [*TABLES, *CONTROLLERS]
 
 
 def _locate(name_or_path: Any, base: Path | None) -> Path:
@@ -592,7 +306,7 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
             )
             # The gains dataclass checks its ranges now, not when the run starts.
             resolved = {
-                k: 1.0 if _is_order(k) and v == PLANT_ORDER_WORD else v
+                k: 1.0 if is_order(k) and v == PLANT_ORDER_WORD else v
                 for k, v in controllers[name].items()
             }
             parse_gains(CONTROLLERS[name].gains_type, name, resolved, {})
@@ -615,51 +329,3 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         tables=tables,
         rig=RigParams(**tables["rig"]),
     )
-
-
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.match(key) else json.dumps(key)
-
-
-def _toml_value(value: Any, where: str) -> str:
-    if isinstance(value, np.generic):  # numpy scalars write as the Python numbers they are
-        value = value.item()
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int | float):
-        if not math.isfinite(value):
-            raise SlfmError(f"cannot write {where} = {value!r} to TOML (not finite)")
-        return repr(value)  # round-trips exactly
-    if isinstance(value, str):
-        return json.dumps(value)  # a TOML basic string
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v, where) for v in value) + "]"
-    if isinstance(value, dict):
-        return (
-            "{ "
-            + ", ".join(
-                f"{_toml_key(k)} = {_toml_value(v, f'{where}.{k}')}" for k, v in value.items()
-            )
-            + " }"
-        )
-    raise SlfmError(f"cannot write {where} of type {type(value).__name__} to TOML")
-
-
-def scenario_toml(data: dict[str, Any], header: str = "") -> str:
-    """Merged scenario tables as a self-contained TOML document (no ``extends``).
-
-    Top-level values first, then one ``[table]`` per dict; deeper dicts are inline tables.
-    ``load_scenario`` of the text gives the scenario of ``data`` exactly (floats by repr).
-    """
-    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
-    lines += [
-        f"{_toml_key(k)} = {_toml_value(v, k)}" for k, v in data.items() if not isinstance(v, dict)
-    ]
-    for name, table in data.items():
-        if isinstance(table, dict):
-            lines += ["", f"[{_toml_key(name)}]"]
-            lines += [f"{_toml_key(k)} = {_toml_value(v, f'{name}.{k}')}" for k, v in table.items()]
-    return "\n".join(lines) + "\n"

@@ -1,9 +1,10 @@
-"""A scenario written back as TOML with every default resolved (``slfm scenario show``).
+"""Scenarios written as TOML: the package's one TOML writer.
 
-:func:`resolved_tables` gives every table a run uses, each key at the value the run uses
-(the checked tables of :attr:`Scenario.tables` with their defaults, and every registered
-controller's gains); :func:`resolved_toml` writes them with
-:func:`~slfm_mujoco.sim.scenario.scenario_toml`. Loading the output with
+:func:`scenario_toml` writes merged tables as a self-contained document (the
+``scenario.toml`` of ``slfm tune`` and ``slfm identify``); :func:`resolved_tables` gives every
+table a run uses, each key at the value the run uses (the checked tables of
+:attr:`Scenario.tables` with their defaults, and every registered controller's gains), and
+:func:`resolved_toml` writes them (``slfm scenario show``). Loading the output with
 :func:`~slfm_mujoco.sim.scenario.load_scenario` gives the same scenario: the round trip is
 tested. ``q = "plant"`` in a gain table stays as written, since its value depends on the
 plant a run uses.
@@ -12,12 +13,66 @@ plant a run uses.
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
+import re
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 from slfm_mujoco.control import controllers
 from slfm_mujoco.control.base import PLANT_ORDER_WORD, parse_gains
-from slfm_mujoco.sim.scenario import FREE_TABLES, Scenario, scenario_toml
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.sim.scenario import Scenario
+from slfm_mujoco.sim.tables import FREE_TABLES
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.match(key) else json.dumps(key)
+
+
+def _toml_value(value: Any, where: str) -> str:
+    if isinstance(value, np.generic):  # numpy scalars write as the Python numbers they are
+        value = value.item()
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        if not math.isfinite(value):
+            raise SlfmError(f"cannot write {where} = {value!r} to TOML (not finite)")
+        return repr(value)  # round-trips exactly
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v, where) for v in value) + "]"
+    if isinstance(value, dict):
+        return (
+            "{ "
+            + ", ".join(
+                f"{_toml_key(k)} = {_toml_value(v, f'{where}.{k}')}" for k, v in value.items()
+            )
+            + " }"
+        )
+    raise SlfmError(f"cannot write {where} of type {type(value).__name__} to TOML")
+
+
+def scenario_toml(data: dict[str, Any], header: str = "") -> str:
+    """Merged scenario tables as a self-contained TOML document (no ``extends``).
+
+    Top-level values first, then one ``[table]`` per dict; deeper dicts are inline tables.
+    ``load_scenario`` of the text gives the scenario of ``data`` exactly (floats by repr).
+    """
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    lines += [
+        f"{_toml_key(k)} = {_toml_value(v, k)}" for k, v in data.items() if not isinstance(v, dict)
+    ]
+    for name, table in data.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{_toml_key(name)}]"]
+            lines += [f"{_toml_key(k)} = {_toml_value(v, f'{name}.{k}')}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
 
 
 def _plain(value: Any) -> Any:
@@ -60,4 +115,4 @@ def resolved_toml(scenario: Scenario) -> str:
     return scenario_toml(resolved_tables(scenario))
 
 
-__all__ = ["resolved_tables", "resolved_toml"]
+__all__ = ["resolved_tables", "resolved_toml", "scenario_toml"]

@@ -43,7 +43,8 @@ from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.sim.closed_loop import make_controller, simulate
 from slfm_mujoco.sim.montecarlo import Study, Vary, run_study
-from slfm_mujoco.sim.scenario import Scenario, load_scenario, scenario_from_dict, scenario_toml
+from slfm_mujoco.sim.scenario import Scenario, load_scenario, scenario_from_dict
+from slfm_mujoco.sim.scenario_toml import scenario_toml
 from slfm_mujoco.sim.trace import atomic_path, write_json
 
 SCENARIO_FILE = "scenario.toml"

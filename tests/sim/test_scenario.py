@@ -9,14 +9,9 @@ import pytest
 
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.schema import Field, check_table
-from slfm_mujoco.sim import scenario as scenario_module
-from slfm_mujoco.sim.scenario import (
-    TABLES,
-    builtin_scenarios,
-    load_scenario,
-    register_table,
-    run_memory_bytes,
-)
+from slfm_mujoco.sim.scenario import builtin_scenarios, load_scenario
+from slfm_mujoco.sim.simulation import run_memory_bytes
+from slfm_mujoco.sim.tables import TABLES, register_table
 
 
 def _error(overrides, name="table1-tuned") -> str:
@@ -207,8 +202,16 @@ def test_disturbance_is_scenario_data():
     np.testing.assert_allclose(custom.d(t), [0, math.sin(2 * t + 0.5), 0, 0], atol=1e-15)
 
 
-def test_a_registered_table_is_checked_and_kept(monkeypatch):
-    monkeypatch.setattr(scenario_module, "TABLES", dict(TABLES))
+@pytest.fixture
+def tables_restored():
+    """The table registry as it was before the test."""
+    saved = dict(TABLES)
+    yield
+    TABLES.clear()
+    TABLES.update(saved)
+
+
+def test_a_registered_table_is_checked_and_kept(tables_restored):
     register_table("extra", {"gain": Field(float, 2.0, range=(0, 10)), "on": Field(bool, False)})
     s = load_scenario("table1", {"extra.gain": 3})
     assert s.tables["extra"] == {"gain": 3.0, "on": False}

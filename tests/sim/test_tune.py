@@ -12,7 +12,8 @@ from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.montecarlo import run_study
-from slfm_mujoco.sim.scenario import load_scenario, scenario_toml
+from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.sim.scenario_toml import scenario_toml
 from slfm_mujoco.sim.tune import (
     SCENARIO_FILE,
     SEARCH_FILE,
