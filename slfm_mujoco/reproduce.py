@@ -72,7 +72,13 @@ COMPARISON_VIDEOS = {
     ),
 }
 """Comparison video name → (folder under OUT, its run folders = legend labels, title)."""
-COMPARISON_OPTIONS = {"width": 480, "height": 360, "fps": 15.0, "samples": 0, "panel": True}
+COMPARISON_OPTIONS: dict[str, Any] = {
+    "width": 480,
+    "height": 360,
+    "fps": 15.0,
+    "samples": 0,
+    "panel": True,
+}
 """Size and speed of the comparison videos: small, no anti-aliasing, so that both fit in
 the job's time budget with a software OpenGL (``scripts/bench_render.py``)."""
 COMPARISON_SECONDS = 5.0

@@ -298,12 +298,12 @@ def _field_of_hint(hint: Any, default: Any, doc: str) -> Field:
         args = [a for a in typing.get_args(hint) if a is not type(None)]
         return _field_of_hint(args[0], default, doc) if len(args) == 1 else Field(object, default)
     if origin is tuple:
-        args = typing.get_args(hint)
-        item = args[0] if args else float
+        items = typing.get_args(hint)
+        item = items[0] if items else float
         if item not in (float, int):
             return Field(object, default, doc=doc)
         shape: int | tuple[int, None] = (
-            (1, None) if len(args) == 2 and args[1] is Ellipsis else len(args)
+            (1, None) if len(items) == 2 and items[1] is Ellipsis else len(items)
         )
         return Field(item, default, shape=shape, broadcast=isinstance(shape, int), doc=doc)
     if hint in (float, int, bool, str):

@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if k is not None:
         print(
             "LQR u = -K (x - (r, 0, 0, 0)), K = ["
-            + ", ".join(f"{v:.6g}" for v in summary.gain)
+            + ", ".join(f"{v:.6g}" for v in summary.gain or ())
             + "]"
         )
         crossing = (
@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             f"{_number(summary.phase_margin_deg, ' deg')} at "
             f"{_number(summary.gain_crossover, ' rad/s')}"
         )
-        print(f"closed-loop poles: {_complex(summary.closed_loop_poles)} [1/s]")
+        print(f"closed-loop poles: {_complex(summary.closed_loop_poles or [])} [1/s]")
         print(f"closed-loop DC gain r -> y: {_number(summary.closed_loop_dc_gain)}")
     if args.bode is not None:
         print(f"wrote {args.bode}")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any, cast
 
 from slfm_mujoco.cli.common import parse_assignments
 from slfm_mujoco.control.base import SearchDim
@@ -181,7 +182,11 @@ def run(args: argparse.Namespace) -> int:
         robust_seed=args.robust_seed,
         robust_stat=args.robust_stat,
         workers=args.workers,
-        **({"robust_vary": tuple(Vary.parse(v) for v in args.vary)} if args.vary else {}),
+        **(
+            {"robust_vary": tuple(Vary.parse(v) for v in args.vary)}
+            if args.vary
+            else cast(dict[str, Any], {})
+        ),
     )
     out = check_out(args.out)
     check_spec(spec)  # bad input fails before --out is made

@@ -13,7 +13,9 @@ per-sample parameters (the attributes named in ``batched``) carry a leading batc
 array operations. The closed loop only ever runs stacked controllers (a single run is a
 batch of one); an unstacked controller takes (4,) and is what stability analysis and the
 unit tests differentiate and probe. Samples that must share something (the order q, the
-clock, the form) are grouped by :meth:`Controller.batch_key`.
+clock, the form) are grouped by :meth:`Controller.batch_key`. :class:`StackedController`
+declares what the loop calls on a stacked controller (a stacked :class:`Controller` or a
+:class:`Sequential`).
 """
 
 from __future__ import annotations
@@ -22,12 +24,13 @@ import abc
 import copy
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
-from typing import Any, ClassVar
+from collections.abc import Sequence
+from typing import Any, ClassVar, Protocol, cast
 
 import numpy as np
 
 from slfm_mujoco.control.reference import Constraints, Reference
+from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.params import PlantParams
 
@@ -57,43 +60,6 @@ class Task:
     def n_control(self) -> int:
         """Number of control updates in the run."""
         return int(math.floor(self.t_end / self.control_period + 1e-9))
-
-
-@dataclasses.dataclass(frozen=True)
-class SearchDim:
-    """One tuned gain, searched in [low, high].
-
-    ``name`` is a field of the gains (``xi``) or one entry of a vector field, 1-based as in
-    the paper (``c[2]``).
-    """
-
-    name: str
-    low: float
-    high: float
-    log: bool = False
-    """Sample log-uniformly (needs low > 0)."""
-
-    def __post_init__(self) -> None:
-        for bound in (self.low, self.high):
-            if not math.isfinite(bound):
-                raise ParameterError(f"search bound of {self.name} must be finite, got {bound!r}")
-        if self.low >= self.high:
-            raise ParameterError(
-                f"search bound of {self.name}: low must be < high, got "
-                f"low = {self.low:g}, high = {self.high:g}"
-            )
-        if self.log and self.low <= 0:
-            raise ParameterError(f"log search of {self.name} needs low > 0, got {self.low:g}")
-
-    @property
-    def field(self) -> tuple[str, int | None]:
-        """(gain field, 0-based index or None) named by :attr:`name`."""
-        head, sep, tail = self.name.partition("[")
-        if not sep:
-            return head, None
-        if not tail.endswith("]") or not tail[:-1].isdigit() or int(tail[:-1]) < 1:
-            raise ParameterError(f"bad gain name {self.name!r}: use NAME or NAME[i], i >= 1")
-        return head, int(tail[:-1]) - 1
 
 
 class Controller(abc.ABC):
@@ -132,8 +98,11 @@ class Controller(abc.ABC):
         """Initialize the controller's states at time t0 [s] for the measured state x0."""
 
     @abc.abstractmethod
-    def update(self, t: float, x: np.ndarray) -> float:
-        """Torque u(t) [N·m] for the measured x(t); advance internal states one period."""
+    def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
+        """Torque u(t) [N·m] for the measured x(t); advance internal states one period.
+
+        A float for x (4,); (B,) for a stacked controller's x (B, 4).
+        """
 
     def applied(self, u_applied: float, u_asked: float) -> None:  # noqa: B027 - optional
         """Hear what the actuator does with a command, after each update (default: ignored).
@@ -154,7 +123,7 @@ class Controller(abc.ABC):
         return (self.task.control_period, self.task.n_control, self.task.method)
 
     @classmethod
-    def stack(cls, controllers: Sequence[Controller]) -> Controller:
+    def stack(cls, controllers: Sequence[Controller]) -> StackedController:
         """One controller running the B given ones side by side (see the module docstring).
 
         Raises:
@@ -176,48 +145,7 @@ class Controller(abc.ABC):
             setattr(out, name, stacked[:, None] if values[0].ndim == 0 else stacked)
         out.tasks = tuple(c.task for c in controllers)
         out.signals = {}
-        return out
-
-    def _advance(
-        self, u: np.ndarray, deriv: np.ndarray, solve: Callable | None = None
-    ) -> np.ndarray | float:
-        """Advance ``self.stepper`` by ``deriv`` (..., n); return u, (B,) or a float.
-
-        ``solve``: the linearly implicit correction of ``MixedStepper.advance``, if any.
-        A sample whose derivative is not finite gets u = NaN (the loop's monitor stops it)
-        and a zero derivative, so that the others of its batch go on.
-        """
-        bad = ~np.isfinite(deriv).all(axis=-1)
-        if bad.any():
-            deriv = np.where(bad[..., None], 0.0, deriv)
-            u = np.where(bad, np.nan, u)
-        if solve is None:
-            self.stepper.advance(deriv.ravel())
-        else:
-            self.stepper.advance(deriv.ravel(), solve)
-        return u if self.tasks is not None else float(u)
-
-    def _tabulate(self, t0: float, fn: Callable[[Task, np.ndarray], list]) -> None:
-        """Tabulate ``fn(task, t)`` (k rows) on the control grid from t0 for every sample.
-
-        The table is (k, n) for a single controller, (B, k, n) when stacked; see
-        :meth:`_lookup`. Used for the reference signals, computed once per run.
-        """
-        task = self.task
-        self._t0 = t0
-        self._grid = t0 + task.control_period * np.arange(task.n_control + 2)
-        self._fn = fn
-        rows = [np.stack(fn(tk, self._grid)) for tk in (self.tasks or (task,))]
-        self._table = np.stack(rows) if self.tasks is not None else rows[0]
-
-    def _lookup(self, t: float) -> np.ndarray:
-        """The tabulated rows at t, (..., k): from the table on the grid, else computed."""
-        k = int(round((t - self._t0) / self.task.control_period))
-        if 0 <= k < self._grid.size and abs(self._grid[k] - t) <= 1e-9:
-            return self._table[..., k]
-        t = np.asarray(t, dtype=float)
-        rows = [np.stack(self._fn(tk, t)) for tk in (self.tasks or (self.task,))]
-        return np.stack(rows) if self.tasks is not None else rows[0]
+        return cast(StackedController, out)  # stacked: update takes (B, 4), returns (B,)
 
     @property
     def batch(self) -> int | None:
@@ -225,40 +153,35 @@ class Controller(abc.ABC):
         return None if self.tasks is None else len(self.tasks)
 
 
-def kernel_rows(
-    rows: Callable,
-    ctrl: Controller,
-    t: float,
-    x: np.ndarray,
-    signals: Sequence[tuple[str, int, int]],
-    y: np.ndarray | None = None,
-    du: Any = 0.0,
-    ref: np.ndarray | None = None,
-):
-    """Run a controller's compiled ``update_rows`` kernel from Python on one or B samples.
+class StackedController(Protocol):
+    """B controllers side by side: what the loop calls each control period.
 
-    ``rows(t, x, y, p, ref, du, deriv, sig, u)`` takes (B, ...) arrays; x is (4,) or
-    (B, 4), y the controller's states (n,) or (B, n) (none by default), ``ctrl.params``
-    its parameters, ``ref`` the reference row at t (default: ``ctrl._lookup(t)``).
-    ``signals`` names the columns of sig: (name, first, end). Returns (u (B,), signals)
-    for rows of y's or x's batch, plus deriv (B, n) when y is given.
+    States are (B, 4), torques (B,), every signal (B, k) and the barrier's (k_b, v) (B, k).
     """
-    xs = np.atleast_2d(np.asarray(x, dtype=float))
-    ys = np.zeros((xs.shape[0], 0)) if y is None else np.atleast_2d(y)
-    n = max(xs.shape[0], ys.shape[0])
-    ref = ctrl._lookup(t) if ref is None else ref
-    args = [
-        np.ascontiguousarray(np.broadcast_to(a, (n, *np.shape(a)[-1:])), dtype=float)
-        for a in (xs, ys, np.atleast_2d(ctrl.params), np.atleast_2d(ref))
-    ]
-    dus = np.ascontiguousarray(np.broadcast_to(du, (n,)), dtype=float)
-    deriv, u = np.empty(args[1].shape), np.empty(n)
-    sig = np.empty((n, signals[-1][2]))
-    rows(float(t), *args, dus, deriv, sig, u)
-    named = {name: sig[:, a:b] for name, a, b in signals}
-    if ctrl.tasks is None and np.ndim(x) == 1 and (y is None or np.ndim(y) == 1):
-        named = {k: v[0] for k, v in named.items()}
-    return (u, named) if y is None else (u, deriv, named)
+
+    @property
+    def task(self) -> Task:
+        """The first sample's task (clock, run length)."""
+
+    @property
+    def tasks(self) -> tuple[Task, ...] | None:
+        """Every sample's task."""
+
+    @property
+    def signals(self) -> dict[str, np.ndarray]:
+        """The signals of the last update, each (B, k)."""
+
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """Initialize sample b's states at time t0 [s] for its measured state x0[b]."""
+
+    def update(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Torques u(t) (B,) [N·m] for the measured states x(t) (B, 4)."""
+
+    def applied(self, u_applied: np.ndarray, u_asked: np.ndarray) -> None:
+        """Hear what each actuator does with its command, (B,) each [N·m]."""
+
+    def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(k_b, v) of the last update, (B, k) each, or None without a barrier."""
 
 
 class Sequential:
@@ -301,9 +224,10 @@ class Sequential:
     def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Stacked (k_b, v), or None without a barrier."""
         pairs = [c.barrier() for c in self.controllers]
-        if pairs[0] is None:
+        if any(p is None for p in pairs):
             return None
-        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+        kb, v = zip(*(p for p in pairs if p is not None), strict=True)
+        return np.stack(kb), np.stack(v)
 
 
 def parse_gains(cls: type, section: str, table: dict[str, Any], options: dict[str, Any]) -> Any:

@@ -26,7 +26,9 @@ import dataclasses
 
 import numpy as np
 
-from slfm_mujoco.control.base import Controller, SearchDim, kernel_rows, positive_vector
+from slfm_mujoco.control.base import positive_vector
+from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
 
@@ -88,7 +90,7 @@ def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
         u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
 
 
-class DscController(Controller):
+class DscController(KernelController):
     """DSC with first-order filters; integer order. Shapes as for the proposed design."""
 
     name = "dsc"
@@ -133,7 +135,7 @@ class DscController(Controller):
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
         """U = z_4; the filters and r_4 advance one control period (NaN u if not finite)."""
-        u, deriv, self.signals = self._evaluate(t, x, self.stepper.y.reshape(self._shape), self._du)
+        u, deriv, self.signals = self._evaluate(t, x, self._states().reshape(self._shape), self._du)
         self._du = 0.0
         return self._advance(u, deriv)
 

@@ -29,7 +29,9 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import Controller, SearchDim, kernel_rows, positive_vector
+from slfm_mujoco.control.base import positive_vector
+from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.reduced import zoh_matrices
 
@@ -84,7 +86,7 @@ def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
         u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
 
 
-class LqrController(Controller):
+class LqrController(KernelController):
     """Discrete LQR at the control period about the flat reference trajectory."""
 
     name = "lqr"

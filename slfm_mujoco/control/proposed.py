@@ -58,8 +58,10 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_choice, check_finite, check_positive
-from slfm_mujoco.control.base import Controller, SearchDim, kernel_rows, positive_vector
+from slfm_mujoco.control.base import positive_vector
+from slfm_mujoco.control.kernel import KernelController, kernel_rows
 from slfm_mujoco.control.rbf import rbf_into
+from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.caputo import MixedStepper
 from slfm_mujoco.jit import njit
@@ -271,7 +273,7 @@ def filter_solve_rows(delta, c0, p) -> None:
         filter_solve_kernel(delta[b], c0[b], p[b])
 
 
-class ProposedController(Controller):
+class ProposedController(KernelController):
     """The proposed design; see the module docstring for the equations.
 
     Shapes: a single controller takes x (4,) and a packed state (n_states,); a stacked
@@ -415,7 +417,7 @@ class ProposedController(Controller):
         A sample whose state derivative is not finite gets u = NaN (the loop's monitor
         stops it) and a zero derivative, so that the others go on.
         """
-        u, deriv, self.signals = self.evaluate(t, x, self.stepper.y.reshape(self._shape), self._du)
+        u, deriv, self.signals = self.evaluate(t, x, self._states().reshape(self._shape), self._du)
         self._du = 0.0
         implicit = self.gains.filter_step == "implicit"
         return self._advance(u, deriv, self._filter_solve if implicit else None)

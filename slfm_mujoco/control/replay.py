@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import cast
+
 import numpy as np
 
-from slfm_mujoco.control.base import Controller
+from slfm_mujoco.control.base import Controller, StackedController, Task
 from slfm_mujoco.errors import SlfmError
 
 
@@ -37,14 +40,16 @@ class ReplayController(Controller):
         return (self.u.shape[-1],)
 
     @classmethod
-    def stack(cls, controllers) -> ReplayController:
+    def stack(cls, controllers: Sequence[Controller]) -> StackedController:
         """The B signals side by side, u (B, n)."""
-        if len({c.batch_key() for c in controllers}) != 1:
+        replays = [c for c in controllers if isinstance(c, ReplayController)]
+        if len(replays) != len(controllers) or len({c.batch_key() for c in replays}) != 1:
             raise SlfmError("replayed signals of one batch must have one length")
-        out = cls(controllers[0].u)
-        out.u = np.stack([c.u for c in controllers])
-        out.tasks = tuple(None for _ in controllers)
-        return out
+        out = cls(replays[0].u)
+        out.u = np.stack([c.u for c in replays])
+        # A replayed signal needs no task; one entry per sample marks it stacked.
+        out.tasks = cast(tuple[Task, ...], (None,) * len(replays))
+        return cast(StackedController, out)
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Start the signal again from u[0]."""

@@ -19,7 +19,8 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import Controller, SearchDim, kernel_rows
+from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.jit import njit
 
 
@@ -70,7 +71,7 @@ def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
         u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
 
 
-class SmcController(Controller):
+class SmcController(KernelController):
     """Tracking SMC with a boundary layer; memoryless. Shapes as for the proposed design."""
 
     name = "smc"

@@ -284,7 +284,9 @@ class CaputoStepper:
         if self.q == 1.0:
             self._mem: Any = _RunningMemory(self.dt, y0)
         elif method == "fast":
-            self._mem = _SoeMemory(self.q, self.dt, y0, int(n_exact), int(block), self._n_max, tol)
+            n_max = self._n_max
+            assert n_max is not None  # checked above
+            self._mem = _SoeMemory(self.q, self.dt, y0, int(n_exact), int(block), n_max, tol)
         else:
             self._mem = _FullMemory(self.q, self.dt, y0, self._n_max or 1024)
         self.n_modes = self._mem.n_modes
@@ -363,6 +365,8 @@ class CaputoStepper:
             )
 
     def _eval(self, t: float, y: np.ndarray) -> np.ndarray:
+        if self.fun is None:
+            raise ParameterError("step() needs a right-hand side fun; without one use advance()")
         f = np.asarray(self.fun(t, y), dtype=float)
         self.nfev += 1
         if f.shape != self._y0.shape:

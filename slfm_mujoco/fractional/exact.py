@@ -80,7 +80,7 @@ def relaxation(t: Any, q: float, lam: float, y0: float = 1.0) -> np.ndarray:
     t = _times(t)
     q = check_order(q)
     lam = check_finite("lam", lam)
-    return check_finite("y0", y0) * mittag_leffler(-lam * t**q, q, 1.0)
+    return np.asarray(check_finite("y0", y0) * mittag_leffler(-lam * t**q, q, 1.0))
 
 
 def caputo_sin(t: Any, omega: float, q: float) -> np.ndarray:

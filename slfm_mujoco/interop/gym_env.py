@@ -90,7 +90,7 @@ class SlfmEnv(gymnasium.Env):
         camera: Renderer camera (``top``, ``perspective``, ``top+perspective``, ...).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, scenario: str = "table1-tuned", plant: str = "mujoco",
                  rig: Mapping[str, Any] | None = None,
@@ -148,7 +148,7 @@ class SlfmEnv(gymnasium.Env):
                                      f"{value!r}")
         self._frame = (int(width), int(height), str(camera))
         self._segments = segments
-        self._renderer = None
+        self._renderer: Any = None  # an ArmRenderer, made at the first render()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         cons, ref = self.scenario.constraints, self.scenario.reference
         high = np.concatenate((OBSERVATION_MARGIN * (np.asarray(cons.mean)

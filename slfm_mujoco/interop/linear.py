@@ -119,15 +119,18 @@ def lqr_gain(
     return np.asarray(k, dtype=float)[0]
 
 
-def _gain(k: Sequence[float]) -> np.ndarray:
-    k = np.asarray(k, dtype=float)
-    if k.shape != (4,) or not np.all(np.isfinite(k)):
-        raise SlfmError(f"state-feedback gain K must be 4 finite numbers, got {k.tolist()}")
-    return k
+def _gain(k: Sequence[float] | np.ndarray | np.ndarray) -> np.ndarray:
+    gain = np.asarray(k, dtype=float)
+    if gain.shape != (4,) or not np.all(np.isfinite(gain)):
+        raise SlfmError(f"state-feedback gain K must be 4 finite numbers, got {gain.tolist()}")
+    return gain
 
 
 def loop_system(
-    params: PlantParams | None, k: Sequence[float], rig: RigParams | None = None, tau: float = 0.0
+    params: PlantParams | None,
+    k: Sequence[float] | np.ndarray,
+    rig: RigParams | None = None,
+    tau: float = 0.0,
 ):
     """L(s) = K (sI − A)⁻¹ B, the loop of u = −K x broken at the plant input (SISO).
 
@@ -148,19 +151,22 @@ def loop_system(
 
 
 def closed_loop_system(
-    params: PlantParams | None, k: Sequence[float], rig: RigParams | None = None, tau: float = 0.0
+    params: PlantParams | None,
+    k: Sequence[float] | np.ndarray,
+    rig: RigParams | None = None,
+    tau: float = 0.0,
 ):
     """Set point r [rad] → y [rad] under u = −K (x − (r, 0, 0, 0)): (A − BK, B K₁, C_TIP).
 
     With ``rig``: its torque plant and the Padé delay of τ [s] on u (one more state).
     """
     a, b = _matrices(params, rig, torque=True)
-    k = _gain(k)
+    gain = _gain(k)
     ct = _control()
     if tau == 0.0:
         return ct.ss(
-            a - np.outer(b, k),
-            (b * k[0])[:, None],
+            a - np.outer(b, gain),
+            (b * gain[0])[:, None],
             C_TIP,
             0.0,
             states=STATE_NAMES,
@@ -170,10 +176,10 @@ def closed_loop_system(
         )
     # x' = A x + B w, w the delayed u = K1 r − K x; states (x, Padé state)
     states = _delayed(ct.ss(a, b[:, None], np.eye(4), 0.0), tau)
-    closed = ct.feedback(states, k[None, :], sign=-1)
+    closed = ct.feedback(states, gain[None, :], sign=-1)
     return ct.ss(
         closed.A,
-        closed.B * k[0],
+        closed.B * gain[0],
         C_TIP @ closed.C,
         0.0,
         inputs=["r"],
@@ -236,7 +242,7 @@ class LinearSummary:
 
 def linear_summary(
     params: PlantParams | None = None,
-    k: Sequence[float] | None = None,
+    k: Sequence[float] | np.ndarray | None = None,
     rig: RigParams | None = None,
     sample_period: float | None = None,
 ) -> LinearSummary:
@@ -258,11 +264,11 @@ def linear_summary(
         "delay_pade_pole": -2.0 / tau if tau else None,
     }
     if k is not None:
-        k = _gain(k)
-        gm, pm, _, w_pc, w_gc, _ = ct.stability_margins(loop_system(params, k, rig, tau))
-        closed = closed_loop_system(params, k, rig, tau)
+        gain = _gain(k)
+        gm, pm, _, w_pc, w_gc, _ = ct.stability_margins(loop_system(params, gain, rig, tau))
+        closed = closed_loop_system(params, gain, rig, tau)
         fields.update(
-            gain=k.tolist(),
+            gain=gain.tolist(),
             gain_margin=_finite(gm),
             phase_margin_deg=_finite(pm),
             gain_crossover=_finite(w_gc),
@@ -275,7 +281,7 @@ def linear_summary(
 
 def bode_figure(
     params: PlantParams | None = None,
-    k: Sequence[float] | None = None,
+    k: Sequence[float] | np.ndarray | None = None,
     omega: np.ndarray | None = None,
     rig: RigParams | None = None,
     sample_period: float | None = None,

@@ -489,7 +489,8 @@ def plant_overlay_figure(
             present, else the first).
         title: Figure title; a default names the reference.
     """
-    ref_name, t, diffs = _pick_reference(traces, reference), None, {}
+    ref_name, t = _pick_reference(traces, reference), None
+    diffs: dict[str, dict[str, np.ndarray]] = {}
     note = ""
     if len(traces) > 1:
         try:

@@ -20,6 +20,7 @@ import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,7 +33,7 @@ POSTER_SUFFIX = "_frame.png"
 """A video's poster is ``STEM_frame.png`` beside it (as ``slfm reproduce`` names them)."""
 
 
-def _figure_lines(folder: Path, figures: Sequence[Path], where: str, how: str) -> list[str]:
+def _figure_lines(folder: Path, figures: Sequence[str | Path], where: str, how: str) -> list[str]:
     """The PNGs of ``figures`` inline, grouped under a heading per folder (relative links)."""
     pngs = [Path(p) for p in figures if Path(p).suffix == ".png"]
     if not pngs:
@@ -83,7 +84,7 @@ def _read_video(video: Path) -> tuple[float, int, tuple[int, int], np.ndarray]:
     import imageio.v2 as imageio
 
     try:
-        reader = imageio.get_reader(video, format="FFMPEG")
+        reader: Any = imageio.get_reader(video, format="FFMPEG")  # the FFMPEG plugin's reader
         try:
             meta, frames = reader.get_meta_data(), reader.count_frames()
             middle = reader.get_data(frames // 2)

@@ -20,6 +20,7 @@ import os
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import mujoco
 import numpy as np
@@ -370,11 +371,11 @@ class ArmRenderer:
 
         Returns the tip positions [m], (3,) for one arm, (arms, 3) for several.
         """
-        if len(self.arms) == 1 and np.ndim(qpos) == 1:
-            qpos = [qpos]
-        if len(qpos) != len(self.arms):
-            raise SlfmError(f"need one qpos per arm: {len(self.arms)} arms, got {len(qpos)}")
-        tips = np.array([arm.pose(q) for arm, q in zip(self.arms, qpos, strict=True)])
+        one = len(self.arms) == 1 and np.ndim(qpos) == 1
+        per_arm = [np.asarray(qpos)] if one else list(qpos)
+        if len(per_arm) != len(self.arms):
+            raise SlfmError(f"need one qpos per arm: {len(self.arms)} arms, got {len(per_arm)}")
+        tips = np.array([arm.pose(q) for arm, q in zip(self.arms, per_arm, strict=True)])
         mujoco.mj_camlight(self.model, self.data)  # camera poses are not part of kinematics
         return tips[0] if len(self.arms) == 1 else tips
 
@@ -399,7 +400,10 @@ class ArmRenderer:
             legend: One line per arm, written top-right in the arm's colour.
         """
         self.pose(qpos)
-        trails = [trail] if len(self.arms) == 1 else list(trail or [None] * len(self.arms))
+        trails = cast(
+            list[np.ndarray | None],
+            [trail] if len(self.arms) == 1 else list(trail or [None] * len(self.arms)),
+        )
         for view, camera, shadows in zip(self._views, self._cameras, self._shadows, strict=True):
             self._build_scene(camera, reference_angle, trails)
             self._scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self._reflection
@@ -779,17 +783,17 @@ def _setup(
     start: float | None,
     end: float | None,
     labels: Sequence[str] | None,
-):
-    traces = as_traces(traces)
-    labels = list(labels) if labels is not None else default_labels(traces)
-    if len(labels) != len(traces):
-        raise SlfmError(f"need one label per run: {len(traces)} runs, {len(labels)} labels")
-    if times is None:
-        times = frame_times(traces, fps, start, end)
-    check_references(traces, times, labels)
-    models = [model_for_trace(tr) for tr in traces]
-    colours = None if len(traces) == 1 else ARM_COLOURS[: len(traces)]
-    return traces, labels, times, models, colours
+) -> tuple[list[Trace], list[str], np.ndarray, list[Any], Sequence[Any] | None]:
+    """(traces, labels, frame times [s], MuJoCo models, colours) of a video or frames."""
+    runs = as_traces(traces)
+    names = list(labels) if labels is not None else default_labels(runs)
+    if len(names) != len(runs):
+        raise SlfmError(f"need one label per run: {len(runs)} runs, {len(names)} labels")
+    at = frame_times(runs, fps, start, end) if times is None else np.asarray(times)
+    check_references(runs, at, names)
+    models = [model_for_trace(tr) for tr in runs]
+    colours = None if len(runs) == 1 else ARM_COLOURS[: len(runs)]
+    return runs, names, at, models, colours
 
 
 def render_frames(

@@ -244,7 +244,7 @@ def summary_lines(results: Results) -> list[str]:
     rows = _comparison_rows(results, "table2-tuned")
     if rows:
         first = next((r for r in results.values() if r.get("ok") and "metrics" in r), {})
-        m = next(iter(first.get("metrics", {}).values()), {})
+        m: dict[str, Any] = next(iter(first.get("metrics", {}).values()), {})
         lines += [
             "Controllers on Table 2's reference (`table2-tuned`: the same tuned gains for "
             "all three; the paper's RMSE is its Table 2):",

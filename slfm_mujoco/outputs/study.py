@@ -116,9 +116,9 @@ def success_map_figure(table: Mapping[str, np.ndarray], keys: tuple[str, str]) -
     return fig
 
 
-def _extent(values: list[float]) -> list[float]:
+def _extent(values: list[float]) -> tuple[float, float]:
     """Cell edges around sorted grid values (one cell of width 1 for a single value)."""
     if len(values) == 1:
-        return [values[0] - 0.5, values[0] + 0.5]
+        return values[0] - 0.5, values[0] + 0.5
     half = (values[1] - values[0]) / 2
-    return [values[0] - half, values[-1] + half]
+    return values[0] - half, values[-1] + half

@@ -1,8 +1,6 @@
-"""B plants stepped side by side: the batch interface of the closed loop.
+"""B plants stepped side by side: the two batch plants of the closed loop.
 
-A batch plant offers, for B samples, ``batch``, ``timestep``, ``time``, ``reset(x0)``
-(x0 (B, 4)), ``set_torque(u)`` (u (B,)), ``set_disturbance(d)`` (d (4,), the same for
-every sample), ``step(n)``, ``x`` (B, 4), ``qpos`` (B, nq) and ``warnings()``.
+Both implement :class:`~slfm_mujoco.plant.interface.BatchPlant`.
 
 - :class:`PlantStack` runs any B plants of :mod:`slfm_mujoco.sim.plants` one after the
   other (the reduced models, the beam, and a MuJoCo batch of one, for which a thread pool
@@ -21,6 +19,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from slfm_mujoco.plant.interface import Plant
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -30,16 +29,29 @@ _CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
 class PlantStack:
     """B single plants behind the batch interface, stepped one after the other."""
 
-    def __init__(self, plants: Sequence) -> None:
+    def __init__(self, plants: Sequence[Plant]) -> None:
         self.plants = list(plants)
         self.batch = len(self.plants)
 
-    timestep = property(lambda self: self.plants[0].timestep, doc="Physics step [s].")
-    time = property(lambda self: self.plants[0].time, doc="Simulation time [s].")
-    x = property(lambda self: np.stack([p.x for p in self.plants]), doc="State (B, 4).")
-    qpos = property(
-        lambda self: np.stack([p.qpos for p in self.plants]), doc="Joint positions (B, nq)."
-    )
+    @property
+    def timestep(self) -> float:
+        """Physics step [s]."""
+        return self.plants[0].timestep
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return self.plants[0].time
+
+    @property
+    def x(self) -> np.ndarray:
+        """State (B, 4)."""
+        return np.stack([p.x for p in self.plants])
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """Joint positions (B, nq)."""
+        return np.stack([p.qpos for p in self.plants])
 
     def reset(self, x0: np.ndarray) -> None:
         """Reset sample b to x0[b]."""

@@ -49,3 +49,46 @@ class Plant(Protocol):
 
     def warnings(self) -> int:
         """Solver warnings raised so far."""
+
+
+@runtime_checkable
+class BatchPlant(Protocol):
+    """B plants stepped together: the same calls as :class:`Plant`, one row per sample."""
+
+    @property
+    def batch(self) -> int:
+        """Number of samples B."""
+
+    @property
+    def timestep(self) -> float:
+        """Physics step [s], the same for every sample."""
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+
+    @property
+    def x(self) -> np.ndarray:
+        """True states in paper coordinates [rad, rad/s], (B, 4), a copy."""
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """Joint positions, (B, nq)."""
+
+    def reset(self, x0: np.ndarray) -> None:
+        """Sample b back to x0[b] (B, 4) at t = 0, no input, no disturbance."""
+
+    def set_torque(self, u: np.ndarray) -> None:
+        """Hold the actuator input u[b] on sample b, (B,) [N·m] (or [V])."""
+
+    def applied_torque(self) -> np.ndarray:
+        """The torque each actuator applies now [N·m], (B,)."""
+
+    def set_disturbance(self, d: np.ndarray) -> None:
+        """Hold the disturbance d (4,) of eq. 9 on every sample."""
+
+    def step(self, n: int = 1) -> None:
+        """Advance every sample n physics steps."""
+
+    def warnings(self) -> int:
+        """Solver warnings raised so far, all samples together."""

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import overload
 
 import numpy as np
 
@@ -163,7 +164,13 @@ class RigParams:
             self.actuator, math.inf
         )
 
-    def control(self, u: float, theta_dot: float) -> float:
+    @overload
+    def control(self, u: float, theta_dot: float) -> float: ...
+
+    @overload
+    def control(self, u: np.ndarray, theta_dot: np.ndarray) -> np.ndarray: ...
+
+    def control(self, u: float | np.ndarray, theta_dot: float | np.ndarray) -> float | np.ndarray:
         """The actuator input that asks for the torque u [N·m] at the measured hub rate θ̇_m.
 
         u itself, except for the ``dc_motor``: V = (u + C2 θ̇_m)/C1 [V], the voltage whose

@@ -20,6 +20,7 @@ the classes hold their states and draw the noise. The rig (``slfm_mujoco/DESIGN.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
@@ -111,7 +112,7 @@ class VelocityFilter:
 
     def __init__(self, omega: float, zeta: float, period: float) -> None:
         self.b, self.a = tustin_highpass(omega, zeta, period)
-        self.s = np.zeros(2)
+        self.s: np.ndarray = np.zeros(2)
 
     def reset(self, y0: np.ndarray) -> None:
         """Rest at the constant input y0 (..., channels): zero output, s1 = −b0 y0, s2 = b2 y0."""
@@ -288,7 +289,7 @@ class Delay:
         """Fill every slot with ``initial``."""
         self._line = [np.asarray(initial, dtype=float)] * self.samples
 
-    def push(self, value: np.ndarray | float) -> np.ndarray:
+    def push(self, value: ArrayLike) -> np.ndarray:
         """Insert ``value``; return the value that leaves the line now."""
         value = np.asarray(value, dtype=float)
         if not self.samples:

@@ -152,7 +152,7 @@ def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **field
         "scenario": scenario.name,
         "plant": plant,
         "params": dataclasses.asdict(scenario.plant),
-        "model_params": dataclasses.asdict(scenario.model),
+        "model_params": dataclasses.asdict(scenario.model or scenario.plant),
         "segments": segments if plant == "beam" else None,
         "dt": body.timestep,
         "plant_time": body.time,
@@ -386,7 +386,7 @@ def _stop(stopped: np.ndarray, diverged: np.ndarray, status: list, message: list
     """Record why and when each sample the monitor stops at update k ended."""
     for b in np.flatnonzero(stopped):
         status[b] = "diverged" if diverged[b] else "barrier_breach"
-        message[b] = f"{_why(b, x, u, signals, ctrl, bool(diverged[b]))} at t = {t:.4f} s"
+        message[b] = f"{_why(int(b), x, u, signals, ctrl, bool(diverged[b]))} at t = {t:.4f} s"
         steps[b] = k if diverged[b] else k + 1
         x_end[b] = x[b]
 
@@ -486,7 +486,7 @@ def simulate(
                           **controller_options)[0]
 
 
-def batch_key(scenario: Scenario, plant: str, controller: str) -> tuple:
+def batch_key(scenario: Scenario, plant: str, controller: str | Controller) -> tuple:
     """What scenarios of one batch share: clock, plant step, disturbance, controller form."""
     sim = scenario.simulation
     ctrl = make_controller(controller, scenario, plant)

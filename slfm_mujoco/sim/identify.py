@@ -130,7 +130,9 @@ def scenario_value(scenario: Scenario, key: str) -> float:
 def with_values(scenario: Scenario, values: dict[str, float]) -> tuple[Any, Any]:
     """(PlantParams, RigParams) of ``scenario`` with the keys of ``values`` replaced."""
     plant = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("plant.")}
-    rig = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("rig.")}
+    rig: dict[str, Any] = {
+        k.partition(".")[2]: v for k, v in values.items() if k.startswith("rig.")
+    }
     return scenario.plant.replace(**plant), dataclasses.replace(scenario.rig, **rig)
 
 

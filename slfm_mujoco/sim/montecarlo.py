@@ -337,7 +337,7 @@ def run_samples(study: Study, scenarios: Sequence) -> list[dict[str, Any]]:
         )
         for j, result in zip(members, results, strict=True):
             metrics[j] = result.metrics
-    return metrics
+    return [m for m in metrics if m is not None]  # every entry is set above
 
 
 def _row(index: int, seed: int, values: dict[str, Any], metrics: dict) -> dict[str, Any]:
@@ -426,7 +426,7 @@ def _local(study: Study, todo: Sequence[int], workers: int) -> Iterator[tuple[in
         initializer=_ignore_sigint,
         mp_context=multiprocessing.get_context("spawn"),
     )
-    queue, pending = list(reversed(todo)), set()
+    queue, pending = list(reversed(todo)), set[Any]()
     try:
         while queue or pending:
             while queue and len(pending) < IN_FLIGHT * workers:
@@ -482,7 +482,7 @@ def _dask(study: Study, todo: Sequence[int], client) -> Iterator[tuple[int, list
     from distributed import wait
     from distributed.core import CommClosedError
 
-    queue, pending = list(reversed(todo)), set()
+    queue, pending = list(reversed(todo)), set[Any]()
     alone_since: float | None = None
     try:
         while queue or pending:

@@ -172,11 +172,11 @@ def open_loop_beam_vs_lumped(
     dt = beam_plant.timestep
     n = int(round(duration / dt))
     u = multisine_torque(np.arange(n) * dt)
-    x0 = np.asarray(x0, dtype=float)
+    x_0 = np.asarray(x0, dtype=float)
     runs = {
-        "beam": simulate_open_loop(beam_plant, x0, u),
-        "lumped": simulate_open_loop(MujocoPlant(params, timestep=dt), x0, u),
-        "reduced": exact_response(params, x0, u, dt),
+        "beam": simulate_open_loop(beam_plant, x_0, u),
+        "lumped": simulate_open_loop(MujocoPlant(params, timestep=dt), x_0, u),
+        "reduced": exact_response(params, x_0, u, dt),
     }
     out: dict = {
         "timestep": dt,

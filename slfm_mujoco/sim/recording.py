@@ -208,7 +208,8 @@ def _from_csv(path: Path) -> Recording:
                 raise SlfmError(f"line {line} of {name!r}, column {column}: {text} is not finite")
             data[row, j] = value
         numbers[row] = line
-    return _checked(*data.T, name, lines=numbers, what="line")
+    t, u, theta, alpha = data.T
+    return _checked(t, u, theta, alpha, name, lines=numbers, what="line")
 
 
 def _checked(t, u, theta, alpha, name: str, lines: np.ndarray, what: str) -> Recording:

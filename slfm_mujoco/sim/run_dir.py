@@ -140,15 +140,22 @@ class RunDirectory:
                 )
         self._lock = OutLock(self.out)
 
+    @property
+    def staging(self) -> Path:
+        """The staging directory of the open run directory."""
+        if self.stage is None:
+            raise SlfmError(f"--out {str(self.out)!r} is not open for writing")
+        return self.stage
+
     def final(self, path: str | Path) -> Path:
         """Where ``path`` inside the staging directory will be once committed."""
-        return self.out / Path(path).relative_to(self.stage)
+        return self.out / Path(path).relative_to(self.staging)
 
     def __enter__(self) -> Path:
         try:
             with signals_held():
                 self._open()
-            return self.stage
+            return self.staging
         except OSError as exc:
             self._cleanup()
             raise SlfmError(
@@ -193,7 +200,7 @@ class RunDirectory:
     def _commit(self) -> None:
         if not self.out.exists():
             try:
-                os.rename(self.stage, self.out)
+                os.rename(self.staging, self.out)
                 return
             except OSError as exc:
                 if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
@@ -205,7 +212,7 @@ class RunDirectory:
                 f"--out {str(self.out)!r} changed while the run was written; the run was not saved"
             )
         try:
-            if not _exchange(self.stage, self.out):
+            if not _exchange(self.staging, self.out):
                 aside = Path(
                     tempfile.mkdtemp(
                         prefix=f".{self.out.name}.{os.getpid()}.",
@@ -214,7 +221,7 @@ class RunDirectory:
                     )
                 )
                 os.rename(self.out, aside / "old")
-                os.rename(self.stage, self.out)
+                os.rename(self.staging, self.out)
                 self.stage = aside
         except OSError as exc:
             raise SlfmError(f"cannot write to --out {str(self.out)!r}: {exc.strerror}") from None

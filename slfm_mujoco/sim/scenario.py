@@ -133,7 +133,7 @@ class Scenario:
         """
         sim = self.simulation
         return Task(
-            plant=self.model,
+            plant=self.model or self.plant,  # model is the plant when the file has none
             reference=self.reference,
             constraints=self.constraints,
             control_period=sim.control_period,

@@ -87,7 +87,7 @@ def _plain(value: Any) -> Any:
 def _gains(name: str, cls: type, table: Mapping[str, Any]) -> dict[str, Any]:
     """A controller's table with every gain at the value it gets."""
     gains_type = getattr(cls, "gains_type", None)
-    if gains_type is None or not dataclasses.is_dataclass(gains_type):
+    if not (isinstance(gains_type, type) and dataclasses.is_dataclass(gains_type)):
         return dict(table)
     raw = dict(table)
     words = {k for k, v in raw.items() if v == PLANT_ORDER_WORD}

@@ -197,7 +197,8 @@ class StudyStore:
         except FileNotFoundError:
             return None
         except (OSError, UnicodeDecodeError) as exc:
-            return self._reject(k, f"unreadable ({exc})")
+            self._reject(k, f"unreadable ({exc})")
+            return None
         match = _HEADER.match(raw)
         indices = block_range(self.study, k)
         if match is None or [int(g) for g in match.groups()[:3]] != [
@@ -205,10 +206,12 @@ class StudyStore:
             indices.start,
             indices.stop - 1,
         ]:
-            return self._reject(k, "its header is not this block's")
+            self._reject(k, "its header is not this block's")
+            return None
         text = raw[match.end() :]
         if hashlib.sha256(text.encode()).hexdigest() != match.group(4):
-            return self._reject(k, "its content does not match its checksum")
+            self._reject(k, "its content does not match its checksum")
+            return None
         return text
 
     def _reject(self, k: int, why: str) -> None:

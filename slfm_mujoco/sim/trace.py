@@ -237,7 +237,7 @@ class atomic_path:  # noqa: N801 - used as a context manager, like open()
 
     def __enter__(self) -> str:
         self._held.__enter__()
-        self.tmp = None
+        self.tmp: str | None = None
         try:
             if self.path.is_dir():
                 raise SlfmError(f"cannot write {str(self.path)!r}: it is a directory")
@@ -259,10 +259,12 @@ class atomic_path:  # noqa: N801 - used as a context manager, like open()
             raise
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        tmp = self.tmp
+        assert tmp is not None  # made by __enter__, which raised otherwise
         try:
             if exc_type is None:
                 try:
-                    os.replace(self.tmp, self.path)
+                    os.replace(tmp, self.path)
                 except OSError as err:
                     raise SlfmError(
                         f"cannot write {str(self.path)!r}: {err.strerror or err}"
@@ -270,6 +272,6 @@ class atomic_path:  # noqa: N801 - used as a context manager, like open()
             elif issubclass(exc_type, OSError):
                 raise SlfmError(f"cannot write {str(self.path)!r}: {exc.strerror or exc}") from None
         finally:
-            if os.path.exists(self.tmp):
-                os.remove(self.tmp)
+            if os.path.exists(tmp):
+                os.remove(tmp)
             self._held.__exit__(None, None, None)

@@ -39,7 +39,7 @@ from tqdm import tqdm
 
 from slfm_mujoco.checks import check_choice, check_count, check_workers
 from slfm_mujoco.control import CONTROLLERS
-from slfm_mujoco.control.base import SearchDim
+from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.sim.closed_loop import make_controller, simulate
 from slfm_mujoco.sim.montecarlo import Study, Vary, run_study

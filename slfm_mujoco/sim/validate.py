@@ -13,6 +13,7 @@ Two checks, both against :func:`slfm_mujoco.plant.reduced.state_matrices`:
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -149,7 +150,7 @@ def run_validation(
     duration = DURATION.check("duration", duration)
     if timestep is not None:
         timestep = TIMESTEP.check("timestep", timestep)
-    kwargs = {
+    kwargs: dict[str, Any] = {
         k: v for k, v in (("timestep", timestep), ("integrator", integrator)) if v is not None
     }
     plant = MujocoPlant(params, model=model, **kwargs)
@@ -161,9 +162,9 @@ def run_validation(
             f"steps; a validation compares {MIN_STEPS} to {MAX_STEPS} steps"
         )
     u = multisine_torque(np.arange(n) * dt)
-    x0 = np.asarray(x0, dtype=float)
-    sim = simulate_open_loop(plant, x0, u)
-    exact = exact_response(params, x0, u, dt)
+    x_0 = np.asarray(x0, dtype=float)
+    sim = simulate_open_loop(plant, x_0, u)
+    exact = exact_response(params, x_0, u, dt)
     diff = np.abs(sim - exact)
     # θ = x1 − x3 and α = x3; the tip angle is y = x1.
     theta_err = np.abs((sim[0] - sim[2]) - (exact[0] - exact[2])).max()

@@ -8,7 +8,7 @@ import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.control import CONTROLLERS
-from slfm_mujoco.control.base import SearchDim
+from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.montecarlo import run_study

@@ -1,0 +1,49 @@
+"""The tuner's search space: one gain searched in [low, high] (``slfm tune``).
+
+A controller declares its default space as ``Controller.search_space``, a tuple of
+:class:`SearchDim`; :mod:`slfm_mujoco.sim.tune` searches it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from slfm_mujoco.errors import ParameterError
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchDim:
+    """One tuned gain, searched in [low, high].
+
+    ``name`` is a field of the gains (``xi``) or one entry of a vector field, 1-based as in
+    the paper (``c[2]``).
+    """
+
+    name: str
+    low: float
+    high: float
+    log: bool = False
+    """Sample log-uniformly (needs low > 0)."""
+
+    def __post_init__(self) -> None:
+        for bound in (self.low, self.high):
+            if not math.isfinite(bound):
+                raise ParameterError(f"search bound of {self.name} must be finite, got {bound!r}")
+        if self.low >= self.high:
+            raise ParameterError(
+                f"search bound of {self.name}: low must be < high, got "
+                f"low = {self.low:g}, high = {self.high:g}"
+            )
+        if self.log and self.low <= 0:
+            raise ParameterError(f"log search of {self.name} needs low > 0, got {self.low:g}")
+
+    @property
+    def field(self) -> tuple[str, int | None]:
+        """(gain field, 0-based index or None) named by :attr:`name`."""
+        head, sep, tail = self.name.partition("[")
+        if not sep:
+            return head, None
+        if not tail.endswith("]") or not tail[:-1].isdigit() or int(tail[:-1]) < 1:
+            raise ParameterError(f"bad gain name {self.name!r}: use NAME or NAME[i], i >= 1")
+        return head, int(tail[:-1]) - 1
