@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.outputs.figures import beam_frequency_figure, save_figure
+from slfm_mujoco.outputs.comparisons import beam_frequency_figure
+from slfm_mujoco.outputs.plotting import save_figure
 from slfm_mujoco.plant.beam import BeamParams, frequency_table
 from slfm_mujoco.sim.open_loop import open_loop_beam_vs_lumped
 

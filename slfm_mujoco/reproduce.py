@@ -157,7 +157,7 @@ def stage_compare(
 
 
 def _overlay(traces: dict[str, Trace], fig_dir: Path, title: str) -> tuple[list[Path], dict]:
-    from slfm_mujoco.outputs.figures import write_plant_comparison
+    from slfm_mujoco.outputs.comparisons import write_plant_comparison
 
     return write_plant_comparison(traces, fig_dir, title=title)
 
@@ -202,7 +202,8 @@ BEAM_FREQUENCY_SEGMENTS = (2, 5, 10, 20, 40)
 
 def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
     """Beam frequencies against N, and table1-tuned in closed loop on the N = 10 beam."""
-    from slfm_mujoco.outputs.figures import beam_frequency_figure, save_figure
+    from slfm_mujoco.outputs.comparisons import beam_frequency_figure
+    from slfm_mujoco.outputs.plotting import save_figure
     from slfm_mujoco.plant.beam import BeamParams, frequency_table
     from slfm_mujoco.sim.closed_loop import simulate
 

@@ -76,7 +76,7 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Fit, write DIR, print the table; 0 (unidentifiable keys included), 2 for bad input."""
     from slfm_mujoco.errors import SlfmError
-    from slfm_mujoco.outputs.figures import save_figure
+    from slfm_mujoco.outputs.plotting import save_figure
     from slfm_mujoco.sim import identify as ident
     from slfm_mujoco.sim.recording import parse_window, read_recording
     from slfm_mujoco.sim.run_dir import RunDirectory, check_out

@@ -26,8 +26,8 @@ from slfm_mujoco.cli.common import parse_assignments, print_json
 from slfm_mujoco.cli.simulate import DEFAULT_SCENARIO
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.outputs.figures import save_figure
 from slfm_mujoco.outputs.pages import write_study_page
+from slfm_mujoco.outputs.plotting import save_figure
 from slfm_mujoco.outputs.study import (
     histogram_figure,
     metric_vs_key_figure,

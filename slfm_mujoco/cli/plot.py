@@ -50,7 +50,8 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Write the figures and list them."""
     from slfm_mujoco.errors import SlfmError
-    from slfm_mujoco.outputs.figures import plot_overlay, plot_run
+    from slfm_mujoco.outputs.comparisons import plot_overlay
+    from slfm_mujoco.outputs.figures import plot_run
     from slfm_mujoco.outputs.pages import check_inside, write_run_page
 
     if not 20 <= args.dpi <= 600:

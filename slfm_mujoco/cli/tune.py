@@ -16,7 +16,7 @@ from typing import Any, cast
 from slfm_mujoco.cli.common import parse_assignments
 from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.outputs.figures import save_search_figure
+from slfm_mujoco.outputs.study import save_search_figure
 from slfm_mujoco.sim.montecarlo import Vary
 from slfm_mujoco.sim.plants import PLANTS
 from slfm_mujoco.sim.run_dir import RunDirectory, StudyDirectory, check_out

@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs.labels import default_labels
 from slfm_mujoco.outputs.panel import StripChart, panel_height
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.sim.trace import Trace, atomic_path
@@ -619,8 +620,6 @@ class ArmRenderer:
 MIN_FPS = 1.0
 """Slowest frame rate [1/s]: slower, a real-time video of a 20 s run is a slide show of a
 handful of frames (and a GIF's frame duration, 1000/fps ms, passes a minute at 0.016)."""
-LABEL_KEYS = ("controller", "plant", "segments", "scenario", "form", "q")
-"""Metadata that names a run in a comparison's legend: those of these keys that differ."""
 REFERENCE_TOLERANCE = 1e-3
 """Largest |y_d| difference [rad] between compared runs over their common span: far below
 what a frame or the strip chart shows, far above the interpolation error between two runs'
@@ -638,17 +637,6 @@ def as_traces(traces: Trace | Sequence[Trace]) -> list[Trace]:
         if len(tr) < 2:
             raise SlfmError(f"trace has {len(tr)} sample(s); need at least 2 to render")
     return out
-
-
-def default_labels(traces: Sequence[Trace]) -> list[str]:
-    """Legend labels: the values of the :data:`LABEL_KEYS` that differ between the runs."""
-    keys = [k for k in LABEL_KEYS if len({repr(tr.meta.get(k)) for tr in traces}) > 1]
-    labels = [
-        " ".join(str(tr.meta[k]) for k in keys if tr.meta.get(k) is not None) for tr in traces
-    ]
-    if not keys or len(set(labels)) < len(labels):
-        return [f"run {k + 1}" for k in range(len(traces))]
-    return labels
 
 
 def common_span(traces: Sequence[Trace]) -> tuple[float, float]:

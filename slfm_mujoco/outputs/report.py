@@ -28,7 +28,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from slfm_mujoco.outputs.figures import format_difference_table
+from slfm_mujoco.outputs.comparisons import format_difference_table
 from slfm_mujoco.outputs.html import write_page
 
 REPORT_FILE = "report.md"

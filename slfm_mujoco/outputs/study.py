@@ -9,17 +9,23 @@ function                        shows
 ==============================  ===========================================================
 
 The figures read a table of columns (arrays), not the rows, so that a study of 100 000
-samples draws them from a few arrays streamed from disk.
+samples draws them from a few arrays streamed from disk. A tuning study (``slfm tune``) has
+its figure here too: :func:`search_figure`, objective by trial and importances.
 """
 
 from __future__ import annotations
 
 import array
+import json
 from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
+
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs.plotting import BAND_COLOR, FIGSIZE_TWO, finish, new_figure, save_figure
 
 HISTOGRAM_METRICS = (
     ("rmse", "RMSE of S1 [rad]"),
@@ -122,3 +128,64 @@ def _extent(values: list[float]) -> tuple[float, float]:
         return values[0] - 0.5, values[0] + 0.5
     half = (values[1] - values[0]) / 2
     return values[0] - half, values[-1] + half
+
+
+def search_figure(report: Mapping) -> Figure:
+    """Objective against trial, and the parameter importances, of ``slfm tune``.
+
+    From a ``search.json`` report: feasible trials as dots with the running best,
+    infeasible ones as crosses at the top.
+    """
+    history = report["history"]
+    fig = new_figure(FIGSIZE_TWO)
+    ax_obj, ax_imp = fig.subplots(2, 1, height_ratios=(3, 2))
+    n = np.array([h["number"] for h in history])
+    ok = np.array([bool(h["feasible"]) for h in history])
+    value = np.array([np.nan if h["objective"] is None else h["objective"] for h in history])
+    if ok.any():
+        ax_obj.semilogy(n[ok], value[ok], "o", ms=4, color="C0", label="feasible trial")
+        best = np.array([np.nan if b is None else b for b in report["running_best"]])
+        ax_obj.semilogy(n, best, "-", color="k", lw=1.2, label="best so far")
+        top = np.nanmax(value[ok]) * 1.5
+    else:
+        top = 1.0
+    if (~ok).any():
+        ax_obj.plot(
+            n[~ok],
+            np.full((~ok).sum(), top),
+            "x",
+            color=BAND_COLOR,
+            label="infeasible (breach, saturation or unfinished)",
+        )
+    ax_obj.set_title(
+        f"slfm tune {report['controller']} on {report['plant']}, "
+        f"{report['scenario']}: {report['trials']} trials, seed {report['seed']}"
+    )
+    finish(ax_obj, "RMSE of S1 [rad]", xlabel=False)
+    ax_obj.set_xlabel("trial")
+    imp = report.get("importances")
+    if imp:
+        names = list(imp)
+        ax_imp.barh(names, [imp[k] for k in names], color="C0")
+        ax_imp.invert_yaxis()
+        ax_imp.set_xlabel("importance (PED-ANOVA)")
+    else:
+        ax_imp.text(
+            0.5,
+            0.5,
+            "importances: too few trials",
+            ha="center",
+            va="center",
+            transform=ax_imp.transAxes,
+        )
+        ax_imp.set_axis_off()
+    return fig
+
+
+def save_search_figure(report_path: str | Path, path: str | Path) -> Path:
+    """Read ``search.json`` and write :func:`search_figure` to ``path``."""
+    try:
+        report = json.loads(Path(report_path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SlfmError(f"cannot read search report {str(report_path)!r}: {exc}") from None
+    return save_figure(search_figure(report), path)

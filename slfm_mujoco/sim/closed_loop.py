@@ -31,9 +31,11 @@ import numpy as np
 from tqdm import tqdm
 
 from slfm_mujoco.control import Controller, controllers
+from slfm_mujoco.control.base import StackedController
 from slfm_mujoco.errors import Divergence, SlfmError
 from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
+from slfm_mujoco.plant.interface import BatchPlant
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import Delay, Sensors
 from slfm_mujoco.sim import engine
@@ -205,7 +207,8 @@ def stop_message(x: np.ndarray, u: float, signals: dict, barrier, diverged: bool
     return f"|v{i + 1}| = {abs(v[i]):.4g} reached k_b{i + 1} = {kb[i]:.4g}"
 
 
-def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
+def run_loop(body: BatchPlant, ctrl: StackedController, x0: np.ndarray, n: int,
+             control_period: float,
              disturbance: np.ndarray | None = None, progress: str | None = None,
              record: bool = True, rig: RigParams | None = None) -> BatchRecord:
     """Reset ``body`` and ``ctrl`` at x0, then n updates: measure, control, monitor, step.

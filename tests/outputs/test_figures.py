@@ -9,7 +9,10 @@ from matplotlib.figure import Figure
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs import comparisons as C
 from slfm_mujoco.outputs import figures as F
+from slfm_mujoco.outputs import labels as Lb
+from slfm_mujoco.outputs import plotting
 from slfm_mujoco.sim.trace import Trace
 
 
@@ -174,10 +177,10 @@ def test_compare_figures_one_line_per_controller():
         name: synthetic_trace(controller=name, phase=k)
         for k, name in enumerate(("proposed", "dsc", "smc"))
     }
-    [ax] = F.compare_tracking_figure(traces).get_axes()
+    [ax] = C.compare_tracking_figure(traces).get_axes()
     assert legend_labels(ax) == ["y_d", "proposed", "dsc", "smc"]
     assert "Fig. 13" in ax.get_title()
-    [ax] = F.compare_error_figure(traces).get_axes()
+    [ax] = C.compare_error_figure(traces).get_axes()
     labels = legend_labels(ax)
     assert [lb.split()[0] for lb in labels] == ["proposed", "dsc", "smc"]
     assert all("RMS" in lb for lb in labels)
@@ -190,7 +193,7 @@ def test_plant_overlay_figure_layout():
         "integer": synthetic_trace(offset=0.01),
         "fractional": synthetic_trace(phase=0.2, n=150),
     }
-    fig = F.plant_overlay_figure(traces)
+    fig = C.plant_overlay_figure(traces)
     axes = fig.get_axes()
     assert len(axes) == 6  # (y, α, u) × (signals, differences)
     for row in range(3):
@@ -204,12 +207,12 @@ def test_plant_overlay_figure_layout():
 def test_difference_table_values():
     ref = synthetic_trace()
     shifted = synthetic_trace(offset=0.01)
-    table = F.difference_table({"integer": shifted, "mujoco": ref})
+    table = C.difference_table({"integer": shifted, "mujoco": ref})
     assert list(table) == ["integer"]
     assert table["integer"]["y"]["max"] == pytest.approx(0.01)
     assert table["integer"]["y"]["rms"] == pytest.approx(0.01)
     assert table["integer"]["u"] == {"max": 0.0, "rms": 0.0}
-    md = F.format_difference_table(table)
+    md = C.format_difference_table(table)
     assert md.count("\n") == 2 and "integer − mujoco" in md
 
 
@@ -223,11 +226,11 @@ def test_differences_on_a_common_grid():
         return tr
 
     ref, other = ramp(201, 2.0), ramp(73, 1.5)
-    name, t, diffs = F.differences({"mujoco": ref, "integer": other})
+    name, t, diffs = C.differences({"mujoco": ref, "integer": other})
     assert name == "mujoco" and t[0] == 0.0 and t[-1] <= 1.5
     assert np.max(np.abs(diffs["integer"]["y"])) < 1e-12
     np.testing.assert_array_equal(
-        F.resample(
+        C.resample(
             np.array([0.0, 1.0]), np.array([3.0, 4.0]), np.array([0.0, 0.5, 0.99, 1.0]), hold=True
         ),
         [3.0, 3.0, 3.0, 4.0],
@@ -236,19 +239,19 @@ def test_differences_on_a_common_grid():
 
 def test_difference_errors():
     with pytest.raises(SlfmError, match="reference 'beam' is not among the traces"):
-        F.difference_table({"mujoco": synthetic_trace()}, reference="beam")
+        C.difference_table({"mujoco": synthetic_trace()}, reference="beam")
     late = synthetic_trace()
     late.t = late.t + 10.0
     with pytest.raises(SlfmError, match="share no time span"):
-        F.difference_table({"mujoco": synthetic_trace(), "integer": late})
+        C.difference_table({"mujoco": synthetic_trace(), "integer": late})
 
 
 def test_save_figure_is_atomic(tmp_path, trace):
-    path = F.save_figure(F.control_figure(trace), tmp_path / "sub" / "u.png")
+    path = plotting.save_figure(F.control_figure(trace), tmp_path / "sub" / "u.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in path.parent.iterdir()) == ["u.png"]
     with pytest.raises(SlfmError, match="must end in .png"):
-        F.save_figure(F.control_figure(trace), tmp_path / "u.txt")
+        plotting.save_figure(F.control_figure(trace), tmp_path / "u.txt")
 
 
 def test_plot_run_single_run(tmp_path, trace):
@@ -309,23 +312,23 @@ def test_comparison_marks_stopped_runs_and_keeps_the_scale():
     bad.x[0] = bad.x[0] + 1e3 * bad.t**3
     bad.meta["status"] = "diverged"
     traces = {"proposed": ok, "dsc": bad}
-    [ax] = F.compare_error_figure(traces).get_axes()
+    [ax] = C.compare_error_figure(traces).get_axes()
     assert legend_labels(ax)[1].startswith("dsc [diverged at 0.5 s]")
     assert ax.get_ylim()[1] < 1.0  # set by the completed run, not by the diverged one
-    [ax] = F.compare_tracking_figure(traces).get_axes()
+    [ax] = C.compare_tracking_figure(traces).get_axes()
     assert ax.get_ylim()[1] < 3.0
 
 
 def test_plant_overlay_without_common_span_still_draws():
     stopped = synthetic_trace(n=2, duration=1e-4, internals=False)
-    fig = F.plant_overlay_figure({"mujoco": synthetic_trace(), "integer": stopped})
+    fig = C.plant_overlay_figure({"mujoco": synthetic_trace(), "integer": stopped})
     assert any("share no time span" in t.get_text() for t in fig.get_axes()[1].texts)
 
 
 def test_beam_frequency_figure_structure():
     from types import SimpleNamespace
 
-    from slfm_mujoco.outputs.figures import beam_frequency_figure
+    from slfm_mujoco.outputs.comparisons import beam_frequency_figure
 
     n = (5, 10, 20)
     exact = np.array([18.5, 116.0])
@@ -358,8 +361,8 @@ def test_plot_overlays_two_runs_of_one_controller_labelled_by_the_gain(tmp_path,
     )
     assert "wrote 3 file(s)" in capsys.readouterr().out
     loaded = {n: Trace.load(tmp_path / n) for n in ("a", "b")}
-    assert F.run_labels(loaded) == {"a": "proposed.c=[15.0, 60.0]", "b": "proposed.c=[30.0, 60.0]"}
-    fig = F.compare_error_figure({F.run_labels(loaded)[n]: tr for n, tr in loaded.items()})
+    assert Lb.run_labels(loaded) == {"a": "proposed.c=[15.0, 60.0]", "b": "proposed.c=[30.0, 60.0]"}
+    fig = C.compare_error_figure({Lb.run_labels(loaded)[n]: tr for n, tr in loaded.items()})
     labels = line_labels(fig.axes[0])
     assert [label.split(" (")[0] for label in labels] == [
         "proposed.c=[15.0, 60.0]",

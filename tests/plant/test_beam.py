@@ -11,7 +11,7 @@ import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import ParameterError, SlfmError
-from slfm_mujoco.outputs.figures import beam_frequency_figure
+from slfm_mujoco.outputs.comparisons import beam_frequency_figure
 from slfm_mujoco.plant.beam import (
     CONTROL_PERIOD,
     TIMESTEP_SAFETY,
