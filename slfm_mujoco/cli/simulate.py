@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
             if rig.actuator != "ideal":
                 unit = "V" if rig.actuator == "dc_motor" else "N·m"
                 print(
-                    f"  rig: saturated {100 * m['saturation_fraction']:.2f} % of updates, "
+                    f"  rig: saturated {100 * (m['saturation_fraction'] or 0.0):.2f} % of updates, "
                     f"input peak {m['peak_actuator_input']:.3f} {unit} (limit "
                     f"±{rig.control_limit:g}), applied torque peak "
                     f"{m['peak_applied_torque']:.3f} / RMS {m['rms_applied_torque']:.3f} N·m, "

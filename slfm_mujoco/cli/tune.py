@@ -17,11 +17,11 @@ from slfm_mujoco.cli.common import parse_assignments
 from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.study import save_search_figure
+from slfm_mujoco.sim.metrics import LIMIT_METRICS
 from slfm_mujoco.sim.montecarlo import Vary
 from slfm_mujoco.sim.plants import PLANTS
 from slfm_mujoco.sim.run_dir import RunDirectory, StudyDirectory, check_out
 from slfm_mujoco.sim.tune import (
-    LIMIT_METRICS,
     ROBUST_STATS,
     SEARCH_FILE,
     TUNE_DB,

@@ -30,6 +30,7 @@ from typing import Any
 
 from slfm_mujoco.outputs.comparisons import format_difference_table
 from slfm_mujoco.outputs.html import write_page
+from slfm_mujoco.sim.metrics import Metrics
 
 REPORT_FILE = "report.md"
 REPORT_HTML = "report.html"
@@ -327,7 +328,7 @@ def _printed_section(results: Results, out: Path) -> list[str]:
     return lines
 
 
-def _claims_row(label: str, m: dict) -> str:
+def _claims_row(label: str, m: Metrics) -> str:
     ratio = m.get("constraint_ratio") or []
     worst = max(ratio) if ratio else None
     err, dfl = m.get("max_abs_error_after_settle"), m.get("max_abs_tip_deflection_after_settle")
@@ -474,7 +475,7 @@ def _model_section(results: Results, out: Path, beam_segments: int) -> list[str]
     return lines
 
 
-def _rig_rows(label: str, metrics: Mapping[str, dict]) -> list[str]:
+def _rig_rows(label: str, metrics: Mapping[str, Metrics]) -> list[str]:
     return [
         f"| {label}, {ctrl} | {m['status']} | {_f(m['rmse'])} | "
         f"{_f(m.get('max_abs_error_after_settle'))} | "

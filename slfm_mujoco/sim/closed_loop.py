@@ -39,7 +39,7 @@ from slfm_mujoco.plant.interface import BatchPlant
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import Delay, Sensors
 from slfm_mujoco.sim import engine
-from slfm_mujoco.sim.metrics import compute_metrics
+from slfm_mujoco.sim.metrics import Metrics, compute_metrics
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import Scenario
 from slfm_mujoco.sim.trace import Trace
@@ -55,7 +55,7 @@ class RunResult:
     """A finished run: its trace and its metrics (``metrics["status"]`` tells how it ended)."""
 
     trace: Trace
-    metrics: dict
+    metrics: Metrics
 
 
 @dataclasses.dataclass

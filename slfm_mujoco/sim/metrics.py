@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+import typing
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal, TypedDict
+
 import numpy as np
 
+from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.provenance import provenance
 from slfm_mujoco.sim.trace import Trace
 
@@ -17,10 +23,133 @@ TRACKING_BOUND = 10.0
 working controller does (a controller without a barrier is not stopped by the monitor, so
 this is how its divergence shows)."""
 
-STATUSES = ("ok", "diverged", "barrier_breach", "tracking_diverged")
+Status = Literal["ok", "diverged", "barrier_breach", "tracking_diverged"]
 """``ok``: completed; ``diverged``: stopped on a non-finite value or a state or torque above
 the loop's divergence limit; ``barrier_breach``: stopped on |v_i| ≥ k_bi; ``tracking_diverged``:
 completed, but a state went beyond :data:`TRACKING_BOUND` times its constraint."""
+STATUSES: tuple[str, ...] = typing.get_args(Status)
+
+
+@dataclasses.dataclass(frozen=True)
+class Metric:
+    """What one key of ``metrics.json`` holds."""
+
+    unit: str
+    """Its unit, ``[rad]`` style; empty for a word, a flag or a count."""
+    meaning: str
+    """What it measures, in a few words."""
+    limit: bool = False
+    """Whether ``slfm tune --limit METRIC=VALUE`` may bound it (a number where smaller is
+    better)."""
+
+
+class Metrics(TypedDict):
+    """``metrics.json`` of one run: every key with its type, unit and meaning, in file order.
+
+    :data:`METRICS` reads the units and meanings from here; ``samples.csv``
+    (:data:`SAMPLE_COLUMNS`), the tuner's limits (:data:`LIMIT_METRICS`), the report and the
+    command line read the keys, so a renamed metric breaks at type check and import.
+    """
+
+    status: Annotated[Status, Metric("", "how the run ended (Status)")]
+    message: Annotated[str, Metric("", "what stopped the run, with its time, or its length")]
+    t_end: Annotated[float, Metric("s", "time of the last sample")]
+    settle_time: Annotated[float, Metric("s", "start of the settled window")]
+    rmse: Annotated[float | None, Metric("rad", "RMS of S1 = y − y_d", limit=True)]
+    max_abs_error: Annotated[float | None, Metric("rad", "max |S1|", limit=True)]
+    max_abs_error_after_settle: Annotated[
+        float | None, Metric("rad", "max |S1| after settling", limit=True)
+    ]
+    max_abs_tip_deflection: Annotated[float | None, Metric("rad", "max |x3|")]
+    max_abs_tip_deflection_after_settle: Annotated[
+        float | None, Metric("rad", "max |x3| after settling", limit=True)
+    ]
+    constraints_satisfied: Annotated[
+        bool, Metric("", "every |x_i| < k_ci(t) and the run completed")
+    ]
+    constraint_ratio: Annotated[list[float] | None, Metric("", "max_t |x_i|/k_ci(t), i = 1..4")]
+    peak_torque: Annotated[float | None, Metric("N·m", "max |u| commanded", limit=True)]
+    peak_applied_torque: Annotated[
+        float | None, Metric("N·m", "max |u| the actuator applied", limit=True)
+    ]
+    rms_applied_torque: Annotated[float | None, Metric("N·m", "RMS of the applied torque")]
+    saturation_fraction: Annotated[
+        float | None, Metric("", "fraction of updates beyond the actuator's limit", limit=True)
+    ]
+    peak_actuator_input: Annotated[
+        float | None, Metric("N·m or V", "max |actuator input| after its clamp")
+    ]
+    total_variation_u: Annotated[
+        float | None, Metric("N·m/s", "Σ|u_{k+1} − u_k| per second, the chatter", limit=True)
+    ]
+    steps: Annotated[int, Metric("", "control updates recorded")]
+    dt: Annotated[float | None, Metric("s", "physics step")]
+    control_period: Annotated[float | None, Metric("s", "control period T_c")]
+    wall_time_s: Annotated[float | None, Metric("s", "wall time of the loop")]
+    provenance: Annotated[dict[str, Any], Metric("", "versions, commit, command, seeds")]
+
+
+METRICS: dict[str, Metric] = {
+    key: typing.get_args(hint)[1]
+    for key, hint in typing.get_type_hints(Metrics, include_extras=True).items()
+}
+"""Every metric → its unit and meaning, in ``metrics.json`` order (from :class:`Metrics`)."""
+
+LIMIT_METRICS = tuple(key for key, m in METRICS.items() if m.limit)
+"""Metrics a trial of ``slfm tune`` may be bounded on (``--limit METRIC=VALUE``)."""
+
+SAMPLE_COLUMNS = (
+    "status",
+    "t_end",
+    "rmse",
+    "max_abs_error",
+    "max_abs_error_after_settle",
+    "max_abs_tip_deflection_after_settle",
+    "peak_torque",
+    "peak_applied_torque",
+    "saturation_fraction",
+    "total_variation_u",
+    "constraints_satisfied",
+    "constraint_ratio_1",
+    "constraint_ratio_2",
+    "constraint_ratio_3",
+    "constraint_ratio_4",
+)
+"""The metrics of each sample in a study's ``samples.csv``, in column order (a resumed study
+appends to files of this layout); ``constraint_ratio_i`` is entry i of ``constraint_ratio``.
+No wall time: the file is reproducible."""
+
+
+def sample_value(metrics: Mapping[str, Any], column: str) -> Any:
+    """The value of a :data:`SAMPLE_COLUMNS` column in a run's metrics (None if absent)."""
+    if column.startswith("constraint_ratio_"):
+        ratios = metrics.get("constraint_ratio") or [None] * 4
+        return ratios[int(column.removeprefix("constraint_ratio_")) - 1]
+    return metrics.get(column)
+
+
+_unknown = [
+    c for c in SAMPLE_COLUMNS if c.rpartition("_")[0] != "constraint_ratio" and c not in METRICS
+]
+if _unknown:  # a programming error: a renamed metric still named by samples.csv
+    raise ImportError(f"SAMPLE_COLUMNS names metrics that Metrics lacks: {_unknown}")
+
+
+def run_status(trace: Trace) -> tuple[Status, str]:
+    """The run's status and its message: the one place that decides it.
+
+    The loop records how it stopped in ``trace.meta`` (``ok``: it completed; ``diverged``,
+    ``barrier_breach``: the monitor stopped it, with the reason); a completed run whose
+    state went beyond :data:`TRACKING_BOUND` times its constraint is ``tracking_diverged``.
+    """
+    meta = trace.meta
+    status, message = meta.get("status", "ok"), meta.get("message", "")
+    if status not in STATUSES:
+        raise SlfmError(f"trace has an unknown status {status!r}; known: {', '.join(STATUSES)}")
+    why = _tracking_divergence(trace) if status == "ok" else None
+    if why is not None:
+        return "tracking_diverged", why
+    return status, message
 
 
 def _max_or_none(values: np.ndarray) -> float | None:
@@ -43,8 +172,8 @@ def _tracking_divergence(trace: Trace) -> str | None:
 
 def compute_metrics(
     trace: Trace, settle: float = SETTLE_TIME, wall_time_s: float | None = None
-) -> dict:
-    """The metrics.json keys (``status``, ``message`` and steps come from meta).
+) -> Metrics:
+    """The :class:`Metrics` of a run (``status`` and ``message`` from :func:`run_status`).
 
     ``wall_time_s`` (the loop's wall time) is recorded here and not in the trace, so that two
     runs of one scenario give byte-identical ``trace.npz``.
@@ -67,10 +196,7 @@ def compute_metrics(
     late = trace.t >= settle - 1e-12
     ratio = np.max(np.abs(trace.x) / trace.kc, axis=1) if len(trace) else None
     meta = trace.meta
-    status, message = meta.get("status", "ok"), meta.get("message", "")
-    why = _tracking_divergence(trace) if status == "ok" else None
-    if why is not None:
-        status, message = "tracking_diverged", why
+    status, message = run_status(trace)
     applied = trace.rig.get("u_applied", trace.u)
     limit = meta.get("control_limit")
     control = trace.rig.get("control", trace.u)

@@ -42,7 +42,7 @@ import os
 import re
 import signal
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -50,6 +50,7 @@ import numpy as np
 from slfm_mujoco.checks import MAX_RUNS, check_count, check_workers
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.sim.metrics import SAMPLE_COLUMNS, sample_value
 from slfm_mujoco.sim.plants import PLANTS
 from slfm_mujoco.sim.scenario import load_scenario
 
@@ -59,24 +60,6 @@ DISTRIBUTIONS = {"uniform": ("a", "b"), "normal": ("mean", "sd"), "lognormal": (
 Z95 = 1.959963984540054
 """Standard normal quantile for a two-sided 95 % interval."""
 
-METRIC_COLUMNS = (
-    "status",
-    "t_end",
-    "rmse",
-    "max_abs_error",
-    "max_abs_error_after_settle",
-    "max_abs_tip_deflection_after_settle",
-    "peak_torque",
-    "peak_applied_torque",
-    "saturation_fraction",
-    "total_variation_u",
-    "constraints_satisfied",
-    "constraint_ratio_1",
-    "constraint_ratio_2",
-    "constraint_ratio_3",
-    "constraint_ratio_4",
-)
-"""Metrics of each sample in ``samples.csv`` (no wall times: the file is reproducible)."""
 
 _DIST = re.compile(r"^\s*(abs:)?\s*([a-z]+)\s*\(\s*([^,()]+?)\s*,\s*([^,()]+?)\s*\)\s*$")
 
@@ -320,11 +303,11 @@ def sample_scenario(study: Study, values: dict[str, Any]):
         return str(exc)
 
 
-def run_samples(study: Study, scenarios: Sequence) -> list[dict[str, Any]]:
+def run_samples(study: Study, scenarios: Sequence) -> list[Mapping[str, Any]]:
     """Metrics of the samples' scenarios, in order, run in batches of equal batch key."""
     from slfm_mujoco.sim.closed_loop import batch_key, simulate_batch
 
-    metrics: list[dict[str, Any] | None] = [None] * len(scenarios)
+    metrics: list[Mapping[str, Any] | None] = [None] * len(scenarios)
     groups: dict[tuple, list[int]] = {}
     for j, scenario in enumerate(scenarios):
         if isinstance(scenario, str):
@@ -340,19 +323,17 @@ def run_samples(study: Study, scenarios: Sequence) -> list[dict[str, Any]]:
     return [m for m in metrics if m is not None]  # every entry is set above
 
 
-def _row(index: int, seed: int, values: dict[str, Any], metrics: dict) -> dict[str, Any]:
+def _row(
+    index: int, seed: int, values: dict[str, Any], metrics: Mapping[str, Any]
+) -> dict[str, Any]:
     row: dict[str, Any] = {"sample": index, "seed": int(seed)}
     for key, value in values.items():
         if isinstance(value, list):
             row.update({f"{key}[{j}]": v for j, v in enumerate(value)})
         else:
             row[key] = value
-    ratios = metrics.get("constraint_ratio") or [None] * 4
-    for name in METRIC_COLUMNS:
-        if name.startswith("constraint_ratio_"):
-            row[name] = ratios[int(name[-1]) - 1]
-        else:
-            row[name] = metrics.get(name)
+    for name in SAMPLE_COLUMNS:
+        row[name] = sample_value(metrics, name)
     row["message"] = metrics.get("message", "")
     return row
 
@@ -681,7 +662,7 @@ def csv_columns(study: Study, nominal: dict[str, Any]) -> list[str]:
         base = nominal[key]
         is_list = isinstance(base, list) and key in {v.key for v in study.vary}
         values += [f"{key}[{j}]" for j in range(len(base))] if is_list else [key]
-    return ["sample", "seed", *values, *METRIC_COLUMNS, "message"]
+    return ["sample", "seed", *values, *SAMPLE_COLUMNS, "message"]
 
 
 def format_rows(rows: Iterable[dict[str, Any]], columns: Sequence[str]) -> str:

@@ -29,6 +29,7 @@ import hashlib
 import json
 import math
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,7 @@ from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.sim.closed_loop import make_controller, simulate
+from slfm_mujoco.sim.metrics import LIMIT_METRICS
 from slfm_mujoco.sim.montecarlo import Study, Vary, run_study
 from slfm_mujoco.sim.scenario import Scenario, load_scenario, scenario_from_dict
 from slfm_mujoco.sim.scenario_toml import scenario_toml
@@ -55,17 +57,6 @@ ROBUST_VARY = tuple(Vary(f"plant.{k}", "uniform", 0.9, 1.1) for k in ("k_s", "j_
 """The default robust set: ±10 % on K_s, J_l, B_eq, uniform, the physics only (the
 controllers keep the nominal ``[model]``)."""
 ROBUST_STATS = ("worst", "mean")
-LIMIT_METRICS = (
-    "rmse",
-    "max_abs_error",
-    "max_abs_error_after_settle",
-    "max_abs_tip_deflection_after_settle",
-    "peak_torque",
-    "peak_applied_torque",
-    "saturation_fraction",
-    "total_variation_u",
-)
-"""Metrics a trial may be bounded on (``--limit METRIC=VALUE``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -208,7 +199,7 @@ def with_gains(scenario: Scenario, controller: str, table: dict[str, Any]) -> di
 
 
 def within(
-    m: dict[str, Any], u_max: float | None, limits: tuple[tuple[str, float], ...] = ()
+    m: Mapping[str, Any], u_max: float | None, limits: tuple[tuple[str, float], ...] = ()
 ) -> bool:
     """Whether the metrics (of a run or a study row) make a feasible trial."""
     return bool(
@@ -225,7 +216,7 @@ def evaluate(
     controller: str,
     u_max: float | None = None,
     limits: tuple[tuple[str, float], ...] = (),
-) -> tuple[float, bool, dict]:
+) -> tuple[float, bool, Mapping[str, Any]]:
     """(objective, feasible, metrics) of one run; the objective is the RMSE [rad]."""
     m = simulate(scenario, plant, controller).metrics
     feasible = within(m, u_max, limits)
@@ -264,7 +255,7 @@ def robust_study(
     )
 
 
-def evaluate_robust(spec: TuneSpec, table: dict[str, Any]) -> tuple[float, bool, dict]:
+def evaluate_robust(spec: TuneSpec, table: dict[str, Any]) -> tuple[float, bool, Mapping[str, Any]]:
     """(objective, feasible, metrics) over the robust set: the worst or mean RMSE.
 
     Feasible only if every sample is; ``metrics`` names the worst (or first infeasible)

@@ -79,8 +79,9 @@ def test_cli_settle(tmp_path, capsys):
 def test_metric_consumers_read_keys_that_exist():
     """samples.csv and the study figures name metrics that compute_metrics writes."""
     from slfm_mujoco.outputs.study import HISTOGRAM_METRICS
-    from slfm_mujoco.sim.montecarlo import METRIC_COLUMNS
+    from slfm_mujoco.sim.metrics import METRICS, SAMPLE_COLUMNS
 
     keys = set(compute_metrics(ramp_trace()))
-    assert {c for c in METRIC_COLUMNS if not c.startswith("constraint_ratio_")} <= keys
+    assert list(compute_metrics(ramp_trace())) == list(METRICS)
+    assert {c for c in SAMPLE_COLUMNS if not c.startswith("constraint_ratio_")} <= keys
     assert {k for k, _ in HISTOGRAM_METRICS} <= keys
