@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slfm_mujoco.outputs.render import render_video
+from slfm_mujoco.outputs.video import render_video
 from slfm_mujoco.sim.trace import Trace
 
 

@@ -16,7 +16,7 @@ open-loop            :func:`~slfm_mujoco.sim.open_loop.open_loop_traces` on mujo
                      fractional and the 10-segment beam, overlaid, with their differences
 beam                 beam frequencies against N (figure, errors, orders) and table1-tuned
                      in closed loop on the 10-segment beam
-video                :func:`~slfm_mujoco.outputs.render.render_video` of the table1-tuned MuJoCo
+video                :func:`~slfm_mujoco.outputs.video.render_video` of the table1-tuned MuJoCo
                      run, and one frame as PNG
 rig-table1           ``slfm compare`` of ``table1-rig`` on mujoco (every controller on the
                      rig: torque limit, sensors, delay, link damping), with the rig figures
@@ -220,7 +220,7 @@ def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
     """Video of the table1-tuned MuJoCo run (default size) and one frame as PNG."""
     from matplotlib.image import imsave
 
-    from slfm_mujoco.outputs.render import render_frames, render_video
+    from slfm_mujoco.outputs.video import render_frames, render_video
 
     trace = Trace.load(out / "table1-tuned" / "mujoco")
     stats = render_video(trace, out / VIDEO_FILE)
@@ -265,7 +265,7 @@ def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> d
     """One video of several saved runs in one scene (:data:`COMPARISON_VIDEOS`), and a frame."""
     from matplotlib.image import imsave
 
-    from slfm_mujoco.outputs.render import common_span, render_frames, render_video
+    from slfm_mujoco.outputs.video import common_span, render_frames, render_video
 
     folder, runs, title = COMPARISON_VIDEOS[name]
     traces = [Trace.load(out / folder / run) for run in runs]

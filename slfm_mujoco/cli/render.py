@@ -62,7 +62,7 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Render the video and print its size and the rendering speed."""
-    from slfm_mujoco.outputs.render import render_video
+    from slfm_mujoco.outputs.video import render_video
     from slfm_mujoco.sim.trace import Trace
 
     traces = [Trace.load(d) for d in args.run_dirs]

@@ -8,8 +8,10 @@ import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs import labels as Lb
 from slfm_mujoco.outputs import panel as P
 from slfm_mujoco.outputs import render as R
+from slfm_mujoco.outputs import video as V
 from slfm_mujoco.sim.trace import Trace
 
 W, H = 160, 120  # small frames keep the software renderer fast
@@ -43,7 +45,7 @@ def trace():
 
 
 def test_three_frames_show_the_arm_moving(trace):
-    frames = R.render_frames(trace, [0.0, 0.4, 0.8], width=W, height=H)
+    frames = V.render_frames(trace, [0.0, 0.4, 0.8], width=W, height=H)
     assert frames.shape == (3, H, W, 3) and frames.dtype == np.uint8
     for frame in frames:
         assert frame.std() > 10.0  # not blank
@@ -53,22 +55,22 @@ def test_three_frames_show_the_arm_moving(trace):
 
 
 def test_perspective_camera_differs_from_top(trace):
-    top = R.render_frames(trace, [0.5], width=W, height=H, camera="top")[0]
-    persp = R.render_frames(trace, [0.5], width=W, height=H, camera="perspective")[0]
+    top = V.render_frames(trace, [0.5], width=W, height=H, camera="top")[0]
+    persp = V.render_frames(trace, [0.5], width=W, height=H, camera="perspective")[0]
     assert np.abs(top.astype(int) - persp).mean() > 5.0
 
 
 def test_frame_times_are_real_time(trace):
-    times = R.frame_times(trace, fps=30)
+    times = V.frame_times(trace, fps=30)
     assert len(times) == 31 and times[-1] == pytest.approx(1.0)
     np.testing.assert_allclose(np.diff(times), 1 / 30)
-    assert len(R.frame_times(trace, fps=10, start=0.25, end=0.75)) == 6
+    assert len(V.frame_times(trace, fps=10, start=0.25, end=0.75)) == 6
 
 
 @pytest.mark.parametrize("suffix", [".mp4", ".gif"])
 def test_video_has_expected_frames_and_size(tmp_path, trace, suffix):
     path = tmp_path / f"arm{suffix}"
-    stats = R.render_video(trace, path, width=W, height=H, fps=10)
+    stats = V.render_video(trace, path, width=W, height=H, fps=10)
     assert stats.frames == 11 and stats.backend in R.GL_BACKENDS
     assert stats.frames_per_second > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]  # no temp left
@@ -97,7 +99,7 @@ def test_buffer_grows_for_large_frames(trace):
 def test_beam_trace_renders_if_available():
     pytest.importorskip("slfm_mujoco.plant.beam")
     beam = synthetic_trace(plant="beam", nq=4, segments=3)
-    frame = R.render_frames(beam, [0.5], width=W, height=H)[0]
+    frame = V.render_frames(beam, [0.5], width=W, height=H)[0]
     assert frame.shape == (H, W, 3) and frame.std() > 10.0
 
 
@@ -119,28 +121,28 @@ def test_beam_trace_renders_if_available():
 def test_bad_render_options(tmp_path, trace, kwargs, message):
     options = {"width": W, "height": H, **kwargs}
     with pytest.raises(SlfmError) as info:
-        R.render_video(trace, tmp_path / "arm.mp4", **options)
+        V.render_video(trace, tmp_path / "arm.mp4", **options)
     assert str(info.value).startswith(message) and "\n" not in str(info.value)
     assert list(tmp_path.iterdir()) == []
 
 
 def test_bad_paths_and_traces(tmp_path, trace):
     with pytest.raises(SlfmError, match=r"video path must end in .mp4 or .gif"):
-        R.render_video(trace, tmp_path / "arm.avi")
+        V.render_video(trace, tmp_path / "arm.avi")
     blocker = tmp_path / "file"
     blocker.write_text("")
     with pytest.raises(SlfmError, match="cannot write"):
-        R.render_video(trace, blocker / "arm.mp4", width=W, height=H)
+        V.render_video(trace, blocker / "arm.mp4", width=W, height=H)
     wrong = synthetic_trace(nq=3)
     with pytest.raises(
         SlfmError,
         match=r"trace qpos has shape \(3, 101\), but the mujoco model "
         r"has nq = 2",
     ):
-        R.render_frames(wrong, [0.0], width=W, height=H)
+        V.render_frames(wrong, [0.0], width=W, height=H)
     odd = synthetic_trace(plant="rubber")
     with pytest.raises(SlfmError, match="cannot render plant 'rubber'"):
-        R.render_frames(odd, [0.0], width=W, height=H)
+        V.render_frames(odd, [0.0], width=W, height=H)
 
 
 def test_interrupted_video_leaves_no_file(tmp_path, trace, monkeypatch):
@@ -148,9 +150,9 @@ def test_interrupted_video_leaves_no_file(tmp_path, trace, monkeypatch):
         yield np.zeros((H, W, 3), np.uint8)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(R, "iter_frames", broken)
+    monkeypatch.setattr(V, "iter_frames", broken)
     with pytest.raises(KeyboardInterrupt):
-        R.render_video(trace, tmp_path / "arm.mp4", width=W, height=H)
+        V.render_video(trace, tmp_path / "arm.mp4", width=W, height=H)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -209,7 +211,7 @@ def test_no_working_gl_backend_is_one_line_error(monkeypatch, trace):
         match=r"^no OpenGL backend can render offscreen "
         r"\(nonexistent: .*\); install EGL",
     ):
-        R.render_frames(trace, [0.0], width=W, height=H)
+        V.render_frames(trace, [0.0], width=W, height=H)
 
 
 def test_unusable_user_gl_choice_is_named(monkeypatch):
@@ -323,7 +325,7 @@ def test_overlay_shows_hub_and_tip_angles(trace):
             return np.zeros((2, 2, 3), np.uint8)
 
     rec = Recorder()
-    list(R.iter_frames(trace, np.array([0.3]), rec))
+    list(V.iter_frames(trace, np.array([0.3]), rec))
     theta = np.interp(0.3, trace.t, trace.qpos[0])
     y = np.interp(0.3, trace.t, trace.x[0])
     assert rec.text["hub angle theta"] == f"{theta:+.3f} rad"
@@ -373,7 +375,7 @@ def test_comparison_draws_one_arm_per_run_in_its_colour():
 
 def test_comparison_video_frames_on_the_common_span(tmp_path):
     runs = [run_of("proposed", 0.0), run_of("dsc", 1.0, duration=0.6)]
-    stats = R.render_video(runs, tmp_path / "cmp.mp4", width=W, height=H, fps=10)
+    stats = V.render_video(runs, tmp_path / "cmp.mp4", width=W, height=H, fps=10)
     assert stats.arms == 2 and stats.labels == ("proposed", "dsc")
     assert stats.frames == 7 and stats.end == pytest.approx(0.6)  # [0, 0.6] s at 10 fps
     reader = imageio.get_reader(tmp_path / "cmp.mp4")
@@ -385,8 +387,8 @@ def test_comparison_video_frames_on_the_common_span(tmp_path):
 
 def test_default_labels_name_what_differs():
     a, b = run_of("proposed", 0.0), run_of("dsc", 0.0)
-    assert R.default_labels([a, b]) == ["proposed", "dsc"]
-    assert R.default_labels([a, run_of("proposed", 1.0)]) == ["run 1", "run 2"]
+    assert Lb.default_labels([a, b]) == ["proposed", "dsc"]
+    assert Lb.default_labels([a, run_of("proposed", 1.0)]) == ["run 1", "run 2"]
 
 
 def cursor_columns(panel_rgb):
@@ -412,7 +414,7 @@ def test_panel_cursor_moves_with_time(trace):
 
 
 def test_panel_is_stacked_under_the_arm_in_each_frame(trace):
-    frames = R.render_frames(trace, [0.2, 0.7], width=2 * W, height=H, panel=True)
+    frames = V.render_frames(trace, [0.2, 0.7], width=2 * W, height=H, panel=True)
     assert frames.shape == (2, H + P.panel_height(H), 2 * W, 3)
     first, second = (cursor_columns(f[H:]) for f in frames)
     assert first.size and second.size and second.mean() > first.mean() + 10
@@ -431,7 +433,7 @@ def test_panel_is_stacked_under_the_arm_in_each_frame(trace):
 )
 def test_bad_comparisons_are_one_line_errors(tmp_path, make, message):
     with pytest.raises(SlfmError) as info:
-        R.render_video(make(), tmp_path / "cmp.mp4", width=W, height=H)
+        V.render_video(make(), tmp_path / "cmp.mp4", width=W, height=H)
     assert str(info.value).startswith(message) and "\n" not in str(info.value)
     assert list(tmp_path.iterdir()) == []
 
@@ -493,9 +495,9 @@ def test_comparison_of_a_lumped_and_a_beam_run_draws_both():
     lumped = synthetic_trace()
     beam = synthetic_trace(plant="beam", nq=4, segments=3)
     beam.meta["controller"] = "dsc"
-    frames = R.render_frames([lumped, beam], [0.5], width=W, height=H)
+    frames = V.render_frames([lumped, beam], [0.5], width=W, height=H)
     assert frames.shape == (1, H, W, 3) and frames[0].std() > 10.0
-    assert R.default_labels([lumped, beam]) == ["proposed mujoco", "dsc beam 3"]
+    assert Lb.default_labels([lumped, beam]) == ["proposed mujoco", "dsc beam 3"]
 
 
 def test_a_failed_backend_leaves_pyopengl_platform_as_it_was(monkeypatch):

@@ -256,7 +256,7 @@ def test_the_browser_check_fails_without_an_image_or_a_video(quick_run, browser,
 
 
 def test_plot_html_page_plays_the_runs_video(quick_run, browser, tmp_path, capsys):
-    from slfm_mujoco.outputs.render import render_video
+    from slfm_mujoco.outputs.video import render_video
 
     run = tmp_path / "lqr"  # a run with few figures: the cheapest to plot
     run.mkdir()
