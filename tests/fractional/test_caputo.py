@@ -117,7 +117,16 @@ def _oscillator(q):
     return fun
 
 
-@pytest.mark.parametrize("q", [0.3, 0.5, 0.9, 1.0])
+@pytest.mark.parametrize(
+    "q",
+    # 0.5 and 0.9 run by default in test_fast_matches_full_with_advance (the same stepper)
+    [
+        0.3,
+        pytest.param(0.5, marks=pytest.mark.slow),
+        pytest.param(0.9, marks=pytest.mark.slow),
+        1.0,
+    ],
+)
 def test_fast_matches_full_over_2e4_steps(q):
     fun = _oscillator(q)
     y0 = [1.0, 0.0, -0.5]
