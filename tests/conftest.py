@@ -24,11 +24,19 @@ def pd_plugin():
 def quick_run(tmp_path_factory):
     """``slfm reproduce --quick`` with SHORT runs, once per session: (OUT, exit code).
 
-    Shared by the report's tests (tests/test_reproduce.py) and the browser's
-    (tests/test_report_html.py): it is the longest fixture of the default suite (about
+    Shared by the report's tests (tests/outputs/test_reproduce.py) and the browser's
+    (tests/outputs/test_report_html.py): it is the longest fixture of the default suite (about
     4 min on two shared cores); the browser adds seconds.
     """
     out = tmp_path_factory.mktemp("reproduce")
-    code = main(["reproduce", "--out", str(out), "--quick", "--quiet",
-                 *[f"--set={k}={v}" for k, v in SHORT.items()]])
+    code = main(
+        [
+            "reproduce",
+            "--out",
+            str(out),
+            "--quick",
+            "--quiet",
+            *[f"--set={k}={v}" for k, v in SHORT.items()],
+        ]
+    )
     return out, code

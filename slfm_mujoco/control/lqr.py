@@ -29,7 +29,9 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import Controller, SearchDim, kernel_rows, positive_vector
+from slfm_mujoco.control.base import positive_vector
+from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.reduced import zoh_matrices
 
@@ -44,10 +46,12 @@ class LqrGains:
     """R on the feedback torque [1/(N·m)²]."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "state_weights",
-                           positive_vector("lqr.state_weights", self.state_weights, 4))
-        object.__setattr__(self, "torque_weight",
-                           check_positive("lqr.torque_weight", self.torque_weight))
+        object.__setattr__(
+            self, "state_weights", positive_vector("lqr.state_weights", self.state_weights, 4)
+        )
+        object.__setattr__(
+            self, "torque_weight", check_positive("lqr.torque_weight", self.torque_weight)
+        )
 
 
 P_K, P_G2, P_OMEGA1, P_OMEGA3, P_OMEGA4 = 0, 4, 5, 6, 7
@@ -82,7 +86,7 @@ def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
         u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
 
 
-class LqrController(Controller):
+class LqrController(KernelController):
     """Discrete LQR at the control period about the flat reference trajectory."""
 
     name = "lqr"
@@ -109,8 +113,11 @@ class LqrController(Controller):
 
     def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray | float]:
         """(x_ref (..., 4), u_ff [N·m] (...,)) of the reference at t (module docstring)."""
-        y = self._lookup(t) if hasattr(self, "_table") else np.stack(
-            [self.task.reference.value(t, k) for k in range(5)])
+        y = (
+            self._lookup(t)
+            if hasattr(self, "_table")
+            else np.stack([self.task.reference.value(t, k) for k in range(5)])
+        )
         # the kernel's own x_ref, and its torque there: u_ff (the feedback is then 0)
         _, signals = kernel_rows(update_rows, self, t, np.zeros(4), SIGNALS, ref=y)
         x_ref = signals["x_ref"]

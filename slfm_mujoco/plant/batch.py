@@ -1,8 +1,6 @@
-"""B plants stepped side by side: the batch interface of the closed loop.
+"""B plants stepped side by side: the two batch plants of the closed loop.
 
-A batch plant offers, for B samples, ``batch``, ``timestep``, ``time``, ``reset(x0)``
-(x0 (B, 4)), ``set_torque(u)`` (u (B,)), ``set_disturbance(d)`` (d (4,), the same for
-every sample), ``step(n)``, ``x`` (B, 4), ``qpos`` (B, nq) and ``warnings()``.
+Both implement :class:`~slfm_mujoco.plant.interface.BatchPlant`.
 
 - :class:`PlantStack` runs any B plants of :mod:`slfm_mujoco.sim.plants` one after the
   other (the reduced models, the beam, and a MuJoCo batch of one, for which a thread pool
@@ -10,7 +8,7 @@ every sample), ``step(n)``, ``x`` (B, 4), ``qpos`` (B, nq) and ``warnings()``.
 - :class:`MujocoBatch` steps B MuJoCo models (one per sample, parameters varied) with
   ``mujoco.rollout`` on a persistent thread pool, one call per control period, and keeps
   each sample's full physics state between calls. The physics is that of ``mj_step``:
-  a sample in a batch follows the trajectory it follows alone (tests/test_engine.py).
+  a sample in a batch follows the trajectory it follows alone (tests/sim/test_engine.py).
 """
 
 from __future__ import annotations
@@ -21,6 +19,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from slfm_mujoco.plant.interface import Plant
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -30,15 +29,29 @@ _CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
 class PlantStack:
     """B single plants behind the batch interface, stepped one after the other."""
 
-    def __init__(self, plants: Sequence) -> None:
+    def __init__(self, plants: Sequence[Plant]) -> None:
         self.plants = list(plants)
         self.batch = len(self.plants)
 
-    timestep = property(lambda self: self.plants[0].timestep, doc="Physics step [s].")
-    time = property(lambda self: self.plants[0].time, doc="Simulation time [s].")
-    x = property(lambda self: np.stack([p.x for p in self.plants]), doc="State (B, 4).")
-    qpos = property(lambda self: np.stack([p.qpos for p in self.plants]),
-                    doc="Joint positions (B, nq).")
+    @property
+    def timestep(self) -> float:
+        """Physics step [s]."""
+        return self.plants[0].timestep
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return self.plants[0].time
+
+    @property
+    def x(self) -> np.ndarray:
+        """State (B, 4)."""
+        return np.stack([p.x for p in self.plants])
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """Joint positions (B, nq)."""
+        return np.stack([p.qpos for p in self.plants])
 
     def reset(self, x0: np.ndarray) -> None:
         """Reset sample b to x0[b]."""
@@ -93,7 +106,7 @@ class MujocoBatch:
         self._nstate = mujoco.mj_stateSize(m, _STATE)
         self._state = np.zeros((self.batch, self._nstate))
         self._control = np.zeros((self.batch, m.nu + m.nv))
-        self._qpos_cols = 1 + np.asarray(first._qpos)          # state = (time, qpos, qvel, ...)
+        self._qpos_cols = 1 + np.asarray(first._qpos)  # state = (time, qpos, qvel, ...)
         self._qvel_cols = 1 + m.nq + np.asarray(first._dof)
         self._nq = m.nq
         self._motor = first._motor
@@ -135,25 +148,36 @@ class MujocoBatch:
     def set_disturbance(self, d: np.ndarray) -> None:
         """d2, d4 of eq. 9 as joint forces M_b (d2 − d4, d4) on every sample (as MujocoPlant)."""
         d2, d4 = d[1], d[3]
-        self._control[:, self._dof_cols] = self._mass[:, :, 0] * (d2 - d4) \
-            + self._mass[:, :, 1] * d4
+        self._control[:, self._dof_cols] = (
+            self._mass[:, :, 0] * (d2 - d4) + self._mass[:, :, 1] * d4
+        )
 
     def step(self, n: int = 1) -> None:
         """Advance every sample n physics steps with the held torque and disturbance."""
         if self._out is None or self._out.shape[1] != n:
             self._out = np.empty((self.batch, n, self._nstate))
         control = np.ascontiguousarray(
-            np.broadcast_to(self._control[:, None, :], (self.batch, n, self._control.shape[1])))
-        self._pool.rollout(self.models, self._datas, self._state, control,
-                           control_spec=_CONTROL, nstep=n, skip_checks=True, state=self._out)
+            np.broadcast_to(self._control[:, None, :], (self.batch, n, self._control.shape[1]))
+        )
+        self._pool.rollout(
+            self.models,
+            self._datas,
+            self._state,
+            control,
+            control_spec=_CONTROL,
+            nstep=n,
+            skip_checks=True,
+            state=self._out,
+        )
         self._state = self._out[:, -1].copy()
 
     @property
     def x(self) -> np.ndarray:
         """(x1, x2, x3, x4) = (θ+α, θ̇+α̇, α, α̇) of every sample, (B, 4) (eq. 8)."""
         qpos, qvel = self._state[:, self._qpos_cols], self._state[:, self._qvel_cols]
-        return np.stack([qpos[:, 0] + qpos[:, 1], qvel[:, 0] + qvel[:, 1], qpos[:, 1],
-                         qvel[:, 1]], axis=1)
+        return np.stack(
+            [qpos[:, 0] + qpos[:, 1], qvel[:, 0] + qvel[:, 1], qpos[:, 1], qvel[:, 1]], axis=1
+        )
 
     @property
     def qpos(self) -> np.ndarray:

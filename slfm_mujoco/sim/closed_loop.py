@@ -31,12 +31,14 @@ import numpy as np
 from tqdm import tqdm
 
 from slfm_mujoco.control import Controller, controllers
+from slfm_mujoco.control.base import StackedController
 from slfm_mujoco.errors import Divergence, SlfmError
 from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
+from slfm_mujoco.plant.interface import BatchPlant
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.rig_plant import RigPlant
 from slfm_mujoco.sim import engine
-from slfm_mujoco.sim.metrics import compute_metrics
+from slfm_mujoco.sim.metrics import Metrics, compute_metrics
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import Scenario
 from slfm_mujoco.sim.trace import Trace
@@ -52,7 +54,7 @@ class RunResult:
     """A finished run: its trace and its metrics (``metrics["status"]`` tells how it ended)."""
 
     trace: Trace
-    metrics: dict
+    metrics: Metrics
 
 
 @dataclasses.dataclass
@@ -151,7 +153,7 @@ def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **field
         "scenario": scenario.name,
         "plant": plant,
         "params": dataclasses.asdict(scenario.plant),
-        "model_params": dataclasses.asdict(scenario.model),
+        "model_params": dataclasses.asdict(scenario.model or scenario.plant),
         "segments": segments if plant == "beam" else None,
         "dt": body.timestep,
         "plant_time": body.time,
@@ -204,7 +206,8 @@ def stop_message(x: np.ndarray, u: float, signals: dict, barrier, diverged: bool
     return f"|v{i + 1}| = {abs(v[i]):.4g} reached k_b{i + 1} = {kb[i]:.4g}"
 
 
-def run_loop(body, ctrl, x0: np.ndarray, n: int, control_period: float,
+def run_loop(body: BatchPlant, ctrl: StackedController, x0: np.ndarray, n: int,
+             control_period: float,
              disturbance: np.ndarray | None = None, progress: str | None = None,
              record: bool = True, rig: RigParams | None = None) -> BatchRecord:
     """Reset ``body`` and ``ctrl`` at x0, then n updates: measure, control, monitor, step.
@@ -350,7 +353,7 @@ def _stop(stopped: np.ndarray, diverged: np.ndarray, status: list, message: list
     """Record why and when each sample the monitor stops at update k ended."""
     for b in np.flatnonzero(stopped):
         status[b] = "diverged" if diverged[b] else "barrier_breach"
-        message[b] = f"{_why(b, x, u, signals, ctrl, bool(diverged[b]))} at t = {t:.4f} s"
+        message[b] = f"{_why(int(b), x, u, signals, ctrl, bool(diverged[b]))} at t = {t:.4f} s"
         steps[b] = k if diverged[b] else k + 1
         x_end[b] = x[b]
 
@@ -450,7 +453,7 @@ def simulate(
                           **controller_options)[0]
 
 
-def batch_key(scenario: Scenario, plant: str, controller: str) -> tuple:
+def batch_key(scenario: Scenario, plant: str, controller: str | Controller) -> tuple:
     """What scenarios of one batch share: clock, plant step, disturbance, controller form."""
     sim = scenario.simulation
     ctrl = make_controller(controller, scenario, plant)

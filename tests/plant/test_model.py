@@ -1,0 +1,116 @@
+"""The MJCF file, the parameter defaults and the compiled model agree."""
+
+import dataclasses
+import xml.etree.ElementTree as ET
+
+import mujoco
+import numpy as np
+import pytest
+
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.model import build_model, model_path
+from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+from slfm_mujoco.plant.params import PlantParams
+
+
+def _mass_matrix(model, data):
+    mass = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, mass)
+    return mass
+
+
+def test_every_element_named():
+    root = ET.parse(model_path("slfm.xml")).getroot()
+    for section in ("worldbody", "actuator", "asset"):  # not <default>, whose geoms are classes
+        for el in root.find(section).iter():
+            if el.tag in ("body", "joint", "geom", "site", "motor", "material"):
+                assert el.get("name"), f"unnamed <{el.tag}> in slfm.xml"
+    scene = ET.parse(model_path("scene.xml")).getroot()
+    cameras = [c.get("name") for c in scene.iter("camera")]
+    assert len(cameras) >= 2 and all(cameras)
+
+
+def test_file_values_equal_parameter_defaults():
+    """The XML as written (not rewritten by build_model) holds the Table 1 defaults."""
+    p = PlantParams()
+    model = mujoco.MjModel.from_xml_path(str(model_path("scene.xml")))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    hub = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "hub")
+    link = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "link")
+    assert model.dof_damping[model.jnt_dofadr[hub]] == pytest.approx(p.b_eq, rel=1e-12)
+    assert model.dof_damping[model.jnt_dofadr[link]] == 0.0
+    assert model.jnt_stiffness[link] == pytest.approx(p.k_s, rel=1e-12)
+    # T = ½J_eq θ̇² + ½J_l(θ̇+α̇)²  ⇒  M = [[J_eq + J_l, J_l], [J_l, J_l]].
+    expected = np.array([[p.j_eq + p.j_l, p.j_l], [p.j_l, p.j_l]])
+    np.testing.assert_allclose(_mass_matrix(model, data), expected, rtol=1e-12)
+    tip = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tip")
+    assert np.linalg.norm(data.site_xpos[tip][:2]) == pytest.approx(p.link_length)
+    # The compiled file and the model built from the defaults are the same plant.
+    built = build_model(p, timestep=model.opt.timestep)
+    built_data = mujoco.MjData(built)
+    mujoco.mj_forward(built, built_data)
+    np.testing.assert_allclose(_mass_matrix(built, built_data), expected, rtol=1e-12)
+
+
+def test_visual_geoms_carry_no_mass():
+    model = build_model()
+    assert np.all(model.geom_contype == 0) and np.all(model.geom_conaffinity == 0)
+    body_mass_from_geoms = mujoco.MjSpec.from_file(str(model_path("slfm.xml")))
+    assert body_mass_from_geoms.compiler.inertiafromgeom == 0  # explicit <inertial> only
+
+
+@pytest.mark.parametrize(
+    "field,value",
+    [("k_s", 3.0), ("j_l", 0.05), ("j_eq", 0.02), ("b_eq", 0.0), ("link_length", 0.8)],
+)
+def test_any_parameter_can_be_overridden(field, value):
+    p = PlantParams().replace(**{field: value})
+    model = build_model(p)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    expected = np.array([[p.j_eq + p.j_l, p.j_l], [p.j_l, p.j_l]])
+    np.testing.assert_allclose(_mass_matrix(model, data), expected, rtol=1e-12)
+    assert model.jnt_stiffness[1] == pytest.approx(p.k_s)
+    assert model.dof_damping[0] == pytest.approx(p.b_eq)
+
+
+def test_gravity_does_no_work():
+    """Horizontal plane (Assumption 4): the bias force is zero at any pose at rest."""
+    plant = MujocoPlant()
+    for x0 in ([0.7, 0.0, 0.3, 0.0], [-2.0, 0.0, -0.2, 0.0]):
+        plant.reset(np.array(x0))
+        mujoco.mj_forward(plant.model, plant.data)
+        np.testing.assert_allclose(plant.data.qfrc_bias, 0.0, atol=1e-14)
+
+
+def test_no_warnings_under_random_torques():
+    plant = MujocoPlant()
+    rng = np.random.default_rng(0)
+    steps_per_hold = 10
+    for _ in range(int(2.0 / plant.timestep) // steps_per_hold):
+        plant.set_torque(rng.uniform(-2.0, 2.0))
+        plant.step(steps_per_hold)
+    assert plant.time == pytest.approx(2.0)
+    assert plant.warnings() == 0
+    assert np.all(np.isfinite(plant.x))
+
+
+def test_missing_and_malformed_model(tmp_path):
+    with pytest.raises(SlfmError, match="does not exist"):
+        build_model(path=tmp_path / "nope.xml")
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody>")
+    with pytest.raises(SlfmError, match="cannot parse MJCF"):
+        build_model(path=bad)
+    other = tmp_path / "other.xml"
+    other.write_text(
+        "<mujoco><worldbody><body><joint/><geom size='1'/></body></worldbody></mujoco>"
+    )
+    with pytest.raises(SlfmError, match="must name joints"):
+        build_model(path=other)
+
+
+def test_params_are_one_source_of_truth():
+    names = [f.name for f in dataclasses.fields(PlantParams)]
+    assert names == ["b_eq", "j_eq", "j_l", "k_s", "link_length"]
