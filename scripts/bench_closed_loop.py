@@ -66,10 +66,12 @@ def single(name: str, t_end: float) -> None:
     after = bare_loop(scenario)
     wall, bare = result.metrics["wall_time_s"], min(before, after)
     sim = scenario.simulation
-    print(f"{name} on mujoco, {t_end:g} s ({sim.n_control} updates x {sim.substeps} steps of "
-          f"{sim.dt:g} s): {wall:.3f} s, {wall / bare:.2f}x the bare mj_step loop "
-          f"({before:.3f} s before, {after:.3f} s after); {t_end / wall:.1f}x real time; "
-          f"{result.metrics['status']}")
+    print(
+        f"{name} on mujoco, {t_end:g} s ({sim.n_control} updates x {sim.substeps} steps of "
+        f"{sim.dt:g} s): {wall:.3f} s, {wall / bare:.2f}x the bare mj_step loop "
+        f"({before:.3f} s before, {after:.3f} s after); {t_end / wall:.1f}x real time; "
+        f"{result.metrics['status']}"
+    )
 
 
 def fractional(t_end: float) -> None:
@@ -77,9 +79,11 @@ def fractional(t_end: float) -> None:
     scenario = load_scenario("table1-tuned", {"simulation.t_end": t_end})
     first = simulate(scenario, "fractional", "proposed").metrics["wall_time_s"]
     second = simulate(scenario, "fractional", "proposed").metrics["wall_time_s"]
-    print(f"table1-tuned on the fractional plant, {t_end:g} s: first run {first:.3f} s "
-          f"({t_end / first:.0f}x real time, its D^q y_d table computed), second "
-          f"{second:.3f} s ({t_end / second:.0f}x real time, the table kept)")
+    print(
+        f"table1-tuned on the fractional plant, {t_end:g} s: first run {first:.3f} s "
+        f"({t_end / first:.0f}x real time, its D^q y_d table computed), second "
+        f"{second:.3f} s ({t_end / second:.0f}x real time, the table kept)"
+    )
 
 
 def samples(t_end: float, n: int, seed: int = 0) -> list:
@@ -89,9 +93,17 @@ def samples(t_end: float, n: int, seed: int = 0) -> list:
     out = []
     for _ in range(n):
         f = rng.normal(1.0, 0.1, 3)
-        out.append(load_scenario("table1-tuned", {
-            "simulation.t_end": t_end, "plant.k_s": base.plant.k_s * f[0],
-            "plant.j_l": base.plant.j_l * f[1], "plant.b_eq": base.plant.b_eq * f[2]}))
+        out.append(
+            load_scenario(
+                "table1-tuned",
+                {
+                    "simulation.t_end": t_end,
+                    "plant.k_s": base.plant.k_s * f[0],
+                    "plant.j_l": base.plant.j_l * f[1],
+                    "plant.b_eq": base.plant.b_eq * f[2],
+                },
+            )
+        )
     return out
 
 
@@ -118,16 +130,17 @@ def batch(t_end: float, n: int, threads: int, repeat: int) -> None:
     for _ in range(repeat):
         floors.append(bare_batch(scenarios, threads))
         start = time.perf_counter()
-        results = simulate_batch(scenarios, "mujoco", "proposed", record=False,
-                                 nthread=threads)
+        results = simulate_batch(scenarios, "mujoco", "proposed", record=False, nthread=threads)
         walls.append(time.perf_counter() - start)
     wall, floor = min(walls), min(floors)
     ok = sum(r.metrics["status"] == "ok" for r in results)
-    print(f"batch of {n} x table1-tuned, {t_end:g} s each, {threads} threads, best of "
-          f"{repeat}: {wall:.2f} s, {wall / floor:.2f}x Batch.step of the same models and "
-          f"steps ({floor:.2f} s); {n / wall:.1f} samples/s (Batch.step {n / floor:.1f}/s); "
-          f"{ok} of {n} ok (runs {', '.join(f'{w:.2f}' for w in walls)} s; Batch.step "
-          f"{', '.join(f'{f:.2f}' for f in floors)} s)")
+    print(
+        f"batch of {n} x table1-tuned, {t_end:g} s each, {threads} threads, best of "
+        f"{repeat}: {wall:.2f} s, {wall / floor:.2f}x Batch.step of the same models and "
+        f"steps ({floor:.2f} s); {n / wall:.1f} samples/s (Batch.step {n / floor:.1f}/s); "
+        f"{ok} of {n} ok (runs {', '.join(f'{w:.2f}' for w in walls)} s; Batch.step "
+        f"{', '.join(f'{f:.2f}' for f in floors)} s)"
+    )
 
 
 RUNS = """
@@ -149,13 +162,25 @@ def compile_times() -> None:
     """Part 5: 12 short runs (every built-in controller), cold and from the cache."""
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        passes = [[float(v) for v in subprocess.run(
-            [sys.executable, "-c", RUNS], env=env, check=True, capture_output=True,
-            text=True).stdout.split()] for _ in range(2)]
+        passes = [
+            [
+                float(v)
+                for v in subprocess.run(
+                    [sys.executable, "-c", RUNS],
+                    env=env,
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                ).stdout.split()
+            ]
+            for _ in range(2)
+        ]
     (cold, warm), (cached, again) = passes
-    print(f"12 short runs, first in a fresh process: {cold:.1f} s with an empty numba cache "
-          f"(compiling; {cold - warm:.1f} s more than the same runs again), {cached:.1f} s "
-          f"from the cache ({cached - again:.1f} s more than again: what a cached start adds)")
+    print(
+        f"12 short runs, first in a fresh process: {cold:.1f} s with an empty numba cache "
+        f"(compiling; {cold - warm:.1f} s more than the same runs again), {cached:.1f} s "
+        f"from the cache ({cached - again:.1f} s more than again: what a cached start adds)"
+    )
 
 
 class Pd(Controller):
@@ -181,15 +206,24 @@ def plug_in(t_end: float) -> None:
     scenario = load_scenario("table1-tuned", {"simulation.t_end": t_end})
     sim = scenario.simulation
     bare = bare_loop(scenario)
-    for label, ctrl in (("a plain-Python PD plug-in", Sequential([Pd(scenario.task())])),
-                        ("proposed behind the plug-in path",
-                         Sequential([make_controller("proposed", scenario)]))):
-        rec = run_loop(PlantStack([make_plant("mujoco", scenario)]), ctrl,
-                       np.array([scenario.x0]), sim.n_control, sim.control_period,
-                       scenario_disturbance(scenario, sim.n_control), rig=scenario.rig)
-        print(f"{label}, table1-tuned on mujoco, {t_end:g} s: {rec.wall:.2f} s, "
-              f"{rec.wall / bare:.1f}x the bare mj_step loop "
-              f"({1e6 * (rec.wall - bare) / sim.n_control:.0f} µs per update above it)")
+    for label, ctrl in (
+        ("a plain-Python PD plug-in", Sequential([Pd(scenario.task())])),
+        ("proposed behind the plug-in path", Sequential([make_controller("proposed", scenario)])),
+    ):
+        rec = run_loop(
+            PlantStack([make_plant("mujoco", scenario)]),
+            ctrl,
+            np.array([scenario.x0]),
+            sim.n_control,
+            sim.control_period,
+            scenario_disturbance(scenario, sim.n_control),
+            rig=scenario.rig,
+        )
+        print(
+            f"{label}, table1-tuned on mujoco, {t_end:g} s: {rec.wall:.2f} s, "
+            f"{rec.wall / bare:.1f}x the bare mj_step loop "
+            f"({1e6 * (rec.wall - bare) / sim.n_control:.0f} µs per update above it)"
+        )
 
 
 def main() -> None:
@@ -198,8 +232,12 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=1000)
     parser.add_argument("--batch-t-end", type=float, default=20.0)
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--repeat", type=int, default=1,
-                        help="part 4: alternate batch and Batch.step this many times")
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="part 4: alternate batch and Batch.step this many times",
+    )
     parser.add_argument("--skip", default="", help="parts to skip, e.g. 4,5")
     args = parser.parse_args()
     skip = {int(p) for p in args.skip.split(",") if p}

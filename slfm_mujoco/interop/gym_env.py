@@ -92,23 +92,37 @@ class SlfmEnv(gymnasium.Env):
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, scenario: str = "table1-tuned", plant: str = "mujoco",
-                 rig: Mapping[str, Any] | None = None,
-                 overrides: Mapping[str, Any] | None = None, segments: int | None = None,
-                 torque_limit: float | None = None,
-                 measurement_noise: Sequence[float] | float = 0.0, error_scale: float = 0.02,
-                 torque_weight: float = 0.01, render_mode: str | None = None,
-                 width: int = 320, height: int = 240, camera: str = "top",
-                 **unknown: Any) -> None:
+    def __init__(
+        self,
+        scenario: str = "table1-tuned",
+        plant: str = "mujoco",
+        rig: Mapping[str, Any] | None = None,
+        overrides: Mapping[str, Any] | None = None,
+        segments: int | None = None,
+        torque_limit: float | None = None,
+        measurement_noise: Sequence[float] | float = 0.0,
+        error_scale: float = 0.02,
+        torque_weight: float = 0.01,
+        render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+        camera: str = "top",
+        **unknown: Any,
+    ) -> None:
         if unknown:
-            known = [k for k in inspect.signature(SlfmEnv.__init__).parameters
-                     if k not in ("self", "unknown")]
-            raise ParameterError(f"unknown environment option {sorted(unknown)[0]!r}; known: "
-                                 f"{', '.join(known)}")
+            known = [
+                k
+                for k in inspect.signature(SlfmEnv.__init__).parameters
+                if k not in ("self", "unknown")
+            ]
+            raise ParameterError(
+                f"unknown environment option {sorted(unknown)[0]!r}; known: {', '.join(known)}"
+            )
         for name, table in (("rig", rig), ("overrides", overrides)):
             if table is not None and not isinstance(table, Mapping):
-                raise ParameterError(f"{name} must be a mapping of scenario keys to values, "
-                                     f"got {table!r}")
+                raise ParameterError(
+                    f"{name} must be a mapping of scenario keys to values, got {table!r}"
+                )
         settings = {**{f"rig.{k}": v for k, v in (rig or {}).items()}, **(overrides or {})}
         self.scenario = load_scenario(scenario, settings)
         self.plant_kind = plant
@@ -116,25 +130,30 @@ class SlfmEnv(gymnasium.Env):
         sim = self.scenario.simulation
         self.control_period = sim.control_period
         self.rig = self.scenario.rig
-        self._plant = RigPlant(PlantStack([self.body]), self.rig, sim.control_period,
-                               [self.scenario.model])
+        self._plant = RigPlant(
+            PlantStack([self.body]), self.rig, sim.control_period, [self.scenario.model]
+        )
         self.samples, self.substeps = self._plant.samples, self._plant.substeps
         self.n_steps = sim.n_control
         self._disturbance = scenario_disturbance(self.scenario, self.n_steps)
         if torque_limit is None:
-            torque_limit = {"torque": self.rig.torque_limit,
-                            "dc_motor": self.rig.motor_gain * self.rig.voltage_limit}.get(
-                                self.rig.actuator, DEFAULT_TORQUE_LIMIT)
+            torque_limit = {
+                "torque": self.rig.torque_limit,
+                "dc_motor": self.rig.motor_gain * self.rig.voltage_limit,
+            }.get(self.rig.actuator, DEFAULT_TORQUE_LIMIT)
         self.torque_limit = check_positive("torque_limit", torque_limit)
         try:
-            noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (4,)).copy() \
-                if np.ndim(measurement_noise) in (0, 1) and np.size(measurement_noise) in (1, 4) \
+            noise = (
+                np.broadcast_to(np.asarray(measurement_noise, dtype=float), (4,)).copy()
+                if np.ndim(measurement_noise) in (0, 1) and np.size(measurement_noise) in (1, 4)
                 else None
+            )
         except (TypeError, ValueError):  # e.g. "abc"
             noise = None
         if noise is None or not np.all(np.isfinite(noise)) or np.any(noise < 0):
-            raise ParameterError(f"measurement_noise must be 1 or 4 numbers >= 0, got "
-                                 f"{measurement_noise!r}")
+            raise ParameterError(
+                f"measurement_noise must be 1 or 4 numbers >= 0, got {measurement_noise!r}"
+            )
         self.measurement_noise = noise
         self.error_scale = check_positive("error_scale", error_scale)
         self.torque_weight = check_nonnegative("torque_weight", torque_weight)
@@ -143,19 +162,22 @@ class SlfmEnv(gymnasium.Env):
         self.render_mode = render_mode
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer):
-                raise ParameterError(f"{name} must be an integer number of pixels, got "
-                                     f"{value!r}")
+                raise ParameterError(f"{name} must be an integer number of pixels, got {value!r}")
         self._frame = (int(width), int(height), str(camera))
         self._segments = segments
         self._renderer: Any = None  # an ArmRenderer, made at the first render()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         cons, ref = self.scenario.constraints, self.scenario.reference
-        high = np.concatenate((OBSERVATION_MARGIN * (np.asarray(cons.mean)
-                                                     + np.abs(cons.amplitude))
-                               + NOISE_SIGMAS * self.measurement_noise,
-                               [ref.bound, sum(abs(a) * w for a, w in
-                                               zip(ref.amplitudes, ref.frequencies,
-                                                   strict=True))]))
+        high = np.concatenate(
+            (
+                OBSERVATION_MARGIN * (np.asarray(cons.mean) + np.abs(cons.amplitude))
+                + NOISE_SIGMAS * self.measurement_noise,
+                [
+                    ref.bound,
+                    sum(abs(a) * w for a, w in zip(ref.amplitudes, ref.frequencies, strict=True)),
+                ],
+            )
+        )
         self.observation_space = spaces.Box(-high, high, dtype=np.float64)
         self._k = 0
         self._diverged = False
@@ -180,14 +202,20 @@ class SlfmEnv(gymnasium.Env):
         obs = np.concatenate((x_m, [float(ref.value(t)), float(ref.value(t, 1))]))
         return np.clip(obs, self.observation_space.low, self.observation_space.high)
 
-    def _info(self, u: float = 0.0, u_applied: float = 0.0,
-              u_asked: float = 0.0) -> dict[str, Any]:
-        return {"t": self.time, "x": self.state, "x_measured": self._x_m.copy(), "u": u,
-                "u_applied": u_applied, "u_asked": u_asked,
-                "k_c": self.scenario.constraints.kc(self.time)}
+    def _info(self, u: float = 0.0, u_applied: float = 0.0, u_asked: float = 0.0) -> dict[str, Any]:
+        return {
+            "t": self.time,
+            "x": self.state,
+            "x_measured": self._x_m.copy(),
+            "u": u,
+            "u_applied": u_applied,
+            "u_asked": u_asked,
+            "k_c": self.scenario.constraints.kc(self.time),
+        }
 
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Back to the scenario's x0 at t = 0; ``seed`` seeds every noise of the episode.
 
         The rig's sensors draw from a generator seeded by the next draw of ``np_random``
@@ -200,8 +228,7 @@ class SlfmEnv(gymnasium.Env):
         self._k = 0
         self._diverged = False
         seed = int(self.np_random.integers(2**62))
-        self._x_m = self._plant.reset(np.asarray(self.scenario.x0, dtype=float)[None],
-                                      seed)[0]
+        self._x_m = self._plant.reset(np.asarray(self.scenario.x0, dtype=float)[None], seed)[0]
         self._x = self.body.x
         return self._observation(), self._info()
 
@@ -211,8 +238,10 @@ class SlfmEnv(gymnasium.Env):
         if a.shape != (1,) or not math.isfinite(a[0]):
             raise ParameterError(f"action must be one finite number, got {action!r}")
         if self._k >= self.n_steps or self._diverged:
-            raise SlfmError(f"the episode has ended (t = {self.time:g} s, t_end = "
-                            f"{self.scenario.simulation.t_end:g} s); call reset()")
+            raise SlfmError(
+                f"the episode has ended (t = {self.time:g} s, t_end = "
+                f"{self.scenario.simulation.t_end:g} s); call reset()"
+            )
         a_c = float(np.clip(a[0], -1.0, 1.0))
         u = a_c * self.torque_limit
         # As run_loop: the rig around the plant, one control period (RigPlant)
@@ -224,8 +253,11 @@ class SlfmEnv(gymnasium.Env):
         self._x_m = x_m[0]
         t1 = self.time
         finite = bool(np.all(np.isfinite(self._x)))
-        error = (self._x[0] - float(self.scenario.reference.value(t1))) / self.error_scale \
-            if finite else 0.0
+        error = (
+            (self._x[0] - float(self.scenario.reference.value(t1))) / self.error_scale
+            if finite
+            else 0.0
+        )
         reward = -self.control_period * (error**2 + self.torque_weight * a_c**2)
         breach = finite and bool(np.any(np.abs(self._x) >= self.scenario.constraints.kc(t1)))
         terminated = breach or not finite
@@ -234,8 +266,13 @@ class SlfmEnv(gymnasium.Env):
             self._diverged = True
             self._x = np.zeros(4)  # observations stay finite; the episode is over
             self._x_m = np.zeros(4)
-        return (self._observation(), float(reward), terminated, truncated,
-                self._info(u, float(u_applied[0]), float(u_asked[0])))
+        return (
+            self._observation(),
+            float(reward),
+            terminated,
+            truncated,
+            self._info(u, float(u_applied[0]), float(u_asked[0])),
+        )
 
     def render(self) -> np.ndarray | None:
         """An RGB frame (height, width, 3) uint8 with ``render_mode="rgb_array"``."""
@@ -249,11 +286,15 @@ class SlfmEnv(gymnasium.Env):
             self._renderer = ArmRenderer(model, width, height, camera)
         y_d = float(self.scenario.reference.value(self.time))
         qpos = np.asarray(self.body.qpos, dtype=float)
-        text = [("time", f"{self.time:6.2f} s"), ("reference y_d", f"{y_d:+.3f} rad"),
-                ("tip angle y", f"{self._x[0]:+.3f} rad"),
-                ("hub angle theta", f"{self._x[0] - self._x[2]:+.3f} rad")]
-        return self._renderer.render(qpos, reference_angle=y_d, text=text,
-                                     footer=f"{self.scenario.name} | {self.plant_kind}")
+        text = [
+            ("time", f"{self.time:6.2f} s"),
+            ("reference y_d", f"{y_d:+.3f} rad"),
+            ("tip angle y", f"{self._x[0]:+.3f} rad"),
+            ("hub angle theta", f"{self._x[0] - self._x[2]:+.3f} rad"),
+        ]
+        return self._renderer.render(
+            qpos, reference_angle=y_d, text=text, footer=f"{self.scenario.name} | {self.plant_kind}"
+        )
 
     def close(self) -> None:
         """Free the renderer."""

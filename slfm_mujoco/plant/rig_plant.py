@@ -26,6 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
+from slfm_mujoco.plant.interface import BatchPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import Delay, Sensors
@@ -44,9 +45,14 @@ class RigPlant:
             signal): it is not converted from a torque.
     """
 
-    def __init__(self, body, rig: RigParams, control_period: float,
-                 models: Sequence[PlantParams | None] | None = None,
-                 actuator_input: bool = False) -> None:
+    def __init__(
+        self,
+        body: BatchPlant,
+        rig: RigParams,
+        control_period: float,
+        models: Sequence[PlantParams | None] | None = None,
+        actuator_input: bool = False,
+    ) -> None:
         self.body, self.rig = body, rig
         self.sample_period = rig.sample_period(body.timestep, control_period)
         self.samples = int(round(control_period / self.sample_period))
@@ -73,11 +79,14 @@ class RigPlant:
         if self.rig.exact_sensors:
             return self.body.x
         self._sensors = [Sensors(rig, self.sample_period, m) for m in self._models]
-        return np.stack([joint_to_paper(s.reset(paper_to_joint(xb)))
-                         for s, xb in zip(self._sensors, self.body.x, strict=True)])
+        return np.stack(
+            [
+                joint_to_paper(s.reset(paper_to_joint(xb)))
+                for s, xb in zip(self._sensors, self.body.x, strict=True)
+            ]
+        )
 
-    def actuate(self, u: np.ndarray, x_m: np.ndarray) -> tuple[np.ndarray, np.ndarray,
-                                                               np.ndarray]:
+    def actuate(self, u: np.ndarray, x_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Step 1 for the torques u (B,) [N·m] on the readings x_m (B, 4).
 
         Returns the actuator input set now (the delay line's output), the torque it asks
@@ -88,8 +97,9 @@ class RigPlant:
         self.body.set_torque(command)
         return command, u_asked, self.body.applied_torque()
 
-    def advance(self, u: np.ndarray, command: np.ndarray,
-                disturbance: np.ndarray | None = None) -> np.ndarray:
+    def advance(
+        self, u: np.ndarray, command: np.ndarray, disturbance: np.ndarray | None = None
+    ) -> np.ndarray:
         """Step 2: the period's m samples for the torques u (B,); the new readings (B, 4).
 
         ``command`` is the input :meth:`actuate` set; ``disturbance`` d(t_k) (4,) of eq. 9
@@ -98,19 +108,24 @@ class RigPlant:
         body, exact = self.body, self.rig.exact_sensors
         if disturbance is not None:
             body.set_disturbance(disturbance)
-        held, x_m = command, None
+        held, x_m = command, body.x
         for j in range(self.samples):
             if j:  # later samples of this period: the command of this update, delayed
                 held = self._delay.push(np.stack((self._to_input(u, self._rate), u)))[0]
                 body.set_torque(held)
             body.step(self.substeps)
             if not exact:
-                x_m = np.stack([joint_to_paper(s.sample(paper_to_joint(xb), c))
-                                for s, xb, c in zip(self._sensors, body.x, held, strict=True)])
+                x_m = np.stack(
+                    [
+                        joint_to_paper(s.sample(paper_to_joint(xb), c))
+                        for s, xb, c in zip(self._sensors, body.x, held, strict=True)
+                    ]
+                )
         return body.x if exact else x_m
 
-    def step(self, u: np.ndarray, x_m: np.ndarray, disturbance: np.ndarray | None = None
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def step(
+        self, u: np.ndarray, x_m: np.ndarray, disturbance: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One control period, :meth:`actuate` then :meth:`advance`, no sample stopped.
 
         Returns the new readings (B, 4), the actuator input, the torque it asks for and

@@ -121,16 +121,24 @@ class BatchRecord:
     def sample(self, b: int) -> LoopRecord:
         """Sample b's record, cut at its last recorded update."""
         sl = slice(0, int(self.steps[b]))
-        return LoopRecord(t=self.t[sl], x=self.x[b, :, sl], u=self.u[b, sl],
-                          qpos=self.qpos[b, :, sl],
-                          internals={k: v[b, :, sl] for k, v in self.internals.items()},
-                          x_end=self.x_end[b], status=self.status[b], message=self.message[b],
-                          steps=int(self.steps[b]), wall=self.wall,
-                          rig={k: v[b, ..., sl] for k, v in self.rig.items()})
+        return LoopRecord(
+            t=self.t[sl],
+            x=self.x[b, :, sl],
+            u=self.u[b, sl],
+            qpos=self.qpos[b, :, sl],
+            internals={k: v[b, :, sl] for k, v in self.internals.items()},
+            x_end=self.x_end[b],
+            status=self.status[b],
+            message=self.message[b],
+            steps=int(self.steps[b]),
+            wall=self.wall,
+            rig={k: v[b, ..., sl] for k, v in self.rig.items()},
+        )
 
 
-def make_controller(name: str | Controller, scenario: Scenario, plant: str = "mujoco",
-                    **options) -> Controller:
+def make_controller(
+    name: str | Controller, scenario: Scenario, plant: str = "mujoco", **options
+) -> Controller:
     """The registered controller ``name`` built for ``scenario`` on ``plant``.
 
     ``name`` may also be a :class:`Controller` instance (built by the caller, e.g. from
@@ -138,8 +146,9 @@ def make_controller(name: str | Controller, scenario: Scenario, plant: str = "mu
     """
     if isinstance(name, Controller):
         if options:
-            raise SlfmError(f"options {', '.join(options)} apply to a controller name, not to "
-                            "an instance")
+            raise SlfmError(
+                f"options {', '.join(options)} apply to a controller name, not to an instance"
+            )
         return name
     registry = controllers()
     if name not in registry:
@@ -163,8 +172,9 @@ def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **field
     }
 
 
-def _problems(x: np.ndarray, u: np.ndarray, packed: np.ndarray, signals: dict, ctrl,
-              active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _problems(
+    x: np.ndarray, u: np.ndarray, packed: np.ndarray, signals: dict, ctrl, active: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(diverged, breached), (B,) each, of the active samples at this update.
 
     ``packed`` is every signal of ``signals`` in one (B, k) array. A non-finite value or a
@@ -185,8 +195,13 @@ def _problems(x: np.ndarray, u: np.ndarray, packed: np.ndarray, signals: dict, c
 def _why(b: int, x: np.ndarray, u: np.ndarray, signals: dict, ctrl, diverged: bool) -> str:
     """The message of sample b's stop (only computed for a sample that stops)."""
     barrier = ctrl.barrier()
-    return stop_message(x[b], u[b], {k: v[b] for k, v in signals.items()},
-                        None if barrier is None else (barrier[0][b], barrier[1][b]), diverged)
+    return stop_message(
+        x[b],
+        u[b],
+        {k: v[b] for k, v in signals.items()},
+        None if barrier is None else (barrier[0][b], barrier[1][b]),
+        diverged,
+    )
 
 
 def stop_message(x: np.ndarray, u: float, signals: dict, barrier, diverged: bool) -> str:
@@ -206,10 +221,17 @@ def stop_message(x: np.ndarray, u: float, signals: dict, barrier, diverged: bool
     return f"|v{i + 1}| = {abs(v[i]):.4g} reached k_b{i + 1} = {kb[i]:.4g}"
 
 
-def run_loop(body: BatchPlant, ctrl: StackedController, x0: np.ndarray, n: int,
-             control_period: float,
-             disturbance: np.ndarray | None = None, progress: str | None = None,
-             record: bool = True, rig: RigParams | None = None) -> BatchRecord:
+def run_loop(
+    body: BatchPlant,
+    ctrl: StackedController,
+    x0: np.ndarray,
+    n: int,
+    control_period: float,
+    disturbance: np.ndarray | None = None,
+    progress: str | None = None,
+    record: bool = True,
+    rig: RigParams | None = None,
+) -> BatchRecord:
     """Reset ``body`` and ``ctrl`` at x0, then n updates: measure, control, monitor, step.
 
     B samples advance together; a sample the monitor stops is recorded up to its stop and
@@ -249,8 +271,9 @@ def run_loop(body: BatchPlant, ctrl: StackedController, x0: np.ndarray, n: int,
     if rig.velocity == "observer":
         tasks = getattr(ctrl, "tasks", None) or (getattr(ctrl, "task", None),) * B
         models = [getattr(tk, "plant", None) for tk in tasks]
-    plant = RigPlant(body, rig, control_period, models,
-                     actuator_input=getattr(ctrl, "actuator_input", False))
+    plant = RigPlant(
+        body, rig, control_period, models, actuator_input=getattr(ctrl, "actuator_input", False)
+    )
     x_m = plant.reset(x0)
     ctrl.reset(0.0, x_m)
     t_arr = control_period * np.arange(n)
@@ -259,8 +282,15 @@ def run_loop(body: BatchPlant, ctrl: StackedController, x0: np.ndarray, n: int,
     steps = np.full(B, n)
     x_end = np.empty((B, 4))
     active = np.ones(B, dtype=bool)
-    bar = tqdm(total=n, desc=progress, disable=progress is None, delay=1.0, unit="update",
-               mininterval=0.5, leave=False)
+    bar = tqdm(
+        total=n,
+        desc=progress,
+        disable=progress is None,
+        delay=1.0,
+        unit="update",
+        mininterval=0.5,
+        leave=False,
+    )
     # Overflow and NaN are caught by the monitor, which names them; numpy need not warn.
     with bar, np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for k in range(n):
@@ -269,8 +299,7 @@ def run_loop(body: BatchPlant, ctrl: StackedController, x0: np.ndarray, n: int,
             try:
                 u = ctrl.update(t, x_m)
             except Divergence as exc:  # a stepper met a non-finite signal: a result
-                _diverge_all(active, status, message, steps, x_end, x, k,
-                             f"{exc} (controller)")
+                _diverge_all(active, status, message, steps, x_end, x, k, f"{exc} (controller)")
                 break
             signals = ctrl.signals
             packed = rec.pack(signals)
@@ -281,27 +310,36 @@ def run_loop(body: BatchPlant, ctrl: StackedController, x0: np.ndarray, n: int,
             rec.store(k, x, u, x_m, command, u_applied, body.qpos, packed)
             stopped = diverged | breached
             if stopped.any():
-                _stop(stopped, diverged, status, message, steps, x_end, x, u, signals, ctrl,
-                      t, k)
+                _stop(stopped, diverged, status, message, steps, x_end, x, u, signals, ctrl, t, k)
                 active &= ~stopped
                 if not active.any():
                     break
                 u_go = np.where(active, u_go, 0.0)
             ctrl.applied(u_applied, u_asked)
             try:
-                x_m = plant.advance(u_go, command,
-                                    None if disturbance is None else disturbance[:, k])
+                x_m = plant.advance(
+                    u_go, command, None if disturbance is None else disturbance[:, k]
+                )
             except Divergence as exc:  # the fractional plant's stepper met a non-finite value
-                _diverge_all(active, status, message, steps, x_end, body.x, k + 1,
-                             f"{exc} (plant)")
+                _diverge_all(active, status, message, steps, x_end, body.x, k + 1, f"{exc} (plant)")
                 break
             if (k + 1) % PROGRESS_EVERY == 0:
                 bar.update(PROGRESS_EVERY)
     if active.any():
         x_end[active] = body.x[active]
-    return BatchRecord(t=t_arr, x=rec.x, u=rec.u, qpos=rec.qpos, internals=rec.internals(),
-                       x_end=x_end, status=status, message=message, steps=steps,
-                       wall=time.perf_counter() - start, rig=rec.rig)
+    return BatchRecord(
+        t=t_arr,
+        x=rec.x,
+        u=rec.u,
+        qpos=rec.qpos,
+        internals=rec.internals(),
+        x_end=x_end,
+        status=status,
+        message=message,
+        steps=steps,
+        wall=time.perf_counter() - start,
+        rig=rec.rig,
+    )
 
 
 class _Recorder:
@@ -316,8 +354,11 @@ class _Recorder:
         self.x = np.empty((B, 4, n))
         self.u = np.empty((B, n))
         self.qpos = np.empty((B, nq if record else 0, n))
-        self.rig = {"x_measured": np.empty((B, 4, n)), "control": np.empty((B, n)),
-                    "u_applied": np.empty((B, n))}
+        self.rig = {
+            "x_measured": np.empty((B, 4, n)),
+            "control": np.empty((B, n)),
+            "u_applied": np.empty((B, n)),
+        }
         self.layout: dict[str, slice] = {}
         self.packed = np.empty((B, 0, n))
 
@@ -328,8 +369,9 @@ class _Recorder:
         packed = np.concatenate(tuple(signals.values()), axis=1)
         if self.record and not self.layout:
             sizes = np.cumsum([0] + [v.shape[1] for v in signals.values()])
-            self.layout = {name: slice(a, b) for name, a, b in
-                           zip(signals, sizes[:-1], sizes[1:], strict=True)}
+            self.layout = {
+                name: slice(a, b) for name, a, b in zip(signals, sizes[:-1], sizes[1:], strict=True)
+            }
             self.packed = np.empty((self.B, sizes[-1], self.n))
         return packed
 
@@ -347,9 +389,20 @@ class _Recorder:
         return {name: self.packed[:, rows] for name, rows in self.layout.items()}
 
 
-def _stop(stopped: np.ndarray, diverged: np.ndarray, status: list, message: list,
-          steps: np.ndarray, x_end: np.ndarray, x: np.ndarray, u: np.ndarray, signals: dict,
-          ctrl, t: float, k: int) -> None:
+def _stop(
+    stopped: np.ndarray,
+    diverged: np.ndarray,
+    status: list,
+    message: list,
+    steps: np.ndarray,
+    x_end: np.ndarray,
+    x: np.ndarray,
+    u: np.ndarray,
+    signals: dict,
+    ctrl,
+    t: float,
+    k: int,
+) -> None:
     """Record why and when each sample the monitor stops at update k ended."""
     for b in np.flatnonzero(stopped):
         status[b] = "diverged" if diverged[b] else "barrier_breach"
@@ -358,18 +411,34 @@ def _stop(stopped: np.ndarray, diverged: np.ndarray, status: list, message: list
         x_end[b] = x[b]
 
 
-def _diverge_all(active: np.ndarray, status: list, message: list, steps: np.ndarray,
-                 x_end: np.ndarray, x: np.ndarray, k_end: int, why: str) -> None:
+def _diverge_all(
+    active: np.ndarray,
+    status: list,
+    message: list,
+    steps: np.ndarray,
+    x_end: np.ndarray,
+    x: np.ndarray,
+    k_end: int,
+    why: str,
+) -> None:
     """A Divergence raised for the whole batch: every running sample diverged, kept to k_end."""
     for b in np.flatnonzero(active):
         status[b], message[b], steps[b], x_end[b] = "diverged", why, k_end, x[b]
     active[:] = False
 
 
-def run_compiled_samples(plants: Sequence, ctrls: Sequence[Controller], x0: np.ndarray, n: int,
-                         control_period: float, disturbance: np.ndarray | None, rig: RigParams,
-                         record: bool = True, progress: str | None = None,
-                         nthread: int = 1) -> BatchRecord:
+def run_compiled_samples(
+    plants: Sequence,
+    ctrls: Sequence[Controller],
+    x0: np.ndarray,
+    n: int,
+    control_period: float,
+    disturbance: np.ndarray | None,
+    rig: RigParams,
+    record: bool = True,
+    progress: str | None = None,
+    nthread: int = 1,
+) -> BatchRecord:
     """:func:`run_loop`'s record for B samples, each run whole by the compiled engine.
 
     Every (plant, controller) pair must be :func:`~slfm_mujoco.sim.engine.supported`;
@@ -379,11 +448,18 @@ def run_compiled_samples(plants: Sequence, ctrls: Sequence[Controller], x0: np.n
     start = time.perf_counter()
 
     def one(b: int) -> dict:
-        return engine.run_compiled(plants[b], ctrls[b], x0[b], n, control_period, disturbance,
-                                   rig, record)
+        return engine.run_compiled(
+            plants[b], ctrls[b], x0[b], n, control_period, disturbance, rig, record
+        )
 
-    with tqdm(total=len(plants), desc=progress, disable=progress is None or len(plants) < 2,
-              delay=1.0, unit="sample", leave=False) as bar:
+    with tqdm(
+        total=len(plants),
+        desc=progress,
+        disable=progress is None or len(plants) < 2,
+        delay=1.0,
+        unit="sample",
+        leave=False,
+    ) as bar:
         if nthread > 1 and len(plants) > 1:  # the compiled runs release the GIL
             with ThreadPoolExecutor(nthread) as pool:
                 runs = []
@@ -405,31 +481,50 @@ def run_compiled_samples(plants: Sequence, ctrls: Sequence[Controller], x0: np.n
             col = k if code == engine.DIVERGED else k - 1
             sig = r["stop_signals"]
             barrier = (sig["kb"], sig["v"]) if "kb" in sig else None
-            why = stop_message(r["x"][:, col], r["u"][col], sig, barrier,
-                               code == engine.DIVERGED)
+            why = stop_message(r["x"][:, col], r["u"][col], sig, barrier, code == engine.DIVERGED)
             message.append(f"{why} at t = {control_period * col:.4f} s")
         elif code == engine.CONTROLLER_NONFINITE:
-            message.append(f"non-finite derivative f_n at t = {control_period * k:g} "
-                           "(controller)")
+            message.append(f"non-finite derivative f_n at t = {control_period * k:g} (controller)")
         else:
             t = (r["plant_steps"] + r["which"]) * plants[0].timestep
             message.append(f"fun returned a non-finite value at t = {t:g} (plant)")
     stack = np.stack
     return BatchRecord(
-        t=control_period * np.arange(n), x=stack([r["x"] for r in runs]),
-        u=stack([r["u"] for r in runs]), qpos=stack([r["qpos"] for r in runs]),
+        t=control_period * np.arange(n),
+        x=stack([r["x"] for r in runs]),
+        u=stack([r["u"] for r in runs]),
+        qpos=stack([r["qpos"] for r in runs]),
         internals={k: stack([r["internals"][k] for r in runs]) for k in runs[0]["internals"]},
-        x_end=stack([r["x_end"] for r in runs]), status=status, message=message,
-        steps=np.array([r["steps"] for r in runs]), wall=time.perf_counter() - start,
-        rig={k: stack([r["rig"][k] for r in runs]) for k in runs[0]["rig"]})
+        x_end=stack([r["x_end"] for r in runs]),
+        status=status,
+        message=message,
+        steps=np.array([r["steps"] for r in runs]),
+        wall=time.perf_counter() - start,
+        rig={k: stack([r["rig"][k] for r in runs]) for k in runs[0]["rig"]},
+    )
 
 
-def run_one(body, ctrl, x0: np.ndarray, n: int, control_period: float,
-            disturbance: np.ndarray | None = None, progress: str | None = None,
-            rig: RigParams | None = None) -> LoopRecord:
+def run_one(
+    body,
+    ctrl,
+    x0: np.ndarray,
+    n: int,
+    control_period: float,
+    disturbance: np.ndarray | None = None,
+    progress: str | None = None,
+    rig: RigParams | None = None,
+) -> LoopRecord:
     """:func:`run_loop` for one plant and one (unstacked) controller: a batch of one."""
-    rec = run_loop(PlantStack([body]), type(ctrl).stack([ctrl]), np.asarray(x0)[None], n,
-                   control_period, disturbance, progress, rig=rig)
+    rec = run_loop(
+        PlantStack([body]),
+        type(ctrl).stack([ctrl]),
+        np.asarray(x0)[None],
+        n,
+        control_period,
+        disturbance,
+        progress,
+        rig=rig,
+    )
     return rec.sample(0)
 
 
@@ -449,16 +544,25 @@ def simulate(
     **controller_options,
 ) -> RunResult:
     """Run ``controller`` (a registered name or an instance) on ``plant``; trace and metrics."""
-    return simulate_batch([scenario], plant, controller, segments, progress,
-                          **controller_options)[0]
+    return simulate_batch([scenario], plant, controller, segments, progress, **controller_options)[
+        0
+    ]
 
 
 def batch_key(scenario: Scenario, plant: str, controller: str | Controller) -> tuple:
     """What scenarios of one batch share: clock, plant step, disturbance, controller form."""
     sim = scenario.simulation
     ctrl = make_controller(controller, scenario, plant)
-    return (sim.dt, sim.integrator, sim.method, sim.t_end, scenario.disturbance, scenario.q,
-            scenario.rig, ctrl.batch_key())
+    return (
+        sim.dt,
+        sim.integrator,
+        sim.method,
+        sim.t_end,
+        scenario.disturbance,
+        scenario.q,
+        scenario.rig,
+        ctrl.batch_key(),
+    )
 
 
 def simulate_batch(
@@ -493,8 +597,10 @@ def simulate_batch(
     sim = first.simulation
     keys = {batch_key(s, plant, controller) for s in scenarios} if len(scenarios) > 1 else ()
     if len(keys) > 1:
-        raise SlfmError("scenarios of one batch must share clock, step, disturbance and "
-                        "controller structure (sim.closed_loop.batch_key)")
+        raise SlfmError(
+            "scenarios of one batch must share clock, step, disturbance and "
+            "controller structure (sim.closed_loop.batch_key)"
+        )
     if isinstance(controller, Controller) and len(scenarios) > 1:
         raise SlfmError("a controller instance runs a batch of one; give a registered name")
     ctrls = [make_controller(controller, s, plant, **controller_options) for s in scenarios]
@@ -505,34 +611,66 @@ def simulate_batch(
     disturbance = scenario_disturbance(first, n)
     compiled = all(engine.supported(p, c) for p, c in zip(plants, ctrls, strict=True))
     # rollout's state carries no actuator sensor: a limited actuator runs sample by sample
-    batched = (not compiled and plant == "mujoco" and len(plants) > 1
-               and first.rig.actuator == "ideal")
+    batched = (
+        not compiled and plant == "mujoco" and len(plants) > 1 and first.rig.actuator == "ideal"
+    )
     body = MujocoBatch(plants, nthread) if batched else PlantStack(plants)
     if compiled:
-        rec = run_compiled_samples(plants, ctrls, x0, n, sim.control_period, disturbance,
-                                   first.rig, record,
-                                   f"simulate {controller} on {plant}" if progress else None,
-                                   nthread)
+        rec = run_compiled_samples(
+            plants,
+            ctrls,
+            x0,
+            n,
+            sim.control_period,
+            disturbance,
+            first.rig,
+            record,
+            f"simulate {controller} on {plant}" if progress else None,
+            nthread,
+        )
     else:
-        rec = run_loop(body, type(ctrls[0]).stack(ctrls), x0, n, sim.control_period,
-                       disturbance, f"simulate {controller} on {plant}" if progress else None,
-                       record, first.rig)
+        rec = run_loop(
+            body,
+            type(ctrls[0]).stack(ctrls),
+            x0,
+            n,
+            sim.control_period,
+            disturbance,
+            f"simulate {controller} on {plant}" if progress else None,
+            record,
+            first.rig,
+        )
     out = []
     for b, (scenario, ctrl) in enumerate(zip(scenarios, ctrls, strict=True)):
         r = rec.sample(b)
-        meta = run_meta(scenario, plant, plants[b] if compiled else body, segments,
-                        controller=controller,
-                        form=getattr(getattr(ctrl, "gains", None), "form", None), q=scenario.q,
-                        status=r.status,
-                        message=r.message, steps=r.steps, control_period=sim.control_period,
-                        batch=len(scenarios),
-                        rig=dataclasses.asdict(scenario.rig),
-                        control_limit=None if scenario.rig.actuator == "ideal"
-                        else scenario.rig.control_limit)
+        meta = run_meta(
+            scenario,
+            plant,
+            plants[b] if compiled else body,
+            segments,
+            controller=controller,
+            form=getattr(getattr(ctrl, "gains", None), "form", None),
+            q=scenario.q,
+            status=r.status,
+            message=r.message,
+            steps=r.steps,
+            control_period=sim.control_period,
+            batch=len(scenarios),
+            rig=dataclasses.asdict(scenario.rig),
+            control_limit=None if scenario.rig.actuator == "ideal" else scenario.rig.control_limit,
+        )
         if batched:
             meta["plant_time"] = float(sim.control_period * r.steps)
-        trace = Trace(t=r.t, x=r.x, y_d=scenario.reference.value(r.t), u=r.u,
-                      kc=scenario.constraints.kc_series(r.t), qpos=r.qpos,
-                      internals=r.internals, rig=r.rig, meta=meta)
+        trace = Trace(
+            t=r.t,
+            x=r.x,
+            y_d=scenario.reference.value(r.t),
+            u=r.u,
+            kc=scenario.constraints.kc_series(r.t),
+            qpos=r.qpos,
+            internals=r.internals,
+            rig=r.rig,
+            meta=meta,
+        )
         out.append(RunResult(trace, compute_metrics(trace, sim.settle_time, wall_time_s=r.wall)))
     return out

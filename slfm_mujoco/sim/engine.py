@@ -45,8 +45,12 @@ from slfm_mujoco.plant.reduced_plants import (
 
 OK, DIVERGED, BREACHED, CONTROLLER_NONFINITE, PLANT_NONFINITE = range(5)
 PROPOSED, DSC, SMC, LQR = range(4)
-KERNELS = {proposed.ProposedController: PROPOSED, dsc.DscController: DSC,
-           smc.SmcController: SMC, lqr.LqrController: LQR}
+KERNELS = {
+    proposed.ProposedController: PROPOSED,
+    dsc.DscController: DSC,
+    smc.SmcController: SMC,
+    lqr.LqrController: LQR,
+}
 """The controller classes the compiled loop runs, by kernel code."""
 INTEGER, FRACTIONAL, MUJOCO = range(3)
 EXACT, HPF, OBSERVER = range(3)
@@ -68,14 +72,15 @@ if numba.config.DISABLE_JIT:  # plain Python: MuJoCo's C functions through ctype
 else:  # compiled: the same functions, linked by name from MuJoCo's library
     llvm.load_library_permanently(_LIBRARY)
     _mj_step = types.ExternalFunction("mj_step", types.void(types.voidptr, types.voidptr))
-    _mj_forward = types.ExternalFunction("mj_forward",
-                                         types.void(types.voidptr, types.voidptr))
+    _mj_forward = types.ExternalFunction("mj_forward", types.void(types.voidptr, types.voidptr))
 
     @intrinsic
     def _address(typingctx, addr):
         """The pointer of an integer address (an ``MjModel``'s or ``MjData``'s ``_address``)."""
+
         def codegen(context, builder, signature, args):
             return builder.inttoptr(args[0], cgutils.voidptr_t)
+
         return types.voidptr(addr), codegen
 
 
@@ -98,8 +103,9 @@ def _to_paper(eta, x) -> None:
 
 
 @njit
-def _measure(ints, rigp, hpf, obs, obs_x, hpf_s, noise, draw: int, x, command: float,
-             start: bool, x_m) -> None:
+def _measure(
+    ints, rigp, hpf, obs, obs_x, hpf_s, noise, draw: int, x, command: float, start: bool, x_m
+) -> None:
     """The sensors' reading x_m of the true x (paper coordinates), as ``Sensors``."""
     eta = np.empty(4)
     eta[0], eta[1], eta[2], eta[3] = x[0] - x[2], x[2], x[1] - x[3], x[3]
@@ -109,13 +115,16 @@ def _measure(ints, rigp, hpf, obs, obs_x, hpf_s, noise, draw: int, x, command: f
     out[0], out[1] = positions[0], positions[1]
     if velocity == OBSERVER:
         if start:
-            obs_x[0], obs_x[1], obs_x[2], obs_x[3] = positions[0] + positions[1], 0.0, \
-                positions[1], 0.0
+            obs_x[0], obs_x[1], obs_x[2], obs_x[3] = (
+                positions[0] + positions[1],
+                0.0,
+                positions[1],
+                0.0,
+            )
             out[2] = out[3] = 0.0
         else:
             torque = _torque_estimate(ints[1], rigp, command, obs_x[1] - obs_x[3])
-            sensors.observer_step(obs[:, :4], obs[:, 4], obs[:, 5:7], obs_x, positions,
-                                  torque, out)
+            sensors.observer_step(obs[:, :4], obs[:, 4], obs[:, 5:7], obs_x, positions, torque, out)
     elif velocity == HPF:
         if start:
             for ch in range(2):
@@ -149,8 +158,7 @@ def _control(actuator: int, rigp, u: float, theta_dot: float) -> float:
 
 
 @njit
-def _advance(gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit: bool, p, y,
-             deriv) -> bool:
+def _advance(gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit: bool, p, y, deriv) -> bool:
     """Step the controller's states y by deriv through its memories (``MixedStepper``).
 
     False when a group's derivative sums to a non-finite value (``CaputoStepper``'s check).
@@ -188,11 +196,48 @@ def _plant_x(kind: int, px, mj_qpos, mj_qvel, mj_ids, x) -> None:
 
 
 @njit
-def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, gweights,
-         gfold, gstate, gidx, gcount, c0, px, pmat, pmem_dims, pmem_weights, pmem_fold,
-         pmem_state, mj_addr, mj_qpos, mj_qvel, mj_ctrl, mj_qfrc, mj_sensor, mj_ids, mass,
-         rec_x, rec_u, rec_xm, rec_control, rec_applied, rec_qpos, rec_sig, out_int, x_end,
-         stop_sig):
+def _run(
+    cfg,
+    rigp,
+    hpf,
+    obs,
+    noise,
+    disturbance,
+    ctrl_p,
+    ref_table,
+    y,
+    gdims,
+    gweights,
+    gfold,
+    gstate,
+    gidx,
+    gcount,
+    c0,
+    px,
+    pmat,
+    pmem_dims,
+    pmem_weights,
+    pmem_fold,
+    pmem_state,
+    mj_addr,
+    mj_qpos,
+    mj_qvel,
+    mj_ctrl,
+    mj_qfrc,
+    mj_sensor,
+    mj_ids,
+    mass,
+    rec_x,
+    rec_u,
+    rec_xm,
+    rec_control,
+    rec_applied,
+    rec_qpos,
+    rec_sig,
+    out_int,
+    x_end,
+    stop_sig,
+):
     """One sample's whole run; see the module docstring and :func:`run_compiled`.
 
     cfg = (plant, controller, n, samples, substeps, record, implicit, barrier, exact,
@@ -208,8 +253,13 @@ def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, g
     x, x_m, plant_steps = np.empty(4), np.empty(4), 0
     deriv, sig = np.empty(y.size), np.empty(ns)
     obs_x, hpf_s = np.zeros(4), np.zeros((2, 2))
-    forcing, f_n, f_pred, y_pred, base = np.zeros(4), np.empty(4), np.empty(4), np.empty(4), \
-        np.empty(4)
+    forcing, f_n, f_pred, y_pred, base = (
+        np.zeros(4),
+        np.empty(4),
+        np.empty(4),
+        np.empty(4),
+        np.empty(4),
+    )
     have_pred = False
     u_held, d_held = 0.0, np.zeros(4)
     line_command, line_asked = 0.0, 0.0  # the delay line's one slot
@@ -233,8 +283,9 @@ def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, g
         if not finite_deriv:
             deriv[:] = 0.0
             u = np.nan
-        if y.size and not _advance(gdims, gweights, gfold, gstate, gidx, gcount, c0,
-                                   implicit, ctrl_p, y, deriv):
+        if y.size and not _advance(
+            gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit, ctrl_p, y, deriv
+        ):
             status, steps = CONTROLLER_NONFINITE, k
             x_end[:] = x
             break
@@ -307,8 +358,9 @@ def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, g
                 for _ in range(substeps):
                     _mj_step(_address(mj_addr[0]), _address(mj_addr[1]))
             elif plant == INTEGER:
-                exact_steps(pmat[2:6, :4], pmat[6:10, :4], pmat[1, :4], u_held, d_held, px,
-                            substeps)
+                exact_steps(
+                    pmat[2:6, :4], pmat[6:10, :4], pmat[1, :4], u_held, d_held, px, substeps
+                )
             else:  # fractional: PECE steps of the Caputo stepper
                 for i in range(4):
                     forcing[i] = pmat[1, i] * u_held + d_held[i]
@@ -317,8 +369,16 @@ def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, g
                     ok, which = linear_rhs(pmat[2:6, :4], forcing, px, f_n), 0
                     if ok:
                         f_end = f_n if not have_pred else f_pred
-                        memory.push(pmem_dims, pmem_weights, pmem_fold, pmem_state, f_n,
-                                    f_end.copy(), False, base)
+                        memory.push(
+                            pmem_dims,
+                            pmem_weights,
+                            pmem_fold,
+                            pmem_state,
+                            f_n,
+                            f_end.copy(),
+                            False,
+                            base,
+                        )
                         for i in range(4):
                             y_pred[i] = base[i] + c0p * f_n[i]
                         ok, which = linear_rhs(pmat[2:6, :4], forcing, y_pred, f_pred), 1
@@ -344,12 +404,12 @@ def _run(cfg, rigp, hpf, obs, noise, disturbance, ctrl_p, ref_table, y, gdims, g
 
 def supported(body, ctrl) -> bool:
     """True when the compiled loop runs this plant and (unstacked) controller."""
-    if type(ctrl) not in KERNELS or type(body) not in (MujocoPlant, IntegerPlant,
-                                                       FractionalPlant):
+    if type(ctrl) not in KERNELS or type(body) not in (MujocoPlant, IntegerPlant, FractionalPlant):
         return False
     stepper = getattr(ctrl, "stepper", None)
-    return stepper is None or all(int(m.dims[memory.KIND]) != memory.FULL
-                                  for _, m in _groups(stepper))
+    return stepper is None or all(
+        int(m.dims[memory.KIND]) != memory.FULL for _, m in _groups(stepper)
+    )
 
 
 def _groups(stepper):
@@ -368,15 +428,28 @@ def _pad(arrays: list[np.ndarray], dtype=float) -> np.ndarray:
     return out
 
 
-SIGNAL_LAYOUTS = {PROPOSED: proposed.SIGNALS, DSC: dsc.SIGNALS, SMC: smc.SIGNALS,
-                  LQR: lqr.SIGNALS}
+SIGNAL_LAYOUTS = {PROPOSED: proposed.SIGNALS, DSC: dsc.SIGNALS, SMC: smc.SIGNALS, LQR: lqr.SIGNALS}
 """(name, first, end) of each controller's signals in its kernel's signal vector."""
-_CODES = {"exact": EXACT, "hpf": HPF, "observer": OBSERVER, "ideal": IDEAL, "torque": TORQUE,
-          "dc_motor": DC_MOTOR}
+_CODES = {
+    "exact": EXACT,
+    "hpf": HPF,
+    "observer": OBSERVER,
+    "ideal": IDEAL,
+    "torque": TORQUE,
+    "dc_motor": DC_MOTOR,
+}
 
 
-def run_compiled(body, ctrl, x0: np.ndarray, n: int, control_period: float,
-                 disturbance: np.ndarray | None, rig, record: bool) -> dict:
+def run_compiled(
+    body,
+    ctrl,
+    x0: np.ndarray,
+    n: int,
+    control_period: float,
+    disturbance: np.ndarray | None,
+    rig,
+    record: bool,
+) -> dict:
     """One sample's run by :func:`_run`; what ``run_loop`` records, as a dict of arrays.
 
     ``body`` is a single plant (:func:`supported`), ``ctrl`` an unstacked controller;
@@ -387,12 +460,18 @@ def run_compiled(body, ctrl, x0: np.ndarray, n: int, control_period: float,
     samples, substeps = int(round(control_period / ts)), int(round(ts / body.timestep))
     body.reset(np.asarray(x0, dtype=float))
     kind = KERNELS[type(ctrl)]
-    plant = MUJOCO if isinstance(body, MujocoPlant) else (
-        INTEGER if isinstance(body, IntegerPlant) else FRACTIONAL)
+    plant = (
+        MUJOCO
+        if isinstance(body, MujocoPlant)
+        else (INTEGER if isinstance(body, IntegerPlant) else FRACTIONAL)
+    )
     exact = rig.exact_sensors
     draws = 1 + n * samples
-    noise = (np.random.default_rng(rig.seed).standard_normal(draws) if rig.gauge_noise > 0
-             else np.zeros(draws))
+    noise = (
+        np.random.default_rng(rig.seed).standard_normal(draws)
+        if rig.gauge_noise > 0
+        else np.zeros(draws)
+    )
     hpf, obs = np.zeros(6), np.zeros((4, 7))
     if rig.velocity == "hpf":
         b, a = sensors.tustin_highpass(rig.filter_omega, rig.filter_zeta, ts)
@@ -434,8 +513,9 @@ def run_compiled(body, ctrl, x0: np.ndarray, n: int, control_period: float,
         m, d = body.model, body.data
         mj_addr = np.array([m._address, d._address], dtype=np.int64)
         mj_arrays = (d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata)
-        mj_ids = np.array([*body._qpos, *body._dof, body._motor,
-                           max(body._torque_sensor, 0)], dtype=np.int64)
+        mj_ids = np.array(
+            [*body._qpos, *body._dof, body._motor, max(body._torque_sensor, 0)], dtype=np.int64
+        )
         if disturbance is not None:
             full = np.zeros((m.nv, m.nv))
             mujoco.mj_fullM(m, d, full)
@@ -450,35 +530,105 @@ def run_compiled(body, ctrl, x0: np.ndarray, n: int, control_period: float,
         mem = st._mem
         pmem = (mem.dims, mem.weights, mem.fold, mem.state)
     nq = body.qpos.shape[0] if record else 0
-    rec = {"x": np.empty((4, n)), "u": np.empty(n), "x_measured": np.empty((4, n)),
-           "control": np.empty(n), "u_applied": np.empty(n),
-           "qpos": np.empty((nq, n)), "sig": np.empty((ns if record else 0, n))}
-    cfg = np.array([plant, kind, n, samples, substeps, record, implicit, kind == PROPOSED,
-                    exact, _CODES[rig.velocity], _CODES[rig.actuator], rig.delay,
-                    disturbance is not None, ns], dtype=np.int64)
-    rigp = np.array([rig.encoder_step, rig.gauge_resolution, rig.gauge_noise,
-                     rig.torque_limit, rig.voltage_limit, rig.motor_gain, rig.back_emf,
-                     control_period])
+    rec = {
+        "x": np.empty((4, n)),
+        "u": np.empty(n),
+        "x_measured": np.empty((4, n)),
+        "control": np.empty(n),
+        "u_applied": np.empty(n),
+        "qpos": np.empty((nq, n)),
+        "sig": np.empty((ns if record else 0, n)),
+    }
+    cfg = np.array(
+        [
+            plant,
+            kind,
+            n,
+            samples,
+            substeps,
+            record,
+            implicit,
+            kind == PROPOSED,
+            exact,
+            _CODES[rig.velocity],
+            _CODES[rig.actuator],
+            rig.delay,
+            disturbance is not None,
+            ns,
+        ],
+        dtype=np.int64,
+    )
+    rigp = np.array(
+        [
+            rig.encoder_step,
+            rig.gauge_resolution,
+            rig.gauge_noise,
+            rig.torque_limit,
+            rig.voltage_limit,
+            rig.motor_gain,
+            rig.back_emf,
+            control_period,
+        ]
+    )
     out_int, x_end, stop_sig = np.zeros(4, dtype=np.int64), np.empty(4), np.zeros(ns)
     dist = np.zeros((4, 1)) if disturbance is None else np.ascontiguousarray(disturbance)
-    _run(cfg, rigp, hpf, obs, noise, dist, np.ascontiguousarray(ctrl.params),
-         np.ascontiguousarray(ctrl._table), y, gdims, gweights, gfold, gstate, gidx, gcount,
-         c0, px, pmat, *pmem, mj_addr, *mj_arrays, mj_ids, mass, rec["x"], rec["u"],
-         rec["x_measured"], rec["control"], rec["u_applied"], rec["qpos"], rec["sig"],
-         out_int, x_end, stop_sig)
+    _run(
+        cfg,
+        rigp,
+        hpf,
+        obs,
+        noise,
+        dist,
+        np.ascontiguousarray(ctrl.params),
+        np.ascontiguousarray(ctrl._table),
+        y,
+        gdims,
+        gweights,
+        gfold,
+        gstate,
+        gidx,
+        gcount,
+        c0,
+        px,
+        pmat,
+        *pmem,
+        mj_addr,
+        *mj_arrays,
+        mj_ids,
+        mass,
+        rec["x"],
+        rec["u"],
+        rec["x_measured"],
+        rec["control"],
+        rec["u_applied"],
+        rec["qpos"],
+        rec["sig"],
+        out_int,
+        x_end,
+        stop_sig,
+    )
     status, steps, plant_steps = int(out_int[0]), int(out_int[1]), int(out_int[2])
     _sync_plant(body, plant, px, plant_steps, samples, substeps)
     internals = {name: rec["sig"][a:b] for name, a, b in layout} if record else {}
-    return {"x": rec["x"], "u": rec["u"], "qpos": rec["qpos"], "internals": internals,
-            "x_end": x_end, "steps": steps,
-            "rig": {k: rec[k] for k in ("x_measured", "control", "u_applied")},
-            "status": ("ok", "diverged", "barrier_breach", "diverged", "diverged")[status],
-            "code": status, "plant_steps": plant_steps, "which": int(out_int[3]),
-            "stop_signals": {name: stop_sig[a:b] for name, a, b in layout}}
+    return {
+        "x": rec["x"],
+        "u": rec["u"],
+        "qpos": rec["qpos"],
+        "internals": internals,
+        "x_end": x_end,
+        "steps": steps,
+        "rig": {k: rec[k] for k in ("x_measured", "control", "u_applied")},
+        "status": ("ok", "diverged", "barrier_breach", "diverged", "diverged")[status],
+        "code": status,
+        "plant_steps": plant_steps,
+        "which": int(out_int[3]),
+        "stop_signals": {name: stop_sig[a:b] for name, a, b in layout},
+    }
 
 
-def _sync_plant(body, plant: int, px: np.ndarray, plant_steps: int, samples: int,
-                substeps: int) -> None:
+def _sync_plant(
+    body, plant: int, px: np.ndarray, plant_steps: int, samples: int, substeps: int
+) -> None:
     """Leave a reduced plant at the run's end state and time, as its own steps would."""
     if plant == INTEGER:
         body._x = px.copy()

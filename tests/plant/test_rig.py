@@ -416,8 +416,7 @@ def test_the_observer_needs_the_model():
 
 
 @pytest.mark.parametrize("failure", ["raises", "not finite"])
-def test_an_observer_without_a_stabilizing_gain_is_a_one_line_parameter_error(monkeypatch,
-                                                                              failure):
+def test_an_observer_without_a_stabilizing_gain_is_a_one_line_parameter_error(monkeypatch, failure):
     # Whether scipy's solver fails on extreme noise settings depends on the machine's
     # rounding (the Riccati equation is solvable in exact arithmetic whenever the readings
     # make the model detectable), so its two ways of failing are made to happen here.
