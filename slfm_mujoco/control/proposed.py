@@ -65,6 +65,8 @@ from slfm_mujoco.fractional.caputo import MixedStepper
 from slfm_mujoco.jit import njit
 
 FORMS = ("corrected", "printed")
+OUTPUTS = ("tip", "redefined")
+"""Outputs the design tracks (:attr:`ProposedGains.output`)."""
 FILTER_INITS = ("z", "state")
 FILTER_STEPS = ("explicit", "implicit")
 ORDERS = ("q", "q_chain", "q_filter", "q_adapt")
@@ -121,12 +123,26 @@ class ProposedGains:
     implicit, stable for any β h^{q_filter}) or ``explicit`` (every state explicit, which
     needs β h^{q_filter} ≪ 1); DESIGN.md §6, "Stepping"."""
 
+    output: str = "tip"
+    """Tracked output: ``tip`` (x1, the paper's four steps) or ``redefined`` (y_λ = θ + λ x3,
+    two steps, :mod:`slfm_mujoco.control.output`, which use the first two entries of c, σ,
+    Γ, γ, τ, Λ0, W0 and the first of β; the rest are not used)."""
+    lam: float = 0.6
+    """λ of y_λ = θ + λ x3, in [0, 1) (``redefined`` only; BEAM.md §11)."""
+    kappa: float = 8.0
+    """κ ≥ 0, deflection damping κ (x3 − x3_ref) in z_1 [1/s] (``redefined`` only)."""
+
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        check_choice("proposed.output", self.output, OUTPUTS)
         set_(self, "c", positive_vector("proposed.c", self.c, 4))
         set_(self, "beta", positive_vector("proposed.beta", self.beta, 3))
         for name in ("sigma", "Gamma", "gamma", "tau"):
             set_(self, name, positive_vector(f"proposed.{name}", getattr(self, name), 4))
+        if not 0 <= check_finite("proposed.lam", self.lam) < 1:
+            raise ParameterError(f"proposed.lam must be in [0, 1), got {self.lam!r}")
+        if check_finite("proposed.kappa", self.kappa) < 0:
+            raise ParameterError(f"proposed.kappa must be >= 0, got {self.kappa!r}")
         for name in ("xi", "eta", "varpi"):
             set_(self, name, check_positive(f"proposed.{name}", getattr(self, name)))
         set_(self, "Lambda0", tuple(check_finite("proposed.Lambda0", v) for v in self.Lambda0))
@@ -284,6 +300,16 @@ class ProposedController(Controller):
         SearchDim("q_filter", 0.5, 1.0),  # the implicit filter step holds at any order (§6)
         SearchDim("q_adapt", 0.5, 1.0),
     )
+
+    def __new__(cls, task=None, table=None, **options):
+        """A :class:`~slfm_mujoco.control.output.OutputProposedController` for ``output =
+        "redefined"`` (the gain table picks the chain), else this class."""
+        if cls is ProposedController and {**(table or {}), **options}.get("output") \
+                == "redefined":
+            from slfm_mujoco.control.output import OutputProposedController
+
+            cls = OutputProposedController
+        return super().__new__(cls)
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)
