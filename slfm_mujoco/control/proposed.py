@@ -129,7 +129,7 @@ class ProposedGains:
     Γ, γ, τ, Λ0, W0 and the first of β; the rest are not used)."""
     lam: float = 0.6
     """λ of y_λ = θ + λ x3, in [0, 1) (``redefined`` only; BEAM.md §11)."""
-    kappa: float = 8.0
+    kappa: float = 12.0
     """κ ≥ 0, deflection damping κ (x3 − x3_ref) in z_1 [1/s] (``redefined`` only)."""
 
     def __post_init__(self) -> None:
