@@ -13,6 +13,13 @@ orders). Structural damping: hinge damping d_i = β_R k_i (stiffness-proportiona
 β_R = 2ζ/ω_1 so that the first clamped mode has damping ratio ζ.
 
     python scripts/beam_linear.py --scenario table1-fo --segments 10 --zeta 0.034
+
+With ``--output`` (BEAM.md §11): the zeros of u -> y = theta + lam x3 of the scenario's
+[proposed] lam for N = 5, 10, 20 (and of the tip x1 beside them), and the closed loop of the
+beam with the redefined-output design, its rightmost roots (every order 1) and the count of
+unstable roots with the controller's orders, for link damping zeta and 0.01:
+
+    python scripts/beam_linear.py --scenario table1-beam --output
 """
 
 from __future__ import annotations
@@ -97,13 +104,18 @@ def controller_linear(ctrl: ProposedController, eps: float = 1e-7):
     return kx, kxi, gx, gxi
 
 
-def closed_loop(scenario, segments: int, zeta: float, overrides=None):
-    """(J, orders, A) of beam + proposed controller."""
+def damped_beam(scenario, segments: int, zeta: float) -> BeamPlant:
+    """The beam with stiffness-proportional hinge damping of ratio zeta on clamped mode 1."""
     plant = BeamPlant(scenario.plant, segments=segments)
     if zeta > 0:
         k = plant.model.jnt_stiffness[1:].copy()
         plant.model.dof_damping[1:] = 2 * zeta / plant.beam.clamped_frequency(1) * k
-    a, b, c = beam_linear(plant)
+    return plant
+
+
+def closed_loop(scenario, segments: int, zeta: float, overrides=None):
+    """(J, orders, A) of beam + proposed controller (its [proposed] output and gains)."""
+    a, b, c = beam_linear(damped_beam(scenario, segments, zeta))
     task = dataclasses.replace(scenario.task("mujoco"), reference=Reference((0.0,), (1.0,)))
     ctrl = ProposedController(task, scenario.controllers["proposed"], **(overrides or {}))
     kx, kxi, gx, gxi = controller_linear(ctrl)
@@ -133,12 +145,47 @@ def report(scenario_name: str, segments: int, zeta: float, sets: dict[str, dict]
               f"the controller's orders: {mixed}", flush=True)
 
 
+def output_report(scenario_name: str, zeta: float) -> bool:
+    """Zeros of u -> y and closed-loop roots for N = 5, 10, 20; True if all in Re s < 0."""
+    s = load_scenario(scenario_name)
+    lam = s.controllers["proposed"]["lam"]
+    ok = True
+    for n in (5, 10, 20):
+        for z_beam in (zeta, 0.01):
+            a, b, c = beam_linear(damped_beam(s, n, z_beam))
+            y_row = c[0] - (1 - lam) * c[2]
+            zeros = transmission_zeros(a, b, y_row)
+            tip = transmission_zeros(a, b, c[0])
+            jac, orders, _ = closed_loop(s, n, z_beam)
+            eig = np.linalg.eigvals(jac)
+            # the contour's half circle must enclose every root: the damped beam's overdamped
+            # top modes reach |s| ~ 1e6 1/s at N = 20
+            mixed = unstable_roots_mixed(jac, orders, w_max=max(1e6, 10 * np.abs(eig).max()),
+                                         n_points=40001)
+            rhp_tip = np.sort(tip[tip.real > 1e-6].real)
+            slow = np.sort_complex(zeros[np.argsort(np.abs(zeros))[:4]])
+            ok &= bool(zeros.real.max() < 0 and eig.real.max() < 0 and mixed == 0)
+            print(f"N={n} zeta={z_beam}: zeros of u -> y (lam={lam}): max Re = "
+                  f"{zeros.real.max():+.3g}, slowest "
+                  f"{[f'{z.real:+.3g}{z.imag:+.4g}j' for z in slow]}; tip x1: zeros in Re s > 0 "
+                  f"from {rhp_tip[0]:.3g}; closed loop (orders 1): max Re = "
+                  f"{eig.real.max():+.3g}; unstable roots with the controller's orders: "
+                  f"{mixed}", flush=True)
+    print("every zero and closed-loop root in the left half-plane" if ok else
+          "NOT every zero and root is in the left half-plane")
+    return ok
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="table1-fo")
     ap.add_argument("--segments", type=int, default=10)
     ap.add_argument("--zeta", type=float, default=0.034)
+    ap.add_argument("--output", action="store_true",
+                    help="the redefined output of the scenario's [proposed] (BEAM.md §11)")
     args = ap.parse_args()
+    if args.output:
+        raise SystemExit(0 if output_report(args.scenario, args.zeta) else 1)
     sets = {
         "file gains": {},
         "c=(15,30,30,30) beta=(40,150,150)": {"c": (15.0, 30.0, 30.0, 30.0),
