@@ -302,8 +302,11 @@ class ProposedController(Controller):
     )
 
     def __new__(cls, task=None, table=None, **options):
-        """A :class:`~slfm_mujoco.control.output.OutputProposedController` for ``output =
-        "redefined"`` (the gain table picks the chain), else this class."""
+        """This class, or for ``output = "redefined"`` its two-step variant.
+
+        The gain table picks the chain
+        (:class:`~slfm_mujoco.control.output.OutputProposedController`).
+        """
         if cls is ProposedController and {**(table or {}), **options}.get("output") \
                 == "redefined":
             from slfm_mujoco.control.output import OutputProposedController
