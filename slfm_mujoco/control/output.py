@@ -1,9 +1,9 @@
 """The proposed design on a redefined output y_λ = θ + λ x3, for the distributed link.
 
 On the N-segment beam the transfer u → tip angle x1 has right-half-plane zeros (BEAM.md
-§10), so the paper's four-step chain, which inverts u → x1, cannot hold it. Following the
-output redefinition of Wang and Vidyasagar (IJRR 10(5), 1991) and De Luca and Lanari
-(ICRA 1995), the controller tracks the point between hub and tip
+§10), so the paper's four-step chain, which inverts u → x1, cannot hold it. As in the
+output redefinition for flexible links (Wang and Vidyasagar, "Passive control of a stiff
+flexible link", IJRR 11, 1992: outputs between hub and tip), the controller tracks
 
     y = θ + λ x3 = x1 − (1 − λ) x3,   ẏ = x2 − (1 − λ) x4,   0 ≤ λ < λ*,
 
