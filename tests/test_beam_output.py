@@ -13,7 +13,8 @@ from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.scenario import load_scenario
 
 _SPEC = importlib.util.spec_from_file_location(
-    "beam_linear", Path(__file__).resolve().parents[1] / "scripts" / "beam_linear.py")
+    "beam_linear", Path(__file__).resolve().parents[1] / "scripts" / "beam_linear.py"
+)
 beam_linear = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(beam_linear)
 
@@ -51,8 +52,9 @@ def test_output_reference_puts_the_lumped_tip_on_y_d():
     g2, lam = s.model.link_gain, 0.6
     y_r, x3_ref = output_references(s.reference, lam, g2)
     t = np.linspace(0.0, 7.0, 301)
-    np.testing.assert_allclose(y_r.value(t) + (1 - lam) * x3_ref.value(t), s.reference.value(t),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        y_r.value(t) + (1 - lam) * x3_ref.value(t), s.reference.value(t), atol=1e-12
+    )
     np.testing.assert_allclose(x3_ref.value(t), -s.reference.value(t, 2) / g2, atol=1e-12)
 
 

@@ -56,8 +56,7 @@ def output_state(x: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
     return x[..., 0] - (1 - lam) * x[..., 2], x[..., 1] - (1 - lam) * x[..., 3]
 
 
-def output_references(reference: Reference, lam: float, g2: float
-                      ) -> tuple[Reference, Reference]:
+def output_references(reference: Reference, lam: float, g2: float) -> tuple[Reference, Reference]:
     """(y_r, x3_ref) as sine series: y_d + (1 − λ) ÿ_d/g2 and −ÿ_d/g2 [rad], g2 [1/s²].
 
     Each term a sin ωt of y_d has ÿ_d = −a ω² sin ωt, so both are sums of the same sines.
@@ -132,10 +131,23 @@ class OutputProposedController(ProposedController):
         net = w @ features
         c = g.c
         rho = bar[1] / bar[0]
-        z1 = (-c[0] * s[0] - s[0] / (2 * bar[0]) - lam_[0] * tanh[0] - net[0] + ref[1]
-              + self.kappa * (x[2] - ref[2]))
-        u = (-c[1] * s[1] - rho * s[0] - s[1] / (2 * bar[1]) - lam_[1] * tanh[1] - net[1]
-             + beta * phi2 - self.drift(x)) / self.b_y
+        z1 = (
+            -c[0] * s[0]
+            - s[0] / (2 * bar[0])
+            - lam_[0] * tanh[0]
+            - net[0]
+            + ref[1]
+            + self.kappa * (x[2] - ref[2])
+        )
+        u = (
+            -c[1] * s[1]
+            - rho * s[0]
+            - s[1] / (2 * bar[1])
+            - lam_[1] * tanh[1]
+            - net[1]
+            + beta * phi2
+            - self.drift(x)
+        ) / self.b_y
         deriv = np.empty(self.n_states)
         deriv[_PHI1] = beta * phi2
         deriv[_PHI2] = -2 * xi * beta * phi2 - beta * (phi1 - z1)
@@ -143,24 +155,35 @@ class OutputProposedController(ProposedController):
         deriv[3] = -c[1] * r[1] - rho * r[0] - r[1] / (2 * bar[1]) + self.b_y * du
         weight = v / bar
         deriv[_LAM] = np.asarray(g.gamma[:2]) * weight * tanh - np.asarray(g.tau[:2]) * lam_
-        deriv[6:] = (np.asarray(g.Gamma[:2])[:, None] * weight[:, None] * features[None, :]
-                     - np.asarray(g.sigma[:2])[:, None] * w).ravel()
+        deriv[6:] = (
+            np.asarray(g.Gamma[:2])[:, None] * weight[:, None] * features[None, :]
+            - np.asarray(g.sigma[:2])[:, None] * w
+        ).ravel()
         x3_ref, x4_ref = ref[2], ref[3]
-        signals = {"S": np.array([s[0], s[1], x[2] - x3_ref, x[3] - x4_ref]),
-                   "v": np.array([v[0], v[1], x[2], x[3]]),
-                   "r": np.array([r[0], r[1], 0.0, 0.0]),
-                   "kb": np.array([kb[0], kb[1], kc[2], kc[3]]),
-                   "Lambda": np.array([lam_[0], lam_[1], 0.0, 0.0]),
-                   "W_norm": np.array([*np.linalg.norm(w, axis=1), 0.0, 0.0]),
-                   "x_d": np.array([x_d[0], x_d[1], x3_ref, x4_ref]),
-                   "z": np.array([z1, u, 0.0, 0.0])}
+        signals = {
+            "S": np.array([s[0], s[1], x[2] - x3_ref, x[3] - x4_ref]),
+            "v": np.array([v[0], v[1], x[2], x[3]]),
+            "r": np.array([r[0], r[1], 0.0, 0.0]),
+            "kb": np.array([kb[0], kb[1], kc[2], kc[3]]),
+            "Lambda": np.array([lam_[0], lam_[1], 0.0, 0.0]),
+            "W_norm": np.array([*np.linalg.norm(w, axis=1), 0.0, 0.0]),
+            "x_d": np.array([x_d[0], x_d[1], x3_ref, x4_ref]),
+            "z": np.array([z1, u, 0.0, 0.0]),
+        }
         return float(u), deriv, signals
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Λ(0), Ŵ(0) of the gains, r(0) = 0; φ_1(0) = ẏ(0) (``state``) or z_1(0) (``z``)."""
         g, task = self.gains, self.task
-        self._tabulate(t0, lambda tk, t: [self.y_r.value(t), self.y_r.caputo(t, g.q_chain),
-                                          self.x3_ref.value(t), self.x3_ref.value(t, 1)])
+        self._tabulate(
+            t0,
+            lambda tk, t: [
+                self.y_r.value(t),
+                self.y_r.caputo(t, g.q_chain),
+                self.x3_ref.value(t),
+                self.x3_ref.value(t, 1),
+            ],
+        )
         x0 = np.asarray(x0, dtype=float)
         state = np.zeros(self.n_states)
         state[_LAM] = g.Lambda0[:2]
@@ -169,9 +192,14 @@ class OutputProposedController(ProposedController):
             state[_PHI1] = output_state(x0, self.lam)[1]
         else:
             state[_PHI1] = self.evaluate(t0, x0, state)[2]["z"][0]
-        self.stepper = MixedStepper(t0, state, self.state_orders(), task.control_period,
-                                    method=task.method,
-                                    t_end=t0 + task.t_end + 2 * task.control_period)
+        self.stepper = MixedStepper(
+            t0,
+            state,
+            self.state_orders(),
+            task.control_period,
+            method=task.method,
+            t_end=t0 + task.t_end + 2 * task.control_period,
+        )
         self.signals = {}
         self._du = 0.0
 
