@@ -98,3 +98,19 @@ def test_trace_equals_the_recorded_reference(case):
         or (got[k].dtype.kind != "U" and not _close(got[k], want[k]))
     ]
     assert not bad, f"differ from the reference: {bad}"
+
+
+@pytest.mark.skipif(REFERENCE is None, reason="no recorded fixture")
+def test_cases_are_the_recorded_scenarios():
+    """cases() names exactly the fixture's scenarios, each still a built-in scenario.
+
+    A scenario added after the recording has no reference (it would fail on missing keys);
+    one dropped from the tuple would silently stop being compared.
+    """
+    from slfm_mujoco.sim.scenario import builtin_scenarios
+
+    in_file = {k.split("|")[0] for k in REFERENCE.files if "|batch|" not in k}
+    assert set(record_traces.RECORDED_SCENARIOS) == in_file
+    assert set(record_traces.RECORDED_SCENARIOS) <= set(builtin_scenarios())
+    keys = {c[0] for c in CASES}
+    assert all(any(k.startswith(f"{key}|") for k in REFERENCE.files) for key in keys)
