@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 import scipy.linalg
 
+from slfm_mujoco.control import controllers
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.reference import Reference
 from slfm_mujoco.control.stability import unstable_roots_mixed
@@ -113,11 +114,16 @@ def damped_beam(scenario, segments: int, zeta: float) -> BeamPlant:
     return plant
 
 
-def closed_loop(scenario, segments: int, zeta: float, overrides=None):
-    """(J, orders, A) of beam + proposed controller (its [proposed] output and gains)."""
-    a, b, c = beam_linear(damped_beam(scenario, segments, zeta))
+def build_controller(scenario, name: str = "proposed", overrides=None):
+    """Controller ``name`` of the scenario's gains at a zero reference (for the linearization)."""
     task = dataclasses.replace(scenario.task("mujoco"), reference=Reference((0.0,), (1.0,)))
-    ctrl = ProposedController(task, scenario.controllers["proposed"], **(overrides or {}))
+    table = scenario.controllers.get(name, {})
+    return controllers()[name](task, table, **(overrides or {}))
+
+
+def loop_jacobian(beam, ctrl):
+    """(J, orders) of the beam (A, B, C) closed by the controller ``ctrl`` (module docstring)."""
+    a, b, c = beam
     kx, kxi, gx, gxi = controller_linear(ctrl)
     n, ns = a.shape[0], kxi.size
     jac = np.zeros((n + ns, n + ns))
@@ -125,8 +131,14 @@ def closed_loop(scenario, segments: int, zeta: float, overrides=None):
     jac[:n, n:] = np.outer(b, kxi)
     jac[n:, :n] = gx @ c
     jac[n:, n:] = gxi
-    orders = np.concatenate((np.ones(n), ctrl.state_orders()))
-    return jac, orders, a
+    return jac, np.concatenate((np.ones(n), ctrl.state_orders()))
+
+
+def closed_loop(scenario, segments: int, zeta: float, overrides=None, name: str = "proposed"):
+    """(J, orders, A) of beam + controller ``name`` (its scenario gains, then overrides)."""
+    beam = beam_linear(damped_beam(scenario, segments, zeta))
+    jac, orders = loop_jacobian(beam, build_controller(scenario, name, overrides))
+    return jac, orders, beam[0]
 
 
 def report(scenario_name: str, segments: int, zeta: float, sets: dict[str, dict]) -> None:

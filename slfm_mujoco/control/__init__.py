@@ -16,6 +16,9 @@ from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.excitation import EXCITATIONS
 from slfm_mujoco.control.lqr import LqrController
+from slfm_mujoco.control.output_dsc import OutputDscController
+from slfm_mujoco.control.output_lqr import OutputLqrController
+from slfm_mujoco.control.output_smc import OutputSmcController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.control.smc import SmcController
@@ -29,12 +32,17 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "dsc": DscController,
     "smc": SmcController,
     "lqr": LqrController,
+    "dsc_y": OutputDscController,
+    "smc_y": OutputSmcController,
+    "lqr_y": OutputLqrController,
     **EXCITATIONS,
 }
 """Controller classes by name (``--controller``); :func:`controllers` adds the entry points.
 The excitation signals (``prbs``, ``chirp``, ``bump``, :mod:`~slfm_mujoco.control.excitation`)
 are open loop, to record a rig with. :class:`ReplayController` (open loop) is not one of
-them, it needs a torque signal."""
+them, it needs a torque signal. ``dsc_y``, ``smc_y``, ``lqr_y`` are the baselines on the
+beam's redefined output (``tracks = "redefined"``, BEAM.md §12); the proposed design on it
+is ``proposed`` with ``output = "redefined"``."""
 
 _loaded_entry_points = False
 
@@ -68,11 +76,17 @@ def controllers() -> dict[str, type[Controller]]:
     return CONTROLLERS
 
 
-def feedback_controllers() -> dict[str, type[Controller]]:
-    """The registered controllers that track (``feedback``), not the excitation signals."""
-    return {name: cls for name, cls in controllers().items() if cls.feedback}
+def feedback_controllers(tracks: str | None = "tip") -> dict[str, type[Controller]]:
+    """The registered controllers that track (``feedback``), not the excitation signals.
+
+    ``tracks``: only those of that output (:attr:`Controller.tracks`; ``tip`` by default,
+    what ``slfm compare`` and ``slfm reproduce`` run), or every one for None.
+    """
+    return {name: cls for name, cls in controllers().items()
+            if cls.feedback and (tracks is None or cls.tracks == tracks)}
 
 
 __all__ = ["CONTROLLERS", "ENTRY_POINT_GROUP", "Controller", "DscController", "LqrController",
+           "OutputDscController", "OutputLqrController", "OutputSmcController",
            "ProposedController", "ReplayController", "SmcController", "Task", "controllers",
            "feedback_controllers", "register_controller"]

@@ -111,6 +111,10 @@ class Controller(abc.ABC):
     feedback: ClassVar[bool] = True
     """False for an open-loop signal (an excitation): not a tracking controller, so not one
     of the controllers ``slfm compare`` and ``slfm reproduce`` run by default."""
+    tracks: ClassVar[str] = "tip"
+    """The output it tracks: ``tip`` (x1, the paper's) or ``redefined`` (y = θ + λ x3 of
+    the beam designs, BEAM.md §11-12). ``slfm compare`` and ``slfm reproduce`` run the
+    ``tip`` ones by default: the scenarios of Tables 1 and 2 hold gains for those only."""
     actuator_input: ClassVar[bool] = False
     """True: :meth:`update` returns the actuator's input itself (a voltage on a
     ``dc_motor``), which the loop sends unchanged; False: a torque, which the rig turns

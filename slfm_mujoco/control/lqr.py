@@ -98,14 +98,17 @@ class LqrController(Controller):
         super().__init__(task, table, **options)
         phi, gamma = zoh_matrices(task.plant, task.control_period)
         gamma = gamma[:, None]  # (4, 1)
-        q = np.diag(self.gains.state_weights)
-        r = np.array([[self.gains.torque_weight]])
+        q, r = self.weights()
         p = solve_discrete_are(phi, gamma, q, r)
         self.K = np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)[0]  # (4,)
         """State-feedback gain (4,) [N·m per unit of each state]."""
         pl = task.plant
         self.params = np.concatenate((self.K, [pl.link_gain, pl.omega1, pl.omega3, pl.omega4]))
         """The kernel's parameters (``P_*`` layout); (B, k) when stacked."""
+
+    def weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Q (4, 4), R (1, 1)) of the cost: diag(``state_weights``) and ``torque_weight``."""
+        return np.diag(self.gains.state_weights), np.array([[self.gains.torque_weight]])
 
     def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray | float]:
         """(x_ref (..., 4), u_ff [N·m] (...,)) of the reference at t (module docstring)."""

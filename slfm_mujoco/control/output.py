@@ -41,13 +41,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from slfm_mujoco.checks import check_finite
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.control.reference import Reference
+from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.caputo import MixedStepper
 
 _PHI1, _PHI2, _R, _LAM = 0, 1, slice(2, 4), slice(4, 6)
 """Packed state layout; Ŵ_1, Ŵ_2 follow from index 6, ι each."""
+
+
+def check_output_gains(section: str, lam: float, kappa: float) -> None:
+    """One-line errors for λ outside [0, 1) or κ < 0 of table ``section``."""
+    if not 0 <= check_finite(f"{section}.lam", lam) < 1:
+        raise ParameterError(f"{section}.lam must be in [0, 1), got {lam!r}")
+    if check_finite(f"{section}.kappa", kappa) < 0:
+        raise ParameterError(f"{section}.kappa must be >= 0, got {kappa!r}")
 
 
 def output_state(x: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
