@@ -16,6 +16,10 @@ open-loop            :func:`~slfm_mujoco.sim.open_loop.open_loop_traces` on mujo
                      fractional and the 10-segment beam, overlaid, with their differences
 beam                 beam frequencies against N (figure, errors, orders) and table1-tuned
                      in closed loop on the 10-segment beam
+beam-output          the proposed design and DSC, SMC, LQR on the beam's output
+                     y = θ + λ x3 (BEAM.md §11-12) on table1-beam and table1-beam-rig
+video-beam           the beam bending under the proposed design on y (``beam.mp4``, the
+                     first 4 s of table1-beam)
 video                :func:`~slfm_mujoco.outputs.render.render_video` of the table1-tuned MuJoCo
                      run, and one frame as PNG
 rig-table1           ``slfm compare`` of ``table1-rig`` on mujoco (every controller on the
@@ -185,6 +189,54 @@ def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
     return {"figures": [_rel(figure, out)], **table.as_dict(), "metrics": metrics}
 
 
+BEAM_OUTPUT_DESIGNS = ("proposed", "dsc_y", "smc_y", "lqr_y")
+"""The designs on the beam's redefined output y = θ + λ x3 (BEAM.md §11-12)."""
+BEAM_OUTPUT_SCENARIOS = ("table1-beam", "table1-beam-rig")
+"""Where the beam-output stage runs them (N = BEAM_SEGMENTS); BEAM.md §12 adds N = 20 and
+ζ = 0.01 (``scripts/beam_baselines.py --runs``), left out here to keep reproduce short."""
+BEAM_VIDEO_FILE = "beam.mp4"
+BEAM_VIDEO_SECONDS = 4.0
+"""Span of the beam video [s] from t = 0: the start transient and most of a y_d period."""
+BEAM_VIDEO_OPTIONS = {"width": 480, "height": 360, "fps": 15.0, "samples": 0, "panel": True}
+"""As :data:`COMPARISON_OPTIONS`: small, so that it costs seconds with a software OpenGL."""
+
+
+def stage_beam_output(out: Path, overrides: dict[str, Any]) -> dict:
+    """The proposed design and DSC, SMC, LQR on y on the N = BEAM_SEGMENTS beam (§12)."""
+    from slfm_mujoco.sim.closed_loop import simulate
+
+    metrics = {}
+    for name in BEAM_OUTPUT_SCENARIOS:
+        scenario = _scenario(name, overrides)
+        for design in BEAM_OUTPUT_DESIGNS:
+            run = simulate(scenario, "beam", design, segments=BEAM_SEGMENTS)
+            metrics[f"{name}, {design}"] = save_run(out / "beam-output" / name / design, run)
+    return {"metrics": metrics, "segments": BEAM_SEGMENTS}
+
+
+def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
+    """Video of the beam bending under the proposed design on y (``table1-beam``), a frame."""
+    from matplotlib.image import imsave
+
+    from slfm_mujoco.outputs.render import render_frames, render_video
+
+    trace = Trace.load(out / "beam-output" / "table1-beam" / "proposed")
+    start = float(trace.t[0])
+    end = min(float(trace.t[-1]), start + BEAM_VIDEO_SECONDS)
+    stats = render_video(trace, out / BEAM_VIDEO_FILE, start=start, end=end,
+                         **BEAM_VIDEO_OPTIONS)
+    frame_file = "beam_frame.png"
+    when = start + FRAME_TIME * (end - start)
+    options = {k: v for k, v in BEAM_VIDEO_OPTIONS.items() if k != "fps"}
+    with atomic_path(out / frame_file) as tmp:
+        imsave(tmp, render_frames(trace, [when], **options)[0], format="png")
+    return {"video": BEAM_VIDEO_FILE, "frame": frame_file, "frame_time": when,
+            "title": f"table1-beam, proposed on y = θ + λ x3, N = {BEAM_SEGMENTS} beam",
+            "runs": ["proposed"], "frames": stats.frames, "width": stats.width,
+            "height": stats.height, "fps": stats.fps, "render_fps": stats.frames_per_second,
+            "backend": stats.backend, "start": stats.start, "end": stats.end}
+
+
 def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
     """Video of the table1-tuned MuJoCo run (default size) and one frame as PNG."""
     from matplotlib.image import imsave
@@ -282,6 +334,10 @@ def stages() -> list[Stage]:
     out.append(Stage("table1-printed", "Table 1 printed on fractional", stage_table1_printed))
     out.append(Stage("beam", f"beam frequencies, and Table 1 tuned on the N = {BEAM_SEGMENTS} "
                      "beam", stage_beam))
+    out.append(Stage("beam-output", "the designs on the beam's output y (table1-beam, -rig)",
+                     stage_beam_output))
+    out.append(Stage("video-beam", "video of the beam under the proposed design on y",
+                     stage_beam_video, after=("beam-output",)))
     out.append(Stage("closed-loop", "model vs physics, closed loop", stage_closed_loop,
                      after=tuple(f"table1-tuned-{p}" for p in CLOSED_LOOP_PLANTS)))
     return out

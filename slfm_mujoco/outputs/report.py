@@ -389,7 +389,28 @@ def _model_section(results: Results, out: Path, beam_segments: int) -> list[str]
               f"{', '.join(f'{r:.3g}' for r in m['constraint_ratio'])}, peak torque "
               f"{m['peak_torque']:.1f} N·m. The inner loops designed on the one-mode "
               "model excite the beam's higher modes (spillover, BEAM.md §8).", ""]
-    return lines
+    return [*lines, *_beam_output_lines(results, beam_segments)]
+
+
+def _beam_output_lines(results: Results, beam_segments: int) -> list[str]:
+    """The designs on the beam's redefined output y = θ + λ x3 (stage ``beam-output``)."""
+    r = _get(results, "beam-output")
+    lines = [f"### The designs on the beam's output y = θ + λ x3 (N = {beam_segments})", ""]
+    if not r.get("ok"):
+        return [*lines, f"stage failed: {r.get('error')}", ""]
+    lines += ["The proposed design on y (BEAM.md §11) beside DSC, SMC and LQR on the same y, "
+              "each tuned with the same budget on the beam's linearization (BEAM.md §12). "
+              "Ratios are max_t |x_i|/k_ci(t), over 1 a constraint is broken; x3 after "
+              "settling is the tip deflection.", "",
+              "| run | status | constraint ratios x1..x4 | RMSE [rad] | max \\|x3\\| "
+              f"{_after(next(iter(r['metrics'].values())))} [rad] | peak applied \\|u\\| "
+              "[N·m] |", "|---|---|---|---|---|---|"]
+    for run, m in r["metrics"].items():
+        ratios = ", ".join(f"{v:.3g}" for v in m["constraint_ratio"])
+        lines.append(f"| {run} | {m['status']} | {ratios} | {_f(m['rmse'])} | "
+                     f"{_f(m.get('max_abs_tip_deflection_after_settle'))} | "
+                     f"{_f(m['peak_applied_torque'], 3)} |")
+    return [*lines, ""]
 
 
 def _rig_rows(label: str, metrics: Mapping[str, dict]) -> list[str]:
