@@ -3,11 +3,12 @@
 The tuning budget (BEAM.md §12), the same for each baseline and the same kind of budget the
 proposed design on y got (§11): a grid of 4 × 3 × 2 × 9 = 216 gain sets on the beam's
 linearization (``beam_linear.py``: N = 5, 10, 20 at ζ = 0.034 and N = 10 at ζ = 0.01), the
-gain sets with every closed-loop root in Re s < 0 on all four kept, and each of them
-narrowed by two 1 s runs, ``table1-beam-rig`` and ``table1-beam`` at ζ = 0.01 (the start
-transient, where the x2 bound is tightest): the one whose runs both finish with the
-smallest largest constraint ratio wins. That is more runs than the proposed design's
-narrowing got (a handful), so the budget errs in the baselines' favour. (Ranking by the
+gain sets with every closed-loop root in Re s < 0 on all four kept and ranked by their
+worst rightmost root, and 12 of them, evenly spaced along that ranking, narrowed by two
+1 s runs, ``table1-beam-rig`` and ``table1-beam`` at ζ = 0.01 (the start transient, where
+the x2 bound is tightest): the one whose runs both finish with the smallest largest
+constraint ratio wins. 24 short runs are more than the proposed design's narrowing got (a
+handful), so the budget errs in the baselines' favour. (Ranking by the
 linear margin alone and keeping the best 5 picked fast gains whose start breaks k_c2, as
 c1 = 12 did for the proposed design.) Then every design (the proposed one with its
 shipped gains) runs 20 s on ``table1-beam`` (N = 10), N = 20, ζ = 0.01 and
@@ -91,7 +92,7 @@ def run(name: str, scenario: str, segments: int, over: dict, t_end: float | None
     return result.metrics
 
 
-def tune(name: str, keep: int | None = None) -> dict:
+def tune(name: str, keep: int = 12) -> dict:
     """Grid, rank, narrow (module docstring); prints each step; the chosen overrides."""
     s = load_scenario("table1-beam")
     beams = [beam_linear.beam_linear(beam_linear.damped_beam(s, n, z)) for n, z in BEAMS]
@@ -101,7 +102,8 @@ def tune(name: str, keep: int | None = None) -> dict:
     print(f"{name}: {len(points)} gain sets, {len(stable)} with every root in Re s < 0 on "
           f"the 4 beams; best worst-root {scored[0][0]:+.3g} 1/s", flush=True)
     best, chosen = np.inf, None
-    for m, i in stable[:keep]:
+    picks = np.unique(np.linspace(0, len(stable) - 1, min(keep, len(stable))).round())
+    for m, i in [stable[int(k)] for k in picks]:
         p = points[i]
         ratios = []
         for scen, over in (("table1-beam-rig", {}), ("table1-beam", {"rig.link_damping": 0.01})):

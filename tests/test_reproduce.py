@@ -14,6 +14,10 @@ from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.report import GALLERY_FILE
 from slfm_mujoco.reproduce import (
+    BEAM_OUTPUT_DESIGNS,
+    BEAM_OUTPUT_SCENARIOS,
+    BEAM_VIDEO_FILE,
+    BEAM_VIDEO_SECONDS,
     COMPARISON_OPTIONS,
     COMPARISON_VIDEOS,
     REPORT_FILE,
@@ -118,6 +122,20 @@ def test_reproduce_quick_writes_report(quick_run):
             assert reader.count_frames() == stage["frames"] == expected
         finally:
             reader.close()
+    # The beam: the four designs on y = θ + λ x3 (BEAM.md §12) and the video of the beam.
+    for scen in BEAM_OUTPUT_SCENARIOS:
+        for design in BEAM_OUTPUT_DESIGNS:
+            assert f"| {scen}, {design} |" in report
+            assert (out / "beam-output" / scen / design / METRICS_FILE).is_file()
+    beam = summary["stages"]["video-beam"]
+    assert f"]({BEAM_VIDEO_FILE})" in report and "beam_frame.png" in images
+    assert beam["end"] <= BEAM_VIDEO_SECONDS + 1e-9 and beam["frames"] > 1
+    reader = imageio.get_reader(out / BEAM_VIDEO_FILE)
+    try:
+        frame = reader.get_data(0)
+        assert reader.count_frames() == beam["frames"] and frame.ndim == 3 and frame.std() > 0
+    finally:
+        reader.close()
     assert not list(out.rglob("*.part")), "a temporary file was left behind"
 
 
