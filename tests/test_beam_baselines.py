@@ -25,8 +25,7 @@ def scenario():
 
 
 def _build(scenario, name, **options):
-    ctrl = CONTROLLERS[name](scenario.task("mujoco"), scenario.controllers.get(name, {}),
-                             **options)
+    ctrl = CONTROLLERS[name](scenario.task("mujoco"), scenario.controllers.get(name, {}), **options)
     ctrl.reset(0.0, scenario.x0)
     return ctrl
 
@@ -119,15 +118,34 @@ def test_lqr_on_y_weights_the_error_of_y(scenario):
     assert np.abs(np.linalg.eigvals(phi - np.outer(gamma, ctrl.K))).max() < 1
 
 
-@pytest.mark.parametrize(("key", "value", "message"), [
-    ("dsc_y.lam", 1.0, "dsc_y.lam must be in [0, 1), got 1.0"),
-    ("smc_y.kappa", -1.0, "smc_y.kappa must be >= 0, got -1.0"),
-    ("lqr_y.lam", -0.1, "lqr_y.lam must be in [0, 1), got -0.1"),
-    ("dsc_y.c", [1.0, 0.0], "dsc_y.c must be 2 numbers > 0, got [1.0, 0.0]"),
-    ("smc_y.boundary", 0.0, "smc_y.boundary must be > 0"),
-])
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("dsc_y.lam", 1.0, "dsc_y.lam must be in [0, 1), got 1.0"),
+        ("smc_y.kappa", -1.0, "smc_y.kappa must be >= 0, got -1.0"),
+        ("lqr_y.lam", -0.1, "lqr_y.lam must be in [0, 1), got -0.1"),
+        ("dsc_y.c", [1.0, 0.0], "dsc_y.c must be 2 numbers > 0, got [1.0, 0.0]"),
+        ("smc_y.boundary", 0.0, "smc_y.boundary must be > 0"),
+    ],
+)
 def test_bad_gains_give_one_line_errors(scenario, key, value, message):
     section, field = key.split(".")
     with pytest.raises(ParameterError) as err:
         CONTROLLERS[section](scenario.task("mujoco"), {}, **{field: value})
     assert message in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_shipped_baseline_gains_close_a_stable_loop_on_the_linearized_beam(scenario, name):
+    """The tuning's first criterion (BEAM.md §12), at the gains table1-beam ships."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "beam_linear", Path(__file__).resolve().parents[1] / "scripts" / "beam_linear.py"
+    )
+    beam_linear = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(beam_linear)
+    jac, orders, _ = beam_linear.closed_loop(scenario, 10, scenario.rig.link_damping, name=name)
+    assert np.all(orders == 1.0)
+    assert np.linalg.eigvals(jac).real.max() < 0

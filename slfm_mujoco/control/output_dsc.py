@@ -47,8 +47,7 @@ class OutputDscGains:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "c", positive_vector("dsc_y.c", self.c, 2))
-        object.__setattr__(self, "filter_tau", check_positive("dsc_y.filter_tau",
-                                                              self.filter_tau))
+        object.__setattr__(self, "filter_tau", check_positive("dsc_y.filter_tau", self.filter_tau))
         check_output_gains("dsc_y", self.lam, self.kappa)
 
 
@@ -88,26 +87,36 @@ class OutputDscController(Controller):
         s2 = yd - x2d - r2
         u = (-g.c[1] * s2 + dx2d - self.drift(x)) / self.b_y
         deriv = np.array([dx2d, -g.c[1] * r2 + self.b_y * du])
-        signals = {"S": np.array([s1, s2, x[2] - x3_ref, x[3] - x4_ref]),
-                   "x_d": np.array([y_r, x2d]), "z": np.array([z1, u]),
-                   "r2": np.array([r2])}
+        signals = {
+            "S": np.array([s1, s2, x[2] - x3_ref, x[3] - x4_ref]),
+            "x_d": np.array([y_r, x2d]),
+            "z": np.array([z1, u]),
+            "r2": np.array([r2]),
+        }
         return float(u), deriv, signals
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Tabulate (y_r, ẏ_r, x3_ref, x4_ref); x_{2,d}(0) = z_1(0), r_2(0) = 0."""
-        self._tabulate(t0, lambda task, t: [self.y_r.value(t), self.y_r.value(t, 1),
-                                            self.x3_ref.value(t), self.x3_ref.value(t, 1)])
+        self._tabulate(
+            t0,
+            lambda task, t: [
+                self.y_r.value(t),
+                self.y_r.value(t, 1),
+                self.x3_ref.value(t),
+                self.x3_ref.value(t, 1),
+            ],
+        )
         state = np.zeros(2)
         state[0] = self.evaluate(t0, np.asarray(x0, dtype=float), state)[2]["z"][0]
-        self.stepper = CaputoStepper(None, t0, state, 1.0, self.task.control_period,
-                                     method="full")
+        self.stepper = CaputoStepper(None, t0, state, 1.0, self.task.control_period, method="full")
         self.signals = {}
         self._du = 0.0
 
     def update(self, t: float, x: np.ndarray) -> float:
         """U(t) from x(t); the filter and r_2 advance one control period."""
-        u, deriv, self.signals = self.evaluate(t, np.asarray(x, dtype=float),
-                                               self.stepper.y, self._du)
+        u, deriv, self.signals = self.evaluate(
+            t, np.asarray(x, dtype=float), self.stepper.y, self._du
+        )
         self._du = 0.0
         return self._advance(np.asarray(u), deriv)
 

@@ -48,8 +48,9 @@ class OutputLqrGains:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "weights", positive_vector("lqr_y.weights", self.weights, 4))
-        object.__setattr__(self, "torque_weight",
-                           check_positive("lqr_y.torque_weight", self.torque_weight))
+        object.__setattr__(
+            self, "torque_weight", check_positive("lqr_y.torque_weight", self.torque_weight)
+        )
         check_output_gains("lqr_y", self.lam, 0.0)
 
 

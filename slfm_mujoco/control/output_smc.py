@@ -83,9 +83,16 @@ class OutputSmcController(Controller):
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Tabulate (y_r, ẏ_r, ÿ_r, x3_ref, x4_ref) on the control grid."""
-        self._tabulate(t0, lambda task, t: [self.y_r.value(t), self.y_r.value(t, 1),
-                                            self.y_r.value(t, 2), self.x3_ref.value(t),
-                                            self.x3_ref.value(t, 1)])
+        self._tabulate(
+            t0,
+            lambda task, t: [
+                self.y_r.value(t),
+                self.y_r.value(t, 1),
+                self.y_r.value(t, 2),
+                self.x3_ref.value(t),
+                self.x3_ref.value(t, 1),
+            ],
+        )
         self.signals = {}
 
     def update(self, t: float, x: np.ndarray) -> float:
