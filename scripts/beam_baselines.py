@@ -16,6 +16,7 @@ shipped gains) runs 20 s on ``table1-beam`` (N = 10), N = 20, ζ = 0.01 and
 
     python scripts/beam_baselines.py --tune     # the grids, the narrowing, the chosen gains
     python scripts/beam_baselines.py --runs     # the table of BEAM.md §12 (scenario gains)
+    python scripts/beam_baselines.py --runs --designs dsc_y --only "table1-beam N=20"
 """
 
 from __future__ import annotations
@@ -144,15 +145,16 @@ def tune(name: str, keep: int = 12) -> dict:
     return chosen
 
 
-def table(designs=DESIGNS) -> str:
-    """The markdown table of every design on every run of :data:`RUNS`."""
+def table(designs=DESIGNS, runs=tuple(RUNS)) -> str:
+    """The markdown table of ``designs`` on the ``runs`` (labels of :data:`RUNS`)."""
     lines = [
         "| design | run | status | constraint ratios x1..x4 | RMSE [rad] | max abs x3 "
         "after settling [rad] | peak applied abs u [N·m] |",
         "|---" * 7 + "|",
     ]
     for name in designs:
-        for label, (scen, seg, over) in RUNS.items():
+        for label in runs:
+            scen, seg, over = RUNS[label]
             m = run(name, scen, seg, over)
             if m["status"] == "error":
                 lines.append(f"| {name} | {label} | error: {m['message']} | | | | |")
@@ -172,12 +174,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tune", nargs="*", metavar="NAME", help="tune these (default: all three)")
     ap.add_argument("--runs", action="store_true", help="the 20 s comparison table")
+    ap.add_argument(
+        "--designs",
+        nargs="+",
+        choices=DESIGNS,
+        default=DESIGNS,
+        help="with --runs: these designs only",
+    )
+    ap.add_argument(
+        "--only",
+        nargs="+",
+        choices=tuple(RUNS),
+        default=tuple(RUNS),
+        metavar="RUN",
+        help=f"with --runs: these runs only, of {tuple(RUNS)}",
+    )
     args = ap.parse_args()
     if args.tune is not None:
         for name in args.tune or ("dsc_y", "smc_y", "lqr_y"):
             tune(name)
     if args.runs:
-        print(table())
+        print(table(args.designs, args.only))
 
 
 if __name__ == "__main__":
