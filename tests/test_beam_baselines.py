@@ -13,6 +13,7 @@ from slfm_mujoco.control.output import output_references, output_state
 from slfm_mujoco.control.output_lqr import output_transform
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.plant.reduced import state_matrices, zoh_matrices
+from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.scenario import load_scenario
 
 BASELINES = ("dsc_y", "smc_y", "lqr_y")
@@ -149,3 +150,13 @@ def test_shipped_baseline_gains_close_a_stable_loop_on_the_linearized_beam(scena
     jac, orders, _ = beam_linear.closed_loop(scenario, 10, scenario.rig.link_damping, name=name)
     assert np.all(orders == 1.0)
     assert np.linalg.eigvals(jac).real.max() < 0
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_shipped_baseline_gains_hold_every_constraint_through_the_start_on_the_beam(name):
+    """BEAM.md §12: on table1-beam (ideal actuator) every baseline holds every bound; the
+    first second is the start transient, where x2's bound is the tightest."""
+    s = load_scenario("table1-beam", {"simulation.t_end": 1.0})
+    m = simulate(s, "beam", name, segments=10).metrics
+    assert m["status"] == "ok", m.get("message")
+    assert m["constraints_satisfied"] and max(m["constraint_ratio"]) < 1.0

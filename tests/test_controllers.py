@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from slfm_mujoco.cli import main
-from slfm_mujoco.control import CONTROLLERS, ReplayController
+from slfm_mujoco.control import CONTROLLERS, ReplayController, feedback_controllers
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.control.stability import (
     closed_loop_jacobian,
@@ -25,6 +25,8 @@ SHORT = {"simulation.t_end": 0.3}
 
 FEEDBACK = sorted(n for n, c in CONTROLLERS.items() if c.feedback)
 """The built-in tracking controllers (not the excitation signals prbs, chirp, bump)."""
+TIP = sorted(feedback_controllers())
+"""Those that track the tip angle, the Table 2 designs (not the beam's y = θ + λ x3 ones)."""
 GENERIC = [*FEEDBACK, "pd"]
 """The built-in controllers and the user controller of tests/example_pd.py (``pd_plugin``)."""
 
@@ -124,12 +126,15 @@ def test_registry_controller_on_mujoco_tracks_better_than_doing_nothing(register
     assert m["rmse"] < idle["rmse"] / 3
 
 
-@pytest.mark.parametrize("name", FEEDBACK)
+@pytest.mark.parametrize("name", TIP)
 def test_builtin_controller_on_mujoco_tracks_within_a_tenth(name):
     s = load_scenario("table2-tuned", {"simulation.t_end": 1.0})
     m = simulate(s, "mujoco", name).metrics
     assert m["status"] == "ok"
-    # The reference moves by ~1.3 rad within the second; the model-based designs follow it.
+    # The reference moves by ~1.3 rad within the second; the model-based designs tuned for
+    # it follow it. The baselines on the beam's y (dsc_y, smc_y, lqr_y) have no gains for
+    # Table 2, and their beam tuning chose slow gains (BEAM.md §12: SMC's 20 s RMSE on
+    # table1-beam is 0.074 rad); tests/test_beam_baselines.py holds them to their own claim.
     assert m["rmse"] < 0.1
 
 

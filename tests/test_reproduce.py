@@ -125,8 +125,11 @@ def test_reproduce_quick_writes_report(quick_run):
     # The beam: the four designs on y = θ + λ x3 (BEAM.md §12) and the video of the beam.
     for scen in BEAM_OUTPUT_SCENARIOS:
         for design in BEAM_OUTPUT_DESIGNS:
-            assert f"| {scen}, {design} |" in report
-            assert (out / "beam-output" / scen / design / METRICS_FILE).is_file()
+            m = json.loads((out / "beam-output" / scen / design / METRICS_FILE).read_text())
+            # A baseline without a barrier may break a bound and still finish "ok": the
+            # row says so from the run's own ratios (lqr_y on the rig, BEAM.md §12).
+            held = "held" if max(m["constraint_ratio"]) < 1 else "violated"
+            assert f"| {scen}, {design} | {m['status']} | {held} |" in report
     beam = summary["stages"]["video-beam"]
     assert f"]({BEAM_VIDEO_FILE})" in report and "beam_frame.png" in images
     assert beam["end"] <= BEAM_VIDEO_SECONDS + 1e-9 and beam["frames"] > 1

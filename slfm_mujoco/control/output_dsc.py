@@ -27,7 +27,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import Controller, positive_vector
+from slfm_mujoco.control.base import Controller, SearchDim, positive_vector
 from slfm_mujoco.control.output import check_output_gains, output_references, output_state
 from slfm_mujoco.fractional.caputo import CaputoStepper
 
@@ -58,6 +58,12 @@ class OutputDscController(Controller):
     gains_type = OutputDscGains
     tracks = "redefined"
     n_states = 2
+    search_space = (  # the ranges of the tuning grid of BEAM.md §12 (beam_baselines.py)
+        SearchDim("c[1]", 3.0, 20.0, log=True),
+        SearchDim("c[2]", 20.0, 80.0, log=True),
+        SearchDim("filter_tau", 1 / 150, 1 / 60, log=True),
+        SearchDim("kappa", 0.0, 80.0),
+    )
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)

@@ -23,7 +23,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import kernel_rows, positive_vector
+from slfm_mujoco.control.base import SearchDim, kernel_rows, positive_vector
 from slfm_mujoco.control.lqr import SIGNALS, LqrController, update_rows
 from slfm_mujoco.control.output import check_output_gains
 
@@ -61,7 +61,12 @@ class OutputLqrController(LqrController):
     gains_type = OutputLqrGains
     tracks = "redefined"
     n_states = 0
-    search_space = ()
+    search_space = (  # the ranges of the tuning grid of BEAM.md §12 (beam_baselines.py)
+        SearchDim("weights[1]", 280.0, 2e5, log=True),
+        SearchDim("weights[2]", 1.0, 100.0, log=True),
+        SearchDim("weights[3]", 494e-4, 494e4, log=True),
+        SearchDim("torque_weight", 0.004, 0.4, log=True),
+    )
 
     def weights(self) -> tuple[np.ndarray, np.ndarray]:
         """(Q (4, 4), R (1, 1)) on x and the torque."""

@@ -24,7 +24,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.base import Controller
+from slfm_mujoco.control.base import Controller, SearchDim
 from slfm_mujoco.control.output import check_output_gains, output_references, output_state
 
 
@@ -56,6 +56,12 @@ class OutputSmcController(Controller):
     gains_type = OutputSmcGains
     tracks = "redefined"
     n_states = 0
+    search_space = (  # the ranges of the tuning grid of BEAM.md §12: k = (k/φ) φ
+        SearchDim("pole", 3.0, 20.0, log=True),
+        SearchDim("k", 6.0, 80.0, log=True),
+        SearchDim("boundary", 0.3, 1.0, log=True),
+        SearchDim("kappa", 0.0, 80.0),
+    )
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)

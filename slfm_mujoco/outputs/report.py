@@ -402,12 +402,13 @@ def _beam_output_lines(results: Results, beam_segments: int) -> list[str]:
               "each tuned with the same budget on the beam's linearization (BEAM.md §12). "
               "Ratios are max_t |x_i|/k_ci(t), over 1 a constraint is broken; x3 after "
               "settling is the tip deflection.", "",
-              "| run | status | constraint ratios x1..x4 | RMSE [rad] | max \\|x3\\| "
-              f"{_after(next(iter(r['metrics'].values())))} [rad] | peak applied \\|u\\| "
-              "[N·m] |", "|---|---|---|---|---|---|"]
+              "| run | status | constraints | constraint ratios x1..x4 | RMSE [rad] | "
+              f"max \\|x3\\| {_after(next(iter(r['metrics'].values())))} [rad] | "
+              "peak applied \\|u\\| [N·m] |", "|---|---|---|---|---|---|---|"]
     for run, m in r["metrics"].items():
         ratios = ", ".join(f"{v:.3g}" for v in m["constraint_ratio"])
-        lines.append(f"| {run} | {m['status']} | {ratios} | {_f(m['rmse'])} | "
+        held = "held" if m["constraints_satisfied"] else "violated"
+        lines.append(f"| {run} | {m['status']} | {held} | {ratios} | {_f(m['rmse'])} | "
                      f"{_f(m.get('max_abs_tip_deflection_after_settle'))} | "
                      f"{_f(m['peak_applied_torque'], 3)} |")
     return [*lines, ""]
