@@ -127,6 +127,11 @@ def test_lqr_on_y_weights_the_error_of_y(scenario):
         ("lqr_y.lam", -0.1, "lqr_y.lam must be in [0, 1), got -0.1"),
         ("dsc_y.c", [1.0, 0.0], "dsc_y.c must be 2 numbers > 0, got [1.0, 0.0]"),
         ("smc_y.boundary", 0.0, "smc_y.boundary must be > 0"),
+        ("smc_y.pole", -2.0, "smc_y.pole must be > 0, got -2"),
+        ("dsc_y.filter_tau", 0.0, "dsc_y.filter_tau must be > 0, got 0"),
+        ("dsc_y.kappa", float("nan"), "dsc_y.kappa must be a finite number, got nan"),
+        ("lqr_y.torque_weight", -1.0, "lqr_y.torque_weight must be > 0, got -1"),
+        ("lqr_y.weights", [1.0, 1.0, 1.0], "lqr_y.weights must be 4 numbers > 0"),
     ],
 )
 def test_bad_gains_give_one_line_errors(scenario, key, value, message):

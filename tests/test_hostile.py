@@ -127,6 +127,42 @@ def _set_cases() -> list[Case]:
     return cases
 
 
+OUTPUT_SCALAR_KEYS = {
+    # the gains of the designs on the beam's y = θ + λ x3 (BEAM.md §11-12) and, for each,
+    # values outside its range: λ in [0, 1), κ >= 0, the rest > 0
+    "proposed.lam": ("1", "2", "-0.1"), "proposed.kappa": ("-1",),
+    "dsc_y.lam": ("1", "-0.5"), "dsc_y.kappa": ("-1",), "dsc_y.filter_tau": ("0", "-1"),
+    "smc_y.lam": ("1.5",), "smc_y.kappa": ("-3",), "smc_y.pole": ("0",), "smc_y.k": ("-1",),
+    "smc_y.boundary": ("0",),
+    "lqr_y.lam": ("1",), "lqr_y.torque_weight": ("0", "-1"),
+}
+OUTPUT_VECTOR_KEYS = {"dsc_y.c": 2, "lqr_y.weights": 4}
+
+
+def _output_cases() -> list[Case]:
+    """Bad gains of proposed (output = "redefined"), dsc_y, smc_y, lqr_y on table1-beam."""
+    cases = []
+    for key, out_of_range in OUTPUT_SCALAR_KEYS.items():
+        controller = key.split(".")[0]
+        sim = ["simulate", "--scenario", "table1-beam", "--plant", "beam", "--segments", "3",
+               "--controller", controller, *SHORT]
+        for v in (*WRONG_TYPE, *NON_FINITE, *out_of_range):
+            cases.append(Case(f"simulate table1-beam {key}={v}",
+                              [*sim, "--set", f"{key}={v}", "--out", "out"]))
+    for key, n in OUTPUT_VECTOR_KEYS.items():
+        sim = ["simulate", "--scenario", "table1-beam", "--plant", "beam", "--segments", "3",
+               "--controller", key.split(".")[0], *SHORT]
+        for v in (f"[{', '.join(['1'] * (n - 1))}]", f"[{', '.join(['1'] * (n - 1))}, 0]",
+                  f"[{', '.join(['1'] * (n - 1))}, -1]", f"[{', '.join(['1'] * (n - 1))}, nan]",
+                  f'[{", ".join(["1"] * (n - 1))}, true]', '"abc"', "[]"):
+            cases.append(Case(f"simulate table1-beam {key}={v}",
+                              [*sim, "--set", f"{key}={v}", "--out", "out"]))
+    cases.append(Case("simulate table1-beam proposed.output=bogus",
+                      ["simulate", "--scenario", "table1-beam", "--plant", "beam", *SHORT,
+                       "--set", "proposed.output=bogus", "--out", "out"]))
+    return cases
+
+
 def _option_cases() -> list[Case]:
     sim = ["simulate", "--plant", "integer", *SHORT]
     cases = [
@@ -649,8 +685,8 @@ def test_bad_environment_options_are_one_line_errors(options):
 
 def all_cases() -> list[Case]:
     """Every case of the harness."""
-    return (_set_cases() + _option_cases() + _scenario_cases() + _saved_run_cases()
-            + _identify_cases() + _long_job_cases())
+    return (_set_cases() + _output_cases() + _option_cases() + _scenario_cases()
+            + _saved_run_cases() + _identify_cases() + _long_job_cases())
 
 
 # -- running ----------------------------------------------------------------------------
