@@ -150,11 +150,14 @@ def report(scenario_name: str, segments: int, zeta: float, sets: dict[str, dict]
         eig = np.linalg.eigvals(jac)
         worst = eig[np.argsort(-eig.real)[:6]]
         mixed = unstable_roots_mixed(jac, orders) if np.any(orders != 1.0) else None
-        print(f"{scenario_name} {label} N={segments} zeta={zeta}: beam modes "
-              f"{np.round(open_modes[:4], 1).tolist()} rad/s; closed loop (orders 1) "
-              f"max Re = {eig.real.max():+.3g}, rightmost "
-              f"{[f'{z.real:+.3g}{z.imag:+.4g}j' for z in worst[::2]]}; unstable roots with "
-              f"the controller's orders: {mixed}", flush=True)
+        print(
+            f"{scenario_name} {label} N={segments} zeta={zeta}: beam modes "
+            f"{np.round(open_modes[:4], 1).tolist()} rad/s; closed loop (orders 1) "
+            f"max Re = {eig.real.max():+.3g}, rightmost "
+            f"{[f'{z.real:+.3g}{z.imag:+.4g}j' for z in worst[::2]]}; unstable roots with "
+            f"the controller's orders: {mixed}",
+            flush=True,
+        )
 
 
 def output_report(scenario_name: str, zeta: float) -> bool:
@@ -172,19 +175,26 @@ def output_report(scenario_name: str, zeta: float) -> bool:
             eig = np.linalg.eigvals(jac)
             # the contour's half circle must enclose every root: the damped beam's overdamped
             # top modes reach |s| ~ 1e6 1/s at N = 20
-            mixed = unstable_roots_mixed(jac, orders, w_max=max(1e6, 10 * np.abs(eig).max()),
-                                         n_points=40001)
+            mixed = unstable_roots_mixed(
+                jac, orders, w_max=max(1e6, 10 * np.abs(eig).max()), n_points=40001
+            )
             rhp_tip = np.sort(tip[tip.real > 1e-6].real)
             slow = np.sort_complex(zeros[np.argsort(np.abs(zeros))[:4]])
             ok &= bool(zeros.real.max() < 0 and eig.real.max() < 0 and mixed == 0)
-            print(f"N={n} zeta={z_beam}: zeros of u -> y (lam={lam}): max Re = "
-                  f"{zeros.real.max():+.3g}, slowest "
-                  f"{[f'{z.real:+.3g}{z.imag:+.4g}j' for z in slow]}; tip x1: zeros in Re s > 0 "
-                  f"from {rhp_tip[0]:.3g}; closed loop (orders 1): max Re = "
-                  f"{eig.real.max():+.3g}; unstable roots with the controller's orders: "
-                  f"{mixed}", flush=True)
-    print("every zero and closed-loop root in the left half-plane" if ok else
-          "NOT every zero and root is in the left half-plane")
+            print(
+                f"N={n} zeta={z_beam}: zeros of u -> y (lam={lam}): max Re = "
+                f"{zeros.real.max():+.3g}, slowest "
+                f"{[f'{z.real:+.3g}{z.imag:+.4g}j' for z in slow]}; tip x1: zeros in Re s > 0 "
+                f"from {rhp_tip[0]:.3g}; closed loop (orders 1): max Re = "
+                f"{eig.real.max():+.3g}; unstable roots with the controller's orders: "
+                f"{mixed}",
+                flush=True,
+            )
+    print(
+        "every zero and closed-loop root in the left half-plane"
+        if ok
+        else "NOT every zero and root is in the left half-plane"
+    )
     return ok
 
 
@@ -193,26 +203,38 @@ def main() -> None:
     ap.add_argument("--scenario", default="table1-fo")
     ap.add_argument("--segments", type=int, default=10)
     ap.add_argument("--zeta", type=float, default=0.034)
-    ap.add_argument("--output", action="store_true",
-                    help="the redefined output of the scenario's [proposed] (BEAM.md §11)")
+    ap.add_argument(
+        "--output",
+        action="store_true",
+        help="the redefined output of the scenario's [proposed] (BEAM.md §11)",
+    )
     args = ap.parse_args()
     if args.output:
         raise SystemExit(0 if output_report(args.scenario, args.zeta) else 1)
     sets = {
         "file gains": {},
-        "c=(15,30,30,30) beta=(40,150,150)": {"c": (15.0, 30.0, 30.0, 30.0),
-                                               "beta": (40.0, 150.0, 150.0)},
-        "c=(15,20,20,20) beta=(40,60,60)": {"c": (15.0, 20.0, 20.0, 20.0),
-                                             "beta": (40.0, 60.0, 60.0)},
-        "c=(5,20,20,20) beta=(20,60,60)": {"c": (5.0, 20.0, 20.0, 20.0),
-                                            "beta": (20.0, 60.0, 60.0)},
+        "c=(15,30,30,30) beta=(40,150,150)": {
+            "c": (15.0, 30.0, 30.0, 30.0),
+            "beta": (40.0, 150.0, 150.0),
+        },
+        "c=(15,20,20,20) beta=(40,60,60)": {
+            "c": (15.0, 20.0, 20.0, 20.0),
+            "beta": (40.0, 60.0, 60.0),
+        },
+        "c=(5,20,20,20) beta=(20,60,60)": {
+            "c": (5.0, 20.0, 20.0, 20.0),
+            "beta": (20.0, 60.0, 60.0),
+        },
     }
     s = load_scenario(args.scenario)
     a, b, c = beam_linear(BeamPlant(s.plant, segments=args.segments))
     z = transmission_zeros(a, b, c[0])
-    print(f"u -> tip angle x1 of the {args.segments}-segment beam: zeros in Re s > 0 "
-          f"{np.round(np.sort(z[z.real > 1e-6].real)[:4], 1).tolist()} rad/s (the lumped "
-          f"model has none)", flush=True)
+    print(
+        f"u -> tip angle x1 of the {args.segments}-segment beam: zeros in Re s > 0 "
+        f"{np.round(np.sort(z[z.real > 1e-6].real)[:4], 1).tolist()} rad/s (the lumped "
+        f"model has none)",
+        flush=True,
+    )
     for zeta in (0.0, args.zeta):
         report(args.scenario, args.segments, zeta, sets)
 

@@ -64,10 +64,16 @@ FRAME_FILE = "arm_frame.png"
 FRAME_TIME = 0.5
 """Fraction of the video run's span at which the README frame is taken."""
 COMPARISON_VIDEOS = {
-    "plants": ("table1-tuned", ("mujoco", "fractional", "integer"),
-               "model vs physics: table1-tuned, proposed, on each plant"),
-    "controllers": ("table2-tuned/mujoco", ("proposed", "dsc", "smc"),
-                    "controllers: table2-tuned on MuJoCo"),
+    "plants": (
+        "table1-tuned",
+        ("mujoco", "fractional", "integer"),
+        "model vs physics: table1-tuned, proposed, on each plant",
+    ),
+    "controllers": (
+        "table2-tuned/mujoco",
+        ("proposed", "dsc", "smc"),
+        "controllers: table2-tuned on MuJoCo",
+    ),
 }
 """Comparison video name → (folder under OUT, its run folders = legend labels, title)."""
 COMPARISON_OPTIONS = {"width": 480, "height": 360, "fps": 15.0, "samples": 0, "panel": True}
@@ -85,6 +91,7 @@ BEAM_SEGMENTS = 10
 
 
 # -- stages (run in workers: module-level functions of plain arguments) ----------------------
+
 
 def _scenario(name: str, overrides: dict[str, Any]):
     from slfm_mujoco.sim.scenario import load_scenario
@@ -105,8 +112,11 @@ def stage_table1_printed(out: Path, overrides: dict[str, Any]) -> dict:
     run_dir = out / "table1-printed" / "fractional"
     metrics = save_run(run_dir, simulate(scenario, "fractional", "proposed", form="printed"))
     figs = plot_run(run_dir)
-    return {"metrics": {"fractional": metrics}, "figures": [_rel(p, out) for p in figs],
-            "diagnosis": printed_diagnosis(scenario)}
+    return {
+        "metrics": {"fractional": metrics},
+        "figures": [_rel(p, out) for p in figs],
+        "diagnosis": printed_diagnosis(scenario),
+    }
 
 
 def stage_table1_tuned(out: Path, overrides: dict[str, Any], plant: str) -> dict:
@@ -121,8 +131,9 @@ def stage_table1_tuned(out: Path, overrides: dict[str, Any], plant: str) -> dict
     return {"metrics": {plant: metrics}, "figures": [_rel(p, out) for p in figs]}
 
 
-def stage_compare(out: Path, overrides: dict[str, Any], scenario_name: str, plant: str,
-                  folder: str) -> dict:
+def stage_compare(
+    out: Path, overrides: dict[str, Any], scenario_name: str, plant: str, folder: str
+) -> dict:
     """What ``slfm compare --scenario NAME --plant PLANT --out DIR`` writes, and the figures."""
     from slfm_mujoco.outputs.figures import plot_run
     from slfm_mujoco.sim.compare import compare, write_compare
@@ -134,8 +145,13 @@ def stage_compare(out: Path, overrides: dict[str, Any], scenario_name: str, plan
     extra = {}
     if scenario_name == "table2":
         extra["diagnosis"] = printed_diagnosis(scenario)
-    return {"metrics": metrics, "paper": scenario.paper, "table": table,
-            "figures": [_rel(p, out) for p in figs], **extra}
+    return {
+        "metrics": metrics,
+        "paper": scenario.paper,
+        "table": table,
+        "figures": [_rel(p, out) for p in figs],
+        **extra,
+    }
 
 
 def _overlay(traces: dict[str, Trace], fig_dir: Path, title: str) -> tuple[list[Path], dict]:
@@ -148,10 +164,12 @@ def stage_closed_loop(out: Path, overrides: dict[str, Any]) -> dict:
     """The table1-tuned runs of the three plants overlaid, with their differences."""
     base = out / "table1-tuned"
     traces = {p: Trace.load(base / p) for p in CLOSED_LOOP_PLANTS}
-    written, table = _overlay(traces, base / "figures", "Model vs physics, closed loop: "
-                              "table1-tuned, proposed controller, on each plant")
-    return {"figures": [_rel(p, out) for p in written if p.suffix == ".png"],
-            "differences": table}
+    written, table = _overlay(
+        traces,
+        base / "figures",
+        "Model vs physics, closed loop: table1-tuned, proposed controller, on each plant",
+    )
+    return {"figures": [_rel(p, out) for p in written if p.suffix == ".png"], "differences": table}
 
 
 def stage_open_loop(out: Path, overrides: dict[str, Any]) -> dict:
@@ -163,12 +181,17 @@ def stage_open_loop(out: Path, overrides: dict[str, Any]) -> dict:
     base = out / "open-loop"
     for name, tr in traces.items():
         tr.save(base / name)
-    written, table = _overlay(traces, base / "figures", "Model vs physics, open loop: the "
-                              f"same torque into each plant (beam N = {BEAM_SEGMENTS})")
-    return {"figures": [_rel(p, out) for p in written if p.suffix == ".png"],
-            "differences": table,
-            "status": {k: tr.meta["status"] for k, tr in traces.items()},
-            "duration": scenario.simulation.t_end}
+    written, table = _overlay(
+        traces,
+        base / "figures",
+        f"Model vs physics, open loop: the same torque into each plant (beam N = {BEAM_SEGMENTS})",
+    )
+    return {
+        "figures": [_rel(p, out) for p in written if p.suffix == ".png"],
+        "differences": table,
+        "status": {k: tr.meta["status"] for k, tr in traces.items()},
+        "duration": scenario.simulation.t_end,
+    }
 
 
 BEAM_FREQUENCY_SEGMENTS = (2, 5, 10, 20, 40)
@@ -184,8 +207,9 @@ def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
     table = frequency_table(BeamParams.from_plant(), BEAM_FREQUENCY_SEGMENTS, 3)
     figure = save_figure(beam_frequency_figure(table), out / "beam" / "frequencies.png")
     scenario = _scenario("table1-tuned", overrides)
-    metrics = save_run(out / "beam" / "closed-loop",
-                       simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS))
+    metrics = save_run(
+        out / "beam" / "closed-loop", simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS)
+    )
     return {"figures": [_rel(figure, out)], **table.as_dict(), "metrics": metrics}
 
 
@@ -223,18 +247,27 @@ def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
     trace = Trace.load(out / "beam-output" / "table1-beam" / "proposed")
     start = float(trace.t[0])
     end = min(float(trace.t[-1]), start + BEAM_VIDEO_SECONDS)
-    stats = render_video(trace, out / BEAM_VIDEO_FILE, start=start, end=end,
-                         **BEAM_VIDEO_OPTIONS)
+    stats = render_video(trace, out / BEAM_VIDEO_FILE, start=start, end=end, **BEAM_VIDEO_OPTIONS)
     frame_file = "beam_frame.png"
     when = start + FRAME_TIME * (end - start)
     options = {k: v for k, v in BEAM_VIDEO_OPTIONS.items() if k != "fps"}
     with atomic_path(out / frame_file) as tmp:
         imsave(tmp, render_frames(trace, [when], **options)[0], format="png")
-    return {"video": BEAM_VIDEO_FILE, "frame": frame_file, "frame_time": when,
-            "title": f"table1-beam, proposed on y = θ + λ x3, N = {BEAM_SEGMENTS} beam",
-            "runs": ["proposed"], "frames": stats.frames, "width": stats.width,
-            "height": stats.height, "fps": stats.fps, "render_fps": stats.frames_per_second,
-            "backend": stats.backend, "start": stats.start, "end": stats.end}
+    return {
+        "video": BEAM_VIDEO_FILE,
+        "frame": frame_file,
+        "frame_time": when,
+        "title": f"table1-beam, proposed on y = θ + λ x3, N = {BEAM_SEGMENTS} beam",
+        "runs": ["proposed"],
+        "frames": stats.frames,
+        "width": stats.width,
+        "height": stats.height,
+        "fps": stats.fps,
+        "render_fps": stats.frames_per_second,
+        "backend": stats.backend,
+        "start": stats.start,
+        "end": stats.end,
+    }
 
 
 def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
@@ -249,9 +282,17 @@ def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
     frame = render_frames(trace, [when], width=stats.width, height=stats.height)[0]
     with atomic_path(out / FRAME_FILE) as tmp:
         imsave(tmp, frame, format="png")
-    return {"video": VIDEO_FILE, "frame": FRAME_FILE, "frame_time": when,
-            "frames": stats.frames, "width": stats.width, "height": stats.height,
-            "fps": stats.fps, "render_fps": stats.frames_per_second, "backend": stats.backend}
+    return {
+        "video": VIDEO_FILE,
+        "frame": FRAME_FILE,
+        "frame_time": when,
+        "frames": stats.frames,
+        "width": stats.width,
+        "height": stats.height,
+        "fps": stats.fps,
+        "render_fps": stats.frames_per_second,
+        "backend": stats.backend,
+    }
 
 
 def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
@@ -262,11 +303,16 @@ def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
 
     scenario = _scenario("quanser-rig", overrides)
     base = out / "rig-quanser"
-    metrics = {name: save_run(base / name, simulate(scenario, "mujoco", name))
-               for name in feedback_controllers()}
+    metrics = {
+        name: save_run(base / name, simulate(scenario, "mujoco", name))
+        for name in feedback_controllers()
+    }
     figs = plot_run(base)
-    return {"metrics": metrics, "figures": [_rel(p, out) for p in figs],
-            "voltage_limit": scenario.rig.voltage_limit}
+    return {
+        "metrics": metrics,
+        "figures": [_rel(p, out) for p in figs],
+        "voltage_limit": scenario.rig.voltage_limit,
+    }
 
 
 def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> dict:
@@ -280,17 +326,29 @@ def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> d
     start, end = common_span(traces)
     end = min(end, start + COMPARISON_SECONDS)
     video, frame_file = f"{name}.mp4", f"{name}_frame.png"
-    stats = render_video(traces, out / video, start=start, end=end, labels=list(runs),
-                         **COMPARISON_OPTIONS)
+    stats = render_video(
+        traces, out / video, start=start, end=end, labels=list(runs), **COMPARISON_OPTIONS
+    )
     when = start + FRAME_TIME * (end - start)
     options = {k: v for k, v in COMPARISON_OPTIONS.items() if k != "fps"}
     frame = render_frames(traces, [when], labels=list(runs), **options)[0]
     with atomic_path(out / frame_file) as tmp:
         imsave(tmp, frame, format="png")
-    return {"video": video, "frame": frame_file, "frame_time": when, "title": title,
-            "runs": list(runs), "frames": stats.frames, "width": stats.width,
-            "height": stats.height, "fps": stats.fps, "render_fps": stats.frames_per_second,
-            "backend": stats.backend, "start": stats.start, "end": stats.end}
+    return {
+        "video": video,
+        "frame": frame_file,
+        "frame_time": when,
+        "title": title,
+        "runs": list(runs),
+        "frames": stats.frames,
+        "width": stats.width,
+        "height": stats.height,
+        "fps": stats.fps,
+        "render_fps": stats.frames_per_second,
+        "backend": stats.backend,
+        "start": stats.start,
+        "end": stats.end,
+    }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -310,36 +368,106 @@ def stages() -> list[Stage]:
     Longest first so that two workers finish together; the arm video (the longest stage
     with a software OpenGL) right after the run it shows.
     """
-    out = [Stage("table1-tuned-mujoco", "Table 1 tuned on mujoco", stage_table1_tuned,
-                 ("mujoco",)),
-           Stage("table2-tuned-mujoco", "Table 2 tuned on mujoco", stage_compare,
-                 ("table2-tuned", "mujoco", "table2-tuned")),
-           Stage("video", "video of the Table 1 tuned mujoco run", stage_video,
-                 after=("table1-tuned-mujoco",))]
-    out += [Stage(f"table2-tuned-{p}", f"Table 2 tuned on {p}", stage_compare,
-                  ("table2-tuned", p, "table2-tuned")) for p in COMPARE_PLANTS if p != "mujoco"]
-    out += [Stage(f"table1-tuned-{p}", f"Table 1 tuned on {p}", stage_table1_tuned, (p,))
-            for p in CLOSED_LOOP_PLANTS if p != "mujoco"]
-    out.append(Stage("rig-table1", "every controller on the table1-rig rig", stage_compare,
-                     ("table1-rig", "mujoco", "rig-table1")))
+    out = [
+        Stage("table1-tuned-mujoco", "Table 1 tuned on mujoco", stage_table1_tuned, ("mujoco",)),
+        Stage(
+            "table2-tuned-mujoco",
+            "Table 2 tuned on mujoco",
+            stage_compare,
+            ("table2-tuned", "mujoco", "table2-tuned"),
+        ),
+        Stage(
+            "video",
+            "video of the Table 1 tuned mujoco run",
+            stage_video,
+            after=("table1-tuned-mujoco",),
+        ),
+    ]
+    out += [
+        Stage(
+            f"table2-tuned-{p}",
+            f"Table 2 tuned on {p}",
+            stage_compare,
+            ("table2-tuned", p, "table2-tuned"),
+        )
+        for p in COMPARE_PLANTS
+        if p != "mujoco"
+    ]
+    out += [
+        Stage(f"table1-tuned-{p}", f"Table 1 tuned on {p}", stage_table1_tuned, (p,))
+        for p in CLOSED_LOOP_PLANTS
+        if p != "mujoco"
+    ]
+    out.append(
+        Stage(
+            "rig-table1",
+            "every controller on the table1-rig rig",
+            stage_compare,
+            ("table1-rig", "mujoco", "rig-table1"),
+        )
+    )
     out.append(Stage("rig-quanser", "every controller on the Quanser rig", stage_rig_quanser))
-    out.append(Stage("video-controllers", "comparison video of the controllers",
-                     stage_comparison_video, ("controllers",), after=("table2-tuned-mujoco",)))
-    out.append(Stage("video-plants", "comparison video of the plants", stage_comparison_video,
-                     ("plants",), after=tuple(f"table1-tuned-{p}" for p in CLOSED_LOOP_PLANTS)))
-    out.append(Stage("open-loop", "open loop on mujoco, integer, fractional, beam",
-                     stage_open_loop))
-    out += [Stage(f"table2-printed-{p}", f"Table 2 printed on {p}", stage_compare,
-                  ("table2", p, "table2-printed")) for p in COMPARE_PLANTS]
+    out.append(
+        Stage(
+            "video-controllers",
+            "comparison video of the controllers",
+            stage_comparison_video,
+            ("controllers",),
+            after=("table2-tuned-mujoco",),
+        )
+    )
+    out.append(
+        Stage(
+            "video-plants",
+            "comparison video of the plants",
+            stage_comparison_video,
+            ("plants",),
+            after=tuple(f"table1-tuned-{p}" for p in CLOSED_LOOP_PLANTS),
+        )
+    )
+    out.append(
+        Stage("open-loop", "open loop on mujoco, integer, fractional, beam", stage_open_loop)
+    )
+    out += [
+        Stage(
+            f"table2-printed-{p}",
+            f"Table 2 printed on {p}",
+            stage_compare,
+            ("table2", p, "table2-printed"),
+        )
+        for p in COMPARE_PLANTS
+    ]
     out.append(Stage("table1-printed", "Table 1 printed on fractional", stage_table1_printed))
-    out.append(Stage("beam", f"beam frequencies, and Table 1 tuned on the N = {BEAM_SEGMENTS} "
-                     "beam", stage_beam))
-    out.append(Stage("beam-output", "the designs on the beam's output y (table1-beam, -rig)",
-                     stage_beam_output))
-    out.append(Stage("video-beam", "video of the beam under the proposed design on y",
-                     stage_beam_video, after=("beam-output",)))
-    out.append(Stage("closed-loop", "model vs physics, closed loop", stage_closed_loop,
-                     after=tuple(f"table1-tuned-{p}" for p in CLOSED_LOOP_PLANTS)))
+    out.append(
+        Stage(
+            "beam",
+            f"beam frequencies, and Table 1 tuned on the N = {BEAM_SEGMENTS} beam",
+            stage_beam,
+        )
+    )
+    out.append(
+        Stage(
+            "beam-output",
+            "the designs on the beam's output y (table1-beam, -rig)",
+            stage_beam_output,
+        )
+    )
+    out.append(
+        Stage(
+            "video-beam",
+            "video of the beam under the proposed design on y",
+            stage_beam_video,
+            after=("beam-output",),
+        )
+    )
+    out.append(
+        Stage(
+            "closed-loop",
+            "model vs physics, closed loop",
+            stage_closed_loop,
+            after=tuple(f"table1-tuned-{p}" for p in CLOSED_LOOP_PLANTS),
+        )
+    )
     return out
 
 
@@ -358,8 +486,11 @@ def _run_stage(stage: Stage, out: Path, overrides: dict[str, Any], command: str)
             summary["ok"] = True
         except Exception as exc:  # a failed stage is reported, not fatal to the others
             first = " ".join(str(exc).split()) or type(exc).__name__
-            summary = {"ok": False, "error": f"{type(exc).__name__}: {first}",
-                       "traceback": traceback.format_exc()}
+            summary = {
+                "ok": False,
+                "error": f"{type(exc).__name__}: {first}",
+                "traceback": traceback.format_exc(),
+            }
     summary["warnings"] = list(dict.fromkeys(str(w.message) for w in caught))
     summary["wall_time_s"] = time.perf_counter() - began
     return summary
@@ -367,16 +498,23 @@ def _run_stage(stage: Stage, out: Path, overrides: dict[str, Any], command: str)
 
 # -- the printed design's failure, from the scenario's numbers -------------------------------
 
+
 def printed_diagnosis(scenario) -> dict:
     """Numbers behind the printed design's failure at t = 0 (eq. 9 and Table 1 or 2)."""
     p = scenario.plant
     c1 = float(scenario.controllers["proposed"]["c"][0])
     s1 = float(scenario.x0[0] - scenario.reference.value(0.0))
-    return {"k_s_over_j_l": p.k_s / p.j_l, "c1": c1, "S1_0": s1, "z1_0": -c1 * s1,
-            "kc2_0": float(scenario.constraints.kc(0.0)[1])}
+    return {
+        "k_s_over_j_l": p.k_s / p.j_l,
+        "c1": c1,
+        "S1_0": s1,
+        "z1_0": -c1 * s1,
+        "kc2_0": float(scenario.constraints.kc(0.0)[1]),
+    }
 
 
 # -- driver ---------------------------------------------------------------------------------
+
 
 def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
@@ -405,8 +543,13 @@ def _executor(jobs: int):
     return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
 
 
-def run_stages(todo: Iterable[Stage], out: Path, settings: dict[str, Any], jobs: int,
-               log: Callable[[str], None]) -> dict[str, dict]:
+def run_stages(
+    todo: Iterable[Stage],
+    out: Path,
+    settings: dict[str, Any],
+    jobs: int,
+    log: Callable[[str], None],
+) -> dict[str, dict]:
     """Run every stage once its ``after`` stages are done, on ``jobs`` workers.
 
     One scheduling path for any ``jobs``: with 1 the executor runs each stage inline.
@@ -425,19 +568,22 @@ def run_stages(todo: Iterable[Stage], out: Path, settings: dict[str, Any], jobs:
             # One stage per free worker, in priority order: a queued stage would hold its
             # place even when a more urgent one becomes ready.
             ready = [s for s in waiting if all(a in results for a in s.after)]
-            for stage in ready[:max(0, jobs - len(running))]:
+            for stage in ready[: max(0, jobs - len(running))]:
                 waiting.remove(stage)
                 running[pool.submit(_run_stage, stage, out, settings, command)] = stage
             if not running:
-                raise SlfmError("stages wait on stages that never run: "
-                                + ", ".join(s.name for s in waiting))
+                raise SlfmError(
+                    "stages wait on stages that never run: " + ", ".join(s.name for s in waiting)
+                )
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
                 stage = running.pop(future)
                 summary = results[stage.name] = future.result()
                 state = "done" if summary["ok"] else f"FAILED ({summary['error']})"
-                log(f"[{len(results)}/{n}] {stage.title}: {state} in "
-                    f"{summary['wall_time_s']:.1f} s (elapsed {time.perf_counter() - began:.1f} s)")
+                log(
+                    f"[{len(results)}/{n}] {stage.title}: {state} in "
+                    f"{summary['wall_time_s']:.1f} s (elapsed {time.perf_counter() - began:.1f} s)"
+                )
                 for message in summary["warnings"]:
                     log(f"  warning: {message}")
     return results
@@ -451,19 +597,37 @@ def _settings(quick: bool, overrides: dict[str, Any] | None) -> dict[str, Any]:
     return settings
 
 
-def write_summary(out: Path, results: dict[str, dict], total: float, quick: bool,
-                  settings: dict[str, Any], record: dict[str, Any]) -> dict:
+def write_summary(
+    out: Path,
+    results: dict[str, dict],
+    total: float,
+    quick: bool,
+    settings: dict[str, Any],
+    record: dict[str, Any],
+) -> dict:
     """``OUT/reproduce.json``: every stage's summary (without tracebacks) and the provenance."""
-    summary = {"stages": {k: {kk: vv for kk, vv in v.items() if kk != "traceback"}
-                          for k, v in results.items()},
-               "wall_time_s": total, "quick": quick, "overrides": settings,
-               "report": REPORT_FILE, "report_html": REPORT_HTML, "provenance": record}
+    summary = {
+        "stages": {
+            k: {kk: vv for kk, vv in v.items() if kk != "traceback"} for k, v in results.items()
+        },
+        "wall_time_s": total,
+        "quick": quick,
+        "overrides": settings,
+        "report": REPORT_FILE,
+        "report_html": REPORT_HTML,
+        "provenance": record,
+    }
     write_json(out / SUMMARY_FILE, json.loads(json.dumps(summary, default=_jsonable)))
     return summary
 
 
-def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | None = None,
-              jobs: int = 2, progress: bool = True) -> dict:
+def reproduce(
+    out: str | Path,
+    quick: bool = False,
+    overrides: dict[str, Any] | None = None,
+    jobs: int = 2,
+    progress: bool = True,
+) -> dict:
     """Run every stage into ``out`` and write ``out/report.md`` and ``.html``; the summary.
 
     Args:
@@ -481,16 +645,16 @@ def reproduce(out: str | Path, quick: bool = False, overrides: dict[str, Any] | 
     out = check_out(out)
     most = len(stages())  # more workers than stages would never run
     if isinstance(jobs, bool) or not isinstance(jobs, int) or not 1 <= jobs <= most:
-        raise SlfmError(f"jobs must be an integer in [1, {most}] (one per stage at most), "
-                        f"got {jobs!r}")
+        raise SlfmError(
+            f"jobs must be an integer in [1, {most}] (one per stage at most), got {jobs!r}"
+        )
     settings = _settings(quick, overrides)
     with RunDirectory(out) as stage:
         summary = _run_all(stage, quick, settings, jobs, progress)
     return {**summary, "report": out / REPORT_FILE, "report_html": out / REPORT_HTML}
 
 
-def _run_all(out: Path, quick: bool, settings: dict[str, Any], jobs: int,
-             progress: bool) -> dict:
+def _run_all(out: Path, quick: bool, settings: dict[str, Any], jobs: int, progress: bool) -> dict:
     """Every stage into ``out`` (a staging directory), then the summary and the report."""
     log = _log if progress else (lambda message: None)
     todo = stages()
@@ -500,8 +664,9 @@ def _run_all(out: Path, quick: bool, settings: dict[str, Any], jobs: int,
     results = {s.name: finished[s.name] for s in todo}
     record = provenance()
     summary = write_summary(out, results, total, quick, settings, record)
-    write_report(out, results, total, settings, quick, record, jobs=jobs,
-                 beam_segments=BEAM_SEGMENTS)
+    write_report(
+        out, results, total, settings, quick, record, jobs=jobs, beam_segments=BEAM_SEGMENTS
+    )
     for name, r in results.items():
         if not r["ok"]:
             log(f"stage {name} failed:\n{r['traceback']}")
@@ -516,5 +681,13 @@ def _jsonable(value: Any) -> Any:
     raise TypeError(f"not JSON: {type(value).__name__}")
 
 
-__all__ = ["REPORT_FILE", "REPORT_HTML", "Stage", "printed_diagnosis", "reproduce",
-           "run_stages", "stages", "write_summary"]
+__all__ = [
+    "REPORT_FILE",
+    "REPORT_HTML",
+    "Stage",
+    "printed_diagnosis",
+    "reproduce",
+    "run_stages",
+    "stages",
+    "write_summary",
+]

@@ -67,8 +67,12 @@ def test_proposed_algebra_by_hand(form):
     q, beta, c = g.q, g.beta, g.c
     yd = math.sin(t) + math.sin(2 * t)
     xd = [yd, phi[0][0], phi[1][0], phi[2][0]]
-    dq_xd = [float(caputo_sine_series(t, q, [1, 1], [1, 2])),
-             beta[0] * phi[0][1], beta[1] * phi[1][1], beta[2] * phi[2][1]]
+    dq_xd = [
+        float(caputo_sine_series(t, q, [1, 1], [1, 2])),
+        beta[0] * phi[0][1],
+        beta[1] * phi[1][1],
+        beta[2] * phi[2][1],
+    ]
     kc = [m + a * math.sin(t) for m, a in zip((2, 4, 0.4, 25), (0.2, 0.4, 0.04, 2.5), strict=True)]
     S = [x[i] - xd[i] for i in range(4)]
     v = [S[i] - r[i] for i in range(4)]
@@ -86,8 +90,15 @@ def test_proposed_algebra_by_hand(form):
     z = []
     for i in range(4):
         coupling = 0.0 if i == 0 else (B[i] / B[i - 1]) * S[i - 1] / b[i - 1]
-        bracket = (-c[i] * S[i] - coupling - S[i] / (2 * B[i]) - lam[i] * math.tanh(v[i] / 0.1)
-                   - nn[i] + dq_xd[i] - (f4 if i == 3 else 0.0))
+        bracket = (
+            -c[i] * S[i]
+            - coupling
+            - S[i] / (2 * B[i])
+            - lam[i] * math.tanh(v[i] / 0.1)
+            - nn[i]
+            + dq_xd[i]
+            - (f4 if i == 3 else 0.0)
+        )
         z.append(bracket / b[i])
     assert sig["kb"] == pytest.approx(kb)
     assert sig["z"][:3] == pytest.approx(z[:3], rel=1e-12)
@@ -151,19 +162,31 @@ def test_printed_form_failure_is_detected_and_reported():
 
 def _linear_test_scenario(beta, **orders):
     """Zero reference offset, small initial state, constraints far away: the linear regime."""
-    return load_scenario("table1", {
-        **{f"proposed.{k}": v for k, v in orders.items()},
-        "proposed.c": [5.0, 15.0, 20.0, 30.0], "proposed.beta": beta, "proposed.q": 1.0,
-        "proposed.filter_init": "state", "plant.disturbance": False,
-        "initial.x0": [1e-3, 0.0, 0.0, 0.0], "reference.amplitudes": [0.0],
-        "reference.frequencies": [1.0], "constraints.mean": [1e3, 1e3, 1e3, 1e3],
-        "simulation.t_end": 3.0, "simulation.control_period": 1e-4, "simulation.dt": 1e-4,
-        "proposed.W0": [0.0, 0.0, 0.0, 0.0], "proposed.Lambda0": [0.0, 0.0, 0.0, 0.0],
-    })
+    return load_scenario(
+        "table1",
+        {
+            **{f"proposed.{k}": v for k, v in orders.items()},
+            "proposed.c": [5.0, 15.0, 20.0, 30.0],
+            "proposed.beta": beta,
+            "proposed.q": 1.0,
+            "proposed.filter_init": "state",
+            "plant.disturbance": False,
+            "initial.x0": [1e-3, 0.0, 0.0, 0.0],
+            "reference.amplitudes": [0.0],
+            "reference.frequencies": [1.0],
+            "constraints.mean": [1e3, 1e3, 1e3, 1e3],
+            "simulation.t_end": 3.0,
+            "simulation.control_period": 1e-4,
+            "simulation.dt": 1e-4,
+            "proposed.W0": [0.0, 0.0, 0.0, 0.0],
+            "proposed.Lambda0": [0.0, 0.0, 0.0, 0.0],
+        },
+    )
 
 
-@pytest.mark.parametrize("beta,stable", [([100.0, 100.0, 100.0], True),
-                                         ([30.0, 30.0, 30.0], False)])
+@pytest.mark.parametrize(
+    "beta,stable", [([100.0, 100.0, 100.0], True), ([30.0, 30.0, 30.0], False)]
+)
 def test_linear_stability_prediction_matches_simulation(beta, stable):
     s = _linear_test_scenario(beta)
     assert predict_stable(s.task("integer"), s.controllers["proposed"]) is stable
@@ -184,8 +207,7 @@ def test_mixed_order_stability_prediction_matches_simulation(q_filter, stable):
     The argument principle (orders 1 for plant, r, φ_{j,1}; q_filter for φ_{j,2}; 0.7 for
     Λ, Ŵ) predicts stability for q_filter = 0.5 and two unstable roots for q_filter = 1.
     """
-    s = _linear_test_scenario([45.0, 45.0, 45.0], q_chain=1.0, q_filter=q_filter,
-                              q_adapt=0.7)
+    s = _linear_test_scenario([45.0, 45.0, 45.0], q_chain=1.0, q_filter=q_filter, q_adapt=0.7)
     s = dataclasses.replace(s, simulation=dataclasses.replace(s.simulation, t_end=2.0))
     task, table = s.task("integer"), s.controllers["proposed"]
     orders = closed_loop_orders(task, table)
@@ -206,14 +228,17 @@ def test_matignon_margin_of_printed_table1_is_negative():
     assert matignon_margin(jac, 0.9) < 0
 
 
-@pytest.mark.parametrize("argv,fragment", [
-    (["--scenario", "nope"], "unknown scenario 'nope'"),
-    (["--set", "proposed.bogus=1"], "unknown key proposed.bogus"),
-    (["--set", "plant.bogus=1"], "unknown key plant.bogus; known in [plant]"),
-    (["--set", "proposed.c=[1,2,-3,4]"], "proposed.c must be 4 numbers > 0"),
-    (["--set", "initial.x0=[3.0,0,0,0]"], "outside its constraint"),
-    (["--set", "simulation.control_period=1.5e-4"], "integer multiple of simulation.dt"),
-])
+@pytest.mark.parametrize(
+    "argv,fragment",
+    [
+        (["--scenario", "nope"], "unknown scenario 'nope'"),
+        (["--set", "proposed.bogus=1"], "unknown key proposed.bogus"),
+        (["--set", "plant.bogus=1"], "unknown key plant.bogus; known in [plant]"),
+        (["--set", "proposed.c=[1,2,-3,4]"], "proposed.c must be 4 numbers > 0"),
+        (["--set", "initial.x0=[3.0,0,0,0]"], "outside its constraint"),
+        (["--set", "simulation.control_period=1.5e-4"], "integer multiple of simulation.dt"),
+    ],
+)
 def test_simulate_bad_input_exits_2_with_one_line(argv, fragment, capsys, tmp_path):
     code = main(["simulate", "--out", str(tmp_path / "run"), *argv])
     err = capsys.readouterr().err.strip().splitlines()
@@ -226,25 +251,64 @@ def test_simulate_cli_writes_trace_and_metrics(tmp_path, capsys):
     import json
 
     out = tmp_path / "run"
-    code = main(["simulate", "--scenario", "table1-tuned", "--plant", "integer",
-                 "--set", "simulation.t_end=0.2", "--out", str(out), "--json", "--quiet"])
+    code = main(
+        [
+            "simulate",
+            "--scenario",
+            "table1-tuned",
+            "--plant",
+            "integer",
+            "--set",
+            "simulation.t_end=0.2",
+            "--out",
+            str(out),
+            "--json",
+            "--quiet",
+        ]
+    )
     assert code == 0
     printed = json.loads(capsys.readouterr().out)
     on_disk = json.loads((out / "metrics.json").read_text())
     assert printed["status"] == on_disk["status"] == "ok"
-    assert set(on_disk) >= {"status", "message", "t_end", "rmse", "max_abs_error",
-                            "max_abs_error_after_settle", "max_abs_tip_deflection",
-                            "max_abs_tip_deflection_after_settle", "constraints_satisfied",
-                            "constraint_ratio", "peak_torque", "steps", "dt",
-                            "control_period", "wall_time_s"}
+    assert set(on_disk) >= {
+        "status",
+        "message",
+        "t_end",
+        "rmse",
+        "max_abs_error",
+        "max_abs_error_after_settle",
+        "max_abs_tip_deflection",
+        "max_abs_tip_deflection_after_settle",
+        "constraints_satisfied",
+        "constraint_ratio",
+        "peak_torque",
+        "steps",
+        "dt",
+        "control_period",
+        "wall_time_s",
+    }
     assert (out / "trace.npz").is_file()
 
 
 def test_beam_plant_bad_segments_and_step_warning(capsys, tmp_path):
-    assert main(["simulate", "--plant", "beam", "--segments", "0", "--quiet",
-                 "--out", str(tmp_path / "a")]) == 2
+    assert (
+        main(
+            [
+                "simulate",
+                "--plant",
+                "beam",
+                "--segments",
+                "0",
+                "--quiet",
+                "--out",
+                str(tmp_path / "a"),
+            ]
+        )
+        == 2
+    )
     assert capsys.readouterr().err.strip() == (
-        "slfm simulate: error: segments must be an integer in [1, 64], got 0")
+        "slfm simulate: error: segments must be an integer in [1, 64], got 0"
+    )
     s = load_scenario("table1-tuned", {"simulation.t_end": 0.002})
     with pytest.warns(UserWarning, match="above the stable step of the 40-segment beam"):
         result = simulate(s, "beam", "proposed", segments=40)
@@ -254,12 +318,14 @@ def test_beam_plant_bad_segments_and_step_warning(capsys, tmp_path):
     assert result.trace.meta["plant_time"] == pytest.approx(s.simulation.t_end)
 
 
-@pytest.mark.parametrize("scenario,overrides,expected", [
-    ("table1", {}, None),  # printed gains, corrected form: unstable
-    ("table1-tuned", {"proposed.q": 0.9}, 0),
-])
-def test_argument_principle_agrees_with_matignon_for_a_common_order(scenario, overrides,
-                                                                    expected):
+@pytest.mark.parametrize(
+    "scenario,overrides,expected",
+    [
+        ("table1", {}, None),  # printed gains, corrected form: unstable
+        ("table1-tuned", {"proposed.q": 0.9}, 0),
+    ],
+)
+def test_argument_principle_agrees_with_matignon_for_a_common_order(scenario, overrides, expected):
     """For D^q X = J X, each eigenvalue in the sector |arg λ| < qπ/2 is one zero s = λ^(1/q)
     of det(s^q I − J) in the right half-plane, so both criteria count the same modes."""
     s = load_scenario(scenario, overrides)
@@ -274,10 +340,16 @@ def test_argument_principle_agrees_with_matignon_for_a_common_order(scenario, ov
     assert unstable_roots_mixed(jac, np.full(jac.shape[0], q)) == in_sector
 
 
-@pytest.mark.parametrize("scenario,plant", [
-    ("table1-tuned", "mujoco"), ("table1-tuned", "fractional"), ("table1-fo", "mujoco"),
-    pytest.param("table1-fo", "fractional", marks=pytest.mark.slow), ("table1-rig", "mujoco"),
-])
+@pytest.mark.parametrize(
+    "scenario,plant",
+    [
+        ("table1-tuned", "mujoco"),
+        ("table1-tuned", "fractional"),
+        ("table1-fo", "mujoco"),
+        pytest.param("table1-fo", "fractional", marks=pytest.mark.slow),
+        ("table1-rig", "mujoco"),
+    ],
+)
 def test_tuned_design_meets_the_papers_claims(scenario, plant):
     """Section 5 / abstract: tracking error < 0.02 rad after the transient, tip deflection
     < 0.045 rad, every |x_i| < k_ci(t); Table 2's RMSE 0.041944 as an upper bound.
@@ -303,8 +375,21 @@ def test_tuned_design_meets_the_papers_claims(scenario, plant):
 def test_printed_run_from_the_cli_is_a_result_not_an_error(tmp_path, capsys):
     import json
 
-    code = main(["simulate", "--scenario", "table1", "--form", "printed", "--plant",
-                 "fractional", "--json", "--quiet", "--out", str(tmp_path / "printed")])
+    code = main(
+        [
+            "simulate",
+            "--scenario",
+            "table1",
+            "--form",
+            "printed",
+            "--plant",
+            "fractional",
+            "--json",
+            "--quiet",
+            "--out",
+            str(tmp_path / "printed"),
+        ]
+    )
     metrics = json.loads(capsys.readouterr().out)
     assert code == 0
     assert metrics["status"] in ("diverged", "barrier_breach")
@@ -369,9 +454,16 @@ def test_orders_default_to_q_and_plant_means_the_plants_order():
 
 
 def _fo_run(filter_step, q_filter, h):
-    s = load_scenario("table1-fo", {
-        "proposed.filter_step": filter_step, "proposed.q_filter": q_filter,
-        "simulation.t_end": 0.3, "simulation.control_period": h, "simulation.dt": h})
+    s = load_scenario(
+        "table1-fo",
+        {
+            "proposed.filter_step": filter_step,
+            "proposed.q_filter": q_filter,
+            "simulation.t_end": 0.3,
+            "simulation.control_period": h,
+            "simulation.dt": h,
+        },
+    )
     return simulate(s, "integer", "proposed")
 
 

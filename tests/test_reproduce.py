@@ -94,12 +94,18 @@ def test_reproduce_quick_writes_report(quick_run):
     assert pngs and pngs <= reachable, f"figures the report does not reach: {pngs - reachable}"
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     assert len(images) <= 15, "the per-run figures belong in the galleries"
-    for expected in ("table1-tuned/figures/plants.png", "open-loop/figures/plants.png",
-                     "table2-tuned/mujoco/figures/fig14_compare_error.png", "arm_frame.png",
-                     "table1-tuned/mujoco/figures/transient.png"):
+    for expected in (
+        "table1-tuned/figures/plants.png",
+        "open-loop/figures/plants.png",
+        "table2-tuned/mujoco/figures/fig14_compare_error.png",
+        "arm_frame.png",
+        "table1-tuned/mujoco/figures/transient.png",
+    ):
         assert expected in images
-    for expected in ("rig-table1/mujoco/figures/lqr/rig_torque.png",
-                     "rig-quanser/figures/proposed/rig_states.png"):
+    for expected in (
+        "rig-table1/mujoco/figures/lqr/rig_torque.png",
+        "rig-quanser/figures/proposed/rig_states.png",
+    ):
         assert expected in reachable
     # Both Table 2s, beside the paper's, on both plants.
     assert report.count("| controller | RMSE of S1 [rad] | paper RMSE") == 4
@@ -163,7 +169,7 @@ def test_reproduce_report_lists_every_stopped_run_once(quick_run):
     assert stopped, "the printed designs stop"
     lines = report.splitlines()
     start = lines.index("| run | status | where and why | figure |") + 2
-    rows = lines[start:lines.index("", start)]
+    rows = lines[start : lines.index("", start)]
     assert len(rows) == len(stopped)
     for m in stopped.values():
         reason = m["message"].replace("|", "\\|")
@@ -206,8 +212,9 @@ def test_reproduce_bad_out_exits_2(tmp_path, capsys):
 
 
 def test_reproduce_bad_override_is_one_line(tmp_path):
-    with pytest.raises(SlfmError,
-                       match=r"^unknown key simulation.nope; known in \[simulation\]: t_end, "):
+    with pytest.raises(
+        SlfmError, match=r"^unknown key simulation.nope; known in \[simulation\]: t_end, "
+    ):
         reproduce(tmp_path / "x", overrides={"simulation.nope": 1}, progress=False)
     assert not (Path(tmp_path / "x") / REPORT_FILE).exists()
 
@@ -225,20 +232,28 @@ def _write_stage(out, overrides, name):
 def test_one_scheduler_for_any_jobs(tmp_path, jobs):
     from slfm_mujoco.reproduce import Stage, run_stages
 
-    todo = [Stage("a", "a", _write_stage, ("a",)),
-            Stage("b", "b", _write_stage, ("b",), after=("a",)),
-            Stage("boom", "boom", _write_stage, ("boom",)),
-            Stage("c", "c", _write_stage, ("c",), after=("b", "boom"))]
+    todo = [
+        Stage("a", "a", _write_stage, ("a",)),
+        Stage("b", "b", _write_stage, ("b",), after=("a",)),
+        Stage("boom", "boom", _write_stage, ("boom",)),
+        Stage("c", "c", _write_stage, ("c",), after=("b", "boom")),
+    ]
     lines = []
     results = run_stages(todo, tmp_path, {"k": 1}, jobs, lines.append)
     assert set(results) == {"a", "b", "boom", "c"} and len(lines) == 4
     assert "a" in results["b"]["found"] and {"a", "b", "boom"} <= set(results["c"]["found"])
-    assert not results["boom"]["ok"] and results["boom"]["error"] == "RuntimeError: this " \
-        "stage fails"
+    assert (
+        not results["boom"]["ok"] and results["boom"]["error"] == "RuntimeError: this stage fails"
+    )
     assert all(results[n]["ok"] for n in "abc")
     with pytest.raises(SlfmError, match="stages wait on stages that never run: x"):
-        run_stages([Stage("x", "x", _write_stage, ("x",), after=("nope",))], tmp_path, {},
-                   jobs, lines.append)
+        run_stages(
+            [Stage("x", "x", _write_stage, ("x",), after=("nope",))],
+            tmp_path,
+            {},
+            jobs,
+            lines.append,
+        )
 
 
 def test_the_report_embeds_the_offline_studies_and_copies_their_figures(tmp_path, monkeypatch):

@@ -54,10 +54,12 @@ def register_controller(name: str, cls: type[Controller] | None = None):
     ``@register_controller("pd")``. The class's ``name`` is set to ``name``; its gain table
     in a scenario is ``[name]`` (optional: ``--set name.key=value`` creates it).
     """
+
     def add(klass: type[Controller]) -> type[Controller]:
         if not (isinstance(klass, type) and issubclass(klass, Controller)):
-            raise SlfmError(f"controller {name!r} must be a subclass of "
-                            f"slfm_mujoco.Controller, got {klass!r}")
+            raise SlfmError(
+                f"controller {name!r} must be a subclass of slfm_mujoco.Controller, got {klass!r}"
+            )
         if not name.isidentifier():
             raise SlfmError(f"controller name must be an identifier, got {name!r}")
         klass.name = name
@@ -82,11 +84,27 @@ def feedback_controllers(tracks: str | None = "tip") -> dict[str, type[Controlle
     ``tracks``: only those of that output (:attr:`Controller.tracks`; ``tip`` by default,
     what ``slfm compare`` and ``slfm reproduce`` run), or every one for None.
     """
-    return {name: cls for name, cls in controllers().items()
-            if cls.feedback and (tracks is None or cls.tracks == tracks)}
+    return {
+        name: cls
+        for name, cls in controllers().items()
+        if cls.feedback and (tracks is None or cls.tracks == tracks)
+    }
 
 
-__all__ = ["CONTROLLERS", "ENTRY_POINT_GROUP", "Controller", "DscController", "LqrController",
-           "OutputDscController", "OutputLqrController", "OutputSmcController",
-           "ProposedController", "ReplayController", "SmcController", "Task", "controllers",
-           "feedback_controllers", "register_controller"]
+__all__ = [
+    "CONTROLLERS",
+    "ENTRY_POINT_GROUP",
+    "Controller",
+    "DscController",
+    "LqrController",
+    "OutputDscController",
+    "OutputLqrController",
+    "OutputSmcController",
+    "ProposedController",
+    "ReplayController",
+    "SmcController",
+    "Task",
+    "controllers",
+    "feedback_controllers",
+    "register_controller",
+]

@@ -78,8 +78,10 @@ class SearchDim:
             if not math.isfinite(bound):
                 raise ParameterError(f"search bound of {self.name} must be finite, got {bound!r}")
         if self.low >= self.high:
-            raise ParameterError(f"search bound of {self.name}: low must be < high, got "
-                                 f"low = {self.low:g}, high = {self.high:g}")
+            raise ParameterError(
+                f"search bound of {self.name}: low must be < high, got "
+                f"low = {self.low:g}, high = {self.high:g}"
+            )
         if self.log and self.low <= 0:
             raise ParameterError(f"log search of {self.name} needs low > 0, got {self.low:g}")
 
@@ -120,12 +122,12 @@ class Controller(abc.ABC):
     ``dc_motor``), which the loop sends unchanged; False: a torque, which the rig turns
     into its input (:meth:`~slfm_mujoco.plant.rig.RigParams.control`)."""
 
-    def __init__(self, task: Task, table: dict[str, Any] | None = None,
-                 **options: Any) -> None:
+    def __init__(self, task: Task, table: dict[str, Any] | None = None, **options: Any) -> None:
         self.task = task
         # An order given as "plant" is the Caputo order of the plant the controller runs on.
-        table = {k: task.plant_order if v == PLANT_ORDER_WORD else v
-                 for k, v in (table or {}).items()}
+        table = {
+            k: task.plant_order if v == PLANT_ORDER_WORD else v for k, v in (table or {}).items()
+        }
         self.gains = parse_gains(self.gains_type, self.name, table, options)
         self.signals: dict[str, np.ndarray] = {}
 
@@ -168,8 +170,9 @@ class Controller(abc.ABC):
         key = first.batch_key()
         for c in controllers:
             if type(c) is not cls or c.batch_key() != key:
-                raise SlfmError(f"cannot batch {type(c).__name__} {c.batch_key()} with "
-                                f"{cls.__name__} {key}")
+                raise SlfmError(
+                    f"cannot batch {type(c).__name__} {c.batch_key()} with {cls.__name__} {key}"
+                )
         out = copy.copy(first)
         for name in cls.batched:
             values = [np.asarray(getattr(c, name), dtype=float) for c in controllers]
@@ -179,8 +182,9 @@ class Controller(abc.ABC):
         out.signals = {}
         return out
 
-    def _advance(self, u: np.ndarray, deriv: np.ndarray,
-                 solve: Callable | None = None) -> np.ndarray | float:
+    def _advance(
+        self, u: np.ndarray, deriv: np.ndarray, solve: Callable | None = None
+    ) -> np.ndarray | float:
         """Advance ``self.stepper`` by ``deriv`` (..., n); return u, (B,) or a float.
 
         ``solve``: the linearly implicit correction of ``MixedStepper.advance``, if any.
@@ -225,9 +229,16 @@ class Controller(abc.ABC):
         return None if self.tasks is None else len(self.tasks)
 
 
-def kernel_rows(rows: Callable, ctrl: Controller, t: float, x: np.ndarray,
-                signals: Sequence[tuple[str, int, int]], y: np.ndarray | None = None,
-                du: Any = 0.0, ref: np.ndarray | None = None):
+def kernel_rows(
+    rows: Callable,
+    ctrl: Controller,
+    t: float,
+    x: np.ndarray,
+    signals: Sequence[tuple[str, int, int]],
+    y: np.ndarray | None = None,
+    du: Any = 0.0,
+    ref: np.ndarray | None = None,
+):
     """Run a controller's compiled ``update_rows`` kernel from Python on one or B samples.
 
     ``rows(t, x, y, p, ref, du, deriv, sig, u)`` takes (B, ...) arrays; x is (4,) or
@@ -240,8 +251,10 @@ def kernel_rows(rows: Callable, ctrl: Controller, t: float, x: np.ndarray,
     ys = np.zeros((xs.shape[0], 0)) if y is None else np.atleast_2d(y)
     n = max(xs.shape[0], ys.shape[0])
     ref = ctrl._lookup(t) if ref is None else ref
-    args = [np.ascontiguousarray(np.broadcast_to(a, (n, *np.shape(a)[-1:])), dtype=float)
-            for a in (xs, ys, np.atleast_2d(ctrl.params), np.atleast_2d(ref))]
+    args = [
+        np.ascontiguousarray(np.broadcast_to(a, (n, *np.shape(a)[-1:])), dtype=float)
+        for a in (xs, ys, np.atleast_2d(ctrl.params), np.atleast_2d(ref))
+    ]
     dus = np.ascontiguousarray(np.broadcast_to(du, (n,)), dtype=float)
     deriv, u = np.empty(args[1].shape), np.empty(n)
     sig = np.empty((n, signals[-1][2]))
@@ -275,11 +288,13 @@ class Sequential:
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray:
         """Torques (B,) from the states (B, 4); signals stacked (B, k)."""
-        u = np.array([c.update(t, xb) for c, xb in zip(self.controllers, x, strict=True)],
-                     dtype=float)
+        u = np.array(
+            [c.update(t, xb) for c, xb in zip(self.controllers, x, strict=True)], dtype=float
+        )
         names = self.controllers[0].signals
-        self.signals = {k: np.stack([np.atleast_1d(c.signals[k]) for c in self.controllers])
-                        for k in names}
+        self.signals = {
+            k: np.stack([np.atleast_1d(c.signals[k]) for c in self.controllers]) for k in names
+        }
         return u
 
     def applied(self, u_applied: np.ndarray, u_asked: np.ndarray) -> None:

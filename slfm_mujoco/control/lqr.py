@@ -44,10 +44,12 @@ class LqrGains:
     """R on the feedback torque [1/(N·m)²]."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "state_weights",
-                           positive_vector("lqr.state_weights", self.state_weights, 4))
-        object.__setattr__(self, "torque_weight",
-                           check_positive("lqr.torque_weight", self.torque_weight))
+        object.__setattr__(
+            self, "state_weights", positive_vector("lqr.state_weights", self.state_weights, 4)
+        )
+        object.__setattr__(
+            self, "torque_weight", check_positive("lqr.torque_weight", self.torque_weight)
+        )
 
 
 P_K, P_G2, P_OMEGA1, P_OMEGA3, P_OMEGA4 = 0, 4, 5, 6, 7
@@ -112,8 +114,11 @@ class LqrController(Controller):
 
     def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray | float]:
         """(x_ref (..., 4), u_ff [N·m] (...,)) of the reference at t (module docstring)."""
-        y = self._lookup(t) if hasattr(self, "_table") else np.stack(
-            [self.task.reference.value(t, k) for k in range(5)])
+        y = (
+            self._lookup(t)
+            if hasattr(self, "_table")
+            else np.stack([self.task.reference.value(t, k) for k in range(5)])
+        )
         # the kernel's own x_ref, and its torque there: u_ff (the feedback is then 0)
         _, signals = kernel_rows(update_rows, self, t, np.zeros(4), SIGNALS, ref=y)
         x_ref = signals["x_ref"]

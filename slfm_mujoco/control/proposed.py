@@ -149,17 +149,16 @@ class ProposedGains:
         set_(self, "W0", tuple(check_finite("proposed.W0", v) for v in self.W0))
         set_(self, "centers", tuple(check_finite("proposed.centers", v) for v in self.centers))
         if len(self.Lambda0) != 4 or len(self.W0) != 4 or len(self.centers) < 1:
-            raise ParameterError("proposed.Lambda0 and proposed.W0 need 4 values, "
-                                 "proposed.centers at least 1")
+            raise ParameterError(
+                "proposed.Lambda0 and proposed.W0 need 4 values, proposed.centers at least 1"
+            )
         for name in ORDERS:
             value = getattr(self, name)
             if name != "q" and value is None:
                 set_(self, name, self.q)
                 continue
-            if isinstance(value, bool) or not isinstance(value, int | float) \
-                    or not 0 < value <= 1:
-                raise ParameterError(f"proposed.{name} must be in (0, 1] or \"plant\", "
-                                     f"got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value <= 1:
+                raise ParameterError(f'proposed.{name} must be in (0, 1] or "plant", got {value!r}')
             set_(self, name, float(value))
         check_choice("proposed.form", self.form, FORMS)
         check_choice("proposed.filter_init", self.filter_init, FILTER_INITS)
@@ -167,17 +166,19 @@ class ProposedGains:
 
 
 # Layout of the packed fractional state vector.
-_PHI = slice(0, 6)      # (φ_{j,1}, φ_{j,2}) for j = 2, 3, 4
+_PHI = slice(0, 6)  # (φ_{j,1}, φ_{j,2}) for j = 2, 3, 4
 _PHI1, _PHI2 = slice(0, 6, 2), slice(1, 6, 2)
-_R = slice(6, 10)       # r_1..r_4
-_LAM = slice(10, 14)    # Λ_1..Λ_4
+_R = slice(6, 10)  # r_1..r_4
+_LAM = slice(10, 14)  # Λ_1..Λ_4
 
 # Layout of the per-sample parameter vector p of the kernels.
 P_B, P_C, P_BETA, P_GAMMA, P_TAU, P_GAMMA_W, P_SIGMA = 0, 4, 8, 11, 15, 19, 23
 P_XI, P_ETA, P_VARPI, P_OMEGA1, P_OMEGA4, P_DRIFT = 27, 28, 29, 30, 31, 32
 P_KC_MEAN, P_KC_AMP, P_KC_FREQ, P_LAMBDA0, P_W0, P_CENTERS = 33, 37, 41, 42, 46, 50
-SIGNALS = tuple((name, 4 * i, 4 * i + 4) for i, name in
-                enumerate(("S", "v", "r", "kb", "Lambda", "W_norm", "x_d", "z")))
+SIGNALS = tuple(
+    (name, 4 * i, 4 * i + 4)
+    for i, name in enumerate(("S", "v", "r", "kb", "Lambda", "W_norm", "x_d", "z"))
+)
 
 
 @njit
@@ -221,8 +222,15 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
         for j in range(nn):
             network += y[14 + i * nn + j] * features[j]
         drift = p[P_DRIFT] * f4 if i == 3 else 0.0
-        z[i] = (-c * S[i] - coupling_s - S[i] / (2 * barrier[i]) - lam[i] * tanh[i] - network
-                + dq_xd[i] - drift) / b
+        z[i] = (
+            -c * S[i]
+            - coupling_s
+            - S[i] / (2 * barrier[i])
+            - lam[i] * tanh[i]
+            - network
+            + dq_xd[i]
+            - drift
+        ) / b
         deriv[6 + i] = -c * r[i] - coupling_r - r[i] / (2 * barrier[i])
     for i in range(3):
         beta = p[P_BETA + i]
@@ -307,8 +315,7 @@ class ProposedController(Controller):
         The gain table picks the chain
         (:class:`~slfm_mujoco.control.output.OutputProposedController`).
         """
-        if cls is ProposedController and {**(table or {}), **options}.get("output") \
-                == "redefined":
+        if cls is ProposedController and {**(table or {}), **options}.get("output") == "redefined":
             from slfm_mujoco.control.output import OutputProposedController
 
             cls = OutputProposedController
@@ -336,11 +343,24 @@ class ProposedController(Controller):
         self._kc_freq = task.constraints.frequency
         self._lambda0, self._w0 = np.asarray(g.Lambda0), np.asarray(g.W0)
         self.n_states = 14 + 4 * self.n_nodes
-        self.params = np.concatenate((
-            self.b, self.c, self.beta, self._gamma, self._tau, self._Gamma[:, 0],
-            self._sigma[:, 0], [self._xi, self._eta, self._varpi, self._omega1, self._omega4,
-                                self._drift], self._kc_mean, self._kc_amp, [self._kc_freq],
-            self._lambda0, self._w0, self.centers.ravel()))
+        self.params = np.concatenate(
+            (
+                self.b,
+                self.c,
+                self.beta,
+                self._gamma,
+                self._tau,
+                self._Gamma[:, 0],
+                self._sigma[:, 0],
+                [self._xi, self._eta, self._varpi, self._omega1, self._omega4, self._drift],
+                self._kc_mean,
+                self._kc_amp,
+                [self._kc_freq],
+                self._lambda0,
+                self._w0,
+                self.centers.ravel(),
+            )
+        )
         """The kernels' parameters (``P_*`` layout); (B, k) when stacked."""
         self.stepper: MixedStepper | None = None
 
@@ -359,8 +379,17 @@ class ProposedController(Controller):
     def batch_key(self) -> tuple:
         """Orders, form, filter start, network size and clock are shared by a batch."""
         g = self.gains
-        return (*super().batch_key(), self.task.t_end, g.q_chain, g.q_filter, g.q_adapt,
-                g.form, g.filter_init, g.filter_step, self.n_nodes)
+        return (
+            *super().batch_key(),
+            self.task.t_end,
+            g.q_chain,
+            g.q_filter,
+            g.q_adapt,
+            g.form,
+            g.filter_init,
+            g.filter_step,
+            self.n_nodes,
+        )
 
     def evaluate(self, t: float, x: np.ndarray, state: np.ndarray, du=0.0):
         """Torque u, D^q of the packed state, and the signals at (t, x, state).
@@ -383,8 +412,7 @@ class ProposedController(Controller):
         ``state``: φ_{j,1}(0) = x_j(0), so S_j(0) = 0 for j ≥ 2.
         """
         g, task = self.gains, self.task
-        self._tabulate(t0, lambda tk, t: [tk.reference.value(t),
-                                          tk.reference.caputo(t, g.q_chain)])
+        self._tabulate(t0, lambda tk, t: [tk.reference.value(t), tk.reference.caputo(t, g.q_chain)])
         x0 = np.asarray(x0, dtype=float)
         state = np.zeros(x0.shape[:-1] + (self.n_states,))
         params = self.params  # (k,), or (B, k) when stacked
@@ -398,9 +426,14 @@ class ProposedController(Controller):
                 state[..., 0:6:2] = signals["z"][..., :3]
         self._shape = state.shape
         lead = int(np.prod(state.shape[:-1], dtype=int))
-        self.stepper = MixedStepper(t0, state.ravel(), np.tile(self.state_orders(), lead),
-                                    task.control_period, method=task.method,
-                                    t_end=t0 + task.t_end + 2 * task.control_period)
+        self.stepper = MixedStepper(
+            t0,
+            state.ravel(),
+            np.tile(self.state_orders(), lead),
+            task.control_period,
+            method=task.method,
+            t_end=t0 + task.t_end + 2 * task.control_period,
+        )
         self.signals = {}
         self._du = 0.0
 
@@ -410,8 +443,7 @@ class ProposedController(Controller):
         A sample whose state derivative is not finite gets u = NaN (the loop's monitor
         stops it) and a zero derivative, so that the others go on.
         """
-        u, deriv, self.signals = self.evaluate(t, x, self.stepper.y.reshape(self._shape),
-                                               self._du)
+        u, deriv, self.signals = self.evaluate(t, x, self.stepper.y.reshape(self._shape), self._du)
         self._du = 0.0
         implicit = self.gains.filter_step == "implicit"
         return self._advance(u, deriv, self._filter_solve if implicit else None)

@@ -40,14 +40,14 @@ TRACKING_CLAIM = 0.02
 DEFLECTION_CLAIM = 0.045
 """Paper: |α| = |x3| < 0.045 rad [rad]."""
 
-INLINE = ("fig04_tracking", "transient", "fig14_compare_error", "plants", "frequencies",
-          "stopped")
+INLINE = ("fig04_tracking", "transient", "fig14_compare_error", "plants", "frequencies", "stopped")
 """Figure stems shown inline, for the runs :func:`write_report` picks; the rest are linked."""
 
 Results = Mapping[str, dict]
 
 
 # -- cells ----------------------------------------------------------------------------------
+
 
 def _f(value: Any, digits: int = 4) -> str:
     if value is None:
@@ -74,7 +74,7 @@ def _get(results: Results, name: str) -> dict:
 
 def _plants(results: Results, prefix: str) -> list[str]:
     """Plants of the stages named ``PREFIX-PLANT``, in stage order."""
-    return [name[len(prefix) + 1:] for name in results if name.startswith(prefix + "-")]
+    return [name[len(prefix) + 1 :] for name in results if name.startswith(prefix + "-")]
 
 
 def _after(m: Mapping) -> str:
@@ -82,6 +82,7 @@ def _after(m: Mapping) -> str:
 
 
 # -- figures: inline, galleries -------------------------------------------------------------
+
 
 def _image(path: str) -> str:
     return f"![{Path(path).stem}]({path})"
@@ -107,11 +108,14 @@ def write_gallery(out: Path, paths: list[str], title: str) -> str | None:
     if not pngs:
         return None
     folder = Path(os.path.commonpath([Path(p).parent for p in pngs]))
-    lines = [f"# {title}", "", f"[back to the report]({'../' * len(folder.parts)}{REPORT_FILE})",
-             ""]
+    lines = [
+        f"# {title}",
+        "",
+        f"[back to the report]({'../' * len(folder.parts)}{REPORT_FILE})",
+        "",
+    ]
     for p in pngs:
-        lines += [f"## {Path(p).stem}", "", f"![{Path(p).stem}]({os.path.relpath(p, folder)})",
-                  ""]
+        lines += [f"## {Path(p).stem}", "", f"![{Path(p).stem}]({os.path.relpath(p, folder)})", ""]
     write_page(out / folder / GALLERY_FILE, lines)
     return (folder / GALLERY_FILE).as_posix()
 
@@ -125,6 +129,7 @@ def _gallery_link(out: Path, paths: list[str], title: str) -> list[str]:
 
 
 # -- the summary ----------------------------------------------------------------------------
+
 
 def _verdict(passes: dict[str, bool]) -> str:
     """✅ / ❌ for a claim checked on several plants."""
@@ -158,28 +163,38 @@ def _claim_rows(results: Results) -> list[str]:
     if t1p.get("ok"):
         m = t1p["metrics"]["fractional"]
         works = m["status"] == "ok"
-        rows.append(f"| the design as printed (Table 1) tracks y_d | {m['status']}: "
-                    f"{_cell(m['message'])} (fractional plant, §1) | "
-                    f"{'✅ holds' if works else '❌ does not hold'} |")
+        rows.append(
+            f"| the design as printed (Table 1) tracks y_d | {m['status']}: "
+            f"{_cell(m['message'])} (fractional plant, §1) | "
+            f"{'✅ holds' if works else '❌ does not hold'} |"
+        )
     tuned = _tuned_metrics(results)
     if tuned:
         after = _after(next(iter(tuned.values())))
         err = {p: m.get("max_abs_error_after_settle") for p, m in tuned.items()}
-        rows.append(f"| tracking error < {TRACKING_CLAIM} rad | max \\|S1\\| {after}: "
-                    + ", ".join(f"{p} {_f(v, 3)}" for p, v in err.items())
-                    + " (corrected design, tuned gains, §2) | "
-                    + _verdict({p: v is not None and v < TRACKING_CLAIM for p, v in err.items()})
-                    + " |")
+        rows.append(
+            f"| tracking error < {TRACKING_CLAIM} rad | max \\|S1\\| {after}: "
+            + ", ".join(f"{p} {_f(v, 3)}" for p, v in err.items())
+            + " (corrected design, tuned gains, §2) | "
+            + _verdict({p: v is not None and v < TRACKING_CLAIM for p, v in err.items()})
+            + " |"
+        )
         dfl = {p: m.get("max_abs_tip_deflection_after_settle") for p, m in tuned.items()}
-        rows.append(f"| tip deflection < {DEFLECTION_CLAIM} rad | max \\|x3\\| {after}: "
-                    + ", ".join(f"{p} {_f(v, 3)}" for p, v in dfl.items()) + " | "
-                    + _verdict({p: v is not None and v < DEFLECTION_CLAIM
-                                for p, v in dfl.items()}) + " |")
+        rows.append(
+            f"| tip deflection < {DEFLECTION_CLAIM} rad | max \\|x3\\| {after}: "
+            + ", ".join(f"{p} {_f(v, 3)}" for p, v in dfl.items())
+            + " | "
+            + _verdict({p: v is not None and v < DEFLECTION_CLAIM for p, v in dfl.items()})
+            + " |"
+        )
         worst = {p: max(m["constraint_ratio"]) for p, m in tuned.items()}
-        rows.append("| every \\|x_i\\| < k_ci(t) | worst max \\|x_i\\|/k_ci: "
-                    + ", ".join(f"{p} {_f(v, 3)}" for p, v in worst.items()) + " | "
-                    + _verdict({p: bool(m["constraints_satisfied"]) for p, m in tuned.items()})
-                    + " |")
+        rows.append(
+            "| every \\|x_i\\| < k_ci(t) | worst max \\|x_i\\|/k_ci: "
+            + ", ".join(f"{p} {_f(v, 3)}" for p, v in worst.items())
+            + " | "
+            + _verdict({p: bool(m["constraints_satisfied"]) for p, m in tuned.items()})
+            + " |"
+        )
     for folder in ("table2-tuned",):
         plants = [p for p in _plants(results, folder) if _get(results, f"{folder}-{p}").get("ok")]
         if not plants:
@@ -187,10 +202,13 @@ def _claim_rows(results: Results) -> list[str]:
         paper = _get(results, f"{folder}-{plants[0]}").get("paper", {})
         claimed = _ranking(paper)
         ours = {p: _ranking(_get(results, f"{folder}-{p}")["metrics"]) for p in plants}
-        rows.append(f"| RMSE ranking {' < '.join(claimed)} (Table 2) | "
-                    + "; ".join(f"{p}: {' < '.join(r)}" for p, r in ours.items())
-                    + f" (`{folder}`, §3) | "
-                    + _verdict({p: r[:len(claimed)] == claimed for p, r in ours.items()}) + " |")
+        rows.append(
+            f"| RMSE ranking {' < '.join(claimed)} (Table 2) | "
+            + "; ".join(f"{p}: {' < '.join(r)}" for p, r in ours.items())
+            + f" (`{folder}`, §3) | "
+            + _verdict({p: r[: len(claimed)] == claimed for p, r in ours.items()})
+            + " |"
+        )
     return rows
 
 
@@ -203,31 +221,46 @@ def _comparison_rows(results: Results, folder: str) -> list[str]:
             continue
         for ctrl, m in r["metrics"].items():
             ref = r.get("paper", {}).get(ctrl, {})
-            rows.append(f"| {plant} | {ctrl} | {m['status']} | {_f(m['rmse'])} | "
-                        f"{_f(ref.get('rmse'))} | {_f(m.get('max_abs_error_after_settle'))} | "
-                        f"{_f(m.get('max_abs_tip_deflection'), 3)} | "
-                        f"{_f(m.get('peak_torque'), 3)} | "
-                        f"{'✅' if m['constraints_satisfied'] else '❌'} |")
+            rows.append(
+                f"| {plant} | {ctrl} | {m['status']} | {_f(m['rmse'])} | "
+                f"{_f(ref.get('rmse'))} | {_f(m.get('max_abs_error_after_settle'))} | "
+                f"{_f(m.get('max_abs_tip_deflection'), 3)} | "
+                f"{_f(m.get('peak_torque'), 3)} | "
+                f"{'✅' if m['constraints_satisfied'] else '❌'} |"
+            )
     return rows
 
 
 def summary_lines(results: Results) -> list[str]:
     """The one-screen summary: claims with verdicts, and the controllers compared."""
-    lines = ["## Summary", "", "| the paper claims | we measure | verdict |", "|---|---|---|",
-             *_claim_rows(results), ""]
+    lines = [
+        "## Summary",
+        "",
+        "| the paper claims | we measure | verdict |",
+        "|---|---|---|",
+        *_claim_rows(results),
+        "",
+    ]
     rows = _comparison_rows(results, "table2-tuned")
     if rows:
         first = next((r for r in results.values() if r.get("ok") and "metrics" in r), {})
         m = next(iter(first.get("metrics", {}).values()), {})
-        lines += ["Controllers on Table 2's reference (`table2-tuned`: the same tuned gains for "
-                  "all three; the paper's RMSE is its Table 2):", "",
-                  f"| plant | controller | status | RMSE of S1 [rad] | paper RMSE | "
-                  f"max \\|S1\\| {_after(m)} [rad] | peak \\|x3\\| [rad] | peak \\|u\\| [N·m] | "
-                  "constraints |", "|---|---|---|---|---|---|---|---|---|", *rows, ""]
+        lines += [
+            "Controllers on Table 2's reference (`table2-tuned`: the same tuned gains for "
+            "all three; the paper's RMSE is its Table 2):",
+            "",
+            f"| plant | controller | status | RMSE of S1 [rad] | paper RMSE | "
+            f"max \\|S1\\| {_after(m)} [rad] | peak \\|x3\\| [rad] | peak \\|u\\| [N·m] | "
+            "constraints |",
+            "|---|---|---|---|---|---|---|---|---|",
+            *rows,
+            "",
+        ]
     return lines
 
 
 # -- the details ----------------------------------------------------------------------------
+
 
 def _stopped_runs(results: Results) -> list[tuple[str, dict, list[str]]]:
     """(label, metrics, its figures) of every run with a status other than ok."""
@@ -240,8 +273,11 @@ def _stopped_runs(results: Results) -> list[tuple[str, dict, list[str]]]:
             metrics = {"closed loop": metrics}
         for run, m in metrics.items():
             if isinstance(m, dict) and m.get("status", "ok") != "ok":
-                figs = [p for p in r.get("figures", []) if f"/{run}/" in p
-                        and Path(p).stem in ("stopped", "fig04_tracking")]
+                figs = [
+                    p
+                    for p in r.get("figures", [])
+                    if f"/{run}/" in p and Path(p).stem in ("stopped", "fig04_tracking")
+                ]
                 found.append((f"{name}, {run}", m, figs))
     return found
 
@@ -250,8 +286,13 @@ def _printed_section(results: Results, out: Path) -> list[str]:
     lines = ["## 1. The printed design, and every run that did not end ok", ""]
     t1p = _get(results, "table1-printed")
     d1 = t1p.get("diagnosis")
-    d2 = next((_get(results, f"table2-printed-{p}").get("diagnosis")
-               for p in _plants(results, "table2-printed")), None)
+    d2 = next(
+        (
+            _get(results, f"table2-printed-{p}").get("diagnosis")
+            for p in _plants(results, "table2-printed")
+        ),
+        None,
+    )
     if d1:
         lines += [
             "**Why the printed design stops.** Eq. 9 writes the deflection dynamics with a gain "
@@ -263,14 +304,19 @@ def _printed_section(results: Results, out: Path) -> list[str]:
             "barrier k_b2 = k_c2 − |x_d2 + r2| is negative and |v2| ≥ k_b2 at t = 0: the "
             "printed design is stopped before its first torque acts"
             + (f" (Table 2's c1 = {d2['c1']:g} gives z1(0) ≈ {d2['z1_0']:g} rad/s)" if d2 else "")
-            + ". The tuned scenarios use the corrected design (DESIGN.md) and c1 = 15.", ""]
+            + ". The tuned scenarios use the corrected design (DESIGN.md) and c1 = 15.",
+            "",
+        ]
     stopped = _stopped_runs(results)
-    lines += ["Every run that did not end `ok`, once, with its reason: the monitor stopped it "
-              "(`diverged`, `barrier_breach`; its figure shows the states and the torque up to "
-              "the stop), or it completed with a state beyond ten times its constraint "
-              "(`tracking_diverged`, a controller without a barrier; its figure is Fig. 4).",
-              "", "| run | status | where and why | figure |",
-              "|---|---|---|---|"]
+    lines += [
+        "Every run that did not end `ok`, once, with its reason: the monitor stopped it "
+        "(`diverged`, `barrier_breach`; its figure shows the states and the torque up to "
+        "the stop), or it completed with a state beyond ten times its constraint "
+        "(`tracking_diverged`, a controller without a barrier; its figure is Fig. 4).",
+        "",
+        "| run | status | where and why | figure |",
+        "|---|---|---|---|",
+    ]
     for label, m, figs in stopped:
         link = ", ".join(f"[{Path(p).stem}]({p})" for p in figs) or "—"
         lines.append(f"| {label} | {m['status']} | {_cell(m['message'])} | {link} |")
@@ -285,25 +331,32 @@ def _claims_row(label: str, m: dict) -> str:
     ratio = m.get("constraint_ratio") or []
     worst = max(ratio) if ratio else None
     err, dfl = m.get("max_abs_error_after_settle"), m.get("max_abs_tip_deflection_after_settle")
-    return (f"| {label} | {m['status']} | {_f(err)} {_check(err, TRACKING_CLAIM)} | "
-            f"{_f(m.get('max_abs_error'))} | {_f(dfl)} {_check(dfl, DEFLECTION_CLAIM)} | "
-            f"{_f(m.get('max_abs_tip_deflection'))} | {_f(m.get('peak_torque'))} | "
-            f"{', '.join(_f(r, 3) for r in ratio) or '—'} "
-            f"{'✅' if m.get('constraints_satisfied') else '❌'} | {_f(worst, 3)} |")
+    return (
+        f"| {label} | {m['status']} | {_f(err)} {_check(err, TRACKING_CLAIM)} | "
+        f"{_f(m.get('max_abs_error'))} | {_f(dfl)} {_check(dfl, DEFLECTION_CLAIM)} | "
+        f"{_f(m.get('max_abs_tip_deflection'))} | {_f(m.get('peak_torque'))} | "
+        f"{', '.join(_f(r, 3) for r in ratio) or '—'} "
+        f"{'✅' if m.get('constraints_satisfied') else '❌'} | {_f(worst, 3)} |"
+    )
 
 
 def _tuned_section(results: Results, out: Path) -> list[str]:
     tuned = _tuned_metrics(results)
     after = _after(next(iter(tuned.values()))) if tuned else "after 2 s"
-    lines = ["## 2. Table 1 tuned: the paper's claims beside what we measured", "",
-             f"Paper: tracking error < {TRACKING_CLAIM} rad, tip deflection < "
-             f"{DEFLECTION_CLAIM} rad, all |x_i| < k_ci. We measure {after} (the settling "
-             "window; the transient before it is in the zoom below) and over the whole run; "
-             "the constraint ratio is max_t |x_i|/k_ci(t).", "",
-             f"| run | status | max \\|S1\\| {after} [rad] (< {TRACKING_CLAIM}) | "
-             f"max \\|S1\\| [rad] | max \\|x3\\| {after} [rad] (< {DEFLECTION_CLAIM}) | "
-             "max \\|x3\\| [rad] | peak \\|u\\| [N·m] | max \\|x_i\\|/k_ci, i = 1..4 (< 1) | "
-             "worst |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "## 2. Table 1 tuned: the paper's claims beside what we measured",
+        "",
+        f"Paper: tracking error < {TRACKING_CLAIM} rad, tip deflection < "
+        f"{DEFLECTION_CLAIM} rad, all |x_i| < k_ci. We measure {after} (the settling "
+        "window; the transient before it is in the zoom below) and over the whole run; "
+        "the constraint ratio is max_t |x_i|/k_ci(t).",
+        "",
+        f"| run | status | max \\|S1\\| {after} [rad] (< {TRACKING_CLAIM}) | "
+        f"max \\|S1\\| [rad] | max \\|x3\\| {after} [rad] (< {DEFLECTION_CLAIM}) | "
+        "max \\|x3\\| [rad] | peak \\|u\\| [N·m] | max \\|x_i\\|/k_ci, i = 1..4 (< 1) | "
+        "worst |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     t1p = _get(results, "table1-printed")
     if t1p.get("ok"):
         lines.append(_claims_row("table1 printed, fractional", t1p["metrics"]["fractional"]))
@@ -312,24 +365,30 @@ def _tuned_section(results: Results, out: Path) -> list[str]:
         if r.get("ok"):
             lines.append(_claims_row(f"table1-tuned, {plant}", r["metrics"][plant]))
         else:
-            lines.append(f"| table1-tuned, {plant} | stage failed: {_cell(r.get('error'))} "
-                         "||||||||")
+            lines.append(
+                f"| table1-tuned, {plant} | stage failed: {_cell(r.get('error'))} ||||||||"
+            )
     lines.append("")
     for k, plant in enumerate(_plants(results, "table1-tuned")):
         figs = _get(results, f"table1-tuned-{plant}").get("figures", [])
         if k == 0:
             lines += _inline(figs, "fig04_tracking", "transient")
-        lines += _gallery_link(out, figs, f"Figs. 4-12 and the transient, table1-tuned on "
-                                          f"{plant}")
+        lines += _gallery_link(out, figs, f"Figs. 4-12 and the transient, table1-tuned on {plant}")
     return lines
 
 
 def _table2_section(results: Results, out: Path) -> list[str]:
-    lines = ["## 3. Table 2: our comparison beside the paper's", "",
-             "RMSE and max of S1 = y − y_d over the whole run; the paper's values are its "
-             "Table 2 (the same for both of our scenarios).", ""]
-    for folder, label in (("table2-printed", "printed gains (`table2`)"),
-                          ("table2-tuned", "tuned gains, corrected design (`table2-tuned`)")):
+    lines = [
+        "## 3. Table 2: our comparison beside the paper's",
+        "",
+        "RMSE and max of S1 = y − y_d over the whole run; the paper's values are its "
+        "Table 2 (the same for both of our scenarios).",
+        "",
+    ]
+    for folder, label in (
+        ("table2-printed", "printed gains (`table2`)"),
+        ("table2-tuned", "tuned gains, corrected design (`table2-tuned`)"),
+    ):
         for plant in _plants(results, folder):
             r = _get(results, f"{folder}-{plant}")
             lines += [f"### {label}, {plant} plant", ""]
@@ -338,26 +397,39 @@ def _table2_section(results: Results, out: Path) -> list[str]:
                 continue
             lines += [r["table"]]
             figs = [p for p in r["figures"] if "/figures/" in p and "/stopped" not in p]
-            lines += _inline([p for p in figs if Path(p).parent.parent.name == plant],
-                             "fig14_compare_error")
-            lines += _gallery_link(out, [p for p in r["figures"] if "/stopped" not in p],
-                                   f"figures, {folder} on {plant}")
+            lines += _inline(
+                [p for p in figs if Path(p).parent.parent.name == plant], "fig14_compare_error"
+            )
+            lines += _gallery_link(
+                out,
+                [p for p in r["figures"] if "/stopped" not in p],
+                f"figures, {folder} on {plant}",
+            )
     return lines
 
 
 def _model_section(results: Results, out: Path, beam_segments: int) -> list[str]:
-    lines = ["## 4. Model vs physics", "",
-             "Differences to the MuJoCo plant (Δ = plant − mujoco) of the tip angle y, the "
-             "deflection α and the torque u: max |Δ| and RMS over the common time span.", "",
-             "In the closed loop each plant's controller sees that plant's states, and "
-             "Table 1's disturbance d(t) acts: the reduced models add all of d1..d4, MuJoCo "
-             "only d2 and d4 (DESIGN.md §1), which is the whole integer − mujoco difference "
-             "(without d(t) the two agree to round-off, as in the open loop).", ""]
-    for name, label in (("closed-loop", "Closed loop: table1-tuned, proposed controller on "
-                         "each plant"),
-                        ("open-loop", "Open loop: the same multisine torque, held per control "
-                         "period, into each plant from x0, no disturbance; beam with "
-                         f"N = {beam_segments} segments")):
+    lines = [
+        "## 4. Model vs physics",
+        "",
+        "Differences to the MuJoCo plant (Δ = plant − mujoco) of the tip angle y, the "
+        "deflection α and the torque u: max |Δ| and RMS over the common time span.",
+        "",
+        "In the closed loop each plant's controller sees that plant's states, and "
+        "Table 1's disturbance d(t) acts: the reduced models add all of d1..d4, MuJoCo "
+        "only d2 and d4 (DESIGN.md §1), which is the whole integer − mujoco difference "
+        "(without d(t) the two agree to round-off, as in the open loop).",
+        "",
+    ]
+    for name, label in (
+        ("closed-loop", "Closed loop: table1-tuned, proposed controller on each plant"),
+        (
+            "open-loop",
+            "Open loop: the same multisine torque, held per control "
+            "period, into each plant from x0, no disturbance; beam with "
+            f"N = {beam_segments} segments",
+        ),
+    ):
         r = _get(results, name)
         lines += [f"### {label}", ""]
         if not r.get("ok"):
@@ -373,22 +445,32 @@ def _model_section(results: Results, out: Path, beam_segments: int) -> list[str]
     b = _get(results, "beam")
     if not b.get("ok"):
         return [*lines, f"stage failed: {b.get('error')}", ""]
-    lines += ["Clamped-hub natural frequencies against Euler–Bernoulli (BEAM.md): relative "
-              "error and observed order of convergence between successive N.", "",
-              "| N | error mode 1 | error mode 2 | error mode 3 | order (1, 2, 3) |",
-              "|---|---|---|---|---|"]
+    lines += [
+        "Clamped-hub natural frequencies against Euler–Bernoulli (BEAM.md): relative "
+        "error and observed order of convergence between successive N.",
+        "",
+        "| N | error mode 1 | error mode 2 | error mode 3 | order (1, 2, 3) |",
+        "|---|---|---|---|---|",
+    ]
     for i, n in enumerate(b["segments"]):
         errs = " | ".join("—" if e is None else f"{e:+.2e}" for e in b["errors"][i])
-        orders = ("—" if i == 0 else
-                  ", ".join("—" if o is None else f"{o:.2f}" for o in b["orders"][i - 1]))
+        orders = (
+            "—"
+            if i == 0
+            else ", ".join("—" if o is None else f"{o:.2f}" for o in b["orders"][i - 1])
+        )
         lines.append(f"| {n} | {errs} | {orders} |")
     m = b["metrics"]
-    lines += ["", *_inline(b["figures"], "frequencies"),
-              f"Closed loop, table1-tuned on the N = {beam_segments} beam: **{m['status']}** "
-              f"({m['message']}); constraint ratio "
-              f"{', '.join(f'{r:.3g}' for r in m['constraint_ratio'])}, peak torque "
-              f"{m['peak_torque']:.1f} N·m. The inner loops designed on the one-mode "
-              "model excite the beam's higher modes (spillover, BEAM.md §8).", ""]
+    lines += [
+        "",
+        *_inline(b["figures"], "frequencies"),
+        f"Closed loop, table1-tuned on the N = {beam_segments} beam: **{m['status']}** "
+        f"({m['message']}); constraint ratio "
+        f"{', '.join(f'{r:.3g}' for r in m['constraint_ratio'])}, peak torque "
+        f"{m['peak_torque']:.1f} N·m. The inner loops designed on the one-mode "
+        "model excite the beam's higher modes (spillover, BEAM.md §8).",
+        "",
+    ]
     return [*lines, *_beam_output_lines(results, beam_segments)]
 
 
@@ -398,30 +480,38 @@ def _beam_output_lines(results: Results, beam_segments: int) -> list[str]:
     lines = [f"### The designs on the beam's output y = θ + λ x3 (N = {beam_segments})", ""]
     if not r.get("ok"):
         return [*lines, f"stage failed: {r.get('error')}", ""]
-    lines += ["The proposed design on y (BEAM.md §11) beside DSC, SMC and LQR on the same y, "
-              "each tuned with the same budget on the beam's linearization (BEAM.md §12). "
-              "Ratios are max_t |x_i|/k_ci(t), over 1 a constraint is broken; x3 after "
-              "settling is the tip deflection.", "",
-              "| run | status | constraints | constraint ratios x1..x4 | RMSE [rad] | "
-              f"max \\|x3\\| {_after(next(iter(r['metrics'].values())))} [rad] | "
-              "peak applied \\|u\\| [N·m] |", "|---|---|---|---|---|---|---|"]
+    lines += [
+        "The proposed design on y (BEAM.md §11) beside DSC, SMC and LQR on the same y, "
+        "each tuned with the same budget on the beam's linearization (BEAM.md §12). "
+        "Ratios are max_t |x_i|/k_ci(t), over 1 a constraint is broken; x3 after "
+        "settling is the tip deflection.",
+        "",
+        "| run | status | constraints | constraint ratios x1..x4 | RMSE [rad] | "
+        f"max \\|x3\\| {_after(next(iter(r['metrics'].values())))} [rad] | "
+        "peak applied \\|u\\| [N·m] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for run, m in r["metrics"].items():
         ratios = ", ".join(f"{v:.3g}" for v in m["constraint_ratio"])
         held = "held" if m["constraints_satisfied"] else "violated"
-        lines.append(f"| {run} | {m['status']} | {held} | {ratios} | {_f(m['rmse'])} | "
-                     f"{_f(m.get('max_abs_tip_deflection_after_settle'))} | "
-                     f"{_f(m['peak_applied_torque'], 3)} |")
+        lines.append(
+            f"| {run} | {m['status']} | {held} | {ratios} | {_f(m['rmse'])} | "
+            f"{_f(m.get('max_abs_tip_deflection_after_settle'))} | "
+            f"{_f(m['peak_applied_torque'], 3)} |"
+        )
     return [*lines, ""]
 
 
 def _rig_rows(label: str, metrics: Mapping[str, dict]) -> list[str]:
-    return [f"| {label}, {ctrl} | {m['status']} | {_f(m['rmse'])} | "
-            f"{_f(m.get('max_abs_error_after_settle'))} | "
-            f"{_f(m.get('max_abs_tip_deflection_after_settle'))} | "
-            f"{'held' if m['constraints_satisfied'] else 'violated'} | "
-            f"{_f(m['saturation_fraction'], 3)} | {_f(m['peak_applied_torque'], 3)} | "
-            f"{_f(m['rms_applied_torque'], 3)} | {_f(m['total_variation_u'], 4)} |"
-            for ctrl, m in metrics.items()]
+    return [
+        f"| {label}, {ctrl} | {m['status']} | {_f(m['rmse'])} | "
+        f"{_f(m.get('max_abs_error_after_settle'))} | "
+        f"{_f(m.get('max_abs_tip_deflection_after_settle'))} | "
+        f"{'held' if m['constraints_satisfied'] else 'violated'} | "
+        f"{_f(m['saturation_fraction'], 3)} | {_f(m['peak_applied_torque'], 3)} | "
+        f"{_f(m['rms_applied_torque'], 3)} | {_f(m['total_variation_u'], 4)} |"
+        for ctrl, m in metrics.items()
+    ]
 
 
 def _rig_section(results: Results, out: Path) -> list[str]:
@@ -429,22 +519,26 @@ def _rig_section(results: Results, out: Path) -> list[str]:
     t1, quanser = _get(results, "rig-table1"), _get(results, "rig-quanser")
     ideal = _get(results, "table1-tuned-mujoco")
     after = _after(next(iter(ideal["metrics"].values()))) if ideal.get("ok") else "after 2 s"
-    lines = ["### The rig: saturation, sensors, delay, link damping", "",
-             "`table1-rig`: Table 1's plant with a 5 N·m torque limit, the SRV02 encoder "
-             "(4096 counts), a noisy 16-bit strain gauge, the state from a Kalman "
-             "filter of the controllers' model, 1 kHz with one sample of delay, link "
-             "damping ζ = 0.034; the proposed design fractional, its orders and gains "
-             "tuned on this rig (the file has them). `quanser-rig`: the Quanser SRV02 + "
-             "Rotary Flexible Link, its DC motor at ±10 V (torque C1·V − C2·θ̇ applied by "
-             "MuJoCo), 500 Hz, Quanser's high-pass filter for the rates. The controllers "
-             "see only "
-             "the measurements; errors and constraints are of the true state "
-             "(DESIGN.md, \"The rig\"). TV(u) is the total variation of the commanded "
-             "torque per second (chatter).", "",
-             f"| run | status | RMSE [rad] | max \\|S1\\| {after} (< {TRACKING_CLAIM}) | "
-             f"max \\|x3\\| {after} (< {DEFLECTION_CLAIM}) | constraints | saturated | "
-             "peak applied u [N·m] | RMS applied u [N·m] | TV(u) [N·m/s] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "### The rig: saturation, sensors, delay, link damping",
+        "",
+        "`table1-rig`: Table 1's plant with a 5 N·m torque limit, the SRV02 encoder "
+        "(4096 counts), a noisy 16-bit strain gauge, the state from a Kalman "
+        "filter of the controllers' model, 1 kHz with one sample of delay, link "
+        "damping ζ = 0.034; the proposed design fractional, its orders and gains "
+        "tuned on this rig (the file has them). `quanser-rig`: the Quanser SRV02 + "
+        "Rotary Flexible Link, its DC motor at ±10 V (torque C1·V − C2·θ̇ applied by "
+        "MuJoCo), 500 Hz, Quanser's high-pass filter for the rates. The controllers "
+        "see only "
+        "the measurements; errors and constraints are of the true state "
+        '(DESIGN.md, "The rig"). TV(u) is the total variation of the commanded '
+        "torque per second (chatter).",
+        "",
+        f"| run | status | RMSE [rad] | max \\|S1\\| {after} (< {TRACKING_CLAIM}) | "
+        f"max \\|x3\\| {after} (< {DEFLECTION_CLAIM}) | constraints | saturated | "
+        "peak applied u [N·m] | RMS applied u [N·m] | TV(u) [N·m/s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     if ideal.get("ok"):
         lines += _rig_rows("table1-tuned, ideal rig", ideal["metrics"])
     for label, r in (("table1-rig", t1), ("quanser-rig", quanser)):
@@ -454,27 +548,39 @@ def _rig_section(results: Results, out: Path) -> list[str]:
             lines.append(f"| {label} | stage failed: {_cell(r.get('error'))} |||||||||")
     lines.append("")
     for label, r in (("table1-rig on mujoco", t1), ("quanser-rig", quanser)):
-        lines += _gallery_link(out, [p for p in r.get("figures", []) if "/stopped" not in p],
-                               f"figures, {label}")
+        lines += _gallery_link(
+            out, [p for p in r.get("figures", []) if "/stopped" not in p], f"figures, {label}"
+        )
     return lines
 
 
 STUDIES_DIR = Path(__file__).resolve().parent.parent / "docs"
 """Where the offline studies' committed results are (``slfm_mujoco/docs``)."""
-STUDIES = (("fair_table2", "A fair Table 2", "python scripts/fair_table2.py --out DIR "
-            "--trials 24 --heldout 30"),
-           ("order_sweep", "What the fractional order buys: the order sweep",
-            "python scripts/order_sweep.py --out DIR --orders 0.5:1.0:0.05 --trials 12 "
-            "--samples 100"))
+STUDIES = (
+    (
+        "fair_table2",
+        "A fair Table 2",
+        "python scripts/fair_table2.py --out DIR --trials 24 --heldout 30",
+    ),
+    (
+        "order_sweep",
+        "What the fractional order buys: the order sweep",
+        "python scripts/order_sweep.py --out DIR --orders 0.5:1.0:0.05 --trials 12 --samples 100",
+    ),
+)
 """(stem, title, command) of the studies too long for ``slfm reproduce`` (an hour each on
 two cores); their tables (``stem.md``) and figures (``stem.png``) are committed."""
 
 
 def _studies_section(out: Path) -> list[str]:
     """The committed results of the offline studies, with the command that remakes them."""
-    lines = ["### Studies run offline", "",
-             "Too long for this command; their results are part of the package "
-             "(`slfm_mujoco/docs/`) and DESIGN.md §8 discusses them.", ""]
+    lines = [
+        "### Studies run offline",
+        "",
+        "Too long for this command; their results are part of the package "
+        "(`slfm_mujoco/docs/`) and DESIGN.md §8 discusses them.",
+        "",
+    ]
     for stem, title, command in STUDIES:
         table, figure = STUDIES_DIR / f"{stem}.md", STUDIES_DIR / f"{stem}.png"
         lines += [f"#### {title}", "", f"`{command}`", ""]
@@ -505,11 +611,13 @@ def _video_section(results: Results) -> list[str]:
     v = _get(results, "video")
     if v.get("ok"):
         lines += video_lines(
-            v["video"], v["frame"], "table1-tuned, proposed, on MuJoCo: the arm from above "
-            "and in perspective",
+            v["video"],
+            v["frame"],
+            "table1-tuned, proposed, on MuJoCo: the arm from above and in perspective",
             f"{v['frames']} frames, {v['width']}×{v['height']} at {v['fps']:g} fps (rendered "
             f"at {v['render_fps']:.1f} frames/s with {v['backend']}); poster: the frame at "
-            f"t = {v['frame_time']:.2f} s")
+            f"t = {v['frame_time']:.2f} s",
+        )
     else:
         lines += [f"video failed: {v.get('error')}", ""]
     for name in [n for n in results if n.startswith("video-")]:
@@ -518,20 +626,29 @@ def _video_section(results: Results) -> list[str]:
             lines += [f"{name} failed: {c.get('error')}", ""]
             continue
         lines += video_lines(
-            c["video"], c["frame"], f"{c['title']} ({', '.join(c['runs'])}), one arm per run "
+            c["video"],
+            c["frame"],
+            f"{c['title']} ({', '.join(c['runs'])}), one arm per run "
             "with the strip chart of y, y_d and u",
             f"[{c['start']:g}, {c['end']:g}] s, {c['frames']} frames, {c['width']}×"
             f"{c['height']} at {c['fps']:g} fps (rendered at {c['render_fps']:.1f} frames/s); "
-            f"poster: the frame at t = {c['frame_time']:.2f} s")
+            f"poster: the frame at t = {c['frame_time']:.2f} s",
+        )
     return lines
 
 
 def _times_section(results: Results, total: float, jobs: int) -> list[str]:
-    lines = ["## 6. Wall time of each stage", "", "| stage | wall time [s] | result |",
-             "|---|---|---|"]
+    lines = [
+        "## 6. Wall time of each stage",
+        "",
+        "| stage | wall time [s] | result |",
+        "|---|---|---|",
+    ]
     for name, r in results.items():
-        lines.append(f"| {name} | {r.get('wall_time_s', 0.0):.1f} | "
-                     f"{'ok' if r.get('ok') else _cell(r.get('error'))} |")
+        lines.append(
+            f"| {name} | {r.get('wall_time_s', 0.0):.1f} | "
+            f"{'ok' if r.get('ok') else _cell(r.get('error'))} |"
+        )
     return [*lines, f"| **total** ({jobs} worker(s)) | **{total:.1f}** | |", ""]
 
 
@@ -539,52 +656,86 @@ def _provenance_section(provenance: Mapping[str, Any], overrides: Mapping) -> li
     lines = ["## 7. Provenance", "", "| item | value |", "|---|---|"]
     for key, value in provenance.items():
         lines.append(f"| {key} | {_cell(value if value not in (None, {}) else '—')} |")
-    lines.append(f"| overrides on every scenario | "
-                 f"{_cell(', '.join(f'{k}={v}' for k, v in overrides.items()) or '—')} |")
-    return [*lines, "", "Every run's metrics.json carries the same block under `provenance`.",
-            ""]
+    lines.append(
+        f"| overrides on every scenario | "
+        f"{_cell(', '.join(f'{k}={v}' for k, v in overrides.items()) or '—')} |"
+    )
+    return [*lines, "", "Every run's metrics.json carries the same block under `provenance`.", ""]
 
 
-def _header(results: Results, total: float, overrides: Mapping, quick: bool,
-            provenance: Mapping[str, Any]) -> list[str]:
+def _header(
+    results: Results, total: float, overrides: Mapping, quick: bool, provenance: Mapping[str, Any]
+) -> list[str]:
     note = " (--quick: shortened runs, not comparable with the paper)" if quick else ""
     commit = provenance.get("git_commit") or "not a git checkout"
-    lines = ["# Reproduction of Liu, Lai, Dian (Sensors 2026) on MuJoCo", "",
-             f"Written by `slfm reproduce` on {datetime.date.today().isoformat()}{note}: "
-             f"slfm-mujoco {provenance.get('slfm_mujoco')} ({commit}), MuJoCo "
-             f"{provenance.get('mujoco')}, numpy {provenance.get('numpy')}; total wall time "
-             f"**{total:.1f} s** on {os.cpu_count()} CPU(s) (§7).", ""]
+    lines = [
+        "# Reproduction of Liu, Lai, Dian (Sensors 2026) on MuJoCo",
+        "",
+        f"Written by `slfm reproduce` on {datetime.date.today().isoformat()}{note}: "
+        f"slfm-mujoco {provenance.get('slfm_mujoco')} ({commit}), MuJoCo "
+        f"{provenance.get('mujoco')}, numpy {provenance.get('numpy')}; total wall time "
+        f"**{total:.1f} s** on {os.cpu_count()} CPU(s) (§7).",
+        "",
+    ]
     if overrides:
-        lines += ["Overrides on every scenario: " + ", ".join(f"`{k}={v}`"
-                                                               for k, v in overrides.items()), ""]
+        lines += [
+            "Overrides on every scenario: " + ", ".join(f"`{k}={v}`" for k, v in overrides.items()),
+            "",
+        ]
     failed = [n for n, r in results.items() if not r.get("ok")]
     if failed:
-        lines += ["**Stages that failed:** " + "; ".join(f"`{n}`: {results[n]['error']}"
-                                                       for n in failed), ""]
+        lines += [
+            "**Stages that failed:** " + "; ".join(f"`{n}`: {results[n]['error']}" for n in failed),
+            "",
+        ]
     return lines
 
 
-def write_report(out: Path, results: Results, total: float, overrides: Mapping, quick: bool,
-                 provenance: Mapping[str, Any], jobs: int = 2, beam_segments: int = 10) -> Path:
+def write_report(
+    out: Path,
+    results: Results,
+    total: float,
+    overrides: Mapping,
+    quick: bool,
+    provenance: Mapping[str, Any],
+    jobs: int = 2,
+    beam_segments: int = 10,
+) -> Path:
     """``OUT/report.md``, ``OUT/report.html`` and the galleries they link, from the summaries.
 
     Returns:
         The path of ``report.md`` (``report.html`` is beside it).
     """
     out = Path(out)
-    lines = [*_header(results, total, overrides, quick, provenance),
-             *summary_lines(results),
-             "The details follow: §1 the printed design and every run that did not end ok, "
-             "§2 Table 1 tuned, §3 Table 2, §4 model vs physics, the rig and the offline "
-             "studies (fair Table 2, order sweep), §5 the videos, "
-             "§6 wall times, §7 provenance.", "",
-             *_printed_section(results, out), *_tuned_section(results, out),
-             *_table2_section(results, out), *_model_section(results, out, beam_segments),
-             *_rig_section(results, out), *_studies_section(out),
-             *_video_section(results), *_times_section(results, total, jobs),
-             *_provenance_section(provenance, overrides)]
+    lines = [
+        *_header(results, total, overrides, quick, provenance),
+        *summary_lines(results),
+        "The details follow: §1 the printed design and every run that did not end ok, "
+        "§2 Table 1 tuned, §3 Table 2, §4 model vs physics, the rig and the offline "
+        "studies (fair Table 2, order sweep), §5 the videos, "
+        "§6 wall times, §7 provenance.",
+        "",
+        *_printed_section(results, out),
+        *_tuned_section(results, out),
+        *_table2_section(results, out),
+        *_model_section(results, out, beam_segments),
+        *_rig_section(results, out),
+        *_studies_section(out),
+        *_video_section(results),
+        *_times_section(results, total, jobs),
+        *_provenance_section(provenance, overrides),
+    ]
     return write_page(out / REPORT_FILE, lines)[0]
 
 
-__all__ = ["DEFLECTION_CLAIM", "GALLERY_FILE", "REPORT_FILE", "REPORT_HTML", "TRACKING_CLAIM",
-           "summary_lines", "video_lines", "write_gallery", "write_report"]
+__all__ = [
+    "DEFLECTION_CLAIM",
+    "GALLERY_FILE",
+    "REPORT_FILE",
+    "REPORT_HTML",
+    "TRACKING_CLAIM",
+    "summary_lines",
+    "video_lines",
+    "write_gallery",
+    "write_report",
+]
