@@ -24,6 +24,7 @@ Memoryless: the applied torque of ``applied`` is not needed (no integrator to wi
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
@@ -90,9 +91,11 @@ class LqrController(KernelController):
     """Discrete LQR at the control period about the flat reference trajectory."""
 
     name = "lqr"
-    gains_type = LqrGains
+    gains_type: ClassVar[type] = LqrGains
     batched = ("params",)
-    search_space = (  # two decades around Bryson's weights (module docstring)
+    search_space: ClassVar[
+        tuple[SearchDim, ...]
+    ] = (  # two decades around Bryson's weights (module docstring)
         SearchDim("state_weights[1]", 25.0, 2.5e5, log=True),
         SearchDim("state_weights[3]", 5.0, 5e4, log=True),
         SearchDim("torque_weight", 4e-4, 4.0, log=True),
@@ -102,14 +105,17 @@ class LqrController(KernelController):
         super().__init__(task, table, **options)
         phi, gamma = zoh_matrices(task.plant, task.control_period)
         gamma = gamma[:, None]  # (4, 1)
-        q = np.diag(self.gains.state_weights)
-        r = np.array([[self.gains.torque_weight]])
+        q, r = self.weights()
         p = solve_discrete_are(phi, gamma, q, r)
         self.K = np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)[0]  # (4,)
         """State-feedback gain (4,) [N·m per unit of each state]."""
         pl = task.plant
         self.params = np.concatenate((self.K, [pl.link_gain, pl.omega1, pl.omega3, pl.omega4]))
         """The kernel's parameters (``P_*`` layout); (B, k) when stacked."""
+
+    def weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Q (4, 4), R (1, 1)) of the cost: diag(``state_weights``) and ``torque_weight``."""
+        return np.diag(self.gains.state_weights), np.array([[self.gains.torque_weight]])
 
     def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray | float]:
         """(x_ref (..., 4), u_ff [N·m] (...,)) of the reference at t (module docstring)."""
