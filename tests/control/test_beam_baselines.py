@@ -148,7 +148,7 @@ def test_shipped_baseline_gains_close_a_stable_loop_on_the_linearized_beam(scena
     from pathlib import Path
 
     spec = importlib.util.spec_from_file_location(
-        "beam_linear", Path(__file__).resolve().parents[1] / "scripts" / "beam_linear.py"
+        "beam_linear", Path(__file__).resolve().parents[2] / "scripts" / "beam_linear.py"
     )
     beam_linear = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(beam_linear)

@@ -13,7 +13,7 @@ from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.scenario import load_scenario
 
 _SPEC = importlib.util.spec_from_file_location(
-    "beam_linear", Path(__file__).resolve().parents[1] / "scripts" / "beam_linear.py"
+    "beam_linear", Path(__file__).resolve().parents[2] / "scripts" / "beam_linear.py"
 )
 beam_linear = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(beam_linear)
