@@ -12,7 +12,7 @@ the scenario's rig (``[rig]``: actuator input, computation delay), is held over 
 physics steps, the rig's sensors sample the joints, and the scenario's disturbance d(t_k)
 (``scenario_disturbance``) acts over the period. So
 a policy that returns a registered controller's torque reproduces ``slfm simulate`` of that
-controller (``tests/test_interop.py``).
+controller (``tests/interop/test_interop.py``).
 
 =============  ==================================================================
 observation    (x1, x2, x3, x4) measured [rad, rad/s, rad, rad/s], y_d [rad], ẏ_d

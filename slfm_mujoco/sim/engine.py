@@ -9,7 +9,7 @@ scenario's rig, as one numba function (:func:`_run`): the controllers' kernels
 reduced models' exact and PECE steps. Python prepares the arrays (the controller is reset
 by its own class) and turns the result into a :class:`~slfm_mujoco.sim.closed_loop.BatchRecord`.
 The arithmetic is the same functions the Python loop calls, so both give one result
-(``tests/test_engine_fixture.py``, ``tests/test_compiled.py``).
+(``tests/sim/test_engine_fixture.py``, ``tests/sim/test_compiled.py``).
 
 Status codes of :func:`_run`: :data:`OK`, :data:`DIVERGED`, :data:`BREACHED`, and the two
 stepper divergences :data:`CONTROLLER_NONFINITE` (the controller's derivative sum overflows)

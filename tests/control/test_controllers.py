@@ -146,7 +146,7 @@ def test_builtin_controller_on_mujoco_tracks_within_a_tenth(name):
     # The reference moves by ~1.3 rad within the second; the model-based designs tuned for
     # it follow it. The baselines on the beam's y (dsc_y, smc_y, lqr_y) have no gains for
     # Table 2, and their beam tuning chose slow gains (BEAM.md §12: SMC's 20 s RMSE on
-    # table1-beam is 0.074 rad); tests/test_beam_baselines.py holds them to their own claim.
+    # table1-beam is 0.074 rad); tests/control/test_beam_baselines.py holds them to their own claim.
     assert m["rmse"] < 0.1
 
 

@@ -27,6 +27,9 @@ from slfm_mujoco.outputs.html import markdown_to_html, write_page
 from slfm_mujoco.outputs.pages import write_run_page
 from slfm_mujoco.outputs.report import GALLERY_FILE, REPORT_HTML
 from slfm_mujoco.reproduce import (
+    BEAM_VIDEO_FILE,
+    BEAM_VIDEO_OPTIONS,
+    BEAM_VIDEO_SECONDS,
     COMPARISON_OPTIONS,
     COMPARISON_SECONDS,
     COMPARISON_VIDEOS,
@@ -73,7 +76,9 @@ def test_report_html_is_report_md_rendered(quick_run):
         # Self-contained: nothing named by an absolute address or path.
         assert not re.findall(r"(?:src|href|poster)=\"(?:[a-z]+:|/)", html), md
     html = (out / REPORT_HTML).read_text()
-    assert html.count("<video") == 1 + len(COMPARISON_VIDEOS)
+    # every video of the report is a player: the arm, the comparisons and the beam
+    assert html.count("<video") == 2 + len(COMPARISON_VIDEOS)
+    assert f'src="{BEAM_VIDEO_FILE}"' in html and f'src="{VIDEO_FILE}"' in html
     assert html.index("<h2>Summary</h2>") < html.index("<table>") < html.index("<h2>1.")
 
 
@@ -98,7 +103,8 @@ def _spans(out: Path) -> dict[str, tuple[float, float]]:
     """Video file → (time span of the runs it shows [s], its frame rate [1/s]).
 
     From the saved traces: the arm video shows the whole table1-tuned MuJoCo run, a
-    comparison video the span its runs share, at most COMPARISON_SECONDS.
+    comparison video the span its runs share, at most COMPARISON_SECONDS, the beam video
+    the proposed design's table1-beam run, at most BEAM_VIDEO_SECONDS.
     """
     stages = json.loads((out / SUMMARY_FILE).read_text())["stages"]
     t = Trace.load(out / "table1-tuned" / "mujoco").t
@@ -110,6 +116,9 @@ def _spans(out: Path) -> dict[str, tuple[float, float]]:
             float(min(end, start + COMPARISON_SECONDS) - start),
             COMPARISON_OPTIONS["fps"],
         )
+    t = Trace.load(out / "beam-output" / "table1-beam" / "proposed").t
+    span = float(min(t[-1], t[0] + BEAM_VIDEO_SECONDS) - t[0])
+    spans[BEAM_VIDEO_FILE] = (span, BEAM_VIDEO_OPTIONS.fps)
     return spans
 
 
@@ -201,7 +210,7 @@ def test_the_report_in_a_browser(quick_run, browser):
     out, _ = quick_run
     shown = inspect_page(browser, out / REPORT_HTML)
     assert page_problems(shown, out / REPORT_HTML, out, _spans(out)) == []
-    assert len(shown["videos"]) == 1 + len(COMPARISON_VIDEOS)
+    assert len(shown["videos"]) == 2 + len(COMPARISON_VIDEOS)  # the arm, comparisons, beam
     assert len(shown["images"]) >= 8  # the figures inline, beside the videos' posters
     assert screen_problems(shown) == []
 

@@ -25,7 +25,7 @@ scipy's ``solve_discrete_are`` returns it to about 1e-10 (its rounding depends o
 OpenBLAS kernels the CPU selects: the Haswell and Sandybridge kernels differ by 2.8e-10
 in the gain), which moves the traces by up to 6e-11. On another machine those runs are
 skipped, naming why; the compiled loop's rig arithmetic is still checked there against
-itself run as Python (``tests/test_compiled.py``).
+itself run as Python (``tests/sim/test_compiled.py``).
 """
 
 from __future__ import annotations
