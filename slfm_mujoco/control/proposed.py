@@ -194,26 +194,28 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     """
     nn = (y.size - 14) // 4
     centers = p[P_CENTERS : P_CENTERS + 8 * nn].reshape((nn, 8))
-    x_d, dq_xd, S, v = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
-    r, lam = np.empty(4), np.empty(4)
+    # the signals are computed in place in sig (no allocation per update); the rest in work
+    S, v, r, kb = sig[0:4], sig[4:8], sig[8:12], sig[12:16]
+    lam, x_d, z = sig[16:20], sig[24:28], sig[28:32]
+    work = np.empty(20 + nn)
+    dq_xd, barrier, tanh = work[0:4], work[4:8], work[8:12]
+    inputs, features = work[12:20], work[20:]
     x_d[0], dq_xd[0] = ref[0], ref[1]
     for j in range(3):
         x_d[j + 1] = y[2 * j]
         dq_xd[j + 1] = p[P_BETA + j] * y[2 * j + 1]
-    kb, barrier, tanh, inputs = np.empty(4), np.empty(4), np.empty(4), np.empty(8)
+    wave = np.sin(p[P_KC_FREQ] * t)  # of k_c(t) = mean + amplitude sin(ω t)
     for i in range(4):
         r[i], lam[i] = y[6 + i], y[10 + i]
         S[i] = x[i] - x_d[i]
         v[i] = S[i] - r[i]
-        kc = p[P_KC_MEAN + i] + p[P_KC_AMP + i] * np.sin(p[P_KC_FREQ] * t)
+        kc = p[P_KC_MEAN + i] + p[P_KC_AMP + i] * wave
         kb[i] = kc - abs(x_d[i] + r[i])
         barrier[i] = kb[i] ** 2 - v[i] ** 2
         tanh[i] = np.tanh(v[i] / p[P_VARPI])
         inputs[i], inputs[4 + i] = x[i], v[i]
-    features = np.empty(nn)
     rbf_into(inputs, centers, p[P_ETA], features)
     f4 = p[P_OMEGA1] * (x[1] - x[3]) - p[P_OMEGA4] * x[2]
-    z = np.empty(4)
     for i in range(4):
         b, c = p[P_B + i], p[P_C + i]
         coupling_s = coupling_r = 0.0
@@ -249,8 +251,7 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
             w = y[14 + i * nn + j]
             deriv[14 + i * nn + j] = p[P_GAMMA_W + i] * weight * features[j] - p[P_SIGMA + i] * w
             norm += w * w
-        sig[i], sig[4 + i], sig[8 + i], sig[12 + i] = S[i], v[i], r[i], kb[i]
-        sig[16 + i], sig[20 + i], sig[24 + i], sig[28 + i] = lam[i], np.sqrt(norm), x_d[i], z[i]
+        sig[20 + i] = np.sqrt(norm)
     return z[3]
 
 

@@ -37,8 +37,8 @@ def _row_dot(weights, w0: int, rows, r0: int, count: int, out) -> None:
     """out[j] += Σ_i weights[w0 + i] rows[r0 + i, j], i = 0..count−1, in the order of i.
 
     The sums are kept where the compiler can vectorize them: in local sums (four columns
-    at a time) for fewer than 8 columns, else in a fresh array (which aliases nothing),
-    four rows at a time. Each column adds its terms in the order of i either way.
+    at a time) for fewer than 8 columns, else four rows at a time per load and store of
+    ``out``. Each column adds its terms in the order of i either way.
     """
     n = out.size
     if n < 8:
@@ -59,7 +59,6 @@ def _row_dot(weights, w0: int, rows, r0: int, count: int, out) -> None:
                 a += weights[w0 + i] * rows[r0 + i, c]
             out[c] = a
         return
-    acc = out.copy()
     i = 0
     while i + 4 <= count:
         wa, wb, wc, wd = (
@@ -70,18 +69,17 @@ def _row_dot(weights, w0: int, rows, r0: int, count: int, out) -> None:
         )
         ra, rb, rc, rd = rows[r0 + i], rows[r0 + i + 1], rows[r0 + i + 2], rows[r0 + i + 3]
         for j in range(n):
-            a = acc[j]
+            a = out[j]
             a += wa * ra[j]
             a += wb * rb[j]
             a += wc * rc[j]
             a += wd * rd[j]
-            acc[j] = a
+            out[j] = a
         i += 4
     for last in range(i, count):
         w, ra = weights[w0 + last], rows[r0 + last]
         for j in range(n):
-            acc[j] += w * ra[j]
-    out[:] = acc
+            out[j] += w * ra[j]
 
 
 @njit

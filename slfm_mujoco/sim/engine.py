@@ -158,15 +158,19 @@ def _control(actuator: int, rigp, u: float, theta_dot: float) -> float:
 
 
 @njit
-def _advance(gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit: bool, p, y, deriv) -> bool:
+def _advance(
+    gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit: bool, p, y, deriv, work
+) -> bool:
     """Step the controller's states y by deriv through its memories (``MixedStepper``).
 
     False when a group's derivative sums to a non-finite value (``CaputoStepper``'s check).
+    ``work`` (4, n_states) is scratch: y_n, a group's f, its pushed values, the implicit Δ.
     """
-    y_n = y.copy()
+    y_n, delta = work[0], work[3]
+    y_n[:] = y
     for g in range(gdims.shape[0]):
         m = gcount[g]
-        f, out = np.empty(m), np.empty(m)
+        f, out = work[1, :m], work[2, :m]
         total = 0.0
         for i in range(m):
             f[i] = deriv[gidx[g, i]]
@@ -177,7 +181,8 @@ def _advance(gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit: bool, p
         for i in range(m):
             y[gidx[g, i]] = out[i]
     if implicit:
-        delta = y - y_n
+        for i in range(y.size):
+            delta[i] = y[i] - y_n[i]
         proposed.filter_solve_kernel(delta, c0, p)
         for i in range(y.size):
             y[i] = y_n[i] + delta[i]
@@ -251,7 +256,7 @@ def _run(
     actuator, delay, disturbed = cfg[10], cfg[11], cfg[12] != 0
     period, ns = rigp[7], cfg[13]
     x, x_m, plant_steps = np.empty(4), np.empty(4), 0
-    deriv, sig = np.empty(y.size), np.empty(ns)
+    deriv, sig, work = np.empty(y.size), np.empty(ns), np.empty((4, y.size))
     obs_x, hpf_s = np.zeros(4), np.zeros((2, 2))
     forcing, f_n, f_pred, y_pred, base = (
         np.zeros(4),
@@ -284,7 +289,7 @@ def _run(
             deriv[:] = 0.0
             u = np.nan
         if y.size and not _advance(
-            gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit, ctrl_p, y, deriv
+            gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit, ctrl_p, y, deriv, work
         ):
             status, steps = CONTROLLER_NONFINITE, k
             x_end[:] = x
@@ -375,7 +380,7 @@ def _run(
                             pmem_fold,
                             pmem_state,
                             f_n,
-                            f_end.copy(),
+                            f_end,
                             False,
                             base,
                         )
