@@ -84,7 +84,8 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="KEY=DIST",
         help="e.g. plant.k_s=normal(1,0.1) (relative: nominal × draw), "
-        "plant.j_l=abs:uniform(0.03,0.035); uniform, normal, lognormal",
+        "plant.j_l=abs:uniform(0.03,0.035), rig.seed=abs:integers(0,1000); "
+        "uniform, normal, lognormal, integers",
     )
     p.add_argument(
         "--grid",

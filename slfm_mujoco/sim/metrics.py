@@ -107,6 +107,7 @@ SAMPLE_COLUMNS = (
     "max_abs_tip_deflection_after_settle",
     "peak_torque",
     "peak_applied_torque",
+    "rms_applied_torque",
     "saturation_fraction",
     "total_variation_u",
     "constraints_satisfied",

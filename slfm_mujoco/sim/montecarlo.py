@@ -20,6 +20,7 @@ Distributions (``--vary KEY=DIST``):
 ``uniform(a, b)``           a ≤ draw < b
 ``normal(mean, sd)``        sd ≥ 0
 ``lognormal(mu, sigma)``    exp(N(mu, sigma)), numpy's parameters (median e^mu)
+``abs:integers(a, b)``      an integer a ≤ draw < b, absolute only (a noise seed)
 ==========================  ==========================================================
 
 A plain DIST is relative: the value is the scenario's nominal value × the draw (``plant.k_s
@@ -54,7 +55,12 @@ from slfm_mujoco.sim.metrics import SAMPLE_COLUMNS, sample_value
 from slfm_mujoco.sim.plants import PLANTS
 from slfm_mujoco.sim.scenario import load_scenario
 
-DISTRIBUTIONS = {"uniform": ("a", "b"), "normal": ("mean", "sd"), "lognormal": ("mu", "sigma")}
+DISTRIBUTIONS = {
+    "uniform": ("a", "b"),
+    "normal": ("mean", "sd"),
+    "lognormal": ("mu", "sigma"),
+    "integers": ("a", "b"),
+}
 """Distribution name → names of its two parameters."""
 
 Z95 = 1.959963984540054
@@ -96,12 +102,19 @@ class Vary:
                     f"--vary {self.key}: {name} must be a number in "
                     f"[-{limit:g}, {limit:g}], got {v!r}"
                 )
-        if self.distribution == "uniform" and not self.p1 < self.p2:
+        if self.distribution in ("uniform", "integers") and not self.p1 < self.p2:
             raise ParameterError(
-                f"--vary {self.key}: uniform(a, b) needs a < b, got "
+                f"--vary {self.key}: {self.distribution}(a, b) needs a < b, got "
                 f"a = {self.p1:g}, b = {self.p2:g}"
             )
-        if self.distribution != "uniform" and self.p2 < 0:
+        if self.distribution == "integers" and (
+            self.relative or not (float(self.p1).is_integer() and float(self.p2).is_integer())
+        ):
+            raise ParameterError(
+                f"--vary {self.key}: integers(a, b) takes integers a < b and is "
+                f"absolute: write abs:integers({self.p1:g}, {self.p2:g})"
+            )
+        if self.distribution in ("normal", "lognormal") and self.p2 < 0:
             raise ParameterError(f"--vary {self.key}: {names[1]} must be >= 0, got {self.p2:g}")
 
     @classmethod
@@ -130,6 +143,8 @@ class Vary:
             return float(rng.uniform(self.p1, self.p2))
         if self.distribution == "normal":
             return float(rng.normal(self.p1, self.p2))
+        if self.distribution == "integers":
+            return float(rng.integers(int(self.p1), int(self.p2)))
         return float(rng.lognormal(self.p1, self.p2))
 
     def describe(self) -> str:

@@ -1,0 +1,145 @@
+"""slfm study: the findings studies as commands, resumable, at a quick or the full budget.
+
+fair-table2: every controller tuned (seeded TPE, the same trials) on nominal MuJoCo and on
+the rig it runs on, then run on held-out plants, paired against the proposed design
+(slfm_mujoco.sim.fair_table2). order-sweep: q_filter = q_adapt = q from 0.5 to 1, gains
+retuned per order, Monte Carlo plants per order (slfm_mujoco.sim.order_sweep).
+
+Every tuning keeps its trials in DIR/tunings/.../tune.db and every set of runs its blocks
+in its own directory: stopped and started again with the same --out, a study reuses every
+finished trial and sample and writes the same tables (slfm_mujoco.sim.study_steps).
+Writes DIR/study.json (budget, seeds, tables, the command that remakes it), DIR/NAME.md
+and, for the sweep, DIR/order_sweep.png. --budget quick is the same pipeline in seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from slfm_mujoco.checks import check_workers
+from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs.findings import (
+    fair_table2_markdown,
+    order_sweep_figure,
+    order_sweep_markdown,
+)
+from slfm_mujoco.outputs.plotting import save_figure
+from slfm_mujoco.sim import fair_table2, order_sweep
+from slfm_mujoco.sim.montecarlo import connect_dask
+from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
+from slfm_mujoco.sim.study_steps import Runner, StudyRecord
+from slfm_mujoco.sim.study_store import STUDY_FILE
+
+
+@dataclasses.dataclass(frozen=True)
+class StudyKind:
+    """One study: its budgets, identity and steps (sim/), its table and figure (outputs/)."""
+
+    budgets: dict[str, Any]
+    identity: Callable[[Any], dict[str, Any]]
+    run: Callable[[Any, Path, Runner], dict[str, Any]]
+    markdown: Callable[[dict[str, Any]], list[str]]
+    stem: str
+    """Stem of DIR/STEM.md (and DIR/STEM.png)."""
+    figure: Callable[[dict[str, Any]], Any] | None = None
+
+
+STUDIES = {
+    "fair-table2": StudyKind(
+        fair_table2.BUDGETS,
+        fair_table2.identity,
+        fair_table2.run_fair_table2,
+        fair_table2_markdown,
+        "fair_table2",
+    ),
+    "order-sweep": StudyKind(
+        order_sweep.BUDGETS,
+        order_sweep.identity,
+        order_sweep.run_order_sweep,
+        order_sweep_markdown,
+        "order_sweep",
+        order_sweep_figure,
+    ),
+}
+"""Study name → what runs it."""
+BUDGET_NAMES = ("quick", "full")
+
+
+def add_subcommand(sub: argparse._SubParsersAction) -> None:
+    """Register ``study``."""
+    p = sub.add_parser(
+        "study",
+        help="the fair Table 2 or the order sweep, resumable",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("name", metavar="NAME", help=f"one of {', '.join(STUDIES)}")
+    p.add_argument(
+        "--budget", default="quick", help="quick (seconds) or full (hours); default quick"
+    )
+    p.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: the cores)"
+    )
+    p.add_argument(
+        "--dask", default=None, metavar="ADDRESS", help="run the samples on a dask scheduler"
+    )
+    p.add_argument("--out", default=None, metavar="DIR", help="default runs/study-NAME-BUDGET")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """0 once study.json is written; 2 for bad options (before anything runs)."""
+    if args.name not in STUDIES:
+        raise SlfmError(f"unknown study {args.name!r}; choose from {', '.join(STUDIES)}")
+    if args.budget not in BUDGET_NAMES:
+        raise SlfmError(f"--budget must be quick or full, got {args.budget!r}")
+    if args.workers is not None and args.dask is not None:
+        raise SlfmError("give --workers N or --dask ADDRESS, not both")
+    if args.workers is not None:
+        check_workers("--workers", args.workers)
+    kind = STUDIES[args.name]
+    budget = kind.budgets[args.budget]
+    out = check_out(args.out or Path("runs") / f"study-{args.name}-{args.budget}")
+    command = f"slfm study {args.name} --budget {args.budget} --out {out}"
+    identity = kind.identity(budget)
+    start = time.perf_counter()
+    directory = StudyDirectory(out, STUDY_FILE)
+    client = None
+    with directory as root:
+        StudyRecord(root, identity)  # refuses another study before anything runs
+        directory.keep()
+        if args.dask is not None:
+            client = connect_dask(args.dask)
+        steps = tqdm(desc=f"study {args.name}", unit="step", disable=args.quiet, position=0)
+        samples = tqdm(desc="samples", unit="sample", disable=args.quiet, position=1)
+        runner = Runner(
+            workers=args.workers,
+            dask=client,
+            progress=not args.quiet,
+            on_samples=samples.update,
+            on_step=lambda name: (steps.set_postfix_str(name), steps.update(1)),
+        )
+        try:
+            with steps, samples:
+                tables = kind.run(budget, root, runner)
+        finally:
+            if client is not None:
+                client.close()
+        wall = time.perf_counter() - start
+        StudyRecord(root, identity).finish(tables, command, round(wall, 1))
+        full = json.loads((root / STUDY_FILE).read_text())
+        (root / f"{kind.stem}.md").write_text("\n".join(kind.markdown(full)) + "\n")
+        if kind.figure is not None:
+            save_figure(kind.figure(full), root / f"{kind.stem}.png")
+    print("\n".join(kind.markdown(full)))
+    print(f"\n{args.name} ({args.budget}) in {wall:.1f} s; wrote {out}/{STUDY_FILE}")
+    return 0

@@ -1,0 +1,219 @@
+"""The fair Table 2: every controller tuned with one budget for the setting it runs on.
+
+For each controller of :data:`COMPARED` and each setting of
+:data:`SETTINGS` the study (``slfm study fair-table2``) runs, as resumable steps
+(:mod:`slfm_mujoco.sim.study_steps`):
+
+1. a seeded TPE search of ``budget.trials`` trials from the file's gains, objective RMSE
+   [rad] (``mujoco``: nominal ``table2-tuned``; ``rig``: ``table2-rig`` with the goals
+   :data:`RIG_GOALS` as limits and the worst RMSE over ``budget.noise_seeds`` sensor-noise
+   seeds as the objective);
+2. the tuned file on its own setting (one run), and the ``mujoco`` tuning on the
+   fractional plant (the fractional column);
+3. the tuned file on ``budget.heldout`` held-out plants (K_s, J_l, B_eq each uniform
+   ±10 %, seed ``budget.heldout_seed``, which no tuning saw; on the rig the noise seed is
+   drawn too), the same plants for every controller, so that the differences to the
+   proposed design are paired (:func:`~slfm_mujoco.sim.paired.paired_difference`).
+
+:func:`run_fair_table2` returns the tables of ``study.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slfm_mujoco.checks import check_count
+from slfm_mujoco.sim.montecarlo import Study, Vary, wilson_interval
+from slfm_mujoco.sim.paired import bootstrap_ci, paired_difference
+from slfm_mujoco.sim.study_steps import Runner, sample_step, tune_step
+from slfm_mujoco.sim.tune import SCENARIO_FILE, TuneSpec
+
+COMPARED = ("proposed", "dsc", "smc", "lqr")
+"""The controllers of the table (the registry's others are excitations, not designs)."""
+HELDOUT_VARY = tuple(Vary(f"plant.{k}", "uniform", 0.9, 1.1) for k in ("k_s", "j_l", "b_eq"))
+"""The held-out plants: K_s, J_l, B_eq each × uniform(0.9, 1.1)."""
+NOISE_VARY = Vary("rig.seed", "integers", 0, 1_000_000, relative=False)
+"""The rig's sensor-noise seed, drawn per sample."""
+RIG_GOALS = (
+    ("max_abs_tip_deflection_after_settle", 0.045),
+    ("max_abs_error_after_settle", 0.02),
+)
+"""The rig tuning's limits [rad]: the goals ``table1-rig`` was tuned with (DESIGN.md §7)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    """Where a controller is tuned and run."""
+
+    scenario: str
+    limits: tuple[tuple[str, float], ...] = ()
+    """(metric, bound [rad]) limits of the tuning (``slfm tune --limit``)."""
+    noisy: bool = False
+    """Whether the sensor-noise seed is varied (robust tuning, held-out plants)."""
+
+
+SETTINGS = {
+    "mujoco": Setting("table2-tuned"),
+    "rig": Setting("table2-rig", RIG_GOALS, noisy=True),
+}
+"""Setting name → where it tunes; every setting runs on the MuJoCo plant."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Budget:
+    """How much the study computes; every controller gets the same."""
+
+    trials: int
+    """TPE trials per controller and setting."""
+    heldout: int
+    """Held-out plants per controller and setting."""
+    noise_seeds: int
+    """Noise seeds of the rig tuning's robust objective (worst RMSE over them)."""
+    overrides: tuple[tuple[str, Any], ...] = ()
+    """Scenario overrides of every run (the quick budget's short runs)."""
+    tuning_seed: int = 0
+    noise_seed: int = 1
+    """Seed of the rig tuning's noise seeds (``TuneSpec.robust_seed``)."""
+    heldout_seed: int = 2026
+
+    def __post_init__(self) -> None:
+        check_count("trials", self.trials)
+        check_count("heldout", self.heldout)
+        check_count("noise_seeds", self.noise_seeds)
+
+
+QUICK_RUN = (("simulation.t_end", 1.0), ("simulation.dt", 5e-4), ("simulation.settle", 0.5))
+"""The quick budget's runs: 1 s at 5e-4 s, settled after 0.5 s [s]."""
+BUDGETS = {
+    "quick": Budget(trials=2, heldout=3, noise_seeds=2, overrides=QUICK_RUN),
+    "full": Budget(trials=200, heldout=1000, noise_seeds=3),
+}
+
+NOMINAL_KEYS = (
+    "status",
+    "rmse",
+    "max_abs_error_after_settle",
+    "max_abs_tip_deflection_after_settle",
+    "constraints_satisfied",
+    "peak_applied_torque",
+    "rms_applied_torque",
+    "total_variation_u",
+    "saturation_fraction",
+)
+"""The columns of a single run kept in the tables."""
+
+
+def tune_spec(controller: str, setting: str, budget: Budget) -> TuneSpec:
+    """The search of ``controller`` in ``setting`` at ``budget``."""
+    s = SETTINGS[setting]
+    return TuneSpec(
+        controller=controller,
+        scenario=s.scenario,
+        trials=budget.trials,
+        seed=budget.tuning_seed,
+        overrides=dict(budget.overrides),
+        limits=s.limits,
+        robust=budget.noise_seeds if s.noisy else 0,
+        robust_vary=(NOISE_VARY,),
+        robust_seed=budget.noise_seed,
+    )
+
+
+def heldout_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean RMSE [rad] with its bootstrap 95 %, P(held) with Wilson's, torques, TV(u)."""
+    held = sum(bool(r["constraints_satisfied"]) for r in rows)
+    ok = [r for r in rows if r["status"] == "ok"]
+
+    def mean(key: str) -> float | None:
+        v = [r[key] for r in ok if r[key] is not None]
+        return float(np.mean(v)) if v else None
+
+    rmse = [r["rmse"] for r in ok]
+    return {
+        "samples": len(rows),
+        "finished": len(ok),
+        "held": held,
+        "p_held": held / len(rows),
+        "wilson95": list(wilson_interval(held, len(rows))),
+        "rmse_mean": float(np.mean(rmse)) if rmse else None,
+        "rmse_ci95": list(bootstrap_ci(rmse)) if rmse else None,
+        "peak_applied_torque_mean": mean("peak_applied_torque"),
+        "peak_applied_torque_max": max((r["peak_applied_torque"] for r in ok), default=None),
+        "rms_applied_torque_mean": mean("rms_applied_torque"),
+        "total_variation_u_mean": mean("total_variation_u"),
+    }
+
+
+def _rmse(rows: list[dict[str, Any]]) -> list[float | None]:
+    return [r["rmse"] if r["status"] == "ok" else None for r in rows]
+
+
+def run_fair_table2(budget: Budget, root: Path, runner: Runner) -> dict[str, Any]:
+    """Every step of the study in ``root``; the tables (see the module docstring)."""
+    tables: dict[str, Any] = {"settings": {}, "fractional": {}}
+    for setting, s in SETTINGS.items():
+        by_controller: dict[str, Any] = {}
+        heldout_rmse: dict[str, list[float | None]] = {}
+        for name in COMPARED:
+            where = root / "tunings" / setting / name
+            result = tune_step(tune_spec(name, setting, budget), where, runner)
+            feasible = sum(r["feasible"] for r in result.trials)
+            entry: dict[str, Any] = {"feasible_trials": feasible}
+            by_controller[name] = entry
+            if result.best is None:
+                continue
+            tuned = str(where / SCENARIO_FILE)
+            entry["objective"] = result.best["objective"]
+            entry["gains"] = result.best["gains"]
+            one = Study(scenario=tuned, samples=1, controller=name)
+            (row,) = sample_step(one, root / "nominal" / setting / name, runner)
+            entry["nominal"] = {k: row[k] for k in NOMINAL_KEYS}
+            if setting == "mujoco":
+                frac = dataclasses.replace(one, plant="fractional")
+                (row,) = sample_step(frac, root / "fractional" / name, runner)
+                tables["fractional"][name] = {k: row[k] for k in NOMINAL_KEYS}
+            vary = (*HELDOUT_VARY, NOISE_VARY) if s.noisy else HELDOUT_VARY
+            heldout = Study(
+                scenario=tuned,
+                samples=budget.heldout,
+                seed=budget.heldout_seed,
+                vary=vary,
+                controller=name,
+            )
+            rows = sample_step(heldout, root / "heldout" / setting / name, runner)
+            entry["heldout"] = heldout_summary(rows)
+            heldout_rmse[name] = _rmse(rows)
+        for name, rmse in heldout_rmse.items():
+            if name != "proposed" and "proposed" in heldout_rmse:
+                by_controller[name]["paired_vs_proposed"] = paired_difference(
+                    heldout_rmse["proposed"], rmse
+                )
+        tables["settings"][setting] = by_controller
+    return tables
+
+
+def identity(budget: Budget) -> dict[str, Any]:
+    """What a rerun in the same ``--out`` must share (``study.json`` before the tables)."""
+    return {
+        "study": "fair-table2",
+        "budget": {
+            "trials": {c: budget.trials for c in COMPARED},
+            "heldout": budget.heldout,
+            "noise_seeds": budget.noise_seeds,
+            "overrides": [list(kv) for kv in budget.overrides],
+            "seeds": {
+                "tuning": budget.tuning_seed,
+                "noise": budget.noise_seed,
+                "heldout": budget.heldout_seed,
+            },
+        },
+        "settings": {
+            k: {"scenario": s.scenario, "limits": dict(s.limits), "noisy": s.noisy}
+            for k, s in SETTINGS.items()
+        },
+        "heldout_vary": {v.key: v.describe() for v in (*HELDOUT_VARY, NOISE_VARY)},
+    }
