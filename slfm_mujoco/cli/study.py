@@ -121,12 +121,17 @@ def run(args: argparse.Namespace) -> int:
             client = connect_dask(args.dask)
         steps = tqdm(desc=f"study {args.name}", unit="step", disable=args.quiet, position=0)
         samples = tqdm(desc="samples", unit="sample", disable=args.quiet, position=1)
+
+        def on_step(name: str) -> None:
+            steps.set_postfix_str(name)
+            steps.update(1)
+
         runner = Runner(
             workers=args.workers,
             dask=client,
             progress=not args.quiet,
             on_samples=samples.update,
-            on_step=lambda name: (steps.set_postfix_str(name), steps.update(1)),
+            on_step=on_step,
         )
         try:
             with steps, samples:

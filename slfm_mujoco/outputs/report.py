@@ -561,12 +561,12 @@ STUDIES = (
     (
         "fair_table2",
         "A fair Table 2",
-        "python scripts/fair_table2.py --out DIR --trials 24 --heldout 30",
+        "slfm study fair-table2 --budget full --out DIR",
     ),
     (
         "order_sweep",
         "What the fractional order buys: the order sweep",
-        "python scripts/order_sweep.py --out DIR --orders 0.5:1.0:0.05 --trials 12 --samples 100",
+        "slfm study order-sweep --budget full --out DIR",
     ),
 )
 """(stem, title, command) of the studies too long for ``slfm reproduce`` (an hour each on

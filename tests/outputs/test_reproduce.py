@@ -270,7 +270,7 @@ def test_the_report_embeds_the_offline_studies_and_copies_their_figures(tmp_path
     text = "\n".join(lines)
     assert "| 0.5 | 1 |" in text and "![order_sweep](studies/order_sweep.png)" in text
     assert (out / "studies" / "order_sweep.png").read_bytes() == b"\x89PNG fake"
-    assert "python scripts/fair_table2.py" in text and "(not computed" in text
+    assert "slfm study fair-table2 --budget full" in text and "(not computed" in text
 
 
 def test_the_committed_order_sweep_covers_the_issues_grid():

@@ -1,0 +1,132 @@
+"""slfm study: both studies end to end at the quick budget, resumed = uninterrupted, the
+paired statistics against a hand computation, and the refusals."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from slfm_mujoco.cli import main
+from slfm_mujoco.sim import study_steps
+from slfm_mujoco.sim.paired import bootstrap_ci, paired_difference, wilcoxon_p
+
+
+def _tables(out):
+    record = json.loads((out / "study.json").read_text())
+    return json.dumps(record["tables"], sort_keys=True), record
+
+
+@pytest.mark.parametrize("name", ["fair-table2", "order-sweep"])
+def test_a_study_interrupted_and_resumed_equals_one_run_straight(tmp_path, monkeypatch, name):
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    argv = ["study", name, "--budget", "quick", "--workers", "1", "--quiet"]
+    assert main([*argv, "--out", str(straight)]) == 0
+    text, record = _tables(straight)
+    assert record["command"] == f"slfm study {name} --budget quick --out {straight}"
+    assert (straight / f"{name.replace('-', '_')}.md").read_text().count("|") > 20
+
+    real = study_steps.sample_step
+    calls = []
+
+    def stop_after_two(study, where, runner):  # a tuning and a set of samples are on disk
+        calls.append(where)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(study, where, runner)
+
+    monkeypatch.setattr(study_steps, "sample_step", stop_after_two)
+    monkeypatch.setattr(f"slfm_mujoco.sim.{name.replace('-', '_')}.sample_step", stop_after_two)
+    assert main([*argv, "--out", str(resumed)]) == 130
+    assert "tables" not in json.loads((resumed / "study.json").read_text())
+    monkeypatch.undo()
+
+    # The first tuning is finished: resuming it runs no trial (tune.db holds them all).
+    first = sorted((resumed / "tunings").rglob("search.json"))[0].parent
+    from slfm_mujoco.sim import tune as tune_module
+
+    n_db = len(
+        tune_module.optuna.load_study(
+            study_name=None, storage=f"sqlite:///{first / 'tune.db'}"
+        ).trials
+    )
+    assert main([*argv, "--out", str(resumed)]) == 0
+    n_after = len(
+        tune_module.optuna.load_study(
+            study_name=None, storage=f"sqlite:///{first / 'tune.db'}"
+        ).trials
+    )
+    assert n_after == n_db
+    assert _tables(resumed)[0] == text.replace(str(straight), str(resumed))
+
+
+def test_another_budget_in_the_same_out_is_refused_naming_the_difference(tmp_path, capsys):
+    out = tmp_path / "s"
+    (out).mkdir()
+    (out / "study.json").write_text(json.dumps({"study": "fair-table2", "budget": {}}))
+    (out / ".slfm-run").write_text("")
+    code = main(["study", "order-sweep", "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "holds another study" in err and "study fair-table2 there" in err
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--budget", "huge"], "--budget must be quick or full, got 'huge'"),
+        (["--workers", "0"], "--workers must be an integer in [1,"),
+        (["--workers", "1", "--dask", "tcp://x:1"], "give --workers N or --dask ADDRESS"),
+    ],
+)
+def test_bad_options_are_one_line_errors(tmp_path, capsys, argv, message):
+    code = main(["study", "fair-table2", *argv, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_unknown_study_is_refused(capsys):
+    assert main(["study", "table3"]) == 2
+    assert "unknown study 'table3'; choose from fair-table2, order-sweep" in capsys.readouterr().err
+
+
+BASE = [0.010, 0.012, 0.011, 0.013, None, 0.009]
+OTHER = [0.011, 0.0115, 0.014, 0.0125, 0.010, 0.012]
+"""Six plants; plant 4 did not finish under the base controller (dropped from the pairs)."""
+
+
+def test_the_wilcoxon_p_is_the_exact_signed_rank_p_counted_by_hand():
+    d = np.array([0.001, -0.0005, 0.003, -0.0005 + 1e-7, 0.003 + 1e-6])  # no ties, no zeros
+    ranks = stats.rankdata(np.abs(d))
+    w_plus = ranks[d > 0].sum()
+    total = ranks.sum()
+    # Under H0 each sign is + or − with probability 1/2: enumerate all 2^5 patterns.
+    sums = [
+        sum(r for r, s in zip(ranks, signs, strict=True) if s)
+        for signs in itertools.product((0, 1), repeat=5)
+    ]
+    extreme = abs(w_plus - total / 2)
+    p = np.mean([abs(s - total / 2) >= extreme - 1e-12 for s in sums])
+    assert wilcoxon_p(d) == pytest.approx(p, rel=1e-12)
+
+
+def test_the_bootstrap_interval_brackets_the_exact_bootstrap_quantiles():
+    x = np.array([1.0, 2.0, 4.0, 8.0])
+    # The bootstrap distribution of the mean, exactly: all 4^4 equally likely resamples.
+    means = np.sort([np.mean(s) for s in itertools.product(x, repeat=4)])
+    lo, hi = bootstrap_ci(x, seed=3, n_boot=20000)
+    assert np.quantile(means, 0.015) <= lo <= np.quantile(means, 0.035)
+    assert np.quantile(means, 0.965) <= hi <= np.quantile(means, 0.985)
+
+
+def test_the_paired_difference_drops_unfinished_plants_and_matches_a_hand_computation():
+    p = paired_difference(BASE, OTHER)
+    diff = np.array([0.011 - 0.010, 0.0115 - 0.012, 0.014 - 0.011, 0.0125 - 0.013, 0.012 - 0.009])
+    assert p["n"] == 5 and p["mean"] == pytest.approx(diff.mean(), abs=1e-15)
+    assert p["base_better_in"] == 3
+    assert p["wilcoxon_p"] == pytest.approx(stats.wilcoxon(diff).pvalue)
+    assert p["ci95"][0] < diff.mean() < p["ci95"][1]
+    assert p["ci95"][0] >= diff.min() and p["ci95"][1] <= diff.max()
