@@ -629,6 +629,14 @@ def _option_cases() -> list[Case]:
         ["--set", "rig.observer_torque=nan"],
     ):
         cases.append(Case(f"tune {' '.join(args)}", [*tune, *args, "--out", "out"]))
+    for args in (
+        ["table3"],
+        ["fair-table2", "--budget", "huge"],
+        ["order-sweep", "--workers", "0"],
+        ["fair-table2", "--workers", "-2"],
+        ["order-sweep", "--workers", "1", "--dask", "tcp://127.0.0.1:1"],
+    ):
+        cases.append(Case(f"study {' '.join(args)}", ["study", *args, "--quiet", "--out", "out"]))
     cases += [
         Case("tune --out ''", [*tune, "--out", ""], out=None),
         Case("tune ok", [*tune, "--out", "out"], nonsense=False),
