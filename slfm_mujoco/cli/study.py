@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     budget = kind.budgets[args.budget]
     out = check_out(args.out or Path("runs") / f"study-{args.name}-{args.budget}")
     command = f"slfm study {args.name} --budget {args.budget} --out {out}"
-    identity = kind.identity(budget)
+    identity = {**kind.identity(budget), "budget_name": args.budget}
     start = time.perf_counter()
     directory = StudyDirectory(out, STUDY_FILE)
     client = None

@@ -82,6 +82,17 @@ class StudyRecord:
         stored = read_identity(self.root)
         if stored is None:
             write_json(self.root / STUDY_FILE, identity)
+        elif stored.get("study") != identity.get("study"):
+            raise SlfmError(
+                f"--out {str(self.root)!r} holds another study ({stored.get('study')} there, "
+                f"{identity.get('study')} here); choose another --out"
+            )
+        elif stored.get("budget_name") != identity.get("budget_name"):
+            raise SlfmError(
+                f"--out {str(self.root)!r} holds the {stored.get('budget_name')} budget of this "
+                f"study, not {identity.get('budget_name')}; rerun it with --budget "
+                f"{stored.get('budget_name')}, or choose another --out"
+            )
         elif diff := differences(
             {k: stored.get(k) for k in identity}, identity
         ):  # the tables written at the end are not part of the identity

@@ -70,7 +70,8 @@ def test_another_budget_in_the_same_out_is_refused_naming_the_difference(tmp_pat
     (out / ".slfm-run").write_text("")
     code = main(["study", "order-sweep", "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
-    assert code == 2 and "holds another study" in err and "study fair-table2 there" in err
+    assert code == 2 and "holds another study (fair-table2 there, order-sweep here)" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize(
@@ -130,3 +131,14 @@ def test_the_paired_difference_drops_unfinished_plants_and_matches_a_hand_comput
     assert p["wilcoxon_p"] == pytest.approx(stats.wilcoxon(diff).pvalue)
     assert p["ci95"][0] < diff.mean() < p["ci95"][1]
     assert p["ci95"][0] >= diff.min() and p["ci95"][1] <= diff.max()
+
+
+def test_another_budget_of_the_same_study_is_refused_naming_both(tmp_path, capsys):
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "study.json").write_text(json.dumps({"study": "fair-table2", "budget_name": "quick"}))
+    (out / ".slfm-run").write_text("")
+    code = main(["study", "fair-table2", "--budget", "full", "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "holds the quick budget of this study, not full" in err
+    assert len(err.strip().splitlines()) == 1
