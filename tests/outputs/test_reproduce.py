@@ -273,13 +273,21 @@ def test_the_report_embeds_the_offline_studies_and_copies_their_figures(tmp_path
     assert "slfm study fair-table2 --budget full" in text and "(not computed" in text
 
 
-def test_the_committed_order_sweep_covers_the_issues_grid():
-    """q from 0.5 to 1 in steps of 0.05, on the rig and on the fractional plant."""
+def test_the_committed_order_sweep_is_the_issues_grid_at_full_budget():
+    """q from 0.5 to 1 by 0.05 on the rig and the fractional plant, >= 50 trials and 200
+    Monte Carlo plants per order (issue 20), as recorded by ``slfm study order-sweep``."""
     import json
 
     from slfm_mujoco.outputs.report import STUDIES_DIR
 
-    report = json.loads((STUDIES_DIR / "order_sweep.json").read_text())
+    record = json.loads((STUDIES_DIR / "order_sweep.json").read_text())
+    assert record["study"] == "order-sweep" and record["budget_name"] == "full"
+    grid = [f"q{0.5 + 0.05 * k:.2f}" for k in range(11)]
+    budget = record["budget"]
+    assert all(budget["trials"][q] >= 50 and budget["samples"][q] >= 200 for q in grid)
     for setting in ("rig", "fractional"):
-        tags = sorted(report["by_setting"][setting])
-        assert tags == [f"q{0.5 + 0.05 * k:.2f}" for k in range(11)], (setting, tags)
+        rows = record["tables"][setting]
+        assert sorted(rows) == grid, setting
+        for q in grid:  # every feasible order ran its whole Monte Carlo set
+            if rows[q]["feasible_trials"]:
+                assert rows[q]["mc"]["samples"] == budget["samples"][q], (setting, q)
