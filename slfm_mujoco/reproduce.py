@@ -258,10 +258,39 @@ def stage_beam_output(out: Path, overrides: dict[str, Any]) -> dict:
     return {"metrics": metrics, "segments": BEAM_SEGMENTS}
 
 
-def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
-    """Video of the beam bending under the proposed design on y (``table1-beam``), a frame."""
+def _video_summary(
+    out: Path,
+    stats: Any,
+    video: str,
+    frame_file: str,
+    frame: np.ndarray,
+    when: float,
+    **extra: Any,
+) -> dict:
+    """Save a video's poster ``frame`` (PNG, atomically) and the stage's summary of both.
+
+    ``extra`` (a title, the runs) follows the frame's time, as the report reads it.
+    """
     from matplotlib.image import imsave
 
+    with atomic_path(out / frame_file) as tmp:
+        imsave(tmp, frame, format="png")
+    return {
+        "video": video,
+        "frame": frame_file,
+        "frame_time": when,
+        **extra,
+        "frames": stats.frames,
+        "width": stats.width,
+        "height": stats.height,
+        "fps": stats.fps,
+        "render_fps": stats.frames_per_second,
+        "backend": stats.backend,
+    }
+
+
+def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
+    """Video of the beam bending under the proposed design on y (``table1-beam``), a frame."""
     from slfm_mujoco.outputs.video import render_frames, render_video
 
     trace = Trace.load(out / "beam-output" / "table1-beam" / "proposed")
@@ -279,53 +308,33 @@ def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
         samples=o.samples,
         panel=o.panel,
     )
-    frame_file = "beam_frame.png"
     when = start + FRAME_TIME * (end - start)
     frame = render_frames(
         trace, [when], width=o.width, height=o.height, samples=o.samples, panel=o.panel
     )[0]
-    with atomic_path(out / frame_file) as tmp:
-        imsave(tmp, frame, format="png")
-    return {
-        "video": BEAM_VIDEO_FILE,
-        "frame": frame_file,
-        "frame_time": when,
-        "title": f"table1-beam, proposed on y = θ + λ x3, N = {BEAM_SEGMENTS} beam",
-        "runs": ["proposed"],
-        "frames": stats.frames,
-        "width": stats.width,
-        "height": stats.height,
-        "fps": stats.fps,
-        "render_fps": stats.frames_per_second,
-        "backend": stats.backend,
-        "start": stats.start,
-        "end": stats.end,
-    }
+    title = f"table1-beam, proposed on y = θ + λ x3, N = {BEAM_SEGMENTS} beam"
+    summary = _video_summary(
+        out,
+        stats,
+        BEAM_VIDEO_FILE,
+        "beam_frame.png",
+        frame,
+        when,
+        title=title,
+        runs=["proposed"],
+    )
+    return {**summary, "start": stats.start, "end": stats.end}
 
 
 def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
     """Video of the table1-tuned MuJoCo run (default size) and one frame as PNG."""
-    from matplotlib.image import imsave
-
     from slfm_mujoco.outputs.video import render_frames, render_video
 
     trace = Trace.load(out / "table1-tuned" / "mujoco")
     stats = render_video(trace, out / VIDEO_FILE)
     when = float(trace.t[0] + FRAME_TIME * (trace.t[-1] - trace.t[0]))
     frame = render_frames(trace, [when], width=stats.width, height=stats.height)[0]
-    with atomic_path(out / FRAME_FILE) as tmp:
-        imsave(tmp, frame, format="png")
-    return {
-        "video": VIDEO_FILE,
-        "frame": FRAME_FILE,
-        "frame_time": when,
-        "frames": stats.frames,
-        "width": stats.width,
-        "height": stats.height,
-        "fps": stats.fps,
-        "render_fps": stats.frames_per_second,
-        "backend": stats.backend,
-    }
+    return _video_summary(out, stats, VIDEO_FILE, FRAME_FILE, frame, when)
 
 
 def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
@@ -350,8 +359,6 @@ def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
 
 def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> dict:
     """One video of several saved runs in one scene (:data:`COMPARISON_VIDEOS`), and a frame."""
-    from matplotlib.image import imsave
-
     from slfm_mujoco.outputs.video import common_span, render_frames, render_video
 
     folder, runs, title = COMPARISON_VIDEOS[name]
@@ -365,23 +372,10 @@ def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> d
     when = start + FRAME_TIME * (end - start)
     options = {k: v for k, v in COMPARISON_OPTIONS.items() if k != "fps"}
     frame = render_frames(traces, [when], labels=list(runs), **options)[0]
-    with atomic_path(out / frame_file) as tmp:
-        imsave(tmp, frame, format="png")
-    return {
-        "video": video,
-        "frame": frame_file,
-        "frame_time": when,
-        "title": title,
-        "runs": list(runs),
-        "frames": stats.frames,
-        "width": stats.width,
-        "height": stats.height,
-        "fps": stats.fps,
-        "render_fps": stats.frames_per_second,
-        "backend": stats.backend,
-        "start": stats.start,
-        "end": stats.end,
-    }
+    summary = _video_summary(
+        out, stats, video, frame_file, frame, when, title=title, runs=list(runs)
+    )
+    return {**summary, "start": stats.start, "end": stats.end}
 
 
 @dataclasses.dataclass(frozen=True)
