@@ -42,6 +42,7 @@ from __future__ import annotations
 import numpy as np
 
 from slfm_mujoco.checks import check_finite
+from slfm_mujoco.control.kernel import KernelController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.rbf import rbf_vector
 from slfm_mujoco.control.reference import Reference
@@ -76,6 +77,24 @@ def output_references(reference: Reference, lam: float, g2: float) -> tuple[Refe
     y_r = Reference(tuple(a * (1 - (1 - lam) * w**2 / g2)), reference.frequencies)
     x3_ref = Reference(tuple(a * w**2 / g2), reference.frequencies)
     return y_r, x3_ref
+
+
+class OutputTracker(KernelController):
+    """What the baselines on y = θ + λ x3 share (BEAM.md §12): y's input gain, references, drift."""
+
+    tracks = "redefined"
+
+    def __init__(self, task, table=None, **options) -> None:
+        super().__init__(task, table, **options)
+        g, p = self.gains, task.plant
+        self.b_y = (1 - g.lam) * p.omega3
+        """b of ÿ = f + b u [1/(kg·m²)]."""
+        self.y_r, self.x3_ref = output_references(task.reference, g.lam, p.link_gain)
+
+    def drift(self, x: np.ndarray) -> float:
+        """f(x) = −g2 x3 − (1 − λ) f4(x) of ÿ = f + b u [rad/s²]."""
+        p = self.task.plant
+        return -p.link_gain * x[2] - (1 - self.gains.lam) * p.f4(x)
 
 
 class OutputProposedController(ProposedController):

@@ -28,8 +28,7 @@ import numpy as np
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.base import positive_vector
-from slfm_mujoco.control.kernel import KernelController
-from slfm_mujoco.control.output import check_output_gains, output_references, output_state
+from slfm_mujoco.control.output import OutputTracker, check_output_gains, output_state
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.fractional.caputo import CaputoStepper
 
@@ -53,12 +52,11 @@ class OutputDscGains:
         check_output_gains("dsc_y", self.lam, self.kappa)
 
 
-class OutputDscController(KernelController):
+class OutputDscController(OutputTracker):
     """DSC on y with a first-order filter; shapes x (4,), states (2,); one sample."""
 
     name = "dsc_y"
     gains_type = OutputDscGains
-    tracks = "redefined"
     n_states = 2
     search_space = (  # the ranges of the tuning grid of BEAM.md §12 (beam_baselines.py)
         SearchDim("c[1]", 3.0, 20.0, log=True),
@@ -67,21 +65,9 @@ class OutputDscController(KernelController):
         SearchDim("kappa", 0.0, 80.0),
     )
 
-    def __init__(self, task, table=None, **options) -> None:
-        super().__init__(task, table, **options)
-        g, p = self.gains, task.plant
-        self.b_y = (1 - g.lam) * p.omega3
-        """b of ÿ = f + b u [1/(kg·m²)]."""
-        self.y_r, self.x3_ref = output_references(task.reference, g.lam, p.link_gain)
-
     def state_orders(self) -> np.ndarray:
         """Orders of (x_{2,d}, r_2): 1 (integer DSC)."""
         return np.ones(self.n_states)
-
-    def drift(self, x: np.ndarray) -> float:
-        """f(x) = −g2 x3 − (1 − λ) f4(x) of ÿ = f + b u [rad/s²]."""
-        p = self.task.plant
-        return -p.link_gain * x[2] - (1 - self.gains.lam) * p.f4(x)
 
     def evaluate(self, t: float, x: np.ndarray, state: np.ndarray, du: float = 0.0):
         """(u [N·m], d/dt of (x_{2,d}, r_2), signals) at (t, x, state); pure, x (4,)."""

@@ -24,8 +24,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.kernel import KernelController
-from slfm_mujoco.control.output import check_output_gains, output_references, output_state
+from slfm_mujoco.control.output import OutputTracker, check_output_gains, output_state
 from slfm_mujoco.control.search import SearchDim
 
 
@@ -50,12 +49,11 @@ class OutputSmcGains:
         check_output_gains("smc_y", self.lam, self.kappa)
 
 
-class OutputSmcController(KernelController):
+class OutputSmcController(OutputTracker):
     """SMC on y with a boundary layer; x (4,), no internal states; one sample."""
 
     name = "smc_y"
     gains_type = OutputSmcGains
-    tracks = "redefined"
     n_states = 0
     search_space = (  # the ranges of the tuning grid of BEAM.md §12: k = (k/φ) φ
         SearchDim("pole", 3.0, 20.0, log=True),
@@ -64,25 +62,18 @@ class OutputSmcController(KernelController):
         SearchDim("kappa", 0.0, 80.0),
     )
 
-    def __init__(self, task, table=None, **options) -> None:
-        super().__init__(task, table, **options)
-        g, p = self.gains, task.plant
-        self.b_y = (1 - g.lam) * p.omega3
-        """b of ÿ = f + b u [1/(kg·m²)]."""
-        self.y_r, self.x3_ref = output_references(task.reference, g.lam, p.link_gain)
-
     def state_orders(self) -> np.ndarray:
         """No states: an empty (0,) array."""
         return np.ones(0)
 
     def evaluate(self, t: float, x: np.ndarray, state=None, du: float = 0.0):
         """(u [N·m], empty derivative, signals) at (t, x); pure, x (4,)."""
-        g, p = self.gains, self.task.plant
+        g = self.gains
         y, yd = output_state(x, g.lam)
         y_r, dy_r, ddy_r, x3_ref, x4_ref = self._lookup(t)
         e, de = y - y_r, yd - dy_r
         s = de + g.pole * e - g.kappa * (x[2] - x3_ref)
-        f = -p.link_gain * x[2] - (1 - g.lam) * p.f4(x)
+        f = self.drift(x)
         sat = min(max(s / g.boundary, -1.0), 1.0)
         u = (ddy_r - f - g.pole * de + g.kappa * (x[3] - x4_ref) - g.k * sat) / self.b_y
         signals = {"S": np.array([e, de, x[2] - x3_ref, x[3] - x4_ref]), "s": np.array([s])}
