@@ -87,6 +87,11 @@ class StudyRecord:
                 f"--out {str(self.root)!r} holds another study ({stored.get('study')} there, "
                 f"{identity.get('study')} here); choose another --out"
             )
+        elif not isinstance(stored.get("budget_name"), str):
+            raise SlfmError(
+                f"--out {str(self.root)!r} holds a study.json of this study with no budget "
+                f"name (an older or edited record); choose another --out"
+            )
         elif stored.get("budget_name") != identity.get("budget_name"):
             raise SlfmError(
                 f"--out {str(self.root)!r} holds the {stored.get('budget_name')} budget of this "

@@ -142,3 +142,14 @@ def test_another_budget_of_the_same_study_is_refused_naming_both(tmp_path, capsy
     err = capsys.readouterr().err
     assert code == 2 and "holds the quick budget of this study, not full" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_a_record_with_no_budget_name_is_refused_without_suggesting_one(tmp_path, capsys):
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "study.json").write_text(json.dumps({"study": "fair-table2", "budget": {}}))
+    (out / ".slfm-run").write_text("")
+    code = main(["study", "fair-table2", "--budget", "quick", "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "with no budget name" in err and "None" not in err
+    assert len(err.strip().splitlines()) == 1
