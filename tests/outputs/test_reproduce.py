@@ -291,3 +291,34 @@ def test_the_committed_order_sweep_is_the_issues_grid_at_full_budget():
         for q in grid:  # every feasible order ran its whole Monte Carlo set
             if rows[q]["feasible_trials"]:
                 assert rows[q]["mc"]["samples"] == budget["samples"][q], (setting, q)
+
+
+def test_the_committed_fair_table2_is_the_issues_budget_for_every_controller():
+    """200 trials per controller and setting, 1000 held-out plants, the same for proposed,
+    DSC, SMC and LQR (issue 20), as recorded by ``slfm study fair-table2``; the rig's
+    applied torque never leaves its 5 N·m clamp."""
+    import json
+
+    from slfm_mujoco.outputs.report import STUDIES_DIR
+
+    record = json.loads((STUDIES_DIR / "fair_table2.json").read_text())
+    assert record["study"] == "fair-table2" and record["budget_name"] == "full"
+    budget = record["budget"]
+    compared = ("proposed", "dsc", "smc", "lqr")
+    assert budget["heldout"] >= 1000 and all(budget["trials"][c] >= 200 for c in compared)
+    for setting in ("mujoco", "rig"):
+        rows = record["tables"]["settings"][setting]
+        assert sorted(rows) == sorted(compared), setting
+        for c in compared:
+            if not rows[c]["feasible_trials"]:
+                continue
+            heldout = rows[c]["heldout"]
+            assert heldout["samples"] == budget["heldout"], (setting, c)
+            if c != "proposed" and rows["proposed"]["feasible_trials"]:
+                # the pairs are the plants both finished: between the two bounds of counting
+                mine, theirs = heldout["finished"], rows["proposed"]["heldout"]["finished"]
+                n = rows[c]["paired_vs_proposed"]["n"]
+                assert mine + theirs - budget["heldout"] <= n <= min(mine, theirs), (setting, c)
+            if setting == "rig":
+                assert rows[c]["nominal"]["peak_applied_torque"] <= 5.0 + 1e-9, c
+                assert heldout["peak_applied_torque_max"] <= 5.0 + 1e-9, c
