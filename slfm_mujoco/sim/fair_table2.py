@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from slfm_mujoco.checks import check_count
-from slfm_mujoco.sim.montecarlo import Study, Vary, wilson_interval
+from slfm_mujoco.sim.montecarlo import Study, Vary, held_counts
 from slfm_mujoco.sim.paired import bootstrap_ci, paired_difference
 from slfm_mujoco.sim.study_steps import Runner, sample_step, tune_step
 from slfm_mujoco.sim.tune import SCENARIO_FILE, TuneSpec
@@ -125,7 +125,6 @@ def tune_spec(controller: str, setting: str, budget: Budget) -> TuneSpec:
 
 def heldout_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Mean RMSE [rad] with its bootstrap 95 %, P(held) with Wilson's, torques, TV(u)."""
-    held = sum(bool(r["constraints_satisfied"]) for r in rows)
     ok = [r for r in rows if r["status"] == "ok"]
 
     def mean(key: str) -> float | None:
@@ -134,11 +133,7 @@ def heldout_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
     rmse = [r["rmse"] for r in ok]
     return {
-        "samples": len(rows),
-        "finished": len(ok),
-        "held": held,
-        "p_held": held / len(rows),
-        "wilson95": list(wilson_interval(held, len(rows))),
+        **held_counts(rows),
         "rmse_mean": float(np.mean(rmse)) if rmse else None,
         "rmse_ci95": list(bootstrap_ci(rmse)) if rmse else None,
         "peak_applied_torque_mean": mean("peak_applied_torque"),

@@ -607,6 +607,18 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     return max(0.0, center - half), min(1.0, center + half)
 
 
+def held_counts(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Samples, finished runs, runs that held every constraint, P(held) and its Wilson 95 %."""
+    held = sum(bool(r["constraints_satisfied"]) for r in rows)
+    return {
+        "samples": len(rows),
+        "finished": sum(r["status"] == "ok" for r in rows),
+        "held": held,
+        "p_held": held / len(rows),
+        "wilson95": list(wilson_interval(held, len(rows))),
+    }
+
+
 def _quantiles(values: Sequence[float]) -> dict[str, float] | None:
     if not len(values):
         return None

@@ -22,7 +22,7 @@ import numpy as np
 
 from slfm_mujoco.checks import check_count
 from slfm_mujoco.control.proposed import ProposedController
-from slfm_mujoco.sim.montecarlo import Study, Vary, wilson_interval
+from slfm_mujoco.sim.montecarlo import Study, Vary, held_counts
 from slfm_mujoco.sim.paired import bootstrap_ci
 from slfm_mujoco.sim.scenario import load_scenario
 from slfm_mujoco.sim.study_steps import Runner, sample_step, tune_step
@@ -110,14 +110,9 @@ def _median(values: list[float]) -> dict[str, Any] | None:
 
 def order_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Median RMSE [rad] and TV(u) [N·m/s] with intervals, P(held) with Wilson's."""
-    held = sum(bool(r["constraints_satisfied"]) for r in rows)
     ok = [r for r in rows if r["status"] == "ok"]
     return {
-        "samples": len(rows),
-        "finished": len(ok),
-        "held": held,
-        "p_held": held / len(rows),
-        "wilson95": list(wilson_interval(held, len(rows))),
+        **held_counts(rows),
         "rmse": _median([r["rmse"] for r in ok]),
         "tv_u": _median([r["total_variation_u"] for r in ok]),
     }
