@@ -22,6 +22,7 @@ from slfm_mujoco.control.output_smc import OutputSmcController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.control.smc import SmcController
+from slfm_mujoco.control.state_feedback import StateFeedbackController
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plugins import load_entry_points
 
@@ -35,6 +36,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "dsc_y": OutputDscController,
     "smc_y": OutputSmcController,
     "lqr_y": OutputLqrController,
+    "state_feedback": StateFeedbackController,
     **EXCITATIONS,
 }
 """Controller classes by name (``--controller``); :func:`controllers` adds the entry points.
@@ -42,7 +44,9 @@ The excitation signals (``prbs``, ``chirp``, ``bump``, :mod:`~slfm_mujoco.contro
 are open loop, to record a rig with. :class:`ReplayController` (open loop) is not one of
 them, it needs a torque signal. ``dsc_y``, ``smc_y``, ``lqr_y`` are the baselines on the
 beam's redefined output (``tracks = "redefined"``, BEAM.md §12); the proposed design on it
-is ``proposed`` with ``output = "redefined"``."""
+is ``proposed`` with ``output = "redefined"``. ``state_feedback`` is a lab's own linear law
+on the hub angle (``tracks = "hub"``), the controller of the recordings ``slfm identify``
+replays in closed loop."""
 
 _loaded_entry_points = False
 
@@ -103,6 +107,7 @@ __all__ = [
     "ProposedController",
     "ReplayController",
     "SmcController",
+    "StateFeedbackController",
     "Task",
     "controllers",
     "feedback_controllers",

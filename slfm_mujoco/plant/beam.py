@@ -48,6 +48,7 @@ from scipy.optimize import brentq
 
 from slfm_mujoco.checks import check_choice, check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.plant.friction import HubFriction
 from slfm_mujoco.plant.model import (
     DEFAULT_INTEGRATOR,
     INTEGRATORS,
@@ -484,6 +485,12 @@ class BeamPlant:
         """(N,) hinge rotations of the unit static shape used by reset and disturbances."""
         self._qacc = np.zeros(m.nv)
         self._force = np.zeros(m.nv)
+        p = self.params
+        self._friction = (
+            HubFriction(m, self.data, self._hub_v, p.friction, p.breakaway)
+            if p.has_friction
+            else None
+        )
         self.reset()
 
     @property
@@ -529,6 +536,8 @@ class BeamPlant:
         self.data.qvel[self._seg_v] = (x4 / rate) * self.shape
         self.data.time = time
         mujoco.mj_forward(self.model, self.data)
+        if self._friction is not None:
+            self._friction.reset()
 
     def _shape_scale(self, x3: float) -> float:
         """Scale s of the static shape whose tip deflection is x3 [rad] (odd in x3)."""
@@ -582,10 +591,17 @@ class BeamPlant:
         self._qacc[self._seg_v] = d4 * self.shape
         mujoco.mj_mulM(self.model, self.data, self._force, self._qacc)
         self.data.qfrc_applied[:] = self._force
+        if self._friction is not None:
+            self._friction.base = float(self._force[self._hub_v])
 
     def step(self, n: int = 1) -> None:
-        """Advance n physics steps with the current torque."""
-        mujoco.mj_step(self.model, self.data, nstep=n)
+        """Advance n physics steps with the current torque (and the hub's friction)."""
+        if self._friction is None:
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            return
+        for _ in range(n):
+            self._friction.apply()
+            mujoco.mj_step(self.model, self.data)
 
     @property
     def joint_state(self) -> np.ndarray:

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.plant.friction import HubFriction
 from slfm_mujoco.plant.coordinates import paper_to_joint
 from slfm_mujoco.plant.model import (
     DEFAULT_INTEGRATOR,
@@ -67,6 +68,12 @@ class MujocoPlant:
             raise SlfmError("model must have joints 'hub', 'link', actuator 'motor', site 'tip'")
         self._torque_sensor = hub_torque_address(m)
         self._mass: np.ndarray | None = None
+        p = self.params
+        self._friction = (
+            HubFriction(m, self.data, self._dof[0], p.friction, p.breakaway)
+            if p.has_friction
+            else None
+        )
         self.reset()
 
     @property
@@ -90,6 +97,8 @@ class MujocoPlant:
         self.data.qvel[self._dof] = (theta_dot, alpha_dot)
         self.data.time = time
         mujoco.mj_forward(self.model, self.data)
+        if self._friction is not None:
+            self._friction.reset()
 
     def set_torque(self, u: float) -> None:
         """Set the actuator's control u, held: torque [N·m] (voltage [V] for a ``dc_motor``)."""
@@ -115,6 +124,8 @@ class MujocoPlant:
         # Columns times components, not a matrix product: MujocoBatch does the same for B
         # samples, and one rounding keeps a sample in a batch on its single-run trajectory.
         self.data.qfrc_applied[self._dof] = self._mass[:, 0] * (d2 - d4) + self._mass[:, 1] * d4
+        if self._friction is not None:
+            self._friction.base = float(self.data.qfrc_applied[self._dof[0]])
 
     def set_disturbance(self, d: np.ndarray) -> None:
         """Apply the eq. 9 disturbances d = (d1, d2, d3, d4): only d2 and d4 (accelerations).
@@ -125,8 +136,13 @@ class MujocoPlant:
         self.set_acceleration_disturbance(d[1], d[3])
 
     def step(self, n: int = 1) -> None:
-        """Advance n physics steps with the current torque."""
-        mujoco.mj_step(self.model, self.data, nstep=n)
+        """Advance n physics steps with the current torque (and the hub's friction)."""
+        if self._friction is None:
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            return
+        for _ in range(n):
+            self._friction.apply()
+            mujoco.mj_step(self.model, self.data)
 
     @property
     def joint_state(self) -> np.ndarray:

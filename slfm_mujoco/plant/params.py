@@ -10,6 +10,10 @@ J_eq       ``j_eq``     hub (motor + gear) inertia              kg·m²
 J_l        ``j_l``      link inertia about the hub axis         kg·m²
 K_s        ``k_s``      link stiffness (tip deflection)         N·m/rad
 L          ``link_length``  link length, for drawing only       m
+F_c        ``friction``     hub's Coulomb (sliding) friction    N·m
+F_s        ``breakaway``    hub's static friction; the hub      N·m
+                            sticks while the drive is below
+                            max(F_c, F_s) (``plant/friction.py``)
 ω1..ω4     properties   B_eq/J_eq, K_s/J_eq, 1/J_eq,
                         K_s(J_l+J_eq)/(J_l J_eq)                (eq. 7)
 =========  ===========  ======================================  ==========
@@ -29,6 +33,12 @@ PLANT_FIELDS: dict[str, Field] = {
     "j_l": Field(float, 0.0312, range=(1e-8, 1e3), doc="J_l, link inertia [kg·m²]"),
     "k_s": Field(float, 7.7886, range=(1e-6, 1e6), doc="K_s, link stiffness [N·m/rad]"),
     "link_length": Field(float, 0.5, range=(1e-3, 100.0), doc="L, link length [m]"),
+    "friction": Field(
+        float, 0.0, range=(0.0, 1e4), doc="F_c, hub's Coulomb (sliding) friction [N·m]"
+    ),
+    "breakaway": Field(
+        float, 0.0, range=(0.0, 1e4), doc="F_s, hub's static breakaway friction [N·m]"
+    ),
 }
 """The checks of :class:`PlantParams`. The ranges are sanity bounds, each several orders of
 magnitude around a laboratory link (Table 1: J ~ 0.02 kg·m², K_s ~ 8 N·m/rad, L ~ 0.5 m),
@@ -50,6 +60,11 @@ class PlantParams:
     """K_s, link stiffness [N·m/rad]."""
     link_length: float = 0.5
     """L, link length [m]; only sets where the tip is drawn (not in Table 1)."""
+    friction: float = 0.0
+    """F_c, the hub's Coulomb friction while it slides [N·m] (not in Table 1: 0)."""
+    breakaway: float = 0.0
+    """F_s, the hub's static friction [N·m]: at rest it sticks while the torque driving it
+    is at most max(F_c, F_s) (0: the same as F_c). ``plant/friction.py`` has the law."""
 
     def __post_init__(self) -> None:
         for name, field in PLANT_FIELDS.items():
@@ -63,6 +78,16 @@ class PlantParams:
     def replace(self, **changes: Any) -> PlantParams:
         """Return a copy with some fields changed (validated again)."""
         return PlantParams.from_mapping({**dataclasses.asdict(self), **changes})
+
+    @property
+    def has_friction(self) -> bool:
+        """True when the hub has dry friction (F_c or F_s above 0)."""
+        return self.friction > 0.0 or self.breakaway > 0.0
+
+    @property
+    def static_friction(self) -> float:
+        """max(F_c, F_s) [N·m]: the largest torque a resting hub holds."""
+        return max(self.friction, self.breakaway)
 
     @property
     def omega1(self) -> float:

@@ -15,8 +15,10 @@ from __future__ import annotations
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
+from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
+from slfm_mujoco.plant.friction import at_rest, resting_torque, sliding_torque
 from slfm_mujoco.plant.coordinates import paper_to_joint
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import state_matrices, van_loan
@@ -43,6 +45,31 @@ def exact_steps(phi, gamma, b, u: float, d, x, n: int) -> None:
 
 
 @njit
+def friction_steps(a, phi, gamma, b, u: float, d, x, n: int, f_c, f_s, previous: float) -> float:
+    """N exact steps of :func:`exact_steps` with the hub's dry friction τ_f held over each.
+
+    τ_f follows ``plant/friction.py`` on the hub rate θ̇ = x2 − x4; at rest θ̇ is set to 0
+    (x2 = x4) and the drive is θ̈/(b2 − b4) of ẋ = A x + B u + d, b2 − b4 = ω3 = 1/J_eq.
+    Returns the last step's starting rate (the next call's ``previous``).
+    """
+    gain = b[1] - b[3]
+    for _ in range(n):
+        rate = x[1] - x[3]
+        if at_rest(rate, previous):
+            x[1] = x[3]
+            rate = 0.0
+            acc = gain * u + d[1] - d[3]
+            for j in range(4):
+                acc += (a[1, j] - a[3, j]) * x[j]
+            tau = resting_torque(acc / gain, f_c, f_s)
+        else:
+            tau = sliding_torque(rate, f_c)
+        exact_steps(phi, gamma, b, u + tau, d, x, 1)
+        previous = rate
+    return previous
+
+
+@njit
 def linear_rhs(a, forcing, y, out) -> bool:
     """The right-hand side A y + forcing (eq. 9, u and d held) into out; False if not finite."""
     total = 0.0
@@ -65,8 +92,8 @@ class IntegerPlant:
     def __init__(self, params: PlantParams, timestep: float) -> None:
         self.params = params
         self._dt = check_positive("timestep", timestep)
-        a, self._b = state_matrices(params)
-        self._phi, self._gamma = van_loan(a, self._dt)
+        self._a, self._b = state_matrices(params)
+        self._phi, self._gamma = van_loan(self._a, self._dt)
         self.reset()
 
     timestep = property(lambda self: self._dt, doc="Step [s].")
@@ -80,6 +107,7 @@ class IntegerPlant:
         self._t = time
         self._u = 0.0
         self._d = np.zeros(4)
+        self._previous = float(self._x[1] - self._x[3])
 
     def set_torque(self, u: float) -> None:
         """Hold u [N·m]."""
@@ -94,8 +122,24 @@ class IntegerPlant:
         self._d = np.ascontiguousarray(d, dtype=float)
 
     def step(self, n: int = 1) -> None:
-        """Advance n steps."""
-        exact_steps(self._phi, self._gamma, self._b, self._u, self._d, self._x, n)
+        """Advance n steps (with the hub's dry friction, :func:`friction_steps`, if any)."""
+        p = self.params
+        if p.has_friction:
+            self._previous = friction_steps(
+                self._a,
+                self._phi,
+                self._gamma,
+                self._b,
+                self._u,
+                self._d,
+                self._x,
+                n,
+                p.friction,
+                p.breakaway,
+                self._previous,
+            )
+        else:
+            exact_steps(self._phi, self._gamma, self._b, self._u, self._d, self._x, n)
         self._t += n * self._dt
 
     def warnings(self) -> int:
@@ -114,6 +158,12 @@ class FractionalPlant:
     def __init__(
         self, params: PlantParams, q: float, timestep: float, t_end: float, method: str = "fast"
     ) -> None:
+        if params.has_friction:
+            raise ParameterError(
+                "plant.friction and plant.breakaway need an integer-order plant (mujoco, "
+                "integer or beam): the switch law of the hub's dry friction resets the hub "
+                "rate, which a Caputo memory cannot take; set both to 0 on the fractional plant"
+            )
         self.params = params
         self.q = q
         self._dt = check_positive("timestep", timestep)

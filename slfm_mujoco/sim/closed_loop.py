@@ -610,9 +610,14 @@ def simulate_batch(
     x0 = np.array([s.x0 for s in scenarios], dtype=float)
     disturbance = scenario_disturbance(first, n)
     compiled = all(engine.supported(p, c) for p, c in zip(plants, ctrls, strict=True))
-    # rollout's state carries no actuator sensor: a limited actuator runs sample by sample
+    # rollout's state carries no actuator sensor: a limited actuator runs sample by sample;
+    # nor does it step the hub's dry friction (plant/friction.py), which needs each step
     batched = (
-        not compiled and plant == "mujoco" and len(plants) > 1 and first.rig.actuator == "ideal"
+        not compiled
+        and plant == "mujoco"
+        and len(plants) > 1
+        and first.rig.actuator == "ideal"
+        and not any(s.plant.has_friction for s in scenarios)
     )
     body = MujocoBatch(plants, nthread) if batched else PlantStack(plants)
     if compiled:

@@ -30,26 +30,29 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from slfm_mujoco.control import dsc, lqr, proposed, smc
+from slfm_mujoco.control import dsc, lqr, proposed, smc, state_feedback
 from slfm_mujoco.fractional import memory
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant import sensors
+from slfm_mujoco.plant.friction import at_rest, resting_torque, sliding_torque
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.reduced_plants import (
     FractionalPlant,
     IntegerPlant,
     exact_steps,
+    friction_steps,
     linear_rhs,
 )
 
 OK, DIVERGED, BREACHED, CONTROLLER_NONFINITE, PLANT_NONFINITE = range(5)
-PROPOSED, DSC, SMC, LQR = range(4)
+PROPOSED, DSC, SMC, LQR, STATE_FEEDBACK = range(5)
 KERNELS = {
     proposed.ProposedController: PROPOSED,
     dsc.DscController: DSC,
     smc.SmcController: SMC,
     lqr.LqrController: LQR,
+    state_feedback.StateFeedbackController: STATE_FEEDBACK,
 }
 """The controller classes the compiled loop runs, by kernel code."""
 INTEGER, FRACTIONAL, MUJOCO = range(3)
@@ -93,6 +96,8 @@ def _controller(kind: int, t: float, x, y, p, ref, du: float, deriv, sig) -> flo
         return dsc.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
     if kind == SMC:
         return smc.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
+    if kind == STATE_FEEDBACK:
+        return state_feedback.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
     return lqr.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
 
 
@@ -232,6 +237,8 @@ def _run(
     mj_sensor,
     mj_ids,
     mass,
+    mj_qacc,
+    fric,
     rec_x,
     rec_u,
     rec_xm,
@@ -246,8 +253,10 @@ def _run(
     """One sample's whole run; see the module docstring and :func:`run_compiled`.
 
     cfg = (plant, controller, n, samples, substeps, record, implicit, barrier, exact,
-    velocity, actuator, delay, disturbed, signals); rigp = (Δθ, Δα, σ_α, τ_max, V_max, C1,
-    C2, T_c); out_int = (status, steps, plant steps, which evaluation failed) on return;
+    velocity, actuator, delay, disturbed, signals, direct, friction); rigp = (Δθ, Δα, σ_α,
+    τ_max, V_max, C1, C2, T_c); direct: the controller gives the actuator's input itself;
+    fric = (F_c, F_s, (M⁻¹)_hub,hub) of the hub's dry friction (``plant/friction.py``),
+    mj_qacc MuJoCo's accelerations for it; out_int = (status, steps, plant steps, which evaluation failed) on return;
     stop_sig the signals of the update that stopped the run.
     """
     plant, kind, n, samples, substeps = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
@@ -255,6 +264,8 @@ def _run(
     ints = cfg[9:12]  # velocity, actuator, delay for _measure
     actuator, delay, disturbed = cfg[10], cfg[11], cfg[12] != 0
     period, ns = rigp[7], cfg[13]
+    direct, friction = cfg[14] != 0, cfg[15] != 0
+    dist_hub = 0.0  # the disturbance's share of the hub's qfrc_applied
     x, x_m, plant_steps = np.empty(4), np.empty(4), 0
     deriv, sig, work = np.empty(y.size), np.empty(ns), np.empty((4, y.size))
     obs_x, hpf_s = np.zeros(4), np.zeros((2, 2))
@@ -270,6 +281,7 @@ def _run(
     line_command, line_asked = 0.0, 0.0  # the delay line's one slot
     draw, du = 0, 0.0
     _plant_x(plant, px, mj_qpos, mj_qvel, mj_ids, x)
+    previous = x[1] - x[3]  # the hub rate of the last step, for the friction law
     if exact:
         x_m[:] = x
     else:
@@ -311,7 +323,8 @@ def _run(
         u_go = 0.0 if diverged else u
         # the actuator input and the delay line, the applied torque
         rate = x_m[1] - x_m[3]
-        command, u_asked = _control(actuator, rigp, u_go, rate), u_go
+        command = u_go if direct else _control(actuator, rigp, u_go, rate)
+        u_asked = u_go
         if delay:
             command, line_command = line_command, command
             u_asked, line_asked = line_asked, u_asked
@@ -345,13 +358,14 @@ def _run(
                 d2, d4 = disturbance[1, k], disturbance[3, k]
                 for i in range(2):
                     mj_qfrc[mj_ids[2 + i]] = mass[i, 0] * (d2 - d4) + mass[i, 1] * d4
+                dist_hub = mj_qfrc[mj_ids[2]]
             else:
                 d_held[:] = disturbance[:, k]
         # the physics, sample by sample of the rig
         held = command
         for j in range(samples):
             if j:
-                held = _control(actuator, rigp, u_go, rate)
+                held = u_go if direct else _control(actuator, rigp, u_go, rate)
                 if delay:
                     held, line_command = line_command, held
                     line_asked = u_go
@@ -361,7 +375,33 @@ def _run(
                     u_held = held
             if plant == MUJOCO:
                 for _ in range(substeps):
+                    if friction:  # HubFriction.apply
+                        hub = mj_ids[2]
+                        rate_h = mj_qvel[hub]
+                        if at_rest(rate_h, previous):
+                            mj_qvel[hub] = rate_h = 0.0
+                            mj_qfrc[hub] = dist_hub
+                            _mj_forward(_address(mj_addr[0]), _address(mj_addr[1]))
+                            tau = resting_torque(mj_qacc[hub] / fric[2], fric[0], fric[1])
+                        else:
+                            tau = sliding_torque(rate_h, fric[0])
+                        mj_qfrc[hub] = dist_hub + tau
+                        previous = rate_h
                     _mj_step(_address(mj_addr[0]), _address(mj_addr[1]))
+            elif plant == INTEGER and friction:
+                previous = friction_steps(
+                    pmat[10:14, :4],
+                    pmat[2:6, :4],
+                    pmat[6:10, :4],
+                    pmat[1, :4],
+                    u_held,
+                    d_held,
+                    px,
+                    substeps,
+                    fric[0],
+                    fric[1],
+                    previous,
+                )
             elif plant == INTEGER:
                 exact_steps(
                     pmat[2:6, :4], pmat[6:10, :4], pmat[1, :4], u_held, d_held, px, substeps
@@ -433,7 +473,13 @@ def _pad(arrays: list[np.ndarray], dtype=float) -> np.ndarray:
     return out
 
 
-SIGNAL_LAYOUTS = {PROPOSED: proposed.SIGNALS, DSC: dsc.SIGNALS, SMC: smc.SIGNALS, LQR: lqr.SIGNALS}
+SIGNAL_LAYOUTS = {
+    PROPOSED: proposed.SIGNALS,
+    DSC: dsc.SIGNALS,
+    SMC: smc.SIGNALS,
+    LQR: lqr.SIGNALS,
+    STATE_FEEDBACK: state_feedback.SIGNALS,
+}
 """(name, first, end) of each controller's signals in its kernel's signal vector."""
 _CODES = {
     "exact": EXACT,
@@ -509,11 +555,14 @@ def run_compiled(
     implicit = kind == PROPOSED and ctrl.gains.filter_step == "implicit"
     layout = SIGNAL_LAYOUTS[kind]
     ns = layout[-1][2]
-    px, pmat = np.zeros(4), np.zeros((10, 5))
+    px, pmat = np.zeros(4), np.zeros((14, 5))
     pmem = (np.zeros(6, np.int64), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
     mj_addr, mj_ids, mass = np.zeros(2, np.int64), np.zeros(6, np.int64), np.zeros((2, 2))
     dummy = np.zeros(1)
     mj_arrays = (dummy, dummy, dummy, dummy, dummy)
+    mj_qacc = dummy
+    pp = body.params
+    fric = np.array([pp.friction, pp.breakaway, 1.0])
     if plant == MUJOCO:
         m, d = body.model, body.data
         mj_addr = np.array([m._address, d._address], dtype=np.int64)
@@ -521,6 +570,12 @@ def run_compiled(
         mj_ids = np.array(
             [*body._qpos, *body._dof, body._motor, max(body._torque_sensor, 0)], dtype=np.int64
         )
+        mj_qacc = d.qacc
+        if pp.has_friction:  # (M⁻¹)_hub,hub of the lumped model (constant: one axis)
+            unit, column = np.zeros((1, m.nv)), np.zeros((1, m.nv))
+            unit[0, body._dof[0]] = 1.0
+            mujoco.mj_solveM(m, d, column, unit)
+            fric[2] = column[0, body._dof[0]]
         if disturbance is not None:
             full = np.zeros((m.nv, m.nv))
             mujoco.mj_fullM(m, d, full)
@@ -528,6 +583,7 @@ def run_compiled(
     elif plant == INTEGER:
         px = body.x
         pmat[1, :4], pmat[2:6, :4], pmat[6:10, :4] = body._b, body._phi, body._gamma
+        pmat[10:14, :4] = body._a
     else:
         st = body._stepper
         px = st.y
@@ -560,6 +616,8 @@ def run_compiled(
             rig.delay,
             disturbance is not None,
             ns,
+            bool(getattr(ctrl, "actuator_input", False)),
+            pp.has_friction,
         ],
         dtype=np.int64,
     )
@@ -601,6 +659,8 @@ def run_compiled(
         *mj_arrays,
         mj_ids,
         mass,
+        mj_qacc,
+        fric,
         rec["x"],
         rec["u"],
         rec["x_measured"],

@@ -65,8 +65,19 @@ FIT_KEYS = {
     "rig.motor_gain": "N·m/V",
     "rig.back_emf": "N·m·s/rad",
     "rig.link_damping": "–",
+    "plant.friction": "N·m",
+    "plant.breakaway": "N·m",
 }
 """The keys ``--fit`` takes, with their units."""
+FRICTION_KEYS = ("plant.friction", "plant.breakaway")
+"""The hub's dry friction (``plant/friction.py``): fitted by closed-loop rollouts only."""
+ZERO_SCALE = {"plant.friction": 0.01, "plant.breakaway": 0.01, "plant.b_eq": 0.01}
+"""Unit of the relative value of a key that starts at 0 [its unit]."""
+RESIDUAL_TRUST = 3.0
+"""A fitted residual RMS above this many times the reading noise: the model does not
+explain the recording, and the intervals (which assume it does) are not to be trusted."""
+START_TOLERANCE = 10.0
+"""Reading noises by which the scenario's ``[initial]`` may miss the first readings."""
 DC_MOTOR_KEYS = ("rig.motor_gain", "rig.back_emf")
 """Keys that exist only on a ``dc_motor`` rig."""
 LINK_DAMPING_SCALE = 0.01
@@ -249,6 +260,14 @@ class FitResult:
         simulated: (θ, α) of the fitted model at every sample, (2, n).
         simulated_start: The same for the starting values.
         optimizer: The backend's name; ``evaluations``: its residual evaluations.
+        loop: ``closed`` (the rig's loop replayed, :mod:`slfm_mujoco.sim.replay`) or
+            ``open`` (the recorded input replayed).
+        x0: The start state of the rollouts (paper coordinates), (4,).
+        at_bound: For each key, the bound its fitted value ends at ("lower 0.1" or
+            "upper 5") or "".
+        noise: The reading noise σ of (θ, α) [rad], (2,).
+        warnings: What the terminal and ``identified.json`` must say (the start state, a
+            key at a bound, a residual the model does not explain).
     """
 
     keys: list[str]
@@ -263,18 +282,78 @@ class FitResult:
     simulated: np.ndarray
     simulated_start: np.ndarray
     optimizer: str
+    loop: str = "open"
+    x0: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(4))
+    at_bound: list[str] = dataclasses.field(default_factory=list)
+    noise: np.ndarray = dataclasses.field(default_factory=lambda: np.ones(2))
+    warnings: list[str] = dataclasses.field(default_factory=list)
 
     @property
     def values(self) -> dict[str, float]:
         """{key: fitted value}."""
         return dict(zip(self.keys, self.value.tolist(), strict=True))
 
+    @property
+    def residual_ratio(self) -> np.ndarray:
+        """Fitted residual RMS over the reading noise, (θ, α)."""
+        return self.rms_fit / self.noise
+
+    @property
+    def explains(self) -> bool:
+        """Whether the residual is within :data:`RESIDUAL_TRUST` reading noises."""
+        return bool(np.all(self.residual_ratio <= RESIDUAL_TRUST))
+
+
+def parameters(scenario: Scenario, keys: Sequence[str]):
+    """(``sysid.ParameterDict`` of the relative keys, their scales (k,)), bounds set.
+
+    A key's relative value is value/scale, the scale its start (ζ_l:
+    :data:`LINK_DAMPING_SCALE`; a key starting at 0: :data:`ZERO_SCALE`).
+    """
+    from mujoco import sysid
+
+    scales = []
+    params = sysid.ParameterDict()
+    for key in keys:
+        value = scenario_value(scenario, key)
+        if key == "rig.link_damping":
+            scale = LINK_DAMPING_SCALE
+        else:
+            scale = value if value != 0.0 else ZERO_SCALE.get(key, 1.0)
+        scales.append(scale)
+        lo, hi = _bounds(scenario, key, value / scale, scale)
+        params.add(sysid.Parameter(key, value / scale, lo, hi))
+    return params, np.array(scales)
+
+
+def _bounds(scenario: Scenario, key: str, start: float, scale: float) -> tuple[float, float]:
+    """Relative box of the key: [start/5, 5 start] inside its field's range."""
+    table, _, name = key.partition(".")
+    field = (PLANT_FIELDS if table == "plant" else RIG_FIELDS)[name]
+    lo, hi = (v / scale for v in field.range)
+    integrator, dt = scenario.simulation.integrator, scenario.simulation.dt
+    if key == "plant.k_s" and integrator in STABLE_STEP:
+        # the free-hub mode ω = √(K_s (J_l + J_eq)/(J_l J_eq)) within ω dt <= limit
+        p = scenario.plant
+        stable = (STABLE_STEP[integrator] / dt) ** 2 * p.j_l * p.j_eq / (p.j_l + p.j_eq) / scale
+        hi = min(hi, max(stable, start))
+    if key == "rig.link_damping":
+        return 0.0, min(hi * (1 - 1e-9), max(BOUND_FACTOR * start, 50.0))
+    if start == 0.0 or key in FRICTION_KEYS:  # may be 0: from 0 up
+        return 0.0, min(hi, max(BOUND_FACTOR * start, 50.0))
+    return max(lo * (1 + 1e-9), start / BOUND_FACTOR), min(hi, BOUND_FACTOR * start)
+
 
 class _Problem:
     """The sysid pieces for one recording and scenario (the module docstring's 1-3)."""
 
     def __init__(
-        self, recording: Recording, scenario: Scenario, keys: list[str], fit: np.ndarray
+        self,
+        recording: Recording,
+        scenario: Scenario,
+        keys: list[str],
+        fit: np.ndarray,
+        x0: np.ndarray,
     ) -> None:
         from mujoco import sysid
 
@@ -284,26 +363,15 @@ class _Problem:
         self.dt, self.integrator = sim.dt, sim.integrator
         period = rig.sample_period(sim.dt, sim.control_period)
         self.sigma = reading_noise(scenario)
-        self.scale = np.array(
-            [
-                LINK_DAMPING_SCALE if k == "rig.link_damping" else scenario_value(scenario, k)
-                for k in keys
-            ]
-        )
-        params = sysid.ParameterDict()
-        for key, scale in zip(keys, self.scale, strict=True):
-            start = scenario_value(scenario, key) / scale
-            lo, hi = self._bounds(key, start, scale)
-            params.add(sysid.Parameter(key, start, lo, hi))
-        self.params = params
-        model = self._model(params)
+        self.params, self.scale = parameters(scenario, keys)
+        model = self._model(self.params)
         self.qpos = [
             int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)])
             for j in JOINTS
         ]
         times, u = applied_input(recording, self.dt, rig.delay * period)
         control = sysid.TimeSeries.from_control_names(times, u, model)
-        self.eta0 = paper_to_joint(np.asarray(scenario.x0, dtype=float))  # θ, α, θ̇, α̇
+        self.eta0 = paper_to_joint(np.asarray(x0, dtype=float))  # θ, α, θ̇, α̇
         qpos0, qvel0 = np.zeros(model.nq), np.zeros(model.nv)
         for i, joint in enumerate(JOINTS):
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)
@@ -352,26 +420,6 @@ class _Problem:
                 ) from None
             shape = (2 * int(self.fit.sum()),) + np.shape(x)[1:]
             return [np.full(shape, UNSTABLE_RESIDUAL)], [], []
-
-    def _bounds(self, key: str, start: float, scale: float) -> tuple[float, float]:
-        """Relative box of the key: [start/5, 5 start] inside its field's range."""
-        table, _, name = key.partition(".")
-        field = (PLANT_FIELDS if table == "plant" else RIG_FIELDS)[name]
-        lo, hi = (v / scale for v in field.range)
-        if key == "plant.k_s" and self.integrator in STABLE_STEP:
-            # the free-hub mode ω = √(K_s (J_l + J_eq)/(J_l J_eq)) within ω dt <= limit
-            p = self.scenario.plant
-            stable = (
-                (STABLE_STEP[self.integrator] / self.dt) ** 2
-                * p.j_l
-                * p.j_eq
-                / (p.j_l + p.j_eq)
-                / scale
-            )
-            hi = min(hi, max(stable, start))
-        if key == "rig.link_damping":
-            return 0.0, min(hi * (1 - 1e-9), max(BOUND_FACTOR * start, 50.0))
-        return max(lo * (1 + 1e-9), start / BOUND_FACTOR), min(hi, BOUND_FACTOR * start)
 
     def values(self, x: np.ndarray) -> dict[str, float]:
         """{key: absolute value} of the relative vector x."""
@@ -436,18 +484,24 @@ def identify(
     validate: tuple[float, float] | None = None,
     optimizer: str = "mujoco",
     max_iters: int = 50,
+    open_loop: bool = False,
 ) -> FitResult:
     """Fit ``keys`` of ``scenario`` to ``recording`` on ``window`` (module docstring).
 
     Args:
-        recording: The rig's input and readings.
+        recording: The rig's input and readings (and its reference, if closed loop).
         scenario: The starting model (its plant, rig, dt and integrator).
         keys: Keys of :data:`FIT_KEYS`.
         window: (a, b) [s] of the samples fitted (all by default), less ``validate``'s.
         validate: (a, b) [s] of the validation samples, never fitted (none by default).
         optimizer: ``mujoco`` (``mujoco.minimize``) or ``scipy``.
         max_iters: Iterations at most.
+        open_loop: Replay the recorded input even if the recording carries its reference
+            (a closed-loop recording is otherwise replayed in closed loop,
+            :mod:`slfm_mujoco.sim.replay`).
     """
+    from slfm_mujoco.sim import replay
+
     try:
         from mujoco import sysid
 
@@ -466,6 +520,15 @@ def identify(
     check_input(recording, scenario)
     if optimizer not in ("mujoco", "scipy"):
         raise SlfmError(f"optimizer must be mujoco or scipy, got {optimizer!r}")
+    closed = recording.closed_loop and not open_loop
+    friction = [k for k in keys if k in FRICTION_KEYS]
+    if not closed and (friction or scenario.plant.has_friction):
+        raise SlfmError(
+            f"{(friction or ['plant.friction'])[0]}: the hub's dry friction is in the "
+            "closed-loop replay only (plant/friction.py is not in mujoco.rollout); fit a "
+            "recording with its reference (column r) and controller, or set "
+            "plant.friction = plant.breakaway = 0"
+        )
     fit = recording.window(window)
     if validate is not None:  # a validation sample is never fitted
         fit &= ~recording.window(validate)
@@ -474,8 +537,17 @@ def identify(
             f"the fit window holds {int(fit.sum())} samples; it needs more than "
             f"{2 * len(keys) + 2} for {len(keys)} keys"
         )
-    check_size(recording, scenario, len(keys))
-    problem = _Problem(recording, scenario, keys, fit)
+    sigma = reading_noise(scenario)
+    x_start, start_warning = replay.start_state(recording, scenario, sigma, START_TOLERANCE)
+    problem: Any
+    if closed:
+        params, scale = parameters(scenario, keys)
+        problem = replay.LoopProblem(
+            recording, scenario, keys, fit, x_start, sigma, params, scale
+        )
+    else:
+        check_size(recording, scenario, len(keys))
+        problem = _Problem(recording, scenario, keys, fit, x_start)
     x0 = problem.params.as_vector()
     with _quiet():
         opt, result = sysid.optimize(
@@ -518,6 +590,21 @@ def identify(
         )
         for w, rel in zip(why, relative, strict=True)
     ]
+    rms_fit = _rms(recording, simulated, fit)
+    at_bound = _at_bound(problem.params, x, problem.scale)
+    notes = [start_warning] if start_warning else []
+    notes += [
+        f"{key} ended at its {where} bound: the recording pulls it further than the search "
+        "allows (a wrong start, a missing effect, or the bound itself)"
+        for key, where in zip(keys, at_bound, strict=True)
+        if where
+    ]
+    ratio = rms_fit / sigma
+    if np.any(ratio > RESIDUAL_TRUST):
+        notes.append(
+            f"the model does not explain the recording (residual {float(np.max(ratio)):.3g} x "
+            "the reading noise): the 95 % intervals assume it does and are not to be trusted"
+        )
     return FitResult(
         keys=keys,
         start=x0 * problem.scale,
@@ -526,12 +613,32 @@ def identify(
         identifiable=np.array([not w for w in why]),
         reasons=why,
         condition=condition,
-        rms_fit=_rms(recording, simulated, fit),
+        rms_fit=rms_fit,
         rms_validate=None if val is None else _rms(recording, simulated, val),
         simulated=simulated,
         simulated_start=problem.simulate(x0),
         optimizer=optimizer,
+        loop="closed" if closed else "open",
+        x0=np.asarray(x_start, dtype=float),
+        at_bound=at_bound,
+        noise=sigma,
+        warnings=notes,
     )
+
+
+def _at_bound(params, x: np.ndarray, scale: np.ndarray) -> list[str]:
+    """For each key, "lower V" / "upper V" if x ends within 1e-3 of its box's width."""
+    lo, hi = params.get_bounds()
+    out = []
+    for xi, a, b, sc in zip(np.ravel(x), np.ravel(lo), np.ravel(hi), scale, strict=True):
+        tol = 1e-3 * (b - a)
+        if xi - a <= tol:
+            out.append(f"lower ({a * sc:.4g})")
+        elif b - xi <= tol:
+            out.append(f"upper ({b * sc:.4g})")
+        else:
+            out.append("")
+    return out
 
 
 def identified_toml(scenario: Scenario, result: FitResult, source: str) -> str:
@@ -578,6 +685,7 @@ def result_json(
             "start": float(result.start[k]),
             "identifiable": bool(result.identifiable[k]),
             "unidentifiable_because": result.reasons[k] or None,
+            "at_bound": result.at_bound[k] or None if result.at_bound else None,
         }
     return {
         "recording": recording.source,
@@ -597,6 +705,15 @@ def result_json(
         "reading_noise_rad": dict(
             zip(("theta", "alpha"), reading_noise(scenario).tolist(), strict=True)
         ),
+        "residual_to_noise": rms(result.residual_ratio),
+        "explains_recording": result.explains,
+        "explains_rule": f"residual RMS <= {RESIDUAL_TRUST:g} x the reading noise on each channel",
+        "loop": result.loop,
+        "start_state": {
+            "x0": [float(v) for v in result.x0],
+            "theta_alpha_rates": [float(v) for v in paper_to_joint(result.x0)],
+        },
+        "warnings": list(result.warnings),
         "optimizer": result.optimizer,
     }
 

@@ -4,8 +4,12 @@ Two sources give the same :class:`Recording`:
 
 - a CSV file whose header names its columns: ``t`` [s], ``u`` (the actuator's input at t,
   held until the next row: a torque [N·m], or a voltage [V] on a ``dc_motor`` rig),
-  ``theta`` [rad] (the hub encoder), ``alpha`` [rad] (the deflection gauge); other
-  columns are ignored, the order is free;
+  ``theta`` [rad] (the hub encoder), ``alpha`` [rad] (the deflection gauge), and if it has
+  them ``r`` [rad] (the reference of a closed-loop experiment), ``theta_dot`` and
+  ``alpha_dot`` [rad/s] (the rig's rate readings, for the start state); other columns are
+  ignored, the order is free. Lines before the header that begin with ``#`` may name what
+  produced the recording, as ``--set`` does: ``# controller = state_feedback``,
+  ``# state_feedback.k = [6.0, 2.25, 0.0, 0.0]``, ``# rig.sample_rate = 1000``;
 - a run directory of ``slfm simulate``: the measured signals the controller saw
   (``rig/x_measured``: the readings themselves unless the rig's velocity sensor is the
   ``observer``, whose estimate replaces them, a run refused here) and the input the
@@ -36,6 +40,10 @@ from slfm_mujoco.sim.trace import TRACE_FILE, Trace, atomic_path
 
 COLUMNS = ("t", "u", "theta", "alpha")
 """The columns a recording needs: time [s], input, hub angle [rad], deflection [rad]."""
+OPTIONAL = ("r", "theta_dot", "alpha_dot")
+"""Columns a recording may have: the reference [rad], the rate readings [rad/s]."""
+CONTROLLER_KEY = "controller"
+"""The ``#`` line that names the controller of a closed-loop recording."""
 MIN_ROWS = 20
 """Fewest samples a recording may hold."""
 MAX_DEFLECTION = math.pi / 2
@@ -58,6 +66,9 @@ class Recording:
         alpha: Deflection gauge reading [rad], (n,).
         source: Where it was read from.
         rows: Where each sample is in the source, for errors: "line 7" of a CSV file.
+        r: The reference of a closed-loop experiment [rad], (n,), or None (open loop).
+        rates: (θ̇, α̇) readings [rad/s], (2, n), or None.
+        settings: The ``# key = value`` lines, as ``--set`` items ("key=value").
     """
 
     t: np.ndarray
@@ -66,6 +77,34 @@ class Recording:
     alpha: np.ndarray
     source: str
     rows: tuple[str, ...] = ()
+    r: np.ndarray | None = None
+    rates: np.ndarray | None = None
+    settings: tuple[str, ...] = ()
+
+    @property
+    def closed_loop(self) -> bool:
+        """True when the recording carries its reference (column ``r``)."""
+        return self.r is not None
+
+    @property
+    def controller(self) -> str | None:
+        """The controller its ``# controller = NAME`` line names, or None."""
+        for item in self.settings:
+            key, _, value = item.partition("=")
+            if key.strip() == CONTROLLER_KEY:
+                return value.strip().strip("'\"")
+        return None
+
+    @property
+    def assignments(self) -> tuple[str, ...]:
+        """Its ``# key = value`` lines but the controller's name, as ``--set`` items."""
+        return tuple(i for i in self.settings if i.partition("=")[0].strip() != CONTROLLER_KEY)
+
+    @property
+    def first_reading(self) -> np.ndarray:
+        """(θ, α, θ̇, α̇) of the first sample [rad, rad/s]; rates 0 without rate columns."""
+        rates = (0.0, 0.0) if self.rates is None else tuple(self.rates[:, 0])
+        return np.array([self.theta[0], self.alpha[0], *rates], dtype=float)
 
     def row(self, k: int) -> str:
         """Where sample k is in the source ("line 7 of 'rec.csv'")."""
@@ -166,6 +205,17 @@ def _from_csv(path: Path) -> Recording:
     except (OSError, csv.Error) as exc:
         raise SlfmError(f"cannot read recording {name!r}: {exc}") from None
     lines = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
+    settings = []
+    while lines and lines[0][1][0].lstrip().startswith("#"):
+        line, fields = lines.pop(0)
+        text = ",".join(fields).lstrip()[1:].strip()
+        if text:
+            if "=" not in text or not text.partition("=")[0].strip():
+                raise SlfmError(
+                    f"line {line} of {name!r}: a '#' line before the header must be "
+                    f"'# key = value' (e.g. '# controller = state_feedback'), got {text!r}"
+                )
+            settings.append(text)
     if not lines:
         raise SlfmError(
             f"recording {name!r} is empty; its first line must be a header naming "
@@ -188,15 +238,25 @@ def _from_csv(path: Path) -> Recording:
                 f"recording {name!r} has no column {column!r} (line {first}: "
                 f"{', '.join(header)}); it needs t [s], u, theta [rad], alpha [rad]"
             )
-    index = [header.index(c) for c in COLUMNS]
-    data = np.empty((len(lines) - 1, 4))
+    for column in OPTIONAL:
+        if header.count(column) > 1:
+            raise SlfmError(
+                f"line {first} of {name!r}: column {column!r} appears {header.count(column)} times"
+            )
+    if ("theta_dot" in header) != ("alpha_dot" in header):
+        raise SlfmError(
+            f"recording {name!r} has one of the columns theta_dot, alpha_dot; give both or neither"
+        )
+    columns = COLUMNS + tuple(c for c in OPTIONAL if c in header)
+    index = [header.index(c) for c in columns]
+    data = np.empty((len(lines) - 1, len(columns)))
     numbers = np.empty(len(lines) - 1, dtype=int)
     for row, (line, fields) in enumerate(lines[1:]):
         if len(fields) != len(header):
             raise SlfmError(
                 f"line {line} of {name!r} has {len(fields)} fields, the header {len(header)}"
             )
-        for j, (column, i) in enumerate(zip(COLUMNS, index, strict=True)):
+        for j, (column, i) in enumerate(zip(columns, index, strict=True)):
             text = fields[i].strip()
             try:
                 value = float(text)
@@ -208,8 +268,14 @@ def _from_csv(path: Path) -> Recording:
                 raise SlfmError(f"line {line} of {name!r}, column {column}: {text} is not finite")
             data[row, j] = value
         numbers[row] = line
-    t, u, theta, alpha = data.T
-    return _checked(t, u, theta, alpha, name, lines=numbers, what="line")
+    named = dict(zip(columns, data.T, strict=True))
+    rates = np.stack([named["theta_dot"], named["alpha_dot"]]) if "theta_dot" in named else None
+    recording = _checked(
+        named["t"], named["u"], named["theta"], named["alpha"], name, lines=numbers, what="line"
+    )
+    return dataclasses.replace(
+        recording, r=named.get("r"), rates=rates, settings=tuple(settings)
+    )
 
 
 def _checked(t, u, theta, alpha, name: str, lines: np.ndarray, what: str) -> Recording:
@@ -271,10 +337,21 @@ def _is_number(text: str) -> bool:
 
 
 def write_recording(path: str | Path, recording: Recording) -> None:
-    """Write ``recording`` as the CSV that :func:`read_recording` reads (for tests, tools)."""
-    rows = np.column_stack([recording.t, recording.u, recording.theta, recording.alpha])
+    """Write ``recording`` as the CSV that :func:`read_recording` reads (for tests, tools).
+
+    Its reference, rates and ``#`` settings are written too where it has them.
+    """
+    names, columns = list(COLUMNS), [recording.t, recording.u, recording.theta, recording.alpha]
+    if recording.r is not None:
+        names.append("r")
+        columns.append(recording.r)
+    if recording.rates is not None:
+        names += ["theta_dot", "alpha_dot"]
+        columns += [recording.rates[0], recording.rates[1]]
+    rows = np.column_stack(columns)
     text = (
-        ",".join(COLUMNS)
+        "".join(f"# {item}\n" for item in recording.settings)
+        + ",".join(names)
         + "\n"
         + "".join(",".join(f"{v:.17g}" for v in row) + "\n" for row in rows)
     )
