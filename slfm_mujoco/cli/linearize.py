@@ -83,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
             f"{summary.delay_pade_pole:.6g} [1/s])"
         )
     print(f"zeros: {_complex(summary.zeros)}")
+    for note in summary.notes:
+        print(f"note: {note}")
     unit = " rad/V" if summary.input.startswith("voltage") else " rad/(N m)"
     print(
         f"DC gain: {_number(summary.dc_gain, unit)}"

@@ -234,6 +234,8 @@ class LinearSummary:
     """The rig's computation delay τ [s] (0: none), in the loop as a Padé element."""
     delay_pade_pole: float | None = None
     """The Padé element's pole −2/τ [1/s] (None without a delay)."""
+    notes: list[str] = dataclasses.field(default_factory=list)
+    """What the linear model leaves out (the hub's dry friction, a nonlinear law)."""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict."""
@@ -262,7 +264,15 @@ def linear_summary(
         else "torque [N·m]",
         "delay": tau,
         "delay_pade_pole": -2.0 / tau if tau else None,
+        "notes": [],
     }
+    if params is not None and params.has_friction:
+        fields["notes"].append(
+            f"the hub's dry friction (plant.friction = {params.friction:g}, plant.breakaway = "
+            f"{params.breakaway:g} N·m) is not in this linear model: a stick-slip law has no "
+            "linearization at rest (plant/friction.py); the model is the sliding hub's, "
+            "without the constant friction torque"
+        )
     if k is not None:
         gain = _gain(k)
         gm, pm, _, w_pc, w_gc, _ = ct.stability_margins(loop_system(params, gain, rig, tau))

@@ -9,7 +9,8 @@ hub rate ω at the step's start (a stick-slip "switch" model, Karnopp 1985, with
 set to rest when it sticks so that a stuck hub does not creep):
 
 - **sliding** (ω clear of 0): τ_f = −F_c sign(ω);
-- **at rest** (ω = 0, ω changed sign over the last step, or |ω| < :data:`REST_RATE`): the
+- **at rest** (ω = 0, ω changed sign over the last step, or the hub was stuck over the
+  last step and |ω| < :data:`REST_RATE`, the drift of a held step): the
   rate is set to 0 and the torque D that would accelerate the hub from rest is found
   (everything else on the hub: actuator, damping, the link's reaction, disturbances,
   divided by the hub's inverse inertia); the hub **sticks**, τ_f = −D, while
@@ -32,14 +33,16 @@ import numpy as np
 from slfm_mujoco.jit import njit
 
 REST_RATE = 1e-4
-"""|ω| [rad/s] below which the hub counts as at rest (0.1 mrad/s: well under the rate
-change of one 1e-4 s step of any drive of the rigs here, so a breakaway leaves it at once)."""
+"""|ω| [rad/s] below which a hub that was stuck over the last step is still at rest: the
+rate it picks up within one held step (the link's pull changes during the step) is orders
+below this. A hub that broke away slides on however slowly it starts."""
 
 
 @njit
-def at_rest(rate: float, previous: float) -> bool:
-    """True when the hub rate ω [rad/s] is 0, crossed 0 since ``previous``, or is tiny."""
-    return rate == 0.0 or rate * previous < 0.0 or abs(rate) < REST_RATE
+def at_rest(rate: float, previous: float, stuck: bool) -> bool:
+    """True when the hub rate ω [rad/s] is 0, crossed 0 since ``previous``, or is the
+    drift of a hub ``stuck`` over the last step."""
+    return rate == 0.0 or rate * previous < 0.0 or (stuck and abs(rate) < REST_RATE)
 
 
 @njit
@@ -49,9 +52,15 @@ def sliding_torque(rate: float, f_c: float) -> float:
 
 
 @njit
+def holds(drive: float, f_c: float, f_s: float) -> bool:
+    """True when a hub at rest sticks under the drive D [N·m]: |D| <= max(F_c, F_s)."""
+    return abs(drive) <= max(f_c, f_s)
+
+
+@njit
 def resting_torque(drive: float, f_c: float, f_s: float) -> float:
     """τ_f [N·m] of a hub at rest under the drive D [N·m]: −D (it sticks) or −F_c sign(D)."""
-    if abs(drive) <= max(f_c, f_s):
+    if holds(drive, f_c, f_s):
         return -drive
     return -math.copysign(f_c, drive)
 
@@ -77,6 +86,7 @@ class HubFriction:
         self.f_c, self.f_s = float(f_c), float(f_s)
         self.base = 0.0
         self.previous = 0.0
+        self.stuck = False
         self._unit = np.zeros((1, model.nv))
         self._unit[0, self.dof] = 1.0
         self._column = np.zeros((1, model.nv))
@@ -85,6 +95,7 @@ class HubFriction:
         """Forget the last step: no disturbance, the current rate as the previous one."""
         self.base = 0.0
         self.previous = float(self.data.qvel[self.dof])
+        self.stuck = False
 
     def apply(self) -> float:
         """Set the hub's friction torque for the next step; return it [N·m]."""
@@ -92,14 +103,17 @@ class HubFriction:
 
         d, dof = self.data, self.dof
         rate = float(d.qvel[dof])
-        if at_rest(rate, self.previous):
+        if at_rest(rate, self.previous, self.stuck):
             d.qvel[dof] = rate = 0.0
             d.qfrc_applied[dof] = self.base
             mujoco.mj_forward(self.model, d)
             mujoco.mj_solveM(self.model, d, self._column, self._unit)
-            tau = resting_torque(d.qacc[dof] / self._column[0, dof], self.f_c, self.f_s)
+            drive = d.qacc[dof] / self._column[0, dof]
+            tau = resting_torque(drive, self.f_c, self.f_s)
+            self.stuck = holds(drive, self.f_c, self.f_s)
         else:
             tau = sliding_torque(rate, self.f_c)
+            self.stuck = False
         d.qfrc_applied[dof] = self.base + tau
         self.previous = rate
         return tau

@@ -18,7 +18,7 @@ from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
-from slfm_mujoco.plant.friction import at_rest, resting_torque, sliding_torque
+from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
 from slfm_mujoco.plant.coordinates import paper_to_joint
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import state_matrices, van_loan
@@ -45,28 +45,29 @@ def exact_steps(phi, gamma, b, u: float, d, x, n: int) -> None:
 
 
 @njit
-def friction_steps(a, phi, gamma, b, u: float, d, x, n: int, f_c, f_s, previous: float) -> float:
+def friction_steps(a, phi, gamma, b, u: float, d, x, n: int, f_c, f_s, state) -> None:
     """N exact steps of :func:`exact_steps` with the hub's dry friction τ_f held over each.
 
     τ_f follows ``plant/friction.py`` on the hub rate θ̇ = x2 − x4; at rest θ̇ is set to 0
     (x2 = x4) and the drive is θ̈/(b2 − b4) of ẋ = A x + B u + d, b2 − b4 = ω3 = 1/J_eq.
-    Returns the last step's starting rate (the next call's ``previous``).
+    ``state`` = (the last step's starting rate, 1 if the hub stuck over it), in place.
     """
     gain = b[1] - b[3]
     for _ in range(n):
         rate = x[1] - x[3]
-        if at_rest(rate, previous):
+        if at_rest(rate, state[0], state[1] != 0.0):
             x[1] = x[3]
             rate = 0.0
             acc = gain * u + d[1] - d[3]
             for j in range(4):
                 acc += (a[1, j] - a[3, j]) * x[j]
             tau = resting_torque(acc / gain, f_c, f_s)
+            state[1] = 1.0 if holds(acc / gain, f_c, f_s) else 0.0
         else:
             tau = sliding_torque(rate, f_c)
+            state[1] = 0.0
         exact_steps(phi, gamma, b, u + tau, d, x, 1)
-        previous = rate
-    return previous
+        state[0] = rate
 
 
 @njit
@@ -107,7 +108,7 @@ class IntegerPlant:
         self._t = time
         self._u = 0.0
         self._d = np.zeros(4)
-        self._previous = float(self._x[1] - self._x[3])
+        self._friction = np.array([self._x[1] - self._x[3], 0.0])  # rate, stuck
 
     def set_torque(self, u: float) -> None:
         """Hold u [N·m]."""
@@ -125,7 +126,7 @@ class IntegerPlant:
         """Advance n steps (with the hub's dry friction, :func:`friction_steps`, if any)."""
         p = self.params
         if p.has_friction:
-            self._previous = friction_steps(
+            friction_steps(
                 self._a,
                 self._phi,
                 self._gamma,
@@ -136,7 +137,7 @@ class IntegerPlant:
                 n,
                 p.friction,
                 p.breakaway,
-                self._previous,
+                self._friction,
             )
         else:
             exact_steps(self._phi, self._gamma, self._b, self._u, self._d, self._x, n)

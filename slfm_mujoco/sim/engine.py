@@ -34,7 +34,7 @@ from slfm_mujoco.control import dsc, lqr, proposed, smc, state_feedback
 from slfm_mujoco.fractional import memory
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant import sensors
-from slfm_mujoco.plant.friction import at_rest, resting_torque, sliding_torque
+from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.reduced_plants import (
@@ -281,7 +281,7 @@ def _run(
     line_command, line_asked = 0.0, 0.0  # the delay line's one slot
     draw, du = 0, 0.0
     _plant_x(plant, px, mj_qpos, mj_qvel, mj_ids, x)
-    previous = x[1] - x[3]  # the hub rate of the last step, for the friction law
+    fstate = np.array([x[1] - x[3], 0.0])  # the friction law's last rate, stuck
     if exact:
         x_m[:] = x
     else:
@@ -378,18 +378,21 @@ def _run(
                     if friction:  # HubFriction.apply
                         hub = mj_ids[2]
                         rate_h = mj_qvel[hub]
-                        if at_rest(rate_h, previous):
+                        if at_rest(rate_h, fstate[0], fstate[1] != 0.0):
                             mj_qvel[hub] = rate_h = 0.0
                             mj_qfrc[hub] = dist_hub
                             _mj_forward(_address(mj_addr[0]), _address(mj_addr[1]))
-                            tau = resting_torque(mj_qacc[hub] / fric[2], fric[0], fric[1])
+                            drive = mj_qacc[hub] / fric[2]
+                            tau = resting_torque(drive, fric[0], fric[1])
+                            fstate[1] = 1.0 if holds(drive, fric[0], fric[1]) else 0.0
                         else:
                             tau = sliding_torque(rate_h, fric[0])
+                            fstate[1] = 0.0
                         mj_qfrc[hub] = dist_hub + tau
-                        previous = rate_h
+                        fstate[0] = rate_h
                     _mj_step(_address(mj_addr[0]), _address(mj_addr[1]))
             elif plant == INTEGER and friction:
-                previous = friction_steps(
+                friction_steps(
                     pmat[10:14, :4],
                     pmat[2:6, :4],
                     pmat[6:10, :4],
@@ -400,7 +403,7 @@ def _run(
                     substeps,
                     fric[0],
                     fric[1],
-                    previous,
+                    fstate,
                 )
             elif plant == INTEGER:
                 exact_steps(

@@ -137,12 +137,13 @@ def test_the_engine_runs_what_the_python_loop_runs(friction):
 
 TRUTH = {
     "plant.friction": 0.012,
-    "plant.breakaway": 0.03,
     "plant.k_s": 1.9,
     "plant.b_eq": 0.004,
     "plant.j_l": 0.0135,
 }
-"""The rig a synthetic recording is made on: friction, link, damping, inertia."""
+"""The rig a synthetic recording is made on: friction, link, damping, inertia. (Its
+breakaway is F_c: a square reference restarts the hub with a step far above any breakaway,
+so a recording of it holds nothing of F_s, and the fit reports F_s unidentifiable.)"""
 FINE = {"rig.gauge_resolution": 1.85e-5, "rig.gauge_noise": 5.5e-5, "simulation.dt": 2e-4}
 """A gauge with noise (the lab's prints 1 mm), and a step the tests can afford."""
 
@@ -179,8 +180,8 @@ def synthetic_recording(t_end: float, truth: dict = TRUTH, seed: int = 7) -> Rec
 def _fit_scenario(t_end: float, **sets):
     return load_scenario(
         "asen2003-rig",
-        {"simulation.t_end": t_end, **FINE, "plant.friction": 0.01, "plant.breakaway": 0.02,
-         "plant.b_eq": 0.003, "rig.seed": 1, **sets},
+        {"simulation.t_end": t_end, **FINE, "plant.friction": 0.01, "plant.b_eq": 0.003,
+         "rig.seed": 1, **sets},
     )
 
 
