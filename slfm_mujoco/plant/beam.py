@@ -487,8 +487,8 @@ class BeamPlant:
         self._force = np.zeros(m.nv)
         p = self.params
         self._friction = (
-            HubFriction(m, self.data, self._hub_v, p.friction, p.breakaway)
-            if p.has_friction
+            HubFriction(m, self.data, self._hub_v, p.friction, p.breakaway, p.hub_bias)
+            if p.hub_load
             else None
         )
         self.reset()

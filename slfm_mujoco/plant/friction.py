@@ -17,7 +17,8 @@ set to rest when it sticks so that a stuck hub does not creep):
   |D| ≤ max(F_c, F_s), and otherwise **breaks away** with τ_f = −F_c sign(D).
 
 τ_f is held over the step (a generalized force on the hub joint: MuJoCo's
-``qfrc_applied``, the reduced model's torque input). The joint's own ``frictionloss``
+``qfrc_applied``, the reduced model's torque input), beside a constant bias torque τ_b
+(``plant.hub_bias``: a real hub's stops are asymmetric) that D includes. The joint's own ``frictionloss``
 (MuJoCo's dry friction) is not used because it has one level for both regimes, and the
 recordings need two. With F_c = F_s = 0 (the default) nothing here runs and every plant
 steps exactly as it did before.
@@ -76,14 +77,14 @@ class HubFriction:
     Args:
         model, data: The plant's MuJoCo model and data.
         dof: The hub joint's dof address.
-        f_c, f_s: F_c and F_s [N·m] (:class:`~slfm_mujoco.plant.params.PlantParams`).
+        f_c, f_s, bias: F_c, F_s and τ_b [N·m]
+            (:class:`~slfm_mujoco.plant.params.PlantParams`).
     """
 
-    def __init__(self, model, data, dof: int, f_c: float, f_s: float) -> None:
-
-
+    def __init__(self, model, data, dof: int, f_c: float, f_s: float, bias: float) -> None:
         self.model, self.data, self.dof = model, data, int(dof)
-        self.f_c, self.f_s = float(f_c), float(f_s)
+        self.f_c, self.f_s, self.bias = float(f_c), float(f_s), float(bias)
+        self.dry = self.f_c > 0.0 or self.f_s > 0.0
         self.base = 0.0
         self.previous = 0.0
         self.stuck = False
@@ -99,13 +100,15 @@ class HubFriction:
 
     def apply(self) -> float:
         """Set the hub's friction torque for the next step; return it [N·m]."""
-
-
         d, dof = self.data, self.dof
         rate = float(d.qvel[dof])
+        load = self.base + self.bias
+        if not self.dry:
+            d.qfrc_applied[dof] = load
+            return 0.0
         if at_rest(rate, self.previous, self.stuck):
             d.qvel[dof] = rate = 0.0
-            d.qfrc_applied[dof] = self.base
+            d.qfrc_applied[dof] = load
             mujoco.mj_forward(self.model, d)
             mujoco.mj_solveM(self.model, d, self._column, self._unit)
             drive = d.qacc[dof] / self._column[0, dof]
@@ -114,6 +117,6 @@ class HubFriction:
         else:
             tau = sliding_torque(rate, self.f_c)
             self.stuck = False
-        d.qfrc_applied[dof] = self.base + tau
+        d.qfrc_applied[dof] = load + tau
         self.previous = rate
         return tau

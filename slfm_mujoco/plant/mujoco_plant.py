@@ -70,8 +70,8 @@ class MujocoPlant:
         self._mass: np.ndarray | None = None
         p = self.params
         self._friction = (
-            HubFriction(m, self.data, self._dof[0], p.friction, p.breakaway)
-            if p.has_friction
+            HubFriction(m, self.data, self._dof[0], p.friction, p.breakaway, p.hub_bias)
+            if p.hub_load
             else None
         )
         self.reset()

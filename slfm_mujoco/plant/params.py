@@ -14,6 +14,8 @@ F_c        ``friction``     hub's Coulomb (sliding) friction    N·m
 F_s        ``breakaway``    hub's static friction; the hub      N·m
                             sticks while the drive is below
                             max(F_c, F_s) (``plant/friction.py``)
+τ_b        ``hub_bias``     a constant torque on the hub (a     N·m
+                            cable's pull, an amplifier offset)
 ω1..ω4     properties   B_eq/J_eq, K_s/J_eq, 1/J_eq,
                         K_s(J_l+J_eq)/(J_l J_eq)                (eq. 7)
 =========  ===========  ======================================  ==========
@@ -38,6 +40,9 @@ PLANT_FIELDS: dict[str, Field] = {
     ),
     "breakaway": Field(
         float, 0.0, range=(0.0, 1e4), doc="F_s, hub's static breakaway friction [N·m]"
+    ),
+    "hub_bias": Field(
+        float, 0.0, range=(-1e4, 1e4), doc="τ_b, a constant torque on the hub [N·m]"
     ),
 }
 """The checks of :class:`PlantParams`. The ranges are sanity bounds, each several orders of
@@ -65,6 +70,9 @@ class PlantParams:
     breakaway: float = 0.0
     """F_s, the hub's static friction [N·m]: at rest it sticks while the torque driving it
     is at most max(F_c, F_s) (0: the same as F_c). ``plant/friction.py`` has the law."""
+    hub_bias: float = 0.0
+    """τ_b, a constant torque on the hub [N·m] (not in Table 1: 0): what makes a real hub's
+    stops asymmetric (a cable's pull, an amplifier's offset times C1)."""
 
     def __post_init__(self) -> None:
         for name, field in PLANT_FIELDS.items():
@@ -83,6 +91,11 @@ class PlantParams:
     def has_friction(self) -> bool:
         """True when the hub has dry friction (F_c or F_s above 0)."""
         return self.friction > 0.0 or self.breakaway > 0.0
+
+    @property
+    def hub_load(self) -> bool:
+        """True when the hub has dry friction or a bias torque (``plant/friction.py``)."""
+        return self.has_friction or self.hub_bias != 0.0
 
     @property
     def static_friction(self) -> float:

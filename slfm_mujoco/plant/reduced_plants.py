@@ -131,7 +131,7 @@ class IntegerPlant:
                 self._phi,
                 self._gamma,
                 self._b,
-                self._u,
+                self._u + p.hub_bias,
                 self._d,
                 self._x,
                 n,
@@ -140,7 +140,8 @@ class IntegerPlant:
                 self._friction,
             )
         else:
-            exact_steps(self._phi, self._gamma, self._b, self._u, self._d, self._x, n)
+            u = self._u + p.hub_bias
+            exact_steps(self._phi, self._gamma, self._b, u, self._d, self._x, n)
         self._t += n * self._dt
 
     def warnings(self) -> int:
@@ -159,11 +160,12 @@ class FractionalPlant:
     def __init__(
         self, params: PlantParams, q: float, timestep: float, t_end: float, method: str = "fast"
     ) -> None:
-        if params.has_friction:
+        if params.hub_load:
             raise ParameterError(
-                "plant.friction and plant.breakaway need an integer-order plant (mujoco, "
-                "integer or beam): the switch law of the hub's dry friction resets the hub "
-                "rate, which a Caputo memory cannot take; set both to 0 on the fractional plant"
+                "plant.friction, plant.breakaway and plant.hub_bias need an integer-order "
+                "plant (mujoco, integer or beam): the switch law of the hub's dry friction "
+                "resets the hub rate, which a Caputo memory cannot take; set them to 0 on the "
+                "fractional plant"
             )
         self.params = params
         self.q = q

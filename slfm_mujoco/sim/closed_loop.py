@@ -617,7 +617,7 @@ def simulate_batch(
         and plant == "mujoco"
         and len(plants) > 1
         and first.rig.actuator == "ideal"
-        and not any(s.plant.has_friction for s in scenarios)
+        and not any(s.plant.hub_load for s in scenarios)
     )
     body = MujocoBatch(plants, nthread) if batched else PlantStack(plants)
     if compiled:

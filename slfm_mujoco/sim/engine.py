@@ -255,7 +255,8 @@ def _run(
     cfg = (plant, controller, n, samples, substeps, record, implicit, barrier, exact,
     velocity, actuator, delay, disturbed, signals, direct, friction); rigp = (Δθ, Δα, σ_α,
     τ_max, V_max, C1, C2, T_c); direct: the controller gives the actuator's input itself;
-    fric = (F_c, F_s, (M⁻¹)_hub,hub) of the hub's dry friction (``plant/friction.py``),
+    fric = (F_c, F_s, (M⁻¹)_hub,hub, τ_b) of the hub's dry friction and bias torque
+    (``plant/friction.py``; ``friction``: either is there),
     mj_qacc MuJoCo's accelerations for it; out_int = (status, steps, plant steps, which evaluation failed) on return;
     stop_sig the signals of the update that stopped the run.
     """
@@ -265,6 +266,7 @@ def _run(
     actuator, delay, disturbed = cfg[10], cfg[11], cfg[12] != 0
     period, ns = rigp[7], cfg[13]
     direct, friction = cfg[14] != 0, cfg[15] != 0
+    dry = friction and (fric[0] > 0.0 or fric[1] > 0.0)
     dist_hub = 0.0  # the disturbance's share of the hub's qfrc_applied
     x, x_m, plant_steps = np.empty(4), np.empty(4), 0
     deriv, sig, work = np.empty(y.size), np.empty(ns), np.empty((4, y.size))
@@ -375,12 +377,14 @@ def _run(
                     u_held = held
             if plant == MUJOCO:
                 for _ in range(substeps):
-                    if friction:  # HubFriction.apply
+                    if friction and not dry:
+                        mj_qfrc[mj_ids[2]] = dist_hub + fric[3]
+                    elif friction:  # HubFriction.apply
                         hub = mj_ids[2]
                         rate_h = mj_qvel[hub]
                         if at_rest(rate_h, fstate[0], fstate[1] != 0.0):
                             mj_qvel[hub] = rate_h = 0.0
-                            mj_qfrc[hub] = dist_hub
+                            mj_qfrc[hub] = dist_hub + fric[3]
                             _mj_forward(_address(mj_addr[0]), _address(mj_addr[1]))
                             drive = mj_qacc[hub] / fric[2]
                             tau = resting_torque(drive, fric[0], fric[1])
@@ -388,16 +392,16 @@ def _run(
                         else:
                             tau = sliding_torque(rate_h, fric[0])
                             fstate[1] = 0.0
-                        mj_qfrc[hub] = dist_hub + tau
+                        mj_qfrc[hub] = dist_hub + fric[3] + tau
                         fstate[0] = rate_h
                     _mj_step(_address(mj_addr[0]), _address(mj_addr[1]))
-            elif plant == INTEGER and friction:
+            elif plant == INTEGER and dry:
                 friction_steps(
                     pmat[10:14, :4],
                     pmat[2:6, :4],
                     pmat[6:10, :4],
                     pmat[1, :4],
-                    u_held,
+                    u_held + fric[3],
                     d_held,
                     px,
                     substeps,
@@ -406,9 +410,8 @@ def _run(
                     fstate,
                 )
             elif plant == INTEGER:
-                exact_steps(
-                    pmat[2:6, :4], pmat[6:10, :4], pmat[1, :4], u_held, d_held, px, substeps
-                )
+                u_in = u_held + fric[3]
+                exact_steps(pmat[2:6, :4], pmat[6:10, :4], pmat[1, :4], u_in, d_held, px, substeps)
             else:  # fractional: PECE steps of the Caputo stepper
                 for i in range(4):
                     forcing[i] = pmat[1, i] * u_held + d_held[i]
@@ -565,7 +568,7 @@ def run_compiled(
     mj_arrays = (dummy, dummy, dummy, dummy, dummy)
     mj_qacc = dummy
     pp = body.params
-    fric = np.array([pp.friction, pp.breakaway, 1.0])
+    fric = np.array([pp.friction, pp.breakaway, 1.0, pp.hub_bias])
     if plant == MUJOCO:
         m, d = body.model, body.data
         mj_addr = np.array([m._address, d._address], dtype=np.int64)
@@ -620,7 +623,7 @@ def run_compiled(
             disturbance is not None,
             ns,
             bool(getattr(ctrl, "actuator_input", False)),
-            pp.has_friction,
+            pp.hub_load,
         ],
         dtype=np.int64,
     )

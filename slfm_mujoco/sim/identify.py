@@ -67,11 +67,17 @@ FIT_KEYS = {
     "rig.link_damping": "–",
     "plant.friction": "N·m",
     "plant.breakaway": "N·m",
+    "plant.hub_bias": "N·m",
 }
 """The keys ``--fit`` takes, with their units."""
-FRICTION_KEYS = ("plant.friction", "plant.breakaway")
+FRICTION_KEYS = ("plant.friction", "plant.breakaway", "plant.hub_bias")
 """The hub's dry friction (``plant/friction.py``): fitted by closed-loop rollouts only."""
-ZERO_SCALE = {"plant.friction": 0.01, "plant.breakaway": 0.01, "plant.b_eq": 0.01}
+ZERO_SCALE = {
+    "plant.friction": 0.01,
+    "plant.breakaway": 0.01,
+    "plant.hub_bias": 0.01,
+    "plant.b_eq": 0.01,
+}
 """Unit of the relative value of a key that starts at 0 [its unit]."""
 RESIDUAL_TRUST = 3.0
 """A fitted residual RMS above this many times the reading noise: the model does not
@@ -339,6 +345,9 @@ def _bounds(scenario: Scenario, key: str, start: float, scale: float) -> tuple[f
         hi = min(hi, max(stable, start))
     if key == "rig.link_damping":
         return 0.0, min(hi * (1 - 1e-9), max(BOUND_FACTOR * start, 50.0))
+    if key == "plant.hub_bias":  # either sign
+        reach = max(BOUND_FACTOR * abs(start), 50.0)
+        return -reach, reach
     if start == 0.0 or key in FRICTION_KEYS:  # may be 0: from 0 up
         return 0.0, min(hi, max(BOUND_FACTOR * start, 50.0))
     return max(lo * (1 + 1e-9), start / BOUND_FACTOR), min(hi, BOUND_FACTOR * start)
@@ -522,7 +531,7 @@ def identify(
         raise SlfmError(f"optimizer must be mujoco or scipy, got {optimizer!r}")
     closed = recording.closed_loop and not open_loop
     friction = [k for k in keys if k in FRICTION_KEYS]
-    if not closed and (friction or scenario.plant.has_friction):
+    if not closed and (friction or scenario.plant.hub_load):
         raise SlfmError(
             f"{(friction or ['plant.friction'])[0]}: the hub's dry friction is in the "
             "closed-loop replay only (plant/friction.py is not in mujoco.rollout); fit a "

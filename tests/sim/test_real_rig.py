@@ -52,6 +52,17 @@ def test_sliding_friction_takes_out_angular_momentum_at_f_c(kind):
     np.testing.assert_allclose(_momentum(plant), h0 - 0.01 * 0.5, rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("kind", ["mujoco", "integer"])
+def test_a_bias_torque_adds_angular_momentum_at_its_rate(kind):
+    p = dataclasses.replace(LAB, hub_bias=-0.004, friction=0.001)
+    plant = MujocoPlant(p, 1e-4) if kind == "mujoco" else IntegerPlant(p, 1e-4)
+    plant.reset(np.array([0.0, -1.0, 0.0, 0.0]))  # sliding backwards: bias and friction add
+    h0 = _momentum(plant)
+    plant.step(2000)
+    assert plant.x[1] - plant.x[3] < -0.5
+    np.testing.assert_allclose(_momentum(plant), h0 + (-0.004 + 0.001) * 0.2, rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("kind", ["mujoco", "integer", "beam"])
 def test_a_hub_below_breakaway_stays_put_and_above_it_moves(kind):
     def hub_angle(torque: float, breakaway: float) -> float:
@@ -122,7 +133,9 @@ def test_a_recorded_reference_is_held_between_its_samples():
 
 @pytest.mark.parametrize("friction", [0.0, 0.02])
 def test_the_engine_runs_what_the_python_loop_runs(friction):
-    s = _lab_scenario(**{"plant.friction": friction, "plant.breakaway": 2 * friction})
+    s = _lab_scenario(
+        **{"plant.friction": friction, "plant.breakaway": 2 * friction, "plant.hub_bias": -0.003}
+    )
     compiled = simulate(s, "mujoco", "state_feedback").trace
     body = MujocoPlant(s.plant, s.simulation.dt, s.simulation.integrator, rig=s.rig)
     ctrl = make_controller("state_feedback", s)
