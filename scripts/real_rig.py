@@ -86,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--predict", action="append", default=[], metavar="NAME")
     parser.add_argument("--key", action="append", metavar="KEY", help=f"default {KEYS}")
     parser.add_argument("--max-iters", type=int, default=30)
+    parser.add_argument("--optimizer", choices=("mujoco", "scipy"), default="mujoco")
     parser.add_argument(
         "--set",
         action="append",
@@ -117,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
             argv_id += ["--predict", str(paths[name])]
         for item in START + tuple(args.set):
             argv_id += ["--set", item]
-        argv_id += ["--max-iters", str(args.max_iters), "--out", str(out)]
+        argv_id += ["--max-iters", str(args.max_iters), "--optimizer", args.optimizer]
+        argv_id += ["--out", str(out)]
         buffer = io.StringIO()
         with contextlib.redirect_stdout(buffer):
             code = slfm(argv_id)

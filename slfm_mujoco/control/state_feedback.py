@@ -58,7 +58,7 @@ class StateFeedbackGains:
 
 @njit
 def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
-    """u = k1 (r − θ) + k2 α + k3 θ̇ + k4 α̇ of the paper-coordinate reading x (module).
+    """U = k1 (r − θ) + k2 α + k3 θ̇ + k4 α̇ of the paper-coordinate reading x (module).
 
     θ = x1 − x3, α = x3, θ̇ = x2 − x4, α̇ = x4 (eq. 8); p = (k1, k2, k3, k4), ref = (r,);
     y, deriv and du unused (memoryless); sig = (r − θ,).
@@ -108,8 +108,8 @@ class StateFeedbackController(KernelController):
                 )
             self.reference = (times, values)
 
-    def r(self, t: np.ndarray) -> np.ndarray:
-        """The reference r(t) [rad]: the recorded one held, or y_d(t)."""
+    def reference_at(self, t: np.ndarray) -> np.ndarray:
+        """Return the reference [rad] at t: the recorded one held, or y_d(t)."""
         if self.reference is None:
             return self.task.reference.value(t)
         times, values = self.reference
@@ -118,7 +118,7 @@ class StateFeedbackController(KernelController):
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Tabulate r on the control grid."""
-        self._tabulate(t0, lambda task, t: [self.r(t)])
+        self._tabulate(t0, lambda task, t: [self.reference_at(t)])
         self.signals = {}
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray | float:

@@ -18,10 +18,10 @@ set to rest when it sticks so that a stuck hub does not creep):
 
 τ_f is held over the step (a generalized force on the hub joint: MuJoCo's
 ``qfrc_applied``, the reduced model's torque input), beside a constant bias torque τ_b
-(``plant.hub_bias``: a real hub's stops are asymmetric) that D includes. The joint's own ``frictionloss``
-(MuJoCo's dry friction) is not used because it has one level for both regimes, and the
-recordings need two. With F_c = F_s = 0 (the default) nothing here runs and every plant
-steps exactly as it did before.
+(``plant.hub_bias``: a real hub's stops are asymmetric) that D includes. The joint's own
+``frictionloss`` (MuJoCo's dry friction) is not used because it has one level for both
+regimes, and the recordings need two. With F_c = F_s = τ_b = 0 (the default) nothing here
+runs and every plant steps exactly as it did before.
 """
 
 from __future__ import annotations
@@ -41,8 +41,11 @@ below this. A hub that broke away slides on however slowly it starts."""
 
 @njit
 def at_rest(rate: float, previous: float, stuck: bool) -> bool:
-    """True when the hub rate ω [rad/s] is 0, crossed 0 since ``previous``, or is the
-    drift of a hub ``stuck`` over the last step."""
+    """True when the hub rate ω [rad/s] is at rest (module docstring).
+
+    At rest: 0, crossed 0 since ``previous``, or the drift of a hub ``stuck`` over the last
+    step.
+    """
     return rate == 0.0 or rate * previous < 0.0 or (stuck and abs(rate) < REST_RATE)
 
 

@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.plant.friction import HubFriction
 from slfm_mujoco.plant.coordinates import paper_to_joint
+from slfm_mujoco.plant.friction import HubFriction
 from slfm_mujoco.plant.model import (
     DEFAULT_INTEGRATOR,
     DEFAULT_TIMESTEP,

@@ -41,9 +41,7 @@ PLANT_FIELDS: dict[str, Field] = {
     "breakaway": Field(
         float, 0.0, range=(0.0, 1e4), doc="F_s, hub's static breakaway friction [N·m]"
     ),
-    "hub_bias": Field(
-        float, 0.0, range=(-1e4, 1e4), doc="τ_b, a constant torque on the hub [N·m]"
-    ),
+    "hub_bias": Field(float, 0.0, range=(-1e4, 1e4), doc="τ_b, a constant torque on the hub [N·m]"),
 }
 """The checks of :class:`PlantParams`. The ranges are sanity bounds, each several orders of
 magnitude around a laboratory link (Table 1: J ~ 0.02 kg·m², K_s ~ 8 N·m/rad, L ~ 0.5 m),

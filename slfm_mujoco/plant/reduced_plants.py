@@ -18,8 +18,8 @@ from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
-from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
 from slfm_mujoco.plant.coordinates import paper_to_joint
+from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import state_matrices, van_loan
 

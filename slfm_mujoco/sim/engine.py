@@ -34,8 +34,8 @@ from slfm_mujoco.control import dsc, lqr, proposed, smc, state_feedback
 from slfm_mujoco.fractional import memory
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant import sensors
-from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
+from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.reduced_plants import (
     FractionalPlant,
@@ -257,8 +257,8 @@ def _run(
     τ_max, V_max, C1, C2, T_c); direct: the controller gives the actuator's input itself;
     fric = (F_c, F_s, (M⁻¹)_hub,hub, τ_b) of the hub's dry friction and bias torque
     (``plant/friction.py``; ``friction``: either is there),
-    mj_qacc MuJoCo's accelerations for it; out_int = (status, steps, plant steps, which evaluation failed) on return;
-    stop_sig the signals of the update that stopped the run.
+    mj_qacc MuJoCo's accelerations for it; out_int = (status, steps, plant steps, which
+    evaluation failed) on return; stop_sig the signals of the update that stopped the run.
     """
     plant, kind, n, samples, substeps = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
     record, implicit, barrier, exact = cfg[5] != 0, cfg[6] != 0, cfg[7] != 0, cfg[8] != 0

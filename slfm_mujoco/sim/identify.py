@@ -274,6 +274,9 @@ class FitResult:
         noise: The reading noise σ of (θ, α) [rad], (2,).
         warnings: What the terminal and ``identified.json`` must say (the start state, a
             key at a bound, a residual the model does not explain).
+        inflation: The factor the closed-loop fit's half-widths were widened by for the
+            residual's correlation in time (:func:`~slfm_mujoco.sim.replay.correlation_factor`;
+            1 for the open-loop fit).
     """
 
     keys: list[str]
@@ -293,6 +296,7 @@ class FitResult:
     at_bound: list[str] = dataclasses.field(default_factory=list)
     noise: np.ndarray = dataclasses.field(default_factory=lambda: np.ones(2))
     warnings: list[str] = dataclasses.field(default_factory=list)
+    inflation: float = 1.0
 
     @property
     def values(self) -> dict[str, float]:
@@ -551,9 +555,7 @@ def identify(
     problem: Any
     if closed:
         params, scale = parameters(scenario, keys)
-        problem = replay.LoopProblem(
-            recording, scenario, keys, fit, x_start, sigma, params, scale
-        )
+        problem = replay.LoopProblem(recording, scenario, keys, fit, x_start, sigma, params, scale)
     else:
         check_size(recording, scenario, len(keys))
         problem = _Problem(recording, scenario, keys, fit, x_start)
@@ -571,6 +573,10 @@ def identify(
         residuals, _, _ = problem.residual_fn(x, opt)
         jac = np.asarray(result.jac, dtype=float)
         _, half = sysid.calculate_intervals(residuals, jac, alpha=1.0 - CONFIDENCE)
+    inflation = 1.0
+    if closed:  # the readings' errors are correlated in time (replay.correlation_factor)
+        inflation = replay.correlation_factor(np.concatenate(residuals).reshape(-1, 2))
+        half = half * inflation
     if not np.all(np.isfinite(x)) or not np.all(np.isfinite(np.concatenate(residuals))):
         raise SlfmError(
             "the fit diverged (non-finite residual); start nearer the rig with "
@@ -632,6 +638,7 @@ def identify(
         at_bound=at_bound,
         noise=sigma,
         warnings=notes,
+        inflation=inflation,
     )
 
 
@@ -723,6 +730,7 @@ def result_json(
             "theta_alpha_rates": [float(v) for v in paper_to_joint(result.x0)],
         },
         "warnings": list(result.warnings),
+        "interval_inflation": result.inflation,
         "optimizer": result.optimizer,
     }
 

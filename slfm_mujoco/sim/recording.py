@@ -273,9 +273,7 @@ def _from_csv(path: Path) -> Recording:
     recording = _checked(
         named["t"], named["u"], named["theta"], named["alpha"], name, lines=numbers, what="line"
     )
-    return dataclasses.replace(
-        recording, r=named.get("r"), rates=rates, settings=tuple(settings)
-    )
+    return dataclasses.replace(recording, r=named.get("r"), rates=rates, settings=tuple(settings))
 
 
 def _checked(t, u, theta, alpha, name: str, lines: np.ndarray, what: str) -> Recording:

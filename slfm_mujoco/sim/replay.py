@@ -118,9 +118,7 @@ class LoopRun:
     status: str
 
 
-def rollout(
-    recording: Recording, scenario: Scenario, x0: np.ndarray, controller: str
-) -> LoopRun:
+def rollout(recording: Recording, scenario: Scenario, x0: np.ndarray, controller: str) -> LoopRun:
     """The scenario's rig in closed loop under ``controller`` and the recorded r."""
     sim = scenario.simulation
     n = check_clock(recording, scenario)
@@ -192,6 +190,37 @@ class LoopProblem:
         with ThreadPoolExecutor(min(self.threads, len(columns))) as pool:
             out = list(pool.map(self._weighted, columns))
         return [np.stack(out, axis=1)], None, None
+
+
+BATCHES = (50, 100, 200, 400)
+"""Batch lengths [samples] of :func:`correlation_factor`'s batch means."""
+
+
+def correlation_factor(residual: np.ndarray) -> float:
+    """√τ of the weighted residual (m, channels): how much wider its intervals must be.
+
+    ``sysid.calculate_intervals`` takes the m residuals as independent. A closed-loop
+    replay's are not: an encoder's quantization error stays while the hub is held, and the
+    replayed controller reads other noise than the rig's did, so the replayed trajectory
+    wanders from the recorded one by a slow, feedback-driven error. τ, the number of
+    samples that carry one independent error, is estimated by batch means (τ = b
+    var(means of batches of b samples) / var(residual), the largest over :data:`BATCHES`
+    and the channels, at least 1): robust where the autocorrelation oscillates (the link's
+    ringing). The interval's half-width grows by √τ; on white noise τ ≈ 1.
+    """
+    worst = 1.0
+    for channel in np.atleast_2d(residual.T):
+        c = channel - channel.mean()
+        variance = float(c.var())
+        if variance <= 0:
+            continue
+        for b in BATCHES:
+            n = c.size // b
+            if n < 10:
+                continue
+            means = c[: n * b].reshape(n, b).mean(axis=1)
+            worst = max(worst, b * float(means.var()) / variance)
+    return float(np.sqrt(worst))
 
 
 MODE_BAND = (0.5, 20.0)
