@@ -49,6 +49,10 @@ KEYS = (
 START = ("plant.friction=0.015", "plant.breakaway=0.06")
 """Where the fit starts the dry friction (the data sheet has none): what the P files show
 at the hub's stops, 0.09 V and 0.4 V held at rest times K_g K_m/R_m (RIG.md)."""
+CHANNELS = "theta"
+"""What the fit compares by default: the hub. The gauge's readings are printed to 1 mm
+(2.2 mrad of α against a 5-7 mm ringing) and the ringing's phase over 10 s turns the
+residual in K_s and J_l into a washboard; the link's mode is checked on the prediction."""
 COLUMNS = 11
 """Columns of a lab file that are read: time .. K4."""
 
@@ -88,6 +92,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-iters", type=int, default=30)
     parser.add_argument("--optimizer", choices=("mujoco", "scipy"), default="mujoco")
     parser.add_argument(
+        "--channels",
+        default=CHANNELS,
+        help=f"readings fitted (default {CHANNELS}: the gauge prints 1 mm, RIG.md)",
+    )
+    parser.add_argument(
         "--set",
         action="append",
         default=[],
@@ -119,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         for item in START + tuple(args.set):
             argv_id += ["--set", item]
         argv_id += ["--max-iters", str(args.max_iters), "--optimizer", args.optimizer]
+        argv_id += ["--channels", args.channels]
         argv_id += ["--out", str(out)]
         buffer = io.StringIO()
         with contextlib.redirect_stdout(buffer):

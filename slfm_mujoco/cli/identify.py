@@ -74,6 +74,12 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
         help="optimizer iterations at most (default 50)",
     )
     p.add_argument(
+        "--channels",
+        default="theta,alpha",
+        metavar="LIST",
+        help="readings the fit compares: theta,alpha (default) or theta (the hub alone)",
+    )
+    p.add_argument(
         "--open-loop",
         action="store_true",
         help="replay the recorded input open loop even if the recording has its reference",
@@ -135,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
         args.optimizer,
         args.max_iters,
         open_loop=args.open_loop,
+        channels=tuple(c.strip() for c in str(args.channels).split(",")),
     )
     summary = ident.result_json(result, recording, scenario, window, validate)
     predictions = []

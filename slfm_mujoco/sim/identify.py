@@ -104,6 +104,8 @@ UNSTABLE_RESIDUAL = 1e6
 """Weighted residual of every sample where a trial point's rollout is unstable [σ]."""
 JOINTS = ("hub", "link")
 """MJCF joints of θ and α."""
+CHANNELS = ("theta", "alpha")
+"""The readings a residual may compare (``--channels``)."""
 CONFIDENCE = 0.95
 MINIMIZE_OPTIONS = {"mujoco": {"mu_factor": 10.0}}
 """Options of the backend: ``mujoco.minimize`` raises its regularizer tenfold (not by
@@ -297,6 +299,7 @@ class FitResult:
     noise: np.ndarray = dataclasses.field(default_factory=lambda: np.ones(2))
     warnings: list[str] = dataclasses.field(default_factory=list)
     inflation: float = 1.0
+    channels: tuple[str, ...] = CHANNELS
 
     @property
     def values(self) -> dict[str, float]:
@@ -310,8 +313,9 @@ class FitResult:
 
     @property
     def explains(self) -> bool:
-        """Whether the residual is within :data:`RESIDUAL_TRUST` reading noises."""
-        return bool(np.all(self.residual_ratio <= RESIDUAL_TRUST))
+        """Whether the fitted channels' residual is within :data:`RESIDUAL_TRUST` noises."""
+        used = [CHANNELS.index(c) for c in self.channels]
+        return bool(np.all(self.residual_ratio[used] <= RESIDUAL_TRUST))
 
 
 def parameters(scenario: Scenario, keys: Sequence[str]):
@@ -367,11 +371,13 @@ class _Problem:
         keys: list[str],
         fit: np.ndarray,
         x0: np.ndarray,
+        columns: Sequence[int] = (0, 1),
     ) -> None:
         from mujoco import sysid
 
         self.sysid = sysid
         self.recording, self.scenario, self.keys, self.fit = recording, scenario, keys, fit
+        self.columns = list(columns)
         sim, rig = scenario.simulation, scenario.rig
         self.dt, self.integrator = sim.dt, sim.integrator
         period = rig.sample_period(sim.dt, sim.control_period)
@@ -431,7 +437,7 @@ class _Problem:
                     f"the starting model is unstable at simulation.dt = {self.dt:g} s "
                     f"({self.integrator}); lower simulation.dt"
                 ) from None
-            shape = (2 * int(self.fit.sum()),) + np.shape(x)[1:]
+            shape = (len(self.columns) * int(self.fit.sum()),) + np.shape(x)[1:]
             return [np.full(shape, UNSTABLE_RESIDUAL)], [], []
 
     def values(self, x: np.ndarray) -> dict[str, float]:
@@ -451,7 +457,7 @@ class _Problem:
     def _residual(self, params, predicted, measured, model, return_pred_all, state=None, **_):
         """The weighted residual on the fit window (module docstring, 3)."""
         sim = self.positions(state)
-        res = (measured.data - sim)[self.fit] / self.sigma
+        res = ((measured.data - sim)[self.fit] / self.sigma)[:, self.columns]
         ts = self.sysid.TimeSeries
         return (
             res,
@@ -498,6 +504,7 @@ def identify(
     optimizer: str = "mujoco",
     max_iters: int = 50,
     open_loop: bool = False,
+    channels: Sequence[str] = CHANNELS,
 ) -> FitResult:
     """Fit ``keys`` of ``scenario`` to ``recording`` on ``window`` (module docstring).
 
@@ -512,6 +519,9 @@ def identify(
         open_loop: Replay the recorded input even if the recording carries its reference
             (a closed-loop recording is otherwise replayed in closed loop,
             :mod:`slfm_mujoco.sim.replay`).
+        channels: The readings the residual compares (:data:`CHANNELS`): ``("theta",)``
+            fits the hub alone, where the gauge is too coarse or its ringing's phase
+            cannot be predicted over the recording.
     """
     from slfm_mujoco.sim import replay
 
@@ -542,6 +552,10 @@ def identify(
             "recording with its reference (column r) and controller, or set "
             "plant.friction = plant.breakaway = 0"
         )
+    bad = [c for c in channels if c not in CHANNELS]
+    if bad or not channels or len(set(channels)) != len(channels):
+        raise SlfmError(f"--channels must be theta, alpha or both, got {', '.join(channels)}")
+    columns = [CHANNELS.index(c) for c in channels]
     fit = recording.window(window)
     if validate is not None:  # a validation sample is never fitted
         fit &= ~recording.window(validate)
@@ -555,10 +569,12 @@ def identify(
     problem: Any
     if closed:
         params, scale = parameters(scenario, keys)
-        problem = replay.LoopProblem(recording, scenario, keys, fit, x_start, sigma, params, scale)
+        problem = replay.LoopProblem(
+            recording, scenario, keys, fit, x_start, sigma, params, scale, columns
+        )
     else:
         check_size(recording, scenario, len(keys))
-        problem = _Problem(recording, scenario, keys, fit, x_start)
+        problem = _Problem(recording, scenario, keys, fit, x_start, columns)
     x0 = problem.params.as_vector()
     with _quiet():
         opt, result = sysid.optimize(
@@ -575,7 +591,7 @@ def identify(
         _, half = sysid.calculate_intervals(residuals, jac, alpha=1.0 - CONFIDENCE)
     inflation = 1.0
     if closed:  # the readings' errors are correlated in time (replay.correlation_factor)
-        inflation = replay.correlation_factor(np.concatenate(residuals).reshape(-1, 2))
+        inflation = replay.correlation_factor(np.concatenate(residuals).reshape(-1, len(columns)))
         half = half * inflation
     if not np.all(np.isfinite(x)) or not np.all(np.isfinite(np.concatenate(residuals))):
         raise SlfmError(
@@ -614,7 +630,7 @@ def identify(
         for key, where in zip(keys, at_bound, strict=True)
         if where
     ]
-    ratio = rms_fit / sigma
+    ratio = (rms_fit / sigma)[columns]
     if np.any(ratio > RESIDUAL_TRUST):
         notes.append(
             f"the model does not explain the recording (residual {float(np.max(ratio)):.3g} x "
@@ -639,6 +655,7 @@ def identify(
         noise=sigma,
         warnings=notes,
         inflation=inflation,
+        channels=tuple(channels),
     )
 
 
@@ -731,6 +748,7 @@ def result_json(
         },
         "warnings": list(result.warnings),
         "interval_inflation": result.inflation,
+        "channels": list(result.channels),
         "optimizer": result.optimizer,
     }
 

@@ -153,9 +153,11 @@ class LoopProblem:
         sigma: np.ndarray,
         params: Any,
         scale: np.ndarray,
+        columns: Any = (0, 1),
     ) -> None:
         self.recording, self.scenario, self.keys, self.fit = recording, scenario, keys, fit
         self.x0, self.sigma, self.params, self.scale = x0, sigma, params, scale
+        self.columns = list(columns)
         self.controller = loop_controller_name(recording)
         check_clock(recording, scenario)
         self.measured = np.stack([recording.theta, recording.alpha])
@@ -180,10 +182,10 @@ class LoopProblem:
     def _weighted(self, x: np.ndarray) -> np.ndarray:
         sim = self.simulate(x)
         res = ((self.measured - sim)[:, self.fit] / self.sigma[:, None]).T  # (m, 2)
-        return res.ravel()
+        return res[:, self.columns].ravel()
 
     def residual_fn(self, x: np.ndarray, params: Any = None, **_: Any):
-        """([weighted residual (2 m,) or (2 m, k) for k columns of x], None, None)."""
+        """([weighted residual (c m,) or (c m, k) for k columns of x], None, None)."""
         if np.ndim(x) == 1:
             return [self._weighted(np.asarray(x))], None, None
         columns = [np.asarray(x)[:, j] for j in range(np.shape(x)[1])]
