@@ -37,15 +37,10 @@ from slfm_mujoco.sim.scenario import load_scenario
 SCENARIO = "asen2003-rig"
 LINK_LENGTH = 0.45
 """L [m] of the lab's data sheet: α = d / L."""
-KEYS = (
-    "plant.friction",
-    "plant.breakaway",
-    "plant.k_s",
-    "plant.j_l",
-    "plant.j_eq",
-    "rig.motor_gain",
-)
-"""Fitted by default: the hub's dry friction, the link, the inertias, the motor's gain."""
+KEYS = ("plant.friction", "plant.breakaway", "plant.hub_bias", "rig.motor_gain")
+"""Fitted by default: the hub's dry friction and bias and the motor's gain: what sets where
+the hub stops (the link's K_s, J_l stay the data sheet's, its mode checked on the
+predictions)."""
 START = ("plant.friction=0.015", "plant.breakaway=0.06")
 """Where the fit starts the dry friction (the data sheet has none): what the P files show
 at the hub's stops, 0.09 V and 0.4 V held at rest times K_g K_m/R_m (RIG.md)."""
@@ -89,8 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fit", required=True, metavar="NAME", help="the file to fit")
     parser.add_argument("--predict", action="append", default=[], metavar="NAME")
     parser.add_argument("--key", action="append", metavar="KEY", help=f"default {KEYS}")
-    parser.add_argument("--max-iters", type=int, default=30)
-    parser.add_argument("--optimizer", choices=("mujoco", "scipy"), default="mujoco")
+    parser.add_argument("--max-iters", type=int, default=120, help="(scipy: evaluations)")
+    parser.add_argument("--optimizer", choices=("mujoco", "scipy"), default="scipy")
     parser.add_argument(
         "--channels",
         default=CHANNELS,

@@ -107,6 +107,11 @@ JOINTS = ("hub", "link")
 CHANNELS = ("theta", "alpha")
 """The readings a residual may compare (``--channels``)."""
 CONFIDENCE = 0.95
+CLOSED_LOOP_DIFF_STEP = 1e-2
+"""scipy's relative finite-difference step in a closed-loop fit (``--optimizer scipy``): a
+1 % step steps over the residual's small jumps (a stick that moves by one physics step)
+and sees its trend; what the real rig of RIG.md needed. ``mujoco.minimize`` keeps its own
+step, which was the better one on the synthetic recordings."""
 MINIMIZE_OPTIONS = {"mujoco": {"mu_factor": 10.0}}
 """Options of the backend: ``mujoco.minimize`` raises its regularizer tenfold (not by
 10^0.1) after a failed step, so that a flat direction (an unidentifiable key) costs a few
@@ -576,6 +581,9 @@ def identify(
         check_size(recording, scenario, len(keys))
         problem = _Problem(recording, scenario, keys, fit, x_start, columns)
     x0 = problem.params.as_vector()
+    options: dict[str, Any] = dict(MINIMIZE_OPTIONS.get(optimizer, {}))
+    if closed and optimizer == "scipy":
+        options["diff_step"] = CLOSED_LOOP_DIFF_STEP
     with _quiet():
         opt, result = sysid.optimize(
             problem.params,
@@ -583,7 +591,7 @@ def identify(
             optimizer=optimizer,
             verbose=False,
             max_iters=max_iters,
-            **MINIMIZE_OPTIONS.get(optimizer, {}),
+            **options,
         )
         x = opt.as_vector()
         residuals, _, _ = problem.residual_fn(x, opt)
