@@ -113,4 +113,13 @@ def test_missing_and_malformed_model(tmp_path):
 
 def test_params_are_one_source_of_truth():
     names = [f.name for f in dataclasses.fields(PlantParams)]
-    assert names == ["b_eq", "j_eq", "j_l", "k_s", "link_length"]
+    assert names == [
+        "b_eq",
+        "j_eq",
+        "j_l",
+        "k_s",
+        "link_length",
+        "friction",
+        "breakaway",
+        "hub_bias",
+    ]

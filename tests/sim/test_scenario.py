@@ -74,7 +74,7 @@ def test_builtin_scenarios_load(name):
         (
             {"plant.K_s": 1.0},
             "unknown key plant.K_s; known in [plant]: b_eq, j_eq, j_l, k_s, "
-            "link_length, q, disturbance; did you mean 'k_s'?",
+            "link_length, friction, breakaway, hub_bias, q, disturbance; did you mean 'k_s'?",
         ),
         ({"extends": "table1"}, "unknown scenario key 'extends'"),
         ({"name": 3}, "name must be a string, got 3 (a number)"),
