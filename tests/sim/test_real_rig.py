@@ -307,20 +307,22 @@ def _one_line_exit_2(capsys, args) -> str:
     return err
 
 
+def _identify_k_s(tmp_path, rec: Recording) -> list[str]:
+    """``slfm identify REC --fit plant.k_s`` on the lab's scenario."""
+    out = str(tmp_path / "o")
+    return ["identify", str(_write(tmp_path, rec)), "--scenario", "asen2003-rig"] + [
+        "--fit",
+        "plant.k_s",
+        "--out",
+        out,
+    ]
+
+
 def test_a_recording_with_r_but_no_controller_is_one_line(tmp_path, capsys):
     rec = dataclasses.replace(synthetic_recording(0.5), settings=())
     err = _one_line_exit_2(
         capsys,
-        [
-            "identify",
-            str(_write(tmp_path, rec)),
-            "--scenario",
-            "asen2003-rig",
-            "--fit",
-            "plant.k_s",
-            "--out",
-            str(tmp_path / "o"),
-        ],
+        _identify_k_s(tmp_path, rec),
     )
     assert "names no controller" in err
 
@@ -332,16 +334,7 @@ def test_recorded_gains_of_the_wrong_length_are_one_line(tmp_path, capsys):
     )
     err = _one_line_exit_2(
         capsys,
-        [
-            "identify",
-            str(_write(tmp_path, rec)),
-            "--scenario",
-            "asen2003-rig",
-            "--fit",
-            "plant.k_s",
-            "--out",
-            str(tmp_path / "o"),
-        ],
+        _identify_k_s(tmp_path, rec),
     )
     assert "state_feedback.k" in err
 
