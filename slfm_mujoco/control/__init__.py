@@ -16,6 +16,7 @@ from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.excitation import EXCITATIONS
 from slfm_mujoco.control.lqr import LqrController
+from slfm_mujoco.control.mpc import MpcController
 from slfm_mujoco.control.output_dsc import OutputDscController
 from slfm_mujoco.control.output_lqr import OutputLqrController
 from slfm_mujoco.control.output_smc import OutputSmcController
@@ -32,6 +33,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "dsc": DscController,
     "smc": SmcController,
     "lqr": LqrController,
+    "mpc": MpcController,
     "dsc_y": OutputDscController,
     "smc_y": OutputSmcController,
     "lqr_y": OutputLqrController,
@@ -97,6 +99,7 @@ __all__ = [
     "Controller",
     "DscController",
     "LqrController",
+    "MpcController",
     "OutputDscController",
     "OutputLqrController",
     "OutputSmcController",

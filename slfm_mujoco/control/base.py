@@ -33,6 +33,7 @@ from slfm_mujoco.control.reference import Constraints, Reference
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.rig import RigParams
 
 PLANT_ORDER_WORD = "plant"
 """``q = "plant"`` in a gain table: the Caputo order of the plant the controller runs on."""
@@ -55,6 +56,9 @@ class Task:
     plant_order: float = 1.0
     """Caputo order of the plant the controller runs on (1 for MuJoCo); a gain table may
     ask for it with ``"plant"`` as the value of an order (``q = "plant"``)."""
+    rig: RigParams = RigParams()
+    """The rig between controller and physics (actuator, sample rate, delay, link damping),
+    for a controller that models it (``mpc``); the ideal rig by default."""
 
     @property
     def n_control(self) -> int:
@@ -120,6 +124,14 @@ class Controller(abc.ABC):
 
     def barrier(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(k_b, v) of the last update for barrier monitoring, or None without a barrier."""
+        return None
+
+    def report(self) -> dict[str, Any] | None:
+        """What the controller measured of itself over the run, or None (the default).
+
+        The run's ``controller_report`` metric (``mpc``: its solver's times). Not a
+        signal: a wall time differs from run to run, and the trace stays reproducible.
+        """
         return None
 
     def batch_key(self) -> tuple:

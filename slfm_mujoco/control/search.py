@@ -25,6 +25,8 @@ class SearchDim:
     high: float
     log: bool = False
     """Sample log-uniformly (needs low > 0)."""
+    integer: bool = False
+    """Sample integers in [low, high] (a horizon), both bounds integers."""
 
     def __post_init__(self) -> None:
         for bound in (self.low, self.high):
@@ -33,6 +35,11 @@ class SearchDim:
         if self.low >= self.high:
             raise ParameterError(
                 f"search bound of {self.name}: low must be < high, got "
+                f"low = {self.low:g}, high = {self.high:g}"
+            )
+        if self.integer and not (float(self.low).is_integer() and float(self.high).is_integer()):
+            raise ParameterError(
+                f"integer search of {self.name} needs integer bounds, got "
                 f"low = {self.low:g}, high = {self.high:g}"
             )
         if self.log and self.low <= 0:

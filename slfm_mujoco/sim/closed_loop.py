@@ -672,5 +672,8 @@ def simulate_batch(
             rig=r.rig,
             meta=meta,
         )
-        out.append(RunResult(trace, compute_metrics(trace, sim.settle_time, wall_time_s=r.wall)))
+        metrics = compute_metrics(
+            trace, sim.settle_time, wall_time_s=r.wall, controller_report=ctrl.report()
+        )
+        out.append(RunResult(trace, metrics))
     return out

@@ -57,6 +57,9 @@ class Metrics(TypedDict):
     settle_time: Annotated[float, Metric("s", "start of the settled window")]
     rmse: Annotated[float | None, Metric("rad", "RMS of S1 = y − y_d", limit=True)]
     max_abs_error: Annotated[float | None, Metric("rad", "max |S1|", limit=True)]
+    rmse_after_settle: Annotated[
+        float | None, Metric("rad", "RMS of S1 after settling", limit=True)
+    ]
     max_abs_error_after_settle: Annotated[
         float | None, Metric("rad", "max |S1| after settling", limit=True)
     ]
@@ -86,6 +89,10 @@ class Metrics(TypedDict):
     dt: Annotated[float | None, Metric("s", "physics step")]
     control_period: Annotated[float | None, Metric("s", "control period T_c")]
     wall_time_s: Annotated[float | None, Metric("s", "wall time of the loop")]
+    controller_report: Annotated[
+        dict[str, Any] | None,
+        Metric("", "what the controller measured of itself (mpc: solver time per update)"),
+    ]
     provenance: Annotated[dict[str, Any], Metric("", "versions, commit, command, seeds")]
 
 
@@ -172,18 +179,24 @@ def _tracking_divergence(trace: Trace) -> str | None:
 
 
 def compute_metrics(
-    trace: Trace, settle: float = SETTLE_TIME, wall_time_s: float | None = None
+    trace: Trace,
+    settle: float = SETTLE_TIME,
+    wall_time_s: float | None = None,
+    controller_report: dict[str, Any] | None = None,
 ) -> Metrics:
     """The :class:`Metrics` of a run (``status`` and ``message`` from :func:`run_status`).
 
-    ``wall_time_s`` (the loop's wall time) is recorded here and not in the trace, so that two
-    runs of one scenario give byte-identical ``trace.npz``.
+    ``wall_time_s`` (the loop's wall time) and ``controller_report``
+    (:meth:`~slfm_mujoco.control.base.Controller.report`, e.g. MPC's solver times) are
+    recorded here and not in the trace, so that two runs of one scenario give
+    byte-identical ``trace.npz``.
 
     ``rmse`` and ``max_abs_error`` are of S1 = y − y_d over every sample; the
-    ``*_after_settle`` ones over t ≥ ``settle`` [s] (None if the run stopped before), the
-    window recorded as ``settle_time``. ``constraint_ratio`` is max_t |x_i|/k_ci(t) for
-    i = 1..4 of the true state; ``constraints_satisfied`` means every ratio is below 1 and
-    the run finished (None and False for a run stopped before its first sample).
+    ``*_after_settle`` ones (``rmse_after_settle`` too) over t ≥ ``settle`` [s] (None if
+    the run stopped before), the window recorded as ``settle_time``. ``constraint_ratio``
+    is max_t |x_i|/k_ci(t) for i = 1..4 of the true state; ``constraints_satisfied``
+    means every ratio is below 1 and the run finished (None and False for a run stopped
+    before its first sample).
     ``peak_torque`` is max |u| [N·m] of the commanded torque,
     ``max_abs_tip_deflection`` max |x3| [rad]. ``status`` is one of :data:`STATUSES`. Rig
     metrics: ``saturation_fraction``, the fraction of updates whose actuator input is beyond
@@ -210,6 +223,7 @@ def compute_metrics(
         "settle_time": float(settle),
         "rmse": float(np.sqrt(np.mean(e**2))) if len(trace) else None,
         "max_abs_error": _max_or_none(np.abs(e)),
+        "rmse_after_settle": float(np.sqrt(np.mean(e[late] ** 2))) if late.any() else None,
         "max_abs_error_after_settle": _max_or_none(np.abs(e[late])),
         "max_abs_tip_deflection": _max_or_none(np.abs(trace.x[2])),
         "max_abs_tip_deflection_after_settle": _max_or_none(np.abs(trace.x[2][late])),
@@ -229,5 +243,6 @@ def compute_metrics(
         "dt": meta.get("dt"),
         "control_period": meta.get("control_period"),
         "wall_time_s": wall_time_s,
+        "controller_report": controller_report,
         "provenance": provenance(meta.get("scenario_tables")),
     }

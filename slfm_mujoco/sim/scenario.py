@@ -140,6 +140,7 @@ class Scenario:
             t_end=sim.t_end,
             method=sim.method,
             plant_order=self.plant_order(plant),
+            rig=self.rig,
         )
 
 

@@ -456,7 +456,14 @@ def tune(
     records = completed_records(study)
 
     def objective(trial: optuna.Trial, index: int) -> tuple[float, dict[str, Any]]:
-        values = {d.name: trial.suggest_float(d.name, d.low, d.high, log=d.log) for d in dims}
+        values = {
+            d.name: (
+                trial.suggest_int(d.name, int(d.low), int(d.high), log=d.log)
+                if d.integer
+                else trial.suggest_float(d.name, d.low, d.high, log=d.log)
+            )
+            for d in dims
+        }
         table = gains_table(base, spec.plant, spec.controller, dims, values)
         try:
             if spec.robust:

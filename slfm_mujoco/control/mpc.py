@@ -1,0 +1,449 @@
+"""Linear model predictive control (MPC) with the paper's time-varying state bounds.
+
+The controller a control engineer reaches for first when states and input are bounded
+(issue 35). Each control period it solves, with OSQP (Stellato et al., Math. Prog. Comp.
+12, 2020), the quadratic program
+
+    min  Σ_{j=1}^{N-1} ‖w_j − w_ref,j‖²_Q + ‖w_N − w_ref,N‖²_P + Σ_{j=0}^{N-1} R (u_j − u_ff,j)²
+         + ρ Σ_i σ_i
+    s.t. w_{j+1} = A_d w_j + B_d u_j,   w_0 = (x̂(t_k), u_{k−1}),
+         |u_j| ≤ u_max,
+         |x_i,j| ≤ k_ci(t_k + j T) + m_i σ_i,   σ_i ≥ 0,
+
+and applies u_0 (receding horizon). Notation:
+
+=================  =====================  ==========================================
+symbol             name                   meaning [unit]
+=================  =====================  ==========================================
+N                  ``horizon``            prediction horizon [control periods]
+T                  ``task.control_period``  the control period [s]
+A_d, B_d           :func:`delayed_model`  the rig's torque plant held over T, with the
+                                          delay's held input as a fifth state
+Q                  ``state_weights``      diag on x − x_ref [1/rad², s²/rad², ...]
+R                  ``torque_weight``      on u − u_ff [1/(N·m)²]
+P                  ``terminal``           DARE of (A_d, B_d, Q, R): the unconstrained
+                                          infinite-horizon cost-to-go
+ρ                  ``slack_weight``       exact (L1) penalty of the softened bounds
+m_i                ``constraints.mean``   the bound's mean: σ is dimensionless
+x_ref, u_ff        :func:`flat_reference`  the flat reference trajectory of y_d (the
+                                          ``lqr`` baseline's)
+=================  =====================  ==========================================
+
+**Model.** The ``slfm linearize`` model of the rig (``rig_state_matrices`` with the torque
+input): eq. 8 with the link damping B_l = 2 ζ_l √(K_s J_l) of ``[rig]``. The controller
+asks for a torque; a ``dc_motor`` rig turns it into a voltage with the back-EMF cancelled
+(:meth:`~slfm_mujoco.plant.rig.RigParams.control`), so the torque plant is the one the loop
+sees. A delay of d samples of the rig's sample period T_s, τ = d T_s ≤ T, holds the
+previous command for the first τ of each period (:class:`~slfm_mujoco.plant.sensors.Delay`),
+so x_{k+1} = Φ x_k + Γ_0 u_k + Γ_1 u_{k−1}, Γ_0 = ∫_0^{T−τ} e^{As} ds B,
+Γ_1 = e^{A(T−τ)} ∫_0^τ e^{As} ds B; the held input u_{k−1} is the fifth state (for τ = 0
+there is none). The state x̂ is the rig's: its observer's estimate on a rig with sensors.
+
+**Cost.** The tracking error of the tip angle, x1 − y_d, carries the largest weight; the
+others (rate, deflection, deflection rate) are those of the flat reference x_ref =
+(y_d, ẏ_d, −ÿ_d/g2, −y⃛_d/g2), the input's about u_ff, as in the ``lqr`` baseline
+(Bryson's rule, the same defaults), so that without active bounds the first move is the
+LQR of the delayed model (a test checks it). The terminal weight P makes the short
+horizon's cost the infinite one's where no bound is active.
+
+**Bounds.** The input bound is hard: ±τ_max for a ``torque`` actuator, for a ``dc_motor``
+the torque C1 V_max − C2 |θ̇̂| its voltage limit leaves at the present hub rate, none for the
+ideal actuator. The state bounds are the paper's k_ci(t) (eq. 10) at the horizon's times,
+known in advance, so they enter OSQP's bound vectors directly. They are soft: the first
+predicted state is fixed by the delay and may be beyond a bound (a hard bound would then be
+infeasible); σ_i ≥ 0 relaxes bound i over the whole horizon by m_i σ_i at the cost ρ σ_i
+(one slack per state, the largest violation on the horizon: four variables, not 4 N), an
+exact penalty (Kerrigan and Maciejowski, "Soft constraints and exact penalty functions in model
+predictive control", 2000): for ρ above the multipliers of the hard problem the solution is
+the hard one whenever that is feasible. How often softening was active (some σ > 1e-6
+on the horizon) is in :meth:`MpcController.report`.
+
+**Solver.** The QP's sparsity (P, A) is set up once; each period only q (the reference),
+l and u (x̂, the bounds, the input limit) are updated, and OSQP starts from the last
+solution (warm start). Its iterations are capped (``max_iter``) rather than timed
+(OSQP's ``time_limit``), and its step-size adaptation runs on a fixed interval: a run is
+then deterministic, the same on a loaded machine as on an idle one. The wall time of each
+update (vectors, update, solve) is measured; :meth:`MpcController.report` gives its
+median, 99th percentile and worst against the control period.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, ClassVar
+
+import numpy as np
+import osqp
+from scipy import sparse
+from scipy.linalg import solve_discrete_are
+
+from slfm_mujoco.checks import check_positive
+from slfm_mujoco.control.base import Controller, positive_vector
+from slfm_mujoco.control.search import SearchDim
+from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.reduced import rig_state_matrices, van_loan
+from slfm_mujoco.plant.rig import RigParams
+
+MAX_HORIZON = 200
+"""Longest horizon [control periods]: beyond it the QP no longer fits a 1 kHz period."""
+SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+"""OSQP statuses that count as solved; any other (the iteration cap) is counted apart."""
+WARMUP_ITER = 10_000
+"""Iteration cap of the untimed first solve at reset."""
+SOFT_ACTIVE = 1e-6
+"""A slack σ above this counts as softening active (dimensionless, of the bound's mean)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class MpcGains:
+    """Horizon, weights and solver settings of the MPC (module docstring)."""
+
+    horizon: int = 10
+    """N, the prediction horizon [control periods], an integer in [1, MAX_HORIZON]."""
+    state_weights: tuple[float, float, float, float] = (2500.0, 1.0, 494.0, 0.04)
+    """diag Q on (x1 − y_d, x2 − ẏ_d, x3 − x3_ref, x4 − x4_ref) [1/rad², s²/rad², ...]."""
+    torque_weight: float = 0.04
+    """R on u − u_ff [1/(N·m)²]."""
+    slack_weight: float = 1e5
+    """ρ, the exact penalty per unit of slack σ (a fraction of the bound's mean)."""
+    tolerance: float = 1e-4
+    """OSQP's eps_abs and eps_rel."""
+    max_iter: int = 50
+    """Most OSQP iterations per period (the real-time cap; the first solve, at reset and
+    untimed, runs to convergence)."""
+    polishing: bool = False
+    """OSQP's polishing (an active-set refinement of the ADMM solution): off in the loop,
+    where it costs time; on for an exact QP solution (the tests)."""
+
+    def __post_init__(self) -> None:
+        _check_integer("mpc.horizon", self.horizon, 1, MAX_HORIZON)
+        object.__setattr__(self, "horizon", int(self.horizon))
+        object.__setattr__(
+            self, "state_weights", positive_vector("mpc.state_weights", self.state_weights, 4)
+        )
+        for name in ("torque_weight", "slack_weight", "tolerance"):
+            object.__setattr__(self, name, check_positive(f"mpc.{name}", getattr(self, name)))
+        _check_integer("mpc.max_iter", self.max_iter, 1, 100_000)
+        object.__setattr__(self, "max_iter", int(self.max_iter))
+
+
+def _check_integer(name: str, value: Any, low: int, high: int) -> None:
+    """One-line error unless ``value`` is an integer in [low, high]."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
+        raise ParameterError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+    if not low <= value <= high:
+        raise ParameterError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+
+
+def delayed_model(
+    plant: PlantParams, rig: RigParams, period: float, delay_time: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(A_d (n, n), B_d (n,)) of the torque plant held over ``period`` with the delay.
+
+    n = 5 (x, u_{k−1}) for a delay τ = ``delay_time`` in (0, period], 4 for τ = 0.
+    """
+    if not 0.0 <= delay_time <= period * (1 + 1e-12):
+        raise ParameterError(
+            f"the rig's delay {delay_time:g} s must be in [0, control period = {period:g} s]"
+        )
+    a, b = rig_state_matrices(plant, dataclasses.replace(rig, actuator="ideal"))
+    lead = period - delay_time
+    if delay_time <= 1e-12 * period:
+        phi, integral = van_loan(a, period)
+        return phi, integral @ b
+    phi_lead, int_lead = (
+        van_loan(a, lead) if lead > 1e-12 * period else (np.eye(4), np.zeros((4, 4)))
+    )
+    phi_tau, int_tau = van_loan(a, delay_time)
+    gamma0, gamma1 = int_lead @ b, phi_lead @ int_tau @ b
+    ad = np.zeros((5, 5))
+    ad[:4, :4], ad[:4, 4] = phi_lead @ phi_tau, gamma1
+    return ad, np.concatenate([gamma0, [1.0]])
+
+
+def flat_reference(plant: PlantParams, derivs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(x_ref (4, n), u_ff (n,) [N·m]) of the tip reference from y_d..y_d⁗ (5, n).
+
+    The flatness of y = x1 in eq. 8 (the ``lqr`` baseline's, g2 = K_s/J_l):
+    x_ref = (y_d, ẏ_d, −ÿ_d/g2, −y⃛_d/g2), u_ff = (f4(x_ref) + y⁗_d/g2)/ω3.
+    """
+    g2 = plant.link_gain
+    x_ref = np.stack([derivs[0], derivs[1], -derivs[2] / g2, -derivs[3] / g2])
+    return x_ref, (plant.f4(x_ref) + derivs[4] / g2) / plant.omega3
+
+
+@dataclasses.dataclass(frozen=True)
+class QpLayout:
+    """Where each block sits in OSQP's variable z and constraint rows (horizon N, n states).
+
+    z = (w_1 .. w_N (N n), u_0 .. u_{N−1} (N), σ (4)); rows: the dynamics (N n), then the
+    input bounds (N), the lower and upper state bounds (4 N each), σ ≥ 0 (4).
+    """
+
+    horizon: int
+    states: int
+
+    @property
+    def w(self) -> slice:
+        """The predicted states."""
+        return slice(0, self.horizon * self.states)
+
+    @property
+    def u(self) -> slice:
+        """The inputs."""
+        start = self.w.stop
+        return slice(start, start + self.horizon)
+
+    @property
+    def slack(self) -> slice:
+        """The slacks σ."""
+        start = self.u.stop
+        return slice(start, start + 4)
+
+    @property
+    def size(self) -> int:
+        """Number of variables."""
+        return self.slack.stop
+
+    @property
+    def rows(self) -> dict[str, slice]:
+        """Constraint rows by block: ``dynamics``, ``input``, ``lower``, ``upper``, ``slack``."""
+        n, nw = self.horizon, self.horizon * self.states
+        sizes = {"dynamics": nw, "input": n, "lower": 4 * n, "upper": 4 * n, "slack": 4}
+        out, start = {}, 0
+        for name, size in sizes.items():
+            out[name] = slice(start, start + size)
+            start += size
+        return out
+
+
+class MpcQp:
+    """The MPC's QP: matrices built once, vectors per period (module docstring).
+
+    ``ad`` (n, n), ``bd`` (n,), ``q_diag`` (4,), ``r``, ``terminal`` (n, n), ``rho`` and
+    ``scale`` (4,) (the bounds' means m_i) define it; :meth:`vectors` gives (q, l, u) for an
+    initial augmented state and the horizon's references and bounds.
+    """
+
+    def __init__(self, ad, bd, q_diag, r: float, terminal, rho: float, scale, horizon: int):
+        n = ad.shape[0]
+        self.layout = QpLayout(horizon, n)
+        self.ad, self.bd = ad, bd
+        stage = np.zeros((n, n))
+        stage[:4, :4] = np.diag(q_diag)
+        # ½ zᵀ P z: 2 × each weight
+        blocks = [2 * stage] * (horizon - 1) + [2 * terminal]
+        self.P = sparse.block_diag(
+            [*blocks, 2 * r * sparse.eye(horizon), sparse.csc_matrix((4, 4))],
+            format="csc",
+        )
+        self.weights = (stage, terminal, r)
+        self.rho = rho
+        eye_n = sparse.eye(horizon)
+        dyn_w = sparse.kron(eye_n, -sparse.eye(n)) + sparse.kron(sparse.eye(horizon, k=-1), ad)
+        dyn_u = sparse.kron(eye_n, bd[:, None])
+        pick = sparse.kron(eye_n, sparse.eye(4, n))  # x of each w_j, (4N, nN)
+        m = sparse.kron(np.ones((horizon, 1)), sparse.diags(np.asarray(scale, dtype=float)))
+        zero = sparse.csc_matrix
+        self.A = sparse.bmat(
+            [
+                [dyn_w, dyn_u, zero((n * horizon, 4))],
+                [zero((horizon, n * horizon)), eye_n, zero((horizon, 4))],
+                [pick, None, m],
+                [pick, None, -m],
+                [None, None, sparse.eye(4)],
+            ],
+            format="csc",
+        )
+
+        rows = self.layout.rows
+        self._q = np.zeros(self.layout.size)
+        self._q[self.layout.slack] = rho
+        self._l, self._u = np.zeros(self.A.shape[0]), np.zeros(self.A.shape[0])
+        self._u[rows["lower"]] = self._u[rows["slack"]] = np.inf
+        self._l[rows["upper"]] = -np.inf
+
+    def vectors(
+        self, w0: np.ndarray, x_ref: np.ndarray, u_ff: np.ndarray, kc: np.ndarray, u_max: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, l, u) of OSQP for w_0 (n,), x_ref (4, N+1), u_ff (N+1,), k_c (4, N+1), u_max.
+
+        Column j of the references and bounds is time t_k + j T (column 0 is unused
+        by the states, u_ff's last column by the inputs).
+        """
+        lay, (stage, terminal, r) = self.layout, self.weights
+        n, horizon = lay.states, lay.horizon
+        w_ref = np.zeros((horizon, n))
+        w_ref[:, :4] = x_ref[:, 1:].T
+        if n > 4:
+            w_ref[:, 4] = u_ff[:-1]  # the held input at t_j is u_{j−1}
+        q = self._q.copy()
+        qw = -2 * w_ref @ stage
+        qw[-1] = -2 * terminal @ w_ref[-1]
+        q[lay.w] = qw.ravel()
+        q[lay.u] = -2 * r * u_ff[:-1]
+        rows = lay.rows
+        lo, hi = self._l.copy(), self._u.copy()
+        lo[:n] = hi[:n] = -self.ad @ w0  # the first block: −w_1 + B_d u_0 = −A_d w_0
+        lo[rows["input"]], hi[rows["input"]] = -u_max, u_max
+        bound = kc[:, 1:].T.ravel()
+        lo[rows["lower"]] = -bound
+        hi[rows["upper"]] = bound
+        return q, lo, hi
+
+
+class MpcController(Controller):
+    """Linear MPC of the rig's model with the bounds k_ci(t) (module docstring)."""
+
+    name = "mpc"
+    gains_type: ClassVar[type] = MpcGains
+    search_space: ClassVar[tuple[SearchDim, ...]] = (
+        SearchDim("horizon", 5, 60, integer=True),
+        SearchDim("state_weights[1]", 25.0, 2.5e5, log=True),
+        SearchDim("state_weights[3]", 5.0, 5e4, log=True),
+        SearchDim("torque_weight", 4e-4, 4.0, log=True),
+    )
+    """The horizon, and two decades around Bryson's weights as for ``lqr``."""
+
+    def __init__(self, task, table=None, **options) -> None:
+        super().__init__(task, table, **options)
+        g, rig, period = self.gains, task.rig, task.control_period
+        delay = rig.delay * (1.0 / rig.sample_rate if rig.sample_rate else period)
+        self.ad, self.bd = delayed_model(task.plant, rig, period, delay)
+        q_aug = np.zeros_like(self.ad)
+        q_aug[:4, :4] = np.diag(g.state_weights)
+        try:
+            terminal = solve_discrete_are(
+                self.ad, self.bd[:, None], q_aug, np.array([[g.torque_weight]])
+            )
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise SlfmError(f"mpc: no terminal cost for these weights ({exc})") from None
+        self.terminal = terminal
+        """P (n, n), the terminal weight."""
+        self.qp = MpcQp(
+            self.ad,
+            self.bd,
+            g.state_weights,
+            g.torque_weight,
+            terminal,
+            g.slack_weight,
+            task.constraints.mean,
+            g.horizon,
+        )
+        self._solver = osqp.OSQP()
+        lay = self.qp.layout
+        self._solver.setup(
+            self.qp.P,
+            np.zeros(lay.size),
+            self.qp.A,
+            -np.ones(self.qp.A.shape[0]),
+            np.ones(self.qp.A.shape[0]),
+            eps_abs=g.tolerance,
+            eps_rel=g.tolerance,
+            max_iter=g.max_iter,
+            rho=1.0,  # fewer iterations than OSQP's 0.1 on these QPs (DESIGN.md §9)
+            scaling=25,
+            check_termination=10,
+            adaptive_rho_interval=25,  # fixed, not timed: deterministic runs
+            polishing=bool(g.polishing),
+            verbose=False,
+            warm_starting=True,
+        )
+        self._grid()
+        self.times: list[tuple[float, float]] = []
+        """(wall, CPU) time [s] of each update."""
+
+    def _grid(self) -> None:
+        """Tabulate x_ref, u_ff and k_c on the control grid, the horizon past the end."""
+        task = self.task
+        t = task.control_period * np.arange(task.n_control + self.gains.horizon + 1)
+        derivs = np.stack([task.reference.value(t, k) for k in range(5)])
+        self._x_ref, self._u_ff = flat_reference(task.plant, derivs)
+        self._kc = task.constraints.kc_series(t)
+
+    def torque_bound(self, x: np.ndarray) -> float:
+        """u_max [N·m] the actuator allows at the state x (module docstring, "Bounds")."""
+        rig = self.task.rig
+        if rig.actuator == "torque":
+            return rig.torque_limit
+        if rig.actuator == "dc_motor":
+            return max(rig.motor_gain * rig.voltage_limit - rig.back_emf * abs(x[1] - x[3]), 0.0)
+        return np.inf
+
+    def solve(self, k: int, x: np.ndarray, u_prev: float) -> tuple[np.ndarray, Any]:
+        """OSQP's solution z and info at update k from the estimate x (4,) and u_{k−1}."""
+        n = self.qp.layout.states
+        w0 = np.append(x, u_prev) if n > 4 else np.asarray(x, dtype=float)
+        cols = slice(k, k + self.gains.horizon + 1)
+        q, lo, hi = self.qp.vectors(
+            w0, self._x_ref[:, cols], self._u_ff[cols], self._kc[:, cols], self.torque_bound(x)
+        )
+        self._solver.update(q=q, l=lo, u=hi)
+        res = self._solver.solve(raise_error=False)
+        return res.x, res.info
+
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """The delay line at rest (u_{−1} = 0), no timings; the QP at x0 solved to convergence.
+
+        That first solve is OSQP's warm start for the first update, made before the loop
+        starts, as a rig solves its first problem before it closes the loop.
+        """
+        self._k0 = int(round(t0 / self.task.control_period))
+        self._u_prev = 0.0
+        self._updates = self._softened = self._unsolved = 0
+        self.times = []
+        lay = self.qp.layout
+        self._solver.warm_start(x=np.zeros(lay.size), y=np.zeros(self.qp.A.shape[0]))
+        self._solver.update_settings(max_iter=WARMUP_ITER)
+        self.solve(0, np.asarray(x0, dtype=float), 0.0)
+        self._solver.update_settings(max_iter=self.gains.max_iter)
+        self.signals = {}
+
+    def update(self, t: float, x: np.ndarray) -> float:
+        """u_0 of the QP at t for the estimate x (4,) (module docstring)."""
+        start, cpu = time.perf_counter(), time.thread_time()
+        k = int(round(t / self.task.control_period)) - self._k0
+        x = np.asarray(x, dtype=float)
+        z, info = self.solve(k, x, self._u_prev)
+        lay = self.qp.layout
+        solved = info.status_val in SOLVED
+        u_max = self.torque_bound(x)
+        u = float(np.clip(z[lay.u][0], -u_max, u_max)) if np.all(np.isfinite(z)) else 0.0
+        slack = float(np.max(z[lay.slack])) if np.all(np.isfinite(z)) else np.inf
+        self.times.append((time.perf_counter() - start, time.thread_time() - cpu))
+        self._updates += 1
+        self._softened += slack > SOFT_ACTIVE
+        self._unsolved += not solved
+        self._u_prev = u
+        self.signals = {
+            "S": np.array([x[0] - self._x_ref[0, k]]),
+            "slack": np.array([slack]),
+            "iterations": np.array([float(info.iter)]),
+        }
+        return u
+
+    def report(self) -> dict[str, Any]:
+        """Time per update [s] against T, softening and solver failures (module docstring).
+
+        ``solver_time_*`` (median, p99, worst) are wall times, ``solver_cpu_time_*`` the
+        CPU time of the thread: on a shared machine the worst wall time includes the
+        periods the scheduler gave to other processes; ``overruns`` counts the updates
+        whose wall time exceeded T.
+        """
+        times = np.asarray(self.times) if self.times else np.zeros((1, 2))
+        period = self.task.control_period
+        out: dict[str, Any] = {}
+        for label, col in (("solver_time", 0), ("solver_cpu_time", 1)):
+            out[f"{label}_median"] = float(np.median(times[:, col]))
+            out[f"{label}_p99"] = float(np.percentile(times[:, col], 99))
+            out[f"{label}_worst"] = float(np.max(times[:, col]))
+        return {
+            **out,
+            "control_period": period,
+            "overruns": int(np.sum(times[:, 0] > period)),
+            "softened_updates": int(self._softened),
+            "unsolved_updates": int(self._unsolved),
+            "updates": int(self._updates),
+        }
