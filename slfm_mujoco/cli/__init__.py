@@ -37,6 +37,7 @@ SUBCOMMAND_MODULES = (
     "slfm_mujoco.cli.reproduce",
     "slfm_mujoco.cli.scenarios",
     "slfm_mujoco.cli.tune",
+    "slfm_mujoco.cli.train_rl",
     "slfm_mujoco.cli.study",
 )
 """Modules that each add one subcommand, in the order ``slfm --help`` lists them."""

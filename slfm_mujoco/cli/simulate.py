@@ -129,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
         )
         if m["rmse"] is not None:
             print(
-                f"  rmse {m['rmse']:.5f} rad, max |S1| {m['max_abs_error']:.4f} rad, "
+                f"  rmse {m['rmse']:.5f} rad, {after} {_fmt(m['rmse_after_settle'])}; "
+                f"max |S1| {m['max_abs_error']:.4f} rad, "
                 f"{after} {_fmt(m['max_abs_error_after_settle'])}"
             )
             print(
@@ -148,5 +149,15 @@ def run(args: argparse.Namespace) -> int:
                     f"{m['peak_applied_torque']:.3f} / RMS {m['rms_applied_torque']:.3f} N·m, "
                     f"TV(u) {m['total_variation_u']:.4g} N·m/s"
                 )
+        if m["controller_report"]:
+            print(f"  {args.controller}: {report_line(m['controller_report'])}")
         print(f"  wrote {out}/")
     return 0
+
+
+def report_line(report: dict) -> str:
+    """A controller's report in one line; times (keys with ``time`` or ``period``) in ms."""
+    return ", ".join(
+        f"{k} {1e3 * v:.3f} ms" if ("time" in k or "period" in k) else f"{k} {v}"
+        for k, v in report.items()
+    )

@@ -22,6 +22,7 @@ from slfm_mujoco.control.output_lqr import OutputLqrController
 from slfm_mujoco.control.output_smc import OutputSmcController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.replay import ReplayController
+from slfm_mujoco.control.rl import RlController
 from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plugins import load_entry_points
@@ -34,6 +35,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "smc": SmcController,
     "lqr": LqrController,
     "mpc": MpcController,
+    "rl": RlController,
     "dsc_y": OutputDscController,
     "smc_y": OutputSmcController,
     "lqr_y": OutputLqrController,
@@ -105,6 +107,7 @@ __all__ = [
     "OutputSmcController",
     "ProposedController",
     "ReplayController",
+    "RlController",
     "SmcController",
     "Task",
     "controllers",

@@ -343,7 +343,7 @@ class MpcController(Controller):
             eps_abs=g.tolerance,
             eps_rel=g.tolerance,
             max_iter=g.max_iter,
-            rho=1.0,  # fewer iterations than OSQP's 0.1 on these QPs (DESIGN.md §9)
+            rho=1.0,  # fewer iterations than OSQP's 0.1 on these QPs (DESIGN.md §10)
             scaling=25,
             check_termination=10,
             adaptive_rho_interval=25,  # fixed, not timed: deterministic runs

@@ -22,9 +22,14 @@ observation    (x1, x2, x3, x4) measured [rad, rad/s, rad, rad/s], y_d [rad], �
                clipped to the box ±(2 max_t k_ci + 10 σ_i), ±Σ|a_k|, ±Σ|a_k| ω_k
 action         a ∈ [−1, 1], the torque u = a τ_max [N·m] (``torque_limit`` τ_max); an
                action outside is clipped
-reward         −T_c [((y − y_d)/e₀)² + ρ a²] at t_{k+1}, e₀ = ``error_scale`` (default
-               0.02 rad, the paper's tracking claim), ρ = ``torque_weight`` (default
-               0.01); the return approximates −∫ of the same integrand [s]
+reward         −T_c [((y − y_d)/e₀)² + ρ a² + κ Σ_i max(0, |x_i|/k_ci − 1 + δ)²/δ²] at
+               t_{k+1}, e₀ = ``error_scale`` (default 0.02 rad, the paper's tracking
+               claim), ρ = ``torque_weight`` (default 0.01), κ = ``constraint_weight``
+               (default 0), δ = :data:`CONSTRAINT_ZONE`: a penalty that grows from 0 at
+               0.8 k_ci to κ at the bound; the return approximates −∫ of the same
+               integrand [s]. A breach also costs ``breach_penalty`` (default 0) times
+               the time it leaves, t_end − t_{k+1} [s]: ending the episode early must not
+               pay (with negative rewards it would otherwise)
 terminated     a constraint breach |x_i(t_{k+1})| ≥ k_ci(t_{k+1}) (Table 1's k_c), or a
                non-finite state
 truncated      t_{k+1} reaches the scenario's t_end (n_control steps); a step after that,
@@ -67,6 +72,8 @@ OBSERVATION_MARGIN = 2.0
 """The observation box of x_i is ± this times max_t k_ci (plus the noise's NOISE_SIGMAS σ_i):
 a state inside the constraints, and the breaching state of a terminating step, fit in it."""
 NOISE_SIGMAS = 10.0
+CONSTRAINT_ZONE = 0.2
+"""δ of the reward's constraint penalty: it acts over the last 20 % before each bound."""
 
 
 class SlfmEnv(gymnasium.Env):
@@ -84,6 +91,8 @@ class SlfmEnv(gymnasium.Env):
         measurement_noise: Standard deviations (4,) of the noise on x [rad, rad/s, ...].
         error_scale: e₀ [rad] of the reward.
         torque_weight: ρ of the reward.
+        constraint_weight: κ of the reward's constraint penalty.
+        breach_penalty: Cost of a breach per second of the episode it leaves.
         render_mode: None or ``rgb_array``.
         width: Frame width [px].
         height: Frame height [px].
@@ -103,6 +112,8 @@ class SlfmEnv(gymnasium.Env):
         measurement_noise: Sequence[float] | float = 0.0,
         error_scale: float = 0.02,
         torque_weight: float = 0.01,
+        constraint_weight: float = 0.0,
+        breach_penalty: float = 0.0,
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
@@ -157,6 +168,8 @@ class SlfmEnv(gymnasium.Env):
         self.measurement_noise = noise
         self.error_scale = check_positive("error_scale", error_scale)
         self.torque_weight = check_nonnegative("torque_weight", torque_weight)
+        self.constraint_weight = check_nonnegative("constraint_weight", constraint_weight)
+        self.breach_penalty = check_nonnegative("breach_penalty", breach_penalty)
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ParameterError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -258,9 +271,14 @@ class SlfmEnv(gymnasium.Env):
             if finite
             else 0.0
         )
-        reward = -self.control_period * (error**2 + self.torque_weight * a_c**2)
-        breach = finite and bool(np.any(np.abs(self._x) >= self.scenario.constraints.kc(t1)))
+        kc = self.scenario.constraints.kc(t1)
+        near = np.maximum(np.abs(self._x) / kc - 1 + CONSTRAINT_ZONE, 0.0) if finite else 0.0
+        penalty = self.constraint_weight * float(np.sum(near**2)) / CONSTRAINT_ZONE**2
+        reward = -self.control_period * (error**2 + self.torque_weight * a_c**2 + penalty)
+        breach = finite and bool(np.any(np.abs(self._x) >= kc))
         terminated = breach or not finite
+        if terminated:
+            reward -= self.breach_penalty * (self.scenario.simulation.t_end - t1)
         truncated = not terminated and self._k >= self.n_steps
         if not finite:
             self._diverged = True

@@ -1,4 +1,5 @@
-"""MPC: its QP against a dense reference solve, the bounds on the horizon, LQR, bad options."""
+"""MPC: its QP against a dense reference solve, the bounds on the horizon, LQR; bad options
+(of ``rl`` too)."""
 
 import numpy as np
 import pytest
@@ -178,18 +179,23 @@ def test_mpc_on_the_rig_holds_bounds_and_reports_its_solver_times():
 
 
 @pytest.mark.parametrize(
-    "setting,fragment",
+    "controller,setting,fragment",
     [
-        ("mpc.horizon=0", "mpc.horizon must be an integer in [1, 200], got 0"),
-        ("mpc.horizon=2.5", "mpc.horizon must be a finite integer, got 2.5"),
-        ("mpc.torque_weight=-1", "mpc.torque_weight must be > 0, got -1"),
-        ("mpc.state_weights=[1,-2,3,4]", "mpc.state_weights must be 4 numbers > 0"),
-        ("mpc.slack_weight=0", "mpc.slack_weight must be > 0, got 0"),
+        ("mpc", "mpc.horizon=0", "mpc.horizon must be an integer in [1, 200], got 0"),
+        ("mpc", "mpc.horizon=2.5", "mpc.horizon must be a finite integer, got 2.5"),
+        ("mpc", "mpc.torque_weight=-1", "mpc.torque_weight must be > 0, got -1"),
+        ("mpc", "mpc.state_weights=[1,-2,3,4]", "mpc.state_weights must be 4 numbers > 0"),
+        ("mpc", "mpc.slack_weight=0", "mpc.slack_weight must be > 0, got 0"),
+        ("rl", "rl.policy=missing.npz", "rl.policy: no policy file"),
+        ("rl", "rl.policy=/nowhere/p.npz", "rl.policy: no policy file '/nowhere/p.npz'"),
     ],
 )
-def test_bad_mpc_options_are_one_line_and_exit_2(setting, fragment, capsys, tmp_path):
-    argv = ["simulate", "--scenario", "table1-rig", "--controller", "mpc", "--set", setting]
+def test_bad_mpc_and_rl_options_are_one_line_and_exit_2(
+    controller, setting, fragment, capsys, tmp_path
+):
+    argv = ["simulate", "--scenario", "table1-rig", "--controller", controller, "--set", setting]
     code = main([*argv, "--quiet", "--out", str(tmp_path / "run")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert len(err) == 1 and fragment in err[0], err
+    assert not (tmp_path / "run").exists()

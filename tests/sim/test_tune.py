@@ -9,7 +9,7 @@ import pytest
 from slfm_mujoco.cli import main
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.search import SearchDim
-from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.montecarlo import run_study
 from slfm_mujoco.sim.scenario import load_scenario
@@ -112,10 +112,22 @@ def test_a_metric_limit_makes_trials_above_it_infeasible():
     assert tip.best is None and tip.trials[0]["status"] == "ok"
 
 
-@pytest.mark.parametrize("name", sorted(n for n, c in CONTROLLERS.items() if c.feedback))
+UNTUNED = ("rl",)
+"""Feedback controllers with nothing to tune: the trained policy (its budget is training)."""
+
+
+@pytest.mark.parametrize(
+    "name", sorted(n for n, c in CONTROLLERS.items() if c.feedback and n not in UNTUNED)
+)
 def test_every_controller_declares_a_valid_search_space(name):
     dims = resolve_space(name, None)
     assert dims and all(d.low < d.high for d in dims)
+
+
+@pytest.mark.parametrize("name", UNTUNED)
+def test_a_controller_without_gains_to_tune_is_refused_in_one_line(name):
+    with pytest.raises(ParameterError, match=f"the search space of {name} is empty"):
+        resolve_space(name, None)
 
 
 def test_scenario_toml_round_trips(tmp_path):
