@@ -291,18 +291,28 @@ def train(
     wall_before = float(summary.get("wall_time_s", 0.0))
     start = time.perf_counter()
     warm = summary.get("warm_start")
+
+    def progress(steps: int) -> None:
+        """The model and the counts so far: a killed run resumes, its wall time kept."""
+        model.save(paths["model"])
+        wall = wall_before + time.perf_counter() - start
+        write_json(
+            paths["summary"],
+            {"seed": seed, "timesteps": steps, "wall_time_s": wall, "warm_start": warm},
+        )
+
     if not paths["model"].is_file() and settings.expert:
         warm = {"expert": settings.expert, **pretrain(model, settings, seed)}
-        model.save(paths["model"])
+        progress(0)
 
     class Checkpoint(BaseCallback):
-        """Save the model after each rollout: a killed run resumes from there."""
+        """:func:`progress` after each rollout."""
 
         def _on_step(self) -> bool:
             return True
 
         def _on_rollout_end(self) -> None:
-            self.model.save(paths["model"])
+            progress(int(self.model.num_timesteps))
 
     remaining = timesteps - model.num_timesteps
     if remaining > 0:

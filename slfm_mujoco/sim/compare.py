@@ -43,23 +43,24 @@ def _fmt(value: float | None, digits: int = 5) -> str:
 def table_markdown(metrics: dict[str, dict], paper: dict) -> str:
     """Markdown table per controller, one row each.
 
-    RMSE and max |S1| stand beside the paper's values; the late ones are over t ≥ the
-    settling time (``settle_time``); peak |x3| over the whole run; the applied torque and
-    the fraction of saturated updates (rig).
+    RMSE and max |S1| stand beside the paper's values; the late ones (RMSE, max |S1| and
+    |x3|) are over t ≥ the settling time (``settle_time``); peak |x3| over the whole run;
+    the applied torque and the fraction of saturated updates (rig).
     """
     settle = {m.get("settle_time") for m in metrics.values()} - {None}
     after = f"after {settle.pop():g} s" if len(settle) == 1 else "after settling"
     lines = [
         "| controller | RMSE of S1 [rad] | paper RMSE | max abs S1 [rad] | paper max "
-        f"| max abs S1 {after} [rad] | max abs x3 {after} [rad] | peak abs x3 [rad] "
-        "| peak applied u [N·m] | saturated | constraints | status |",
-        "|---" * 12 + "|",
+        f"| RMSE of S1 {after} [rad] | max abs S1 {after} [rad] | max abs x3 {after} [rad] "
+        "| peak abs x3 [rad] | peak applied u [N·m] | saturated | constraints | status |",
+        "|---" * 13 + "|",
     ]
     for name, m in metrics.items():
         ref = paper.get(name, {})
         lines.append(
             f"| {name} | {_fmt(m['rmse'])} | {_fmt(ref.get('rmse'))} | "
             f"{_fmt(m['max_abs_error'])} | {_fmt(ref.get('max_abs_error'))} | "
+            f"{_fmt(m.get('rmse_after_settle'))} | "
             f"{_fmt(m.get('max_abs_error_after_settle'))} | "
             f"{_fmt(m.get('max_abs_tip_deflection_after_settle'))} | "
             f"{_fmt(m.get('max_abs_tip_deflection'), 4)} | "
