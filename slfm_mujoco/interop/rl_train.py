@@ -48,10 +48,13 @@ REWARD: dict[str, Any] = {
     "error_scale": 0.02,
     "torque_weight": 0.01,
     "constraint_weight": 10.0,
-    "breach_penalty": 2500.0,
+    "breach_penalty": 100.0,
 }
 """The environment's reward settings: e₀ [rad], ρ, κ, and the breach's cost per second
-left, 2500 = the tracking term's integrand at an error of 1 rad (worse than any tracking)."""
+left, 100 = the tracking term's integrand at an error of 0.2 rad, Table 1's initial one
+(a breach costs more than tracking that badly for the rest of the episode). A cost of
+2500 (1 rad) dwarfed the tracking terms: the critic could not fit the returns and PPO
+lost the cloned policy within 50 000 steps (DESIGN.md §11)."""
 FILES = {
     "model": "model.zip",
     "monitor": "monitor.csv",
@@ -71,16 +74,20 @@ class PpoSettings:
     """Minibatch size."""
     n_epochs: int = 10
     """Passes over each rollout."""
-    learning_rate: float = 3e-4
-    """Adam's step size."""
+    learning_rate: float = 3e-5
+    """Adam's step size (small: PPO fine-tunes a cloned policy)."""
+    clip_range: float = 0.1
+    """PPO's clip of the probability ratio."""
+    target_kl: float = 0.01
+    """Stop an update's epochs once the approximate KL divergence passes this."""
     gamma: float = 0.99
     """Discount per control period (a horizon of ~0.1 s at 1 kHz)."""
     gae_lambda: float = 0.95
     """GAE's λ."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden widths of the policy and value networks (tanh)."""
-    log_std_init: float = -2.0
-    """Initial log standard deviation of the Gaussian action (σ ≈ 0.14 τ_max)."""
+    log_std_init: float = -3.0
+    """Initial log standard deviation of the Gaussian action (σ ≈ 0.05 τ_max)."""
     expert: str = "lqr"
     """The controller whose actions warm-start the actor (behaviour cloning) before PPO;
     empty: PPO from a random network."""
@@ -277,6 +284,8 @@ def train(
             batch_size=settings.batch_size,
             n_epochs=settings.n_epochs,
             learning_rate=settings.learning_rate,
+            clip_range=settings.clip_range,
+            target_kl=settings.target_kl,
             gamma=settings.gamma,
             gae_lambda=settings.gae_lambda,
             policy_kwargs={

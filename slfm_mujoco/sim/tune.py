@@ -184,7 +184,7 @@ def gains_table(
     for dim in dims:
         name, index = dim.field
         if index is None:
-            table[name] = float(values[dim.name])
+            table[name] = (int if dim.integer else float)(values[dim.name])
         else:
             vec = table.setdefault(name, [float(v) for v in getattr(gains, name)])
             vec[index] = float(values[dim.name])

@@ -374,3 +374,17 @@ def test_a_storage_that_cannot_be_opened_is_one_line(tmp_path, capsys, url):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot open --storage" in err[0], err
     assert not out.exists()
+
+
+def test_an_integer_dimension_is_searched_and_written_as_an_integer(tmp_path):
+    with pytest.raises(ParameterError, match="integer search of horizon needs integer bounds"):
+        SearchDim("horizon", 1.5, 4, integer=True)
+    out = tmp_path / "t"
+    argv = ["tune", "--controller", "mpc", "--scenario", "table1-rig", "--trials", "3"]
+    assert main([*argv, "--set", "simulation.t_end=0.1", "--out", str(out), "--quiet"]) == 0
+    record = json.loads((out / "search.json").read_text())
+    horizons = [t["params"]["horizon"] for t in record["history"]]
+    assert all(type(h) is int and 5 <= h <= 60 for h in horizons)
+    best = record["best"]["gains"]["horizon"]
+    assert type(best) is int
+    assert load_scenario(out / "scenario.toml").controllers["mpc"]["horizon"] == best
