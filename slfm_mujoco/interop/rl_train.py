@@ -223,7 +223,10 @@ def export_policy(model, torque_limit: float, meta: dict[str, Any]) -> MlpPolicy
 
 
 def training_figure(monitor: Path, out: Path, control_period: float) -> Path:
-    """Episode return and length against the training steps, from ``monitor.csv``."""
+    """Each episode's cost (−return, log scale) and length against the training steps.
+
+    From ``monitor.csv``; an episode that ended on a breach is marked apart.
+    """
     from slfm_mujoco.outputs.plotting import FIGSIZE_TWO, new_figure, save_figure
 
     rows = [line.split(",")[:2] for line in monitor.read_text().splitlines()[2:] if line]
@@ -231,17 +234,17 @@ def training_figure(monitor: Path, out: Path, control_period: float) -> Path:
     fig = new_figure(FIGSIZE_TWO)
     ax_r, ax_l = fig.subplots(2, 1, sharex=True)
     if len(data):
-        returns, lengths = data[:, 0], data[:, 1]
-        steps = np.cumsum(lengths)
-        ax_r.plot(steps, returns, ".", ms=3, alpha=0.5, label="episode")
-        window = max(1, len(returns) // 20)
-        smooth = np.convolve(returns, np.ones(window) / window, mode="valid")
-        ax_r.plot(steps[window - 1 :], smooth, "-", label=f"mean of {window}")
-        ax_l.plot(steps, lengths * control_period, ".", ms=3)
-        ax_r.legend(loc="lower right")
-    ax_r.set_ylabel("episode return")
+        cost, length = -data[:, 0], data[:, 1]
+        steps = np.cumsum(length)
+        full = length == length.max()
+        for ax, values in ((ax_r, cost), (ax_l, length * control_period)):
+            ax.plot(steps[full], values[full], "o", ms=4, label="ran to t_end")
+            ax.plot(steps[~full], values[~full], "x", ms=6, color="C3", label="breached")
+        ax_r.set_yscale("log")
+        ax_r.legend(loc="center right")
+    ax_r.set_ylabel("episode cost (−return)")
     ax_l.set_ylabel("episode length [s]")
-    ax_l.set_xlabel("environment steps")
+    ax_l.set_xlabel("environment steps (after the warm start)")
     ax_r.set_title(f"PPO on {TRAIN_SCENARIO}, held-out plant spread (slfm train-rl)")
     return save_figure(fig, out)
 
