@@ -1,7 +1,7 @@
-"""slfm train-rl: train the ``rl`` policy with PPO on the randomized rig (extra ``rl``).
+"""slfm train-rl: train the rl policy with PPO on the randomized rig (extra rl).
 
 Writes DIR/model.zip (checkpoint, after every rollout), monitor.csv, policy.npz (the MLP
-that ``--controller rl --set rl.policy=DIR/policy.npz`` runs with numpy only),
+that --controller rl --set rl.policy=DIR/policy.npz runs with numpy only),
 training.json and training_curve.png (slfm_mujoco.interop.rl_train). Run again with the
 same DIR and seed and a larger --timesteps to resume.
 """
@@ -26,7 +26,7 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Train or resume; print the summary. Bad input (or no extra ``rl``) exits 2."""
+    """Train or resume; print the summary. Bad input (or no extra rl) exits 2."""
     from slfm_mujoco.interop.rl_train import FILES, train
 
     timesteps = check_count("--timesteps", args.timesteps, 1, 100_000_000)
