@@ -78,7 +78,7 @@ import osqp
 from scipy import sparse
 from scipy.linalg import solve_discrete_are
 
-from slfm_mujoco.checks import check_positive
+from slfm_mujoco.checks import check_count, check_positive
 from slfm_mujoco.control.base import Controller, positive_vector
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
@@ -118,23 +118,13 @@ class MpcGains:
     where it costs time; on for an exact QP solution (the tests)."""
 
     def __post_init__(self) -> None:
-        _check_integer("mpc.horizon", self.horizon, 1, MAX_HORIZON)
-        object.__setattr__(self, "horizon", int(self.horizon))
+        check_count("mpc.horizon", self.horizon, 1, MAX_HORIZON)
         object.__setattr__(
             self, "state_weights", positive_vector("mpc.state_weights", self.state_weights, 4)
         )
         for name in ("torque_weight", "slack_weight", "tolerance"):
             object.__setattr__(self, name, check_positive(f"mpc.{name}", getattr(self, name)))
-        _check_integer("mpc.max_iter", self.max_iter, 1, 100_000)
-        object.__setattr__(self, "max_iter", int(self.max_iter))
-
-
-def _check_integer(name: str, value: Any, low: int, high: int) -> None:
-    """One-line error unless ``value`` is an integer in [low, high]."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
-        raise ParameterError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
-    if not low <= value <= high:
-        raise ParameterError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+        check_count("mpc.max_iter", self.max_iter, 1, 100_000)
 
 
 def delayed_model(
