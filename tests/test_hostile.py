@@ -1379,6 +1379,42 @@ def test_bad_environment_options_are_one_line_errors(options):
     assert len(str(info.value).splitlines()) == 1
 
 
+def _mpc_rl_cases() -> list[Case]:
+    """Issue 35: ``train-rl``'s options (refused before any training starts, so the cases
+    hold with or without the extra ``rl``), and the ``mpc`` and ``rl`` gains."""
+    cases = [
+        Case(f"train-rl {' '.join(args)}", ["train-rl", *args])
+        for args in (
+            ["--timesteps", "0", "--out", "out"],
+            ["--timesteps", "-5", "--out", "out"],
+            ["--timesteps", "many", "--out", "out"],
+            ["--timesteps", "1e12", "--out", "out"],
+            ["--timesteps", "1000000000", "--out", "out"],
+            ["--timesteps", "10", "--seed", "-1", "--out", "out"],
+            ["--timesteps", "10", "--seed", "x", "--out", "out"],
+        )
+    ]
+    cases.append(Case("train-rl without --out", ["train-rl", "--timesteps", "10"], out=None))
+    for controller, setting in (
+        ("mpc", "mpc.horizon=0"),
+        ("mpc", "mpc.horizon=1e9"),
+        ("mpc", "mpc.torque_weight=-1"),
+        ("mpc", "mpc.slack_weight=nan"),
+        ("mpc", "mpc.max_iter=0"),
+        ("rl", "rl.policy=missing.npz"),
+        ("rl", "rl.policy="),
+        ("rl", "rl.policy=/dev/null"),
+    ):
+        argv = ["simulate", "--scenario", "table1-rig", "--controller", controller]
+        cases.append(
+            Case(f"{controller} {setting}", [*argv, "--set", setting, *SHORT, "--out", "out"])
+        )
+    for controller in ("mpc", "rl"):
+        argv = ["simulate", "--scenario", "table1-rig", "--controller", controller, *SHORT]
+        cases.append(Case(f"{controller} ok", [*argv, "--out", "out"], nonsense=False))
+    return cases
+
+
 def all_cases() -> list[Case]:
     """Every case of the harness."""
     return (
@@ -1389,6 +1425,7 @@ def all_cases() -> list[Case]:
         + _saved_run_cases()
         + _identify_cases()
         + _long_job_cases()
+        + _mpc_rl_cases()
     )
 
 
