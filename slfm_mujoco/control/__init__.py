@@ -16,11 +16,13 @@ from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.excitation import EXCITATIONS
 from slfm_mujoco.control.lqr import LqrController
+from slfm_mujoco.control.mpc import MpcController
 from slfm_mujoco.control.output_dsc import OutputDscController
 from slfm_mujoco.control.output_lqr import OutputLqrController
 from slfm_mujoco.control.output_smc import OutputSmcController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.replay import ReplayController
+from slfm_mujoco.control.rl import RlController
 from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.control.state_feedback import StateFeedbackController
 from slfm_mujoco.errors import SlfmError
@@ -33,6 +35,8 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "dsc": DscController,
     "smc": SmcController,
     "lqr": LqrController,
+    "mpc": MpcController,
+    "rl": RlController,
     "dsc_y": OutputDscController,
     "smc_y": OutputSmcController,
     "lqr_y": OutputLqrController,
@@ -101,11 +105,13 @@ __all__ = [
     "Controller",
     "DscController",
     "LqrController",
+    "MpcController",
     "OutputDscController",
     "OutputLqrController",
     "OutputSmcController",
     "ProposedController",
     "ReplayController",
+    "RlController",
     "SmcController",
     "StateFeedbackController",
     "Task",

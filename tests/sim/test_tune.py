@@ -9,7 +9,7 @@ import pytest
 from slfm_mujoco.cli import main
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.search import SearchDim
-from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.montecarlo import run_study
 from slfm_mujoco.sim.scenario import load_scenario
@@ -112,10 +112,22 @@ def test_a_metric_limit_makes_trials_above_it_infeasible():
     assert tip.best is None and tip.trials[0]["status"] == "ok"
 
 
-@pytest.mark.parametrize("name", sorted(n for n, c in CONTROLLERS.items() if c.feedback))
+UNTUNED = ("rl",)
+"""Feedback controllers with nothing to tune: the trained policy (its budget is training)."""
+
+
+@pytest.mark.parametrize(
+    "name", sorted(n for n, c in CONTROLLERS.items() if c.feedback and n not in UNTUNED)
+)
 def test_every_controller_declares_a_valid_search_space(name):
     dims = resolve_space(name, None)
     assert dims and all(d.low < d.high for d in dims)
+
+
+@pytest.mark.parametrize("name", UNTUNED)
+def test_a_controller_without_gains_to_tune_is_refused_in_one_line(name):
+    with pytest.raises(ParameterError, match=f"the search space of {name} is empty"):
+        resolve_space(name, None)
 
 
 def test_scenario_toml_round_trips(tmp_path):
@@ -362,3 +374,17 @@ def test_a_storage_that_cannot_be_opened_is_one_line(tmp_path, capsys, url):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot open --storage" in err[0], err
     assert not out.exists()
+
+
+def test_an_integer_dimension_is_searched_and_written_as_an_integer(tmp_path):
+    with pytest.raises(ParameterError, match="integer search of horizon needs integer bounds"):
+        SearchDim("horizon", 1.5, 4, integer=True)
+    out = tmp_path / "t"
+    argv = ["tune", "--controller", "mpc", "--scenario", "table1-rig", "--trials", "3"]
+    assert main([*argv, "--set", "simulation.t_end=0.1", "--out", str(out), "--quiet"]) == 0
+    record = json.loads((out / "search.json").read_text())
+    horizons = [t["params"]["horizon"] for t in record["history"]]
+    assert all(type(h) is int and 5 <= h <= 60 for h in horizons)
+    best = record["best"]["gains"]["horizon"]
+    assert type(best) is int
+    assert load_scenario(out / "scenario.toml").controllers["mpc"]["horizon"] == best
