@@ -107,6 +107,8 @@ JOINTS = ("hub", "link")
 CHANNELS = ("theta", "alpha")
 """The readings a residual may compare (``--channels``)."""
 CONFIDENCE = 0.95
+Z95 = 1.959963984540054
+"""The normal 97.5 % quantile: a 95 % half-width of a spread's sd."""
 CLOSED_LOOP_DIFF_STEP = 1e-2
 """scipy's relative finite-difference step in a closed-loop fit (``--optimizer scipy``): a
 1 % step steps over the residual's small jumps (a stick that moves by one physics step)
@@ -281,9 +283,11 @@ class FitResult:
         noise: The reading noise σ of (θ, α) [rad], (2,).
         warnings: What the terminal and ``identified.json`` must say (the start state, a
             key at a bound, a residual the model does not explain).
-        inflation: The factor the closed-loop fit's half-widths were widened by for the
-            residual's correlation in time (:func:`~slfm_mujoco.sim.replay.correlation_factor`;
-            1 for the open-loop fit).
+        inflation: The factor the closed-loop fit's reading-noise half-widths were widened
+            by for the residual's correlation in time
+            (:func:`~slfm_mujoco.sim.replay.correlation_factor`; 1 for the open-loop fit);
+            the spread over the replay's noise draws is added to them in quadrature
+            (:meth:`~slfm_mujoco.sim.replay.LoopProblem.seed_spread`).
     """
 
     keys: list[str]
@@ -598,9 +602,11 @@ def identify(
         jac = np.asarray(result.jac, dtype=float)
         _, half = sysid.calculate_intervals(residuals, jac, alpha=1.0 - CONFIDENCE)
     inflation = 1.0
-    if closed:  # the readings' errors are correlated in time (replay.correlation_factor)
+    if closed:  # the readings' errors are correlated in time (replay.correlation_factor),
+        # and the replayed controller reads other noise than the rig did (seed_spread)
         inflation = replay.correlation_factor(np.concatenate(residuals).reshape(-1, len(columns)))
-        half = half * inflation
+        spread = problem.seed_spread(x, jac)
+        half = np.sqrt((half * inflation) ** 2 + (Z95 * spread) ** 2)
     if not np.all(np.isfinite(x)) or not np.all(np.isfinite(np.concatenate(residuals))):
         raise SlfmError(
             "the fit diverged (non-finite residual); start nearer the rig with "

@@ -34,6 +34,8 @@ from slfm_mujoco.sim.scenario import Scenario
 
 REPLAYABLE = {"state_feedback": StateFeedbackController}
 """Controllers a closed-loop recording may name: those that take a recorded reference."""
+SEEDS = 8
+"""Other noise draws of the replayed controller in :meth:`LoopProblem.seed_spread`."""
 
 
 def start_state(
@@ -183,6 +185,28 @@ class LoopProblem:
         sim = self.simulate(x)
         res = ((self.measured - sim)[:, self.fit] / self.sigma[:, None]).T  # (m, 2)
         return res[:, self.columns].ravel()
+
+    def seed_spread(self, x: np.ndarray, jac: np.ndarray, seeds: int = SEEDS) -> np.ndarray:
+        """Sd (k,) of the relative parameters over the replayed controller's noise.
+
+        The replay reads the rig's noise with the scenario's ``rig.seed``, the recording
+        another draw. Each of ``seeds`` other draws moves the residual by Δr; the fit would
+        move by −J⁺ Δr (J the Jacobian at x); the spread of those moves is the part of the
+        estimate's error that the reading noise's intervals do not hold.
+        """
+        at = self.scenario_at(x)
+        base = self._weighted(x)
+        pinv = np.linalg.pinv(np.asarray(jac, dtype=float))
+        moves = []
+        for k in range(1, seeds + 1):
+            rig = dataclasses.replace(at.rig, seed=(at.rig.seed + 7919 * k) % 2**63)
+            run = rollout(
+                self.recording, dataclasses.replace(at, rig=rig), self.x0, self.controller
+            )
+            sim = np.stack([run.theta, run.alpha])
+            res = ((self.measured - sim)[:, self.fit] / self.sigma[:, None]).T
+            moves.append(pinv @ (res[:, self.columns].ravel() - base))
+        return np.std(np.array(moves), axis=0, ddof=1)
 
     def residual_fn(self, x: np.ndarray, params: Any = None, **_: Any):
         """([weighted residual (c m,) or (c m, k) for k columns of x], None, None)."""

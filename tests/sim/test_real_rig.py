@@ -224,9 +224,9 @@ def test_closed_loop_fit_finds_the_rig_it_was_recorded_on(synthetic_fit):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known: the closed-loop intervals undercover (RIG.md): the replayed controller "
-    "reads other noise than the recorded one, and the batch-means widening does not cover "
-    "all of that feedback-driven error (friction 0.24 % off, half-width 0.14 %)",
+    reason="known (DESIGN §7): the optimizer stops short of the minimum on the stick-slip "
+    "residual (0.985 reading noises at the fit, 0.980 at the truth): friction 0.24 % off "
+    "against a half-width of 0.14 %; K_s, B_eq, J_l are inside theirs",
 )
 def test_closed_loop_intervals_hold_the_truth(synthetic_fit):
     result = synthetic_fit
