@@ -1,9 +1,16 @@
 """User-facing errors (one line, naming the parameter and the allowed range); interrupts.
 
-:func:`signals_held` holds SIGINT and SIGTERM back while a step must run whole.
+The signal model (GUIDE.md "Interrupts"): :func:`handle_signals` installs one handler for
+SIGINT and SIGTERM, once, and never swaps it. :func:`signals_held` only counts: while a
+held block runs, the handler records a signal; otherwise it raises
+:class:`KeyboardInterrupt` (SIGINT) or :class:`Terminated` (SIGTERM), and the end of the
+outermost held block raises the first one recorded. Once one has been raised (the process
+is cleaning up) or the command has finished (:func:`stop_at_once`), a signal outside a held
+block ends the process at once.
 """
 
 import contextlib
+import os
 import signal
 import threading
 from collections.abc import Iterator
@@ -25,36 +32,92 @@ class Divergence(SlfmError):
     """
 
 
-_held = [0]
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that ``finally`` and ``with`` blocks run."""
+
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""The signals of the model; each ends a command with exit code 128 + its number."""
+
+
+class _State:
+    """The process-wide state the one handler reads (main thread only)."""
+
+    held = 0
+    """Depth of nested :func:`signals_held` blocks."""
+    pending: list[int] = []
+    """Signals that arrived while held, in order."""
+    exit_code: int | None = None
+    """Set once the process is on its way out: a signal outside a held block then ends it
+    at once with this code."""
+
+
+def handle_signals() -> None:
+    """Install the handler of SIGINT and SIGTERM (once; no-op outside the main thread).
+
+    Called by the CLI's ``main`` and by a program that embeds slfm and wants its writes held
+    whole: :func:`signals_held` holds back only the signals that this handler receives.
+    Resets the state of a previous command run in this process.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for signum in SIGNALS:
+        if signal.getsignal(signum) is not _on_signal:
+            signal.signal(signum, _on_signal)
+    _State.held, _State.pending, _State.exit_code = 0, [], None
+
+
+def stop_at_once(code: int | None) -> None:
+    """From now on a signal outside a held block ends the process at once, with ``code``.
+
+    For the end of a command: the interpreter's shutdown (joining library threads) is not
+    turned into a traceback by a late signal, nor held up by one. None: signals raise again.
+    """
+    _State.exit_code = code
 
 
 def signals_are_held() -> bool:
     """Whether a :func:`signals_held` block is running."""
-    return _held[0] > 0
+    return _State.held > 0
 
 
 @contextlib.contextmanager
 def signals_held() -> Iterator[None]:
     """Hold SIGINT and SIGTERM back for the block; one that arrives is raised when it ends.
 
-    The Python-level handlers are swapped for one that only records the signal (a signal
-    mask would not do: the kernel may hand the signal to another thread, and Python runs
-    its handler in the main thread whatever the mask). Outside the main thread: no-op.
+    Only a depth counter changes (the handler stays installed); nested blocks are one block,
+    raised at the end of the outermost. Outside the main thread: no-op (Python runs signal
+    handlers in the main thread).
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    pending: list[int] = []
-    old = {
-        s: signal.signal(s, lambda signum, frame: pending.append(signum))
-        for s in (signal.SIGINT, signal.SIGTERM)
-    }
-    _held[0] += 1
+    _State.held += 1
     try:
         yield
     finally:
-        _held[0] -= 1
-        for s, handler in old.items():
-            signal.signal(s, handler)
-        if pending:
-            signal.raise_signal(pending[0])
+        if _State.held == 1 and _State.pending:
+            signum = _State.pending[0]
+            _State.held = 0
+            _State.pending = []
+            _deliver(signum)
+        _State.held = max(_State.held - 1, 0)
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    if _State.held > 0:
+        _State.pending.append(signum)
+        return
+    _deliver(signum)
+
+
+def _deliver(signum: int) -> None:
+    """Raise the signal's exception, or end the process at once if it is on its way out."""
+    if _State.exit_code is not None:
+        with contextlib.suppress(OSError):
+            os.write(2, b"slfm: signal during cleanup: stopped at once\n")
+        os._exit(_State.exit_code)
+    _State.exit_code = 128 + signum
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise Terminated

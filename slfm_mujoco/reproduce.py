@@ -40,13 +40,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
 import sys
 import time
 import traceback
 import warnings
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +56,7 @@ from slfm_mujoco.outputs.report import REPORT_FILE, REPORT_HTML, write_report
 from slfm_mujoco.sim.provenance import command_line, provenance, record_command
 from slfm_mujoco.sim.run_dir import RunDirectory, check_out, save_run
 from slfm_mujoco.sim.trace import Trace, atomic_path, write_json
+from slfm_mujoco.workers import process_pool
 
 SUMMARY_FILE = "reproduce.json"
 VIDEO_FILE = "arm.mp4"
@@ -565,9 +565,9 @@ class _InlineExecutor:
 def _executor(jobs: int):
     if jobs == 1:
         return _InlineExecutor()
-    # "spawn", not fork: pymittagleffler's thread pool (and MuJoCo's GL state) do not
-    # survive a fork, and a forked worker can hang on an inherited lock.
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    # Spawned workers (slfm_mujoco.workers): pymittagleffler's thread pool (and MuJoCo's GL
+    # state) do not survive a fork, and a forked worker can hang on an inherited lock.
+    return process_pool(jobs)
 
 
 def run_stages(

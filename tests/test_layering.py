@@ -1,9 +1,9 @@
 """The architecture as a test: each subpackage imports only the layers below it.
 
-Layers, bottom up: ``errors``/``checks``/``schema``/``jit`` (the compiler) < ``fractional``
-< ``plant`` < ``control`` < ``sim`` < ``outputs`` < ``interop`` < ``reproduce`` < ``cli``.
-Every import statement of every module is read with ``ast`` (those inside functions too),
-so a lazy import cannot hide a wrong direction.
+Layers, bottom up: ``errors`` < ``workers``/``checks``/``schema``/``jit`` (the compiler)
+< ``fractional`` < ``plant`` < ``control`` < ``sim`` < ``outputs`` < ``interop``
+< ``reproduce`` < ``cli``. Every import statement of every module is read with ``ast``
+(those inside functions too), so a lazy import cannot hide a wrong direction.
 """
 
 from __future__ import annotations
@@ -70,6 +70,19 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     "reproduce.py": ("slfm_mujoco.cli",),
     "errors.py": ("slfm_mujoco.",),
     "plugins.py": ("slfm_mujoco.",),
+    "workers.py": (
+        "slfm_mujoco.checks",
+        "slfm_mujoco.schema",
+        "slfm_mujoco.jit",
+        "slfm_mujoco.fractional",
+        "slfm_mujoco.plant",
+        "slfm_mujoco.control",
+        "slfm_mujoco.sim",
+        "slfm_mujoco.outputs",
+        "slfm_mujoco.interop",
+        "slfm_mujoco.cli",
+        "mujoco",
+    ),
     "schema.py": (
         "slfm_mujoco.fractional",
         "slfm_mujoco.plant",
@@ -150,6 +163,7 @@ def test_every_module_lives_in_a_layer():
         "plugins.py",
         "reproduce.py",
         "jit.py",
+        "workers.py",
     }
 
 

@@ -15,13 +15,18 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
-import signal
 import sys
 import warnings
 from collections.abc import Sequence
 
 from slfm_mujoco import __version__
-from slfm_mujoco.errors import SlfmError, signals_held
+from slfm_mujoco.errors import (
+    SlfmError,
+    Terminated,
+    handle_signals,
+    signals_held,
+    stop_at_once,
+)
 from slfm_mujoco.sim.provenance import record_command
 
 SUBCOMMAND_MODULES = (
@@ -63,14 +68,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class Terminated(BaseException):
-    """SIGTERM, raised in the main thread so that ``finally`` and ``with`` blocks run."""
-
-
-def _on_sigterm(signum, frame) -> None:
-    raise Terminated
-
-
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -79,13 +76,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit code.
 
     0 ok, 1 a check failed or an internal error, 2 bad input, 130 SIGINT, 143 SIGTERM.
-    SIGTERM is handled from the first line here; before it (the interpreter starting) the
-    process dies of the signal with nothing written.
+    The signal handler is installed from the first line here (:func:`handle_signals`);
+    before it (the interpreter starting) the process dies of the signal with nothing
+    written. When it returns, signals raise again (for a program that calls it).
     """
-    try:
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:  # not the main thread (an embedding program): leave SIGTERM alone
-        previous = None
+    code = _run(argv)
+    stop_at_once(None)
+    return code
+
+
+def entry() -> int:
+    """The ``slfm`` console script: :func:`main`, and a signal after it ends the process.
+
+    While the interpreter shuts down (joining library threads), a late SIGINT or SIGTERM
+    ends it at once with the command's exit code: it cannot turn a finished command into a
+    traceback, change its exit code or hold it up.
+    """
+    return _run(None)
+
+
+def _run(argv: Sequence[str] | None) -> int:
+    """:func:`main` up to the exit code, which a signal after it keeps (:func:`stop_at_once`)."""
+    handle_signals()
+    _fill_closed_streams()
     name = "slfm"
     # The package's BLAS calls are on matrices of at most a few dozen rows (expm, the
     # Riccati equations, the SOE fits), where OpenBLAS's worker threads only spin: they
@@ -108,6 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.formatwarning = lambda message, *_, **__: f"{name}: warning: {message}\n"
         code = int(args.func(args))
         sys.stdout.flush()
+        stop_at_once(code)
         return code
     except SlfmError as exc:
         return _fail(f"{name}: error: {_one_line(exc)}", 2)
@@ -117,6 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"{name}: terminated", 143)
     except BrokenPipeError:  # e.g. `slfm simulate | head`: the reader left; not an error
         _drop_stdout()
+        stop_at_once(0)
         return 0
     except OSError as exc:  # e.g. stdout on a full disk (>/dev/full)
         _drop_stdout()
@@ -131,25 +146,32 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"(a bug; please report it with the command line)",
             1,
         )
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
 
 
-def entry() -> int:
-    """The ``slfm`` console script: :func:`main`, then SIGINT and SIGTERM ignored.
+def _fill_closed_streams() -> None:
+    """Point a closed stdin, stdout or stderr (``<&- >&-``) at /dev/null.
 
-    They stay ignored while the interpreter shuts down (joining library threads), so that a
-    late interrupt cannot turn a finished command into a traceback or change its exit code.
+    Python sets ``sys.stdout`` to None when descriptor 1 is closed; and the next file
+    opened would take the descriptor, so that a child process (a worker, ffmpeg) would
+    write its output into it.
     """
-    code = main()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    return code
+    for fd, name, mode in ((0, "stdin", "r"), (1, "stdout", "w"), (2, "stderr", "w")):
+        try:
+            os.fstat(fd)
+            continue
+        except OSError:
+            pass
+        devnull = os.open(os.devnull, os.O_RDWR)
+        if devnull != fd:
+            os.dup2(devnull, fd)
+            os.close(devnull)
+        if getattr(sys, name) is None:
+            setattr(sys, name, open(fd, mode, closefd=False))
 
 
 def _fail(line: str, code: int) -> int:
     """Print ``line`` on stderr (where stderr still works); return ``code``."""
+    stop_at_once(code)
     try:
         print(line, file=sys.stderr, flush=True)
     except OSError:

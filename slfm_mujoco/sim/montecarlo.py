@@ -38,10 +38,8 @@ import csv
 import dataclasses
 import io
 import math
-import multiprocessing
 import os
 import re
-import signal
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from typing import Any
@@ -54,6 +52,7 @@ from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.sim.metrics import SAMPLE_COLUMNS, sample_value
 from slfm_mujoco.sim.plants import PLANTS
 from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.workers import process_pool
 
 DISTRIBUTIONS = {
     "uniform": ("a", "b"),
@@ -405,25 +404,13 @@ IN_FLIGHT = 2
 waiting for the writer (and the futures) stay bounded whatever the study's size."""
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: an interrupt is the parent's to handle (no traceback per child)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _local(study: Study, todo: Sequence[int], workers: int) -> Iterator[tuple[int, list]]:
     if workers == 1:
         for k in todo:
             yield run_block(study, k)
         return
-    # spawn, not fork: a forked worker would inherit the --out lock and, if this process is
-    # killed, hold it while it finishes its block; a spawned one shares no descriptor.
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers,
-        initializer=_ignore_sigint,
-        mp_context=multiprocessing.get_context("spawn"),
-    )
     queue, pending = list(reversed(todo)), set[Any]()
-    try:
+    with process_pool(workers) as pool:
         while queue or pending:
             while queue and len(pending) < IN_FLIGHT * workers:
                 pending.add(pool.submit(run_block, study, queue.pop()))
@@ -439,8 +426,6 @@ def _local(study: Study, todo: Sequence[int], workers: int) -> Iterator[tuple[in
                         "the finished blocks are kept: run the same command to "
                         "resume"
                     ) from None
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
 
 
 DASK_TIMEOUT = 3.0

@@ -130,10 +130,9 @@ _WRITER = textwrap.dedent("""
     import signal, sys
     sys.path.insert(0, {tests!r})
     from test_run_dir import _Result
-    from slfm_mujoco.cli import Terminated, _on_sigterm
-    from slfm_mujoco.errors import SlfmError
+    from slfm_mujoco.errors import SlfmError, Terminated, handle_signals
     from slfm_mujoco.sim.run_dir import write_run
-    signal.signal(signal.SIGTERM, _on_sigterm)  # as slfm's main() does
+    handle_signals()  # as slfm's main() does
     tag = float(sys.argv[1])
     print("ready", flush=True)
     try:
