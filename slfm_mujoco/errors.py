@@ -4,9 +4,9 @@ The signal model (GUIDE.md "Interrupts"): :func:`handle_signals` installs one ha
 SIGINT and SIGTERM, once, and never swaps it. :func:`signals_held` only counts: while a
 held block runs, the handler records a signal; otherwise it raises
 :class:`KeyboardInterrupt` (SIGINT) or :class:`Terminated` (SIGTERM), and the end of the
-outermost held block raises the first one recorded. Once one has been raised (the process
-is cleaning up) or the command has finished (:func:`stop_at_once`), a signal outside a held
-block ends the process at once.
+outermost held block raises the first one recorded. While the command starts (nothing
+written yet), once a signal has been raised (the process is cleaning up) and once the command
+has finished (:func:`stop_at_once`), a signal outside a held block ends the process at once.
 """
 
 import contextlib
@@ -38,6 +38,8 @@ class Terminated(BaseException):
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 """The signals of the model; each ends a command with exit code 128 + its number."""
+AS_SIGNALLED = -1
+"""The code of :func:`stop_at_once` that ends the process with 128 + the signal's number."""
 
 
 class _State:
@@ -48,8 +50,8 @@ class _State:
     pending: list[int] = []
     """Signals that arrived while held, in order."""
     exit_code: int | None = None
-    """Set once the process is on its way out: a signal outside a held block then ends it
-    at once with this code."""
+    """Where a signal outside a held block ends the process at once, with this code
+    (:data:`AS_SIGNALLED`: 128 + the signal's number); None where it raises."""
 
 
 def handle_signals() -> None:
@@ -70,8 +72,10 @@ def handle_signals() -> None:
 def stop_at_once(code: int | None) -> None:
     """From now on a signal outside a held block ends the process at once, with ``code``.
 
-    For the end of a command: the interpreter's shutdown (joining library threads) is not
-    turned into a traceback by a late signal, nor held up by one. None: signals raise again.
+    For the start of a command (:data:`AS_SIGNALLED`: the imports, which nothing needs to
+    undo, end at once rather than raise from inside an extension module's init) and for its
+    end: the interpreter's shutdown (joining library threads) is not turned into a
+    traceback by a late signal, nor held up by one. None: signals raise again.
     """
     _State.exit_code = code
 
@@ -113,10 +117,17 @@ def _on_signal(signum: int, frame: object) -> None:
 
 def _deliver(signum: int) -> None:
     """Raise the signal's exception, or end the process at once if it is on its way out."""
-    if _State.exit_code is not None:
+    code = _State.exit_code
+    if code == AS_SIGNALLED:
         with contextlib.suppress(OSError):
-            os.write(2, b"slfm: signal during cleanup: stopped at once\n")
-        os._exit(_State.exit_code)
+            os.write(
+                2, b"slfm: interrupted\n" if signum == signal.SIGINT else b"slfm: terminated\n"
+            )
+        os._exit(128 + signum)
+    if code is not None:
+        with contextlib.suppress(OSError):
+            os.write(2, b"slfm: signal while ending: stopped at once\n")
+        os._exit(code)
     _State.exit_code = 128 + signum
     if signum == signal.SIGINT:
         raise KeyboardInterrupt

@@ -1,10 +1,17 @@
 """Shared fixtures."""
 
 import pytest
+from processes import become_subreaper, command, stray_children, wait_gone
 
 from slfm_mujoco import register_controller
 from slfm_mujoco.cli import main
 from slfm_mujoco.control import CONTROLLERS
+
+# Orphans of the processes the tests start are re-parented to the session, which can then
+# list them at its end (tests/processes.py).
+become_subreaper()
+LEFT_SECONDS = 30
+"""How long the session's children may take to end once the last test is done [s]."""
 
 SHORT = {"simulation.t_end": 0.3}
 """Overrides that make every run of a test a fraction of a second."""
@@ -40,3 +47,13 @@ def quick_run(tmp_path_factory):
         ]
     )
     return out, code
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_process_left():
+    """The session fails if a process it started (or an orphan of one) outlives it (issue 32)."""
+    yield
+    left = stray_children()
+    if left and wait_gone(left, LEFT_SECONDS) is None:
+        survivors = [f"{pid} {command(pid)[:200]}" for pid in stray_children()]
+        pytest.fail(f"processes left by the test session: {survivors}")

@@ -20,13 +20,7 @@ import warnings
 from collections.abc import Sequence
 
 from slfm_mujoco import __version__
-from slfm_mujoco.errors import (
-    SlfmError,
-    Terminated,
-    handle_signals,
-    signals_held,
-    stop_at_once,
-)
+from slfm_mujoco.errors import AS_SIGNALLED, SlfmError, Terminated, handle_signals, stop_at_once
 from slfm_mujoco.sim.provenance import record_command
 
 SUBCOMMAND_MODULES = (
@@ -106,15 +100,16 @@ def _run(argv: Sequence[str] | None) -> int:
     # it (effective when numpy is not loaded yet, as in the console script).
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
+        # The imports (seconds on a loaded machine) write nothing: a signal ends them at
+        # once, where a raise could surface as an ImportError from an extension's init.
+        stop_at_once(AS_SIGNALLED)
         try:
-            # An interrupt inside an extension module's init can surface as ImportError:
-            # hold it back until the imports are done, then it is a plain KeyboardInterrupt.
-            with signals_held():
-                parser = build_parser()
+            parser = build_parser()
         except (ImportError, RuntimeError, OSError) as exc:  # e.g. MUJOCO_GL=bogus
             return _fail(
                 f"slfm: error: cannot load the simulator in this environment: {_one_line(exc)}", 2
             )
+        stop_at_once(None)
         args = parser.parse_args(argv)
         record_command(["slfm", *(sys.argv[1:] if argv is None else argv)])
         name = f"slfm {args.command}"
