@@ -9,6 +9,7 @@ written yet), once a signal has been raised (the process is cleaning up) and onc
 has finished (:func:`stop_at_once`), a signal outside a held block ends the process at once.
 """
 
+import atexit
 import contextlib
 import os
 import signal
@@ -45,6 +46,8 @@ AS_SIGNALLED = -1
 class _State:
     """The process-wide state the one handler reads (main thread only)."""
 
+    installed = False
+    """Whether :func:`handle_signals` registered :func:`_ignore_at_exit`."""
     held = 0
     """Depth of nested :func:`signals_held` blocks."""
     pending: list[int] = []
@@ -66,7 +69,20 @@ def handle_signals() -> None:
     for signum in SIGNALS:
         if signal.getsignal(signum) is not _on_signal:
             signal.signal(signum, _on_signal)
+    if not _State.installed:
+        atexit.register(_ignore_at_exit)
+        _State.installed = True
     _State.held, _State.pending, _State.exit_code = 0, [], None
+
+
+def _ignore_at_exit() -> None:
+    """The last exit handler (registered first): the signals ignored from here on.
+
+    The interpreter's last steps restore the default action of a signal with a Python
+    handler, which would kill the process by the signal instead of its exit code.
+    """
+    for signum in SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
 
 
 def stop_at_once(code: int | None) -> None:

@@ -78,7 +78,7 @@ TUNE = [
 # -- what --out may hold after a round ----------------------------------------------------------
 
 
-def _simulate_state(out: Path, straight: Path) -> str:
+def _simulate_state(out: Path, straight: Path | None) -> str:
     from slfm_mujoco.sim.trace import METRICS_FILE, Trace
 
     trace = Trace.load(out)
@@ -87,7 +87,7 @@ def _simulate_state(out: Path, straight: Path) -> str:
     return {400: "previous", 600: "new"}[len(trace)]
 
 
-def _writer_state(out: Path, straight: Path) -> str:
+def _writer_state(out: Path, straight: Path | None) -> str:
     from slfm_mujoco.sim.trace import METRICS_FILE, Trace
 
     trace = Trace.load(out)
@@ -96,19 +96,23 @@ def _writer_state(out: Path, straight: Path) -> str:
     return "previous" if metrics["tag"] == 0.0 else "new"
 
 
-def _montecarlo_state(out: Path, straight: Path) -> str:
+def _montecarlo_state(out: Path, straight: Path | None) -> str:
     if not (out / "samples.csv").exists():
         assert (out / "study.json").is_file(), "a study directory without its study.json"
         return "resumable"
+    if straight is None:
+        return "new?"
     for name in ("samples.csv", "summary.json"):
         assert (out / name).read_bytes() == (straight / name).read_bytes(), f"{name} differs"
     return "new"
 
 
-def _tune_state(out: Path, straight: Path) -> str:
+def _tune_state(out: Path, straight: Path | None) -> str:
     if not (out / "search.json").exists():
         assert (out / "tune.db").is_file(), "a tuning directory without its tune.db"
         return "resumable"
+    if straight is None:
+        return "new?"
     assert _search(out) == _search(straight), "the resumed tuning differs from a straight one"
     return "new"
 
@@ -119,23 +123,27 @@ def _search(out: Path) -> dict:
     return {k: v for k, v in report.items() if "time" not in k}
 
 
-def _study_state(out: Path, straight: Path) -> str:
+def _study_state(out: Path, straight: Path | None) -> str:
     record = json.loads((out / "study.json").read_text())
     if "tables" not in record:
         return "resumable"
+    if straight is None:
+        return "new?"
     tables = json.loads((straight / "study.json").read_text())["tables"]
     assert json.dumps(record["tables"], sort_keys=True) == json.dumps(tables, sort_keys=True)
     return "new"
 
 
-def _identify_state(out: Path, straight: Path) -> str:
+def _identify_state(out: Path, straight: Path | None) -> str:
     for name in ("identified.json", "scenario.toml", "fit.png"):
         assert (out / name).is_file(), f"{name} missing"
+    if straight is None:
+        return "new?"
     assert (out / "scenario.toml").read_text() == (straight / "scenario.toml").read_text()
     return "new"
 
 
-def _reproduce_state(out: Path, straight: Path) -> str:
+def _reproduce_state(out: Path, straight: Path | None) -> str:
     raise AssertionError("a reproduce --out appeared, yet no round lets it finish")
 
 
@@ -150,8 +158,9 @@ class Command:
     argv: list[str]
     span: float
     """Signals land at a uniform moment in [0, span] after the handler is up [s]."""
-    state: Callable[[Path, Path], str]
-    """What ``--out`` holds (previous, new, resumable); asserts it is whole."""
+    state: Callable[[Path, Path | None], str]
+    """What ``--out`` holds (previous, new, resumable; ``new?``: finished, and no run straight
+    to compare with yet), given that run straight; asserts it is whole."""
     previous: list[str] | None = None
     """A command whose run is the previous content of ``--out``; None: ``--out`` absent."""
     resumable: bool = False
@@ -312,14 +321,21 @@ def one_round(cmd: Command, root: Path, rng: np.random.Generator, straight: Path
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    try:
-        state = "absent" if not out.exists() else cmd.state(out, straight)
-        if out.exists() and any(p.name.endswith(".part") for p in out.rglob("*")):
-            state = "broken: a .part file inside --out"
-    except (AssertionError, OSError, ValueError, KeyError) as exc:
-        state = f"broken: {type(exc).__name__}: {exc}"
+    state = _state(cmd, out, straight if straight.exists() else None)
     left = [name for name in _leftovers(root, out) if name not in before]
     return Round(proc.returncode, state, gone_s, err, signals, left)
+
+
+def _state(cmd: Command, out: Path, straight: Path | None) -> str:
+    """What ``out`` holds; ``new?`` where it is finished and ``straight`` is not made yet."""
+    if not out.exists():
+        return "absent"
+    if any(p.name.endswith(".part") for p in out.rglob("*")):
+        return "broken: a .part file inside --out"
+    try:
+        return cmd.state(out, straight)
+    except (AssertionError, OSError, ValueError, KeyError) as exc:
+        return f"broken: {type(exc).__name__}: {exc}"
 
 
 def judge(cmd: Command, r: Round) -> str:
@@ -368,9 +384,6 @@ def stress(cmd: Command, rounds: int, root: Path, seed: int) -> Figures:
     for rel, content in cmd.files.items():
         (root / rel).write_text(content)
     straight = root / "straight"
-    if cmd.resumable or cmd.name == "identify":
-        done = subprocess.run(_argv(cmd.argv, straight), cwd=root, capture_output=True, text=True)
-        assert done.returncode == 0, done.stderr
     figures = Figures()
     for k in range(rounds):
         out = root / "out"
@@ -380,6 +393,13 @@ def stress(cmd: Command, rounds: int, root: Path, seed: int) -> Figures:
             )
             assert first.returncode == 0, first.stderr
         r = one_round(cmd, root, rng, straight)
+        if r.state == "new?":  # a finished run: judged against one run straight (made once)
+            if not straight.exists():
+                done = subprocess.run(
+                    _argv(cmd.argv, straight), cwd=root, capture_output=True, text=True
+                )
+                assert done.returncode == 0, done.stderr
+            r.state = _state(cmd, out, straight)
         if cmd.resumable and r.state == "new":
             shutil.rmtree(out)  # the study finished and equals the straight one: afresh
         figures.rounds += 1
@@ -402,13 +422,13 @@ def _recording() -> str:
 
 
 DEFAULT_ROUNDS = {
-    "write_run": 20,
-    "simulate": 10,
-    "montecarlo": 6,
-    "tune": 5,
-    "identify": 4,
-    "study": 3,
-    "reproduce": 2,
+    "write_run": 30,
+    "simulate": 8,
+    "montecarlo": 4,
+    "tune": 3,
+    "identify": 2,
+    "study": 2,
+    "reproduce": 1,
 }
 """The default run: 50 rounds over every command."""
 SLOW_ROUNDS = {
