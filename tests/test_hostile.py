@@ -23,6 +23,7 @@ import contextlib
 import io
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -57,6 +58,11 @@ class Case:
     file_limit: int | None = None
     """Largest file the case may write [bytes] (``RLIMIT_FSIZE``, in a fresh process): a
     full disk, as each write past it fails with EFBIG."""
+    shell: str | None = None
+    """A bash line around the command, ``{slfm}`` standing for it (closed streams, a pipe
+    whose reader leaves, ``ulimit -f``); the exit code is the command's."""
+    expect: tuple[str, ...] = ()
+    """Files a result must hold in ``out``, beyond those of a ``simulate`` run."""
 
 
 # -- values -----------------------------------------------------------------------------
@@ -1379,8 +1385,64 @@ def test_bad_environment_options_are_one_line_errors(options):
     assert len(str(info.value).splitlines()) == 1
 
 
-def all_cases() -> list[Case]:
-    """Every case of the harness."""
+def _environment_cases() -> list[Case]:
+    """A hostile environment (issue 32): closed streams, full disks, unwritable places."""
+    sim = ["simulate", "--plant", "integer", "--set", "simulation.t_end=0.02", "--out", "out"]
+    mc = [*MC[:5], "--workers", "2", *MC[7:]]  # two worker processes
+    mc_files = ("summary.json", "samples.csv", "figures/")
+    unwritable = {"HOME": "/proc/slfm-home", "MPLCONFIGDIR": "/proc/slfm-mpl"}
+    return [
+        Case("simulate stdin and stdout closed", sim, False, shell="{slfm} <&- >&-"),
+        Case(
+            "simulate table1-tuned stdin and stdout closed",
+            ["simulate", "--scenario", "table1-tuned", "--quiet", "--out", "out"],
+            False,
+            shell="{slfm} <&- >&-",
+        ),
+        Case("simulate every stream closed", sim, False, shell="{slfm} <&- >&- 2>&-"),
+        Case("simulate stdout to a closed pipe", sim, False, shell="{slfm} | head -1"),
+        Case(
+            "scenario show to a closed pipe",
+            ["scenario", "show", "table1-tuned"],
+            False,
+            out=None,
+            shell="{slfm} | head -1",
+        ),
+        Case(
+            "montecarlo progress to a closed pipe",
+            [*mc, "--out", "out"],
+            False,
+            shell="{slfm} 2>&1 >/dev/null | head -c 10 >/dev/null",
+            expect=mc_files,
+        ),
+        Case("simulate ulimit -f", sim, shell="ulimit -f 8; {slfm}"),
+        Case("montecarlo ulimit -f", [*mc, "--out", "out"], out=None, shell="ulimit -f 1; {slfm}"),
+        Case("simulate --out under read-only /sys", [*sim[:-1], "/sys/slfm-run"], out=None),
+        Case(
+            "montecarlo HOME and MPLCONFIGDIR unwritable",
+            [*mc, "--out", "out"],
+            False,
+            env=unwritable,
+            expect=mc_files,
+        ),
+        Case(
+            "montecarlo TMPDIR missing",
+            [*mc, "--out", "out"],
+            False,
+            env={"TMPDIR": "/nonexistent/slfm-tmp"},
+            expect=mc_files,
+        ),
+        Case(
+            "simulate HOME, MPLCONFIGDIR unwritable and TMPDIR missing",
+            sim,
+            False,
+            env={**unwritable, "TMPDIR": "/nonexistent/slfm-tmp"},
+        ),
+    ]
+
+
+def _input_cases() -> list[Case]:
+    """The cases of careless or hostile command lines and files."""
     return (
         _set_cases()
         + _output_cases()
@@ -1390,6 +1452,11 @@ def all_cases() -> list[Case]:
         + _identify_cases()
         + _long_job_cases()
     )
+
+
+def all_cases() -> list[Case]:
+    """Every case of the harness."""
+    return _input_cases() + _environment_cases()
 
 
 # -- running ----------------------------------------------------------------------------
@@ -1431,7 +1498,7 @@ def run_case(case: Case, root: Path) -> Outcome:
             path.write_bytes(content)
         else:
             path.write_text(content)
-    if case.env or case.file_limit is not None:
+    if case.env or case.file_limit is not None or case.shell is not None:
         return _run_in_subprocess(case, root)
     stdout, stderr = io.StringIO(), io.StringIO()
     old_env = {k: os.environ.get(k) for k in case.env}
@@ -1477,9 +1544,13 @@ def _run_in_subprocess(case: Case, root: Path) -> Outcome:
             f"resource.setrlimit(resource.RLIMIT_FSIZE, ({case.file_limit}, "
             f"{case.file_limit})); {code}"
         )
+    argv = [sys.executable, "-c", code, *case.argv]
+    if case.shell is not None:
+        line = case.shell.format(slfm=shlex.join(argv))
+        argv = ["bash", "-c", line + "; exit ${PIPESTATUS[0]}"]
     try:
         proc = subprocess.run(
-            [sys.executable, "-c", code, *case.argv],
+            argv,
             cwd=root,
             env={**os.environ, **case.env},
             capture_output=True,
@@ -1514,6 +1585,9 @@ def _classify(case: Case, root: Path, code: int | None, err: str) -> Outcome:
             metrics = json.loads((root / case.out / "metrics.json").read_text())
             if not (root / case.out / "trace.npz").is_file() or "status" not in metrics:
                 return Outcome(case, "broken", code, err, "result without its files")
+        missing = [name for name in case.expect if not (root / str(case.out) / name).exists()]
+        if missing:
+            return Outcome(case, "broken", code, err, f"result without {missing}")
         return Outcome(case, "result", code, err)
     return Outcome(case, "broken", code, err, f"exit {code}")
 
@@ -1562,7 +1636,11 @@ def _check(outcomes: list[Outcome]) -> None:
 
 def test_every_third_case_is_an_error_line_or_a_result():
     """The default run: a third of the cases (about 20 s for all of them is -m slow)."""
-    _check(run_all(all_cases()[::3]))
+    _check(run_all(_input_cases()[::3]))
+
+
+def test_every_hostile_environment_is_an_error_line_or_a_result():
+    _check(run_all(_environment_cases()))
 
 
 @pytest.mark.slow

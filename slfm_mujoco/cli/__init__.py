@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import sys
 import warnings
 from collections.abc import Sequence
 
 from slfm_mujoco import __version__
+from slfm_mujoco.cli import streams
 from slfm_mujoco.errors import AS_SIGNALLED, SlfmError, Terminated, handle_signals, stop_at_once
 from slfm_mujoco.sim.provenance import record_command
 
@@ -76,6 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     code = _run(argv)
     stop_at_once(None)
+    streams.restore()
     return code
 
 
@@ -92,13 +95,16 @@ def entry() -> int:
 def _run(argv: Sequence[str] | None) -> int:
     """:func:`main` up to the exit code, which a signal after it keeps (:func:`stop_at_once`)."""
     handle_signals()
-    _fill_closed_streams()
+    streams.prepare()
     name = "slfm"
     # The package's BLAS calls are on matrices of at most a few dozen rows (expm, the
     # Riccati equations, the SOE fits), where OpenBLAS's worker threads only spin: they
     # took a core from the compiled runs of a batch. One BLAS thread, unless the user set
     # it (effective when numpy is not loaded yet, as in the console script).
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # Matplotlib's own warnings are not the user's: an unwritable HOME or MPLCONFIGDIR, which
+    # it replaces with a temporary directory, would add two lines to every command's stderr.
+    logging.getLogger("matplotlib").setLevel(logging.ERROR)
     try:
         # The imports (seconds on a loaded machine) write nothing: a signal ends them at
         # once, where a raise could surface as an ImportError from an extension's init.
@@ -125,11 +131,11 @@ def _run(argv: Sequence[str] | None) -> int:
     except Terminated:
         return _fail(f"{name}: terminated", 143)
     except BrokenPipeError:  # e.g. `slfm simulate | head`: the reader left; not an error
-        _drop_stdout()
+        streams.drop_stdout()
         stop_at_once(0)
         return 0
     except OSError as exc:  # e.g. stdout on a full disk (>/dev/full)
-        _drop_stdout()
+        streams.drop_stdout()
         return _fail(f"{name}: error: {exc.strerror or _one_line(exc)}", 2)
     except MemoryError:
         return _fail(
@@ -143,27 +149,6 @@ def _run(argv: Sequence[str] | None) -> int:
         )
 
 
-def _fill_closed_streams() -> None:
-    """Point a closed stdin, stdout or stderr (``<&- >&-``) at /dev/null.
-
-    Python sets ``sys.stdout`` to None when descriptor 1 is closed; and the next file
-    opened would take the descriptor, so that a child process (a worker, ffmpeg) would
-    write its output into it.
-    """
-    for fd, name, mode in ((0, "stdin", "r"), (1, "stdout", "w"), (2, "stderr", "w")):
-        try:
-            os.fstat(fd)
-            continue
-        except OSError:
-            pass
-        devnull = os.open(os.devnull, os.O_RDWR)
-        if devnull != fd:
-            os.dup2(devnull, fd)
-            os.close(devnull)
-        if getattr(sys, name) is None:
-            setattr(sys, name, open(fd, mode, closefd=False))
-
-
 def _fail(line: str, code: int) -> int:
     """Print ``line`` on stderr (where stderr still works); return ``code``."""
     stop_at_once(code)
@@ -172,16 +157,6 @@ def _fail(line: str, code: int) -> int:
     except OSError:
         pass
     return code
-
-
-def _drop_stdout() -> None:
-    """Point stdout at /dev/null so that the interpreter's last flush does not fail again."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (OSError, ValueError):
-        pass
 
 
 if __name__ == "__main__":

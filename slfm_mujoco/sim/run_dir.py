@@ -191,11 +191,14 @@ class RunDirectory:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         with signals_held():
+            stage = str(self.stage)
             try:
                 if exc_type is None:
                     self._commit()
             finally:
                 self._cleanup()
+        if isinstance(exc, SlfmError) and stage in str(exc):  # name the file the user asked for
+            raise SlfmError(str(exc).replace(stage, str(self.out))) from None
 
     def _commit(self) -> None:
         if not self.out.exists():
