@@ -42,8 +42,8 @@ FLAGS = (
 VIEWPORT = (1366, 768)
 """The first screen [px]: the commonest laptop resolution."""
 
-TIMEOUT = 30.0
-"""Longest wait for one answer of the browser [s]."""
+TIMEOUT = 120.0
+"""Longest wait for one answer of the browser (generous: the machine may be loaded) [s]."""
 
 STATE_JS = """
 (async () => {

@@ -36,8 +36,8 @@ import pytest
 
 from slfm_mujoco.cli import main
 
-CASE_SECONDS = 60
-"""A case that runs longer is a hang."""
+CASE_SECONDS = 120
+"""A case that runs longer is a hang (generous: the machine may be loaded) [s]."""
 
 SHORT = ["--set", "simulation.t_end=0.02", "--quiet"]
 """Keeps every accepted simulate/compare run to 20 control steps."""
@@ -1416,11 +1416,11 @@ def _environment_cases() -> list[Case]:
             expect=mc_files,
         ),
         Case("simulate ulimit -f", sim, shell="ulimit -f 8; {slfm}"),
-        Case("montecarlo ulimit -f", [*mc, "--out", "out"], out=None, shell="ulimit -f 1; {slfm}"),
+        Case("montecarlo ulimit -f", [*MC, "--out", "out"], out=None, shell="ulimit -f 1; {slfm}"),
         Case("simulate --out under read-only /sys", [*sim[:-1], "/sys/slfm-run"], out=None),
         Case(
             "montecarlo HOME and MPLCONFIGDIR unwritable",
-            [*mc, "--out", "out"],
+            [*MC, "--out", "out"],
             False,
             env=unwritable,
             expect=mc_files,

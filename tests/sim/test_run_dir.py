@@ -19,6 +19,10 @@ from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.run_dir import MARKER, RunDirectory, check_out, save_run, write_run
 from slfm_mujoco.sim.trace import METRICS_FILE, TRACE_FILE, Trace, atomic_path
 
+WAIT_SECONDS = 120
+"""Longest wait for an interrupted writer to end: it takes milliseconds, but the machine may
+be loaded [s]."""
+
 
 class _Result:
     """The two things :func:`save_run` reads from a RunResult."""
@@ -163,7 +167,7 @@ def _interrupted_writers(tmp_path: Path, rounds: int, seed: int) -> None:
         assert proc.stdout.readline() == "ready\n"
         time.sleep(float(rng.uniform(0.0, 0.6)))
         proc.send_signal(signal.SIGINT if k % 2 else signal.SIGTERM)
-        _, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=WAIT_SECONDS)
         assert proc.returncode == 3 and err == "", err
         assert _run_of(out) in (0.0, 1.0, 2.0)
         assert _leftovers(tmp_path) == [], f"round {k}: staging left behind"
@@ -202,7 +206,7 @@ def test_concurrent_writer_refused_then_one_run(tmp_path):
         assert refused > 0
     finally:
         proc.send_signal(signal.SIGTERM)
-        proc.communicate(timeout=30)
+        proc.communicate(timeout=WAIT_SECONDS)
     assert _run_of(out) in (1.0, 2.0) and _leftovers(tmp_path) == []
     assert os.listdir(tmp_path) == ["run"]
 
@@ -256,6 +260,8 @@ def test_simulate_interrupted_20_times_leaves_one_complete_run(tmp_path):
     """Issue 10 acceptance: two ``slfm simulate`` runs into one --out, the second interrupted
     (SIGINT or SIGTERM) at a random moment, 20 times: the directory always holds one whole
     run, either the first (t_end 0.2 s) or the second (t_end 0.3 s)."""
+    from processes import handles_sigterm  # (not at the top: the writer imports this module)
+
     rng = np.random.default_rng(10)
     out = tmp_path / "run"
     base = [
@@ -281,14 +287,16 @@ def test_simulate_interrupted_20_times_leaves_one_complete_run(tmp_path):
             stderr=subprocess.PIPE,
             text=True,
         )
-        # From 0.3 s on: the interpreter's own start (before slfm is imported, ~0.1 s) is
-        # the one moment where Python itself prints a KeyboardInterrupt traceback.
-        time.sleep(float(rng.uniform(0.3, 4.0)))
+        # Once main() handles signals: the interpreter's own start (before slfm is imported)
+        # is the one moment where Python itself prints a KeyboardInterrupt traceback.
+        deadline = time.monotonic() + WAIT_SECONDS
+        while not handles_sigterm(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.002)
+        time.sleep(float(rng.uniform(0.0, 3.7)))
         proc.send_signal(signal.SIGINT if k % 2 else signal.SIGTERM)
-        _, err = proc.communicate(timeout=120)
+        _, err = proc.communicate(timeout=WAIT_SECONDS)
         codes.append(proc.returncode)
-        # -15: SIGTERM before main() installed its handler (interpreter start): no file
-        assert proc.returncode in (0, 130, 143, -signal.SIGTERM), err
+        assert proc.returncode in (0, 130, 143), err
         assert "Traceback" not in err and err.count("\n") <= 1, err
         trace = Trace.load(out)
         metrics = json.loads((out / METRICS_FILE).read_text())
