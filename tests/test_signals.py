@@ -1,10 +1,11 @@
 """Ctrl-C always stops slfm (issue 32): bursts of signals at random moments, workers that die
 with their parent.
 
-A round starts a command, waits (on /proc, not on a clock) until its signal handler is up,
-then at a random moment within the command's span sends a burst of 1-3 signals (SIGINT,
-SIGTERM, mixed; 0-10 ms apart) to the process or to its process group (as a terminal's
-Ctrl-C does). Every process of the command must be gone :data:`GONE_SECONDS` after the last
+A round starts a command, waits (on /proc, not on a clock) until its signal handler is up
+(half the rounds: until it takes the lock of ``--out``, so that the moments do not all fall
+in the imports of a loaded machine), then at a random moment within the command's span
+sends a burst of 1-3 signals (SIGINT, SIGTERM, mixed; 0-10 ms apart) to the process or to
+its process group (as a terminal's Ctrl-C does). Every process of the command must be gone :data:`GONE_SECONDS` after the last
 signal, its exit 130 or 143 (0 if it had finished), no traceback, and its ``--out`` absent,
 the previous run, the complete new one, or (resumable jobs) a study that the same command
 resumes: each command's rounds rerun the same command on the same ``--out``, and a study
@@ -157,7 +158,8 @@ class Command:
     name: str
     argv: list[str]
     span: float
-    """Signals land at a uniform moment in [0, span] after the handler is up [s]."""
+    """Signals land at a uniform moment in [0, span] after the handler is up or the lock
+    taken [s]."""
     state: Callable[[Path, Path | None], str]
     """What ``--out`` holds (previous, new, resumable; ``new?``: finished, and no run straight
     to compare with yet), given that run straight; asserts it is whole."""
@@ -214,7 +216,7 @@ def commands(recording: str) -> dict[str, Command]:
             _simulate_state,
             previous=["simulate", *short, "simulation.t_end=0.2"],
         ),
-        "montecarlo": Command("montecarlo", MC, 6.0, _montecarlo_state, resumable=True),
+        "montecarlo": Command("montecarlo", MC, 8.0, _montecarlo_state, resumable=True),
         "tune": Command("tune", TUNE, 4.0, _tune_state, resumable=True),
         "study": Command(
             "study",
@@ -288,6 +290,11 @@ def one_round(cmd: Command, root: Path, rng: np.random.Generator, straight: Path
         while not handles_sigterm(proc.pid) and proc.poll() is None:
             assert time.monotonic() < deadline, f"{cmd.name}: no handler after {START_SECONDS} s"
             time.sleep(0.002)
+        if rng.random() < 0.5:  # half the rounds from the moment it writes (takes the lock)
+            lock = root / f".{out.name}.lock"
+            while not lock.exists() and proc.poll() is None:
+                assert time.monotonic() < deadline, f"{cmd.name}: no lock in {START_SECONDS} s"
+                time.sleep(0.002)
         time.sleep(float(rng.uniform(0.0, cmd.span)))
         tree = [proc.pid, *descendants(proc.pid)]
         for k in range(int(rng.integers(1, 4))):
