@@ -5,13 +5,14 @@ A round starts a command, waits (on /proc, not on a clock) until its signal hand
 (half the rounds: until it takes the lock of ``--out``, so that the moments do not all fall
 in the imports of a loaded machine), then at a random moment within the command's span
 sends a burst of 1-3 signals (SIGINT, SIGTERM, mixed; 0-10 ms apart) to the process or to
-its process group (as a terminal's Ctrl-C does). Every process of the command must be gone :data:`GONE_SECONDS` after the last
-signal, its exit 130 or 143 (0 if it had finished), no traceback, and its ``--out`` absent,
-the previous run, the complete new one, or (resumable jobs) a study that the same command
-resumes: each command's rounds rerun the same command on the same ``--out``, and a study
-that completes must equal the uninterrupted one. A staging directory or lock may be left
-beside ``--out`` only by a process stopped at once by a second signal, and the next round
-removes it. ``python tests/test_signals.py ROUNDS`` prints the figures per command.
+its process group (as a terminal's Ctrl-C does). Every process of the command must be gone
+:data:`GONE_SECONDS` after the last signal, its exit 130 or 143 (0 if it had finished), no
+traceback, and its ``--out`` absent, the previous run, the complete new one, or (resumable
+jobs) a study that the same command resumes: each command's rounds rerun the same command
+on the same ``--out``, and a study that completes must equal the uninterrupted one. A
+staging directory or lock may be left beside ``--out`` only by a process stopped at once by
+a second signal, and the next round removes it. ``python tests/test_signals.py 1000``
+prints the figures per command (any other number: the default 50 rounds).
 """
 
 from __future__ import annotations
