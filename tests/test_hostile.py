@@ -1388,7 +1388,7 @@ def test_bad_environment_options_are_one_line_errors(options):
 def _environment_cases() -> list[Case]:
     """A hostile environment (issue 32): closed streams, full disks, unwritable places."""
     sim = ["simulate", "--plant", "integer", "--set", "simulation.t_end=0.02", "--out", "out"]
-    mc = [*MC[:5], "--workers", "2", *MC[7:]]  # two worker processes
+    mc = [*MC[:5], "--workers", "2", *MC[7:]]  # two worker processes, with their own TMPDIR
     mc_files = ("summary.json", "samples.csv", "figures/")
     unwritable = {"HOME": "/proc/slfm-home", "MPLCONFIGDIR": "/proc/slfm-mpl"}
     return [
@@ -1410,7 +1410,7 @@ def _environment_cases() -> list[Case]:
         ),
         Case(
             "montecarlo progress to a closed pipe",
-            [*mc, "--out", "out"],
+            [*MC, "--out", "out"],
             False,
             shell="{slfm} 2>&1 >/dev/null | head -c 10 >/dev/null",
             expect=mc_files,

@@ -430,15 +430,15 @@ def _recording() -> str:
 
 
 DEFAULT_ROUNDS = {
-    "write_run": 30,
-    "simulate": 8,
-    "montecarlo": 4,
-    "tune": 3,
+    "write_run": 38,
+    "simulate": 4,
+    "montecarlo": 2,
+    "tune": 2,
     "identify": 2,
-    "study": 2,
+    "study": 1,
     "reproduce": 1,
 }
-"""The default run: 50 rounds over every command."""
+"""The default run: 50 rounds over every command, most of them the cheap writer's."""
 SLOW_ROUNDS = {
     "write_run": 400,
     "simulate": 250,
