@@ -12,7 +12,8 @@ jobs) a study that the same command resumes: each command's rounds rerun the sam
 on the same ``--out``, and a study that completes must equal the uninterrupted one. A
 staging directory or lock may be left beside ``--out`` only by a process stopped at once by
 a second signal, and the next round removes it. ``python tests/test_signals.py 1000``
-prints the figures per command (any other number: the default 50 rounds).
+prints the figures per command (any other number: the default 50 rounds; then command
+names: those only).
 """
 
 from __future__ import annotations
@@ -259,8 +260,8 @@ class Round:
     state: str
     """absent, previous, new, resumable, or ``broken: why``."""
     gone_s: float | None
-    """Seconds from the last signal until every process of the command ended; None: one lived
-    past :data:`GONE_SECONDS`."""
+    """Seconds from the last signal until every process of the command ended (the parent
+    first, then the others); None: one lived past :data:`GONE_SECONDS`."""
     stderr: str
     signals: list[str]
     leftovers: list[str]
@@ -348,8 +349,8 @@ def _state(cmd: Command, out: Path, straight: Path | None) -> str:
 
 def judge(cmd: Command, r: Round) -> str:
     """Empty if the round was as issue 32 asks, else why not."""
-    if r.gone_s is None:
-        return f"a process alive {GONE_SECONDS:g} s after the last signal"
+    if r.gone_s is None or r.gone_s > GONE_SECONDS:
+        return f"a process alive {GONE_SECONDS:g} s after the last signal ({r.gone_s} s)"
     if "Traceback" in r.stderr or "internal error" in r.stderr:
         return "traceback"
     if r.code not in (0, 130, 143):
@@ -411,7 +412,7 @@ def stress(cmd: Command, rounds: int, root: Path, seed: int) -> Figures:
         if cmd.resumable and r.state == "new":
             shutil.rmtree(out)  # the study finished and equals the straight one: afresh
         figures.rounds += 1
-        figures.alive += r.gone_s is None
+        figures.alive += r.gone_s is None or r.gone_s > GONE_SECONDS
         figures.tracebacks += "Traceback" in r.stderr or "internal error" in r.stderr
         figures.broken += r.state.startswith("broken")
         figures.codes[r.code] = figures.codes.get(r.code, 0) + 1
@@ -454,6 +455,8 @@ SLOW_ROUNDS = {
 def _run(rounds: dict[str, int], tmp_path: Path, seed: int) -> dict[str, Figures]:
     found = {}
     for k, (name, cmd) in enumerate(commands(_recording()).items()):
+        if name not in rounds:
+            continue
         root = tmp_path / name
         root.mkdir()
         found[name] = stress(cmd, rounds[name], root, seed + k)
@@ -516,6 +519,8 @@ if __name__ == "__main__":
     become_subreaper()
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
     rounds = SLOW_ROUNDS if n == 1000 else DEFAULT_ROUNDS
+    if len(sys.argv) > 2:  # those commands only, e.g. `1000 montecarlo tune`
+        rounds = {name: rounds[name] for name in sys.argv[2:]}
     with tempfile.TemporaryDirectory() as tmp:
         found = _run(rounds, Path(tmp), seed=1032 if n == 1000 else 32)
     for name, fig in found.items():
