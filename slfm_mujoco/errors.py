@@ -14,7 +14,7 @@ import contextlib
 import os
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 
 class SlfmError(ValueError):
@@ -55,6 +55,8 @@ class _State:
     exit_code: int | None = None
     """Where a signal outside a held block ends the process at once, with this code
     (:data:`AS_SIGNALLED`: 128 + the signal's number); None where it raises."""
+    last_words: list[Callable[[], None]] = []
+    """Called just before a signal ends the process at once (:func:`before_ending_at_once`)."""
 
 
 def handle_signals() -> None:
@@ -96,6 +98,14 @@ def stop_at_once(code: int | None) -> None:
     _State.exit_code = code
 
 
+def before_ending_at_once(hook: Callable[[], None]) -> None:
+    """Call ``hook`` just before a signal ends the process at once (no ``finally`` runs then).
+
+    ``hook`` must be quick; what it raises is ignored (workers.py kills its processes).
+    """
+    _State.last_words.append(hook)
+
+
 def signals_are_held() -> bool:
     """Whether a :func:`signals_held` block is running."""
     return _State.held > 0
@@ -134,6 +144,10 @@ def _on_signal(signum: int, frame: object) -> None:
 def _deliver(signum: int) -> None:
     """Raise the signal's exception, or end the process at once if it is on its way out."""
     code = _State.exit_code
+    if code is not None:
+        for hook in _State.last_words:
+            with contextlib.suppress(Exception):
+                hook()
     if code == AS_SIGNALLED:
         with contextlib.suppress(OSError):
             os.write(

@@ -9,7 +9,8 @@ ignores SIGINT (the parent handles it and stops the pool), restores SIGTERM's de
 directory) and asks the kernel to SIGKILL it when its parent dies, however the parent
 died (``prctl(PR_SET_PDEATHSIG)``; elsewhere than Linux, a thread that watches the
 parent's pid). A pool left by an exception (an interrupt included) is killed at once,
-not waited for: its running tasks could take minutes.
+not waited for: its running tasks could take minutes; and a signal that ends the parent at
+once (errors.py) first kills every worker it started, one still starting included.
 """
 
 from __future__ import annotations
@@ -24,13 +25,18 @@ import signal
 import sys
 import threading
 import time
+import weakref
 from collections.abc import Iterator
 
-from slfm_mujoco.errors import signals_held
+from slfm_mujoco.errors import before_ending_at_once, signals_held
 
 _PR_SET_PDEATHSIG = 1
 WATCH_PERIOD = 0.5
 """How often a worker without ``prctl`` checks that its parent lives [s]."""
+
+
+_STARTED: weakref.WeakSet[_Process] = weakref.WeakSet()
+"""The workers started by this process (those still referenced)."""
 
 
 class _Process(multiprocessing.context.SpawnProcess):
@@ -40,8 +46,24 @@ class _Process(multiprocessing.context.SpawnProcess):
         old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
             super().start()
+            _STARTED.add(self)
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _kill_started() -> None:
+    """SIGKILL every started worker not yet reaped (this process is ending at once).
+
+    One still starting has not asked to die with its parent yet.
+    """
+    for process in list(_STARTED):
+        popen = getattr(process, "_popen", None)
+        if popen is not None and popen.returncode is None:
+            with contextlib.suppress(OSError):
+                os.kill(popen.pid, signal.SIGKILL)
+
+
+before_ending_at_once(_kill_started)
 
 
 class _Context(multiprocessing.context.SpawnContext):
@@ -49,9 +71,17 @@ class _Context(multiprocessing.context.SpawnContext):
 
 
 def _init(parent: int) -> None:
-    """Worker initializer: SIGINT ignored, SIGTERM default, killed when ``parent`` dies."""
+    """Worker initializer: SIGINT ignored, SIGTERM default, killed when ``parent`` dies.
+
+    A worker shows no progress bar: tqdm's lock is made a thread lock, not its default
+    multiprocessing semaphore, which a killed worker would leave for the resource tracker
+    to report ("leaked semaphore objects") on the stderr of every interrupted command.
+    """
+    from tqdm import tqdm
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    tqdm.set_lock(threading.RLock())
     if not _die_with_parent():
         threading.Thread(target=_watch, args=(parent,), daemon=True).start()
     if os.getppid() != parent:  # the parent died before the request was made
