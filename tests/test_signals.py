@@ -100,7 +100,7 @@ def _writer_state(out: Path, straight: Path | None) -> str:
 
 
 def _montecarlo_state(out: Path, straight: Path | None) -> str:
-    if not (out / "samples.csv").exists():
+    if not (out / "summary.json").exists():  # written last: until then the blocks are kept
         assert (out / "study.json").is_file(), "a study directory without its study.json"
         return "resumable"
     if straight is None:
