@@ -431,15 +431,16 @@ def _recording() -> str:
 
 
 DEFAULT_ROUNDS = {
-    "write_run": 38,
-    "simulate": 4,
-    "montecarlo": 2,
-    "tune": 2,
-    "identify": 2,
+    "write_run": 44,
+    "simulate": 1,
+    "montecarlo": 1,
+    "tune": 1,
+    "identify": 1,
     "study": 1,
     "reproduce": 1,
 }
-"""The default run: 50 rounds over every command, most of them the cheap writer's."""
+"""The default run: 50 rounds over every command, all but one per command the cheap writer's
+(about 2 min on two busy cores)."""
 SLOW_ROUNDS = {
     "write_run": 400,
     "simulate": 250,
