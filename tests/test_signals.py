@@ -439,8 +439,7 @@ DEFAULT_ROUNDS = {
     "study": 1,
     "reproduce": 1,
 }
-"""The default run: 50 rounds over every command, all but one per command the cheap writer's
-(about 2 min on two busy cores)."""
+"""The default run: 50 rounds over every command, all but one per command the cheap writer's."""
 SLOW_ROUNDS = {
     "write_run": 400,
     "simulate": 250,
