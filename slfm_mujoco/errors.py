@@ -59,22 +59,23 @@ class _State:
     """Called just before a signal ends the process at once (:func:`before_ending_at_once`)."""
 
 
-def handle_signals() -> None:
+def handle_signals(at_once: int | None = None) -> None:
     """Install the handler of SIGINT and SIGTERM (once; no-op outside the main thread).
 
     Called by the CLI's ``main`` and by a program that embeds slfm and wants its writes held
     whole: :func:`signals_held` holds back only the signals that this handler receives.
-    Resets the state of a previous command run in this process.
+    Resets the state of a previous command run in this process; ``at_once``: as
+    :func:`stop_at_once`, set before the handler is (no moment where a signal raises).
     """
     if threading.current_thread() is not threading.main_thread():
         return
+    _State.held, _State.pending, _State.exit_code = 0, [], at_once
     for signum in SIGNALS:
         if signal.getsignal(signum) is not _on_signal:
             signal.signal(signum, _on_signal)
     if not _State.installed:
         atexit.register(_ignore_at_exit)
         _State.installed = True
-    _State.held, _State.pending, _State.exit_code = 0, [], None
 
 
 def _ignore_at_exit() -> None:

@@ -94,7 +94,10 @@ def entry() -> int:
 
 def _run(argv: Sequence[str] | None) -> int:
     """:func:`main` up to the exit code, which a signal after it keeps (:func:`stop_at_once`)."""
-    handle_signals()
+    # Until the imports are done (seconds on a loaded machine; nothing written yet) a signal
+    # ends the command at once, where a raise could surface as an ImportError from an
+    # extension's init.
+    handle_signals(AS_SIGNALLED)
     streams.prepare()
     name = "slfm"
     # The package's BLAS calls are on matrices of at most a few dozen rows (expm, the
@@ -106,9 +109,6 @@ def _run(argv: Sequence[str] | None) -> int:
     # it replaces with a temporary directory, would add two lines to every command's stderr.
     logging.getLogger("matplotlib").setLevel(logging.ERROR)
     try:
-        # The imports (seconds on a loaded machine) write nothing: a signal ends them at
-        # once, where a raise could surface as an ImportError from an extension's init.
-        stop_at_once(AS_SIGNALLED)
         try:
             parser = build_parser()
         except (ImportError, RuntimeError, OSError) as exc:  # e.g. MUJOCO_GL=bogus
