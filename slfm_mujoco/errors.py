@@ -1,12 +1,20 @@
 """User-facing errors (one line, naming the parameter and the allowed range); interrupts.
 
-:func:`signals_held` holds SIGINT and SIGTERM back while a step must run whole.
+The signal model (GUIDE.md "Interrupts"): :func:`handle_signals` installs one handler for
+SIGINT and SIGTERM, once, and never swaps it. :func:`signals_held` only counts: while a
+held block runs, the handler records a signal; otherwise it raises
+:class:`KeyboardInterrupt` (SIGINT) or :class:`Terminated` (SIGTERM), and the end of the
+outermost held block raises the first one recorded. While the command starts (nothing
+written yet), once a signal has been raised (the process is cleaning up) and once the command
+has finished (:func:`stop_at_once`), a signal outside a held block ends the process at once.
 """
 
+import atexit
 import contextlib
+import os
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 
 class SlfmError(ValueError):
@@ -25,36 +33,133 @@ class Divergence(SlfmError):
     """
 
 
-_held = [0]
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that ``finally`` and ``with`` blocks run."""
+
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""The signals of the model; each ends a command with exit code 128 + its number."""
+AS_SIGNALLED = -1
+"""The code of :func:`stop_at_once` that ends the process with 128 + the signal's number."""
+
+
+class _State:
+    """The process-wide state the one handler reads (main thread only)."""
+
+    installed = False
+    """Whether :func:`handle_signals` registered :func:`_ignore_at_exit`."""
+    held = 0
+    """Depth of nested :func:`signals_held` blocks."""
+    pending: list[int] = []
+    """Signals that arrived while held, in order."""
+    exit_code: int | None = None
+    """Where a signal outside a held block ends the process at once, with this code
+    (:data:`AS_SIGNALLED`: 128 + the signal's number); None where it raises."""
+    last_words: list[Callable[[], None]] = []
+    """Called just before a signal ends the process at once (:func:`before_ending_at_once`)."""
+
+
+def handle_signals(at_once: int | None = None) -> None:
+    """Install the handler of SIGINT and SIGTERM (once; no-op outside the main thread).
+
+    Called by the CLI's ``main`` and by a program that embeds slfm and wants its writes held
+    whole: :func:`signals_held` holds back only the signals that this handler receives.
+    Resets the state of a previous command run in this process; ``at_once``: as
+    :func:`stop_at_once`, set before the handler is (no moment where a signal raises).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    _State.held, _State.pending, _State.exit_code = 0, [], at_once
+    for signum in SIGNALS:
+        if signal.getsignal(signum) is not _on_signal:
+            signal.signal(signum, _on_signal)
+    if not _State.installed:
+        atexit.register(_ignore_at_exit)
+        _State.installed = True
+
+
+def _ignore_at_exit() -> None:
+    """The last exit handler (registered first): the signals ignored from here on.
+
+    The interpreter's last steps restore the default action of a signal with a Python
+    handler, which would kill the process by the signal instead of its exit code.
+    """
+    for signum in SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
+
+
+def stop_at_once(code: int | None) -> None:
+    """From now on a signal outside a held block ends the process at once, with ``code``.
+
+    For the start of a command (:data:`AS_SIGNALLED`: the imports, which nothing needs to
+    undo, end at once rather than raise from inside an extension module's init) and for its
+    end: the interpreter's shutdown (joining library threads) is not turned into a
+    traceback by a late signal, nor held up by one. None: signals raise again.
+    """
+    _State.exit_code = code
+
+
+def before_ending_at_once(hook: Callable[[], None]) -> None:
+    """Call ``hook`` just before a signal ends the process at once (no ``finally`` runs then).
+
+    ``hook`` must be quick; what it raises is ignored (workers.py kills its processes).
+    """
+    _State.last_words.append(hook)
 
 
 def signals_are_held() -> bool:
     """Whether a :func:`signals_held` block is running."""
-    return _held[0] > 0
+    return _State.held > 0
 
 
 @contextlib.contextmanager
 def signals_held() -> Iterator[None]:
     """Hold SIGINT and SIGTERM back for the block; one that arrives is raised when it ends.
 
-    The Python-level handlers are swapped for one that only records the signal (a signal
-    mask would not do: the kernel may hand the signal to another thread, and Python runs
-    its handler in the main thread whatever the mask). Outside the main thread: no-op.
+    Only a depth counter changes (the handler stays installed); nested blocks are one block,
+    raised at the end of the outermost. Outside the main thread: no-op (Python runs signal
+    handlers in the main thread).
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    pending: list[int] = []
-    old = {
-        s: signal.signal(s, lambda signum, frame: pending.append(signum))
-        for s in (signal.SIGINT, signal.SIGTERM)
-    }
-    _held[0] += 1
+    _State.held += 1
     try:
         yield
     finally:
-        _held[0] -= 1
-        for s, handler in old.items():
-            signal.signal(s, handler)
-        if pending:
-            signal.raise_signal(pending[0])
+        if _State.held == 1 and _State.pending:
+            signum = _State.pending[0]
+            _State.held = 0
+            _State.pending = []
+            _deliver(signum)
+        _State.held = max(_State.held - 1, 0)
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    if _State.held > 0:
+        _State.pending.append(signum)
+        return
+    _deliver(signum)
+
+
+def _deliver(signum: int) -> None:
+    """Raise the signal's exception, or end the process at once if it is on its way out."""
+    code = _State.exit_code
+    if code is not None:
+        for hook in _State.last_words:
+            with contextlib.suppress(Exception):
+                hook()
+    if code == AS_SIGNALLED:
+        with contextlib.suppress(OSError):
+            os.write(
+                2, b"slfm: interrupted\n" if signum == signal.SIGINT else b"slfm: terminated\n"
+            )
+        os._exit(128 + signum)
+    if code is not None:
+        with contextlib.suppress(OSError):
+            os.write(2, b"slfm: signal while ending: stopped at once\n")
+        os._exit(code)
+    _State.exit_code = 128 + signum
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise Terminated

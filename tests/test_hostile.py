@@ -23,6 +23,7 @@ import contextlib
 import io
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -35,8 +36,8 @@ import pytest
 
 from slfm_mujoco.cli import main
 
-CASE_SECONDS = 60
-"""A case that runs longer is a hang."""
+CASE_SECONDS = 120
+"""A case that runs longer is a hang (generous: the machine may be loaded) [s]."""
 
 SHORT = ["--set", "simulation.t_end=0.02", "--quiet"]
 """Keeps every accepted simulate/compare run to 20 control steps."""
@@ -57,6 +58,11 @@ class Case:
     file_limit: int | None = None
     """Largest file the case may write [bytes] (``RLIMIT_FSIZE``, in a fresh process): a
     full disk, as each write past it fails with EFBIG."""
+    shell: str | None = None
+    """A bash line around the command, ``{slfm}`` standing for it (closed streams, a pipe
+    whose reader leaves, ``ulimit -f``); the exit code is the command's."""
+    expect: tuple[str, ...] = ()
+    """Files a result must hold in ``out``, beyond those of a ``simulate`` run."""
 
 
 # -- values -----------------------------------------------------------------------------
@@ -1415,8 +1421,64 @@ def _mpc_rl_cases() -> list[Case]:
     return cases
 
 
-def all_cases() -> list[Case]:
-    """Every case of the harness."""
+def _environment_cases() -> list[Case]:
+    """A hostile environment (issue 32): closed streams, full disks, unwritable places."""
+    sim = ["simulate", "--plant", "integer", "--set", "simulation.t_end=0.02", "--out", "out"]
+    mc = [*MC[:5], "--workers", "2", *MC[7:]]  # two worker processes, with their own TMPDIR
+    mc_files = ("summary.json", "samples.csv", "figures/")
+    unwritable = {"HOME": "/proc/slfm-home", "MPLCONFIGDIR": "/proc/slfm-mpl"}
+    return [
+        Case("simulate stdin and stdout closed", sim, False, shell="{slfm} <&- >&-"),
+        Case(
+            "simulate table1-tuned stdin and stdout closed",
+            ["simulate", "--scenario", "table1-tuned", "--quiet", "--out", "out"],
+            False,
+            shell="{slfm} <&- >&-",
+        ),
+        Case("simulate every stream closed", sim, False, shell="{slfm} <&- >&- 2>&-"),
+        Case("simulate stdout to a closed pipe", sim, False, shell="{slfm} | head -1"),
+        Case(
+            "scenario show to a closed pipe",
+            ["scenario", "show", "table1-tuned"],
+            False,
+            out=None,
+            shell="{slfm} | head -1",
+        ),
+        Case(
+            "montecarlo progress to a closed pipe",
+            [*MC, "--out", "out"],
+            False,
+            shell="{slfm} 2>&1 >/dev/null | head -c 10 >/dev/null",
+            expect=mc_files,
+        ),
+        Case("simulate ulimit -f", sim, shell="ulimit -f 8; {slfm}"),
+        Case("montecarlo ulimit -f", [*MC, "--out", "out"], out=None, shell="ulimit -f 1; {slfm}"),
+        Case("simulate --out under read-only /sys", [*sim[:-1], "/sys/slfm-run"], out=None),
+        Case(
+            "montecarlo HOME and MPLCONFIGDIR unwritable",
+            [*MC, "--out", "out"],
+            False,
+            env=unwritable,
+            expect=mc_files,
+        ),
+        Case(
+            "montecarlo TMPDIR missing",
+            [*mc, "--out", "out"],
+            False,
+            env={"TMPDIR": "/nonexistent/slfm-tmp"},
+            expect=mc_files,
+        ),
+        Case(
+            "simulate HOME, MPLCONFIGDIR unwritable and TMPDIR missing",
+            sim,
+            False,
+            env={**unwritable, "TMPDIR": "/nonexistent/slfm-tmp"},
+        ),
+    ]
+
+
+def _input_cases() -> list[Case]:
+    """The cases of careless or hostile command lines and files."""
     return (
         _set_cases()
         + _output_cases()
@@ -1427,6 +1489,11 @@ def all_cases() -> list[Case]:
         + _long_job_cases()
         + _mpc_rl_cases()
     )
+
+
+def all_cases() -> list[Case]:
+    """Every case of the harness."""
+    return _input_cases() + _environment_cases()
 
 
 # -- running ----------------------------------------------------------------------------
@@ -1468,7 +1535,7 @@ def run_case(case: Case, root: Path) -> Outcome:
             path.write_bytes(content)
         else:
             path.write_text(content)
-    if case.env or case.file_limit is not None:
+    if case.env or case.file_limit is not None or case.shell is not None:
         return _run_in_subprocess(case, root)
     stdout, stderr = io.StringIO(), io.StringIO()
     old_env = {k: os.environ.get(k) for k in case.env}
@@ -1514,9 +1581,13 @@ def _run_in_subprocess(case: Case, root: Path) -> Outcome:
             f"resource.setrlimit(resource.RLIMIT_FSIZE, ({case.file_limit}, "
             f"{case.file_limit})); {code}"
         )
+    argv = [sys.executable, "-c", code, *case.argv]
+    if case.shell is not None:
+        line = case.shell.format(slfm=shlex.join(argv))
+        argv = ["bash", "-c", line + "; exit ${PIPESTATUS[0]}"]
     try:
         proc = subprocess.run(
-            [sys.executable, "-c", code, *case.argv],
+            argv,
             cwd=root,
             env={**os.environ, **case.env},
             capture_output=True,
@@ -1551,6 +1622,9 @@ def _classify(case: Case, root: Path, code: int | None, err: str) -> Outcome:
             metrics = json.loads((root / case.out / "metrics.json").read_text())
             if not (root / case.out / "trace.npz").is_file() or "status" not in metrics:
                 return Outcome(case, "broken", code, err, "result without its files")
+        missing = [name for name in case.expect if not (root / str(case.out) / name).exists()]
+        if missing:
+            return Outcome(case, "broken", code, err, f"result without {missing}")
         return Outcome(case, "result", code, err)
     return Outcome(case, "broken", code, err, f"exit {code}")
 
@@ -1599,7 +1673,11 @@ def _check(outcomes: list[Outcome]) -> None:
 
 def test_every_third_case_is_an_error_line_or_a_result():
     """The default run: a third of the cases (about 20 s for all of them is -m slow)."""
-    _check(run_all(all_cases()[::3]))
+    _check(run_all(_input_cases()[::3]))
+
+
+def test_every_hostile_environment_is_an_error_line_or_a_result():
+    _check(run_all(_environment_cases()))
 
 
 @pytest.mark.slow

@@ -14,14 +14,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
-import signal
 import sys
 import warnings
 from collections.abc import Sequence
 
 from slfm_mujoco import __version__
-from slfm_mujoco.errors import SlfmError, signals_held
+from slfm_mujoco.cli import streams
+from slfm_mujoco.errors import AS_SIGNALLED, SlfmError, Terminated, handle_signals, stop_at_once
 from slfm_mujoco.sim.provenance import record_command
 
 SUBCOMMAND_MODULES = (
@@ -64,14 +65,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class Terminated(BaseException):
-    """SIGTERM, raised in the main thread so that ``finally`` and ``with`` blocks run."""
-
-
-def _on_sigterm(signum, frame) -> None:
-    raise Terminated
-
-
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -80,35 +73,57 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit code.
 
     0 ok, 1 a check failed or an internal error, 2 bad input, 130 SIGINT, 143 SIGTERM.
-    SIGTERM is handled from the first line here; before it (the interpreter starting) the
-    process dies of the signal with nothing written.
+    The signal handler is installed from the first line here (:func:`handle_signals`);
+    before it (the interpreter starting) the process dies of the signal with nothing
+    written. When it returns, signals raise again (for a program that calls it).
     """
-    try:
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:  # not the main thread (an embedding program): leave SIGTERM alone
-        previous = None
+    code = _run(argv)
+    stop_at_once(None)
+    streams.restore()
+    return code
+
+
+def entry() -> int:
+    """The ``slfm`` console script: :func:`main`, and a signal after it ends the process.
+
+    While the interpreter shuts down (joining library threads), a late SIGINT or SIGTERM
+    ends it at once with the command's exit code: it cannot turn a finished command into a
+    traceback, change its exit code or hold it up.
+    """
+    return _run(None)
+
+
+def _run(argv: Sequence[str] | None) -> int:
+    """:func:`main` up to the exit code, which a signal after it keeps (:func:`stop_at_once`)."""
+    # Until the imports are done (seconds on a loaded machine; nothing written yet) a signal
+    # ends the command at once, where a raise could surface as an ImportError from an
+    # extension's init.
+    handle_signals(AS_SIGNALLED)
+    streams.prepare()
     name = "slfm"
     # The package's BLAS calls are on matrices of at most a few dozen rows (expm, the
     # Riccati equations, the SOE fits), where OpenBLAS's worker threads only spin: they
     # took a core from the compiled runs of a batch. One BLAS thread, unless the user set
     # it (effective when numpy is not loaded yet, as in the console script).
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # Matplotlib's own warnings are not the user's: an unwritable HOME or MPLCONFIGDIR, which
+    # it replaces with a temporary directory, would add two lines to every command's stderr.
+    logging.getLogger("matplotlib").setLevel(logging.ERROR)
     try:
         try:
-            # An interrupt inside an extension module's init can surface as ImportError:
-            # hold it back until the imports are done, then it is a plain KeyboardInterrupt.
-            with signals_held():
-                parser = build_parser()
+            parser = build_parser()
         except (ImportError, RuntimeError, OSError) as exc:  # e.g. MUJOCO_GL=bogus
             return _fail(
                 f"slfm: error: cannot load the simulator in this environment: {_one_line(exc)}", 2
             )
+        stop_at_once(None)
         args = parser.parse_args(argv)
         record_command(["slfm", *(sys.argv[1:] if argv is None else argv)])
         name = f"slfm {args.command}"
         warnings.formatwarning = lambda message, *_, **__: f"{name}: warning: {message}\n"
         code = int(args.func(args))
         sys.stdout.flush()
+        stop_at_once(code)
         return code
     except SlfmError as exc:
         return _fail(f"{name}: error: {_one_line(exc)}", 2)
@@ -117,10 +132,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Terminated:
         return _fail(f"{name}: terminated", 143)
     except BrokenPipeError:  # e.g. `slfm simulate | head`: the reader left; not an error
-        _drop_stdout()
+        streams.drop_stdout()
+        stop_at_once(0)
         return 0
     except OSError as exc:  # e.g. stdout on a full disk (>/dev/full)
-        _drop_stdout()
+        streams.drop_stdout()
         return _fail(f"{name}: error: {exc.strerror or _one_line(exc)}", 2)
     except MemoryError:
         return _fail(
@@ -132,40 +148,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"(a bug; please report it with the command line)",
             1,
         )
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-
-
-def entry() -> int:
-    """The ``slfm`` console script: :func:`main`, then SIGINT and SIGTERM ignored.
-
-    They stay ignored while the interpreter shuts down (joining library threads), so that a
-    late interrupt cannot turn a finished command into a traceback or change its exit code.
-    """
-    code = main()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    return code
 
 
 def _fail(line: str, code: int) -> int:
     """Print ``line`` on stderr (where stderr still works); return ``code``."""
+    stop_at_once(code)
     try:
         print(line, file=sys.stderr, flush=True)
     except OSError:
         pass
     return code
-
-
-def _drop_stdout() -> None:
-    """Point stdout at /dev/null so that the interpreter's last flush does not fail again."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (OSError, ValueError):
-        pass
 
 
 if __name__ == "__main__":
