@@ -598,10 +598,8 @@ class BeamPlant:
         """Advance n physics steps with the current torque (and the hub's friction)."""
         if self._friction is None:
             mujoco.mj_step(self.model, self.data, nstep=n)
-            return
-        for _ in range(n):
-            self._friction.apply()
-            mujoco.mj_step(self.model, self.data)
+        else:
+            self._friction.step(n)
 
     @property
     def joint_state(self) -> np.ndarray:

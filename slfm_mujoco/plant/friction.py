@@ -101,6 +101,12 @@ class HubFriction:
         self.previous = float(self.data.qvel[self.dof])
         self.stuck = False
 
+    def step(self, n: int) -> None:
+        """N physics steps of the plant, the friction torque set before each."""
+        for _ in range(n):
+            self.apply()
+            mujoco.mj_step(self.model, self.data)
+
     def apply(self) -> float:
         """Set the hub's friction torque for the next step; return it [N·m]."""
         d, dof = self.data, self.dof
