@@ -6,9 +6,12 @@ lock and, if the parent is killed, hold it) with SIGINT and SIGTERM blocked, so 
 of the terminal's process group during its start raises nothing there; its initializer
 ignores SIGINT (the parent handles it and stops the pool), restores SIGTERM's default
 (a worker holds nothing to clean up: it writes nothing outside its parent's staging
-directory) and asks the kernel to SIGKILL it when its parent dies, however the parent
-died (``prctl(PR_SET_PDEATHSIG)``; elsewhere than Linux, a thread that watches the
-parent's pid). A pool left by an exception (an interrupt included) is killed at once,
+directory), restores SIGPIPE's default (a worker whose result pipe broke has lost its
+parent, who closed it on the way out: it ends silently instead of printing a
+``BrokenPipeError`` traceback onto the terminal after the command ended) and asks the
+kernel to SIGKILL it when its parent dies, however the parent died
+(``prctl(PR_SET_PDEATHSIG)``; elsewhere than Linux, a thread that watches the parent's
+pid). A pool left by an exception (an interrupt included) is killed at once,
 not waited for: its running tasks could take minutes; and a signal that ends the parent at
 once (errors.py) first kills every worker it started, one still starting included.
 """
@@ -71,7 +74,7 @@ class _Context(multiprocessing.context.SpawnContext):
 
 
 def _init(parent: int) -> None:
-    """Worker initializer: SIGINT ignored, SIGTERM default, killed when ``parent`` dies.
+    """Worker initializer: SIGINT ignored, SIGTERM, SIGPIPE default, killed when ``parent`` dies.
 
     A worker shows no progress bar: tqdm's lock is made a thread lock, not its default
     multiprocessing semaphore, which a killed worker would leave for the resource tracker
@@ -81,6 +84,7 @@ def _init(parent: int) -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     tqdm.set_lock(threading.RLock())
     if not _die_with_parent():
         threading.Thread(target=_watch, args=(parent,), daemon=True).start()

@@ -14,7 +14,8 @@ Never a traceback, never an "internal error", never a hang (each case has
 *nonsense* (wrong types, non-finite numbers, unknown names, options that do not apply)
 must be an error: accepting it silently is a failure. ``python tests/test_hostile.py``
 runs every case and prints the counts (``python tests/test_hostile.py render``: the cases
-whose name holds "render"); the default test run takes every third case, ``-m slow`` all.
+whose name holds "render"); the default test run takes every third input case and every
+other environment, ``-m slow`` all.
 """
 
 from __future__ import annotations
@@ -1676,8 +1677,9 @@ def test_every_third_case_is_an_error_line_or_a_result():
     _check(run_all(_input_cases()[::3]))
 
 
-def test_every_hostile_environment_is_an_error_line_or_a_result():
-    _check(run_all(_environment_cases()))
+def test_every_other_hostile_environment_is_an_error_line_or_a_result():
+    """The default run: half the environments (all of them with the inputs is -m slow)."""
+    _check(run_all(_environment_cases()[::2]))
 
 
 @pytest.mark.slow

@@ -509,6 +509,25 @@ def test_montecarlo_workers_die_with_a_sigkilled_parent(tmp_path):
             proc.wait()
     print(f"{len(tree)} processes of the killed study gone {gone} s after the SIGKILL")
     assert gone is not None, [p for p in tree if alive(p)]
+    # every writer of the pipe is gone: what the workers printed while their parent died
+    assert "Traceback" not in proc.stderr.read()
+
+
+def _pipe_disposition() -> tuple[bool, bool, bool]:
+    """In a worker: SIGINT ignored, SIGTERM and SIGPIPE at their defaults."""
+    return (
+        signal.getsignal(signal.SIGINT) is signal.SIG_IGN,
+        signal.getsignal(signal.SIGTERM) is signal.SIG_DFL,
+        signal.getsignal(signal.SIGPIPE) is signal.SIG_DFL,
+    )
+
+
+def test_a_worker_leaves_signals_to_its_parent_and_dies_on_a_broken_pipe():
+    """A pool worker ignores SIGINT; SIGTERM and SIGPIPE end it silently (no traceback)."""
+    from slfm_mujoco.workers import process_pool
+
+    with process_pool(1) as pool:
+        assert pool.submit(_pipe_disposition).result(timeout=START_SECONDS) == (True, True, True)
 
 
 if __name__ == "__main__":
