@@ -28,8 +28,10 @@ from slfm_mujoco.outputs.plotting import (
     FIGSIZE_ONE,
     finish,
     finished_ok,
+    held,
     limit_to,
-    new_figure,
+    line,
+    run_figure,
     save_figure,
     write_all,
 )
@@ -67,10 +69,12 @@ def compare_tracking_figure(traces: Mapping[str, Trace]) -> Figure:
     range is set by the runs that completed, when there are any.
     """
     _check_traces(traces)
-    fig = new_figure(FIGSIZE_ONE)
-    ax = fig.subplots()
+    title = _set_title("Tip angle tracking, controllers compared (Fig. 13)", traces)
+    fig, axes = run_figure(FIGSIZE_ONE, title_lines=title.count("\n") + 1)
+    ax = axes[0, 0]
     longest = max(traces.values(), key=len)
-    ax.plot(
+    line(
+        ax,
         longest.t,
         longest.y_d,
         color=COLORS["reference"],
@@ -79,7 +83,8 @@ def compare_tracking_figure(traces: Mapping[str, Trace]) -> Figure:
         label="y_d",
     )
     for k, (name, tr) in enumerate(traces.items()):
-        ax.plot(
+        line(
+            ax,
             tr.t,
             tr.x[0],
             color=COLORS.get(name, f"C{k}"),
@@ -90,18 +95,20 @@ def compare_tracking_figure(traces: Mapping[str, Trace]) -> Figure:
     if healthy and len(healthy) < len(traces):
         limit_to(ax, [*healthy, longest.y_d])
     finish(ax, "tip angle y [rad]")
-    ax.set_title(_set_title("Tip angle tracking, controllers compared (Fig. 13)", traces))
+    ax.set_title(title)
     return fig
 
 
 def compare_error_figure(traces: Mapping[str, Trace]) -> Figure:
     """Fig. 14: tracking error S1 = y − y_d of each controller, with its RMS in the legend."""
     _check_traces(traces)
-    fig = new_figure(FIGSIZE_ONE)
-    ax = fig.subplots()
+    title = _set_title("Tracking error, controllers compared (Fig. 14)", traces)
+    fig, axes = run_figure(FIGSIZE_ONE, title_lines=title.count("\n") + 1)
+    ax = axes[0, 0]
     for k, (name, tr) in enumerate(traces.items()):
         rms = float(np.sqrt(np.mean(tr.error**2))) if len(tr) else float("nan")
-        ax.plot(
+        line(
+            ax,
             tr.t,
             tr.error,
             color=COLORS.get(name, f"C{k}"),
@@ -113,7 +120,7 @@ def compare_error_figure(traces: Mapping[str, Trace]) -> Figure:
         limit_to(ax, healthy)
     ax.axhline(0.0, color="0.5", linewidth=0.6)
     finish(ax, "S1 = y − y_d [rad]")
-    ax.set_title(_set_title("Tracking error, controllers compared (Fig. 14)", traces))
+    ax.set_title(title)
     return fig
 
 
@@ -242,8 +249,7 @@ def plant_overlay_figure(
             ref_name, t, diffs = differences(traces, reference)
         except SlfmError as exc:  # e.g. a run that stopped at t = 0: still show the signals
             note = str(exc)
-    fig = new_figure((11.0, 7.6))
-    axes = fig.subplots(len(PLANT_SIGNALS), 2, sharex=True)
+    fig, axes = run_figure((11.0, 7.6), len(PLANT_SIGNALS), 2, title_lines=2, sharex=True)
     for row, (sig, (label, unit, hold)) in enumerate(PLANT_SIGNALS.items()):
         left, right = axes[row]
         last = row == len(PLANT_SIGNALS) - 1
@@ -251,17 +257,18 @@ def plant_overlay_figure(
             color = COLORS.get(name, f"C{k}")
             width, style = (2.2, "-") if name == ref_name else (1.0, "--")
             if hold:
-                left.step(
+                held(
+                    left,
                     tr.t,
                     _signal(tr, sig),
-                    where="post",
                     color=color,
                     linewidth=width,
                     linestyle=style,
                     label=name,
                 )
             else:
-                left.plot(
+                line(
+                    left,
                     tr.t,
                     _signal(tr, sig),
                     color=color,
@@ -273,8 +280,13 @@ def plant_overlay_figure(
         for k, (name, d) in enumerate(diffs.items()):
             color = COLORS.get(name, f"C{k + 1}")
             peak = float(np.max(np.abs(d[sig])))
-            right.plot(
-                t, d[sig], color=color, linewidth=1.0, label=f"{name} − {ref_name} (max {peak:.2e})"
+            line(
+                right,
+                np.asarray(t),
+                d[sig],
+                color=color,
+                linewidth=1.0,
+                label=f"{name} − {ref_name} (max {peak:.2e})",
             )
         right.axhline(0.0, color="0.5", linewidth=0.6)
         finish(right, f"Δ {label} [{unit}]", xlabel=last, legend=bool(diffs))

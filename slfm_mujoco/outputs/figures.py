@@ -49,9 +49,11 @@ from slfm_mujoco.outputs.plotting import (
     finish,
     finished_ok,
     grid4,
+    held,
     internal,
     limit_to,
-    new_figure,
+    line,
+    run_figure,
     run_title,
     titled,
     write_all,
@@ -63,14 +65,14 @@ from slfm_mujoco.sim.trace import TRACE_FILE, Trace
 
 def tracking_figure(trace: Trace) -> Figure:
     """Fig. 4: tip angle y = x1 and reference y_d inside ±k_c1, and S1 = y − y_d below."""
-    fig = new_figure(FIGSIZE_TWO)
-    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+    fig, axes = run_figure(FIGSIZE_TWO, 2, 1, sharex=True, height_ratios=(2, 1))
+    top, bottom = axes[:, 0]
     band(top, trace.t, trace.kc[0], "±k_c1")
-    top.plot(trace.t, trace.y_d, color=COLORS["reference"], linestyle="--", label="y_d")
-    top.plot(trace.t, trace.x[0], color="C0", label="y = x1")
+    line(top, trace.t, trace.y_d, color=COLORS["reference"], linestyle="--", label="y_d")
+    line(top, trace.t, trace.x[0], color="C0", label="y = x1")
     finish(top, "tip angle [rad]", xlabel=False)
     top.set_title(titled("Tracking and constraint k_c1 (Fig. 4)", trace))
-    bottom.plot(trace.t, trace.error, color="C3", label="S1 = y − y_d")
+    line(bottom, trace.t, trace.error, color="C3", label="S1 = y − y_d")
     bottom.axhline(0.0, color="0.5", linewidth=0.6)
     finish(bottom, "S1 [rad]")
     return fig
@@ -81,10 +83,10 @@ def state_figure(trace: Trace, index: int) -> Figure:
     if index not in (1, 2, 3, 4):
         raise SlfmError(f"state index must be 1, 2, 3 or 4, got {index!r}")
     i = index - 1
-    fig = new_figure(FIGSIZE_ONE)
-    ax = fig.subplots()
+    fig, axes = run_figure(FIGSIZE_ONE)
+    ax = axes[0, 0]
     band(ax, trace.t, trace.kc[i], f"±k_c{index}")
-    ax.plot(trace.t, trace.x[i], color="C0", label=f"x{index}")
+    line(ax, trace.t, trace.x[i], color="C0", label=f"x{index}")
     finish(ax, f"x{index}: {STATE_MEANING[i]} [{STATE_UNITS[i]}]")
     paper = {2: " (Fig. 5)", 3: " (Fig. 6)", 4: " (Fig. 7)"}.get(index, "")
     ax.set_title(titled(f"x{index} and constraint k_c{index}{paper}", trace))
@@ -94,10 +96,10 @@ def state_figure(trace: Trace, index: int) -> Figure:
 def weight_norm_figure(trace: Trace, indices: Sequence[int] = (2, 4)) -> Figure:
     """Fig. 8: norms ‖Ŵ_i‖ of the RBF weight estimates (internals ``W_norm``, (4, n))."""
     w = internal(trace, "W_norm", rows=max(indices))
-    fig = new_figure((7.0, 2.4 + 1.6 * len(indices)))
-    axes = np.atleast_1d(fig.subplots(len(indices), 1, sharex=True))
+    fig, grid = run_figure((7.0, 2.4 + 1.6 * len(indices)), len(indices), 1, sharex=True)
+    axes = grid[:, 0]
     for k, (ax, i) in enumerate(zip(axes, indices, strict=True)):
-        ax.plot(trace.t, w[i - 1], color=f"C{i - 1}", label=f"‖Ŵ{i}‖")
+        line(ax, trace.t, w[i - 1], color=f"C{i - 1}", label=f"‖Ŵ{i}‖")
         finish(ax, f"‖Ŵ{i}‖ [-]", xlabel=k == len(indices) - 1)
     axes[0].set_title(titled("RBF weight norms (Fig. 8)", trace))
     return fig
@@ -108,7 +110,7 @@ def _four_signals(trace: Trace, key: str, symbol: str, title: str, units: Sequen
     values = internal(trace, key, rows=4)
     fig, axes = grid4(titled(title, trace))
     for i, ax in enumerate(axes):
-        ax.plot(trace.t, values[i], color=f"C{i}", label=f"{symbol}{i + 1}")
+        line(ax, trace.t, values[i], color=f"C{i}", label=f"{symbol}{i + 1}")
         finish(ax, f"{symbol}{i + 1} [{units[i]}]", xlabel=i >= 2)
     return fig
 
@@ -130,16 +132,16 @@ def compensated_error_figure(trace: Trace) -> Figure:
     fig, axes = grid4(titled("Compensated errors v_i and barriers k_bi (Fig. 11)", trace))
     for i, ax in enumerate(axes):
         band(ax, trace.t, kb[i], f"±k_b{i + 1}")
-        ax.plot(trace.t, v[i], color=f"C{i}", label=f"v{i + 1}")
+        line(ax, trace.t, v[i], color=f"C{i}", label=f"v{i + 1}")
         finish(ax, f"v{i + 1} [{STATE_UNITS[i]}]", xlabel=i >= 2)
     return fig
 
 
 def control_figure(trace: Trace) -> Figure:
     """Fig. 12: motor torque u (held between control updates)."""
-    fig = new_figure(FIGSIZE_ONE)
-    ax = fig.subplots()
-    ax.step(trace.t, trace.u, where="post", color="C0", linewidth=1.0, label="u")
+    fig, axes = run_figure(FIGSIZE_ONE)
+    ax = axes[0, 0]
+    held(ax, trace.t, trace.u, color="C0", linewidth=1.0, label="u")
     finish(ax, "u [N·m]")
     ax.set_title(titled("Control input (Fig. 12)", trace))
     return fig
@@ -154,18 +156,18 @@ def transient_figure(trace: Trace, span: float = ZOOM_SPAN) -> Figure:
     """The first ``span`` seconds: y and y_d, S1, the deflection x3 inside ±k_c3, and u."""
     keep = trace.t <= trace.t[0] + span + 1e-12 if len(trace) else slice(None)
     t = trace.t[keep]
-    fig = new_figure((7.0, 7.2))
-    axes = fig.subplots(4, 1, sharex=True)
-    axes[0].plot(t, trace.y_d[keep], color=COLORS["reference"], linestyle="--", label="y_d")
-    axes[0].plot(t, trace.x[0][keep], color="C0", label="y = x1")
+    fig, grid = run_figure((7.0, 7.2), 4, 1, sharex=True)
+    axes = grid[:, 0]
+    line(axes[0], t, trace.y_d[keep], color=COLORS["reference"], linestyle="--", label="y_d")
+    line(axes[0], t, trace.x[0][keep], color="C0", label="y = x1")
     finish(axes[0], "tip angle [rad]", xlabel=False)
-    axes[1].plot(t, trace.error[keep], color="C3", label="S1 = y − y_d")
+    line(axes[1], t, trace.error[keep], color="C3", label="S1 = y − y_d")
     axes[1].axhline(0.0, color="0.5", linewidth=0.6)
     finish(axes[1], "S1 [rad]", xlabel=False)
     band(axes[2], t, trace.kc[2][keep], "±k_c3")
-    axes[2].plot(t, trace.x[2][keep], color="C0", label="x3 = α")
+    line(axes[2], t, trace.x[2][keep], color="C0", label="x3 = α")
     finish(axes[2], "deflection x3 [rad]", xlabel=False)
-    axes[3].step(t, trace.u[keep], where="post", color="C0", linewidth=1.0, label="u")
+    held(axes[3], t, trace.u[keep], color="C0", linewidth=1.0, label="u")
     finish(axes[3], "u [N·m]")
     axes[0].set_title(titled(f"The first {span:g} s (zoom of Figs. 4, 6, 12)", trace))
     return fig
@@ -173,15 +175,15 @@ def transient_figure(trace: Trace, span: float = ZOOM_SPAN) -> Figure:
 
 def stopped_figure(trace: Trace) -> Figure:
     """A run the monitor stopped: x1..x4 inside ±k_ci and u up to the stop, and the reason."""
-    fig = new_figure((10.0, 7.0))
-    axes = fig.subplots(3, 2, sharex=True)
+    title = titled("The run was stopped by the monitor", trace)
+    fig, axes = run_figure((10.0, 7.0), 3, 2, title_lines=title.count("\n") + 1, sharex=True)
     style = {"marker": "o", "markersize": 3} if len(trace) < 20 else {}
     for i, ax in enumerate(axes.flat[:4]):
         band(ax, trace.t, trace.kc[i], f"±k_c{i + 1}")
-        ax.plot(trace.t, trace.x[i], color="C0", label=f"x{i + 1}", **style)
+        line(ax, trace.t, trace.x[i], color="C0", label=f"x{i + 1}", **style)
         finish(ax, f"x{i + 1} [{STATE_UNITS[i]}]", xlabel=False)
     ax_u, ax_note = axes[2]
-    ax_u.plot(trace.t, trace.u, color="C0", label="u", **style)
+    line(ax_u, trace.t, trace.u, color="C0", label="u", **style)
     finish(ax_u, "u [N·m]")
     reason = f"{trace.meta.get('status', 'stopped')}: {trace.meta.get('message', '')}"
     ax_note.axis("off")
@@ -194,7 +196,7 @@ def stopped_figure(trace: Trace) -> Figure:
         ha="left",
     )
     ax_note.set_xlabel("t [s]")
-    fig.suptitle(titled("The run was stopped by the monitor", trace))
+    fig.suptitle(title)
     return fig
 
 
@@ -215,20 +217,18 @@ def rig_state_figure(trace: Trace) -> Figure:
     measured = trace.rig["x_measured"]
     for i, ax in enumerate(axes):
         band(ax, trace.t, trace.kc[i], f"±k_c{i + 1}")
-        ax.plot(trace.t, measured[i], color="C1", linewidth=0.7, label="measured")
-        ax.plot(trace.t, trace.x[i], color="k", linewidth=1.0, label="true")
+        line(ax, trace.t, measured[i], color="C1", linewidth=0.7, label="measured")
+        line(ax, trace.t, trace.x[i], color="k", linewidth=1.0, label="true")
         finish(ax, f"x{i + 1} [{STATE_UNITS[i]}]", xlabel=i >= 2, legend=i == 0)
     return fig
 
 
 def rig_torque_figure(trace: Trace) -> Figure:
     """Commanded torque u and the torque the actuator applied (after limits, delay)."""
-    fig = new_figure(FIGSIZE_ONE)
-    ax = fig.subplots()
-    ax.step(trace.t, trace.u, where="post", color="C0", linewidth=0.7, label="commanded u")
-    ax.step(
-        trace.t, trace.rig["u_applied"], where="post", color="C3", linewidth=1.0, label="applied"
-    )
+    fig, axes = run_figure(FIGSIZE_ONE, title_lines=1)
+    ax = axes[0, 0]
+    held(ax, trace.t, trace.u, color="C0", linewidth=0.7, label="commanded u")
+    held(ax, trace.t, trace.rig["u_applied"], color="C3", linewidth=1.0, label="applied")
     limit = trace.meta.get("control_limit")
     rig = trace.meta.get("rig", {})
     if limit is not None and rig.get("actuator") == "torque":

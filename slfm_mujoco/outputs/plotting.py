@@ -4,16 +4,26 @@ The figure modules (:mod:`~slfm_mujoco.outputs.figures` for one run,
 :mod:`~slfm_mujoco.outputs.comparisons` for several, :mod:`~slfm_mujoco.outputs.study` for
 studies and tuning) build :class:`matplotlib.figure.Figure` objects without pyplot, so no
 global figure state is created or leaked; :func:`save_figure` writes one atomically.
+
+Figures drawn for every run (:func:`run_figure`) have a fixed layout, margins in inches,
+and no layout engine: constrained layout draws each figure twice (once to measure its
+text) and cost about half of a figure's time. Their lines go through :func:`line`, which
+keeps the first, lowest, highest and last sample of each time bin, two bins per pixel
+column at :data:`MAX_DPI`: a 20 s run's 40,000 points become a few thousand, and the
+picture is the same (tests/outputs/test_figure_layout.py compares the pixels). One-off
+figures (studies, tuning) keep constrained layout (:func:`new_figure`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import ScalarFormatter
 
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.trace import Trace, atomic_path
@@ -44,9 +54,86 @@ FIGSIZE_TWO = (7.0, 5.6)
 FIGSIZE_GRID = (10.0, 6.4)
 
 
+MAX_DPI = 200
+"""Resolution up to which a decimated line is drawn as the full one would be [1/in]."""
+LEFT, RIGHT, BOTTOM = 0.95, 0.2, 0.55
+"""Fixed margins of a run figure [in]: y tick labels and label; edge; x tick labels and label."""
+TITLE_LINE, TITLE_EDGE = 0.22, 0.12
+"""Height of one title line and the space above the titles [in]."""
+ROW_GAP, COLUMN_GAP = 0.3, 1.0
+"""Space between rows sharing the time axis, and between columns (y labels) [in]."""
+
+
 def new_figure(size: tuple[float, float]) -> Figure:
-    """A figure of ``size`` [in] with constrained layout, built without pyplot."""
+    """A figure of ``size`` [in] with constrained layout, built without pyplot (one-off figures)."""
     return Figure(figsize=size, layout="constrained")
+
+
+def run_figure(
+    size: tuple[float, float],
+    rows: int = 1,
+    cols: int = 1,
+    title_lines: int = 2,
+    **subplots: Any,
+) -> tuple[Figure, np.ndarray]:
+    """A figure of ``size`` [in] and its ``rows`` × ``cols`` axes (2-D array), at a fixed layout.
+
+    ``title_lines`` lines of title fit above the top row; ``subplots`` go to
+    :meth:`Figure.subplots` (``sharex``, ``height_ratios``).
+    """
+    width, height = size
+    top = title_lines * TITLE_LINE + TITLE_EDGE
+    axes_h = (height - top - BOTTOM - (rows - 1) * ROW_GAP) / rows
+    axes_w = (width - LEFT - RIGHT - (cols - 1) * COLUMN_GAP) / cols
+    grid = {
+        "left": LEFT / width,
+        "right": 1.0 - RIGHT / width,
+        "bottom": BOTTOM / height,
+        "top": 1.0 - top / height,
+        "hspace": ROW_GAP / axes_h,
+        "wspace": COLUMN_GAP / axes_w,
+    }
+    fig = Figure(figsize=size)
+    axes = fig.subplots(rows, cols, squeeze=False, gridspec_kw=grid, **subplots)
+    return fig, axes
+
+
+def decimated(t: np.ndarray, y: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` cut to the first, lowest, highest and last sample of ``bins`` equal time bins.
+
+    In time order (the lowest and highest at the bin's middle time), so a line drawn at one
+    pixel column per bin or more covers the same pixels as the full line; a NaN stays a gap.
+    Returned unchanged when it has at most 4 samples per bin or its times are not finite.
+    """
+    n = len(t)
+    if n <= 4 * bins or not (np.isfinite(t[0]) and np.isfinite(t[-1])) or t[-1] <= t[0]:
+        return t, y
+    edges = np.linspace(t[0], t[-1], bins + 1)[1:-1]
+    starts = np.unique(np.concatenate(([0], np.searchsorted(t, edges))))
+    starts = starts[starts < n]
+    ends = np.append(starts[1:], n) - 1
+    middle = 0.5 * (t[starts] + t[ends])
+    times = np.stack((t[starts], middle, middle, t[ends]), axis=1).ravel()
+    lo, hi = np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
+    values = np.stack((y[starts], lo, hi, y[ends]), axis=1).ravel()
+    return times, values
+
+
+def _bins(ax: Axes) -> int:
+    """Two time bins per pixel column of ``ax`` at :data:`MAX_DPI`."""
+    figure = ax.get_figure(root=True)
+    inches = figure.get_figwidth() if figure is not None else max(FIGSIZE_GRID)
+    return max(int(np.ceil(2 * ax.get_position().width * inches * MAX_DPI)), 1)
+
+
+def line(ax: Axes, t: np.ndarray, y: np.ndarray, **style: Any) -> None:
+    """``ax.plot(t, y)`` of a long signal, decimated (:func:`decimated`)."""
+    ax.plot(*decimated(np.asarray(t), np.asarray(y), _bins(ax)), **style)
+
+
+def held(ax: Axes, t: np.ndarray, y: np.ndarray, **style: Any) -> None:
+    """``ax.step(t, y, where="post")`` of a signal held between updates, decimated."""
+    ax.step(*decimated(np.asarray(t), np.asarray(y), _bins(ax)), where="post", **style)
 
 
 def titled(what: str, trace: Trace) -> str:
@@ -81,15 +168,22 @@ def internal(trace: Trace, name: str, rows: int | None = None) -> np.ndarray:
 
 
 def band(ax: Axes, t: np.ndarray, bound: np.ndarray, label: str) -> None:
-    """Shade |value| < bound and draw its edges dashed."""
+    """Shade |value| < bound and draw its edges dashed (decimated, :func:`decimated`)."""
+    t, bound = decimated(np.asarray(t), np.asarray(bound), _bins(ax))
     ax.fill_between(t, -bound, bound, color=BAND_COLOR, alpha=BAND_ALPHA, linewidth=0, label=label)
     ax.plot(t, bound, color=BAND_COLOR, linestyle="--", linewidth=0.9)
     ax.plot(t, -bound, color=BAND_COLOR, linestyle="--", linewidth=0.9)
 
 
 def finish(ax: Axes, ylabel: str, xlabel: bool = True, legend: bool = True) -> None:
-    """Label, grid and legend an axis the same way in every figure."""
+    """Label, grid and legend an axis the same way in every figure.
+
+    Y tick labels of values under 1e-3 or of 1e4 and over are scaled by a power of ten
+    written above the axis, so no tick label outgrows a fixed layout's margin.
+    """
     ax.set_ylabel(ylabel)
+    if isinstance(ax.yaxis.get_major_formatter(), ScalarFormatter):
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4))
     if xlabel:
         ax.set_xlabel("t [s]")
     ax.grid(True, alpha=0.3)
@@ -99,10 +193,9 @@ def finish(ax: Axes, ylabel: str, xlabel: bool = True, legend: bool = True) -> N
 
 def grid4(title: str) -> tuple[Figure, list[Axes]]:
     """A 2 × 2 grid sharing the time axis, for x1..x4 or the four steps of a design."""
-    fig = new_figure(FIGSIZE_GRID)
-    axes = list(fig.subplots(2, 2, sharex=True).flat)
+    fig, axes = run_figure(FIGSIZE_GRID, 2, 2, title_lines=title.count("\n") + 1, sharex=True)
     fig.suptitle(title)
-    return fig, axes
+    return fig, list(axes.flat)
 
 
 def finished_ok(trace: Trace) -> bool:
