@@ -4,6 +4,8 @@ fair-table2: every controller tuned (seeded TPE, the same trials) on nominal MuJ
 the rig it runs on, then run on held-out plants, paired against the proposed design
 (slfm_mujoco.sim.fair_table2). order-sweep: q_filter = q_adapt = q from 0.5 to 1, gains
 retuned per order, Monte Carlo plants per order (slfm_mujoco.sim.order_sweep).
+robustness: each controller's committed rig tuning on held-out plants under parameter
+spreads, payload, hub friction and gauge noise (slfm_mujoco.sim.robustness).
 
 Every tuning keeps its trials in DIR/tunings/.../tune.db and every set of runs its blocks
 in its own directory: stopped and started again with the same --out, a study reuses every
@@ -32,7 +34,8 @@ from slfm_mujoco.outputs.findings import (
     order_sweep_markdown,
 )
 from slfm_mujoco.outputs.plotting import save_figure
-from slfm_mujoco.sim import fair_table2, order_sweep
+from slfm_mujoco.outputs.robustness import robustness_figure, robustness_markdown
+from slfm_mujoco.sim import fair_table2, order_sweep, robustness
 from slfm_mujoco.sim.montecarlo import connect_dask
 from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
 from slfm_mujoco.sim.study_steps import Runner, StudyRecord
@@ -68,6 +71,14 @@ STUDIES = {
         "order_sweep",
         order_sweep_figure,
     ),
+    "robustness": StudyKind(
+        robustness.BUDGETS,
+        robustness.identity,
+        robustness.run_robustness,
+        robustness_markdown,
+        "robustness",
+        robustness_figure,
+    ),
 }
 """Study name → what runs it."""
 BUDGET_NAMES = ("quick", "full")
@@ -77,7 +88,7 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``study``."""
     p = sub.add_parser(
         "study",
-        help="the fair Table 2 or the order sweep, resumable",
+        help="the fair Table 2, the order sweep or the robustness study, resumable",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -38,6 +38,8 @@ COLORS = {
     "dsc": "C1",
     "smc": "C2",
     "lqr": "C4",
+    "mpc": "C6",
+    "rl": "C5",
     "mujoco": "k",
     "fractional": "C3",
     "integer": "C0",

@@ -1,0 +1,232 @@
+"""The robustness study: each controller's rig tuning on held-out plants under conditions.
+
+``slfm study robustness`` (issue 31, item 2) runs every controller of :data:`STUDIED` on
+``table2-rig`` (Table 2's reference on the rig of ``table1-rig``: 5 N·m, encoder, noisy
+gauge, observer, 1 kHz, one sample of delay) under each condition of :data:`CONDITIONS`,
+``budget.samples`` plants a condition. The four designs of the fair Table 2 run with the
+gains of their committed rig tuning (``docs/fair_table2.json``, ``settings.rig``); ``mpc``
+with the file's weights and ``rl`` with its committed policy (trained on ``table1-rig``),
+neither tuned for this reference: the table says so. Every condition draws the plants and
+the rig's noise seed from one seed (``budget.seed``), so sample i is the same plant for
+every controller (paired); conditions differ in what they vary, not in the seed.
+
+Per condition and controller (:func:`condition_summary`): P(every constraint held) with
+Wilson's 95 % interval, P(finished), the whole-run RMSE and the RMSE after settling with
+bootstrap 95 % intervals (over the runs that finished), peak and RMS applied torque.
+
+Not yet among the conditions (issue 31 lists them): a tip disturbance torque (a step and a
+pulse; the plant takes only the paper's sinusoidal d(t) today) and one or two extra
+samples of delay (the rig's delay holds one sample, ``rig.delay`` in [0, 1]).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slfm_mujoco.checks import check_count
+from slfm_mujoco.sim.fair_table2 import NOISE_VARY
+from slfm_mujoco.sim.montecarlo import Study, Vary, held_counts
+from slfm_mujoco.sim.paired import bootstrap_ci
+from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.sim.study_steps import Runner, sample_step
+
+SCENARIO = "table2-rig"
+"""Where every controller runs: the fair Table 2's rig setting."""
+TUNED = ("proposed", "dsc", "smc", "lqr")
+"""Controllers run with the gains of their committed rig tuning (the fair Table 2)."""
+STUDIED = (*TUNED, "mpc", "rl")
+"""Every controller of the study, in the table's order."""
+TUNINGS_FILE = "fair_table2.json"
+"""The committed fair Table 2 (``slfm_mujoco/docs``) whose rig gains the study runs."""
+
+
+def _spread(keys: tuple[str, ...], half: float, centre: float = 1.0) -> tuple[Vary, ...]:
+    return tuple(
+        Vary(f"plant.{k}", "uniform", centre * (1 - half), centre * (1 + half)) for k in keys
+    )
+
+
+FAIR_KEYS = ("k_s", "j_l", "b_eq")
+ALL_KEYS = (*FAIR_KEYS, "j_eq")
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """One column of the table: what varies per plant and what is set for every plant."""
+
+    description: str
+    vary: tuple[Vary, ...]
+    scale: tuple[tuple[str, float], ...] = ()
+    """(key, factor): the scenario's value times the factor, for every plant."""
+    set: tuple[tuple[str, Any], ...] = ()
+    """(key, value) for every plant."""
+
+
+FRICTION_LOW = (("plant.friction", 0.05), ("plant.breakaway", 0.1))
+"""1 % and 2 % of τ_max = 5 N·m [N·m]."""
+FRICTION_HIGH = (("plant.friction", 0.2), ("plant.breakaway", 0.35))
+"""4 % and 7 % of τ_max [N·m]: the real rig's fitted F_c and F_s over its drive's 1.5 N·m
+(RIG.md "A real rig": 0.03-0.066 and up to 0.11 N·m)."""
+
+CONDITIONS = {
+    "fair": Condition(
+        "K_s, J_l, B_eq ±10 % (the fair Table 2's held-out set)", _spread(FAIR_KEYS, 0.1)
+    ),
+    "spread10": Condition("K_s, J_l, B_eq, J_eq ±10 %", _spread(ALL_KEYS, 0.1)),
+    "spread20": Condition("K_s, J_l, B_eq, J_eq ±20 %", _spread(ALL_KEYS, 0.2)),
+    "payload1.5": Condition(
+        "payload: J_l × 1.5 (±10 %), K_s, B_eq ±10 %",
+        (*_spread(("k_s", "b_eq"), 0.1), *_spread(("j_l",), 0.1, 1.5)),
+    ),
+    "payload2": Condition(
+        "payload: J_l × 2 (±10 %), K_s, B_eq ±10 %",
+        (*_spread(("k_s", "b_eq"), 0.1), *_spread(("j_l",), 0.1, 2.0)),
+    ),
+    "friction-low": Condition(
+        "hub friction F_c 0.05, F_s 0.1 N·m; K_s, J_l, B_eq ±10 %",
+        _spread(FAIR_KEYS, 0.1),
+        set=FRICTION_LOW,
+    ),
+    "friction-high": Condition(
+        "hub friction F_c 0.2, F_s 0.35 N·m; K_s, J_l, B_eq ±10 %",
+        _spread(FAIR_KEYS, 0.1),
+        set=FRICTION_HIGH,
+    ),
+    "noise3": Condition(
+        "gauge noise × 3; K_s, J_l, B_eq ±10 %",
+        _spread(FAIR_KEYS, 0.1),
+        scale=(("rig.gauge_noise", 3.0),),
+    ),
+}
+"""Condition name → what it varies and sets (every one also draws the noise seed)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Budget:
+    """How much the study computes; every controller and condition gets the same."""
+
+    samples: int
+    """Plants per condition and controller."""
+    overrides: tuple[tuple[str, Any], ...] = ()
+    """Scenario overrides of every run (the quick budget's short runs)."""
+    seed: int = 3131
+
+    def __post_init__(self) -> None:
+        check_count("samples", self.samples)
+
+
+QUICK_RUN = (("simulation.t_end", 0.4), ("simulation.settle", 0.2))
+"""The quick budget's runs: 0.4 s, settled after 0.2 s [s] (the pipeline, in the tests)."""
+BUDGETS = {
+    "quick": Budget(samples=2, overrides=QUICK_RUN),
+    "full": Budget(samples=1000),
+}
+
+
+def committed_gains(controller: str) -> tuple[tuple[str, Any], ...]:
+    """``(controller.key, value)`` overrides of its committed rig tuning; () if it has none."""
+    if controller not in TUNED:
+        return ()
+    text = resources.files("slfm_mujoco").joinpath("docs", TUNINGS_FILE).read_text()
+    gains = json.loads(text)["tables"]["settings"]["rig"][controller]["gains"]
+    return tuple((f"{controller}.{k}", v) for k, v in gains.items())
+
+
+def _nominal(key: str) -> Any:
+    node: Any = load_scenario(SCENARIO, {}).raw
+    for part in key.split("."):
+        node = node[part]
+    return node
+
+
+def condition_overrides(condition: Condition) -> tuple[tuple[str, Any], ...]:
+    """The fixed overrides of ``condition``: its scaled keys' values, then its set ones."""
+    scaled = tuple((k, float(_nominal(k)) * f) for k, f in condition.scale)
+    return (*scaled, *condition.set)
+
+
+def study_of(name: str, controller: str, budget: Budget) -> Study:
+    """The Monte Carlo set of ``controller`` under condition ``name``."""
+    condition = CONDITIONS[name]
+    return Study(
+        scenario=SCENARIO,
+        samples=budget.samples,
+        seed=budget.seed,
+        vary=(*condition.vary, NOISE_VARY),
+        overrides=(
+            *budget.overrides,
+            *condition_overrides(condition),
+            *committed_gains(controller),
+        ),
+        controller=controller,
+    )
+
+
+def _mean_ci(values: list[float]) -> dict[str, Any]:
+    if not values:
+        return {"mean": None, "ci95": None}
+    return {"mean": float(np.mean(values)), "ci95": list(bootstrap_ci(values))}
+
+
+def condition_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """P(held) with Wilson's 95 %, RMSE whole and after settling with bootstrap 95 % [rad].
+
+    Also peak and RMS applied torque [N·m]; over the runs that finished (P(finished) beside).
+    """
+    ok = [r for r in rows if r["status"] == "ok"]
+
+    def finite(key: str) -> list[float]:
+        return [float(r[key]) for r in ok if r.get(key) is not None and math.isfinite(r[key])]
+
+    counts = held_counts(rows)
+    peak = finite("peak_applied_torque")
+    return {
+        **counts,
+        "p_finished": counts["finished"] / counts["samples"],
+        "rmse": _mean_ci(finite("rmse")),
+        "rmse_after_settle": _mean_ci(finite("rmse_after_settle")),
+        "peak_applied_torque_mean": float(np.mean(peak)) if peak else None,
+        "peak_applied_torque_max": max(peak, default=None),
+        "rms_applied_torque_mean": _mean_ci(finite("rms_applied_torque"))["mean"],
+    }
+
+
+def run_robustness(budget: Budget, root: Path, runner: Runner) -> dict[str, Any]:
+    """Every condition × controller in ``root`` (resumable); the tables of ``study.json``."""
+    tables: dict[str, Any] = {}
+    for name in CONDITIONS:
+        tables[name] = {}
+        for controller in STUDIED:
+            rows = sample_step(study_of(name, controller, budget), root / name / controller, runner)
+            tables[name][controller] = condition_summary(rows)
+    return {"conditions": tables}
+
+
+def identity(budget: Budget) -> dict[str, Any]:
+    """What a rerun in the same ``--out`` must share (``study.json`` before the tables)."""
+    return {
+        "study": "robustness",
+        "scenario": SCENARIO,
+        "controllers": list(STUDIED),
+        "tuned": {c: [list(kv) for kv in committed_gains(c)] for c in TUNED},
+        "budget": {
+            "samples": budget.samples,
+            "seed": budget.seed,
+            "overrides": [list(kv) for kv in budget.overrides],
+        },
+        "conditions": {
+            name: {
+                "description": c.description,
+                "vary": {v.key: v.describe() for v in (*c.vary, NOISE_VARY)},
+                "set": [list(kv) for kv in condition_overrides(c)],
+            }
+            for name, c in CONDITIONS.items()
+        },
+    }
