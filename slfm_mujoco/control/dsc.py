@@ -28,6 +28,7 @@ import numpy as np
 
 from slfm_mujoco.control.base import positive_vector
 from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
@@ -49,23 +50,30 @@ class DscGains:
         )
 
 
-P_B, P_C, P_TAU, P_OMEGA1, P_OMEGA4 = 0, 4, 8, 11, 12
-"""Layout of the kernel's per-sample parameter vector."""
-SIGNALS = (("S", 0, 4), ("x_d", 4, 8), ("z", 8, 12), ("r4", 12, 13))
+PARAMS = Layout(("b", 4), ("c", 4), ("tau", 3), ("omega1", 1), ("omega4", 1))
+"""The kernel's per-sample parameters p: b_i, c_i, τ_j, ω1, ω4."""
+P_B, P_C, P_TAU, P_OMEGA1, P_OMEGA4 = PARAMS.offset("b", "c", "tau", "omega1", "omega4")
+STATE = Layout(("x_d", 3), ("r4", 1))
+"""The states y: the filters' outputs x_{2,d}, x_{3,d}, x_{4,d}, and r_4."""
+Y_XD, Y_R4 = STATE.offset("x_d", "r4")
+SIGNAL = Layout(("S", 4), ("x_d", 4), ("z", 4), ("r4", 1))
+"""The kernel's signals sig: S_i, x_{i,d}, z_i, r_4."""
+SIGNALS = SIGNAL.signals()
+SIG_S, SIG_XD, SIG_Z, SIG_R4 = SIGNAL.offset("S", "x_d", "z", "r4")
 
 
 @njit
 def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     """The torque u = z_4 of one sample, the filters' and r_4's derivatives, the signals.
 
-    x (4,), y = (x_{2,d}, x_{3,d}, x_{4,d}, r_4), p (``P_*`` layout), ref (y_d, ẏ_d),
-    du = u_a − u_asked [N·m]; writes deriv (4,) and sig (13,): S, x_d, z, r_4.
+    x (4,), y (:data:`STATE`), p (:data:`PARAMS`), ref (y_d, ẏ_d), du = u_a − u_asked
+    [N·m]; writes deriv (4,) and sig (:data:`SIGNAL`).
     """
     x_d, S, z, dx_d = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
     x_d[0], dx_d[0] = ref[0], ref[1]
     for i in range(3):
-        x_d[i + 1] = y[i]
-    r4 = y[3]
+        x_d[i + 1] = y[Y_XD + i]
+    r4 = y[Y_R4]
     for i in range(4):
         S[i] = x[i] - x_d[i]
     S[3] -= r4
@@ -75,11 +83,11 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
             dx_d[i] = (z[i - 1] - x_d[i]) / p[P_TAU + i - 1]
         z[i] = (-p[P_C + i] * S[i] + dx_d[i] - (drift if i == 3 else 0.0)) / p[P_B + i]
     for i in range(3):
-        deriv[i] = dx_d[i + 1]
-    deriv[3] = -p[P_C + 3] * r4 + p[P_B + 3] * du
+        deriv[Y_XD + i] = dx_d[i + 1]
+    deriv[Y_R4] = -p[P_C + 3] * r4 + p[P_B + 3] * du
     for i in range(4):
-        sig[i], sig[4 + i], sig[8 + i] = S[i], x_d[i], z[i]
-    sig[12] = r4
+        sig[SIG_S + i], sig[SIG_XD + i], sig[SIG_Z + i] = S[i], x_d[i], z[i]
+    sig[SIG_R4] = r4
     return z[3]
 
 
@@ -107,11 +115,11 @@ class DscController(KernelController):
         super().__init__(task, table, **options)
         p = task.plant
         self.b = np.array([1.0, -p.link_gain, 1.0, -p.omega3])
-        self.c = np.asarray(self.gains.c)
-        self.tau = np.asarray(self.gains.filter_tau)
-        self._omega1, self._omega4 = p.omega1, p.omega4
-        self.params = np.concatenate((self.b, self.c, self.tau, [p.omega1, p.omega4]))
-        """The kernel's parameters (``P_*`` layout); (B, k) when stacked."""
+        g = self.gains
+        self.params = PARAMS.pack(
+            b=self.b, c=g.c, tau=g.filter_tau, omega1=p.omega1, omega4=p.omega4
+        )
+        """The kernel's parameters (:data:`PARAMS`); (B, k) when stacked."""
 
     def _evaluate(self, t: float, x: np.ndarray, y: np.ndarray, du=0.0):
         """(u, D y, signals) of :func:`evaluate_kernel` at (t, x, y): (B,) rows or one."""
@@ -122,10 +130,10 @@ class DscController(KernelController):
         """Filters start at x_{j,d}(0) = z_{j−1}(0), found level by level."""
         self._tabulate(t0, lambda task, t: [task.reference.value(t), task.reference.value(t, 1)])
         x0 = np.asarray(x0, dtype=float)
-        state = np.zeros(x0.shape[:-1] + (4,))  # (x_{2,d}, x_{3,d}, x_{4,d}, r_4)
+        state = np.zeros(x0.shape[:-1] + (STATE.size,))
         for j in range(3):
             _, _, signals = self._evaluate(t0, x0, state)
-            state[..., j] = signals["z"][..., j]
+            state[..., Y_XD + j] = signals["z"][..., j]
         self._shape = state.shape
         self.stepper = CaputoStepper(
             None, t0, state.ravel(), 1.0, self.task.control_period, method="full"

@@ -32,6 +32,7 @@ from scipy.linalg import solve_discrete_are
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.base import positive_vector
 from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.reduced import zoh_matrices
@@ -55,17 +56,21 @@ class LqrGains:
         )
 
 
-P_K, P_G2, P_OMEGA1, P_OMEGA3, P_OMEGA4 = 0, 4, 5, 6, 7
-"""Layout of the kernel's per-sample parameter vector."""
-SIGNALS = (("S", 0, 1), ("x_ref", 1, 5))
+PARAMS = Layout(("K", 4), ("g2", 1), ("omega1", 1), ("omega3", 1), ("omega4", 1))
+"""The kernel's per-sample parameters p: K, g2 = K_s/J_l, ω1, ω3, ω4."""
+P_K, P_G2, P_OMEGA1, P_OMEGA3, P_OMEGA4 = PARAMS.offset("K", "g2", "omega1", "omega3", "omega4")
+SIGNAL = Layout(("S", 1), ("x_ref", 4))
+"""The kernel's signals sig: x1 − y_d, x_ref."""
+SIGNALS = SIGNAL.signals()
+SIG_E, SIG_XREF = SIGNAL.offset("S", "x_ref")
 
 
 @njit
 def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     """U = u_ff − K (x − x_ref) of one sample (module docstring).
 
-    x (4,), p (``P_*`` layout), ref (y_d, ..., y_d⁗) at t; y, deriv and du unused
-    (memoryless); writes sig = (x1 − y_d, x_ref).
+    x (4,), p (:data:`PARAMS`), ref (y_d, ..., y_d⁗) at t; y, deriv and du unused
+    (memoryless); writes sig (:data:`SIGNAL`).
     """
     g2 = p[P_G2]
     x_ref = np.empty(4)
@@ -75,8 +80,8 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     feedback = 0.0
     for i in range(4):
         feedback += p[P_K + i] * (x[i] - x_ref[i])
-        sig[1 + i] = x_ref[i]
-    sig[0] = x[0] - x_ref[0]
+        sig[SIG_XREF + i] = x_ref[i]
+    sig[SIG_E] = x[0] - x_ref[0]
     return u_ff - feedback
 
 
@@ -110,8 +115,10 @@ class LqrController(KernelController):
         self.K = np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)[0]  # (4,)
         """State-feedback gain (4,) [N·m per unit of each state]."""
         pl = task.plant
-        self.params = np.concatenate((self.K, [pl.link_gain, pl.omega1, pl.omega3, pl.omega4]))
-        """The kernel's parameters (``P_*`` layout); (B, k) when stacked."""
+        self.params = PARAMS.pack(
+            K=self.K, g2=pl.link_gain, omega1=pl.omega1, omega3=pl.omega3, omega4=pl.omega4
+        )
+        """The kernel's parameters (:data:`PARAMS`); (B, k) when stacked."""
 
     def weights(self) -> tuple[np.ndarray, np.ndarray]:
         """(Q (4, 4), R (1, 1)) of the cost: diag(``state_weights``) and ``torque_weight``."""

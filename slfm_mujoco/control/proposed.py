@@ -61,6 +61,7 @@ import numpy as np
 from slfm_mujoco.checks import check_choice, check_finite, check_positive
 from slfm_mujoco.control.base import positive_vector
 from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.rbf import rbf_into
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError
@@ -168,19 +169,48 @@ class ProposedGains:
         check_choice("proposed.filter_step", self.filter_step, FILTER_STEPS)
 
 
-# Layout of the packed fractional state vector.
-_PHI = slice(0, 6)  # (φ_{j,1}, φ_{j,2}) for j = 2, 3, 4
-_PHI1, _PHI2 = slice(0, 6, 2), slice(1, 6, 2)
-_R = slice(6, 10)  # r_1..r_4
-_LAM = slice(10, 14)  # Λ_1..Λ_4
-
-# Layout of the per-sample parameter vector p of the kernels.
-P_B, P_C, P_BETA, P_GAMMA, P_TAU, P_GAMMA_W, P_SIGMA = 0, 4, 8, 11, 15, 19, 23
-P_XI, P_ETA, P_VARPI, P_OMEGA1, P_OMEGA4, P_DRIFT = 27, 28, 29, 30, 31, 32
-P_KC_MEAN, P_KC_AMP, P_KC_FREQ, P_LAMBDA0, P_W0, P_CENTERS = 33, 37, 41, 42, 46, 50
-SIGNALS = tuple(
-    (name, 4 * i, 4 * i + 4)
-    for i, name in enumerate(("S", "v", "r", "kb", "Lambda", "W_norm", "x_d", "z"))
+PARAMS = Layout(
+    ("b", 4),
+    ("c", 4),
+    ("beta", 3),
+    ("gamma", 4),
+    ("tau", 4),
+    ("Gamma", 4),
+    ("sigma", 4),
+    ("xi", 1),
+    ("eta", 1),
+    ("varpi", 1),
+    ("omega1", 1),
+    ("omega4", 1),
+    ("drift", 1),
+    ("kc_mean", 4),
+    ("kc_amp", 4),
+    ("kc_freq", 1),
+    ("Lambda0", 4),
+    ("W0", 4),
+    ("centers", None),  # (ι, 8), row by row
+)
+"""The kernels' per-sample parameters p: b_i, c_i, β_j, γ_i, τ_i, Γ_i, σ_i, ξ, η, ϖ, ω1,
+ω4, 1 to cancel f4 (``corrected``) or 0, k_c(t)'s mean, amplitude and ω, Λ_i(0), Ŵ_i(0),
+the RBF centres."""
+P_B, P_C, P_BETA, P_GAMMA, P_TAU, P_GAMMA_W, P_SIGMA = PARAMS.offset(
+    "b", "c", "beta", "gamma", "tau", "Gamma", "sigma"
+)
+P_XI, P_ETA, P_VARPI, P_OMEGA1, P_OMEGA4, P_DRIFT = PARAMS.offset(
+    "xi", "eta", "varpi", "omega1", "omega4", "drift"
+)
+P_KC_MEAN, P_KC_AMP, P_KC_FREQ, P_CENTERS = PARAMS.offset("kc_mean", "kc_amp", "kc_freq", "centers")
+STATE = Layout(("phi", 6), ("r", 4), ("Lambda", 4), ("W", None))
+"""The packed fractional state y: (φ_{j,1}, φ_{j,2}) for j = 2, 3, 4 interleaved, r_i, Λ_i,
+Ŵ_i (ι each, i by i)."""
+Y_PHI, Y_R, Y_LAM, Y_W = STATE.offset("phi", "r", "Lambda", "W")
+SIGNAL = Layout(
+    ("S", 4), ("v", 4), ("r", 4), ("kb", 4), ("Lambda", 4), ("W_norm", 4), ("x_d", 4), ("z", 4)
+)
+"""The kernel's signals sig: S_i, v_i, r_i, k_bi, Λ_i, ‖Ŵ_i‖, x_{i,d}, z_i."""
+SIGNALS = SIGNAL.signals()
+SIG_S, SIG_V, SIG_R, SIG_KB, SIG_LAM, SIG_W, SIG_XD, SIG_Z = SIGNAL.offset(
+    "S", "v", "r", "kb", "Lambda", "W_norm", "x_d", "z"
 )
 
 
@@ -188,25 +218,26 @@ SIGNALS = tuple(
 def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     """The torque u (eq. 41), D^q of the packed state and the signals of one sample.
 
-    x (4,), y (n_states,) the packed state, p the parameter vector (``P_*`` layout), ref
-    (y_d, D^q y_d) at t, du = u_a − u_asked [N·m]; writes deriv (n_states,) and sig
-    (32,): S, v, r, kb, Λ, ‖Ŵ‖, x_d, z. The module docstring gives the equations.
+    x (4,), y (n_states,) the packed state (:data:`STATE`), p the parameters
+    (:data:`PARAMS`), ref (y_d, D^q y_d) at t, du = u_a − u_asked [N·m]; writes deriv
+    (n_states,) and sig (:data:`SIGNAL`). The module docstring gives the equations.
     """
-    nn = (y.size - 14) // 4
+    nn = (y.size - Y_W) // 4
     centers = p[P_CENTERS : P_CENTERS + 8 * nn].reshape((nn, 8))
     # the signals are computed in place in sig (no allocation per update); the rest in work
-    S, v, r, kb = sig[0:4], sig[4:8], sig[8:12], sig[12:16]
-    lam, x_d, z = sig[16:20], sig[24:28], sig[28:32]
+    S, v, r = sig[SIG_S : SIG_S + 4], sig[SIG_V : SIG_V + 4], sig[SIG_R : SIG_R + 4]
+    kb, lam = sig[SIG_KB : SIG_KB + 4], sig[SIG_LAM : SIG_LAM + 4]
+    x_d, z = sig[SIG_XD : SIG_XD + 4], sig[SIG_Z : SIG_Z + 4]
     work = np.empty(20 + nn)
     dq_xd, barrier, tanh = work[0:4], work[4:8], work[8:12]
     inputs, features = work[12:20], work[20:]
     x_d[0], dq_xd[0] = ref[0], ref[1]
     for j in range(3):
-        x_d[j + 1] = y[2 * j]
-        dq_xd[j + 1] = p[P_BETA + j] * y[2 * j + 1]
+        x_d[j + 1] = y[Y_PHI + 2 * j]
+        dq_xd[j + 1] = p[P_BETA + j] * y[Y_PHI + 2 * j + 1]
     wave = np.sin(p[P_KC_FREQ] * t)  # of k_c(t) = mean + amplitude sin(ω t)
     for i in range(4):
-        r[i], lam[i] = y[6 + i], y[10 + i]
+        r[i], lam[i] = y[Y_R + i], y[Y_LAM + i]
         S[i] = x[i] - x_d[i]
         v[i] = S[i] - r[i]
         kc = p[P_KC_MEAN + i] + p[P_KC_AMP + i] * wave
@@ -225,7 +256,7 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
             coupling_r = rho * r[i - 1] / p[P_B + i - 1]
         network = 0.0
         for j in range(nn):
-            network += y[14 + i * nn + j] * features[j]
+            network += y[Y_W + i * nn + j] * features[j]
         drift = p[P_DRIFT] * f4 if i == 3 else 0.0
         z[i] = (
             -c * S[i]
@@ -236,22 +267,23 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
             + dq_xd[i]
             - drift
         ) / b
-        deriv[6 + i] = -c * r[i] - coupling_r - r[i] / (2 * barrier[i])
+        deriv[Y_R + i] = -c * r[i] - coupling_r - r[i] / (2 * barrier[i])
     for i in range(3):
         beta = p[P_BETA + i]
-        deriv[6 + i] += p[P_B + i] * (r[i + 1] + x_d[i + 1] - z[i])
-        deriv[2 * i] = beta * y[2 * i + 1]
-        deriv[2 * i + 1] = -2 * p[P_XI] * beta * y[2 * i + 1] - beta * (y[2 * i] - z[i])
-    deriv[9] += p[P_B + 3] * du
+        deriv[Y_R + i] += p[P_B + i] * (r[i + 1] + x_d[i + 1] - z[i])
+        phi1, phi2 = Y_PHI + 2 * i, Y_PHI + 2 * i + 1
+        deriv[phi1] = beta * y[phi2]
+        deriv[phi2] = -2 * p[P_XI] * beta * y[phi2] - beta * (y[phi1] - z[i])
+    deriv[Y_R + 3] += p[P_B + 3] * du
     for i in range(4):
         weight = v[i] / barrier[i]
-        deriv[10 + i] = p[P_GAMMA + i] * weight * tanh[i] - p[P_TAU + i] * lam[i]
+        deriv[Y_LAM + i] = p[P_GAMMA + i] * weight * tanh[i] - p[P_TAU + i] * lam[i]
         norm = 0.0
         for j in range(nn):
-            w = y[14 + i * nn + j]
-            deriv[14 + i * nn + j] = p[P_GAMMA_W + i] * weight * features[j] - p[P_SIGMA + i] * w
+            w = y[Y_W + i * nn + j]
+            deriv[Y_W + i * nn + j] = p[P_GAMMA_W + i] * weight * features[j] - p[P_SIGMA + i] * w
             norm += w * w
-        sig[20 + i] = np.sqrt(norm)
+        sig[SIG_W + i] = np.sqrt(norm)
     return z[3]
 
 
@@ -265,12 +297,20 @@ def filter_solve_kernel(delta, c0, p) -> None:
     keeps its explicit step (``MixedStepper.advance``).
     """
     for j in range(3):
-        beta, e1, e2 = p[P_BETA + j], delta[2 * j], delta[2 * j + 1]
-        c1, c2 = c0[2 * j], c0[2 * j + 1]
-        diag = 1.0 + 2.0 * c2 * p[P_XI] * beta
-        det = diag + c1 * c2 * beta**2
-        delta[2 * j] = (diag * e1 + c1 * beta * e2) / det
-        delta[2 * j + 1] = (e2 - c2 * beta * e1) / det
+        filter_pair_solve(delta, c0, Y_PHI + 2 * j, p[P_BETA + j], p[P_XI])
+
+
+@njit
+def filter_pair_solve(delta, c0, k: int, beta: float, xi: float) -> None:
+    """The 2×2 solve of :func:`filter_solve_kernel` for the filter (φ_1, φ_2) at y[k:k + 2].
+
+    β [1/s^q] and ξ of that filter (eq. 17); delta and c0 as there, delta in place.
+    """
+    e1, e2, c1, c2 = delta[k], delta[k + 1], c0[k], c0[k + 1]
+    diag = 1.0 + 2.0 * c2 * xi * beta
+    det = diag + c1 * c2 * beta**2
+    delta[k] = (diag * e1 + c1 * beta * e2) / det
+    delta[k + 1] = (e2 - c2 * beta * e1) / det
 
 
 @njit
@@ -329,43 +369,37 @@ class ProposedController(KernelController):
         super().__init__(task, table, **options)
         g, p = self.gains, task.plant
         self.n_nodes = len(g.centers)
-        self.centers = np.repeat(np.asarray(g.centers)[:, None], 8, axis=1)  # (ι, 8)
         if g.form == "corrected":
             self.b = np.array([1.0, -p.link_gain, 1.0, -p.omega3])
-            self._drift = 1.0  # cancel f4 only
+            drift = 1.0  # cancel f4 only
         else:
             self.b = np.array([1.0, 1.0, 1.0, p.omega3])
-            self._drift = 0.0
-        self.c = np.asarray(g.c)
-        self.beta = np.asarray(g.beta)
-        self._gamma, self._tau = np.asarray(g.gamma), np.asarray(g.tau)
-        self._Gamma, self._sigma = np.asarray(g.Gamma)[:, None], np.asarray(g.sigma)[:, None]
-        self._xi, self._eta, self._varpi = g.xi, g.eta, g.varpi
-        self._omega1, self._omega4 = p.omega1, p.omega4
-        self._kc_mean = np.asarray(task.constraints.mean)
-        self._kc_amp = np.asarray(task.constraints.amplitude)
-        self._kc_freq = task.constraints.frequency
-        self._lambda0, self._w0 = np.asarray(g.Lambda0), np.asarray(g.W0)
-        self.n_states = 14 + 4 * self.n_nodes
-        self.params = np.concatenate(
-            (
-                self.b,
-                self.c,
-                self.beta,
-                self._gamma,
-                self._tau,
-                self._Gamma[:, 0],
-                self._sigma[:, 0],
-                [self._xi, self._eta, self._varpi, self._omega1, self._omega4, self._drift],
-                self._kc_mean,
-                self._kc_amp,
-                [self._kc_freq],
-                self._lambda0,
-                self._w0,
-                self.centers.ravel(),
-            )
+            drift = 0.0
+        """b_i of the chain (module docstring)."""
+        self.n_states = STATE.size + 4 * self.n_nodes
+        con = task.constraints
+        self.params = PARAMS.pack(
+            b=self.b,
+            c=g.c,
+            beta=g.beta,
+            gamma=g.gamma,
+            tau=g.tau,
+            Gamma=g.Gamma,
+            sigma=g.sigma,
+            xi=g.xi,
+            eta=g.eta,
+            varpi=g.varpi,
+            omega1=p.omega1,
+            omega4=p.omega4,
+            drift=drift,
+            kc_mean=con.mean,
+            kc_amp=con.amplitude,
+            kc_freq=con.frequency,
+            Lambda0=g.Lambda0,
+            W0=g.W0,
+            centers=np.repeat(np.asarray(g.centers)[:, None], 8, axis=1),  # (ι, 8)
         )
-        """The kernels' parameters (``P_*`` layout); (B, k) when stacked."""
+        """The kernels' parameters (:data:`PARAMS`); (B, k) when stacked."""
         self.stepper: MixedStepper | None = None
 
     def state_orders(self) -> np.ndarray:
@@ -375,9 +409,10 @@ class ProposedController(KernelController):
         """
         g = self.gains
         orders = np.full(self.n_states, g.q_adapt)
-        orders[_PHI1] = g.q_chain
-        orders[_PHI2] = g.q_filter
-        orders[_R] = g.q_chain
+        phi = STATE.slice("phi")
+        orders[phi][0::2] = g.q_chain
+        orders[phi][1::2] = g.q_filter
+        orders[STATE.slice("r")] = g.q_chain
         return orders
 
     def batch_key(self) -> tuple:
@@ -420,14 +455,16 @@ class ProposedController(KernelController):
         x0 = np.asarray(x0, dtype=float)
         state = np.zeros(x0.shape[:-1] + (self.n_states,))
         params = self.params  # (k,), or (B, k) when stacked
-        state[..., _LAM] = params[..., P_LAMBDA0 : P_LAMBDA0 + 4]
-        state[..., 14:] = np.repeat(params[..., P_W0 : P_W0 + 4], self.n_nodes, axis=-1)
+        state[..., STATE.slice("Lambda")] = params[..., PARAMS.slice("Lambda0")]
+        w0 = params[..., PARAMS.slice("W0")]
+        state[..., STATE.slice("W")] = np.repeat(w0, self.n_nodes, axis=-1)
+        phi1 = slice(Y_PHI, Y_PHI + 6, 2)  # φ_{j,1}
         if g.filter_init == "state":
-            state[..., 0:6:2] = x0[..., 1:]
+            state[..., phi1] = x0[..., 1:]
         else:
             for _ in range(4):
                 _, _, signals = self.evaluate(t0, x0, state)
-                state[..., 0:6:2] = signals["z"][..., :3]
+                state[..., phi1] = signals["z"][..., :3]
         self._shape = state.shape
         lead = int(np.prod(state.shape[:-1], dtype=int))
         self.stepper = MixedStepper(

@@ -20,6 +20,7 @@ import numpy as np
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.jit import njit
 
@@ -40,17 +41,25 @@ class SmcGains:
             object.__setattr__(self, name, check_positive(f"smc.{name}", getattr(self, name)))
 
 
-P_G2, P_OMEGA1, P_OMEGA3, P_OMEGA4, P_POLE, P_K, P_BOUNDARY = range(7)
-"""Layout of the kernel's per-sample parameter vector."""
-SIGNALS = (("S", 0, 1), ("s", 1, 2))
+PARAMS = Layout(
+    ("g2", 1), ("omega1", 1), ("omega3", 1), ("omega4", 1), ("pole", 1), ("k", 1), ("boundary", 1)
+)
+"""The kernel's per-sample parameters p: g2 = K_s/J_l, ω1, ω3, ω4, λ, k, φ."""
+P_G2, P_OMEGA1, P_OMEGA3, P_OMEGA4, P_POLE, P_K, P_BOUNDARY = PARAMS.offset(
+    "g2", "omega1", "omega3", "omega4", "pole", "k", "boundary"
+)
+SIGNAL = Layout(("S", 1), ("s", 1))
+"""The kernel's signals sig: e = x1 − y_d, s."""
+SIGNALS = SIGNAL.signals()
+SIG_E, SIG_S = SIGNAL.offset("S", "s")
 
 
 @njit
 def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     """The torque u of one sample from the sliding variable s (module docstring).
 
-    x (4,), p (``P_*`` layout), ref (y_d, ..., y_d⁗) at t; y, deriv and du unused (no
-    internal state); writes sig = (e, s).
+    x (4,), p (:data:`PARAMS`), ref (y_d, ..., y_d⁗) at t; y, deriv and du unused (no
+    internal state); writes sig (:data:`SIGNAL`).
     """
     g2, lam = p[P_G2], p[P_POLE]
     e0, e1 = x[0] - ref[0], x[1] - ref[1]
@@ -58,7 +67,7 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     s = lam**3.0 * e0 + 3 * lam**2.0 * e1 + 3 * lam * e2 + e3
     f4 = p[P_OMEGA1] * (x[1] - x[3]) - p[P_OMEGA4] * x[2]
     sat = min(max(s / p[P_BOUNDARY], -1.0), 1.0)
-    sig[0], sig[1] = e0, s
+    sig[SIG_E], sig[SIG_S] = e0, s
     return (
         ref[4] + g2 * f4 - (lam**3.0 * e1 + 3 * lam**2.0 * e2 + 3 * lam * e3) - p[P_K] * sat
     ) / (g2 * p[P_OMEGA3])
@@ -86,8 +95,16 @@ class SmcController(KernelController):
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)
         p, g = task.plant, self.gains
-        self.params = np.array([p.link_gain, p.omega1, p.omega3, p.omega4, g.pole, g.k, g.boundary])
-        """The kernel's parameters (``P_*`` layout); (B, k) when stacked."""
+        self.params = PARAMS.pack(
+            g2=p.link_gain,
+            omega1=p.omega1,
+            omega3=p.omega3,
+            omega4=p.omega4,
+            pole=g.pole,
+            k=g.k,
+            boundary=g.boundary,
+        )
+        """The kernel's parameters (:data:`PARAMS`); (B, k) when stacked."""
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Tabulate y_d and its first four derivatives on the control grid."""

@@ -26,12 +26,18 @@ from typing import ClassVar
 import numpy as np
 
 from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.jit import njit
 
-SIGNALS = (("e", 0, 1),)
-"""The kernel's signals: e = r − θ [rad]."""
+PARAMS = Layout(("k", 4))
+"""The kernel's per-sample parameters p: (k1, k2, k3, k4)."""
+(P_K,) = PARAMS.offset("k")
+SIGNAL = Layout(("e", 1))
+"""The kernel's signals sig: e = r − θ [rad]."""
+SIGNALS = SIGNAL.signals()
+(SIG_E,) = SIGNAL.offset("e")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,12 +66,13 @@ class StateFeedbackGains:
 def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     """U = k1 (r − θ) + k2 α + k3 θ̇ + k4 α̇ of the paper-coordinate reading x (module).
 
-    θ = x1 − x3, α = x3, θ̇ = x2 − x4, α̇ = x4 (eq. 8); p = (k1, k2, k3, k4), ref = (r,);
+    θ = x1 − x3, α = x3, θ̇ = x2 − x4, α̇ = x4 (eq. 8); p (:data:`PARAMS`), ref = (r,);
     y, deriv and du unused (memoryless); sig = (r − θ,).
     """
     e = ref[0] - (x[0] - x[2])
-    sig[0] = e
-    return p[0] * e + p[1] * x[2] + p[2] * (x[1] - x[3]) + p[3] * x[3]
+    sig[SIG_E] = e
+    k = p[P_K : P_K + 4]
+    return k[0] * e + k[1] * x[2] + k[2] * (x[1] - x[3]) + k[3] * x[3]
 
 
 @njit
@@ -96,7 +103,7 @@ class StateFeedbackController(KernelController):
 
     def __init__(self, task, table=None, reference=None, **options) -> None:
         super().__init__(task, table, **options)
-        self.params = np.array(self.gains.k)
+        self.params = PARAMS.pack(k=self.gains.k)
         """(k1, k2, k3, k4); (B, 4) when stacked."""
         self.reference = None
         if reference is not None:

@@ -320,7 +320,7 @@ def _run(
         breached = False
         if barrier and not diverged:
             for i in range(4):
-                kb, v = sig[12 + i], sig[4 + i]
+                kb, v = sig[proposed.SIG_KB + i], sig[proposed.SIG_V + i]
                 breached = breached or kb <= 0 or abs(v) >= kb
         u_go = 0.0 if diverged else u
         # the actuator input and the delay line, the applied torque
