@@ -67,7 +67,7 @@ RUNS = {
     "table1-beam-rig": ("table1-beam-rig", 10, {}),
 }
 """The four runs of the comparison: (scenario, N, overrides)."""
-DESIGNS = ("proposed", "dsc_y", "smc_y", "lqr_y")
+DESIGNS = ("proposed_y", "dsc_y", "smc_y", "lqr_y")
 
 
 def grid(name: str) -> list[dict]:

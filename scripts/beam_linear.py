@@ -15,7 +15,7 @@ orders). Structural damping: hinge damping d_i = β_R k_i (stiffness-proportiona
     python scripts/beam_linear.py --scenario table1-fo --segments 10 --zeta 0.034
 
 With ``--output`` (BEAM.md §11): the zeros of u -> y = theta + lam x3 of the scenario's
-[proposed] lam for N = 5, 10, 20 (and of the tip x1 beside them), and the closed loop of the
+[proposed_y] lam for N = 5, 10, 20 (and of the tip x1 beside them), and the closed loop of the
 beam with the redefined-output design, its rightmost roots (every order 1) and the count of
 unstable roots with the controller's orders, for link damping zeta and 0.01:
 
@@ -32,7 +32,7 @@ import numpy as np
 import scipy.linalg
 
 from slfm_mujoco.control import controllers
-from slfm_mujoco.control.proposed import ProposedController
+from slfm_mujoco.control.kernel import KernelController
 from slfm_mujoco.control.reference import Reference
 from slfm_mujoco.control.stability import unstable_roots_mixed
 from slfm_mujoco.plant.beam import BeamPlant
@@ -80,7 +80,7 @@ def transmission_zeros(a: np.ndarray, b: np.ndarray, c_row: np.ndarray) -> np.nd
     return np.sort_complex(z[np.isfinite(z)])
 
 
-def controller_linear(ctrl: ProposedController, eps: float = 1e-7):
+def controller_linear(ctrl: KernelController, eps: float = 1e-7):
     """(K_x, K_ξ, G_x, G_ξ): u and D^α ξ differentiated at x = 0, ξ = 0."""
     ctrl.reset(0.0, np.zeros(4))
     ns = ctrl.n_states
@@ -163,7 +163,7 @@ def report(scenario_name: str, segments: int, zeta: float, sets: dict[str, dict]
 def output_report(scenario_name: str, zeta: float) -> bool:
     """Zeros of u -> y and closed-loop roots for N = 5, 10, 20; True if all in Re s < 0."""
     s = load_scenario(scenario_name)
-    lam = s.controllers["proposed"]["lam"]
+    lam = s.controllers["proposed_y"]["lam"]
     ok = True
     for n in (5, 10, 20):
         for z_beam in (zeta, 0.01):
@@ -171,7 +171,7 @@ def output_report(scenario_name: str, zeta: float) -> bool:
             y_row = c[0] - (1 - lam) * c[2]
             zeros = transmission_zeros(a, b, y_row)
             tip = transmission_zeros(a, b, c[0])
-            jac, orders, _ = closed_loop(s, n, z_beam)
+            jac, orders, _ = closed_loop(s, n, z_beam, name="proposed_y")
             eig = np.linalg.eigvals(jac)
             # the contour's half circle must enclose every root: the damped beam's overdamped
             # top modes reach |s| ~ 1e6 1/s at N = 20
@@ -206,7 +206,7 @@ def main() -> None:
     ap.add_argument(
         "--output",
         action="store_true",
-        help="the redefined output of the scenario's [proposed] (BEAM.md §11)",
+        help="the redefined output of the scenario's [proposed_y] (BEAM.md §11)",
     )
     args = ap.parse_args()
     if args.output:

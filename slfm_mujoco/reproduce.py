@@ -220,7 +220,7 @@ def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
     return {"figures": [_rel(figure, out)], **table.as_dict(), "metrics": metrics}
 
 
-BEAM_OUTPUT_DESIGNS = ("proposed", "dsc_y", "smc_y", "lqr_y")
+BEAM_OUTPUT_DESIGNS = ("proposed_y", "dsc_y", "smc_y", "lqr_y")
 """The designs on the beam's redefined output y = θ + λ x3 (BEAM.md §11-12)."""
 BEAM_OUTPUT_SCENARIOS = ("table1-beam", "table1-beam-rig")
 """Where the beam-output stage runs them (N = BEAM_SEGMENTS); BEAM.md §12 adds N = 20 and
@@ -293,7 +293,7 @@ def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
     """Video of the beam bending under the proposed design on y (``table1-beam``), a frame."""
     from slfm_mujoco.outputs.video import render_frames, render_video
 
-    trace = Trace.load(out / "beam-output" / "table1-beam" / "proposed")
+    trace = Trace.load(out / "beam-output" / "table1-beam" / "proposed_y")
     start = float(trace.t[0])
     end = min(float(trace.t[-1]), start + BEAM_VIDEO_SECONDS)
     o = BEAM_VIDEO_OPTIONS
@@ -321,7 +321,7 @@ def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
         frame,
         when,
         title=title,
-        runs=["proposed"],
+        runs=["proposed_y"],
     )
     return {**summary, "start": stats.start, "end": stats.end}
 

@@ -254,8 +254,8 @@ def _set_cases() -> list[Case]:
 OUTPUT_SCALAR_KEYS = {
     # the gains of the designs on the beam's y = θ + λ x3 (BEAM.md §11-12) and, for each,
     # values outside its range: λ in [0, 1), κ >= 0, the rest > 0
-    "proposed.lam": ("1", "2", "-0.1"),
-    "proposed.kappa": ("-1",),
+    "proposed_y.lam": ("1", "2", "-0.1"),
+    "proposed_y.kappa": ("-1",),
     "dsc_y.lam": ("1", "-0.5"),
     "dsc_y.kappa": ("-1",),
     "dsc_y.filter_tau": ("0", "-1"),
@@ -271,7 +271,7 @@ OUTPUT_VECTOR_KEYS = {"dsc_y.c": 2, "lqr_y.weights": 4}
 
 
 def _output_cases() -> list[Case]:
-    """Bad gains of proposed (output = "redefined"), dsc_y, smc_y, lqr_y on table1-beam."""
+    """Bad gains of proposed_y, dsc_y, smc_y, lqr_y on table1-beam, and a bad alias output."""
     cases = []
     for key, out_of_range in OUTPUT_SCALAR_KEYS.items():
         controller = key.split(".")[0]

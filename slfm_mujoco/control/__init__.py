@@ -12,6 +12,10 @@ builds its parser, by ``simulate`` when it looks a name up), not when this modul
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
 from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.excitation import EXCITATIONS
@@ -19,13 +23,14 @@ from slfm_mujoco.control.lqr import LqrController
 from slfm_mujoco.control.mpc import MpcController
 from slfm_mujoco.control.output_dsc import OutputDscController
 from slfm_mujoco.control.output_lqr import OutputLqrController
+from slfm_mujoco.control.output_proposed import OutputProposedController
 from slfm_mujoco.control.output_smc import OutputSmcController
 from slfm_mujoco.control.proposed import ProposedController
 from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.control.rl import RlController
 from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.control.state_feedback import StateFeedbackController
-from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plugins import load_entry_points
 
 ENTRY_POINT_GROUP = "slfm_mujoco.controllers"
@@ -37,6 +42,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "lqr": LqrController,
     "mpc": MpcController,
     "rl": RlController,
+    "proposed_y": OutputProposedController,
     "dsc_y": OutputDscController,
     "smc_y": OutputSmcController,
     "lqr_y": OutputLqrController,
@@ -46,13 +52,42 @@ CONTROLLERS: dict[str, type[Controller]] = {
 """Controller classes by name (``--controller``); :func:`controllers` adds the entry points.
 The excitation signals (``prbs``, ``chirp``, ``bump``, :mod:`~slfm_mujoco.control.excitation`)
 are open loop, to record a rig with. :class:`ReplayController` (open loop) is not one of
-them, it needs a torque signal. ``dsc_y``, ``smc_y``, ``lqr_y`` are the baselines on the
-beam's redefined output (``tracks = "redefined"``, BEAM.md §12); the proposed design on it
-is ``proposed`` with ``output = "redefined"``. ``state_feedback`` is a lab's own linear law
+them, it needs a torque signal. ``proposed_y`` is the proposed design on the beam's
+redefined output, ``dsc_y``, ``smc_y``, ``lqr_y`` the baselines on it (``tracks =
+"redefined"``, BEAM.md §11-12); ``[proposed] output = "redefined"`` is a deprecated alias of
+``proposed_y`` (:func:`resolve_alias`). ``state_feedback`` is a lab's own linear law
 on the hub angle (``tracks = "hub"``), the controller of the recordings ``slfm identify``
 replays in closed loop."""
 
 _loaded_entry_points = False
+
+
+def resolve_alias(name: str, table: Mapping[str, Any] | None) -> tuple[str, dict[str, Any]]:
+    """The controller and gain table that ``name`` with ``table`` means.
+
+    ``proposed`` with ``output = "redefined"`` (the form before ``proposed_y`` existed) is
+    ``proposed_y`` with the rest of the table, and warns (DeprecationWarning: the alias goes
+    in the release after 0.1); ``output = "tip"`` is ``proposed`` itself. Any other
+    (name, table) is returned as it is.
+
+    Raises:
+        ParameterError: ``proposed.output`` is neither ``tip`` nor ``redefined``.
+    """
+    rest = dict(table or {})
+    if name != "proposed" or "output" not in rest:
+        return name, rest
+    output = rest.pop("output")
+    if output == "tip":
+        return name, rest
+    if output != "redefined":
+        raise ParameterError(f'proposed.output must be "tip" or "redefined", got {output!r}')
+    warnings.warn(
+        '[proposed] output = "redefined" is deprecated: name the controller proposed_y '
+        "(its table [proposed_y]); the alias goes in the next release",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return "proposed_y", rest
 
 
 def register_controller(name: str, cls: type[Controller] | None = None):
@@ -118,4 +153,5 @@ __all__ = [
     "controllers",
     "feedback_controllers",
     "register_controller",
+    "resolve_alias",
 ]

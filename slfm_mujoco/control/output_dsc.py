@@ -28,9 +28,18 @@ import numpy as np
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.base import positive_vector
-from slfm_mujoco.control.output import OutputTracker, check_output_gains, output_state
+from slfm_mujoco.control.kernel import kernel_rows
+from slfm_mujoco.control.layout import Layout
+from slfm_mujoco.control.output import (
+    MODEL,
+    P_KAPPA,
+    OutputTracker,
+    check_output_gains,
+    output_terms,
+)
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.fractional.caputo import CaputoStepper
+from slfm_mujoco.jit import njit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,12 +61,54 @@ class OutputDscGains:
         check_output_gains("dsc_y", self.lam, self.kappa)
 
 
+PARAMS = Layout(*MODEL.fields, ("c", 2), ("tau", 1))
+"""The kernel's per-sample parameters p: y's model (:data:`~slfm_mujoco.control.output.MODEL`),
+c_1, c_2, τ."""
+P_C, P_TAU = PARAMS.offset("c", "tau")
+STATE = Layout(("x2d", 1), ("r2", 1))
+"""The states y: the filter's output x_{2,d} and r_2."""
+Y_X2D, Y_R2 = STATE.offset("x2d", "r2")
+SIGNAL = Layout(("S", 4), ("x_d", 2), ("z", 2), ("r2", 1))
+"""The kernel's signals sig: (S_1, S_2, x3 − x3_ref, x4 − x4_ref), (y_r, x_{2,d}), (z_1, u), r_2."""
+SIGNALS = SIGNAL.signals()
+SIG_S, SIG_XD, SIG_Z, SIG_R2 = SIGNAL.offset("S", "x_d", "z", "r2")
+
+
+@njit
+def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
+    """The torque u of one sample, d/dt of (x_{2,d}, r_2), the signals (module docstring).
+
+    x (4,), y (:data:`STATE`), p (:data:`PARAMS`), ref (y_r, ẏ_r, x3_ref, x4_ref) at t,
+    du = u_a − u_asked [N·m]; writes deriv (2,) and sig (:data:`SIGNAL`).
+    """
+    out, rate, drift, b = output_terms(x, p)
+    x2d, r2 = y[Y_X2D], y[Y_R2]
+    s1 = out - ref[0]
+    z1 = -p[P_C] * s1 + ref[1] + p[P_KAPPA] * (x[2] - ref[2])
+    dx2d = (z1 - x2d) / p[P_TAU]
+    s2 = rate - x2d - r2
+    u = (-p[P_C + 1] * s2 + dx2d - drift) / b
+    deriv[Y_X2D], deriv[Y_R2] = dx2d, -p[P_C + 1] * r2 + b * du
+    sig[SIG_S], sig[SIG_S + 1] = s1, s2
+    sig[SIG_S + 2], sig[SIG_S + 3] = x[2] - ref[2], x[3] - ref[3]
+    sig[SIG_XD], sig[SIG_XD + 1], sig[SIG_Z], sig[SIG_Z + 1] = ref[0], x2d, z1, u
+    sig[SIG_R2] = r2
+    return u
+
+
+@njit
+def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
+    """:func:`evaluate_kernel` for B samples (leading axis B on every array)."""
+    for b in range(x.shape[0]):
+        u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
+
+
 class OutputDscController(OutputTracker):
     """DSC on y with a first-order filter; shapes x (4,), states (2,); one sample."""
 
     name = "dsc_y"
     gains_type = OutputDscGains
-    n_states = 2
+    n_states = STATE.size
     search_space = (  # the ranges of the tuning grid of BEAM.md §12 (beam_baselines.py)
         SearchDim("c[1]", 3.0, 20.0, log=True),
         SearchDim("c[2]", 20.0, 80.0, log=True),
@@ -65,29 +116,19 @@ class OutputDscController(OutputTracker):
         SearchDim("kappa", 0.0, 80.0),
     )
 
+    def __init__(self, task, table=None, **options) -> None:
+        super().__init__(task, table, **options)
+        self.params = PARAMS.pack(**self.model, c=self.gains.c, tau=self.gains.filter_tau)
+        """The kernel's parameters (:data:`PARAMS`)."""
+
     def state_orders(self) -> np.ndarray:
         """Orders of (x_{2,d}, r_2): 1 (integer DSC)."""
         return np.ones(self.n_states)
 
     def evaluate(self, t: float, x: np.ndarray, state: np.ndarray, du: float = 0.0):
         """(u [N·m], d/dt of (x_{2,d}, r_2), signals) at (t, x, state); pure, x (4,)."""
-        g = self.gains
-        y, yd = output_state(x, g.lam)
-        y_r, dy_r, x3_ref, x4_ref = self._lookup(t)
-        x2d, r2 = state
-        s1 = y - y_r
-        z1 = -g.c[0] * s1 + dy_r + g.kappa * (x[2] - x3_ref)
-        dx2d = (z1 - x2d) / g.filter_tau
-        s2 = yd - x2d - r2
-        u = (-g.c[1] * s2 + dx2d - self.drift(x)) / self.b_y
-        deriv = np.array([dx2d, -g.c[1] * r2 + self.b_y * du])
-        signals = {
-            "S": np.array([s1, s2, x[2] - x3_ref, x[3] - x4_ref]),
-            "x_d": np.array([y_r, x2d]),
-            "z": np.array([z1, u]),
-            "r2": np.array([r2]),
-        }
-        return float(u), deriv, signals
+        u, deriv, signals = kernel_rows(update_rows, self, t, x, SIGNALS, state, du)
+        return float(u[0]), deriv[0], signals
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Tabulate (y_r, ẏ_r, x3_ref, x4_ref); x_{2,d}(0) = z_1(0), r_2(0) = 0."""
@@ -100,8 +141,8 @@ class OutputDscController(OutputTracker):
                 self.x3_ref.value(t, 1),
             ],
         )
-        state = np.zeros(2)
-        state[0] = self.evaluate(t0, np.asarray(x0, dtype=float), state)[2]["z"][0]
+        state = np.zeros(self.n_states)
+        state[Y_X2D] = self.evaluate(t0, np.asarray(x0, dtype=float), state)[2]["z"][0]
         self.stepper = CaputoStepper(None, t0, state, 1.0, self.task.control_period, method="full")
         self.signals = {}
         self._du = 0.0

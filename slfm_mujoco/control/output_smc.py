@@ -24,8 +24,17 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.output import OutputTracker, check_output_gains, output_state
+from slfm_mujoco.control.kernel import kernel_rows
+from slfm_mujoco.control.layout import Layout
+from slfm_mujoco.control.output import (
+    MODEL,
+    P_KAPPA,
+    OutputTracker,
+    check_output_gains,
+    output_terms,
+)
 from slfm_mujoco.control.search import SearchDim
+from slfm_mujoco.jit import njit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +58,40 @@ class OutputSmcGains:
         check_output_gains("smc_y", self.lam, self.kappa)
 
 
+PARAMS = Layout(*MODEL.fields, ("pole", 1), ("k", 1), ("boundary", 1))
+"""The kernel's per-sample parameters p: y's model (:data:`~slfm_mujoco.control.output.MODEL`),
+λ_s, k, φ."""
+P_POLE, P_K, P_BOUNDARY = PARAMS.offset("pole", "k", "boundary")
+SIGNAL = Layout(("S", 4), ("s", 1))
+"""The kernel's signals sig: (e, ė, x3 − x3_ref, x4 − x4_ref), s."""
+SIGNALS = SIGNAL.signals()
+SIG_E, SIG_S = SIGNAL.offset("S", "s")
+
+
+@njit
+def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
+    """The torque u of one sample from the sliding variable s (module docstring).
+
+    x (4,), p (:data:`PARAMS`), ref (y_r, ẏ_r, ÿ_r, x3_ref, x4_ref) at t; y, deriv and du
+    unused (no internal state); writes sig (:data:`SIGNAL`).
+    """
+    out, rate, drift, b = output_terms(x, p)
+    pole, kappa = p[P_POLE], p[P_KAPPA]
+    e, de = out - ref[0], rate - ref[1]
+    s = de + pole * e - kappa * (x[2] - ref[3])
+    sat = min(max(s / p[P_BOUNDARY], -1.0), 1.0)
+    sig[SIG_E], sig[SIG_E + 1] = e, de
+    sig[SIG_E + 2], sig[SIG_E + 3], sig[SIG_S] = x[2] - ref[3], x[3] - ref[4], s
+    return (ref[2] - drift - pole * de + kappa * (x[3] - ref[4]) - p[P_K] * sat) / b
+
+
+@njit
+def update_rows(t: float, x, y, p, ref, du, deriv, sig, u) -> None:
+    """:func:`evaluate_kernel` for B samples (leading axis B on every array)."""
+    for b in range(x.shape[0]):
+        u[b] = evaluate_kernel(t, x[b], y[b], p[b], ref[b], du[b], deriv[b], sig[b])
+
+
 class OutputSmcController(OutputTracker):
     """SMC on y with a boundary layer; x (4,), no internal states; one sample."""
 
@@ -62,22 +105,20 @@ class OutputSmcController(OutputTracker):
         SearchDim("kappa", 0.0, 80.0),
     )
 
+    def __init__(self, task, table=None, **options) -> None:
+        super().__init__(task, table, **options)
+        g = self.gains
+        self.params = PARAMS.pack(**self.model, pole=g.pole, k=g.k, boundary=g.boundary)
+        """The kernel's parameters (:data:`PARAMS`)."""
+
     def state_orders(self) -> np.ndarray:
         """No states: an empty (0,) array."""
         return np.ones(0)
 
     def evaluate(self, t: float, x: np.ndarray, state=None, du: float = 0.0):
         """(u [N·m], empty derivative, signals) at (t, x); pure, x (4,)."""
-        g = self.gains
-        y, yd = output_state(x, g.lam)
-        y_r, dy_r, ddy_r, x3_ref, x4_ref = self._lookup(t)
-        e, de = y - y_r, yd - dy_r
-        s = de + g.pole * e - g.kappa * (x[2] - x3_ref)
-        f = self.drift(x)
-        sat = min(max(s / g.boundary, -1.0), 1.0)
-        u = (ddy_r - f - g.pole * de + g.kappa * (x[3] - x4_ref) - g.k * sat) / self.b_y
-        signals = {"S": np.array([e, de, x[2] - x3_ref, x[3] - x4_ref]), "s": np.array([s])}
-        return float(u), np.zeros(0), signals
+        u, signals = kernel_rows(update_rows, self, t, x, SIGNALS)
+        return float(u[0]), np.zeros(0), signals
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Tabulate (y_r, ẏ_r, ÿ_r, x3_ref, x4_ref) on the control grid."""
@@ -94,6 +135,6 @@ class OutputSmcController(OutputTracker):
         self.signals = {}
 
     def update(self, t: float, x: np.ndarray) -> float:
-        """U(t) from x(t) (:meth:`evaluate`)."""
+        """U(t) from x(t) (:func:`evaluate_kernel`)."""
         u, _, self.signals = self.evaluate(t, np.asarray(x, dtype=float))
-        return u if np.isfinite(u) else float("nan")
+        return u

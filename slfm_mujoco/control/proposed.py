@@ -54,6 +54,7 @@ integer-order plant the consistent design is q_chain = 1 (exact integer backstep
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
@@ -69,8 +70,6 @@ from slfm_mujoco.fractional.caputo import MixedStepper
 from slfm_mujoco.jit import njit
 
 FORMS = ("corrected", "printed")
-OUTPUTS = ("tip", "redefined")
-"""Outputs the design tracks (:attr:`ProposedGains.output`)."""
 FILTER_INITS = ("z", "state")
 FILTER_STEPS = ("explicit", "implicit")
 ORDERS = ("q", "q_chain", "q_filter", "q_adapt")
@@ -127,34 +126,23 @@ class ProposedGains:
     implicit, stable for any β h^{q_filter}) or ``explicit`` (every state explicit, which
     needs β h^{q_filter} ≪ 1); DESIGN.md §6, "Stepping"."""
 
-    output: str = "tip"
-    """Tracked output: ``tip`` (x1, the paper's four steps) or ``redefined`` (y_λ = θ + λ x3,
-    two steps, :mod:`slfm_mujoco.control.output`, which use the first two entries of c, σ,
-    Γ, γ, τ, Λ0, W0 and the first of β; the rest are not used)."""
-    lam: float = 0.6
-    """λ of y_λ = θ + λ x3, in [0, 1) (``redefined`` only; BEAM.md §11)."""
-    kappa: float = 12.0
-    """κ ≥ 0, deflection damping κ (x3 − x3_ref) in z_1 [1/s] (``redefined`` only)."""
+    section: ClassVar[str] = "proposed"
+    """The scenario table these gains come from (in error messages)."""
 
     def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        check_choice("proposed.output", self.output, OUTPUTS)
-        set_(self, "c", positive_vector("proposed.c", self.c, 4))
-        set_(self, "beta", positive_vector("proposed.beta", self.beta, 3))
+        set_, sec = object.__setattr__, self.section
+        set_(self, "c", positive_vector(f"{sec}.c", self.c, 4))
+        set_(self, "beta", positive_vector(f"{sec}.beta", self.beta, 3))
         for name in ("sigma", "Gamma", "gamma", "tau"):
-            set_(self, name, positive_vector(f"proposed.{name}", getattr(self, name), 4))
-        if not 0 <= check_finite("proposed.lam", self.lam) < 1:
-            raise ParameterError(f"proposed.lam must be in [0, 1), got {self.lam!r}")
-        if check_finite("proposed.kappa", self.kappa) < 0:
-            raise ParameterError(f"proposed.kappa must be >= 0, got {self.kappa!r}")
+            set_(self, name, positive_vector(f"{sec}.{name}", getattr(self, name), 4))
         for name in ("xi", "eta", "varpi"):
-            set_(self, name, check_positive(f"proposed.{name}", getattr(self, name)))
-        set_(self, "Lambda0", tuple(check_finite("proposed.Lambda0", v) for v in self.Lambda0))
-        set_(self, "W0", tuple(check_finite("proposed.W0", v) for v in self.W0))
-        set_(self, "centers", tuple(check_finite("proposed.centers", v) for v in self.centers))
+            set_(self, name, check_positive(f"{sec}.{name}", getattr(self, name)))
+        set_(self, "Lambda0", tuple(check_finite(f"{sec}.Lambda0", v) for v in self.Lambda0))
+        set_(self, "W0", tuple(check_finite(f"{sec}.W0", v) for v in self.W0))
+        set_(self, "centers", tuple(check_finite(f"{sec}.centers", v) for v in self.centers))
         if len(self.Lambda0) != 4 or len(self.W0) != 4 or len(self.centers) < 1:
             raise ParameterError(
-                "proposed.Lambda0 and proposed.W0 need 4 values, proposed.centers at least 1"
+                f"{sec}.Lambda0 and {sec}.W0 need 4 values, {sec}.centers at least 1"
             )
         for name in ORDERS:
             value = getattr(self, name)
@@ -162,11 +150,11 @@ class ProposedGains:
                 set_(self, name, self.q)
                 continue
             if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value <= 1:
-                raise ParameterError(f'proposed.{name} must be in (0, 1] or "plant", got {value!r}')
+                raise ParameterError(f'{sec}.{name} must be in (0, 1] or "plant", got {value!r}')
             set_(self, name, float(value))
-        check_choice("proposed.form", self.form, FORMS)
-        check_choice("proposed.filter_init", self.filter_init, FILTER_INITS)
-        check_choice("proposed.filter_step", self.filter_step, FILTER_STEPS)
+        check_choice(f"{sec}.form", self.form, FORMS)
+        check_choice(f"{sec}.filter_init", self.filter_init, FILTER_INITS)
+        check_choice(f"{sec}.filter_step", self.filter_step, FILTER_STEPS)
 
 
 PARAMS = Layout(
@@ -331,7 +319,106 @@ def filter_solve_rows(delta, c0, p) -> None:
         filter_solve_kernel(delta[b], c0[b], p[b])
 
 
-class ProposedController(KernelController):
+class CommandFiltered(KernelController):
+    """What the proposed design on x1 and on y (``proposed_y``) share.
+
+    A packed state (:data:`STATE`-like) in a :class:`MixedStepper`, the compiled kernel
+    ``rows`` (an ``update_rows``) with the signals of :data:`SIGNAL`, the filters'
+    linearly implicit step ``solve_rows``, the actuator's error du for r's last step and
+    the barrier (k_b, v). Subclasses set ``n_states`` and ``n_nodes`` and call
+    :meth:`_start` from ``reset``.
+    """
+
+    rows: ClassVar[Callable[..., None]]
+    solve_rows: ClassVar[Callable[..., None]]
+    state_layout: ClassVar[Layout]
+    """The packed state's layout: fields ``phi`` (φ_{j,1}, φ_{j,2} interleaved), ``r``,
+    ``Lambda``, ``W``."""
+    n_states: int
+    n_nodes: int
+
+    def state_orders(self) -> np.ndarray:
+        """Caputo order of each packed state [(n_states,)].
+
+        φ_{j,1} and r_i of ``q_chain``, φ_{j,2} of ``q_filter``, Λ_i and Ŵ_i of ``q_adapt``.
+        """
+        g, layout = self.gains, self.state_layout
+        orders = np.full(self.n_states, g.q_adapt)
+        phi = layout.slice("phi")
+        orders[phi][0::2] = g.q_chain
+        orders[phi][1::2] = g.q_filter
+        orders[layout.slice("r")] = g.q_chain
+        return orders
+
+    def batch_key(self) -> tuple:
+        """Orders, filter start and step, network size and clock are shared by a batch."""
+        g = self.gains
+        return (
+            *super().batch_key(),
+            self.task.t_end,
+            g.q_chain,
+            g.q_filter,
+            g.q_adapt,
+            g.filter_init,
+            g.filter_step,
+            self.n_nodes,
+        )
+
+    def evaluate(self, t: float, x: np.ndarray, state: np.ndarray, du=0.0):
+        """Torque u, D^q of the packed state, and the signals at (t, x, state).
+
+        ``du`` = u_a − u_asked [N·m], the actuator's error that r_4 absorbs. Pure (it
+        reads the gains and the reference only), so linear stability can differentiate the
+        closed loop through it; computed by the class's kernel ``rows``. Shapes: x (4,) and
+        state (n_states,), or (B, 4) and (B, n_states) when stacked; u () or (B,), D^q
+        state like state, each signal (4,) or (B, 4).
+        """
+        u, deriv, signals = kernel_rows(self.rows, self, t, x, SIGNALS, state, du)
+        return (u[0], deriv[0], signals) if np.ndim(state) == 1 else (u, deriv, signals)
+
+    def _start(self, t0: float, state: np.ndarray) -> None:
+        """Start the stepper at the packed state (..., n_states) of time t0 [s]."""
+        task = self.task
+        self._shape = state.shape
+        lead = int(np.prod(state.shape[:-1], dtype=int))
+        self.stepper = MixedStepper(
+            t0,
+            state.ravel(),
+            np.tile(self.state_orders(), lead),
+            task.control_period,
+            method=task.method,
+            t_end=t0 + task.t_end + 2 * task.control_period,
+        )
+        self.signals = {}
+        self._du = 0.0
+
+    def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
+        """u(t) (eq. 41) from x(t); advance filters, r, Λ, Ŵ by one control period.
+
+        A sample whose state derivative is not finite gets u = NaN (the loop's monitor
+        stops it) and a zero derivative, so that the others go on.
+        """
+        u, deriv, self.signals = self.evaluate(t, x, self._states().reshape(self._shape), self._du)
+        self._du = 0.0
+        implicit = self.gains.filter_step == "implicit"
+        return self._advance(u, deriv, self._filter_solve if implicit else None)
+
+    def _filter_solve(self, delta: np.ndarray, c0: np.ndarray) -> np.ndarray:
+        """Δ of the linearly implicit step for the filters (the class's ``solve_rows``)."""
+        d = np.array(delta.reshape((-1, self.n_states)))
+        self.solve_rows(d, np.ascontiguousarray(c0.reshape(d.shape)), np.atleast_2d(self.params))
+        return d.ravel()
+
+    def applied(self, u_applied, u_asked) -> None:
+        """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""
+        self._du = np.asarray(u_applied, dtype=float) - np.asarray(u_asked, dtype=float)
+
+    def barrier(self) -> tuple[np.ndarray, np.ndarray]:
+        """(k_b, v) of the last update."""
+        return self.signals["kb"], self.signals["v"]
+
+
+class ProposedController(CommandFiltered):
     """The proposed design; see the module docstring for the equations.
 
     Shapes: a single controller takes x (4,) and a packed state (n_states,); a stacked
@@ -342,6 +429,9 @@ class ProposedController(KernelController):
     name = "proposed"
     gains_type = ProposedGains
     batched: ClassVar[tuple[str, ...]] = ("params",)
+    rows = staticmethod(update_rows)
+    solve_rows = staticmethod(filter_solve_rows)
+    state_layout = STATE
     # Error gains and filter bandwidths over the ranges of DESIGN.md §4, and the two orders
     # that are a design freedom on any plant (§6); the chain's order is the plant's.
     search_space = (
@@ -353,18 +443,6 @@ class ProposedController(KernelController):
         SearchDim("q_adapt", 0.5, 1.0),
     )
 
-    def __new__(cls, task=None, table=None, **options):
-        """This class, or for ``output = "redefined"`` its two-step variant.
-
-        The gain table picks the chain
-        (:class:`~slfm_mujoco.control.output.OutputProposedController`).
-        """
-        if cls is ProposedController and {**(table or {}), **options}.get("output") == "redefined":
-            from slfm_mujoco.control.output import OutputProposedController
-
-            cls = OutputProposedController
-        return super().__new__(cls)
-
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)
         g, p = self.gains, task.plant
@@ -375,7 +453,6 @@ class ProposedController(KernelController):
         else:
             self.b = np.array([1.0, 1.0, 1.0, p.omega3])
             drift = 0.0
-        """b_i of the chain (module docstring)."""
         self.n_states = STATE.size + 4 * self.n_nodes
         con = task.constraints
         self.params = PARAMS.pack(
@@ -402,45 +479,9 @@ class ProposedController(KernelController):
         """The kernels' parameters (:data:`PARAMS`); (B, k) when stacked."""
         self.stepper: MixedStepper | None = None
 
-    def state_orders(self) -> np.ndarray:
-        """Caputo order of each packed state [(n_states,)].
-
-        φ_{j,1} and r_i of ``q_chain``, φ_{j,2} of ``q_filter``, Λ_i and Ŵ_i of ``q_adapt``.
-        """
-        g = self.gains
-        orders = np.full(self.n_states, g.q_adapt)
-        phi = STATE.slice("phi")
-        orders[phi][0::2] = g.q_chain
-        orders[phi][1::2] = g.q_filter
-        orders[STATE.slice("r")] = g.q_chain
-        return orders
-
     def batch_key(self) -> tuple:
-        """Orders, form, filter start, network size and clock are shared by a batch."""
-        g = self.gains
-        return (
-            *super().batch_key(),
-            self.task.t_end,
-            g.q_chain,
-            g.q_filter,
-            g.q_adapt,
-            g.form,
-            g.filter_init,
-            g.filter_step,
-            self.n_nodes,
-        )
-
-    def evaluate(self, t: float, x: np.ndarray, state: np.ndarray, du=0.0):
-        """Torque u, D^q of the packed state, and the signals at (t, x, state).
-
-        ``du`` = u_a − u_asked [N·m], the actuator's error that r_4 absorbs. Pure (it
-        reads the gains and the reference only), so linear stability can differentiate the
-        closed loop through it; computed by :func:`evaluate_kernel`. Shapes: x (4,) and
-        state (n_states,), or (B, 4) and (B, n_states) when stacked; u () or (B,), D^q
-        state like state, each signal (4,) or (B, 4).
-        """
-        u, deriv, signals = kernel_rows(update_rows, self, t, x, SIGNALS, state, du)
-        return (u[0], deriv[0], signals) if np.ndim(state) == 1 else (u, deriv, signals)
+        """The shared key (:class:`CommandFiltered`) and the form."""
+        return (*super().batch_key(), self.gains.form)
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Start at Λ(0), Ŵ(0) of the gains, r(0) = 0, filters per ``filter_init``.
@@ -450,7 +491,7 @@ class ProposedController(KernelController):
         (the RBF input v makes this a fixed point; four sweeps suffice in practice).
         ``state``: φ_{j,1}(0) = x_j(0), so S_j(0) = 0 for j ≥ 2.
         """
-        g, task = self.gains, self.task
+        g = self.gains
         self._tabulate(t0, lambda tk, t: [tk.reference.value(t), tk.reference.caputo(t, g.q_chain)])
         x0 = np.asarray(x0, dtype=float)
         state = np.zeros(x0.shape[:-1] + (self.n_states,))
@@ -465,40 +506,4 @@ class ProposedController(KernelController):
             for _ in range(4):
                 _, _, signals = self.evaluate(t0, x0, state)
                 state[..., phi1] = signals["z"][..., :3]
-        self._shape = state.shape
-        lead = int(np.prod(state.shape[:-1], dtype=int))
-        self.stepper = MixedStepper(
-            t0,
-            state.ravel(),
-            np.tile(self.state_orders(), lead),
-            task.control_period,
-            method=task.method,
-            t_end=t0 + task.t_end + 2 * task.control_period,
-        )
-        self.signals = {}
-        self._du = 0.0
-
-    def update(self, t: float, x: np.ndarray) -> np.ndarray | float:
-        """u(t) (eq. 41) from x(t); advance filters, r, Λ, Ŵ by one control period.
-
-        A sample whose state derivative is not finite gets u = NaN (the loop's monitor
-        stops it) and a zero derivative, so that the others go on.
-        """
-        u, deriv, self.signals = self.evaluate(t, x, self._states().reshape(self._shape), self._du)
-        self._du = 0.0
-        implicit = self.gains.filter_step == "implicit"
-        return self._advance(u, deriv, self._filter_solve if implicit else None)
-
-    def _filter_solve(self, delta: np.ndarray, c0: np.ndarray) -> np.ndarray:
-        """Δ of the linearly implicit step for the filters (:func:`filter_solve_kernel`)."""
-        d = np.array(delta.reshape((-1, self.n_states)))
-        filter_solve_rows(d, np.ascontiguousarray(c0.reshape(d.shape)), np.atleast_2d(self.params))
-        return d.ravel()
-
-    def applied(self, u_applied, u_asked) -> None:
-        """Keep u_a − u_asked for r_4's next step (module docstring); (B,) when stacked."""
-        self._du = np.asarray(u_applied, dtype=float) - np.asarray(u_asked, dtype=float)
-
-    def barrier(self) -> tuple[np.ndarray, np.ndarray]:
-        """(k_b, v) of the last update."""
-        return self.signals["kb"], self.signals["v"]
+        self._start(t0, state)

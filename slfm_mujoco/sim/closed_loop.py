@@ -30,7 +30,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from tqdm import tqdm
 
-from slfm_mujoco.control import Controller, controllers
+from slfm_mujoco.control import Controller, controllers, resolve_alias
 from slfm_mujoco.control.base import StackedController
 from slfm_mujoco.errors import Divergence, SlfmError
 from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
@@ -153,7 +153,11 @@ def make_controller(
     registry = controllers()
     if name not in registry:
         raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(registry)}")
-    return registry[name](scenario.task(plant), scenario.controllers.get(name), **options)
+    table = dict(scenario.controllers.get(name) or {})
+    if options.get("output") is not None:
+        table["output"] = options.pop("output")
+    built, table = resolve_alias(name, table)
+    return registry[built](scenario.task(plant), table, **options)
 
 
 def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **fields) -> dict:

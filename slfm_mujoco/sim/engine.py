@@ -30,7 +30,17 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from slfm_mujoco.control import dsc, lqr, proposed, smc, state_feedback
+from slfm_mujoco.control import (
+    dsc,
+    lqr,
+    output_dsc,
+    output_lqr,
+    output_proposed,
+    output_smc,
+    proposed,
+    smc,
+    state_feedback,
+)
 from slfm_mujoco.fractional import memory
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant import sensors
@@ -46,13 +56,17 @@ from slfm_mujoco.plant.reduced_plants import (
 )
 
 OK, DIVERGED, BREACHED, CONTROLLER_NONFINITE, PLANT_NONFINITE = range(5)
-PROPOSED, DSC, SMC, LQR, STATE_FEEDBACK = range(5)
+PROPOSED, DSC, SMC, LQR, STATE_FEEDBACK, PROPOSED_Y, DSC_Y, SMC_Y = range(8)
 KERNELS = {
     proposed.ProposedController: PROPOSED,
     dsc.DscController: DSC,
     smc.SmcController: SMC,
     lqr.LqrController: LQR,
     state_feedback.StateFeedbackController: STATE_FEEDBACK,
+    output_proposed.OutputProposedController: PROPOSED_Y,
+    output_dsc.OutputDscController: DSC_Y,
+    output_smc.OutputSmcController: SMC_Y,
+    output_lqr.OutputLqrController: LQR,  # the tip LQR's kernel, another K
 }
 """The controller classes the compiled loop runs, by kernel code."""
 INTEGER, FRACTIONAL, MUJOCO = range(3)
@@ -98,6 +112,12 @@ def _controller(kind: int, t: float, x, y, p, ref, du: float, deriv, sig) -> flo
         return smc.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
     if kind == STATE_FEEDBACK:
         return state_feedback.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
+    if kind == PROPOSED_Y:
+        return output_proposed.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
+    if kind == DSC_Y:
+        return output_dsc.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
+    if kind == SMC_Y:
+        return output_smc.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
     return lqr.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
 
 
@@ -164,12 +184,13 @@ def _control(actuator: int, rigp, u: float, theta_dot: float) -> float:
 
 @njit
 def _advance(
-    gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit: bool, p, y, deriv, work
+    gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit: bool, kind: int, p, y, deriv, work
 ) -> bool:
     """Step the controller's states y by deriv through its memories (``MixedStepper``).
 
     False when a group's derivative sums to a non-finite value (``CaputoStepper``'s check).
     ``work`` (4, n_states) is scratch: y_n, a group's f, its pushed values, the implicit Δ.
+    ``implicit``: the filters of the controller ``kind`` take the linearly implicit step.
     """
     y_n, delta = work[0], work[3]
     y_n[:] = y
@@ -188,7 +209,10 @@ def _advance(
     if implicit:
         for i in range(y.size):
             delta[i] = y[i] - y_n[i]
-        proposed.filter_solve_kernel(delta, c0, p)
+        if kind == PROPOSED_Y:
+            output_proposed.filter_solve_kernel(delta, c0, p)
+        else:
+            proposed.filter_solve_kernel(delta, c0, p)
         for i in range(y.size):
             y[i] = y_n[i] + delta[i]
     return True
@@ -303,7 +327,7 @@ def _run(
             deriv[:] = 0.0
             u = np.nan
         if y.size and not _advance(
-            gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit, ctrl_p, y, deriv, work
+            gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit, kind, ctrl_p, y, deriv, work
         ):
             status, steps = CONTROLLER_NONFINITE, k
             x_end[:] = x
@@ -485,6 +509,9 @@ SIGNAL_LAYOUTS = {
     SMC: smc.SIGNALS,
     LQR: lqr.SIGNALS,
     STATE_FEEDBACK: state_feedback.SIGNALS,
+    PROPOSED_Y: proposed.SIGNALS,
+    DSC_Y: output_dsc.SIGNALS,
+    SMC_Y: output_smc.SIGNALS,
 }
 """(name, first, end) of each controller's signals in its kernel's signal vector."""
 _CODES = {
@@ -558,7 +585,8 @@ def run_compiled(
         y, gdims = np.zeros(0), np.zeros((0, 6), dtype=np.int64)
         gweights = gfold = gstate = np.zeros((0, 1, 1))
         gidx, gcount, c0 = np.zeros((0, 1), dtype=np.int64), np.zeros(0, np.int64), np.zeros(0)
-    implicit = kind == PROPOSED and ctrl.gains.filter_step == "implicit"
+    barrier = kind in (PROPOSED, PROPOSED_Y)  # the signals of proposed.SIGNAL, both
+    implicit = barrier and ctrl.gains.filter_step == "implicit"
     layout = SIGNAL_LAYOUTS[kind]
     ns = layout[-1][2]
     px, pmat = np.zeros(4), np.zeros((14, 5))
@@ -615,7 +643,7 @@ def run_compiled(
             substeps,
             record,
             implicit,
-            kind == PROPOSED,
+            barrier,
             exact,
             _CODES[rig.velocity],
             _CODES[rig.actuator],

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from slfm_mujoco.control import CONTROLLERS, controllers
+from slfm_mujoco.control import CONTROLLERS, controllers, resolve_alias
 from slfm_mujoco.control.base import PLANT_ORDER_WORD, Task, parse_gains
 from slfm_mujoco.control.reference import Constraints, Reference
 from slfm_mujoco.errors import ParameterError, SlfmError
@@ -249,9 +249,14 @@ def _apply_override(data: dict[str, Any], key: str, value: Any) -> None:
                 raise ParameterError(f"{key}: {part!r} is not a table")
         node[parts[-1]] = value
         return
-    if field not in fields:
+    if field not in fields and (table, field) not in _ALIAS_KEYS:
         raise unknown_key(table, field, list(fields))
     node[field] = value
+
+
+_ALIAS_KEYS = {("proposed", "output"), ("proposed", "lam"), ("proposed", "kappa")}
+"""Keys of the deprecated ``[proposed] output = "redefined"`` (:func:`resolve_alias`), which
+``--set`` still takes; the table is checked as what it means when it is read."""
 
 
 def _with_model(data: dict[str, Any]) -> dict[str, Any]:
@@ -302,15 +307,21 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     controllers = {}
     for name in CONTROLLERS:
         if name in data:
+            # a deprecated alias ([proposed] output = "redefined") is checked as what it means
+            # and kept as written, for make_controller to resolve the same way
+            raw = data[name]
+            built, table = resolve_alias(name, raw) if isinstance(raw, dict) else (name, raw)
             controllers[name] = check_table(
-                name, data[name], controller_fields(name), fill_defaults=False
+                name, table, controller_fields(built), fill_defaults=False
             )
             # The gains dataclass checks its ranges now, not when the run starts.
             resolved = {
                 k: 1.0 if is_order(k) and v == PLANT_ORDER_WORD else v
                 for k, v in controllers[name].items()
             }
-            parse_gains(CONTROLLERS[name].gains_type, name, resolved, {})
+            parse_gains(CONTROLLERS[built].gains_type, built, resolved, {})
+            if "output" in raw:
+                controllers[name]["output"] = raw["output"]
     plant_values = {k: v for k, v in tables["plant"].items() if k in PLANT_FIELDS}
     return Scenario(
         name=str(data.get("name", "custom")),

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from slfm_mujoco.control import controllers
+from slfm_mujoco.control import controllers, resolve_alias
 from slfm_mujoco.control.base import PLANT_ORDER_WORD, parse_gains
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.scenario import Scenario
@@ -106,7 +106,13 @@ def resolved_tables(scenario: Scenario) -> dict[str, Any]:
     registry = controllers()
     for name in [*registry, *(n for n in scenario.controllers if n not in registry)]:
         table = scenario.controllers.get(name, {})
-        tables[name] = _gains(name, registry[name], table) if name in registry else dict(table)
+        if name not in registry:
+            tables[name] = dict(table)
+            continue
+        built, rest = resolve_alias(name, table)
+        tables[name] = _gains(built, registry[built], rest)
+        if "output" in table:  # a deprecated alias, written as it was given
+            tables[name] = {"output": table["output"], **tables[name]}
     return _plain(tables)
 
 

@@ -6,10 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slfm_mujoco.control import ProposedController
-from slfm_mujoco.control.output import OutputProposedController, output_references
+from slfm_mujoco.control import CONTROLLERS
+from slfm_mujoco.control.output import output_references
+from slfm_mujoco.control.output_proposed import OutputProposedController
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.sim.closed_loop import make_controller, simulate
 from slfm_mujoco.sim.scenario import load_scenario
 
 _SPEC = importlib.util.spec_from_file_location(
@@ -21,7 +22,7 @@ _SPEC.loader.exec_module(beam_linear)
 
 def test_redefined_output_is_minimum_phase_on_the_10_segment_beam_and_the_tip_is_not():
     s = load_scenario("table1-beam")
-    lam = s.controllers["proposed"]["lam"]
+    lam = s.controllers["proposed_y"]["lam"]
     a, b, c = beam_linear.beam_linear(beam_linear.damped_beam(s, 10, s.rig.link_damping))
     y = beam_linear.transmission_zeros(a, b, c[0] - (1 - lam) * c[2])
     tip = beam_linear.transmission_zeros(a, b, c[0])
@@ -34,13 +35,13 @@ def test_redefined_output_is_minimum_phase_on_the_10_segment_beam_and_the_tip_is
 
 def test_redefined_design_closes_a_stable_loop_on_the_beam():
     s = load_scenario("table1-beam")
-    jac, orders, _ = beam_linear.closed_loop(s, 10, s.rig.link_damping)
+    jac, orders, _ = beam_linear.closed_loop(s, 10, s.rig.link_damping, name="proposed_y")
     assert np.linalg.eigvals(jac).real.max() < 0
 
 
 def test_two_second_run_on_the_beam_holds_every_constraint():
     s = load_scenario("table1-beam", {"simulation.t_end": 2.0})
-    m = simulate(s, "beam", "proposed", segments=10).metrics
+    m = simulate(s, "beam", "proposed_y", segments=10).metrics
     assert m["status"] == "ok"
     assert m["constraints_satisfied"] and max(m["constraint_ratio"]) < 1.0
 
@@ -58,12 +59,20 @@ def test_output_reference_puts_the_lumped_tip_on_y_d():
     np.testing.assert_allclose(x3_ref.value(t), -s.reference.value(t, 2) / g2, atol=1e-12)
 
 
-def test_output_picks_the_class_and_bad_lambda_is_a_one_line_error():
+def test_proposed_y_is_registered_and_the_output_alias_builds_it_with_a_warning():
+    assert CONTROLLERS["proposed_y"] is OutputProposedController
     s = load_scenario("table1-beam")
-    ctrl = ProposedController(s.task("beam"), s.controllers["proposed"])
-    assert type(ctrl) is OutputProposedController
-    tip = ProposedController(s.task("beam"), {})
-    assert type(tip) is ProposedController
+    own = make_controller("proposed_y", s, "beam")
+    table = {**s.controllers["proposed_y"], "output": "redefined"}
+    with pytest.warns(DeprecationWarning, match="name the controller proposed_y"):
+        old = load_scenario("table1", {f"proposed.{k}": v for k, v in table.items()})
+    with pytest.warns(DeprecationWarning):
+        alias = make_controller("proposed", old, "beam")
+    assert type(alias) is OutputProposedController
+    np.testing.assert_array_equal(alias.params, own.params)
+    assert type(make_controller("proposed", s, "beam")).__name__ == "ProposedController"
     for value in (1.0, -0.1):
-        with pytest.raises(ParameterError, match=r"proposed.lam must be in \[0, 1\)"):
-            load_scenario("table1-beam", {"proposed.lam": value})
+        with pytest.raises(ParameterError, match=r"proposed_y.lam must be in \[0, 1\)"):
+            load_scenario("table1-beam", {"proposed_y.lam": value})
+    with pytest.raises(ParameterError, match='proposed.output must be "tip" or "redefined"'):
+        load_scenario("table1", {"proposed.output": "bogus"})

@@ -3,13 +3,23 @@
 import numpy as np
 import pytest
 
-from slfm_mujoco.control import dsc, lqr, proposed, smc, state_feedback
+from slfm_mujoco.control import (
+    dsc,
+    lqr,
+    output,
+    output_dsc,
+    output_proposed,
+    output_smc,
+    proposed,
+    smc,
+    state_feedback,
+)
 from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim.closed_loop import make_controller
 from slfm_mujoco.sim.scenario import load_scenario
 
-MODULES = (proposed, dsc, smc, lqr, state_feedback)
+MODULES = (proposed, dsc, smc, lqr, state_feedback, output, output_proposed, output_dsc, output_smc)
 LAYOUTS = [
     pytest.param(layout, id=f"{module.__name__.rsplit('.', 1)[1]}.{name}")
     for module in MODULES
@@ -59,3 +69,15 @@ def test_each_controller_packs_its_gains_under_their_names():
     np.testing.assert_array_equal(ctrl.params[lqr.PARAMS.slice("K")], ctrl.K)
     ctrl = make_controller("state_feedback", s)
     np.testing.assert_array_equal(ctrl.params[state_feedback.PARAMS.slice("k")], ctrl.gains.k)
+
+
+@pytest.mark.parametrize("module", [output_proposed, output_dsc, output_smc])
+def test_every_layout_on_y_starts_with_the_model_that_output_terms_reads(module):
+    assert module.PARAMS.fields[: len(output.MODEL.fields)] == output.MODEL.fields
+    s = load_scenario("table1-beam")
+    ctrl = make_controller(module.__name__.rsplit(".", 1)[1].replace("output_", "") + "_y", s)
+    for name, value in ctrl.model.items():
+        assert ctrl.params[module.PARAMS.slice(name)] == value
+    assert ctrl.model["lam"] == ctrl.gains.lam and ctrl.model["kappa"] == ctrl.gains.kappa
+    if module is not output_smc:  # c_1, c_2 of the two steps
+        np.testing.assert_array_equal(ctrl.params[module.PARAMS.slice("c")], ctrl.gains.c[:2])

@@ -114,3 +114,52 @@ def test_every_plant_kind_offers_the_plant_interface(kind):
 
     s = load_scenario("table1-tuned", {"simulation.t_end": 0.01})
     assert isinstance(make_plant(kind, s, 5 if kind == "beam" else None), Plant)
+
+
+REDEFINED = ("proposed_y", "dsc_y", "smc_y", "lqr_y")
+
+
+@pytest.mark.parametrize(
+    ("scenario", "plant"),
+    [("table1-beam-rig", "mujoco"), ("table1-beam", "integer"), ("table1-beam", "fractional")],
+)  # the reduced plants have no link damping (B_l = 0)
+@pytest.mark.parametrize("controller", REDEFINED)
+def test_redefined_output_designs_run_compiled_as_the_python_loop(controller, scenario, plant):
+    # The designs on y = θ + λ x3 (BEAM.md §11-12) have compiled kernels: the compiled
+    # engine takes them, and gives the Python loop's record on every array to 1e-12.
+    from slfm_mujoco.control.base import Sequential
+    from slfm_mujoco.plant.batch import PlantStack
+    from slfm_mujoco.sim import engine
+    from slfm_mujoco.sim.closed_loop import (
+        make_controller,
+        run_compiled_samples,
+        run_loop,
+        scenario_disturbance,
+    )
+    from slfm_mujoco.sim.plants import make_plant
+
+    over = {"simulation.t_end": 0.2, **({} if plant == "mujoco" else {"rig.link_damping": 0.0})}
+    s = load_scenario(scenario, over)
+    sim = s.simulation
+    args = (np.array([s.x0]), sim.n_control, sim.control_period)
+    dist = scenario_disturbance(s, sim.n_control)
+    body, ctrl = make_plant(plant, s), make_controller(controller, s, plant)
+    assert engine.supported(body, ctrl)
+    compiled = run_compiled_samples([body], [ctrl], *args, dist, s.rig)
+    body, ctrl = make_plant(plant, s), make_controller(controller, s, plant)
+    python = run_loop(PlantStack([body]), Sequential([ctrl]), *args, dist, rig=s.rig)
+    assert compiled.status == python.status and compiled.message == python.message
+    np.testing.assert_array_equal(compiled.steps, python.steps)
+    pairs = {
+        "x": (compiled.x, python.x),
+        "u": (compiled.u, python.u),
+        "x_end": (compiled.x_end, python.x_end),
+        **{f"rig.{k}": (v, python.rig[k]) for k, v in compiled.rig.items()},
+        **{f"internals.{k}": (v, python.internals[k]) for k, v in compiled.internals.items()},
+    }
+    assert set(compiled.internals) == set(python.internals) and compiled.internals
+    assert set(compiled.rig) == set(python.rig)
+    for name, (a, b) in pairs.items():
+        assert a.shape == b.shape, name
+        scale = max(np.max(np.abs(b)), 1.0)
+        assert np.max(np.abs(a - b)) <= 1e-12 * scale, name
