@@ -45,6 +45,7 @@ from slfm_mujoco.control.proposed import (
     filter_pair_solve,
 )
 from slfm_mujoco.control.rbf import rbf_into
+from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.jit import njit
 
 
@@ -224,6 +225,12 @@ class OutputProposedController(OutputTracker, CommandFiltered):
     rows = staticmethod(update_rows)
     solve_rows = staticmethod(filter_solve_rows)
     state_layout = STATE
+    search_space = (  # the ranges of the grid of BEAM.md §11 (κ ≥ 0 of them)
+        SearchDim("c[1]", 3.0, 20.0, log=True),
+        SearchDim("c[2]", 20.0, 80.0, log=True),
+        SearchDim("beta[1]", 60.0, 150.0, log=True),
+        SearchDim("kappa", 0.0, 40.0),
+    )
 
     def __init__(self, task, table=None, **options) -> None:
         super().__init__(task, table, **options)

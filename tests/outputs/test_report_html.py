@@ -116,7 +116,7 @@ def _spans(out: Path) -> dict[str, tuple[float, float]]:
             float(min(end, start + COMPARISON_SECONDS) - start),
             COMPARISON_OPTIONS["fps"],
         )
-    t = Trace.load(out / "beam-output" / "table1-beam" / "proposed").t
+    t = Trace.load(out / "beam-output" / "table1-beam" / "proposed_y").t
     span = float(min(t[-1], t[0] + BEAM_VIDEO_SECONDS) - t[0])
     spans[BEAM_VIDEO_FILE] = (span, BEAM_VIDEO_OPTIONS.fps)
     return spans
