@@ -19,12 +19,17 @@ import numpy as np
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.scenario import load_scenario
 out = {}
-for name, plant in (("table1-rig", "mujoco"), ("quanser-rig", "mujoco"),
-                    ("table1-fo", "fractional")):
+for name, plant, ctrl in (("table1-rig", "mujoco", "proposed"),
+                          ("quanser-rig", "mujoco", "proposed"),
+                          ("table1-fo", "fractional", "proposed"),
+                          ("table1-beam-rig", "mujoco", "proposed_y"),
+                          ("table1-beam-rig", "mujoco", "dsc_y"),
+                          ("table1-beam-rig", "mujoco", "smc_y")):
     s = load_scenario(name, {"simulation.t_end": 0.02})
-    tr = simulate(s, plant, "proposed").trace
-    out[name] = {"x": tr.x.tolist(), "u": tr.u.tolist(),
-                 "x_measured": tr.rig["x_measured"].tolist(), "z": tr.internals["z"].tolist()}
+    tr = simulate(s, plant, ctrl).trace
+    out[f"{name}|{ctrl}"] = {"x": tr.x.tolist(), "u": tr.u.tolist(),
+                             "x_measured": tr.rig["x_measured"].tolist(),
+                             **{k: v.tolist() for k, v in tr.internals.items()}}
 json.dump(out, sys.stdout)
 """
 
@@ -44,13 +49,14 @@ def _run(env_extra: dict) -> dict:
 
 def test_numba_disabled_runs_the_same_code_to_1e12():
     # NUMBA_DISABLE_JIT=1 runs the kernels as Python: the debugging path is the same code,
-    # rig (noise, observer, DC motor, delay) and the fractional plant's PECE steps included.
+    # rig (noise, observer, DC motor, delay) and the fractional plant's PECE steps included,
+    # and the designs on the beam's y (their kernels, every signal).
     compiled, python = _run({}), _run({"NUMBA_DISABLE_JIT": "1"})
     for name, arrays in compiled.items():
         for key, value in arrays.items():
             a, b = np.asarray(value), np.asarray(python[name][key])
             assert a.shape == b.shape
-            assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b)), (name, key)
+            assert np.max(np.abs(a - b)) <= 1e-12 * max(np.max(np.abs(b)), 1e-300), (name, key)
 
 
 def test_a_sample_in_a_threaded_batch_is_its_single_run():
