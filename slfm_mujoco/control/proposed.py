@@ -54,6 +54,7 @@ integer-order plant the consistent design is q_chain = 1 (exact integer backstep
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
@@ -61,6 +62,7 @@ import numpy as np
 from slfm_mujoco.checks import check_choice, check_finite, check_positive
 from slfm_mujoco.control.base import positive_vector
 from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.rbf import rbf_into
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError
@@ -68,8 +70,6 @@ from slfm_mujoco.fractional.caputo import MixedStepper
 from slfm_mujoco.jit import njit
 
 FORMS = ("corrected", "printed")
-OUTPUTS = ("tip", "redefined")
-"""Outputs the design tracks (:attr:`ProposedGains.output`)."""
 FILTER_INITS = ("z", "state")
 FILTER_STEPS = ("explicit", "implicit")
 ORDERS = ("q", "q_chain", "q_filter", "q_adapt")
@@ -126,34 +126,23 @@ class ProposedGains:
     implicit, stable for any β h^{q_filter}) or ``explicit`` (every state explicit, which
     needs β h^{q_filter} ≪ 1); DESIGN.md §6, "Stepping"."""
 
-    output: str = "tip"
-    """Tracked output: ``tip`` (x1, the paper's four steps) or ``redefined`` (y_λ = θ + λ x3,
-    two steps, :mod:`slfm_mujoco.control.output`, which use the first two entries of c, σ,
-    Γ, γ, τ, Λ0, W0 and the first of β; the rest are not used)."""
-    lam: float = 0.6
-    """λ of y_λ = θ + λ x3, in [0, 1) (``redefined`` only; BEAM.md §11)."""
-    kappa: float = 12.0
-    """κ ≥ 0, deflection damping κ (x3 − x3_ref) in z_1 [1/s] (``redefined`` only)."""
+    section: ClassVar[str] = "proposed"
+    """The scenario table these gains come from (in error messages)."""
 
     def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        check_choice("proposed.output", self.output, OUTPUTS)
-        set_(self, "c", positive_vector("proposed.c", self.c, 4))
-        set_(self, "beta", positive_vector("proposed.beta", self.beta, 3))
+        set_, sec = object.__setattr__, self.section
+        set_(self, "c", positive_vector(f"{sec}.c", self.c, 4))
+        set_(self, "beta", positive_vector(f"{sec}.beta", self.beta, 3))
         for name in ("sigma", "Gamma", "gamma", "tau"):
-            set_(self, name, positive_vector(f"proposed.{name}", getattr(self, name), 4))
-        if not 0 <= check_finite("proposed.lam", self.lam) < 1:
-            raise ParameterError(f"proposed.lam must be in [0, 1), got {self.lam!r}")
-        if check_finite("proposed.kappa", self.kappa) < 0:
-            raise ParameterError(f"proposed.kappa must be >= 0, got {self.kappa!r}")
+            set_(self, name, positive_vector(f"{sec}.{name}", getattr(self, name), 4))
         for name in ("xi", "eta", "varpi"):
-            set_(self, name, check_positive(f"proposed.{name}", getattr(self, name)))
-        set_(self, "Lambda0", tuple(check_finite("proposed.Lambda0", v) for v in self.Lambda0))
-        set_(self, "W0", tuple(check_finite("proposed.W0", v) for v in self.W0))
-        set_(self, "centers", tuple(check_finite("proposed.centers", v) for v in self.centers))
+            set_(self, name, check_positive(f"{sec}.{name}", getattr(self, name)))
+        set_(self, "Lambda0", tuple(check_finite(f"{sec}.Lambda0", v) for v in self.Lambda0))
+        set_(self, "W0", tuple(check_finite(f"{sec}.W0", v) for v in self.W0))
+        set_(self, "centers", tuple(check_finite(f"{sec}.centers", v) for v in self.centers))
         if len(self.Lambda0) != 4 or len(self.W0) != 4 or len(self.centers) < 1:
             raise ParameterError(
-                "proposed.Lambda0 and proposed.W0 need 4 values, proposed.centers at least 1"
+                f"{sec}.Lambda0 and {sec}.W0 need 4 values, {sec}.centers at least 1"
             )
         for name in ORDERS:
             value = getattr(self, name)
@@ -161,26 +150,55 @@ class ProposedGains:
                 set_(self, name, self.q)
                 continue
             if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value <= 1:
-                raise ParameterError(f'proposed.{name} must be in (0, 1] or "plant", got {value!r}')
+                raise ParameterError(f'{sec}.{name} must be in (0, 1] or "plant", got {value!r}')
             set_(self, name, float(value))
-        check_choice("proposed.form", self.form, FORMS)
-        check_choice("proposed.filter_init", self.filter_init, FILTER_INITS)
-        check_choice("proposed.filter_step", self.filter_step, FILTER_STEPS)
+        check_choice(f"{sec}.form", self.form, FORMS)
+        check_choice(f"{sec}.filter_init", self.filter_init, FILTER_INITS)
+        check_choice(f"{sec}.filter_step", self.filter_step, FILTER_STEPS)
 
 
-# Layout of the packed fractional state vector.
-_PHI = slice(0, 6)  # (φ_{j,1}, φ_{j,2}) for j = 2, 3, 4
-_PHI1, _PHI2 = slice(0, 6, 2), slice(1, 6, 2)
-_R = slice(6, 10)  # r_1..r_4
-_LAM = slice(10, 14)  # Λ_1..Λ_4
-
-# Layout of the per-sample parameter vector p of the kernels.
-P_B, P_C, P_BETA, P_GAMMA, P_TAU, P_GAMMA_W, P_SIGMA = 0, 4, 8, 11, 15, 19, 23
-P_XI, P_ETA, P_VARPI, P_OMEGA1, P_OMEGA4, P_DRIFT = 27, 28, 29, 30, 31, 32
-P_KC_MEAN, P_KC_AMP, P_KC_FREQ, P_LAMBDA0, P_W0, P_CENTERS = 33, 37, 41, 42, 46, 50
-SIGNALS = tuple(
-    (name, 4 * i, 4 * i + 4)
-    for i, name in enumerate(("S", "v", "r", "kb", "Lambda", "W_norm", "x_d", "z"))
+PARAMS = Layout(
+    ("b", 4),
+    ("c", 4),
+    ("beta", 3),
+    ("gamma", 4),
+    ("tau", 4),
+    ("Gamma", 4),
+    ("sigma", 4),
+    ("xi", 1),
+    ("eta", 1),
+    ("varpi", 1),
+    ("omega1", 1),
+    ("omega4", 1),
+    ("drift", 1),
+    ("kc_mean", 4),
+    ("kc_amp", 4),
+    ("kc_freq", 1),
+    ("Lambda0", 4),
+    ("W0", 4),
+    ("centers", None),  # (ι, 8), row by row
+)
+"""The kernels' per-sample parameters p: b_i, c_i, β_j, γ_i, τ_i, Γ_i, σ_i, ξ, η, ϖ, ω1,
+ω4, 1 to cancel f4 (``corrected``) or 0, k_c(t)'s mean, amplitude and ω, Λ_i(0), Ŵ_i(0),
+the RBF centres."""
+P_B, P_C, P_BETA, P_GAMMA, P_TAU, P_GAMMA_W, P_SIGMA = PARAMS.offset(
+    "b", "c", "beta", "gamma", "tau", "Gamma", "sigma"
+)
+P_XI, P_ETA, P_VARPI, P_OMEGA1, P_OMEGA4, P_DRIFT = PARAMS.offset(
+    "xi", "eta", "varpi", "omega1", "omega4", "drift"
+)
+P_KC_MEAN, P_KC_AMP, P_KC_FREQ, P_CENTERS = PARAMS.offset("kc_mean", "kc_amp", "kc_freq", "centers")
+STATE = Layout(("phi", 6), ("r", 4), ("Lambda", 4), ("W", None))
+"""The packed fractional state y: (φ_{j,1}, φ_{j,2}) for j = 2, 3, 4 interleaved, r_i, Λ_i,
+Ŵ_i (ι each, i by i)."""
+Y_PHI, Y_R, Y_LAM, Y_W = STATE.offset("phi", "r", "Lambda", "W")
+SIGNAL = Layout(
+    ("S", 4), ("v", 4), ("r", 4), ("kb", 4), ("Lambda", 4), ("W_norm", 4), ("x_d", 4), ("z", 4)
+)
+"""The kernel's signals sig: S_i, v_i, r_i, k_bi, Λ_i, ‖Ŵ_i‖, x_{i,d}, z_i."""
+SIGNALS = SIGNAL.signals()
+SIG_S, SIG_V, SIG_R, SIG_KB, SIG_LAM, SIG_W, SIG_XD, SIG_Z = SIGNAL.offset(
+    "S", "v", "r", "kb", "Lambda", "W_norm", "x_d", "z"
 )
 
 
@@ -188,25 +206,26 @@ SIGNALS = tuple(
 def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
     """The torque u (eq. 41), D^q of the packed state and the signals of one sample.
 
-    x (4,), y (n_states,) the packed state, p the parameter vector (``P_*`` layout), ref
-    (y_d, D^q y_d) at t, du = u_a − u_asked [N·m]; writes deriv (n_states,) and sig
-    (32,): S, v, r, kb, Λ, ‖Ŵ‖, x_d, z. The module docstring gives the equations.
+    x (4,), y (n_states,) the packed state (:data:`STATE`), p the parameters
+    (:data:`PARAMS`), ref (y_d, D^q y_d) at t, du = u_a − u_asked [N·m]; writes deriv
+    (n_states,) and sig (:data:`SIGNAL`). The module docstring gives the equations.
     """
-    nn = (y.size - 14) // 4
+    nn = (y.size - Y_W) // 4
     centers = p[P_CENTERS : P_CENTERS + 8 * nn].reshape((nn, 8))
     # the signals are computed in place in sig (no allocation per update); the rest in work
-    S, v, r, kb = sig[0:4], sig[4:8], sig[8:12], sig[12:16]
-    lam, x_d, z = sig[16:20], sig[24:28], sig[28:32]
+    S, v, r = sig[SIG_S : SIG_S + 4], sig[SIG_V : SIG_V + 4], sig[SIG_R : SIG_R + 4]
+    kb, lam = sig[SIG_KB : SIG_KB + 4], sig[SIG_LAM : SIG_LAM + 4]
+    x_d, z = sig[SIG_XD : SIG_XD + 4], sig[SIG_Z : SIG_Z + 4]
     work = np.empty(20 + nn)
     dq_xd, barrier, tanh = work[0:4], work[4:8], work[8:12]
     inputs, features = work[12:20], work[20:]
     x_d[0], dq_xd[0] = ref[0], ref[1]
     for j in range(3):
-        x_d[j + 1] = y[2 * j]
-        dq_xd[j + 1] = p[P_BETA + j] * y[2 * j + 1]
+        x_d[j + 1] = y[Y_PHI + 2 * j]
+        dq_xd[j + 1] = p[P_BETA + j] * y[Y_PHI + 2 * j + 1]
     wave = np.sin(p[P_KC_FREQ] * t)  # of k_c(t) = mean + amplitude sin(ω t)
     for i in range(4):
-        r[i], lam[i] = y[6 + i], y[10 + i]
+        r[i], lam[i] = y[Y_R + i], y[Y_LAM + i]
         S[i] = x[i] - x_d[i]
         v[i] = S[i] - r[i]
         kc = p[P_KC_MEAN + i] + p[P_KC_AMP + i] * wave
@@ -225,7 +244,7 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
             coupling_r = rho * r[i - 1] / p[P_B + i - 1]
         network = 0.0
         for j in range(nn):
-            network += y[14 + i * nn + j] * features[j]
+            network += y[Y_W + i * nn + j] * features[j]
         drift = p[P_DRIFT] * f4 if i == 3 else 0.0
         z[i] = (
             -c * S[i]
@@ -236,22 +255,23 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
             + dq_xd[i]
             - drift
         ) / b
-        deriv[6 + i] = -c * r[i] - coupling_r - r[i] / (2 * barrier[i])
+        deriv[Y_R + i] = -c * r[i] - coupling_r - r[i] / (2 * barrier[i])
     for i in range(3):
         beta = p[P_BETA + i]
-        deriv[6 + i] += p[P_B + i] * (r[i + 1] + x_d[i + 1] - z[i])
-        deriv[2 * i] = beta * y[2 * i + 1]
-        deriv[2 * i + 1] = -2 * p[P_XI] * beta * y[2 * i + 1] - beta * (y[2 * i] - z[i])
-    deriv[9] += p[P_B + 3] * du
+        deriv[Y_R + i] += p[P_B + i] * (r[i + 1] + x_d[i + 1] - z[i])
+        phi1, phi2 = Y_PHI + 2 * i, Y_PHI + 2 * i + 1
+        deriv[phi1] = beta * y[phi2]
+        deriv[phi2] = -2 * p[P_XI] * beta * y[phi2] - beta * (y[phi1] - z[i])
+    deriv[Y_R + 3] += p[P_B + 3] * du
     for i in range(4):
         weight = v[i] / barrier[i]
-        deriv[10 + i] = p[P_GAMMA + i] * weight * tanh[i] - p[P_TAU + i] * lam[i]
+        deriv[Y_LAM + i] = p[P_GAMMA + i] * weight * tanh[i] - p[P_TAU + i] * lam[i]
         norm = 0.0
         for j in range(nn):
-            w = y[14 + i * nn + j]
-            deriv[14 + i * nn + j] = p[P_GAMMA_W + i] * weight * features[j] - p[P_SIGMA + i] * w
+            w = y[Y_W + i * nn + j]
+            deriv[Y_W + i * nn + j] = p[P_GAMMA_W + i] * weight * features[j] - p[P_SIGMA + i] * w
             norm += w * w
-        sig[20 + i] = np.sqrt(norm)
+        sig[SIG_W + i] = np.sqrt(norm)
     return z[3]
 
 
@@ -265,12 +285,20 @@ def filter_solve_kernel(delta, c0, p) -> None:
     keeps its explicit step (``MixedStepper.advance``).
     """
     for j in range(3):
-        beta, e1, e2 = p[P_BETA + j], delta[2 * j], delta[2 * j + 1]
-        c1, c2 = c0[2 * j], c0[2 * j + 1]
-        diag = 1.0 + 2.0 * c2 * p[P_XI] * beta
-        det = diag + c1 * c2 * beta**2
-        delta[2 * j] = (diag * e1 + c1 * beta * e2) / det
-        delta[2 * j + 1] = (e2 - c2 * beta * e1) / det
+        filter_pair_solve(delta, c0, Y_PHI + 2 * j, p[P_BETA + j], p[P_XI])
+
+
+@njit
+def filter_pair_solve(delta, c0, k: int, beta: float, xi: float) -> None:
+    """The 2×2 solve of :func:`filter_solve_kernel` for the filter (φ_1, φ_2) at y[k:k + 2].
+
+    β [1/s^q] and ξ of that filter (eq. 17); delta and c0 as there, delta in place.
+    """
+    e1, e2, c1, c2 = delta[k], delta[k + 1], c0[k], c0[k + 1]
+    diag = 1.0 + 2.0 * c2 * xi * beta
+    det = diag + c1 * c2 * beta**2
+    delta[k] = (diag * e1 + c1 * beta * e2) / det
+    delta[k + 1] = (e2 - c2 * beta * e1) / det
 
 
 @njit
@@ -291,97 +319,39 @@ def filter_solve_rows(delta, c0, p) -> None:
         filter_solve_kernel(delta[b], c0[b], p[b])
 
 
-class ProposedController(KernelController):
-    """The proposed design; see the module docstring for the equations.
+class CommandFiltered(KernelController):
+    """What the proposed design on x1 and on y (``proposed_y``) share.
 
-    Shapes: a single controller takes x (4,) and a packed state (n_states,); a stacked
-    one (:meth:`~slfm_mujoco.control.base.Controller.stack`) takes (B, 4) and
-    (B, n_states), every per-sample gain and model parameter then being (B, ...).
+    A packed state (:data:`STATE`-like) in a :class:`MixedStepper`, the compiled kernel
+    ``rows`` (an ``update_rows``) with the signals of :data:`SIGNAL`, the filters'
+    linearly implicit step ``solve_rows``, the actuator's error du for r's last step and
+    the barrier (k_b, v). Subclasses set ``n_states`` and ``n_nodes`` and call
+    :meth:`_start` from ``reset``.
     """
 
-    name = "proposed"
-    gains_type = ProposedGains
-    batched: ClassVar[tuple[str, ...]] = ("params",)
-    # Error gains and filter bandwidths over the ranges of DESIGN.md §4, and the two orders
-    # that are a design freedom on any plant (§6); the chain's order is the plant's.
-    search_space = (
-        SearchDim("c[1]", 3.0, 60.0, log=True),
-        *(SearchDim(f"c[{i}]", 10.0, 300.0, log=True) for i in (2, 3, 4)),
-        SearchDim("beta[1]", 10.0, 200.0, log=True),
-        *(SearchDim(f"beta[{i}]", 50.0, 800.0, log=True) for i in (2, 3)),
-        SearchDim("q_filter", 0.5, 1.0),  # the implicit filter step holds at any order (§6)
-        SearchDim("q_adapt", 0.5, 1.0),
-    )
-
-    def __new__(cls, task=None, table=None, **options):
-        """This class, or for ``output = "redefined"`` its two-step variant.
-
-        The gain table picks the chain
-        (:class:`~slfm_mujoco.control.output.OutputProposedController`).
-        """
-        if cls is ProposedController and {**(table or {}), **options}.get("output") == "redefined":
-            from slfm_mujoco.control.output import OutputProposedController
-
-            cls = OutputProposedController
-        return super().__new__(cls)
-
-    def __init__(self, task, table=None, **options) -> None:
-        super().__init__(task, table, **options)
-        g, p = self.gains, task.plant
-        self.n_nodes = len(g.centers)
-        self.centers = np.repeat(np.asarray(g.centers)[:, None], 8, axis=1)  # (ι, 8)
-        if g.form == "corrected":
-            self.b = np.array([1.0, -p.link_gain, 1.0, -p.omega3])
-            self._drift = 1.0  # cancel f4 only
-        else:
-            self.b = np.array([1.0, 1.0, 1.0, p.omega3])
-            self._drift = 0.0
-        self.c = np.asarray(g.c)
-        self.beta = np.asarray(g.beta)
-        self._gamma, self._tau = np.asarray(g.gamma), np.asarray(g.tau)
-        self._Gamma, self._sigma = np.asarray(g.Gamma)[:, None], np.asarray(g.sigma)[:, None]
-        self._xi, self._eta, self._varpi = g.xi, g.eta, g.varpi
-        self._omega1, self._omega4 = p.omega1, p.omega4
-        self._kc_mean = np.asarray(task.constraints.mean)
-        self._kc_amp = np.asarray(task.constraints.amplitude)
-        self._kc_freq = task.constraints.frequency
-        self._lambda0, self._w0 = np.asarray(g.Lambda0), np.asarray(g.W0)
-        self.n_states = 14 + 4 * self.n_nodes
-        self.params = np.concatenate(
-            (
-                self.b,
-                self.c,
-                self.beta,
-                self._gamma,
-                self._tau,
-                self._Gamma[:, 0],
-                self._sigma[:, 0],
-                [self._xi, self._eta, self._varpi, self._omega1, self._omega4, self._drift],
-                self._kc_mean,
-                self._kc_amp,
-                [self._kc_freq],
-                self._lambda0,
-                self._w0,
-                self.centers.ravel(),
-            )
-        )
-        """The kernels' parameters (``P_*`` layout); (B, k) when stacked."""
-        self.stepper: MixedStepper | None = None
+    rows: ClassVar[Callable[..., None]]
+    solve_rows: ClassVar[Callable[..., None]]
+    state_layout: ClassVar[Layout]
+    """The packed state's layout: fields ``phi`` (φ_{j,1}, φ_{j,2} interleaved), ``r``,
+    ``Lambda``, ``W``."""
+    n_states: int
+    n_nodes: int
 
     def state_orders(self) -> np.ndarray:
         """Caputo order of each packed state [(n_states,)].
 
         φ_{j,1} and r_i of ``q_chain``, φ_{j,2} of ``q_filter``, Λ_i and Ŵ_i of ``q_adapt``.
         """
-        g = self.gains
+        g, layout = self.gains, self.state_layout
         orders = np.full(self.n_states, g.q_adapt)
-        orders[_PHI1] = g.q_chain
-        orders[_PHI2] = g.q_filter
-        orders[_R] = g.q_chain
+        phi = layout.slice("phi")
+        orders[phi][0::2] = g.q_chain
+        orders[phi][1::2] = g.q_filter
+        orders[layout.slice("r")] = g.q_chain
         return orders
 
     def batch_key(self) -> tuple:
-        """Orders, form, filter start, network size and clock are shared by a batch."""
+        """Orders, filter start and step, network size and clock are shared by a batch."""
         g = self.gains
         return (
             *super().batch_key(),
@@ -389,7 +359,6 @@ class ProposedController(KernelController):
             g.q_chain,
             g.q_filter,
             g.q_adapt,
-            g.form,
             g.filter_init,
             g.filter_step,
             self.n_nodes,
@@ -400,34 +369,16 @@ class ProposedController(KernelController):
 
         ``du`` = u_a − u_asked [N·m], the actuator's error that r_4 absorbs. Pure (it
         reads the gains and the reference only), so linear stability can differentiate the
-        closed loop through it; computed by :func:`evaluate_kernel`. Shapes: x (4,) and
+        closed loop through it; computed by the class's kernel ``rows``. Shapes: x (4,) and
         state (n_states,), or (B, 4) and (B, n_states) when stacked; u () or (B,), D^q
         state like state, each signal (4,) or (B, 4).
         """
-        u, deriv, signals = kernel_rows(update_rows, self, t, x, SIGNALS, state, du)
+        u, deriv, signals = kernel_rows(self.rows, self, t, x, SIGNALS, state, du)
         return (u[0], deriv[0], signals) if np.ndim(state) == 1 else (u, deriv, signals)
 
-    def reset(self, t0: float, x0: np.ndarray) -> None:
-        """Start at Λ(0), Ŵ(0) of the gains, r(0) = 0, filters per ``filter_init``.
-
-        ``z``: φ_{j,1}(0) = z_{j−1}(0) (eq. 17). z_{j−1} depends on x_{j−1,d}, so the
-        values are found by one sweep per filter, each fixing the next level of the chain
-        (the RBF input v makes this a fixed point; four sweeps suffice in practice).
-        ``state``: φ_{j,1}(0) = x_j(0), so S_j(0) = 0 for j ≥ 2.
-        """
-        g, task = self.gains, self.task
-        self._tabulate(t0, lambda tk, t: [tk.reference.value(t), tk.reference.caputo(t, g.q_chain)])
-        x0 = np.asarray(x0, dtype=float)
-        state = np.zeros(x0.shape[:-1] + (self.n_states,))
-        params = self.params  # (k,), or (B, k) when stacked
-        state[..., _LAM] = params[..., P_LAMBDA0 : P_LAMBDA0 + 4]
-        state[..., 14:] = np.repeat(params[..., P_W0 : P_W0 + 4], self.n_nodes, axis=-1)
-        if g.filter_init == "state":
-            state[..., 0:6:2] = x0[..., 1:]
-        else:
-            for _ in range(4):
-                _, _, signals = self.evaluate(t0, x0, state)
-                state[..., 0:6:2] = signals["z"][..., :3]
+    def _start(self, t0: float, state: np.ndarray) -> None:
+        """Start the stepper at the packed state (..., n_states) of time t0 [s]."""
+        task = self.task
         self._shape = state.shape
         lead = int(np.prod(state.shape[:-1], dtype=int))
         self.stepper = MixedStepper(
@@ -453,9 +404,9 @@ class ProposedController(KernelController):
         return self._advance(u, deriv, self._filter_solve if implicit else None)
 
     def _filter_solve(self, delta: np.ndarray, c0: np.ndarray) -> np.ndarray:
-        """Δ of the linearly implicit step for the filters (:func:`filter_solve_kernel`)."""
+        """Δ of the linearly implicit step for the filters (the class's ``solve_rows``)."""
         d = np.array(delta.reshape((-1, self.n_states)))
-        filter_solve_rows(d, np.ascontiguousarray(c0.reshape(d.shape)), np.atleast_2d(self.params))
+        self.solve_rows(d, np.ascontiguousarray(c0.reshape(d.shape)), np.atleast_2d(self.params))
         return d.ravel()
 
     def applied(self, u_applied, u_asked) -> None:
@@ -465,3 +416,94 @@ class ProposedController(KernelController):
     def barrier(self) -> tuple[np.ndarray, np.ndarray]:
         """(k_b, v) of the last update."""
         return self.signals["kb"], self.signals["v"]
+
+
+class ProposedController(CommandFiltered):
+    """The proposed design; see the module docstring for the equations.
+
+    Shapes: a single controller takes x (4,) and a packed state (n_states,); a stacked
+    one (:meth:`~slfm_mujoco.control.base.Controller.stack`) takes (B, 4) and
+    (B, n_states), every per-sample gain and model parameter then being (B, ...).
+    """
+
+    name = "proposed"
+    gains_type = ProposedGains
+    batched: ClassVar[tuple[str, ...]] = ("params",)
+    rows = staticmethod(update_rows)
+    solve_rows = staticmethod(filter_solve_rows)
+    state_layout = STATE
+    # Error gains and filter bandwidths over the ranges of DESIGN.md §4, and the two orders
+    # that are a design freedom on any plant (§6); the chain's order is the plant's.
+    search_space = (
+        SearchDim("c[1]", 3.0, 60.0, log=True),
+        *(SearchDim(f"c[{i}]", 10.0, 300.0, log=True) for i in (2, 3, 4)),
+        SearchDim("beta[1]", 10.0, 200.0, log=True),
+        *(SearchDim(f"beta[{i}]", 50.0, 800.0, log=True) for i in (2, 3)),
+        SearchDim("q_filter", 0.5, 1.0),  # the implicit filter step holds at any order (§6)
+        SearchDim("q_adapt", 0.5, 1.0),
+    )
+
+    def __init__(self, task, table=None, **options) -> None:
+        super().__init__(task, table, **options)
+        g, p = self.gains, task.plant
+        self.n_nodes = len(g.centers)
+        if g.form == "corrected":
+            self.b = np.array([1.0, -p.link_gain, 1.0, -p.omega3])
+            drift = 1.0  # cancel f4 only
+        else:
+            self.b = np.array([1.0, 1.0, 1.0, p.omega3])
+            drift = 0.0
+        self.n_states = STATE.size + 4 * self.n_nodes
+        con = task.constraints
+        self.params = PARAMS.pack(
+            b=self.b,
+            c=g.c,
+            beta=g.beta,
+            gamma=g.gamma,
+            tau=g.tau,
+            Gamma=g.Gamma,
+            sigma=g.sigma,
+            xi=g.xi,
+            eta=g.eta,
+            varpi=g.varpi,
+            omega1=p.omega1,
+            omega4=p.omega4,
+            drift=drift,
+            kc_mean=con.mean,
+            kc_amp=con.amplitude,
+            kc_freq=con.frequency,
+            Lambda0=g.Lambda0,
+            W0=g.W0,
+            centers=np.repeat(np.asarray(g.centers)[:, None], 8, axis=1),  # (ι, 8)
+        )
+        """The kernels' parameters (:data:`PARAMS`); (B, k) when stacked."""
+        self.stepper: MixedStepper | None = None
+
+    def batch_key(self) -> tuple:
+        """The shared key (:class:`CommandFiltered`) and the form."""
+        return (*super().batch_key(), self.gains.form)
+
+    def reset(self, t0: float, x0: np.ndarray) -> None:
+        """Start at Λ(0), Ŵ(0) of the gains, r(0) = 0, filters per ``filter_init``.
+
+        ``z``: φ_{j,1}(0) = z_{j−1}(0) (eq. 17). z_{j−1} depends on x_{j−1,d}, so the
+        values are found by one sweep per filter, each fixing the next level of the chain
+        (the RBF input v makes this a fixed point; four sweeps suffice in practice).
+        ``state``: φ_{j,1}(0) = x_j(0), so S_j(0) = 0 for j ≥ 2.
+        """
+        g = self.gains
+        self._tabulate(t0, lambda tk, t: [tk.reference.value(t), tk.reference.caputo(t, g.q_chain)])
+        x0 = np.asarray(x0, dtype=float)
+        state = np.zeros(x0.shape[:-1] + (self.n_states,))
+        params = self.params  # (k,), or (B, k) when stacked
+        state[..., STATE.slice("Lambda")] = params[..., PARAMS.slice("Lambda0")]
+        w0 = params[..., PARAMS.slice("W0")]
+        state[..., STATE.slice("W")] = np.repeat(w0, self.n_nodes, axis=-1)
+        phi1 = slice(Y_PHI, Y_PHI + 6, 2)  # φ_{j,1}
+        if g.filter_init == "state":
+            state[..., phi1] = x0[..., 1:]
+        else:
+            for _ in range(4):
+                _, _, signals = self.evaluate(t0, x0, state)
+                state[..., phi1] = signals["z"][..., :3]
+        self._start(t0, state)
