@@ -25,27 +25,34 @@ from slfm_mujoco.cli import streams
 from slfm_mujoco.errors import AS_SIGNALLED, SlfmError, Terminated, handle_signals, stop_at_once
 from slfm_mujoco.sim.provenance import record_command
 
-SUBCOMMAND_MODULES = (
-    "slfm_mujoco.cli.simulate",
-    "slfm_mujoco.cli.compare",
-    "slfm_mujoco.cli.montecarlo",
-    "slfm_mujoco.cli.validate",
-    "slfm_mujoco.cli.frequencies",
-    "slfm_mujoco.cli.plot",
-    "slfm_mujoco.cli.render",
-    "slfm_mujoco.cli.linearize",
-    "slfm_mujoco.cli.identify",
-    "slfm_mujoco.cli.reproduce",
-    "slfm_mujoco.cli.scenarios",
-    "slfm_mujoco.cli.tune",
-    "slfm_mujoco.cli.train_rl",
-    "slfm_mujoco.cli.study",
-)
-"""Modules that each add one subcommand, in the order ``slfm --help`` lists them."""
+SUBCOMMANDS = {
+    "simulate": ("simulate", "run one controller on one plant"),
+    "compare": ("compare", "run the controllers on one plant; table beside the paper's"),
+    "montecarlo": ("montecarlo", "a Monte Carlo study over varied parameters"),
+    "validate": ("validate", "check the MuJoCo plant against the exact model"),
+    "beam-frequencies": ("frequencies", "natural frequencies of the beam plant vs N"),
+    "plot": ("plot", "write the figures of saved runs as PNG; overlay several"),
+    "render": ("render", "render saved runs to an MP4 or GIF video"),
+    "linearize": ("linearize", "linearized plant and LQR loop in python-control"),
+    "identify": ("identify", "fit plant parameters to a recording (mujoco.sysid)"),
+    "reproduce": ("reproduce", "run everything; write OUT/report.md and report.html"),
+    "scenarios": ("scenarios", "list the built-in scenarios with their descriptions"),
+    "scenario": ("scenarios", "print a scenario with every default resolved"),
+    "tune": ("tune", "tune a controller's gains (Optuna TPE, seeded)"),
+    "train-rl": ("train_rl", "train the rl policy (PPO, extra rl)"),
+    "study": ("study", "the fair Table 2, the order sweep or the robustness study, resumable"),
+}
+"""Subcommand → (module of ``slfm_mujoco.cli`` that adds it, its line in ``slfm --help``), in
+the order ``slfm --help`` lists them (a test keeps each line equal to the module's own)."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every subcommand registered."""
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The top-level parser; with ``argv``, only the subcommand it names in full.
+
+    Every subcommand's module imports the simulator, which takes a second or more; with
+    ``argv`` the others are registered by name and help line only, so ``slfm --help``,
+    ``slfm --version`` and a mistyped command import none of it. Without, every one in full.
+    """
     parser = argparse.ArgumentParser(
         prog="slfm",
         description="Simulation and fractional-order adaptive control of a single-link "
@@ -60,8 +67,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(
         dest="command", required=True, metavar="COMMAND", help="slfm COMMAND --help for its options"
     )
-    for name in SUBCOMMAND_MODULES:
-        importlib.import_module(name).add_subcommand(sub)
+    named = next((a for a in argv if not a.startswith("-")), None) if argv is not None else None
+    wanted = SUBCOMMANDS[named][0] if named in SUBCOMMANDS else None
+    for name, (module, line) in SUBCOMMANDS.items():
+        if name in sub.choices:  # added with another of its module's subcommands
+            continue
+        if argv is None or module == wanted:
+            importlib.import_module(f"slfm_mujoco.cli.{module}").add_subcommand(sub)
+        else:
+            sub.add_parser(name, help=line)
     return parser
 
 
@@ -111,7 +125,7 @@ def _run(argv: Sequence[str] | None) -> int:
     logging.getLogger("matplotlib").setLevel(logging.ERROR)
     try:
         try:
-            parser = build_parser()
+            parser = build_parser(sys.argv[1:] if argv is None else argv)
         except (ImportError, RuntimeError, OSError) as exc:  # e.g. MUJOCO_GL=bogus
             return _fail(
                 f"slfm: error: cannot load the simulator in this environment: {_one_line(exc)}", 2

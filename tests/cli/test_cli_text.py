@@ -2,6 +2,8 @@
 
 import argparse
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -64,3 +66,30 @@ def test_docs_do_not_point_outside_the_repository():
     for path in docs:
         found = re.findall(r"EQUATIONS\.md|STYLE\.md|shared/paper|shared/notes", path.read_text())
         assert not found, f"{path.relative_to(root)} cites {found}"
+
+
+def test_the_help_lines_of_the_stubs_are_the_subcommands_own():
+    """``slfm --help`` lists each subcommand by the line its module registers (no drift)."""
+    from slfm_mujoco.cli import SUBCOMMANDS, build_parser
+
+    full = build_parser()._subparsers._group_actions[0]  # noqa: SLF001
+    lines = {a.dest: a.help for a in full._choices_actions}  # noqa: SLF001
+    assert lines == {name: line for name, (_, line) in SUBCOMMANDS.items()}
+    stubs = build_parser(["--help"])._subparsers._group_actions[0]  # noqa: SLF001
+    assert list(stubs.choices) == list(full.choices)
+
+
+def test_help_version_and_a_mistyped_command_import_no_simulator():
+    """They are answered from the subcommand table: no mujoco, numba or controller loaded."""
+    code = (
+        "import sys, contextlib, io\n"
+        "from slfm_mujoco.cli import main\n"
+        "for argv in (['--help'], ['--version'], ['simulat']):\n"
+        "    with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):\n"
+        "        with contextlib.redirect_stderr(io.StringIO()):\n"
+        "            main(argv)\n"
+        "print(sorted(m for m in ('mujoco', 'numba', 'scipy', 'matplotlib',\n"
+        "    'slfm_mujoco.control', 'slfm_mujoco.sim.closed_loop') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
