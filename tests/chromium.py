@@ -70,6 +70,10 @@ STATE_JS = """
     page_width: document.documentElement.scrollWidth,
     viewport: [window.innerWidth, window.innerHeight],
     title: document.title,
+    marks: [...document.querySelectorAll('svg.mark')].map(m => {
+      const b = m.getBoundingClientRect();
+      return {label: m.getAttribute('aria-label'), width: b.width, height: b.height};
+    }),
   };
 })()
 """
@@ -228,7 +232,8 @@ def inspect_page(browser: Browser, page: Path) -> dict[str, Any]:
         ``images`` (src, naturalWidth), ``videos`` (src, poster, duration [s] or None,
         readyState, error), ``links`` (every href), ``text`` (what it reads),
         ``first_table`` (its box on the first screen [px] and the heading before it),
-        ``page_width`` and ``viewport`` [px], ``console_errors``, ``requests`` (every URL
+        ``page_width`` and ``viewport`` [px], ``marks`` (each verdict mark's label and
+        box [px]), ``console_errors``, ``requests`` (every URL
         the page asked for) and ``screenshot`` (PNG bytes of the first screen).
     """
     url = Path(page).resolve().as_uri()

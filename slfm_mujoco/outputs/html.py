@@ -10,7 +10,10 @@ cannot drift. The HTML page adds only what a Markdown viewer cannot do:
   a click), becomes a ``<video>`` player with that poster and caption;
 - a relative link to a Markdown page (``gallery.md``) points to its HTML twin;
 - one inline style sheet: wide tables scroll inside the page instead of widening it, so
-  they stay readable on a laptop screen.
+  they stay readable on a laptop screen;
+- the verdict marks :data:`PASS_MARK` and :data:`FAIL_MARK` become inline SVG (a tick, a
+  cross): drawn the same on every machine, where a colour-emoji mark showed as an empty
+  box in a browser without an emoji font.
 
 Nothing is fetched from the network (no fonts, scripts or style sheets from elsewhere) and
 raw HTML in the Markdown is escaped, not passed through, so a folder of pages can be zipped
@@ -25,12 +28,29 @@ from string import Template
 from urllib.parse import urlsplit
 
 from markdown_it import MarkdownIt
+from markdown_it.common.utils import escapeHtml
 from markdown_it.token import Token
 
 from slfm_mujoco.sim.trace import atomic_path
 
 VIDEO_SUFFIXES = (".mp4", ".webm")
 """Link targets played in a ``<video>`` player (a GIF is an image already)."""
+PASS_MARK, FAIL_MARK = "✓", "✗"
+"""A claim that holds and one that does not, in the Markdown (U+2713, U+2717)."""
+_SVG = (
+    '<svg class="mark {cls}" role="img" aria-label="{label}" width="1em" height="1em" '
+    'viewBox="0 0 16 16" style="vertical-align: -0.125em"><path d="{path}" fill="none" '
+    'stroke="{color}" stroke-width="2.4" stroke-linecap="round" stroke-linejoin="round"/></svg>'
+)
+MARK_SVG = {
+    PASS_MARK: _SVG.format(
+        cls="pass", label="holds", path="M2.5 8.5l3.5 3.5 7.5-8", color="#1a7f37"
+    ),
+    FAIL_MARK: _SVG.format(
+        cls="fail", label="fails", path="M3.5 3.5l9 9m0-9l-9 9", color="#cf222e"
+    ),
+}
+"""Each mark's inline SVG in the HTML page."""
 
 PAGE = Template("""<!DOCTYPE html>
 <html lang="en">
@@ -116,10 +136,18 @@ def _render_video(self, tokens, idx, options, env) -> str:
     )
 
 
+def _render_text(self, tokens, idx, options, env) -> str:
+    text = escapeHtml(tokens[idx].content)
+    for mark, svg in MARK_SVG.items():
+        text = text.replace(mark, svg)
+    return text
+
+
 def _parser() -> MarkdownIt:
     md = MarkdownIt("commonmark", {"html": False, "typographer": False}).enable("table")
     md.core.ruler.push("slfm_videos_and_links", _videos_and_links)
     md.add_render_rule("video", _render_video)
+    md.add_render_rule("text", _render_text)
     return md
 
 
@@ -155,4 +183,4 @@ def write_page(path: str | Path, lines: list[str]) -> tuple[Path, Path]:
     return path, page
 
 
-__all__ = ["VIDEO_SUFFIXES", "markdown_to_html", "write_page"]
+__all__ = ["FAIL_MARK", "PASS_MARK", "VIDEO_SUFFIXES", "markdown_to_html", "write_page"]

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from slfm_mujoco.outputs.comparisons import format_difference_table
-from slfm_mujoco.outputs.html import write_page
+from slfm_mujoco.outputs.html import FAIL_MARK, PASS_MARK, write_page
 from slfm_mujoco.sim.metrics import Metrics
 
 REPORT_FILE = "report.md"
@@ -66,7 +66,7 @@ def _cell(text: Any) -> str:
 def _check(value: float | None, bound: float) -> str:
     if value is None:
         return ""
-    return "✅" if value < bound else "❌"
+    return PASS_MARK if value < bound else FAIL_MARK
 
 
 def _get(results: Results, name: str) -> dict:
@@ -133,14 +133,14 @@ def _gallery_link(out: Path, paths: list[str], title: str) -> list[str]:
 
 
 def _verdict(passes: dict[str, bool]) -> str:
-    """✅ / ❌ for a claim checked on several plants."""
+    """✓ / ✗ for a claim checked on several plants."""
     if not passes:
         return "not measured"
     if all(passes.values()):
-        return "✅ holds"
+        return f"{PASS_MARK} holds"
     if not any(passes.values()):
-        return "❌ does not hold"
-    return "; ".join(f"{'✅' if ok else '❌'} {p}" for p, ok in passes.items())
+        return f"{FAIL_MARK} does not hold"
+    return "; ".join(f"{PASS_MARK if ok else FAIL_MARK} {p}" for p, ok in passes.items())
 
 
 def _tuned_metrics(results: Results) -> dict[str, dict]:
@@ -167,7 +167,7 @@ def _claim_rows(results: Results) -> list[str]:
         rows.append(
             f"| the design as printed (Table 1) tracks y_d | {m['status']}: "
             f"{_cell(m['message'])} (fractional plant, §1) | "
-            f"{'✅ holds' if works else '❌ does not hold'} |"
+            f"{f'{PASS_MARK} holds' if works else f'{FAIL_MARK} does not hold'} |"
         )
     tuned = _tuned_metrics(results)
     if tuned:
@@ -227,7 +227,7 @@ def _comparison_rows(results: Results, folder: str) -> list[str]:
                 f"{_f(ref.get('rmse'))} | {_f(m.get('max_abs_error_after_settle'))} | "
                 f"{_f(m.get('max_abs_tip_deflection'), 3)} | "
                 f"{_f(m.get('peak_torque'), 3)} | "
-                f"{'✅' if m['constraints_satisfied'] else '❌'} |"
+                f"{PASS_MARK if m['constraints_satisfied'] else FAIL_MARK} |"
             )
     return rows
 
@@ -337,7 +337,7 @@ def _claims_row(label: str, m: Metrics) -> str:
         f"{_f(m.get('max_abs_error'))} | {_f(dfl)} {_check(dfl, DEFLECTION_CLAIM)} | "
         f"{_f(m.get('max_abs_tip_deflection'))} | {_f(m.get('peak_torque'))} | "
         f"{', '.join(_f(r, 3) for r in ratio) or '—'} "
-        f"{'✅' if m.get('constraints_satisfied') else '❌'} | {_f(worst, 3)} |"
+        f"{PASS_MARK if m.get('constraints_satisfied') else FAIL_MARK} | {_f(worst, 3)} |"
     )
 
 

@@ -213,6 +213,18 @@ def test_the_report_in_a_browser(quick_run, browser):
     assert len(shown["videos"]) == 2 + len(COMPARISON_VIDEOS)  # the arm, comparisons, beam
     assert len(shown["images"]) >= 8  # the figures inline, beside the videos' posters
     assert screen_problems(shown) == []
+    assert shown["marks"] and all(m["width"] >= 8 for m in shown["marks"]), shown["marks"]
+
+
+def test_a_verdict_mark_is_drawn_without_an_emoji_font(browser, tmp_path):
+    """✓ and ✗ are inline SVG in the page: each has a box of about one em (16 px)."""
+    from slfm_mujoco.outputs.html import FAIL_MARK, PASS_MARK
+
+    lines = ["# Marks", "", "| claim | verdict |", "|---|---|"]
+    lines += [f"| a | {PASS_MARK} holds |", f"| b | {FAIL_MARK} does not hold |"]
+    shown = inspect_page(browser, write_page(tmp_path / "marks.md", lines)[1])
+    assert [m["label"] for m in shown["marks"]] == ["holds", "fails"]
+    assert all(12 <= m["width"] <= 24 and 12 <= m["height"] <= 24 for m in shown["marks"])
 
 
 @pytest.mark.slow
