@@ -4,6 +4,9 @@ fair-table2: every controller tuned (seeded TPE, the same trials) on nominal MuJ
 the rig it runs on, then run on held-out plants, paired against the proposed design
 (slfm_mujoco.sim.fair_table2). order-sweep: q_filter = q_adapt = q from 0.5 to 1, gains
 retuned per order, Monte Carlo plants per order (slfm_mujoco.sim.order_sweep).
+fair-table2-steady: no tuning; the committed fair Table 2 gains rerun on the first held-out
+plants, ranked on the whole-run RMSE, the RMSE and max error after settling and the
+start-up (slfm_mujoco.sim.steady_state; --budget quick, subset (50 plants) or full).
 
 Every tuning keeps its trials in DIR/tunings/.../tune.db and every set of runs its blocks
 in its own directory: stopped and started again with the same --out, a study reuses every
@@ -30,9 +33,10 @@ from slfm_mujoco.outputs.findings import (
     fair_table2_markdown,
     order_sweep_figure,
     order_sweep_markdown,
+    steady_state_markdown,
 )
 from slfm_mujoco.outputs.plotting import save_figure
-from slfm_mujoco.sim import fair_table2, order_sweep
+from slfm_mujoco.sim import fair_table2, order_sweep, steady_state
 from slfm_mujoco.sim.montecarlo import connect_dask
 from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
 from slfm_mujoco.sim.study_steps import Runner, StudyRecord
@@ -68,9 +72,15 @@ STUDIES = {
         "order_sweep",
         order_sweep_figure,
     ),
+    "fair-table2-steady": StudyKind(
+        steady_state.BUDGETS,
+        steady_state.identity,
+        steady_state.run_steady_state,
+        steady_state_markdown,
+        "fair_table2_steady",
+    ),
 }
 """Study name → what runs it."""
-BUDGET_NAMES = ("quick", "full")
 
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
@@ -83,7 +93,9 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("name", metavar="NAME", help=f"one of {', '.join(STUDIES)}")
     p.add_argument(
-        "--budget", default="quick", help="quick (seconds) or full (hours); default quick"
+        "--budget",
+        default="quick",
+        help="quick (seconds), full (hours), or subset (fair-table2-steady); default quick",
     )
     p.add_argument(
         "--workers", type=int, default=None, help="local worker processes (default: the cores)"
@@ -100,13 +112,13 @@ def run(args: argparse.Namespace) -> int:
     """0 once study.json is written; 2 for bad options (before anything runs)."""
     if args.name not in STUDIES:
         raise SlfmError(f"unknown study {args.name!r}; choose from {', '.join(STUDIES)}")
-    if args.budget not in BUDGET_NAMES:
-        raise SlfmError(f"--budget must be quick or full, got {args.budget!r}")
+    kind = STUDIES[args.name]
+    if args.budget not in kind.budgets:
+        raise SlfmError(f"--budget must be {' or '.join(kind.budgets)}, got {args.budget!r}")
     if args.workers is not None and args.dask is not None:
         raise SlfmError("give --workers N or --dask ADDRESS, not both")
     if args.workers is not None:
         check_workers("--workers", args.workers)
-    kind = STUDIES[args.name]
     budget = kind.budgets[args.budget]
     out = check_out(args.out or Path("runs") / f"study-{args.name}-{args.budget}")
     command = f"slfm study {args.name} --budget {args.budget} --out {out}"

@@ -2,12 +2,14 @@
 
 ``fair_table2_markdown`` and ``order_sweep_markdown`` read the ``tables`` of a study record
 (:mod:`slfm_mujoco.sim.fair_table2`, :mod:`slfm_mujoco.sim.order_sweep`);
-``order_sweep_figure`` draws P(held), the median RMSE and the median TV(u) against q, with
-their 95 % intervals as error bars.
+``order_sweep_figure`` draws P(held) and P(finished), the median RMSE and the median TV(u)
+of the finished runs against q, with their 95 % intervals as error bars.
 """
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,8 +24,14 @@ def _ci(v: list[float] | None, fmt: str = "{:.5f}") -> str:
     return "" if v is None else f" [{fmt.format(v[0])}, {fmt.format(v[1])}]"
 
 
-def fair_table2_markdown(record: dict[str, Any]) -> list[str]:
-    """The fair Table 2 per setting, the paired differences, the fractional column."""
+def fair_table2_markdown(record: dict[str, Any], steady: dict[str, Any] | None = None) -> list[str]:
+    """The fair Table 2 per setting, the paired differences, the fractional column.
+
+    The held-out RMSE is over the whole run, which the start-up dominates; the ranked
+    tables of the steady state and the start-up follow, from the record's own ``ranked``
+    tables or, for a record without them, from ``steady`` (a ``fair-table2-steady`` record
+    of its gains, :func:`steady_state_markdown`).
+    """
     b = record["budget"]
     t = record["tables"]
     lines = [
@@ -76,7 +84,113 @@ def fair_table2_markdown(record: dict[str, Any]) -> list[str]:
             f"| {name} | {_f(m['rmse'])} ({m['status']}) | "
             f"{'held' if m['constraints_satisfied'] else 'NOT held'} |"
         )
+    if "ranked" in t:
+        for setting, ranked in t["ranked"].items():
+            lines += [
+                "",
+                f"**{setting}: the whole run, the steady state and the start-up** "
+                f"(held-out plants; after settling: t ≥ 2 s)",
+                "",
+            ]
+            lines += ranked_markdown(ranked)
+    elif steady is not None:
+        lines += [
+            "",
+            "The held-out RMSE above is over the whole run, and the start-up (S1(0) = 0.2 rad) "
+            "dominates it; the steady state and the start-up, rerun from these gains:",
+            "",
+        ]
+        lines += steady_state_markdown(steady)
     return lines
+
+
+RANK_LABELS = {
+    "rmse": ("RMSE whole run [rad]", "{:.5f}", "{:+.5f}"),
+    "rmse_after_settle": ("RMSE after 2 s [rad]", "{:.5f}", "{:+.5f}"),
+    "max_abs_error_after_settle": ("max |S1| after 2 s [rad]", "{:.5f}", "{:+.5f}"),
+    "band_entry_time": ("in ±0.02 rad from [s]", "{:.3f}", "{:+.3f}"),
+    "overshoot": ("overshoot [rad]", "{:.4f}", "{:+.4f}"),
+}
+"""Metric of a ranked table → (column head, format, format of a difference)."""
+
+
+def ranked_markdown(ranked: dict[str, Any]) -> list[str]:
+    """One ranked table (:func:`~slfm_mujoco.sim.fair_table2.ranked_tables`).
+
+    Each metric's mean [95 %] (n) per controller, its paired difference to the proposed
+    design, and the order on each metric.
+    """
+    keys = [k for k in RANK_LABELS if k in ranked]
+    names = list(next(iter(ranked.values()))["by_controller"]) if ranked else []
+    lines = [
+        "| controller | " + " | ".join(RANK_LABELS[k][0] for k in keys) + " |",
+        "|---|" + "---|" * len(keys),
+    ]
+    for name in names:
+        cells = []
+        for k in keys:
+            _, fmt, dfmt = RANK_LABELS[k]
+            m = ranked[k]["by_controller"].get(name)
+            p = ranked[k]["paired_vs_proposed"].get(name)
+            cell = (
+                "—" if m is None else f"{fmt.format(m['mean'])}{_ci(m['ci95'], fmt)} (n {m['n']})"
+            )
+            if p:
+                cell += f"; − proposed {dfmt.format(p['mean'])}{_ci(p['ci95'], dfmt)}"
+            cells.append(cell)
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines += [
+        f"- ranking by {RANK_LABELS[k][0]}: " + " < ".join(ranked[k]["ranking"]) for k in keys
+    ]
+    return lines
+
+
+def steady_state_markdown(record: dict[str, Any]) -> list[str]:
+    """The steady-state study: per setting, the nominal runs and the ranked held-out tables."""
+    b = record["budget"]
+    lines = [
+        f"Fair Table 2, steady state beside the start-up (`{record['command']}`): the "
+        f"committed gains of `{record['gains_from']['command']}` (no tuning) on the first "
+        f"{b['heldout']} of its held-out plants (seed {b['seeds']['heldout']}, K_s, J_l, B_eq "
+        "±10 %; on the rig also the noise seed). After settling: t ≥ 2 s; start-up: the time "
+        "from which |S1| ≤ 0.02 rad to the end, and the overshoot past y_d. Means over the "
+        "finished runs with bootstrap 95 %; − proposed: the paired difference on the plants "
+        "both finished (for the band time: both entered).",
+        "",
+    ]
+    for setting, t in record["tables"].items():
+        lines += [
+            f"**{setting}, nominal plant** (one run each)",
+            "",
+            "| controller | status | RMSE whole run | RMSE after 2 s | max |S1| after 2 s "
+            "| in ±0.02 rad from [s] | overshoot [rad] |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for name, n in t["nominal"].items():
+            lines.append(
+                f"| {name} | {n['status']} | {_f(n['rmse'])} | {_f(n['rmse_after_settle'])} | "
+                f"{_f(n['max_abs_error_after_settle'])} | {_f(n['band_entry_time'], '{:.3f}')} | "
+                f"{_f(n['overshoot'], '{:.4f}')} |"
+            )
+        held = ", ".join(
+            f"{name} {c['finished']}/{c['samples']} finished, {c['held']} held"
+            for name, c in t["heldout"].items()
+        )
+        lines += ["", f"**{setting}, held-out plants** ({held})", ""]
+        lines += ranked_markdown(t["ranked"]) + [""]
+    return lines
+
+
+def gain_sets(by_order: dict[str, Any]) -> dict[str, str]:
+    """Order tag → a letter per distinct tuned gain set (A for the first q's), in q order."""
+    letters: dict[str, str] = {}
+    out = {}
+    for tag, e in by_order.items():
+        if "gains" in e:
+            key = json.dumps(e["gains"], sort_keys=True)
+            out[tag] = letters.setdefault(key, chr(ord("A") + len(letters)))
+    return out
 
 
 def order_sweep_markdown(record: dict[str, Any]) -> list[str]:
@@ -89,19 +203,32 @@ def order_sweep_markdown(record: dict[str, Any]) -> list[str]:
         f"{next(iter(b['samples'].values()))} Monte Carlo plants per order (K_s, J_l, B_eq "
         f"uniform ±20 %, seed {b['seeds']['mc']}).",
         "",
-        "| setting | q | feasible trials | nominal RMSE | P(held) [Wilson 95 %] "
-        "| median RMSE [95 %] (5-95 %) | median TV(u) [95 %] [N·m/s] |",
-        "|---|---|---|---|---|---|---|",
+        "The medians are over the finished runs only; P(finished) beside them counts the "
+        "plants whose run stopped (a barrier breach or a divergence), which the medians do "
+        "not see. Each order has its own tuned gains: a difference between two rows compares "
+        "two gain sets, not two orders at equal gains; the rows of one gain set (the same "
+        "letter: the tuner kept the same best gains, e.g. its warm start) differ in the "
+        "order only.",
+        "",
+        "| setting | q | gain set | feasible trials | nominal RMSE | P(finished) "
+        "| P(held) [Wilson 95 %] | median RMSE of the finished [95 %] (5-95 %) "
+        "| median TV(u) [95 %] [N·m/s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for setting, by_order in record["tables"].items():
+        sets = gain_sets(by_order)
         for tag, e in by_order.items():
-            head = f"| {setting} | {e['q']:.2f} | {e['feasible_trials']}/{b['trials'][tag]} |"
+            head = (
+                f"| {setting} | {e['q']:.2f} | {sets.get(tag, '—')} | "
+                f"{e['feasible_trials']}/{b['trials'][tag]} |"
+            )
             if "mc" not in e:
-                lines.append(head + " no feasible trial ||||")
+                lines.append(head + " no feasible trial |||||")
                 continue
             s, r, v = e["mc"], e["mc"]["rmse"], e["mc"]["tv_u"]
             lines.append(
-                f"{head} {e['nominal_rmse']:.5f} | {s['held']}/{s['samples']} = "
+                f"{head} {e['nominal_rmse']:.5f} | {s['finished']}/{s['samples']} = "
+                f"{s['finished'] / s['samples']:.2f} | {s['held']}/{s['samples']} = "
                 f"{s['p_held']:.2f}{_ci(s['wilson95'], '{:.2f}')} | "
                 + (
                     f"{r['median']:.5f}{_ci(r['ci95'])} ({r['q05']:.4f}-{r['q95']:.4f})"
@@ -140,6 +267,8 @@ def order_sweep_figure(record: dict[str, Any]) -> Figure:
         axes[0].errorbar(
             q, p, yerr=[p - lo, hi - p], fmt="o-", capsize=3, color=f"C{k}", label=setting
         )
+        done = np.array([e["mc"]["finished"] / e["mc"]["samples"] for e in es])
+        axes[0].plot(q, done, "s--", color=f"C{k}", mfc="none", label=f"{setting}: P(finished)")
         for ax, key in ((axes[1], "rmse"), (axes[2], "tv_u")):
             ok = [i for i, e in enumerate(es) if e["mc"][key]]
             if not ok:
@@ -157,8 +286,8 @@ def order_sweep_figure(record: dict[str, Any]) -> Figure:
             )
     samples = next(iter(record["budget"]["samples"].values()))
     axes[0].set_title(f"Order sweep: {samples} plants per point, ±20 % on K_s, J_l, B_eq")
-    axes[0].set_ylabel("P(every constraint held)")
-    axes[1].set_ylabel("median RMSE [rad]")
+    axes[0].set_ylabel("P(held); dashed: P(finished)")
+    axes[1].set_ylabel("median RMSE, finished runs [rad]")
     axes[2].set_ylabel("median TV(u) [N·m/s]")
     axes[2].set_xlabel("q = q_filter = q_adapt")
     for ax in axes:
@@ -166,3 +295,25 @@ def order_sweep_figure(record: dict[str, Any]) -> Figure:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize="small")
     return fig
+
+
+def committed_markdown(docs: Path) -> dict[str, str]:
+    """The tables of ``docs/*.md`` from the committed records beside them (``*.json``).
+
+    ``fair_table2.md`` (with the steady state of ``fair_table2_steady.json`` when that
+    file is there), ``fair_table2_steady.md`` and ``order_sweep.md``; file name → text.
+    """
+
+    def read(stem: str) -> dict[str, Any] | None:
+        path = docs / f"{stem}.json"
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    fair, steady, sweep = read("fair_table2"), read("fair_table2_steady"), read("order_sweep")
+    out = {}
+    if fair is not None:
+        out["fair_table2.md"] = "\n".join(fair_table2_markdown(fair, steady)) + "\n"
+    if steady is not None:
+        out["fair_table2_steady.md"] = "\n".join(steady_state_markdown(steady)) + "\n"
+    if sweep is not None:
+        out["order_sweep.md"] = "\n".join(order_sweep_markdown(sweep)) + "\n"
+    return out

@@ -96,7 +96,10 @@ BUDGETS = {
 NOMINAL_KEYS = (
     "status",
     "rmse",
+    "rmse_after_settle",
     "max_abs_error_after_settle",
+    "band_entry_time",
+    "overshoot",
     "max_abs_tip_deflection_after_settle",
     "constraints_satisfied",
     "peak_applied_torque",
@@ -143,16 +146,82 @@ def heldout_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+RANKED = {
+    "rmse": "RMSE, whole run [rad]",
+    "rmse_after_settle": "RMSE after settling, t ≥ 2 s [rad]",
+    "max_abs_error_after_settle": "max |S1| after settling, t ≥ 2 s [rad]",
+    "band_entry_time": "start-up: time to enter and stay in |S1| ≤ 0.02 rad [s]",
+    "overshoot": "start-up: overshoot past y_d [rad]",
+}
+"""The metrics each controller is ranked on (smaller is better): the whole run, the steady
+state after the settled window's start (``simulation.settle``, 2 s) and the start-up."""
+
+
+def heldout_study(
+    setting: Setting,
+    scenario: str,
+    controller: str,
+    samples: int,
+    seed: int,
+    overrides: tuple[tuple[str, Any], ...] = (),
+) -> Study:
+    """The first ``samples`` held-out plants of ``seed`` (on a noisy setting the noise seed too)."""
+    return Study(
+        scenario=scenario,
+        samples=samples,
+        seed=seed,
+        vary=(*HELDOUT_VARY, NOISE_VARY) if setting.noisy else HELDOUT_VARY,
+        overrides=overrides,
+        controller=controller,
+    )
+
+
+def _column(rows: list[dict[str, Any]], key: str) -> list[float | None]:
+    """``key`` of each row in sample order; None for an unfinished run or an empty value."""
+    return [r[key] if r["status"] == "ok" else None for r in rows]
+
+
 def _rmse(rows: list[dict[str, Any]]) -> list[float | None]:
-    return [r["rmse"] if r["status"] == "ok" else None for r in rows]
+    return _column(rows, "rmse")
+
+
+def mean_ci(values: list[float | None]) -> dict[str, Any] | None:
+    """Mean of the values that are not None, its bootstrap 95 % and their count; None if none."""
+    v = [x for x in values if x is not None]
+    if not v:
+        return None
+    return {"n": len(v), "mean": float(np.mean(v)), "ci95": list(bootstrap_ci(v))}
+
+
+def ranked_tables(rows_by_controller: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+    """Per metric of :data:`RANKED`: the means, the paired differences, the order.
+
+    Each controller's mean [95 %], its paired difference to the proposed design (on the
+    plants both finished, and for ``band_entry_time`` both entered the band) and the
+    controllers ordered by mean, best first.
+    """
+    out: dict[str, Any] = {}
+    for key in RANKED:
+        cols = {name: _column(rows, key) for name, rows in rows_by_controller.items()}
+        means = {name: mean_ci(c) for name, c in cols.items()}
+        paired = {
+            name: paired_difference(cols["proposed"], c)
+            for name, c in cols.items()
+            if name != "proposed" and "proposed" in cols
+        }
+        found = {n: m["mean"] for n, m in means.items() if m is not None}
+        ranked = sorted(found, key=found.__getitem__)
+        out[key] = {"by_controller": means, "paired_vs_proposed": paired, "ranking": ranked}
+    return out
 
 
 def run_fair_table2(budget: Budget, root: Path, runner: Runner) -> dict[str, Any]:
     """Every step of the study in ``root``; the tables (see the module docstring)."""
-    tables: dict[str, Any] = {"settings": {}, "fractional": {}}
+    tables: dict[str, Any] = {"settings": {}, "fractional": {}, "ranked": {}}
     for setting, s in SETTINGS.items():
         by_controller: dict[str, Any] = {}
         heldout_rmse: dict[str, list[float | None]] = {}
+        heldout_rows: dict[str, list[dict[str, Any]]] = {}
         for name in COMPARED:
             where = root / "tunings" / setting / name
             result = tune_step(tune_spec(name, setting, budget), where, runner)
@@ -171,23 +240,18 @@ def run_fair_table2(budget: Budget, root: Path, runner: Runner) -> dict[str, Any
                 frac = dataclasses.replace(one, plant="fractional")
                 (row,) = sample_step(frac, root / "fractional" / name, runner)
                 tables["fractional"][name] = {k: row[k] for k in NOMINAL_KEYS}
-            vary = (*HELDOUT_VARY, NOISE_VARY) if s.noisy else HELDOUT_VARY
-            heldout = Study(
-                scenario=tuned,
-                samples=budget.heldout,
-                seed=budget.heldout_seed,
-                vary=vary,
-                controller=name,
-            )
+            heldout = heldout_study(s, tuned, name, budget.heldout, budget.heldout_seed)
             rows = sample_step(heldout, root / "heldout" / setting / name, runner)
             entry["heldout"] = heldout_summary(rows)
             heldout_rmse[name] = _rmse(rows)
+            heldout_rows[name] = rows
         for name, rmse in heldout_rmse.items():
             if name != "proposed" and "proposed" in heldout_rmse:
                 by_controller[name]["paired_vs_proposed"] = paired_difference(
                     heldout_rmse["proposed"], rmse
                 )
         tables["settings"][setting] = by_controller
+        tables["ranked"][setting] = ranked_tables(heldout_rows)
     return tables
 
 

@@ -17,6 +17,10 @@ SETTLE_TIME = 2.0
 """Default start of the settled window of the ``*_after_settle`` metrics [s]
 (``simulation.settle``, ``--settle``)."""
 
+BAND = 0.02
+"""Half-width of the tracking band of the start-up metric ``band_entry_time`` [rad]: Table 1's
+goal on the error after settling (|S1| < 0.02 rad)."""
+
 TRACKING_BOUND = 10.0
 """A completed run with |x_i(t)| > TRACKING_BOUND · k_ci(t) for some i and t is
 ``tracking_diverged``: the state left ten times its constraint, far beyond anything a
@@ -62,6 +66,12 @@ class Metrics(TypedDict):
     ]
     max_abs_error_after_settle: Annotated[
         float | None, Metric("rad", "max |S1| after settling", limit=True)
+    ]
+    band_entry_time: Annotated[
+        float | None, Metric("s", "time from which |S1| ≤ BAND = 0.02 rad to the end", limit=True)
+    ]
+    overshoot: Annotated[
+        float | None, Metric("rad", "max error of the sign opposite to S1(0)", limit=True)
     ]
     max_abs_tip_deflection: Annotated[float | None, Metric("rad", "max |x3|")]
     max_abs_tip_deflection_after_settle: Annotated[
@@ -110,7 +120,10 @@ SAMPLE_COLUMNS = (
     "t_end",
     "rmse",
     "max_abs_error",
+    "rmse_after_settle",
     "max_abs_error_after_settle",
+    "band_entry_time",
+    "overshoot",
     "max_abs_tip_deflection_after_settle",
     "peak_torque",
     "peak_applied_torque",
@@ -178,6 +191,30 @@ def _tracking_divergence(trace: Trace) -> str | None:
     )
 
 
+def band_entry_time(t: np.ndarray, e: np.ndarray, band: float = BAND) -> float | None:
+    """The first time [s] from which |e| ≤ ``band`` [rad] at every later sample.
+
+    None if the last sample is outside the band (or there is none); ``t[0]`` if the error
+    starts inside and stays.
+    """
+    outside = np.flatnonzero(np.abs(e) > band)
+    if not len(e) or (len(outside) and outside[-1] == len(e) - 1):
+        return None
+    return float(t[0] if not len(outside) else t[outside[-1] + 1])
+
+
+def overshoot(e: np.ndarray) -> float | None:
+    """How far the output passes the reference [rad]: max(0, max_t −sign(e(0))·e(t)).
+
+    The error of the sign opposite to the start's (the start-up offset is S1(0) = x1(0) −
+    y_d(0)); with S1(0) = 0 the sign is taken as +1. None without samples.
+    """
+    if not len(e):
+        return None
+    sign = -1.0 if e[0] < 0 else 1.0
+    return float(max(0.0, np.max(-sign * e)))
+
+
 def compute_metrics(
     trace: Trace,
     settle: float = SETTLE_TIME,
@@ -186,25 +223,28 @@ def compute_metrics(
 ) -> Metrics:
     """The :class:`Metrics` of a run (``status`` and ``message`` from :func:`run_status`).
 
-    ``wall_time_s`` (the loop's wall time) and ``controller_report``
-    (:meth:`~slfm_mujoco.control.base.Controller.report`, e.g. MPC's solver times) are
-    recorded here and not in the trace, so that two runs of one scenario give
-    byte-identical ``trace.npz``.
+        ``wall_time_s`` (the loop's wall time) and ``controller_report``
+        (:meth:`~slfm_mujoco.control.base.Controller.report`, e.g. MPC's solver times) are
+        recorded here and not in the trace, so that two runs of one scenario give
+        byte-identical ``trace.npz``.
 
-    ``rmse`` and ``max_abs_error`` are of S1 = y − y_d over every sample; the
-    ``*_after_settle`` ones (``rmse_after_settle`` too) over t ≥ ``settle`` [s] (None if
-    the run stopped before), the window recorded as ``settle_time``. ``constraint_ratio``
-    is max_t |x_i|/k_ci(t) for i = 1..4 of the true state; ``constraints_satisfied``
-    means every ratio is below 1 and the run finished (None and False for a run stopped
-    before its first sample).
-    ``peak_torque`` is max |u| [N·m] of the commanded torque,
-    ``max_abs_tip_deflection`` max |x3| [rad]. ``status`` is one of :data:`STATUSES`. Rig
-    metrics: ``saturation_fraction``, the fraction of updates whose actuator input is beyond
-    its limit (``meta["control_limit"]``; 0 for the ideal actuator); ``rms_applied_torque``
-    and ``peak_applied_torque`` [N·m] of the applied torque (the commanded one without rig
-    signals); ``total_variation_u``, Σ|u_{k+1} − u_k| of the commanded torque per second of
-    run [N·m/s], the chatter; ``peak_actuator_input``, max |input| the actuator takes after
-    its clamp (torque [N·m], or voltage [V] for a ``dc_motor``).
+        ``rmse`` and ``max_abs_error`` are of S1 = y − y_d over every sample; the
+        ``*_after_settle`` ones (``rmse_after_settle`` too) over t ≥ ``settle`` [s] (None if
+        the run stopped before), the window recorded as ``settle_time``. The start-up:
+    ``band_entry_time`` [s], from when |S1| ≤ :data:`BAND` [rad] to the end
+    (:func:`band_entry_time`), and ``overshoot`` [rad] (:func:`overshoot`).
+    ``constraint_ratio``
+        is max_t |x_i|/k_ci(t) for i = 1..4 of the true state; ``constraints_satisfied``
+        means every ratio is below 1 and the run finished (None and False for a run stopped
+        before its first sample).
+        ``peak_torque`` is max |u| [N·m] of the commanded torque,
+        ``max_abs_tip_deflection`` max |x3| [rad]. ``status`` is one of :data:`STATUSES`. Rig
+        metrics: ``saturation_fraction``, the fraction of updates whose actuator input is beyond
+        its limit (``meta["control_limit"]``; 0 for the ideal actuator); ``rms_applied_torque``
+        and ``peak_applied_torque`` [N·m] of the applied torque (the commanded one without rig
+        signals); ``total_variation_u``, Σ|u_{k+1} − u_k| of the commanded torque per second of
+        run [N·m/s], the chatter; ``peak_actuator_input``, max |input| the actuator takes after
+        its clamp (torque [N·m], or voltage [V] for a ``dc_motor``).
     """
     e = trace.error
     late = trace.t >= settle - 1e-12
@@ -225,6 +265,8 @@ def compute_metrics(
         "max_abs_error": _max_or_none(np.abs(e)),
         "rmse_after_settle": float(np.sqrt(np.mean(e[late] ** 2))) if late.any() else None,
         "max_abs_error_after_settle": _max_or_none(np.abs(e[late])),
+        "band_entry_time": band_entry_time(trace.t, e),
+        "overshoot": overshoot(e),
         "max_abs_tip_deflection": _max_or_none(np.abs(trace.x[2])),
         "max_abs_tip_deflection_after_settle": _max_or_none(np.abs(trace.x[2][late])),
         "constraints_satisfied": bool(status == "ok" and ratio is not None and np.all(ratio < 1.0)),

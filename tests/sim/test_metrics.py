@@ -85,3 +85,25 @@ def test_metric_consumers_read_keys_that_exist():
     assert list(compute_metrics(ramp_trace())) == list(METRICS)
     assert {c for c in SAMPLE_COLUMNS if not c.startswith("constraint_ratio_")} <= keys
     assert {k for k, _ in HISTOGRAM_METRICS} <= keys
+
+
+def test_the_start_up_metrics_by_hand():
+    """band_entry_time: from when |S1| ≤ 0.02 rad to the end; overshoot: past y_d."""
+    from slfm_mujoco.sim.metrics import BAND, band_entry_time, overshoot
+
+    t = np.arange(6) * 0.5
+    e = np.array([0.2, 0.05, -0.03, 0.01, -0.015, 0.0])
+    assert BAND == 0.02
+    assert band_entry_time(t, e) == 1.5  # |e| > 0.02 last at t = 1.0 (−0.03)
+    assert overshoot(e) == pytest.approx(0.03)  # e(0) > 0: the most negative error
+    assert overshoot(-e) == pytest.approx(0.03)
+    assert overshoot(np.array([0.2, 0.1, 0.0])) == 0.0  # never passes the reference
+    assert band_entry_time(t, np.full(6, 0.01)) == 0.0  # inside from the start
+    assert band_entry_time(t, np.append(np.zeros(5), 0.05)) is None  # leaves at the end
+    m = compute_metrics(ramp_trace(growth=-0.01, n=101, duration=10.0), settle=4.0)
+    # e = 0.1 − 0.01 t: |e| ≤ 0.02 from t = 8 s, e(10) = 0 (samples every 0.1 s)
+    assert m["band_entry_time"] == pytest.approx(8.0, abs=0.11)
+    assert m["overshoot"] == 0.0
+    assert m["rmse_after_settle"] == pytest.approx(
+        np.sqrt(np.mean((0.1 - 0.01 * np.linspace(4, 10, 61)) ** 2))
+    )
