@@ -153,3 +153,60 @@ def test_a_record_with_no_budget_name_is_refused_without_suggesting_one(tmp_path
     err = capsys.readouterr().err
     assert code == 2 and "with no budget name" in err and "None" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def _steady_record():
+    from slfm_mujoco.outputs.report import STUDIES_DIR
+
+    return json.loads((STUDIES_DIR / "fair_table2_steady.json").read_text())
+
+
+@pytest.mark.parametrize("controller", ["proposed", "dsc", "smc", "lqr"])
+def test_the_committed_steady_state_of_the_rig_is_a_fresh_slfm_simulate_of_the_committed_gains(
+    tmp_path, controller
+):
+    """Issue 31's acceptance: the steady-state columns of the nominal rig runs in
+    ``docs/fair_table2_steady.json`` agree with ``slfm simulate`` of the gains committed in
+    ``docs/fair_table2.json`` to 1e-9, and the whole-run RMSE with the committed table's."""
+    from slfm_mujoco.outputs.report import STUDIES_DIR
+
+    fair = json.loads((STUDIES_DIR / "fair_table2.json").read_text())
+    entry = fair["tables"]["settings"]["rig"][controller]
+    sets = [
+        a for k, v in entry["gains"].items() for a in ("--set", f"{controller}.{k}={json.dumps(v)}")
+    ]
+    out = tmp_path / "run"
+    argv = ["simulate", "--scenario", "table2-rig", "--controller", controller, *sets]
+    assert main([*argv, "--out", str(out), "--quiet"]) == 0
+    fresh = json.loads((out / "metrics.json").read_text())
+    committed = _steady_record()["tables"]["rig"]["nominal"][controller]
+    assert fresh["rmse"] == pytest.approx(entry["nominal"]["rmse"], abs=1e-9)
+    for key in (
+        "rmse",
+        "rmse_after_settle",
+        "max_abs_error_after_settle",
+        "band_entry_time",
+        "overshoot",
+    ):
+        assert fresh[key] == pytest.approx(committed[key], abs=1e-9), key
+
+
+def test_the_steady_state_study_at_the_quick_budget_ranks_every_metric(tmp_path, capsys):
+    out = tmp_path / "steady"
+    argv = ["study", "fair-table2-steady", "--budget", "quick", "--workers", "1", "--quiet"]
+    assert main([*argv, "--out", str(out)]) == 0
+    record = json.loads((out / "study.json").read_text())
+    from slfm_mujoco.sim.fair_table2 import RANKED
+
+    for setting in ("mujoco", "rig"):
+        ranked = record["tables"][setting]["ranked"]
+        assert sorted(ranked) == sorted(RANKED)
+        for key, t in ranked.items():
+            means = [t["by_controller"][n]["mean"] for n in t["ranking"]]
+            assert means == sorted(means), (setting, key)
+            for m in t["by_controller"].values():
+                assert m is None or m["ci95"][0] <= m["mean"] <= m["ci95"][1]
+    text = (out / "fair_table2_steady.md").read_text()
+    assert "ranking by RMSE after 2 s [rad]" in text and "overshoot" in text
+    assert main([*argv[:3], "subsets", "--out", str(tmp_path / "o")]) == 2
+    assert "--budget must be quick or subset or full" in capsys.readouterr().err
