@@ -44,16 +44,18 @@ def table_markdown(metrics: dict[str, dict], paper: dict) -> str:
     """Markdown table per controller, one row each.
 
     RMSE and max |S1| stand beside the paper's values; the late ones (RMSE, max |S1| and
-    |x3|) are over t ≥ the settling time (``settle_time``); peak |x3| over the whole run;
+    |x3|) are over t ≥ the settling time (``settle_time``); the start-up: the time [s] from
+    which |S1| ≤ 0.02 rad to the end and the overshoot [rad]; peak |x3| over the whole run;
     the applied torque and the fraction of saturated updates (rig).
     """
     settle = {m.get("settle_time") for m in metrics.values()} - {None}
     after = f"after {settle.pop():g} s" if len(settle) == 1 else "after settling"
     lines = [
         "| controller | RMSE of S1 [rad] | paper RMSE | max abs S1 [rad] | paper max "
-        f"| RMSE of S1 {after} [rad] | max abs S1 {after} [rad] | max abs x3 {after} [rad] "
+        f"| RMSE of S1 {after} [rad] | max abs S1 {after} [rad] | in ±0.02 rad from [s] "
+        f"| overshoot [rad] | max abs x3 {after} [rad] "
         "| peak abs x3 [rad] | peak applied u [N·m] | saturated | constraints | status |",
-        "|---" * 13 + "|",
+        "|---" * 15 + "|",
     ]
     for name, m in metrics.items():
         ref = paper.get(name, {})
@@ -62,6 +64,7 @@ def table_markdown(metrics: dict[str, dict], paper: dict) -> str:
             f"{_fmt(m['max_abs_error'])} | {_fmt(ref.get('max_abs_error'))} | "
             f"{_fmt(m.get('rmse_after_settle'))} | "
             f"{_fmt(m.get('max_abs_error_after_settle'))} | "
+            f"{_fmt(m.get('band_entry_time'), 3)} | {_fmt(m.get('overshoot'), 4)} | "
             f"{_fmt(m.get('max_abs_tip_deflection_after_settle'))} | "
             f"{_fmt(m.get('max_abs_tip_deflection'), 4)} | "
             f"{_fmt(m['peak_applied_torque'])} | {_fmt(m['saturation_fraction'])} | "

@@ -26,7 +26,9 @@ MuJoCo and NumPy, whose change may change the samples' last bits.
 
 from __future__ import annotations
 
+import csv
 import hashlib
+import io
 import json
 import re
 import shutil
@@ -184,8 +186,23 @@ class StudyStore:
 
     @property
     def complete(self) -> bool:
-        """Whether ``summary.json`` (written last) is there."""
-        return (self.root / SUMMARY_FILE).is_file() and (self.root / SAMPLES_FILE).is_file()
+        """Whether ``summary.json`` (written last) is there over a ``samples.csv`` of this layout.
+
+        A ``samples.csv`` of an older column layout (fewer metrics) is run again, with a
+        warning.
+        """
+        if not ((self.root / SUMMARY_FILE).is_file() and (self.root / SAMPLES_FILE).is_file()):
+            return False
+        with open(self.root / SAMPLES_FILE) as f:
+            header = f.readline()
+        if header == csv_header(self.columns):
+            return True
+        warnings.warn(
+            f"{str(self.root / SAMPLES_FILE)!r} has another column layout (an older version); "
+            "running the study again",
+            stacklevel=2,
+        )
+        return False
 
     def _path(self, k: int) -> Path:
         return self.blocks / f"{k:06d}.csv"
@@ -211,6 +228,10 @@ class StudyStore:
         text = raw[match.end() :]
         if hashlib.sha256(text.encode()).hexdigest() != match.group(4):
             self._reject(k, "its content does not match its checksum")
+            return None
+        first = next(csv.reader(io.StringIO(text)), None)
+        if first is not None and len(first) != len(self.columns):
+            self._reject(k, "its columns are another layout (an older version)")
             return None
         return text
 
@@ -261,8 +282,6 @@ class StudyStore:
 
     def rows(self) -> Iterator[dict[str, Any]]:
         """The rows of ``samples.csv``, in order, parsed back one at a time."""
-        import csv
-
         with open(self.root / SAMPLES_FILE, newline="") as f:
             reader = csv.reader(f)
             next(reader)

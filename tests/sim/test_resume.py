@@ -330,3 +330,17 @@ def test_a_dask_study_without_workers_fails_in_bounded_time_and_resumes(
     monkeypatch.undo()
     assert main([*ARGS, "--workers", "1", "--out", str(out)]) == 0
     assert _files(out) == straight
+
+
+def test_a_study_of_an_older_column_layout_is_run_again(tmp_path, straight, monkeypatch):
+    """Blocks and a samples.csv with fewer metric columns (before issue 31's start-up
+    columns) are not parsed as this layout: the study runs again, with a warning, to the
+    same bytes."""
+    out = tmp_path / "old"
+    assert main([*ARGS, "--workers", "1", "--out", str(out)]) == 0
+    samples = out / "samples.csv"
+    lines = samples.read_text().splitlines(keepends=True)
+    samples.write_text("".join(",".join(line.split(",")[:-2]) + "\n" for line in lines))
+    with pytest.warns(UserWarning, match="another column layout"):
+        assert main([*ARGS, "--workers", "1", "--out", str(out)]) == 0
+    assert _files(out) == straight
