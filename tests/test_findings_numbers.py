@@ -114,3 +114,20 @@ def test_a_planted_wrong_number_fails(numbers):
     assert unbacked(planted, numbers) == [wrong]
     assert shown_as(0.0075344, "0.00753") and not shown_as(0.0075344, "0.00754")
     assert shown_as(3.3358599511910646e-165, "3e-165") and not shown_as(3.3e-165, "4e-165")
+
+
+def test_the_committed_tables_are_the_committed_records_printed():
+    """docs/*.md are what ``committed_markdown`` prints from docs/*.json (no hand edits);
+    the steady-state figure draws one panel per ranked metric and setting."""
+    from slfm_mujoco.outputs.findings import committed_markdown, steady_state_figure
+    from slfm_mujoco.sim.fair_table2 import RANKED
+
+    tables = committed_markdown(DOCS)
+    assert sorted(tables) == ["fair_table2.md", "fair_table2_steady.md", "order_sweep.md"]
+    for name, text in tables.items():
+        assert (DOCS / name).read_text() == text, name
+    assert "RMSE after 2 s" in tables["fair_table2.md"]  # the steady state beside the start-up
+    assert "P(finished)" in tables["order_sweep.md"] and "gain set" in tables["order_sweep.md"]
+    steady = json.loads((DOCS / "fair_table2_steady.json").read_text())
+    fig = steady_state_figure(steady)
+    assert len(fig.axes) == len(RANKED) * len(steady["tables"])

@@ -33,6 +33,7 @@ from slfm_mujoco.outputs.findings import (
     fair_table2_markdown,
     order_sweep_figure,
     order_sweep_markdown,
+    steady_state_figure,
     steady_state_markdown,
 )
 from slfm_mujoco.outputs.plotting import save_figure
@@ -78,6 +79,7 @@ STUDIES = {
         steady_state.run_steady_state,
         steady_state_markdown,
         "fair_table2_steady",
+        steady_state_figure,
     ),
 }
 """Study name → what runs it."""

@@ -297,6 +297,29 @@ def order_sweep_figure(record: dict[str, Any]) -> Figure:
     return fig
 
 
+def steady_state_figure(record: dict[str, Any]) -> Figure:
+    """Each ranked metric's held-out mean per controller, 95 % error bars, a row per setting."""
+    tables = record["tables"]
+    keys = list(RANK_LABELS)
+    fig = Figure(figsize=(3.0 * len(keys), 3.0 * len(tables)), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(len(tables), len(keys)))
+    for row, (setting, t) in zip(axes, tables.items(), strict=True):
+        for ax, key in zip(row, keys, strict=True):
+            by = t["ranked"][key]["by_controller"]
+            names = [n for n, m in by.items() if m is not None]
+            mean = np.array([by[n]["mean"] for n in names])
+            lo, hi = (np.array([by[n]["ci95"][j] for n in names]) for j in (0, 1))
+            ax.errorbar(range(len(names)), mean, yerr=[mean - lo, hi - mean], fmt="o", capsize=3)
+            ax.set_xticks(range(len(names)), names)
+            ax.set_title(f"{setting}: {RANK_LABELS[key][0]}", fontsize="small")
+            ax.grid(True, alpha=0.3)
+    fig.suptitle(
+        f"Held-out means over the finished runs, 95 % bootstrap ({record['budget']['heldout']} "
+        "plants; after settling: t ≥ 2 s)"
+    )
+    return fig
+
+
 def committed_markdown(docs: Path) -> dict[str, str]:
     """The tables of ``docs/*.md`` from the committed records beside them (``*.json``).
 
