@@ -3,7 +3,7 @@
 ==============================  ===========================================================
 function                        shows
 ==============================  ===========================================================
-:func:`histogram_figure`        RMSE, peak torque and max |S1| after settling over the samples
+:func:`histogram_figure`        RMSE (whole, settled), max |S1| settled, band entry, peak u
 :func:`metric_vs_key_figure`    RMSE against each varied key, held/broken constraints marked
 :func:`success_map_figure`      P(all constraints held) over a two-key grid
 ==============================  ===========================================================
@@ -28,10 +28,14 @@ from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.plotting import BAND_COLOR, FIGSIZE_TWO, finish, new_figure, save_figure
 
 HISTOGRAM_METRICS = (
-    ("rmse", "RMSE of S1 [rad]"),
-    ("peak_torque", "peak |u| [N·m]"),
+    ("rmse", "RMSE of S1, whole run [rad]"),
+    ("rmse_after_settle", "RMSE of S1 after settling [rad]"),
     ("max_abs_error_after_settle", "max |S1| after settling [rad]"),
+    ("band_entry_time", "in ±0.02 rad from [s]"),
+    ("peak_torque", "peak |u| [N·m]"),
 )
+"""The histograms of a study: the whole run, the steady state (after ``simulation.settle``)
+and the start-up, and the peak torque."""
 
 
 def study_table(rows: Iterable[dict[str, Any]], keys: Sequence[str]) -> dict[str, np.ndarray]:
@@ -57,7 +61,7 @@ def study_table(rows: Iterable[dict[str, Any]], keys: Sequence[str]) -> dict[str
 
 def histogram_figure(table: Mapping[str, np.ndarray], title: str = "") -> Figure:
     """One histogram per metric of :data:`HISTOGRAM_METRICS` over the finished samples."""
-    fig = Figure(figsize=(10.0, 3.4), layout="constrained")
+    fig = Figure(figsize=(3.3 * len(HISTOGRAM_METRICS), 3.4), layout="constrained")
     axes = fig.subplots(1, len(HISTOGRAM_METRICS))
     finished = table["finished"]
     for ax, (key, label) in zip(axes, HISTOGRAM_METRICS, strict=True):
