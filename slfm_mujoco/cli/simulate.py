@@ -133,6 +133,12 @@ def run(args: argparse.Namespace) -> int:
                 f"max |S1| {m['max_abs_error']:.4f} rad, "
                 f"{after} {_fmt(m['max_abs_error_after_settle'])}"
             )
+            band = m["band_entry_time"]
+            print(
+                f"  start-up: in ±0.02 rad from "
+                f"{'never (outside at the end)' if band is None else f'{band:.3f} s'}, "
+                f"overshoot {m['overshoot']:.4f} rad"
+            )
             print(
                 f"  max |x3| {m['max_abs_tip_deflection']:.4f} rad, {after} "
                 f"{_fmt(m['max_abs_tip_deflection_after_settle'])}, "
