@@ -40,7 +40,10 @@ SUBCOMMANDS = {
     "scenario": ("scenarios", "print a scenario with every default resolved"),
     "tune": ("tune", "tune a controller's gains (Optuna TPE, seeded)"),
     "train-rl": ("train_rl", "train the rl policy (PPO, extra rl)"),
-    "study": ("study", "the fair Table 2, the order sweep or the robustness study, resumable"),
+    "study": (
+        "study",
+        "the findings studies (fair Table 2, steady state, order sweep, robustness), resumable",
+    ),
 }
 """Subcommand → (module of ``slfm_mujoco.cli`` that adds it, its line in ``slfm --help``), in
 the order ``slfm --help`` lists them (a test keeps each line equal to the module's own)."""
