@@ -3,33 +3,35 @@
 Stages (each writes under ``OUT/`` and returns a JSON summary; independent ones run in
 worker processes):
 
-===================  =====================================================================
-stage                what it does
-===================  =====================================================================
-table1-printed       Table 1 as printed (``form = printed``) on the fractional plant: it
-                     stops at t = 0; the report says where and why
-table1-tuned-PLANT   ``table1-tuned``, proposed, on mujoco, fractional, integer; Figs. 4-12
-table2-printed-P     ``slfm compare`` of ``table2`` on mujoco and fractional; Figs. 4-14
-table2-tuned-P       ``slfm compare`` of ``table2-tuned`` on mujoco and fractional
-closed-loop          the three table1-tuned runs overlaid, with their differences
-open-loop            :func:`~slfm_mujoco.sim.open_loop.open_loop_traces` on mujoco, integer,
-                     fractional and the 10-segment beam, overlaid, with their differences
-beam                 beam frequencies against N (figure, errors, orders) and table1-tuned
-                     in closed loop on the 10-segment beam
-beam-output          the proposed design and DSC, SMC, LQR on the beam's output
-                     y = θ + λ x3 (BEAM.md §11-12) on table1-beam and table1-beam-rig
-video-beam           the beam bending under the proposed design on y (``beam.mp4``, the
-                     first 4 s of table1-beam)
-video                :func:`~slfm_mujoco.outputs.video.render_video` of the table1-tuned MuJoCo
-                     run, and one frame as PNG
-rig-table1           ``slfm compare`` of ``table1-rig`` on mujoco (every controller on the
-                     rig: torque limit, sensors, delay, link damping), with the rig figures
-rig-quanser          every controller on ``quanser-rig`` (SRV02 DC motor at ±10 V, 500 Hz)
-video-plants         model vs physics: the table1-tuned runs of mujoco, fractional and integer
-                     in one scene, with the strip chart (``plants.mp4``)
-video-controllers    proposed, DSC and SMC on table2-tuned MuJoCo in one scene, with the
-                     strip chart (``controllers.mp4``)
-===================  =====================================================================
+=====================  =====================================================================
+stage                  what it does
+=====================  =====================================================================
+table1-printed         Table 1 as printed (``form = printed``) on the fractional plant: it
+                       stops at t = 0; the report says where and why
+table1-tuned-PLANT     ``table1-tuned``, proposed, on mujoco, fractional, integer; Figs. 4-12
+table2-printed-P       ``slfm compare`` of ``table2`` on mujoco and fractional; Figs. 4-14
+table2-tuned-P         ``slfm compare`` of ``table2-tuned`` on mujoco and fractional
+closed-loop            the three table1-tuned runs overlaid, with their differences
+open-loop              :func:`~slfm_mujoco.sim.open_loop.open_loop_traces` on mujoco, integer,
+                       fractional and the 10-segment beam, overlaid, with their differences
+beam                   beam frequencies against N (figure, errors, orders) and table1-tuned
+                       in closed loop on the 10-segment beam
+beam-output            the proposed design and DSC, SMC, LQR on the beam's output
+                       y = θ + λ x3 (BEAM.md §11-12) on table1-beam and table1-beam-rig
+video-beam             the beam bending under the proposed design on y (``beam.mp4``, the
+                       first 4 s of table1-beam)
+video                  :func:`~slfm_mujoco.outputs.video.render_video` of the table1-tuned
+                       MuJoCo run, and one frame as PNG
+rig-table1             ``slfm compare`` of ``table1-rig`` on mujoco (every controller on the
+                       rig: torque limit, sensors, delay, link damping), with the rig figures
+rig-quanser            every controller on ``quanser-rig`` (SRV02 DC motor at ±10 V, 500 Hz)
+video-plants           model vs physics: the table1-tuned runs of mujoco, fractional and
+                       integer in one scene, with the strip chart (``plants.mp4``)
+video-controllers      proposed, DSC and SMC on table2-tuned MuJoCo in one scene, with the
+                       strip chart (``controllers.mp4``)
+video-rig-controllers  proposed, LQR, MPC and RL on the table1-rig rig in one scene
+                       (``rig-controllers.mp4``)
+=====================  =====================================================================
 
 Then ``OUT/report.md`` and ``OUT/report.html`` (:mod:`slfm_mujoco.outputs.report`, one text)
 show it all beside the paper's numbers, a one-screen summary first. Nothing downstream of a
@@ -73,6 +75,11 @@ COMPARISON_VIDEOS = {
         "table2-tuned/mujoco",
         ("proposed", "dsc", "smc"),
         "controllers: table2-tuned on MuJoCo",
+    ),
+    "rig-controllers": (
+        "rig-table1/mujoco",
+        ("proposed", "lqr", "mpc", "rl"),
+        "on the table1-rig rig: the proposed design, LQR, constrained MPC and the RL policy",
     ),
 }
 """Comparison video name → (folder under OUT, its run folders = legend labels, title)."""
@@ -441,6 +448,15 @@ def stages() -> list[Stage]:
             stage_comparison_video,
             ("controllers",),
             after=("table2-tuned-mujoco",),
+        )
+    )
+    out.append(
+        Stage(
+            "video-rig-controllers",
+            "comparison video of the controllers on the rig (MPC and RL among them)",
+            stage_comparison_video,
+            ("rig-controllers",),
+            after=("rig-table1",),
         )
     )
     out.append(

@@ -42,7 +42,8 @@ SUBCOMMANDS = {
     "train-rl": ("train_rl", "train the rl policy (PPO, extra rl)"),
     "study": (
         "study",
-        "the findings studies (fair Table 2, steady state, order sweep, robustness), resumable",
+        "the findings studies (fair Table 2, steady state, order sweep, robustness, "
+        "ablations), resumable",
     ),
 }
 """Subcommand → (module of ``slfm_mujoco.cli`` that adds it, its line in ``slfm --help``), in

@@ -5,7 +5,9 @@ the rig it runs on, then run on held-out plants, paired against the proposed des
 (slfm_mujoco.sim.fair_table2). order-sweep: q_filter = q_adapt = q from 0.5 to 1, gains
 retuned per order, Monte Carlo plants per order (slfm_mujoco.sim.order_sweep).
 robustness: each controller's committed rig tuning on held-out plants under parameter
-spreads, payload, hub friction and gauge noise (slfm_mujoco.sim.robustness).
+spreads, payload, hub friction and gauge noise (slfm_mujoco.sim.robustness). ablations: the
+proposed design's rig tuning with one ingredient off at a time, paired on the held-out
+plants (slfm_mujoco.sim.ablations; --budget quick, subset (50 plants) or full).
 fair-table2-steady: no tuning; the committed fair Table 2 gains rerun on the first held-out
 plants, ranked on the whole-run RMSE, the RMSE and max error after settling and the
 start-up (slfm_mujoco.sim.steady_state; --budget quick, subset (50 plants) or full).
@@ -32,6 +34,7 @@ from tqdm import tqdm
 from slfm_mujoco.checks import check_workers
 from slfm_mujoco.cli import SUBCOMMANDS
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.outputs.ablations import ablations_figure, ablations_markdown
 from slfm_mujoco.outputs.findings import (
     fair_table2_markdown,
     order_sweep_figure,
@@ -41,7 +44,7 @@ from slfm_mujoco.outputs.findings import (
 )
 from slfm_mujoco.outputs.plotting import save_figure
 from slfm_mujoco.outputs.robustness import robustness_figure, robustness_markdown
-from slfm_mujoco.sim import fair_table2, order_sweep, robustness, steady_state
+from slfm_mujoco.sim import ablations, fair_table2, order_sweep, robustness, steady_state
 from slfm_mujoco.sim.montecarlo import connect_dask
 from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
 from slfm_mujoco.sim.study_steps import Runner, StudyRecord
@@ -92,6 +95,14 @@ STUDIES = {
         steady_state_markdown,
         "fair_table2_steady",
         steady_state_figure,
+    ),
+    "ablations": StudyKind(
+        ablations.BUDGETS,
+        ablations.identity,
+        ablations.run_ablations,
+        ablations_markdown,
+        "ablations",
+        ablations_figure,
     ),
 }
 """Study name → what runs it."""

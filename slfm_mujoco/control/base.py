@@ -259,14 +259,15 @@ def parse_gains(cls: type, section: str, table: dict[str, Any], options: dict[st
         raise ParameterError(f"bad [{section}] table: {exc}") from None
 
 
-def positive_vector(name: str, values: Any, n: int) -> tuple[float, ...]:
-    """Validate n finite values > 0 (a scalar is broadcast); one-line error otherwise."""
+def positive_vector(name: str, values: Any, n: int, zero: bool = False) -> tuple[float, ...]:
+    """Validate n finite values > 0 (``zero``: ≥ 0; a scalar is broadcast); one-line error."""
+    bound = ">= 0" if zero else "> 0"
     arr = np.atleast_1d(np.asarray(values, dtype=float)) if _numeric(values) else None
     if arr is None or arr.ndim != 1 or arr.size not in (1, n):
-        raise ParameterError(f"{name} must be {n} numbers > 0, got {values!r}")
+        raise ParameterError(f"{name} must be {n} numbers {bound}, got {values!r}")
     arr = np.broadcast_to(arr, (n,))
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ParameterError(f"{name} must be {n} numbers > 0, got {arr.tolist()}")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0 if zero else arr <= 0):
+        raise ParameterError(f"{name} must be {n} numbers {bound}, got {arr.tolist()}")
     return tuple(float(a) for a in arr)
 
 

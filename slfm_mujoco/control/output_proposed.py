@@ -46,6 +46,7 @@ from slfm_mujoco.control.proposed import (
 )
 from slfm_mujoco.control.rbf import rbf_into
 from slfm_mujoco.control.search import SearchDim
+from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.jit import njit
 
 
@@ -78,6 +79,11 @@ class OutputProposedGains(ProposedGains):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_output_gains(self.section, self.lam, self.kappa)
+        if self.lyapunov != "barrier" or not self.saturation_compensation:
+            raise ParameterError(
+                f"{self.section}.lyapunov and {self.section}.saturation_compensation are "
+                "switches of the four-step design (proposed) only; leave them at their defaults"
+            )
 
 
 PARAMS = Layout(

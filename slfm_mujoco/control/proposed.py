@@ -72,6 +72,7 @@ from slfm_mujoco.jit import njit
 FORMS = ("corrected", "printed")
 FILTER_INITS = ("z", "state")
 FILTER_STEPS = ("explicit", "implicit")
+LYAPUNOV = ("barrier", "quadratic")
 ORDERS = ("q", "q_chain", "q_filter", "q_adapt")
 """The order parameters; every one but ``q`` defaults to ``q``."""
 
@@ -89,9 +90,9 @@ class ProposedGains:
     sigma: tuple[float, float, float, float] = (0.1, 0.1, 0.1, 0.1)
     """σ_i, leakage of Ŵ_i."""
     Gamma: tuple[float, float, float, float] = (30.2, 30.2, 30.2, 30.2)  # noqa: N815
-    """Γ_i, adaptation gain of Ŵ_i."""
+    """Γ_i ≥ 0, adaptation gain of Ŵ_i (0: Ŵ_i adapts no more; with W0 = 0 no network)."""
     gamma: tuple[float, float, float, float] = (0.1, 0.1, 0.1, 0.1)
-    """γ_i, adaptation gain of Λ_i."""
+    """γ_i ≥ 0, adaptation gain of Λ_i (0: with Λ0 = 0 no robust term Λ_i tanh(v_i/ϖ))."""
     tau: tuple[float, float, float, float] = (0.03, 0.03, 0.03, 0.03)
     """τ_i, leakage of Λ_i."""
     eta: float = 1.5
@@ -125,6 +126,13 @@ class ProposedGains:
     """Stepping of the command filters: ``implicit`` (their own linear terms linearly
     implicit, stable for any β h^{q_filter}) or ``explicit`` (every state explicit, which
     needs β h^{q_filter} ≪ 1); DESIGN.md §6, "Stepping"."""
+    lyapunov: str = "barrier"
+    """``barrier``: the paper's ½ log(k_bi²/(k_bi² − v_i²)); ``quadratic``: k_bi² − v_i²
+    replaced by k_bi² in every term (the function v_i²/(2 k_bi²), the barrier's small-error
+    limit): the ablation without the barrier (STUDIES.md, ablations)."""
+    saturation_compensation: bool = True
+    """Whether r_4 takes b_4 (u_a − u_asked) (the compensation of the actuator's limit,
+    Farrell et al. 2009); off: the ablation without it."""
 
     section: ClassVar[str] = "proposed"
     """The scenario table these gains come from (in error messages)."""
@@ -134,7 +142,8 @@ class ProposedGains:
         set_(self, "c", positive_vector(f"{sec}.c", self.c, 4))
         set_(self, "beta", positive_vector(f"{sec}.beta", self.beta, 3))
         for name in ("sigma", "Gamma", "gamma", "tau"):
-            set_(self, name, positive_vector(f"{sec}.{name}", getattr(self, name), 4))
+            zero = name in ("Gamma", "gamma")  # 0: that adaptation off (an ablation)
+            set_(self, name, positive_vector(f"{sec}.{name}", getattr(self, name), 4, zero))
         for name in ("xi", "eta", "varpi"):
             set_(self, name, check_positive(f"{sec}.{name}", getattr(self, name)))
         set_(self, "Lambda0", tuple(check_finite(f"{sec}.Lambda0", v) for v in self.Lambda0))
@@ -155,6 +164,12 @@ class ProposedGains:
         check_choice(f"{sec}.form", self.form, FORMS)
         check_choice(f"{sec}.filter_init", self.filter_init, FILTER_INITS)
         check_choice(f"{sec}.filter_step", self.filter_step, FILTER_STEPS)
+        check_choice(f"{sec}.lyapunov", self.lyapunov, LYAPUNOV)
+        if not isinstance(self.saturation_compensation, bool):
+            raise ParameterError(
+                f"{sec}.saturation_compensation must be true or false, "
+                f"got {self.saturation_compensation!r}"
+            )
 
 
 PARAMS = Layout(
@@ -176,11 +191,14 @@ PARAMS = Layout(
     ("kc_freq", 1),
     ("Lambda0", 4),
     ("W0", 4),
+    ("barrier", 1),
+    ("compensate", 1),
     ("centers", None),  # (ι, 8), row by row
 )
 """The kernels' per-sample parameters p: b_i, c_i, β_j, γ_i, τ_i, Γ_i, σ_i, ξ, η, ϖ, ω1,
 ω4, 1 to cancel f4 (``corrected``) or 0, k_c(t)'s mean, amplitude and ω, Λ_i(0), Ŵ_i(0),
-the RBF centres."""
+1 for the barrier's −v_i² (0: ``lyapunov = "quadratic"``), 1 to compensate the
+saturation (0: off), the RBF centres."""
 P_B, P_C, P_BETA, P_GAMMA, P_TAU, P_GAMMA_W, P_SIGMA = PARAMS.offset(
     "b", "c", "beta", "gamma", "tau", "Gamma", "sigma"
 )
@@ -188,6 +206,7 @@ P_XI, P_ETA, P_VARPI, P_OMEGA1, P_OMEGA4, P_DRIFT = PARAMS.offset(
     "xi", "eta", "varpi", "omega1", "omega4", "drift"
 )
 P_KC_MEAN, P_KC_AMP, P_KC_FREQ, P_CENTERS = PARAMS.offset("kc_mean", "kc_amp", "kc_freq", "centers")
+P_BARRIER, P_COMPENSATE = PARAMS.offset("barrier", "compensate")
 STATE = Layout(("phi", 6), ("r", 4), ("Lambda", 4), ("W", None))
 """The packed fractional state y: (φ_{j,1}, φ_{j,2}) for j = 2, 3, 4 interleaved, r_i, Λ_i,
 Ŵ_i (ι each, i by i)."""
@@ -230,7 +249,7 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
         v[i] = S[i] - r[i]
         kc = p[P_KC_MEAN + i] + p[P_KC_AMP + i] * wave
         kb[i] = kc - abs(x_d[i] + r[i])
-        barrier[i] = kb[i] ** 2 - v[i] ** 2
+        barrier[i] = kb[i] ** 2 - p[P_BARRIER] * v[i] ** 2
         tanh[i] = np.tanh(v[i] / p[P_VARPI])
         inputs[i], inputs[4 + i] = x[i], v[i]
     rbf_into(inputs, centers, p[P_ETA], features)
@@ -262,7 +281,7 @@ def evaluate_kernel(t: float, x, y, p, ref, du: float, deriv, sig) -> float:
         phi1, phi2 = Y_PHI + 2 * i, Y_PHI + 2 * i + 1
         deriv[phi1] = beta * y[phi2]
         deriv[phi2] = -2 * p[P_XI] * beta * y[phi2] - beta * (y[phi1] - z[i])
-    deriv[Y_R + 3] += p[P_B + 3] * du
+    deriv[Y_R + 3] += p[P_B + 3] * du * p[P_COMPENSATE]
     for i in range(4):
         weight = v[i] / barrier[i]
         deriv[Y_LAM + i] = p[P_GAMMA + i] * weight * tanh[i] - p[P_TAU + i] * lam[i]
@@ -474,6 +493,8 @@ class ProposedController(CommandFiltered):
             kc_freq=con.frequency,
             Lambda0=g.Lambda0,
             W0=g.W0,
+            barrier=float(g.lyapunov == "barrier"),
+            compensate=float(g.saturation_compensation),
             centers=np.repeat(np.asarray(g.centers)[:, None], 8, axis=1),  # (ι, 8)
         )
         """The kernels' parameters (:data:`PARAMS`); (B, k) when stacked."""

@@ -22,19 +22,15 @@ samples of delay (the rig's delay holds one sample, ``rig.delay`` in [0, 1]).
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from slfm_mujoco.checks import check_count
-from slfm_mujoco.sim.fair_table2 import NOISE_VARY
+from slfm_mujoco.sim.fair_table2 import NOISE_VARY, mean_ci
 from slfm_mujoco.sim.montecarlo import Study, Vary, held_counts
-from slfm_mujoco.sim.paired import bootstrap_ci
 from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.sim.steady_state import committed_record, gain_overrides
 from slfm_mujoco.sim.study_steps import Runner, sample_step
 
 SCENARIO = "table2-rig"
@@ -43,8 +39,6 @@ TUNED = ("proposed", "dsc", "smc", "lqr")
 """Controllers run with the gains of their committed rig tuning (the fair Table 2)."""
 STUDIED = (*TUNED, "mpc", "rl")
 """Every controller of the study, in the table's order."""
-TUNINGS_FILE = "fair_table2.json"
-"""The committed fair Table 2 (``slfm_mujoco/docs``) whose rig gains the study runs."""
 
 
 def _spread(keys: tuple[str, ...], half: float, centre: float = 1.0) -> tuple[Vary, ...]:
@@ -134,9 +128,8 @@ def committed_gains(controller: str) -> tuple[tuple[str, Any], ...]:
     """``(controller.key, value)`` overrides of its committed rig tuning; () if it has none."""
     if controller not in TUNED:
         return ()
-    text = resources.files("slfm_mujoco").joinpath("docs", TUNINGS_FILE).read_text()
-    gains = json.loads(text)["tables"]["settings"]["rig"][controller]["gains"]
-    return tuple((f"{controller}.{k}", v) for k, v in gains.items())
+    gains = committed_record()["tables"]["settings"]["rig"][controller]["gains"]
+    return gain_overrides(controller, gains)
 
 
 def _nominal(key: str) -> Any:
@@ -169,12 +162,6 @@ def study_of(name: str, controller: str, budget: Budget) -> Study:
     )
 
 
-def _mean_ci(values: list[float]) -> dict[str, Any]:
-    if not values:
-        return {"mean": None, "ci95": None}
-    return {"mean": float(np.mean(values)), "ci95": list(bootstrap_ci(values))}
-
-
 def condition_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """P(held) with Wilson's 95 %, RMSE whole and after settling with bootstrap 95 % [rad].
 
@@ -182,19 +169,22 @@ def condition_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """
     ok = [r for r in rows if r["status"] == "ok"]
 
-    def finite(key: str) -> list[float]:
+    def finite(key: str) -> list[float | None]:
         return [float(r[key]) for r in ok if r.get(key) is not None and math.isfinite(r[key])]
+
+    def with_ci(key: str) -> dict[str, Any]:
+        return mean_ci(finite(key)) or {"n": 0, "mean": None, "ci95": None}
 
     counts = held_counts(rows)
     peak = finite("peak_applied_torque")
     return {
         **counts,
         "p_finished": counts["finished"] / counts["samples"],
-        "rmse": _mean_ci(finite("rmse")),
-        "rmse_after_settle": _mean_ci(finite("rmse_after_settle")),
-        "peak_applied_torque_mean": float(np.mean(peak)) if peak else None,
-        "peak_applied_torque_max": max(peak, default=None),
-        "rms_applied_torque_mean": _mean_ci(finite("rms_applied_torque"))["mean"],
+        "rmse": with_ci("rmse"),
+        "rmse_after_settle": with_ci("rmse_after_settle"),
+        "peak_applied_torque_mean": with_ci("peak_applied_torque")["mean"],
+        "peak_applied_torque_max": max((p for p in peak if p is not None), default=None),
+        "rms_applied_torque_mean": with_ci("rms_applied_torque")["mean"],
     }
 
 
