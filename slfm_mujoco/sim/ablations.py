@@ -20,19 +20,18 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from slfm_mujoco.checks import check_count
+from slfm_mujoco.sim import steady_state
 from slfm_mujoco.sim.fair_table2 import (
     HELDOUT_VARY,
     NOISE_VARY,
     NOMINAL_KEYS,
-    QUICK_RUN,
     SETTINGS,
     heldout_study,
     mean_ci,
     ranked_tables,
 )
 from slfm_mujoco.sim.montecarlo import Study, held_counts
-from slfm_mujoco.sim.steady_state import committed_record, gain_overrides
+from slfm_mujoco.sim.steady_state import Budget, committed_record, gain_overrides
 from slfm_mujoco.sim.study_steps import Runner, sample_step
 
 SETTING = "rig"
@@ -63,25 +62,9 @@ VARIANTS: dict[str, tuple[str, tuple[tuple[str, Any], ...]]] = {
 """Variant name → (what it switches off, its overrides on the tuned gains)."""
 
 
-@dataclasses.dataclass(frozen=True)
-class Budget:
-    """How many of the fair Table 2's held-out plants each variant runs on."""
-
-    heldout: int
-    overrides: tuple[tuple[str, Any], ...] = ()
-    """Scenario overrides of every run (the quick budget's short runs)."""
-
-    def __post_init__(self) -> None:
-        check_count("heldout", self.heldout)
-
-
-BUDGETS = {
-    "quick": Budget(heldout=3, overrides=QUICK_RUN),
-    "subset": Budget(heldout=50),
-    "full": Budget(heldout=1000),
-}
+BUDGETS = steady_state.BUDGETS
 """quick: the pipeline in seconds; subset: the first 50 held-out plants (6 × 50 runs of
-20 s); full: all 1000 (the acceptance's paired set)."""
+20 s); full: all 1000 (the acceptance's paired set): the steady-state study's budgets."""
 
 
 def _study(variant: str, budget: Budget, samples: int, seed: int) -> Study:
