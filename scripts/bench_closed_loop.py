@@ -33,7 +33,6 @@ from mujoco import batch as mj_batch
 
 from slfm_mujoco.control import Controller
 from slfm_mujoco.control.base import Sequential
-from slfm_mujoco.plant.batch import PlantStack
 from slfm_mujoco.sim.closed_loop import (
     make_controller,
     run_loop,
@@ -211,7 +210,7 @@ def plug_in(t_end: float) -> None:
         ("proposed behind the plug-in path", Sequential([make_controller("proposed", scenario)])),
     ):
         rec = run_loop(
-            PlantStack([make_plant("mujoco", scenario)]),
+            [make_plant("mujoco", scenario)],
             ctrl,
             np.array([scenario.x0]),
             sim.n_control,

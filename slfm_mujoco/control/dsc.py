@@ -27,7 +27,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.control.base import positive_vector
-from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.kernel import DSC, KernelController, kernel_rows
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
@@ -94,6 +94,8 @@ class DscController(KernelController):
     """DSC with first-order filters; integer order. Shapes as for the proposed design."""
 
     name = "dsc"
+    kernel_code = DSC
+    kernel_signals = SIGNALS
     gains_type = DscGains
     batched = ("params",)
     search_space = (  # the proposed design's ranges, τ_j = 1/β_{j−1}

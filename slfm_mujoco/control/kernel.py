@@ -11,13 +11,54 @@ from Python, and the compiled engine (:mod:`slfm_mujoco.sim.engine`) reads the s
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
 from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.fractional.caputo import CaputoStepper, MixedStepper
+
+PROPOSED, DSC, SMC, LQR, STATE_FEEDBACK = range(5)
+"""Kernel codes (``KernelController.kernel_code``): the compiled loop's branch for each."""
+
+
+class CtrlArrays(NamedTuple):
+    """A reset controller as the compiled loop runs it: its kernel, parameters and memories.
+
+    The arrays are the controller's own (its states y are stepped in place).
+    """
+
+    code: int
+    """The kernel, one of :data:`PROPOSED` … :data:`STATE_FEEDBACK`."""
+    implicit: bool
+    """The linearly implicit filter step of the proposed design."""
+    params: np.ndarray
+    """(k,) the kernel's parameters."""
+    table: np.ndarray
+    """(rows, n + 2) the reference rows on the control grid."""
+    y: np.ndarray
+    """(n_states,) the fractional states."""
+    dims: np.ndarray
+    weights: np.ndarray
+    fold: np.ndarray
+    state: np.ndarray
+    """Each order group's memory (:mod:`slfm_mujoco.fractional.memory`), stacked, padded."""
+    idx: np.ndarray
+    """(groups, width) int64: the states of each group."""
+    sizes: np.ndarray
+    """(groups,) int64: how many states each group has."""
+    c0: np.ndarray
+    """(n_states,) the weight of the newest node of each state (implicit step)."""
+
+
+def _pad(arrays: list[np.ndarray], dtype=float) -> np.ndarray:
+    """The 2-D arrays stacked on a new first axis, zero-padded to one shape."""
+    shape = tuple(max(a.shape[i] for a in arrays) for i in range(2))
+    out = np.zeros((len(arrays), *shape), dtype=dtype)
+    for g, a in enumerate(arrays):
+        out[g, : a.shape[0], : a.shape[1]] = a
+    return out
 
 
 class KernelController(Controller):
@@ -27,6 +68,53 @@ class KernelController(Controller):
     """The kernel's parameters, (k,), or (B, k) when stacked."""
     stepper: CaputoStepper | MixedStepper | None = None
     """The controller's own (fractional) states, all samples side by side; None without."""
+    kernel_code: ClassVar[int]
+    """The compiled loop's kernel of this class (:data:`PROPOSED` …), declared by the class
+    that writes the kernel: a subclass that changes the arithmetic does not inherit it."""
+    kernel_signals: ClassVar[tuple[tuple[str, int, int], ...]]
+    """(name, first, end) of the signals in the kernel's signal vector."""
+
+    @classmethod
+    def compiled(cls) -> bool:
+        """True when the compiled loop runs this class (it declares ``kernel_code`` itself)."""
+        return "kernel_code" in vars(cls)
+
+    def engine_arrays(self) -> CtrlArrays:
+        """The reset, unstacked controller as the compiled loop runs it (live states)."""
+        stepper = self.stepper
+        if stepper is None:
+            y, dims = np.zeros(0), np.zeros((0, 6), dtype=np.int64)
+            weights = fold = state = np.zeros((0, 1, 1))
+            idx, sizes, c0 = np.zeros((0, 1), np.int64), np.zeros(0, np.int64), np.zeros(0)
+        else:
+            y = stepper.y
+            groups = (
+                [(i, s.memory) for i, s in stepper.groups]
+                if isinstance(stepper, MixedStepper)
+                else [(np.arange(stepper.n_states), stepper.memory)]
+            )
+            dims = np.stack([m.dims.copy() for _, m in groups])
+            weights = _pad([m.weights for _, m in groups])
+            fold = _pad([m.fold for _, m in groups])
+            state = _pad([m.state for _, m in groups])
+            idx = _pad([i[None, :] for i, _ in groups], dtype=np.int64)[:, 0]
+            sizes = np.array([i.size for i, _ in groups], dtype=np.int64)
+            c0 = stepper.c0 if isinstance(stepper, MixedStepper) else np.zeros(y.size)
+        code = type(self).kernel_code
+        return CtrlArrays(
+            code=code,
+            implicit=code == PROPOSED and self.gains.filter_step == "implicit",
+            params=np.ascontiguousarray(self.params),
+            table=np.ascontiguousarray(self._table),
+            y=y,
+            dims=dims,
+            weights=weights,
+            fold=fold,
+            state=state,
+            idx=idx,
+            sizes=sizes,
+            c0=c0,
+        )
 
     def _advance(
         self, u: np.ndarray, deriv: np.ndarray, solve: Callable | None = None

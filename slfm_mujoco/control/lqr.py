@@ -31,7 +31,7 @@ from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.base import positive_vector
-from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.kernel import LQR, KernelController, kernel_rows
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.reduced import zoh_matrices
@@ -91,6 +91,8 @@ class LqrController(KernelController):
     """Discrete LQR at the control period about the flat reference trajectory."""
 
     name = "lqr"
+    kernel_code = LQR
+    kernel_signals = SIGNALS
     gains_type: ClassVar[type] = LqrGains
     batched = ("params",)
     search_space: ClassVar[

@@ -34,7 +34,7 @@ input): eq. 8 with the link damping B_l = 2 ζ_l √(K_s J_l) of ``[rig]``. The 
 asks for a torque; a ``dc_motor`` rig turns it into a voltage with the back-EMF cancelled
 (:meth:`~slfm_mujoco.plant.rig.RigParams.control`), so the torque plant is the one the loop
 sees. A delay of d samples of the rig's sample period T_s, τ = d T_s ≤ T, holds the
-previous command for the first τ of each period (:class:`~slfm_mujoco.plant.sensors.Delay`),
+previous command for the first τ of each period (``sim/engine.py: period``),
 so x_{k+1} = Φ x_k + Γ_0 u_k + Γ_1 u_{k−1}, Γ_0 = ∫_0^{T−τ} e^{As} ds B,
 Γ_1 = e^{A(T−τ)} ∫_0^τ e^{As} ds B; the held input u_{k−1} is the fifth state (for τ = 0
 there is none). The state x̂ is the rig's: its observer's estimate on a rig with sensors.

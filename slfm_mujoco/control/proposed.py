@@ -60,7 +60,7 @@ import numpy as np
 
 from slfm_mujoco.checks import check_choice, check_finite, check_positive
 from slfm_mujoco.control.base import positive_vector
-from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.kernel import PROPOSED, KernelController, kernel_rows
 from slfm_mujoco.control.rbf import rbf_into
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError
@@ -300,6 +300,8 @@ class ProposedController(KernelController):
     """
 
     name = "proposed"
+    kernel_code = PROPOSED
+    kernel_signals = SIGNALS
     gains_type = ProposedGains
     batched: ClassVar[tuple[str, ...]] = ("params",)
     # Error gains and filter bandwidths over the ranges of DESIGN.md §4, and the two orders

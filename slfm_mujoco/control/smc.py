@@ -19,7 +19,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.kernel import SMC, KernelController, kernel_rows
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.jit import njit
 
@@ -75,6 +75,8 @@ class SmcController(KernelController):
     """Tracking SMC with a boundary layer; memoryless. Shapes as for the proposed design."""
 
     name = "smc"
+    kernel_code = SMC
+    kernel_signals = SIGNALS
     gains_type = SmcGains
     search_space = (  # around the tuned λ = 20, k = 2·10⁴, φ = 200 (DESIGN.md §5)
         SearchDim("pole", 5.0, 60.0, log=True),

@@ -25,7 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.kernel import STATE_FEEDBACK, KernelController, kernel_rows
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.jit import njit
@@ -85,6 +85,8 @@ class StateFeedbackController(KernelController):
     """
 
     name = "state_feedback"
+    kernel_code = STATE_FEEDBACK
+    kernel_signals = SIGNALS
     gains_type: ClassVar[type] = StateFeedbackGains
     batched = ("params",)
     actuator_input = True

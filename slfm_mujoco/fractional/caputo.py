@@ -316,6 +316,20 @@ class CaputoStepper:
         """Number of steps taken since construction or :meth:`reset`."""
         return self._n
 
+    def engine_arrays(self) -> tuple[np.ndarray, _Memory, float]:
+        """(y, memory, c0): the live state and the memory a compiled loop steps in place."""
+        return self._y, self._mem, self._c0
+
+    @property
+    def memory(self) -> _Memory:
+        """The memory, whose ``dims``, ``weights``, ``fold``, ``state`` a compiled loop steps."""
+        return self._mem
+
+    def count(self, steps: int) -> None:
+        """Count ``steps`` steps a compiled loop made on :meth:`engine_arrays` (y is current)."""
+        self._n += steps
+        self._f_pred = None
+
     def step(self) -> np.ndarray:
         """Take one PECE step with the ``fun`` given at construction.
 

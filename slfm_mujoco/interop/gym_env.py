@@ -5,9 +5,9 @@ registers the id (Gymnasium ≥ 1.0 has no plugin entry points), so either
 ``import slfm_mujoco.interop.gym_env`` first or name the module in the id:
 ``gymnasium.make("slfm_mujoco.interop.gym_env:slfm_mujoco/SLFM-v0")``.
 
-One step is one control period T_c of the scenario, through the object that
+One step is one control period T_c of the scenario, through the compiled sequence that
 :func:`slfm_mujoco.sim.closed_loop.run_loop` steps too
-(:class:`~slfm_mujoco.plant.rig_plant.RigPlant`): the torque u = a τ_max goes through
+(:class:`~slfm_mujoco.sim.engine.Loop`): the torque u = a τ_max goes through
 the scenario's rig (``[rig]``: actuator input, computation delay), is held over the period's
 physics steps, the rig's sensors sample the joints, and the scenario's disturbance d(t_k)
 (``scenario_disturbance``) acts over the period. So
@@ -47,6 +47,7 @@ for example ``rig={"actuator": "torque", "torque_limit": 5.0, "gauge_noise": 1e-
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 from collections.abc import Mapping, Sequence
@@ -58,8 +59,7 @@ from gymnasium import spaces
 
 from slfm_mujoco.checks import check_nonnegative, check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
-from slfm_mujoco.plant.batch import PlantStack
-from slfm_mujoco.plant.rig_plant import RigPlant
+from slfm_mujoco.sim import engine
 from slfm_mujoco.sim.closed_loop import scenario_disturbance
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
@@ -141,12 +141,10 @@ class SlfmEnv(gymnasium.Env):
         sim = self.scenario.simulation
         self.control_period = sim.control_period
         self.rig = self.scenario.rig
-        self._plant = RigPlant(
-            PlantStack([self.body]), self.rig, sim.control_period, [self.scenario.model]
-        )
-        self.samples, self.substeps = self._plant.samples, self._plant.substeps
         self.n_steps = sim.n_control
         self._disturbance = scenario_disturbance(self.scenario, self.n_steps)
+        self._loop = self._new_loop(self.rig)
+        self.samples, self.substeps = self._loop.rig.samples, self._loop.rig.substeps
         if torque_limit is None:
             torque_limit = {
                 "torque": self.rig.torque_limit,
@@ -197,6 +195,20 @@ class SlfmEnv(gymnasium.Env):
         self._x = np.asarray(self.scenario.x0, dtype=float)
         self._x_m = self._x.copy()
 
+    def _new_loop(self, rig) -> engine.Loop:
+        """The plant reset at x0 behind ``rig`` (the compiled rig sequence, one episode)."""
+        x0 = np.asarray(self.scenario.x0, dtype=float)
+        return engine.Loop(
+            self.body,
+            x0,
+            rig,
+            self.control_period,
+            self.n_steps,
+            self._disturbance,
+            self.scenario.model if rig.velocity == "observer" else None,
+            record=False,
+        )
+
     @property
     def time(self) -> float:
         """t_k [s] of the current observation."""
@@ -241,7 +253,8 @@ class SlfmEnv(gymnasium.Env):
         self._k = 0
         self._diverged = False
         seed = int(self.np_random.integers(2**62))
-        self._x_m = self._plant.reset(np.asarray(self.scenario.x0, dtype=float)[None], seed)[0]
+        self._loop = self._new_loop(dataclasses.replace(self.rig, seed=seed))
+        self._x_m = self._loop.x_m
         self._x = self.body.x
         return self._observation(), self._info()
 
@@ -257,15 +270,14 @@ class SlfmEnv(gymnasium.Env):
             )
         a_c = float(np.clip(a[0], -1.0, 1.0))
         u = a_c * self.torque_limit
-        # As run_loop: the rig around the plant, one control period (RigPlant)
-        with np.errstate(over="ignore", invalid="ignore"):
-            d = None if self._disturbance is None else self._disturbance[:, self._k]
-            x_m, _, u_asked, u_applied = self._plant.step(np.array([u]), self._x_m[None], d)
+        # As run_loop: the rig around the plant, one control period (engine.period)
+        code = self._loop.period(self._k, u, np.zeros(0))
+        u_applied, u_asked = self._loop.applied
         self._k += 1
         self._x = self.body.x
-        self._x_m = x_m[0]
+        self._x_m = self._loop.x_m
         t1 = self.time
-        finite = bool(np.all(np.isfinite(self._x)))
+        finite = code == engine.OK and bool(np.all(np.isfinite(self._x)))
         error = (
             (self._x[0] - float(self.scenario.reference.value(t1))) / self.error_scale
             if finite
@@ -289,7 +301,7 @@ class SlfmEnv(gymnasium.Env):
             float(reward),
             terminated,
             truncated,
-            self._info(u, float(u_applied[0]), float(u_asked[0])),
+            self._info(u, u_applied, u_asked),
         )
 
     def render(self) -> np.ndarray | None:

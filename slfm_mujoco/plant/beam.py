@@ -48,7 +48,9 @@ from scipy.optimize import brentq
 
 from slfm_mujoco.checks import check_choice, check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.friction import HubFriction
+from slfm_mujoco.plant.interface import BEAM, PlantArrays, mjdata_arrays, placeholder_arrays
 from slfm_mujoco.plant.model import (
     DEFAULT_INTEGRATOR,
     INTEGRATORS,
@@ -426,6 +428,27 @@ def _compile(spec: mujoco.MjSpec) -> mujoco.MjModel:
         raise SlfmError(f"cannot compile the beam MJCF: {first}") from None
 
 
+@njit
+def tip_in_hub(root: float, arms, phi, phi_dot) -> tuple[float, float]:
+    """(x3, x4) [rad, rad/s] of hinge angles and rates φ, φ̇ (N,) (module docstring).
+
+    ``root`` ℓ/2 [m], ``arms`` (N,) the piece lengths after each hinge [m]; p = (p_x, p_y)
+    the tip in the hub frame, ṗ its velocity there.
+    """
+    big_phi, big_rate = 0.0, 0.0  # absolute angle and rate of each piece in the hub frame
+    px, py, vx, vy = 0.0, 0.0, 0.0, 0.0
+    for i in range(arms.size):
+        big_phi += phi[i]
+        big_rate += phi_dot[i]
+        c, s = math.cos(big_phi), math.sin(big_phi)
+        px += arms[i] * c
+        py += arms[i] * s
+        vx -= arms[i] * big_rate * s
+        vy += arms[i] * big_rate * c
+    px += root
+    return math.atan2(py, px), (px * vy - py * vx) / (px * px + py * py)
+
+
 class BeamPlant:
     """The hub with an N-segment beam, stepped by MuJoCo, read in the paper's coordinates.
 
@@ -505,14 +528,7 @@ class BeamPlant:
 
     def _tip_in_hub(self, phi: np.ndarray, phi_dot: np.ndarray) -> tuple[float, float]:
         """(x3, x4) of hinge angles and rates (N,): the tip's angle from the hub line, rate."""
-        big_phi = np.cumsum(phi)  # absolute angle of each piece in the hub frame
-        big_phi_dot = np.cumsum(phi_dot)
-        c, s = np.cos(big_phi), np.sin(big_phi)
-        px = self._root + self._arms @ c
-        py = self._arms @ s
-        vx = -(self._arms * big_phi_dot) @ s
-        vy = (self._arms * big_phi_dot) @ c
-        return math.atan2(py, px), (px * vy - py * vx) / (px * px + py * py)
+        return tip_in_hub(self._root, self._arms, phi, phi_dot)
 
     def reset(self, x0: np.ndarray | None = None, time: float = 0.0) -> None:
         """Reset to the paper-coordinate state x0 = (x1, x2, x3, x4) (zeros by default).
@@ -645,6 +661,29 @@ class BeamPlant:
     def warnings(self) -> int:
         """Total count of MuJoCo warnings raised so far."""
         return int(sum(w.number for w in self.data.warning))
+
+    def engine_arrays(self) -> PlantArrays:
+        """The live ``MjData`` arrays, hub and hinge addresses, and the chain's geometry."""
+        m, d, p = self.model, self.data, self.params
+        return placeholder_arrays(
+            BEAM,
+            self.timestep,
+            p.hub_load,
+            np.array([p.friction, p.breakaway, 0.0, p.hub_bias]),
+            ids=np.array(
+                [self._hub_q, 0, self._hub_v, 0, self._motor, max(self._torque_sensor, 0)],
+                np.int64,
+            ),
+            seg=np.stack((self._seg_q, self._seg_v)).astype(np.int64),
+            **mjdata_arrays(m, d),
+            root=float(self._root),
+            arms=self._arms,
+            shape=self.shape,
+            work=np.zeros((3, m.nv)),
+        )
+
+    def engine_sync(self, steps: int) -> None:
+        """Nothing to count: ``MjData`` holds the time."""
 
 
 @dataclasses.dataclass(frozen=True)

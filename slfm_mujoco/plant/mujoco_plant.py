@@ -8,6 +8,7 @@ import numpy as np
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.coordinates import paper_to_joint
 from slfm_mujoco.plant.friction import HubFriction
+from slfm_mujoco.plant.interface import MUJOCO, PlantArrays, mjdata_arrays, placeholder_arrays
 from slfm_mujoco.plant.model import (
     DEFAULT_INTEGRATOR,
     DEFAULT_TIMESTEP,
@@ -121,8 +122,8 @@ class MujocoPlant:
             mass = np.zeros((self.model.nv, self.model.nv))
             mujoco.mj_fullM(self.model, self.data, mass)
             self._mass = mass[np.ix_(self._dof, self._dof)]
-        # Columns times components, not a matrix product: MujocoBatch does the same for B
-        # samples, and one rounding keeps a sample in a batch on its single-run trajectory.
+        # Columns times components, not a matrix product: the compiled loop does the same
+        # (sim/engine.py: _disturb), and one rounding keeps both on one trajectory.
         self.data.qfrc_applied[self._dof] = self._mass[:, 0] * (d2 - d4) + self._mass[:, 1] * d4
         if self._friction is not None:
             self._friction.base = float(self.data.qfrc_applied[self._dof[0]])
@@ -184,3 +185,29 @@ class MujocoPlant:
     def warnings(self) -> int:
         """Total count of MuJoCo warnings raised so far."""
         return int(sum(w.number for w in self.data.warning))
+
+    def engine_arrays(self) -> PlantArrays:
+        """The live ``MjData`` arrays, ids, M of (hub, link) and (M⁻¹)_hub,hub at this state."""
+        m, d, p = self.model, self.data, self.params
+        full = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, full)
+        fric = np.array([p.friction, p.breakaway, 1.0, p.hub_bias])
+        if p.has_friction:  # (M⁻¹)_hub,hub (constant: both hinges share one axis)
+            unit, column = np.zeros((1, m.nv)), np.zeros((1, m.nv))
+            unit[0, self._dof[0]] = 1.0
+            mujoco.mj_solveM(m, d, column, unit)
+            fric[2] = column[0, self._dof[0]]
+        return placeholder_arrays(
+            MUJOCO,
+            self.timestep,
+            p.hub_load,
+            fric,
+            ids=np.array(
+                [*self._qpos, *self._dof, self._motor, max(self._torque_sensor, 0)], np.int64
+            ),
+            **mjdata_arrays(m, d),
+            mass=full[np.ix_(self._dof, self._dof)],
+        )
+
+    def engine_sync(self, steps: int) -> None:
+        """Nothing to count: ``MjData`` holds the time."""

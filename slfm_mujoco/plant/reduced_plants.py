@@ -20,6 +20,7 @@ from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.coordinates import paper_to_joint
 from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
+from slfm_mujoco.plant.interface import FRACTIONAL, INTEGER, PlantArrays, placeholder_arrays
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import state_matrices, van_loan
 
@@ -148,6 +149,23 @@ class IntegerPlant:
         """No solver warnings exist here."""
         return 0
 
+    def engine_arrays(self) -> PlantArrays:
+        """The state x (live), B, Φ, Γ and A (``PlantArrays.mat``)."""
+        p = self.params
+        mat = np.zeros((14, 5))
+        mat[1, :4], mat[2:6, :4], mat[6:10, :4], mat[10:14, :4] = (
+            self._b,
+            self._phi,
+            self._gamma,
+            self._a,
+        )
+        fric = np.array([p.friction, p.breakaway, 1.0, p.hub_bias])
+        return placeholder_arrays(INTEGER, self._dt, p.hub_load, fric, x=self._x, mat=mat)
+
+    def engine_sync(self, steps: int) -> None:
+        """Move the clock by ``steps`` steps."""
+        self._t += steps * self._dt
+
 
 class FractionalPlant:
     """The fractional-order reduced model D^q x = A x + B u + d (eq. 9, corrected).
@@ -223,3 +241,25 @@ class FractionalPlant:
     def warnings(self) -> int:
         """No solver warnings exist here."""
         return 0
+
+    def engine_arrays(self) -> PlantArrays:
+        """The stepper's state y (live) and memory, c0, B and A (``PlantArrays.mat``)."""
+        y, mem, c0 = self._stepper.engine_arrays()
+        mat = np.zeros((14, 5))
+        mat[0, 4], mat[1, :4], mat[2:6, :4] = c0, self._b, self._a
+        return placeholder_arrays(
+            FRACTIONAL,
+            self._dt,
+            False,
+            np.zeros(4),
+            x=y,
+            mat=mat,
+            mem_dims=mem.dims,
+            mem_weights=mem.weights,
+            mem_fold=mem.fold,
+            mem_state=mem.state,
+        )
+
+    def engine_sync(self, steps: int) -> None:
+        """Count ``steps`` PECE steps made on the stepper's memory."""
+        self._stepper.count(steps)

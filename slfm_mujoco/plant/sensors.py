@@ -13,14 +13,15 @@ the classes hold their states and draw the noise. The rig (``slfm_mujoco/DESIGN.
   the sample period, or (``observer``) a steady-state Kalman filter of the controller's
   linear model (eq. 8) fed with the readings and the torque the software sent, whose
   estimate replaces the readings too (:class:`Observer`);
-- every reading is taken at the sample instants and held until the next one;
-- :class:`Delay` holds a command back by whole samples (the computation delay).
+- every reading is taken at the sample instants and held until the next one.
+
+The computation delay (one sample at most, ``rig.delay``) is the compiled loop's one-slot
+line (``sim/engine.py: period``).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
 from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
@@ -271,28 +272,3 @@ class Sensors:
         else:
             rates = self.filter.step(positions)
         return np.concatenate([positions, rates], axis=-1)
-
-
-class Delay:
-    """A first-in first-out line of ``samples`` slots, filled with ``initial`` at the start.
-
-    What goes in comes out that many pushes later (0: at once).
-    """
-
-    def __init__(self, samples: int, initial: np.ndarray | float = 0.0) -> None:
-        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
-            raise ParameterError(f"delay must be an integer >= 0 samples, got {samples!r}")
-        self.samples = samples
-        self.reset(initial)
-
-    def reset(self, initial: np.ndarray | float = 0.0) -> None:
-        """Fill every slot with ``initial``."""
-        self._line = [np.asarray(initial, dtype=float)] * self.samples
-
-    def push(self, value: ArrayLike) -> np.ndarray:
-        """Insert ``value``; return the value that leaves the line now."""
-        value = np.asarray(value, dtype=float)
-        if not self.samples:
-            return value
-        self._line.append(value)
-        return self._line.pop(0)

@@ -1,20 +1,22 @@
-"""The one loop: a controller computes the torque each control period, a plant steps.
+"""The closed loop: a controller computes the torque each control period, a plant steps.
 
 Closed-loop runs (:func:`simulate`), open-loop runs and ``slfm validate`` (through
-:class:`~slfm_mujoco.control.replay.ReplayController`) all go through :func:`run_loop`.
+:class:`~slfm_mujoco.control.replay.ReplayController`) all go through one per-update
+sequence, :func:`slfm_mujoco.sim.engine.period` (compiled): a built-in controller's whole
+run is one compiled call (:func:`run_compiled_samples`), a Python controller (a plug-in)
+calls ``update`` here and the same sequence per sample (:func:`run_loop`).
 
-The loop is batched: B samples (one plant and one controller each, stacked into a batch
-plant and a stacked controller) advance together by array operations; a single run is a
-batch of one (:func:`simulate` calls :func:`simulate_batch`). Two clocks: the
-physics step of the plant and the control period, an integer multiple; the torque is held
-between updates. Each update is monitored per sample: a non-finite signal, or a state or
-torque beyond :data:`DIVERGENCE_LIMIT`, stops that sample as ``diverged``; |v_i| ≥ k_bi or
-k_bi ≤ 0 as ``barrier_breach``. Its trace is kept up to that point and holds only finite
-numbers; the other samples go on.
+B samples (one plant and one controller each) form a batch; a single run is a batch of
+one (:func:`simulate` calls :func:`simulate_batch`). Two clocks: the physics step of the
+plant and the control period, an integer multiple; the torque is held between updates.
+Each update is monitored per sample: a non-finite signal, or a state or torque beyond
+:data:`DIVERGENCE_LIMIT`, stops that sample as ``diverged``; |v_i| ≥ k_bi or k_bi ≤ 0 as
+``barrier_breach``. Its trace is kept up to that point and holds only finite numbers; the
+other samples go on.
 
 Between controller and physics sits the scenario's rig (``[rig]``,
 :mod:`slfm_mujoco.plant.rig`): the controller sees only the sensors' sampled measurements
-(:mod:`slfm_mujoco.plant.sensors`; one sensor set per sample, so that each sample's noise
+(:mod:`slfm_mujoco.plant.sensors`; one noise stream per sample, so that each sample's noise
 is that of its single run), its torque reaches the actuator through the delay line, and the
 torque MuJoCo applies is handed back to it (``Controller.applied``) and recorded beside the
 commanded one.
@@ -33,10 +35,8 @@ from tqdm import tqdm
 from slfm_mujoco.control import Controller, controllers
 from slfm_mujoco.control.base import StackedController
 from slfm_mujoco.errors import Divergence, SlfmError
-from slfm_mujoco.plant.batch import MujocoBatch, PlantStack
-from slfm_mujoco.plant.interface import BatchPlant
+from slfm_mujoco.plant.interface import Plant
 from slfm_mujoco.plant.rig import RigParams
-from slfm_mujoco.plant.rig_plant import RigPlant
 from slfm_mujoco.sim import engine
 from slfm_mujoco.sim.metrics import Metrics, compute_metrics
 from slfm_mujoco.sim.plants import make_plant
@@ -172,38 +172,6 @@ def run_meta(scenario: Scenario, plant: str, body, segments: int | None, **field
     }
 
 
-def _problems(
-    x: np.ndarray, u: np.ndarray, packed: np.ndarray, signals: dict, ctrl, active: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(diverged, breached), (B,) each, of the active samples at this update.
-
-    ``packed`` is every signal of ``signals`` in one (B, k) array. A non-finite value or a
-    state or torque beyond :data:`DIVERGENCE_LIMIT` is a divergence; |v_i| ≥ k_bi or
-    k_bi ≤ 0 a barrier breach.
-    """
-    finite = np.isfinite(x).all(axis=1) & np.isfinite(u) & np.isfinite(packed).all(axis=1)
-    big = (np.abs(x).max(axis=1) > DIVERGENCE_LIMIT) | (np.abs(u) > DIVERGENCE_LIMIT)
-    diverged = active & (~finite | big)
-    breached = np.zeros_like(active)
-    barrier = ctrl.barrier()
-    if barrier is not None:
-        kb, v = barrier
-        breached = active & ~diverged & ((kb <= 0) | (np.abs(v) >= kb)).any(axis=1)
-    return diverged, breached
-
-
-def _why(b: int, x: np.ndarray, u: np.ndarray, signals: dict, ctrl, diverged: bool) -> str:
-    """The message of sample b's stop (only computed for a sample that stops)."""
-    barrier = ctrl.barrier()
-    return stop_message(
-        x[b],
-        u[b],
-        {k: v[b] for k, v in signals.items()},
-        None if barrier is None else (barrier[0][b], barrier[1][b]),
-        diverged,
-    )
-
-
 def stop_message(x: np.ndarray, u: float, signals: dict, barrier, diverged: bool) -> str:
     """Why one sample stopped: what was not finite or too large, or which barrier it met.
 
@@ -222,7 +190,7 @@ def stop_message(x: np.ndarray, u: float, signals: dict, barrier, diverged: bool
 
 
 def run_loop(
-    body: BatchPlant,
+    plants: Sequence[Plant],
     ctrl: StackedController,
     x0: np.ndarray,
     n: int,
@@ -232,33 +200,30 @@ def run_loop(
     record: bool = True,
     rig: RigParams | None = None,
 ) -> BatchRecord:
-    """Reset ``body`` and ``ctrl`` at x0, then n updates: measure, control, monitor, step.
+    """Reset the plants and ``ctrl`` at x0, then n updates: ``ctrl.update``, then the rig.
 
-    B samples advance together; a sample the monitor stops is recorded up to its stop and
-    then held at zero torque (its later values are not recorded) while the others go on.
+    The Python driver of the compiled engine, for a controller written in Python (a
+    plug-in): each update calls ``ctrl.update`` on the B samples' readings, then each
+    sample's :meth:`~slfm_mujoco.sim.engine.Loop.period`, the compiled sequence that
+    :func:`~slfm_mujoco.sim.engine.run_compiled` runs too (monitor, actuator input, delay
+    line, the period's samples, sensors). A sample the monitor stops is recorded up to its
+    stop and no longer stepped while the others go on.
 
     Args:
-        body: A batch plant of :mod:`slfm_mujoco.plant.batch`.
+        plants: B plants of :mod:`slfm_mujoco.sim.plants` (each with ``engine_arrays()``).
         ctrl: A stacked controller (:meth:`~slfm_mujoco.control.base.Controller.stack`).
         x0: Initial states, paper coordinates, (B, 4).
         n: Number of control updates.
         control_period: T_c [s], an integer multiple of the rig's sample period, itself an
-            integer multiple of ``body.timestep``.
+            integer multiple of each plant's ``timestep``.
         disturbance: d(t_k) of eq. 9 for every update, (4, n), held over each period, the
             same for every sample; None for none.
         progress: Label of a progress bar on stderr (shown after a second), or None.
         record: Keep qpos and the controller's signals (x, u and the rig's signals are
             always kept: the metrics need them).
-        rig: Sensors, delay and actuator input between controller and plant, the same for
-            every sample (the ideal rig by default: exact state, no delay, the torque as
-            the actuator input).
-
-    The rig wraps the plant (:class:`~slfm_mujoco.plant.rig_plant.RigPlant`, the object the
-    Gymnasium environment steps too): each sample period T_s the actuator input of the
-    command leaving the delay line is set, the plant steps T_s, and the sensors sample the
-    true joint state (held until the next sample). The controller runs every T_c = m T_s on
-    the latest sample. A controller whose ``actuator_input`` is true (an excitation signal)
-    gives the actuator's input itself, which is not converted.
+        rig: Sensors, delay and actuator input, the same for every sample (the ideal rig
+            by default). A controller whose ``actuator_input`` is true (an excitation
+            signal) gives the actuator's input itself, which is not converted.
 
     Returns:
         The :class:`BatchRecord`.
@@ -267,21 +232,24 @@ def run_loop(
     start = time.perf_counter()
     x0 = np.asarray(x0, dtype=float)
     B = x0.shape[0]
-    models = None  # the observer's model: the controllers' own
+    models = [None] * B  # the observer's model: the controllers' own
     if rig.velocity == "observer":
         tasks = getattr(ctrl, "tasks", None) or (getattr(ctrl, "task", None),) * B
         models = [getattr(tk, "plant", None) for tk in tasks]
-    plant = RigPlant(
-        body, rig, control_period, models, actuator_input=getattr(ctrl, "actuator_input", False)
-    )
-    x_m = plant.reset(x0)
+    direct = bool(getattr(ctrl, "actuator_input", False))
+    loops = [
+        engine.Loop(p, x, rig, control_period, n, disturbance, m, direct, record)
+        for p, x, m in zip(plants, x0, models, strict=True)
+    ]
+    x_m = np.stack([lp.x_m for lp in loops])
     ctrl.reset(0.0, x_m)
     t_arr = control_period * np.arange(n)
-    rec = _Recorder(B, n, body.qpos.shape[1], record)
     status, message = ["ok"] * B, [f"completed {n} control steps"] * B
     steps = np.full(B, n)
-    x_end = np.empty((B, 4))
     active = np.ones(B, dtype=bool)
+    layout: dict[str, slice] = {}
+    packed_rec = np.empty((B, 0, n))
+    applied = np.zeros((2, B))
     bar = tqdm(
         total=n,
         desc=progress,
@@ -295,136 +263,86 @@ def run_loop(
     with bar, np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for k in range(n):
             t = t_arr[k]
-            x = body.x
             try:
                 u = ctrl.update(t, x_m)
             except Divergence as exc:  # a stepper met a non-finite signal: a result
-                _diverge_all(active, status, message, steps, x_end, x, k, f"{exc} (controller)")
+                for i in np.flatnonzero(active):
+                    status[i], message[i], steps[i] = "diverged", f"{exc} (controller)", k
+                    loops[i].record.x_end[:] = loops[i].x
                 break
             signals = ctrl.signals
-            packed = rec.pack(signals)
-            diverged, breached = _problems(x, u, packed, signals, ctrl, active)
-            # Stopped samples, and those diverging now, get zero torque from here on.
-            u_go = np.where(active & ~diverged, u, 0.0)
-            command, u_asked, u_applied = plant.actuate(u_go, x_m)
-            rec.store(k, x, u, x_m, command, u_applied, body.qpos, packed)
-            stopped = diverged | breached
-            if stopped.any():
-                _stop(stopped, diverged, status, message, steps, x_end, x, u, signals, ctrl, t, k)
-                active &= ~stopped
-                if not active.any():
-                    break
-                u_go = np.where(active, u_go, 0.0)
-            ctrl.applied(u_applied, u_asked)
-            try:
-                x_m = plant.advance(
-                    u_go, command, None if disturbance is None else disturbance[:, k]
+            packed = (
+                np.concatenate(tuple(signals.values()), axis=1) if signals else np.zeros((B, 0))
+            )
+            if record and k == 0 and signals:
+                sizes = np.cumsum([0] + [v.shape[1] for v in signals.values()])
+                layout = {
+                    name: slice(a, b)
+                    for name, a, b in zip(signals, sizes[:-1], sizes[1:], strict=True)
+                }
+                packed_rec = np.empty((B, sizes[-1], n))
+            barrier = ctrl.barrier()
+            applied = applied.copy()  # the controller may keep what it hears
+            for b in map(int, np.flatnonzero(active)):
+                code = loops[b].period(
+                    k,
+                    float(u[b]),
+                    packed[b],
+                    None if barrier is None else (barrier[0][b], barrier[1][b]),
                 )
-            except Divergence as exc:  # the fractional plant's stepper met a non-finite value
-                _diverge_all(active, status, message, steps, x_end, body.x, k + 1, f"{exc} (plant)")
+                if record:
+                    packed_rec[b, :, k] = packed[b]
+                applied[:, b] = loops[b].applied
+                if code != engine.OK:
+                    active[b] = False
+                    status[b] = engine.STATUS[code]
+                    steps[b] = k if code == engine.DIVERGED else k + 1
+                    if code == engine.PLANT_NONFINITE:
+                        counts = loops[b].state.counts
+                        message[b] = plant_message(
+                            counts[engine.PLANT_STEPS], counts[engine.WHICH], plants[b].timestep
+                        )
+                    else:
+                        sig = {name: v[b] for name, v in signals.items()}
+                        bar_b = None if barrier is None else (barrier[0][b], barrier[1][b])
+                        why = stop_message(loops[b].x, u[b], sig, bar_b, code == engine.DIVERGED)
+                        message[b] = f"{why} at t = {t:.4f} s"
+            if not active.any():
                 break
+            ctrl.applied(applied[0], applied[1])
+            x_m = np.stack([lp.x_m for lp in loops])
             if (k + 1) % PROGRESS_EVERY == 0:
                 bar.update(PROGRESS_EVERY)
-    if active.any():
-        x_end[active] = body.x[active]
+    for b in map(int, np.flatnonzero(active)):
+        loops[b].record.x_end[:] = loops[b].x
+    recs = [lp.record for lp in loops]
     return BatchRecord(
         t=t_arr,
-        x=rec.x,
-        u=rec.u,
-        qpos=rec.qpos,
-        internals=rec.internals(),
-        x_end=x_end,
+        x=np.stack([r.x for r in recs]),
+        u=np.stack([r.u for r in recs]),
+        qpos=np.stack([r.qpos for r in recs]),
+        internals={name: packed_rec[:, rows] for name, rows in layout.items()},
+        x_end=np.stack([r.x_end for r in recs]),
         status=status,
         message=message,
         steps=steps,
         wall=time.perf_counter() - start,
-        rig=rec.rig,
+        rig={
+            "x_measured": np.stack([r.x_measured for r in recs]),
+            "control": np.stack([r.control for r in recs]),
+            "u_applied": np.stack([r.u_applied for r in recs]),
+        },
     )
 
 
-class _Recorder:
-    """The arrays :func:`run_loop` fills, one column per update, for B samples and n updates.
+def plant_message(plant_steps: int, which: int, timestep: float) -> str:
+    """The message of a run stopped by the fractional plant's non-finite right-hand side.
 
-    x, u and the rig's signals are always kept (the metrics need them); qpos and the
-    controller's signals only with ``record``.
+    ``plant_steps``: the steps made before the failing one; ``which``: its evaluation (0:
+    the predictor's, 1: the corrector's); ``timestep`` h [s].
     """
-
-    def __init__(self, B: int, n: int, nq: int, record: bool) -> None:
-        self.B, self.n, self.record = B, n, record
-        self.x = np.empty((B, 4, n))
-        self.u = np.empty((B, n))
-        self.qpos = np.empty((B, nq if record else 0, n))
-        self.rig = {
-            "x_measured": np.empty((B, 4, n)),
-            "control": np.empty((B, n)),
-            "u_applied": np.empty((B, n)),
-        }
-        self.layout: dict[str, slice] = {}
-        self.packed = np.empty((B, 0, n))
-
-    def pack(self, signals: dict[str, np.ndarray]) -> np.ndarray:
-        """The controller's signals side by side, (B, k); the layout fixed at the first."""
-        if not signals:
-            return np.zeros((self.B, 0))
-        packed = np.concatenate(tuple(signals.values()), axis=1)
-        if self.record and not self.layout:
-            sizes = np.cumsum([0] + [v.shape[1] for v in signals.values()])
-            self.layout = {
-                name: slice(a, b) for name, a, b in zip(signals, sizes[:-1], sizes[1:], strict=True)
-            }
-            self.packed = np.empty((self.B, sizes[-1], self.n))
-        return packed
-
-    def store(self, k: int, x, u, x_m, command, u_applied, qpos, packed) -> None:
-        """Column k: true and measured state, torque, actuator input and applied torque."""
-        self.x[:, :, k], self.u[:, k] = x, u
-        self.rig["x_measured"][:, :, k] = x_m
-        self.rig["control"][:, k], self.rig["u_applied"][:, k] = command, u_applied
-        if self.record:
-            self.qpos[:, :, k] = qpos
-            self.packed[:, :, k] = packed
-
-    def internals(self) -> dict[str, np.ndarray]:
-        """Each recorded controller signal, (B, k, n)."""
-        return {name: self.packed[:, rows] for name, rows in self.layout.items()}
-
-
-def _stop(
-    stopped: np.ndarray,
-    diverged: np.ndarray,
-    status: list,
-    message: list,
-    steps: np.ndarray,
-    x_end: np.ndarray,
-    x: np.ndarray,
-    u: np.ndarray,
-    signals: dict,
-    ctrl,
-    t: float,
-    k: int,
-) -> None:
-    """Record why and when each sample the monitor stops at update k ended."""
-    for b in np.flatnonzero(stopped):
-        status[b] = "diverged" if diverged[b] else "barrier_breach"
-        message[b] = f"{_why(int(b), x, u, signals, ctrl, bool(diverged[b]))} at t = {t:.4f} s"
-        steps[b] = k if diverged[b] else k + 1
-        x_end[b] = x[b]
-
-
-def _diverge_all(
-    active: np.ndarray,
-    status: list,
-    message: list,
-    steps: np.ndarray,
-    x_end: np.ndarray,
-    x: np.ndarray,
-    k_end: int,
-    why: str,
-) -> None:
-    """A Divergence raised for the whole batch: every running sample diverged, kept to k_end."""
-    for b in np.flatnonzero(active):
-        status[b], message[b], steps[b], x_end[b] = "diverged", why, k_end, x[b]
-    active[:] = False
+    t = (plant_steps + which) * timestep
+    return f"fun returned a non-finite value at t = {t:g} (plant)"
 
 
 def run_compiled_samples(
@@ -486,8 +404,7 @@ def run_compiled_samples(
         elif code == engine.CONTROLLER_NONFINITE:
             message.append(f"non-finite derivative f_n at t = {control_period * k:g} (controller)")
         else:
-            t = (r["plant_steps"] + r["which"]) * plants[0].timestep
-            message.append(f"fun returned a non-finite value at t = {t:g} (plant)")
+            message.append(plant_message(r["plant_steps"], r["which"], plants[0].timestep))
     stack = np.stack
     return BatchRecord(
         t=control_period * np.arange(n),
@@ -516,7 +433,7 @@ def run_one(
 ) -> LoopRecord:
     """:func:`run_loop` for one plant and one (unstacked) controller: a batch of one."""
     rec = run_loop(
-        PlantStack([body]),
+        [body],
         type(ctrl).stack([ctrl]),
         np.asarray(x0)[None],
         n,
@@ -610,16 +527,6 @@ def simulate_batch(
     x0 = np.array([s.x0 for s in scenarios], dtype=float)
     disturbance = scenario_disturbance(first, n)
     compiled = all(engine.supported(p, c) for p, c in zip(plants, ctrls, strict=True))
-    # rollout's state carries no actuator sensor: a limited actuator runs sample by sample;
-    # nor does it step the hub's dry friction (plant/friction.py), which needs each step
-    batched = (
-        not compiled
-        and plant == "mujoco"
-        and len(plants) > 1
-        and first.rig.actuator == "ideal"
-        and not any(s.plant.hub_load for s in scenarios)
-    )
-    body = MujocoBatch(plants, nthread) if batched else PlantStack(plants)
     if compiled:
         rec = run_compiled_samples(
             plants,
@@ -635,7 +542,7 @@ def simulate_batch(
         )
     else:
         rec = run_loop(
-            body,
+            plants,
             type(ctrls[0]).stack(ctrls),
             x0,
             n,
@@ -651,7 +558,7 @@ def simulate_batch(
         meta = run_meta(
             scenario,
             plant,
-            plants[b] if compiled else body,
+            plants[b],
             segments,
             controller=controller,
             form=getattr(getattr(ctrl, "gains", None), "form", None),
@@ -664,8 +571,6 @@ def simulate_batch(
             rig=dataclasses.asdict(scenario.rig),
             control_limit=None if scenario.rig.actuator == "ideal" else scenario.rig.control_limit,
         )
-        if batched:
-            meta["plant_time"] = float(sim.control_period * r.steps)
         trace = Trace(
             t=r.t,
             x=r.x,

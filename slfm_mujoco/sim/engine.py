@@ -1,19 +1,25 @@
-"""The compiled engine: a whole closed-loop run of one sample in one compiled call.
+"""The compiled engine: the rig's per-update sequence, written once, and a whole run.
 
-:func:`run_compiled` runs what :func:`~slfm_mujoco.sim.closed_loop.run_loop` runs, for one
-sample of a built-in controller on the MuJoCo, integer or fractional plant, with the
-scenario's rig, as one numba function (:func:`_run`): the controllers' kernels
-(``control/*.py``), the Caputo memories (:mod:`slfm_mujoco.fractional.memory`), the sensors
-(:mod:`slfm_mujoco.plant.sensors`), the monitor, and the plant's step: MuJoCo's own
-``mj_step``/``mj_forward`` called from the compiled code on the plant's ``MjData``, or the
-reduced models' exact and PECE steps. Python prepares the arrays (the controller is reset
-by its own class) and turns the result into a :class:`~slfm_mujoco.sim.closed_loop.BatchRecord`.
-The arithmetic is the same functions the Python loop calls, so both give one result
-(``tests/sim/test_engine_fixture.py``, ``tests/sim/test_compiled.py``).
+One control update of the rig, after the controller has given its torque u, is
+:func:`period`: the monitor (:func:`monitor`), the actuator input and the delay line,
+the record of the update, the disturbance, and the period's m samples (the plant's
+steps, the sensors' readings). Both drivers call it:
 
-Status codes of :func:`_run`: :data:`OK`, :data:`DIVERGED`, :data:`BREACHED`, and the two
-stepper divergences :data:`CONTROLLER_NONFINITE` (the controller's derivative sum overflows)
-and :data:`PLANT_NONFINITE` (the fractional plant's right-hand side is not finite).
+- :func:`run_compiled` runs a whole run of one sample of a built-in controller (a
+  ``KernelController`` that declares ``kernel_code``) as one numba call (:func:`_run`):
+  the controller's kernel, its Caputo memories, then :func:`period`;
+- :class:`Loop` holds one sample's records for a Python controller (a plug-in, the
+  Gymnasium environment's policy): ``sim.closed_loop.run_loop`` calls ``update`` in Python,
+  then :meth:`Loop.period`, the same compiled function.
+
+The plant is whatever its ``engine_arrays()`` gives (``plant/interface.py``): MuJoCo's own
+``mj_step``/``mj_forward`` called from the compiled code on the plant's ``MjData`` (the
+lumped plant and the N-segment beam), or the reduced models' exact and PECE steps.
+``NUMBA_DISABLE_JIT=1`` runs the very same functions as Python (``tests/sim/test_paths.py``).
+
+Status codes: :data:`OK`, :data:`DIVERGED`, :data:`BREACHED`, and the two stepper
+divergences :data:`CONTROLLER_NONFINITE` (the controller's derivative sum overflows) and
+:data:`PLANT_NONFINITE` (the fractional plant's right-hand side is not finite).
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from __future__ import annotations
 import ctypes
 import math
 import os
+from typing import NamedTuple
 
 import mujoco
 import numba
@@ -31,60 +38,162 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from slfm_mujoco.control import dsc, lqr, proposed, smc, state_feedback
+from slfm_mujoco.control.kernel import (
+    DSC,
+    PROPOSED,
+    SMC,
+    STATE_FEEDBACK,
+    CtrlArrays,
+    KernelController,
+)
 from slfm_mujoco.fractional import memory
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant import sensors
+from slfm_mujoco.plant.beam import tip_in_hub
 from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
-from slfm_mujoco.plant.mujoco_plant import MujocoPlant
-from slfm_mujoco.plant.reduced_plants import (
-    FractionalPlant,
-    IntegerPlant,
-    exact_steps,
-    friction_steps,
-    linear_rhs,
-)
+from slfm_mujoco.plant.interface import BEAM, FRACTIONAL, MUJOCO, PlantArrays
+from slfm_mujoco.plant.reduced_plants import exact_steps, friction_steps, linear_rhs
+from slfm_mujoco.plant.rig import RigParams
 
 OK, DIVERGED, BREACHED, CONTROLLER_NONFINITE, PLANT_NONFINITE = range(5)
-PROPOSED, DSC, SMC, LQR, STATE_FEEDBACK = range(5)
-KERNELS = {
-    proposed.ProposedController: PROPOSED,
-    dsc.DscController: DSC,
-    smc.SmcController: SMC,
-    lqr.LqrController: LQR,
-    state_feedback.StateFeedbackController: STATE_FEEDBACK,
-}
-"""The controller classes the compiled loop runs, by kernel code."""
-INTEGER, FRACTIONAL, MUJOCO = range(3)
+STATUS = ("ok", "diverged", "barrier_breach", "diverged", "diverged")
+"""The run's status of each code."""
 EXACT, HPF, OBSERVER = range(3)
 IDEAL, TORQUE, DC_MOTOR = range(3)
 DIVERGENCE_LIMIT = 1e6
 """|x_i| [rad, rad/s] or |u| [N·m] above this counts as diverged (long before overflow)."""
 
 _LIBRARY = os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")
+_VOID4 = (ctypes.c_void_p,) * 4
 
 if numba.config.DISABLE_JIT:  # plain Python: MuJoCo's C functions through ctypes
     _lib = ctypes.CDLL(_LIBRARY)
-    _mj_step, _mj_forward = _lib.mj_step, _lib.mj_forward
-    for _fn in (_mj_step, _mj_forward):
-        _fn.argtypes, _fn.restype = (ctypes.c_void_p, ctypes.c_void_p), None
+    _mj_step, _mj_forward, _mj_mulM, _mj_solveM = (
+        _lib.mj_step,
+        _lib.mj_forward,
+        _lib.mj_mulM,
+        _lib.mj_solveM,
+    )
+    for _fn, _args in (
+        (_mj_step, _VOID4[:2]),
+        (_mj_forward, _VOID4[:2]),
+        (_mj_mulM, _VOID4),
+        (_mj_solveM, (*_VOID4, ctypes.c_int)),
+    ):
+        _fn.argtypes, _fn.restype = _args, None
 
     def _address(addr):
         """The pointer of an integer address."""
         return ctypes.c_void_p(int(addr))
 else:  # compiled: the same functions, linked by name from MuJoCo's library
     llvm.load_library_permanently(_LIBRARY)
-    _mj_step = types.ExternalFunction("mj_step", types.void(types.voidptr, types.voidptr))
-    _mj_forward = types.ExternalFunction("mj_forward", types.void(types.voidptr, types.voidptr))
+    _vp = types.voidptr
+    _mj_step = types.ExternalFunction("mj_step", types.void(_vp, _vp))
+    _mj_forward = types.ExternalFunction("mj_forward", types.void(_vp, _vp))
+    _mj_mulM = types.ExternalFunction("mj_mulM", types.void(_vp, _vp, _vp, _vp))
+    _mj_solveM = types.ExternalFunction("mj_solveM", types.void(_vp, _vp, _vp, _vp, types.int32))
 
     @intrinsic
     def _address(typingctx, addr):
-        """The pointer of an integer address (an ``MjModel``'s or ``MjData``'s ``_address``)."""
+        """The pointer of an integer address (an ``MjModel``'s, ``MjData``'s or array's)."""
 
         def codegen(context, builder, signature, args):
             return builder.inttoptr(args[0], cgutils.voidptr_t)
 
         return types.voidptr(addr), codegen
+
+
+class RigArrays(NamedTuple):
+    """One run's rig as the compiled loop reads it (:func:`rig_arrays`)."""
+
+    exact: bool
+    """The controller reads the true state."""
+    velocity: int
+    """:data:`EXACT`, :data:`HPF` or :data:`OBSERVER`."""
+    actuator: int
+    """:data:`IDEAL`, :data:`TORQUE` or :data:`DC_MOTOR`."""
+    delay: bool
+    """One sample of computation delay."""
+    direct: bool
+    """The controller gives the actuator's input itself (an excitation signal)."""
+    samples: int
+    """m, sensor samples per control period."""
+    substeps: int
+    """Physics steps per sample."""
+    period: float
+    """T_c [s]."""
+    rigp: np.ndarray
+    """(Δθ, Δα, σ_α, τ_max, V_max, C1, C2) [rad, rad, rad, N·m, V, N·m/V, N·m·s/rad]."""
+    hpf: np.ndarray
+    """(b, a) of the velocity filter, (6,)."""
+    obs: np.ndarray
+    """(Φ, Γ, L) of the observer, (4, 7)."""
+    noise: np.ndarray
+    """The gauge noise's standard normal draws, one per reading."""
+    disturbed: bool
+    disturbance: np.ndarray
+    """d(t_k) of eq. 9, (4, n) (a placeholder (4, 1) without)."""
+    checked: int
+    """How many signals the monitor checks for finiteness."""
+    barrier: np.ndarray
+    """(first k_b, first v, count) int64 in the signal vector; count 0: no barrier."""
+    record: bool
+    """Record qpos (and, compiled, the signals)."""
+
+
+class LoopState(NamedTuple):
+    """One sample's state between two updates (what the delay line, filters, plant hold)."""
+
+    x: np.ndarray
+    """(4,) the true state at the update."""
+    x_m: np.ndarray
+    """(4,) the reading the controller gets."""
+    obs_x: np.ndarray
+    """(4,) the observer's estimate (paper coordinates)."""
+    hpf_s: np.ndarray
+    """(2, 2) the velocity filter's state per channel."""
+    line: np.ndarray
+    """(2,) the delay line's one slot: the actuator input and the torque it asks for."""
+    io: np.ndarray
+    """(4,) the reduced plants' held input, the disturbance's hub force, u_applied, u_asked."""
+    d_held: np.ndarray
+    """(4,) the reduced plants' held disturbance."""
+    fstate: np.ndarray
+    """(2,) the friction law's last rate and whether the hub stuck over it."""
+    f_pred: np.ndarray
+    """(4,) the fractional plant's last predicted right-hand side."""
+    counts: np.ndarray
+    """int64: readings drawn, f_pred valid, plant steps, failed evaluation, status, steps."""
+
+
+class Record(NamedTuple):
+    """What a run records, one column per update (n updates)."""
+
+    x: np.ndarray
+    """(4, n) the true state."""
+    u: np.ndarray
+    """(n,) the torque asked [N·m]."""
+    x_measured: np.ndarray
+    """(4, n) the reading."""
+    control: np.ndarray
+    """(n,) the actuator input set [N·m or V]."""
+    u_applied: np.ndarray
+    """(n,) the torque applied [N·m]."""
+    qpos: np.ndarray
+    """(nq, n) the joint positions (nq = 0 unrecorded)."""
+    sig: np.ndarray
+    """(k, n) the controller's signals (k = 0 unrecorded)."""
+    x_end: np.ndarray
+    """(4,) the state after the last physics step taken."""
+    stop_sig: np.ndarray
+    """The signals of the update that stopped the run."""
+
+
+U_HELD, DIST_HUB, U_APPLIED, U_ASKED = range(4)
+"""Entries of ``LoopState.io``."""
+DRAW, HAVE_PRED, PLANT_STEPS, WHICH, STATUS_CODE, STEPS = range(6)
+"""Entries of ``LoopState.counts``."""
 
 
 @njit
@@ -108,17 +217,18 @@ def _to_paper(eta, x) -> None:
 
 
 @njit
-def _measure(
-    ints, rigp, hpf, obs, obs_x, hpf_s, noise, draw: int, x, command: float, start: bool, x_m
-) -> None:
-    """The sensors' reading x_m of the true x (paper coordinates), as ``Sensors``."""
+def _measure(rig, st, command: float, start: bool) -> None:
+    """The sensors' reading ``st.x_m`` of the true ``st.x``, as ``Sensors``."""
+    x, rigp, obs, obs_x, hpf, hpf_s = st.x, rig.rigp, rig.obs, st.obs_x, rig.hpf, st.hpf_s
     eta = np.empty(4)
     eta[0], eta[1], eta[2], eta[3] = x[0] - x[2], x[2], x[1] - x[3], x[3]
     positions = np.empty(2)
-    sensors.read_positions(eta, rigp[0], rigp[1], rigp[2], noise[draw], positions)
-    velocity, out = ints[0], np.empty(4)
+    eps = rig.noise[st.counts[DRAW]]
+    st.counts[DRAW] += 1
+    sensors.read_positions(eta, rigp[0], rigp[1], rigp[2], eps, positions)
+    out = np.empty(4)
     out[0], out[1] = positions[0], positions[1]
-    if velocity == OBSERVER:
+    if rig.velocity == OBSERVER:
         if start:
             obs_x[0], obs_x[1], obs_x[2], obs_x[3] = (
                 positions[0] + positions[1],
@@ -128,9 +238,9 @@ def _measure(
             )
             out[2] = out[3] = 0.0
         else:
-            torque = _torque_estimate(ints[1], rigp, command, obs_x[1] - obs_x[3])
+            torque = _torque_estimate(rig.actuator, rigp, command, obs_x[1] - obs_x[3])
             sensors.observer_step(obs[:, :4], obs[:, 4], obs[:, 5:7], obs_x, positions, torque, out)
-    elif velocity == HPF:
+    elif rig.velocity == HPF:
         if start:
             for ch in range(2):
                 hpf_s[ch, 0], hpf_s[ch, 1] = -hpf[0] * positions[ch], hpf[2] * positions[ch]
@@ -141,7 +251,7 @@ def _measure(
             out[2], out[3] = rates[0], rates[1]
     else:
         out[2], out[3] = eta[2], eta[3]
-    _to_paper(out, x_m)
+    _to_paper(out, st.x_m)
 
 
 @njit
@@ -155,338 +265,336 @@ def _torque_estimate(actuator: int, rigp, command: float, theta_dot: float) -> f
 
 
 @njit
-def _control(actuator: int, rigp, u: float, theta_dot: float) -> float:
-    """``RigParams.control``: the actuator input that asks for the torque u."""
-    if actuator == DC_MOTOR:
-        return (u + rigp[6] * theta_dot) / rigp[5]
+def _input(rig, u: float, theta_dot: float) -> float:
+    """``RigParams.control``: the actuator input that asks for the torque u (u if direct)."""
+    if rig.actuator == DC_MOTOR and not rig.direct:
+        return (u + rig.rigp[6] * theta_dot) / rig.rigp[5]
     return u
 
 
 @njit
-def _advance(
-    gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit: bool, p, y, deriv, work
-) -> bool:
-    """Step the controller's states y by deriv through its memories (``MixedStepper``).
+def _advance(c, deriv, work) -> bool:
+    """Step the controller's states ``c.y`` by deriv through its memories (``MixedStepper``).
 
     False when a group's derivative sums to a non-finite value (``CaputoStepper``'s check).
     ``work`` (4, n_states) is scratch: y_n, a group's f, its pushed values, the implicit Δ.
     """
+    y = c.y
     y_n, delta = work[0], work[3]
     y_n[:] = y
-    for g in range(gdims.shape[0]):
-        m = gcount[g]
+    for g in range(c.dims.shape[0]):
+        m = c.sizes[g]
         f, out = work[1, :m], work[2, :m]
         total = 0.0
         for i in range(m):
-            f[i] = deriv[gidx[g, i]]
+            f[i] = deriv[c.idx[g, i]]
             total += f[i]
         if not math.isfinite(total):
             return False
-        memory.push(gdims[g], gweights[g], gfold[g], gstate[g], f, f, True, out)
+        memory.push(c.dims[g], c.weights[g], c.fold[g], c.state[g], f, f, True, out)
         for i in range(m):
-            y[gidx[g, i]] = out[i]
-    if implicit:
+            y[c.idx[g, i]] = out[i]
+    if c.implicit:
         for i in range(y.size):
             delta[i] = y[i] - y_n[i]
-        proposed.filter_solve_kernel(delta, c0, p)
+        proposed.filter_solve_kernel(delta, c.c0, c.params)
         for i in range(y.size):
             y[i] = y_n[i] + delta[i]
     return True
 
 
 @njit
-def _plant_x(kind: int, px, mj_qpos, mj_qvel, mj_ids, x) -> None:
-    """The plant's true state in paper coordinates."""
-    if kind == MUJOCO:
-        q0, q1, d0, d1 = mj_ids[0], mj_ids[1], mj_ids[2], mj_ids[3]
-        x[0], x[1] = mj_qpos[q0] + mj_qpos[q1], mj_qvel[d0] + mj_qvel[d1]
-        x[2], x[3] = mj_qpos[q1], mj_qvel[d1]
+def plant_x(plant, x) -> None:
+    """The plant's true state in paper coordinates into x (4,)."""
+    qpos, qvel, ids = plant.qpos, plant.qvel, plant.ids
+    if plant.kind == MUJOCO:
+        x[0], x[1] = qpos[ids[0]] + qpos[ids[1]], qvel[ids[2]] + qvel[ids[3]]
+        x[2], x[3] = qpos[ids[1]], qvel[ids[3]]
+    elif plant.kind == BEAM:
+        n = plant.arms.size
+        phi, rate = np.empty(n), np.empty(n)
+        for i in range(n):
+            phi[i], rate[i] = qpos[plant.seg[0, i]], qvel[plant.seg[1, i]]
+        x3, x4 = tip_in_hub(plant.root, plant.arms, phi, rate)
+        x[0], x[1], x[2], x[3] = qpos[ids[0]] + x3, qvel[ids[2]] + x4, x3, x4
     else:
-        x[:] = px
+        x[:] = plant.x
 
 
 @njit
-def _run(
-    cfg,
-    rigp,
-    hpf,
-    obs,
-    noise,
-    disturbance,
-    ctrl_p,
-    ref_table,
-    y,
-    gdims,
-    gweights,
-    gfold,
-    gstate,
-    gidx,
-    gcount,
-    c0,
-    px,
-    pmat,
-    pmem_dims,
-    pmem_weights,
-    pmem_fold,
-    pmem_state,
-    mj_addr,
-    mj_qpos,
-    mj_qvel,
-    mj_ctrl,
-    mj_qfrc,
-    mj_sensor,
-    mj_ids,
-    mass,
-    mj_qacc,
-    fric,
-    rec_x,
-    rec_u,
-    rec_xm,
-    rec_control,
-    rec_applied,
-    rec_qpos,
-    rec_sig,
-    out_int,
-    x_end,
-    stop_sig,
-):
-    """One sample's whole run; see the module docstring and :func:`run_compiled`.
+def _forward(plant) -> None:
+    _mj_forward(_address(plant.addr[0]), _address(plant.addr[1]))
 
-    cfg = (plant, controller, n, samples, substeps, record, implicit, barrier, exact,
-    velocity, actuator, delay, disturbed, signals, direct, friction); rigp = (Δθ, Δα, σ_α,
-    τ_max, V_max, C1, C2, T_c); direct: the controller gives the actuator's input itself;
-    fric = (F_c, F_s, (M⁻¹)_hub,hub, τ_b) of the hub's dry friction and bias torque
-    (``plant/friction.py``; ``friction``: either is there),
-    mj_qacc MuJoCo's accelerations for it; out_int = (status, steps, plant steps, which
-    evaluation failed) on return; stop_sig the signals of the update that stopped the run.
-    """
-    plant, kind, n, samples, substeps = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
-    record, implicit, barrier, exact = cfg[5] != 0, cfg[6] != 0, cfg[7] != 0, cfg[8] != 0
-    ints = cfg[9:12]  # velocity, actuator, delay for _measure
-    actuator, delay, disturbed = cfg[10], cfg[11], cfg[12] != 0
-    period, ns = rigp[7], cfg[13]
-    direct, friction = cfg[14] != 0, cfg[15] != 0
-    dry = friction and (fric[0] > 0.0 or fric[1] > 0.0)
-    dist_hub = 0.0  # the disturbance's share of the hub's qfrc_applied
-    x, x_m, plant_steps = np.empty(4), np.empty(4), 0
-    deriv, sig, work = np.empty(y.size), np.empty(ns), np.empty((4, y.size))
-    obs_x, hpf_s = np.zeros(4), np.zeros((2, 2))
-    forcing, f_n, f_pred, y_pred, base = (
-        np.zeros(4),
-        np.empty(4),
-        np.empty(4),
-        np.empty(4),
-        np.empty(4),
-    )
-    have_pred = False
-    u_held, d_held = 0.0, np.zeros(4)
-    line_command, line_asked = 0.0, 0.0  # the delay line's one slot
-    draw, du = 0, 0.0
-    _plant_x(plant, px, mj_qpos, mj_qvel, mj_ids, x)
-    fstate = np.array([x[1] - x[3], 0.0])  # the friction law's last rate, stuck
-    if exact:
-        x_m[:] = x
+
+@njit
+def _set_input(plant, st, value: float) -> None:
+    """Hold the actuator input ``value``."""
+    if plant.kind == MUJOCO or plant.kind == BEAM:
+        plant.ctrl[plant.ids[4]] = value
     else:
-        _measure(ints, rigp, hpf, obs, obs_x, hpf_s, noise, draw, x, 0.0, True, x_m)
-        draw += 1
-    status, steps = OK, n
+        st.io[U_HELD] = value
+
+
+@njit
+def _disturb(plant, st, d) -> None:
+    """Hold d = (d1, d2, d3, d4) of eq. 9 (d2, d4 as joint forces M q̈_d on MuJoCo's)."""
+    d2, d4 = d[1], d[3]
+    if plant.kind == MUJOCO:
+        ids, mass = plant.ids, plant.mass
+        for i in range(2):
+            plant.qfrc[ids[2 + i]] = mass[i, 0] * (d2 - d4) + mass[i, 1] * d4
+        st.io[DIST_HUB] = plant.qfrc[ids[2]]
+    elif plant.kind == BEAM:  # BeamPlant.set_acceleration_disturbance, M of this state
+        acc, force = plant.work[0], plant.work[1]
+        acc[plant.ids[2]] = d2 - d4
+        for i in range(plant.shape.size):
+            acc[plant.seg[1, i]] = d4 * plant.shape[i]
+        _forward(plant)
+        _mj_mulM(
+            _address(plant.addr[0]),
+            _address(plant.addr[1]),
+            _address(force.ctypes.data),
+            _address(acc.ctypes.data),
+        )
+        plant.qfrc[:] = force
+        st.io[DIST_HUB] = force[plant.ids[2]]
+    else:
+        st.d_held[:] = d
+
+
+@njit
+def _hub_inverse_inertia(plant) -> float:
+    """(M⁻¹)_hub,hub: the plant's constant, or solved at this state (the beam)."""
+    if plant.fric[2] > 0.0:
+        return plant.fric[2]
+    unit, column = plant.work[2], plant.work[1]
+    unit[:] = 0.0
+    unit[plant.ids[2]] = 1.0
+    _mj_solveM(
+        _address(plant.addr[0]),
+        _address(plant.addr[1]),
+        _address(column.ctypes.data),
+        _address(unit.ctypes.data),
+        1,
+    )
+    return column[plant.ids[2]]
+
+
+@njit
+def _mujoco_steps(plant, st, n: int) -> None:
+    """N ``mj_step`` with the hub's friction set before each (``HubFriction.apply``)."""
+    fric, fstate, qvel, qfrc, hub = plant.fric, st.fstate, plant.qvel, plant.qfrc, plant.ids[2]
+    dry = fric[0] > 0.0 or fric[1] > 0.0
+    load = st.io[DIST_HUB] + fric[3]
+    for _ in range(n):
+        if plant.friction and not dry:
+            qfrc[hub] = load
+        elif plant.friction:
+            rate = qvel[hub]
+            if at_rest(rate, fstate[0], fstate[1] != 0.0):
+                qvel[hub] = rate = 0.0
+                qfrc[hub] = load
+                _forward(plant)
+                drive = plant.qacc[hub] / _hub_inverse_inertia(plant)
+                tau = resting_torque(drive, fric[0], fric[1])
+                fstate[1] = 1.0 if holds(drive, fric[0], fric[1]) else 0.0
+            else:
+                tau = sliding_torque(rate, fric[0])
+                fstate[1] = 0.0
+            qfrc[hub] = load + tau
+            fstate[0] = rate
+        _mj_step(_address(plant.addr[0]), _address(plant.addr[1]))
+
+
+@njit
+def _fractional_steps(plant, st, n: int, done: int) -> bool:
+    """N PECE steps of the Caputo stepper; False (and where, in ``st.counts``) if not finite.
+
+    ``done``: the plant's steps before these in the run (for the failure's time).
+    """
+    mat, px, forcing = plant.mat, plant.x, np.empty(4)
+    f_n, y_pred, base = np.empty(4), np.empty(4), np.empty(4)
+    for i in range(4):
+        forcing[i] = mat[1, i] * st.io[U_HELD] + st.d_held[i]
+    c0 = mat[0, 4]
+    for s in range(n):
+        ok, which = linear_rhs(mat[2:6, :4], forcing, px, f_n), 0
+        if ok:
+            f_end = st.f_pred if st.counts[HAVE_PRED] else f_n
+            memory.push(
+                plant.mem_dims,
+                plant.mem_weights,
+                plant.mem_fold,
+                plant.mem_state,
+                f_n,
+                f_end,
+                False,
+                base,
+            )
+            for i in range(4):
+                y_pred[i] = base[i] + c0 * f_n[i]
+            ok, which = linear_rhs(mat[2:6, :4], forcing, y_pred, st.f_pred), 1
+        if not ok:
+            st.counts[PLANT_STEPS], st.counts[WHICH] = done + s, which
+            return False
+        for i in range(4):
+            px[i] = base[i] + c0 * st.f_pred[i]
+        st.counts[HAVE_PRED] = 1
+    return True
+
+
+@njit
+def _steps(plant, st, n: int, done: int) -> bool:
+    """N physics steps of the plant with the held input; False: the plant is not finite."""
+    if plant.kind == MUJOCO or plant.kind == BEAM:
+        _mujoco_steps(plant, st, n)
+        return True
+    if plant.kind == FRACTIONAL:
+        return _fractional_steps(plant, st, n, done)
+    mat, fric, u = plant.mat, plant.fric, st.io[U_HELD] + plant.fric[3]
+    if plant.friction and (fric[0] > 0.0 or fric[1] > 0.0):
+        friction_steps(
+            mat[10:14, :4],
+            mat[2:6, :4],
+            mat[6:10, :4],
+            mat[1, :4],
+            u,
+            st.d_held,
+            plant.x,
+            n,
+            fric[0],
+            fric[1],
+            st.fstate,
+        )
+    else:
+        exact_steps(mat[2:6, :4], mat[6:10, :4], mat[1, :4], u, st.d_held, plant.x, n)
+    return True
+
+
+@njit
+def monitor(x, u: float, sig, checked: int, barrier) -> int:
+    """:data:`OK`, :data:`DIVERGED` or :data:`BREACHED` of one update.
+
+    A non-finite x (4,), u or one of the first ``checked`` signals, or |x_i| or |u| beyond
+    :data:`DIVERGENCE_LIMIT`, is a divergence; k_bi ≤ 0 or |v_i| ≥ k_bi a breach, with
+    ``barrier`` = (first k_b, first v, count) in sig.
+    """
+    finite = math.isfinite(u)
+    big = abs(u) > DIVERGENCE_LIMIT
+    for i in range(4):
+        finite = finite and math.isfinite(x[i])
+        big = big or abs(x[i]) > DIVERGENCE_LIMIT
+    for i in range(checked):
+        finite = finite and math.isfinite(sig[i])
+    if not finite or big:
+        return DIVERGED
+    for i in range(barrier[2]):
+        kb, v = sig[barrier[0] + i], sig[barrier[1] + i]
+        if kb <= 0 or abs(v) >= kb:
+            return BREACHED
+    return OK
+
+
+@njit
+def start(plant, rig, st) -> None:
+    """The run's first reading ``st.x_m`` of the plant's state (at its reset)."""
+    plant_x(plant, st.x)
+    st.fstate[0], st.fstate[1] = st.x[1] - st.x[3], 0.0
+    if rig.exact:
+        st.x_m[:] = st.x
+    else:
+        _measure(rig, st, 0.0, True)
+
+
+@njit
+def period(plant, rig, st, rec, k: int, u: float, sig) -> int:
+    """Update k after the controller's torque u [N·m] and signals sig: the rig's sequence.
+
+    The monitor; the actuator input of u at the measured hub rate, through the delay
+    line, set, and the torque applied read back (``st.io``); the record of column k; the
+    disturbance d(t_k); then each of the m samples: the delayed input set, the plant's
+    steps, the sensors' reading. A stopped update (the monitor's code) records its column
+    and steps nothing. Returns the status code; ``st.x`` is then the state at update k + 1.
+    """
+    code = monitor(st.x, u, sig, rig.checked, rig.barrier)
+    u_go = 0.0 if code == DIVERGED else u
+    rate = st.x_m[1] - st.x_m[3]
+    command, u_asked = _input(rig, u_go, rate), u_go
+    if rig.delay:
+        command, st.line[0] = st.line[0], command
+        u_asked, st.line[1] = st.line[1], u_asked
+    _set_input(plant, st, command)
+    u_applied = command
+    if rig.actuator != IDEAL and (plant.kind == MUJOCO or plant.kind == BEAM):
+        _forward(plant)
+        u_applied = plant.sensor[plant.ids[5]]
+    rec.x[:, k], rec.u[k], rec.x_measured[:, k] = st.x, u, st.x_m
+    rec.control[k], rec.u_applied[k] = command, u_applied
+    if rig.record:
+        if plant.kind == MUJOCO or plant.kind == BEAM:
+            rec.qpos[:, k] = plant.qpos
+        else:
+            rec.qpos[0, k], rec.qpos[1, k] = st.x[0] - st.x[2], st.x[2]
+        if rec.sig.shape[0]:
+            rec.sig[:, k] = sig[: rec.sig.shape[0]]
+    if code != OK:
+        rec.x_end[:] = st.x
+        rec.stop_sig[:] = sig[: rec.stop_sig.size]
+        return code
+    st.io[U_APPLIED], st.io[U_ASKED] = u_applied, u_asked
+    if rig.disturbed:
+        _disturb(plant, st, rig.disturbance[:, k])
+    held = command
+    done = st.counts[PLANT_STEPS]
+    for j in range(rig.samples):
+        if j:  # later samples of the period: this update's input, delayed
+            held = _input(rig, u_go, rate)
+            if rig.delay:
+                held, st.line[0] = st.line[0], held
+                st.line[1] = u_go
+            _set_input(plant, st, held)
+        if not _steps(plant, st, rig.substeps, done + j * rig.substeps):
+            rec.x_end[:] = plant.x
+            return PLANT_NONFINITE
+        if not rig.exact:
+            plant_x(plant, st.x)
+            _measure(rig, st, held, False)
+    if rig.exact:
+        plant_x(plant, st.x_m)
+    st.counts[PLANT_STEPS] = done + rig.samples * rig.substeps
+    plant_x(plant, st.x)
+    return OK
+
+
+@njit
+def _run(plant, rig, c, st, rec, n: int) -> None:
+    """One sample's whole run; the status and update count into ``st.counts``."""
+    deriv, sig, work = np.empty(c.y.size), np.empty(rec.stop_sig.size), np.empty((4, c.y.size))
+    start(plant, rig, st)
+    du = 0.0
     for k in range(n):
-        t = period * k
-        _plant_x(plant, px, mj_qpos, mj_qvel, mj_ids, x)
-        # the controller: its kernel, then its memories (Controller._advance)
-        u = _controller(kind, t, x_m, y, ctrl_p, ref_table[:, k], du, deriv, sig)
-        du = 0.0
-        finite_deriv = True
-        for i in range(y.size):
-            finite_deriv = finite_deriv and math.isfinite(deriv[i])
-        if not finite_deriv:
+        u = _controller(
+            c.code, rig.period * k, st.x_m, c.y, c.params, c.table[:, k], du, deriv, sig
+        )
+        finite = True  # the NaN guard of KernelController._advance
+        for i in range(c.y.size):
+            finite = finite and math.isfinite(deriv[i])
+        if not finite:
             deriv[:] = 0.0
             u = np.nan
-        if y.size and not _advance(
-            gdims, gweights, gfold, gstate, gidx, gcount, c0, implicit, ctrl_p, y, deriv, work
-        ):
-            status, steps = CONTROLLER_NONFINITE, k
-            x_end[:] = x
-            break
-        # the monitor
-        finite = math.isfinite(u)
-        big = abs(u) > DIVERGENCE_LIMIT
-        for i in range(4):
-            finite = finite and math.isfinite(x[i])
-            big = big or abs(x[i]) > DIVERGENCE_LIMIT
-        for i in range(ns):
-            finite = finite and math.isfinite(sig[i])
-        diverged = not finite or big
-        breached = False
-        if barrier and not diverged:
-            for i in range(4):
-                kb, v = sig[12 + i], sig[4 + i]
-                breached = breached or kb <= 0 or abs(v) >= kb
-        u_go = 0.0 if diverged else u
-        # the actuator input and the delay line, the applied torque
-        rate = x_m[1] - x_m[3]
-        command = u_go if direct else _control(actuator, rigp, u_go, rate)
-        u_asked = u_go
-        if delay:
-            command, line_command = line_command, command
-            u_asked, line_asked = line_asked, u_asked
-        if plant == MUJOCO:
-            mj_ctrl[mj_ids[4]] = command
-            if actuator == IDEAL:
-                u_applied = command
-            else:
-                _mj_forward(_address(mj_addr[0]), _address(mj_addr[1]))
-                u_applied = mj_sensor[mj_ids[5]]
-        else:
-            u_held = command
-            u_applied = command
-        # the record of update k
-        rec_x[:, k], rec_u[k], rec_xm[:, k] = x, u, x_m
-        rec_control[k], rec_applied[k] = command, u_applied
-        if record:
-            if plant == MUJOCO:
-                rec_qpos[:, k] = mj_qpos
-            else:
-                rec_qpos[0, k], rec_qpos[1, k] = x[0] - x[2], x[2]
-            rec_sig[:, k] = sig
-        if diverged or breached:
-            status, steps = (DIVERGED, k) if diverged else (BREACHED, k + 1)
-            x_end[:] = x
-            stop_sig[:] = sig
-            break
-        du = u_applied - u_asked
-        if disturbed:
-            if plant == MUJOCO:
-                d2, d4 = disturbance[1, k], disturbance[3, k]
-                for i in range(2):
-                    mj_qfrc[mj_ids[2 + i]] = mass[i, 0] * (d2 - d4) + mass[i, 1] * d4
-                dist_hub = mj_qfrc[mj_ids[2]]
-            else:
-                d_held[:] = disturbance[:, k]
-        # the physics, sample by sample of the rig
-        held = command
-        for j in range(samples):
-            if j:
-                held = u_go if direct else _control(actuator, rigp, u_go, rate)
-                if delay:
-                    held, line_command = line_command, held
-                    line_asked = u_go
-                if plant == MUJOCO:
-                    mj_ctrl[mj_ids[4]] = held
-                else:
-                    u_held = held
-            if plant == MUJOCO:
-                for _ in range(substeps):
-                    if friction and not dry:
-                        mj_qfrc[mj_ids[2]] = dist_hub + fric[3]
-                    elif friction:  # HubFriction.apply
-                        hub = mj_ids[2]
-                        rate_h = mj_qvel[hub]
-                        if at_rest(rate_h, fstate[0], fstate[1] != 0.0):
-                            mj_qvel[hub] = rate_h = 0.0
-                            mj_qfrc[hub] = dist_hub + fric[3]
-                            _mj_forward(_address(mj_addr[0]), _address(mj_addr[1]))
-                            drive = mj_qacc[hub] / fric[2]
-                            tau = resting_torque(drive, fric[0], fric[1])
-                            fstate[1] = 1.0 if holds(drive, fric[0], fric[1]) else 0.0
-                        else:
-                            tau = sliding_torque(rate_h, fric[0])
-                            fstate[1] = 0.0
-                        mj_qfrc[hub] = dist_hub + fric[3] + tau
-                        fstate[0] = rate_h
-                    _mj_step(_address(mj_addr[0]), _address(mj_addr[1]))
-            elif plant == INTEGER and dry:
-                friction_steps(
-                    pmat[10:14, :4],
-                    pmat[2:6, :4],
-                    pmat[6:10, :4],
-                    pmat[1, :4],
-                    u_held + fric[3],
-                    d_held,
-                    px,
-                    substeps,
-                    fric[0],
-                    fric[1],
-                    fstate,
-                )
-            elif plant == INTEGER:
-                u_in = u_held + fric[3]
-                exact_steps(pmat[2:6, :4], pmat[6:10, :4], pmat[1, :4], u_in, d_held, px, substeps)
-            else:  # fractional: PECE steps of the Caputo stepper
-                for i in range(4):
-                    forcing[i] = pmat[1, i] * u_held + d_held[i]
-                for s_i in range(substeps):
-                    c0p = pmat[0, 4]
-                    ok, which = linear_rhs(pmat[2:6, :4], forcing, px, f_n), 0
-                    if ok:
-                        f_end = f_n if not have_pred else f_pred
-                        memory.push(
-                            pmem_dims,
-                            pmem_weights,
-                            pmem_fold,
-                            pmem_state,
-                            f_n,
-                            f_end,
-                            False,
-                            base,
-                        )
-                        for i in range(4):
-                            y_pred[i] = base[i] + c0p * f_n[i]
-                        ok, which = linear_rhs(pmat[2:6, :4], forcing, y_pred, f_pred), 1
-                    if not ok:
-                        x_end[:] = px
-                        out_int[0], out_int[1] = PLANT_NONFINITE, k + 1
-                        out_int[2], out_int[3] = plant_steps + j * substeps + s_i, which
-                        return
-                    for i in range(4):
-                        px[i] = base[i] + c0p * f_pred[i]
-                    have_pred = True
-            if not exact:
-                _plant_x(plant, px, mj_qpos, mj_qvel, mj_ids, x)
-                _measure(ints, rigp, hpf, obs, obs_x, hpf_s, noise, draw, x, held, False, x_m)
-                draw += 1
-        if exact:
-            _plant_x(plant, px, mj_qpos, mj_qvel, mj_ids, x_m)
-        plant_steps += samples * substeps
-    if status == OK:
-        _plant_x(plant, px, mj_qpos, mj_qvel, mj_ids, x_end)
-    out_int[0], out_int[1], out_int[2] = status, steps, plant_steps
+        if c.y.size and not _advance(c, deriv, work):
+            rec.x_end[:] = st.x
+            st.counts[STATUS_CODE], st.counts[STEPS] = CONTROLLER_NONFINITE, k
+            return
+        code = period(plant, rig, st, rec, k, u, sig)
+        if code != OK:
+            st.counts[STATUS_CODE], st.counts[STEPS] = code, k if code == DIVERGED else k + 1
+            return
+        du = st.io[U_APPLIED] - st.io[U_ASKED]
+    rec.x_end[:] = st.x
+    st.counts[STATUS_CODE], st.counts[STEPS] = OK, n
 
 
-def supported(body, ctrl) -> bool:
-    """True when the compiled loop runs this plant and (unstacked) controller."""
-    if type(ctrl) not in KERNELS or type(body) not in (MujocoPlant, IntegerPlant, FractionalPlant):
-        return False
-    stepper = getattr(ctrl, "stepper", None)
-    return stepper is None or all(
-        int(m.dims[memory.KIND]) != memory.FULL for _, m in _groups(stepper)
-    )
-
-
-def _groups(stepper):
-    """(state indices, memory) of each order group of a controller's stepper."""
-    if hasattr(stepper, "groups"):  # a MixedStepper
-        return [(idx, s._mem) for idx, s in stepper.groups]
-    return [(np.arange(stepper.n_states), stepper._mem)]
-
-
-def _pad(arrays: list[np.ndarray], dtype=float) -> np.ndarray:
-    """The 2-D arrays stacked on a new first axis, zero-padded to one shape."""
-    shape = tuple(max(a.shape[i] for a in arrays) for i in range(2))
-    out = np.zeros((len(arrays), *shape), dtype=dtype)
-    for g, a in enumerate(arrays):
-        out[g, : a.shape[0], : a.shape[1]] = a
-    return out
-
-
-SIGNAL_LAYOUTS = {
-    PROPOSED: proposed.SIGNALS,
-    DSC: dsc.SIGNALS,
-    SMC: smc.SIGNALS,
-    LQR: lqr.SIGNALS,
-    STATE_FEEDBACK: state_feedback.SIGNALS,
-}
-"""(name, first, end) of each controller's signals in its kernel's signal vector."""
 _CODES = {
     "exact": EXACT,
     "hpf": HPF,
@@ -497,32 +605,26 @@ _CODES = {
 }
 
 
-def run_compiled(
-    body,
-    ctrl,
-    x0: np.ndarray,
-    n: int,
+def rig_arrays(
+    rig: RigParams,
+    timestep: float,
     control_period: float,
+    n: int,
     disturbance: np.ndarray | None,
-    rig,
-    record: bool,
-) -> dict:
-    """One sample's run by :func:`_run`; what ``run_loop`` records, as a dict of arrays.
+    model=None,
+    direct: bool = False,
+    checked: int = 0,
+    barrier: tuple[int, int, int] = (0, 0, 0),
+    record: bool = True,
+) -> RigArrays:
+    """The :class:`RigArrays` of a run of n updates on a plant of physics step ``timestep``.
 
-    ``body`` is a single plant (:func:`supported`), ``ctrl`` an unstacked controller;
-    both are reset here as the Python loop resets them. Returns t, x (4, n), u, x_measured,
-    control, u_applied, qpos, internals, x_end, status, message, steps.
+    ``model``: the observer's plant model (the controller's); ``direct``: the controller
+    gives the actuator's input; ``checked``, ``barrier``: what the monitor reads of the
+    signals (:func:`monitor`).
     """
-    ts = rig.sample_period(body.timestep, control_period)
-    samples, substeps = int(round(control_period / ts)), int(round(ts / body.timestep))
-    body.reset(np.asarray(x0, dtype=float))
-    kind = KERNELS[type(ctrl)]
-    plant = (
-        MUJOCO
-        if isinstance(body, MujocoPlant)
-        else (INTEGER if isinstance(body, IntegerPlant) else FRACTIONAL)
-    )
-    exact = rig.exact_sensors
+    ts = rig.sample_period(timestep, control_period)
+    samples, substeps = int(round(control_period / ts)), int(round(ts / timestep))
     draws = 1 + n * samples
     noise = (
         np.random.default_rng(rig.seed).standard_normal(draws)
@@ -531,102 +633,11 @@ def run_compiled(
     )
     hpf, obs = np.zeros(6), np.zeros((4, 7))
     if rig.velocity == "hpf":
-        b, a = sensors.tustin_highpass(rig.filter_omega, rig.filter_zeta, ts)
-        hpf = np.concatenate((b, a))
+        hpf = np.concatenate(sensors.tustin_highpass(rig.filter_omega, rig.filter_zeta, ts))
     elif rig.velocity == "observer":
-        o = sensors.Observer(ctrl.task.plant, rig, ts)
+        o = sensors.Sensors(rig, ts, model).observer
+        assert o is not None  # made for the observer velocity
         obs = np.hstack((o.phi, o.gamma[:, None], o.gain))
-    # the first reading, for the controller's reset (the compiled loop takes it again)
-    if exact:
-        x_m0 = body.x
-    else:
-        s0 = sensors.Sensors(rig, ts, ctrl.task.plant if rig.velocity == "observer" else None)
-        x_m0 = joint_to_paper(s0.reset(paper_to_joint(body.x)))
-    ctrl.reset(0.0, x_m0)
-    stepper = getattr(ctrl, "stepper", None)
-    if stepper is not None:
-        y = stepper.y
-        groups = _groups(stepper)
-        gdims = np.stack([m.dims.copy() for _, m in groups])
-        gweights = _pad([m.weights for _, m in groups])
-        gfold = _pad([m.fold for _, m in groups])
-        gstate = _pad([m.state for _, m in groups])
-        gidx = _pad([idx[None, :] for idx, _ in groups], dtype=np.int64)[:, 0]
-        gcount = np.array([idx.size for idx, _ in groups], dtype=np.int64)
-        c0 = stepper.c0 if hasattr(stepper, "groups") else np.zeros(y.size)
-    else:
-        y, gdims = np.zeros(0), np.zeros((0, 6), dtype=np.int64)
-        gweights = gfold = gstate = np.zeros((0, 1, 1))
-        gidx, gcount, c0 = np.zeros((0, 1), dtype=np.int64), np.zeros(0, np.int64), np.zeros(0)
-    implicit = kind == PROPOSED and ctrl.gains.filter_step == "implicit"
-    layout = SIGNAL_LAYOUTS[kind]
-    ns = layout[-1][2]
-    px, pmat = np.zeros(4), np.zeros((14, 5))
-    pmem = (np.zeros(6, np.int64), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
-    mj_addr, mj_ids, mass = np.zeros(2, np.int64), np.zeros(6, np.int64), np.zeros((2, 2))
-    dummy = np.zeros(1)
-    mj_arrays = (dummy, dummy, dummy, dummy, dummy)
-    mj_qacc = dummy
-    pp = body.params
-    fric = np.array([pp.friction, pp.breakaway, 1.0, pp.hub_bias])
-    if plant == MUJOCO:
-        m, d = body.model, body.data
-        mj_addr = np.array([m._address, d._address], dtype=np.int64)
-        mj_arrays = (d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata)
-        mj_ids = np.array(
-            [*body._qpos, *body._dof, body._motor, max(body._torque_sensor, 0)], dtype=np.int64
-        )
-        mj_qacc = d.qacc
-        if pp.has_friction:  # (M⁻¹)_hub,hub of the lumped model (constant: one axis)
-            unit, column = np.zeros((1, m.nv)), np.zeros((1, m.nv))
-            unit[0, body._dof[0]] = 1.0
-            mujoco.mj_solveM(m, d, column, unit)
-            fric[2] = column[0, body._dof[0]]
-        if disturbance is not None:
-            full = np.zeros((m.nv, m.nv))
-            mujoco.mj_fullM(m, d, full)
-            mass = full[np.ix_(body._dof, body._dof)]
-    elif plant == INTEGER:
-        px = body.x
-        pmat[1, :4], pmat[2:6, :4], pmat[6:10, :4] = body._b, body._phi, body._gamma
-        pmat[10:14, :4] = body._a
-    else:
-        st = body._stepper
-        px = st.y
-        pmat[0, 4], pmat[1, :4], pmat[2:6, :4] = st._c0, body._b, body._a
-        mem = st._mem
-        pmem = (mem.dims, mem.weights, mem.fold, mem.state)
-    nq = body.qpos.shape[0] if record else 0
-    rec = {
-        "x": np.empty((4, n)),
-        "u": np.empty(n),
-        "x_measured": np.empty((4, n)),
-        "control": np.empty(n),
-        "u_applied": np.empty(n),
-        "qpos": np.empty((nq, n)),
-        "sig": np.empty((ns if record else 0, n)),
-    }
-    cfg = np.array(
-        [
-            plant,
-            kind,
-            n,
-            samples,
-            substeps,
-            record,
-            implicit,
-            kind == PROPOSED,
-            exact,
-            _CODES[rig.velocity],
-            _CODES[rig.actuator],
-            rig.delay,
-            disturbance is not None,
-            ns,
-            bool(getattr(ctrl, "actuator_input", False)),
-            pp.hub_load,
-        ],
-        dtype=np.int64,
-    )
     rigp = np.array(
         [
             rig.encoder_step,
@@ -636,77 +647,217 @@ def run_compiled(
             rig.voltage_limit,
             rig.motor_gain,
             rig.back_emf,
-            control_period,
         ]
     )
-    out_int, x_end, stop_sig = np.zeros(4, dtype=np.int64), np.empty(4), np.zeros(ns)
-    dist = np.zeros((4, 1)) if disturbance is None else np.ascontiguousarray(disturbance)
-    _run(
-        cfg,
-        rigp,
-        hpf,
-        obs,
-        noise,
-        dist,
-        np.ascontiguousarray(ctrl.params),
-        np.ascontiguousarray(ctrl._table),
-        y,
-        gdims,
-        gweights,
-        gfold,
-        gstate,
-        gidx,
-        gcount,
-        c0,
-        px,
-        pmat,
-        *pmem,
-        mj_addr,
-        *mj_arrays,
-        mj_ids,
-        mass,
-        mj_qacc,
-        fric,
-        rec["x"],
-        rec["u"],
-        rec["x_measured"],
-        rec["control"],
-        rec["u_applied"],
-        rec["qpos"],
-        rec["sig"],
-        out_int,
-        x_end,
-        stop_sig,
+    return RigArrays(
+        exact=rig.exact_sensors,
+        velocity=_CODES[rig.velocity],
+        actuator=_CODES[rig.actuator],
+        delay=bool(rig.delay),
+        direct=direct,
+        samples=samples,
+        substeps=substeps,
+        period=control_period,
+        rigp=rigp,
+        hpf=hpf,
+        obs=obs,
+        noise=noise,
+        disturbed=disturbance is not None,
+        disturbance=np.zeros((4, 1)) if disturbance is None else np.ascontiguousarray(disturbance),
+        checked=checked,
+        barrier=np.array(barrier, dtype=np.int64),
+        record=record,
     )
-    status, steps, plant_steps = int(out_int[0]), int(out_int[1]), int(out_int[2])
-    _sync_plant(body, plant, px, plant_steps, samples, substeps)
-    internals = {name: rec["sig"][a:b] for name, a, b in layout} if record else {}
+
+
+def loop_state() -> LoopState:
+    """A :class:`LoopState` at rest (zero delay line, filters and counters)."""
+    return LoopState(
+        x=np.zeros(4),
+        x_m=np.zeros(4),
+        obs_x=np.zeros(4),
+        hpf_s=np.zeros((2, 2)),
+        line=np.zeros(2),
+        io=np.zeros(4),
+        d_held=np.zeros(4),
+        fstate=np.zeros(2),
+        f_pred=np.zeros(4),
+        counts=np.zeros(6, dtype=np.int64),
+    )
+
+
+def new_record(n: int, nq: int, ns: int, stopped: int) -> Record:
+    """An empty :class:`Record` of n updates, nq joint positions and ns signals recorded.
+
+    ``stopped``: how many signals are kept of the update that stops the run.
+    """
+    return Record(
+        x=np.empty((4, n)),
+        u=np.empty(n),
+        x_measured=np.empty((4, n)),
+        control=np.empty(n),
+        u_applied=np.empty(n),
+        qpos=np.empty((nq, n)),
+        sig=np.empty((ns, n)),
+        x_end=np.empty(4),
+        stop_sig=np.zeros(stopped),
+    )
+
+
+def supported(body, ctrl) -> bool:
+    """True when the compiled loop runs this plant and (unstacked) controller whole."""
+    if not (isinstance(ctrl, KernelController) and type(ctrl).compiled()):
+        return False
+    if not callable(getattr(body, "engine_arrays", None)):
+        return False
+    stepper = getattr(ctrl, "stepper", None)
+    groups = getattr(stepper, "groups", [(None, stepper)]) if stepper is not None else []
+    return all(int(s.memory.dims[memory.KIND]) != memory.FULL for _, s in groups)
+
+
+def _barrier(layout) -> tuple[int, int, int]:
+    """(first k_b, first v, count) of a kernel's signal layout; count 0 without ``kb``."""
+    named = {name: (a, b) for name, a, b in layout}
+    if "kb" not in named:
+        return (0, 0, 0)
+    return (named["kb"][0], named["v"][0], named["kb"][1] - named["kb"][0])
+
+
+def first_reading(body, rig: RigParams, control_period: float, model) -> np.ndarray:
+    """The sensors' first reading (4,) of the reset plant, as the loop takes it."""
+    if rig.exact_sensors:
+        return body.x
+    ts = rig.sample_period(body.timestep, control_period)
+    return joint_to_paper(sensors.Sensors(rig, ts, model).reset(paper_to_joint(body.x)))
+
+
+def run_compiled(
+    body,
+    ctrl,
+    x0: np.ndarray,
+    n: int,
+    control_period: float,
+    disturbance: np.ndarray | None,
+    rig: RigParams,
+    record: bool,
+) -> dict:
+    """One sample's run by :func:`_run`; what ``run_loop`` records, as a dict of arrays.
+
+    ``body`` is a single plant, ``ctrl`` an unstacked controller (:func:`supported`);
+    both are reset here as the Python loop resets them. Returns t, x (4, n), u, x_measured,
+    control, u_applied, qpos, internals, x_end, status, code, steps, plant_steps, which.
+    """
+    body.reset(np.asarray(x0, dtype=float))
+    model = ctrl.task.plant if rig.velocity == "observer" else None
+    ctrl.reset(0.0, first_reading(body, rig, control_period, model))
+    layout = type(ctrl).kernel_signals
+    ns = layout[-1][2]
+    c: CtrlArrays = ctrl.engine_arrays()
+    plant: PlantArrays = body.engine_arrays()
+    rigs = rig_arrays(
+        rig,
+        body.timestep,
+        control_period,
+        n,
+        disturbance,
+        model,
+        bool(getattr(ctrl, "actuator_input", False)),
+        ns,
+        _barrier(layout),
+        record,
+    )
+    st = loop_state()
+    rec = new_record(n, body.qpos.shape[0] if record else 0, ns if record else 0, ns)
+    _run(plant, rigs, c, st, rec, n)
+    code, steps, plant_steps = (int(v) for v in st.counts[[STATUS_CODE, STEPS, PLANT_STEPS]])
+    body.engine_sync(plant_steps)
     return {
-        "x": rec["x"],
-        "u": rec["u"],
-        "qpos": rec["qpos"],
-        "internals": internals,
-        "x_end": x_end,
+        "x": rec.x,
+        "u": rec.u,
+        "qpos": rec.qpos,
+        "internals": {name: rec.sig[a:b] for name, a, b in layout} if record else {},
+        "x_end": rec.x_end,
         "steps": steps,
-        "rig": {k: rec[k] for k in ("x_measured", "control", "u_applied")},
-        "status": ("ok", "diverged", "barrier_breach", "diverged", "diverged")[status],
-        "code": status,
+        "rig": {"x_measured": rec.x_measured, "control": rec.control, "u_applied": rec.u_applied},
+        "status": STATUS[code],
+        "code": code,
         "plant_steps": plant_steps,
-        "which": int(out_int[3]),
-        "stop_signals": {name: stop_sig[a:b] for name, a, b in layout},
+        "which": int(st.counts[WHICH]),
+        "stop_signals": {name: rec.stop_sig[a:b] for name, a, b in layout},
     }
 
 
-def _sync_plant(
-    body, plant: int, px: np.ndarray, plant_steps: int, samples: int, substeps: int
-) -> None:
-    """Leave a reduced plant at the run's end state and time, as its own steps would."""
-    if plant == INTEGER:
-        body._x = px.copy()
-        t = 0.0
-        for _ in range(plant_steps // substeps):
-            t += substeps * body._dt
-        body._t = t
-    elif plant == FRACTIONAL:
-        body._stepper._y = px.copy()
-        body._stepper._n = plant_steps
+class Loop:
+    """One sample's rig and plant for a Python controller: :func:`period` per update.
+
+    What ``sim.closed_loop.run_loop`` and the Gymnasium environment step: the controller
+    (in Python) gives u from :attr:`x_m`; :meth:`period` runs the rest of the update,
+    compiled. The signals the monitor checks are given per update (a plug-in's dict).
+
+    Args:
+        body: A plant with ``engine_arrays()``, reset here to x0.
+        x0: The initial state (4,), paper coordinates.
+        rig: The rig (its ``seed`` the gauge noise's).
+        control_period: T_c [s].
+        n: Updates of the run (sizes the noise and the record).
+        disturbance: d(t_k) (4, n) or None.
+        model: The observer's plant model (the controller's), or None.
+        direct: The controller gives the actuator's input itself.
+        record: Record qpos.
+    """
+
+    def __init__(
+        self,
+        body,
+        x0: np.ndarray,
+        rig: RigParams,
+        control_period: float,
+        n: int,
+        disturbance: np.ndarray | None = None,
+        model=None,
+        direct: bool = False,
+        record: bool = True,
+    ) -> None:
+        self.body = body
+        body.reset(np.asarray(x0, dtype=float))
+        self.plant = body.engine_arrays()
+        self.rig = rig_arrays(
+            rig, body.timestep, control_period, n, disturbance, model, direct, record=record
+        )
+        self.state = loop_state()
+        self.record = new_record(n, body.qpos.shape[0] if record else 0, 0, 0)
+        start(self.plant, self.rig, self.state)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The true state at the update (4,), a copy."""
+        return self.state.x.copy()
+
+    @property
+    def x_m(self) -> np.ndarray:
+        """The reading the controller gets (4,), a copy."""
+        return self.state.x_m.copy()
+
+    @property
+    def applied(self) -> tuple[float, float]:
+        """(u_applied, u_asked) [N·m] of the last update that stepped."""
+        return float(self.state.io[U_APPLIED]), float(self.state.io[U_ASKED])
+
+    def period(self, k: int, u: float, sig: np.ndarray, barrier=None) -> int:
+        """Update k for the torque u [N·m]: :func:`period`; the status code.
+
+        ``sig`` (k,) the controller's signals (all checked for finiteness); ``barrier``
+        (k_b, v) or None.
+        """
+        checked = sig.size
+        if barrier is None:
+            bounds = np.array([0, 0, 0], dtype=np.int64)
+        else:
+            kb, v = (np.asarray(a, dtype=float).ravel() for a in barrier)
+            sig = np.concatenate((sig, kb, v))
+            bounds = np.array([checked, checked + kb.size, kb.size], dtype=np.int64)
+        rig = self.rig._replace(checked=checked, barrier=bounds)
+        code = period(self.plant, rig, self.state, self.record, k, float(u), sig)
+        if code == OK:
+            self.body.engine_sync(self.rig.samples * self.rig.substeps)
+        return code

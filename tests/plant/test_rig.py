@@ -10,14 +10,13 @@ from slfm_mujoco.cli import main
 from slfm_mujoco.control.dsc import DscController
 from slfm_mujoco.control.smc import SmcController
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.plant.batch import PlantStack
 from slfm_mujoco.plant.beam import BeamPlant, build_beam_model, stable_timestep
 from slfm_mujoco.plant.coordinates import joint_to_paper
 from slfm_mujoco.plant.model import build_model, link_damping
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
-from slfm_mujoco.plant.sensors import Delay, Sensors, VelocityFilter, quantize
+from slfm_mujoco.plant.sensors import Sensors, VelocityFilter, quantize
 from slfm_mujoco.sim.closed_loop import run_loop, simulate
 from slfm_mujoco.sim.plants import make_plant
 from slfm_mujoco.sim.scenario import load_scenario
@@ -140,12 +139,6 @@ def test_quantize_rounds_to_the_nearest_step_and_zero_step_is_exact():
     assert quantize(np.array([0.26, -0.26]), 0.5).tolist() == [0.5, -0.5]
     x = np.array([0.1234567])
     assert quantize(x, 0.0) is not None and quantize(x, 0.0)[0] == x[0]
-
-
-def test_delay_line():
-    line = Delay(1, 0.0)
-    assert [float(line.push(v)) for v in (1.0, 2.0, 3.0)] == [0.0, 1.0, 2.0]
-    assert float(Delay(0).push(4.0)) == 4.0
 
 
 def test_one_sample_delay_shifts_the_applied_torque_by_one_period():
@@ -293,9 +286,8 @@ def test_loop_reports_the_applied_torque_and_the_delayed_request():
         },
     )
     ctrl = _Recorder.stack([_Recorder(s.task(), s.controllers["smc"])])  # a batch of one
-    body = PlantStack([make_plant("mujoco", s)])
     rec = run_loop(
-        body,
+        [make_plant("mujoco", s)],
         ctrl,
         np.asarray(s.x0)[None],
         s.simulation.n_control,

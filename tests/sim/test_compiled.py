@@ -86,7 +86,6 @@ def test_plug_in_path_and_compiled_path_agree(controller):
     # two drivers of the same kernels: a built-in controller wrapped so that the compiled
     # engine does not take it runs the same trajectory.
     from slfm_mujoco.control.base import Sequential
-    from slfm_mujoco.plant.batch import PlantStack
     from slfm_mujoco.sim.closed_loop import make_controller, run_loop, scenario_disturbance
     from slfm_mujoco.sim.plants import make_plant
 
@@ -94,7 +93,7 @@ def test_plug_in_path_and_compiled_path_agree(controller):
     sim = s.simulation
     ctrl = make_controller(controller, s)
     rec = run_loop(
-        PlantStack([make_plant("mujoco", s)]),
+        [make_plant("mujoco", s)],
         Sequential([ctrl]),
         np.array([s.x0]),
         sim.n_control,
