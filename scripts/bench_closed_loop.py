@@ -15,9 +15,14 @@
 6. The plug-in path: a controller written in plain Python (a PD law, ``update`` per
    sample) and a built-in controller behind it (``Sequential``), through the Python loop,
    against the same bare loop.
+7. The beam: table1-beam on the N-segment beam (``--segments``, default 10) with each of
+   ``--beam-controllers`` against a bare Python loop of ``mj_step`` of the same beam model
+   at its physics step, the two alternated ``--repeat`` times and the best of each
+   compared.
 
     python scripts/bench_closed_loop.py [--t-end 20] [--samples 1000] [--batch-t-end 20]
-        [--threads 2] [--repeat 1] [--skip 4,5]
+        [--threads 2] [--repeat 1] [--skip 4,5] [--segments 10]
+        [--beam-controllers proposed,lqr]
 """
 
 import argparse
@@ -54,6 +59,44 @@ def bare_loop(scenario) -> float:
         plant.set_torque(0.01)
         plant.step(sim.substeps)
     return time.perf_counter() - start
+
+
+def bare_beam(scenario, segments: int) -> float:
+    """Wall time of the Python mj_step loop of the beam's run at its physics step [s]."""
+    plant = make_plant("beam", scenario, segments)
+    plant.reset(scenario.x0)
+    substeps = int(round(scenario.simulation.control_period / plant.timestep))
+    start = time.perf_counter()
+    for _ in range(scenario.simulation.n_control):
+        plant.set_torque(0.01)
+        plant.step(substeps)
+    return time.perf_counter() - start
+
+
+def beam(t_end: float, segments: int, controllers: list[str], repeat: int) -> None:
+    """Part 7: each controller's run and the bare beam loop alternated, best of each."""
+    scenario = load_scenario("table1-beam", {"simulation.t_end": t_end})
+    short = load_scenario("table1-beam", {"simulation.t_end": 0.01})
+    for c in controllers:  # compile and load before timing
+        simulate(short, "beam", c, segments)
+    bares: list[float] = []
+    walls: dict[str, list[float]] = {c: [] for c in controllers}
+    status = {}
+    for _ in range(repeat):
+        bares.append(bare_beam(scenario, segments))
+        for c in controllers:  # the loop's wall time, as part 1 (the plant's build apart)
+            result = simulate(scenario, "beam", c, segments)
+            walls[c].append(result.metrics["wall_time_s"])
+            status[c] = result.metrics["status"]
+    bare = min(bares)
+    for c in controllers:
+        wall = min(walls[c])
+        print(
+            f"table1-beam on the {segments}-segment beam, {c}, {t_end:g} s: {wall:.2f} s, "
+            f"{wall / bare:.2f}x the bare mj_step loop of the beam ({bare:.2f} s), best of "
+            f"{repeat} (runs {', '.join(f'{w:.2f}' for w in walls[c])} s; bare "
+            f"{', '.join(f'{b:.2f}' for b in bares)} s); {status[c]}"
+        )
 
 
 def single(name: str, t_end: float) -> None:
@@ -238,6 +281,10 @@ def main() -> None:
         help="part 4: alternate batch and Batch.step this many times",
     )
     parser.add_argument("--skip", default="", help="parts to skip, e.g. 4,5")
+    parser.add_argument("--segments", type=int, default=10, help="part 7: beam segments N")
+    parser.add_argument(
+        "--beam-controllers", default="proposed,lqr", help="part 7: controllers, comma-separated"
+    )
     args = parser.parse_args()
     skip = {int(p) for p in args.skip.split(",") if p}
     if 1 not in skip:
@@ -252,6 +299,8 @@ def main() -> None:
         compile_times()
     if 6 not in skip:
         plug_in(args.t_end)
+    if 7 not in skip:
+        beam(args.t_end, args.segments, args.beam_controllers.split(","), args.repeat)
 
 
 if __name__ == "__main__":

@@ -187,6 +187,10 @@ class StackedController(Protocol):
     def signals(self) -> dict[str, np.ndarray]:
         """The signals of the last update, each (B, k)."""
 
+    @property
+    def actuator_input(self) -> bool:
+        """The torques are the actuator's input itself (``Controller.actuator_input``)."""
+
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Initialize sample b's states at time t0 [s] for its measured state x0[b]."""
 
@@ -212,6 +216,7 @@ class Sequential:
         first = self.controllers[0]
         self.name, self.task = first.name, first.task
         self.gains = getattr(first, "gains", None)
+        self.actuator_input = first.actuator_input
         self.tasks = tuple(c.task for c in self.controllers)
         self.signals: dict[str, np.ndarray] = {}
 

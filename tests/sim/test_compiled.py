@@ -19,12 +19,14 @@ import numpy as np
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.scenario import load_scenario
 out = {}
-for name, plant in (("table1-rig", "mujoco"), ("quanser-rig", "mujoco"),
-                    ("table1-fo", "fractional")):
+for name, plant, ctrl, sig in (("table1-rig", "mujoco", "proposed", "z"),
+                               ("quanser-rig", "mujoco", "proposed", "z"),
+                               ("table1-fo", "fractional", "proposed", "z"),
+                               ("table1-beam-rig", "beam", "smc", "s")):
     s = load_scenario(name, {"simulation.t_end": 0.02})
-    tr = simulate(s, plant, "proposed").trace
+    tr = simulate(s, plant, ctrl, 3 if plant == "beam" else None).trace
     out[name] = {"x": tr.x.tolist(), "u": tr.u.tolist(),
-                 "x_measured": tr.rig["x_measured"].tolist(), "z": tr.internals["z"].tolist()}
+                 "x_measured": tr.rig["x_measured"].tolist(), sig: tr.internals[sig].tolist()}
 json.dump(out, sys.stdout)
 """
 
@@ -44,7 +46,8 @@ def _run(env_extra: dict) -> dict:
 
 def test_numba_disabled_runs_the_same_code_to_1e12():
     # NUMBA_DISABLE_JIT=1 runs the kernels as Python: the debugging path is the same code,
-    # rig (noise, observer, DC motor, delay) and the fractional plant's PECE steps included.
+    # rig (noise, observer, DC motor, delay), the fractional plant's PECE steps and the
+    # beam's kinematics, disturbance (mj_mulM) and hub friction (mj_solveM) included.
     compiled, python = _run({}), _run({"NUMBA_DISABLE_JIT": "1"})
     for name, arrays in compiled.items():
         for key, value in arrays.items():
