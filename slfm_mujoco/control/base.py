@@ -90,7 +90,7 @@ class Controller(abc.ABC):
     actuator_input: ClassVar[bool] = False
     """True: :meth:`update` returns the actuator's input itself (a voltage on a
     ``dc_motor``), which the loop sends unchanged; False: a torque, which the rig turns
-    into its input (:meth:`~slfm_mujoco.plant.rig.RigParams.control`)."""
+    into its input (``sim/engine.py: _input``)."""
 
     def __init__(self, task: Task, table: dict[str, Any] | None = None, **options: Any) -> None:
         self.task = task

@@ -18,6 +18,7 @@ import numpy as np
 from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.fractional.caputo import CaputoStepper, MixedStepper
+from slfm_mujoco.jit import njit
 
 PROPOSED, DSC, SMC, LQR, STATE_FEEDBACK = range(5)
 """Kernel codes (``KernelController.kernel_code``): the compiled loop's branch for each."""
@@ -50,6 +51,21 @@ class CtrlArrays(NamedTuple):
     """(groups,) int64: how many states each group has."""
     c0: np.ndarray
     """(n_states,) the weight of the newest node of each state (implicit step)."""
+
+
+@njit
+def nan_guard(u, deriv) -> None:
+    """A row b whose derivative deriv[b] (B, n) is not finite gets u[b] = NaN, deriv[b] = 0.
+
+    The loop's monitor then stops that sample, and the others of its batch go on.
+    """
+    for b in range(deriv.shape[0]):
+        finite = True
+        for i in range(deriv.shape[1]):
+            finite = finite and np.isfinite(deriv[b, i])
+        if not finite:
+            deriv[b, :] = 0.0
+            u[b] = np.nan
 
 
 def _pad(arrays: list[np.ndarray], dtype=float) -> np.ndarray:
@@ -122,13 +138,12 @@ class KernelController(Controller):
         """Advance ``self.stepper`` by ``deriv`` (..., n); return u, (B,) or a float.
 
         ``solve``: the linearly implicit correction of ``MixedStepper.advance``, if any.
-        A sample whose derivative is not finite gets u = NaN (the loop's monitor stops it)
-        and a zero derivative, so that the others of its batch go on.
+        The non-finite samples: :func:`nan_guard` (the compiled loop's own).
         """
-        bad = ~np.isfinite(deriv).all(axis=-1)
-        if bad.any():
-            deriv = np.where(bad[..., None], 0.0, deriv)
-            u = np.where(bad, np.nan, u)
+        deriv = np.array(deriv, dtype=float)  # copies: the guard writes
+        us = np.array(u, dtype=float).reshape(-1)
+        nan_guard(us, deriv.reshape(-1, deriv.shape[-1]))
+        u = us.reshape(np.shape(u))
         if isinstance(self.stepper, MixedStepper):
             self.stepper.advance(deriv.ravel(), solve)
         elif self.stepper is not None and solve is None:

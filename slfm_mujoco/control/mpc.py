@@ -32,8 +32,8 @@ x_ref, u_ff        :func:`flat_reference`  the flat reference trajectory of y_d 
 **Model.** The ``slfm linearize`` model of the rig (``rig_state_matrices`` with the torque
 input): eq. 8 with the link damping B_l = 2 ζ_l √(K_s J_l) of ``[rig]``. The controller
 asks for a torque; a ``dc_motor`` rig turns it into a voltage with the back-EMF cancelled
-(:meth:`~slfm_mujoco.plant.rig.RigParams.control`), so the torque plant is the one the loop
-sees. A delay of d samples of the rig's sample period T_s, τ = d T_s ≤ T, holds the
+(the compiled loop's actuator input, ``sim/engine.py: _input``), so the torque plant is
+the one the loop sees. A delay of d samples of the rig's sample period T_s, τ = d T_s ≤ T, holds the
 previous command for the first τ of each period (``sim/engine.py: period``),
 so x_{k+1} = Φ x_k + Γ_0 u_k + Γ_1 u_{k−1}, Γ_0 = ∫_0^{T−τ} e^{As} ds B,
 Γ_1 = e^{A(T−τ)} ∫_0^τ e^{As} ds B; the held input u_{k−1} is the fifth state (for τ = 0

@@ -11,7 +11,7 @@ to B_eq), the link damping B_l in A, and a computation delay of d samples, τ = 
 first-order Padé element (1 − sτ/2)/(1 + sτ/2) in series with the input. The poles reported
 are those of A (the delay's Padé pole 2/τ is reported apart: it is an approximation, not the
 rig's). The loop of a controller on the rig: its torque u becomes the input
-V = (u + C2 θ̇)/C1 (:meth:`~slfm_mujoco.plant.rig.RigParams.control`), which cancels the
+V = (u + C2 θ̇)/C1 (``sim/engine.py: _input``), which cancels the
 back-EMF, so the loop sees the torque plant with B_l, delayed.
 
 A and B (ideal rig) are the linearization of the MuJoCo plant as well (``slfm validate`` checks that

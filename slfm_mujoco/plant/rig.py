@@ -30,9 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import overload
-
-import numpy as np
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
@@ -163,36 +160,6 @@ class RigParams:
         return {"torque": self.torque_limit, "dc_motor": self.voltage_limit}.get(
             self.actuator, math.inf
         )
-
-    @overload
-    def control(self, u: float, theta_dot: float) -> float: ...
-
-    @overload
-    def control(self, u: np.ndarray, theta_dot: np.ndarray) -> np.ndarray: ...
-
-    def control(self, u: float | np.ndarray, theta_dot: float | np.ndarray) -> float | np.ndarray:
-        """The actuator input that asks for the torque u [N·m] at the measured hub rate θ̇_m.
-
-        u itself, except for the ``dc_motor``: V = (u + C2 θ̇_m)/C1 [V], the voltage whose
-        torque C1 V − C2 θ̇ is u when θ̇_m is right. MuJoCo clamps it to ``ctrlrange``.
-        """
-        if self.actuator == "dc_motor":
-            return (u + self.back_emf * theta_dot) / self.motor_gain
-        return u
-
-    def torque_estimate(self, command, theta_dot):
-        """The torque the software expects from the actuator input it sent [N·m].
-
-        ``torque``: the command clamped to ±τ_max (exactly what MuJoCo applies);
-        ``dc_motor``: C1·clamp(V, ±V_max) − C2·θ̇ with the estimated hub rate θ̇;
-        ``ideal``: the command.
-        """
-        if self.actuator == "torque":
-            return np.clip(command, -self.torque_limit, self.torque_limit)
-        if self.actuator == "dc_motor":
-            volts = np.clip(command, -self.voltage_limit, self.voltage_limit)
-            return self.motor_gain * volts - self.back_emf * theta_dot
-        return command
 
     @property
     def encoder_step(self) -> float:

@@ -139,8 +139,9 @@ class Observer:
     sample: Q = σ_w² Γ Γᵀ + (σ_a T)² (e2 e2ᵀ + e4 e4ᵀ). Reading noise
     R = diag(Δθ²/12, Δα²/12 + σ_α²): quantization as uniform noise, and the gauge's own.
     Per sample: predict with the torque of the interval that just ended, then correct
-    with the new readings, x̂ ← x̂⁻ + L (y − C x̂⁻), L the stationary gain of the discrete
-    Riccati equation (scipy ``solve_discrete_are``). The controller gets the whole
+    with the new readings, x̂ ← x̂⁻ + L (y − C x̂⁻) (:func:`observer_step`), L the
+    stationary gain of the discrete Riccati equation (scipy ``solve_discrete_are``). The
+    controller gets the whole
     estimate η̂, positions included (the raw encoder steps and gauge noise would otherwise
     pass the gain chain to u). Starts at rest on the first readings, as the high-pass
     filter does.
@@ -173,34 +174,99 @@ class Observer:
                 f"{rig.observer_accel:g} rad/s² at {period:g} s; lower observer_torque or "
                 "raise observer_accel"
             )
-        self.x = np.zeros(4)
 
-    def reset(self, positions: np.ndarray) -> None:
-        """At rest at the readings (θ_m, α_m)."""
-        theta, alpha = positions
-        self.x = np.array([theta + alpha, 0.0, alpha, 0.0])
 
-    def step(self, positions: np.ndarray, torque: float) -> np.ndarray:
-        """The estimate η̂ = (θ, α, θ̇, α̇) [rad, rad/s] after the readings (θ_m, α_m).
+EXACT, HPF, OBSERVER = range(3)
+"""Velocity sensor codes (``RigParams.velocity``) of :func:`measure`."""
+IDEAL, TORQUE, DC_MOTOR = range(3)
+"""Actuator codes (``RigParams.actuator``) of :func:`measure`."""
+CODES = {"exact": EXACT, "hpf": HPF, "observer": OBSERVER}
+CODES.update(ideal=IDEAL, torque=TORQUE, dc_motor=DC_MOTOR)
 
-        Predicts with ``torque`` [N·m], held since the last sample, then corrects
-        (:func:`observer_step`).
-        """
-        out = np.empty(4)
-        observer_step(
-            self.phi,
-            self.gamma,
-            self.gain,
-            self.x,
-            np.asarray(positions, dtype=float),
-            float(torque),
-            out,
-        )
-        return out
+
+def rig_vector(rig: RigParams) -> np.ndarray:
+    """(Δθ, Δα, σ_α, τ_max, V_max, C1, C2) of the rig [rad, rad, rad, N·m, V, N·m/V, N·m·s/rad]."""
+    return np.array(
+        [
+            rig.encoder_step,
+            rig.gauge_resolution,
+            rig.gauge_noise,
+            rig.torque_limit,
+            rig.voltage_limit,
+            rig.motor_gain,
+            rig.back_emf,
+        ]
+    )
+
+
+@njit
+def torque_estimate(actuator: int, rigp, command: float, theta_dot: float) -> float:
+    """The torque [N·m] the software expects from the actuator input it sent.
+
+    ``torque``: the command clamped to ±τ_max (exactly what MuJoCo applies); ``dc_motor``:
+    C1·clamp(V, ±V_max) − C2·θ̇ with the estimated hub rate θ̇; ``ideal``: the command.
+    ``rigp``: :func:`rig_vector`.
+    """
+    if actuator == TORQUE:
+        return min(max(command, -rigp[3]), rigp[3])
+    if actuator == DC_MOTOR:
+        return rigp[5] * min(max(command, -rigp[4]), rigp[4]) - rigp[6] * theta_dot
+    return command
+
+
+@njit
+def measure(
+    velocity: int,
+    actuator: int,
+    rigp,
+    hpf,
+    obs,
+    obs_x,
+    hpf_s,
+    eps: float,
+    eta,
+    command: float,
+    start: bool,
+    out,
+) -> None:
+    """One reading out (4,) = η_m of the true η = (θ, α, θ̇, α̇) (4,) at a sample instant.
+
+    The encoder and the gauge with noise σ_α ε (:func:`read_positions`); the rates: the
+    true ones (``EXACT``), the filter (``HPF``, b, a in ``hpf`` (6,), state ``hpf_s``
+    (2, 2)), or the observer's estimate (``OBSERVER``, Φ, Γ, L in ``obs`` (4, 7), estimate
+    ``obs_x`` (4,), fed with the torque :func:`torque_estimate` of ``command``, the input
+    held since the last sample). ``start``: the first reading, filter or observer put at
+    rest on it (rates 0). ``rigp``: :func:`rig_vector`.
+    """
+    positions = np.empty(2)
+    read_positions(eta, rigp[0], rigp[1], rigp[2], eps, positions)
+    out[0], out[1] = positions[0], positions[1]
+    if velocity == OBSERVER:
+        if start:
+            obs_x[0], obs_x[1] = positions[0] + positions[1], 0.0
+            obs_x[2], obs_x[3] = positions[1], 0.0
+            out[2] = out[3] = 0.0
+        else:
+            torque = torque_estimate(actuator, rigp, command, obs_x[1] - obs_x[3])
+            observer_step(obs[:, :4], obs[:, 4], obs[:, 5:7], obs_x, positions, torque, out)
+    elif velocity == HPF:
+        if start:
+            for ch in range(2):
+                hpf_s[ch, 0], hpf_s[ch, 1] = -hpf[0] * positions[ch], hpf[2] * positions[ch]
+            out[2] = out[3] = 0.0
+        else:
+            rates = np.empty(2)
+            highpass_step(hpf[:3], hpf[3:], hpf_s, positions, rates)
+            out[2], out[3] = rates[0], rates[1]
+    else:
+        out[2], out[3] = eta[2], eta[3]
 
 
 class Sensors:
     """Sampled measurement of the joint state η = (θ, α, θ̇, α̇) (..., 4) for the controller.
+
+    Each reading is :func:`measure` (the compiled loop's own) on each row; the class holds
+    the filter's and observer's states per row and draws the noise.
 
     Args:
         rig: Resolutions, noise, velocity sensor and seed.
@@ -211,33 +277,47 @@ class Sensors:
     def __init__(self, rig: RigParams, period: float, model: PlantParams | None = None) -> None:
         self.rig = rig
         self.period = check_positive("sample period", period)
-        self.filter = (
-            VelocityFilter(rig.filter_omega, rig.filter_zeta, period)
-            if rig.velocity == "hpf"
-            else None
-        )
+        self.hpf, self.obs = np.zeros(6), np.zeros((4, 7))
         self.observer = None
-        if rig.velocity == "observer":
+        if rig.velocity == "hpf":
+            self.hpf = np.concatenate(tustin_highpass(rig.filter_omega, rig.filter_zeta, period))
+        elif rig.velocity == "observer":
             if model is None:
                 raise ParameterError("rig.velocity = 'observer' needs the controller's model")
             self.observer = Observer(model, rig, period)
+            o = self.observer
+            self.obs = np.hstack((o.phi, o.gamma[:, None], o.gain))
+        self.rigp = rig_vector(rig)
         self.rng = np.random.default_rng(rig.seed)
+        self._obs_x, self._hpf_s = np.zeros((1, 4)), np.zeros((1, 2, 2))
 
-    def _positions(self, eta: np.ndarray) -> np.ndarray:
-        """(θ_m, α_m) (..., 2) of the true η: encoder and gauge readings."""
-        rig = self.rig
-        eps = (
-            self.rng.standard_normal(np.shape(eta)[:-1])
-            if rig.gauge_noise > 0.0
-            else np.zeros(np.shape(eta)[:-1])
-        )
-        rows = np.ascontiguousarray(np.reshape(eta, (-1, 4)), dtype=float)
-        out = np.empty((rows.shape[0], 2))
-        for i, e in enumerate(np.ravel(eps)):
-            read_positions(
-                rows[i], rig.encoder_step, rig.gauge_resolution, rig.gauge_noise, float(e), out[i]
+    def _read(self, eta: np.ndarray, command: float, start: bool) -> np.ndarray:
+        """:func:`measure` of every row of η (..., 4)."""
+        eta = np.asarray(eta, dtype=float)
+        rows = np.ascontiguousarray(np.reshape(eta, (-1, 4)))
+        eps = np.zeros(rows.shape[0])
+        if self.rig.gauge_noise > 0.0:
+            eps = np.asarray(self.rng.standard_normal(rows.shape[0]))
+        if start or self._obs_x.shape[0] != rows.shape[0]:  # at rest (zero) before a reset
+            self._obs_x, self._hpf_s = np.zeros((rows.shape[0], 4)), np.zeros((rows.shape[0], 2, 2))
+        out = np.empty(rows.shape)
+        velocity, actuator = CODES[self.rig.velocity], CODES[self.rig.actuator]
+        for i in range(rows.shape[0]):
+            measure(
+                velocity,
+                actuator,
+                self.rigp,
+                self.hpf,
+                self.obs,
+                self._obs_x[i],
+                self._hpf_s[i],
+                float(eps[i]),
+                rows[i],
+                float(command),
+                start,
+                out[i],
             )
-        return out.reshape(np.shape(eta)[:-1] + (2,))
+        return out.reshape(eta.shape)
 
     def reset(self, eta: np.ndarray) -> np.ndarray:
         """Restart the noise and the filter at the true η; return the first measurement.
@@ -246,29 +326,12 @@ class Sensors:
         its first rate estimates are 0 whatever the true initial rates.
         """
         self.rng = np.random.default_rng(self.rig.seed)
-        eta = np.asarray(eta, dtype=float)
-        positions = self._positions(eta)
-        if self.observer is not None:
-            self.observer.reset(positions)
-        elif self.filter is None:
-            return np.concatenate([positions, eta[..., 2:]], axis=-1)
-        else:
-            self.filter.reset(positions)
-        return np.concatenate([positions, np.zeros_like(positions)], axis=-1)
+        return self._read(eta, 0.0, True)
 
     def sample(self, eta: np.ndarray, command: float = 0.0) -> np.ndarray:
         """The measured η at a sample instant from the true η (..., 4).
 
         ``command``: the actuator input held since the last sample (the observer's input,
-        through :meth:`RigParams.torque_estimate`).
+        through :func:`torque_estimate`).
         """
-        eta = np.asarray(eta, dtype=float)
-        positions = self._positions(eta)
-        if self.observer is not None:
-            hub_rate = self.observer.x[1] - self.observer.x[3]
-            return self.observer.step(positions, self.rig.torque_estimate(command, hub_rate))
-        if self.filter is None:
-            rates = eta[..., 2:]
-        else:
-            rates = self.filter.step(positions)
-        return np.concatenate([positions, rates], axis=-1)
+        return self._read(eta, command, False)

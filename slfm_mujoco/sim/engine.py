@@ -45,6 +45,7 @@ from slfm_mujoco.control.kernel import (
     STATE_FEEDBACK,
     CtrlArrays,
     KernelController,
+    nan_guard,
 )
 from slfm_mujoco.fractional import memory
 from slfm_mujoco.jit import njit
@@ -55,12 +56,11 @@ from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_t
 from slfm_mujoco.plant.interface import BEAM, FRACTIONAL, MUJOCO, PlantArrays
 from slfm_mujoco.plant.reduced_plants import exact_steps, friction_steps, linear_rhs
 from slfm_mujoco.plant.rig import RigParams
+from slfm_mujoco.plant.sensors import CODES, DC_MOTOR, IDEAL, rig_vector
 
 OK, DIVERGED, BREACHED, CONTROLLER_NONFINITE, PLANT_NONFINITE = range(5)
 STATUS = ("ok", "diverged", "barrier_breach", "diverged", "diverged")
 """The run's status of each code."""
-EXACT, HPF, OBSERVER = range(3)
-IDEAL, TORQUE, DC_MOTOR = range(3)
 DIVERGENCE_LIMIT = 1e6
 """|x_i| [rad, rad/s] or |u| [N·m] above this counts as diverged (long before overflow)."""
 
@@ -110,9 +110,9 @@ class RigArrays(NamedTuple):
     exact: bool
     """The controller reads the true state."""
     velocity: int
-    """:data:`EXACT`, :data:`HPF` or :data:`OBSERVER`."""
+    """``EXACT``, ``HPF`` or ``OBSERVER`` (:mod:`slfm_mujoco.plant.sensors`)."""
     actuator: int
-    """:data:`IDEAL`, :data:`TORQUE` or :data:`DC_MOTOR`."""
+    """``IDEAL``, ``TORQUE`` or ``DC_MOTOR`` (:mod:`slfm_mujoco.plant.sensors`)."""
     delay: bool
     """One sample of computation delay."""
     direct: bool
@@ -124,7 +124,7 @@ class RigArrays(NamedTuple):
     period: float
     """T_c [s]."""
     rigp: np.ndarray
-    """(Δθ, Δα, σ_α, τ_max, V_max, C1, C2) [rad, rad, rad, N·m, V, N·m/V, N·m·s/rad]."""
+    """``sensors.rig_vector``: (Δθ, Δα, σ_α, τ_max, V_max, C1, C2)."""
     hpf: np.ndarray
     """(b, a) of the velocity filter, (6,)."""
     obs: np.ndarray
@@ -218,55 +218,37 @@ def _to_paper(eta, x) -> None:
 
 @njit
 def _measure(rig, st, command: float, start: bool) -> None:
-    """The sensors' reading ``st.x_m`` of the true ``st.x``, as ``Sensors``."""
-    x, rigp, obs, obs_x, hpf, hpf_s = st.x, rig.rigp, rig.obs, st.obs_x, rig.hpf, st.hpf_s
+    """The sensors' reading ``st.x_m`` of the true ``st.x`` (:func:`sensors.measure`)."""
+    x, out = st.x, np.empty(4)
     eta = np.empty(4)
     eta[0], eta[1], eta[2], eta[3] = x[0] - x[2], x[2], x[1] - x[3], x[3]
-    positions = np.empty(2)
     eps = rig.noise[st.counts[DRAW]]
     st.counts[DRAW] += 1
-    sensors.read_positions(eta, rigp[0], rigp[1], rigp[2], eps, positions)
-    out = np.empty(4)
-    out[0], out[1] = positions[0], positions[1]
-    if rig.velocity == OBSERVER:
-        if start:
-            obs_x[0], obs_x[1], obs_x[2], obs_x[3] = (
-                positions[0] + positions[1],
-                0.0,
-                positions[1],
-                0.0,
-            )
-            out[2] = out[3] = 0.0
-        else:
-            torque = _torque_estimate(rig.actuator, rigp, command, obs_x[1] - obs_x[3])
-            sensors.observer_step(obs[:, :4], obs[:, 4], obs[:, 5:7], obs_x, positions, torque, out)
-    elif rig.velocity == HPF:
-        if start:
-            for ch in range(2):
-                hpf_s[ch, 0], hpf_s[ch, 1] = -hpf[0] * positions[ch], hpf[2] * positions[ch]
-            out[2] = out[3] = 0.0
-        else:
-            rates = np.empty(2)
-            sensors.highpass_step(hpf[:3], hpf[3:], hpf_s, positions, rates)
-            out[2], out[3] = rates[0], rates[1]
-    else:
-        out[2], out[3] = eta[2], eta[3]
+    sensors.measure(
+        rig.velocity,
+        rig.actuator,
+        rig.rigp,
+        rig.hpf,
+        rig.obs,
+        st.obs_x,
+        st.hpf_s,
+        eps,
+        eta,
+        command,
+        start,
+        out,
+    )
     _to_paper(out, st.x_m)
 
 
 @njit
-def _torque_estimate(actuator: int, rigp, command: float, theta_dot: float) -> float:
-    """``RigParams.torque_estimate``: the torque the software expects from its command."""
-    if actuator == TORQUE:
-        return min(max(command, -rigp[3]), rigp[3])
-    if actuator == DC_MOTOR:
-        return rigp[5] * min(max(command, -rigp[4]), rigp[4]) - rigp[6] * theta_dot
-    return command
-
-
-@njit
 def _input(rig, u: float, theta_dot: float) -> float:
-    """``RigParams.control``: the actuator input that asks for the torque u (u if direct)."""
+    """The actuator input that asks for the torque u [N·m] at the measured hub rate θ̇_m.
+
+    u itself, except for the ``dc_motor``: V = (u + C2 θ̇_m)/C1 [V], the voltage whose
+    torque C1 V − C2 θ̇ is u when θ̇_m is right (MuJoCo clamps it to ``ctrlrange``); u
+    itself too when the controller gives the actuator's input (``rig.direct``).
+    """
     if rig.actuator == DC_MOTOR and not rig.direct:
         return (u + rig.rigp[6] * theta_dot) / rig.rigp[5]
     return u
@@ -570,18 +552,16 @@ def period(plant, rig, st, rec, k: int, u: float, sig) -> int:
 def _run(plant, rig, c, st, rec, n: int) -> None:
     """One sample's whole run; the status and update count into ``st.counts``."""
     deriv, sig, work = np.empty(c.y.size), np.empty(rec.stop_sig.size), np.empty((4, c.y.size))
+    u_row = np.empty(1)
     start(plant, rig, st)
     du = 0.0
     for k in range(n):
         u = _controller(
             c.code, rig.period * k, st.x_m, c.y, c.params, c.table[:, k], du, deriv, sig
         )
-        finite = True  # the NaN guard of KernelController._advance
-        for i in range(c.y.size):
-            finite = finite and math.isfinite(deriv[i])
-        if not finite:
-            deriv[:] = 0.0
-            u = np.nan
+        u_row[0] = u
+        nan_guard(u_row, deriv.reshape((1, deriv.size)))
+        u = u_row[0]
         if c.y.size and not _advance(c, deriv, work):
             rec.x_end[:] = st.x
             st.counts[STATUS_CODE], st.counts[STEPS] = CONTROLLER_NONFINITE, k
@@ -593,16 +573,6 @@ def _run(plant, rig, c, st, rec, n: int) -> None:
         du = st.io[U_APPLIED] - st.io[U_ASKED]
     rec.x_end[:] = st.x
     st.counts[STATUS_CODE], st.counts[STEPS] = OK, n
-
-
-_CODES = {
-    "exact": EXACT,
-    "hpf": HPF,
-    "observer": OBSERVER,
-    "ideal": IDEAL,
-    "torque": TORQUE,
-    "dc_motor": DC_MOTOR,
-}
 
 
 def rig_arrays(
@@ -631,36 +601,19 @@ def rig_arrays(
         if rig.gauge_noise > 0
         else np.zeros(draws)
     )
-    hpf, obs = np.zeros(6), np.zeros((4, 7))
-    if rig.velocity == "hpf":
-        hpf = np.concatenate(sensors.tustin_highpass(rig.filter_omega, rig.filter_zeta, ts))
-    elif rig.velocity == "observer":
-        o = sensors.Sensors(rig, ts, model).observer
-        assert o is not None  # made for the observer velocity
-        obs = np.hstack((o.phi, o.gamma[:, None], o.gain))
-    rigp = np.array(
-        [
-            rig.encoder_step,
-            rig.gauge_resolution,
-            rig.gauge_noise,
-            rig.torque_limit,
-            rig.voltage_limit,
-            rig.motor_gain,
-            rig.back_emf,
-        ]
-    )
+    readings = sensors.Sensors(rig, ts, model)  # the filter's and observer's matrices
     return RigArrays(
         exact=rig.exact_sensors,
-        velocity=_CODES[rig.velocity],
-        actuator=_CODES[rig.actuator],
+        velocity=CODES[rig.velocity],
+        actuator=CODES[rig.actuator],
         delay=bool(rig.delay),
         direct=direct,
         samples=samples,
         substeps=substeps,
         period=control_period,
-        rigp=rigp,
-        hpf=hpf,
-        obs=obs,
+        rigp=rig_vector(rig),
+        hpf=readings.hpf,
+        obs=readings.obs,
         noise=noise,
         disturbed=disturbance is not None,
         disturbance=np.zeros((4, 1)) if disturbance is None else np.ascontiguousarray(disturbance),

@@ -2,7 +2,8 @@
 
 Every plant offers the interface :class:`~slfm_mujoco.plant.interface.Plant`:
 ``timestep``, ``time``, ``reset(x0)``, ``set_torque(u)``, ``set_disturbance(d)``,
-``step(n)``, ``x``, ``qpos``, ``warnings()``.
+``step(n)``, ``x``, ``qpos``, ``warnings()``, and ``engine_arrays()``, ``engine_sync(steps)``
+for the compiled loop, which steps every run.
 """
 
 from __future__ import annotations
@@ -74,7 +75,11 @@ _loaded_entry_points = False
 
 
 def register_plant(name: str, factory: Callable[[Scenario], Any]) -> None:
-    """Add a plant kind: ``factory(scenario)`` returns an object with the interface above."""
+    """Add a plant kind: ``factory(scenario)`` returns an object with the interface above.
+
+    The compiled loop steps it through ``engine_arrays()``: in practice a ``MujocoPlant``
+    or ``BeamPlant`` on the package's own model.
+    """
     if not callable(factory):
         raise SlfmError(f"plant {name!r}: the factory must be callable, got {factory!r}")
     PLANTS[name] = factory
