@@ -36,6 +36,7 @@ import time
 import numpy as np
 from mujoco import batch as mj_batch
 
+import slfm_mujoco
 from slfm_mujoco.control import Controller
 from slfm_mujoco.control.base import Sequential
 from slfm_mujoco.sim.closed_loop import (
@@ -287,6 +288,8 @@ def main() -> None:
     )
     args = parser.parse_args()
     skip = {int(p) for p in args.skip.split(",") if p}
+    # from a git worktree, set PYTHONPATH to it: an editable install may import another tree
+    print(f"slfm_mujoco from {os.path.dirname(slfm_mujoco.__file__)}")
     if 1 not in skip:
         single("table1-tuned", args.t_end)
     if 2 not in skip:

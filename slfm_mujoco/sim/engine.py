@@ -51,7 +51,6 @@ from slfm_mujoco.fractional import memory
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant import sensors
 from slfm_mujoco.plant.beam import tip_in_hub
-from slfm_mujoco.plant.coordinates import joint_to_paper, paper_to_joint
 from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
 from slfm_mujoco.plant.interface import BEAM, FRACTIONAL, MUJOCO, PlantArrays
 from slfm_mujoco.plant.reduced_plants import exact_steps, friction_steps, linear_rhs
@@ -132,6 +131,7 @@ class RigArrays(NamedTuple):
     noise: np.ndarray
     """The gauge noise's standard normal draws, one per reading."""
     disturbed: bool
+    """The scenario has a disturbance."""
     disturbance: np.ndarray
     """d(t_k) of eq. 9, (4, n) (a placeholder (4, 1) without)."""
     checked: int
@@ -305,6 +305,7 @@ def plant_x(plant, x) -> None:
 
 @njit
 def _forward(plant) -> None:
+    """``mj_forward`` of a MuJoCo plant (derived quantities of the current state)."""
     _mj_forward(_address(plant.addr[0]), _address(plant.addr[1]))
 
 
@@ -550,10 +551,9 @@ def period(plant, rig, st, rec, k: int, u: float, sig) -> int:
 
 @njit
 def _run(plant, rig, c, st, rec, n: int) -> None:
-    """One sample's whole run; the status and update count into ``st.counts``."""
+    """One sample's whole run after :func:`start`; its status and steps into ``st.counts``."""
     deriv, sig, work = np.empty(c.y.size), np.empty(rec.stop_sig.size), np.empty((4, c.y.size))
     u_row = np.empty(1)
-    start(plant, rig, st)
     du = 0.0
     for k in range(n):
         u = _controller(
@@ -676,14 +676,6 @@ def _barrier(layout) -> tuple[int, int, int]:
     return (named["kb"][0], named["v"][0], named["kb"][1] - named["kb"][0])
 
 
-def first_reading(body, rig: RigParams, control_period: float, model) -> np.ndarray:
-    """The sensors' first reading (4,) of the reset plant, as the loop takes it."""
-    if rig.exact_sensors:
-        return body.x
-    ts = rig.sample_period(body.timestep, control_period)
-    return joint_to_paper(sensors.Sensors(rig, ts, model).reset(paper_to_joint(body.x)))
-
-
 def run_compiled(
     body,
     ctrl,
@@ -702,10 +694,8 @@ def run_compiled(
     """
     body.reset(np.asarray(x0, dtype=float))
     model = ctrl.task.plant if rig.velocity == "observer" else None
-    ctrl.reset(0.0, first_reading(body, rig, control_period, model))
     layout = type(ctrl).kernel_signals
     ns = layout[-1][2]
-    c: CtrlArrays = ctrl.engine_arrays()
     plant: PlantArrays = body.engine_arrays()
     rigs = rig_arrays(
         rig,
@@ -720,6 +710,9 @@ def run_compiled(
         record,
     )
     st = loop_state()
+    start(plant, rigs, st)
+    ctrl.reset(0.0, st.x_m.copy())
+    c: CtrlArrays = ctrl.engine_arrays()
     rec = new_record(n, body.qpos.shape[0] if record else 0, ns if record else 0, ns)
     _run(plant, rigs, c, st, rec, n)
     code, steps, plant_steps = (int(v) for v in st.counts[[STATUS_CODE, STEPS, PLANT_STEPS]])
