@@ -187,10 +187,6 @@ class StackedController(Protocol):
     def signals(self) -> dict[str, np.ndarray]:
         """The signals of the last update, each (B, k)."""
 
-    @property
-    def actuator_input(self) -> bool:
-        """The torques are the actuator's input itself (``Controller.actuator_input``)."""
-
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """Initialize sample b's states at time t0 [s] for its measured state x0[b]."""
 

@@ -236,7 +236,7 @@ def run_loop(
     if rig.velocity == "observer":
         tasks = getattr(ctrl, "tasks", None) or (getattr(ctrl, "task", None),) * B
         models = [getattr(tk, "plant", None) for tk in tasks]
-    direct = ctrl.actuator_input
+    direct = bool(getattr(ctrl, "actuator_input", False))  # a duck-typed plug-in may lack it
     loops = [
         engine.Loop(p, x, rig, control_period, n, disturbance, m, direct, record)
         for p, x, m in zip(plants, x0, models, strict=True)
