@@ -28,7 +28,7 @@ import numpy as np
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.base import positive_vector
-from slfm_mujoco.control.kernel import kernel_rows
+from slfm_mujoco.control.kernel import DSC_Y, kernel_rows
 from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.output import (
     MODEL,
@@ -107,6 +107,8 @@ class OutputDscController(OutputTracker):
     """DSC on y with a first-order filter; shapes x (4,), states (2,); one sample."""
 
     name = "dsc_y"
+    kernel_code = DSC_Y
+    kernel_signals = SIGNALS
     gains_type = OutputDscGains
     n_states = STATE.size
     search_space = (  # the ranges of the tuning grid of BEAM.md §12 (beam_baselines.py)

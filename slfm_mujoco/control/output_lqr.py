@@ -24,7 +24,7 @@ import numpy as np
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.base import positive_vector
-from slfm_mujoco.control.kernel import kernel_rows
+from slfm_mujoco.control.kernel import LQR, kernel_rows
 from slfm_mujoco.control.lqr import SIGNALS, LqrController, update_rows
 from slfm_mujoco.control.output import check_output_gains
 from slfm_mujoco.control.search import SearchDim
@@ -60,6 +60,8 @@ class OutputLqrController(LqrController):
     """The tip LQR's law with Q = Tᵀ diag(weights) T (module docstring); memoryless."""
 
     name = "lqr_y"
+    kernel_code = LQR  # the tip LQR's kernel, with its own K
+    kernel_signals = SIGNALS
     gains_type = OutputLqrGains
     tracks = "redefined"
     n_states = 0

@@ -22,6 +22,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from slfm_mujoco.control.kernel import PROPOSED_Y
 from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.output import (
     MODEL,
@@ -40,6 +41,7 @@ from slfm_mujoco.control.proposed import (
     SIG_W,
     SIG_XD,
     SIG_Z,
+    SIGNALS,
     CommandFiltered,
     ProposedGains,
     filter_pair_solve,
@@ -227,6 +229,8 @@ class OutputProposedController(OutputTracker, CommandFiltered):
     """
 
     name = "proposed_y"
+    kernel_code = PROPOSED_Y
+    kernel_signals = SIGNALS  # the four-step design's layout (proposed.SIGNAL)
     gains_type = OutputProposedGains
     rows = staticmethod(update_rows)
     solve_rows = staticmethod(filter_solve_rows)

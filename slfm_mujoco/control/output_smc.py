@@ -24,7 +24,7 @@ import dataclasses
 import numpy as np
 
 from slfm_mujoco.checks import check_positive
-from slfm_mujoco.control.kernel import kernel_rows
+from slfm_mujoco.control.kernel import SMC_Y, kernel_rows
 from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.output import (
     MODEL,
@@ -96,6 +96,8 @@ class OutputSmcController(OutputTracker):
     """SMC on y with a boundary layer; x (4,), no internal states; one sample."""
 
     name = "smc_y"
+    kernel_code = SMC_Y
+    kernel_signals = SIGNALS
     gains_type = OutputSmcGains
     n_states = 0
     search_space = (  # the ranges of the tuning grid of BEAM.md §12: k = (k/φ) φ

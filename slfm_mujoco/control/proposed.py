@@ -61,7 +61,7 @@ import numpy as np
 
 from slfm_mujoco.checks import check_choice, check_finite, check_positive
 from slfm_mujoco.control.base import positive_vector
-from slfm_mujoco.control.kernel import KernelController, kernel_rows
+from slfm_mujoco.control.kernel import PROPOSED, KernelController, kernel_rows
 from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.rbf import rbf_into
 from slfm_mujoco.control.search import SearchDim
@@ -446,6 +446,8 @@ class ProposedController(CommandFiltered):
     """
 
     name = "proposed"
+    kernel_code = PROPOSED
+    kernel_signals = SIGNALS
     gains_type = ProposedGains
     batched: ClassVar[tuple[str, ...]] = ("params",)
     rows = staticmethod(update_rows)

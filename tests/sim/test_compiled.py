@@ -24,10 +24,12 @@ for name, plant, ctrl in (("table1-rig", "mujoco", "proposed"),
                           ("table1-fo", "fractional", "proposed"),
                           ("table1-beam-rig", "mujoco", "proposed_y"),
                           ("table1-beam-rig", "mujoco", "dsc_y"),
-                          ("table1-beam-rig", "mujoco", "smc_y")):
+                          ("table1-beam-rig", "mujoco", "smc_y"),
+                          ("table1-beam-rig", "beam", "smc"),
+                          ("table1-beam-rig", "beam", "proposed_y")):
     s = load_scenario(name, {"simulation.t_end": 0.02})
-    tr = simulate(s, plant, ctrl).trace
-    out[f"{name}|{ctrl}"] = {"x": tr.x.tolist(), "u": tr.u.tolist(),
+    tr = simulate(s, plant, ctrl, 3 if plant == "beam" else None).trace
+    out[f"{name}|{plant}|{ctrl}"] = {"x": tr.x.tolist(), "u": tr.u.tolist(),
                              "x_measured": tr.rig["x_measured"].tolist(),
                              **{k: v.tolist() for k, v in tr.internals.items()}}
 json.dump(out, sys.stdout)
@@ -49,8 +51,9 @@ def _run(env_extra: dict) -> dict:
 
 def test_numba_disabled_runs_the_same_code_to_1e12():
     # NUMBA_DISABLE_JIT=1 runs the kernels as Python: the debugging path is the same code,
-    # rig (noise, observer, DC motor, delay) and the fractional plant's PECE steps included,
-    # and the designs on the beam's y (their kernels, every signal).
+    # rig (noise, observer, DC motor, delay), the fractional plant's PECE steps, the designs
+    # on the beam's y (their kernels, every signal) and the beam's kinematics, disturbance
+    # (mj_mulM) and hub friction (mj_solveM) included.
     compiled, python = _run({}), _run({"NUMBA_DISABLE_JIT": "1"})
     for name, arrays in compiled.items():
         for key, value in arrays.items():
@@ -92,7 +95,6 @@ def test_plug_in_path_and_compiled_path_agree(controller):
     # two drivers of the same kernels: a built-in controller wrapped so that the compiled
     # engine does not take it runs the same trajectory.
     from slfm_mujoco.control.base import Sequential
-    from slfm_mujoco.plant.batch import PlantStack
     from slfm_mujoco.sim.closed_loop import make_controller, run_loop, scenario_disturbance
     from slfm_mujoco.sim.plants import make_plant
 
@@ -100,7 +102,7 @@ def test_plug_in_path_and_compiled_path_agree(controller):
     sim = s.simulation
     ctrl = make_controller(controller, s)
     rec = run_loop(
-        PlantStack([make_plant("mujoco", s)]),
+        [make_plant("mujoco", s)],
         Sequential([ctrl]),
         np.array([s.x0]),
         sim.n_control,
@@ -134,7 +136,6 @@ def test_redefined_output_designs_run_compiled_as_the_python_loop(controller, sc
     # The designs on y = θ + λ x3 (BEAM.md §11-12) have compiled kernels: the compiled
     # engine takes them, and gives the Python loop's record on every array to 1e-12.
     from slfm_mujoco.control.base import Sequential
-    from slfm_mujoco.plant.batch import PlantStack
     from slfm_mujoco.sim import engine
     from slfm_mujoco.sim.closed_loop import (
         make_controller,
@@ -153,7 +154,7 @@ def test_redefined_output_designs_run_compiled_as_the_python_loop(controller, sc
     assert engine.supported(body, ctrl)
     compiled = run_compiled_samples([body], [ctrl], *args, dist, s.rig)
     body, ctrl = make_plant(plant, s), make_controller(controller, s, plant)
-    python = run_loop(PlantStack([body]), Sequential([ctrl]), *args, dist, rig=s.rig)
+    python = run_loop([body], Sequential([ctrl]), *args, dist, rig=s.rig)
     assert compiled.status == python.status and compiled.message == python.message
     np.testing.assert_array_equal(compiled.steps, python.steps)
     pairs = {
