@@ -92,9 +92,10 @@ def test_reproduce_quick_writes_report(quick_run):
         reachable |= {(folder / link).as_posix() for link in _links(text)}
     pngs = {p.relative_to(out).as_posix() for p in out.rglob("*.png")}
     assert pngs and pngs <= reachable, f"figures the report does not reach: {pngs - reachable}"
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     posters = re.findall(r"\[!\[[^\]]*\]\(([^)]+)\)\]\([^)]+\.mp4\)", report)
-    images = [i for i in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report) if i not in posters]
-    assert len(images) <= 12, "the per-run figures belong in the galleries (videos aside)"
+    figures = [i for i in images if i not in posters]
+    assert len(figures) <= 12, "the per-run figures belong in the galleries (videos aside)"
     for expected in (
         "table1-tuned/figures/plants.png",
         "open-loop/figures/plants.png",
