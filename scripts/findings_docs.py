@@ -8,6 +8,7 @@ python scripts/findings_docs.py
 import json
 from pathlib import Path
 
+from slfm_mujoco.outputs.ablations import ablations_figure
 from slfm_mujoco.outputs.findings import (
     committed_markdown,
     order_sweep_figure,
@@ -24,3 +25,5 @@ sweep = json.loads((DOCS / "order_sweep.json").read_text())
 print(f"wrote {save_figure(order_sweep_figure(sweep), DOCS / 'order_sweep.png')}")
 steady = json.loads((DOCS / "fair_table2_steady.json").read_text())
 print(f"wrote {save_figure(steady_state_figure(steady), DOCS / 'fair_table2_steady.png')}")
+ablations = json.loads((DOCS / "ablations.json").read_text())
+print(f"wrote {save_figure(ablations_figure(ablations), DOCS / 'ablations.png')}")

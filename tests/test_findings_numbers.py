@@ -123,7 +123,12 @@ def test_the_committed_tables_are_the_committed_records_printed():
     from slfm_mujoco.sim.fair_table2 import RANKED
 
     tables = committed_markdown(DOCS)
-    assert sorted(tables) == ["fair_table2.md", "fair_table2_steady.md", "order_sweep.md"]
+    assert sorted(tables) == [
+        "ablations.md",
+        "fair_table2.md",
+        "fair_table2_steady.md",
+        "order_sweep.md",
+    ]
     for name, text in tables.items():
         assert (DOCS / name).read_text() == text, name
     assert "RMSE after 2 s" in tables["fair_table2.md"]  # the steady state beside the start-up

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from slfm_mujoco.sim.fair_table2 import RANKED
 
@@ -64,23 +65,34 @@ def ablations_markdown(record: dict[str, Any]) -> list[str]:
 
 
 def ablations_figure(record: dict[str, Any]) -> Figure:
-    """Each variant's paired RMSE difference to the design (whole run, settled), 95 %."""
+    """Each variant's paired RMSE difference to the design (whole run, settled), 95 %.
+
+    A variant with no finished run has no difference: it is named at zero instead.
+    """
     ranked = record["tables"]["ranked"]
-    keys = ("rmse", "rmse_after_settle")
-    names = [n for n in ranked["rmse"]["paired_vs_proposed"]]
-    fig = Figure(figsize=(8.0, 0.6 * len(names) + 1.8), layout="constrained")
-    axes = fig.subplots(1, len(keys), sharey=True)
+    panels = (("rmse", "whole run"), ("rmse_after_settle", "after settling"))
+    names = list(ranked["rmse"]["paired_vs_proposed"])
+    fig = Figure(figsize=(10.0, 0.6 * len(names) + 2.0), layout="constrained")
+    axes = fig.subplots(1, len(panels), sharey=True)
     y = np.arange(len(names))
-    for ax, key in zip(axes, keys, strict=True):
+    for ax, (key, what) in zip(axes, panels, strict=True):
         paired = [ranked[key]["paired_vs_proposed"].get(n) for n in names]
         mean = np.array([np.nan if p is None else p["mean"] for p in paired])
         lo = np.array([np.nan if p is None else p["mean"] - p["ci95"][0] for p in paired])
         hi = np.array([np.nan if p is None else p["ci95"][1] - p["mean"] for p in paired])
         ax.errorbar(mean, y, xerr=[lo, hi], fmt="o", capsize=3, color="C0")
+        for k, p in enumerate(paired):
+            if p is None:
+                ax.text(0.0, k, "  no run finished", va="center", color="C3", fontsize="small")
         ax.axvline(0.0, color="0.4", linewidth=0.8)
-        ax.set_xlabel(f"{RANKED[key].split(' [')[0]}: variant − design [rad]")
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
+        ax.set_xlabel(f"RMSE {what}: variant − design [rad]")
         ax.grid(True, alpha=0.3)
     axes[0].set_yticks(y, names)
     axes[0].invert_yaxis()
-    fig.suptitle(f"Ablations of the proposed design ({record['budget']['heldout']} plants)")
+    fig.suptitle(
+        f"Ablations of the proposed design, paired on {record['budget']['heldout']} plants "
+        "(95 % bootstrap)"
+    )
     return fig

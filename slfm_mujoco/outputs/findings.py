@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from slfm_mujoco.outputs.ablations import ablations_markdown
+
 
 def _f(v: float | None, fmt: str = "{:.5f}") -> str:
     return "—" if v is None else fmt.format(v)
@@ -324,7 +326,8 @@ def committed_markdown(docs: Path) -> dict[str, str]:
     """The tables of ``docs/*.md`` from the committed records beside them (``*.json``).
 
     ``fair_table2.md`` (with the steady state of ``fair_table2_steady.json`` when that
-    file is there), ``fair_table2_steady.md`` and ``order_sweep.md``; file name → text.
+    file is there), ``fair_table2_steady.md``, ``order_sweep.md`` and ``ablations.md``;
+    file name → text.
     """
 
     def read(stem: str) -> dict[str, Any] | None:
@@ -339,4 +342,7 @@ def committed_markdown(docs: Path) -> dict[str, str]:
         out["fair_table2_steady.md"] = "\n".join(steady_state_markdown(steady)) + "\n"
     if sweep is not None:
         out["order_sweep.md"] = "\n".join(order_sweep_markdown(sweep)) + "\n"
+    ablations = read("ablations")
+    if ablations is not None:
+        out["ablations.md"] = "\n".join(ablations_markdown(ablations)) + "\n"
     return out
