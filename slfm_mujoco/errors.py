@@ -7,12 +7,16 @@ held block runs, the handler records a signal; otherwise it raises
 outermost held block raises the first one recorded. While the command starts (nothing
 written yet), once a signal has been raised (the process is cleaning up) and once the command
 has finished (:func:`stop_at_once`), a signal outside a held block ends the process at once.
+An interrupt that lands in code whose exceptions Python ignores (a weakref callback, a
+``__del__``, the garbage collector's) is not lost: :func:`_on_unraisable` sends the signal
+again, to be raised where the command runs.
 """
 
 import atexit
 import contextlib
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterator
 
@@ -76,6 +80,43 @@ def handle_signals(at_once: int | None = None) -> None:
     if not _State.installed:
         atexit.register(_ignore_at_exit)
         _State.installed = True
+        _previous_unraisable[0] = sys.unraisablehook
+        sys.unraisablehook = _on_unraisable
+
+
+REDELIVERY_SECONDS = 0.02
+"""Delay of an interrupt sent again by :func:`_on_unraisable` [s]."""
+_previous_unraisable = [sys.unraisablehook]
+"""The hook :func:`_on_unraisable` hands every other ignored exception to."""
+
+
+def _on_unraisable(unraisable: "sys.UnraisableHookArgs") -> None:
+    """An ignored exception; the handler's own interrupt is delivered again, unprinted.
+
+    Python ignores (prints and drops) an exception raised in a weakref callback, a
+    ``__del__`` or the garbage collector; a KeyboardInterrupt or Terminated raised there by
+    the handler would leave the command running with the signal spent. It is sent again
+    (the handler back in its raising state) by a timer thread, so it arrives once the
+    ignoring code has returned and is raised in the command itself; nothing is printed.
+    """
+    exc = unraisable.exc_value
+    signum = (
+        signal.SIGINT
+        if isinstance(exc, KeyboardInterrupt)
+        else signal.SIGTERM
+        if isinstance(exc, Terminated)
+        else None
+    )
+    if signum is not None and _State.exit_code == 128 + signum:
+        _State.exit_code = None
+        # From a timer thread, so that it arrives once this hook and the ignoring code have
+        # returned (raised here it would be ignored again; if it lands in ignoring code
+        # again, this runs again).
+        timer = threading.Timer(REDELIVERY_SECONDS, os.kill, (os.getpid(), signum))
+        timer.daemon = True
+        timer.start()
+        return
+    _previous_unraisable[0](unraisable)
 
 
 def _ignore_at_exit() -> None:

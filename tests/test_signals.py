@@ -546,3 +546,41 @@ if __name__ == "__main__":
         for failure in fig.failures:
             print(name, failure)
     sys.exit(0 if not any(f.failures for f in found.values()) else 1)
+
+
+UNRAISABLE = textwrap.dedent("""
+    import os, signal, sys, weakref
+    from slfm_mujoco.errors import handle_signals
+    handle_signals()
+
+    class A:
+        pass
+
+    def callback(ref):  # Python ignores what a weakref callback raises
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10_000):  # the handler runs here, inside the callback
+            pass
+
+    a = A()
+    r = weakref.ref(a, callback)
+    try:
+        del a
+        for _ in range(1_000_000):
+            pass
+        print("not interrupted")
+    except KeyboardInterrupt:
+        print("interrupted")
+""")
+
+
+def test_an_interrupt_raised_inside_an_ignored_callback_still_stops_the_command():
+    """A Ctrl-C that lands in a weakref callback (exceptions ignored) is raised in the command.
+
+    Seen in the 1000-round stress test: `slfm study` went on 6.6 s after a SIGINT whose
+    KeyboardInterrupt a garbage-collected weakref callback had swallowed.
+    """
+    done = subprocess.run(
+        [sys.executable, "-c", UNRAISABLE], capture_output=True, text=True, timeout=START_SECONDS
+    )
+    assert done.stdout.strip() == "interrupted", done.stdout + done.stderr
+    assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr
