@@ -61,6 +61,15 @@ class _State:
     (:data:`AS_SIGNALLED`: 128 + the signal's number); None where it raises."""
     last_words: list[Callable[[], None]] = []
     """Called just before a signal ends the process at once (:func:`before_ending_at_once`)."""
+    redelivery: threading.Timer | None = None
+    """The timer of an interrupt sent again (:func:`_on_unraisable`), until it is raised."""
+
+
+def _cancel_redelivery() -> None:
+    """Stop a pending :func:`_on_unraisable` timer: its signal has been raised or is moot."""
+    timer, _State.redelivery = _State.redelivery, None
+    if timer is not None:
+        timer.cancel()
 
 
 def handle_signals(at_once: int | None = None) -> None:
@@ -112,9 +121,10 @@ def _on_unraisable(unraisable: "sys.UnraisableHookArgs") -> None:
         # From a timer thread, so that it arrives once this hook and the ignoring code have
         # returned (raised here it would be ignored again; if it lands in ignoring code
         # again, this runs again).
-        timer = threading.Timer(REDELIVERY_SECONDS, os.kill, (os.getpid(), signum))
-        timer.daemon = True
-        timer.start()
+        _cancel_redelivery()
+        _State.redelivery = threading.Timer(REDELIVERY_SECONDS, os.kill, (os.getpid(), signum))
+        _State.redelivery.daemon = True
+        _State.redelivery.start()
         return
     _previous_unraisable[0](unraisable)
 
@@ -125,6 +135,7 @@ def _ignore_at_exit() -> None:
     The interpreter's last steps restore the default action of a signal with a Python
     handler, which would kill the process by the signal instead of its exit code.
     """
+    _cancel_redelivery()
     for signum in SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
 
@@ -201,6 +212,7 @@ def _deliver(signum: int) -> None:
             os.write(2, b"slfm: signal while ending: stopped at once\n")
         os._exit(code)
     _State.exit_code = 128 + signum
+    _cancel_redelivery()
     if signum == signal.SIGINT:
         raise KeyboardInterrupt
     raise Terminated
