@@ -2,6 +2,8 @@
 
 import dataclasses
 import json
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -354,3 +356,19 @@ def test_ideal_rig_linearization_is_eq_8():
     a, b = rig_state_matrices(PARAMS, RigParams())
     np.testing.assert_allclose(a, A, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(b, B, rtol=1e-12, atol=1e-12)
+
+
+def test_gymnasium_makes_the_env_from_a_fresh_interpreter_by_its_module_qualified_id():
+    """Issue 33 item 7 as Gymnasium ≥ 1.0 allows it (it reads no plugin entry points):
+    ``gymnasium.make("MODULE:ID")`` imports the registering module itself."""
+    code = (
+        "import sys, gymnasium\n"
+        "assert 'slfm_mujoco' not in sys.modules\n"
+        "env = gymnasium.make('slfm_mujoco.interop.gym_env:slfm_mujoco/SLFM-v0',\n"
+        "                     overrides={'simulation.t_end': 0.01})\n"
+        "obs, _ = env.reset(seed=0)\n"
+        "print(type(env.unwrapped).__name__, obs.shape)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split()[0] == "SlfmEnv", done.stdout
