@@ -61,15 +61,18 @@ class _State:
     (:data:`AS_SIGNALLED`: 128 + the signal's number); None where it raises."""
     last_words: list[Callable[[], None]] = []
     """Called just before a signal ends the process at once (:func:`before_ending_at_once`)."""
-    redelivery: threading.Timer | None = None
-    """The timer of an interrupt sent again (:func:`_on_unraisable`), until it is raised."""
+    redeliver: int | None = None
+    """An interrupt to raise again when the alarm of :func:`_on_unraisable` rings."""
 
 
-def _cancel_redelivery() -> None:
-    """Stop a pending :func:`_on_unraisable` timer: its signal has been raised or is moot."""
-    timer, _State.redelivery = _State.redelivery, None
-    if timer is not None:
-        timer.cancel()
+def delivered_signal() -> int | None:
+    """The signal whose exception the handler raised in this command, if one was raised.
+
+    The CLI reports an error that surfaces after it (a library's cleanup failing on the way
+    out, e.g. numba interrupted while compiling) as that interrupt, not as a bug.
+    """
+    code = _State.exit_code
+    return code - 128 if code is not None and code - 128 in SIGNALS else None
 
 
 def handle_signals(at_once: int | None = None) -> None:
@@ -94,7 +97,7 @@ def handle_signals(at_once: int | None = None) -> None:
 
 
 REDELIVERY_SECONDS = 0.02
-"""Delay of an interrupt sent again by :func:`_on_unraisable` [s]."""
+"""Delay of an interrupt raised again by :func:`_on_unraisable` [s]."""
 _previous_unraisable = [sys.unraisablehook]
 """The hook :func:`_on_unraisable` hands every other ignored exception to."""
 
@@ -105,8 +108,8 @@ def _on_unraisable(unraisable: "sys.UnraisableHookArgs") -> None:
     Python ignores (prints and drops) an exception raised in a weakref callback, a
     ``__del__`` or the garbage collector; a KeyboardInterrupt or Terminated raised there by
     the handler would leave the command running with the signal spent. It is sent again
-    (the handler back in its raising state) by a timer thread, so it arrives once the
-    ignoring code has returned and is raised in the command itself; nothing is printed.
+    (the handler back in its raising state) by an alarm (SIGALRM, no thread), so it is
+    raised in the command itself once the ignoring code has returned; nothing is printed.
     """
     exc = unraisable.exc_value
     signum = (
@@ -118,15 +121,27 @@ def _on_unraisable(unraisable: "sys.UnraisableHookArgs") -> None:
     )
     if signum is not None and _State.exit_code == 128 + signum:
         _State.exit_code = None
-        # From a timer thread, so that it arrives once this hook and the ignoring code have
-        # returned (raised here it would be ignored again; if it lands in ignoring code
-        # again, this runs again).
-        _cancel_redelivery()
-        _State.redelivery = threading.Timer(REDELIVERY_SECONDS, os.kill, (os.getpid(), signum))
-        _State.redelivery.daemon = True
-        _State.redelivery.start()
+        # Raised here it would be ignored again: an alarm raises it once this hook and the
+        # ignoring code have returned (if it lands in ignoring code again, this runs again).
+        _State.redeliver = signum
+        signal.signal(signal.SIGALRM, _on_alarm)
+        signal.setitimer(signal.ITIMER_REAL, REDELIVERY_SECONDS)
         return
     _previous_unraisable[0](unraisable)
+
+
+def _on_alarm(signum: int, frame: object) -> None:
+    """The alarm of :func:`_on_unraisable`: the interrupt it holds, raised (or recorded)."""
+    pending, _State.redeliver = _State.redeliver, None
+    if pending is not None:
+        _on_signal(pending, frame)
+
+
+def _cancel_redelivery() -> None:
+    """Stop a pending :func:`_on_unraisable` alarm: its interrupt has been raised or is moot."""
+    if _State.redeliver is not None:
+        _State.redeliver = None
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
 
 
 def _ignore_at_exit() -> None:

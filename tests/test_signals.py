@@ -584,3 +584,31 @@ def test_an_interrupt_raised_inside_an_ignored_callback_still_stops_the_command(
     )
     assert done.stdout.strip() == "interrupted", done.stdout + done.stderr
     assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr
+
+
+MASKED = textwrap.dedent("""
+    import os, signal, sys
+    from slfm_mujoco.cli import main, simulate
+
+    def run(args):  # a library that turns the interrupt into its own error (numba compiling)
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(100_000):
+                pass
+        except KeyboardInterrupt:
+            raise RuntimeError("no compiled object yet") from None
+        return 0
+
+    simulate.run = run
+    sys.exit(main(["simulate"]))
+""")
+
+
+def test_an_error_that_masks_an_interrupt_is_reported_as_the_interrupt():
+    """Seen in the stress test on a cold numba cache: `internal error: RuntimeError: no
+    compiled object yet` after a Ctrl-C during compilation; it is the interrupt, exit 130."""
+    done = subprocess.run(
+        [sys.executable, "-c", MASKED], capture_output=True, text=True, timeout=START_SECONDS
+    )
+    assert done.returncode == 130, done.stderr
+    assert done.stderr.strip() == "slfm simulate: interrupted", done.stderr

@@ -16,13 +16,21 @@ import argparse
 import importlib
 import logging
 import os
+import signal
 import sys
 import warnings
 from collections.abc import Sequence
 
 from slfm_mujoco import __version__
 from slfm_mujoco.cli import streams
-from slfm_mujoco.errors import AS_SIGNALLED, SlfmError, Terminated, handle_signals, stop_at_once
+from slfm_mujoco.errors import (
+    AS_SIGNALLED,
+    SlfmError,
+    Terminated,
+    delivered_signal,
+    handle_signals,
+    stop_at_once,
+)
 from slfm_mujoco.sim.provenance import record_command
 
 SUBCOMMANDS = {
@@ -161,6 +169,10 @@ def _run(argv: Sequence[str] | None) -> int:
             f"{name}: error: out of memory (shorten simulation.t_end or raise simulation.dt)", 2
         )
     except Exception as exc:  # noqa: BLE001 - the one place that turns a bug into one line
+        signum = delivered_signal()
+        if signum is not None:  # a library's cleanup failed on the way out of the interrupt
+            word = "interrupted" if signum == signal.SIGINT else "terminated"
+            return _fail(f"{name}: {word}", 128 + signum)
         return _fail(
             f"{name}: internal error: {type(exc).__name__}: {_one_line(exc)} "
             f"(a bug; please report it with the command line)",
