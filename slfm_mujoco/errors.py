@@ -71,6 +71,8 @@ def delivered_signal() -> int | None:
     The CLI reports an error that surfaces after it (a library's cleanup failing on the way
     out, e.g. numba interrupted while compiling) as that interrupt, not as a bug.
     """
+    if _State.redeliver is not None:  # raised, ignored, and about to be raised again
+        return _State.redeliver
     code = _State.exit_code
     return code - 128 if code is not None and code - 128 in SIGNALS else None
 
@@ -110,6 +112,8 @@ def _on_unraisable(unraisable: "sys.UnraisableHookArgs") -> None:
     the handler would leave the command running with the signal spent. It is sent again
     (the handler back in its raising state) by an alarm (SIGALRM, no thread), so it is
     raised in the command itself once the ignoring code has returned; nothing is printed.
+    Once an interrupt is on its way, other ignored exceptions (a library's ``__del__``
+    failing on the state the interrupt left, seen with llvmlite) are not printed either.
     """
     exc = unraisable.exc_value
     signum = (
@@ -127,6 +131,8 @@ def _on_unraisable(unraisable: "sys.UnraisableHookArgs") -> None:
         signal.signal(signal.SIGALRM, _on_alarm)
         signal.setitimer(signal.ITIMER_REAL, REDELIVERY_SECONDS)
         return
+    if delivered_signal() is not None:
+        return  # a library's destructor failing while the interrupt unwinds it: not news
     _previous_unraisable[0](unraisable)
 
 

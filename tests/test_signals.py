@@ -590,12 +590,17 @@ MASKED = textwrap.dedent("""
     import os, signal, sys
     from slfm_mujoco.cli import main, simulate
 
+    class Broken:  # a library object whose destructor fails on the state left behind
+        def __del__(self):
+            raise AttributeError("no attribute '_as_parameter_'")
+
     def run(args):  # a library that turns the interrupt into its own error (numba compiling)
         try:
             os.kill(os.getpid(), signal.SIGINT)
             for _ in range(100_000):
                 pass
         except KeyboardInterrupt:
+            Broken()  # collected at once: its __del__ raises, Python ignores it
             raise RuntimeError("no compiled object yet") from None
         return 0
 
@@ -606,7 +611,8 @@ MASKED = textwrap.dedent("""
 
 def test_an_error_that_masks_an_interrupt_is_reported_as_the_interrupt():
     """Seen in the stress test on a cold numba cache: `internal error: RuntimeError: no
-    compiled object yet` after a Ctrl-C during compilation; it is the interrupt, exit 130."""
+    compiled object yet` after a Ctrl-C during compilation (and llvmlite's ``__del__``
+    failing); it is the interrupt, exit 130, one line."""
     done = subprocess.run(
         [sys.executable, "-c", MASKED], capture_output=True, text=True, timeout=START_SECONDS
     )
