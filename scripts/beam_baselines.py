@@ -33,8 +33,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import beam_linear  # noqa: E402
 
 from slfm_mujoco.errors import SlfmError  # noqa: E402
+from slfm_mujoco.scenario.scenario import load_scenario  # noqa: E402
 from slfm_mujoco.sim.closed_loop import simulate  # noqa: E402
-from slfm_mujoco.sim.scenario import load_scenario  # noqa: E402
 
 BEAMS = ((5, 0.034), (10, 0.034), (20, 0.034), (10, 0.01))
 """(N, ζ) of the linearized beams every gain set must hold (the proposed design's)."""

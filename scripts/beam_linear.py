@@ -36,7 +36,7 @@ from slfm_mujoco.control.kernel import KernelController
 from slfm_mujoco.control.reference import Reference
 from slfm_mujoco.control.stability import unstable_roots_mixed
 from slfm_mujoco.plant.beam import BeamPlant
-from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.scenario.scenario import load_scenario
 
 
 def beam_linear(plant: BeamPlant, eps: float = 1e-6):

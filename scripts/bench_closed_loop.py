@@ -39,6 +39,7 @@ from mujoco import batch as mj_batch
 import slfm_mujoco
 from slfm_mujoco.control import Controller
 from slfm_mujoco.control.base import Sequential
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import (
     make_controller,
     run_loop,
@@ -47,7 +48,6 @@ from slfm_mujoco.sim.closed_loop import (
     simulate_batch,
 )
 from slfm_mujoco.sim.plants import make_plant
-from slfm_mujoco.sim.scenario import load_scenario
 
 
 def bare_loop(scenario) -> float:
@@ -189,7 +189,7 @@ def batch(t_end: float, n: int, threads: int, repeat: int) -> None:
 RUNS = """
 import time
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.scenario.scenario import load_scenario
 def runs():
     t = time.perf_counter()
     for name, plant in (("table1-tuned", "mujoco"), ("table1-rig", "mujoco"),

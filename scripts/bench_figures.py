@@ -19,8 +19,8 @@ from matplotlib.figure import Figure
 
 from slfm_mujoco.outputs import plotting
 from slfm_mujoco.outputs.figures import RUN_FIGURES
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.scenario import load_scenario
 from slfm_mujoco.sim.trace import Trace
 
 

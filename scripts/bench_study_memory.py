@@ -42,7 +42,7 @@ STUB = """
 import math
 import sys
 
-from slfm_mujoco.sim import montecarlo
+from slfm_mujoco.studies import montecarlo
 
 def sample_scenario(study, values):
     return values

@@ -29,10 +29,10 @@ import numpy as np
 
 from slfm_mujoco.cli import main as slfm
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim import identify as ident
-from slfm_mujoco.sim import replay
-from slfm_mujoco.sim.recording import Recording, read_recording, write_recording
-from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.identify import fit as ident
+from slfm_mujoco.identify import replay
+from slfm_mujoco.identify.recording import Recording, read_recording, write_recording
+from slfm_mujoco.scenario.scenario import load_scenario
 
 SCENARIO = "asen2003-rig"
 LINK_LENGTH = 0.45

@@ -107,7 +107,7 @@ BEAM_SEGMENTS = 10
 
 
 def _scenario(name: str, overrides: dict[str, Any]):
-    from slfm_mujoco.sim.scenario import load_scenario
+    from slfm_mujoco.scenario.scenario import load_scenario
 
     return load_scenario(name, overrides)
 

@@ -24,7 +24,7 @@ Adding a scenario table (e.g. ``[rig]``) takes one call, in the module that owns
 at import time::
 
     from slfm_mujoco.schema import Field
-    from slfm_mujoco.sim.tables import register_table
+    from slfm_mujoco.scenario.tables import register_table
 
     register_table("rig", {
         "latency": Field(float, 0.0, range=(0.0, 0.1), doc="sensor latency [s]"),

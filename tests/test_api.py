@@ -13,9 +13,9 @@ from slfm_mujoco import Controller, load_scenario, register_controller, simulate
 from slfm_mujoco.cli import main
 from slfm_mujoco.control import controllers
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.scenario.scenario import builtin_scenarios
+from slfm_mujoco.scenario.scenario_toml import resolved_toml
 from slfm_mujoco.sim.compare import compare, table_file, write_compare
-from slfm_mujoco.sim.scenario import builtin_scenarios
-from slfm_mujoco.sim.scenario_toml import resolved_toml
 
 SHORT = {"simulation.t_end": 0.3}
 

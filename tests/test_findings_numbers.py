@@ -120,7 +120,7 @@ def test_the_committed_tables_are_the_committed_records_printed():
     """docs/*.md are what ``committed_markdown`` prints from docs/*.json (no hand edits);
     the steady-state figure draws one panel per ranked metric and setting."""
     from slfm_mujoco.outputs.findings import committed_markdown, steady_state_figure
-    from slfm_mujoco.sim.fair_table2 import RANKED
+    from slfm_mujoco.studies.fair_table2 import RANKED
 
     tables = committed_markdown(DOCS)
     assert sorted(tables) == ["fair_table2.md", "fair_table2_steady.md", "order_sweep.md"]

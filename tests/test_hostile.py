@@ -1152,8 +1152,8 @@ TUNE = [
 
 def _study_files(seed: int = 0, blocks: dict[str, str] | None = None) -> dict[str, str]:
     """A study directory ``out`` begun by ``MC`` with ``--seed seed`` (nothing finished)."""
-    from slfm_mujoco.sim.montecarlo import Study, Vary
-    from slfm_mujoco.sim.study_store import study_identity
+    from slfm_mujoco.studies.montecarlo import Study, Vary
+    from slfm_mujoco.studies.study_store import study_identity
 
     study = Study(
         "table1-tuned",

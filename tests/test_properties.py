@@ -27,9 +27,9 @@ from hypothesis import strategies as st
 
 from slfm_mujoco.cli.common import parse_assignments
 from slfm_mujoco.errors import SlfmError, signals_are_held
+from slfm_mujoco.scenario.scenario import Scenario, load_scenario, scenario_from_dict
+from slfm_mujoco.scenario.tables import TABLES, known_tables, table_fields
 from slfm_mujoco.sim import run_dir, trace
-from slfm_mujoco.sim.scenario import Scenario, load_scenario, scenario_from_dict
-from slfm_mujoco.sim.tables import TABLES, known_tables, table_fields
 from slfm_mujoco.sim.trace import METRICS_FILE, Trace
 
 FAST = settings(
@@ -165,7 +165,7 @@ tables = st.dictionaries(
 @given(tables)
 def test_scenario_tables_load_or_one_line(data):
     """A whole scenario file (as TOML parses it) on top of table1-tuned's tables."""
-    from slfm_mujoco.sim.scenario import SCENARIO_DIR, _read_toml
+    from slfm_mujoco.scenario.scenario import SCENARIO_DIR, _read_toml
 
     base = _read_toml(SCENARIO_DIR / "table1-tuned.toml")
     for key, value in data.items():

@@ -11,9 +11,9 @@ from pathlib import Path
 
 from slfm_mujoco.cli.common import print_json
 from slfm_mujoco.cli.simulate import add_run_options, overrides
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.compare import compare, table_file, write_compare
 from slfm_mujoco.sim.run_dir import RunDirectory, check_out
-from slfm_mujoco.sim.scenario import load_scenario
 
 DEFAULT_SCENARIO = "table2-tuned"
 

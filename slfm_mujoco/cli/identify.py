@@ -23,7 +23,7 @@ from slfm_mujoco.cli.common import parse_assignments, print_json
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
     """Register ``identify``."""
-    from slfm_mujoco.sim.identify import FIT_KEYS
+    from slfm_mujoco.identify.fit import FIT_KEYS
 
     p = sub.add_parser(
         "identify", help="fit plant parameters to a recording (mujoco.sysid)", description=__doc__
@@ -98,12 +98,13 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Fit, write DIR, print the table; 0 (unidentifiable keys included), 2 for bad input."""
     from slfm_mujoco.errors import SlfmError
+    from slfm_mujoco.identify import fit as ident
+    from slfm_mujoco.identify import replay
+    from slfm_mujoco.identify.recording import parse_window, read_recording
+    from slfm_mujoco.outputs.identify import fit_figure, prediction_figure
     from slfm_mujoco.outputs.plotting import save_figure
-    from slfm_mujoco.sim import identify as ident
-    from slfm_mujoco.sim import replay
-    from slfm_mujoco.sim.recording import parse_window, read_recording
+    from slfm_mujoco.scenario.scenario import load_scenario
     from slfm_mujoco.sim.run_dir import RunDirectory, check_out
-    from slfm_mujoco.sim.scenario import load_scenario
     from slfm_mujoco.sim.trace import write_json
 
     if args.max_iters < 1:
@@ -159,9 +160,9 @@ def run(args: argparse.Namespace) -> int:
             ident.identified_toml(scenario, result, recording.source)
         )
         write_json(stage / "identified.json", summary)
-        save_figure(ident.fit_figure(result, recording, window, validate), stage / "fit.png")
+        save_figure(fit_figure(result, recording, window, validate), stage / "fit.png")
         for i, p in enumerate(predictions, start=1):
-            save_figure(replay.prediction_figure(p), stage / f"predict-{i}.png")
+            save_figure(prediction_figure(p), stage / f"predict-{i}.png")
     if args.json:
         print_json(summary)
         return 0

@@ -55,8 +55,8 @@ def run(args: argparse.Namespace) -> int:
     """Print the summary (and write the Bode plot); 0 always, bad input exits 2."""
     from slfm_mujoco.interop.linear import bode_figure, linear_summary, lqr_gain
     from slfm_mujoco.outputs.plotting import save_figure
+    from slfm_mujoco.scenario.scenario import load_scenario
     from slfm_mujoco.sim.closed_loop import make_controller
-    from slfm_mujoco.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, parse_assignments(args.set))
     params, rig = scenario.plant, scenario.rig

@@ -3,13 +3,13 @@
 The study directory also holds its figures and report.html (with report.md, the same text):
 summary.json as tables and the figures inline, to open in a browser or share as a folder.
 
-Distributions, seeds and blocks are those of slfm_mujoco.sim.montecarlo. Defaults come
+Distributions, seeds and blocks are those of slfm_mujoco.studies.montecarlo. Defaults come
 from the scenario's [montecarlo] table, if it has one; flags override them (a --vary or
 --grid replaces the table's entry for the same key).
 
 Each block of samples is written to DIR/blocks/ as it finishes; after any interruption the
 same command (or --resume --out DIR) runs only the missing blocks and writes the same
-samples.csv and summary.json as a run that never stopped (slfm_mujoco.sim.study_store). A
+samples.csv and summary.json as a run that never stopped (slfm_mujoco.studies.study_store). A
 different study is never written into DIR: the command is refused, naming what differs.
 """
 
@@ -34,7 +34,10 @@ from slfm_mujoco.outputs.study import (
     study_table,
     success_map_figure,
 )
-from slfm_mujoco.sim.montecarlo import (
+from slfm_mujoco.scenario.scenario import load_scenario
+from slfm_mujoco.sim.plants import PLANTS
+from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
+from slfm_mujoco.studies.montecarlo import (
     GridAxis,
     Study,
     Vary,
@@ -46,10 +49,7 @@ from slfm_mujoco.sim.montecarlo import (
     study_from_table,
     summarize,
 )
-from slfm_mujoco.sim.plants import PLANTS
-from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
-from slfm_mujoco.sim.scenario import load_scenario
-from slfm_mujoco.sim.study_store import (
+from slfm_mujoco.studies.study_store import (
     STUDY_FILE,
     SUMMARY_FILE,
     StudyStore,

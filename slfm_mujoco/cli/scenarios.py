@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 
 from slfm_mujoco.cli.simulate import overrides
-from slfm_mujoco.sim.scenario import builtin_scenarios, load_scenario
-from slfm_mujoco.sim.scenario_toml import resolved_toml
+from slfm_mujoco.scenario.scenario import builtin_scenarios, load_scenario
+from slfm_mujoco.scenario.scenario_toml import resolved_toml
 
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:

@@ -9,10 +9,10 @@ from slfm_mujoco.cli.common import parse_assignments, print_json
 from slfm_mujoco.control import controllers
 from slfm_mujoco.control.proposed import FORMS
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import simulate
 from slfm_mujoco.sim.plants import plants
 from slfm_mujoco.sim.run_dir import check_out, write_run
-from slfm_mujoco.sim.scenario import load_scenario
 
 DEFAULT_SCENARIO = "table1-tuned"
 

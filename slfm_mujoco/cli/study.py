@@ -2,19 +2,19 @@
 
 fair-table2: every controller tuned (seeded TPE, the same trials) on nominal MuJoCo and on
 the rig it runs on, then run on held-out plants, paired against the proposed design
-(slfm_mujoco.sim.fair_table2). order-sweep: q_filter = q_adapt = q from 0.5 to 1, gains
-retuned per order, Monte Carlo plants per order (slfm_mujoco.sim.order_sweep).
+(slfm_mujoco.studies.fair_table2). order-sweep: q_filter = q_adapt = q from 0.5 to 1, gains
+retuned per order, Monte Carlo plants per order (slfm_mujoco.studies.order_sweep).
 robustness: each controller's committed rig tuning on held-out plants under parameter
-spreads, payload, hub friction and gauge noise (slfm_mujoco.sim.robustness). ablations: the
+spreads, payload, hub friction and gauge noise (slfm_mujoco.studies.robustness). ablations: the
 proposed design's rig tuning with one ingredient off at a time, paired on the held-out
-plants (slfm_mujoco.sim.ablations; --budget quick, subset (50 plants) or full).
+plants (slfm_mujoco.studies.ablations; --budget quick, subset (50 plants) or full).
 fair-table2-steady: no tuning; the committed fair Table 2 gains rerun on the first held-out
 plants, ranked on the whole-run RMSE, the RMSE and max error after settling and the
-start-up (slfm_mujoco.sim.steady_state; --budget quick, subset (50 plants) or full).
+start-up (slfm_mujoco.studies.steady_state; --budget quick, subset (50 plants) or full).
 
 Every tuning keeps its trials in DIR/tunings/.../tune.db and every set of runs its blocks
 in its own directory: stopped and started again with the same --out, a study reuses every
-finished trial and sample and writes the same tables (slfm_mujoco.sim.study_steps).
+finished trial and sample and writes the same tables (slfm_mujoco.studies.study_steps).
 Writes DIR/study.json (budget, seeds, tables, the command that remakes it), DIR/NAME.md
 and, for the sweep, DIR/order_sweep.png. --budget quick is the same pipeline in seconds.
 """
@@ -44,11 +44,11 @@ from slfm_mujoco.outputs.findings import (
 )
 from slfm_mujoco.outputs.plotting import save_figure
 from slfm_mujoco.outputs.robustness import robustness_figure, robustness_markdown
-from slfm_mujoco.sim import ablations, fair_table2, order_sweep, robustness, steady_state
-from slfm_mujoco.sim.montecarlo import connect_dask
 from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
-from slfm_mujoco.sim.study_steps import Runner, StudyRecord
-from slfm_mujoco.sim.study_store import STUDY_FILE
+from slfm_mujoco.studies import ablations, fair_table2, order_sweep, robustness, steady_state
+from slfm_mujoco.studies.montecarlo import connect_dask
+from slfm_mujoco.studies.study_steps import Runner, StudyRecord
+from slfm_mujoco.studies.study_store import STUDY_FILE
 
 
 @dataclasses.dataclass(frozen=True)

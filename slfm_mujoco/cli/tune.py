@@ -3,7 +3,7 @@
 Every trial is stored as it ends in an Optuna RDB storage, by default the SQLite file
 DIR/tune.db: after any interruption the same command continues the study to --trials
 completed trials and ends with the same trials and best trial as a run that never stopped
-(each trial's TPE sampler is seeded from --seed and the trial's number; slfm_mujoco.sim.tune).
+(each trial's TPE sampler is seeded from --seed and the trial's number; slfm_mujoco.studies.tune).
 optuna-dashboard sqlite:///DIR/tune.db shows the study.
 """
 
@@ -18,10 +18,10 @@ from slfm_mujoco.control.base import SearchDim
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.study import save_search_figure
 from slfm_mujoco.sim.metrics import LIMIT_METRICS
-from slfm_mujoco.sim.montecarlo import Vary
 from slfm_mujoco.sim.plants import PLANTS
 from slfm_mujoco.sim.run_dir import RunDirectory, StudyDirectory, check_out
-from slfm_mujoco.sim.tune import (
+from slfm_mujoco.studies.montecarlo import Vary
+from slfm_mujoco.studies.tune import (
     ROBUST_STATS,
     SEARCH_FILE,
     TUNE_DB,

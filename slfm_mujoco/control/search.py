@@ -1,7 +1,7 @@
 """The tuner's search space: one gain searched in [low, high] (``slfm tune``).
 
 A controller declares its default space as ``Controller.search_space``, a tuple of
-:class:`SearchDim`; :mod:`slfm_mujoco.sim.tune` searches it.
+:class:`SearchDim`; :mod:`slfm_mujoco.studies.tune` searches it.
 """
 
 from __future__ import annotations

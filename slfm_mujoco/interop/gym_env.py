@@ -59,10 +59,10 @@ from gymnasium import spaces
 
 from slfm_mujoco.checks import check_nonnegative, check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim import engine
 from slfm_mujoco.sim.closed_loop import scenario_disturbance
 from slfm_mujoco.sim.plants import make_plant
-from slfm_mujoco.sim.scenario import load_scenario
 
 ENV_ID = "slfm_mujoco/SLFM-v0"
 DEFAULT_TORQUE_LIMIT = 5.0

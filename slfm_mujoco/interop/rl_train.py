@@ -6,8 +6,8 @@ torch); running the trained policy needs numpy only (:mod:`slfm_mujoco.control.r
 Each episode is :class:`~slfm_mujoco.interop.gym_env.SlfmEnv` on :data:`TRAIN_SCENARIO`
 (the rig: 5 N·m limit, encoder, noisy gauge, observer, 1 kHz, one sample of delay, link
 damping) for :data:`EPISODE_SECONDS`, on a plant drawn from the fair Table 2's held-out
-spread (:data:`~slfm_mujoco.sim.fair_table2.HELDOUT_VARY`: K_s, J_l, B_eq each × U(0.9, 1.1),
-and the sensor-noise seed, :data:`~slfm_mujoco.sim.fair_table2.NOISE_VARY`): domain
+spread (:data:`~slfm_mujoco.studies.fair_table2.HELDOUT_VARY`: K_s, J_l, B_eq each × U(0.9, 1.1),
+and the sensor-noise seed, :data:`~slfm_mujoco.studies.fair_table2.NOISE_VARY`): domain
 randomization, so that the policy is not fitted to one plant. The reward is the
 environment's with its constraint terms on (:data:`REWARD`): the tracking error, the
 torque, a penalty growing over the last 20 % before each bound |x_i| < k_ci(t), and a breach
@@ -37,9 +37,9 @@ from gymnasium import spaces
 from slfm_mujoco.control.rl import N_FEATURES, MlpPolicy, policy_input
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.interop.gym_env import SlfmEnv
-from slfm_mujoco.sim.fair_table2 import HELDOUT_VARY, NOISE_VARY
-from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.trace import write_json
+from slfm_mujoco.studies.fair_table2 import HELDOUT_VARY, NOISE_VARY
 
 TRAIN_SCENARIO = "table1-rig"
 EPISODE_SECONDS = 6.5

@@ -3,7 +3,7 @@
 :func:`ablations_markdown`: per variant, P(held), then per ranked metric the mean with its
 bootstrap 95 % and the paired difference to the design as tuned; :func:`ablations_figure`:
 each variant's paired difference in the whole-run and the settled RMSE, with its interval
-(:mod:`slfm_mujoco.sim.ablations`).
+(:mod:`slfm_mujoco.studies.ablations`).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from slfm_mujoco.sim.fair_table2 import RANKED
+from slfm_mujoco.studies.fair_table2 import RANKED
 
 
 def _ci(entry: dict[str, Any] | None, fmt: str = "{:.5f}") -> str:

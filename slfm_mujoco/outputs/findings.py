@@ -1,7 +1,7 @@
 """The tables and the figure of the two findings studies, from their ``study.json``.
 
 ``fair_table2_markdown`` and ``order_sweep_markdown`` read the ``tables`` of a study record
-(:mod:`slfm_mujoco.sim.fair_table2`, :mod:`slfm_mujoco.sim.order_sweep`);
+(:mod:`slfm_mujoco.studies.fair_table2`, :mod:`slfm_mujoco.studies.order_sweep`);
 ``order_sweep_figure`` draws P(held) and P(finished), the median RMSE and the median TV(u)
 of the finished runs against q, with their 95 % intervals as error bars.
 """
@@ -115,7 +115,7 @@ RANK_LABELS = {
 
 
 def ranked_markdown(ranked: dict[str, Any]) -> list[str]:
-    """One ranked table (:func:`~slfm_mujoco.sim.fair_table2.ranked_tables`).
+    """One ranked table (:func:`~slfm_mujoco.studies.fair_table2.ranked_tables`).
 
     Each metric's mean [95 %] (n) per controller, its paired difference to the proposed
     design, and the order on each metric.

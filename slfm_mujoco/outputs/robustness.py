@@ -3,7 +3,7 @@
 :func:`robustness_markdown`: per condition, one row per controller (P(held) with Wilson's
 95 %, P(finished), whole-run and after-settling RMSE with their bootstrap 95 %, torques);
 :func:`robustness_figure`: P(held) against the condition, one line per controller, with
-its interval as error bars (:mod:`slfm_mujoco.sim.robustness`).
+its interval as error bars (:mod:`slfm_mujoco.studies.robustness`).
 """
 
 from __future__ import annotations

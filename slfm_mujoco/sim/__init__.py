@@ -1,1 +1,4 @@
-"""Runs: scenarios, the plant registry, the one closed loop, metrics, the trace, comparisons."""
+"""Runs: the plant registry, the one closed loop and its compiled engine, open loop, validation.
+
+Also what a run leaves: metrics, the trace, run directories, provenance, comparisons.
+"""

@@ -37,10 +37,10 @@ from slfm_mujoco.control.base import StackedController
 from slfm_mujoco.errors import Divergence, SlfmError
 from slfm_mujoco.plant.interface import Plant
 from slfm_mujoco.plant.rig import RigParams
+from slfm_mujoco.scenario.scenario import Scenario
 from slfm_mujoco.sim import engine
 from slfm_mujoco.sim.metrics import Metrics, compute_metrics
 from slfm_mujoco.sim.plants import make_plant
-from slfm_mujoco.sim.scenario import Scenario
 from slfm_mujoco.sim.trace import Trace
 
 DIVERGENCE_LIMIT = engine.DIVERGENCE_LIMIT

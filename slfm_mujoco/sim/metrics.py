@@ -10,12 +10,9 @@ from typing import Annotated, Any, Literal, TypedDict
 import numpy as np
 
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.scenario.simulation import SETTLE_TIME
 from slfm_mujoco.sim.provenance import provenance
 from slfm_mujoco.sim.trace import Trace
-
-SETTLE_TIME = 2.0
-"""Default start of the settled window of the ``*_after_settle`` metrics [s]
-(``simulation.settle``, ``--settle``)."""
 
 BAND = 0.02
 """Half-width of the tracking band of the start-up metric ``band_entry_time`` [rad]: Table 1's

@@ -24,9 +24,9 @@ from slfm_mujoco.plant.beam import BeamParams, BeamPlant
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import exact_response
+from slfm_mujoco.scenario.scenario import Scenario
 from slfm_mujoco.sim.closed_loop import run_meta, run_one, scenario_disturbance
 from slfm_mujoco.sim.plants import PLANTS, make_plant
-from slfm_mujoco.sim.scenario import Scenario
 from slfm_mujoco.sim.trace import Trace
 from slfm_mujoco.sim.validate import multisine_torque, simulate_open_loop
 

@@ -17,7 +17,7 @@ from slfm_mujoco.plant.beam import BeamPlant, check_segments, default_timestep
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.reduced_plants import FractionalPlant, IntegerPlant
 from slfm_mujoco.plugins import load_entry_points
-from slfm_mujoco.sim.scenario import Scenario
+from slfm_mujoco.scenario.scenario import Scenario
 
 
 def _mujoco(scenario: Scenario) -> MujocoPlant:

@@ -13,8 +13,8 @@ from slfm_mujoco.control.output import output_references, output_state
 from slfm_mujoco.control.output_lqr import output_transform
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.plant.reduced import state_matrices, zoh_matrices
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.scenario import load_scenario
 
 BASELINES = ("dsc_y", "smc_y", "lqr_y")
 RNG = np.random.default_rng(21)

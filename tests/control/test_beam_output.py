@@ -10,8 +10,8 @@ from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.output import output_references
 from slfm_mujoco.control.output_proposed import OutputProposedController
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import make_controller, simulate
-from slfm_mujoco.sim.scenario import load_scenario
 
 _SPEC = importlib.util.spec_from_file_location(
     "beam_linear", Path(__file__).resolve().parents[2] / "scripts" / "beam_linear.py"

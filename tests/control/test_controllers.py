@@ -19,8 +19,8 @@ from slfm_mujoco.control.stability import (
 )
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.exact import caputo_sine_series
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import make_controller, simulate
-from slfm_mujoco.sim.scenario import load_scenario
 
 SHORT = {"simulation.t_end": 0.3}
 

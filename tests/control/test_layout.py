@@ -16,8 +16,8 @@ from slfm_mujoco.control import (
 )
 from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import make_controller
-from slfm_mujoco.sim.scenario import load_scenario
 
 MODULES = (proposed, dsc, smc, lqr, state_feedback, output, output_proposed, output_dsc, output_smc)
 LAYOUTS = [

@@ -9,8 +9,8 @@ from scipy.optimize import Bounds, LinearConstraint, minimize
 from slfm_mujoco.cli import main
 from slfm_mujoco.control.mpc import MpcController, delayed_model
 from slfm_mujoco.plant.reduced import zoh_matrices
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import make_controller
-from slfm_mujoco.sim.scenario import load_scenario
 
 ACCURATE = {"tolerance": 1e-8, "max_iter": 100_000, "polishing": True}
 """OSQP run to convergence and polished, for the comparisons to 1e-6."""

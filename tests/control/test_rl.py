@@ -24,7 +24,7 @@ class Refuse:  # an import of torch or Stable-Baselines3 now raises ImportError
 
 sys.meta_path.insert(0, Refuse())
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.scenario.scenario import load_scenario
 m = simulate(load_scenario("table1-rig", {"simulation.t_end": 0.3}), "mujoco", "rl").metrics
 print(m["status"], m["peak_applied_torque"], "torch" in sys.modules)
 """

@@ -310,7 +310,7 @@ def _quanser_abcd(j_eq, j_l, k_s, b_eq, c1, c2):
 
 def test_quanser_rig_linearization_is_quanser_abcd_and_its_poles():
     from slfm_mujoco.plant.reduced import rig_state_matrices
-    from slfm_mujoco.sim.scenario import load_scenario
+    from slfm_mujoco.scenario.scenario import load_scenario
 
     scenario = load_scenario("quanser-rig", {"rig.link_damping": 0.0})
     p, rig = scenario.plant, scenario.rig

@@ -25,8 +25,8 @@ from slfm_mujoco.reproduce import (
     VIDEO_FILE,
     reproduce,
 )
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
-from slfm_mujoco.sim.scenario import load_scenario
 from slfm_mujoco.sim.trace import METRICS_FILE
 
 

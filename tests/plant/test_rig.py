@@ -17,9 +17,9 @@ from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import Sensors, VelocityFilter, quantize
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import run_loop, simulate
 from slfm_mujoco.sim.plants import make_plant
-from slfm_mujoco.sim.scenario import load_scenario
 
 SENSED = {
     "rig.encoder_counts": 4096,

@@ -6,8 +6,8 @@ import pytest
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import zoh_matrices
 from slfm_mujoco.plant.reduced_plants import IntegerPlant
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import run_one, simulate
-from slfm_mujoco.sim.scenario import load_scenario
 
 X0 = np.array([0.2, 0.1, 0.15, 0.05])
 

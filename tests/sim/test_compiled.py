@@ -10,14 +10,14 @@ import sys
 import numpy as np
 import pytest
 
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import simulate, simulate_batch
-from slfm_mujoco.sim.scenario import load_scenario
 
 RUN = """
 import json, sys
 import numpy as np
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.scenario.scenario import load_scenario
 out = {}
 for name, plant, ctrl in (("table1-rig", "mujoco", "proposed"),
                           ("quanser-rig", "mujoco", "proposed"),

@@ -8,10 +8,10 @@ import pytest
 from slfm_mujoco.control.replay import ReplayController
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import make_controller, simulate, simulate_batch
 from slfm_mujoco.sim.open_loop import open_loop_trace
 from slfm_mujoco.sim.plants import make_plant
-from slfm_mujoco.sim.scenario import load_scenario
 
 NOMINAL = PlantParams()
 

@@ -107,7 +107,7 @@ def test_cases_are_the_recorded_scenarios():
     A scenario added after the recording has no reference (it would fail on missing keys);
     one dropped from the tuple would silently stop being compared.
     """
-    from slfm_mujoco.sim.scenario import builtin_scenarios
+    from slfm_mujoco.scenario.scenario import builtin_scenarios
 
     in_file = {k.split("|")[0] for k in REFERENCE.files if "|batch|" not in k}
     assert set(record_traces.RECORDED_SCENARIOS) == in_file

@@ -5,8 +5,8 @@ import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import ParameterError
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.metrics import STATUSES, TRACKING_BOUND, compute_metrics
-from slfm_mujoco.sim.scenario import load_scenario
 from slfm_mujoco.sim.trace import Trace
 
 

@@ -21,6 +21,7 @@ from slfm_mujoco.control import controllers
 from slfm_mujoco.control.base import Sequential
 from slfm_mujoco.control.kernel import KernelController
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.scenario.scenario import builtin_scenarios, load_scenario
 from slfm_mujoco.sim import engine
 from slfm_mujoco.sim.closed_loop import (
     make_controller,
@@ -29,7 +30,6 @@ from slfm_mujoco.sim.closed_loop import (
     scenario_disturbance,
 )
 from slfm_mujoco.sim.plants import make_plant
-from slfm_mujoco.sim.scenario import builtin_scenarios, load_scenario
 
 TOL = 1e-12
 T_END = 0.05

@@ -15,17 +15,18 @@ import pytest
 from slfm_mujoco.cli import main
 from slfm_mujoco.control.state_feedback import StateFeedbackController
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.identify import replay
+from slfm_mujoco.identify.recording import Recording, read_recording, write_recording
 from slfm_mujoco.plant.beam import BeamPlant
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced_plants import FractionalPlant, IntegerPlant
-from slfm_mujoco.sim import engine, replay
+from slfm_mujoco.scenario.scenario import load_scenario
+from slfm_mujoco.sim import engine
 from slfm_mujoco.sim.closed_loop import make_controller, run_one, simulate
-from slfm_mujoco.sim.recording import Recording, read_recording, write_recording
-from slfm_mujoco.sim.scenario import load_scenario
 
 pytest.importorskip("absl", reason="mujoco.sysid needs the extra mujoco[sysid]")
-from slfm_mujoco.sim import identify as ident  # noqa: E402
+from slfm_mujoco.identify import fit as ident  # noqa: E402
 
 LAB = PlantParams(j_eq=0.002, j_l=0.014175, k_s=1.8132, b_eq=0.0, link_length=0.45)
 """The ASEN 2003 data sheet's plant."""

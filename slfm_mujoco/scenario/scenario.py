@@ -3,14 +3,14 @@
 A scenario names everything a run needs except the plant kind and the controller: plant
 parameters, reference, initial state, constraints k_ci(t), disturbance d(t), time steps,
 and one table of gains per controller. Built-in scenarios live in
-``slfm_mujoco/sim/scenarios/NAME.toml``; :func:`load_scenario` also takes a path.
+``slfm_mujoco/scenario/scenarios/NAME.toml``; :func:`load_scenario` also takes a path.
 
-Every table is declared in :data:`~slfm_mujoco.sim.tables.TABLES` (a
+Every table is declared in :data:`~slfm_mujoco.scenario.tables.TABLES` (a
 :class:`~slfm_mujoco.schema.Field` per key)
 and checked by one layer, :mod:`slfm_mujoco.schema`: types, vector lengths, ranges,
 unknown tables and keys (with "did you mean"). A controller's table is declared by its
 gains dataclass. Another module adds a table with
-:func:`~slfm_mujoco.sim.tables.register_table`; its checked
+:func:`~slfm_mujoco.scenario.tables.register_table`; its checked
 values are in :attr:`Scenario.tables`.
 
 ``extends = "NAME"`` or ``extends = "PATH.toml"`` starts from another scenario (a path is
@@ -26,8 +26,8 @@ controllers' knowledge only, and a study that varies ``plant.*`` keeps a nominal
 Checks across tables: the initial state and the reference stay inside the constraints
 (|x_i(0)| < k_ci(0); |y_d(t)| < k_c1(t) and |ẏ_d(t)| < k_c2(t) on the run, since tracking
 needs x1 ≈ y_d and x2 ≈ ẏ_d), the reference is below the controller's Nyquist frequency,
-and the run fits its budgets (:mod:`slfm_mujoco.sim.simulation`). The one TOML writer is
-:mod:`slfm_mujoco.sim.scenario_toml`.
+and the run fits its budgets (:mod:`slfm_mujoco.scenario.simulation`). The one TOML writer is
+:mod:`slfm_mujoco.scenario.scenario_toml`.
 """
 
 from __future__ import annotations
@@ -49,9 +49,8 @@ from slfm_mujoco.errors import ParameterError, SlfmError
 from slfm_mujoco.plant.params import PLANT_FIELDS, PlantParams
 from slfm_mujoco.plant.reduced import Disturbance
 from slfm_mujoco.plant.rig import RigParams
-from slfm_mujoco.schema import check_table, fmt, unknown_key, unknown_name
-from slfm_mujoco.sim.simulation import Simulation
-from slfm_mujoco.sim.tables import (
+from slfm_mujoco.scenario.simulation import Simulation
+from slfm_mujoco.scenario.tables import (
     FREE_TABLES,
     TABLES,
     TOP_KEYS,
@@ -60,6 +59,7 @@ from slfm_mujoco.sim.tables import (
     known_tables,
     table_fields,
 )
+from slfm_mujoco.schema import check_table, fmt, unknown_key, unknown_name
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 

@@ -11,7 +11,7 @@ same ``samples.csv``. The samples run in blocks (:func:`block_range`) of ``Study
 consecutive indices, one batch (:func:`~slfm_mujoco.sim.closed_loop.simulate_batch`) and
 one task each, so a sample is always batched with the same others. :func:`iter_blocks`
 yields the blocks as they finish, at most :data:`IN_FLIGHT` per worker queued (bounded
-memory); :mod:`slfm_mujoco.sim.study_store` writes them to disk, :func:`run_study` keeps
+memory); :mod:`slfm_mujoco.studies.study_store` writes them to disk, :func:`run_study` keeps
 them in memory (small studies: robust tuning).
 
 Distributions (``--vary KEY=DIST``):
@@ -49,9 +49,9 @@ import numpy as np
 from slfm_mujoco.checks import MAX_RUNS, check_count, check_workers
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.metrics import SAMPLE_COLUMNS, sample_value
 from slfm_mujoco.sim.plants import PLANTS
-from slfm_mujoco.sim.scenario import load_scenario
 from slfm_mujoco.workers import process_pool
 
 DISTRIBUTIONS = {
@@ -566,7 +566,7 @@ def run_study(
     dask: Any = None,
     progress: Callable[[int], None] | None = None,
 ) -> StudyResult:
-    """Every sample of ``study``, in memory (for a study on disk, see ``sim.study_store``).
+    """Every sample of ``study``, in memory (for a study on disk, see ``studies.study_store``).
 
     ``workers`` and ``dask`` as for :func:`iter_blocks`; ``progress(n)`` is called as n more
     samples finish.

@@ -14,7 +14,10 @@ import math
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.plant.model import INTEGRATORS
 from slfm_mujoco.schema import Field, fmt
-from slfm_mujoco.sim.metrics import SETTLE_TIME
+
+SETTLE_TIME = 2.0
+"""Default start of the settled window of the ``*_after_settle`` metrics [s]
+(``simulation.settle``, ``--settle``)."""
 
 BYTES_PER_SAMPLE = 8 * 64
 """Memory of one control sample of a run [B]: the trace arrays (t, x, u, y_d, k_c, qpos and

@@ -10,11 +10,11 @@ from slfm_mujoco.cli import main
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.scenario.scenario import load_scenario
+from slfm_mujoco.scenario.scenario_toml import scenario_toml
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.montecarlo import run_study
-from slfm_mujoco.sim.scenario import load_scenario
-from slfm_mujoco.sim.scenario_toml import scenario_toml
-from slfm_mujoco.sim.tune import (
+from slfm_mujoco.studies.montecarlo import run_study
+from slfm_mujoco.studies.tune import (
     SCENARIO_FILE,
     SEARCH_FILE,
     TuneSpec,
@@ -257,7 +257,7 @@ def tuned_straight(tmp_path_factory):
 def test_an_interrupted_tuning_run_continues_to_the_same_trials(
     tmp_path, monkeypatch, tuned_straight
 ):
-    import slfm_mujoco.sim.tune as tune_module
+    import slfm_mujoco.studies.tune as tune_module
 
     real, calls = tune_module.evaluate, []
 
@@ -314,7 +314,7 @@ def test_a_tuning_run_killed_with_sigkill_continues_to_the_same_trials(tmp_path,
 
 
 def test_optuna_alone_does_not_restore_the_sampler_on_resume(tmp_path):
-    # The premise of sim.tune.trial_sampler: a study continued with TPESampler(seed) draws
+    # The premise of studies.tune.trial_sampler: a study continued with TPESampler(seed) draws
     # from a fresh generator, so its trials after the resume are not the uninterrupted ones.
     import optuna
 

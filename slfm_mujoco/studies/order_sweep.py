@@ -2,7 +2,7 @@
 
 For each order q of ``budget.orders`` (q = 1 is the integer design, the same budget) and
 each setting of :data:`SETTINGS` the study (``slfm study order-sweep``) runs, as resumable
-steps (:mod:`slfm_mujoco.sim.study_steps`): a seeded TPE search of c and β
+steps (:mod:`slfm_mujoco.studies.study_steps`): a seeded TPE search of c and β
 (``budget.trials`` trials, RMSE [rad] on the nominal plant, a breach infeasible), warm
 started from the robust rig gains of ``table1-rig`` (:data:`WARM_START`, the same start at
 every order and in both settings), then the tuned file on ``budget.samples`` Monte Carlo
@@ -22,11 +22,11 @@ import numpy as np
 
 from slfm_mujoco.checks import check_count
 from slfm_mujoco.control.proposed import ProposedController
-from slfm_mujoco.sim.montecarlo import Study, Vary, held_counts
-from slfm_mujoco.sim.paired import bootstrap_ci
-from slfm_mujoco.sim.scenario import load_scenario
-from slfm_mujoco.sim.study_steps import Runner, sample_step, tune_step
-from slfm_mujoco.sim.tune import SCENARIO_FILE, TuneSpec
+from slfm_mujoco.scenario.scenario import load_scenario
+from slfm_mujoco.studies.montecarlo import Study, Vary, held_counts
+from slfm_mujoco.studies.paired import bootstrap_ci
+from slfm_mujoco.studies.study_steps import Runner, sample_step, tune_step
+from slfm_mujoco.studies.tune import SCENARIO_FILE, TuneSpec
 
 VARY = tuple(Vary(f"plant.{k}", "uniform", 0.8, 1.2) for k in ("k_s", "j_l", "b_eq"))
 """The Monte Carlo plants: K_s, J_l, B_eq each × uniform(0.8, 1.2)."""

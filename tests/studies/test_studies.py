@@ -11,8 +11,8 @@ import pytest
 from scipy import stats
 
 from slfm_mujoco.cli import main
-from slfm_mujoco.sim import study_steps
-from slfm_mujoco.sim.paired import bootstrap_ci, paired_difference, wilcoxon_p
+from slfm_mujoco.studies import study_steps
+from slfm_mujoco.studies.paired import bootstrap_ci, paired_difference, wilcoxon_p
 
 
 def _tables(out):
@@ -46,7 +46,7 @@ def test_a_study_interrupted_and_resumed_equals_one_run_straight(tmp_path, monke
 
     # The first tuning is finished: resuming it runs no trial (tune.db holds them all).
     first = sorted((resumed / "tunings").rglob("search.json"))[0].parent
-    from slfm_mujoco.sim import tune as tune_module
+    from slfm_mujoco.studies import tune as tune_module
 
     n_db = len(
         tune_module.optuna.load_study(
@@ -196,7 +196,7 @@ def test_the_steady_state_study_at_the_quick_budget_ranks_every_metric(tmp_path,
     argv = ["study", "fair-table2-steady", "--budget", "quick", "--workers", "1", "--quiet"]
     assert main([*argv, "--out", str(out)]) == 0
     record = json.loads((out / "study.json").read_text())
-    from slfm_mujoco.sim.fair_table2 import RANKED
+    from slfm_mujoco.studies.fair_table2 import RANKED
 
     for setting in ("mujoco", "rig"):
         ranked = record["tables"][setting]["ranked"]

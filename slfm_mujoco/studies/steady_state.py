@@ -10,13 +10,13 @@ file) on
 1. its own setting (one run; its whole-run RMSE must equal the committed one exactly,
    else the study stops: the committed results do not move), and
 2. the first ``budget.heldout`` plants of the committed held-out set (the same seed and
-   draws, :data:`~slfm_mujoco.sim.fair_table2.HELDOUT_VARY`, on the rig also the noise
+   draws, :data:`~slfm_mujoco.studies.fair_table2.HELDOUT_VARY`, on the rig also the noise
    seed): sample i is plant i of the committed 1000.
 
-and ranks them on each metric of :data:`~slfm_mujoco.sim.fair_table2.RANKED` (the whole
+and ranks them on each metric of :data:`~slfm_mujoco.studies.fair_table2.RANKED` (the whole
 run, after settling at t ≥ 2 s, and the start-up: the time to enter and stay in
 |S1| ≤ 0.02 rad and the overshoot), each with its bootstrap 95 % and the paired difference
-to the proposed design (:func:`~slfm_mujoco.sim.fair_table2.ranked_tables`).
+to the proposed design (:func:`~slfm_mujoco.studies.fair_table2.ranked_tables`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from typing import Any
 
 from slfm_mujoco.checks import check_count
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim.fair_table2 import (
+from slfm_mujoco.studies.fair_table2 import (
     HELDOUT_VARY,
     NOISE_VARY,
     NOMINAL_KEYS,
@@ -38,8 +38,8 @@ from slfm_mujoco.sim.fair_table2 import (
     heldout_study,
     ranked_tables,
 )
-from slfm_mujoco.sim.montecarlo import Study, held_counts
-from slfm_mujoco.sim.study_steps import Runner, sample_step
+from slfm_mujoco.studies.montecarlo import Study, held_counts
+from slfm_mujoco.studies.study_steps import Runner, sample_step
 
 COMMITTED = Path(__file__).resolve().parent.parent / "docs" / "fair_table2.json"
 """The committed fair Table 2 whose gains the study reruns."""

@@ -38,7 +38,9 @@ from pathlib import Path
 from typing import Any
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim.montecarlo import (
+from slfm_mujoco.scenario.scenario import load_scenario
+from slfm_mujoco.sim.trace import atomic_path, write_json
+from slfm_mujoco.studies.montecarlo import (
     GridAxis,
     Study,
     Vary,
@@ -50,8 +52,6 @@ from slfm_mujoco.sim.montecarlo import (
     nominal_values,
     parse_row,
 )
-from slfm_mujoco.sim.scenario import load_scenario
-from slfm_mujoco.sim.trace import atomic_path, write_json
 
 STUDY_FILE = "study.json"
 BLOCKS_DIR = "blocks"

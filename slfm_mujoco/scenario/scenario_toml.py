@@ -5,7 +5,7 @@
 table a run uses, each key at the value the run uses (the checked tables of
 :attr:`Scenario.tables` with their defaults, and every registered controller's gains), and
 :func:`resolved_toml` writes them (``slfm scenario show``). Loading the output with
-:func:`~slfm_mujoco.sim.scenario.load_scenario` gives the same scenario: the round trip is
+:func:`~slfm_mujoco.scenario.scenario.load_scenario` gives the same scenario: the round trip is
 tested. ``q = "plant"`` in a gain table stays as written, since its value depends on the
 plant a run uses.
 """
@@ -24,8 +24,8 @@ import numpy as np
 from slfm_mujoco.control import controllers, resolve_alias
 from slfm_mujoco.control.base import PLANT_ORDER_WORD, parse_gains
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim.scenario import Scenario
-from slfm_mujoco.sim.tables import FREE_TABLES
+from slfm_mujoco.scenario.scenario import Scenario
+from slfm_mujoco.scenario.tables import FREE_TABLES
 
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 

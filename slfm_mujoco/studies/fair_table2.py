@@ -2,7 +2,7 @@
 
 For each controller of :data:`COMPARED` and each setting of
 :data:`SETTINGS` the study (``slfm study fair-table2``) runs, as resumable steps
-(:mod:`slfm_mujoco.sim.study_steps`):
+(:mod:`slfm_mujoco.studies.study_steps`):
 
 1. a seeded TPE search of ``budget.trials`` trials from the file's gains, objective RMSE
    [rad] (``mujoco``: nominal ``table2-tuned``; ``rig``: ``table2-rig`` with the goals
@@ -13,7 +13,7 @@ For each controller of :data:`COMPARED` and each setting of
 3. the tuned file on ``budget.heldout`` held-out plants (K_s, J_l, B_eq each uniform
    ±10 %, seed ``budget.heldout_seed``, which no tuning saw; on the rig the noise seed is
    drawn too), the same plants for every controller, so that the differences to the
-   proposed design are paired (:func:`~slfm_mujoco.sim.paired.paired_difference`).
+   proposed design are paired (:func:`~slfm_mujoco.studies.paired.paired_difference`).
 
 :func:`run_fair_table2` returns the tables of ``study.json``.
 """
@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 
 from slfm_mujoco.checks import check_count
-from slfm_mujoco.sim.montecarlo import Study, Vary, held_counts
-from slfm_mujoco.sim.paired import bootstrap_ci, paired_difference
-from slfm_mujoco.sim.study_steps import Runner, sample_step, tune_step
-from slfm_mujoco.sim.tune import SCENARIO_FILE, TuneSpec
+from slfm_mujoco.studies.montecarlo import Study, Vary, held_counts
+from slfm_mujoco.studies.paired import bootstrap_ci, paired_difference
+from slfm_mujoco.studies.study_steps import Runner, sample_step, tune_step
+from slfm_mujoco.studies.tune import SCENARIO_FILE, TuneSpec
 
 COMPARED = ("proposed", "dsc", "smc", "lqr")
 """The controllers of the table (the registry's others are excitations, not designs)."""

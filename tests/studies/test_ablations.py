@@ -11,7 +11,7 @@ import pytest
 from slfm_mujoco.cli import main
 from slfm_mujoco.control import proposed
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.sim import ablations
+from slfm_mujoco.studies import ablations
 
 
 def _p(kc: np.ndarray, barrier: float = 1.0, compensate: float = 1.0, nn: int = 3) -> np.ndarray:

@@ -12,7 +12,7 @@ MuJoCo plant of the candidate parameters, whole in one compiled call
 
 The model starts at :func:`start_state`: the first readings (rates from the rate columns,
 if any), or the scenario's ``[initial]`` where it agrees with them to
-:data:`~slfm_mujoco.sim.identify.START_TOLERANCE` reading noises.
+:data:`~slfm_mujoco.identify.fit.START_TOLERANCE` reading noises.
 """
 
 from __future__ import annotations
@@ -26,11 +26,12 @@ import numpy as np
 
 from slfm_mujoco.control.state_feedback import StateFeedbackController
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.identify.keys import with_values
+from slfm_mujoco.identify.recording import Recording
 from slfm_mujoco.plant.coordinates import joint_to_paper
 from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+from slfm_mujoco.scenario.scenario import Scenario
 from slfm_mujoco.sim import engine
-from slfm_mujoco.sim.recording import Recording
-from slfm_mujoco.sim.scenario import Scenario
 
 REPLAYABLE = {"state_feedback": StateFeedbackController}
 """Controllers a closed-loop recording may name: those that take a recorded reference."""
@@ -141,7 +142,7 @@ def rollout(recording: Recording, scenario: Scenario, x0: np.ndarray, controller
 class LoopProblem:
     """The residual of a closed-loop recording for ``sysid.optimize`` (module docstring).
 
-    Same interface as the open-loop problem of :mod:`slfm_mujoco.sim.identify`:
+    Same interface as the open-loop problem of :mod:`slfm_mujoco.identify.fit`:
     ``params``, ``scale``, ``values(x)``, ``residual_fn(x, params)``, ``simulate(x)``.
     """
 
@@ -171,8 +172,6 @@ class LoopProblem:
 
     def scenario_at(self, x: np.ndarray) -> Scenario:
         """The scenario with the keys at the relative values x."""
-        from slfm_mujoco.sim.identify import with_values
-
         plant, rig = with_values(self.scenario, self.values(x))
         return dataclasses.replace(self.scenario, plant=plant, rig=rig)
 
@@ -337,30 +336,3 @@ def predict(
         status=run.status,
         warning=warning,
     )
-
-
-def prediction_figure(prediction: Prediction):
-    """Measured against predicted θ and α [rad] of one held-out recording."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8.0, 5.5))
-    axes = fig.subplots(2, 1, sharex=True)
-    labels = ("θ hub [rad]", "α deflection [rad]")
-    for i, (ax, label) in enumerate(zip(axes, labels, strict=True)):
-        ax.plot(prediction.t, prediction.measured[i], color="0.55", linewidth=0.8, label="measured")
-        ax.plot(
-            prediction.t, prediction.predicted[i], color="tab:red", linewidth=0.9, label="predicted"
-        )
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-        ax.set_title(f"NRMSE {prediction.nrmse[i]:.3f}", fontsize=8, loc="right")
-    axes[0].legend(loc="best", fontsize=8)
-    axes[1].set_xlabel("t [s]")
-    axes[0].set_title(
-        f"slfm identify --predict {os.path.basename(prediction.source)}: mode "
-        f"{prediction.mode_hz:.3f} Hz (measured {prediction.measured_mode_hz:.3f} Hz)",
-        fontsize=9,
-        loc="left",
-    )
-    fig.tight_layout()
-    return fig

@@ -27,11 +27,11 @@ from pathlib import Path
 from typing import Any
 
 from slfm_mujoco.checks import check_count
-from slfm_mujoco.sim.fair_table2 import NOISE_VARY, mean_ci
-from slfm_mujoco.sim.montecarlo import Study, Vary, held_counts
-from slfm_mujoco.sim.scenario import load_scenario
-from slfm_mujoco.sim.steady_state import committed_record, gain_overrides
-from slfm_mujoco.sim.study_steps import Runner, sample_step
+from slfm_mujoco.scenario.scenario import load_scenario
+from slfm_mujoco.studies.fair_table2 import NOISE_VARY, mean_ci
+from slfm_mujoco.studies.montecarlo import Study, Vary, held_counts
+from slfm_mujoco.studies.steady_state import committed_record, gain_overrides
+from slfm_mujoco.studies.study_steps import Runner, sample_step
 
 SCENARIO = "table2-rig"
 """Where every controller runs: the fair Table 2's rig setting."""

@@ -10,7 +10,7 @@ reached k_ci(t), when the peak torque exceeds ``u_max`` [N·m], or when a metric
 ``limits`` exceeds its bound (a goal such as the tip deflection after 2 s); Optuna's TPE is told so
 through ``Trial.set_constraint`` (Optuna ≥ 5.0), and the best trial is the feasible one of
 least RMSE. With ``robust`` > 0 the objective is the worst (or mean) RMSE over a Monte
-Carlo set run by :func:`slfm_mujoco.sim.montecarlo.run_study`, feasible only if every
+Carlo set run by :func:`slfm_mujoco.studies.montecarlo.run_study`, feasible only if every
 sample is.
 
 :func:`tune` returns a :class:`TuneResult`; :func:`write_tuning` writes, atomically,
@@ -42,12 +42,12 @@ from slfm_mujoco.checks import check_choice, check_count, check_workers
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.scenario.scenario import Scenario, load_scenario, scenario_from_dict
+from slfm_mujoco.scenario.scenario_toml import scenario_toml
 from slfm_mujoco.sim.closed_loop import make_controller, simulate
 from slfm_mujoco.sim.metrics import LIMIT_METRICS
-from slfm_mujoco.sim.montecarlo import Study, Vary, run_study
-from slfm_mujoco.sim.scenario import Scenario, load_scenario, scenario_from_dict
-from slfm_mujoco.sim.scenario_toml import scenario_toml
 from slfm_mujoco.sim.trace import atomic_path, write_json
+from slfm_mujoco.studies.montecarlo import Study, Vary, run_study
 
 SCENARIO_FILE = "scenario.toml"
 SEARCH_FILE = "search.json"
@@ -327,7 +327,7 @@ def open_study(
     killed process are marked FAIL (this process holds the ``--out`` lock; nothing else
     runs them), which TPE ignores.
     """
-    from slfm_mujoco.sim.study_store import differences
+    from slfm_mujoco.studies.study_store import differences
 
     name = study_name if study_name is not None else default_study_name(spec)
     if not isinstance(name, str) or not name.strip() or len(name) > 512:

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.scenario.scenario import builtin_scenarios, load_scenario
+from slfm_mujoco.scenario.simulation import run_memory_bytes
+from slfm_mujoco.scenario.tables import TABLES, register_table
 from slfm_mujoco.schema import Field, check_table
-from slfm_mujoco.sim.scenario import builtin_scenarios, load_scenario
-from slfm_mujoco.sim.simulation import run_memory_bytes
-from slfm_mujoco.sim.tables import TABLES, register_table
 
 
 def _error(overrides, name="table1-tuned") -> str:

@@ -5,7 +5,7 @@ committed rig tuning (``docs/fair_table2.json``, ``settings.rig.proposed``) on
 ``table2-rig``: as tuned (``proposed``) and once per variant of :data:`VARIANTS`, each on
 the first ``budget.heldout`` plants of the fair Table 2's held-out set (its seed; the rig's
 noise seed drawn too), so that every variant meets the same plants as the design and the
-differences are paired (:func:`~slfm_mujoco.sim.fair_table2.ranked_tables`: the whole-run
+differences are paired (:func:`~slfm_mujoco.studies.fair_table2.ranked_tables`: the whole-run
 RMSE, after settling, the band entry and the overshoot, each with its bootstrap 95 % and
 the paired difference to the design), with P(every constraint held) and the torques.
 
@@ -20,8 +20,8 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from slfm_mujoco.sim import steady_state
-from slfm_mujoco.sim.fair_table2 import (
+from slfm_mujoco.studies import steady_state
+from slfm_mujoco.studies.fair_table2 import (
     HELDOUT_VARY,
     NOISE_VARY,
     NOMINAL_KEYS,
@@ -30,9 +30,9 @@ from slfm_mujoco.sim.fair_table2 import (
     mean_ci,
     ranked_tables,
 )
-from slfm_mujoco.sim.montecarlo import Study, held_counts
-from slfm_mujoco.sim.steady_state import Budget, committed_record, gain_overrides
-from slfm_mujoco.sim.study_steps import Runner, sample_step
+from slfm_mujoco.studies.montecarlo import Study, held_counts
+from slfm_mujoco.studies.steady_state import Budget, committed_record, gain_overrides
+from slfm_mujoco.studies.study_steps import Runner, sample_step
 
 SETTING = "rig"
 """The fair Table 2's setting whose tuning and held-out plants the study uses."""

@@ -3,7 +3,7 @@
 :data:`TABLES` maps a table name to its :class:`~slfm_mujoco.schema.Field` per key; a
 controller's table comes from its gains dataclass (:func:`controller_fields`); another
 module declares its own table with :func:`register_table`. The reader
-(:mod:`slfm_mujoco.sim.scenario`) checks every file and ``--set`` against this registry.
+(:mod:`slfm_mujoco.scenario.scenario`) checks every file and ``--set`` against this registry.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from slfm_mujoco.control.base import PLANT_ORDER_WORD
 from slfm_mujoco.plant.params import PLANT_FIELDS
 from slfm_mujoco.plant.reduced import Disturbance
 from slfm_mujoco.plant.rig import RIG_FIELDS
+from slfm_mujoco.scenario.simulation import SIMULATION_FIELDS
 from slfm_mujoco.schema import REQUIRED, Field, fields_from_dataclass, unknown_name
-from slfm_mujoco.sim.simulation import SIMULATION_FIELDS
 
 TableFields = dict[str, Field]
 
@@ -82,8 +82,8 @@ TABLES: dict[str, TableFields] = {
 """Every table a scenario may hold → its fields; controller tables are added from
 :data:`~slfm_mujoco.control.CONTROLLERS` (:func:`controller_fields`). ``[paper]`` is free
 (what the paper reports, for comparison only); ``[montecarlo]`` is checked by
-:func:`slfm_mujoco.sim.montecarlo.study_from_table` when a study reads it; ``[tuning]`` is
-how ``slfm tune`` found a tuned file's gains (:mod:`slfm_mujoco.sim.tune`), for the record."""
+:func:`slfm_mujoco.studies.montecarlo.study_from_table` when a study reads it; ``[tuning]`` is
+how ``slfm tune`` found a tuned file's gains (:mod:`slfm_mujoco.studies.tune`), for the record."""
 
 FREE_TABLES = ("paper", "montecarlo", "tuning")
 TOP_KEYS: dict[str, Field] = {

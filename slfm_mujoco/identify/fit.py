@@ -50,12 +50,13 @@ import mujoco
 import numpy as np
 
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.identify.keys import scenario_value, with_values
+from slfm_mujoco.identify.recording import Recording
 from slfm_mujoco.plant.coordinates import paper_to_joint
 from slfm_mujoco.plant.model import build_model, build_spec
 from slfm_mujoco.plant.params import PLANT_FIELDS
 from slfm_mujoco.plant.rig import RIG_FIELDS
-from slfm_mujoco.sim.recording import Recording
-from slfm_mujoco.sim.scenario import Scenario
+from slfm_mujoco.scenario.scenario import Scenario
 
 FIT_KEYS = {
     "plant.k_s": "N·m/rad",
@@ -145,21 +146,6 @@ def check_fit_keys(keys: Sequence[str], scenario: Scenario) -> list[str]:
             raise SlfmError(f"--fit {key} is given twice")
         out.append(key)
     return out
-
-
-def scenario_value(scenario: Scenario, key: str) -> float:
-    """The scenario's value of ``plant.KEY`` or ``rig.KEY``."""
-    table, _, name = key.partition(".")
-    return float(getattr(scenario.plant if table == "plant" else scenario.rig, name))
-
-
-def with_values(scenario: Scenario, values: dict[str, float]) -> tuple[Any, Any]:
-    """(PlantParams, RigParams) of ``scenario`` with the keys of ``values`` replaced."""
-    plant = {k.partition(".")[2]: v for k, v in values.items() if k.startswith("plant.")}
-    rig: dict[str, Any] = {
-        k.partition(".")[2]: v for k, v in values.items() if k.startswith("rig.")
-    }
-    return scenario.plant.replace(**plant), dataclasses.replace(scenario.rig, **rig)
 
 
 def check_input(recording: Recording, scenario: Scenario) -> None:
@@ -275,7 +261,7 @@ class FitResult:
         simulated: (θ, α) of the fitted model at every sample, (2, n).
         simulated_start: The same for the starting values.
         optimizer: The backend's name; ``evaluations``: its residual evaluations.
-        loop: ``closed`` (the rig's loop replayed, :mod:`slfm_mujoco.sim.replay`) or
+        loop: ``closed`` (the rig's loop replayed, :mod:`slfm_mujoco.identify.replay`) or
             ``open`` (the recorded input replayed).
         x0: The start state of the rollouts (paper coordinates), (4,).
         at_bound: For each key, the bound its fitted value ends at ("lower 0.1" or
@@ -285,9 +271,9 @@ class FitResult:
             key at a bound, a residual the model does not explain).
         inflation: The factor the closed-loop fit's reading-noise half-widths were widened
             by for the residual's correlation in time
-            (:func:`~slfm_mujoco.sim.replay.correlation_factor`; 1 for the open-loop fit);
+            (:func:`~slfm_mujoco.identify.replay.correlation_factor`; 1 for the open-loop fit);
             the spread over the replay's noise draws is added to them in quadrature
-            (:meth:`~slfm_mujoco.sim.replay.LoopProblem.seed_spread`).
+            (:meth:`~slfm_mujoco.identify.replay.LoopProblem.seed_spread`).
     """
 
     keys: list[str]
@@ -527,12 +513,12 @@ def identify(
         max_iters: Iterations at most.
         open_loop: Replay the recorded input even if the recording carries its reference
             (a closed-loop recording is otherwise replayed in closed loop,
-            :mod:`slfm_mujoco.sim.replay`).
+            :mod:`slfm_mujoco.identify.replay`).
         channels: The readings the residual compares (:data:`CHANNELS`): ``("theta",)``
             fits the hub alone, where the gauge is too coarse or its ringing's phase
             cannot be predicted over the recording.
     """
-    from slfm_mujoco.sim import replay
+    from slfm_mujoco.identify import replay
 
     try:
         from mujoco import sysid
@@ -694,7 +680,7 @@ def identified_toml(scenario: Scenario, result: FitResult, source: str) -> str:
     A ``plant.KEY`` goes into ``[model]`` too: the calibrated plant is the one the
     controllers should be designed on.
     """
-    from slfm_mujoco.sim.scenario_toml import resolved_tables, scenario_toml
+    from slfm_mujoco.scenario.scenario_toml import resolved_tables, scenario_toml
 
     tables = resolved_tables(scenario)
     for key, value in result.values.items():
@@ -765,40 +751,3 @@ def result_json(
         "channels": list(result.channels),
         "optimizer": result.optimizer,
     }
-
-
-def fit_figure(
-    result: FitResult,
-    recording: Recording,
-    window: tuple[float, float] | None,
-    validate: tuple[float, float] | None,
-):
-    """Measured against simulated θ and α [rad] over the recording, windows shaded."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8.0, 5.5))
-    axes = fig.subplots(2, 1, sharex=True)
-    measured = (recording.theta, recording.alpha)
-    for i, (ax, label) in enumerate(zip(axes, ("θ hub [rad]", "α deflection [rad]"), strict=True)):
-        ax.plot(recording.t, measured[i], color="0.55", linewidth=0.8, label="measured")
-        ax.plot(
-            recording.t,
-            result.simulated_start[i],
-            color="tab:blue",
-            linewidth=0.8,
-            linestyle="--",
-            label="start",
-        )
-        ax.plot(recording.t, result.simulated[i], color="tab:red", linewidth=1.0, label="fitted")
-        span = window or (0.0, recording.duration)
-        ax.axvspan(*span, color="tab:green", alpha=0.08, label="fit window (less validation)")
-        if validate is not None:
-            ax.axvspan(*validate, color="tab:orange", alpha=0.12, label="validation window")
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
-    axes[1].set_xlabel("t [s]")
-    fitted = ", ".join(f"{k.partition('.')[2]} = {v:.4g}" for k, v in result.values.items())
-    axes[0].set_title(f"slfm identify: {fitted}", fontsize=9)
-    fig.tight_layout()
-    return fig

@@ -20,9 +20,9 @@ from pathlib import Path
 import pytest
 
 from slfm_mujoco.cli import main
-from slfm_mujoco.sim import montecarlo
-from slfm_mujoco.sim.montecarlo import Study, Vary, rows_to_csv, run_study, summarize
-from slfm_mujoco.sim.study_store import BLOCKS_DIR, STUDY_FILE, StudyStore
+from slfm_mujoco.studies import montecarlo
+from slfm_mujoco.studies.montecarlo import Study, Vary, rows_to_csv, run_study, summarize
+from slfm_mujoco.studies.study_store import BLOCKS_DIR, STUDY_FILE, StudyStore
 
 ARGS = [
     "montecarlo",

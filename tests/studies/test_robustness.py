@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from slfm_mujoco.cli import main
-from slfm_mujoco.sim import robustness
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.scenario import load_scenario
+from slfm_mujoco.studies import robustness
 
 
 def _committed() -> dict:

@@ -7,8 +7,9 @@ import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.montecarlo import (
+from slfm_mujoco.studies.montecarlo import (
     GridAxis,
     Study,
     Vary,
@@ -21,7 +22,6 @@ from slfm_mujoco.sim.montecarlo import (
     sample_values,
     wilson_interval,
 )
-from slfm_mujoco.sim.scenario import load_scenario
 
 QUICK = (("simulation.t_end", 0.2),)
 

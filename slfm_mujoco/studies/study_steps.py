@@ -3,12 +3,12 @@
 A study (``slfm study NAME --out DIR``) is a sequence of two kinds of step, each in its own
 subdirectory of ``DIR`` and each resumed by what it already holds:
 
-- :func:`tune_step`: a :func:`~slfm_mujoco.sim.tune.tune` search whose trials are in
+- :func:`tune_step`: a :func:`~slfm_mujoco.studies.tune.tune` search whose trials are in
   ``WHERE/tune.db`` (SQLite); a rerun continues it to its budget, and a finished one runs
   no trial (each trial's sampler is seeded by the trial's number, so the result is the
   uninterrupted one);
-- :func:`sample_step`: a Monte Carlo :class:`~slfm_mujoco.sim.montecarlo.Study` kept by a
-  :class:`~slfm_mujoco.sim.study_store.StudyStore` in ``WHERE`` (one file per finished
+- :func:`sample_step`: a Monte Carlo :class:`~slfm_mujoco.studies.montecarlo.Study` kept by a
+  :class:`~slfm_mujoco.studies.study_store.StudyStore` in ``WHERE`` (one file per finished
   block); a rerun runs only the missing blocks and assembles the same ``samples.csv``.
 
 ``DIR/study.json`` (:class:`StudyRecord`) holds the study's identity (name, budget, seeds,
@@ -24,10 +24,10 @@ from pathlib import Path
 from typing import Any
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim.montecarlo import Study, block_range, iter_blocks, summarize
-from slfm_mujoco.sim.study_store import STUDY_FILE, StudyStore, differences, read_identity
 from slfm_mujoco.sim.trace import write_json
-from slfm_mujoco.sim.tune import TUNE_DB, TuneResult, TuneSpec, tune, write_tuning
+from slfm_mujoco.studies.montecarlo import Study, block_range, iter_blocks, summarize
+from slfm_mujoco.studies.study_store import STUDY_FILE, StudyStore, differences, read_identity
+from slfm_mujoco.studies.tune import TUNE_DB, TuneResult, TuneSpec, tune, write_tuning
 
 
 @dataclasses.dataclass

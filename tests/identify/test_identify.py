@@ -17,16 +17,17 @@ import pytest
 from slfm_mujoco.cli import main
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.excitation import EXCITATIONS, PRBS_BITS
+from slfm_mujoco.identify.recording import Recording, read_recording, write_recording
+from slfm_mujoco.outputs.identify import fit_figure
+from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import make_controller, simulate
-from slfm_mujoco.sim.recording import Recording, read_recording, write_recording
 from slfm_mujoco.sim.run_dir import write_run
-from slfm_mujoco.sim.scenario import load_scenario
 
 sys.path.insert(0, str(Path(__file__).parents[1]))
 from test_hostile import BAD_RECORDINGS, good_recording  # noqa: E402
 
 pytest.importorskip("absl", reason="mujoco.sysid needs the extra mujoco[sysid]")
-from slfm_mujoco.sim import identify as ident  # noqa: E402
+from slfm_mujoco.identify import fit as ident  # noqa: E402
 
 OFF = {"plant.k_s": 1.10, "plant.b_eq": 0.92, "plant.j_l": 1.07}
 """The recorded plant relative to the scenario's: 5-15 % away (issue 22)."""
@@ -231,7 +232,7 @@ def test_fit_figure_has_measured_start_and_fitted_lines():
         simulated_start=sim,
         optimizer="mujoco",
     )
-    fig = ident.fit_figure(result, rec, None, (0.5, 1.0))
+    fig = fit_figure(result, rec, None, (0.5, 1.0))
     axes = fig.get_axes()
     assert len(axes) == 2 and all(len(ax.get_lines()) == 3 for ax in axes)
     assert [ax.get_ylabel() for ax in axes] == ["θ hub [rad]", "α deflection [rad]"]
