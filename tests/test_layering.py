@@ -89,11 +89,12 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
         "slfm_mujoco.schema",
         "slfm_mujoco.jit",
         "mujoco",
+        "matplotlib",
     )
     + _from("fractional"),
-    "schema.py": ("mujoco",) + _from("fractional"),
-    "jit.py": ("mujoco",) + _from("fractional"),
-    "checks.py": ("mujoco",) + _from("plant"),
+    "schema.py": ("mujoco", "matplotlib") + _from("fractional"),
+    "jit.py": ("mujoco", "matplotlib") + _from("fractional"),
+    "checks.py": ("mujoco", "matplotlib") + _from("plant"),
 }
 """Subpackage (or top-level module) → module prefixes it must not import."""
 

@@ -53,7 +53,7 @@ from slfm_mujoco.studies.study_store import STUDY_FILE
 
 @dataclasses.dataclass(frozen=True)
 class StudyKind:
-    """One study: its budgets, identity and steps (sim/), its table and figure (outputs/)."""
+    """One study: its budgets, identity and steps (studies/), its table and figure (outputs/)."""
 
     budgets: dict[str, Any]
     identity: Callable[[Any], dict[str, Any]]
