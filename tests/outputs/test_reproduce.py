@@ -99,10 +99,10 @@ def test_reproduce_quick_writes_report(quick_run):
         "table1-tuned/figures/plants.png",
         "open-loop/figures/plants.png",
         "table2-tuned/mujoco/figures/fig14_compare_error.png",
-        "arm_frame.png",
         "table1-tuned/mujoco/figures/transient.png",
     ):
         assert expected in images
+    assert "arm_frame.png" in posters
     for expected in (
         "rig-table1/mujoco/figures/lqr/rig_torque.png",
         "rig-quanser/figures/proposed/rig_states.png",
@@ -119,7 +119,7 @@ def test_reproduce_quick_writes_report(quick_run):
     # The comparison videos: one arm per run, every frame of the runs' common span.
     for name, (_, runs, _) in COMPARISON_VIDEOS.items():
         stage = summary["stages"][f"video-{name}"]
-        assert f"]({name}.mp4)" in report and f"{name}_frame.png" in images
+        assert f"]({name}.mp4)" in report and f"{name}_frame.png" in posters
         span = SHORT["simulation.t_end"] - 5e-4  # the last control update of the runs
         fps = COMPARISON_OPTIONS["fps"]
         expected = int(span * fps) + 1
@@ -138,7 +138,7 @@ def test_reproduce_quick_writes_report(quick_run):
             held = "held" if max(m["constraint_ratio"]) < 1 else "violated"
             assert f"| {scen}, {design} | {m['status']} | {held} |" in report
     beam = summary["stages"]["video-beam"]
-    assert f"]({BEAM_VIDEO_FILE})" in report and "beam_frame.png" in images
+    assert f"]({BEAM_VIDEO_FILE})" in report and "beam_frame.png" in posters
     assert beam["end"] <= BEAM_VIDEO_SECONDS + 1e-9 and beam["frames"] > 1
     reader = imageio.get_reader(out / BEAM_VIDEO_FILE)
     try:
