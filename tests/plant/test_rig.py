@@ -314,7 +314,7 @@ def test_dsc_compensating_signal_integrates_the_saturation_error():
     r = simulate(s, "mujoco", "dsc")
     tr, tc = r.trace, s.simulation.control_period
     dsc = DscController(s.task(), s.controllers["dsc"])
-    c4, b4 = dsc.c[3], dsc.b[3]
+    c4, b4 = dsc.gains.c[3], dsc.b[3]
     du = np.concatenate(([0.0], (tr.rig["u_applied"] - tr.u)[:-1]))
     exact = np.zeros_like(du)
     decay = math.exp(-c4 * tc)
