@@ -32,7 +32,7 @@ def test_the_committed_rig_gains_give_the_committed_nominal_run(controller):
 
 
 def test_the_noise_condition_triples_the_rigs_gauge_noise():
-    text = resources.files("slfm_mujoco").joinpath("sim", "scenarios", "table1-rig.toml")
+    text = resources.files("slfm_mujoco").joinpath("scenario", "scenarios", "table1-rig.toml")
     gauge = tomllib.loads(text.read_text())["rig"]["gauge_noise"]
     (key, value), *_ = robustness.condition_overrides(robustness.CONDITIONS["noise3"])
     assert key == "rig.gauge_noise" and value == pytest.approx(3 * gauge, rel=1e-15)

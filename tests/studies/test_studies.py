@@ -39,7 +39,7 @@ def test_a_study_interrupted_and_resumed_equals_one_run_straight(tmp_path, monke
         return real(study, where, runner)
 
     monkeypatch.setattr(study_steps, "sample_step", stop_after_two)
-    monkeypatch.setattr(f"slfm_mujoco.sim.{name.replace('-', '_')}.sample_step", stop_after_two)
+    monkeypatch.setattr(f"slfm_mujoco.studies.{name.replace('-', '_')}.sample_step", stop_after_two)
     assert main([*argv, "--out", str(resumed)]) == 130
     assert "tables" not in json.loads((resumed / "study.json").read_text())
     monkeypatch.undo()
