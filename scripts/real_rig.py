@@ -1,7 +1,7 @@
 """Calibrate on a real rig's recording and predict its others (ASEN 2003 Lab 6 files).
 
 Usage: python scripts/real_rig.py DATA_DIR --fit NAME [--predict NAME ...] [--key KEY ...]
-       [--json] [--out DIR]
+       [--with-fit-gains] [--json] [--out DIR]
 
 DATA_DIR is a local copy of ``Lab 6: Rotary Arm/`` of the public repository
 BenHagenau/ASEN2003 (no licence: never commit its files). Each file is read in the lab's
@@ -12,7 +12,12 @@ lab's law V = K1 (r − θ) − K2 d − K3 θ̇ − K4 ḋ as ``state_feedback`
 k = (K1, −K2 L, −K3, −K4 L)) in a temporary folder, and calibrated with
 ``slfm identify --scenario asen2003-rig`` (closed loop, the keys of ``--key``), predicting
 each ``--predict`` file with its own gains. The data-sheet model's predictions are printed
-beside the fitted model's. ``--json`` prints ``{"fitted": {...}, "predictions": [...]}``.
+beside the fitted model's, and each prediction's held hub levels (where the hub stopped
+after each step of the reference, measured and predicted) with their share of the
+prediction's squared error. ``--with-fit-gains`` also replays each predicted file with the
+fit file's gains (the fitted model, the predicted file's reference and start): how far the
+gains alone move the model's held levels. ``--json`` prints
+``{"fitted": {...}, "predictions": [...]}``.
 """
 
 from __future__ import annotations
@@ -98,6 +103,11 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="a start value of the fit (e.g. plant.friction=0.01), passed to slfm identify",
     )
+    parser.add_argument(
+        "--with-fit-gains",
+        action="store_true",
+        help="also replay each predicted file with the fit file's gains",
+    )
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--out", type=Path, default=None, help="slfm identify's output dir")
     args = parser.parse_args(argv)
@@ -137,7 +147,12 @@ def main(argv: list[str] | None = None) -> int:
             scenario = load_scenario(SCENARIO, dict(_assign(rec.assignments)))
             sigma = ident.reading_noise(scenario)
             sheet.append(replay.predict(rec, scenario, sigma, ident.START_TOLERANCE))
-    fitted = {k: p["value"] for k, p in summary["parameters"].items()}
+        fitted = {k: p["value"] for k, p in summary["parameters"].items()}
+        swapped = [
+            _with_gains(read_recording(paths[name]), recordings[args.fit], fitted)
+            for name in args.predict
+            if args.with_fit_gains
+        ]
     rows = []
     for name, p, s in zip(args.predict, summary["predictions"], sheet, strict=True):
         rows.append(
@@ -150,8 +165,15 @@ def main(argv: list[str] | None = None) -> int:
                 "datasheet_nrmse_theta": float(s.nrmse[0]),
                 "datasheet_nrmse_alpha": float(s.nrmse[1]),
                 "datasheet_mode_hz": s.mode_hz,
+                "held_share_of_theta_mse": p["held_share_of_theta_mse"],
+                "held_levels_rad": [[h["measured"], h["predicted"]] for h in p["held_levels_rad"]],
             }
         )
+    for row, w in zip(rows, swapped, strict=False):
+        row["with_fit_gains"] = {
+            "nrmse_theta": float(w.nrmse[0]),
+            "held_levels_rad": [h.predicted for h in w.held],
+        }
     if args.json:
         print(json.dumps({"fitted": fitted, "predictions": rows}, indent=2))
         return 0
@@ -161,13 +183,37 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {key:<18} {p['value']:.5g}  [{lo}, {hi}]  (start {p['start']:.5g})")
     ratio = summary["residual_to_noise"]
     print(f"  residual / reading noise: theta {ratio['theta']:.3g}, alpha {ratio['alpha']:.3g}")
-    print(f"  {'file':<28} {'NRMSE θ':>8} {'NRMSE α':>8} {'mode':>7} {'measured':>8}  sheet θ")
+    print(
+        f"  {'file':<28} {'NRMSE θ':>8} {'NRMSE α':>8} {'mode':>7} {'measured':>8}  sheet θ"
+        "  held share"
+    )
     for r in rows:
         print(
             f"  {r['file']:<28} {r['nrmse_theta']:8.3f} {r['nrmse_alpha']:8.3f} "
             f"{r['mode_hz']:7.3f} {r['measured_mode_hz']:8.3f}  {r['datasheet_nrmse_theta']:.3f}"
+            f"  {r['held_share_of_theta_mse']:10.2f}"
         )
+    print("  held hub levels [rad], measured / predicted, per step of the reference:")
+    for r in rows:
+        levels = ", ".join(f"{m:+.3f}/{q:+.3f}" for m, q in r["held_levels_rad"])
+        print(f"  {r['file']:<28} {levels}")
+        if "with_fit_gains" in r:
+            w = r["with_fit_gains"]
+            levels = ", ".join(f"{q:+.3f}" for q in w["held_levels_rad"])
+            print(
+                f"  {'  with the fit file’s gains':<28} {levels}  (NRMSE θ {w['nrmse_theta']:.3f})"
+            )
     return 0
+
+
+def _with_gains(rec: Recording, gains_of: Recording, fitted: dict[str, float]):
+    """``rec`` replayed on the fitted model with the gains of the recording ``gains_of``."""
+    items = dict(_assign(rec.assignments))
+    items.update(_assign(gains_of.assignments))
+    items.update(fitted)
+    scenario = load_scenario(SCENARIO, items)
+    sigma = ident.reading_noise(scenario)
+    return replay.predict(rec, scenario, sigma, ident.START_TOLERANCE)
 
 
 def _assign(items):

@@ -268,6 +268,67 @@ def mode_frequency(t: np.ndarray, alpha: np.ndarray) -> float:
     return float(freq[band][np.argmax(spectrum[band])])
 
 
+HELD_BAND = 3e-3
+"""|θ − held level| [rad] within which the hub counts as held: two of the lab's 1 mrad print
+steps and the ripple the link's ringing puts on a stuck hub's encoder."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Held:
+    """Where the hub is held between two steps of the reference (:func:`held_levels`).
+
+    Attributes:
+        start, end: The held span [s]: from where both hubs stay within
+            :data:`HELD_BAND` of their levels to the next step.
+        measured, predicted: The held level [rad]: the median θ over the step's second half.
+    """
+
+    start: float
+    end: float
+    measured: float
+    predicted: float
+
+
+def _settled(x: np.ndarray, level: float, band: float) -> int:
+    """The first index from which every later |x − level| <= band (x.size if none)."""
+    outside = np.flatnonzero(np.abs(x - level) > band)
+    return int(outside[-1]) + 1 if outside.size else 0
+
+
+def held_levels(
+    t: np.ndarray, r: np.ndarray, measured: np.ndarray, predicted: np.ndarray, band=HELD_BAND
+):
+    """The hub's held levels per step of a piecewise-constant reference r, and their share.
+
+    Each step of r (a run of samples with one value) ends with the hub stopped where dry
+    friction held it: its level is the median of θ over the step's second half, and it is
+    held from the first sample after which both the measured and the predicted θ stay
+    within ``band`` [rad] of their levels. Returns ([:class:`Held`] per step of more than
+    2 samples with a held span, the share of the squared error of θ in those spans): a share
+    near 1 says that the residual is the difference of the held levels, not the motion.
+    """
+    t, r = np.asarray(t, dtype=float), np.asarray(r, dtype=float)
+    measured, predicted = np.asarray(measured, dtype=float), np.asarray(predicted, dtype=float)
+    edges = np.concatenate(([0], np.flatnonzero(np.diff(r) != 0.0) + 1, [r.size]))
+    squared = (measured - predicted) ** 2
+    held, inside = [], 0.0
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if b - a <= 2:
+            continue
+        m = (a + b) // 2
+        levels = float(np.median(measured[m:b])), float(np.median(predicted[m:b]))
+        start = a + max(
+            _settled(x[a:b], level, band)
+            for x, level in zip((measured, predicted), levels, strict=True)
+        )
+        if start >= b:
+            continue
+        held.append(Held(float(t[start]), float(t[b - 1]), *levels))
+        inside += float(squared[start:b].sum())
+    total = float(squared.sum())
+    return held, (inside / total if total > 0 else 0.0)
+
+
 @dataclasses.dataclass
 class Prediction:
     """A held-out recording replayed in closed loop with a fitted model.
@@ -281,6 +342,9 @@ class Prediction:
         mode_hz, measured_mode_hz: The link's mode (:func:`mode_frequency`) [Hz].
         status: The rollout's status.
         warning: The start state's warning ("" if none).
+        held: The hub's held level per step of r, measured and predicted
+            (:func:`held_levels`).
+        held_share: The share of θ's squared error in the held halves of the steps.
     """
 
     source: str
@@ -293,6 +357,8 @@ class Prediction:
     measured_mode_hz: float
     status: str
     warning: str
+    held: list[Held]
+    held_share: float
 
     def as_dict(self) -> dict[str, Any]:
         """The figures of ``identified.json``'s ``predictions``."""
@@ -304,6 +370,8 @@ class Prediction:
             "mode_hz": self.mode_hz,
             "measured_mode_hz": self.measured_mode_hz,
             "start_warning": self.warning or None,
+            "held_levels_rad": [dataclasses.asdict(h) for h in self.held],
+            "held_share_of_theta_mse": self.held_share,
         }
 
 
@@ -324,6 +392,8 @@ def predict(
     rmse = np.sqrt(np.mean((predicted - measured) ** 2, axis=1))
     spread = np.std(measured, axis=1)
     nrmse = np.where(spread > 0, rmse / np.where(spread > 0, spread, 1.0), np.inf)
+    assert recording.r is not None  # closed_loop
+    held, share = held_levels(recording.t, recording.r, measured[0], predicted[0])
     return Prediction(
         source=recording.source,
         t=recording.t,
@@ -335,4 +405,6 @@ def predict(
         measured_mode_hz=mode_frequency(recording.t, recording.alpha),
         status=run.status,
         warning=warning,
+        held=held,
+        held_share=share,
     )

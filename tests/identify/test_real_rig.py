@@ -236,6 +236,29 @@ def test_closed_loop_intervals_hold_the_truth(synthetic_fit):
         assert abs(result.value[k] - truth) <= result.half_width[k], key
 
 
+def test_held_levels_are_the_stops_and_their_share_of_the_error():
+    t = np.arange(1000) * 1e-3
+    r = np.where(t < 0.4, -0.1, 0.1)
+    measured = np.where(t < 0.4, -0.1, np.minimum(0.08, -0.1 + 2.0 * (t - 0.4)))
+    # the prediction moves as the hub does and stops 0.03 rad short of the second level
+    predicted = np.where(t < 0.7, measured, 0.05)
+    held, share = replay.held_levels(t, r, measured, predicted)
+    # held from the start (first step), from the prediction's jump (second)
+    assert [x for h in held for x in (h.start, h.end)] == pytest.approx([0.0, 0.399, 0.7, 0.999])
+    assert [h.measured for h in held] == pytest.approx([-0.1, 0.08], abs=1e-15)
+    assert [h.predicted for h in held] == pytest.approx([-0.1, 0.05], abs=1e-15)
+    assert share == pytest.approx(1.0, abs=1e-15)  # every error sample in a held span
+    moving = predicted.copy()
+    moving[420:470] += 0.03  # 50 samples off while the hub moves
+    _, share = replay.held_levels(t, r, measured, moving)
+    assert share == pytest.approx(300 / 350, rel=1e-12)
+    early = np.where(t < 0.4, measured, np.minimum(measured, 0.05))  # stops where it gets to
+    held, share = replay.held_levels(t, r, measured, early)
+    assert held[1].start == pytest.approx(0.489)  # where the measured hub is within 3 mrad
+    error = (measured - early) ** 2
+    assert 0.0 < error[475:489].sum() and share == pytest.approx(error[489:].sum() / error.sum())
+
+
 def test_a_start_state_that_disagrees_with_the_readings_is_said():
     rec = synthetic_recording(1.0)
     scenario = _fit_scenario(1.0, **{"initial.x0": [0.2, 0.0, 0.0, 0.0]})
