@@ -298,11 +298,12 @@ def _video_summary(
 
 def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
     """Video of the beam bending under the proposed design on y (``table1-beam``), a frame."""
-    from slfm_mujoco.outputs.video import render_frames, render_video
+    from slfm_mujoco.outputs.video import render_video
 
     trace = Trace.load(out / "beam-output" / "table1-beam" / "proposed_y")
     start = float(trace.t[0])
     end = min(float(trace.t[-1]), start + BEAM_VIDEO_SECONDS)
+    when = start + FRAME_TIME * (end - start)
     o = BEAM_VIDEO_OPTIONS
     stats = render_video(
         trace,
@@ -314,11 +315,9 @@ def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
         end=end,
         samples=o.samples,
         panel=o.panel,
+        stills=[when],
     )
-    when = start + FRAME_TIME * (end - start)
-    frame = render_frames(
-        trace, [when], width=o.width, height=o.height, samples=o.samples, panel=o.panel
-    )[0]
+    frame = stats.stills[0]
     title = f"table1-beam, proposed on y = θ + λ x3, N = {BEAM_SEGMENTS} beam"
     summary = _video_summary(
         out,
@@ -335,12 +334,12 @@ def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
 
 def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
     """Video of the table1-tuned MuJoCo run (default size) and one frame as PNG."""
-    from slfm_mujoco.outputs.video import render_frames, render_video
+    from slfm_mujoco.outputs.video import render_video
 
     trace = Trace.load(out / "table1-tuned" / "mujoco")
-    stats = render_video(trace, out / VIDEO_FILE)
     when = float(trace.t[0] + FRAME_TIME * (trace.t[-1] - trace.t[0]))
-    frame = render_frames(trace, [when], width=stats.width, height=stats.height)[0]
+    stats = render_video(trace, out / VIDEO_FILE, stills=[when])
+    frame = stats.stills[0]
     return _video_summary(out, stats, VIDEO_FILE, FRAME_FILE, frame, when)
 
 
@@ -366,19 +365,24 @@ def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
 
 def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> dict:
     """One video of several saved runs in one scene (:data:`COMPARISON_VIDEOS`), and a frame."""
-    from slfm_mujoco.outputs.video import common_span, render_frames, render_video
+    from slfm_mujoco.outputs.video import common_span, render_video
 
     folder, runs, title = COMPARISON_VIDEOS[name]
     traces = [Trace.load(out / folder / run) for run in runs]
     start, end = common_span(traces)
     end = min(end, start + COMPARISON_SECONDS)
     video, frame_file = f"{name}.mp4", f"{name}_frame.png"
-    stats = render_video(
-        traces, out / video, start=start, end=end, labels=list(runs), **COMPARISON_OPTIONS
-    )
     when = start + FRAME_TIME * (end - start)
-    options = {k: v for k, v in COMPARISON_OPTIONS.items() if k != "fps"}
-    frame = render_frames(traces, [when], labels=list(runs), **options)[0]
+    stats = render_video(
+        traces,
+        out / video,
+        start=start,
+        end=end,
+        labels=list(runs),
+        stills=[when],
+        **COMPARISON_OPTIONS,
+    )
+    frame = stats.stills[0]
     summary = _video_summary(
         out, stats, video, frame_file, frame, when, title=title, runs=list(runs)
     )

@@ -39,8 +39,19 @@ REFERENCE_RGBA = (0.1, 0.8, 0.3, 0.45)
 TRAIL_RGBA = (0.9, 0.15, 0.15, 0.9)
 TRAIL_RADIUS = 0.006
 """Radius of the tip trail's capsules [m]."""
-SHADOW_SIZE = 1024
-"""Shadow map size [px]; MuJoCo's 4096 costs ~5x the frame time with a software OpenGL."""
+SHADOW_SIZE = 512
+"""Shadow map size [px]; MuJoCo's 4096 costs ~5x the frame time with a software OpenGL, and
+1024 ~1.2x that of 512, which draws the same shadows to a few pixels of a 640x480 frame."""
+SLICES = 16
+"""Most slices (around the axis) of a drawn capsule, cylinder or sphere; MuJoCo's 28 cost
+~2x the frame time with a software OpenGL (the trail and the link are 46 capsules an arm),
+and 16 keep the largest round geom, the hub seen from the top, within 1 px of a circle at
+640x480 (``scripts/bench_render.py --settings``, DESIGN.md "Videos")."""
+STACKS = 8
+"""Most stacks (along the axis) of a drawn capsule or sphere; MuJoCo's default is 16."""
+SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
+"""Words of a software OpenGL's renderer string: where multisampling costs ~2x the frame
+time, so that :class:`ArmRenderer` turns it off by default."""
 TRAIL_POINTS = 30
 """Points in the tip trail."""
 GHOST_DROP = 0.03
@@ -89,6 +100,21 @@ def create_gl_context(width: int, height: int):
         + "; ".join(errors)
         + "); install EGL (libegl1) or OSMesa (libosmesa6), or set MUJOCO_GL"
     )
+
+
+def software_gl() -> bool:
+    """Whether the current OpenGL context is a software rasterizer (:data:`SOFTWARE_GL`).
+
+    False where the renderer string cannot be read (no PyOpenGL): a GPU is assumed.
+    """
+    try:
+        from OpenGL import GL
+
+        name = GL.glGetString(GL.GL_RENDERER)
+    except Exception:  # PyOpenGL missing or the query failing: assume a GPU
+        return False
+    text = name.decode(errors="replace").lower() if isinstance(name, bytes) else ""
+    return any(word in text for word in SOFTWARE_GL)
 
 
 def plant_model(plant: str, params: PlantParams, segments: int | None = None) -> mujoco.MjModel:
@@ -256,7 +282,8 @@ class ArmRenderer:
     Args:
         model: The compiled model, or one model per arm (the first gives the floor, lights
             and cameras). Changed in place: offscreen buffer grown to the frame if needed,
-            shadow map capped at :data:`SHADOW_SIZE`, the lumped ``link_bar`` hidden, and,
+            shadow map capped at :data:`SHADOW_SIZE`, round geoms at :data:`SLICES` and
+            :data:`STACKS`, multisampling set (``samples``), the lumped ``link_bar`` hidden, and,
             with ``colours``, the ``link`` and ``tip`` materials recoloured.
         width: Frame width [px].
         height: Frame height [px].
@@ -267,8 +294,8 @@ class ArmRenderer:
             (Mesa llvmpipe) it costs ~6x the frame time, for little information.
         shadows: Draw shadows; by default on, except in the ``top`` view, where the
             trail's shadow would read as a second trail.
-        samples: Multisample anti-aliasing samples (default: the model's, 4); 0 renders
-            ~2.4x faster with a software OpenGL, with jagged edges.
+        samples: Multisample anti-aliasing samples; default: none with a software OpenGL
+            (:func:`software_gl`: ~2x faster, edges 1 px jagged), else the model's (4).
         colours: One RGB (0-1) per arm; default: the model's own materials.
 
     Use as a context manager, or call :meth:`close`.
@@ -296,11 +323,13 @@ class ArmRenderer:
         vis = self.model.vis.global_
         vis.offwidth = max(int(vis.offwidth), self.width)
         vis.offheight = max(int(vis.offheight), self.height)
-        self.model.vis.quality.shadowsize = min(int(self.model.vis.quality.shadowsize), SHADOW_SIZE)
+        quality = self.model.vis.quality
+        quality.shadowsize = min(int(quality.shadowsize), SHADOW_SIZE)
+        quality.numslices = min(int(quality.numslices), SLICES)
+        quality.numstacks = min(int(quality.numstacks), STACKS)
         if samples is not None:
             if isinstance(samples, bool) or int(samples) != samples or not 0 <= samples <= 16:
                 raise SlfmError(f"samples must be an integer from 0 to 16, got {samples!r}")
-            self.model.vis.quality.offsamples = int(samples)
         self.arms = [
             self._make_arm(m, k, None if colours is None else colours[k])
             for k, m in enumerate(models)
@@ -308,6 +337,11 @@ class ArmRenderer:
         self.data = self.arms[0].data
         self.tip_radius = self.arms[0].length
         self.backend, self._gl = create_gl_context(self.width, self.height)
+        if samples is not None:
+            quality.offsamples = int(samples)
+        elif software_gl():
+            quality.offsamples = 0
+        self.samples = int(quality.offsamples)  # what the frames are drawn with
         scale = int(min(300, max(100, 50 * round(3 * self.height / 480))))
         self._con = mujoco.MjrContext(self.model, scale)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)

@@ -12,6 +12,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import queue
+import shutil
+import tempfile
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -36,6 +40,9 @@ from slfm_mujoco.sim.trace import Trace, atomic_path
 MIN_FPS = 1.0
 """Slowest frame rate [1/s]: slower, a real-time video of a 20 s run is a slide show of a
 handful of frames (and a GIF's frame duration, 1000/fps ms, passes a minute at 0.016)."""
+ENCODER_QUEUE = 8
+"""Most frames rendered ahead of the encoder thread: enough to ride out ffmpeg's stalls,
+few enough to hold a few MB (8 frames of 640x720 RGB are 11 MB)."""
 REFERENCE_TOLERANCE = 1e-3
 """Largest |y_d| difference [rad] between compared runs over their common span: far below
 what a frame or the strip chart shows, far above the interpolation error between two runs'
@@ -215,22 +222,38 @@ def render_frames(
     height' is ``height`` plus the panel's :func:`~slfm_mujoco.outputs.panel.panel_height`
     with ``panel``.
     """
-    times = np.asarray(times, dtype=float)
-    if times.ndim != 1 or times.size == 0:
-        raise SlfmError("times must be a non-empty 1-D sequence")
     traces = as_traces(traces)
-    t0, t1 = common_span(traces)
-    if times.min() < t0 - 1e-9 or times.max() > t1 + 1e-9:
-        span = "the trace's span" if len(traces) == 1 else "the runs' common span"
-        raise SlfmError(f"times must lie in {span} [{t0:g}, {t1:g}] s")
+    times = _times_in_span(times, traces, "times")
     traces, labels, times, models, colours = _setup(traces, times, 0, None, None, labels)
-    chart = (
-        StripChart(traces, labels, width, panel_height(height), t0, t1, colours or ARM_COLOURS)
-        if panel
-        else None
-    )
+    chart = _span_chart(traces, labels, width, height, colours) if panel else None
     with ArmRenderer(models, width, height, camera, samples=samples, colours=colours) as renderer:
         return np.stack(list(iter_frames(traces, times, renderer, labels=labels, panel=chart)))
+
+
+def _times_in_span(
+    times: Sequence[float] | np.ndarray, traces: list[Trace], name: str
+) -> np.ndarray:
+    """``times`` [s] as a float array; raise unless 1-D, non-empty and in the common span."""
+    out = np.asarray(times, dtype=float)
+    if out.ndim != 1 or out.size == 0:
+        raise SlfmError(f"{name} must be a non-empty 1-D sequence")
+    t0, t1 = common_span(traces)
+    if out.min() < t0 - 1e-9 or out.max() > t1 + 1e-9:
+        span = "the trace's span" if len(traces) == 1 else "the runs' common span"
+        raise SlfmError(f"{name} must lie in {span} [{t0:g}, {t1:g}] s")
+    return out
+
+
+def _span_chart(
+    traces: list[Trace],
+    labels: Sequence[str],
+    width: int,
+    height: int,
+    colours: Sequence[Any] | None,
+) -> StripChart:
+    """The strip chart of :func:`render_frames`: over the runs' whole common span."""
+    t0, t1 = common_span(traces)
+    return StripChart(traces, labels, width, panel_height(height), t0, t1, colours or ARM_COLOURS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -259,11 +282,83 @@ class RenderStats:
     """Last time shown [s]."""
     labels: tuple[str, ...] = ()
     """Legend label of each run."""
+    stills: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros((0, 0, 0, 3), np.uint8), repr=False, compare=False
+    )
+    """The frames at ``render_video(stills=...)``'s times, (k, height, width, 3) uint8."""
 
     @property
     def frames_per_second(self) -> float:
         """Rendering (and encoding) speed [frames/s]."""
         return self.frames / self.seconds if self.seconds > 0 else float("inf")
+
+
+class _Encoder:
+    """An imageio writer fed from a queue by a second thread, while the next frames render.
+
+    :meth:`append` hands a frame over (blocking only while :data:`ENCODER_QUEUE` frames
+    wait); the thread writes them in order. An error of the writer is kept and raised by
+    the next :meth:`append` or by :meth:`close` as a one-line :class:`SlfmError`.
+    """
+
+    def __init__(self, writer: Any, name: str) -> None:
+        self._writer = writer
+        self._name = name
+        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=ENCODER_QUEUE)
+        self._error: BaseException | None = None
+        self._abort = False
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="slfm-video-encoder", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while (frame := self._queue.get()) is not None:
+            if self._error is None and not self._abort:
+                try:
+                    self._writer.append_data(frame)
+                except BaseException as exc:  # kept for the rendering thread to raise
+                    self._error = exc
+
+    def _failure(self) -> SlfmError:
+        exc = self._error
+        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+        first = lines[0] if lines else type(exc).__name__
+        return SlfmError(f"cannot encode {self._name}: {first}")
+
+    def append(self, frame: np.ndarray) -> None:
+        """Queue one frame (height, width, 3) uint8 for the encoder."""
+        if self._error is not None:
+            raise self._failure()
+        self._queue.put(frame)
+
+    def close(self, abort: bool = False) -> None:
+        """Write the queued frames (drop them with ``abort``), end the thread and the writer."""
+        if self._closed:
+            return
+        self._closed = True
+        self._abort = abort
+        self._queue.put(None)
+        self._thread.join()
+        try:
+            self._writer.close()
+        except Exception as exc:
+            if self._error is None:
+                self._error = exc
+        if self._error is not None and not abort:
+            raise self._failure() from None
+
+
+def _staging_file(path: Path) -> str:
+    """A new hidden file beside ``path``, with its suffix (imageio picks the writer by it)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(
+            prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent
+        )
+    except OSError as exc:
+        raise SlfmError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
+    os.close(fd)
+    return name
 
 
 def render_video(
@@ -280,6 +375,7 @@ def render_video(
     samples: int | None = None,
     panel: bool = False,
     labels: Sequence[str] | None = None,
+    stills: Sequence[float] | np.ndarray = (),
 ) -> RenderStats:
     """Render one run, or several in one scene, in real time to an MP4 or a GIF.
 
@@ -301,6 +397,14 @@ def render_video(
         samples: Anti-aliasing samples (see :class:`ArmRenderer`).
         panel: Stack a strip chart of y, y_d and u with a moving time cursor under the arms.
         labels: Legend label per run (default: :func:`default_labels`).
+        stills: Times [s] of frames to return as well (:attr:`RenderStats.stills`), drawn
+            by the same renderer as :func:`render_frames` draws them (with ``panel``, its
+            strip chart spans the runs' common span): a poster frame costs no second
+            model and GL context.
+
+    One renderer draws every frame; a second thread encodes them while the next render
+    (:class:`_Encoder`). An encoder error is a one-line :class:`SlfmError`, and the file
+    is written only whole.
     """
     path = Path(path)
     kind = VIDEO_FORMATS.get(path.suffix.lower())
@@ -327,15 +431,24 @@ def render_video(
         if panel
         else None
     )
+    still_times = _times_in_span(stills, traces, "stills") if len(stills) else None
+    still_chart = (
+        _span_chart(traces, labels, width, height, colours)
+        if panel and still_times is not None
+        else None
+    )
     import imageio.v2 as imageio
 
     began = time.perf_counter()
-    with (
-        ArmRenderer(models, width, height, camera, samples=samples, colours=colours) as renderer,
-        atomic_path(path) as tmp,
-    ):
-        staged = tmp + path.suffix  # imageio picks the writer by the file's suffix
-        try:
+    if path.is_dir():
+        raise SlfmError(f"cannot write {str(path)!r}: it is a directory")
+    # Rendered under a hidden name and renamed when whole (atomic_path); signals are held
+    # only for the rename, so that a Ctrl-C stops a long video at once.
+    staged = _staging_file(path)
+    try:
+        with ArmRenderer(
+            models, width, height, camera, samples=samples, colours=colours
+        ) as renderer:
             if kind == "mp4":
                 writer = imageio.get_writer(
                     staged,
@@ -349,16 +462,33 @@ def render_video(
                 )
             else:
                 writer = imageio.get_writer(staged, mode="I", duration=1000.0 / fps, loop=0)
+            encoder = _Encoder(writer, str(path))
             try:
                 for frame in iter_frames(traces, times, renderer, trail_seconds, labels, chart):
-                    writer.append_data(frame)
-            finally:
-                writer.close()
+                    encoder.append(frame)
+                # While the encoder finishes the video.
+                still_frames = (
+                    np.stack(
+                        list(
+                            iter_frames(
+                                traces, still_times, renderer, trail_seconds, labels, still_chart
+                            )
+                        )
+                    )
+                    if still_times is not None
+                    else np.zeros((0, height + (chart.height if chart else 0), width, 3), np.uint8)
+                )
+            except BaseException:
+                encoder.close(abort=True)
+                raise
+            encoder.close()
+            backend = renderer.backend
+        with atomic_path(path) as tmp:
+            shutil.copymode(tmp, staged)  # mkstemp's 0600 -> an ordinary output's mode
             os.replace(staged, tmp)
-        finally:
-            if os.path.exists(staged):
-                os.remove(staged)
-        backend = renderer.backend
+    finally:
+        if os.path.exists(staged):
+            os.remove(staged)
     seconds = time.perf_counter() - began
     total = height + (chart.height if chart is not None else 0)
     return RenderStats(
@@ -373,4 +503,5 @@ def render_video(
         float(times[0]),
         float(times[-1]),
         tuple(labels),
+        still_frames,
     )

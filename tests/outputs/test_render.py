@@ -512,3 +512,107 @@ def test_a_failed_backend_leaves_pyopengl_platform_as_it_was(monkeypatch):
     with pytest.raises(SlfmError, match=r"egl: no mujoco.egl; osmesa: no mujoco.osmesa"):
         R.create_gl_context(W, H)
     assert "PYOPENGL_PLATFORM" not in os.environ
+
+
+# -- videos at the renderer's speed (issue 34) ------------------------------------------------
+
+
+def test_stills_of_a_video_are_the_frames_render_frames_draws(tmp_path):
+    runs = [run_of("proposed", 0.0), run_of("dsc", 1.0)]
+    options = {"width": W, "height": H, "samples": 0, "panel": True}
+    stats = V.render_video(runs, tmp_path / "cmp.mp4", fps=10, end=0.5, stills=[0.7], **options)
+    # One renderer for the video and its poster; the poster's chart spans the whole runs.
+    expected = V.render_frames(runs, [0.7], **options)
+    assert stats.stills.shape == expected.shape == (1, H + P.panel_height(H), W, 3)
+    np.testing.assert_array_equal(stats.stills, expected)
+    assert V.render_video(runs, tmp_path / "b.mp4", fps=10, **options).stills.shape[0] == 0
+    with pytest.raises(SlfmError, match=r"^stills must lie in the runs' common span \[0, 1\] s"):
+        V.render_video(runs, tmp_path / "c.mp4", fps=10, stills=[2.0], **options)
+
+
+class _Writer:
+    """An imageio writer stand-in: records the thread of each frame, fails at ``fail_at``."""
+
+    def __init__(self, fail_at=None):
+        self.threads, self.fail_at, self.closed = [], fail_at, False
+
+    def append_data(self, frame):
+        import threading
+
+        self.threads.append(threading.current_thread())
+        if len(self.threads) == self.fail_at:
+            raise OSError("[Errno 32] Broken pipe\n\nFFMPEG COMMAND:\nffmpeg -y ...\n")
+
+    def close(self):
+        self.closed = True
+
+
+def test_frames_are_encoded_in_a_second_thread(tmp_path, trace, monkeypatch):
+    import threading
+
+    import imageio.v2 as imageio
+
+    writer = _Writer()
+    monkeypatch.setattr(imageio, "get_writer", lambda *a, **k: writer)
+    stats = V.render_video(trace, tmp_path / "arm.mp4", width=W, height=H, fps=10)
+    assert len(writer.threads) == stats.frames == 11 and writer.closed
+    assert threading.main_thread() not in writer.threads
+
+
+def test_an_encoder_error_is_one_line_and_leaves_no_file(tmp_path, trace, monkeypatch):
+    import imageio.v2 as imageio
+
+    writer = _Writer(fail_at=3)
+    monkeypatch.setattr(imageio, "get_writer", lambda *a, **k: writer)
+    path = tmp_path / "arm.mp4"
+    with pytest.raises(SlfmError) as info:
+        V.render_video(trace, path, width=W, height=H, fps=10)
+    assert str(info.value) == f"cannot encode {path}: [Errno 32] Broken pipe"
+    assert writer.closed and list(tmp_path.iterdir()) == []
+
+
+def test_signals_are_not_held_while_a_video_renders(tmp_path, trace, monkeypatch):
+    """A Ctrl-C stops a long video at once: only the final rename holds signals back."""
+    from slfm_mujoco.errors import signals_are_held
+
+    held = []
+    frames = V.iter_frames
+
+    def watched(*args, **kwargs):
+        for frame in frames(*args, **kwargs):
+            held.append(signals_are_held())
+            yield frame
+
+    monkeypatch.setattr(V, "iter_frames", watched)
+    V.render_video(trace, tmp_path / "arm.mp4", width=W, height=H, fps=10)
+    assert len(held) == 11 and not any(held)
+    assert oct((tmp_path / "arm.mp4").stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@pytest.mark.parametrize("software, samples", [(True, 0), (False, 4)])
+def test_multisampling_is_off_by_default_only_with_a_software_opengl(
+    trace, monkeypatch, software, samples
+):
+    monkeypatch.setattr(R, "software_gl", lambda: software)
+    with R.ArmRenderer(R.model_for_trace(trace), W, H) as renderer:
+        assert renderer.samples == samples
+        quality = renderer.model.vis.quality
+        assert quality.numslices == R.SLICES and quality.numstacks == R.STACKS
+        assert quality.shadowsize == R.SHADOW_SIZE
+    with R.ArmRenderer(R.model_for_trace(trace), W, H, samples=2) as renderer:
+        assert renderer.samples == 2
+
+
+def test_this_machine_software_opengl_is_recognised(trace):
+    with R.ArmRenderer(R.model_for_trace(trace), W, H) as renderer:
+        from OpenGL import GL
+
+        name = GL.glGetString(GL.GL_RENDERER).decode().lower()
+        assert R.software_gl() == any(w in name for w in R.SOFTWARE_GL)
+        assert renderer.samples == (0 if R.software_gl() else 4)
