@@ -66,13 +66,17 @@ def check_count(name: str, value: Any, low: int = 1, high: int = MAX_RUNS) -> in
     return value
 
 
+def cores() -> int:
+    """The cores available to this process (its CPU affinity where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def max_workers() -> int:
     """:data:`WORKERS_PER_CORE` × the cores available to this process."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return WORKERS_PER_CORE * cores
+    return WORKERS_PER_CORE * cores()
 
 
 def check_workers(name: str, value: Any) -> int:

@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from slfm_mujoco.checks import cores
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.report import REPORT_FILE, REPORT_HTML, write_report
 from slfm_mujoco.sim.provenance import command_line, provenance, record_command
@@ -672,7 +673,7 @@ def reproduce(
     out: str | Path,
     quick: bool = False,
     overrides: dict[str, Any] | None = None,
-    jobs: int = 2,
+    jobs: int | None = None,
     progress: bool = True,
 ) -> dict:
     """Run every stage into ``out`` and write ``out/report.md`` and ``.html``; the summary.
@@ -682,7 +683,8 @@ def reproduce(
             previous run until this one is complete.
         quick: Shorten every run (:data:`QUICK_OVERRIDES`), for tests.
         overrides: Extra dotted-key scenario overrides applied to every scenario.
-        jobs: Worker processes (1: every stage in this process, through the same scheduler).
+        jobs: Worker processes, one stage each (1: every stage in this process, through the
+            same scheduler); default :func:`default_jobs`.
         progress: One line on stderr as each stage ends.
 
     Returns:
@@ -691,6 +693,7 @@ def reproduce(
     """
     out = check_out(out)
     most = len(stages())  # more workers than stages would never run
+    jobs = default_jobs() if jobs is None else jobs
     if isinstance(jobs, bool) or not isinstance(jobs, int) or not 1 <= jobs <= most:
         raise SlfmError(
             f"jobs must be an integer in [1, {most}] (one per stage at most), got {jobs!r}"
@@ -699,6 +702,11 @@ def reproduce(
     with RunDirectory(out) as stage:
         summary = _run_all(stage, quick, settings, jobs, progress)
     return {**summary, "report": out / REPORT_FILE, "report_html": out / REPORT_HTML}
+
+
+def default_jobs() -> int:
+    """One worker per core available to this process, at most one per stage."""
+    return min(cores(), len(stages()))
 
 
 def _run_all(out: Path, quick: bool, settings: dict[str, Any], jobs: int, progress: bool) -> dict:
@@ -732,6 +740,7 @@ __all__ = [
     "REPORT_FILE",
     "REPORT_HTML",
     "Stage",
+    "default_jobs",
     "printed_diagnosis",
     "reproduce",
     "run_stages",

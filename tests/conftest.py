@@ -33,20 +33,16 @@ def quick_run(tmp_path_factory):
 
     Shared by the report's tests (tests/outputs/test_reproduce.py) and the browser's
     (tests/outputs/test_report_html.py): it is the longest fixture of the default suite (about
-    4 min on two shared cores); the browser adds seconds.
+    4 min on two shared cores); the browser adds seconds. Two workers, whatever the machine's
+    cores: the stages run in parallel, and the slow test of ``--jobs 1`` compares.
     """
-    out = tmp_path_factory.mktemp("reproduce")
-    code = main(
-        [
-            "reproduce",
-            "--out",
-            str(out),
-            "--quick",
-            "--quiet",
-            *[f"--set={k}={v}" for k, v in SHORT.items()],
-        ]
-    )
-    return out, code
+    return quick_reproduce(tmp_path_factory.mktemp("reproduce"), 2)
+
+
+def quick_reproduce(out, jobs):
+    """``slfm reproduce --quick`` of SHORT runs into ``out`` on ``jobs`` workers: (out, code)."""
+    argv = ["reproduce", "--out", str(out), "--quick", "--quiet", "--jobs", str(jobs)]
+    return out, main([*argv, *[f"--set={k}={v}" for k, v in SHORT.items()]])
 
 
 @pytest.fixture(scope="session", autouse=True)

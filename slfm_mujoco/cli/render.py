@@ -44,7 +44,7 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
         "--samples",
         type=int,
         default=None,
-        help="anti-aliasing samples (default 4; 0 is ~2x faster, jagged)",
+        help="anti-aliasing samples (default: 0 with a software OpenGL, ~2x faster; else 4)",
     )
     p.add_argument(
         "--panel",

@@ -35,8 +35,8 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--jobs",
         type=int,
-        default=2,
-        help="worker processes for independent stages (default 2; 1: in order)",
+        default=None,
+        help="worker processes, one stage each (default: one per core; 1: in this process)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)

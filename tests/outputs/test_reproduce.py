@@ -7,7 +7,7 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-from conftest import SHORT
+from conftest import SHORT, quick_reproduce
 
 import slfm_mujoco
 from slfm_mujoco.cli import main
@@ -324,3 +324,49 @@ def test_the_committed_fair_table2_is_the_issues_budget_for_every_controller():
             if setting == "rig":
                 assert rows[c]["nominal"]["peak_applied_torque"] <= 5.0 + 1e-9, c
                 assert heldout["peak_applied_torque_max"] <= 5.0 + 1e-9, c
+
+
+RUN_BOUND = {"report.md", "report.html", "reproduce.json", "metrics.json"}
+"""The files whose content records the run itself (wall times, workers, the command line)."""
+MEASURED = {"wall_time_s", "render_fps", "provenance"}
+"""Keys of those files that measure or name the run: the rest must not depend on ``--jobs``."""
+
+
+def _without_measured(value):
+    if isinstance(value, dict):
+        return {k: _without_measured(v) for k, v in value.items() if k not in MEASURED}
+    if isinstance(value, list):
+        return [_without_measured(v) for v in value]
+    return value
+
+
+@pytest.mark.slow
+def test_jobs_1_writes_what_jobs_2_writes(quick_run, tmp_path):
+    """The parallel schedule is the serial one's outputs: every file, byte for byte.
+
+    Slow (a second ``reproduce --quick``, in one process): the default run keeps one.
+    """
+    parallel, code = quick_run
+    serial, serial_code = quick_reproduce(tmp_path / "serial", 1)
+    assert code == serial_code == 0
+
+    def files(root):
+        return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+
+    assert files(serial) == files(parallel)
+    for name in files(serial):
+        a, b = (serial / name).read_bytes(), (parallel / name).read_bytes()
+        if Path(name).name not in RUN_BOUND:
+            assert a == b, f"{name} differs between --jobs 1 and --jobs 2"
+        elif name.endswith(".json"):
+            assert _without_measured(json.loads(a)) == _without_measured(json.loads(b)), name
+    summary = json.loads((serial / SUMMARY_FILE).read_text())
+    assert (
+        summary["stages"].keys()
+        == json.loads((parallel / SUMMARY_FILE).read_text())["stages"].keys()
+    )
+    # The reports differ in their wall times and the workers' count only.
+    numbers = re.compile(r"\d+\.\d+ s|\| \d+\.\d |\*\*\d+\.\d+\*\*|\(\d worker\(s\)\)")
+    for report in (REPORT_FILE, "report.html"):
+        texts = [numbers.sub("#", (root / report).read_text()) for root in (serial, parallel)]
+        assert texts[0] == texts[1], report
