@@ -326,25 +326,62 @@ def test_the_committed_fair_table2_is_the_issues_budget_for_every_controller():
                 assert heldout["peak_applied_torque_max"] <= 5.0 + 1e-9, c
 
 
-RUN_BOUND = {"report.md", "report.html", "reproduce.json", "metrics.json"}
-"""The files whose content records the run itself (wall times, workers, the command line)."""
-MEASURED = {"wall_time_s", "render_fps", "provenance"}
-"""Keys of those files that measure or name the run: the rest must not depend on ``--jobs``."""
+MEASURED = {"wall_time_s", "render_fps", "provenance", "overruns"}
+"""Keys of the JSON files that measure or name the run (its times, workers and command line;
+MPC's solver times, ``solver_*``, and deadline overruns, which the machine's load sets): the
+rest must not depend on ``--jobs``."""
 
 
 def _without_measured(value):
     if isinstance(value, dict):
-        return {k: _without_measured(v) for k, v in value.items() if k not in MEASURED}
+        return {
+            k: _without_measured(v)
+            for k, v in value.items()
+            if k not in MEASURED and not k.startswith("solver_")
+        }
     if isinstance(value, list):
         return [_without_measured(v) for v in value]
     return value
 
 
+RUN_LINES = re.compile(
+    r"total wall time \*\*[\d.]+ s|rendered at [\d.]+ frames/s"
+    r"|(?m:^\| [\w-]+ \| [\d.]+ \| ok \|$)|\(\d+ worker\(s\)\).*|slfm reproduce --out [^|]*"
+)
+"""What report.md says of the run itself: wall times, rendering speeds, workers, the command."""
+
+
+def _frames(path):
+    reader = imageio.get_reader(path)
+    try:
+        return [np.asarray(frame, dtype=np.int16) for frame in reader]
+    finally:
+        reader.close()
+
+
+RENDER_NOISE = 1e-3
+"""Share of a rendered frame's pixels that may differ by more than 8 of 255 levels between
+two renderings of one trace: llvmpipe draws a few pixels of the beam differently from run
+to run, in one process too (8 pixels of a 480x540 frame; main did so before issue 34), and
+H.264 spreads them over the next frames (at most 0.04 % measured)."""
+
+
+def _same_pictures(a, b):
+    """Whether two videos or images show the same frames, to :data:`RENDER_NOISE`."""
+    fa, fb = _frames(a), _frames(b)
+    return len(fa) == len(fb) and all(
+        x.shape == y.shape and (np.abs(x - y).max(axis=-1) > 8).mean() < RENDER_NOISE
+        for x, y in zip(fa, fb, strict=True)
+    )
+
+
 @pytest.mark.slow
 def test_jobs_1_writes_what_jobs_2_writes(quick_run, tmp_path):
-    """The parallel schedule is the serial one's outputs: every file, byte for byte.
+    """The parallel schedule writes the serial one's outputs: the same files, the same bytes.
 
-    Slow (a second ``reproduce --quick``, in one process): the default run keeps one.
+    Apart from what records the run (:data:`MEASURED`, the report's times) and the rendered
+    videos and posters, which show the same frames (:data:`RENDER_NOISE`). Slow (a second
+    ``reproduce --quick``, in one process): the default run keeps one.
     """
     parallel, code = quick_run
     serial, serial_code = quick_reproduce(tmp_path / "serial", 1)
@@ -354,19 +391,17 @@ def test_jobs_1_writes_what_jobs_2_writes(quick_run, tmp_path):
         return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
 
     assert files(serial) == files(parallel)
+    stages = json.loads((serial / SUMMARY_FILE).read_text())["stages"]
+    rendered = {s[k] for s in stages.values() for k in ("video", "frame") if k in s}
+    assert len(rendered) == 2 * (2 + len(COMPARISON_VIDEOS))
     for name in files(serial):
         a, b = (serial / name).read_bytes(), (parallel / name).read_bytes()
-        if Path(name).name not in RUN_BOUND:
-            assert a == b, f"{name} differs between --jobs 1 and --jobs 2"
+        if name in rendered:
+            assert _same_pictures(serial / name, parallel / name), name
         elif name.endswith(".json"):
             assert _without_measured(json.loads(a)) == _without_measured(json.loads(b)), name
-    summary = json.loads((serial / SUMMARY_FILE).read_text())
-    assert (
-        summary["stages"].keys()
-        == json.loads((parallel / SUMMARY_FILE).read_text())["stages"].keys()
-    )
-    # The reports differ in their wall times and the workers' count only.
-    numbers = re.compile(r"\d+\.\d+ s|\| \d+\.\d |\*\*\d+\.\d+\*\*|\(\d worker\(s\)\)")
-    for report in (REPORT_FILE, "report.html"):
-        texts = [numbers.sub("#", (root / report).read_text()) for root in (serial, parallel)]
-        assert texts[0] == texts[1], report
+        elif name not in (REPORT_FILE, "report.html"):
+            assert a == b, f"{name} differs between --jobs 1 and --jobs 2"
+    # report.md differs in what RUN_LINES match only (report.html renders the same text).
+    texts = [RUN_LINES.sub("#", (root / REPORT_FILE).read_text()) for root in (serial, parallel)]
+    assert texts[0] == texts[1]
