@@ -41,17 +41,17 @@ TRAIL_RADIUS = 0.006
 """Radius of the tip trail's capsules [m]."""
 SHADOW_SIZE = 512
 """Shadow map size [px]; MuJoCo's 4096 costs ~5x the frame time with a software OpenGL, and
-1024 ~1.2x that of 512, which draws the same shadows to a few pixels of a 640x480 frame."""
+1024 1.27x that of 512, which draws the same shadows to a few pixels of a 640x480 frame."""
 SLICES = 16
 """Most slices (around the axis) of a drawn capsule, cylinder or sphere; MuJoCo's 28 cost
-~2x the frame time with a software OpenGL (the trail and the link are 46 capsules an arm),
+1.9x the frame time with a software OpenGL (the trail and the link are 46 capsules an arm),
 and 16 keep the largest round geom, the hub seen from the top, within 1 px of a circle at
 640x480 (``scripts/bench_render.py --settings``, DESIGN.md "Videos")."""
 STACKS = 8
 """Most stacks (along the axis) of a drawn capsule or sphere; MuJoCo's default is 16."""
 SOFTWARE_GL = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
-"""Words of a software OpenGL's renderer string: where multisampling costs ~2x the frame
-time, so that :class:`ArmRenderer` turns it off by default."""
+"""Words of a software OpenGL's renderer string: where multisampling costs over 2x the frame
+time (2.3x at 4 samples), so that :class:`ArmRenderer` turns it off by default."""
 TRAIL_POINTS = 30
 """Points in the tip trail."""
 GHOST_DROP = 0.03
