@@ -1,7 +1,9 @@
 """``slfm reproduce``: every run, figure and table of the paper and of our corrections.
 
-Stages (each writes under ``OUT/`` and returns a JSON summary; independent ones run in
-worker processes):
+Stages (each writes under ``OUT/`` and returns a JSON summary), a dependency graph
+(:attr:`Stage.after`: a video or an overlay once the runs it reads are saved) run on
+``--jobs`` worker processes, one stage each, one per core by default (:func:`default_jobs`);
+the outputs do not depend on the count (tested against ``--jobs 1``):
 
 =====================  =====================================================================
 stage                  what it does

@@ -221,6 +221,14 @@ def test_reproduce_bad_override_is_one_line(tmp_path):
     assert not (Path(tmp_path / "x") / REPORT_FILE).exists()
 
 
+@pytest.mark.parametrize("cores", [1, 2, 64])
+def test_jobs_default_to_one_worker_per_core(monkeypatch, cores):
+    import slfm_mujoco.reproduce as rep
+
+    monkeypatch.setattr(rep, "cores", lambda: cores)
+    assert rep.default_jobs() == min(cores, len(rep.stages()))  # one stage per worker at most
+
+
 def _write_stage(out, overrides, name):
     """A stage for the scheduler tests: writes OUT/NAME, returns what it found before."""
     found = sorted(p.name for p in Path(out).iterdir())
