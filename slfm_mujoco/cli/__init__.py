@@ -23,6 +23,7 @@ from collections.abc import Sequence
 
 from slfm_mujoco import __version__
 from slfm_mujoco.cli import streams
+from slfm_mujoco.cli.mujoco_import import pin_glfw_library
 from slfm_mujoco.errors import (
     AS_SIGNALLED,
     SlfmError,
@@ -132,6 +133,9 @@ def _run(argv: Sequence[str] | None) -> int:
     # took a core from the compiled runs of a batch. One BLAS thread, unless the user set
     # it (effective when numpy is not loaded yet, as in the console script).
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    # MuJoCo's import would start a child python (pyGLFW's version probe) that a Ctrl-C of
+    # the process group makes print a traceback (cli/mujoco_import.py).
+    pin_glfw_library()
     # Matplotlib's own warnings are not the user's: an unwritable HOME or MPLCONFIGDIR, which
     # it replaces with a temporary directory, would add two lines to every command's stderr.
     logging.getLogger("matplotlib").setLevel(logging.ERROR)
