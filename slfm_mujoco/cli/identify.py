@@ -64,7 +64,8 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
         "--optimizer",
         choices=("mujoco", "scipy"),
         default="mujoco",
-        help="least-squares backend of mujoco.sysid (default mujoco)",
+        help="least-squares backend of mujoco.sysid (default mujoco; scipy for a closed-loop "
+        "fit of friction, which mujoco.minimize stops short of: DESIGN §7)",
     )
     p.add_argument(
         "--max-iters",

@@ -208,8 +208,13 @@ def _fit_scenario(t_end: float, **sets):
 
 @pytest.fixture(scope="module")
 def synthetic_fit():
-    """The closed-loop fit of a 4 s synthetic recording, started 4-12 % from the truth."""
-    return ident.identify(synthetic_recording(4.0), _fit_scenario(4.0), list(TRUTH), max_iters=30)
+    """The closed-loop fit of a 4 s synthetic recording, started 4-12 % from the truth.
+
+    With scipy's least squares (``--optimizer scipy``, as ``scripts/real_rig.py``): on the
+    stick-slip residual ``mujoco.minimize`` stops short of the minimum (DESIGN §7).
+    """
+    rec = synthetic_recording(4.0)
+    return ident.identify(rec, _fit_scenario(4.0), list(TRUTH), max_iters=60, optimizer="scipy")
 
 
 def test_closed_loop_fit_finds_the_rig_it_was_recorded_on(synthetic_fit):
@@ -223,12 +228,6 @@ def test_closed_loop_fit_finds_the_rig_it_was_recorded_on(synthetic_fit):
     assert result.inflation > 1.0  # the replay's errors are correlated in time
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known (DESIGN §7): the optimizer stops short of the minimum on the stick-slip "
-    "residual (0.985 reading noises at the fit, 0.980 at the truth): friction 0.24 % off "
-    "against a half-width of 0.14 %; K_s, B_eq, J_l are inside theirs",
-)
 def test_closed_loop_intervals_hold_the_truth(synthetic_fit):
     result = synthetic_fit
     for key, truth in TRUTH.items():
