@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import types
 import typing
@@ -266,6 +267,12 @@ def check_table(
     return out
 
 
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints(cls)``, once per class (a scenario reads every gains class)."""
+    return typing.get_type_hints(cls)
+
+
 def fields_from_dataclass(cls: type, **overrides: Field) -> dict[str, Field]:
     """The fields of a frozen dataclass, typed from its hints.
 
@@ -274,7 +281,7 @@ def fields_from_dataclass(cls: type, **overrides: Field) -> dict[str, Field]:
     others are unchecked. Defaults come from the dataclass; ``overrides`` replace single
     fields. Ranges stay in the dataclass's ``__post_init__``.
     """
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     out: dict[str, Field] = {}
     for f in dataclasses.fields(cls):
         if not f.init:

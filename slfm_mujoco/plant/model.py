@@ -3,15 +3,24 @@
 ``models/slfm.xml`` holds the Table 1 values as data; :func:`build_spec` edits a
 ``mujoco.MjSpec`` of it so that a user can change K_s (or any field of
 :class:`~slfm_mujoco.plant.params.PlantParams`) without touching XML.
+
+Compiling costs milliseconds; a study's samples differ in numbers only, so
+:func:`lumped_model` compiles one model per geometry (link length, step, integrator, rig)
+and gives each sample a copy with its :data:`WRITTEN_PARAMS` written in
+(:func:`write_params`), equal to what compiling gives, array for array
+(tests/test_model.py).
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import logging
 import math
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 from slfm_mujoco.checks import check_choice, check_positive
 from slfm_mujoco.errors import SlfmError
@@ -204,6 +213,81 @@ def build_model(
     except Exception as exc:
         first = " ".join(str(exc).split()) or type(exc).__name__
         raise SlfmError(f"cannot compile MJCF: {first}") from None
+
+
+WRITTEN_PARAMS = ("b_eq", "j_eq", "j_l", "k_s")
+"""The :class:`PlantParams` fields :func:`write_params` writes into a compiled model (with
+the rig's link damping); the others either are not in the model (the hub's friction and
+bias, ``plant/friction.py``) or are its geometry (``link_length``: the bodies', geoms' and
+site's positions), which takes a compile."""
+
+TEMPLATE_CACHE = 8
+"""Compiled models :func:`lumped_model` keeps, one per geometry (oldest dropped first)."""
+_TEMPLATES: dict[tuple, mujoco.MjModel] = {}
+
+
+def write_params(model: mujoco.MjModel, params: PlantParams, rig: RigParams) -> mujoco.MjModel:
+    """Write :data:`WRITTEN_PARAMS` and B_l into a compiled lumped model (in place, returned).
+
+    The same numbers :func:`apply_params` and :func:`apply_rig` give the spec (``hub``'s
+    damping B_eq and inertia, ``link``'s stiffness K_s, damping B_l, mass 3 J_l/L² and
+    inertia), then the constants the compiler derives from them: ``mj_setConst`` (the
+    invweights, ``dof_M0``, ``body_subtreemass``, ...) and the two statistics it does not
+    set, ``stat.meanmass`` (the mean body mass, world excluded) and ``stat.meaninertia``
+    (tr M(qpos0)/nv), as the compiler computes them. ``model`` must have been compiled
+    from ``models/slfm.xml`` with ``params.link_length`` and the same rig apart from
+    ``link_damping``.
+    """
+    joint = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ("hub", "link")}
+    body = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in ("hub", "link")}
+    if min(*joint.values(), *body.values()) < 0:
+        raise SlfmError("model must name joints and bodies 'hub' and 'link'")
+    model.dof_damping[model.jnt_dofadr[joint["hub"]]] = params.b_eq
+    model.jnt_stiffness[joint["link"]] = params.k_s
+    model.dof_damping[model.jnt_dofadr[joint["link"]]] = link_damping(params, rig.link_damping)
+    model.body_inertia[body["hub"]] = [params.j_eq / 2, params.j_eq / 2, params.j_eq]
+    izz_centre = params.j_l / 4.0
+    model.body_mass[body["link"]] = 3.0 * params.j_l / params.link_length**2
+    model.body_inertia[body["link"]] = [izz_centre / 100.0, izz_centre, izz_centre]
+    data = mujoco.MjData(model)
+    mujoco.mj_setConst(model, data)
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    model.stat.meaninertia = sum(full[i, i] for i in range(model.nv)) / model.nv
+    model.stat.meanmass = sum(model.body_mass[1:]) / (model.nbody - 1)
+    return model
+
+
+def lumped_model(
+    params: PlantParams | None = None,
+    timestep: float = DEFAULT_TIMESTEP,
+    integrator: str = DEFAULT_INTEGRATOR,
+    rig: RigParams | None = None,
+) -> mujoco.MjModel:
+    """:func:`build_model` of the packaged scene, made by writing into a compiled copy.
+
+    The first call for a geometry (link length, step, integrator, rig less its link
+    damping) compiles it (:func:`build_model`, its checks and errors); every call returns
+    a new copy of that model with ``params`` written in (:func:`write_params`): about 0.1
+    ms instead of a compile's 5 ms or more. A study that varies the geometry compiles per
+    sample, as before.
+    """
+    params = params if params is not None else PlantParams()
+    rig = rig if rig is not None else RigParams()
+    key = (
+        params.link_length,
+        timestep,
+        str(integrator).lower(),
+        dataclasses.replace(rig, link_damping=0.0),
+    )
+    template = _TEMPLATES.get(key)
+    if template is None:
+        template = build_model(params, timestep, integrator, rig=rig)
+        if len(_TEMPLATES) >= TEMPLATE_CACHE:
+            _TEMPLATES.pop(next(iter(_TEMPLATES)))
+        _TEMPLATES[key] = template
+    return write_params(copy.copy(template), params, rig)
 
 
 def hub_torque_address(model: mujoco.MjModel) -> int:

@@ -12,8 +12,8 @@ from slfm_mujoco.plant.interface import MUJOCO, PlantArrays, mjdata_arrays, plac
 from slfm_mujoco.plant.model import (
     DEFAULT_INTEGRATOR,
     DEFAULT_TIMESTEP,
-    build_model,
     hub_torque_address,
+    lumped_model,
     route_mujoco_warnings,
 )
 from slfm_mujoco.plant.params import PlantParams
@@ -32,7 +32,8 @@ class MujocoPlant:
         params: Plant parameters (Table 1 defaults).
         timestep: Physics step in [s].
         integrator: One of :data:`slfm_mujoco.plant.model.INTEGRATORS`.
-        model: A compiled model to use instead of building one from ``params``.
+        model: A compiled model to use instead of building one from ``params`` (by
+            :func:`~slfm_mujoco.plant.model.lumped_model`: a compiled copy written).
         rig: Actuator and link damping (:func:`slfm_mujoco.plant.model.apply_rig`; ideal
             by default).
 
@@ -51,7 +52,9 @@ class MujocoPlant:
         self.rig = rig if rig is not None else RigParams()
         route_mujoco_warnings()
         self.model = (
-            model if model is not None else build_model(self.params, timestep, integrator, rig=rig)
+            model
+            if model is not None
+            else lumped_model(self.params, timestep, integrator, rig=self.rig)
         )
         self.data = mujoco.MjData(self.model)
         m = self.model

@@ -198,20 +198,41 @@ def _locate(name_or_path: Any, base: Path | None) -> Path:
     return path
 
 
-def _read_toml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """The file's tables merged over those it extends; ``chain``: the files that led here."""
-    real = path.resolve()
-    if real in chain:
-        names = " -> ".join(p.name for p in (*chain, real))
-        raise SlfmError(f"scenario extends form a cycle: {names}")
+TOML_CACHE = 64
+"""Parsed scenario files :func:`_parse_toml` keeps (oldest dropped first)."""
+_TOML: dict[tuple, dict[str, Any]] = {}
+
+
+def _parse_toml(path: Path) -> dict[str, Any]:
+    """The tables of one file, a fresh copy; parsed once per (file, mtime, size).
+
+    A study loads its scenario once per sample; parsing it again each time cost more than
+    the rest of the sample's setup.
+    """
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        stat = path.stat()
+        key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+        if key not in _TOML:
+            parsed = tomllib.loads(path.read_text(encoding="utf-8"))
+            if len(_TOML) >= TOML_CACHE:
+                _TOML.pop(next(iter(_TOML)))
+            _TOML[key] = parsed
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SlfmError(
             f"cannot parse scenario {str(path)!r}: {' '.join(str(exc).split())}"
         ) from None
     except OSError as exc:
         raise SlfmError(f"cannot read scenario {str(path)!r}: {exc.strerror}") from None
+    return copy.deepcopy(_TOML[key])
+
+
+def _read_toml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The file's tables merged over those it extends; ``chain``: the files that led here."""
+    real = path.resolve()
+    if real in chain:
+        names = " -> ".join(p.name for p in (*chain, real))
+        raise SlfmError(f"scenario extends form a cycle: {names}")
+    data = _parse_toml(path)
     # A file without a name is called after itself, not after the scenario it extends.
     data.setdefault("name", path.stem)
     if "extends" not in data:

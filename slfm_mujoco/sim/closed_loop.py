@@ -472,8 +472,12 @@ def simulate(
 
 def batch_key(scenario: Scenario, plant: str, controller: str | Controller) -> tuple:
     """What scenarios of one batch share: clock, plant step, disturbance, controller form."""
+    return controller_batch_key(scenario, make_controller(controller, scenario, plant))
+
+
+def controller_batch_key(scenario: Scenario, ctrl: Controller) -> tuple:
+    """:func:`batch_key` of a scenario whose controller is built (``ctrl``)."""
     sim = scenario.simulation
-    ctrl = make_controller(controller, scenario, plant)
     return (
         sim.dt,
         sim.integrator,
@@ -516,15 +520,16 @@ def simulate_batch(
     """
     first = scenarios[0]
     sim = first.simulation
-    keys = {batch_key(s, plant, controller) for s in scenarios} if len(scenarios) > 1 else ()
+    if isinstance(controller, Controller) and len(scenarios) > 1:
+        raise SlfmError("a controller instance runs a batch of one; give a registered name")
+    ctrls = [make_controller(controller, s, plant, **controller_options) for s in scenarios]
+    pairs = zip(scenarios, ctrls, strict=True)
+    keys = {controller_batch_key(s, c) for s, c in pairs} if len(scenarios) > 1 else ()
     if len(keys) > 1:
         raise SlfmError(
             "scenarios of one batch must share clock, step, disturbance and "
             "controller structure (sim.closed_loop.batch_key)"
         )
-    if isinstance(controller, Controller) and len(scenarios) > 1:
-        raise SlfmError("a controller instance runs a batch of one; give a registered name")
-    ctrls = [make_controller(controller, s, plant, **controller_options) for s in scenarios]
     controller = ctrls[0].name
     plants = [make_plant(plant, s, segments) for s in scenarios]
     n = sim.n_control

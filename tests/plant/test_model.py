@@ -123,3 +123,71 @@ def test_params_are_one_source_of_truth():
         "breakaway",
         "hub_bias",
     ]
+
+
+def _model_arrays(model) -> dict:
+    """Every array of an MjModel, ``opt`` and ``stat`` included, by name."""
+    out = {n: getattr(model, n) for n in dir(model) if not n.startswith("_")}
+    out = {n: v for n, v in out.items() if isinstance(v, np.ndarray)}
+    for sub in ("opt", "stat"):
+        obj = getattr(model, sub)
+        for n in dir(obj):
+            v = getattr(obj, n)
+            if not n.startswith("_") and isinstance(v, float | int | np.ndarray):
+                out[f"{sub}.{n}"] = np.asarray(v)
+    return out
+
+
+RIGS = [
+    {},
+    {"link_damping": 0.03},
+    {"actuator": "torque", "torque_limit": 5.0, "link_damping": 0.01},
+    {"actuator": "dc_motor"},
+]
+
+
+@pytest.mark.parametrize("rig", RIGS, ids=["ideal", "damped", "torque", "dc_motor"])
+@pytest.mark.parametrize("integrator", ["rk4", "implicitfast"])
+def test_written_model_equals_compiled(rig, integrator):
+    """A compiled copy with K_s, J_l, J_eq, B_eq, B_l written is the compiled MJCF, exactly.
+
+    Every array of the model (body_mass, body_inertia, jnt_stiffness, dof_damping,
+    dof_armature, the invweights, dof_M0, stat.meaninertia, ...) for random draws, one
+    template reused across them, and a simulation of a second from both bit-identical.
+    """
+    from slfm_mujoco.plant.model import lumped_model
+    from slfm_mujoco.plant.rig import RigParams
+
+    rig = RigParams(**rig)
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        f = rng.uniform(0.5, 1.5, 4)
+        p = PlantParams(
+            b_eq=0.6153 * f[0], j_eq=0.0156 * f[1], j_l=0.0312 * f[2], k_s=7.7886 * f[3]
+        )
+        compiled = build_model(p, 2e-4, integrator, rig=rig)
+        written = lumped_model(p, 2e-4, integrator, rig=rig)
+        want, got = _model_arrays(compiled), _model_arrays(written)
+        assert want.keys() == got.keys()
+        for name in want:
+            np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+        a = MujocoPlant(p, model=compiled, rig=rig)
+        b = MujocoPlant(p, model=written, rig=rig)
+        for plant in (a, b):
+            plant.reset(np.array([0.1, 0.0, 0.02, -0.1]))
+            for k in range(50):
+                plant.set_torque(np.sin(0.1 * k))
+                plant.step(100)
+        np.testing.assert_array_equal(b.x, a.x)
+        assert b.applied_torque() == a.applied_torque()
+
+
+def test_written_model_of_another_geometry_compiles():
+    """A new link length is a new template: the geometry (positions, sizes) is the compiled one."""
+    from slfm_mujoco.plant.model import lumped_model
+
+    for length in (0.5, 0.8, 0.5):
+        p = PlantParams(link_length=length, j_l=0.04)
+        want, got = _model_arrays(build_model(p)), _model_arrays(lumped_model(p))
+        for name in ("site_pos", "geom_size", "geom_pos", "body_ipos", "body_mass"):
+            np.testing.assert_array_equal(got[name], want[name], err_msg=name)

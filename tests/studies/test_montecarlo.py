@@ -238,3 +238,40 @@ def test_bad_input_is_one_line_exit_2(tmp_path, capsys, args, message):
 def test_vary_parse_rejects_garbage():
     with pytest.raises(SlfmError, match="KEY=DIST"):
         Vary.parse("plant.k_s")
+
+
+def test_samples_are_those_of_models_compiled_from_mjcf(monkeypatch):
+    """samples.csv is the same with each sample's model written into a compiled copy
+    (plant.model.lumped_model) as with each compiled from its MJCF (the former way).
+
+    Varies every written key (K_s, J_l, J_eq, B_eq, the rig's link damping) and one that
+    is not (the link length: a new geometry, compiled).
+    """
+    import slfm_mujoco.plant.mujoco_plant as mujoco_plant
+    from slfm_mujoco.plant.model import build_model
+
+    study = quick_study(
+        samples=4,
+        grid=(),
+        overrides=(*QUICK, ("rig.link_damping", 0.02), ("plant.link_length", 0.5)),
+        vary=tuple(
+            Vary.parse(f"{key}=normal(1,0.1)")
+            for key in (
+                "plant.k_s",
+                "plant.j_l",
+                "plant.j_eq",
+                "plant.b_eq",
+                "rig.link_damping",
+                "plant.link_length",
+            )
+        ),
+    )
+    written = rows_to_csv(run_study(study, workers=1).rows)
+    monkeypatch.setattr(
+        mujoco_plant,
+        "lumped_model",
+        lambda params, timestep, integrator, rig: build_model(
+            params, timestep, integrator, rig=rig
+        ),
+    )
+    assert rows_to_csv(run_study(study, workers=1).rows) == written
