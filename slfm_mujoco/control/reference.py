@@ -3,17 +3,36 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
+import importlib.metadata
 import math
 
 import numpy as np
 
+from slfm_mujoco import disk_cache
 from slfm_mujoco.checks import check_finite, check_positive
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.fractional.exact import caputo_sine_series
 
 CAPUTO_CACHE = 8
-"""Grids of D^q y_d kept by :meth:`Reference.caputo` (oldest dropped first)."""
+"""Grids of D^q y_d kept in memory by :meth:`Reference.caputo` (oldest dropped first)."""
 _CAPUTO: dict[tuple, np.ndarray] = {}
+
+CAPUTO_TABLE_VERSION = 1
+"""The version of :func:`~slfm_mujoco.fractional.exact.caputo_sine_series`'s numbers, part
+of the disk cache's key: raise it when the formula or its Mittag-Leffler function change."""
+
+CAPUTO_DISK_MIN = 256
+"""Fewest grid times whose D^q y_d table is kept on disk (a run's grid has thousands)."""
+
+
+@functools.cache
+def _mittag_leffler_version() -> str:
+    """The installed ``pymittagleffler``'s version (its numbers are the table's)."""
+    try:
+        return importlib.metadata.version("pymittagleffler")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,9 +62,11 @@ class Reference:
     def caputo(self, t: float | np.ndarray, q: float) -> np.ndarray:
         """D^q y_d(t), the Caputo derivative of order q from t = 0 (exact, Mittag-Leffler).
 
-        The values on a time grid are kept (the last few grids, :data:`CAPUTO_CACHE`):
-        every run of a study tabulates the same grid, and its Mittag-Leffler functions
-        cost more than a whole compiled run.
+        The values on a time grid are kept: in memory (the last few grids,
+        :data:`CAPUTO_CACHE`), since every run of a study tabulates the same grid, and on
+        disk across processes (:mod:`slfm_mujoco.disk_cache`, keyed by the amplitudes,
+        frequencies, q, the grid's bytes and :data:`CAPUTO_TABLE_VERSION`): its
+        Mittag-Leffler functions cost more than a whole compiled run.
         """
         if q == 1.0:
             return self.value(t, 1)
@@ -54,8 +75,25 @@ class Reference:
         if key not in _CAPUTO:
             if len(_CAPUTO) >= CAPUTO_CACHE:
                 _CAPUTO.pop(next(iter(_CAPUTO)))
-            _CAPUTO[key] = caputo_sine_series(t, q, self.amplitudes, self.frequencies)
-            _CAPUTO[key].setflags(write=False)
+
+            def table() -> np.ndarray:
+                return np.asarray(caputo_sine_series(t, q, self.amplitudes, self.frequencies))
+
+            if t.size < CAPUTO_DISK_MIN:  # a time off the grid: not worth a file
+                values = table()
+            else:
+                name = disk_cache.digest(
+                    "caputo_sine_series",
+                    CAPUTO_TABLE_VERSION,
+                    _mittag_leffler_version(),
+                    tuple(map(float, self.amplitudes)),
+                    tuple(map(float, self.frequencies)),
+                    float(q),
+                    arrays=(t,),
+                )
+                values = disk_cache.cached_array("caputo", name, t.shape, table)
+            values.setflags(write=False)
+            _CAPUTO[key] = values
         return _CAPUTO[key]
 
     def value(self, t: float | np.ndarray, order: int = 0) -> np.ndarray:
