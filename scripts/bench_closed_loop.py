@@ -6,7 +6,9 @@
 2. The rig run (table1-rig: encoder, noisy gauge, observer, delay, 5 N·m limit) likewise.
 3. The table1-tuned run on the fractional plant against real time: the first run (its
    reference table D^q y_d, 2 × 40,000 Mittag-Leffler values, included) and a second one
-   (the table kept).
+   (the table kept); then the same two in a fresh process with an empty disk cache
+   (``SLFM_CACHE_DIR``, the table computed) and in another one after it (the table read
+   from the disk cache).
 4. A batch of N samples (K_s, J_l, B_eq ±10 %) on ``--threads`` threads against
    ``mujoco.batch.Batch.step`` of the same N models, the same steps, in one call, with no
    controller, on the same threads; samples per second. With ``--repeat N`` the two are
@@ -19,9 +21,15 @@
    ``--beam-controllers`` against a bare Python loop of ``mj_step`` of the same beam model
    at its physics step, the two alternated ``--repeat`` times and the best of each
    compared.
+8. The whole command ``slfm montecarlo`` (``--mc-samples`` samples of ``--batch-t-end``
+   s, K_s, J_l, B_eq normal(1, 0.1), ``--threads`` workers; imports, pool start, every
+   sample's scenario and model, the runs, samples.csv, figures and report.html) against
+   ``Batch.step`` of the same models and steps on as many threads, alternated ``--repeat``
+   times, best of each; wall time and CPU time (all processes' user + system: on a shared
+   machine the CPU ratio moves less than the wall one).
 
     python scripts/bench_closed_loop.py [--t-end 20] [--samples 1000] [--batch-t-end 20]
-        [--threads 2] [--repeat 1] [--skip 4,5] [--segments 10]
+        [--threads 2] [--repeat 1] [--skip 4,5] [--segments 10] [--mc-samples 200]
         [--beam-controllers proposed,lqr]
 """
 
@@ -120,12 +128,111 @@ def single(name: str, t_end: float) -> None:
 def fractional(t_end: float) -> None:
     """Part 3."""
     scenario = load_scenario("table1-tuned", {"simulation.t_end": t_end})
-    first = simulate(scenario, "fractional", "proposed").metrics["wall_time_s"]
-    second = simulate(scenario, "fractional", "proposed").metrics["wall_time_s"]
+    with tempfile.TemporaryDirectory() as cache:  # the table computed, not read
+        saved = os.environ.get("SLFM_CACHE_DIR")
+        os.environ["SLFM_CACHE_DIR"] = cache
+        try:
+            first = simulate(scenario, "fractional", "proposed").metrics["wall_time_s"]
+            second = simulate(scenario, "fractional", "proposed").metrics["wall_time_s"]
+        finally:
+            if saved is None:
+                del os.environ["SLFM_CACHE_DIR"]
+            else:
+                os.environ["SLFM_CACHE_DIR"] = saved
     print(
         f"table1-tuned on the fractional plant, {t_end:g} s: first run {first:.3f} s "
         f"({t_end / first:.0f}x real time, its D^q y_d table computed), second "
         f"{second:.3f} s ({t_end / second:.0f}x real time, the table kept)"
+    )
+    fractional_processes(t_end)
+
+
+FRACTIONAL_RUNS = """
+import sys
+from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.scenario.scenario import load_scenario
+s = load_scenario("table1-tuned", {"simulation.t_end": float(sys.argv[1])})
+print(*(simulate(s, "fractional", "proposed").metrics["wall_time_s"] for _ in range(2)))
+"""
+
+
+def fractional_processes(t_end: float) -> None:
+    """Part 3, across processes: an empty disk cache, then the table read from it."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "SLFM_CACHE_DIR": cache}
+        for label in ("a fresh process, empty disk cache", "a fresh process, table on disk"):
+            out = subprocess.run(
+                [sys.executable, "-c", FRACTIONAL_RUNS, str(t_end)],
+                env=env,
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout.split()
+            first, second = map(float, out)
+            print(
+                f"  {label}: first run {first:.3f} s ({t_end / first:.0f}x real time), "
+                f"second {second:.3f} s ({t_end / second:.0f}x real time)"
+            )
+
+
+MONTECARLO = (
+    "import sys; from slfm_mujoco.cli import entry; sys.argv[0] = 'slfm'; sys.exit(entry())"
+)
+MC_VARY = ("plant.k_s=normal(1,0.1)", "plant.j_l=normal(1,0.1)", "plant.b_eq=normal(1,0.1)")
+
+
+def montecarlo_command(t_end: float, n: int, threads: int, repeat: int) -> None:
+    """Part 8: the whole ``slfm montecarlo`` command and Batch.step of its samples."""
+    from slfm_mujoco.studies.montecarlo import (
+        Study,
+        Vary,
+        nominal_values,
+        sample_scenario,
+        sample_seed,
+        sample_values,
+    )
+
+    study = Study(
+        "table1-tuned",
+        n,
+        vary=tuple(map(Vary.parse, MC_VARY)),
+        overrides=(("simulation.t_end", t_end),),
+    )
+    nominal = nominal_values(study)
+    scenarios = [
+        sample_scenario(study, sample_values(study, nominal, i, sample_seed(study, i)))
+        for i in range(n)
+    ]
+    args = ["--samples", str(n), "--set", f"simulation.t_end={t_end:g}", "--quiet"]
+    args += [f"--vary={v}" for v in MC_VARY] + ["--workers", str(threads)]
+    walls, cpus, floor_walls, floor_cpus = [], [], [], []
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory() as out:
+            before = os.times()
+            start = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-c", MONTECARLO, "montecarlo", *args, "--out", out],
+                check=True,
+                capture_output=True,
+            )
+            walls.append(time.perf_counter() - start)
+            after = os.times()
+            cpus.append(
+                after.children_user
+                + after.children_system
+                - before.children_user
+                - before.children_system
+            )
+        cpu = time.process_time()
+        floor_walls.append(bare_batch(scenarios, threads))
+        floor_cpus.append(time.process_time() - cpu)  # the models' build included: small
+    wall, floor, cpu, floor_cpu = min(walls), min(floor_walls), min(cpus), min(floor_cpus)
+    print(
+        f"slfm montecarlo, {n} samples of {t_end:g} s, {threads} workers, best of {repeat}: "
+        f"{wall:.2f} s wall, {wall / floor:.2f}x Batch.step of the same models and steps "
+        f"({floor:.2f} s); CPU {cpu:.1f} s, {cpu / floor_cpu:.2f}x Batch.step's "
+        f"({floor_cpu:.1f} s) (commands {', '.join(f'{w:.2f}' for w in walls)} s; "
+        f"Batch.step {', '.join(f'{f:.2f}' for f in floor_walls)} s)"
     )
 
 
@@ -283,6 +390,7 @@ def main() -> None:
     )
     parser.add_argument("--skip", default="", help="parts to skip, e.g. 4,5")
     parser.add_argument("--segments", type=int, default=10, help="part 7: beam segments N")
+    parser.add_argument("--mc-samples", type=int, default=200, help="part 8: samples")
     parser.add_argument(
         "--beam-controllers", default="proposed,lqr", help="part 7: controllers, comma-separated"
     )
@@ -304,6 +412,8 @@ def main() -> None:
         plug_in(args.t_end)
     if 7 not in skip:
         beam(args.t_end, args.segments, args.beam_controllers.split(","), args.repeat)
+    if 8 not in skip:
+        montecarlo_command(args.batch_t_end, args.mc_samples, args.threads, args.repeat)
 
 
 if __name__ == "__main__":
