@@ -1,6 +1,7 @@
 """The architecture as a test: each subpackage imports only the floors below it, and no circle.
 
-Floors, bottom up: ``errors`` < ``workers``/``checks``/``schema``/``jit`` (the compiler)
+Floors, bottom up: ``errors`` < ``workers``/``checks``/``schema``/``jit`` (the compiler)/
+``disk_cache`` (tables kept across processes)
 < ``fractional`` < ``plant`` < ``control`` < ``scenario`` (the scenario files) < ``sim``
 (a run) < ``studies`` and ``identify`` (many runs; calibration; neither imports the other)
 < ``outputs`` (the only figures) < ``interop`` < ``reproduce`` < ``cli``. Every import
@@ -94,6 +95,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     + _from("fractional"),
     "schema.py": ("mujoco", "matplotlib") + _from("fractional"),
     "jit.py": ("mujoco", "matplotlib") + _from("fractional"),
+    "disk_cache.py": ("slfm_mujoco.", "mujoco", "matplotlib"),
     "checks.py": ("mujoco", "matplotlib") + _from("plant"),
 }
 """Subpackage (or top-level module) → module prefixes it must not import."""
@@ -212,6 +214,7 @@ def test_every_module_lives_in_a_layer():
         "reproduce.py",
         "jit.py",
         "workers.py",
+        "disk_cache.py",
     }
 
 

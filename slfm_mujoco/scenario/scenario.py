@@ -199,31 +199,31 @@ def _locate(name_or_path: Any, base: Path | None) -> Path:
 
 
 TOML_CACHE = 64
-"""Parsed scenario files :func:`_parse_toml` keeps (oldest dropped first)."""
-_TOML: dict[tuple, dict[str, Any]] = {}
+"""Parsed scenario texts :func:`_parse_toml` keeps (oldest dropped first)."""
+_TOML: dict[str, dict[str, Any]] = {}
 
 
 def _parse_toml(path: Path) -> dict[str, Any]:
-    """The tables of one file, a fresh copy; parsed once per (file, mtime, size).
+    """The tables of one file, a fresh copy; each distinct text parsed once.
 
     A study loads its scenario once per sample; parsing it again each time cost more than
-    the rest of the sample's setup.
+    the rest of the sample's setup. Keyed by the text itself (read each time, cheap), so
+    an edited file is parsed again however fast it was rewritten.
     """
     try:
-        stat = path.stat()
-        key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
-        if key not in _TOML:
-            parsed = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        if text not in _TOML:
+            parsed = tomllib.loads(text)
             if len(_TOML) >= TOML_CACHE:
                 _TOML.pop(next(iter(_TOML)))
-            _TOML[key] = parsed
+            _TOML[text] = parsed
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SlfmError(
             f"cannot parse scenario {str(path)!r}: {' '.join(str(exc).split())}"
         ) from None
     except OSError as exc:
         raise SlfmError(f"cannot read scenario {str(path)!r}: {exc.strerror}") from None
-    return copy.deepcopy(_TOML[key])
+    return copy.deepcopy(_TOML[text])
 
 
 def _read_toml(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
