@@ -116,14 +116,15 @@ def _rel(path: Path, out: Path) -> str:
     return path.relative_to(out).as_posix()
 
 
-def stage_table1_printed(out: Path, overrides: dict[str, Any]) -> dict:
+def stage_table1_printed(out: Path, overrides: dict[str, Any], full_trace: bool = False) -> dict:
     """Table 1 as printed on the fractional plant, and its figures."""
     from slfm_mujoco.outputs.figures import plot_run
     from slfm_mujoco.sim.closed_loop import simulate
 
     scenario = _scenario("table1", overrides)
     run_dir = out / "table1-printed" / "fractional"
-    metrics = save_run(run_dir, simulate(scenario, "fractional", "proposed", form="printed"))
+    run = simulate(scenario, "fractional", "proposed", form="printed")
+    metrics = save_run(run_dir, run, full_trace)
     figs = plot_run(run_dir)
     return {
         "metrics": {"fractional": metrics},
@@ -132,20 +133,27 @@ def stage_table1_printed(out: Path, overrides: dict[str, Any]) -> dict:
     }
 
 
-def stage_table1_tuned(out: Path, overrides: dict[str, Any], plant: str) -> dict:
+def stage_table1_tuned(
+    out: Path, overrides: dict[str, Any], plant: str, full_trace: bool = False
+) -> dict:
     """``table1-tuned``, proposed, on one plant, and its figures."""
     from slfm_mujoco.outputs.figures import plot_run
     from slfm_mujoco.sim.closed_loop import simulate
 
     scenario = _scenario("table1-tuned", overrides)
     run_dir = out / "table1-tuned" / plant
-    metrics = save_run(run_dir, simulate(scenario, plant, "proposed"))
+    metrics = save_run(run_dir, simulate(scenario, plant, "proposed"), full_trace)
     figs = plot_run(run_dir)
     return {"metrics": {plant: metrics}, "figures": [_rel(p, out) for p in figs]}
 
 
 def stage_compare(
-    out: Path, overrides: dict[str, Any], scenario_name: str, plant: str, folder: str
+    out: Path,
+    overrides: dict[str, Any],
+    scenario_name: str,
+    plant: str,
+    folder: str,
+    full_trace: bool = False,
 ) -> dict:
     """What ``slfm compare --scenario NAME --plant PLANT --out DIR`` writes, and the figures."""
     from slfm_mujoco.outputs.figures import plot_run
@@ -153,7 +161,8 @@ def stage_compare(
 
     scenario = _scenario(scenario_name, overrides)
     run_dir = out / folder / plant
-    metrics, table = write_compare(run_dir, scenario, plant, compare(scenario, plant, None, False))
+    results = compare(scenario, plant, None, False)
+    metrics, table = write_compare(run_dir, scenario, plant, results, full_trace)
     figs = plot_run(run_dir)
     extra = {}
     if scenario_name == "table2":
@@ -185,7 +194,7 @@ def stage_closed_loop(out: Path, overrides: dict[str, Any]) -> dict:
     return {"figures": [_rel(p, out) for p in written if p.suffix == ".png"], "differences": table}
 
 
-def stage_open_loop(out: Path, overrides: dict[str, Any]) -> dict:
+def stage_open_loop(out: Path, overrides: dict[str, Any], full_trace: bool = False) -> dict:
     """The multisine torque into MuJoCo, the integer and fractional models and the beam."""
     from slfm_mujoco.sim.open_loop import OPEN_LOOP_PLANTS, open_loop_traces
 
@@ -193,7 +202,7 @@ def stage_open_loop(out: Path, overrides: dict[str, Any]) -> dict:
     traces = open_loop_traces(scenario, OPEN_LOOP_PLANTS, segments=BEAM_SEGMENTS)
     base = out / "open-loop"
     for name, tr in traces.items():
-        tr.save(base / name)
+        tr.save(base / name, full=full_trace)
     written, table = _overlay(
         traces,
         base / "figures",
@@ -211,7 +220,7 @@ BEAM_FREQUENCY_SEGMENTS = (2, 5, 10, 20, 40)
 """Segment counts of the beam-frequency figure."""
 
 
-def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
+def stage_beam(out: Path, overrides: dict[str, Any], full_trace: bool = False) -> dict:
     """Beam frequencies against N, and table1-tuned in closed loop on the N = 10 beam."""
     from slfm_mujoco.outputs.comparisons import beam_frequency_figure
     from slfm_mujoco.outputs.plotting import save_figure
@@ -221,9 +230,8 @@ def stage_beam(out: Path, overrides: dict[str, Any]) -> dict:
     table = frequency_table(BeamParams.from_plant(), BEAM_FREQUENCY_SEGMENTS, 3)
     figure = save_figure(beam_frequency_figure(table), out / "beam" / "frequencies.png")
     scenario = _scenario("table1-tuned", overrides)
-    metrics = save_run(
-        out / "beam" / "closed-loop", simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS)
-    )
+    run = simulate(scenario, "beam", "proposed", segments=BEAM_SEGMENTS)
+    metrics = save_run(out / "beam" / "closed-loop", run, full_trace)
     return {"figures": [_rel(figure, out)], **table.as_dict(), "metrics": metrics}
 
 
@@ -252,7 +260,7 @@ BEAM_VIDEO_OPTIONS = _VideoOptions(width=480, height=360, fps=15.0, samples=0, p
 """As :data:`COMPARISON_OPTIONS`: small, so that it costs seconds with a software OpenGL."""
 
 
-def stage_beam_output(out: Path, overrides: dict[str, Any]) -> dict:
+def stage_beam_output(out: Path, overrides: dict[str, Any], full_trace: bool = False) -> dict:
     """The proposed design and DSC, SMC, LQR on y on the N = BEAM_SEGMENTS beam (§12)."""
     from slfm_mujoco.sim.closed_loop import simulate
 
@@ -261,7 +269,8 @@ def stage_beam_output(out: Path, overrides: dict[str, Any]) -> dict:
         scenario = _scenario(name, overrides)
         for design in BEAM_OUTPUT_DESIGNS:
             run = simulate(scenario, "beam", design, segments=BEAM_SEGMENTS)
-            metrics[f"{name}, {design}"] = save_run(out / "beam-output" / name / design, run)
+            run_dir = out / "beam-output" / name / design
+            metrics[f"{name}, {design}"] = save_run(run_dir, run, full_trace)
     return {"metrics": metrics, "segments": BEAM_SEGMENTS}
 
 
@@ -344,7 +353,7 @@ def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
     return _video_summary(out, stats, VIDEO_FILE, FRAME_FILE, frame, when)
 
 
-def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
+def stage_rig_quanser(out: Path, overrides: dict[str, Any], full_trace: bool = False) -> dict:
     """Every registered feedback controller on ``quanser-rig``, each with its figures."""
     from slfm_mujoco.control import feedback_controllers
     from slfm_mujoco.outputs.figures import plot_run
@@ -353,7 +362,7 @@ def stage_rig_quanser(out: Path, overrides: dict[str, Any]) -> dict:
     scenario = _scenario("quanser-rig", overrides)
     base = out / "rig-quanser"
     metrics = {
-        name: save_run(base / name, simulate(scenario, "mujoco", name))
+        name: save_run(base / name, simulate(scenario, "mujoco", name), full_trace)
         for name in feedback_controllers()
     }
     figs = plot_run(base)
@@ -387,13 +396,17 @@ def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> d
 
 @dataclasses.dataclass(frozen=True)
 class Stage:
-    """One unit of work: ``fn(out, overrides, *args) -> summary``, after ``after`` are done."""
+    """One unit of work: ``fn(out, overrides, *args) -> summary``, after ``after`` are done.
+
+    A stage that writes runs (:attr:`traces`) also takes ``full_trace`` (``--full-trace``).
+    """
 
     name: str
     title: str
     fn: Callable[..., dict]
     args: tuple = ()
     after: tuple[str, ...] = ()
+    traces: bool = True
 
 
 def stages() -> list[Stage]:
@@ -415,6 +428,7 @@ def stages() -> list[Stage]:
             "video of the Table 1 tuned mujoco run",
             stage_video,
             after=("table1-tuned-mujoco",),
+            traces=False,
         ),
     ]
     out += [
@@ -448,6 +462,7 @@ def stages() -> list[Stage]:
             stage_comparison_video,
             ("controllers",),
             after=("table2-tuned-mujoco",),
+            traces=False,
         )
     )
     out.append(
@@ -457,6 +472,7 @@ def stages() -> list[Stage]:
             stage_comparison_video,
             ("rig-controllers",),
             after=("rig-table1",),
+            traces=False,
         )
     )
     out.append(
@@ -466,6 +482,7 @@ def stages() -> list[Stage]:
             stage_comparison_video,
             ("plants",),
             after=tuple(f"table1-tuned-{p}" for p in CLOSED_LOOP_PLANTS),
+            traces=False,
         )
     )
     out.append(
@@ -501,6 +518,7 @@ def stages() -> list[Stage]:
             "video of the beam under the proposed design on y",
             stage_beam_video,
             after=("beam-output",),
+            traces=False,
         )
     )
     out.append(
@@ -509,15 +527,19 @@ def stages() -> list[Stage]:
             "model vs physics, closed loop",
             stage_closed_loop,
             after=tuple(f"table1-tuned-{p}" for p in CLOSED_LOOP_PLANTS),
+            traces=False,
         )
     )
     return out
 
 
-def _run_stage(stage: Stage, out: Path, overrides: dict[str, Any], command: str) -> dict:
+def _run_stage(
+    stage: Stage, out: Path, overrides: dict[str, Any], command: str, full_trace: bool = False
+) -> dict:
     """Run one stage; never raises (the failure is the summary), so the others go on.
 
-    ``command`` is the command line of the parent process, for the runs' provenance.
+    ``command`` is the command line of the parent process, for the runs' provenance;
+    ``full_trace`` goes to a stage that writes runs (:attr:`Stage.traces`).
     """
     record_command(command)
     began = time.perf_counter()
@@ -525,7 +547,8 @@ def _run_stage(stage: Stage, out: Path, overrides: dict[str, Any], command: str)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            summary = stage.fn(out, overrides, *stage.args)
+            options = {"full_trace": True} if full_trace and stage.traces else {}
+            summary = stage.fn(out, overrides, *stage.args, **options)
             summary["ok"] = True
         except Exception as exc:  # a failed stage is reported, not fatal to the others
             first = " ".join(str(exc).split()) or type(exc).__name__
@@ -592,10 +615,12 @@ def run_stages(
     settings: dict[str, Any],
     jobs: int,
     log: Callable[[str], None],
+    full_trace: bool = False,
 ) -> dict[str, dict]:
     """Run every stage once its ``after`` stages are done, on ``jobs`` workers.
 
     One scheduling path for any ``jobs``: with 1 the executor runs each stage inline.
+    ``full_trace``: the runs' traces in the full format (:mod:`slfm_mujoco.sim.trace`).
 
     Returns:
         Stage name → summary, in the order the stages finished.
@@ -613,7 +638,7 @@ def run_stages(
             ready = [s for s in waiting if all(a in results for a in s.after)]
             for stage in ready[: max(0, jobs - len(running))]:
                 waiting.remove(stage)
-                running[pool.submit(_run_stage, stage, out, settings, command)] = stage
+                running[pool.submit(_run_stage, stage, out, settings, command, full_trace)] = stage
             if not running:
                 raise SlfmError(
                     "stages wait on stages that never run: " + ", ".join(s.name for s in waiting)
@@ -670,6 +695,7 @@ def reproduce(
     overrides: dict[str, Any] | None = None,
     jobs: int = 2,
     progress: bool = True,
+    full_trace: bool = False,
 ) -> dict:
     """Run every stage into ``out`` and write ``out/report.md`` and ``.html``; the summary.
 
@@ -680,6 +706,8 @@ def reproduce(
         overrides: Extra dotted-key scenario overrides applied to every scenario.
         jobs: Worker processes (1: every stage in this process, through the same scheduler).
         progress: One line on stderr as each stage ends.
+        full_trace: Write every run's trace in the full format (``--full-trace``; the
+            compact one by default, :mod:`slfm_mujoco.sim.trace`).
 
     Returns:
         ``{"stages": {name: summary}, "wall_time_s": total, "report": path,
@@ -693,16 +721,23 @@ def reproduce(
         )
     settings = _settings(quick, overrides)
     with RunDirectory(out) as stage:
-        summary = _run_all(stage, quick, settings, jobs, progress)
+        summary = _run_all(stage, quick, settings, jobs, progress, full_trace)
     return {**summary, "report": out / REPORT_FILE, "report_html": out / REPORT_HTML}
 
 
-def _run_all(out: Path, quick: bool, settings: dict[str, Any], jobs: int, progress: bool) -> dict:
+def _run_all(
+    out: Path,
+    quick: bool,
+    settings: dict[str, Any],
+    jobs: int,
+    progress: bool,
+    full_trace: bool = False,
+) -> dict:
     """Every stage into ``out`` (a staging directory), then the summary and the report."""
     log = _log if progress else (lambda message: None)
     todo = stages()
     began = time.perf_counter()
-    finished = run_stages(todo, out, settings, jobs, log)
+    finished = run_stages(todo, out, settings, jobs, log, full_trace)
     total = time.perf_counter() - began
     results = {s.name: finished[s.name] for s in todo}
     record = provenance()

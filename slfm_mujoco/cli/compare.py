@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     )
     results = compare(scenario, args.plant, args.segments, not args.quiet, args.controller)
     with RunDirectory(out) as stage:
-        metrics, table = write_compare(stage, scenario, args.plant, results)
+        metrics, table = write_compare(stage, scenario, args.plant, results, args.full_trace)
     if args.json:
         print_json({"controllers": metrics, "paper": scenario.paper})
     else:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from slfm_mujoco.cli.simulate import add_settle_option, overrides
+from slfm_mujoco.cli.simulate import add_full_trace_option, add_settle_option, overrides
 
 
 def add_subcommand(sub: argparse._SubParsersAction) -> None:
@@ -32,6 +32,7 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
         help="override a field of every scenario, e.g. simulation.t_end=1",
     )
     add_settle_option(p)
+    add_full_trace_option(p)
     p.add_argument(
         "--jobs",
         type=int,
@@ -52,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         overrides=overrides(args),
         jobs=args.jobs,
         progress=not args.quiet,
+        full_trace=args.full_trace,
     )
     failed = [n for n, s in summary["stages"].items() if not s["ok"]]
     print(

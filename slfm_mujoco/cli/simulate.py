@@ -44,6 +44,7 @@ def add_run_options(p: argparse.ArgumentParser, default_scenario: str = DEFAULT_
         help="override a scenario field, e.g. plant.k_s=5 or proposed.c=[10,40,40,40] (repeatable)",
     )
     add_settle_option(p)
+    add_full_trace_option(p)
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -58,6 +59,18 @@ def add_settle_option(p: argparse.ArgumentParser) -> None:
         help="start of the settled window of the 'after settling' metrics (default "
         "2 s, or half the run for runs of 4 s or less; refused if it leaves no "
         "samples)",
+    )
+
+
+def add_full_trace_option(p: argparse.ArgumentParser) -> None:
+    """``--full-trace``: every trace.npz in the full format (slfm_mujoco/sim/trace.py)."""
+    p.add_argument(
+        "--full-trace",
+        action="store_true",
+        help="write trace.npz in full: every signal float64, plain .npy members that "
+        "numpy.load reads alone (default compact: the controller's internal signals in "
+        "float32 where a figure cannot tell, the rest bit for bit, packed; the metrics "
+        "are the same either way)",
     )
 
 
@@ -117,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         **options,
     )
-    write_run(out, result)
+    write_run(out, result, args.full_trace)
     if args.json:
         print_json(result.metrics)
     else:

@@ -79,16 +79,18 @@ def table_file(scenario_name: str) -> str:
     return f"compare-{scenario_name}.md"
 
 
-def write_compare(out: Path, scenario, plant: str, results: dict) -> tuple[dict, str]:
+def write_compare(
+    out: Path, scenario, plant: str, results: dict, full_trace: bool = False
+) -> tuple[dict, str]:
     """Write OUT/NAME/{trace.npz,metrics.json}, compare.json and compare-SCENARIO.md.
 
     ``out`` is a staging directory of :class:`~slfm_mujoco.sim.run_dir.RunDirectory` (or a
-    folder inside one).
+    folder inside one); ``full_trace``: the traces' full format (:func:`save_run`).
 
     Returns:
         (metrics by controller, the Markdown table).
     """
-    metrics = {name: save_run(out / name, r) for name, r in results.items()}
+    metrics = {name: save_run(out / name, r, full_trace) for name, r in results.items()}
     write_json(
         out / COMPARE_FILE,
         {

@@ -313,24 +313,26 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(err, os.strerror(err))
 
 
-def save_run(run_dir: str | Path, result) -> dict:
+def save_run(run_dir: str | Path, result, full_trace: bool = False) -> dict:
     """Write a RunResult's ``trace.npz`` and ``metrics.json`` in ``run_dir``.
 
     ``run_dir`` is a staging directory of :class:`RunDirectory` or a folder inside one.
+    The metrics are the run's own, computed from its trace in memory; ``full_trace`` picks
+    the trace's format (:mod:`slfm_mujoco.sim.trace`: compact by default), which moves none.
 
     Returns:
         The metrics written.
     """
     run_dir = Path(run_dir)
-    result.trace.save(run_dir)
+    result.trace.save(run_dir, full=full_trace)
     write_json(run_dir / METRICS_FILE, result.metrics)
     return result.metrics
 
 
-def write_run(out: str | Path, result) -> dict:
+def write_run(out: str | Path, result, full_trace: bool = False) -> dict:
     """:func:`save_run` into ``out`` as one unit (:class:`RunDirectory`); the metrics."""
     with RunDirectory(out) as stage:
-        return save_run(stage, result)
+        return save_run(stage, result, full_trace)
 
 
 __all__ = [

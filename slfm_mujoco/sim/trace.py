@@ -5,7 +5,22 @@ reaches back into the simulator. A run directory holds:
 
 - ``trace.npz``: the arrays below, the controller's internal signals under ``ctrl/NAME``,
   the rig's signals under ``rig/NAME`` and the JSON metadata under ``meta``;
-- ``metrics.json``: the metrics of :mod:`slfm_mujoco.sim.metrics`.
+- ``metrics.json``: the metrics of :mod:`slfm_mujoco.sim.metrics`, computed from the trace
+  in memory before it is written, so the file's format never moves them.
+
+``trace.npz`` has two formats, both read by :meth:`Trace.load`:
+
+- **compact** (the default): every signal at every sample, the plant's, the reference's,
+  the torque's and the rig's bit for bit; a signal equal to an earlier one (the ideal rig's
+  ``rig/x_measured`` is ``x``) is stored once; the controller's internal signals, which only
+  figures show, in float32 where its rounding is below :data:`FLOAT32_TOLERANCE` of each
+  row's range (less than a pixel of any figure; elsewhere float64). Each array is stored
+  as the first differences of its bit patterns, byte-planes apart (:func:`pack`), which
+  deflate shrinks about twice as much as the raw numbers; the member ``encoding`` says how
+  each signal is stored (:func:`encode_signals`).
+- **full** (``--full-trace``, ``Trace.save(full=True)``): every array as a plain float64
+  ``.npy``, readable with ``numpy.load`` alone; the format of every run directory written
+  before the compact one.
 
 Files are written to a temporary name and renamed when complete.
 """
@@ -13,6 +28,7 @@ Files are written to a temporary name and renamed when complete.
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import math
 import os
@@ -134,16 +150,22 @@ class Trace:
             raise SlfmError(f"{where}: the constraint bounds kc must be positive")
         return self
 
-    def save(self, run_dir: str | Path) -> Path:
-        """Write ``run_dir/trace.npz`` atomically (after :meth:`check`); return its path."""
+    def save(self, run_dir: str | Path, full: bool = False) -> Path:
+        """Write ``run_dir/trace.npz`` atomically (after :meth:`check`); return its path.
+
+        ``full``: the full format (module docstring), else the compact one.
+        """
         self.check()
         arrays = {name: getattr(self, name) for name in ("t", "x", "y_d", "u", "kc", "qpos")}
         arrays.update({f"ctrl/{k}": v for k, v in self.internals.items()})
         arrays.update({f"rig/{k}": v for k, v in self.rig.items()})
-        arrays["meta"] = np.array(json.dumps(self.meta, allow_nan=False))
+        meta = np.array(json.dumps(self.meta, allow_nan=False))
         path = Path(run_dir) / TRACE_FILE
         with atomic_path(path) as tmp:
-            write_npz(tmp, arrays)
+            if full:
+                write_npz(tmp, {**arrays, "meta": meta})
+            else:
+                write_npz(tmp, {**encode_signals(arrays), "meta": meta}, COMPACT_LEVEL)
         return path
 
     @classmethod
@@ -154,12 +176,13 @@ class Trace:
             raise SlfmError(f"no {TRACE_FILE} in run directory {str(run_dir)!r}")
         try:
             with np.load(path, allow_pickle=False) as data:
-                missing = [k for k in (*SIGNALS, "meta") if k not in data.files]
+                arrays = decode_signals(data, str(path))
+                missing = [k for k in (*SIGNALS, "meta") if k not in arrays and k not in data.files]
                 if missing:
                     raise SlfmError(f"{path} is not a trace: no {', '.join(missing)}")
-                fields = {k: data[k] for k in SIGNALS}
-                internals = {k[5:]: data[k] for k in data.files if k.startswith("ctrl/")}
-                rig = {k[4:]: data[k] for k in data.files if k.startswith("rig/")}
+                fields = {k: arrays[k] for k in SIGNALS}
+                internals = {k[5:]: v for k, v in arrays.items() if k.startswith("ctrl/")}
+                rig = {k[4:]: v for k, v in arrays.items() if k.startswith("rig/")}
                 meta_raw = data["meta"]
                 if meta_raw.shape != () or meta_raw.dtype.kind != "U":
                     raise SlfmError(f"{path}: meta must be one JSON string")
@@ -204,14 +227,205 @@ ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 """Time stamp of every member of ``trace.npz``: the same run gives the same bytes."""
 
 
-def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez_compressed`` with fixed member time stamps (:data:`ZIP_TIME`)."""
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray], level: int | None = None) -> None:
+    """``np.savez_compressed`` with fixed member time stamps (:data:`ZIP_TIME`).
+
+    ``level``: deflate's level (1 fastest, 9 smallest; None: zlib's default, 6).
+    """
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, value in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_TIME)
             info.compress_type = zipfile.ZIP_DEFLATED
-            with zf.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+            if level is None:
+                with zf.open(info, "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+            else:
+                buffer = io.BytesIO()
+                np.lib.format.write_array(buffer, np.asanyarray(value), allow_pickle=False)
+                zf.writestr(info, buffer.getbuffer(), compresslevel=level)
+
+
+ENCODING = "encoding"
+"""Member of a compact ``trace.npz``: signal name → how it is stored (:func:`encode_signals`)."""
+CODEC = "delta-shuffle"
+"""The one codec of the compact format (:func:`pack`)."""
+DIFFERENCES = 2
+"""Times :func:`pack` differences a signal: the second differences of a smooth signal's
+bit patterns take a fifth less room than the first."""
+COMPACT_LEVEL = 1
+"""Deflate level of the compact format: after :func:`pack` the higher levels save 5 % more
+for twice the time."""
+EXACT: dict[str, tuple[int, ...]] = {
+    "t": (0,),
+    "x": (0, 2),
+    "u": (0,),
+    "rig/x_measured": (0, 2),
+    "rig/control": (0,),
+    "rig/u_applied": (0,),
+}
+"""Rows the compact format keeps bit for bit (and every row of another ``rig/NAME``): numbers
+are computed from them once saved (the plant comparison's differences of y = x1, α = x3 and
+u, ``slfm plot``'s overlays of Δ y, α, u, the θ, α and input of ``slfm identify``'s
+recordings). The others (the velocities, y_d, k_c(t), qpos, the controller's signals) are
+only drawn."""
+FLOAT32_TOLERANCE = 1e-6
+"""A drawn signal is stored in float32 where that rounding moves no sample by more
+than this fraction of its row's range (max − min over the run): under a thousandth of a
+pixel in a figure a thousand pixels tall."""
+
+
+def pack(a: np.ndarray) -> np.ndarray:
+    """The bytes of ``a`` (numeric, at least one sample) ready for deflate, (itemsize, size).
+
+    The bit patterns as unsigned integers, differenced twice along the last axis (modulo
+    2^bits, so :func:`unpack` restores them exactly), then split into byte planes: a smooth
+    signal's high bytes repeat, and deflate finds them.
+    """
+    a = np.ascontiguousarray(a)
+    delta = a.view(f"u{a.itemsize}")
+    for _ in range(DIFFERENCES):
+        delta = np.diff(delta, axis=-1, prepend=np.zeros_like(delta[..., :1]))
+    return np.ascontiguousarray(delta.reshape(-1).view(np.uint8).reshape(-1, a.itemsize).T)
+
+
+def unpack(planes: np.ndarray, dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray:
+    """The inverse of :func:`pack`: the array of ``dtype`` and ``shape``."""
+    bits = np.ascontiguousarray(planes.T).view(f"u{dtype.itemsize}").reshape(shape)
+    for _ in range(DIFFERENCES):
+        bits = np.cumsum(bits, axis=-1, dtype=bits.dtype)
+    return bits.view(dtype)
+
+
+def _float32_invisible(row: np.ndarray) -> bool:
+    """Whether float32 moves no sample of ``row`` by more than FLOAT32_TOLERANCE of its range."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        error = np.abs(row.astype(np.float32).astype(np.float64) - row)
+    return bool(np.all(error <= FLOAT32_TOLERANCE * np.ptp(row)))
+
+
+def _exact_rows(name: str, rows: int) -> range | tuple[int, ...]:
+    """The rows of signal ``name`` that the compact format keeps bit for bit (EXACT)."""
+    if name not in EXACT and name.startswith("rig/"):
+        return range(rows)
+    return EXACT.get(name, ())
+
+
+def encode_signals(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The members of a compact trace: each signal packed, aliased or plain, and ``encoding``.
+
+    ``encoding`` maps a packed signal to ``{"codec", "shape", "rows", "as"}``: its rows
+    (one for a 1-D signal), each :func:`pack`-ed in the dtype ``rows[i]`` and put end to end,
+    are read back as ``as``; a signal bit for bit equal to an earlier one maps to ``{"alias":
+    NAME}``; a signal without an entry (no samples) is a plain ``.npy``.
+    """
+    out: dict[str, np.ndarray] = {}
+    table: dict[str, dict[str, Any]] = {}
+    first: dict[str, str] = {}  # signal → the first signal bit for bit equal to it
+    for name, value in arrays.items():
+        bits = np.ascontiguousarray(value).view(f"u{value.itemsize}")
+        first[name] = next(
+            (
+                other
+                for other in first
+                if first[other] == other
+                and arrays[other].dtype == value.dtype
+                and arrays[other].shape == value.shape
+                and np.array_equal(np.ascontiguousarray(arrays[other]).view(bits.dtype), bits)
+            ),
+            name,
+        )
+    for name, value in arrays.items():
+        value = np.ascontiguousarray(value)
+        if value.ndim not in (1, 2) or value.size == 0:
+            out[name] = value
+            continue
+        if first[name] != name:
+            table[name] = {"alias": first[name]}
+            continue
+        rows = value.reshape(-1, value.shape[-1])
+        # Rows kept exact for this signal or for any signal stored as its alias.
+        exact = {i for k, v in first.items() if v == name for i in _exact_rows(k, rows.shape[0])}
+        packed, dtypes = [], []
+        for i, row in enumerate(rows):
+            if value.dtype == np.float64 and i not in exact and _float32_invisible(row):
+                row = row.astype(np.float32)
+            packed.append(pack(row).reshape(-1))
+            dtypes.append(row.dtype.str)
+        table[name] = {
+            "codec": CODEC,
+            "shape": list(value.shape),
+            "rows": dtypes,
+            "as": value.dtype.str,
+        }
+        out[name] = np.concatenate(packed)
+    out[ENCODING] = np.array(json.dumps(table))
+    return out
+
+
+def decode_signals(data: Any, where: str) -> dict[str, np.ndarray]:
+    """The signals of an open ``trace.npz`` (either format), ``meta`` and ``encoding`` aside.
+
+    Raises:
+        SlfmError: ``encoding`` is not a table of :func:`encode_signals`, or a member does
+            not match its entry (one line, naming the signal).
+    """
+    names = [k for k in data.files if k not in ("meta", ENCODING)]
+    if ENCODING not in data.files:
+        return {k: data[k] for k in names}
+    raw = data[ENCODING]
+    table = json.loads(str(raw)) if raw.shape == () and raw.dtype.kind == "U" else None
+    if not isinstance(table, dict):
+        raise SlfmError(f"{where}: {ENCODING} must be one JSON object")
+    out: dict[str, np.ndarray] = {}
+    for name in [*names, *(k for k in table if k not in names)]:
+        entry = table.get(name)
+        if entry is None:
+            out[name] = data[name]
+        elif not isinstance(entry, dict):
+            raise SlfmError(f"{where}: {ENCODING}[{name!r}] must be an object, got {entry!r}")
+        elif "alias" in entry:
+            if entry["alias"] not in out:
+                raise SlfmError(f"{where}: signal {name!r} is an alias of no earlier signal")
+            out[name] = out[entry["alias"]]
+        else:
+            out[name] = _decode(data, name, entry, where)
+    return out
+
+
+def _decode(data: Any, name: str, entry: dict, where: str) -> np.ndarray:
+    """One packed signal (:func:`encode_signals`), checked against its ``encoding`` entry."""
+    try:
+        shape = tuple(int(n) for n in entry["shape"])
+        dtypes = [np.dtype(d) for d in entry["rows"]]
+        final = np.dtype(entry["as"])
+        ok = (
+            entry.get("codec") == CODEC
+            and len(shape) in (1, 2)
+            and min(shape) > 0
+            and len(dtypes) == (shape[0] if len(shape) == 2 else 1)
+            and all(d.kind in "fiu" and d.itemsize in (1, 2, 4, 8) for d in (*dtypes, final))
+        )
+    except (KeyError, TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise SlfmError(f"{where}: {ENCODING}[{name!r}] is not a packed signal: {entry!r}")
+    if name not in data.files:
+        raise SlfmError(f"{where}: no member for signal {name!r}")
+    packed = data[name]
+    n = shape[-1]
+    size = n * sum(d.itemsize for d in dtypes)
+    if packed.dtype != np.uint8 or packed.shape != (size,):
+        raise SlfmError(
+            f"{where}: signal {name!r} must be packed as {size} bytes, got "
+            f"{packed.dtype} {packed.shape}"
+        )
+    out = np.empty((len(dtypes), n), dtype=final)
+    at = 0
+    for i, dtype in enumerate(dtypes):
+        planes = packed[at : at + n * dtype.itemsize].reshape(dtype.itemsize, n)
+        out[i] = unpack(planes, dtype, (n,))
+        at += n * dtype.itemsize
+    return out.reshape(shape)
 
 
 def write_json(path: str | Path, obj: Any) -> Path:
