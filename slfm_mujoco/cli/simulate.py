@@ -10,8 +10,7 @@ from slfm_mujoco.control import controllers
 from slfm_mujoco.control.proposed import FORMS
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.scenario.scenario import load_scenario
-from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.plants import plants
+from slfm_mujoco.sim.plants import check_plant, plants
 from slfm_mujoco.sim.run_dir import check_out, write_run
 
 DEFAULT_SCENARIO = "table1-tuned"
@@ -115,12 +114,16 @@ def run(args: argparse.Namespace) -> int:
     """
     if args.form is not None and args.controller != "proposed":
         raise SlfmError(f"--form applies to --controller proposed only, not to {args.controller!r}")
+    check_plant(args.plant)
     scenario = load_scenario(args.scenario, overrides(args))
     out = check_out(
         args.out
         if args.out is not None
         else Path("runs") / f"{scenario.name}-{args.plant}-{args.controller}"
     )
+    # The engine (numba, MuJoCo, llvmlite) loads once the input is known to be good.
+    from slfm_mujoco.sim.closed_loop import simulate
+
     options = {"form": args.form} if args.controller == "proposed" else {}
     result = simulate(
         scenario,

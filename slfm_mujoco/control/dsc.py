@@ -30,7 +30,6 @@ from slfm_mujoco.control.base import positive_vector
 from slfm_mujoco.control.kernel import DSC, KernelController, kernel_rows
 from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.search import SearchDim
-from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
 
 
@@ -137,6 +136,8 @@ class DscController(KernelController):
             _, _, signals = self._evaluate(t0, x0, state)
             state[..., Y_XD + j] = signals["z"][..., j]
         self._shape = state.shape
+        from slfm_mujoco.fractional.caputo import CaputoStepper
+
         self.stepper = CaputoStepper(
             None, t0, state.ravel(), 1.0, self.task.control_period, method="full"
         )

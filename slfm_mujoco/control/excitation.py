@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.signal import chirp, max_len_seq
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.base import Controller
@@ -145,6 +144,8 @@ class PrbsExcitation(Excitation):
         g = self.gains
         bits = max(1, int(round(g.bit_time / self.task.control_period)))
         state = np.array([(g.seed >> i) & 1 for i in range(PRBS_BITS)], dtype=np.int8)
+        from scipy.signal import max_len_seq  # scipy.signal: a second to import
+
         sequence, _ = max_len_seq(PRBS_BITS, state=state)
         index = (np.arange(t.size) // bits) % sequence.size
         return g.amplitude * (2.0 * sequence[index] - 1.0)
@@ -160,6 +161,8 @@ class ChirpExcitation(Excitation):
         """The sweep a sin(φ(t)), φ(0) = 0."""
         g = self.gains
         end = max(float(t[-1]), self.task.control_period)
+        from scipy.signal import chirp
+
         return g.amplitude * chirp(t, g.f0, end, g.f1, method="logarithmic", phi=-90.0)
 
 

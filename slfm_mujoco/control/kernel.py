@@ -11,14 +11,16 @@ from Python, and the compiled engine (:mod:`slfm_mujoco.sim.engine`) reads the s
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 
 from slfm_mujoco.control.base import Controller, Task
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.fractional.caputo import CaputoStepper, MixedStepper
 from slfm_mujoco.jit import njit
+
+if TYPE_CHECKING:
+    from slfm_mujoco.fractional.caputo import CaputoStepper, MixedStepper
 
 PROPOSED, DSC, SMC, LQR, STATE_FEEDBACK, PROPOSED_Y, DSC_Y, SMC_Y = range(8)
 """Kernel codes (``KernelController.kernel_code``): the compiled loop's branch for each
@@ -98,6 +100,8 @@ class KernelController(Controller):
 
     def engine_arrays(self) -> CtrlArrays:
         """The reset, unstacked controller as the compiled loop runs it (live states)."""
+        from slfm_mujoco.fractional.caputo import MixedStepper
+
         stepper = self.stepper
         if stepper is None:
             y, dims = np.zeros(0), np.zeros((0, 6), dtype=np.int64)
@@ -145,6 +149,8 @@ class KernelController(Controller):
         us = np.array(u, dtype=float).reshape(-1)
         nan_guard(us, deriv.reshape(-1, deriv.shape[-1]))
         u = us.reshape(np.shape(u))
+        from slfm_mujoco.fractional.caputo import MixedStepper
+
         if isinstance(self.stepper, MixedStepper):
             self.stepper.advance(deriv.ravel(), solve)
         elif self.stepper is not None and solve is None:

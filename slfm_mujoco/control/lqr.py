@@ -27,7 +27,6 @@ import dataclasses
 from typing import ClassVar
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.control.base import positive_vector
@@ -113,6 +112,8 @@ class LqrController(KernelController):
         phi, gamma = zoh_matrices(task.plant, task.control_period)
         gamma = gamma[:, None]  # (4, 1)
         q, r = self.weights()
+        from scipy.linalg import solve_discrete_are
+
         p = solve_discrete_are(phi, gamma, q, r)
         self.K = np.linalg.solve(r + gamma.T @ p @ gamma, gamma.T @ p @ phi)[0]  # (4,)
         """State-feedback gain (4,) [N·m per unit of each state]."""

@@ -74,9 +74,6 @@ import time
 from typing import Any, ClassVar
 
 import numpy as np
-import osqp
-from scipy import sparse
-from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_count, check_positive
 from slfm_mujoco.control.base import Controller, positive_vector
@@ -88,8 +85,10 @@ from slfm_mujoco.plant.rig import RigParams
 
 MAX_HORIZON = 200
 """Longest horizon [control periods]: beyond it the QP no longer fits a 1 kHz period."""
-SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-"""OSQP statuses that count as solved; any other (the iteration cap) is counted apart."""
+SOLVED = ("OSQP_SOLVED", "OSQP_SOLVED_INACCURATE")
+"""OSQP statuses (``osqp.SolverStatus`` names) that count as solved; any other (the
+iteration cap) is counted apart. Names, so that OSQP and scipy.sparse (a second to import
+on a loaded machine) load with the first MPC, not with the controller registry."""
 WARMUP_ITER = 10_000
 """Iteration cap of the untimed first solve at reset."""
 SOFT_ACTIVE = 1e-6
@@ -218,6 +217,8 @@ class MpcQp:
     """
 
     def __init__(self, ad, bd, q_diag, r: float, terminal, rho: float, scale, horizon: int):
+        from scipy import sparse
+
         n = ad.shape[0]
         self.layout = QpLayout(horizon, n)
         self.ad, self.bd = ad, bd
@@ -304,6 +305,8 @@ class MpcController(Controller):
         self.ad, self.bd = delayed_model(task.plant, rig, period, delay)
         q_aug = np.zeros_like(self.ad)
         q_aug[:4, :4] = np.diag(g.state_weights)
+        from scipy.linalg import solve_discrete_are
+
         try:
             terminal = solve_discrete_are(
                 self.ad, self.bd[:, None], q_aug, np.array([[g.torque_weight]])
@@ -322,7 +325,10 @@ class MpcController(Controller):
             task.constraints.mean,
             g.horizon,
         )
+        import osqp
+
         self._solver = osqp.OSQP()
+        self._solved = tuple(getattr(osqp.SolverStatus, name) for name in SOLVED)
         lay = self.qp.layout
         self._solver.setup(
             self.qp.P,
@@ -398,7 +404,7 @@ class MpcController(Controller):
         x = np.asarray(x, dtype=float)
         z, info = self.solve(k, x, self._u_prev)
         lay = self.qp.layout
-        solved = info.status_val in SOLVED
+        solved = info.status_val in self._solved
         u_max = self.torque_bound(x)
         u = float(np.clip(z[lay.u][0], -u_max, u_max)) if np.all(np.isfinite(z)) else 0.0
         slack = float(np.max(z[lay.slack])) if np.all(np.isfinite(z)) else np.inf

@@ -38,7 +38,6 @@ from slfm_mujoco.control.output import (
     output_terms,
 )
 from slfm_mujoco.control.search import SearchDim
-from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
 
 
@@ -145,6 +144,8 @@ class OutputDscController(OutputTracker):
         )
         state = np.zeros(self.n_states)
         state[Y_X2D] = self.evaluate(t0, np.asarray(x0, dtype=float), state)[2]["z"][0]
+        from slfm_mujoco.fractional.caputo import CaputoStepper
+
         self.stepper = CaputoStepper(None, t0, state, 1.0, self.task.control_period, method="full")
         self.signals = {}
         self._du = 0.0

@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -66,8 +66,10 @@ from slfm_mujoco.control.layout import Layout
 from slfm_mujoco.control.rbf import rbf_into
 from slfm_mujoco.control.search import SearchDim
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.fractional.caputo import MixedStepper
 from slfm_mujoco.jit import njit
+
+if TYPE_CHECKING:
+    from slfm_mujoco.fractional.caputo import MixedStepper
 
 FORMS = ("corrected", "printed")
 FILTER_INITS = ("z", "state")
@@ -400,6 +402,8 @@ class CommandFiltered(KernelController):
         task = self.task
         self._shape = state.shape
         lead = int(np.prod(state.shape[:-1], dtype=int))
+        from slfm_mujoco.fractional.caputo import MixedStepper
+
         self.stepper = MixedStepper(
             t0,
             state.ravel(),

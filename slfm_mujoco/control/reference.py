@@ -9,7 +9,6 @@ import numpy as np
 
 from slfm_mujoco.checks import check_finite, check_positive
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.fractional.exact import caputo_sine_series
 
 CAPUTO_CACHE = 8
 """Grids of D^q y_d kept by :meth:`Reference.caputo` (oldest dropped first)."""
@@ -54,6 +53,8 @@ class Reference:
         if key not in _CAPUTO:
             if len(_CAPUTO) >= CAPUTO_CACHE:
                 _CAPUTO.pop(next(iter(_CAPUTO)))
+            from slfm_mujoco.fractional.exact import caputo_sine_series  # scipy.special
+
             _CAPUTO[key] = caputo_sine_series(t, q, self.amplitudes, self.frequencies)
             _CAPUTO[key].setflags(write=False)
         return _CAPUTO[key]

@@ -22,7 +22,6 @@ import dataclasses
 from collections.abc import Callable
 
 import numpy as np
-from scipy.linalg import expm
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
@@ -161,6 +160,8 @@ def van_loan(a: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     n = a.shape[0]
     aug = np.zeros((2 * n, 2 * n))
     aug[:n, :n], aug[:n, n:] = a, np.eye(n)
+    from scipy.linalg import expm
+
     e = expm(aug * check_positive("dt", dt))
     return e[:n, :n], e[:n, n:]
 

@@ -16,7 +16,6 @@ import numpy as np
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.fractional.caputo import CaputoStepper
 from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.coordinates import paper_to_joint
 from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
@@ -209,6 +208,8 @@ class FractionalPlant:
         x0 = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
         self._u, self._d = 0.0, np.zeros(4)
         self._forcing = np.zeros(4)
+        from slfm_mujoco.fractional.caputo import CaputoStepper
+
         self._stepper = CaputoStepper(
             self._rhs,
             time,

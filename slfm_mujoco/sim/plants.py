@@ -10,26 +10,34 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.plant.beam import BeamPlant, check_segments, default_timestep
-from slfm_mujoco.plant.mujoco_plant import MujocoPlant
-from slfm_mujoco.plant.reduced_plants import FractionalPlant, IntegerPlant
 from slfm_mujoco.plugins import load_entry_points
-from slfm_mujoco.scenario.scenario import Scenario
+
+if TYPE_CHECKING:  # the plants load with the first one built: MuJoCo, scipy, numba
+    from slfm_mujoco.plant.beam import BeamPlant
+    from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+    from slfm_mujoco.plant.reduced_plants import FractionalPlant, IntegerPlant
+    from slfm_mujoco.scenario.scenario import Scenario
 
 
 def _mujoco(scenario: Scenario) -> MujocoPlant:
+    from slfm_mujoco.plant.mujoco_plant import MujocoPlant
+
     sim = scenario.simulation
     return MujocoPlant(scenario.plant, timestep=sim.dt, integrator=sim.integrator, rig=scenario.rig)
 
 
 def _integer(scenario: Scenario) -> IntegerPlant:
+    from slfm_mujoco.plant.reduced_plants import IntegerPlant
+
     return IntegerPlant(scenario.plant, scenario.simulation.dt)
 
 
 def _fractional(scenario: Scenario) -> FractionalPlant:
+    from slfm_mujoco.plant.reduced_plants import FractionalPlant
+
     sim = scenario.simulation
     return FractionalPlant(scenario.plant, scenario.q, sim.dt, sim.t_end, sim.method)
 
@@ -40,6 +48,8 @@ def _beam(scenario: Scenario, segments: int | None = None) -> BeamPlant:
     # A damped beam (rig.link_damping > 0) is integrated by implicitfast: its stiffness-
     # proportional hinge damping makes the high modes stiff, which MuJoCo's implicit
     # integrators treat implicitly (BEAM.md, "Structural damping").
+    from slfm_mujoco.plant.beam import BeamPlant, check_segments, default_timestep
+
     sim, rig = scenario.simulation, scenario.rig
     integrator = "implicitfast" if rig.link_damping > 0 else sim.integrator
     n = check_segments(10 if segments is None else segments)
@@ -94,11 +104,17 @@ def plants() -> dict[str, Callable[..., Any]]:
     return PLANTS
 
 
-def make_plant(kind: str, scenario: Scenario, segments: int | None = None):
-    """Build the plant ``kind`` for ``scenario``."""
+def check_plant(kind: str) -> None:
+    """A one-line error unless ``kind`` is a registered plant (before anything is built)."""
     registry = plants()
     if kind not in registry:
         raise SlfmError(f"unknown plant {kind!r}; choose from {', '.join(registry)}")
+
+
+def make_plant(kind: str, scenario: Scenario, segments: int | None = None):
+    """Build the plant ``kind`` for ``scenario``."""
+    check_plant(kind)
+    registry = plants()
     rig = scenario.rig
     if kind not in ("mujoco", "beam") and (rig.actuator != "ideal" or rig.link_damping):
         raise SlfmError(
