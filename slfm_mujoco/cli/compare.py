@@ -11,8 +11,10 @@ from pathlib import Path
 
 from slfm_mujoco.cli.common import print_json
 from slfm_mujoco.cli.simulate import add_run_options, overrides
+from slfm_mujoco.control import check_controller
 from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.compare import compare, table_file, write_compare
+from slfm_mujoco.sim.plants import check_plant
 from slfm_mujoco.sim.run_dir import RunDirectory, check_out
 
 DEFAULT_SCENARIO = "table2-tuned"
@@ -44,6 +46,9 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """0 once every run is written, whatever the statuses; 2 for bad input."""
+    check_plant(args.plant)
+    for name in args.controller or ():
+        check_controller(name)
     scenario = load_scenario(args.scenario, overrides(args))
     out = check_out(
         args.out if args.out is not None else Path("runs") / f"compare-{scenario.name}-{args.plant}"

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from slfm_mujoco.cli.common import parse_assignments, print_json
-from slfm_mujoco.control import controllers
+from slfm_mujoco.control import check_controller, controllers
 from slfm_mujoco.control.proposed import FORMS
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.scenario.scenario import load_scenario
@@ -115,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
     if args.form is not None and args.controller != "proposed":
         raise SlfmError(f"--form applies to --controller proposed only, not to {args.controller!r}")
     check_plant(args.plant)
+    check_controller(args.controller)
     scenario = load_scenario(args.scenario, overrides(args))
     out = check_out(
         args.out

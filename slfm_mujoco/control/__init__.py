@@ -121,6 +121,13 @@ def controllers() -> dict[str, type[Controller]]:
     return CONTROLLERS
 
 
+def check_controller(name: str) -> None:
+    """A one-line error unless ``name`` is a registered controller (before anything is built)."""
+    registry = controllers()
+    if name not in registry:
+        raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(registry)}")
+
+
 def feedback_controllers(tracks: str | None = "tip") -> dict[str, type[Controller]]:
     """The registered controllers that track (``feedback``), not the excitation signals.
 
@@ -150,6 +157,7 @@ __all__ = [
     "SmcController",
     "StateFeedbackController",
     "Task",
+    "check_controller",
     "controllers",
     "feedback_controllers",
     "register_controller",

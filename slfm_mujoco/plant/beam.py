@@ -43,8 +43,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from scipy.linalg import eigh, eigvals
-from scipy.optimize import brentq
 
 from slfm_mujoco.checks import check_choice, check_positive
 from slfm_mujoco.errors import ParameterError, SlfmError
@@ -351,6 +349,8 @@ def stable_timestep(model: mujoco.MjModel, tol: float = 1e-6, rel: float = 2e-3)
             dx = np.zeros(2 * nv)
             dx[j] = eps
             a[:, j] = (advance(dx) - advance(-dx)) / (2 * eps)
+        from scipy.linalg import eigvals
+
         return bool(np.max(np.abs(eigvals(a, check_finite=False))) <= 1.0 + tol)
 
     try:
@@ -574,6 +574,8 @@ class BeamPlant:
                 f"|x3| = {abs(x3):g} rad is beyond the largest tip deflection of "
                 f"the static shape, {reach:.3g} rad"
             )
+        from scipy.optimize import brentq  # a second to import: not with the engine
+
         s = brentq(lambda s: deflection(s) - abs(x3), 0.0, grid[top], xtol=1e-15, rtol=1e-15)
         return math.copysign(s, x3)
 
@@ -770,4 +772,6 @@ def natural_frequencies(model: mujoco.MjModel, eps: float = 1e-6) -> np.ndarray:
         dq[i] = eps
         stiff[:, i] = -(force(dq) - force(-dq)) / (2 * eps)
     stiff = 0.5 * (stiff + stiff.T)
+    from scipy.linalg import eigh
+
     return np.sqrt(np.abs(eigh(stiff, mass, eigvals_only=True)))

@@ -15,7 +15,7 @@ import mujoco
 
 from slfm_mujoco.checks import check_choice, check_positive
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.plant.params import PlantParams
+from slfm_mujoco.plant.params import INTEGRATOR_NAMES, PlantParams
 from slfm_mujoco.plant.rig import RigParams
 
 SENSORS = {
@@ -29,12 +29,9 @@ SENSORS = {
 of the joint ``link`` only where it exists (not on the beam)."""
 
 INTEGRATORS = {
-    "euler": mujoco.mjtIntegrator.mjINT_EULER,
-    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
-    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    name: getattr(mujoco.mjtIntegrator, f"mjINT_{name.upper()}") for name in INTEGRATOR_NAMES
 }
-"""Integrator names accepted by :func:`build_model` (lower case)."""
+"""Integrator names accepted by :func:`build_model` (lower case) → MuJoCo's enum."""
 
 DEFAULT_TIMESTEP = 1e-4
 """Default physics step [s]; see models/README.md for the choice."""

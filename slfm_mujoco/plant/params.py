@@ -29,6 +29,11 @@ from typing import Any
 
 from slfm_mujoco.schema import Field, check_table
 
+INTEGRATOR_NAMES = ("euler", "rk4", "implicit", "implicitfast")
+"""MuJoCo's integrators by name (``simulation.integrator``), here so that a scenario is
+checked without importing MuJoCo; :data:`slfm_mujoco.plant.model.INTEGRATORS` maps them to
+MuJoCo's enum."""
+
 PLANT_FIELDS: dict[str, Field] = {
     "b_eq": Field(float, 0.6153, range=(0.0, 1e4), doc="B_eq, hub damping [N·m·s/rad]"),
     "j_eq": Field(float, 0.0156, range=(1e-8, 1e3), doc="J_eq, hub inertia [kg·m²]"),

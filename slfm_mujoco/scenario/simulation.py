@@ -12,7 +12,7 @@ import dataclasses
 import math
 
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.plant.model import INTEGRATORS
+from slfm_mujoco.plant.params import INTEGRATOR_NAMES
 from slfm_mujoco.schema import Field, fmt
 
 SETTLE_TIME = 2.0
@@ -160,7 +160,7 @@ SIMULATION_FIELDS: dict[str, Field] = {
         bounds="(]",
         doc="controller update period [s], a multiple of dt",
     ),
-    "integrator": Field(str, "rk4", choices=tuple(INTEGRATORS), doc="MuJoCo integrator"),
+    "integrator": Field(str, "rk4", choices=INTEGRATOR_NAMES, doc="MuJoCo integrator"),
     "method": Field(str, "fast", choices=("fast", "full"), doc="fractional stepping"),
     "memory_budget_gib": Field(
         float, 4.0, range=(0.0, 1e6), bounds="(]", doc="largest memory of a run's arrays [GiB]"

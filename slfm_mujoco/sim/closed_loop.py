@@ -32,7 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from tqdm import tqdm
 
-from slfm_mujoco.control import Controller, controllers, resolve_alias
+from slfm_mujoco.control import Controller, check_controller, controllers, resolve_alias
 from slfm_mujoco.control.base import StackedController
 from slfm_mujoco.errors import Divergence, SlfmError
 from slfm_mujoco.plant.interface import Plant
@@ -150,9 +150,8 @@ def make_controller(
                 f"options {', '.join(options)} apply to a controller name, not to an instance"
             )
         return name
+    check_controller(name)
     registry = controllers()
-    if name not in registry:
-        raise SlfmError(f"unknown controller {name!r}; choose from {', '.join(registry)}")
     table = dict(scenario.controllers.get(name) or {})
     if options.get("output") is not None:
         table["output"] = options.pop("output")

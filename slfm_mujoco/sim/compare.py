@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from slfm_mujoco.control import controllers, feedback_controllers
-from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.control import check_controller, feedback_controllers
 from slfm_mujoco.sim.run_dir import save_run
 from slfm_mujoco.sim.trace import atomic_path, write_json
 
@@ -25,11 +23,11 @@ def compare(
     Returns:
         {name: RunResult}.
     """
-    registry = controllers()
+    from slfm_mujoco.sim.closed_loop import simulate  # the engine, once the names are good
+
     names = list(feedback_controllers()) if not names else names
-    unknown = [n for n in names if n not in registry]
-    if unknown:
-        raise SlfmError(f"unknown controller {unknown[0]!r}; choose from {', '.join(registry)}")
+    for name in names:
+        check_controller(name)
     return {
         name: simulate(scenario, plant, name, segments=segments, progress=progress)
         for name in names

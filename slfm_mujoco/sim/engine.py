@@ -60,7 +60,7 @@ from slfm_mujoco.control.kernel import (
     nan_guard,
 )
 from slfm_mujoco.fractional import memory
-from slfm_mujoco.jit import njit
+from slfm_mujoco.jit import load, njit
 from slfm_mujoco.plant import sensors
 from slfm_mujoco.plant.beam import tip_in_hub
 from slfm_mujoco.plant.friction import at_rest, holds, resting_torque, sliding_torque
@@ -68,6 +68,8 @@ from slfm_mujoco.plant.interface import BEAM, FRACTIONAL, MUJOCO, PlantArrays
 from slfm_mujoco.plant.reduced_plants import exact_steps, friction_steps, linear_rhs
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import CODES, DC_MOTOR, IDEAL, rig_vector
+
+load()  # numba now: the kernels above become dispatchers before this module's own
 
 OK, DIVERGED, BREACHED, CONTROLLER_NONFINITE, PLANT_NONFINITE = range(5)
 STATUS = ("ok", "diverged", "barrier_breach", "diverged", "diverged")
