@@ -30,12 +30,7 @@ import os
 from typing import NamedTuple
 
 import mujoco
-import numba
 import numpy as np
-from llvmlite import binding as llvm
-from numba import types
-from numba.core import cgutils
-from numba.extending import intrinsic
 
 from slfm_mujoco.control import (
     dsc,
@@ -69,7 +64,11 @@ from slfm_mujoco.plant.reduced_plants import exact_steps, friction_steps, linear
 from slfm_mujoco.plant.rig import RigParams
 from slfm_mujoco.plant.sensors import CODES, DC_MOTOR, IDEAL, rig_vector
 
-load()  # numba now: the kernels above become dispatchers before this module's own
+# numba (or a one-line error naming the fix) once this module's imports are in: their
+# kernels become dispatchers before this module's own are made.
+numba = load()
+types, cgutils, intrinsic = numba.types, numba.core.cgutils, numba.extending.intrinsic
+from llvmlite import binding as llvm  # noqa: E402 - numba's own, loaded with it
 
 OK, DIVERGED, BREACHED, CONTROLLER_NONFINITE, PLANT_NONFINITE = range(5)
 STATUS = ("ok", "diverged", "barrier_breach", "diverged", "diverged")

@@ -315,11 +315,14 @@ def encode_signals(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
     ``encoding`` maps a packed signal to ``{"codec", "shape", "rows", "as"}``: its rows
     (one for a 1-D signal), each :func:`pack`-ed in the dtype ``rows[i]`` and put end to end,
-    are read back as ``as``; a signal bit for bit equal to an earlier one maps to ``{"alias":
-    NAME}``; a signal without an entry (no samples) is a plain ``.npy``.
+    are read back as ``as``; a row bit for bit equal to a row kept exact before it (the
+    MuJoCo plant's α in ``qpos`` is x3) is ``rows[i] = {"alias": [NAME, ROW]}`` and takes no
+    room; a signal bit for bit equal to an earlier one maps to ``{"alias": NAME}``; a signal
+    without an entry (no samples) is a plain ``.npy``.
     """
     out: dict[str, np.ndarray] = {}
     table: dict[str, dict[str, Any]] = {}
+    kept: dict[tuple[str, int], list[tuple[str, int, np.ndarray]]] = {}  # rows stored exact
     first: dict[str, str] = {}  # signal → the first signal bit for bit equal to it
     for name, value in arrays.items():
         bits = np.ascontiguousarray(value).view(f"u{value.itemsize}")
@@ -345,10 +348,21 @@ def encode_signals(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         rows = value.reshape(-1, value.shape[-1])
         # Rows kept exact for this signal or for any signal stored as its alias.
         exact = {i for k, v in first.items() if v == name for i in _exact_rows(k, rows.shape[0])}
-        packed, dtypes = [], []
+        packed: list[np.ndarray] = []
+        dtypes: list[Any] = []
         for i, row in enumerate(rows):
+            bits = row.view(f"u{row.itemsize}")
+            key = (row.dtype.str, hash(bits.tobytes()))
+            same = next(
+                ((k, j) for k, j, seen in kept.get(key, ()) if np.array_equal(seen, bits)), None
+            )
+            if same is not None:
+                dtypes.append({"alias": list(same)})
+                continue
             if value.dtype == np.float64 and i not in exact and _float32_invisible(row):
                 row = row.astype(np.float32)
+            else:
+                kept.setdefault(key, []).append((name, i, bits))
             packed.append(pack(row).reshape(-1))
             dtypes.append(row.dtype.str)
         table[name] = {
@@ -357,7 +371,7 @@ def encode_signals(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
             "rows": dtypes,
             "as": value.dtype.str,
         }
-        out[name] = np.concatenate(packed)
+        out[name] = np.concatenate(packed) if packed else np.zeros(0, np.uint8)
     out[ENCODING] = np.array(json.dumps(table))
     return out
 
@@ -388,22 +402,29 @@ def decode_signals(data: Any, where: str) -> dict[str, np.ndarray]:
                 raise SlfmError(f"{where}: signal {name!r} is an alias of no earlier signal")
             out[name] = out[entry["alias"]]
         else:
-            out[name] = _decode(data, name, entry, where)
+            out[name] = _decode(data, name, entry, where, out)
     return out
 
 
-def _decode(data: Any, name: str, entry: dict, where: str) -> np.ndarray:
-    """One packed signal (:func:`encode_signals`), checked against its ``encoding`` entry."""
+def _decode(data: Any, name: str, entry: dict, where: str, done: dict) -> np.ndarray:
+    """One packed signal (:func:`encode_signals`), checked against its ``encoding`` entry.
+
+    ``done``: the signals decoded before it, which its row aliases name.
+    """
     try:
         shape = tuple(int(n) for n in entry["shape"])
-        dtypes = [np.dtype(d) for d in entry["rows"]]
+        rows = entry["rows"]
         final = np.dtype(entry["as"])
+        dtypes = [None if isinstance(r, dict) else np.dtype(r) for r in rows]
         ok = (
             entry.get("codec") == CODEC
             and len(shape) in (1, 2)
             and min(shape) > 0
-            and len(dtypes) == (shape[0] if len(shape) == 2 else 1)
-            and all(d.kind in "fiu" and d.itemsize in (1, 2, 4, 8) for d in (*dtypes, final))
+            and len(rows) == (shape[0] if len(shape) == 2 else 1)
+            and all(
+                d.kind in "fiu" and d.itemsize in (1, 2, 4, 8)
+                for d in (*(d for d in dtypes if d is not None), final)
+            )
         )
     except (KeyError, TypeError, ValueError):
         ok = False
@@ -413,19 +434,36 @@ def _decode(data: Any, name: str, entry: dict, where: str) -> np.ndarray:
         raise SlfmError(f"{where}: no member for signal {name!r}")
     packed = data[name]
     n = shape[-1]
-    size = n * sum(d.itemsize for d in dtypes)
+    size = n * sum(d.itemsize for d in dtypes if d is not None)
     if packed.dtype != np.uint8 or packed.shape != (size,):
         raise SlfmError(
             f"{where}: signal {name!r} must be packed as {size} bytes, got "
             f"{packed.dtype} {packed.shape}"
         )
-    out = np.empty((len(dtypes), n), dtype=final)
+    out = np.empty((len(rows), n), dtype=final)
     at = 0
-    for i, dtype in enumerate(dtypes):
+    for i, (row, dtype) in enumerate(zip(rows, dtypes, strict=True)):
+        if dtype is None:
+            out[i] = _aliased_row(row, done, name, n, final, where)
+            continue
         planes = packed[at : at + n * dtype.itemsize].reshape(dtype.itemsize, n)
         out[i] = unpack(planes, dtype, (n,))
         at += n * dtype.itemsize
     return out.reshape(shape)
+
+
+def _aliased_row(
+    row: dict, done: dict, name: str, n: int, dtype: np.dtype, where: str
+) -> np.ndarray:
+    """The earlier signal's row that ``row = {"alias": [NAME, ROW]}`` names."""
+    target: Any = row.get("alias")
+    ok = isinstance(target, list) and len(target) == 2 and isinstance(target[1], int)
+    source = done.get(target[0]) if ok and isinstance(target[0], str) else None
+    if source is not None and source.dtype == dtype:
+        rows = source.reshape(-1, source.shape[-1])
+        if 0 <= target[1] < rows.shape[0] and rows.shape[1] == n:
+            return rows[target[1]]
+    raise SlfmError(f"{where}: signal {name!r} has a row alias of no earlier row: {row!r}")
 
 
 def write_json(path: str | Path, obj: Any) -> Path:

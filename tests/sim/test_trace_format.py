@@ -121,8 +121,10 @@ def test_an_ideal_rig_stores_its_measurements_once(tmp_path):
         table = json.loads(str(data[ENCODING]))
         assert "rig/x_measured.npy" not in zipfile.ZipFile(tmp_path / "run" / TRACE_FILE).namelist()
     assert table["rig/x_measured"] == {"alias": "x"}
+    assert table["qpos"]["rows"][1] == {"alias": ["x", 2]}, "MuJoCo's α is x3: one row"
     trace = Trace.load(tmp_path / "run")
     assert trace.rig["x_measured"].tobytes() == trace.x.tobytes()
+    assert trace.qpos[1].tobytes() == trace.x[2].tobytes()
 
 
 def _rewrite_encoding(path: Path, change) -> None:
@@ -142,6 +144,10 @@ def _rewrite_encoding(path: Path, change) -> None:
         (lambda t, a: t["u"].update(shape=[7]), "signal 'u' must be packed as 56 bytes"),
         (lambda t, a: a.pop("u"), "no member for signal 'u'"),
         (lambda t, a: t.update(u=3), "encoding['u'] must be an object, got 3"),
+        (
+            lambda t, a: t["qpos"]["rows"].__setitem__(1, {"alias": ["x", 9]}),
+            "signal 'qpos' has a row alias of no earlier row",
+        ),
     ],
 )
 def test_a_bad_encoding_is_one_line(tmp_path, change, message):
