@@ -391,7 +391,7 @@ def decode_signals(data: Any, where: str) -> dict[str, np.ndarray]:
     if not isinstance(table, dict):
         raise SlfmError(f"{where}: {ENCODING} must be one JSON object")
     out: dict[str, np.ndarray] = {}
-    for name in [*names, *(k for k in table if k not in names)]:
+    for name in [*table, *(k for k in names if k not in table)]:  # the order they were written
         entry = table.get(name)
         if entry is None:
             out[name] = data[name]
