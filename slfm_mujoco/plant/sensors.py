@@ -22,6 +22,7 @@ line (``sim/engine.py: period``).
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
@@ -158,8 +159,6 @@ class Observer:
         accel = np.diag([0.0, 1.0, 0.0, 1.0]) * (rig.observer_accel * period) ** 2
         q = rig.observer_torque**2 * np.outer(self.gamma, self.gamma) + accel + floor * np.eye(4)
         try:
-            from scipy.linalg import solve_discrete_are
-
             p = solve_discrete_are(self.phi.T, READOUT.T, q, r)
             self.gain = p @ READOUT.T @ np.linalg.inv(READOUT @ p @ READOUT.T + r)  # (4, 2)
             error = (np.eye(4) - self.gain @ READOUT) @ self.phi  # estimate error dynamics
