@@ -443,8 +443,8 @@ def _decode(data: Any, name: str, entry: dict, where: str, done: dict) -> np.nda
     out = np.empty((len(rows), n), dtype=final)
     at = 0
     for i, (row, dtype) in enumerate(zip(rows, dtypes, strict=True)):
-        if dtype is None:
-            out[i] = _aliased_row(row, done, name, n, final, where)
+        if dtype is None:  # an earlier row of an earlier signal or of this one
+            out[i] = _aliased_row(row, {**done, name: out[:i]}, name, n, final, where)
             continue
         planes = packed[at : at + n * dtype.itemsize].reshape(dtype.itemsize, n)
         out[i] = unpack(planes, dtype, (n,))

@@ -127,6 +127,23 @@ def test_an_ideal_rig_stores_its_measurements_once(tmp_path):
     assert trace.qpos[1].tobytes() == trace.x[2].tobytes()
 
 
+def test_equal_rows_of_one_signal_are_stored_once(tmp_path):
+    n = 50
+    trace = Trace(
+        t=np.arange(n) * 1e-3,
+        x=np.tile(np.linspace(0.1, 0.2, n), (4, 1)),
+        y_d=np.zeros(n),
+        u=np.linspace(0.0, 1.0, n),
+        kc=np.ones((4, n)),
+        qpos=np.zeros((2, n)),
+    )
+    trace.save(tmp_path)
+    with np.load(tmp_path / TRACE_FILE) as data:
+        rows = json.loads(str(data[ENCODING]))["x"]["rows"]
+    assert rows == ["<f8", {"alias": ["x", 0]}, {"alias": ["x", 0]}, {"alias": ["x", 0]}]
+    assert Trace.load(tmp_path).x.tobytes() == trace.x.tobytes()
+
+
 def _rewrite_encoding(path: Path, change) -> None:
     with np.load(path) as data:
         arrays = {k: data[k] for k in data.files}
