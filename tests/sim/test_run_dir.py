@@ -142,7 +142,9 @@ _WRITER = textwrap.dedent("""
     try:
         while True:
             try:
-                write_run(sys.argv[2], _Result(tag, n=200_000))
+                # Full format: a run long enough to write that the checker's two reads
+                # (trace, then metrics, by path) fall between two of its commits.
+                write_run(sys.argv[2], _Result(tag, n=200_000), full_trace=True)
             except SlfmError:  # refused: the other writer holds the lock
                 pass
     except (KeyboardInterrupt, Terminated):
