@@ -12,7 +12,6 @@ import numpy as np
 from slfm_mujoco import disk_cache
 from slfm_mujoco.checks import check_finite, check_positive
 from slfm_mujoco.errors import ParameterError
-from slfm_mujoco.fractional.exact import caputo_sine_series
 
 CAPUTO_CACHE = 8
 """Grids of D^q y_d kept in memory by :meth:`Reference.caputo` (oldest dropped first)."""
@@ -77,6 +76,8 @@ class Reference:
                 _CAPUTO.pop(next(iter(_CAPUTO)))
 
             def table() -> np.ndarray:
+                from slfm_mujoco.fractional.exact import caputo_sine_series  # scipy.special
+
                 return np.asarray(caputo_sine_series(t, q, self.amplitudes, self.frequencies))
 
             if t.size < CAPUTO_DISK_MIN:  # a time off the grid: not worth a file

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from slfm_mujoco.control import controllers, feedback_controllers
-from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.sim.closed_loop import simulate
+from slfm_mujoco.control import check_controller, feedback_controllers
 from slfm_mujoco.sim.run_dir import save_run
 from slfm_mujoco.sim.trace import atomic_path, write_json
 
@@ -25,11 +23,11 @@ def compare(
     Returns:
         {name: RunResult}.
     """
-    registry = controllers()
+    from slfm_mujoco.sim.closed_loop import simulate  # the engine, once the names are good
+
     names = list(feedback_controllers()) if not names else names
-    unknown = [n for n in names if n not in registry]
-    if unknown:
-        raise SlfmError(f"unknown controller {unknown[0]!r}; choose from {', '.join(registry)}")
+    for name in names:
+        check_controller(name)
     return {
         name: simulate(scenario, plant, name, segments=segments, progress=progress)
         for name in names
@@ -79,16 +77,18 @@ def table_file(scenario_name: str) -> str:
     return f"compare-{scenario_name}.md"
 
 
-def write_compare(out: Path, scenario, plant: str, results: dict) -> tuple[dict, str]:
+def write_compare(
+    out: Path, scenario, plant: str, results: dict, full_trace: bool = False
+) -> tuple[dict, str]:
     """Write OUT/NAME/{trace.npz,metrics.json}, compare.json and compare-SCENARIO.md.
 
     ``out`` is a staging directory of :class:`~slfm_mujoco.sim.run_dir.RunDirectory` (or a
-    folder inside one).
+    folder inside one); ``full_trace``: the traces' full format (:func:`save_run`).
 
     Returns:
         (metrics by controller, the Markdown table).
     """
-    metrics = {name: save_run(out / name, r) for name, r in results.items()}
+    metrics = {name: save_run(out / name, r, full_trace) for name, r in results.items()}
     write_json(
         out / COMPARE_FILE,
         {
