@@ -10,6 +10,7 @@ import pytest
 from slfm_mujoco import disk_cache
 from slfm_mujoco.control import reference
 from slfm_mujoco.control.reference import Reference
+from slfm_mujoco.fractional import exact
 from slfm_mujoco.fractional.exact import caputo_sine_series
 
 GRID = 5e-4 * np.arange(2000)
@@ -39,7 +40,7 @@ def test_a_kept_table_is_the_computed_one_bit_for_bit(cache, monkeypatch):
     first = PAPER.caputo(GRID, 0.9)
     assert len(_files(cache)) == 1
     _forget(monkeypatch)
-    monkeypatch.setattr(reference, "caputo_sine_series", None)  # read, not computed
+    monkeypatch.setattr(exact, "caputo_sine_series", None)  # read, not computed
     second = PAPER.caputo(GRID, 0.9)
     assert first.tobytes() == second.tobytes() == want.tobytes()
 
