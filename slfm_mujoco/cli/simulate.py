@@ -6,12 +6,11 @@ import argparse
 from pathlib import Path
 
 from slfm_mujoco.cli.common import parse_assignments, print_json
-from slfm_mujoco.control import controllers
+from slfm_mujoco.control import check_controller, controllers
 from slfm_mujoco.control.proposed import FORMS
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.scenario.scenario import load_scenario
-from slfm_mujoco.sim.closed_loop import simulate
-from slfm_mujoco.sim.plants import plants
+from slfm_mujoco.sim.plants import check_plant, plants
 from slfm_mujoco.sim.run_dir import check_out, write_run
 
 DEFAULT_SCENARIO = "table1-tuned"
@@ -44,6 +43,7 @@ def add_run_options(p: argparse.ArgumentParser, default_scenario: str = DEFAULT_
         help="override a scenario field, e.g. plant.k_s=5 or proposed.c=[10,40,40,40] (repeatable)",
     )
     add_settle_option(p)
+    add_full_trace_option(p)
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -58,6 +58,18 @@ def add_settle_option(p: argparse.ArgumentParser) -> None:
         help="start of the settled window of the 'after settling' metrics (default "
         "2 s, or half the run for runs of 4 s or less; refused if it leaves no "
         "samples)",
+    )
+
+
+def add_full_trace_option(p: argparse.ArgumentParser) -> None:
+    """``--full-trace``: every trace.npz in the full format (slfm_mujoco/sim/trace.py)."""
+    p.add_argument(
+        "--full-trace",
+        action="store_true",
+        help="write trace.npz in full: every signal float64, plain .npy members that "
+        "numpy.load reads alone (default compact: the controller's internal signals in "
+        "float32 where a figure cannot tell, the rest bit for bit, packed; the metrics "
+        "are the same either way)",
     )
 
 
@@ -102,12 +114,17 @@ def run(args: argparse.Namespace) -> int:
     """
     if args.form is not None and args.controller != "proposed":
         raise SlfmError(f"--form applies to --controller proposed only, not to {args.controller!r}")
+    check_plant(args.plant)
+    check_controller(args.controller)
     scenario = load_scenario(args.scenario, overrides(args))
     out = check_out(
         args.out
         if args.out is not None
         else Path("runs") / f"{scenario.name}-{args.plant}-{args.controller}"
     )
+    # The engine (numba, MuJoCo, llvmlite) loads once the input is known to be good.
+    from slfm_mujoco.sim.closed_loop import simulate
+
     options = {"form": args.form} if args.controller == "proposed" else {}
     result = simulate(
         scenario,
@@ -117,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         **options,
     )
-    write_run(out, result)
+    write_run(out, result, args.full_trace)
     if args.json:
         print_json(result.metrics)
     else:
