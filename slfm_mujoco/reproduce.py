@@ -1,7 +1,9 @@
 """``slfm reproduce``: every run, figure and table of the paper and of our corrections.
 
-Stages (each writes under ``OUT/`` and returns a JSON summary; independent ones run in
-worker processes):
+Stages (each writes under ``OUT/`` and returns a JSON summary), a dependency graph
+(:attr:`Stage.after`: a video or an overlay once the runs it reads are saved) run on
+``--jobs`` worker processes, one stage each, one per core by default (:func:`default_jobs`);
+the outputs do not depend on the count (tested against ``--jobs 1``):
 
 =====================  =====================================================================
 stage                  what it does
@@ -53,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from slfm_mujoco.checks import cores
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.outputs.report import REPORT_FILE, REPORT_HTML, write_report
 from slfm_mujoco.sim.provenance import command_line, provenance, record_command
@@ -307,11 +310,12 @@ def _video_summary(
 
 def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
     """Video of the beam bending under the proposed design on y (``table1-beam``), a frame."""
-    from slfm_mujoco.outputs.video import render_frames, render_video
+    from slfm_mujoco.outputs.video import render_video
 
     trace = Trace.load(out / "beam-output" / "table1-beam" / "proposed_y")
     start = float(trace.t[0])
     end = min(float(trace.t[-1]), start + BEAM_VIDEO_SECONDS)
+    when = start + FRAME_TIME * (end - start)
     o = BEAM_VIDEO_OPTIONS
     stats = render_video(
         trace,
@@ -323,11 +327,9 @@ def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
         end=end,
         samples=o.samples,
         panel=o.panel,
+        stills=[when],
     )
-    when = start + FRAME_TIME * (end - start)
-    frame = render_frames(
-        trace, [when], width=o.width, height=o.height, samples=o.samples, panel=o.panel
-    )[0]
+    frame = stats.stills[0]
     title = f"table1-beam, proposed on y = θ + λ x3, N = {BEAM_SEGMENTS} beam"
     summary = _video_summary(
         out,
@@ -344,12 +346,12 @@ def stage_beam_video(out: Path, overrides: dict[str, Any]) -> dict:
 
 def stage_video(out: Path, overrides: dict[str, Any]) -> dict:
     """Video of the table1-tuned MuJoCo run (default size) and one frame as PNG."""
-    from slfm_mujoco.outputs.video import render_frames, render_video
+    from slfm_mujoco.outputs.video import render_video
 
     trace = Trace.load(out / "table1-tuned" / "mujoco")
-    stats = render_video(trace, out / VIDEO_FILE)
     when = float(trace.t[0] + FRAME_TIME * (trace.t[-1] - trace.t[0]))
-    frame = render_frames(trace, [when], width=stats.width, height=stats.height)[0]
+    stats = render_video(trace, out / VIDEO_FILE, stills=[when])
+    frame = stats.stills[0]
     return _video_summary(out, stats, VIDEO_FILE, FRAME_FILE, frame, when)
 
 
@@ -375,19 +377,24 @@ def stage_rig_quanser(out: Path, overrides: dict[str, Any], full_trace: bool = F
 
 def stage_comparison_video(out: Path, overrides: dict[str, Any], name: str) -> dict:
     """One video of several saved runs in one scene (:data:`COMPARISON_VIDEOS`), and a frame."""
-    from slfm_mujoco.outputs.video import common_span, render_frames, render_video
+    from slfm_mujoco.outputs.video import common_span, render_video
 
     folder, runs, title = COMPARISON_VIDEOS[name]
     traces = [Trace.load(out / folder / run) for run in runs]
     start, end = common_span(traces)
     end = min(end, start + COMPARISON_SECONDS)
     video, frame_file = f"{name}.mp4", f"{name}_frame.png"
-    stats = render_video(
-        traces, out / video, start=start, end=end, labels=list(runs), **COMPARISON_OPTIONS
-    )
     when = start + FRAME_TIME * (end - start)
-    options = {k: v for k, v in COMPARISON_OPTIONS.items() if k != "fps"}
-    frame = render_frames(traces, [when], labels=list(runs), **options)[0]
+    stats = render_video(
+        traces,
+        out / video,
+        start=start,
+        end=end,
+        labels=list(runs),
+        stills=[when],
+        **COMPARISON_OPTIONS,
+    )
+    frame = stats.stills[0]
     summary = _video_summary(
         out, stats, video, frame_file, frame, when, title=title, runs=list(runs)
     )
@@ -693,7 +700,7 @@ def reproduce(
     out: str | Path,
     quick: bool = False,
     overrides: dict[str, Any] | None = None,
-    jobs: int = 2,
+    jobs: int | None = None,
     progress: bool = True,
     full_trace: bool = False,
 ) -> dict:
@@ -704,7 +711,8 @@ def reproduce(
             previous run until this one is complete.
         quick: Shorten every run (:data:`QUICK_OVERRIDES`), for tests.
         overrides: Extra dotted-key scenario overrides applied to every scenario.
-        jobs: Worker processes (1: every stage in this process, through the same scheduler).
+        jobs: Worker processes, one stage each (1: every stage in this process, through the
+            same scheduler); default :func:`default_jobs`.
         progress: One line on stderr as each stage ends.
         full_trace: Write every run's trace in the full format (``--full-trace``; the
             compact one by default, :mod:`slfm_mujoco.sim.trace`).
@@ -715,6 +723,7 @@ def reproduce(
     """
     out = check_out(out)
     most = len(stages())  # more workers than stages would never run
+    jobs = default_jobs() if jobs is None else jobs
     if isinstance(jobs, bool) or not isinstance(jobs, int) or not 1 <= jobs <= most:
         raise SlfmError(
             f"jobs must be an integer in [1, {most}] (one per stage at most), got {jobs!r}"
@@ -723,6 +732,11 @@ def reproduce(
     with RunDirectory(out) as stage:
         summary = _run_all(stage, quick, settings, jobs, progress, full_trace)
     return {**summary, "report": out / REPORT_FILE, "report_html": out / REPORT_HTML}
+
+
+def default_jobs() -> int:
+    """One worker per core available to this process, at most one per stage."""
+    return min(cores(), len(stages()))
 
 
 def _run_all(
@@ -763,6 +777,7 @@ __all__ = [
     "REPORT_FILE",
     "REPORT_HTML",
     "Stage",
+    "default_jobs",
     "printed_diagnosis",
     "reproduce",
     "run_stages",
