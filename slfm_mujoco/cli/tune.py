@@ -52,7 +52,8 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
         "--param",
         action="append",
         metavar="NAME=LOW:HIGH[:log]",
-        help="search this gain (e.g. c[1]=5:50:log); if given, only these",
+        help="search this gain (e.g. c[1]=5:50:log; Gamma[*]=3:300:log ties a vector's "
+        "entries to one value); if given, only these",
     )
     p.add_argument(
         "--set",

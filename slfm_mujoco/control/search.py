@@ -16,8 +16,9 @@ from slfm_mujoco.errors import ParameterError
 class SearchDim:
     """One tuned gain, searched in [low, high].
 
-    ``name`` is a field of the gains (``xi``) or one entry of a vector field, 1-based as in
-    the paper (``c[2]``).
+    ``name`` is a field of the gains (``xi``), one entry of a vector field, 1-based as in
+    the paper (``c[2]``), or every entry of a vector field tied to one value (``Gamma[*]``:
+    the four Γ_i searched as one gain, as Table 1 gives them).
     """
 
     name: str
@@ -46,11 +47,18 @@ class SearchDim:
             raise ParameterError(f"log search of {self.name} needs low > 0, got {self.low:g}")
 
     @property
+    def tied(self) -> bool:
+        """Every entry of a vector field set to the one value (``NAME[*]``)."""
+        return self.name.endswith("[*]")
+
+    @property
     def field(self) -> tuple[str, int | None]:
-        """(gain field, 0-based index or None) named by :attr:`name`."""
+        """(gain field, 0-based index or None: a scalar, or every entry if :attr:`tied`)."""
         head, sep, tail = self.name.partition("[")
-        if not sep:
+        if not sep or self.tied:
             return head, None
         if not tail.endswith("]") or not tail[:-1].isdigit() or int(tail[:-1]) < 1:
-            raise ParameterError(f"bad gain name {self.name!r}: use NAME or NAME[i], i >= 1")
+            raise ParameterError(
+                f"bad gain name {self.name!r}: use NAME, NAME[i] (i >= 1) or NAME[*]"
+            )
         return head, int(tail[:-1]) - 1

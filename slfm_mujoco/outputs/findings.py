@@ -198,8 +198,10 @@ def gain_sets(by_order: dict[str, Any]) -> dict[str, str]:
 def order_sweep_markdown(record: dict[str, Any]) -> list[str]:
     """One row per setting and order: P(held), median RMSE and TV(u) with intervals."""
     b = record["budget"]
+    names = [d["name"] for d in record.get("space", [])]
+    searched = "c, β, Γ and σ" if "Gamma[*]" in names else "c and β"
     lines = [
-        f"Order sweep (`{record['command']}`): q_filter = q_adapt = q, c and β retuned per "
+        f"Order sweep (`{record['command']}`): q_filter = q_adapt = q, {searched} retuned per "
         f"order ({next(iter(b['trials'].values()))} seeded TPE trials, seed "
         f"{b['seeds']['tuning']}, from the robust rig gains), "
         f"{next(iter(b['samples'].values()))} Monte Carlo plants per order (K_s, J_l, B_eq "
@@ -241,6 +243,41 @@ def order_sweep_markdown(record: dict[str, Any]) -> list[str]:
                 + (f"{v['median']:.1f}{_ci(v['ci95'], '{:.1f}')}" if v else "—")
                 + " |"
             )
+    if any("equal_gains" in e for t in record["tables"].values() for e in t.values()):
+        lines += ["", *_equal_gains_lines(record)]
+    return lines
+
+
+def _equal_gains_lines(record: dict[str, Any]) -> list[str]:
+    """The sweep at equal gains: the warm start's gains, untuned, at every order."""
+    lines = [
+        f"At equal gains: the warm start's gains ({record['warm_start']['scenario']}: c, β, Γ, "
+        "σ) at every order, untuned, on the same plants. A difference between two of these "
+        "rows is the order's alone.",
+        "",
+        "| setting | q | P(finished) [Wilson 95 %] | P(held) [Wilson 95 %] "
+        "| median RMSE of the finished [95 %] (5-95 %) | median TV(u) [95 %] [N·m/s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for setting, by_order in record["tables"].items():
+        for e in by_order.values():
+            s = e.get("equal_gains")
+            if s is None:
+                continue
+            r, v = s["rmse"], s["tv_u"]
+            lines.append(
+                f"| {setting} | {e['q']:.2f} | {s['finished']}/{s['samples']} = "
+                f"{s['p_finished']:.2f}{_ci(s['finished_wilson95'], '{:.2f}')} | "
+                f"{s['held']}/{s['samples']} = {s['p_held']:.2f}{_ci(s['wilson95'], '{:.2f}')} | "
+                + (
+                    f"{r['median']:.5f}{_ci(r['ci95'])} ({r['q05']:.4f}-{r['q95']:.4f})"
+                    if r
+                    else "—"
+                )
+                + " | "
+                + (f"{v['median']:.1f}{_ci(v['ci95'], '{:.1f}')}" if v else "—")
+                + " |"
+            )
     return lines
 
 
@@ -271,6 +308,7 @@ def order_sweep_figure(record: dict[str, Any]) -> Figure:
         )
         done = np.array([e["mc"]["finished"] / e["mc"]["samples"] for e in es])
         axes[0].plot(q, done, "s--", color=f"C{k}", mfc="none", label=f"{setting}: P(finished)")
+        _equal_gains_points(axes, setting, by_order, k, shift)
         for ax, key in ((axes[1], "rmse"), (axes[2], "tv_u")):
             ok = [i for i, e in enumerate(es) if e["mc"][key]]
             if not ok:
@@ -297,6 +335,24 @@ def order_sweep_figure(record: dict[str, Any]) -> Figure:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize="small")
     return fig
+
+
+def _equal_gains_points(
+    axes: Any, setting: str, by_order: dict[str, Any], k: int, shift: float
+) -> None:
+    """The sweep at equal gains (``equal_gains``) as dotted lines of open markers."""
+    es = [e for e in by_order.values() if "equal_gains" in e]
+    if not es:
+        return
+    q = np.array([e["q"] for e in es]) + shift
+    style = {"color": f"C{k}", "linestyle": ":", "marker": "D", "mfc": "none"}
+    label = f"{setting}: equal gains"
+    axes[0].plot(q, [e["equal_gains"]["p_held"] for e in es], **style, label=label)
+    for ax, key in ((axes[1], "rmse"), (axes[2], "tv_u")):
+        ok = [i for i, e in enumerate(es) if e["equal_gains"][key]]
+        if ok:
+            med = [es[i]["equal_gains"][key]["median"] for i in ok]
+            ax.plot(q[ok], med, **style, label=label)
 
 
 def steady_state_figure(record: dict[str, Any]) -> Figure:

@@ -145,7 +145,9 @@ def resolve_space(controller: str, space: tuple[SearchDim, ...] | None) -> tuple
         raise ParameterError(f"the search space of {controller} is empty")
     defaults = cls.gains_type()
     fields = {f.name for f in dataclasses.fields(cls.gains_type)}
-    seen = set()
+    seen: set[str] = set()
+    tied: set[str] = set()
+    entries: set[str] = set()
     for dim in dims:
         name, index = dim.field
         if name not in fields:
@@ -154,20 +156,25 @@ def resolve_space(controller: str, space: tuple[SearchDim, ...] | None) -> tuple
                 f"search space; gains: {', '.join(sorted(fields))}"
             )
         value = getattr(defaults, name)
-        if index is None and isinstance(value, tuple):
+        if index is None and isinstance(value, tuple) != dim.tied:
             raise ParameterError(
                 f"gain {controller}.{name} is a vector: tune its entries "
-                f"{name}[1] .. {name}[{len(value)}]"
+                f"{name}[1] .. {name}[{len(value)}] or all of them as {name}[*]"
+                if isinstance(value, tuple)
+                else f"{dim.name}: {controller}.{name} is a scalar: tune it as {name}"
             )
         if index is not None and (not isinstance(value, tuple) or index >= len(value)):
             size = len(value) if isinstance(value, tuple) else "no"
             raise ParameterError(f"{dim.name}: {controller}.{name} has {size} entries")
-        probe = value[index] if index is not None else value
+        probe = value[0] if dim.tied else value[index] if index is not None else value
         if isinstance(probe, bool) or not isinstance(probe, int | float | type(None)):
             raise ParameterError(f"gain {controller}.{name} is not a number and cannot be tuned")
         if dim.name in seen:
             raise ParameterError(f"{dim.name} appears twice in the search space")
+        if index is not None and name in tied or dim.tied and name in entries:
+            raise ParameterError(f"{name}[*] and an entry of {name} both in the search space")
         seen.add(dim.name)
+        (tied if dim.tied else entries).add(name)
     return dims
 
 
@@ -183,7 +190,9 @@ def gains_table(
     table: dict[str, Any] = {}
     for dim in dims:
         name, index = dim.field
-        if index is None:
+        if dim.tied:
+            table[name] = [float(values[dim.name])] * len(getattr(gains, name))
+        elif index is None:
             table[name] = (int if dim.integer else float)(values[dim.name])
         else:
             vec = table.setdefault(name, [float(v) for v in getattr(gains, name)])
@@ -228,13 +237,16 @@ def evaluate(
 def start_values(
     scenario: Scenario, plant: str, controller: str, dims: tuple[SearchDim, ...]
 ) -> dict[str, float]:
-    """The scenario's own gains at each dimension, clipped into its bounds (trial 0)."""
+    """The scenario's own gains at each dimension, clipped into its bounds (trial 0).
+
+    A tied dimension (``NAME[*]``) starts at the vector's first entry.
+    """
     gains = make_controller(controller, scenario, plant).gains
     out = {}
     for dim in dims:
         name, index = dim.field
         value = getattr(gains, name)
-        value = float(value[index] if index is not None else value)
+        value = float(value[0] if dim.tied else value[index] if index is not None else value)
         out[dim.name] = min(max(value, dim.low), dim.high)
     return out
 

@@ -210,3 +210,22 @@ def test_the_steady_state_study_at_the_quick_budget_ranks_every_metric(tmp_path,
     assert "ranking by RMSE after 2 s [rad]" in text and "overshoot" in text
     assert main([*argv[:3], "subsets", "--out", str(tmp_path / "o")]) == 2
     assert "--budget must be quick or subset or full" in capsys.readouterr().err
+
+
+def test_the_sweep_at_equal_gains_differs_between_orders_in_the_order_alone():
+    from slfm_mujoco.scenario.scenario import load_scenario
+    from slfm_mujoco.studies import order_sweep
+
+    budget = order_sweep.BUDGETS["full"]
+    for setting in order_sweep.SETTINGS:
+        runs = [order_sweep.order_overrides(setting, q, budget) for q in budget.orders]
+        rest = [{k: v for k, v in r.items() if not k.startswith("proposed.q_")} for r in runs]
+        assert all(r == rest[0] for r in rest)
+        assert [(r["proposed.q_filter"], r["proposed.q_adapt"]) for r in runs] == [
+            (q, q) for q in budget.orders
+        ]
+        warm = load_scenario(order_sweep.WARM_START).raw["proposed"]
+        for key in ("c", "beta", "Gamma", "sigma"):  # the tuned rig file's own gains
+            assert rest[0][f"proposed.{key}"] == list(warm[key])
+    names = [d.name for d in order_sweep.SPACE]
+    assert "Gamma[*]" in names and "sigma[*]" in names and not any("q_" in n for n in names)

@@ -164,6 +164,8 @@ def test_scenario_toml_round_trips(tmp_path):
         (["--limit", "rmse=0"], "limit rmse must be a number > 0, got 0"),
         (["--limit", "rmse"], "--limit expects METRIC=VALUE"),
         (["--set", "proposed.nope=1"], "unknown key proposed.nope"),
+        (["--param", "Gamma=1:2"], "tune its entries Gamma[1] .. Gamma[4] or all of them"),
+        (["--param", "xi[*]=0.5:1"], "xi[*]: proposed.xi is a scalar: tune it as xi"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
@@ -388,3 +390,32 @@ def test_an_integer_dimension_is_searched_and_written_as_an_integer(tmp_path):
     best = record["best"]["gains"]["horizon"]
     assert type(best) is int
     assert load_scenario(out / "scenario.toml").controllers["mpc"]["horizon"] == best
+
+
+def test_a_tied_dimension_sets_every_entry_of_its_vector_to_one_value(tmp_path):
+    out = tmp_path / "t"
+    argv = ["tune", "--controller", "proposed", "--scenario", "table1-fo", "--trials", "3"]
+    params = ["--param", "Gamma[*]=3:300:log", "--param", "sigma[*]=0.01:1:log"]
+    assert (
+        main([*argv, *params, "--set", "simulation.t_end=0.05", "--out", str(out), "--quiet"]) == 0
+    )
+    record = json.loads((out / "search.json").read_text())
+    first = record["history"][0]["params"]
+    assert first == {"Gamma[*]": 30.2, "sigma[*]": 0.1}  # trial 0: the scenario's own gains
+    for trial in record["history"]:
+        gamma, sigma = trial["params"]["Gamma[*]"], trial["params"]["sigma[*]"]
+        assert 3 <= gamma <= 300 and 0.01 <= sigma <= 1
+    best = record["best"]["params"]
+    tables = load_scenario(out / "scenario.toml").controllers["proposed"]
+    assert list(tables["Gamma"]) == [best["Gamma[*]"]] * 4
+    assert list(tables["sigma"]) == [best["sigma[*]"]] * 4
+
+
+def test_a_tied_dimension_and_an_entry_of_the_same_vector_are_refused():
+    from slfm_mujoco.studies.tune import resolve_space
+
+    dims = (SearchDim("Gamma[*]", 1.0, 2.0), SearchDim("Gamma[2]", 1.0, 2.0))
+    with pytest.raises(ParameterError, match=r"Gamma\[\*\] and an entry of Gamma both"):
+        resolve_space("proposed", dims)
+    with pytest.raises(ParameterError, match=r"Gamma\[\*\] and an entry of Gamma both"):
+        resolve_space("proposed", dims[::-1])
