@@ -77,11 +77,22 @@ def rig_state_matrices(params: PlantParams, rig: RigParams) -> tuple[np.ndarray,
     return t @ a_joint @ np.linalg.inv(t), t @ b_joint
 
 
+TIP_SHAPES = ("step", "pulse")
+"""Shapes of the tip torque in time: a step from ``tip_start`` on, or a pulse of
+``tip_duration`` from ``tip_start``."""
+
+
 @dataclasses.dataclass(frozen=True)
 class Disturbance:
     """d_i(t) = a_i sin(ω_i t + φ_i), i = 1..4, added to D^q x_i (eq. 9); Table 1 by default.
 
     Table 1: d = (0.05 sin πt, 0.03 cos πt, 0.02 sin t, 0.01 cos t).
+
+    A torque τ_tip(t) [N·m] on the link at its tip (issue 31's robustness conditions) adds
+    τ_tip/J_l to d2 and to d4: the link's equation J_l ẍ1 = −K_s x3 + τ_tip (x1 = θ + α is the
+    link's own angle) gains it, the hub's J_eq θ̈ = ... does not, and ẍ3 = α̈ = ẍ1 − θ̈. On
+    MuJoCo that is the generalized force (τ_tip, τ_tip) on (θ, α) of a torque on the link's
+    body (``set_acceleration_disturbance``: M (d2 − d4, d4) with M's second column J_l (1, 1)).
     """
 
     amplitudes: tuple[float, float, float, float] = (0.05, 0.03, 0.02, 0.01)
@@ -90,16 +101,46 @@ class Disturbance:
     """ω_i [rad/s]."""
     phases: tuple[float, float, float, float] = (0.0, np.pi / 2, 0.0, np.pi / 2)
     """φ_i [rad]."""
+    tip_torque: float = 0.0
+    """τ_tip's size [N·m]; 0: none."""
+    tip_shape: str = "step"
+    """One of :data:`TIP_SHAPES`."""
+    tip_start: float = 10.0
+    """When τ_tip starts [s]."""
+    tip_duration: float = 0.05
+    """A pulse's length [s] (``pulse`` only)."""
 
-    def value(self, t: float | np.ndarray) -> np.ndarray:
-        """d(t): (4,) at one time t [s], (4, n) at n times."""
+    def __post_init__(self) -> None:
+        if self.tip_shape not in TIP_SHAPES:
+            raise ParameterError(
+                f"disturbance.tip_shape must be one of {', '.join(TIP_SHAPES)}, "
+                f"got {self.tip_shape!r}"
+            )
+
+    def tip(self, t: float | np.ndarray) -> np.ndarray:
+        """τ_tip(t) [N·m] at time(s) t [s]: the step or pulse, on from its start (inclusive)."""
+        t = np.asarray(t, dtype=float)
+        on = t >= self.tip_start
+        if self.tip_shape == "pulse":
+            on &= t < self.tip_start + self.tip_duration
+        return np.where(on, self.tip_torque, 0.0)
+
+    def value(self, t: float | np.ndarray, j_l: float | None = None) -> np.ndarray:
+        """d(t): (4,) at one time t [s], (4, n) at n times; the tip torque needs J_l [kg·m²]."""
         t = np.asarray(t, dtype=float)
         col = (slice(None),) + (None,) * t.ndim
         a, w, phi = (
             np.asarray(v, dtype=float)[col]
             for v in (self.amplitudes, self.frequencies, self.phases)
         )
-        return a * np.sin(w * t + phi)
+        d = a * np.sin(w * t + phi)
+        if self.tip_torque:
+            if j_l is None:
+                raise ParameterError("disturbance.tip_torque needs the plant's J_l")
+            accel = self.tip(t) / j_l
+            d[1] = d[1] + accel
+            d[3] = d[3] + accel
+        return d
 
 
 TABLE1_DISTURBANCE = Disturbance()

@@ -123,8 +123,12 @@ class Scenario:
         return self.q if plant == "fractional" else 1.0
 
     def d(self, t: float | np.ndarray) -> np.ndarray:
-        """Disturbance (d1, d2, d3, d4) of eq. 9 at time(s) t [s] (acts if ``disturbance``)."""
-        return self.disturbance_model.value(t)
+        """Disturbance (d1, d2, d3, d4) of eq. 9 at time(s) t [s] (acts if ``disturbance``).
+
+        A tip torque of ``[disturbance]`` enters divided by the plant's J_l (its physics'
+        J_l, not the controller model's).
+        """
+        return self.disturbance_model.value(t, self.plant.j_l)
 
     def task(self, plant: str = "mujoco") -> Task:
         """What a controller running on ``plant`` is given (its model, target and clock).

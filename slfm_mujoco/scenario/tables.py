@@ -13,7 +13,7 @@ import dataclasses
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.control.base import PLANT_ORDER_WORD
 from slfm_mujoco.plant.params import PLANT_FIELDS
-from slfm_mujoco.plant.reduced import Disturbance
+from slfm_mujoco.plant.reduced import TIP_SHAPES, Disturbance
 from slfm_mujoco.plant.rig import RIG_FIELDS
 from slfm_mujoco.scenario.simulation import SIMULATION_FIELDS
 from slfm_mujoco.schema import REQUIRED, Field, fields_from_dataclass, unknown_name
@@ -73,6 +73,14 @@ TABLES: dict[str, TableFields] = {
             float, Disturbance().frequencies, shape=4, range=(0.0, 1e4), doc="w_i [rad/s]"
         ),
         "phases": Field(float, Disturbance().phases, shape=4, range=(-1e3, 1e3), doc="phi_i [rad]"),
+        "tip_torque": Field(
+            float, 0.0, range=(-1e3, 1e3), doc="torque on the link at its tip [N·m] (step, pulse)"
+        ),
+        "tip_shape": Field(str, "step", choices=TIP_SHAPES, doc="the tip torque's shape in time"),
+        "tip_start": Field(float, 10.0, range=(0.0, 1e6), doc="when the tip torque starts [s]"),
+        "tip_duration": Field(
+            float, 0.05, range=(0.0, 1e6), doc="how long a pulse of tip torque lasts [s]"
+        ),
     },
     "rig": RIG_FIELDS,
     "paper": {},

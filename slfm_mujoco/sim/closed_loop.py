@@ -219,8 +219,8 @@ def run_loop(
         n: Number of control updates.
         control_period: T_c [s], an integer multiple of the rig's sample period, itself an
             integer multiple of each plant's ``timestep``.
-        disturbance: d(t_k) of eq. 9 for every update, (4, n), held over each period, the
-            same for every sample; None for none.
+        disturbance: d(t_k) of eq. 9 for every update, held over each period: (4, n) the
+            same for every sample, (B, 4, n) one per sample; None for none.
         progress: Label of a progress bar on stderr (shown after a second), or None.
         record: Keep qpos and the controller's signals (x, u and the rig's signals are
             always kept: the metrics need them).
@@ -240,9 +240,10 @@ def run_loop(
         tasks = getattr(ctrl, "tasks", None) or (getattr(ctrl, "task", None),) * B
         models = [getattr(tk, "plant", None) for tk in tasks]
     direct = bool(getattr(ctrl, "actuator_input", False))  # a duck-typed plug-in may lack it
+    each = disturbance if disturbance is not None and disturbance.ndim == 3 else [disturbance] * B
     loops = [
-        engine.Loop(p, x, rig, control_period, n, disturbance, m, direct, record)
-        for p, x, m in zip(plants, x0, models, strict=True)
+        engine.Loop(p, x, rig, control_period, n, d, m, direct, record)
+        for p, x, m, d in zip(plants, x0, models, each, strict=True)
     ]
     x_m = np.stack([lp.x_m for lp in loops])
     ctrl.reset(0.0, x_m)
@@ -369,9 +370,8 @@ def run_compiled_samples(
     start = time.perf_counter()
 
     def one(b: int) -> dict:
-        return engine.run_compiled(
-            plants[b], ctrls[b], x0[b], n, control_period, disturbance, rig, record
-        )
+        d = disturbance[b] if disturbance is not None and disturbance.ndim == 3 else disturbance
+        return engine.run_compiled(plants[b], ctrls[b], x0[b], n, control_period, d, rig, record)
 
     with tqdm(
         total=len(plants),
@@ -446,6 +446,19 @@ def run_one(
         rig=rig,
     )
     return rec.sample(0)
+
+
+def batch_disturbance(scenarios: Sequence[Scenario], n: int) -> np.ndarray | None:
+    """d(t_k) of a batch: (4, n) shared, (B, 4, n) where they differ, or None.
+
+    They differ where a tip torque is divided by each plant's own J_l.
+    """
+    first = scenario_disturbance(scenarios[0], n)
+    if first is None:
+        return None
+    t = scenarios[0].simulation.control_period * np.arange(n)  # the batch shares its clock
+    each = [first, *(s.d(t) for s in scenarios[1:])]
+    return first if all(np.array_equal(d, first) for d in each[1:]) else np.stack(each)
 
 
 def scenario_disturbance(scenario: Scenario, n: int) -> np.ndarray | None:
@@ -533,7 +546,7 @@ def simulate_batch(
     plants = [make_plant(plant, s, segments) for s in scenarios]
     n = sim.n_control
     x0 = np.array([s.x0 for s in scenarios], dtype=float)
-    disturbance = scenario_disturbance(first, n)
+    disturbance = batch_disturbance(scenarios, n)
     compiled = all(engine.supported(p, c) for p, c in zip(plants, ctrls, strict=True))
     if compiled:
         rec = run_compiled_samples(

@@ -14,9 +14,11 @@ Per condition and controller (:func:`condition_summary`): P(every constraint hel
 Wilson's 95 % interval, P(finished), the whole-run RMSE and the RMSE after settling with
 bootstrap 95 % intervals (over the runs that finished), peak and RMS applied torque.
 
-Not yet among the conditions (issue 31 lists them): a tip disturbance torque (a step and a
-pulse; the plant takes only the paper's sinusoidal d(t) today) and one or two extra
-samples of delay (the rig's delay holds one sample, ``rig.delay`` in [0, 1]).
+The tip disturbance conditions put a torque on the link at its tip (``[disturbance]
+tip_torque``, on top of Table 1's d(t)) halfway through the run, in steady tracking: a step
+of :data:`TIP_STEP` of the rig's torque limit (the link then holds a static deflection
+τ/K_s ≈ 0.06 rad, a sixth of k_c3's mean), and a pulse of :data:`TIP_PULSE` of it lasting
+:data:`TIP_PULSE_S` (an impulse of 0.05 N·m·s, a knock on the tip).
 """
 
 from __future__ import annotations
@@ -61,6 +63,9 @@ class Condition:
     """(key, factor): the scenario's value times the factor, for every plant."""
     set: tuple[tuple[str, Any], ...] = ()
     """(key, value) for every plant."""
+    tip: tuple[str, float, float] | None = None
+    """(shape, fraction of the rig's torque limit, duration [s]) of a tip torque that
+    starts halfway through the run (``disturbance.tip_*``); None: none."""
 
 
 FRICTION_LOW = (("plant.friction", 0.05), ("plant.breakaway", 0.1))
@@ -68,6 +73,13 @@ FRICTION_LOW = (("plant.friction", 0.05), ("plant.breakaway", 0.1))
 FRICTION_HIGH = (("plant.friction", 0.2), ("plant.breakaway", 0.35))
 """4 % and 7 % of τ_max [N·m]: the real rig's fitted F_c and F_s over its drive's 1.5 N·m
 (RIG.md "A real rig": 0.03-0.066 and up to 0.11 N·m)."""
+
+TIP_STEP = 0.1
+"""The tip step's size over τ_max: 0.5 N·m on the 5 N·m rig."""
+TIP_PULSE = 0.5
+"""The tip pulse's size over τ_max: 2.5 N·m."""
+TIP_PULSE_S = 0.02
+"""The tip pulse's length [s]."""
 
 CONDITIONS = {
     "fair": Condition(
@@ -97,6 +109,16 @@ CONDITIONS = {
         "gauge noise × 3; K_s, J_l, B_eq ±10 %",
         _spread(FAIR_KEYS, 0.1),
         scale=(("rig.gauge_noise", 3.0),),
+    ),
+    "tip-step": Condition(
+        "tip torque step 0.1 τ_max from half the run; K_s, J_l, B_eq ±10 %",
+        _spread(FAIR_KEYS, 0.1),
+        tip=("step", TIP_STEP, 0.0),
+    ),
+    "tip-pulse": Condition(
+        "tip torque pulse 0.5 τ_max for 20 ms at half the run; K_s, J_l, B_eq ±10 %",
+        _spread(FAIR_KEYS, 0.1),
+        tip=("pulse", TIP_PULSE, TIP_PULSE_S),
     ),
 }
 """Condition name → what it varies and sets (every one also draws the noise seed)."""
@@ -139,10 +161,26 @@ def _nominal(key: str) -> Any:
     return node
 
 
-def condition_overrides(condition: Condition) -> tuple[tuple[str, Any], ...]:
-    """The fixed overrides of ``condition``: its scaled keys' values, then its set ones."""
+def condition_overrides(
+    condition: Condition, budget_overrides: tuple[tuple[str, Any], ...] = ()
+) -> tuple[tuple[str, Any], ...]:
+    """The fixed overrides of ``condition``: its scaled keys' values, its set ones, its tip.
+
+    The tip torque starts at half of the run's t_end (the budget's, if it sets one).
+    """
     scaled = tuple((k, float(_nominal(k)) * f) for k, f in condition.scale)
-    return (*scaled, *condition.set)
+    tip: tuple[tuple[str, Any], ...] = ()
+    if condition.tip is not None:
+        shape, fraction, duration = condition.tip
+        t_end = dict(budget_overrides).get("simulation.t_end", _nominal("simulation.t_end"))
+        tip = (
+            ("plant.disturbance", True),
+            ("disturbance.tip_torque", fraction * float(_nominal("rig.torque_limit"))),
+            ("disturbance.tip_shape", shape),
+            ("disturbance.tip_start", 0.5 * float(t_end)),
+            ("disturbance.tip_duration", duration),
+        )
+    return (*scaled, *condition.set, *tip)
 
 
 def study_of(name: str, controller: str, budget: Budget) -> Study:
@@ -155,7 +193,7 @@ def study_of(name: str, controller: str, budget: Budget) -> Study:
         vary=(*condition.vary, NOISE_VARY),
         overrides=(
             *budget.overrides,
-            *condition_overrides(condition),
+            *condition_overrides(condition, budget.overrides),
             *committed_gains(controller),
         ),
         controller=controller,
@@ -215,7 +253,7 @@ def identity(budget: Budget) -> dict[str, Any]:
             name: {
                 "description": c.description,
                 "vary": {v.key: v.describe() for v in (*c.vary, NOISE_VARY)},
-                "set": [list(kv) for kv in condition_overrides(c)],
+                "set": [list(kv) for kv in condition_overrides(c, budget.overrides)],
             }
             for name, c in CONDITIONS.items()
         },

@@ -38,6 +38,18 @@ def test_the_noise_condition_triples_the_rigs_gauge_noise():
     assert key == "rig.gauge_noise" and value == pytest.approx(3 * gauge, rel=1e-15)
 
 
+@pytest.mark.parametrize(
+    "name,shape,size", [("tip-step", "step", 0.5), ("tip-pulse", "pulse", 2.5)]
+)
+def test_the_tip_conditions_knock_the_tip_halfway_through_the_run(name, shape, size):
+    """Sized from the rig's 5 N·m limit (10 % step, 50 % pulse), started at t_end / 2."""
+    for overrides, start in (((), 10.0), (robustness.BUDGETS["quick"].overrides, 0.2)):
+        set_ = dict(robustness.condition_overrides(robustness.CONDITIONS[name], overrides))
+        assert set_["plant.disturbance"] is True and set_["disturbance.tip_shape"] == shape
+        assert set_["disturbance.tip_torque"] == pytest.approx(size, rel=1e-15)
+        assert set_["disturbance.tip_start"] == pytest.approx(start, rel=1e-15)
+
+
 def test_the_summary_counts_unfinished_runs_and_averages_the_finished():
     rows = [
         {"status": "ok", "constraints_satisfied": True, "rmse": 0.1, "rmse_after_settle": 0.01,
@@ -77,7 +89,12 @@ def test_the_quick_study_runs_every_condition_on_the_same_plants(tmp_path, capsy
             values = [[r[k] for k in keys] for r in rows]
             drawn = drawn if drawn is not None else values
             assert values == drawn, f"{name}: {controller} ran other plants"
+    rows_fair = _samples(out / "fair" / "lqr" / "samples.csv")
     payload = _samples(out / "payload2" / "proposed" / "samples.csv")
     j_l = load_scenario(robustness.SCENARIO, {}).raw["plant"]["j_l"]
     assert all(1.8 * j_l <= float(r["plant.j_l"]) <= 2.2 * j_l for r in payload)
     assert np.isfinite([conditions["fair"][c]["rmse"]["mean"] for c in robustness.STUDIED]).all()
+    for tip in ("tip-step", "tip-pulse"):  # the fair set's plants, knocked after settling
+        assert _samples(out / tip / "lqr" / "samples.csv")[0]["seed"] == rows_fair[0]["seed"]
+        after = [conditions[n]["lqr"]["rmse_after_settle"]["mean"] for n in ("fair", tip)]
+        assert after[1] > after[0]
