@@ -11,6 +11,9 @@ plants (slfm_mujoco.studies.ablations; --budget quick, subset (50 plants) or ful
 fair-table2-steady: no tuning; the committed fair Table 2 gains rerun on the first held-out
 plants, ranked on the whole-run RMSE, the RMSE and max error after settling and the
 start-up (slfm_mujoco.studies.steady_state; --budget quick, subset (50 plants) or full).
+tuning-seeds: the fair Table 2's rig search repeated for tuning seeds 1-3 beside the
+committed seed 0, each tuning on the same held-out plants; which orderings survive every
+seed (slfm_mujoco.studies.tuning_seeds).
 
 Every tuning keeps its trials in DIR/tunings/.../tune.db and every set of runs its blocks
 in its own directory: stopped and started again with the same --out, a study reuses every
@@ -44,8 +47,16 @@ from slfm_mujoco.outputs.findings import (
 )
 from slfm_mujoco.outputs.plotting import save_figure
 from slfm_mujoco.outputs.robustness import robustness_figure, robustness_markdown
+from slfm_mujoco.outputs.tuning_seeds import tuning_seeds_figure, tuning_seeds_markdown
 from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
-from slfm_mujoco.studies import ablations, fair_table2, order_sweep, robustness, steady_state
+from slfm_mujoco.studies import (
+    ablations,
+    fair_table2,
+    order_sweep,
+    robustness,
+    steady_state,
+    tuning_seeds,
+)
 from slfm_mujoco.studies.montecarlo import connect_dask
 from slfm_mujoco.studies.study_steps import Runner, StudyRecord
 from slfm_mujoco.studies.study_store import STUDY_FILE
@@ -103,6 +114,14 @@ STUDIES = {
         ablations_markdown,
         "ablations",
         ablations_figure,
+    ),
+    "tuning-seeds": StudyKind(
+        tuning_seeds.BUDGETS,
+        tuning_seeds.identity,
+        tuning_seeds.run_tuning_seeds,
+        tuning_seeds_markdown,
+        "tuning_seeds",
+        tuning_seeds_figure,
     ),
 }
 """Study name → what runs it."""
