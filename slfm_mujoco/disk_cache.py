@@ -64,15 +64,26 @@ def digest(*parts: object, arrays: tuple[np.ndarray, ...] = ()) -> str:
     return h.hexdigest()
 
 
+Shape = tuple[int | None, ...]
+"""An array's expected shape; None matches any length along that axis."""
+
+
+def _fits(shape: tuple[int, ...], expected: Shape) -> bool:
+    return len(shape) == len(expected) and all(
+        e is None or s == e for s, e in zip(shape, expected, strict=True)
+    )
+
+
 def cached_array(
-    kind: str, key: str, shape: tuple[int, ...], compute: Callable[[], np.ndarray]
+    kind: str, key: str, shape: Shape, compute: Callable[[], np.ndarray]
 ) -> np.ndarray:
     """The float64 array of ``key`` from ``<cache_dir>/<kind>/``, else ``compute()`` (kept).
 
     Args:
         kind: The folder of this kind of table (a plain name).
         key: :func:`digest` of everything the values depend on.
-        shape: The array's shape: a file holding another is ignored.
+        shape: The array's shape (None: any length on that axis): a file holding another
+            is ignored.
         compute: Computes the values when no valid file exists.
     """
     folder = cache_dir()
@@ -82,12 +93,12 @@ def cached_array(
         if found is not None:
             return found
     values = np.asarray(compute(), dtype=float)
-    if path is not None and values.shape == shape:
+    if path is not None and _fits(values.shape, shape):
         _write(path, key, values)
     return values
 
 
-def _read(path: Path, key: str, shape: tuple[int, ...]) -> np.ndarray | None:
+def _read(path: Path, key: str, shape: Shape) -> np.ndarray | None:
     try:
         with np.load(path, allow_pickle=False) as archive:
             stored_key, values = str(archive["key"]), archive["values"]
@@ -96,7 +107,7 @@ def _read(path: Path, key: str, shape: tuple[int, ...]) -> np.ndarray | None:
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         LOG.warning("ignoring cache file %s (%s)", path, exc)
         return None
-    if stored_key != key or values.shape != shape or values.dtype != np.float64:
+    if stored_key != key or not _fits(values.shape, shape) or values.dtype != np.float64:
         LOG.warning("ignoring cache file %s (another key, shape or type)", path)
         return None
     return values

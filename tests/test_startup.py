@@ -88,3 +88,38 @@ def test_kernels_wait_for_numba_and_become_dispatchers():
     )
     assert done.returncode == 0, done.stderr
     assert float(done.stdout) == pytest.approx(0.3)
+
+
+def test_a_fractional_run_whose_tables_are_on_disk_loads_no_scipy_special(tmp_path):
+    """The SOE kernels and the D^q y_d table are kept on disk (issue 34): a second process
+    builds neither (no scipy.special, scipy.optimize), and its results are the first's."""
+    import os
+
+    env = {**os.environ, "SLFM_CACHE_DIR": str(tmp_path / "cache")}
+    probe = PROBE.replace(f"{HEAVY!r}", "('scipy.special', 'scipy.optimize')")
+    out = {}
+    for run in ("first", "second"):
+        out[run] = tmp_path / run
+        argv = ["simulate", "--scenario", "table1-fo", "--plant", "fractional"]
+        argv += ["--set", "simulation.t_end=0.2", "--out", str(out[run])]
+        done = subprocess.run(
+            [sys.executable, "-c", probe, *argv],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
+        line = next(x for x in done.stdout.splitlines() if x.startswith("RESULT"))
+        _, code, *loaded = line.split()
+        assert int(code) == 0
+        assert (loaded != []) == (run == "first"), (run, loaded)
+    first, second = (_metrics(out[run]) for run in ("first", "second"))
+    assert first == second and first["status"] == "ok"
+
+
+def _metrics(folder) -> dict:
+    """metrics.json less what describes the run rather than its result."""
+    import json
+
+    m = json.loads((folder / "metrics.json").read_text())
+    return {k: v for k, v in m.items() if k not in ("wall_time_s", "provenance")}

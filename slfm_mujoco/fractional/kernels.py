@@ -36,13 +36,19 @@ s_k, w_k       ``nodes``, ``weights``     exponents [1/s] and weights of the SOE
 from __future__ import annotations
 
 import math
+from importlib import metadata
 
 import numpy as np
-import scipy.optimize
-import scipy.special
 
+from slfm_mujoco import disk_cache
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
+
+SOE_VERSION = 1
+"""Version of :func:`soe_kernel`'s construction, part of its disk-cache key: raise it when
+the construction changes."""
+_SOE: dict[tuple[float, float, float, float], tuple[np.ndarray, np.ndarray]] = {}
+"""The SOEs built in this process, by (q, δ, T, tol)."""
 
 # Beyond this interval index the closed forms lose ~ℓ·eps to cancellation; a binomial
 # series in x = 1/ℓ is used instead (x <= 1/64, 14 terms: truncation below 1e-22 relative).
@@ -188,7 +194,11 @@ def soe_kernel(
         tol: Requested max relative error on [δ, T], in [1e-13, 1e-2].
 
     Returns:
-        ``(nodes, weights)``: s_k [1/s] and w_k [s^(q-1)], each of shape (n_modes,).
+        ``(nodes, weights)``: s_k [1/s] and w_k [s^(q-1)], each of shape (n_modes,),
+        read-only: built once per (q, δ, T, tol) and process, and kept on disk across
+        processes (:mod:`slfm_mujoco.disk_cache`, folder ``soe``; the key holds
+        :data:`SOE_VERSION` and scipy's version), so that a process whose SOEs are on disk
+        loads no scipy for them.
 
     Raises:
         ParameterError: A parameter outside its range, or the accuracy not reached.
@@ -203,6 +213,20 @@ def soe_kernel(
         raise ParameterError(f"tol must be in [1e-13, 1e-2], got {tol:g}")
     if q == 1.0:
         return np.zeros(1), np.ones(1)
+    key = (q, delta, t_max, tol)
+    if key not in _SOE:
+        name = disk_cache.digest("soe_kernel", SOE_VERSION, metadata.version("scipy"), *key)
+        table = disk_cache.cached_array(
+            "soe", name, (2, None), lambda: np.stack(_soe_build(q, delta, t_max, tol))
+        )
+        table.setflags(write=False)
+        _SOE[key] = (table[0], table[1])
+    return _SOE[key]
+
+
+def _soe_build(q: float, delta: float, t_max: float, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`soe_kernel`'s construction (its steps 1-4) for valid arguments, 0 < q < 1."""
+    import scipy.special  # here, not at import: a kept SOE needs none of scipy (issue 34)
 
     t_check = np.geomspace(delta, t_max, max(400, int(100 * math.log(t_max / delta))))
     exact = t_check ** (q - 1.0) / math.gamma(q)
@@ -267,6 +291,8 @@ def _soe_eval(nodes: np.ndarray, weights: np.ndarray, t: np.ndarray) -> np.ndarr
 
 def _solve_double_exp(v: float) -> float:
     """Return x with x - exp(-x) = v (the map is increasing)."""
+    import scipy.optimize
+
     return float(scipy.optimize.brentq(lambda x: x - math.exp(-x) - v, -60.0, 80.0))
 
 
