@@ -71,6 +71,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from types import SimpleNamespace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -209,14 +210,26 @@ class QpLayout:
 
 
 class MpcQp:
-    """The MPC's QP: matrices built once, vectors per period (module docstring).
+    """The MPC's QP: matrices built once, vectors per period (module docstring, "Solver").
 
     ``ad`` (n, n), ``bd`` (n,), ``q_diag`` (4,), ``r``, ``terminal`` (n, n), ``rho`` and
-    ``scale`` (4,) (the bounds' means m_i) define it; :meth:`vectors` gives (q, l, u) for an
-    initial augmented state and the horizon's references and bounds.
+    ``scale`` (4,) (the bounds' means m_i) define it; ``infinity`` is the solver's (OSQP's
+    ``OSQP_INFTY``: a bound beyond it is none). :meth:`tabulate` takes the references and
+    bounds on the run's control grid; :meth:`vectors` then gives (q, l, u) of update k.
     """
 
-    def __init__(self, ad, bd, q_diag, r: float, terminal, rho: float, scale, horizon: int):
+    def __init__(
+        self,
+        ad,
+        bd,
+        q_diag,
+        r: float,
+        terminal,
+        rho: float,
+        scale,
+        horizon: int,
+        infinity: float = np.inf,
+    ):
         from scipy import sparse
 
         n = ad.shape[0]
@@ -232,6 +245,7 @@ class MpcQp:
         )
         self.weights = (stage, terminal, r)
         self.rho = rho
+        self.infinity = float(infinity)
         eye_n = sparse.eye(horizon)
         dyn_w = sparse.kron(eye_n, -sparse.eye(n)) + sparse.kron(sparse.eye(horizon, k=-1), ad)
         dyn_u = sparse.kron(eye_n, bd[:, None])
@@ -248,41 +262,78 @@ class MpcQp:
             ],
             format="csc",
         )
-
+        # The vectors' buffers, the entries that no update writes set once: the dynamics
+        # rows past the first block are 0, the bounds' open sides the solver's infinity.
         rows = self.layout.rows
+        self._rows = rows["input"], rows["lower"], rows["upper"]
         self._q = np.zeros(self.layout.size)
         self._q[self.layout.slack] = rho
+        self._qw = self._q[self.layout.w].reshape(horizon, n)  # a view: q's w_j rows
         self._l, self._u = np.zeros(self.A.shape[0]), np.zeros(self.A.shape[0])
-        self._u[rows["lower"]] = self._u[rows["slack"]] = np.inf
-        self._l[rows["upper"]] = -np.inf
+        self._u[rows["lower"]] = self._u[rows["slack"]] = self.infinity
+        self._l[rows["upper"]] = -self.infinity
+        self._first_l, self._first_u = self._l[:n], self._u[:n]
+        self._neg_ad, self._neg_terminal = -ad, -2 * terminal
+
+    def tabulate(self, x_ref: np.ndarray, u_ff: np.ndarray, kc: np.ndarray) -> None:
+        """Take x_ref (4, G), u_ff (G,) and k_c (4, G) on the control grid t_i = i T.
+
+        G ≥ k + N + 1 for every update k that :meth:`vectors` is asked for. Stored in the
+        layout each update slices: w_ref,i = (x_ref(t_i), u_ff(t_{i−1})) by rows (the held
+        input at t_i is u_{i−1}; without a delay, x_ref alone), k_c by rows.
+        """
+        n = self.layout.states
+        w_ref = np.zeros((x_ref.shape[1], n))
+        w_ref[:, :4] = x_ref.T
+        if n > 4:
+            w_ref[1:, 4] = u_ff[:-1]
+        self._w_ref = w_ref
+        """w_ref,i (G, n)."""
+        self._w_ref_m2 = -2 * w_ref
+        """−2 w_ref,i (G, n), the factor of the stage rows of q."""
+        self._q_u = -2 * self.weights[2] * u_ff
+        """−2 R u_ff,i (G,), q's input rows."""
+        self._kc = np.ascontiguousarray(kc.T).ravel()
+        """k_c(t_i) (4 G,), i-major: the bound rows of step j are one slice."""
 
     def vectors(
-        self, w0: np.ndarray, x_ref: np.ndarray, u_ff: np.ndarray, kc: np.ndarray, u_max: float
+        self, k: int, w0: np.ndarray, u_max: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, l, u) of OSQP for w_0 (n,), x_ref (4, N+1), u_ff (N+1,), k_c (4, N+1), u_max.
+        """(q, l, u) of OSQP at update k for w_0 (n,) and u_max [N·m] (after :meth:`tabulate`).
 
-        Column j of the references and bounds is time t_k + j T (column 0 is unused
-        by the states, u_ff's last column by the inputs).
+        Step j = 1..N of the horizon is time t_{k+j}, its input u_{j−1} that of t_{k+j−1}.
+        The arrays are this QP's buffers, overwritten by the next call. A bound beyond
+        ±``infinity`` is clipped to it, as OSQP's interface does (so that the solver may
+        be given the vectors as they are).
         """
-        lay, (stage, terminal, r) = self.layout, self.weights
-        n, horizon = lay.states, lay.horizon
-        w_ref = np.zeros((horizon, n))
-        w_ref[:, :4] = x_ref[:, 1:].T
-        if n > 4:
-            w_ref[:, 4] = u_ff[:-1]  # the held input at t_j is u_{j−1}
-        q = self._q.copy()
-        qw = -2 * w_ref @ stage
-        qw[-1] = -2 * terminal @ w_ref[-1]
-        q[lay.w] = qw.ravel()
-        q[lay.u] = -2 * r * u_ff[:-1]
-        rows = lay.rows
-        lo, hi = self._l.copy(), self._u.copy()
-        lo[:n] = hi[:n] = -self.ad @ w0  # the first block: −w_1 + B_d u_0 = −A_d w_0
-        lo[rows["input"]], hi[rows["input"]] = -u_max, u_max
-        bound = kc[:, 1:].T.ravel()
-        lo[rows["lower"]] = -bound
-        hi[rows["upper"]] = bound
+        lay, n_h = self.layout, self.layout.horizon
+        inp, lower, upper = self._rows
+        q, lo, hi = self._q, self._l, self._u
+        np.matmul(self._w_ref_m2[k + 1 : k + 1 + n_h], self.weights[0], out=self._qw)
+        np.matmul(self._neg_terminal, self._w_ref[k + n_h], out=self._qw[-1])
+        q[lay.u] = self._q_u[k : k + n_h]
+        np.matmul(self._neg_ad, w0, out=self._first_l)  # −w_1 + B_d u_0 = −A_d w_0
+        self._first_u[:] = self._first_l
+        lo[inp], hi[inp] = -u_max, u_max
+        bound = self._kc[4 * (k + 1) : 4 * (k + 1 + n_h)]
+        np.negative(bound, out=lo[lower])
+        hi[upper] = bound
+        np.maximum(lo, -self.infinity, out=lo)
+        np.minimum(hi, self.infinity, out=hi)
         return q, lo, hi
+
+
+def core_solver(solver: Any) -> Any:
+    """The compiled solver under an ``osqp.OSQP`` (osqp 1.x: ``_solver``), or None.
+
+    Per update :class:`MpcController` gives it the vectors and solves through it, skipping
+    the interface's copies (its clip at ±``OSQP_INFTY`` is :meth:`MpcQp.vectors`'s) and the
+    copy of the whole ``info``: the solver's inputs are the same. It is not a documented
+    part of OSQP; where it is missing (another osqp), the interface is used.
+    """
+    core = getattr(solver, "_solver", None)
+    needed = ("update_data_vec", "solve", "info", "solution")
+    return core if all(hasattr(core, name) for name in needed) else None
 
 
 class MpcController(Controller):
@@ -315,6 +366,9 @@ class MpcController(Controller):
             raise SlfmError(f"mpc: no terminal cost for these weights ({exc})") from None
         self.terminal = terminal
         """P (n, n), the terminal weight."""
+        import osqp
+
+        self._solver = osqp.OSQP()
         self.qp = MpcQp(
             self.ad,
             self.bd,
@@ -324,11 +378,9 @@ class MpcController(Controller):
             g.slack_weight,
             task.constraints.mean,
             g.horizon,
+            self._solver.constant("OSQP_INFTY"),
         )
-        import osqp
-
-        self._solver = osqp.OSQP()
-        self._solved = tuple(getattr(osqp.SolverStatus, name) for name in SOLVED)
+        self._solved = frozenset(int(getattr(osqp.SolverStatus, name)) for name in SOLVED)
         lay = self.qp.layout
         self._solver.setup(
             self.qp.P,
@@ -347,7 +399,11 @@ class MpcController(Controller):
             verbose=False,
             warm_starting=True,
         )
+        self._core = core_solver(self._solver)
+        """OSQP's compiled solver object, or None: the interface then (module docstring)."""
         self._grid()
+        self._u0, self._slack = lay.u.start, lay.slack
+        self._w0 = np.zeros(lay.states)
         self.times: list[tuple[float, float]] = []
         """(wall, CPU) time [s] of each update."""
 
@@ -358,6 +414,7 @@ class MpcController(Controller):
         derivs = np.stack([task.reference.value(t, k) for k in range(5)])
         self._x_ref, self._u_ff = flat_reference(task.plant, derivs)
         self._kc = task.constraints.kc_series(t)
+        self.qp.tabulate(self._x_ref, self._u_ff, self._kc)
 
     def torque_bound(self, x: np.ndarray) -> float:
         """u_max [N·m] the actuator allows at the state x (module docstring, "Bounds")."""
@@ -368,17 +425,34 @@ class MpcController(Controller):
             return max(rig.motor_gain * rig.voltage_limit - rig.back_emf * abs(x[1] - x[3]), 0.0)
         return np.inf
 
+    def _run(self, k: int, x: np.ndarray, u_prev: float, u_max: float) -> tuple[np.ndarray, Any]:
+        """One QP: OSQP's solution z and its (live) info at update k (module docstring)."""
+        w0 = self._w0
+        if w0.size > 4:
+            w0[:4], w0[4] = x, u_prev
+        else:
+            w0[:] = x
+        q, lo, hi = self.qp.vectors(k, w0, u_max)
+        core = self._core
+        if core is None:
+            self._solver.update(q=q, l=lo, u=hi)
+            res = self._solver.solve(raise_error=False)
+            return res.x, res.info
+        core.update_data_vec(q, lo, hi)
+        core.solve()
+        return core.solution.x, core.info
+
     def solve(self, k: int, x: np.ndarray, u_prev: float) -> tuple[np.ndarray, Any]:
-        """OSQP's solution z and info at update k from the estimate x (4,) and u_{k−1}."""
-        n = self.qp.layout.states
-        w0 = np.append(x, u_prev) if n > 4 else np.asarray(x, dtype=float)
-        cols = slice(k, k + self.gains.horizon + 1)
-        q, lo, hi = self.qp.vectors(
-            w0, self._x_ref[:, cols], self._u_ff[cols], self._kc[:, cols], self.torque_bound(x)
-        )
-        self._solver.update(q=q, l=lo, u=hi)
-        res = self._solver.solve(raise_error=False)
-        return res.x, res.info
+        """OSQP's solution z and info at update k from the estimate x (4,) and u_{k−1}.
+
+        ``info`` is a copy of OSQP's (``status``, ``status_val``, ``iter``, ...).
+        """
+        x = np.asarray(x, dtype=float)
+        z, info = self._run(k, x, u_prev, self.torque_bound(x))
+        if self._core is not None:  # the interface's copy
+            fields = [name for name in type(info).__dict__ if not name.startswith("_")]
+            info = SimpleNamespace(**{name: getattr(info, name) for name in fields})
+        return z, info
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """The delay line at rest (u_{−1} = 0), no timings; the QP at x0 solved to convergence.
@@ -402,12 +476,14 @@ class MpcController(Controller):
         start, cpu = time.perf_counter(), time.thread_time()
         k = int(round(t / self.task.control_period)) - self._k0
         x = np.asarray(x, dtype=float)
-        z, info = self.solve(k, x, self._u_prev)
-        lay = self.qp.layout
-        solved = info.status_val in self._solved
         u_max = self.torque_bound(x)
-        u = float(np.clip(z[lay.u][0], -u_max, u_max)) if np.all(np.isfinite(z)) else 0.0
-        slack = float(np.max(z[lay.slack])) if np.all(np.isfinite(z)) else np.inf
+        z, info = self._run(k, x, self._u_prev, u_max)
+        solved, iterations = info.status_val in self._solved, info.iter
+        if np.isfinite(z).all():
+            u = float(min(max(z[self._u0], -u_max), u_max))  # np.clip's, to the sign of 0
+            slack = float(z[self._slack].max())
+        else:
+            u, slack = 0.0, np.inf
         self.times.append((time.perf_counter() - start, time.thread_time() - cpu))
         self._updates += 1
         self._softened += slack > SOFT_ACTIVE
@@ -416,7 +492,7 @@ class MpcController(Controller):
         self.signals = {
             "S": np.array([x[0] - self._x_ref[0, k]]),
             "slack": np.array([slack]),
-            "iterations": np.array([float(info.iter)]),
+            "iterations": np.array([float(iterations)]),
         }
         return u
 

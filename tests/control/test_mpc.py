@@ -110,18 +110,14 @@ def test_state_bounds_on_the_horizon_are_the_papers_k_ci():
     n_h, period = ctrl.gains.horizon, s.simulation.control_period
     rows = ctrl.qp.layout.rows
     k = 1234
-    _, lo, hi = ctrl.qp.vectors(
-        np.zeros(5),
-        ctrl._x_ref[:, k : k + n_h + 1],
-        ctrl._u_ff[k : k + n_h + 1],
-        ctrl._kc[:, k : k + n_h + 1],
-        5.0,
-    )
+    _, lo, hi = ctrl.qp.vectors(k, np.zeros(5), 5.0)
     t = period * np.arange(k + 1, k + n_h + 1)  # t_k + j T, j = 1..N
     expected = s.constraints.kc_series(t).T.ravel()  # (N, 4) row-major: step j, state i
     np.testing.assert_array_equal(hi[rows["upper"]], expected)
     np.testing.assert_array_equal(lo[rows["lower"]], -expected)
-    assert np.all(lo[rows["upper"]] == -np.inf) and np.all(hi[rows["lower"]] == np.inf)
+    infinity = ctrl.qp.infinity  # OSQP's: no bound
+    assert infinity >= 1e30
+    assert np.all(lo[rows["upper"]] == -infinity) and np.all(hi[rows["lower"]] == infinity)
     np.testing.assert_array_equal(hi[rows["input"]], 5.0)
     # and the constraint matrix picks exactly x_i of w_j, plus m_i σ_i
     a = ctrl.qp.A.toarray()[rows["upper"]]
@@ -132,6 +128,102 @@ def test_state_bounds_on_the_horizon_are_the_papers_k_ci():
             assert row[lay.w][lay.states * j + i] == 1.0
             assert np.count_nonzero(row[lay.w]) == 1 and np.count_nonzero(row[lay.u]) == 0
             assert row[lay.slack][i] == -s.constraints.mean[i]
+
+
+def _plain_vectors(qp, w0, x_ref, u_ff, kc, u_max):
+    """(q, l, u) built the plain way, from the horizon's columns k..k+N (the first version of
+    ``MpcQp.vectors``, fresh arrays each call): the reference of the tabulated one."""
+    lay, (stage, terminal, r) = qp.layout, qp.weights
+    n, horizon = lay.states, lay.horizon
+    w_ref = np.zeros((horizon, n))
+    w_ref[:, :4] = x_ref[:, 1:].T
+    if n > 4:
+        w_ref[:, 4] = u_ff[:-1]  # the held input at t_j is u_{j−1}
+    q = np.zeros(lay.size)
+    q[lay.slack] = qp.rho
+    qw = -2 * w_ref @ stage
+    qw[-1] = -2 * terminal @ w_ref[-1]
+    q[lay.w] = qw.ravel()
+    q[lay.u] = -2 * r * u_ff[:-1]
+    rows = lay.rows
+    lo, hi = np.zeros(qp.A.shape[0]), np.zeros(qp.A.shape[0])
+    hi[rows["lower"]] = hi[rows["slack"]] = np.inf
+    lo[rows["upper"]] = -np.inf
+    lo[:n] = hi[:n] = -qp.ad @ w0  # the first block: −w_1 + B_d u_0 = −A_d w_0
+    lo[rows["input"]], hi[rows["input"]] = -u_max, u_max
+    bound = kc[:, 1:].T.ravel()
+    lo[rows["lower"]] = -bound
+    hi[rows["upper"]] = bound
+    return q, lo, hi
+
+
+def _plain_run(self, k, x, u_prev, u_max):
+    """``MpcController._run`` the plain way: fresh vectors through OSQP's interface."""
+    n, cols = self.qp.layout.states, slice(k, k + self.gains.horizon + 1)
+    w0 = np.append(x, u_prev) if n > 4 else np.asarray(x, dtype=float)
+    q, lo, hi = _plain_vectors(
+        self.qp, w0, self._x_ref[:, cols], self._u_ff[cols], self._kc[:, cols], u_max
+    )
+    self._solver.update(q=q, l=lo, u=hi)
+    res = self._solver.solve(raise_error=False)
+    return res.x, res.info
+
+
+def _same_bits(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("scenario,horizon", [("table1-rig", 10), ("table2-tuned", 7)])
+def test_tabulated_vectors_are_the_plain_ones_bit_for_bit(scenario, horizon):
+    """Per update only w_0 and u_max enter; the rest is sliced from tables (module
+    docstring, "Solver"): the same bits as built the plain way, after OSQP's clip at
+    ±OSQP_INFTY (its interface's), on random states, inputs, limits and updates."""
+    s = load_scenario(scenario)
+    ctrl = make_controller("mpc", s, horizon=horizon)
+    n = ctrl.qp.layout.states
+    assert n == (5 if s.rig.delay else 4)
+    rng = np.random.default_rng(7)
+    infinity = ctrl.qp.infinity
+    for trial in range(60):
+        k = int(rng.integers(0, s.simulation.n_control)) if trial > 1 else trial
+        w0 = rng.normal(0.0, [0.1, 1.0, 0.02, 1.0, 2.0][:n])
+        w0[rng.random(n) < 0.2] *= -0.0  # signed zeros stay what they were
+        u_max = [np.inf, 0.0, 5.0, float(rng.uniform(0, 5))][trial % 4]
+        got = ctrl.qp.vectors(k, w0, u_max)
+        cols = slice(k, k + horizon + 1)
+        q, lo, hi = _plain_vectors(
+            ctrl.qp, w0, ctrl._x_ref[:, cols], ctrl._u_ff[cols], ctrl._kc[:, cols], u_max
+        )
+        want = q, np.maximum(lo, -infinity), np.minimum(hi, infinity)
+        for name, a, b in zip("qlu", got, want, strict=True):
+            assert _same_bits(a, b), (name, k, np.flatnonzero(a != b))
+
+
+def test_a_run_is_the_plain_evaluations_bit_for_bit(monkeypatch):
+    """A short rig run (delay, torque limit, observer) gives the same trace bits as one
+    whose every update builds its vectors the plain way and solves through OSQP's
+    interface: the compiled-solver path (``core_solver``) and the tables change nothing,
+    iteration counts included."""
+    from slfm_mujoco.sim.closed_loop import simulate
+
+    s = load_scenario("table1-rig", {"simulation.t_end": 0.3})
+    assert make_controller("mpc", s)._core is not None  # this osqp has it: the path tested
+    fast = simulate(s, "mujoco", "mpc")
+    monkeypatch.setattr(MpcController, "_run", _plain_run)
+    plain = simulate(s, "mujoco", "mpc")
+    a, b = fast.trace, plain.trace
+    for name in ("t", "x", "u", "qpos"):
+        assert _same_bits(getattr(a, name), getattr(b, name)), name
+    assert a.internals.keys() == b.internals.keys() == {"S", "slack", "iterations"}
+    for name in a.internals:
+        assert _same_bits(a.internals[name], b.internals[name]), name
+    for name in a.rig:
+        assert _same_bits(a.rig[name], b.rig[name]), name
+    assert np.max(a.internals["iterations"]) > 0
+    ra, rb = fast.metrics["controller_report"], plain.metrics["controller_report"]
+    for key in ("updates", "softened_updates", "unsolved_updates"):
+        assert ra[key] == rb[key], key
 
 
 def test_without_active_bounds_the_first_move_is_the_lqr_of_the_delayed_model():
