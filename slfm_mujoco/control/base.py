@@ -228,8 +228,9 @@ class Sequential:
             [c.update(t, xb) for c, xb in zip(self.controllers, x, strict=True)], dtype=float
         )
         names = self.controllers[0].signals
+        # np.array of the list: np.stack's (B, k) copy, at a fraction of its cost per update
         self.signals = {
-            k: np.stack([np.atleast_1d(c.signals[k]) for c in self.controllers]) for k in names
+            k: np.array([np.atleast_1d(c.signals[k]) for c in self.controllers]) for k in names
         }
         return u
 

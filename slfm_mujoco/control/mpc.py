@@ -265,10 +265,11 @@ class MpcQp:
         # The vectors' buffers, the entries that no update writes set once: the dynamics
         # rows past the first block are 0, the bounds' open sides the solver's infinity.
         rows = self.layout.rows
-        self._rows = rows["input"], rows["lower"], rows["upper"]
+        self._rows = self.layout.u, rows["input"], rows["lower"], rows["upper"]
         self._q = np.zeros(self.layout.size)
         self._q[self.layout.slack] = rho
         self._qw = self._q[self.layout.w].reshape(horizon, n)  # a view: q's w_j rows
+        self._qw_last = self._qw[-1]
         self._l, self._u = np.zeros(self.A.shape[0]), np.zeros(self.A.shape[0])
         self._u[rows["lower"]] = self._u[rows["slack"]] = self.infinity
         self._l[rows["upper"]] = -self.infinity
@@ -306,12 +307,12 @@ class MpcQp:
         ±``infinity`` is clipped to it, as OSQP's interface does (so that the solver may
         be given the vectors as they are).
         """
-        lay, n_h = self.layout, self.layout.horizon
-        inp, lower, upper = self._rows
+        n_h = self.layout.horizon
+        u_rows, inp, lower, upper = self._rows
         q, lo, hi = self._q, self._l, self._u
         np.matmul(self._w_ref_m2[k + 1 : k + 1 + n_h], self.weights[0], out=self._qw)
-        np.matmul(self._neg_terminal, self._w_ref[k + n_h], out=self._qw[-1])
-        q[lay.u] = self._q_u[k : k + n_h]
+        np.matmul(self._neg_terminal, self._w_ref[k + n_h], out=self._qw_last)
+        q[u_rows] = self._q_u[k : k + n_h]
         np.matmul(self._neg_ad, w0, out=self._first_l)  # −w_1 + B_d u_0 = −A_d w_0
         self._first_u[:] = self._first_l
         lo[inp], hi[inp] = -u_max, u_max

@@ -244,12 +244,14 @@ def run_loop(
         engine.Loop(p, x, rig, control_period, n, disturbance, m, direct, record)
         for p, x, m in zip(plants, x0, models, strict=True)
     ]
-    x_m = np.stack([lp.x_m for lp in loops])
+    x_m = np.array([lp.x_m for lp in loops])  # (B, 4): np.stack's, cheaper per update
     ctrl.reset(0.0, x_m)
     t_arr = control_period * np.arange(n)
     status, message = ["ok"] * B, [f"completed {n} control steps"] * B
     steps = np.full(B, n)
     active = np.ones(B, dtype=bool)
+    live = list(range(B))  # the samples of active, in order
+    stopped = False  # a sample stopped at this update
     layout: dict[str, slice] = {}
     packed_rec = np.empty((B, 0, n))
     applied = np.zeros((2, B))
@@ -286,7 +288,7 @@ def run_loop(
                 packed_rec = np.empty((B, sizes[-1], n))
             barrier = ctrl.barrier()
             applied = applied.copy()  # the controller may keep what it hears
-            for b in map(int, np.flatnonzero(active)):
+            for b in live:
                 code = loops[b].period(
                     k,
                     float(u[b]),
@@ -297,7 +299,7 @@ def run_loop(
                     packed_rec[b, :, k] = packed[b]
                 applied[:, b] = loops[b].applied
                 if code != engine.OK:
-                    active[b] = False
+                    active[b], stopped = False, True
                     status[b] = engine.STATUS[code]
                     steps[b] = k if code == engine.DIVERGED else k + 1
                     if code == engine.PLANT_NONFINITE:
@@ -310,10 +312,12 @@ def run_loop(
                         bar_b = None if barrier is None else (barrier[0][b], barrier[1][b])
                         why = stop_message(loops[b].x, u[b], sig, bar_b, code == engine.DIVERGED)
                         message[b] = f"{why} at t = {t:.4f} s"
-            if not active.any():
-                break
+            if stopped:
+                live, stopped = [b for b in live if active[b]], False
+                if not live:
+                    break
             ctrl.applied(applied[0], applied[1])
-            x_m = np.stack([lp.x_m for lp in loops])
+            x_m = np.array([lp.x_m for lp in loops])
             if (k + 1) % PROGRESS_EVERY == 0:
                 bar.update(PROGRESS_EVERY)
     for b in map(int, np.flatnonzero(active)):

@@ -27,7 +27,7 @@ from __future__ import annotations
 import ctypes
 import math
 import os
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -794,6 +794,8 @@ class Loop:
         )
         self.state = loop_state()
         self.record = new_record(n, body.qpos.shape[0] if record else 0, 0, 0)
+        self._unbarred: dict[int, Any] = {}
+        """The rig of :meth:`period` without a barrier, by the count of signals checked."""
         start(self.plant, self.rig, self.state)
 
     @property
@@ -818,13 +820,16 @@ class Loop:
         (k_b, v) or None.
         """
         checked = sig.size
-        if barrier is None:
-            bounds = np.array([0, 0, 0], dtype=np.int64)
+        if barrier is None:  # the same each update: made once (the kernels only read it)
+            rig = self._unbarred.get(checked)
+            if rig is None:
+                bounds = np.array([0, 0, 0], dtype=np.int64)
+                rig = self._unbarred[checked] = self.rig._replace(checked=checked, barrier=bounds)
         else:
             kb, v = (np.asarray(a, dtype=float).ravel() for a in barrier)
             sig = np.concatenate((sig, kb, v))
             bounds = np.array([checked, checked + kb.size, kb.size], dtype=np.int64)
-        rig = self.rig._replace(checked=checked, barrier=bounds)
+            rig = self.rig._replace(checked=checked, barrier=bounds)
         code = period(self.plant, rig, self.state, self.record, k, float(u), sig)
         if code == OK:
             self.body.engine_sync(self.rig.samples * self.rig.substeps)
