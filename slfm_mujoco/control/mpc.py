@@ -75,6 +75,7 @@ from types import SimpleNamespace
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 from slfm_mujoco.checks import check_count, check_positive
 from slfm_mujoco.control.base import Controller, positive_vector
@@ -92,6 +93,8 @@ iteration cap) is counted apart. Names, so that OSQP and scipy.sparse (a second 
 on a loaded machine) load with the first MPC, not with the controller registry."""
 WARMUP_ITER = 10_000
 """Iteration cap of the untimed first solve at reset."""
+CHUNK = 256
+"""Updates whose QP vectors :class:`MpcQp` tabulates at once."""
 SOFT_ACTIVE = 1e-6
 """A slack σ above this counts as softening active (dimensionless, of the bound's mean)."""
 
@@ -262,19 +265,21 @@ class MpcQp:
             ],
             format="csc",
         )
-        # The vectors' buffers, the entries that no update writes set once: the dynamics
-        # rows past the first block are 0, the bounds' open sides the solver's infinity.
-        rows = self.layout.rows
+        # The vectors of CHUNK updates, (CHUNK, size) and (CHUNK, rows): the entries that
+        # depend on k alone filled by _fill, those of w_0 and u_max by each update.
+        rows, size, m = self.layout.rows, self.layout.size, self.A.shape[0]
         self._rows = self.layout.u, rows["input"], rows["lower"], rows["upper"]
-        self._q = np.zeros(self.layout.size)
-        self._q[self.layout.slack] = rho
-        self._qw = self._q[self.layout.w].reshape(horizon, n)  # a view: q's w_j rows
-        self._qw_last = self._qw[-1]
-        self._l, self._u = np.zeros(self.A.shape[0]), np.zeros(self.A.shape[0])
-        self._u[rows["lower"]] = self._u[rows["slack"]] = self.infinity
-        self._l[rows["upper"]] = -self.infinity
-        self._first_l, self._first_u = self._l[:n], self._u[:n]
+        self._q = np.zeros((CHUNK, size))
+        self._q[:, self.layout.slack] = rho
+        self._l, self._u = np.zeros((CHUNK, m)), np.zeros((CHUNK, m))
+        self._u[:, rows["lower"]] = self._u[:, rows["slack"]] = self.infinity
+        self._l[:, rows["upper"]] = -self.infinity
+        item = self._q.itemsize
+        # q's w_j rows of each update, (CHUNK, N, n), a view
+        self._qw = as_strided(self._q, (CHUNK, horizon, n), (size * item, n * item, item))
         self._neg_ad, self._neg_terminal = -ad, -2 * terminal
+        self._chunk = (0, 0)
+        """(first update, count) of the updates the buffers hold."""
 
     def tabulate(self, x_ref: np.ndarray, u_ff: np.ndarray, kc: np.ndarray) -> None:
         """Take x_ref (4, G), u_ff (G,) and k_c (4, G) on the control grid t_i = i T.
@@ -296,6 +301,34 @@ class MpcQp:
         """−2 R u_ff,i (G,), q's input rows."""
         self._kc = np.ascontiguousarray(kc.T).ravel()
         """k_c(t_i) (4 G,), i-major: the bound rows of step j are one slice."""
+        self._chunk = (0, 0)
+
+    def _fill(self, k: int) -> None:
+        """Put the entries of k alone of the updates from k on (CHUNK, or to the grid's end).
+
+        Per update k, the very operations of a single one (the same BLAS calls: numpy's
+        matmul of a stack calls them per matrix): q's w_j rows (−2 w_ref) Q, the last
+        −2 P w_ref,N; its input rows −2 R u_ff; the bounds ∓k_c; clipped at ±infinity.
+        """
+        n_h, n = self.layout.horizon, self.layout.states
+        count = min(CHUNK, self._w_ref.shape[0] - n_h - 1 - k)
+        if count <= 0:
+            raise IndexError(f"update {k} is past the tabulated grid")
+        u_rows, _, lower, upper = self._rows
+        w_ref, w_ref_m2, kc = self._w_ref, self._w_ref_m2, self._kc
+        row, item = w_ref.strides[0], w_ref.itemsize
+        # the horizon's w_ref of updates k..k+count−1: (count, N, n) windows of the table
+        windows = as_strided(w_ref_m2[k + 1 :], (count, n_h, n), (row, row, item))
+        np.matmul(windows, self.weights[0], out=self._qw[:count])
+        last = w_ref[k + n_h : k + n_h + count, :, None]  # (count, n, 1): w_ref,N
+        np.matmul(self._neg_terminal, last, out=self._qw[:count, -1, :, None])
+        self._q[:count, u_rows] = as_strided(self._q_u[k:], (count, n_h), (item, item))
+        bound = as_strided(kc[4 * (k + 1) :], (count, 4 * n_h), (4 * item, item))
+        np.negative(bound, out=self._l[:count, lower])
+        self._u[:count, upper] = bound
+        np.maximum(self._l, -self.infinity, out=self._l)
+        np.minimum(self._u, self.infinity, out=self._u)
+        self._chunk = (k, count)
 
     def vectors(
         self, k: int, w0: np.ndarray, u_max: float
@@ -303,22 +336,20 @@ class MpcQp:
         """(q, l, u) of OSQP at update k for w_0 (n,) and u_max [N·m] (after :meth:`tabulate`).
 
         Step j = 1..N of the horizon is time t_{k+j}, its input u_{j−1} that of t_{k+j−1}.
-        The arrays are this QP's buffers, overwritten by the next call. A bound beyond
-        ±``infinity`` is clipped to it, as OSQP's interface does (so that the solver may
-        be given the vectors as they are).
+        The arrays are views of this QP's buffers, valid until the next call. A bound
+        beyond ±``infinity`` is clipped to it, as OSQP's interface does (so that the solver
+        may be given the vectors as they are).
         """
-        n_h = self.layout.horizon
-        u_rows, inp, lower, upper = self._rows
-        q, lo, hi = self._q, self._l, self._u
-        np.matmul(self._w_ref_m2[k + 1 : k + 1 + n_h], self.weights[0], out=self._qw)
-        np.matmul(self._neg_terminal, self._w_ref[k + n_h], out=self._qw_last)
-        q[u_rows] = self._q_u[k : k + n_h]
-        np.matmul(self._neg_ad, w0, out=self._first_l)  # −w_1 + B_d u_0 = −A_d w_0
-        self._first_u[:] = self._first_l
+        i = k - self._chunk[0]
+        if not 0 <= i < self._chunk[1]:
+            self._fill(k)
+            i = 0
+        q, lo, hi = self._q[i], self._l[i], self._u[i]
+        n, inp = self.layout.states, self._rows[1]
+        first = lo[:n]
+        np.matmul(self._neg_ad, w0, out=first)  # −w_1 + B_d u_0 = −A_d w_0
+        hi[:n] = first
         lo[inp], hi[inp] = -u_max, u_max
-        bound = self._kc[4 * (k + 1) : 4 * (k + 1 + n_h)]
-        np.negative(bound, out=lo[lower])
-        hi[upper] = bound
         np.maximum(lo, -self.infinity, out=lo)
         np.minimum(hi, self.infinity, out=hi)
         return q, lo, hi

@@ -185,8 +185,11 @@ def test_tabulated_vectors_are_the_plain_ones_bit_for_bit(scenario, horizon):
     assert n == (5 if s.rig.delay else 4)
     rng = np.random.default_rng(7)
     infinity = ctrl.qp.infinity
-    for trial in range(60):
-        k = int(rng.integers(0, s.simulation.n_control)) if trial > 1 else trial
+    n_k = s.simulation.n_control
+    start = int(rng.integers(0, n_k - 1000))
+    # the tables' first updates, strides through a few of its chunks, random ones, the last
+    ks = [0, 1, *range(start, start + 1000, 23), *rng.integers(0, n_k, 15), n_k - 1]
+    for trial, k in enumerate(map(int, ks)):
         w0 = rng.normal(0.0, [0.1, 1.0, 0.02, 1.0, 2.0][:n])
         w0[rng.random(n) < 0.2] *= -0.0  # signed zeros stay what they were
         u_max = [np.inf, 0.0, 5.0, float(rng.uniform(0, 5))][trial % 4]
