@@ -93,7 +93,7 @@ iteration cap) is counted apart. Names, so that OSQP and scipy.sparse (a second 
 on a loaded machine) load with the first MPC, not with the controller registry."""
 WARMUP_ITER = 10_000
 """Iteration cap of the untimed first solve at reset."""
-CHUNK = 256
+CHUNK = 32
 """Updates whose QP vectors :class:`MpcQp` tabulates at once."""
 SOFT_ACTIVE = 1e-6
 """A slack σ above this counts as softening active (dimensionless, of the bound's mean)."""
@@ -288,19 +288,27 @@ class MpcQp:
         layout each update slices: w_ref,i = (x_ref(t_i), u_ff(t_{i−1})) by rows (the held
         input at t_i is u_{i−1}; without a delay, x_ref alone), k_c by rows.
         """
-        n = self.layout.states
+        n_h, n = self.layout.horizon, self.layout.states
         w_ref = np.zeros((x_ref.shape[1], n))
         w_ref[:, :4] = x_ref.T
         if n > 4:
             w_ref[1:, 4] = u_ff[:-1]
+        updates = w_ref.shape[0] - n_h - 1  # those whose horizon is on the grid
+        row, item = w_ref.strides[0], w_ref.itemsize
         self._w_ref = w_ref
         """w_ref,i (G, n)."""
-        self._w_ref_m2 = -2 * w_ref
-        """−2 w_ref,i (G, n), the factor of the stage rows of q."""
-        self._q_u = -2 * self.weights[2] * u_ff
-        """−2 R u_ff,i (G,), q's input rows."""
-        self._kc = np.ascontiguousarray(kc.T).ravel()
-        """k_c(t_i) (4 G,), i-major: the bound rows of step j are one slice."""
+        self._windows = as_strided(
+            -2 * w_ref[1:], (updates, n_h, n), (row, row, item), writeable=False
+        )
+        """−2 w_ref of update k's horizon, (updates, N, n), windows of one table."""
+        self._last = w_ref[n_h : n_h + updates, :, None]
+        """w_ref,N of update k, (updates, n, 1)."""
+        q_u = -2 * self.weights[2] * u_ff
+        self._q_u = as_strided(q_u, (updates, n_h), (item, item), writeable=False)
+        """q's input rows −2 R u_ff of update k, (updates, N)."""
+        kc_rows = np.ascontiguousarray(kc.T).ravel()  # i-major: step j's bounds adjacent
+        self._bound = as_strided(kc_rows[4:], (updates, 4 * n_h), (4 * item, item), writeable=False)
+        """The bound rows k_c(t_{k+j}) of update k, (updates, 4 N)."""
         self._chunk = (0, 0)
 
     def _fill(self, k: int) -> None:
@@ -310,22 +318,16 @@ class MpcQp:
         matmul of a stack calls them per matrix): q's w_j rows (−2 w_ref) Q, the last
         −2 P w_ref,N; its input rows −2 R u_ff; the bounds ∓k_c; clipped at ±infinity.
         """
-        n_h, n = self.layout.horizon, self.layout.states
-        count = min(CHUNK, self._w_ref.shape[0] - n_h - 1 - k)
-        if count <= 0:
-            raise IndexError(f"update {k} is past the tabulated grid")
+        count = min(CHUNK, self._windows.shape[0] - k)
+        if count <= 0 or k < 0:
+            raise IndexError(f"update {k} is outside the tabulated grid")
         u_rows, _, lower, upper = self._rows
-        w_ref, w_ref_m2, kc = self._w_ref, self._w_ref_m2, self._kc
-        row, item = w_ref.strides[0], w_ref.itemsize
-        # the horizon's w_ref of updates k..k+count−1: (count, N, n) windows of the table
-        windows = as_strided(w_ref_m2[k + 1 :], (count, n_h, n), (row, row, item))
-        np.matmul(windows, self.weights[0], out=self._qw[:count])
-        last = w_ref[k + n_h : k + n_h + count, :, None]  # (count, n, 1): w_ref,N
-        np.matmul(self._neg_terminal, last, out=self._qw[:count, -1, :, None])
-        self._q[:count, u_rows] = as_strided(self._q_u[k:], (count, n_h), (item, item))
-        bound = as_strided(kc[4 * (k + 1) :], (count, 4 * n_h), (4 * item, item))
-        np.negative(bound, out=self._l[:count, lower])
-        self._u[:count, upper] = bound
+        end = k + count
+        np.matmul(self._windows[k:end], self.weights[0], out=self._qw[:count])
+        np.matmul(self._neg_terminal, self._last[k:end], out=self._qw[:count, -1, :, None])
+        self._q[:count, u_rows] = self._q_u[k:end]
+        np.negative(self._bound[k:end], out=self._l[:count, lower])
+        self._u[:count, upper] = self._bound[k:end]
         np.maximum(self._l, -self.infinity, out=self._l)
         np.minimum(self._u, self.infinity, out=self._u)
         self._chunk = (k, count)
