@@ -62,9 +62,18 @@ on the horizon) is in :meth:`MpcController.report`.
 l and u (x̂, the bounds, the input limit) are updated, and OSQP starts from the last
 solution (warm start). Its iterations are capped (``max_iter``) rather than timed
 (OSQP's ``time_limit``), and its step-size adaptation runs on a fixed interval: a run is
-then deterministic, the same on a loaded machine as on an idle one. The wall time of each
-update (vectors, update, solve) is measured; :meth:`MpcController.report` gives its
-median, 99th percentile and worst against the control period.
+then deterministic, the same on a loaded machine as on an idle one. What depends on k
+alone (q, the bound rows) is tabulated :data:`CHUNK` updates at a time from the run's
+control grid, by the same BLAS calls per update as a single evaluation (numpy's matmul of
+a stack calls gemm or gemv per matrix; one gemm in place of the gemvs would change the last
+bits); an update writes only −A_d w_0 and ±u_max into its rows and hands the three vectors
+to OSQP's compiled solver (:func:`core_solver`) without the interface's copies: OSQP sees
+the very inputs it saw through its interface, and a run is the same bit for bit (a test
+pins both). The wall and CPU time of each update (the vectors, including every
+:data:`CHUNK`-th update's tabulation, OSQP's update and solve, the move's clip) is
+measured; :meth:`MpcController.report` gives its median, 99th percentile and worst against
+the control period. About 0.13 ms per update on ``table1-rig`` (N = 10) on the 2-core
+development machine, of which OSQP's solve is most; DESIGN.md §10 has the figures.
 """
 
 from __future__ import annotations
@@ -358,12 +367,14 @@ class MpcQp:
 
 
 def core_solver(solver: Any) -> Any:
-    """The compiled solver under an ``osqp.OSQP`` (osqp 1.x: ``_solver``), or None.
+    """The compiled solver under an ``osqp.OSQP`` that is set up, or None.
 
-    Per update :class:`MpcController` gives it the vectors and solves through it, skipping
-    the interface's copies (its clip at ±``OSQP_INFTY`` is :meth:`MpcQp.vectors`'s) and the
-    copy of the whole ``info``: the solver's inputs are the same. It is not a documented
-    part of OSQP; where it is missing (another osqp), the interface is used.
+    osqp 1.x (1.1.3 here) keeps it as ``OSQP._solver`` (the extension's ``OSQPSolver``):
+    per update :class:`MpcController` gives it the vectors (``update_data_vec``) and solves
+    (``solve``, then ``info`` and ``solution``) with it directly, skipping the interface's
+    clip and copies of l and u (:meth:`MpcQp.vectors` clips them as it does) and its copy
+    of the whole ``info``: the solver's inputs are the same. It is not a documented part
+    of OSQP; where it is missing (another osqp), the documented interface is used.
     """
     core = getattr(solver, "_solver", None)
     needed = ("update_data_vec", "solve", "info", "solution")
@@ -534,9 +545,11 @@ class MpcController(Controller):
         """Time per update [s] against T, softening and solver failures (module docstring).
 
         ``solver_time_*`` (median, p99, worst) are wall times, ``solver_cpu_time_*`` the
-        CPU time of the thread: on a shared machine the worst wall time includes the
-        periods the scheduler gave to other processes; ``overruns`` counts the updates
-        whose wall time exceeded T.
+        CPU time of the thread, of :meth:`update` from its start to the move: the QP's
+        vectors (with every :data:`CHUNK`-th update's tabulation), OSQP's update and
+        solve, the move's clip and the slack. On a shared machine the worst wall time
+        includes the periods the scheduler gave to other processes; ``overruns`` counts
+        the updates whose wall time exceeded T.
         """
         times = np.asarray(self.times) if self.times else np.zeros((1, 2))
         period = self.task.control_period
