@@ -27,7 +27,7 @@ from __future__ import annotations
 import ctypes
 import math
 import os
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -794,7 +794,7 @@ class Loop:
         )
         self.state = loop_state()
         self.record = new_record(n, body.qpos.shape[0] if record else 0, 0, 0)
-        self._unbarred: dict[int, Any] = {}
+        self._unbarred: dict[int, RigArrays] = {}
         """The rig of :meth:`period` without a barrier, by the count of signals checked."""
         start(self.plant, self.rig, self.state)
 
