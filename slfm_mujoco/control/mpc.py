@@ -293,16 +293,17 @@ class MpcQp:
     def tabulate(self, x_ref: np.ndarray, u_ff: np.ndarray, kc: np.ndarray) -> None:
         """Take x_ref (4, G), u_ff (G,) and k_c (4, G) on the control grid t_i = i T.
 
-        G ≥ k + N + 1 for every update k that :meth:`vectors` is asked for. Stored in the
-        layout each update slices: w_ref,i = (x_ref(t_i), u_ff(t_{i−1})) by rows (the held
-        input at t_i is u_{i−1}; without a delay, x_ref alone), k_c by rows.
+        Update k's horizon reaches t_{k+N}: updates k = 0 … G − N − 1 can be asked for
+        (:meth:`vectors`). Stored in the layout each update slices: w_ref,i =
+        (x_ref(t_i), u_ff(t_{i−1})) by rows (the held input at t_i is u_{i−1}; without a
+        delay, x_ref alone), k_c by rows.
         """
         n_h, n = self.layout.horizon, self.layout.states
         w_ref = np.zeros((x_ref.shape[1], n))
         w_ref[:, :4] = x_ref.T
         if n > 4:
             w_ref[1:, 4] = u_ff[:-1]
-        updates = w_ref.shape[0] - n_h - 1  # those whose horizon is on the grid
+        updates = w_ref.shape[0] - n_h  # those whose horizon is on the grid
         row, item = w_ref.strides[0], w_ref.itemsize
         self._w_ref = w_ref
         """w_ref,i (G, n)."""

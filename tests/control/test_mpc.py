@@ -187,8 +187,10 @@ def test_tabulated_vectors_are_the_plain_ones_bit_for_bit(scenario, horizon):
     infinity = ctrl.qp.infinity
     n_k = s.simulation.n_control
     start = int(rng.integers(0, n_k - 1000))
-    # the tables' first updates, strides through a few of its chunks, random ones, the last
-    ks = [0, 1, *range(start, start + 1000, 23), *rng.integers(0, n_k, 15), n_k - 1]
+    # the tables' first updates, strides through a few of its chunks, random ones, the run's
+    # last and the grid's last (its horizon at the grid's end)
+    last = ctrl._x_ref.shape[1] - horizon - 1
+    ks = [0, 1, *range(start, start + 1000, 23), *rng.integers(0, n_k, 15), n_k - 1, last]
     for trial, k in enumerate(map(int, ks)):
         w0 = rng.normal(0.0, [0.1, 1.0, 0.02, 1.0, 2.0][:n])
         w0[rng.random(n) < 0.2] *= -0.0  # signed zeros stay what they were
