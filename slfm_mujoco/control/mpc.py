@@ -62,18 +62,29 @@ on the horizon) is in :meth:`MpcController.report`.
 l and u (x̂, the bounds, the input limit) are updated, and OSQP starts from the last
 solution (warm start). Its iterations are capped (``max_iter``) rather than timed
 (OSQP's ``time_limit``), and its step-size adaptation runs on a fixed interval: a run is
-then deterministic, the same on a loaded machine as on an idle one. The wall time of each
-update (vectors, update, solve) is measured; :meth:`MpcController.report` gives its
-median, 99th percentile and worst against the control period.
+then deterministic, the same on a loaded machine as on an idle one. What depends on k
+alone (q, the bound rows) is tabulated :data:`CHUNK` updates at a time from the run's
+control grid, by the same BLAS calls per update as a single evaluation (numpy's matmul of
+a stack calls gemm or gemv per matrix; one gemm in place of the gemvs would change the last
+bits); an update writes only −A_d w_0 and ±u_max into its rows and hands the three vectors
+to OSQP's compiled solver (:func:`core_solver`) without the interface's copies: OSQP sees
+the very inputs it saw through its interface, and a run is the same bit for bit (a test
+pins both). The wall and CPU time of each update (the vectors, including every
+:data:`CHUNK`-th update's tabulation, OSQP's update and solve, the move's clip) is
+measured; :meth:`MpcController.report` gives its median, 99th percentile and worst against
+the control period. About 0.13 ms per update on ``table1-rig`` (N = 10) on the 2-core
+development machine, of which OSQP's solve is most; DESIGN.md §10 has the figures.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
+from types import SimpleNamespace
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 from slfm_mujoco.checks import check_count, check_positive
 from slfm_mujoco.control.base import Controller, positive_vector
@@ -91,6 +102,8 @@ iteration cap) is counted apart. Names, so that OSQP and scipy.sparse (a second 
 on a loaded machine) load with the first MPC, not with the controller registry."""
 WARMUP_ITER = 10_000
 """Iteration cap of the untimed first solve at reset."""
+CHUNK = 32
+"""Updates whose QP vectors :class:`MpcQp` tabulates at once."""
 SOFT_ACTIVE = 1e-6
 """A slack σ above this counts as softening active (dimensionless, of the bound's mean)."""
 
@@ -209,14 +222,26 @@ class QpLayout:
 
 
 class MpcQp:
-    """The MPC's QP: matrices built once, vectors per period (module docstring).
+    """The MPC's QP: matrices built once, vectors per period (module docstring, "Solver").
 
     ``ad`` (n, n), ``bd`` (n,), ``q_diag`` (4,), ``r``, ``terminal`` (n, n), ``rho`` and
-    ``scale`` (4,) (the bounds' means m_i) define it; :meth:`vectors` gives (q, l, u) for an
-    initial augmented state and the horizon's references and bounds.
+    ``scale`` (4,) (the bounds' means m_i) define it; ``infinity`` is the solver's (OSQP's
+    ``OSQP_INFTY``: a bound beyond it is none). :meth:`tabulate` takes the references and
+    bounds on the run's control grid; :meth:`vectors` then gives (q, l, u) of update k.
     """
 
-    def __init__(self, ad, bd, q_diag, r: float, terminal, rho: float, scale, horizon: int):
+    def __init__(
+        self,
+        ad,
+        bd,
+        q_diag,
+        r: float,
+        terminal,
+        rho: float,
+        scale,
+        horizon: int,
+        infinity: float = np.inf,
+    ):
         from scipy import sparse
 
         n = ad.shape[0]
@@ -232,6 +257,7 @@ class MpcQp:
         )
         self.weights = (stage, terminal, r)
         self.rho = rho
+        self.infinity = float(infinity)
         eye_n = sparse.eye(horizon)
         dyn_w = sparse.kron(eye_n, -sparse.eye(n)) + sparse.kron(sparse.eye(horizon, k=-1), ad)
         dyn_u = sparse.kron(eye_n, bd[:, None])
@@ -248,41 +274,112 @@ class MpcQp:
             ],
             format="csc",
         )
+        # The vectors of CHUNK updates, (CHUNK, size) and (CHUNK, rows): the entries that
+        # depend on k alone filled by _fill, those of w_0 and u_max by each update.
+        rows, size, m = self.layout.rows, self.layout.size, self.A.shape[0]
+        self._rows = self.layout.u, rows["input"], rows["lower"], rows["upper"]
+        self._q = np.zeros((CHUNK, size))
+        self._q[:, self.layout.slack] = rho
+        self._l, self._u = np.zeros((CHUNK, m)), np.zeros((CHUNK, m))
+        self._u[:, rows["lower"]] = self._u[:, rows["slack"]] = self.infinity
+        self._l[:, rows["upper"]] = -self.infinity
+        item = self._q.itemsize
+        # q's w_j rows of each update, (CHUNK, N, n), a view
+        self._qw = as_strided(self._q, (CHUNK, horizon, n), (size * item, n * item, item))
+        self._neg_ad, self._neg_terminal = -ad, -2 * terminal
+        self._chunk = (0, 0)
+        """(first update, count) of the updates the buffers hold."""
 
-        rows = self.layout.rows
-        self._q = np.zeros(self.layout.size)
-        self._q[self.layout.slack] = rho
-        self._l, self._u = np.zeros(self.A.shape[0]), np.zeros(self.A.shape[0])
-        self._u[rows["lower"]] = self._u[rows["slack"]] = np.inf
-        self._l[rows["upper"]] = -np.inf
+    def tabulate(self, x_ref: np.ndarray, u_ff: np.ndarray, kc: np.ndarray) -> None:
+        """Take x_ref (4, G), u_ff (G,) and k_c (4, G) on the control grid t_i = i T.
+
+        Update k's horizon reaches t_{k+N}: updates k = 0 … G − N − 1 can be asked for
+        (:meth:`vectors`). Stored in the layout each update slices: w_ref,i =
+        (x_ref(t_i), u_ff(t_{i−1})) by rows (the held input at t_i is u_{i−1}; without a
+        delay, x_ref alone), k_c by rows.
+        """
+        n_h, n = self.layout.horizon, self.layout.states
+        w_ref = np.zeros((x_ref.shape[1], n))
+        w_ref[:, :4] = x_ref.T
+        if n > 4:
+            w_ref[1:, 4] = u_ff[:-1]
+        updates = w_ref.shape[0] - n_h  # those whose horizon is on the grid
+        row, item = w_ref.strides[0], w_ref.itemsize
+        self._w_ref = w_ref
+        """w_ref,i (G, n)."""
+        self._windows = as_strided(
+            -2 * w_ref[1:], (updates, n_h, n), (row, row, item), writeable=False
+        )
+        """−2 w_ref of update k's horizon, (updates, N, n), windows of one table."""
+        self._last = w_ref[n_h : n_h + updates, :, None]
+        """w_ref,N of update k, (updates, n, 1)."""
+        q_u = -2 * self.weights[2] * u_ff
+        self._q_u = as_strided(q_u, (updates, n_h), (item, item), writeable=False)
+        """q's input rows −2 R u_ff of update k, (updates, N)."""
+        kc_rows = np.ascontiguousarray(kc.T).ravel()  # i-major: step j's bounds adjacent
+        self._bound = as_strided(kc_rows[4:], (updates, 4 * n_h), (4 * item, item), writeable=False)
+        """The bound rows k_c(t_{k+j}) of update k, (updates, 4 N)."""
+        self._chunk = (0, 0)
+
+    def _fill(self, k: int) -> None:
+        """Put the entries of k alone of the updates from k on (CHUNK, or to the grid's end).
+
+        Per update k, the very operations of a single one (the same BLAS calls: numpy's
+        matmul of a stack calls them per matrix): q's w_j rows (−2 w_ref) Q, the last
+        −2 P w_ref,N; its input rows −2 R u_ff; the bounds ∓k_c; clipped at ±infinity.
+        """
+        count = min(CHUNK, self._windows.shape[0] - k)
+        if count <= 0 or k < 0:
+            raise IndexError(f"update {k} is outside the tabulated grid")
+        u_rows, _, lower, upper = self._rows
+        end = k + count
+        np.matmul(self._windows[k:end], self.weights[0], out=self._qw[:count])
+        np.matmul(self._neg_terminal, self._last[k:end], out=self._qw[:count, -1, :, None])
+        self._q[:count, u_rows] = self._q_u[k:end]
+        np.negative(self._bound[k:end], out=self._l[:count, lower])
+        self._u[:count, upper] = self._bound[k:end]
+        np.maximum(self._l, -self.infinity, out=self._l)
+        np.minimum(self._u, self.infinity, out=self._u)
+        self._chunk = (k, count)
 
     def vectors(
-        self, w0: np.ndarray, x_ref: np.ndarray, u_ff: np.ndarray, kc: np.ndarray, u_max: float
+        self, k: int, w0: np.ndarray, u_max: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, l, u) of OSQP for w_0 (n,), x_ref (4, N+1), u_ff (N+1,), k_c (4, N+1), u_max.
+        """(q, l, u) of OSQP at update k for w_0 (n,) and u_max [N·m] (after :meth:`tabulate`).
 
-        Column j of the references and bounds is time t_k + j T (column 0 is unused
-        by the states, u_ff's last column by the inputs).
+        Step j = 1..N of the horizon is time t_{k+j}, its input u_{j−1} that of t_{k+j−1}.
+        The arrays are views of this QP's buffers, valid until the next call. A bound
+        beyond ±``infinity`` is clipped to it, as OSQP's interface does (so that the solver
+        may be given the vectors as they are).
         """
-        lay, (stage, terminal, r) = self.layout, self.weights
-        n, horizon = lay.states, lay.horizon
-        w_ref = np.zeros((horizon, n))
-        w_ref[:, :4] = x_ref[:, 1:].T
-        if n > 4:
-            w_ref[:, 4] = u_ff[:-1]  # the held input at t_j is u_{j−1}
-        q = self._q.copy()
-        qw = -2 * w_ref @ stage
-        qw[-1] = -2 * terminal @ w_ref[-1]
-        q[lay.w] = qw.ravel()
-        q[lay.u] = -2 * r * u_ff[:-1]
-        rows = lay.rows
-        lo, hi = self._l.copy(), self._u.copy()
-        lo[:n] = hi[:n] = -self.ad @ w0  # the first block: −w_1 + B_d u_0 = −A_d w_0
-        lo[rows["input"]], hi[rows["input"]] = -u_max, u_max
-        bound = kc[:, 1:].T.ravel()
-        lo[rows["lower"]] = -bound
-        hi[rows["upper"]] = bound
+        i = k - self._chunk[0]
+        if not 0 <= i < self._chunk[1]:
+            self._fill(k)
+            i = 0
+        q, lo, hi = self._q[i], self._l[i], self._u[i]
+        n, inp = self.layout.states, self._rows[1]
+        first = lo[:n]
+        np.matmul(self._neg_ad, w0, out=first)  # −w_1 + B_d u_0 = −A_d w_0
+        hi[:n] = first
+        lo[inp], hi[inp] = -u_max, u_max
+        np.maximum(lo, -self.infinity, out=lo)
+        np.minimum(hi, self.infinity, out=hi)
         return q, lo, hi
+
+
+def core_solver(solver: Any) -> Any:
+    """The compiled solver under an ``osqp.OSQP`` that is set up, or None.
+
+    osqp 1.x (1.1.3 here) keeps it as ``OSQP._solver`` (the extension's ``OSQPSolver``):
+    per update :class:`MpcController` gives it the vectors (``update_data_vec``) and solves
+    (``solve``, then ``info`` and ``solution``) with it directly, skipping the interface's
+    clip and copies of l and u (:meth:`MpcQp.vectors` clips them as it does) and its copy
+    of the whole ``info``: the solver's inputs are the same. It is not a documented part
+    of OSQP; where it is missing (another osqp), the documented interface is used.
+    """
+    core = getattr(solver, "_solver", None)
+    needed = ("update_data_vec", "solve", "info", "solution")
+    return core if all(hasattr(core, name) for name in needed) else None
 
 
 class MpcController(Controller):
@@ -315,6 +412,9 @@ class MpcController(Controller):
             raise SlfmError(f"mpc: no terminal cost for these weights ({exc})") from None
         self.terminal = terminal
         """P (n, n), the terminal weight."""
+        import osqp
+
+        self._solver = osqp.OSQP()
         self.qp = MpcQp(
             self.ad,
             self.bd,
@@ -324,11 +424,9 @@ class MpcController(Controller):
             g.slack_weight,
             task.constraints.mean,
             g.horizon,
+            self._solver.constant("OSQP_INFTY"),
         )
-        import osqp
-
-        self._solver = osqp.OSQP()
-        self._solved = tuple(getattr(osqp.SolverStatus, name) for name in SOLVED)
+        self._solved = frozenset(int(getattr(osqp.SolverStatus, name)) for name in SOLVED)
         lay = self.qp.layout
         self._solver.setup(
             self.qp.P,
@@ -347,7 +445,11 @@ class MpcController(Controller):
             verbose=False,
             warm_starting=True,
         )
+        self._core = core_solver(self._solver)
+        """OSQP's compiled solver object, or None: the interface then (module docstring)."""
         self._grid()
+        self._u0, self._slack = lay.u.start, lay.slack
+        self._w0 = np.zeros(lay.states)
         self.times: list[tuple[float, float]] = []
         """(wall, CPU) time [s] of each update."""
 
@@ -358,6 +460,7 @@ class MpcController(Controller):
         derivs = np.stack([task.reference.value(t, k) for k in range(5)])
         self._x_ref, self._u_ff = flat_reference(task.plant, derivs)
         self._kc = task.constraints.kc_series(t)
+        self.qp.tabulate(self._x_ref, self._u_ff, self._kc)
 
     def torque_bound(self, x: np.ndarray) -> float:
         """u_max [N·m] the actuator allows at the state x (module docstring, "Bounds")."""
@@ -368,17 +471,34 @@ class MpcController(Controller):
             return max(rig.motor_gain * rig.voltage_limit - rig.back_emf * abs(x[1] - x[3]), 0.0)
         return np.inf
 
+    def _run(self, k: int, x: np.ndarray, u_prev: float, u_max: float) -> tuple[np.ndarray, Any]:
+        """One QP: OSQP's solution z and its (live) info at update k (module docstring)."""
+        w0 = self._w0
+        if w0.size > 4:
+            w0[:4], w0[4] = x, u_prev
+        else:
+            w0[:] = x
+        q, lo, hi = self.qp.vectors(k, w0, u_max)
+        core = self._core
+        if core is None:
+            self._solver.update(q=q, l=lo, u=hi)
+            res = self._solver.solve(raise_error=False)
+            return res.x, res.info
+        core.update_data_vec(q, lo, hi)
+        core.solve()
+        return core.solution.x, core.info
+
     def solve(self, k: int, x: np.ndarray, u_prev: float) -> tuple[np.ndarray, Any]:
-        """OSQP's solution z and info at update k from the estimate x (4,) and u_{k−1}."""
-        n = self.qp.layout.states
-        w0 = np.append(x, u_prev) if n > 4 else np.asarray(x, dtype=float)
-        cols = slice(k, k + self.gains.horizon + 1)
-        q, lo, hi = self.qp.vectors(
-            w0, self._x_ref[:, cols], self._u_ff[cols], self._kc[:, cols], self.torque_bound(x)
-        )
-        self._solver.update(q=q, l=lo, u=hi)
-        res = self._solver.solve(raise_error=False)
-        return res.x, res.info
+        """OSQP's solution z and info at update k from the estimate x (4,) and u_{k−1}.
+
+        ``info`` is a copy of OSQP's (``status``, ``status_val``, ``iter``, ...).
+        """
+        x = np.asarray(x, dtype=float)
+        z, info = self._run(k, x, u_prev, self.torque_bound(x))
+        if self._core is not None:  # the interface's copy
+            fields = [name for name in type(info).__dict__ if not name.startswith("_")]
+            info = SimpleNamespace(**{name: getattr(info, name) for name in fields})
+        return z, info
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
         """The delay line at rest (u_{−1} = 0), no timings; the QP at x0 solved to convergence.
@@ -402,12 +522,14 @@ class MpcController(Controller):
         start, cpu = time.perf_counter(), time.thread_time()
         k = int(round(t / self.task.control_period)) - self._k0
         x = np.asarray(x, dtype=float)
-        z, info = self.solve(k, x, self._u_prev)
-        lay = self.qp.layout
-        solved = info.status_val in self._solved
         u_max = self.torque_bound(x)
-        u = float(np.clip(z[lay.u][0], -u_max, u_max)) if np.all(np.isfinite(z)) else 0.0
-        slack = float(np.max(z[lay.slack])) if np.all(np.isfinite(z)) else np.inf
+        z, info = self._run(k, x, self._u_prev, u_max)
+        solved, iterations = info.status_val in self._solved, info.iter
+        if np.isfinite(z).all():
+            u = float(min(max(z[self._u0], -u_max), u_max))  # np.clip's, to the sign of 0
+            slack = float(z[self._slack].max())
+        else:
+            u, slack = 0.0, np.inf
         self.times.append((time.perf_counter() - start, time.thread_time() - cpu))
         self._updates += 1
         self._softened += slack > SOFT_ACTIVE
@@ -416,7 +538,7 @@ class MpcController(Controller):
         self.signals = {
             "S": np.array([x[0] - self._x_ref[0, k]]),
             "slack": np.array([slack]),
-            "iterations": np.array([float(info.iter)]),
+            "iterations": np.array([float(iterations)]),
         }
         return u
 
@@ -424,9 +546,11 @@ class MpcController(Controller):
         """Time per update [s] against T, softening and solver failures (module docstring).
 
         ``solver_time_*`` (median, p99, worst) are wall times, ``solver_cpu_time_*`` the
-        CPU time of the thread: on a shared machine the worst wall time includes the
-        periods the scheduler gave to other processes; ``overruns`` counts the updates
-        whose wall time exceeded T.
+        CPU time of the thread, of :meth:`update` from its start to the move: the QP's
+        vectors (with every :data:`CHUNK`-th update's tabulation), OSQP's update and
+        solve, the move's clip and the slack. On a shared machine the worst wall time
+        includes the periods the scheduler gave to other processes; ``overruns`` counts
+        the updates whose wall time exceeded T.
         """
         times = np.asarray(self.times) if self.times else np.zeros((1, 2))
         period = self.task.control_period
