@@ -13,7 +13,8 @@ V_max           ``voltage_limit``      ±limit of the ``dc_motor`` command [V]
 C1              ``motor_gain``         η_g K_g η_m k_t/R_m, torque per volt [N·m/V]
 C2              ``back_emf``           η_g K_g² η_m k_t k_m/R_m, back-EMF damping [N·m·s/rad]
 f_s             ``sample_rate``        sensor sample rate [Hz]; 0: the control rate
-d               ``delay``              computation delay [samples], 0 or 1
+d               ``delay``              computation delay [samples], 0 … MAX_DELAY
+k               ``command_gain``       factor on the controller's command [–]
 n_enc           ``encoder_counts``     hub encoder counts per revolution; 0: exact θ
 Δα              ``gauge_resolution``   strain-gauge quantum [rad]; 0: exact α
 σ_α             ``gauge_noise``        sd of the gauge's Gaussian noise [rad]
@@ -34,6 +35,14 @@ import math
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.schema import Field
+
+MAX_DELAY = 16
+"""Longest computation delay [samples]: 16 ms at the rigs' 1 kHz, past every controller's
+delay margin on ``table2-rig`` (``slfm study margins``: none holds its constraints beyond a
+few samples, and LQR's linear loop is unstable long before 16), and each sample of it a
+slot of the compiled loop's line and (one per control period) a state of the MPC's model."""
+MAX_COMMAND_GAIN = 10.0
+"""Largest factor on the controller's command (the margins study's gain search stops at it)."""
 
 ACTUATORS = ("ideal", "torque", "dc_motor")
 """``ideal``: torque u with no limit; ``torque``: a MuJoCo motor limited to ±τ_max;
@@ -58,7 +67,14 @@ RIG_FIELDS: dict[str, Field] = {
     "sample_rate": Field(
         float, 0.0, range=(0.0, 1e7), doc="sensor sample rate [Hz]; 0: the control rate"
     ),
-    "delay": Field(int, 0, range=(0, 1), doc="computation delay [samples]"),
+    "delay": Field(int, 0, range=(0, MAX_DELAY), doc="computation delay [samples]"),
+    "command_gain": Field(
+        float,
+        1.0,
+        range=(0.0, MAX_COMMAND_GAIN),
+        bounds="(]",
+        doc="k, factor on the controller's command before the actuator input [–]",
+    ),
     "encoder_counts": Field(
         int, 0, range=(0, 2**31 - 1), doc="hub encoder counts per revolution; 0: exact θ"
     ),
@@ -95,7 +111,8 @@ RIG_FIELDS: dict[str, Field] = {
     ),
 }
 """The ``[rig]`` table's declaration (:mod:`slfm_mujoco.schema`); the ranges are what the
-models can mean (ζ_l < 1: an underdamped mode; one sample of delay at most)."""
+models can mean (ζ_l < 1: an underdamped mode; at most :data:`MAX_DELAY` samples of
+delay)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,7 +133,13 @@ class RigParams:
     """f_s [Hz]: sensors sample (and the command may change) every 1/f_s; 0 means the
     control rate. The physics step must divide 1/f_s, and 1/f_s the control period."""
     delay: int = 0
-    """Computation delay in samples: 1 applies each command one sample late."""
+    """Computation delay d in samples, 0 … :data:`MAX_DELAY`: the input set at sample i acts
+    from sample i + d (1: read-compute-write in one tick). With m samples per control
+    period, d > m spans several periods."""
+    command_gain: float = 1.0
+    """k [–]: the rig sends k u for the controller's command u (the margins' gain factor);
+    the actuator input, the delay line, the observer and the asked torque all see k u.
+    1.0 (the default) is no factor: the results are those of a rig without it."""
     encoder_counts: int = 0
     """Hub encoder counts per revolution (4096 for the SRV02 in quadrature); 0: exact θ."""
     gauge_resolution: float = 0.0

@@ -125,8 +125,10 @@ class RigArrays(NamedTuple):
     """``EXACT``, ``HPF`` or ``OBSERVER`` (:mod:`slfm_mujoco.plant.sensors`)."""
     actuator: int
     """``IDEAL``, ``TORQUE`` or ``DC_MOTOR`` (:mod:`slfm_mujoco.plant.sensors`)."""
-    delay: bool
-    """One sample of computation delay."""
+    delay: int
+    """d, the computation delay [samples] (the length of ``LoopState.line``; 0: none)."""
+    gain: float
+    """k, the factor on the controller's command (``rig.command_gain``; 1: none)."""
     direct: bool
     """The controller gives the actuator's input itself (an excitation signal)."""
     samples: int
@@ -167,7 +169,8 @@ class LoopState(NamedTuple):
     hpf_s: np.ndarray
     """(2, 2) the velocity filter's state per channel."""
     line: np.ndarray
-    """(2,) the delay line's one slot: the actuator input and the torque it asks for."""
+    """(max(d, 1), 2) the delay line, a ring of d slots (next at ``counts[LINE]``): the
+    actuator input and the torque it asks for, one slot per sample."""
     io: np.ndarray
     """(4,) the reduced plants' held input, the disturbance's hub force, u_applied, u_asked."""
     d_held: np.ndarray
@@ -177,7 +180,8 @@ class LoopState(NamedTuple):
     f_pred: np.ndarray
     """(4,) the fractional plant's last predicted right-hand side."""
     counts: np.ndarray
-    """int64: readings drawn, f_pred valid, plant steps, failed evaluation, status, steps."""
+    """int64: readings drawn, f_pred valid, plant steps, failed evaluation, status, steps,
+    the delay line's next slot."""
 
 
 class Record(NamedTuple):
@@ -205,7 +209,7 @@ class Record(NamedTuple):
 
 U_HELD, DIST_HUB, U_APPLIED, U_ASKED = range(4)
 """Entries of ``LoopState.io``."""
-DRAW, HAVE_PRED, PLANT_STEPS, WHICH, STATUS_CODE, STEPS = range(6)
+DRAW, HAVE_PRED, PLANT_STEPS, WHICH, STATUS_CODE, STEPS, LINE = range(7)
 """Entries of ``LoopState.counts``."""
 
 
@@ -271,6 +275,20 @@ def _input(rig, u: float, theta_dot: float) -> float:
     if rig.actuator == DC_MOTOR and not rig.direct:
         return (u + rig.rigp[6] * theta_dot) / rig.rigp[5]
     return u
+
+
+@njit
+def _delayed(rig, st, value: float, asked: float) -> tuple[float, float]:
+    """(input, asked torque) pushed d samples ago; (value, asked) take their slot.
+
+    The line is a ring of d = ``rig.delay`` slots, one push per sample, so an input set at
+    sample i acts at sample i + d (0 before the first d samples: the line starts at rest).
+    """
+    i = st.counts[LINE]
+    out_value, out_asked = st.line[i, 0], st.line[i, 1]
+    st.line[i, 0], st.line[i, 1] = value, asked
+    st.counts[LINE] = (i + 1) % rig.delay
+    return out_value, out_asked
 
 
 @njit
@@ -515,19 +533,20 @@ def start(plant, rig, st) -> None:
 def period(plant, rig, st, rec, k: int, u: float, sig) -> int:
     """Update k after the controller's torque u [N·m] and signals sig: the rig's sequence.
 
-    The monitor; the actuator input of u at the measured hub rate, through the delay
-    line, set, and the torque applied read back (``st.io``); the record of column k; the
-    disturbance d(t_k); then each of the m samples: the delayed input set, the plant's
-    steps, the sensors' reading. A stopped update (the monitor's code) records its column
-    and steps nothing. Returns the status code; ``st.x`` is then the state at update k + 1.
+    The monitor; the command k u (k = ``rig.command_gain``); its actuator input at the
+    measured hub rate, through the delay line (d samples, :func:`_delayed`), set, and
+    the torque applied read back (``st.io``); the record of column k; the disturbance
+    d(t_k); then each of the m samples: the delayed input set (one push of the line per
+    sample), the plant's steps, the sensors' reading. A stopped update (the monitor's
+    code) records its column and steps nothing. Returns the status code; ``st.x`` is then
+    the state at update k + 1.
     """
     code = monitor(st.x, u, sig, rig.checked, rig.barrier)
-    u_go = 0.0 if code == DIVERGED else u
+    u_go = rig.gain * (0.0 if code == DIVERGED else u)
     rate = st.x_m[1] - st.x_m[3]
     command, u_asked = _input(rig, u_go, rate), u_go
     if rig.delay:
-        command, st.line[0] = st.line[0], command
-        u_asked, st.line[1] = st.line[1], u_asked
+        command, u_asked = _delayed(rig, st, command, u_asked)
     _set_input(plant, st, command)
     u_applied = command
     if rig.actuator != IDEAL and (plant.kind == MUJOCO or plant.kind == BEAM):
@@ -555,8 +574,7 @@ def period(plant, rig, st, rec, k: int, u: float, sig) -> int:
         if j:  # later samples of the period: this update's input, delayed
             held = _input(rig, u_go, rate)
             if rig.delay:
-                held, st.line[0] = st.line[0], held
-                st.line[1] = u_go
+                held = _delayed(rig, st, held, u_go)[0]
             _set_input(plant, st, held)
         if not _steps(plant, st, rig.substeps, done + j * rig.substeps):
             rec.x_end[:] = plant.x
@@ -628,7 +646,8 @@ def rig_arrays(
         exact=rig.exact_sensors,
         velocity=CODES[rig.velocity],
         actuator=CODES[rig.actuator],
-        delay=bool(rig.delay),
+        delay=int(rig.delay),
+        gain=float(rig.command_gain),
         direct=direct,
         samples=samples,
         substeps=substeps,
@@ -645,19 +664,19 @@ def rig_arrays(
     )
 
 
-def loop_state() -> LoopState:
-    """A :class:`LoopState` at rest (zero delay line, filters and counters)."""
+def loop_state(delay: int = 0) -> LoopState:
+    """A :class:`LoopState` at rest (zero delay line of ``delay`` slots, filters, counters)."""
     return LoopState(
         x=np.zeros(4),
         x_m=np.zeros(4),
         obs_x=np.zeros(4),
         hpf_s=np.zeros((2, 2)),
-        line=np.zeros(2),
+        line=np.zeros((max(delay, 1), 2)),
         io=np.zeros(4),
         d_held=np.zeros(4),
         fstate=np.zeros(2),
         f_pred=np.zeros(4),
-        counts=np.zeros(6, dtype=np.int64),
+        counts=np.zeros(7, dtype=np.int64),
     )
 
 
@@ -731,7 +750,7 @@ def run_compiled(
         _barrier(layout),
         record,
     )
-    st = loop_state()
+    st = loop_state(rig.delay)
     start(plant, rigs, st)
     ctrl.reset(0.0, st.x_m.copy())
     c: CtrlArrays = ctrl.engine_arrays()
@@ -792,7 +811,7 @@ class Loop:
         self.rig = rig_arrays(
             rig, body.timestep, control_period, n, disturbance, model, direct, record=record
         )
-        self.state = loop_state()
+        self.state = loop_state(rig.delay)
         self.record = new_record(n, body.qpos.shape[0] if record else 0, 0, 0)
         start(self.plant, self.rig, self.state)
 

@@ -245,7 +245,7 @@ def test_damped_beam_is_stable_at_its_step_and_decays_with_the_set_ratio():
             "rig.velocity must be one of 'exact', 'hpf', 'observer', got 'tach'",
         ),
         (["--set", "rig.bogus=1"], "unknown key rig.bogus"),
-        (["--set", "rig.delay=2"], "rig.delay must be an integer in [0, 1], got 2"),
+        (["--set", "rig.delay=17"], "rig.delay must be an integer in [0, 16], got 17"),
         (["--plant", "integer", "--set", "rig.actuator=torque"], "need a MuJoCo plant"),
     ],
 )
