@@ -5,7 +5,10 @@ the rig it runs on, then run on held-out plants, paired against the proposed des
 (slfm_mujoco.studies.fair_table2). order-sweep: q_filter = q_adapt = q from 0.5 to 1, gains
 retuned per order, Monte Carlo plants per order (slfm_mujoco.studies.order_sweep).
 robustness: each controller's committed rig tuning on held-out plants under parameter
-spreads, payload, hub friction and gauge noise (slfm_mujoco.studies.robustness). ablations: the
+spreads, payload, hub friction, gauge noise and extra delay (slfm_mujoco.studies.robustness).
+margins: each controller's largest extra delay and range of command gain with every
+constraint held on the nominal rig, by bisection, and LQR's from its linearization
+(slfm_mujoco.studies.margins). ablations: the
 proposed design's rig tuning with one ingredient off at a time, paired on the held-out
 plants (slfm_mujoco.studies.ablations; --budget quick, subset (50 plants) or full).
 fair-table2-steady: no tuning; the committed fair Table 2 gains rerun on the first held-out
@@ -42,10 +45,18 @@ from slfm_mujoco.outputs.findings import (
     steady_state_figure,
     steady_state_markdown,
 )
+from slfm_mujoco.outputs.margins import margins_markdown
 from slfm_mujoco.outputs.plotting import save_figure
 from slfm_mujoco.outputs.robustness import robustness_figure, robustness_markdown
 from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
-from slfm_mujoco.studies import ablations, fair_table2, order_sweep, robustness, steady_state
+from slfm_mujoco.studies import (
+    ablations,
+    fair_table2,
+    margins,
+    order_sweep,
+    robustness,
+    steady_state,
+)
 from slfm_mujoco.studies.montecarlo import connect_dask
 from slfm_mujoco.studies.study_steps import Runner, StudyRecord
 from slfm_mujoco.studies.study_store import STUDY_FILE
@@ -87,6 +98,13 @@ STUDIES = {
         robustness_markdown,
         "robustness",
         robustness_figure,
+    ),
+    "margins": StudyKind(
+        margins.BUDGETS,
+        margins.identity,
+        margins.run_margins,
+        margins_markdown,
+        "margins",
     ),
     "fair-table2-steady": StudyKind(
         steady_state.BUDGETS,

@@ -18,7 +18,7 @@ symbol             name                   meaning [unit]
 N                  ``horizon``            prediction horizon [control periods]
 T                  ``task.control_period``  the control period [s]
 A_d, B_d           :func:`delayed_model`  the rig's torque plant held over T, with the
-                                          delay's held input as a fifth state
+                                          delay's held inputs u_{k−1} … u_{k−m} as states
 Q                  ``state_weights``      diag on x − x_ref [1/rad², s²/rad², ...]
 R                  ``torque_weight``      on u − u_ff [1/(N·m)²]
 P                  ``terminal``           DARE of (A_d, B_d, Q, R): the unconstrained
@@ -33,11 +33,13 @@ x_ref, u_ff        :func:`flat_reference`  the flat reference trajectory of y_d 
 input): eq. 8 with the link damping B_l = 2 ζ_l √(K_s J_l) of ``[rig]``. The controller
 asks for a torque; a ``dc_motor`` rig turns it into a voltage with the back-EMF cancelled
 (the compiled loop's actuator input, ``sim/engine.py: _input``), so the torque plant is
-the one the loop sees. A delay of d samples of the rig's sample period T_s, τ = d T_s ≤ T, holds the
-previous command for the first τ of each period (``sim/engine.py: period``),
-so x_{k+1} = Φ x_k + Γ_0 u_k + Γ_1 u_{k−1}, Γ_0 = ∫_0^{T−τ} e^{As} ds B,
-Γ_1 = e^{A(T−τ)} ∫_0^τ e^{As} ds B; the held input u_{k−1} is the fifth state (for τ = 0
-there is none). The state x̂ is the rig's: its observer's estimate on a rig with sensors.
+the one the loop sees. A delay of d samples of the rig's sample period T_s, τ = d T_s,
+is m = ⌈τ/T⌉ control periods long; with τ' = τ − (m − 1) T in (0, T], the command u_{k−m}
+acts for the first τ' of period k and u_{k−m+1} for the rest (``sim/engine.py: period``),
+so x_{k+1} = Φ x_k + Γ_0 u_{k−m+1} + Γ_1 u_{k−m}, Γ_0 = ∫_0^{T−τ'} e^{As} ds B,
+Γ_1 = e^{A(T−τ')} ∫_0^τ' e^{As} ds B; the held inputs u_{k−1} … u_{k−m} are states 5 … 4 + m
+(for τ = 0 there is none, for τ ≤ T one, the fifth). The state x̂ is the rig's: its
+observer's estimate on a rig with sensors.
 
 **Cost.** The tracking error of the tip angle, x1 − y_d, carries the largest weight; the
 others (rate, deflection, deflection rate) are those of the flat reference x_ref =
@@ -70,6 +72,7 @@ median, 99th percentile and worst against the control period.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Any, ClassVar
 
@@ -131,25 +134,34 @@ def delayed_model(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(A_d (n, n), B_d (n,)) of the torque plant held over ``period`` with the delay.
 
-    n = 5 (x, u_{k−1}) for a delay τ = ``delay_time`` in (0, period], 4 for τ = 0.
+    The state is w = (x, u_{k−1}, …, u_{k−m}), n = 4 + m, m = ⌈τ/T⌉ held inputs for a delay
+    τ = ``delay_time`` ≥ 0 [s] (module docstring): 4 for τ = 0, 5 for τ in (0, T].
     """
-    if not 0.0 <= delay_time <= period * (1 + 1e-12):
-        raise ParameterError(
-            f"the rig's delay {delay_time:g} s must be in [0, control period = {period:g} s]"
-        )
+    if not (math.isfinite(delay_time) and delay_time >= 0.0):
+        raise ParameterError(f"the rig's delay must be a time ≥ 0 s, got {delay_time!r}")
     a, b = rig_state_matrices(plant, dataclasses.replace(rig, actuator="ideal"))
-    lead = period - delay_time
     if delay_time <= 1e-12 * period:
         phi, integral = van_loan(a, period)
         return phi, integral @ b
+    held = max(1, math.ceil(delay_time / period * (1 - 1e-12)))
+    tau = delay_time - (held - 1) * period  # the part of the delay within a period, (0, T]
+    lead = period - tau
     phi_lead, int_lead = (
         van_loan(a, lead) if lead > 1e-12 * period else (np.eye(4), np.zeros((4, 4)))
     )
-    phi_tau, int_tau = van_loan(a, delay_time)
+    phi_tau, int_tau = van_loan(a, tau)
     gamma0, gamma1 = int_lead @ b, phi_lead @ int_tau @ b
-    ad = np.zeros((5, 5))
-    ad[:4, :4], ad[:4, 4] = phi_lead @ phi_tau, gamma1
-    return ad, np.concatenate([gamma0, [1.0]])
+    n = 4 + held
+    ad, bd = np.zeros((n, n)), np.zeros(n)
+    ad[:4, :4], ad[:4, n - 1] = phi_lead @ phi_tau, gamma1  # Γ_1 u_{k−m}
+    if held == 1:
+        bd[:4] = gamma0  # Γ_0 u_k
+    else:
+        ad[:4, n - 2] = gamma0  # Γ_0 u_{k−m+1}
+    bd[4] = 1.0  # u_k is held next
+    for i in range(5, n):
+        ad[i, i - 1] = 1.0  # u_{k−j} held one period longer
+    return ad, bd
 
 
 def flat_reference(plant: PlantParams, derivs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -268,8 +280,8 @@ class MpcQp:
         n, horizon = lay.states, lay.horizon
         w_ref = np.zeros((horizon, n))
         w_ref[:, :4] = x_ref[:, 1:].T
-        if n > 4:
-            w_ref[:, 4] = u_ff[:-1]  # the held input at t_j is u_{j−1}
+        for i in range(n - 4):
+            w_ref[i:, 4 + i] = u_ff[: horizon - i]  # held input i at w_{j+1} is u_{j−i}
         q = self._q.copy()
         qw = -2 * w_ref @ stage
         qw[-1] = -2 * terminal @ w_ref[-1]
@@ -368,8 +380,8 @@ class MpcController(Controller):
             return max(rig.motor_gain * rig.voltage_limit - rig.back_emf * abs(x[1] - x[3]), 0.0)
         return np.inf
 
-    def solve(self, k: int, x: np.ndarray, u_prev: float) -> tuple[np.ndarray, Any]:
-        """OSQP's solution z and info at update k from the estimate x (4,) and u_{k−1}."""
+    def solve(self, k: int, x: np.ndarray, u_prev: np.ndarray | float) -> tuple[np.ndarray, Any]:
+        """OSQP's solution z and info at update k from the estimate x (4,) and u_{k−1}…u_{k−m}."""
         n = self.qp.layout.states
         w0 = np.append(x, u_prev) if n > 4 else np.asarray(x, dtype=float)
         cols = slice(k, k + self.gains.horizon + 1)
@@ -381,19 +393,19 @@ class MpcController(Controller):
         return res.x, res.info
 
     def reset(self, t0: float, x0: np.ndarray) -> None:
-        """The delay line at rest (u_{−1} = 0), no timings; the QP at x0 solved to convergence.
+        """The delay line at rest (u_{−1} … u_{−m} = 0), no timings; the QP at x0 solved.
 
         That first solve is OSQP's warm start for the first update, made before the loop
         starts, as a rig solves its first problem before it closes the loop.
         """
         self._k0 = int(round(t0 / self.task.control_period))
-        self._u_prev = 0.0
+        self._u_prev = np.zeros(max(self.qp.layout.states - 4, 1))
         self._updates = self._softened = self._unsolved = 0
         self.times = []
         lay = self.qp.layout
         self._solver.warm_start(x=np.zeros(lay.size), y=np.zeros(self.qp.A.shape[0]))
         self._solver.update_settings(max_iter=WARMUP_ITER)
-        self.solve(0, np.asarray(x0, dtype=float), 0.0)
+        self.solve(0, np.asarray(x0, dtype=float), self._u_prev)
         self._solver.update_settings(max_iter=self.gains.max_iter)
         self.signals = {}
 
@@ -412,7 +424,7 @@ class MpcController(Controller):
         self._updates += 1
         self._softened += slack > SOFT_ACTIVE
         self._unsolved += not solved
-        self._u_prev = u
+        self._u_prev = np.concatenate(([u], self._u_prev[:-1]))  # u_{k−1} … u_{k−m} next
         self.signals = {
             "S": np.array([x[0] - self._x_ref[0, k]]),
             "slack": np.array([slack]),

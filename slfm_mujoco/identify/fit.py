@@ -55,7 +55,7 @@ from slfm_mujoco.identify.recording import Recording
 from slfm_mujoco.plant.coordinates import paper_to_joint
 from slfm_mujoco.plant.model import build_model, build_spec
 from slfm_mujoco.plant.params import PLANT_FIELDS
-from slfm_mujoco.plant.rig import RIG_FIELDS
+from slfm_mujoco.plant.rig import MAX_DELAY, RIG_FIELDS
 from slfm_mujoco.scenario.scenario import Scenario
 
 FIT_KEYS = {
@@ -129,8 +129,8 @@ def check_fit_keys(keys: Sequence[str], scenario: Scenario) -> list[str]:
     for key in keys:
         if key == "rig.delay":
             raise SlfmError(
-                "rig.delay is a whole number of samples (0 or 1), not a "
-                "continuous parameter: fit with --set rig.delay=0 and =1 and keep "
+                f"rig.delay is a whole number of samples (0 to {MAX_DELAY}), not a "
+                "continuous parameter: fit with --set rig.delay=0, =1, ... and keep "
                 "the smaller residual"
             )
         if key not in FIT_KEYS:

@@ -14,9 +14,9 @@ Two sources give the same :class:`Recording`:
   (``rig/x_measured``: the readings themselves unless the rig's velocity sensor is the
   ``observer``, whose estimate replaces them, a run refused here) and the input the
   software sent. The trace keeps the input the
-  actuator got (``rig/control``), which with a delay of d samples is the one sent d
-  updates before; the sent input is read from it and the last d rows, whose sent input
-  the run did not apply, are dropped.
+  actuator got (``rig/control``), which with a delay of d samples, m samples per update,
+  is the one sent ⌈d/m⌉ updates before; the sent input is read from it and the last
+  ⌈d/m⌉ rows, whose sent input the run did not apply, are dropped.
 
 Every bad file is one line naming the line of the file (the header is line 1): a missing
 or repeated column, a field that is not a number or not finite, a ragged row, time that
@@ -176,7 +176,9 @@ def _from_run(path: Path) -> Recording:
             "what it kept is the observer's estimate, not the encoder and gauge "
             "readings; record with --set rig.velocity=hpf"
         )
-    delay = int(rig.get("delay", 0))
+    rate, t = float(rig.get("sample_rate", 0.0) or 0.0), trace.t
+    per_update = max(1, round(float(t[1] - t[0]) * rate)) if rate and len(t) > 1 else 1
+    delay = math.ceil(int(rig.get("delay", 0)) / per_update)  # whole updates
     n = len(trace) - delay
     if n < MIN_ROWS:
         raise SlfmError(

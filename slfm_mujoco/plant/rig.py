@@ -41,7 +41,7 @@ MAX_DELAY = 16
 delay margin on ``table2-rig`` (``slfm study margins``: none holds its constraints beyond a
 few samples, and LQR's linear loop is unstable long before 16), and each sample of it a
 slot of the compiled loop's line and (one per control period) a state of the MPC's model."""
-MAX_COMMAND_GAIN = 10.0
+MAX_COMMAND_GAIN = 20.0
 """Largest factor on the controller's command (the margins study's gain search stops at it)."""
 
 ACTUATORS = ("ideal", "torque", "dc_motor")

@@ -15,8 +15,9 @@ the classes hold their states and draw the noise. The rig (``slfm_mujoco/DESIGN.
   estimate replaces the readings too (:class:`Observer`);
 - every reading is taken at the sample instants and held until the next one.
 
-The computation delay (one sample at most, ``rig.delay``) is the compiled loop's one-slot
-line (``sim/engine.py: period``).
+The computation delay (d samples, ``rig.delay``) is the compiled loop's ring of d slots
+(``sim/engine.py: period``); the observer is fed, sample by sample, with the input that
+leaves the line, the one the actuator applies then, not the one just computed.
 """
 
 from __future__ import annotations

@@ -114,8 +114,8 @@ def test_command_gain_one_is_no_factor_bit_for_bit():
     [
         ("delay", MAX_DELAY + 1, f"rig.delay must be an integer in [0, {MAX_DELAY}], got 17"),
         ("delay", -1, f"rig.delay must be an integer in [0, {MAX_DELAY}], got -1"),
-        ("command_gain", 0.0, "rig.command_gain must be a number in (0, 10], got 0.0"),
-        ("command_gain", 11.0, "rig.command_gain must be a number in (0, 10], got 11.0"),
+        ("command_gain", 0.0, "rig.command_gain must be a number in (0, 20], got 0.0"),
+        ("command_gain", 21.0, "rig.command_gain must be a number in (0, 20], got 21.0"),
     ],
 )
 def test_rig_refuses_a_delay_or_gain_outside_its_range(key, value, message):
