@@ -83,16 +83,16 @@ QUICK_RUN = (("simulation.t_end", 0.4), ("simulation.settle", 0.2))
 BUDGETS = {
     "quick": Budget(
         overrides=QUICK_RUN,
-        max_extra_delay=3,
-        gain_low=0.25,
-        gain_high=4.0,
-        gain_tolerance=0.5,
-        controllers=("lqr", "dsc"),
+        max_extra_delay=2,
+        gain_low=0.5,
+        gain_high=2.0,
+        gain_tolerance=1.0,
+        controllers=("lqr",),
     ),
     "full": Budget(),
 }
-"""quick: two compiled controllers, short runs, a coarse bracket (the pipeline in a few
-seconds); full: every controller, 20 s runs, to 1 % in the gain."""
+"""quick: LQR alone, short runs, a coarse bracket (the pipeline in seconds, a default
+test); full: every controller, 20 s runs, to 1 % in the gain."""
 
 
 def run_overrides(controller: str, budget: Budget, extra: int, gain: float) -> dict[str, Any]:
@@ -227,13 +227,16 @@ def lqr_linear_margins(budget: Budget) -> dict[str, Any]:
     the spectral radius at the scenario's delay and k = 1, the stable gain interval there,
     the radius at k = 1 for every total delay 0 … MAX_DELAY, and the largest stable one.
     """
+    from slfm_mujoco.control.lqr import LqrController
     from slfm_mujoco.control.mpc import delayed_model
     from slfm_mujoco.sim.closed_loop import make_controller
 
     scenario = load_scenario(SCENARIO, run_overrides("lqr", budget, 0, 1.0))
     rig, period = scenario.rig, scenario.simulation.control_period
     ts = rig.sample_period(scenario.simulation.dt, period)
-    k_gain = np.asarray(make_controller("lqr", scenario, "mujoco").K, dtype=float)
+    lqr = make_controller("lqr", scenario, "mujoco")
+    assert isinstance(lqr, LqrController)
+    k_gain = np.array(lqr.K, dtype=np.float64)  # (4,)
 
     def model(delay: int) -> tuple[np.ndarray, np.ndarray]:
         return delayed_model(scenario.plant, rig, period, delay * ts)

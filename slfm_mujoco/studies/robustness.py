@@ -14,9 +14,9 @@ Per condition and controller (:func:`condition_summary`): P(every constraint hel
 Wilson's 95 % interval, P(finished), the whole-run RMSE and the RMSE after settling with
 bootstrap 95 % intervals (over the runs that finished), peak and RMS applied torque.
 
-Not yet among the conditions (issue 31 lists them): a tip disturbance torque (a step and a
-pulse; the plant takes only the paper's sinusoidal d(t) today) and one or two extra
-samples of delay (the rig's delay holds one sample, ``rig.delay`` in [0, 1]).
+The delay conditions add one or two samples to the scenario's ``rig.delay`` (1 ms each at
+its 1 kHz). Not yet among the conditions (issue 31 lists it): a tip disturbance torque (a
+step and a pulse; the plant takes only the paper's sinusoidal d(t) today).
 """
 
 from __future__ import annotations
@@ -61,6 +61,8 @@ class Condition:
     """(key, factor): the scenario's value times the factor, for every plant."""
     set: tuple[tuple[str, Any], ...] = ()
     """(key, value) for every plant."""
+    add: tuple[tuple[str, int], ...] = ()
+    """(key, n): the scenario's integer value plus n, for every plant (extra delay)."""
 
 
 FRICTION_LOW = (("plant.friction", 0.05), ("plant.breakaway", 0.1))
@@ -97,6 +99,16 @@ CONDITIONS = {
         "gauge noise × 3; K_s, J_l, B_eq ±10 %",
         _spread(FAIR_KEYS, 0.1),
         scale=(("rig.gauge_noise", 3.0),),
+    ),
+    "delay+1": Condition(
+        "one extra sample of delay; K_s, J_l, B_eq ±10 %",
+        _spread(FAIR_KEYS, 0.1),
+        add=(("rig.delay", 1),),
+    ),
+    "delay+2": Condition(
+        "two extra samples of delay; K_s, J_l, B_eq ±10 %",
+        _spread(FAIR_KEYS, 0.1),
+        add=(("rig.delay", 2),),
     ),
 }
 """Condition name → what it varies and sets (every one also draws the noise seed)."""
@@ -140,9 +152,10 @@ def _nominal(key: str) -> Any:
 
 
 def condition_overrides(condition: Condition) -> tuple[tuple[str, Any], ...]:
-    """The fixed overrides of ``condition``: its scaled keys' values, then its set ones."""
+    """The fixed overrides of ``condition``: its scaled, added, then set keys' values."""
     scaled = tuple((k, float(_nominal(k)) * f) for k, f in condition.scale)
-    return (*scaled, *condition.set)
+    added = tuple((k, int(_nominal(k)) + n) for k, n in condition.add)
+    return (*scaled, *added, *condition.set)
 
 
 def study_of(name: str, controller: str, budget: Budget) -> Study:

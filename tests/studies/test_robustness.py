@@ -38,6 +38,15 @@ def test_the_noise_condition_triples_the_rigs_gauge_noise():
     assert key == "rig.gauge_noise" and value == pytest.approx(3 * gauge, rel=1e-15)
 
 
+@pytest.mark.parametrize("name, extra", [("delay+1", 1), ("delay+2", 2)])
+def test_the_delay_conditions_add_samples_to_the_rigs_delay(name, extra):
+    text = resources.files("slfm_mujoco").joinpath("scenario", "scenarios", "table1-rig.toml")
+    delay = tomllib.loads(text.read_text())["rig"]["delay"]
+    overrides = dict(robustness.condition_overrides(robustness.CONDITIONS[name]))
+    assert overrides == {"rig.delay": delay + extra}
+    assert load_scenario(robustness.SCENARIO, overrides).rig.delay == delay + extra
+
+
 def test_the_summary_counts_unfinished_runs_and_averages_the_finished():
     rows = [
         {"status": "ok", "constraints_satisfied": True, "rmse": 0.1, "rmse_after_settle": 0.01,
