@@ -98,6 +98,21 @@ def test_prbs_on_the_dc_motor_rig_sends_its_voltage_unchanged_one_sample_late():
 # -- recordings -----------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("delay, shift", [(1, 1), (2, 1), (3, 2), (4, 2)])
+def test_run_directory_recording_undoes_a_delay_of_several_samples(delay, shift, tmp_path):
+    """Two samples a period (1 kHz, 2 ms): the input sent at update k acts from sample
+    2k + d, so the trace's actuator input is the sent one ⌈d/2⌉ updates late."""
+    scenario = load_scenario(
+        "quanser-rig",
+        {"simulation.t_end": 0.2, **FAST, "rig.sample_rate": 1000.0, "rig.delay": delay},
+    )
+    result = simulate(scenario, controller="prbs")
+    write_run(tmp_path / "run", result)
+    rec = read_recording(tmp_path / "run")
+    assert len(rec) == len(result.trace) - shift
+    np.testing.assert_array_equal(rec.u, result.trace.u[:-shift])
+
+
 def test_run_directory_recording_is_the_sent_input_and_the_readings(tmp_path):
     scenario = load_scenario("quanser-rig", {"simulation.t_end": 0.2, **FAST})
     result = simulate(scenario, controller="prbs")
