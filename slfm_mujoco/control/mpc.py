@@ -280,8 +280,8 @@ class MpcQp:
         n, horizon = lay.states, lay.horizon
         w_ref = np.zeros((horizon, n))
         w_ref[:, :4] = x_ref[:, 1:].T
-        for i in range(n - 4):
-            w_ref[i:, 4 + i] = u_ff[: horizon - i]  # held input i at w_{j+1} is u_{j−i}
+        for i in range(min(n - 4, horizon)):  # held input i of w_{j+1} is u_{j−i}
+            w_ref[i:, 4 + i] = u_ff[: horizon - i]
         q = self._q.copy()
         qw = -2 * w_ref @ stage
         qw[-1] = -2 * terminal @ w_ref[-1]

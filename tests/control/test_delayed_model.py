@@ -89,7 +89,11 @@ def test_mpc_models_the_rigs_delay_of_several_samples_and_moves_as_its_lqr():
     assert z[ctrl.qp.layout.u][0] == pytest.approx(-gain @ np.append(x, held), abs=1e-6)
 
 
-def test_mpc_runs_the_rig_with_two_samples_of_delay():
-    s = load_scenario("table1-rig", {"rig.delay": 2, "simulation.t_end": 0.1})
+@pytest.mark.parametrize("delay, horizon", [(2, 10), (5, 3)])
+def test_mpc_runs_the_rig_with_a_delay_of_several_samples(delay, horizon):
+    """Also a delay longer than the horizon: held inputs the horizon never releases."""
+    s = load_scenario(
+        "table1-rig", {"rig.delay": delay, "simulation.t_end": 0.05, "mpc.horizon": horizon}
+    )
     r = simulate(s, "mujoco", "mpc")
     assert r.metrics["status"] == "ok"
