@@ -107,11 +107,19 @@ def run_overrides(controller: str, budget: Budget, extra: int, gain: float) -> d
 
 
 def held(controller: str, budget: Budget, extra: int, gain: float) -> dict[str, Any]:
-    """One run's verdict: status, whether every constraint held, RMSE [rad], peak torque."""
-    from slfm_mujoco.sim.closed_loop import simulate
+    """One run's verdict: status, whether every constraint held, RMSE [rad], peak torque.
 
+    The controller is built on the nominal scenario (e = 0, k = 1) and run on the rig with
+    e and k: neither is in its model (MPC, the one that models the rig's delay, models
+    the scenario's). The observer is the rig's: it is fed with the input the actuator
+    applies, the one leaving the delay line, so the estimator sees the extra delay.
+    """
+    from slfm_mujoco.sim.closed_loop import make_controller, simulate
+
+    nominal = load_scenario(SCENARIO, run_overrides(controller, budget, 0, 1.0))
     scenario = load_scenario(SCENARIO, run_overrides(controller, budget, extra, gain))
-    m = simulate(scenario, "mujoco", controller).metrics
+    ctrl = make_controller(controller, nominal, "mujoco")
+    m = simulate(scenario, "mujoco", ctrl).metrics
     return {
         "extra_delay": extra,
         "gain": gain,
