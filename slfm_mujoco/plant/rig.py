@@ -37,10 +37,11 @@ from slfm_mujoco.errors import ParameterError
 from slfm_mujoco.schema import Field
 
 MAX_DELAY = 16
-"""Longest computation delay [samples]: 16 ms at the rigs' 1 kHz, past every controller's
-delay margin on ``table2-rig`` (``slfm study margins``: none holds its constraints beyond a
-few samples, and LQR's linear loop is unstable long before 16), and each sample of it a
-slot of the compiled loop's line and (one per control period) a state of the MPC's model."""
+"""Longest computation delay [samples]: 16 ms at the rigs' 1 kHz, past the delay margin of
+every controller on ``table2-rig`` but SMC's (``slfm study margins``: the others fail at 4
+to 14 extra samples; the default LQR's linear loop is unstable from 9). Each sample is a
+slot of the compiled loop's ring (O(1) a sample whatever d) and, per control period, a
+state of MPC's model, which 16 keeps small."""
 MAX_COMMAND_GAIN = 20.0
 """Largest factor on the controller's command (the margins study's gain search stops at it)."""
 
