@@ -14,7 +14,8 @@ Per condition and controller (:func:`condition_summary`): P(every constraint hel
 Wilson's 95 % interval, P(finished), the whole-run RMSE and the RMSE after settling with
 bootstrap 95 % intervals (over the runs that finished), peak and RMS applied torque.
 
-The tip disturbance conditions put a torque on the link at its tip (``[disturbance]
+The delay conditions add one or two samples to the scenario's ``rig.delay`` (1 ms each at
+its 1 kHz). The tip disturbance conditions put a torque on the link at its tip (``[disturbance]
 tip_torque``, on top of Table 1's d(t)) halfway through the run, in steady tracking: a step
 of :data:`TIP_STEP` of the rig's torque limit (the link then holds a static deflection
 τ/K_s ≈ 0.06 rad, a sixth of k_c3's mean), and a pulse of :data:`TIP_PULSE` of it lasting
@@ -63,6 +64,8 @@ class Condition:
     """(key, factor): the scenario's value times the factor, for every plant."""
     set: tuple[tuple[str, Any], ...] = ()
     """(key, value) for every plant."""
+    add: tuple[tuple[str, int], ...] = ()
+    """(key, n): the scenario's integer value plus n, for every plant (extra delay)."""
     tip: tuple[str, float, float] | None = None
     """(shape, fraction of the rig's torque limit, duration [s]) of a tip torque that
     starts halfway through the run (``disturbance.tip_*``); None: none."""
@@ -120,6 +123,16 @@ CONDITIONS = {
         _spread(FAIR_KEYS, 0.1),
         tip=("pulse", TIP_PULSE, TIP_PULSE_S),
     ),
+    "delay+1": Condition(
+        "one extra sample of delay; K_s, J_l, B_eq ±10 %",
+        _spread(FAIR_KEYS, 0.1),
+        add=(("rig.delay", 1),),
+    ),
+    "delay+2": Condition(
+        "two extra samples of delay; K_s, J_l, B_eq ±10 %",
+        _spread(FAIR_KEYS, 0.1),
+        add=(("rig.delay", 2),),
+    ),
 }
 """Condition name → what it varies and sets (every one also draws the noise seed)."""
 
@@ -164,11 +177,12 @@ def _nominal(key: str) -> Any:
 def condition_overrides(
     condition: Condition, budget_overrides: tuple[tuple[str, Any], ...] = ()
 ) -> tuple[tuple[str, Any], ...]:
-    """The fixed overrides of ``condition``: its scaled keys' values, its set ones, its tip.
+    """The fixed overrides of ``condition``: its scaled, added and set keys, its tip.
 
     The tip torque starts at half of the run's t_end (the budget's, if it sets one).
     """
     scaled = tuple((k, float(_nominal(k)) * f) for k, f in condition.scale)
+    added = tuple((k, int(_nominal(k)) + n) for k, n in condition.add)
     tip: tuple[tuple[str, Any], ...] = ()
     if condition.tip is not None:
         shape, fraction, duration = condition.tip
@@ -180,7 +194,7 @@ def condition_overrides(
             ("disturbance.tip_start", 0.5 * float(t_end)),
             ("disturbance.tip_duration", duration),
         )
-    return (*scaled, *condition.set, *tip)
+    return (*scaled, *added, *condition.set, *tip)
 
 
 def study_of(name: str, controller: str, budget: Budget) -> Study:
