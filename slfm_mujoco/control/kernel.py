@@ -1,11 +1,11 @@
 """Controllers whose arithmetic is one compiled kernel over rows of samples.
 
-A :class:`KernelController` (the proposed design, DSC, SMC, LQR) holds its parameters as
-one row ``params`` (stacked (B, k) by :meth:`Controller.stack`), its fractional states in
-``stepper`` (None without any), and its reference signals tabulated on the control grid
-(:meth:`KernelController._tabulate`); :func:`kernel_rows` runs its ``update_rows`` kernel
-from Python, and the compiled engine (:mod:`slfm_mujoco.sim.engine`) reads the same
-``params`` and table.
+A :class:`KernelController` (the proposed design, DSC, SMC, LQR, the RL policy) holds its
+parameters as one row ``params`` (stacked (B, k) by :meth:`Controller.stack`), its
+fractional states in ``stepper`` (None without any), and its reference signals tabulated on
+the control grid (:meth:`KernelController._tabulate`); :func:`kernel_rows` runs its
+``update_rows`` kernel from Python, and the compiled engine (:mod:`slfm_mujoco.sim.engine`)
+reads the same ``params`` and table.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ from slfm_mujoco.jit import njit
 if TYPE_CHECKING:
     from slfm_mujoco.fractional.caputo import CaputoStepper, MixedStepper
 
-PROPOSED, DSC, SMC, LQR, STATE_FEEDBACK, PROPOSED_Y, DSC_Y, SMC_Y = range(8)
+PROPOSED, DSC, SMC, LQR, STATE_FEEDBACK, PROPOSED_Y, DSC_Y, SMC_Y, RL = range(9)
 """Kernel codes (``KernelController.kernel_code``): the compiled loop's branch for each
-(``lqr_y`` runs the tip LQR's kernel with its own K)."""
+(``lqr_y`` runs the tip LQR's kernel with its own K; ``RL`` the trained policy's MLP)."""
 
 
 class CtrlArrays(NamedTuple):

@@ -39,6 +39,7 @@ from slfm_mujoco.control import (
     output_proposed,
     output_smc,
     proposed,
+    rl,
     smc,
     state_feedback,
 )
@@ -47,6 +48,7 @@ from slfm_mujoco.control.kernel import (
     DSC_Y,
     PROPOSED,
     PROPOSED_Y,
+    RL,
     SMC,
     SMC_Y,
     STATE_FEEDBACK,
@@ -226,6 +228,8 @@ def _controller(kind: int, t: float, x, y, p, ref, du: float, deriv, sig) -> flo
         return output_dsc.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
     if kind == SMC_Y:
         return output_smc.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
+    if kind == RL:
+        return rl.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
     return lqr.evaluate_kernel(t, x, y, p, ref, du, deriv, sig)
 
 

@@ -1,4 +1,4 @@
-"""The rl policy: the committed file runs with numpy alone; export, options, training."""
+"""The rl policy: the committed file runs without torch; its kernel, export, training."""
 
 import json
 import subprocess
@@ -9,8 +9,25 @@ import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.control.reference import Reference
-from slfm_mujoco.control.rl import DEFAULT_POLICY, INPUT_SCALE, POLICY_DIR, MlpPolicy, policy_input
+from slfm_mujoco.control.rl import (
+    DEFAULT_POLICY,
+    INPUT_SCALE,
+    POLICY_DIR,
+    MlpPolicy,
+    RlController,
+    policy_input,
+)
 from slfm_mujoco.errors import ParameterError, SlfmError
+from slfm_mujoco.scenario.scenario import load_scenario
+from slfm_mujoco.sim import engine
+from slfm_mujoco.sim.closed_loop import (
+    make_controller,
+    run_loop,
+    run_one,
+    scenario_disturbance,
+    simulate,
+)
+from slfm_mujoco.sim.plants import make_plant
 
 NO_TORCH = """
 import sys
@@ -123,3 +140,126 @@ def test_reward_penalizes_the_last_fifth_before_a_bound_and_a_breach():
         if terminated or truncated:
             break
     assert terminated and total_near > 0  # within 20 % of a bound, then beyond x2's
+
+
+class NumpyRl(RlController):
+    """The policy as it ran before its kernel: MlpPolicy (numpy) in the Python loop.
+
+    No ``kernel_code`` of its own, so the engine does not take it (``engine.supported``),
+    and no ``batched``: written for one sample, it runs behind ``Sequential``.
+    """
+
+    batched = ()
+
+    def update(self, t, x):
+        a = self.policy(policy_input(np.asarray(x, dtype=float), self.task.reference, t))
+        self.signals = {"action": np.array([a])}
+        return a * self.policy.torque_limit
+
+
+def _random_policy(path, activation, squash, widths, seed, gain=1.0):
+    """A random MLP of the given widths (N_FEATURES … 1) written to ``path``."""
+    rng = np.random.default_rng(seed)
+    shapes = list(zip(widths[:-1], widths[1:], strict=True))
+    w = tuple(gain * rng.normal(size=s) / np.sqrt(s[0]) for s in shapes)
+    b = tuple(0.1 * rng.normal(size=s[1]) for s in shapes)
+    MlpPolicy(w, b, activation, squash, 2.0, {"algorithm": "random"}).save(path)
+    return str(path)
+
+
+def _both_paths(scenario, plant, **options):
+    """(the compiled run's record, the numpy policy's Python-loop record) of one run."""
+    compiled = simulate(scenario, plant, "rl", **options).trace
+    body = make_plant(plant, scenario)
+    assert engine.supported(body, make_controller("rl", scenario, plant, **options))
+    ctrl = NumpyRl(scenario.task(plant), scenario.controllers.get("rl"), **options)
+    assert not engine.supported(body, ctrl)
+    n, period = scenario.simulation.n_control, scenario.simulation.control_period
+    d = scenario_disturbance(scenario, n)
+    python = run_one(body, ctrl, scenario.x0, n, period, d, rig=scenario.rig)
+    assert python.status == compiled.meta["status"] == "ok"
+    return compiled, python
+
+
+def _assert_close(compiled, python):
+    # 1e-12 of each array's largest magnitude: the kernel's sums run in index order and its
+    # tanh is libm's, numpy's @ (BLAS) and np.tanh round otherwise; over a run the
+    # rounding stays near 1e-14 (a stable loop does not grow it).
+    pairs = {
+        "x": (compiled.x, python.x),
+        "u": (compiled.u, python.u),
+        "x_measured": (compiled.rig["x_measured"], python.rig["x_measured"]),
+        "action": (compiled.internals["action"], python.internals["action"]),
+    }
+    for name, (got, want) in pairs.items():
+        assert got.shape == want.shape, name
+        assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want)), name
+
+
+@pytest.mark.parametrize(
+    ("name", "plant"),
+    [("table1-rig", "mujoco"), ("table2-tuned", "mujoco"), ("table1", "integer")],
+)
+def test_the_compiled_policy_runs_the_numpy_policy_of_the_python_loop(name, plant):
+    compiled, python = _both_paths(load_scenario(name, {"simulation.t_end": 0.4}), plant)
+    _assert_close(compiled, python)
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu"])
+@pytest.mark.parametrize("squash", ["clip", "tanh"])
+def test_every_activation_and_squash_runs_compiled_as_numpy(tmp_path, activation, squash):
+    # Layers of unequal widths (8 → 7 → 3 → 5 → 1), and a gain that saturates the clip at
+    # times, so that every branch of the kernel runs.
+    path = _random_policy(tmp_path / "p.npz", activation, squash, (8, 7, 3, 5, 1), 1, 2.0)
+    s = load_scenario("table1", {"simulation.t_end": 0.3})
+    compiled, python = _both_paths(s, "fractional", policy=path)
+    _assert_close(compiled, python)
+    a = compiled.internals["action"][0]
+    assert np.all(np.abs(a) <= 1.0) and np.any(np.abs(a) < 1.0)
+    if squash == "clip":
+        assert np.any(np.abs(a) == 1.0)
+
+
+def test_a_one_layer_policy_is_linear_in_the_features(tmp_path):
+    path = _random_policy(tmp_path / "p.npz", "relu", "tanh", (8, 1), 2, 0.1)
+    policy = MlpPolicy.load(path)
+    s = load_scenario("table1", {"simulation.t_end": 0.01})
+    ctrl = RlController(s.task("integer"), {"policy": path})
+    ctrl.reset(0.0, np.zeros(4))
+    x = np.array([0.3, -0.2, 0.01, 0.5])
+    f = policy_input(x, s.reference, 0.0)
+    expected = np.tanh(f @ policy.weights[0][:, 0] + policy.biases[0][0])
+    assert ctrl.update(0.0, x) == pytest.approx(2.0 * expected, rel=1e-14)
+    assert ctrl.signals["action"] == pytest.approx([expected], rel=1e-14)
+
+
+def test_a_policy_whose_layers_do_not_chain_is_refused(tmp_path):
+    w = (np.zeros((8, 4)), np.zeros((3, 1)))
+    MlpPolicy(w, (np.zeros(4), np.zeros(1)), "tanh", "clip", 5.0).save(tmp_path / "p.npz")
+    with pytest.raises(ParameterError, match=r"layer 1 must be W1 \(4, n\) and b1 \(n,\)"):
+        MlpPolicy.load(tmp_path / "p.npz")
+
+
+def test_stacked_policies_run_side_by_side_and_shapes_must_match(tmp_path):
+    # Controller.stack of two policies of one shape: one kernel call per update on (B, k)
+    # rows gives each its compiled single run; a policy of another size does not stack.
+    s = load_scenario("table1", {"simulation.t_end": 0.2})
+    sim, task = s.simulation, s.task("integer")
+    paths = [_random_policy(tmp_path / f"p{i}.npz", "tanh", "clip", (8, 6, 1), i) for i in (3, 4)]
+    ctrls = [RlController(task, {"policy": p}) for p in paths]
+    stacked = run_loop(
+        [make_plant("integer", s) for _ in paths],
+        RlController.stack(ctrls),
+        np.array([s.x0, s.x0]),
+        sim.n_control,
+        sim.control_period,
+        scenario_disturbance(s, sim.n_control),
+    )
+    for b, p in enumerate(paths):
+        alone = simulate(s, "integer", "rl", policy=p).trace
+        scale = np.abs(alone.u).max()
+        np.testing.assert_allclose(stacked.u[b], alone.u, rtol=0, atol=1e-12 * scale)
+    assert np.ptp(stacked.u[:, -1]) > 0  # two policies, two torques
+    other = _random_policy(tmp_path / "q.npz", "tanh", "clip", (8, 5, 1), 5)
+    with pytest.raises(SlfmError, match="cannot batch"):
+        RlController.stack([ctrls[0], RlController(task, {"policy": other})])

@@ -62,14 +62,15 @@ def test_numba_disabled_runs_the_same_code_to_1e12():
             assert np.max(np.abs(a - b)) <= 1e-12 * max(np.max(np.abs(b)), 1e-300), (name, key)
 
 
-def test_a_sample_in_a_threaded_batch_is_its_single_run():
+@pytest.mark.parametrize("controller", ["proposed", "rl"])
+def test_a_sample_in_a_threaded_batch_is_its_single_run(controller):
     scenarios = [
         load_scenario("table1-rig", {"simulation.t_end": 0.05, "plant.k_s": k})
         for k in (7.0, 7.8, 8.5)
     ]
-    batch = simulate_batch(scenarios, "mujoco", "proposed", nthread=2)
+    batch = simulate_batch(scenarios, "mujoco", controller, nthread=2)
     for s, r in zip(scenarios, batch, strict=True):
-        alone = simulate(s, "mujoco", "proposed").trace
+        alone = simulate(s, "mujoco", controller).trace
         np.testing.assert_array_equal(r.trace.x, alone.x)
         np.testing.assert_array_equal(r.trace.u, alone.u)
         np.testing.assert_array_equal(r.trace.rig["x_measured"], alone.rig["x_measured"])
@@ -89,7 +90,7 @@ def test_a_broken_numba_is_one_line_naming_the_fix():
     assert "Traceback" not in done.stderr
 
 
-@pytest.mark.parametrize("controller", ["proposed", "dsc", "smc", "lqr"])
+@pytest.mark.parametrize("controller", ["proposed", "dsc", "smc", "lqr", "rl"])
 def test_plug_in_path_and_compiled_path_agree(controller):
     # The Python loop (what a plug-in controller runs through) and the compiled loop are
     # two drivers of the same kernels: a built-in controller wrapped so that the compiled
