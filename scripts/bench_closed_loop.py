@@ -27,6 +27,10 @@
    ``Batch.step`` of the same models and steps on as many threads, alternated ``--repeat``
    times, best of each; wall time and CPU time (all processes' user + system: on a shared
    machine the CPU ratio moves less than the wall one).
+9. The RL policy (``--controller rl``) on table1-rig and table2-tuned: its compiled run
+   against the same policy in numpy through the Python loop (``NumpyRlController``, what
+   ``rl`` ran as before its kernel) and the bare mj_step loop, alternated ``--repeat``
+   times, best of each; the largest difference of the two runs' x relative to max |x|.
 
     python scripts/bench_closed_loop.py [--t-end 20] [--samples 1000] [--batch-t-end 20]
         [--threads 2] [--repeat 1] [--skip 4,5] [--segments 10] [--mc-samples 200]
@@ -51,6 +55,7 @@ from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.closed_loop import (
     make_controller,
     run_loop,
+    run_one,
     scenario_disturbance,
     simulate,
     simulate_batch,
@@ -376,6 +381,38 @@ def plug_in(t_end: float) -> None:
         )
 
 
+def rl_policy(t_end: float, repeat: int) -> None:
+    """Part 9: the rl policy compiled, in numpy through the Python loop, the bare loop."""
+    from slfm_mujoco.control.rl import NumpyRlController
+
+    for name in ("table1-rig", "table2-tuned"):
+        scenario = load_scenario(name, {"simulation.t_end": t_end})
+        sim = scenario.simulation
+        simulate(load_scenario(name, {"simulation.t_end": 0.01}), "mujoco", "rl")  # load
+        walls: dict[str, list[float]] = {"compiled": [], "numpy": [], "bare": []}
+        for _ in range(repeat):
+            compiled = simulate(scenario, "mujoco", "rl")
+            walls["compiled"].append(compiled.metrics["wall_time_s"])
+            ctrl = NumpyRlController(scenario.task(), scenario.controllers.get("rl"))
+            body, d = make_plant("mujoco", scenario), scenario_disturbance(scenario, sim.n_control)
+            numpy = run_one(
+                body, ctrl, scenario.x0, sim.n_control, sim.control_period, d, None, scenario.rig
+            )
+            walls["numpy"].append(numpy.wall)
+            walls["bare"].append(bare_loop(scenario))
+        best = {k: min(v) for k, v in walls.items()}
+        x = compiled.trace.x
+        diff = np.max(np.abs(x - numpy.x)) / np.max(np.abs(x))
+        print(
+            f"rl on {name}, mujoco, {t_end:g} s, best of {repeat}: compiled "
+            f"{best['compiled']:.2f} s, numpy in the Python loop {best['numpy']:.2f} s "
+            f"({best['numpy'] / best['compiled']:.1f}x), bare mj_step loop {best['bare']:.2f} s "
+            f"(runs: compiled {', '.join(f'{w:.2f}' for w in walls['compiled'])}; numpy "
+            f"{', '.join(f'{w:.2f}' for w in walls['numpy'])}); max |Δx|/max |x| = {diff:.1e}; "
+            f"{compiled.metrics['status']}, {numpy.status}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--t-end", type=float, default=20.0)
@@ -414,6 +451,8 @@ def main() -> None:
         beam(args.t_end, args.segments, args.beam_controllers.split(","), args.repeat)
     if 8 not in skip:
         montecarlo_command(args.batch_t_end, args.mc_samples, args.threads, args.repeat)
+    if 9 not in skip:
+        rl_policy(args.t_end, args.repeat)
 
 
 if __name__ == "__main__":

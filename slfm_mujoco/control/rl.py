@@ -303,7 +303,7 @@ class RlController(KernelController):
     kernel_code = RL
     kernel_signals = SIGNALS
     gains_type: ClassVar[type] = RlGains
-    batched = ("params",)
+    batched: ClassVar[tuple[str, ...]] = ("params",)
     search_space: ClassVar[tuple[SearchDim, ...]] = ()
     """Nothing to tune: its budget is training (``slfm train-rl --timesteps``)."""
 
@@ -326,3 +326,21 @@ class RlController(KernelController):
         """The torque a τ_max [N·m] for the measured x (4,) at t (:func:`evaluate_kernel`)."""
         u, self.signals = kernel_rows(update_rows, self, t, x, SIGNALS)
         return u if self.tasks is not None else float(u[0])
+
+
+class NumpyRlController(RlController):
+    """The same policy stepped by :class:`MlpPolicy` (numpy) in the Python loop; not registered.
+
+    What ``rl`` ran as before its kernel, kept as the reference of the kernel's tests and
+    of the benchmark (``scripts/bench_closed_loop.py`` part 9). It declares no
+    ``kernel_code`` (the engine does not take it) and no ``batched`` (written for one
+    sample, it stacks behind ``Sequential``).
+    """
+
+    batched = ()
+
+    def update(self, t: float, x: np.ndarray) -> float:
+        """The torque a τ_max [N·m] for the measured x (4,) at t, by numpy."""
+        a = self.policy(policy_input(np.asarray(x, dtype=float), self.task.reference, t))
+        self.signals = {"action": np.array([a])}
+        return a * self.policy.torque_limit

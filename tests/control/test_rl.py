@@ -14,6 +14,7 @@ from slfm_mujoco.control.rl import (
     INPUT_SCALE,
     POLICY_DIR,
     MlpPolicy,
+    NumpyRlController,
     RlController,
     policy_input,
 )
@@ -142,21 +143,6 @@ def test_reward_penalizes_the_last_fifth_before_a_bound_and_a_breach():
     assert terminated and total_near > 0  # within 20 % of a bound, then beyond x2's
 
 
-class NumpyRl(RlController):
-    """The policy as it ran before its kernel: MlpPolicy (numpy) in the Python loop.
-
-    No ``kernel_code`` of its own, so the engine does not take it (``engine.supported``),
-    and no ``batched``: written for one sample, it runs behind ``Sequential``.
-    """
-
-    batched = ()
-
-    def update(self, t, x):
-        a = self.policy(policy_input(np.asarray(x, dtype=float), self.task.reference, t))
-        self.signals = {"action": np.array([a])}
-        return a * self.policy.torque_limit
-
-
 def _random_policy(path, activation, squash, widths, seed, gain=1.0):
     """A random MLP of the given widths (N_FEATURES … 1) written to ``path``."""
     rng = np.random.default_rng(seed)
@@ -172,7 +158,7 @@ def _both_paths(scenario, plant, **options):
     compiled = simulate(scenario, plant, "rl", **options).trace
     body = make_plant(plant, scenario)
     assert engine.supported(body, make_controller("rl", scenario, plant, **options))
-    ctrl = NumpyRl(scenario.task(plant), scenario.controllers.get("rl"), **options)
+    ctrl = NumpyRlController(scenario.task(plant), scenario.controllers.get("rl"), **options)
     assert not engine.supported(body, ctrl)
     n, period = scenario.simulation.n_control, scenario.simulation.control_period
     d = scenario_disturbance(scenario, n)
