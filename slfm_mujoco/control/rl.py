@@ -22,15 +22,16 @@ same function in training (:class:`~slfm_mujoco.interop.rl_train.PolicyInput`) a
 the controller on ``slfm simulate`` is the policy it was trained as. Memoryless: the
 applied torque of ``applied`` is not needed.
 
-Two implementations of one map. :class:`MlpPolicy` is the numpy reference (training, its
-export check and the Gymnasium environment use it); :class:`RlController` runs the same
+Two implementations of one map. :class:`MlpPolicy` is the numpy reference (training,
+``interop/rl_train.py``, exports and checks it); :class:`RlController` runs the same
 MLP in the compiled kernel :func:`evaluate_kernel`, its weights packed into one parameter
 row (:data:`PARAMS`, :func:`pack_policy`) and the reference's y_d … y⃛_d tabulated on the
 control grid, so a run is one compiled call of the engine (``sim/engine.py``), as for the
 other built-in controllers. The kernel sums each neuron's inputs in index order where
 numpy's ``@`` (BLAS) blocks them, and its tanh is libm's where numpy has its own: the two
-agree to rounding, and a closed-loop run of the kernel matches the numpy policy stepped
-in the Python loop to 1e-12 relative (``tests/control/test_rl.py``).
+agree to rounding, not bit for bit, and a closed-loop run of the kernel matches the numpy
+policy stepped in the Python loop (:class:`NumpyRlController`) to 1e-12 of each array's
+largest value (``tests/control/test_rl.py``; about 1e-14 over a 20 s run, DESIGN.md §11).
 """
 
 from __future__ import annotations
