@@ -224,6 +224,10 @@ def test_a_policy_whose_layers_do_not_chain_is_refused(tmp_path):
     MlpPolicy(w, (np.zeros(4), np.zeros(1)), "tanh", "clip", 5.0).save(tmp_path / "p.npz")
     with pytest.raises(ParameterError, match=r"layer 1 must be W1 \(4, n\) and b1 \(n,\)"):
         MlpPolicy.load(tmp_path / "p.npz")
+    w = (np.zeros((8, 4)), np.full((4, 1), np.nan))  # the kernel would run it: refused first
+    MlpPolicy(w, (np.zeros(4), np.zeros(1)), "tanh", "clip", 5.0).save(tmp_path / "n.npz")
+    with pytest.raises(ParameterError, match="layer 1 has non-finite weights"):
+        MlpPolicy.load(tmp_path / "n.npz")
 
 
 def test_stacked_policies_run_side_by_side_and_shapes_must_match(tmp_path):
