@@ -301,6 +301,9 @@ def test_the_committed_order_sweep_is_the_issues_grid_at_full_budget():
         for q in grid:  # every feasible order ran its whole Monte Carlo set
             if rows[q]["feasible_trials"]:
                 assert rows[q]["mc"]["samples"] == budget["samples"][q], (setting, q)
+            assert rows[q]["equal_gains"]["samples"] == budget["samples"][q], (setting, q)
+    searched = {d["name"] for d in record["space"]}  # issue 31: Γ and σ retuned per order
+    assert {"Gamma[*]", "sigma[*]", "c[1]", "beta[1]"} <= searched
 
 
 def test_the_committed_fair_table2_is_the_issues_budget_for_every_controller():
