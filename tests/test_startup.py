@@ -61,6 +61,12 @@ def _probe(*argv: str) -> tuple[int, list[str]]:
         (["simulate", "--settle", "abc"], 2),
         (["compare", "--scenario", "nope"], 2),
         (["compare", "--controller", "nope"], 2),
+        (["study", "nope"], 2),
+        (["study", "robustness", "--budget", "huge"], 2),
+        (["study", "margins", "--workers", "0"], 2),
+        (["plot", "no/such/run"], 2),
+        (["reproduce", "--jobs", "0"], 2),
+        (["montecarlo", "--samples", "0"], 2),
     ],
 )
 def test_help_and_bad_input_load_no_engine(argv, code):
@@ -123,3 +129,11 @@ def _metrics(folder) -> dict:
 
     m = json.loads((folder / "metrics.json").read_text())
     return {k: v for k, v in m.items() if k not in ("wall_time_s", "provenance")}
+
+
+def test_each_studys_budget_names_are_its_modules():
+    """``slfm study`` refuses a budget before the study loads: its names must be the module's."""
+    from slfm_mujoco.cli.study import STUDIES
+
+    for name, entry in STUDIES.items():
+        assert tuple(entry.load().budgets) == entry.budgets, name

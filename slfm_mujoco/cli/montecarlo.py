@@ -26,14 +26,6 @@ from slfm_mujoco.cli.common import parse_assignments, print_json
 from slfm_mujoco.cli.simulate import DEFAULT_SCENARIO
 from slfm_mujoco.control import CONTROLLERS
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.outputs.pages import write_study_page
-from slfm_mujoco.outputs.plotting import save_figure
-from slfm_mujoco.outputs.study import (
-    histogram_figure,
-    metric_vs_key_figure,
-    study_table,
-    success_map_figure,
-)
 from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.plants import PLANTS
 from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
@@ -191,6 +183,14 @@ def _figure_keys(columns: list[str], keys: list[str]) -> list[str]:
 
 def _write_figures(store: StudyStore) -> None:
     """The figures of a finished study, from samples.csv."""
+    from slfm_mujoco.outputs.plotting import save_figure  # matplotlib: once there is a study
+    from slfm_mujoco.outputs.study import (
+        histogram_figure,
+        metric_vs_key_figure,
+        study_table,
+        success_map_figure,
+    )
+
     study = store.study
     keys = _figure_keys(store.columns, study.keys)
     table = study_table(store.rows(), keys)
@@ -250,6 +250,8 @@ def run(args: argparse.Namespace) -> int:
             _write_figures(store)
             store.finish(summarize(study, store.rows()))
         if not (root / "report.html").is_file():  # the page of summary.json and the figures
+            from slfm_mujoco.outputs.pages import write_study_page
+
             write_study_page(root)
     s = json.loads((out / SUMMARY_FILE).read_text())
     if args.json:

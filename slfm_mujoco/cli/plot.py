@@ -49,15 +49,22 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the figures and list them."""
+    from pathlib import Path
+
     from slfm_mujoco.errors import SlfmError
-    from slfm_mujoco.outputs.comparisons import plot_overlay
-    from slfm_mujoco.outputs.figures import plot_run
-    from slfm_mujoco.outputs.pages import check_inside, write_run_page
 
     if not 20 <= args.dpi <= 600:
         raise SlfmError(f"--dpi must be between 20 and 600, got {args.dpi}")
     if args.html and len(args.run_dirs) > 1:
         raise SlfmError(f"--html takes one RUN_DIR (its page), got {len(args.run_dirs)}")
+    for run_dir in args.run_dirs:  # before matplotlib loads (issue 34: errors in 0.5 s)
+        if not Path(run_dir).is_dir():
+            raise SlfmError(f"run directory {str(run_dir)!r} does not exist")
+
+    from slfm_mujoco.outputs.comparisons import plot_overlay
+    from slfm_mujoco.outputs.figures import plot_run
+    from slfm_mujoco.outputs.pages import check_inside, write_run_page
+
     if args.html and args.out is not None:
         check_inside(args.run_dirs[0], args.out)
     if len(args.run_dirs) == 1:

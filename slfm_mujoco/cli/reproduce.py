@@ -45,6 +45,10 @@ def add_subcommand(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """0 if every stage completed (a printed run that stops is a result), 1 if one failed."""
+    if args.jobs is not None and args.jobs < 1:  # the upper bound, the stages', is reproduce's
+        from slfm_mujoco.errors import SlfmError
+
+        raise SlfmError(f"jobs must be an integer >= 1 (one per stage at most), got {args.jobs!r}")
     from slfm_mujoco.reproduce import reproduce
 
     summary = reproduce(

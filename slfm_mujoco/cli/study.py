@@ -29,113 +29,79 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import json
 import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
-
-from tqdm import tqdm
+from types import SimpleNamespace
 
 from slfm_mujoco.checks import check_workers
 from slfm_mujoco.cli import SUBCOMMANDS
 from slfm_mujoco.errors import SlfmError
-from slfm_mujoco.outputs.ablations import ablations_figure, ablations_markdown
-from slfm_mujoco.outputs.findings import (
-    fair_table2_markdown,
-    order_sweep_figure,
-    order_sweep_markdown,
-    steady_state_figure,
-    steady_state_markdown,
-)
-from slfm_mujoco.outputs.margins import margins_markdown
-from slfm_mujoco.outputs.plotting import save_figure
-from slfm_mujoco.outputs.robustness import robustness_figure, robustness_markdown
-from slfm_mujoco.outputs.tuning_seeds import tuning_seeds_figure, tuning_seeds_markdown
-from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
-from slfm_mujoco.studies import (
-    ablations,
-    fair_table2,
-    margins,
-    order_sweep,
-    robustness,
-    steady_state,
-    tuning_seeds,
-)
-from slfm_mujoco.studies.montecarlo import connect_dask
-from slfm_mujoco.studies.study_steps import Runner, StudyRecord
-from slfm_mujoco.studies.study_store import STUDY_FILE
 
 
 @dataclasses.dataclass(frozen=True)
 class StudyKind:
-    """One study: its budgets, identity and steps (studies/), its table and figure (outputs/)."""
+    """One study, named by where its parts live (imported when it runs, not at start-up).
 
-    budgets: dict[str, Any]
-    identity: Callable[[Any], dict[str, Any]]
-    run: Callable[[Any, Path, Runner], dict[str, Any]]
-    markdown: Callable[[dict[str, Any]], list[str]]
+    ``studies/MODULE.py`` holds ``BUDGETS``, ``identity`` and the ``run`` function;
+    ``outputs/OUTPUT.py`` the ``markdown`` function and, if any, the ``figure``. The budget
+    names are also given here, so that a mistyped one is refused before the study loads
+    (a test keeps them equal to the module's ``BUDGETS``).
+    """
+
+    module: str
+    run: str
+    budgets: tuple[str, ...]
+    output: str
+    markdown: str
     stem: str
     """Stem of DIR/STEM.md (and DIR/STEM.png)."""
-    figure: Callable[[dict[str, Any]], Any] | None = None
+    figure: str | None = None
+
+    def load(self) -> SimpleNamespace:
+        """The study's budgets, identity, run, markdown and figure functions."""
+        studies = importlib.import_module(f"slfm_mujoco.studies.{self.module}")
+        outputs = importlib.import_module(f"slfm_mujoco.outputs.{self.output}")
+        return SimpleNamespace(
+            budgets=studies.BUDGETS,
+            identity=studies.identity,
+            run=getattr(studies, self.run),
+            markdown=getattr(outputs, self.markdown),
+            figure=None if self.figure is None else getattr(outputs, self.figure),
+        )
 
 
+QUICK_FULL = ("quick", "full")
 STUDIES = {
     "fair-table2": StudyKind(
-        fair_table2.BUDGETS,
-        fair_table2.identity,
-        fair_table2.run_fair_table2,
-        fair_table2_markdown,
+        "fair_table2", "run_fair_table2", QUICK_FULL, "findings", "fair_table2_markdown",
         "fair_table2",
     ),
     "order-sweep": StudyKind(
-        order_sweep.BUDGETS,
-        order_sweep.identity,
-        order_sweep.run_order_sweep,
-        order_sweep_markdown,
-        "order_sweep",
-        order_sweep_figure,
+        "order_sweep", "run_order_sweep", QUICK_FULL, "findings", "order_sweep_markdown",
+        "order_sweep", "order_sweep_figure",
     ),
     "robustness": StudyKind(
-        robustness.BUDGETS,
-        robustness.identity,
-        robustness.run_robustness,
-        robustness_markdown,
-        "robustness",
-        robustness_figure,
+        "robustness", "run_robustness", QUICK_FULL, "robustness", "robustness_markdown",
+        "robustness", "robustness_figure",
     ),
     "margins": StudyKind(
-        margins.BUDGETS,
-        margins.identity,
-        margins.run_margins,
-        margins_markdown,
-        "margins",
+        "margins", "run_margins", QUICK_FULL, "margins", "margins_markdown", "margins"
     ),
     "fair-table2-steady": StudyKind(
-        steady_state.BUDGETS,
-        steady_state.identity,
-        steady_state.run_steady_state,
-        steady_state_markdown,
-        "fair_table2_steady",
-        steady_state_figure,
+        "steady_state", "run_steady_state", ("quick", "subset", "full"), "findings",
+        "steady_state_markdown", "fair_table2_steady", "steady_state_figure",
     ),
     "ablations": StudyKind(
-        ablations.BUDGETS,
-        ablations.identity,
-        ablations.run_ablations,
-        ablations_markdown,
-        "ablations",
-        ablations_figure,
+        "ablations", "run_ablations", ("quick", "subset", "full"), "ablations",
+        "ablations_markdown", "ablations", "ablations_figure",
     ),
     "tuning-seeds": StudyKind(
-        tuning_seeds.BUDGETS,
-        tuning_seeds.identity,
-        tuning_seeds.run_tuning_seeds,
-        tuning_seeds_markdown,
-        "tuning_seeds",
-        tuning_seeds_figure,
+        "tuning_seeds", "run_tuning_seeds", QUICK_FULL, "tuning_seeds",
+        "tuning_seeds_markdown", "tuning_seeds", "tuning_seeds_figure",
     ),
-}
+}  # fmt: skip
 """Study name → what runs it."""
 
 
@@ -168,15 +134,24 @@ def run(args: argparse.Namespace) -> int:
     """0 once study.json is written; 2 for bad options (before anything runs)."""
     if args.name not in STUDIES:
         raise SlfmError(f"unknown study {args.name!r}; choose from {', '.join(STUDIES)}")
-    kind = STUDIES[args.name]
-    if args.budget not in kind.budgets:
-        raise SlfmError(f"--budget must be {' or '.join(kind.budgets)}, got {args.budget!r}")
+    entry = STUDIES[args.name]
+    if args.budget not in entry.budgets:
+        raise SlfmError(f"--budget must be {' or '.join(entry.budgets)}, got {args.budget!r}")
     if args.workers is not None and args.dask is not None:
         raise SlfmError("give --workers N or --dask ADDRESS, not both")
     if args.workers is not None:
         check_workers("--workers", args.workers)
-    budget = kind.budgets[args.budget]
+    from tqdm import tqdm
+
+    from slfm_mujoco.outputs.plotting import save_figure
+    from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
+    from slfm_mujoco.studies.montecarlo import connect_dask
+    from slfm_mujoco.studies.study_steps import Runner, StudyRecord
+    from slfm_mujoco.studies.study_store import STUDY_FILE
+
     out = check_out(args.out or Path("runs") / f"study-{args.name}-{args.budget}")
+    kind = entry.load()
+    budget = kind.budgets[args.budget]
     command = f"slfm study {args.name} --budget {args.budget} --out {out}"
     identity = {**kind.identity(budget), "budget_name": args.budget}
     start = time.perf_counter()
@@ -210,9 +185,9 @@ def run(args: argparse.Namespace) -> int:
         wall = time.perf_counter() - start
         StudyRecord(root, identity).finish(tables, command, round(wall, 1))
         full = json.loads((root / STUDY_FILE).read_text())
-        (root / f"{kind.stem}.md").write_text("\n".join(kind.markdown(full)) + "\n")
+        (root / f"{entry.stem}.md").write_text("\n".join(kind.markdown(full)) + "\n")
         if kind.figure is not None:
-            save_figure(kind.figure(full), root / f"{kind.stem}.png")
+            save_figure(kind.figure(full), root / f"{entry.stem}.png")
     print("\n".join(kind.markdown(full)))
     print(f"\n{args.name} ({args.budget}) in {wall:.1f} s; wrote {out}/{STUDY_FILE}")
     return 0
