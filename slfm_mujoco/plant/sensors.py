@@ -23,7 +23,6 @@ leaves the line, the one the actuator applies then, not the one just computed.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
 from slfm_mujoco.checks import check_positive
 from slfm_mujoco.errors import ParameterError
@@ -31,6 +30,14 @@ from slfm_mujoco.jit import njit
 from slfm_mujoco.plant.params import PlantParams
 from slfm_mujoco.plant.reduced import zoh_matrices
 from slfm_mujoco.plant.rig import RigParams
+
+
+def solve_discrete_are(a, b, q, r):
+    """Riccati solution by scipy's ``solve_discrete_are`` (scipy loads at the first observer)."""
+    from scipy.linalg import solve_discrete_are as solve
+
+    return solve(a, b, q, r)
+
 
 READOUT = np.array([[1.0, 0.0, -1.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 """(θ, α) = READOUT @ x in paper coordinates x = (θ + α, θ̇ + α̇, α, α̇)."""
