@@ -548,7 +548,8 @@ class MpcController(Controller):
         self._updates += 1
         self._softened += slack > SOFT_ACTIVE
         self._unsolved += not solved
-        self._u_prev = np.concatenate(([u], self._u_prev[:-1]))  # u_{k−1} … u_{k−m} next
+        self._u_prev[1:] = self._u_prev[:-1]  # u_{k−1} … u_{k−m} next, in place
+        self._u_prev[0] = u
         self.signals = {
             "S": np.array([x[0] - self._x_ref[0, k]]),
             "slack": np.array([slack]),

@@ -229,23 +229,22 @@ def order_sweep_markdown(record: dict[str, Any]) -> list[str]:
             if "mc" not in e:
                 lines.append(head + " no feasible trial |||||")
                 continue
-            s, r, v = e["mc"], e["mc"]["rmse"], e["mc"]["tv_u"]
+            s = e["mc"]
             lines.append(
                 f"{head} {e['nominal_rmse']:.5f} | {s['finished']}/{s['samples']} = "
                 f"{s['finished'] / s['samples']:.2f} | {s['held']}/{s['samples']} = "
-                f"{s['p_held']:.2f}{_ci(s['wilson95'], '{:.2f}')} | "
-                + (
-                    f"{r['median']:.5f}{_ci(r['ci95'])} ({r['q05']:.4f}-{r['q95']:.4f})"
-                    if r
-                    else "—"
-                )
-                + " | "
-                + (f"{v['median']:.1f}{_ci(v['ci95'], '{:.1f}')}" if v else "—")
-                + " |"
+                f"{s['p_held']:.2f}{_ci(s['wilson95'], '{:.2f}')} | {_medians(s)} |"
             )
     if any("equal_gains" in e for t in record["tables"].values() for e in t.values()):
         lines += ["", *_equal_gains_lines(record)]
     return lines
+
+
+def _medians(s: dict[str, Any]) -> str:
+    """The median RMSE and TV(u) cells of a sweep row (``order_summary``), '—' if none ran."""
+    r, v = s["rmse"], s["tv_u"]
+    rmse = f"{r['median']:.5f}{_ci(r['ci95'])} ({r['q05']:.4f}-{r['q95']:.4f})" if r else "—"
+    return rmse + " | " + (f"{v['median']:.1f}{_ci(v['ci95'], '{:.1f}')}" if v else "—")
 
 
 def _equal_gains_lines(record: dict[str, Any]) -> list[str]:
@@ -264,19 +263,11 @@ def _equal_gains_lines(record: dict[str, Any]) -> list[str]:
             s = e.get("equal_gains")
             if s is None:
                 continue
-            r, v = s["rmse"], s["tv_u"]
             lines.append(
                 f"| {setting} | {e['q']:.2f} | {s['finished']}/{s['samples']} = "
                 f"{s['p_finished']:.2f}{_ci(s['finished_wilson95'], '{:.2f}')} | "
                 f"{s['held']}/{s['samples']} = {s['p_held']:.2f}{_ci(s['wilson95'], '{:.2f}')} | "
-                + (
-                    f"{r['median']:.5f}{_ci(r['ci95'])} ({r['q05']:.4f}-{r['q95']:.4f})"
-                    if r
-                    else "—"
-                )
-                + " | "
-                + (f"{v['median']:.1f}{_ci(v['ci95'], '{:.1f}')}" if v else "—")
-                + " |"
+                f"{_medians(s)} |"
             )
     return lines
 

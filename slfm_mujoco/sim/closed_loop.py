@@ -458,8 +458,11 @@ def batch_disturbance(scenarios: Sequence[Scenario], n: int) -> np.ndarray | Non
     They differ where a tip torque is divided by each plant's own J_l.
     """
     first = scenario_disturbance(scenarios[0], n)
-    if first is None:
-        return None
+    model = scenarios[0].disturbance_model
+    if first is None or (
+        not model.tip_torque and all(s.disturbance_model == model for s in scenarios[1:])
+    ):
+        return first  # d(t) of Table 1's sines does not depend on the plant
     t = scenarios[0].simulation.control_period * np.arange(n)  # the batch shares its clock
     each = [first, *(s.d(t) for s in scenarios[1:])]
     return first if all(np.array_equal(d, first) for d in each[1:]) else np.stack(each)
