@@ -13,7 +13,14 @@
 
   <!-- RK4: the plant is linear and smooth, so a 4th-order explicit method with the default
        1e-4 s step matches the exact solution to ~1e-12 rad (see models/README.md). -->
-  <option timestep="0.0001" integrator="RK4"/>
+  <!-- No contacts and no constraints: the geoms are visual only (contype 0), and the model
+       has no joint limits, equalities or frictionloss (the hub's friction is applied as a
+       joint force, slfm_mujoco/plant/friction.py). Switching off MuJoCo's collision and
+       constraint stages leaves every result bit for bit the same and makes a step about
+       a quarter cheaper (models/README.md, "Solver flags"). -->
+  <option timestep="0.0001" integrator="RK4">
+    <flag contact="disable" constraint="disable"/>
+  </option>
 
   <default>
     <default class="visual">

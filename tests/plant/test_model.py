@@ -1,5 +1,6 @@
 """The MJCF file, the parameter defaults and the compiled model agree."""
 
+import copy
 import dataclasses
 import xml.etree.ElementTree as ET
 
@@ -191,3 +192,34 @@ def test_written_model_of_another_geometry_compiles():
         want, got = _model_arrays(build_model(p)), _model_arrays(lumped_model(p))
         for name in ("site_pos", "geom_size", "geom_pos", "body_ipos", "body_mass"):
             np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+
+
+OFF = mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+
+
+def _stepped(model: mujoco.MjModel, steps: int = 3000) -> np.ndarray:
+    """qpos, qvel after ``steps`` steps from a deflected state under a varying torque."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = 0.3 * np.linspace(1.0, -0.5, model.nq)
+    out = []
+    for i in range(steps):
+        data.ctrl[0] = 2.0 * np.sin(0.01 * i)
+        mujoco.mj_step(model, data)
+        out.append(np.concatenate([data.qpos, data.qvel, data.sensordata]))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("kind", ["lumped", "beam"])
+def test_contact_and_constraint_stages_off_change_no_state(kind):
+    """models/README.md, "Solver flags": the file switches both stages off, and a model
+    with them on again steps to the very same states (nothing in it collides or is
+    constrained), for the lumped model and for the beam built on the same file."""
+    from slfm_mujoco.plant.beam import BeamParams, build_beam_model
+
+    model = build_model() if kind == "lumped" else build_beam_model(BeamParams(), segments=4)
+    assert model.opt.disableflags & OFF == OFF
+    on = copy.deepcopy(model)
+    on.opt.disableflags &= ~OFF
+    with_stages = _stepped(on)
+    assert np.array_equal(_stepped(model), with_stages)
+    assert np.ptp(with_stages[:, 0]) > 0.1  # the hub moved
