@@ -38,7 +38,8 @@ def fair_table2_markdown(record: dict[str, Any], steady: dict[str, Any] | None =
     t = record["tables"]
     lines = [
         f"Fair Table 2 (`{record['command']}`): {b['trials']['proposed']} seeded TPE trials "
-        f"per controller and setting (seed {b['seeds']['tuning']}), objective RMSE; held-out "
+        f"per searched controller and setting (seed {b['seeds']['tuning']}), objective RMSE "
+        "(a learned policy's budget is its training); held-out "
         f"set {b['heldout']} plants (seed {b['seeds']['heldout']}, K_s, J_l, B_eq ±10 %; "
         f"on the rig also the noise seed); the rig tuning robust over {b['noise_seeds']} "
         "noise seeds with the goals as limits.",
@@ -54,7 +55,7 @@ def fair_table2_markdown(record: dict[str, Any], steady: dict[str, Any] | None =
             "|---|---|---|---|---|---|---|---|---|",
         ]
         for name, e in by_controller.items():
-            head = f"| {name} | {e['feasible_trials']}/{b['trials'][name]} |"
+            head = f"| {name} | {_budget_cell(e, b['trials'].get(name))} |"
             if "heldout" not in e:
                 lines.append(head + " no feasible trial |||||||")
                 continue
@@ -104,6 +105,19 @@ def fair_table2_markdown(record: dict[str, Any], steady: dict[str, Any] | None =
         ]
         lines += steady_state_markdown(steady)
     return lines
+
+
+def _budget_cell(entry: dict[str, Any], trials: int | None) -> str:
+    """A controller's tuning budget in the fair Table 2.
+
+    Feasible/trials of a search (marked where it was carried from the committed record),
+    or a learned policy's training in timesteps and simulated seconds.
+    """
+    if "training" in entry:
+        t = entry["training"]
+        return f"trained: {t['timesteps']} steps = {t['simulated_seconds']:g} s simulated"
+    carried = " (committed search)" if "carried_from" in entry else ""
+    return f"{entry['feasible_trials']}/{trials}{carried}"
 
 
 RANK_LABELS = {

@@ -30,13 +30,18 @@ def _mean_ci(entry: dict[str, Any]) -> str:
 def robustness_markdown(record: dict[str, Any]) -> list[str]:
     """One table per condition, a row per controller."""
     budget = record["budget"]
+    tuned = list(record.get("tuned", {}))
+    untuned = [c for c in record.get("controllers", []) if c not in tuned and c != "rl"]
     lines = [
         f"Robustness (`{record['command']}`): every controller on `{record['scenario']}`, "
         f"{budget['samples']} plants a condition (seed {budget['seed']}, the same plants "
-        "for every controller); proposed, DSC, SMC, LQR with their committed rig tuning "
-        "(fair Table 2), MPC with the file's weights and RL with its policy trained on "
-        "table1-rig (neither tuned for this reference). RMSE [rad] over the runs that "
-        "finished, 95 % bootstrap intervals; P(held) with Wilson's 95 %.",
+        f"for every controller); {', '.join(tuned) or 'none'} with their committed rig "
+        "tuning (fair Table 2)"
+        + (f", {', '.join(untuned)} with the file's weights" if untuned else "")
+        + " and RL with its policy trained on table1-rig"
+        + (" (neither tuned for this reference)" if untuned else "")
+        + ". RMSE [rad] over the runs that finished, 95 % bootstrap intervals; P(held) "
+        "with Wilson's 95 %.",
         "",
     ]
     for name, by_controller in record["tables"]["conditions"].items():

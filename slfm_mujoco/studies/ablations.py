@@ -26,12 +26,13 @@ from slfm_mujoco.studies.fair_table2 import (
     NOISE_VARY,
     NOMINAL_KEYS,
     SETTINGS,
+    gain_overrides,
     heldout_study,
     mean_ci,
     ranked_tables,
 )
 from slfm_mujoco.studies.montecarlo import Study, held_counts
-from slfm_mujoco.studies.steady_state import Budget, committed_record, gain_overrides
+from slfm_mujoco.studies.steady_state import Budget, committed_record
 from slfm_mujoco.studies.study_steps import Runner, sample_step
 
 SETTING = "rig"

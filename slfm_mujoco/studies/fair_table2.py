@@ -4,10 +4,14 @@ For each controller of :data:`COMPARED` and each setting of
 :data:`SETTINGS` the study (``slfm study fair-table2``) runs, as resumable steps
 (:mod:`slfm_mujoco.studies.study_steps`):
 
-1. a seeded TPE search of ``budget.trials`` trials from the file's gains, objective RMSE
-   [rad] (``mujoco``: nominal ``table2-tuned``; ``rig``: ``table2-rig`` with the goals
-   :data:`RIG_GOALS` as limits and the worst RMSE over ``budget.noise_seeds`` sensor-noise
-   seeds as the objective);
+1. for each controller of :data:`SEARCHED`, a seeded TPE search of ``budget.trials`` trials
+   from the file's gains, objective RMSE [rad] (``mujoco``: nominal ``table2-tuned``;
+   ``rig``: ``table2-rig`` with the goals :data:`RIG_GOALS` as limits and the worst RMSE
+   over ``budget.noise_seeds`` sensor-noise seeds as the objective). A search that the
+   committed record (``docs/fair_table2.json``) made at this very budget is carried from
+   it rather than spent again (:func:`carried_search`: seeded, so running it again gives
+   the same trials), and its nominal run is checked against the record's. The
+   controllers of :data:`LEARNED` are not searched: their budget is their training;
 2. the tuned file on its own setting (one run), and the ``mujoco`` tuning on the
    fractional plant (the fractional column);
 3. the tuned file on ``budget.heldout`` held-out plants (K_s, J_l, B_eq each uniform
@@ -21,18 +25,26 @@ For each controller of :data:`COMPARED` and each setting of
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from slfm_mujoco.checks import check_count
+from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.studies.montecarlo import Study, Vary, held_counts
 from slfm_mujoco.studies.paired import bootstrap_ci, paired_difference
 from slfm_mujoco.studies.study_steps import Runner, sample_step, tune_step
 from slfm_mujoco.studies.tune import SCENARIO_FILE, TuneSpec
 
-COMPARED = ("proposed", "dsc", "smc", "lqr")
+SEARCHED = ("proposed", "dsc", "smc", "lqr", "mpc")
+"""The controllers tuned by the search, ``budget.trials`` trials each (MPC: its horizon and
+weights)."""
+LEARNED = ("rl",)
+"""The controllers whose budget is their training, not a search: ``rl`` runs the committed
+policy (``slfm train-rl``; its timesteps and simulated seconds are in the table)."""
+COMPARED = (*SEARCHED, *LEARNED)
 """The controllers of the table (the registry's others are excitations, not designs)."""
 HELDOUT_VARY = tuple(Vary(f"plant.{k}", "uniform", 0.9, 1.1) for k in ("k_s", "j_l", "b_eq"))
 """The held-out plants: K_s, J_l, B_eq each × uniform(0.9, 1.1)."""
@@ -126,6 +138,60 @@ def tune_spec(controller: str, setting: str, budget: Budget) -> TuneSpec:
     )
 
 
+def same_search(record: dict[str, Any], controller: str, budget: Budget) -> bool:
+    """Whether ``record`` searched ``controller`` with this budget's trials and seeds."""
+    b = record.get("budget", {})
+    seeds = b.get("seeds", {})
+    return (
+        b.get("trials", {}).get(controller) == budget.trials
+        and b.get("noise_seeds") == budget.noise_seeds
+        and seeds.get("tuning") == budget.tuning_seed
+        and seeds.get("noise") == budget.noise_seed
+        and not b.get("overrides")
+        and not budget.overrides
+    )
+
+
+def carried_search(controller: str, setting: str, budget: Budget) -> dict[str, Any] | None:
+    """The committed record's search of ``controller`` in ``setting`` if it is this budget's.
+
+    Its feasible trials, objective and gains, with ``carried_from`` (the record's command
+    and wall time) and ``committed_nominal`` (the record's nominal run, which
+    :func:`run_fair_table2` checks a fresh run against); None where the record has no
+    such search (another budget, another seed, or a controller it did not tune). The
+    search spaces of the four designs the record of 65c221e tuned are unchanged since.
+    """
+    from slfm_mujoco.studies.steady_state import COMMITTED, committed_record
+
+    if not COMMITTED.is_file():
+        return None
+    record = committed_record()
+    entry = record.get("tables", {}).get("settings", {}).get(setting, {}).get(controller)
+    if not same_search(record, controller, budget) or not entry or "gains" not in entry:
+        return None
+    return {
+        "feasible_trials": entry["feasible_trials"],
+        "objective": entry["objective"],
+        "gains": entry["gains"],
+        "carried_from": {"command": record.get("command"), "wall_s": record.get("wall_s")},
+        "committed_nominal": entry.get("nominal"),
+    }
+
+
+def training(controller: str) -> dict[str, Any]:
+    """What a controller of :data:`LEARNED` was trained with: its policy file's ``meta``.
+
+    The algorithm, timesteps, simulated seconds, wall time, scenario and seed
+    (``slfm train-rl``), the budget that stands in the table beside the others' trials.
+    """
+    from slfm_mujoco.control.rl import MlpPolicy, RlGains
+
+    gains = RlGains()
+    meta = MlpPolicy.load(gains.path).meta
+    keys = ("algorithm", "timesteps", "simulated_seconds", "wall_time_s", "scenario", "seed")
+    return {"policy": gains.policy, **{k: meta.get(k) for k in keys}}
+
+
 def heldout_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Mean RMSE [rad] with its bootstrap 95 %, P(held) with Wilson's, torques, TV(u)."""
     ok = [r for r in rows if r["status"] == "ok"]
@@ -215,6 +281,50 @@ def ranked_tables(rows_by_controller: dict[str, list[dict[str, Any]]]) -> dict[s
     return out
 
 
+def gain_overrides(controller: str, gains: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
+    """Tuned gains of ``controller`` as ``--set`` pairs (``dsc.c`` = [...])."""
+    return tuple((f"{controller}.{k}", v) for k, v in gains.items())
+
+
+def _tuning(
+    name: str, setting: str, budget: Budget, root: Path, runner: Runner
+) -> tuple[dict[str, Any], str | None, tuple[tuple[str, Any], ...]]:
+    """(entry, scenario, gain overrides) of one controller in ``setting``.
+
+    The scenario is the tuned file of a search made here, or the setting's scenario with
+    the gains of a carried search (:func:`carried_search`) or, for :data:`LEARNED`, with
+    none; None where no trial was feasible.
+    """
+    s = SETTINGS[setting]
+    if name in LEARNED:
+        return {"training": training(name)}, s.scenario, ()
+    carried = carried_search(name, setting, budget)
+    if carried is not None:
+        return carried, s.scenario, gain_overrides(name, carried["gains"])
+    where = root / "tunings" / setting / name
+    result = tune_step(tune_spec(name, setting, budget), where, runner)
+    entry: dict[str, Any] = {"feasible_trials": sum(r["feasible"] for r in result.trials)}
+    if result.best is None:
+        return entry, None, ()
+    entry["objective"] = result.best["objective"]
+    entry["gains"] = result.best["gains"]
+    return entry, str(where / SCENARIO_FILE), ()
+
+
+def check_same_rmse(what: str, fresh: float | None, committed: float | None) -> None:
+    """Raise unless a fresh run's RMSE is the committed record's (to 1e-12 relative)."""
+    same = fresh == committed or (
+        fresh is not None
+        and committed is not None
+        and math.isclose(fresh, committed, rel_tol=1e-12)
+    )
+    if not same:
+        raise SlfmError(
+            f"{what}: a fresh run gives RMSE {fresh!r}, the committed table {committed!r}; "
+            "the committed gains no longer reproduce the committed table"
+        )
+
+
 def run_fair_table2(budget: Budget, root: Path, runner: Runner) -> dict[str, Any]:
     """Every step of the study in ``root``; the tables (see the module docstring)."""
     tables: dict[str, Any] = {"settings": {}, "fractional": {}, "ranked": {}}
@@ -223,24 +333,21 @@ def run_fair_table2(budget: Budget, root: Path, runner: Runner) -> dict[str, Any
         heldout_rmse: dict[str, list[float | None]] = {}
         heldout_rows: dict[str, list[dict[str, Any]]] = {}
         for name in COMPARED:
-            where = root / "tunings" / setting / name
-            result = tune_step(tune_spec(name, setting, budget), where, runner)
-            feasible = sum(r["feasible"] for r in result.trials)
-            entry: dict[str, Any] = {"feasible_trials": feasible}
+            entry, scenario, gains = _tuning(name, setting, budget, root, runner)
             by_controller[name] = entry
-            if result.best is None:
+            if scenario is None:
                 continue
-            tuned = str(where / SCENARIO_FILE)
-            entry["objective"] = result.best["objective"]
-            entry["gains"] = result.best["gains"]
-            one = Study(scenario=tuned, samples=1, controller=name)
+            one = Study(scenario=scenario, samples=1, controller=name, overrides=gains)
             (row,) = sample_step(one, root / "nominal" / setting / name, runner)
             entry["nominal"] = {k: row[k] for k in NOMINAL_KEYS}
+            committed = entry.pop("committed_nominal", None)
+            if committed is not None:
+                check_same_rmse(f"{setting}/{name}", row["rmse"], committed["rmse"])
             if setting == "mujoco":
                 frac = dataclasses.replace(one, plant="fractional")
                 (row,) = sample_step(frac, root / "fractional" / name, runner)
                 tables["fractional"][name] = {k: row[k] for k in NOMINAL_KEYS}
-            heldout = heldout_study(s, tuned, name, budget.heldout, budget.heldout_seed)
+            heldout = heldout_study(s, scenario, name, budget.heldout, budget.heldout_seed, gains)
             rows = sample_step(heldout, root / "heldout" / setting / name, runner)
             entry["heldout"] = heldout_summary(rows)
             heldout_rmse[name] = _rmse(rows)
@@ -260,7 +367,8 @@ def identity(budget: Budget) -> dict[str, Any]:
     return {
         "study": "fair-table2",
         "budget": {
-            "trials": {c: budget.trials for c in COMPARED},
+            "trials": {c: budget.trials for c in SEARCHED},
+            "training": {c: training(c) for c in LEARNED},
             "heldout": budget.heldout,
             "noise_seeds": budget.noise_seeds,
             "overrides": [list(kv) for kv in budget.overrides],

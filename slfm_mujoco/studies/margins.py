@@ -45,7 +45,7 @@ from slfm_mujoco.checks import check_count, check_positive
 from slfm_mujoco.plant.rig import MAX_COMMAND_GAIN, MAX_DELAY
 from slfm_mujoco.scenario.scenario import load_scenario
 from slfm_mujoco.sim.trace import write_json
-from slfm_mujoco.studies.robustness import SCENARIO, STUDIED, TUNED, committed_gains
+from slfm_mujoco.studies.robustness import SCENARIO, STUDIED, committed_gains, tuned
 from slfm_mujoco.studies.study_steps import Runner
 
 LINEAR_DELAY_SEARCH = 200
@@ -333,7 +333,7 @@ def identity(budget: Budget) -> dict[str, Any]:
         "study": "margins",
         "scenario": SCENARIO,
         "controllers": list(budget.controllers),
-        "tuned": {c: [list(kv) for kv in committed_gains(c)] for c in TUNED},
+        "tuned": {c: [list(kv) for kv in committed_gains(c)] for c in tuned()},
         "base_delay": int(load_scenario(SCENARIO, {}).rig.delay),
         "budget": {
             "overrides": [list(kv) for kv in budget.overrides],

@@ -3,10 +3,11 @@
 ``slfm study robustness`` (issue 31, item 2) runs every controller of :data:`STUDIED` on
 ``table2-rig`` (Table 2's reference on the rig of ``table1-rig``: 5 N·m, encoder, noisy
 gauge, observer, 1 kHz, one sample of delay) under each condition of :data:`CONDITIONS`,
-``budget.samples`` plants a condition. The four designs of the fair Table 2 run with the
-gains of their committed rig tuning (``docs/fair_table2.json``, ``settings.rig``); ``mpc``
-with the file's weights and ``rl`` with its committed policy (trained on ``table1-rig``),
-neither tuned for this reference: the table says so. Every condition draws the plants and
+``budget.samples`` plants a condition. Each controller the committed fair Table 2 tuned
+runs with the gains of its rig tuning (``docs/fair_table2.json``, ``settings.rig``;
+:func:`committed_gains`), ``rl`` with its committed policy (trained on ``table1-rig``), and
+``mpc``, until a fair Table 2 that tuned it is committed, with the file's weights, not tuned
+for this reference: the table says which (``tuned``). Every condition draws the plants and
 the rig's noise seed from one seed (``budget.seed``), so sample i is the same plant for
 every controller (paired); conditions differ in what they vary, not in the seed.
 
@@ -31,17 +32,15 @@ from typing import Any
 
 from slfm_mujoco.checks import check_count
 from slfm_mujoco.scenario.scenario import load_scenario
-from slfm_mujoco.studies.fair_table2 import NOISE_VARY, mean_ci
+from slfm_mujoco.studies.fair_table2 import COMPARED, NOISE_VARY, gain_overrides, mean_ci
 from slfm_mujoco.studies.montecarlo import Study, Vary, held_counts
-from slfm_mujoco.studies.steady_state import committed_record, gain_overrides
+from slfm_mujoco.studies.steady_state import committed_record
 from slfm_mujoco.studies.study_steps import Runner, sample_step
 
 SCENARIO = "table2-rig"
 """Where every controller runs: the fair Table 2's rig setting."""
-TUNED = ("proposed", "dsc", "smc", "lqr")
-"""Controllers run with the gains of their committed rig tuning (the fair Table 2)."""
-STUDIED = (*TUNED, "mpc", "rl")
-"""Every controller of the study, in the table's order."""
+STUDIED = COMPARED
+"""Every controller of the study, the fair Table 2's, in the table's order."""
 
 
 def _spread(keys: tuple[str, ...], half: float, centre: float = 1.0) -> tuple[Vary, ...]:
@@ -160,11 +159,18 @@ BUDGETS = {
 
 
 def committed_gains(controller: str) -> tuple[tuple[str, Any], ...]:
-    """``(controller.key, value)`` overrides of its committed rig tuning; () if it has none."""
-    if controller not in TUNED:
-        return ()
-    gains = committed_record()["tables"]["settings"]["rig"][controller]["gains"]
-    return gain_overrides(controller, gains)
+    """``(controller.key, value)`` overrides of its committed rig tuning; () if it has none.
+
+    None: ``rl`` (its policy is its training), and ``mpc`` until a fair Table 2 that
+    tuned it is committed (until then it runs the file's weights).
+    """
+    entry = committed_record()["tables"]["settings"]["rig"].get(controller)
+    return gain_overrides(controller, entry["gains"]) if entry and "gains" in entry else ()
+
+
+def tuned() -> tuple[str, ...]:
+    """The controllers of :data:`STUDIED` that run a committed rig tuning."""
+    return tuple(c for c in STUDIED if committed_gains(c))
 
 
 def _nominal(key: str) -> Any:
@@ -257,7 +263,7 @@ def identity(budget: Budget) -> dict[str, Any]:
         "study": "robustness",
         "scenario": SCENARIO,
         "controllers": list(STUDIED),
-        "tuned": {c: [list(kv) for kv in committed_gains(c)] for c in TUNED},
+        "tuned": {c: [list(kv) for kv in committed_gains(c)] for c in tuned()},
         "budget": {
             "samples": budget.samples,
             "seed": budget.seed,

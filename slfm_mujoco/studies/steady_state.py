@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +34,8 @@ from slfm_mujoco.studies.fair_table2 import (
     NOMINAL_KEYS,
     QUICK_RUN,
     SETTINGS,
+    check_same_rmse,
+    gain_overrides,
     heldout_study,
     ranked_tables,
 )
@@ -75,24 +76,6 @@ def committed_record(path: Path = COMMITTED) -> dict[str, Any]:
     return record
 
 
-def gain_overrides(controller: str, gains: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
-    """The committed gains of ``controller`` as ``--set`` pairs (``dsc.c`` = [...])."""
-    return tuple((f"{controller}.{k}", v) for k, v in gains.items())
-
-
-def _check_same(what: str, fresh: float | None, committed: float | None) -> None:
-    same = fresh == committed or (
-        fresh is not None
-        and committed is not None
-        and math.isclose(fresh, committed, rel_tol=1e-12)
-    )
-    if not same:
-        raise SlfmError(
-            f"{what}: a fresh run gives RMSE {fresh!r}, the committed table {committed!r}; "
-            "the committed gains no longer reproduce the committed table"
-        )
-
-
 def run_steady_state(budget: Budget, root: Path, runner: Runner) -> dict[str, Any]:
     """Every run of the study in ``root``; the tables (see the module docstring)."""
     record = committed_record()
@@ -109,7 +92,7 @@ def run_steady_state(budget: Budget, root: Path, runner: Runner) -> dict[str, An
             one = Study(scenario=s.scenario, samples=1, controller=name, overrides=overrides)
             (row,) = sample_step(one, root / "nominal" / setting / name, runner)
             if not budget.overrides:
-                _check_same(f"{setting}/{name}", row["rmse"], entry["nominal"]["rmse"])
+                check_same_rmse(f"{setting}/{name}", row["rmse"], entry["nominal"]["rmse"])
             nominal[name] = {k: row[k] for k in NOMINAL_KEYS}
             heldout = heldout_study(s, s.scenario, name, budget.heldout, heldout_seed, overrides)
             rows = sample_step(heldout, root / "heldout" / setting / name, runner)
@@ -117,7 +100,7 @@ def run_steady_state(budget: Budget, root: Path, runner: Runner) -> dict[str, An
             rows_by_controller[name] = rows
             if not budget.overrides and budget.heldout == entry["heldout"]["samples"]:
                 ok = [r["rmse"] for r in rows if r["status"] == "ok"]
-                _check_same(
+                check_same_rmse(
                     f"{setting}/{name} held-out mean",
                     sum(ok) / len(ok) if ok else None,
                     entry["heldout"]["rmse_mean"],

@@ -6,9 +6,11 @@ repeats the rig setting's search (:func:`~slfm_mujoco.studies.fair_table2.tune_s
 same trials, goals as limits, worst RMSE over the same noise seeds) for every seed of
 ``budget.seeds`` and runs each tuned file on the first ``budget.heldout`` plants of the fair
 Table 2's held-out set (its seed; the noise seed drawn too), the same plants for every
-controller and seed. Seed 0 of a controller the fair Table 2 tuned is its committed tuning
-(``docs/fair_table2.json``): its gains are rerun, not retuned; MPC, which the committed
-table does not have, is tuned at seed 0 here like at the others.
+controller and seed. Seed 0 of a controller the committed fair Table 2 tuned at this budget
+(``docs/fair_table2.json``, :func:`~slfm_mujoco.studies.fair_table2.same_search`) is its
+committed tuning: its gains are rerun, not retuned; a controller the committed table did
+not tune (MPC, until a fair Table 2 with it is committed) is tuned at seed 0 here like at
+the others.
 
 Tables (:func:`run_tuning_seeds`): per seed and controller the feasible trials, the
 objective, the gains, the held-out whole-run RMSE and RMSE after settling (t ≥ 2 s) with
@@ -26,16 +28,22 @@ from typing import Any
 
 from slfm_mujoco.checks import check_count
 from slfm_mujoco.studies import fair_table2
-from slfm_mujoco.studies.fair_table2 import QUICK_RUN, SETTINGS, heldout_study, mean_ci
+from slfm_mujoco.studies.fair_table2 import (
+    QUICK_RUN,
+    SETTINGS,
+    gain_overrides,
+    heldout_study,
+    mean_ci,
+)
 from slfm_mujoco.studies.montecarlo import held_counts
 from slfm_mujoco.studies.paired import paired_difference
-from slfm_mujoco.studies.steady_state import committed_record, gain_overrides
+from slfm_mujoco.studies.steady_state import committed_record
 from slfm_mujoco.studies.study_steps import Runner, sample_step, tune_step
 from slfm_mujoco.studies.tune import SCENARIO_FILE
 
 SETTING = "rig"
 """The fair Table 2's setting whose search is repeated."""
-CONTROLLERS = (*fair_table2.COMPARED, "mpc")
+CONTROLLERS = fair_table2.SEARCHED
 """The tuned designs; RL's seed is its training's (``slfm train-rl --seed``), not a tuning."""
 METRICS = ("rmse", "rmse_after_settle")
 """What the rankings are on: the whole run, and after settling (t ≥ 2 s) [rad]."""
@@ -76,9 +84,12 @@ plants) for seeds 1-3 beside the committed seed 0."""
 
 def _committed(controller: str, seed: int, budget: Budget) -> dict[str, Any] | None:
     """The committed tuning of ``controller`` if this is it (seed 0, full budget)."""
-    if seed != 0 or budget.overrides or controller not in fair_table2.COMPARED:
+    if seed != 0:
         return None
-    entry = committed_record()["tables"]["settings"][SETTING][controller]
+    record = committed_record()
+    entry = record["tables"]["settings"][SETTING].get(controller)
+    if not fair_table2.same_search(record, controller, budget.fair(0)) or not entry:
+        return None
     return {
         "committed": True,
         "feasible_trials": entry["feasible_trials"],

@@ -21,7 +21,7 @@ def _committed() -> dict:
     return json.loads(text)["tables"]["settings"]["rig"]
 
 
-@pytest.mark.parametrize("controller", robustness.TUNED)
+@pytest.mark.parametrize("controller", robustness.tuned())
 def test_the_committed_rig_gains_give_the_committed_nominal_run(controller):
     """The gains the study runs are the fair Table 2's: its nominal rig run, to 1e-9."""
     scenario = load_scenario(robustness.SCENARIO, dict(robustness.committed_gains(controller)))

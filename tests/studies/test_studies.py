@@ -28,6 +28,15 @@ def test_a_study_interrupted_and_resumed_equals_one_run_straight(tmp_path, monke
     text, record = _tables(straight)
     assert record["command"] == f"slfm study {name} --budget quick --out {straight}"
     assert (straight / f"{name.replace('-', '_')}.md").read_text().count("|") > 20
+    if name == "fair-table2":  # every controller, RL's budget its training (issue 35)
+        from slfm_mujoco.studies.fair_table2 import COMPARED
+
+        for setting in ("mujoco", "rig"):
+            by_controller = record["tables"]["settings"][setting]
+            assert list(by_controller) == list(COMPARED)
+            assert by_controller["rl"]["training"]["simulated_seconds"] > 0
+            assert "heldout" in by_controller["mpc"] or by_controller["mpc"]["feasible_trials"] == 0
+        assert "| rl | trained: " in (straight / "fair_table2.md").read_text()
 
     real = study_steps.sample_step
     calls = []
