@@ -216,15 +216,46 @@ def limit_to(ax: Axes, values: Sequence[np.ndarray]) -> None:
     ax.set_ylim(lo - pad, hi + pad)
 
 
+PNG_COLOURS = 256
+"""Colours of a PNG's palette (:func:`save_figure`)."""
+
+
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix: png, pdf, svg) atomically."""
+    """Write ``fig`` to ``path`` (format from the suffix: png, pdf, svg) atomically.
+
+    A PNG is written with a palette of :data:`PNG_COLOURS` colours (Pillow's fast octree,
+    no dithering) instead of matplotlib's RGBA: a line plot's colours are its few line
+    colours and their antialiased blends with the background, which the palette holds to
+    a few levels in 255 (no figure of ours looks different; the test measures it), and the
+    file is about 2.5 times smaller (issue 34: ``slfm reproduce``'s 288 figures took 19 MB).
+    The raw RGBA is taken from matplotlib without a PNG encode of its own.
+    """
     path = Path(path)
     fmt = path.suffix.lstrip(".").lower()
     if fmt not in ("png", "pdf", "svg", "jpg", "jpeg"):
         raise SlfmError(f"figure path must end in .png, .pdf or .svg, got {str(path)!r}")
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=fmt, dpi=dpi)
+        if fmt == "png":
+            palette_image(fig, dpi).save(tmp, format="png")
+        else:
+            fig.savefig(tmp, format=fmt, dpi=dpi)
     return path
+
+
+def palette_image(fig: Figure, dpi: int) -> Any:
+    """``fig`` rendered at ``dpi`` as a Pillow image of :data:`PNG_COLOURS` colours (mode P)."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="rgba", dpi=dpi)
+    width, height = (int(v) for v in fig.get_size_inches() * dpi)  # Agg's canvas size
+    raw = buf.getvalue()
+    if len(raw) != 4 * width * height:
+        raise SlfmError(f"figure of {len(raw)} bytes is not {width} x {height} RGBA")
+    rgb = Image.frombuffer("RGBA", (width, height), raw, "raw", "RGBA", 0, 1).convert("RGB")
+    return rgb.quantize(PNG_COLOURS, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
 
 
 def write_all(figs: Mapping[str, Figure], out: Path, dpi: int) -> list[Path]:

@@ -390,3 +390,24 @@ def test_transient_figure_shows_the_first_0_3_s(trace):
         "deflection x3 [rad]",
         "u [N·m]",
     ]
+
+
+@pytest.mark.parametrize("stem", ["fig04_tracking", "fig11_v", "fig12_u"])
+def test_a_png_figure_is_its_rendering_in_a_palette(tmp_path, trace, stem):
+    """save_figure's palette PNG against matplotlib's own RGBA of the same figure: the
+    same size, and the colours moved by at most a few levels in 255 (antialiased edges
+    most): over 288 figures of `slfm reproduce` the mean was at most 1.4 and the 99th
+    percentile at most 13 (issue 34). A 16-colour palette fails this test."""
+    from PIL import Image
+
+    figs = F.run_figures(trace)
+    fig = figs[stem]
+    path = plotting.save_figure(fig, tmp_path / "f.png", dpi=120)
+    png = Image.open(path)
+    assert png.mode == "P" and len(png.getcolors(1 << 16)) <= plotting.PNG_COLOURS
+    ref = tmp_path / "ref.png"
+    fig.savefig(ref, format="png", dpi=120)
+    exact = np.asarray(Image.open(ref).convert("RGB"), dtype=int)
+    error = np.abs(np.asarray(png.convert("RGB"), dtype=int) - exact).max(axis=2)
+    assert error.shape == exact.shape[:2]
+    assert error.mean() <= 2.0 and np.percentile(error, 99) <= 16
