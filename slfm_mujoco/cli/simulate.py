@@ -67,9 +67,9 @@ def add_full_trace_option(p: argparse.ArgumentParser) -> None:
         "--full-trace",
         action="store_true",
         help="write trace.npz in full: every signal float64, plain .npy members that "
-        "numpy.load reads alone (default compact: the controller's internal signals in "
-        "float32 where a figure cannot tell, the rest bit for bit, packed; the metrics "
-        "are the same either way)",
+        "numpy.load reads alone (default compact: the signals only drawn on a grid of "
+        "1e-6 of their range, where no figure can tell, the rest bit for bit, packed; "
+        "the metrics are the same either way)",
     )
 
 

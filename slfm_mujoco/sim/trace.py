@@ -12,12 +12,15 @@ reaches back into the simulator. A run directory holds:
 
 - **compact** (the default): every signal at every sample, the plant's, the reference's,
   the torque's and the rig's bit for bit; a signal equal to an earlier one (the ideal rig's
-  ``rig/x_measured`` is ``x``) is stored once; the controller's internal signals, which only
-  figures show, in float32 where its rounding is below :data:`FLOAT32_TOLERANCE` of each
-  row's range (less than a pixel of any figure; elsewhere float64). Each array is stored
-  as the first differences of its bit patterns, byte-planes apart (:func:`pack`), which
-  deflate shrinks about twice as much as the raw numbers; the member ``encoding`` says how
-  each signal is stored (:func:`encode_signals`).
+  ``rig/x_measured`` is ``x``) is stored once; a signal that is only drawn (the
+  velocities, y_d, k_c(t), qpos, the controller's signals) on a grid of
+  :data:`DRAWN_TOLERANCE` of each row's range (:func:`quantized`: a whole number of
+  steps from the row's minimum, so that no sample moves by more than half a step, less
+  than a pixel of any figure), or where that grid cannot hold it in float32 within the
+  same bound, or else bit for bit. Each array is stored as the second differences of its
+  bit patterns, byte-planes apart (:func:`pack`), which deflate shrinks about twice as
+  much as the raw numbers; the member ``encoding`` says how each signal is stored
+  (:func:`encode_signals`).
 - **full** (``--full-trace``, ``Trace.save(full=True)``): every array as a plain float64
   ``.npy``, readable with ``numpy.load`` alone; the format of every run directory written
   before the compact one.
@@ -268,39 +271,70 @@ are computed from them once saved (the plant comparison's differences of y = x1,
 u, ``slfm plot``'s overlays of Δ y, α, u, the θ, α and input of ``slfm identify``'s
 recordings). The others (the velocities, y_d, k_c(t), qpos, the controller's signals) are
 only drawn."""
-FLOAT32_TOLERANCE = 1e-6
-"""A drawn signal is stored in float32 where that rounding moves no sample by more
-than this fraction of its row's range (max − min over the run): under a thousandth of a
-pixel in a figure a thousand pixels tall."""
+DRAWN_TOLERANCE = 1e-6
+"""The most a drawn signal's sample may move in the compact format, as a fraction of its
+row's range (max − min over the run): under a thousandth of a pixel in a figure a thousand
+pixels tall. Its grid (:func:`quantized`) has steps of this size, so the samples move by
+half of it at most."""
 
 
-def pack(a: np.ndarray) -> np.ndarray:
+def pack(a: np.ndarray, zigzag: bool = False) -> np.ndarray:
     """The bytes of ``a`` (numeric, at least one sample) ready for deflate, (itemsize, size).
 
     The bit patterns as unsigned integers, differenced twice along the last axis (modulo
     2^bits, so :func:`unpack` restores them exactly), then split into byte planes: a smooth
-    signal's high bytes repeat, and deflate finds them.
+    signal's high bytes repeat, and deflate finds them. ``zigzag`` (a grid's whole steps)
+    maps the differences, signed, to 0, −1, 1, −2, … → 0, 1, 2, 3, …, so that a small
+    difference of either sign has zero high bytes.
     """
     a = np.ascontiguousarray(a)
     delta = a.view(f"u{a.itemsize}")
     for _ in range(DIFFERENCES):
         delta = np.diff(delta, axis=-1, prepend=np.zeros_like(delta[..., :1]))
+    if zigzag:
+        signed = delta.view(f"i{a.itemsize}")
+        delta = ((signed << 1) ^ (signed >> (8 * a.itemsize - 1))).view(delta.dtype)
     return np.ascontiguousarray(delta.reshape(-1).view(np.uint8).reshape(-1, a.itemsize).T)
 
 
-def unpack(planes: np.ndarray, dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray:
+def unpack(
+    planes: np.ndarray, dtype: np.dtype, shape: tuple[int, ...], zigzag: bool = False
+) -> np.ndarray:
     """The inverse of :func:`pack`: the array of ``dtype`` and ``shape``."""
     bits = np.ascontiguousarray(planes.T).view(f"u{dtype.itemsize}").reshape(shape)
+    if zigzag:
+        bits = (bits >> 1) ^ (np.zeros_like(bits) - (bits & 1))
     for _ in range(DIFFERENCES):
         bits = np.cumsum(bits, axis=-1, dtype=bits.dtype)
     return bits.view(dtype)
 
 
 def _float32_invisible(row: np.ndarray) -> bool:
-    """Whether float32 moves no sample of ``row`` by more than FLOAT32_TOLERANCE of its range."""
+    """Whether float32 moves no sample of ``row`` by more than DRAWN_TOLERANCE of its range."""
     with np.errstate(over="ignore", invalid="ignore"):
         error = np.abs(row.astype(np.float32).astype(np.float64) - row)
-    return bool(np.all(error <= FLOAT32_TOLERANCE * np.ptp(row)))
+    return bool(np.all(error <= DRAWN_TOLERANCE * np.ptp(row)))
+
+
+def quantized(row: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    """``row`` (float64) as whole steps from its minimum: (steps int32, minimum, step).
+
+    The step is :data:`DRAWN_TOLERANCE` of the row's range; the row read back is
+    ``minimum + steps * step``, checked here to move no sample by more than the tolerance
+    of the range (half a step, and the rounding of that sum). None for a row that is
+    constant, not finite everywhere, or not held within the bound (a range far below the
+    values' own rounding).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = float(np.ptp(row))
+        if not (np.isfinite(span) and span > 0.0):
+            return None
+        low, step = float(row.min()), DRAWN_TOLERANCE * span
+        steps = np.rint((row - low) / step)
+        back = low + steps * step
+        if not np.all(np.abs(back - row) <= DRAWN_TOLERANCE * span):
+            return None
+    return steps.astype(np.int32), low, step
 
 
 def _exact_rows(name: str, rows: int) -> range | tuple[int, ...]:
@@ -359,6 +393,11 @@ def encode_signals(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
             if same is not None:
                 dtypes.append({"alias": list(same)})
                 continue
+            grid = quantized(row) if value.dtype == np.float64 and i not in exact else None
+            if grid is not None:
+                packed.append(pack(grid[0], zigzag=True).reshape(-1))
+                dtypes.append({"grid": [grid[1], grid[2]]})
+                continue
             if value.dtype == np.float64 and i not in exact and _float32_invisible(row):
                 row = row.astype(np.float32)
             else:
@@ -415,7 +454,7 @@ def _decode(data: Any, name: str, entry: dict, where: str, done: dict) -> np.nda
         shape = tuple(int(n) for n in entry["shape"])
         rows = entry["rows"]
         final = np.dtype(entry["as"])
-        dtypes = [None if isinstance(r, dict) else np.dtype(r) for r in rows]
+        dtypes = [_row_dtype(r) for r in rows]
         ok = (
             entry.get("codec") == CODEC
             and len(shape) in (1, 2)
@@ -447,9 +486,28 @@ def _decode(data: Any, name: str, entry: dict, where: str, done: dict) -> np.nda
             out[i] = _aliased_row(row, {**done, name: out[:i]}, name, n, final, where)
             continue
         planes = packed[at : at + n * dtype.itemsize].reshape(dtype.itemsize, n)
-        out[i] = unpack(planes, dtype, (n,))
+        values = unpack(planes, dtype, (n,), zigzag=isinstance(row, dict))
+        if isinstance(row, dict):  # a grid: minimum + steps × step, as quantized checked
+            low, step = row["grid"]
+            out[i] = low + values.astype(np.float64) * step
+        else:
+            out[i] = values
         at += n * dtype.itemsize
     return out.reshape(shape)
+
+
+def _row_dtype(row: Any) -> np.dtype | None:
+    """How a row of ``encoding``'s ``rows`` is packed.
+
+    Its dtype; int32 for a grid (``{"grid": [minimum, step]}``, :func:`quantized`,
+    packed zigzag); None for an alias.
+    """
+    if isinstance(row, dict) and "grid" in row:
+        low, step = (float(v) for v in row["grid"])
+        if not (math.isfinite(low) and math.isfinite(step) and step > 0):
+            raise ValueError(f"bad grid {row['grid']!r}")
+        return np.dtype("<i4")
+    return None if isinstance(row, dict) else np.dtype(row)
 
 
 def _aliased_row(

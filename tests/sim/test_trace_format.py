@@ -16,13 +16,14 @@ from slfm_mujoco.cli import main
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.sim import trace as trace_module
 from slfm_mujoco.sim.trace import (
+    DRAWN_TOLERANCE,
     ENCODING,
     EXACT,
-    FLOAT32_TOLERANCE,
     METRICS_FILE,
     TRACE_FILE,
     Trace,
     pack,
+    quantized,
     unpack,
 )
 
@@ -47,14 +48,22 @@ def rig_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32, np.int64, np.int32, np.uint8])
-def test_pack_restores_every_bit_pattern(dtype):
-    """Second differences modulo 2^bits: any bits back exactly (-0.0, denormals, extremes)."""
+@pytest.mark.parametrize("zigzag", [False, True])
+def test_pack_restores_every_bit_pattern(dtype, zigzag):
+    """Second differences modulo 2^bits (zigzag or not): any bits back exactly (-0.0,
+    denormals, extremes)."""
     rng = np.random.default_rng(34)
     size = np.dtype(dtype).itemsize
     bits = rng.integers(0, 256, size=(3, 257 * size), dtype=np.uint8)
     value = bits.view(dtype).reshape(3, 257)
-    back = unpack(pack(value), np.dtype(dtype), value.shape)
+    back = unpack(pack(value, zigzag), np.dtype(dtype), value.shape, zigzag)
     assert back.dtype == value.dtype and back.tobytes() == value.tobytes()
+
+
+def test_zigzag_leaves_small_differences_of_either_sign_without_high_bytes():
+    steps = np.array([0, 0, 1, 3, 4, 4, 2, -1, -3], dtype=np.int32)  # |2nd difference| <= 3
+    planes = pack(steps, zigzag=True)
+    assert planes.shape == (4, steps.size) and not planes[1:].any() and planes[0].max() <= 6
 
 
 def test_compact_keeps_the_computed_rows_exact_and_the_drawn_ones_within_tolerance(rig_runs):
@@ -77,7 +86,7 @@ def test_compact_keeps_the_computed_rows_exact_and_the_drawn_ones_within_toleran
             if i in EXACT.get(name, ()):
                 assert row_back.tobytes() == row.tobytes(), f"{name}[{i}] must be exact"
             else:
-                assert np.max(np.abs(row_back - row)) <= FLOAT32_TOLERANCE * np.ptp(row), name
+                assert np.max(np.abs(row_back - row)) <= DRAWN_TOLERANCE * np.ptp(row), name
     # The full format is the in-memory trace bit for bit, plain .npy members (numpy.load).
     with np.load(rig_runs[1] / TRACE_FILE) as data:
         assert ENCODING not in data.files
@@ -165,6 +174,14 @@ def _rewrite_encoding(path: Path, change) -> None:
             lambda t, a: t["qpos"]["rows"].__setitem__(1, {"alias": ["x", 9]}),
             "signal 'qpos' has a row alias of no earlier row",
         ),
+        (
+            lambda t, a: t["x"]["rows"].__setitem__(1, {"grid": [0.0, -1.0]}),
+            "encoding['x'] is not a packed signal",
+        ),
+        (
+            lambda t, a: t["x"]["rows"].__setitem__(1, {"grid": [0.0]}),
+            "encoding['x'] is not a packed signal",
+        ),
     ],
 )
 def test_a_bad_encoding_is_one_line(tmp_path, change, message):
@@ -172,3 +189,50 @@ def test_a_bad_encoding_is_one_line(tmp_path, change, message):
     _rewrite_encoding(tmp_path / "run" / TRACE_FILE, change)
     with pytest.raises(SlfmError, match=message.replace("[", r"\[").replace("]", r"\]")):
         Trace.load(tmp_path / "run")
+
+
+def test_a_drawn_row_on_its_grid_moves_by_half_a_step_at_most():
+    """quantized: whole steps of DRAWN_TOLERANCE × range from the minimum, read back as
+    minimum + steps × step; None where a row cannot be held so."""
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 20.0, 20001)
+    for row in (
+        np.sin(t) + 0.01 * rng.standard_normal(t.size),
+        1e3 + 1e-3 * np.cos(7 * t),
+        np.where(t < 10, 0.0, 5.0),
+        -1e-300 * np.sin(t),
+    ):
+        steps, low, step = quantized(row)
+        assert steps.dtype == np.int32 and step == DRAWN_TOLERANCE * np.ptp(row)
+        back = low + steps.astype(np.float64) * step
+        assert np.max(np.abs(back - row)) <= DRAWN_TOLERANCE * np.ptp(row)
+        assert np.max(np.abs(back - row)) <= 0.5 * step * (1 + 1e-6) or np.ptp(row) < 1e-200
+    assert quantized(np.full(9, 3.0)) is None
+    assert quantized(np.array([0.0, np.nan, 1.0])) is None
+    assert quantized(np.array([0.0, np.inf])) is None
+    assert quantized(1e15 + np.array([0.0, 1e-4, 3e-4])) is None  # below the values' rounding
+
+
+def test_the_drawn_rows_take_less_room_on_their_grid(rig_runs):
+    """The compact trace's drawn rows are grids (issue 34: reproduce's traces 46 MB) and
+    its computed rows are packed bits."""
+    with np.load(rig_runs[0] / TRACE_FILE) as data:
+        table = json.loads(str(data[ENCODING]))
+    assert table["x"]["rows"][0] == "<f8" and "grid" in table["x"]["rows"][1]
+    assert all("grid" in r for r in table["ctrl/S"]["rows"])
+
+
+def test_a_compact_trace_of_float32_rows_written_before_the_grids_still_loads(
+    rig_runs, tmp_path, monkeypatch
+):
+    """The former compact format (drawn rows in float32 where invisible) reads as before."""
+    full = Trace.load(rig_runs[1])
+    monkeypatch.setattr(trace_module, "quantized", lambda row: None)
+    full.save(tmp_path / "old")
+    with np.load(tmp_path / "old" / TRACE_FILE) as data:
+        table = json.loads(str(data[ENCODING]))
+    assert table["x"]["rows"][1] == "<f4"  # as the former encoder wrote it
+    monkeypatch.undo()
+    old = Trace.load(tmp_path / "old")
+    assert old.x[0].tobytes() == full.x[0].tobytes()
+    assert np.max(np.abs(old.x[1] - full.x[1])) <= DRAWN_TOLERANCE * np.ptp(full.x[1])
