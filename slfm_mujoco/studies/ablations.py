@@ -26,13 +26,14 @@ from slfm_mujoco.studies.fair_table2 import (
     NOISE_VARY,
     NOMINAL_KEYS,
     SETTINGS,
+    committed_record,
     gain_overrides,
     heldout_study,
     mean_ci,
     ranked_tables,
 )
 from slfm_mujoco.studies.montecarlo import Study, held_counts
-from slfm_mujoco.studies.steady_state import Budget, committed_record
+from slfm_mujoco.studies.steady_state import Budget
 from slfm_mujoco.studies.study_steps import Runner, sample_step
 
 SETTING = "rig"

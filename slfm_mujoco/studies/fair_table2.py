@@ -25,6 +25,7 @@ For each controller of :data:`COMPARED` and each setting of
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -55,6 +56,10 @@ RIG_GOALS = (
     ("max_abs_error_after_settle", 0.02),
 )
 """The rig tuning's limits [rad]: the goals ``table1-rig`` was tuned with (DESIGN.md §7)."""
+
+
+COMMITTED = Path(__file__).resolve().parent.parent / "docs" / "fair_table2.json"
+"""The committed fair Table 2 whose gains the study reruns."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,6 +143,15 @@ def tune_spec(controller: str, setting: str, budget: Budget) -> TuneSpec:
     )
 
 
+def committed_record(path: Path = COMMITTED) -> dict[str, Any]:
+    """The committed fair Table 2 record."""
+    try:
+        record: dict[str, Any] = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SlfmError(f"cannot read the committed fair Table 2 {str(path)!r}: {exc}") from None
+    return record
+
+
 def same_search(record: dict[str, Any], controller: str, budget: Budget) -> bool:
     """Whether ``record`` searched ``controller`` with this budget's trials and seeds."""
     b = record.get("budget", {})
@@ -161,8 +175,6 @@ def carried_search(controller: str, setting: str, budget: Budget) -> dict[str, A
     such search (another budget, another seed, or a controller it did not tune). The
     search spaces of the four designs the record of 65c221e tuned are unchanged since.
     """
-    from slfm_mujoco.studies.steady_state import COMMITTED, committed_record
-
     if not COMMITTED.is_file():
         return None
     record = committed_record()

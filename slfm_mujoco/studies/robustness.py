@@ -32,9 +32,14 @@ from typing import Any
 
 from slfm_mujoco.checks import check_count
 from slfm_mujoco.scenario.scenario import load_scenario
-from slfm_mujoco.studies.fair_table2 import COMPARED, NOISE_VARY, gain_overrides, mean_ci
+from slfm_mujoco.studies.fair_table2 import (
+    COMPARED,
+    NOISE_VARY,
+    committed_record,
+    gain_overrides,
+    mean_ci,
+)
 from slfm_mujoco.studies.montecarlo import Study, Vary, held_counts
-from slfm_mujoco.studies.steady_state import committed_record
 from slfm_mujoco.studies.study_steps import Runner, sample_step
 
 SCENARIO = "table2-rig"

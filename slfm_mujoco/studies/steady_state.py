@@ -22,12 +22,10 @@ to the proposed design (:func:`~slfm_mujoco.studies.fair_table2.ranked_tables`).
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
 from slfm_mujoco.checks import check_count
-from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.studies.fair_table2 import (
     HELDOUT_VARY,
     NOISE_VARY,
@@ -35,15 +33,13 @@ from slfm_mujoco.studies.fair_table2 import (
     QUICK_RUN,
     SETTINGS,
     check_same_rmse,
+    committed_record,
     gain_overrides,
     heldout_study,
     ranked_tables,
 )
 from slfm_mujoco.studies.montecarlo import Study, held_counts
 from slfm_mujoco.studies.study_steps import Runner, sample_step
-
-COMMITTED = Path(__file__).resolve().parent.parent / "docs" / "fair_table2.json"
-"""The committed fair Table 2 whose gains the study reruns."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,15 +61,6 @@ BUDGETS = {
 }
 """quick: the pipeline in seconds; subset: the first 50 held-out plants (8 × 50 runs of
 20 s, about 11 min on one core); full: all 1000 (about 4 h on one core)."""
-
-
-def committed_record(path: Path = COMMITTED) -> dict[str, Any]:
-    """The committed fair Table 2 record."""
-    try:
-        record: dict[str, Any] = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise SlfmError(f"cannot read the committed fair Table 2 {str(path)!r}: {exc}") from None
-    return record
 
 
 def run_steady_state(budget: Budget, root: Path, runner: Runner) -> dict[str, Any]:

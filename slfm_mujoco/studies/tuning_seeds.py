@@ -31,13 +31,13 @@ from slfm_mujoco.studies import fair_table2
 from slfm_mujoco.studies.fair_table2 import (
     QUICK_RUN,
     SETTINGS,
+    committed_record,
     gain_overrides,
     heldout_study,
     mean_ci,
 )
 from slfm_mujoco.studies.montecarlo import held_counts
 from slfm_mujoco.studies.paired import paired_difference
-from slfm_mujoco.studies.steady_state import committed_record
 from slfm_mujoco.studies.study_steps import Runner, sample_step, tune_step
 from slfm_mujoco.studies.tune import SCENARIO_FILE
 

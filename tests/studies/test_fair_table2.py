@@ -9,10 +9,9 @@ import pytest
 
 from slfm_mujoco.errors import SlfmError
 from slfm_mujoco.studies import fair_table2
-from slfm_mujoco.studies.steady_state import COMMITTED
 
 FULL = fair_table2.BUDGETS["full"]
-RECORD = json.loads(COMMITTED.read_text())
+RECORD = json.loads(fair_table2.COMMITTED.read_text())
 
 
 @pytest.mark.parametrize("setting", sorted(fair_table2.SETTINGS))

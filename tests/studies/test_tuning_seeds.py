@@ -11,7 +11,7 @@ import pytest
 
 from slfm_mujoco.cli import main
 from slfm_mujoco.studies import tuning_seeds
-from slfm_mujoco.studies.steady_state import committed_record
+from slfm_mujoco.studies.fair_table2 import committed_record
 
 
 def test_seed_0_of_the_fair_tables_designs_is_their_committed_tuning():
