@@ -169,8 +169,9 @@ def same_search(record: dict[str, Any], controller: str, budget: Budget) -> bool
 def carried_search(controller: str, setting: str, budget: Budget) -> dict[str, Any] | None:
     """The committed record's search of ``controller`` in ``setting`` if it is this budget's.
 
-    Its feasible trials, objective and gains, with ``carried_from`` (the record's command
-    and wall time) and ``committed_nominal`` (the record's nominal run, which
+    Its feasible trials, objective and gains, with ``carried_from`` (the command and wall
+    time of the record that searched, kept through records that carried it) and
+    ``committed_nominal`` (the record's nominal run, which
     :func:`run_fair_table2` checks a fresh run against); None where the record has no
     such search (another budget, another seed, or a controller it did not tune). The
     search spaces of the four designs the record of 65c221e tuned are unchanged since.
@@ -185,7 +186,8 @@ def carried_search(controller: str, setting: str, budget: Budget) -> dict[str, A
         "feasible_trials": entry["feasible_trials"],
         "objective": entry["objective"],
         "gains": entry["gains"],
-        "carried_from": {"command": record.get("command"), "wall_s": record.get("wall_s")},
+        "carried_from": entry.get("carried_from")  # the search's own record, kept
+        or {"command": record.get("command"), "wall_s": record.get("wall_s")},
         "committed_nominal": entry.get("nominal"),
     }
 

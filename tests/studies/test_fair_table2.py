@@ -27,7 +27,9 @@ def test_the_committed_searches_are_carried_at_the_full_budget(setting):
         assert carried["objective"] == entry["objective"]
         assert carried["feasible_trials"] == entry["feasible_trials"]
         assert carried["committed_nominal"] == entry["nominal"]
-        assert carried["carried_from"]["command"] == RECORD["command"]
+        assert carried["carried_from"] == entry.get(
+            "carried_from", {"command": RECORD["command"], "wall_s": RECORD["wall_s"]}
+        )
 
 
 @pytest.mark.parametrize(
