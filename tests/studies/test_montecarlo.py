@@ -49,6 +49,11 @@ def test_wilson_interval_matches_a_hand_computation():
     assert hi == pytest.approx(0.71674 + 0.22658, abs=2e-5)
     lo, hi = wilson_interval(0, 10)  # z²/(n + z²) = 0.27753 at the edge
     assert lo == 0.0 and hi == pytest.approx(3.8415 / 13.8415, abs=1e-4)
+    # The edges exactly at 0 and n successes, for every n (the formula's rounding at
+    # 0/1000 left 2e-19 above 0)
+    for n in (1, 7, 50, 1000, 12345):
+        assert wilson_interval(0, n)[0] == 0.0 and wilson_interval(n, n)[1] == 1.0
+        assert wilson_interval(0, n)[1] == pytest.approx(1.0 - wilson_interval(n, n)[0])
 
 
 def test_relative_normal_draws_have_the_asked_mean_and_spread():
