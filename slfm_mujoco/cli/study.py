@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import datetime
 import importlib
 import json
 import time
@@ -146,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from slfm_mujoco.outputs.plotting import save_figure
     from slfm_mujoco.sim.run_dir import StudyDirectory, check_out
     from slfm_mujoco.studies.montecarlo import connect_dask
-    from slfm_mujoco.studies.study_steps import Runner, StudyRecord
+    from slfm_mujoco.studies.study_steps import Pieces, Runner, StudyRecord
     from slfm_mujoco.studies.study_store import STUDY_FILE
 
     out = check_out(args.out or Path("runs") / f"study-{args.name}-{args.budget}")
@@ -160,6 +161,8 @@ def run(args: argparse.Namespace) -> int:
     with directory as root:
         StudyRecord(root, identity)  # refuses another study before anything runs
         directory.keep()
+        started = datetime.datetime.now(datetime.UTC).isoformat(timespec="milliseconds")
+        pieces = Pieces(root, started, time.perf_counter)
         if args.dask is not None:
             client = connect_dask(args.dask)
         steps = tqdm(desc=f"study {args.name}", unit="step", disable=args.quiet, position=0)
@@ -168,12 +171,17 @@ def run(args: argparse.Namespace) -> int:
         def on_step(name: str) -> None:
             steps.set_postfix_str(name)
             steps.update(1)
+            pieces.tick()
+
+        def on_samples(n: int) -> None:
+            samples.update(n)
+            pieces.tick()
 
         runner = Runner(
             workers=args.workers,
             dask=client,
             progress=not args.quiet,
-            on_samples=samples.update,
+            on_samples=on_samples,
             on_step=on_step,
         )
         try:
@@ -183,7 +191,8 @@ def run(args: argparse.Namespace) -> int:
             if client is not None:
                 client.close()
         wall = time.perf_counter() - start
-        StudyRecord(root, identity).finish(tables, command, round(wall, 1))
+        pieces.tick()
+        StudyRecord(root, identity).finish(tables, command, round(wall, 1), pieces)
         full = json.loads((root / STUDY_FILE).read_text())
         (root / f"{entry.stem}.md").write_text("\n".join(kind.markdown(full)) + "\n")
         if kind.figure is not None:

@@ -19,6 +19,7 @@ end; an ``--out`` holding another study is refused naming what differs.
 from __future__ import annotations
 
 import dataclasses
+import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -73,6 +74,48 @@ def sample_step(study: Study, where: Path, runner: Runner) -> list[dict[str, Any
     return list(store.rows())
 
 
+PIECES_FILE = "pieces.json"
+"""``DIR/pieces.json``: the wall time of every run of the study in ``DIR`` (:class:`Pieces`)."""
+
+
+class Pieces:
+    """The wall times of a study run in pieces (stopped, killed, resumed).
+
+    Each run of ``slfm study`` in one ``DIR`` is a piece, named by its start (UTC, ISO
+    8601). :meth:`tick` writes the piece's time so far to ``DIR/pieces.json`` as steps and
+    blocks finish, so a piece that is killed keeps its time to its last finished block;
+    :meth:`total` is the sum over every piece, the study's whole wall time, which
+    ``study.json`` records beside this run's own (``wall_s_pieces``, ``wall_s_total``).
+    """
+
+    def __init__(self, root: Path, started: str, clock: Callable[[], float]) -> None:
+        self.path = Path(root) / PIECES_FILE
+        self.pieces = self._read()
+        while started in self.pieces:  # two runs begun in the same millisecond
+            started += "+"
+        self.started, self.clock, self.zero = started, clock, clock()
+        self.tick()
+
+    def _read(self) -> dict[str, float]:
+        try:
+            stored = json.loads(self.path.read_text())
+        except (OSError, ValueError):
+            return {}
+        ok = isinstance(stored, dict) and all(isinstance(v, float | int) for v in stored.values())
+        return {str(k): float(v) for k, v in stored.items()} if ok else {}
+
+    def tick(self) -> float:
+        """Write this piece's wall time so far [s]; return it."""
+        wall = round(self.clock() - self.zero, 1)
+        self.pieces[self.started] = wall
+        write_json(self.path, self.pieces)
+        return wall
+
+    def total(self) -> float:
+        """The wall time of every piece so far [s]."""
+        return round(sum(self.pieces.values()), 1)
+
+
 class StudyRecord:
     """``DIR/study.json``: the identity, written first and checked on a rerun."""
 
@@ -106,9 +149,18 @@ class StudyRecord:
                 f"run the command that began it, or choose another --out"
             )
 
-    def finish(self, tables: dict[str, Any], command: str, wall_s: float) -> Path:
-        """``study.json`` with the tables, the command that remakes it and this run's time."""
+    def finish(
+        self, tables: dict[str, Any], command: str, wall_s: float, pieces: Pieces | None = None
+    ) -> Path:
+        """``study.json`` with the tables, the command that remakes it and this run's time.
+
+        With ``pieces``, also every run's time (``wall_s_pieces``, by start) and their sum
+        (``wall_s_total``): the study's own wall time where it ran in pieces.
+        """
+        timing: dict[str, Any] = {"wall_s": wall_s}
+        if pieces is not None:
+            timing |= {"wall_s_pieces": dict(pieces.pieces), "wall_s_total": pieces.total()}
         return write_json(
             self.root / STUDY_FILE,
-            {**self.identity, "command": command, "wall_s": wall_s, "tables": tables},
+            {**self.identity, "command": command, **timing, "tables": tables},
         )

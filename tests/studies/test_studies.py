@@ -70,6 +70,15 @@ def test_a_study_interrupted_and_resumed_equals_one_run_straight(tmp_path, monke
     )
     assert n_after == n_db
     assert _tables(resumed)[0] == text.replace(str(straight), str(resumed))
+    # The wall time of every piece: one for the straight run, two (the interrupted piece
+    # kept to its last finished step) for the resumed one, and their sum
+    one, two = (json.loads((d / "study.json").read_text()) for d in (straight, resumed))
+    assert len(one["wall_s_pieces"]) == 1 and abs(one["wall_s_total"] - one["wall_s"]) <= 0.2
+    assert len(two["wall_s_pieces"]) == 2
+    assert two["wall_s_total"] == round(sum(two["wall_s_pieces"].values()), 1)
+    assert two["wall_s_total"] >= two["wall_s"] and list(two["wall_s_pieces"])[-1] > min(
+        two["wall_s_pieces"]
+    )
 
 
 def test_another_budget_in_the_same_out_is_refused_naming_the_difference(tmp_path, capsys):
