@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -101,7 +102,10 @@ class Pieces:
             stored = json.loads(self.path.read_text())
         except (OSError, ValueError):
             return {}
-        ok = isinstance(stored, dict) and all(isinstance(v, float | int) for v in stored.values())
+        ok = isinstance(stored, dict) and all(
+            isinstance(v, float | int) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+            for v in stored.values()
+        )  # anything else (an edited or broken file) starts the record afresh
         return {str(k): float(v) for k, v in stored.items()} if ok else {}
 
     def tick(self) -> float:

@@ -247,3 +247,18 @@ def test_the_sweep_at_equal_gains_differs_between_orders_in_the_order_alone():
             assert rest[0][f"proposed.{key}"] == list(warm[key])
     names = [d.name for d in order_sweep.SPACE]
     assert "Gamma[*]" in names and "sigma[*]" in names and not any("q_" in n for n in names)
+
+
+@pytest.mark.parametrize("junk", ["garbage", "[1, 2]", '{"a": "x"}', '{"a": NaN}', '{"a": -1}', ""])
+def test_a_broken_pieces_file_starts_the_record_afresh(tmp_path, junk):
+    """pieces.json is the study's own timing: an edited or broken one is replaced, never an
+    internal error (a NaN in it once was one)."""
+    from slfm_mujoco.studies.study_steps import PIECES_FILE
+
+    argv = ["study", "ablations", "--budget", "quick", "--workers", "1", "--quiet"]
+    out = tmp_path / "s"
+    assert main([*argv, "--out", str(out)]) == 0
+    (out / PIECES_FILE).write_text(junk)
+    assert main([*argv, "--out", str(out)]) == 0
+    record = json.loads((out / "study.json").read_text())
+    assert len(record["wall_s_pieces"]) == 1 and record["wall_s_total"] >= 0
